@@ -1,0 +1,179 @@
+//! Gains of the four laws (spec §5), loaded from `config/` and validated there. Per-joint gains
+//! are 3-arrays (the diagonal of the paper's gain matrices).
+
+use serde::{Deserialize, Serialize};
+
+/// PID (spec §5.2).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PidGains {
+    /// Proportional gain Kp [N·m/rad].
+    pub kp: [f64; 3],
+    /// Integral gain Ki [N·m/(rad·s)].
+    pub ki: [f64; 3],
+    /// Derivative gain Kd [N·m·s/rad].
+    pub kd: [f64; 3],
+    /// Add the nominal gravity torque Ĝ(q).
+    pub gravity_ff: bool,
+}
+
+/// Fractional-order PID, PI^λ D^μ (spec §5.3).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FopidGains {
+    pub kp: [f64; 3],
+    pub ki: [f64; 3],
+    pub kd: [f64; 3],
+    /// Integral order λ, 0 < λ < 2 (the operator is GL_{−λ}).
+    pub integral_order: f64,
+    /// Derivative order μ, 0 < μ < 2.
+    pub derivative_order: f64,
+    /// Grünwald–Letnikov memory Nm [samples].
+    pub memory_samples: usize,
+    pub gravity_ff: bool,
+}
+
+/// Integral non-singular terminal sliding-mode control (spec §5.4, paper eqs. 6–9).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InstsmcGains {
+    /// λ1 (paper χ1), gain on sig^{ω1}(ė).
+    pub lambda1: [f64; 3],
+    /// λ2 (paper χ2), gain on sig^{ω2}(e).
+    pub lambda2: [f64; 3],
+    /// ω1, 1 < ω1 < 2; ω2 = ω1/(2 − ω1).
+    pub omega1: f64,
+    /// c (paper λ), σ = ṡ + c s.
+    pub c: [f64; 3],
+    /// kv (paper v) [1/s].
+    pub kv: [f64; 3],
+    /// ε [rad/s²].
+    pub epsilon: [f64; 3],
+    /// Boundary layer φ on σ; 0 is pure sign.
+    pub boundary_layer: f64,
+}
+
+/// Adaptive backstepping fractional-order non-singular terminal sliding-mode control
+/// (spec §5.5, paper eqs. 25–34).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AbfNtsmcGains {
+    /// Backstepping gain K1 [1/s].
+    pub k1: [f64; 3],
+    /// Reaching gain h.
+    pub h: [f64; 3],
+    /// χ1 (paper η1), gain of the fractional surface term.
+    pub chi1: [f64; 3],
+    /// Fractional order α, 0 < α < 1.
+    pub alpha: f64,
+    /// Terminal exponent γ/β, odd/odd in (1, 2).
+    pub gamma_over_beta: f64,
+    /// Reaching exponent μ, 0 < μ < 1.
+    pub mu: f64,
+    /// Adaptation rate γ0 = 1/δ0.
+    pub gamma0: f64,
+    /// Adaptation rate γ1 = 1/δ1.
+    pub gamma1: f64,
+    /// Initial estimate B̂0(0) [N·m].
+    pub b0_initial: f64,
+    /// Initial estimate B̂1(0) [N·m/rad].
+    pub b1_initial: f64,
+    /// Projection bound B_max on both estimates [N·m].
+    pub b_max: f64,
+    /// Boundary layer φ on s; 0 is pure sign.
+    pub boundary_layer: f64,
+    /// Adaptation dead-zone s_dz on ‖s‖.
+    pub adaptation_dead_zone: f64,
+    /// Grünwald–Letnikov memory Nm [samples].
+    pub memory_samples: usize,
+}
+
+/// One gain profile: the gains of all four laws.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GainProfile {
+    pub pid: PidGains,
+    pub fopid: FopidGains,
+    pub instsmc: InstsmcGains,
+    pub abf_ntsmc: AbfNtsmcGains,
+}
+
+impl GainProfile {
+    /// "table1": the paper's Table 1 plus the documented values for what it omits.
+    pub const TABLE1: GainProfile = GainProfile {
+        pid: PidGains { kp: [400.0; 3], ki: [10.0; 3], kd: [15.0; 3], gravity_ff: false },
+        fopid: FopidGains {
+            kp: [600.0; 3],
+            ki: [10.0, 20.0, 10.0],
+            kd: [15.0, 10.0, 15.0],
+            integral_order: 0.8,
+            derivative_order: 0.7,
+            memory_samples: 4000,
+            gravity_ff: false,
+        },
+        instsmc: InstsmcGains {
+            lambda1: [1.2; 3],
+            lambda2: [1.3; 3],
+            omega1: 5.0 / 3.0,
+            c: [15.0; 3],
+            kv: [0.913; 3],
+            epsilon: [0.351, 0.351, 0.531],
+            boundary_layer: 0.0,
+        },
+        abf_ntsmc: AbfNtsmcGains {
+            k1: [25.0, 25.0, 50.0],
+            h: [45.0, 45.0, 50.0],
+            chi1: [4.0, 3.0, 5.0],
+            alpha: 0.8,
+            gamma_over_beta: 5.0 / 3.0,
+            mu: 0.7,
+            gamma0: 200.0,
+            gamma1: 200.0,
+            b0_initial: 0.0,
+            b1_initial: 0.0,
+            b_max: 50.0,
+            boundary_layer: 0.0,
+            adaptation_dead_zone: 0.002,
+            memory_samples: 4000,
+        },
+    };
+
+    /// "recommended": gains sized for this plant at 2 kHz (spec §5).
+    pub const RECOMMENDED: GainProfile = GainProfile {
+        pid: PidGains { kp: [3750.0; 3], ki: [31250.0; 3], kd: [150.0; 3], gravity_ff: true },
+        fopid: FopidGains {
+            kp: [3750.0; 3],
+            ki: [16415.79877752355; 3], // 31250 · ω_c^(λ−1), ω_c = 25
+            kd: [393.9791706605651; 3], // 150 · ω_c^(1−μ)
+            integral_order: 0.8,
+            derivative_order: 0.7,
+            memory_samples: 4000,
+            gravity_ff: true,
+        },
+        instsmc: InstsmcGains {
+            lambda1: [1.2; 3],
+            lambda2: [1.3; 3],
+            omega1: 5.0 / 3.0,
+            c: [15.0; 3],
+            kv: [20.0; 3],
+            epsilon: [10.0; 3],
+            boundary_layer: 0.01,
+        },
+        abf_ntsmc: AbfNtsmcGains {
+            k1: [25.0, 25.0, 50.0],
+            h: [45.0, 45.0, 50.0],
+            chi1: [4.0, 3.0, 5.0],
+            alpha: 0.8,
+            gamma_over_beta: 5.0 / 3.0,
+            mu: 0.7,
+            gamma0: 200.0,
+            gamma1: 200.0,
+            b0_initial: 0.0,
+            b1_initial: 0.0,
+            b_max: 20.0,
+            boundary_layer: 0.01,
+            adaptation_dead_zone: 0.01,
+            memory_samples: 4000,
+        },
+    };
+}

@@ -1,0 +1,178 @@
+//! Lumped-mass (Codourey) dynamics model of spec §3.1:
+//! `M(q) q̈ + C(q, q̇) q̇ + G(q) = τ` with `M = I_arm I + m_P JᵀJ`, `C = m_P Jᵀ J̇`,
+//! `G = −g k_arm cos θ + m_P g Jᵀ e_z`.
+
+use crate::GRAVITY_MPS2;
+use crate::geometry::Geometry;
+use crate::kinematics::{DeltaKinematics, JacobianTerms, KinematicsError};
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// Mass properties of the robot (spec §3.4), as published for the real robot.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MassParams {
+    /// Upper arm mass m_ua [kg].
+    pub upper_arm_mass_kg: f64,
+    /// Distance of the upper arm's centre of mass from the shoulder axis, along the arm, l_g [m].
+    pub upper_arm_com_m: f64,
+    /// Offset of the upper arm's centre of mass normal to the arm line, d_⊥ [m].
+    pub upper_arm_com_offset_m: f64,
+    /// Upper arm inertia about its centre of mass, I_ua,cm [kg·m²].
+    pub upper_arm_inertia_kgm2: f64,
+    /// Gearbox ratio k_g (motor turns per arm turn).
+    pub gear_ratio: f64,
+    /// Gearbox inertia at the motor side, I_g [kg·m²].
+    pub gearbox_inertia_kgm2: f64,
+    /// Motor rotor inertia at the motor side [kg·m²].
+    pub rotor_inertia_kgm2: f64,
+    /// Elbow pin mass m_elbow [kg].
+    pub elbow_mass_kg: f64,
+    /// Mass of one forearm pair m_fa [kg].
+    pub forearm_pair_mass_kg: f64,
+    /// Travelling plate mass m_plat [kg].
+    pub plate_mass_kg: f64,
+    /// Share ρ of the forearm pair mass lumped at the elbow (the rest goes to the platform).
+    pub forearm_elbow_share: f64,
+}
+
+impl MassParams {
+    /// The Autonox24 RL5-1450-6kg values of spec §3.4.
+    pub const RL5: MassParams = MassParams {
+        upper_arm_mass_kg: 3.696,
+        upper_arm_com_m: 0.2463,
+        upper_arm_com_offset_m: 0.027,
+        upper_arm_inertia_kgm2: 0.065408,
+        gear_ratio: 55.0,
+        gearbox_inertia_kgm2: 2.07e-4,
+        rotor_inertia_kgm2: 0.0,
+        elbow_mass_kg: 0.226,
+        forearm_pair_mass_kg: 1.050,
+        plate_mass_kg: 2.916,
+        forearm_elbow_share: 2.0 / 3.0,
+    };
+}
+
+/// The lumped constants the model is written in.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LumpedParams {
+    /// Per-joint constant inertia I_arm [kg·m²].
+    pub i_arm: f64,
+    /// Arm static moment k_arm [kg·m].
+    pub k_arm: f64,
+    /// Translating platform mass m_P [kg], payload included.
+    pub m_p: f64,
+    /// Gravity g [m/s²].
+    pub gravity: f64,
+}
+
+impl LumpedParams {
+    pub fn new(geometry: &Geometry, mass: &MassParams, payload_kg: f64) -> Self {
+        let i_ua_axis = mass.upper_arm_inertia_kgm2
+            + mass.upper_arm_mass_kg
+                * (mass.upper_arm_com_m.powi(2) + mass.upper_arm_com_offset_m.powi(2));
+        let m_e = mass.elbow_mass_kg + mass.forearm_elbow_share * mass.forearm_pair_mass_kg;
+        let i_drive =
+            mass.gear_ratio.powi(2) * (mass.gearbox_inertia_kgm2 + mass.rotor_inertia_kgm2);
+        let big_l = geometry.upper_arm_m;
+        Self {
+            i_arm: i_drive + i_ua_axis + m_e * big_l * big_l,
+            k_arm: mass.upper_arm_mass_kg * mass.upper_arm_com_m + m_e * big_l,
+            m_p: mass.plate_mass_kg
+                + payload_kg
+                + 3.0 * (1.0 - mass.forearm_elbow_share) * mass.forearm_pair_mass_kg,
+            gravity: GRAVITY_MPS2,
+        }
+    }
+}
+
+/// M, C q̇ and G at one state, with the Jacobian terms they came from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModelTerms {
+    pub jacobian: JacobianTerms,
+    /// Mass matrix M(q) [kg·m²].
+    pub mass: Matrix3<f64>,
+    /// Coriolis and centrifugal torque C(q, q̇) q̇ [N·m].
+    pub coriolis_qdot: Vector3<f64>,
+    /// Gravity torque G(q) [N·m].
+    pub gravity: Vector3<f64>,
+}
+
+impl ModelTerms {
+    /// Inverse dynamics M q̈ + C q̇ + G.
+    pub fn inverse_dynamics(&self, qddot: &Vector3<f64>) -> Vector3<f64> {
+        self.mass * qddot + self.coriolis_qdot + self.gravity
+    }
+}
+
+/// The dynamics model of one robot with one set of lumped parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DeltaModel {
+    kinematics: DeltaKinematics,
+    lumped: LumpedParams,
+}
+
+impl DeltaModel {
+    /// Model of the robot carrying `payload_kg` on the platform.
+    pub fn new(geometry: Geometry, mass: &MassParams, payload_kg: f64) -> Self {
+        Self::from_lumped(DeltaKinematics::new(geometry), LumpedParams::new(&geometry, mass, payload_kg))
+    }
+
+    pub fn from_lumped(kinematics: DeltaKinematics, lumped: LumpedParams) -> Self {
+        Self { kinematics, lumped }
+    }
+
+    pub fn kinematics(&self) -> &DeltaKinematics {
+        &self.kinematics
+    }
+
+    pub fn lumped(&self) -> &LumpedParams {
+        &self.lumped
+    }
+
+    /// M, C q̇ and G at (q, q̇); runs FK once.
+    pub fn terms(
+        &self,
+        q: &Vector3<f64>,
+        qdot: &Vector3<f64>,
+    ) -> Result<ModelTerms, KinematicsError> {
+        let jac = self.kinematics.terms(q)?;
+        Ok(self.terms_from(&jac, qdot))
+    }
+
+    /// M, C q̇ and G from already computed Jacobian terms.
+    pub fn terms_from(&self, jac: &JacobianTerms, qdot: &Vector3<f64>) -> ModelTerms {
+        let lp = &self.lumped;
+        let j = jac.jacobian();
+        let mass = Matrix3::from_diagonal_element(lp.i_arm) + j.tr_mul(&j) * lp.m_p;
+        let coriolis_qdot = j.tr_mul(&jac.jdot_qdot(qdot)) * lp.m_p;
+        let gravity = jac.q.map(|t| -lp.gravity * lp.k_arm * t.cos())
+            + j.row(2).transpose() * (lp.m_p * lp.gravity);
+        ModelTerms { jacobian: *jac, mass, coriolis_qdot, gravity }
+    }
+
+    /// The matrix C(q, q̇) = m_P Jᵀ J̇ (only C q̇ is needed in control; this is for checks).
+    pub fn coriolis_matrix(
+        &self,
+        q: &Vector3<f64>,
+        qdot: &Vector3<f64>,
+    ) -> Result<Matrix3<f64>, KinematicsError> {
+        let jac = self.kinematics.terms(q)?;
+        Ok(jac.jacobian().tr_mul(&jac.jdot(qdot)) * self.lumped.m_p)
+    }
+
+    /// Kinetic and potential energy (T, V) [J].
+    pub fn energy(
+        &self,
+        q: &Vector3<f64>,
+        qdot: &Vector3<f64>,
+    ) -> Result<(f64, f64), KinematicsError> {
+        let jac = self.kinematics.terms(q)?;
+        let lp = &self.lumped;
+        let pdot = jac.platform_velocity(qdot);
+        let kinetic = 0.5 * lp.i_arm * qdot.norm_squared() + 0.5 * lp.m_p * pdot.norm_squared();
+        let potential =
+            -lp.gravity * lp.k_arm * q.iter().map(|t| t.sin()).sum::<f64>() + lp.m_p * lp.gravity * jac.p.z;
+        Ok((kinetic, potential))
+    }
+}

@@ -1,0 +1,384 @@
+//! Inverse and forward kinematics, the velocity Jacobian, its derivative and the singularity
+//! measures (spec §2.3–§2.6).
+//!
+//! Every function returns an error value for an unreachable, degenerate or non-finite input; none
+//! of them ever returns a NaN.
+
+use crate::geometry::{Geometry, arm_frames};
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// Below this, a length or determinant is treated as zero (spec §2.4).
+const DEGENERATE_EPS: f64 = 1e-12;
+
+/// What can go wrong in the kinematics. Each variant carries the input that caused it.
+#[derive(Debug, Clone, Copy, PartialEq, Error)]
+pub enum KinematicsError {
+    #[error("input {what} is not finite: ({:.6}, {:.6}, {:.6})", .value[0], .value[1], .value[2])]
+    NonFinite { what: &'static str, value: [f64; 3] },
+    #[error(
+        "platform position ({:.4}, {:.4}, {:.4}) m is out of reach of arm {}: |C| = {:.6} exceeds rho = {:.6}",
+        .point[0], .point[1], .point[2], .arm + 1, .c, .rho
+    )]
+    Unreachable { point: [f64; 3], arm: usize, c: f64, rho: f64 },
+    #[error(
+        "joint angles ({:.6}, {:.6}, {:.6}) rad cannot be assembled: {reason}",
+        .q[0], .q[1], .q[2]
+    )]
+    NotAssemblable { q: [f64; 3], reason: &'static str },
+    #[error(
+        "joint angles ({:.6}, {:.6}, {:.6}) rad are serially singular at arm {}: s_i·b_i = {:.3e}",
+        .q[0], .q[1], .q[2], .arm + 1, .value
+    )]
+    SerialSingular { q: [f64; 3], arm: usize, value: f64 },
+    #[error(
+        "joint angles ({:.6}, {:.6}, {:.6}) rad are parallel-singular: det Ax = {:.3e}",
+        .q[0], .q[1], .q[2], .det
+    )]
+    ParallelSingular { q: [f64; 3], det: f64 },
+}
+
+fn finite(what: &'static str, v: &Vector3<f64>) -> Result<(), KinematicsError> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(KinematicsError::NonFinite { what, value: (*v).into() })
+    }
+}
+
+/// Wraps an angle to [−π, π).
+fn wrap_angle(a: f64) -> f64 {
+    use std::f64::consts::PI;
+    let w = (a + PI).rem_euclid(2.0 * PI) - PI;
+    if w >= PI { w - 2.0 * PI } else { w }
+}
+
+/// Kinematics of one robot: the geometry plus the precomputed arm frames.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DeltaKinematics {
+    geometry: Geometry,
+    u: [Vector3<f64>; 3],
+    v: [Vector3<f64>; 3],
+}
+
+/// The per-arm vectors of spec §2.5 at one configuration, from which J, J⁻¹, J̇ and the singularity
+/// measures all follow. Computing them once per cycle and deriving the rest is what keeps the model
+/// cheap.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JacobianTerms {
+    /// Joint angles the terms were evaluated at.
+    pub q: Vector3<f64>,
+    /// Platform centre P.
+    pub p: Vector3<f64>,
+    /// Forearm vectors s_i = P − c_i (elbow to platform joint).
+    pub s: [Vector3<f64>; 3],
+    /// Elbow velocity per unit joint rate, b_i = ∂B_i/∂θ_i.
+    pub b: [Vector3<f64>; 3],
+    /// b'_i = ∂b_i/∂θ_i.
+    pub b_prime: [Vector3<f64>; 3],
+    /// Ax = [s_1ᵀ; s_2ᵀ; s_3ᵀ].
+    pub ax: Matrix3<f64>,
+    /// Inverse of Ax.
+    pub ax_inv: Matrix3<f64>,
+    /// Diagonal of Bq, s_i·b_i.
+    pub bq: Vector3<f64>,
+}
+
+/// Singularity measures of spec §2.6.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Singularity {
+    /// Type-I (serial) measure min_i |s_i·b_i| / (l·L).
+    pub mu_i: f64,
+    /// Type-II (parallel) measure |det Ax| / l³.
+    pub mu_ii: f64,
+    /// 2-norm condition number of J.
+    pub cond_j: f64,
+}
+
+impl DeltaKinematics {
+    pub fn new(geometry: Geometry) -> Self {
+        let (u, v) = arm_frames();
+        Self { geometry, u, v }
+    }
+
+    pub fn geometry(&self) -> &Geometry {
+        &self.geometry
+    }
+
+    /// Radial unit vector u_i of arm i.
+    pub fn radial(&self, arm: usize) -> Vector3<f64> {
+        self.u[arm]
+    }
+
+    /// Inverse kinematics, knee-out assembly only (spec §2.3).
+    pub fn ik(&self, p: &Vector3<f64>) -> Result<Vector3<f64>, KinematicsError> {
+        finite("platform position", p)?;
+        let g = &self.geometry;
+        let (big_l, small_l) = (g.upper_arm_m, g.forearm_m);
+        let a = g.base_radius_m - g.platform_radius_m;
+        let mut q = Vector3::zeros();
+        for i in 0..3 {
+            let xi = p.dot(&self.u[i]) - a;
+            let yi = p.dot(&self.v[i]);
+            let z = p.z;
+            let ca = -2.0 * big_l * xi;
+            let cb = 2.0 * big_l * z;
+            let cc = xi * xi + yi * yi + z * z + big_l * big_l - small_l * small_l;
+            let rho = ca.hypot(cb);
+            if rho <= 0.0 || cc.abs() > rho {
+                return Err(KinematicsError::Unreachable { point: (*p).into(), arm: i, c: cc, rho });
+            }
+            q[i] = wrap_angle(cb.atan2(ca) + (-cc / rho).acos());
+        }
+        Ok(q)
+    }
+
+    /// Sphere centre c_i = B_i − r·u_i of arm i at joint angle θ_i.
+    fn sphere_centre(&self, arm: usize, theta: f64) -> Vector3<f64> {
+        let g = &self.geometry;
+        let (s, c) = theta.sin_cos();
+        self.u[arm] * (g.base_radius_m - g.platform_radius_m + g.upper_arm_m * c)
+            - Vector3::z() * (g.upper_arm_m * s)
+    }
+
+    /// Forward kinematics by three-sphere intersection, choosing the solution below the base
+    /// (spec §2.4).
+    pub fn fk(&self, q: &Vector3<f64>) -> Result<Vector3<f64>, KinematicsError> {
+        finite("joint angles", q)?;
+        let l = self.geometry.forearm_m;
+        let c1 = self.sphere_centre(0, q[0]);
+        let c2 = self.sphere_centre(1, q[1]);
+        let c3 = self.sphere_centre(2, q[2]);
+        let d12 = c2 - c1;
+        let d = d12.norm();
+        if d < DEGENERATE_EPS {
+            return Err(KinematicsError::NotAssemblable {
+                q: (*q).into(),
+                reason: "sphere centres 1 and 2 coincide",
+            });
+        }
+        let ex = d12 / d;
+        let w = c3 - c1;
+        let i = ex.dot(&w);
+        let ey_raw = w - ex * i;
+        let ey_norm = ey_raw.norm();
+        if ey_norm < DEGENERATE_EPS {
+            return Err(KinematicsError::NotAssemblable {
+                q: (*q).into(),
+                reason: "the three sphere centres are collinear",
+            });
+        }
+        let ey = ey_raw / ey_norm;
+        let j = ey.dot(&w);
+        let ez = ex.cross(&ey);
+        let x = d / 2.0;
+        let y = (i * i + j * j - 2.0 * i * x) / (2.0 * j);
+        let z2 = l * l - x * x - y * y;
+        if !(z2 >= 0.0) {
+            return Err(KinematicsError::NotAssemblable {
+                q: (*q).into(),
+                reason: "the forearm spheres do not intersect",
+            });
+        }
+        let sigma = if ez.z >= 0.0 { -1.0 } else { 1.0 };
+        Ok(c1 + ex * x + ey * y + ez * (sigma * z2.sqrt()))
+    }
+
+    /// Jacobian terms at q, with P from forward kinematics.
+    pub fn terms(&self, q: &Vector3<f64>) -> Result<JacobianTerms, KinematicsError> {
+        let p = self.fk(q)?;
+        self.terms_at(q, &p)
+    }
+
+    /// Jacobian terms at q with a known platform position P (for example P_d with q_d = IK(P_d)),
+    /// which saves a forward kinematics. The caller guarantees that q and P belong together.
+    pub fn terms_at(
+        &self,
+        q: &Vector3<f64>,
+        p: &Vector3<f64>,
+    ) -> Result<JacobianTerms, KinematicsError> {
+        finite("joint angles", q)?;
+        finite("platform position", p)?;
+        let big_l = self.geometry.upper_arm_m;
+        let mut s = [Vector3::zeros(); 3];
+        let mut b = [Vector3::zeros(); 3];
+        let mut b_prime = [Vector3::zeros(); 3];
+        let mut bq = Vector3::zeros();
+        for i in 0..3 {
+            let (sin, cos) = q[i].sin_cos();
+            s[i] = p - self.sphere_centre(i, q[i]);
+            b[i] = (self.u[i] * (-sin) - Vector3::z() * cos) * big_l;
+            b_prime[i] = (self.u[i] * (-cos) + Vector3::z() * sin) * big_l;
+            bq[i] = s[i].dot(&b[i]);
+        }
+        let scale_i = self.geometry.forearm_m * big_l;
+        for (arm, v) in bq.iter().enumerate() {
+            if v.abs() / scale_i < DEGENERATE_EPS {
+                return Err(KinematicsError::SerialSingular { q: (*q).into(), arm, value: *v });
+            }
+        }
+        let ax = Matrix3::from_rows(&[s[0].transpose(), s[1].transpose(), s[2].transpose()]);
+        let det = ax.determinant();
+        let l3 = self.geometry.forearm_m.powi(3);
+        let ax_inv = match ax.try_inverse() {
+            Some(inv) if det.abs() / l3 >= DEGENERATE_EPS => inv,
+            _ => return Err(KinematicsError::ParallelSingular { q: (*q).into(), det }),
+        };
+        Ok(JacobianTerms { q: *q, p: *p, s, b, b_prime, ax, ax_inv, bq })
+    }
+
+    /// Singularity measures at q (runs FK).
+    pub fn singularity(&self, q: &Vector3<f64>) -> Result<Singularity, KinematicsError> {
+        Ok(self.terms(q)?.singularity(&self.geometry))
+    }
+}
+
+impl JacobianTerms {
+    /// J = Ax⁻¹ Bq, column c = ∂P/∂θ_c.
+    pub fn jacobian(&self) -> Matrix3<f64> {
+        let mut j = self.ax_inv;
+        for c in 0..3 {
+            j.column_mut(c).scale_mut(self.bq[c]);
+        }
+        j
+    }
+
+    /// Platform velocity Ṗ = J q̇.
+    pub fn platform_velocity(&self, qdot: &Vector3<f64>) -> Vector3<f64> {
+        self.ax_inv * self.bq.component_mul(qdot)
+    }
+
+    /// Joint rates from a platform velocity, θ̇ = J⁻¹ Ṗ = Bq⁻¹ Ax Ṗ (no matrix inversion).
+    pub fn joint_rates(&self, pdot: &Vector3<f64>) -> Vector3<f64> {
+        (self.ax * pdot).component_div(&self.bq)
+    }
+
+    /// (ṡ_i, Bq˙_ii) at joint rates q̇ given the platform velocity Ṗ.
+    fn rates(&self, qdot: &Vector3<f64>, pdot: &Vector3<f64>) -> ([Vector3<f64>; 3], Vector3<f64>) {
+        let mut s_dot = [Vector3::zeros(); 3];
+        let mut bq_dot = Vector3::zeros();
+        for i in 0..3 {
+            s_dot[i] = pdot - self.b[i] * qdot[i];
+            bq_dot[i] = s_dot[i].dot(&self.b[i]) + self.s[i].dot(&self.b_prime[i]) * qdot[i];
+        }
+        (s_dot, bq_dot)
+    }
+
+    /// J̇ q̇ = Ax⁻¹ (Bq˙ q̇ − Ax˙ Ṗ), without forming J̇ (spec §3.1).
+    pub fn jdot_qdot(&self, qdot: &Vector3<f64>) -> Vector3<f64> {
+        let pdot = self.platform_velocity(qdot);
+        let (s_dot, bq_dot) = self.rates(qdot, &pdot);
+        let ax_dot_pdot = Vector3::new(s_dot[0].dot(&pdot), s_dot[1].dot(&pdot), s_dot[2].dot(&pdot));
+        self.ax_inv * (bq_dot.component_mul(qdot) - ax_dot_pdot)
+    }
+
+    /// J̇ = Ax⁻¹ (Bq˙ − Ax˙ J).
+    pub fn jdot(&self, qdot: &Vector3<f64>) -> Matrix3<f64> {
+        let pdot = self.platform_velocity(qdot);
+        let (s_dot, bq_dot) = self.rates(qdot, &pdot);
+        let ax_dot = Matrix3::from_rows(&[s_dot[0].transpose(), s_dot[1].transpose(), s_dot[2].transpose()]);
+        self.ax_inv * (Matrix3::from_diagonal(&bq_dot) - ax_dot * self.jacobian())
+    }
+
+    /// Singularity measures (spec §2.6).
+    pub fn singularity(&self, geometry: &Geometry) -> Singularity {
+        let mu_i = self.bq.abs().min() / (geometry.forearm_m * geometry.upper_arm_m);
+        let mu_ii = self.ax.determinant().abs() / geometry.forearm_m.powi(3);
+        let j = self.jacobian();
+        let eig = (j.transpose() * j).symmetric_eigenvalues();
+        let (lo, hi) = (eig.min().max(0.0), eig.max());
+        let cond_j = if lo > 0.0 { (hi / lo).sqrt() } else { f64::INFINITY };
+        Singularity { mu_i, mu_ii, cond_j }
+    }
+}
+
+/// Software joint limits and safe-stop thresholds of spec §2.6.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorkspaceLimits {
+    /// Lowest joint angle [rad].
+    pub joint_min_rad: f64,
+    /// Highest joint angle [rad].
+    pub joint_max_rad: f64,
+    /// Highest joint rate magnitude [rad/s].
+    pub joint_rate_max_radps: f64,
+    /// Smallest Type-I measure μ_I allowed.
+    pub min_mu_i: f64,
+    /// Smallest Type-II measure μ_II allowed.
+    pub min_mu_ii: f64,
+    /// Largest cond₂(J) allowed.
+    pub max_cond_j: f64,
+}
+
+impl WorkspaceLimits {
+    /// The values of spec §2.6 (joint rate limit: an assumption, ≈ 3× the reference trajectories'
+    /// peak).
+    pub const SPEC: WorkspaceLimits = WorkspaceLimits {
+        joint_min_rad: -0.6,
+        joint_max_rad: 1.3,
+        joint_rate_max_radps: 10.0,
+        min_mu_i: 0.05,
+        min_mu_ii: 0.05,
+        max_cond_j: 100.0,
+    };
+}
+
+/// A breached workspace limit, with the value and the limit.
+#[derive(Debug, Clone, Copy, PartialEq, Error)]
+pub enum LimitViolation {
+    #[error("joint {} angle {value:.6} rad is outside [{min}, {max}] rad", .joint + 1)]
+    JointPosition { joint: usize, value: f64, min: f64, max: f64 },
+    #[error("joint {} rate {value:.6} rad/s exceeds ±{max} rad/s", .joint + 1)]
+    JointRate { joint: usize, value: f64, max: f64 },
+    #[error("serial singularity measure mu_I = {value:.4} is below {min}")]
+    SerialMeasure { value: f64, min: f64 },
+    #[error("parallel singularity measure mu_II = {value:.4} is below {min}")]
+    ParallelMeasure { value: f64, min: f64 },
+    #[error("Jacobian condition number {value:.2} exceeds {max}")]
+    Condition { value: f64, max: f64 },
+    #[error(transparent)]
+    Kinematics(#[from] KinematicsError),
+}
+
+impl WorkspaceLimits {
+    /// Checks joint position and rate limits and, from the Jacobian terms, the singularity
+    /// thresholds.
+    pub fn check(
+        &self,
+        terms: &JacobianTerms,
+        qdot: &Vector3<f64>,
+        geometry: &Geometry,
+    ) -> Result<Singularity, LimitViolation> {
+        for joint in 0..3 {
+            let value = terms.q[joint];
+            if !(self.joint_min_rad..=self.joint_max_rad).contains(&value) {
+                return Err(LimitViolation::JointPosition {
+                    joint,
+                    value,
+                    min: self.joint_min_rad,
+                    max: self.joint_max_rad,
+                });
+            }
+            let rate = qdot[joint];
+            if !(rate.abs() <= self.joint_rate_max_radps) {
+                return Err(LimitViolation::JointRate {
+                    joint,
+                    value: rate,
+                    max: self.joint_rate_max_radps,
+                });
+            }
+        }
+        let m = terms.singularity(geometry);
+        if m.mu_i < self.min_mu_i {
+            return Err(LimitViolation::SerialMeasure { value: m.mu_i, min: self.min_mu_i });
+        }
+        if m.mu_ii < self.min_mu_ii {
+            return Err(LimitViolation::ParallelMeasure { value: m.mu_ii, min: self.min_mu_ii });
+        }
+        if !(m.cond_j <= self.max_cond_j) {
+            return Err(LimitViolation::Condition { value: m.cond_j, max: self.max_cond_j });
+        }
+        Ok(m)
+    }
+}

@@ -1,0 +1,265 @@
+//! The simulated plant of spec §3.2: the lumped-mass model with the plant's own parameters and
+//! model-error knobs, integrated by RK4 with four sub-steps per control period under a
+//! zero-order-held, saturated torque.
+
+use crate::dynamics::{DeltaModel, MassParams};
+use crate::geometry::Geometry;
+use crate::kinematics::KinematicsError;
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+use thiserror::Error;
+
+/// RK4 sub-steps per control period (spec §3.2).
+pub const RK4_SUBSTEPS: u32 = 4;
+
+/// Longest transport delay the plant models, in control samples.
+pub const MAX_TRANSPORT_DELAY: usize = 16;
+
+/// Amplitude of the paper's disturbance before its gain k_d [N·m].
+pub const DISTURBANCE_AMPLITUDE_NM: f64 = 0.002;
+
+/// The plant's model-error knobs (spec §3.2), unknown to the controllers.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantKnobs {
+    /// Extra payload on the platform, Δm [kg].
+    pub extra_payload_kg: f64,
+    /// Viscous friction per joint, b [N·m·s/rad].
+    pub viscous_friction_nms_per_rad: f64,
+    /// Coulomb friction per joint, F_c [N·m].
+    pub coulomb_friction_nm: f64,
+    /// Smoothing velocity of the Coulomb term, v_s [rad/s].
+    pub coulomb_smoothing_radps: f64,
+    /// Gain k_d on the paper's disturbance d(t).
+    pub disturbance_gain: f64,
+    /// Samples between the torque computed at t_k and its application.
+    pub transport_delay_samples: usize,
+    /// Encoder counts per joint revolution; 0 measures q exactly.
+    pub encoder_counts_per_rev: u64,
+    /// Initial joint offset from q_d(0) [rad].
+    pub initial_offset_rad: [f64; 3],
+}
+
+impl PlantKnobs {
+    /// The "paper" scenario: nominal plant plus the paper's disturbance.
+    pub const PAPER: PlantKnobs = PlantKnobs {
+        extra_payload_kg: 0.0,
+        viscous_friction_nms_per_rad: 0.0,
+        coulomb_friction_nm: 0.0,
+        coulomb_smoothing_radps: 0.01,
+        disturbance_gain: 1.0,
+        transport_delay_samples: 0,
+        encoder_counts_per_rev: 0,
+        initial_offset_rad: [0.0; 3],
+    };
+    /// The "robust" scenario: +2 kg, friction and a 2 N·m disturbance.
+    pub const ROBUST: PlantKnobs = PlantKnobs {
+        extra_payload_kg: 2.0,
+        viscous_friction_nms_per_rad: 2.0,
+        coulomb_friction_nm: 3.0,
+        coulomb_smoothing_radps: 0.01,
+        disturbance_gain: 1000.0,
+        transport_delay_samples: 0,
+        encoder_counts_per_rev: 0,
+        initial_offset_rad: [0.0; 3],
+    };
+
+    /// The paper's disturbance d(t) with this gain [N·m].
+    pub fn disturbance(&self, t: f64) -> Vector3<f64> {
+        Vector3::new((PI * t).cos(), (0.9 * PI * t).cos(), (0.8 * PI * t).cos())
+            * (self.disturbance_gain * DISTURBANCE_AMPLITUDE_NM)
+    }
+
+    /// Viscous plus smoothed Coulomb friction torque at joint rates q̇ [N·m].
+    pub fn friction(&self, qdot: &Vector3<f64>) -> Vector3<f64> {
+        qdot.map(|w| {
+            let coulomb = if self.coulomb_friction_nm == 0.0 {
+                0.0
+            } else {
+                self.coulomb_friction_nm * (w / self.coulomb_smoothing_radps).tanh()
+            };
+            self.viscous_friction_nms_per_rad * w + coulomb
+        })
+    }
+}
+
+/// Joint angles and rates.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PlantState {
+    pub q: Vector3<f64>,
+    pub qdot: Vector3<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Error)]
+pub enum PlantError {
+    #[error("torque command for joint {} is not finite ({value}) at cycle {cycle}", .joint + 1)]
+    NonFiniteTorque { cycle: u64, joint: usize, value: f64 },
+    #[error("plant left the assemblable workspace at cycle {cycle}: {source}")]
+    Kinematics { cycle: u64, source: KinematicsError },
+    #[error("plant mass matrix is not positive definite at cycle {cycle}")]
+    MassMatrix { cycle: u64 },
+    #[error("transport delay {value} samples exceeds the supported {max}")]
+    DelayTooLong { value: usize, max: usize },
+}
+
+/// The simulated drives and robot.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    model: DeltaModel,
+    knobs: PlantKnobs,
+    torque_limit_nm: f64,
+    period_s: f64,
+    state: PlantState,
+    cycle: u64,
+    delay_line: [Vector3<f64>; MAX_TRANSPORT_DELAY],
+    delay_head: usize,
+    last_applied: Vector3<f64>,
+}
+
+impl Plant {
+    /// The plant of a robot with the given knobs (the extra payload is added to the platform).
+    pub fn new(
+        geometry: Geometry,
+        mass: &MassParams,
+        knobs: PlantKnobs,
+        torque_limit_nm: f64,
+        period_s: f64,
+        initial: PlantState,
+    ) -> Result<Self, PlantError> {
+        let model = DeltaModel::new(geometry, mass, knobs.extra_payload_kg);
+        Self::from_model(model, knobs, torque_limit_nm, period_s, initial)
+    }
+
+    /// The plant of an explicit model; `knobs.extra_payload_kg` is not applied again.
+    pub fn from_model(
+        model: DeltaModel,
+        knobs: PlantKnobs,
+        torque_limit_nm: f64,
+        period_s: f64,
+        initial: PlantState,
+    ) -> Result<Self, PlantError> {
+        if knobs.transport_delay_samples >= MAX_TRANSPORT_DELAY {
+            return Err(PlantError::DelayTooLong {
+                value: knobs.transport_delay_samples,
+                max: MAX_TRANSPORT_DELAY - 1,
+            });
+        }
+        Ok(Self {
+            model,
+            knobs,
+            torque_limit_nm,
+            period_s,
+            state: initial,
+            cycle: 0,
+            delay_line: [Vector3::zeros(); MAX_TRANSPORT_DELAY],
+            delay_head: 0,
+            last_applied: Vector3::zeros(),
+        })
+    }
+
+    pub fn model(&self) -> &DeltaModel {
+        &self.model
+    }
+
+    /// Exact state at t_k.
+    pub fn state(&self) -> &PlantState {
+        &self.state
+    }
+
+    /// Current cycle k (the state is at t_k = k·Ts).
+    pub fn cycle(&self) -> u64 {
+        self.cycle
+    }
+
+    pub fn time(&self) -> f64 {
+        self.cycle as f64 * self.period_s
+    }
+
+    /// Torque applied over the last period (after saturation and delay) [N·m].
+    pub fn last_applied(&self) -> &Vector3<f64> {
+        &self.last_applied
+    }
+
+    /// What the encoders report at t_k: q quantised when counts per revolution are set, exact q̇.
+    pub fn measure(&self) -> PlantState {
+        let counts = self.knobs.encoder_counts_per_rev;
+        let q = if counts == 0 {
+            self.state.q
+        } else {
+            let quantum = 2.0 * PI / counts as f64;
+            self.state.q.map(|x| (x / quantum).round() * quantum)
+        };
+        PlantState { q, qdot: self.state.qdot }
+    }
+
+    /// Saturates a torque command to ±τ_max; a non-finite command is an error, never applied.
+    pub fn saturate(&self, tau_cmd: &Vector3<f64>) -> Result<Vector3<f64>, PlantError> {
+        let mut out = *tau_cmd;
+        for (joint, v) in out.iter_mut().enumerate() {
+            if !v.is_finite() {
+                return Err(PlantError::NonFiniteTorque { cycle: self.cycle, joint, value: *v });
+            }
+            *v = v.clamp(-self.torque_limit_nm, self.torque_limit_nm);
+        }
+        Ok(out)
+    }
+
+    fn acceleration(
+        &self,
+        t: f64,
+        q: &Vector3<f64>,
+        qdot: &Vector3<f64>,
+        tau: &Vector3<f64>,
+    ) -> Result<Vector3<f64>, PlantError> {
+        let cycle = self.cycle;
+        let terms = self
+            .model
+            .terms(q, qdot)
+            .map_err(|source| PlantError::Kinematics { cycle, source })?;
+        let rhs = tau + self.knobs.disturbance(t)
+            - self.knobs.friction(qdot)
+            - terms.coriolis_qdot
+            - terms.gravity;
+        let chol = terms.mass.cholesky().ok_or(PlantError::MassMatrix { cycle })?;
+        Ok(chol.solve(&rhs))
+    }
+
+    /// Advances from t_k to t_{k+1} under the torque command computed at t_k.
+    pub fn step(&mut self, tau_cmd: &Vector3<f64>) -> Result<(), PlantError> {
+        let saturated = self.saturate(tau_cmd)?;
+        let delay = self.knobs.transport_delay_samples;
+        let applied = if delay == 0 {
+            saturated
+        } else {
+            // The line holds the last `delay` commands; the oldest leaves as the newest enters.
+            let oldest = self.delay_line[self.delay_head];
+            self.delay_line[self.delay_head] = saturated;
+            self.delay_head = (self.delay_head + 1) % delay;
+            oldest
+        };
+        let h = self.period_s / f64::from(RK4_SUBSTEPS);
+        let t0 = self.time();
+        let (mut q, mut w) = (self.state.q, self.state.qdot);
+        for sub in 0..RK4_SUBSTEPS {
+            let t = t0 + f64::from(sub) * h;
+            let k1q = w;
+            let k1w = self.acceleration(t, &q, &w, &applied)?;
+            let q2 = q + k1q * (h / 2.0);
+            let w2 = w + k1w * (h / 2.0);
+            let k2w = self.acceleration(t + h / 2.0, &q2, &w2, &applied)?;
+            let q3 = q + w2 * (h / 2.0);
+            let w3 = w + k2w * (h / 2.0);
+            let k3w = self.acceleration(t + h / 2.0, &q3, &w3, &applied)?;
+            let q4 = q + w3 * h;
+            let w4 = w + k3w * h;
+            let k4w = self.acceleration(t + h, &q4, &w4, &applied)?;
+            q += (k1q + w2 * 2.0 + w3 * 2.0 + w4) * (h / 6.0);
+            w += (k1w + k2w * 2.0 + k3w * 2.0 + k4w) * (h / 6.0);
+        }
+        self.state = PlantState { q, qdot: w };
+        self.last_applied = applied;
+        self.cycle += 1;
+        Ok(())
+    }
+}
