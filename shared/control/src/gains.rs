@@ -101,7 +101,12 @@ pub struct GainProfile {
 impl GainProfile {
     /// "table1": the paper's Table 1 plus the documented values for what it omits.
     pub const TABLE1: GainProfile = GainProfile {
-        pid: PidGains { kp: [400.0; 3], ki: [10.0; 3], kd: [15.0; 3], gravity_ff: false },
+        pid: PidGains {
+            kp: [400.0; 3],
+            ki: [10.0; 3],
+            kd: [15.0; 3],
+            gravity_ff: false,
+        },
         fopid: FopidGains {
             kp: [600.0; 3],
             ki: [10.0, 20.0, 10.0],
@@ -140,7 +145,12 @@ impl GainProfile {
 
     /// "recommended": gains sized for this plant at 2 kHz (spec §5).
     pub const RECOMMENDED: GainProfile = GainProfile {
-        pid: PidGains { kp: [3750.0; 3], ki: [31250.0; 3], kd: [150.0; 3], gravity_ff: true },
+        pid: PidGains {
+            kp: [3750.0; 3],
+            ki: [31250.0; 3],
+            kd: [150.0; 3],
+            gravity_ff: true,
+        },
         fopid: FopidGains {
             kp: [3750.0; 3],
             ki: [16415.79877752355; 3], // 31250 · ω_c^(λ−1), ω_c = 25

@@ -23,8 +23,12 @@ pub enum ControllerKind {
 }
 
 impl ControllerKind {
-    pub const ALL: [ControllerKind; 4] =
-        [ControllerKind::Pid, ControllerKind::Fopid, ControllerKind::Instsmc, ControllerKind::AbfNtsmc];
+    pub const ALL: [ControllerKind; 4] = [
+        ControllerKind::Pid,
+        ControllerKind::Fopid,
+        ControllerKind::Instsmc,
+        ControllerKind::AbfNtsmc,
+    ];
 
     /// The name used in tables and result files (`PID`, `FOPID`, `INSTSMC`, `ABF-NTSMC`).
     pub fn display_name(self) -> &'static str {

@@ -115,7 +115,10 @@ pub struct DeltaModel {
 impl DeltaModel {
     /// Model of the robot carrying `payload_kg` on the platform.
     pub fn new(geometry: Geometry, mass: &MassParams, payload_kg: f64) -> Self {
-        Self::from_lumped(DeltaKinematics::new(geometry), LumpedParams::new(&geometry, mass, payload_kg))
+        Self::from_lumped(
+            DeltaKinematics::new(geometry),
+            LumpedParams::new(&geometry, mass, payload_kg),
+        )
     }
 
     pub fn from_lumped(kinematics: DeltaKinematics, lumped: LumpedParams) -> Self {
@@ -148,7 +151,12 @@ impl DeltaModel {
         let coriolis_qdot = j.tr_mul(&jac.jdot_qdot(qdot)) * lp.m_p;
         let gravity = jac.q.map(|t| -lp.gravity * lp.k_arm * t.cos())
             + j.row(2).transpose() * (lp.m_p * lp.gravity);
-        ModelTerms { jacobian: *jac, mass, coriolis_qdot, gravity }
+        ModelTerms {
+            jacobian: *jac,
+            mass,
+            coriolis_qdot,
+            gravity,
+        }
     }
 
     /// The matrix C(q, q̇) = m_P Jᵀ J̇ (only C q̇ is needed in control; this is for checks).
@@ -171,8 +179,8 @@ impl DeltaModel {
         let lp = &self.lumped;
         let pdot = jac.platform_velocity(qdot);
         let kinetic = 0.5 * lp.i_arm * qdot.norm_squared() + 0.5 * lp.m_p * pdot.norm_squared();
-        let potential =
-            -lp.gravity * lp.k_arm * q.iter().map(|t| t.sin()).sum::<f64>() + lp.m_p * lp.gravity * jac.p.z;
+        let potential = -lp.gravity * lp.k_arm * q.iter().map(|t| t.sin()).sum::<f64>()
+            + lp.m_p * lp.gravity * jac.p.z;
         Ok((kinetic, potential))
     }
 }

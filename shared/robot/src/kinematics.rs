@@ -21,7 +21,12 @@ pub enum KinematicsError {
         "platform position ({:.4}, {:.4}, {:.4}) m is out of reach of arm {}: |C| = {:.6} exceeds rho = {:.6}",
         .point[0], .point[1], .point[2], .arm + 1, .c, .rho
     )]
-    Unreachable { point: [f64; 3], arm: usize, c: f64, rho: f64 },
+    Unreachable {
+        point: [f64; 3],
+        arm: usize,
+        c: f64,
+        rho: f64,
+    },
     #[error(
         "joint angles ({:.6}, {:.6}, {:.6}) rad cannot be assembled: {reason}",
         .q[0], .q[1], .q[2]
@@ -43,7 +48,10 @@ fn finite(what: &'static str, v: &Vector3<f64>) -> Result<(), KinematicsError> {
     if v.iter().all(|x| x.is_finite()) {
         Ok(())
     } else {
-        Err(KinematicsError::NonFinite { what, value: (*v).into() })
+        Err(KinematicsError::NonFinite {
+            what,
+            value: (*v).into(),
+        })
     }
 }
 
@@ -127,7 +135,12 @@ impl DeltaKinematics {
             let cc = xi * xi + yi * yi + z * z + big_l * big_l - small_l * small_l;
             let rho = ca.hypot(cb);
             if rho <= 0.0 || cc.abs() > rho {
-                return Err(KinematicsError::Unreachable { point: (*p).into(), arm: i, c: cc, rho });
+                return Err(KinematicsError::Unreachable {
+                    point: (*p).into(),
+                    arm: i,
+                    c: cc,
+                    rho,
+                });
             }
             q[i] = wrap_angle(cb.atan2(ca) + (-cc / rho).acos());
         }
@@ -215,7 +228,11 @@ impl DeltaKinematics {
         let scale_i = self.geometry.forearm_m * big_l;
         for (arm, v) in bq.iter().enumerate() {
             if v.abs() / scale_i < DEGENERATE_EPS {
-                return Err(KinematicsError::SerialSingular { q: (*q).into(), arm, value: *v });
+                return Err(KinematicsError::SerialSingular {
+                    q: (*q).into(),
+                    arm,
+                    value: *v,
+                });
             }
         }
         let ax = Matrix3::from_rows(&[s[0].transpose(), s[1].transpose(), s[2].transpose()]);
@@ -223,9 +240,23 @@ impl DeltaKinematics {
         let l3 = self.geometry.forearm_m.powi(3);
         let ax_inv = match ax.try_inverse() {
             Some(inv) if det.abs() / l3 >= DEGENERATE_EPS => inv,
-            _ => return Err(KinematicsError::ParallelSingular { q: (*q).into(), det }),
+            _ => {
+                return Err(KinematicsError::ParallelSingular {
+                    q: (*q).into(),
+                    det,
+                });
+            }
         };
-        Ok(JacobianTerms { q: *q, p: *p, s, b, b_prime, ax, ax_inv, bq })
+        Ok(JacobianTerms {
+            q: *q,
+            p: *p,
+            s,
+            b,
+            b_prime,
+            ax,
+            ax_inv,
+            bq,
+        })
     }
 
     /// Singularity measures at q (runs FK).
@@ -269,7 +300,11 @@ impl JacobianTerms {
     pub fn jdot_qdot(&self, qdot: &Vector3<f64>) -> Vector3<f64> {
         let pdot = self.platform_velocity(qdot);
         let (s_dot, bq_dot) = self.rates(qdot, &pdot);
-        let ax_dot_pdot = Vector3::new(s_dot[0].dot(&pdot), s_dot[1].dot(&pdot), s_dot[2].dot(&pdot));
+        let ax_dot_pdot = Vector3::new(
+            s_dot[0].dot(&pdot),
+            s_dot[1].dot(&pdot),
+            s_dot[2].dot(&pdot),
+        );
         self.ax_inv * (bq_dot.component_mul(qdot) - ax_dot_pdot)
     }
 
@@ -277,7 +312,11 @@ impl JacobianTerms {
     pub fn jdot(&self, qdot: &Vector3<f64>) -> Matrix3<f64> {
         let pdot = self.platform_velocity(qdot);
         let (s_dot, bq_dot) = self.rates(qdot, &pdot);
-        let ax_dot = Matrix3::from_rows(&[s_dot[0].transpose(), s_dot[1].transpose(), s_dot[2].transpose()]);
+        let ax_dot = Matrix3::from_rows(&[
+            s_dot[0].transpose(),
+            s_dot[1].transpose(),
+            s_dot[2].transpose(),
+        ]);
         self.ax_inv * (Matrix3::from_diagonal(&bq_dot) - ax_dot * self.jacobian())
     }
 
@@ -288,8 +327,16 @@ impl JacobianTerms {
         let j = self.jacobian();
         let eig = (j.transpose() * j).symmetric_eigenvalues();
         let (lo, hi) = (eig.min().max(0.0), eig.max());
-        let cond_j = if lo > 0.0 { (hi / lo).sqrt() } else { f64::INFINITY };
-        Singularity { mu_i, mu_ii, cond_j }
+        let cond_j = if lo > 0.0 {
+            (hi / lo).sqrt()
+        } else {
+            f64::INFINITY
+        };
+        Singularity {
+            mu_i,
+            mu_ii,
+            cond_j,
+        }
     }
 }
 
@@ -328,7 +375,12 @@ impl WorkspaceLimits {
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
 pub enum LimitViolation {
     #[error("joint {} angle {value:.6} rad is outside [{min}, {max}] rad", .joint + 1)]
-    JointPosition { joint: usize, value: f64, min: f64, max: f64 },
+    JointPosition {
+        joint: usize,
+        value: f64,
+        min: f64,
+        max: f64,
+    },
     #[error("joint {} rate {value:.6} rad/s exceeds ±{max} rad/s", .joint + 1)]
     JointRate { joint: usize, value: f64, max: f64 },
     #[error("serial singularity measure mu_I = {value:.4} is below {min}")]
@@ -371,13 +423,22 @@ impl WorkspaceLimits {
         }
         let m = terms.singularity(geometry);
         if m.mu_i < self.min_mu_i {
-            return Err(LimitViolation::SerialMeasure { value: m.mu_i, min: self.min_mu_i });
+            return Err(LimitViolation::SerialMeasure {
+                value: m.mu_i,
+                min: self.min_mu_i,
+            });
         }
         if m.mu_ii < self.min_mu_ii {
-            return Err(LimitViolation::ParallelMeasure { value: m.mu_ii, min: self.min_mu_ii });
+            return Err(LimitViolation::ParallelMeasure {
+                value: m.mu_ii,
+                min: self.min_mu_ii,
+            });
         }
         if !(m.cond_j <= self.max_cond_j) {
-            return Err(LimitViolation::Condition { value: m.cond_j, max: self.max_cond_j });
+            return Err(LimitViolation::Condition {
+                value: m.cond_j,
+                max: self.max_cond_j,
+            });
         }
         Ok(m)
     }

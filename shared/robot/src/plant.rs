@@ -94,7 +94,11 @@ pub struct PlantState {
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
 pub enum PlantError {
     #[error("torque command for joint {} is not finite ({value}) at cycle {cycle}", .joint + 1)]
-    NonFiniteTorque { cycle: u64, joint: usize, value: f64 },
+    NonFiniteTorque {
+        cycle: u64,
+        joint: usize,
+        value: f64,
+    },
     #[error("plant left the assemblable workspace at cycle {cycle}: {source}")]
     Kinematics { cycle: u64, source: KinematicsError },
     #[error("plant mass matrix is not positive definite at cycle {cycle}")]
@@ -190,7 +194,10 @@ impl Plant {
             let quantum = 2.0 * PI / counts as f64;
             self.state.q.map(|x| (x / quantum).round() * quantum)
         };
-        PlantState { q, qdot: self.state.qdot }
+        PlantState {
+            q,
+            qdot: self.state.qdot,
+        }
     }
 
     /// Saturates a torque command to ±τ_max; a non-finite command is an error, never applied.
@@ -198,7 +205,11 @@ impl Plant {
         let mut out = *tau_cmd;
         for (joint, v) in out.iter_mut().enumerate() {
             if !v.is_finite() {
-                return Err(PlantError::NonFiniteTorque { cycle: self.cycle, joint, value: *v });
+                return Err(PlantError::NonFiniteTorque {
+                    cycle: self.cycle,
+                    joint,
+                    value: *v,
+                });
             }
             *v = v.clamp(-self.torque_limit_nm, self.torque_limit_nm);
         }
@@ -221,7 +232,10 @@ impl Plant {
             - self.knobs.friction(qdot)
             - terms.coriolis_qdot
             - terms.gravity;
-        let chol = terms.mass.cholesky().ok_or(PlantError::MassMatrix { cycle })?;
+        let chol = terms
+            .mass
+            .cholesky()
+            .ok_or(PlantError::MassMatrix { cycle })?;
         Ok(chol.solve(&rhs))
     }
 
