@@ -188,7 +188,7 @@ impl DeltaKinematics {
         let x = d / 2.0;
         let y = (i * i + j * j - 2.0 * i * x) / (2.0 * j);
         let z2 = l * l - x * x - y * y;
-        if !(z2 >= 0.0) {
+        if z2.is_nan() || z2 < 0.0 {
             return Err(KinematicsError::NotAssemblable {
                 q: (*q).into(),
                 reason: "the forearm spheres do not intersect",
@@ -413,7 +413,7 @@ impl WorkspaceLimits {
                 });
             }
             let rate = qdot[joint];
-            if !(rate.abs() <= self.joint_rate_max_radps) {
+            if rate.is_nan() || rate.abs() > self.joint_rate_max_radps {
                 return Err(LimitViolation::JointRate {
                     joint,
                     value: rate,
@@ -434,7 +434,7 @@ impl WorkspaceLimits {
                 min: self.min_mu_ii,
             });
         }
-        if !(m.cond_j <= self.max_cond_j) {
+        if m.cond_j.is_nan() || m.cond_j > self.max_cond_j {
             return Err(LimitViolation::Condition {
                 value: m.cond_j,
                 max: self.max_cond_j,

@@ -14,7 +14,7 @@ use thiserror::Error;
 pub const RK4_SUBSTEPS: u32 = 4;
 
 /// Longest transport delay the plant models, in control samples.
-pub const MAX_TRANSPORT_DELAY: usize = 16;
+pub const MAX_TRANSPORT_DELAY: usize = 15;
 
 /// Amplitude of the paper's disturbance before its gain k_d [N·m].
 pub const DISTURBANCE_AMPLITUDE_NM: f64 = 0.002;
@@ -116,7 +116,7 @@ pub struct Plant {
     period_s: f64,
     state: PlantState,
     cycle: u64,
-    delay_line: [Vector3<f64>; MAX_TRANSPORT_DELAY],
+    delay_line: [Vector3<f64>; MAX_TRANSPORT_DELAY + 1],
     delay_head: usize,
     last_applied: Vector3<f64>,
 }
@@ -143,10 +143,10 @@ impl Plant {
         period_s: f64,
         initial: PlantState,
     ) -> Result<Self, PlantError> {
-        if knobs.transport_delay_samples >= MAX_TRANSPORT_DELAY {
+        if knobs.transport_delay_samples > MAX_TRANSPORT_DELAY {
             return Err(PlantError::DelayTooLong {
                 value: knobs.transport_delay_samples,
-                max: MAX_TRANSPORT_DELAY - 1,
+                max: MAX_TRANSPORT_DELAY,
             });
         }
         Ok(Self {
@@ -156,7 +156,7 @@ impl Plant {
             period_s,
             state: initial,
             cycle: 0,
-            delay_line: [Vector3::zeros(); MAX_TRANSPORT_DELAY],
+            delay_line: [Vector3::zeros(); MAX_TRANSPORT_DELAY + 1],
             delay_head: 0,
             last_applied: Vector3::zeros(),
         })
@@ -275,5 +275,143 @@ impl Plant {
         self.last_applied = applied;
         self.cycle += 1;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::DeltaKinematics;
+
+    fn home_state() -> PlantState {
+        let q = DeltaKinematics::new(Geometry::RL5)
+            .ik(&Vector3::new(0.0, 0.0, -1.0))
+            .unwrap();
+        PlantState {
+            q,
+            qdot: Vector3::zeros(),
+        }
+    }
+
+    fn plant(knobs: PlantKnobs) -> Plant {
+        Plant::new(
+            Geometry::RL5,
+            &MassParams::RL5,
+            knobs,
+            100.0,
+            0.0005,
+            home_state(),
+        )
+        .unwrap()
+    }
+
+    fn gravity_hold(p: &Plant) -> Vector3<f64> {
+        let s = p.state();
+        p.model().terms(&s.q, &s.qdot).unwrap().gravity
+    }
+
+    #[test]
+    fn gravity_torque_holds_the_robot_still() {
+        let mut p = plant(PlantKnobs {
+            disturbance_gain: 0.0,
+            ..PlantKnobs::PAPER
+        });
+        let hold = gravity_hold(&p);
+        let q0 = p.state().q;
+        for _ in 0..200 {
+            p.step(&hold).unwrap();
+        }
+        assert!(
+            (p.state().q - q0).amax() < 1e-12,
+            "drifted {}",
+            p.state().q - q0
+        );
+        assert_eq!(p.cycle(), 200);
+    }
+
+    #[test]
+    fn transport_delay_shifts_the_applied_torque() {
+        let knobs = PlantKnobs {
+            transport_delay_samples: 3,
+            ..PlantKnobs::PAPER
+        };
+        let mut p = plant(knobs);
+        let commands: Vec<Vector3<f64>> = (0..8)
+            .map(|k| Vector3::new(-18.0 - k as f64, -18.0, -18.0))
+            .collect();
+        for (k, c) in commands.iter().enumerate() {
+            p.step(c).unwrap();
+            let want = if k < 3 {
+                Vector3::zeros()
+            } else {
+                commands[k - 3]
+            };
+            assert_eq!(*p.last_applied(), want, "cycle {k}");
+        }
+    }
+
+    #[test]
+    fn saturation_clamps_and_rejects_non_finite() {
+        let mut p = plant(PlantKnobs::PAPER);
+        p.step(&Vector3::new(500.0, -500.0, 3.0)).unwrap();
+        assert_eq!(*p.last_applied(), Vector3::new(100.0, -100.0, 3.0));
+        let err = p.step(&Vector3::new(0.0, f64::NAN, 0.0)).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                PlantError::NonFiniteTorque {
+                    joint: 1,
+                    cycle: 1,
+                    ..
+                }
+            ),
+            "{err}"
+        );
+        assert_eq!(
+            p.cycle(),
+            1,
+            "a rejected command does not advance the plant"
+        );
+    }
+
+    #[test]
+    fn encoder_quantisation_rounds_to_counts() {
+        let counts = 1 << 20;
+        let p = plant(PlantKnobs {
+            encoder_counts_per_rev: counts,
+            ..PlantKnobs::PAPER
+        });
+        let quantum = 2.0 * PI / counts as f64;
+        let m = p.measure();
+        for i in 0..3 {
+            let n = m.q[i] / quantum;
+            assert!((n - n.round()).abs() < 1e-6);
+            assert!((m.q[i] - p.state().q[i]).abs() <= quantum / 2.0);
+        }
+    }
+
+    #[test]
+    fn disturbance_and_friction_follow_the_spec() {
+        let d = PlantKnobs::ROBUST.disturbance(1.0);
+        assert!((d[0] - 2.0 * (PI).cos()).abs() < 1e-12);
+        assert!((d[1] - 2.0 * (0.9 * PI).cos()).abs() < 1e-12);
+        let f = PlantKnobs::ROBUST.friction(&Vector3::new(1.0, -1.0, 0.0));
+        assert!((f[0] - (2.0 + 3.0 * (100.0f64).tanh())).abs() < 1e-12);
+        assert!((f[1] + f[0]).abs() < 1e-12);
+        assert_eq!(f[2], 0.0);
+        assert!(
+            Plant::new(
+                Geometry::RL5,
+                &MassParams::RL5,
+                PlantKnobs {
+                    transport_delay_samples: 16,
+                    ..PlantKnobs::PAPER
+                },
+                100.0,
+                0.0005,
+                home_state()
+            )
+            .is_err()
+        );
     }
 }

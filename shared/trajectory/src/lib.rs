@@ -27,13 +27,20 @@ pub fn joint_reference(
     Ok(JointReference { q, qdot, qddot })
 }
 
-/// A trajectory sample that breaches the workspace.
+/// Why a trajectory failed its workspace check.
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
-#[error("trajectory leaves the workspace at t = {t:.4} s: {violation}")]
-pub struct WorkspaceError {
-    pub t: f64,
-    pub violation: LimitViolation,
+pub enum WorkspaceError {
+    #[error("trajectory leaves the workspace at t = {t:.4} s: {violation}")]
+    Breach { t: f64, violation: LimitViolation },
+    #[error(
+        "cannot check the trajectory: sampling period {period_s} s over a horizon of {horizon_s} s \
+         (allowed: a finite period > 0 and at most {MAX_CHECK_SAMPLES} samples)"
+    )]
+    Sampling { period_s: f64, horizon_s: f64 },
 }
+
+/// Most samples one workspace check evaluates (a guard against a degenerate period or horizon).
+pub const MAX_CHECK_SAMPLES: f64 = 1e7;
 
 /// Extremes of a trajectory over the checked horizon (compare spec §2.6).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -66,7 +73,15 @@ impl Trajectory {
         period_s: f64,
     ) -> Result<WorkspaceReport, WorkspaceError> {
         let kinematics = DeltaKinematics::new(*geometry);
-        let steps = (self.check_horizon_s() / period_s).ceil() as u64;
+        let horizon_s = self.check_horizon_s();
+        let steps = (horizon_s / period_s).ceil();
+        if !(period_s > 0.0 && horizon_s > 0.0 && steps <= MAX_CHECK_SAMPLES) {
+            return Err(WorkspaceError::Sampling {
+                period_s,
+                horizon_s,
+            });
+        }
+        let steps = steps as u64;
         let mut report = WorkspaceReport {
             q_min_rad: f64::INFINITY,
             q_max_rad: f64::NEG_INFINITY,
@@ -77,7 +92,7 @@ impl Trajectory {
         };
         for k in 0..=steps {
             let t = k as f64 * period_s;
-            let fail = |violation| WorkspaceError { t, violation };
+            let fail = |violation| WorkspaceError::Breach { t, violation };
             let sample = self.sample(t);
             let reference = joint_reference(&kinematics, &sample)
                 .map_err(|e| fail(LimitViolation::Kinematics(e)))?;

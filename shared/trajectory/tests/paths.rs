@@ -2,7 +2,7 @@
 //! differentiation, the printed extremes, and the inverse-dynamics torque variation baselines of §6.
 
 use delta_robot::{DeltaKinematics, DeltaModel, Geometry, MassParams, Vector3, WorkspaceLimits};
-use delta_trajectory::{CirclePath, DoorPath, Trajectory, joint_reference};
+use delta_trajectory::{CirclePath, DoorPath, Trajectory, WorkspaceError, joint_reference};
 
 const TS: f64 = 0.0005;
 
@@ -144,7 +144,27 @@ fn workspace_check_rejects_an_unreachable_path() {
     let err = Trajectory::Door(door)
         .check_workspace(&Geometry::RL5, &WorkspaceLimits::SPEC, TS)
         .unwrap_err();
-    assert!(err.t > 0.0 && err.t < 1.25, "{err}");
+    match err {
+        WorkspaceError::Breach { t, .. } => assert!(t > 0.0 && t < 1.25, "{err}"),
+        other => panic!("expected a breach, got {other}"),
+    }
+}
+
+#[test]
+fn workspace_check_refuses_degenerate_sampling() {
+    let door = Trajectory::Door(DoorPath::SPEC);
+    for period in [0.0, -1.0, f64::NAN, 1e-12] {
+        let err = door
+            .check_workspace(&Geometry::RL5, &WorkspaceLimits::SPEC, period)
+            .unwrap_err();
+        assert!(matches!(err, WorkspaceError::Sampling { .. }), "{err}");
+    }
+    let mut circle = CirclePath::SPEC;
+    circle.rate_radps = -1.0;
+    let err = Trajectory::Circle(circle)
+        .check_workspace(&Geometry::RL5, &WorkspaceLimits::SPEC, TS)
+        .unwrap_err();
+    assert!(matches!(err, WorkspaceError::Sampling { .. }), "{err}");
 }
 
 #[test]

@@ -1,0 +1,634 @@
+//! The value checks run after serde: every float finite and in its range, the cross-key rules, the
+//! geometry closure and the workspace of every trajectory. The first breach is returned as one
+//! error naming the key path, the value and the allowed range.
+
+use crate::error::ConfigError;
+use crate::{
+    CellConfig, CellSection, REQUIRED_PROFILES, REQUIRED_SCENARIOS, REQUIRED_TRAJECTORIES,
+};
+use delta_control::{AbfNtsmcGains, FopidGains, GainProfile, InstsmcGains, PidGains};
+use delta_robot::plant::MAX_TRANSPORT_DELAY;
+use delta_robot::{DeltaKinematics, Geometry, MassParams, PlantKnobs, Vector3, WorkspaceLimits};
+use delta_trajectory::{CirclePath, DoorPath, Trajectory};
+use std::collections::BTreeMap;
+use std::f64::consts::PI;
+use std::path::Path;
+
+/// Longest cell name [characters].
+pub const CELL_NAME_MAX_LEN: usize = 64;
+/// Shortest control period accepted [s] (100 kHz; bounds the cost of the workspace check).
+pub const CONTROL_PERIOD_MIN_S: f64 = 1e-5;
+/// Longest control period accepted [s].
+pub const CONTROL_PERIOD_MAX_S: f64 = 0.01;
+/// Largest Grünwald–Letnikov memory accepted [samples].
+pub const GL_MEMORY_MAX_SAMPLES: usize = 100_000;
+/// Largest initial joint offset of a scenario [rad].
+pub const INITIAL_OFFSET_MAX_RAD: f64 = 0.25;
+/// Longest move, dwell or ramp of a trajectory [s] (bounds the cost of the workspace check).
+pub const TRAJECTORY_DURATION_MAX_S: f64 = 60.0;
+/// Slowest and fastest final rate of a circle [rad/s].
+pub const CIRCLE_RATE_RANGE_RADPS: (f64, f64) = (0.1, 100.0);
+
+/// A float the way TOML writes it (`nan`, `inf`, `-inf`, else Rust's shortest round-trip form).
+pub(crate) fn toml_float(v: f64) -> String {
+    if v.is_nan() {
+        "nan".into()
+    } else if v.is_infinite() {
+        if v > 0.0 { "inf".into() } else { "-inf".into() }
+    } else if v != 0.0 && (v.abs() >= 1e9 || v.abs() < 1e-5) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// A value computed from others, rounded to 12 significant digits so that `0.33 - 0.125` prints
+/// as `0.205`.
+pub(crate) fn derived_float(v: f64) -> String {
+    toml_float(format!("{v:.11e}").parse().unwrap_or(v))
+}
+
+/// One side of a range: its value and, for a bound set by another key, that key's name.
+#[derive(Clone, Copy)]
+enum Bound {
+    None,
+    Open(f64),
+    Closed(f64),
+    /// A strict bound given by another key (`joint_min_rad`).
+    OpenKey(f64, &'static str),
+    /// An inclusive bound given by another key (`b_max`).
+    ClosedKey(f64, &'static str),
+}
+
+impl Bound {
+    fn admits_from_below(self, v: f64) -> bool {
+        match self {
+            Bound::None => true,
+            Bound::Open(b) | Bound::OpenKey(b, _) => v > b,
+            Bound::Closed(b) | Bound::ClosedKey(b, _) => v >= b,
+        }
+    }
+    fn admits_from_above(self, v: f64) -> bool {
+        match self {
+            Bound::None => true,
+            Bound::Open(b) | Bound::OpenKey(b, _) => v < b,
+            Bound::Closed(b) | Bound::ClosedKey(b, _) => v <= b,
+        }
+    }
+    fn text(self) -> Option<String> {
+        match self {
+            Bound::None => None,
+            Bound::Open(b) | Bound::Closed(b) => Some(toml_float(b)),
+            Bound::OpenKey(b, key) | Bound::ClosedKey(b, key) => {
+                Some(format!("{key} ({})", toml_float(b)))
+            }
+        }
+    }
+    fn strict(self) -> bool {
+        matches!(self, Bound::Open(_) | Bound::OpenKey(..))
+    }
+}
+
+/// A range of allowed values; every value must also be finite.
+#[derive(Clone, Copy)]
+struct Allowed {
+    lo: Bound,
+    hi: Bound,
+}
+
+impl Allowed {
+    const FINITE: Allowed = Allowed {
+        lo: Bound::None,
+        hi: Bound::None,
+    };
+    const POSITIVE: Allowed = Allowed {
+        lo: Bound::Open(0.0),
+        hi: Bound::None,
+    };
+    const NON_NEGATIVE: Allowed = Allowed {
+        lo: Bound::Closed(0.0),
+        hi: Bound::None,
+    };
+    const UNIT_OPEN: Allowed = Allowed {
+        lo: Bound::Open(0.0),
+        hi: Bound::Open(1.0),
+    };
+
+    fn open(lo: f64, hi: f64) -> Self {
+        Allowed {
+            lo: Bound::Open(lo),
+            hi: Bound::Open(hi),
+        }
+    }
+    fn closed(lo: f64, hi: f64) -> Self {
+        Allowed {
+            lo: Bound::Closed(lo),
+            hi: Bound::Closed(hi),
+        }
+    }
+    fn above(lo: f64) -> Self {
+        Allowed {
+            lo: Bound::Open(lo),
+            hi: Bound::None,
+        }
+    }
+
+    fn admits(&self, v: f64) -> bool {
+        v.is_finite() && self.lo.admits_from_below(v) && self.hi.admits_from_above(v)
+    }
+
+    /// `1 < omega1 < 2`, `kp >= 0 and finite`, `any finite number`.
+    fn describe(&self, name: &str) -> String {
+        let op = |strict: bool| if strict { "<" } else { "<=" };
+        match (self.lo.text(), self.hi.text()) {
+            (Some(lo), Some(hi)) => {
+                format!(
+                    "{lo} {} {name} {} {hi}",
+                    op(self.lo.strict()),
+                    op(self.hi.strict())
+                )
+            }
+            (Some(lo), None) => {
+                format!(
+                    "{name} {} {lo} and finite",
+                    if self.lo.strict() { ">" } else { ">=" }
+                )
+            }
+            (None, Some(hi)) => format!("{name} {} {hi} and finite", op(self.hi.strict())),
+            (None, None) => format!("{name} finite"),
+        }
+    }
+}
+
+/// The checks of one file.
+struct Checker<'a> {
+    file: &'a Path,
+}
+
+/// The last segment of a key path without an index: `kp` for `profiles.table1.pid.kp[2]`.
+fn leaf(key: &str) -> &str {
+    let last = key.rsplit('.').next().unwrap_or(key);
+    last.split('[').next().unwrap_or(last)
+}
+
+impl Checker<'_> {
+    fn invalid(
+        &self,
+        key: impl Into<String>,
+        value: impl Into<String>,
+        allowed: impl Into<String>,
+    ) -> ConfigError {
+        ConfigError::Invalid {
+            file: self.file.to_path_buf(),
+            key: key.into(),
+            value: value.into(),
+            allowed: allowed.into(),
+        }
+    }
+
+    fn float(&self, key: &str, v: f64, allowed: Allowed) -> Result<(), ConfigError> {
+        if allowed.admits(v) {
+            Ok(())
+        } else {
+            Err(self.invalid(key, toml_float(v), allowed.describe(leaf(key))))
+        }
+    }
+
+    /// A per-joint array: the error names the index (`kp[2]`).
+    fn joints(&self, key: &str, v: &[f64; 3], allowed: Allowed) -> Result<(), ConfigError> {
+        for (i, x) in v.iter().enumerate() {
+            self.float(&format!("{key}[{i}]"), *x, allowed)?;
+        }
+        Ok(())
+    }
+
+    fn count(&self, key: &str, v: usize, lo: usize, hi: usize) -> Result<(), ConfigError> {
+        if (lo..=hi).contains(&v) {
+            Ok(())
+        } else {
+            Err(self.invalid(key, v.to_string(), format!("{lo} <= {} <= {hi}", leaf(key))))
+        }
+    }
+
+    fn cell(&self, cell: &CellSection) -> Result<(), ConfigError> {
+        let name_ok = (1..=CELL_NAME_MAX_LEN).contains(&cell.name.len())
+            && cell
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+        if !name_ok {
+            return Err(self.invalid(
+                "cell.name",
+                format!("{:?}", cell.name),
+                format!("1 to {CELL_NAME_MAX_LEN} characters from A-Z a-z 0-9 _ -"),
+            ));
+        }
+        self.float(
+            "cell.control_period_s",
+            cell.control_period_s,
+            Allowed::closed(CONTROL_PERIOD_MIN_S, CONTROL_PERIOD_MAX_S),
+        )?;
+        self.float(
+            "cell.torque_limit_nm",
+            cell.torque_limit_nm,
+            Allowed::POSITIVE,
+        )
+    }
+
+    /// Lengths positive; the forearm longer than the radial gap |R − r| (so the platform can hang
+    /// below the elbows); and the platform straight below the base centre at z = −l reachable by
+    /// the knee-out inverse kinematics with a regular Jacobian.
+    fn geometry(&self, g: &Geometry) -> Result<(), ConfigError> {
+        let p = "robot.geometry";
+        self.float(
+            &format!("{p}.base_radius_m"),
+            g.base_radius_m,
+            Allowed::POSITIVE,
+        )?;
+        self.float(
+            &format!("{p}.platform_radius_m"),
+            g.platform_radius_m,
+            Allowed::POSITIVE,
+        )?;
+        self.float(
+            &format!("{p}.upper_arm_m"),
+            g.upper_arm_m,
+            Allowed::POSITIVE,
+        )?;
+        self.float(&format!("{p}.forearm_m"), g.forearm_m, Allowed::POSITIVE)?;
+        let gap = (g.base_radius_m - g.platform_radius_m).abs();
+        if g.forearm_m <= gap {
+            return Err(self.invalid(
+                format!("{p}.forearm_m"),
+                toml_float(g.forearm_m),
+                format!(
+                    "forearm_m > |base_radius_m - platform_radius_m| ({})",
+                    derived_float(gap)
+                ),
+            ));
+        }
+        let kinematics = DeltaKinematics::new(*g);
+        let hang = Vector3::new(0.0, 0.0, -g.forearm_m);
+        let closes = kinematics
+            .ik(&hang)
+            .and_then(|q| kinematics.terms_at(&q, &hang));
+        if let Err(e) = closes {
+            return Err(self.invalid(
+                p,
+                format!(
+                    "{{ base_radius_m = {}, platform_radius_m = {}, upper_arm_m = {}, forearm_m = {} }}",
+                    toml_float(g.base_radius_m),
+                    toml_float(g.platform_radius_m),
+                    toml_float(g.upper_arm_m),
+                    toml_float(g.forearm_m)
+                ),
+                format!("the platform reachable at (0, 0, -forearm_m), straight below the base: {e}"),
+            ));
+        }
+        Ok(())
+    }
+
+    fn mass(&self, m: &MassParams, g: &Geometry) -> Result<(), ConfigError> {
+        let p = "robot.mass";
+        let k = |name: &str| format!("{p}.{name}");
+        self.float(
+            &k("upper_arm_mass_kg"),
+            m.upper_arm_mass_kg,
+            Allowed::POSITIVE,
+        )?;
+        self.float(
+            &k("upper_arm_com_m"),
+            m.upper_arm_com_m,
+            Allowed {
+                lo: Bound::Closed(0.0),
+                hi: Bound::ClosedKey(g.upper_arm_m, "upper_arm_m"),
+            },
+        )?;
+        self.float(
+            &k("upper_arm_com_offset_m"),
+            m.upper_arm_com_offset_m,
+            Allowed::NON_NEGATIVE,
+        )?;
+        self.float(
+            &k("upper_arm_inertia_kgm2"),
+            m.upper_arm_inertia_kgm2,
+            Allowed::NON_NEGATIVE,
+        )?;
+        self.float(&k("gear_ratio"), m.gear_ratio, Allowed::POSITIVE)?;
+        self.float(
+            &k("gearbox_inertia_kgm2"),
+            m.gearbox_inertia_kgm2,
+            Allowed::NON_NEGATIVE,
+        )?;
+        self.float(
+            &k("rotor_inertia_kgm2"),
+            m.rotor_inertia_kgm2,
+            Allowed::NON_NEGATIVE,
+        )?;
+        self.float(&k("elbow_mass_kg"), m.elbow_mass_kg, Allowed::NON_NEGATIVE)?;
+        self.float(
+            &k("forearm_pair_mass_kg"),
+            m.forearm_pair_mass_kg,
+            Allowed::NON_NEGATIVE,
+        )?;
+        self.float(&k("plate_mass_kg"), m.plate_mass_kg, Allowed::POSITIVE)?;
+        self.float(
+            &k("forearm_elbow_share"),
+            m.forearm_elbow_share,
+            Allowed::closed(0.0, 1.0),
+        )
+    }
+
+    fn limits(&self, l: &WorkspaceLimits) -> Result<(), ConfigError> {
+        let p = "robot.limits";
+        self.float(
+            &format!("{p}.joint_min_rad"),
+            l.joint_min_rad,
+            Allowed::closed(-PI, PI),
+        )?;
+        self.float(
+            &format!("{p}.joint_max_rad"),
+            l.joint_max_rad,
+            Allowed {
+                lo: Bound::OpenKey(l.joint_min_rad, "joint_min_rad"),
+                hi: Bound::Closed(PI),
+            },
+        )?;
+        self.float(
+            &format!("{p}.joint_rate_max_radps"),
+            l.joint_rate_max_radps,
+            Allowed::POSITIVE,
+        )?;
+        self.float(&format!("{p}.min_mu_i"), l.min_mu_i, Allowed::UNIT_OPEN)?;
+        self.float(&format!("{p}.min_mu_ii"), l.min_mu_ii, Allowed::UNIT_OPEN)?;
+        self.float(
+            &format!("{p}.max_cond_j"),
+            l.max_cond_j,
+            Allowed::above(1.0),
+        )
+    }
+
+    fn scenario(&self, p: &str, s: &PlantKnobs) -> Result<(), ConfigError> {
+        let k = |name: &str| format!("{p}.{name}");
+        self.float(
+            &k("extra_payload_kg"),
+            s.extra_payload_kg,
+            Allowed::NON_NEGATIVE,
+        )?;
+        self.float(
+            &k("viscous_friction_nms_per_rad"),
+            s.viscous_friction_nms_per_rad,
+            Allowed::NON_NEGATIVE,
+        )?;
+        self.float(
+            &k("coulomb_friction_nm"),
+            s.coulomb_friction_nm,
+            Allowed::NON_NEGATIVE,
+        )?;
+        self.float(
+            &k("coulomb_smoothing_radps"),
+            s.coulomb_smoothing_radps,
+            Allowed::POSITIVE,
+        )?;
+        self.float(
+            &k("disturbance_gain"),
+            s.disturbance_gain,
+            Allowed::NON_NEGATIVE,
+        )?;
+        self.count(
+            &k("transport_delay_samples"),
+            s.transport_delay_samples,
+            0,
+            MAX_TRANSPORT_DELAY,
+        )?;
+        self.joints(
+            &k("initial_offset_rad"),
+            &s.initial_offset_rad,
+            Allowed::closed(-INITIAL_OFFSET_MAX_RAD, INITIAL_OFFSET_MAX_RAD),
+        )
+    }
+
+    fn pid(&self, p: &str, g: &PidGains) -> Result<(), ConfigError> {
+        self.joints(&format!("{p}.kp"), &g.kp, Allowed::NON_NEGATIVE)?;
+        self.joints(&format!("{p}.ki"), &g.ki, Allowed::NON_NEGATIVE)?;
+        self.joints(&format!("{p}.kd"), &g.kd, Allowed::NON_NEGATIVE)
+    }
+
+    fn fopid(&self, p: &str, g: &FopidGains) -> Result<(), ConfigError> {
+        self.joints(&format!("{p}.kp"), &g.kp, Allowed::NON_NEGATIVE)?;
+        self.joints(&format!("{p}.ki"), &g.ki, Allowed::NON_NEGATIVE)?;
+        self.joints(&format!("{p}.kd"), &g.kd, Allowed::NON_NEGATIVE)?;
+        self.float(
+            &format!("{p}.integral_order"),
+            g.integral_order,
+            Allowed::open(0.0, 2.0),
+        )?;
+        self.float(
+            &format!("{p}.derivative_order"),
+            g.derivative_order,
+            Allowed::open(0.0, 2.0),
+        )?;
+        self.count(
+            &format!("{p}.memory_samples"),
+            g.memory_samples,
+            1,
+            GL_MEMORY_MAX_SAMPLES,
+        )
+    }
+
+    fn instsmc(&self, p: &str, g: &InstsmcGains) -> Result<(), ConfigError> {
+        self.joints(&format!("{p}.lambda1"), &g.lambda1, Allowed::NON_NEGATIVE)?;
+        self.joints(&format!("{p}.lambda2"), &g.lambda2, Allowed::NON_NEGATIVE)?;
+        self.float(&format!("{p}.omega1"), g.omega1, Allowed::open(1.0, 2.0))?;
+        self.joints(&format!("{p}.c"), &g.c, Allowed::POSITIVE)?;
+        self.joints(&format!("{p}.kv"), &g.kv, Allowed::NON_NEGATIVE)?;
+        self.joints(&format!("{p}.epsilon"), &g.epsilon, Allowed::NON_NEGATIVE)?;
+        self.float(
+            &format!("{p}.boundary_layer"),
+            g.boundary_layer,
+            Allowed::NON_NEGATIVE,
+        )
+    }
+
+    fn abf_ntsmc(&self, p: &str, g: &AbfNtsmcGains) -> Result<(), ConfigError> {
+        let k = |name: &str| format!("{p}.{name}");
+        self.joints(&k("k1"), &g.k1, Allowed::NON_NEGATIVE)?;
+        self.joints(&k("h"), &g.h, Allowed::NON_NEGATIVE)?;
+        self.joints(&k("chi1"), &g.chi1, Allowed::NON_NEGATIVE)?;
+        self.float(&k("alpha"), g.alpha, Allowed::UNIT_OPEN)?;
+        self.float(
+            &k("gamma_over_beta"),
+            g.gamma_over_beta,
+            Allowed::open(1.0, 2.0),
+        )?;
+        self.float(&k("mu"), g.mu, Allowed::UNIT_OPEN)?;
+        self.float(&k("gamma0"), g.gamma0, Allowed::NON_NEGATIVE)?;
+        self.float(&k("gamma1"), g.gamma1, Allowed::NON_NEGATIVE)?;
+        self.float(&k("b_max"), g.b_max, Allowed::POSITIVE)?;
+        let estimate = Allowed {
+            lo: Bound::Closed(0.0),
+            hi: Bound::ClosedKey(g.b_max, "b_max"),
+        };
+        self.float(&k("b0_initial"), g.b0_initial, estimate)?;
+        self.float(&k("b1_initial"), g.b1_initial, estimate)?;
+        self.float(
+            &k("boundary_layer"),
+            g.boundary_layer,
+            Allowed::NON_NEGATIVE,
+        )?;
+        self.float(
+            &k("adaptation_dead_zone"),
+            g.adaptation_dead_zone,
+            Allowed::NON_NEGATIVE,
+        )?;
+        self.count(
+            &k("memory_samples"),
+            g.memory_samples,
+            1,
+            GL_MEMORY_MAX_SAMPLES,
+        )
+    }
+
+    fn profile(&self, p: &str, g: &GainProfile) -> Result<(), ConfigError> {
+        self.pid(&format!("{p}.pid"), &g.pid)?;
+        self.fopid(&format!("{p}.fopid"), &g.fopid)?;
+        self.instsmc(&format!("{p}.instsmc"), &g.instsmc)?;
+        self.abf_ntsmc(&format!("{p}.abf_ntsmc"), &g.abf_ntsmc)
+    }
+
+    fn door(&self, p: &str, d: &DoorPath) -> Result<(), ConfigError> {
+        self.joints(&format!("{p}.start_m"), &d.start_m, Allowed::FINITE)?;
+        self.joints(&format!("{p}.end_m"), &d.end_m, Allowed::FINITE)?;
+        self.float(&format!("{p}.lift_m"), d.lift_m, Allowed::NON_NEGATIVE)?;
+        self.float(
+            &format!("{p}.move_s"),
+            d.move_s,
+            Allowed {
+                lo: Bound::Open(0.0),
+                hi: Bound::Closed(TRAJECTORY_DURATION_MAX_S),
+            },
+        )?;
+        self.float(
+            &format!("{p}.dwell_s"),
+            d.dwell_s,
+            Allowed::closed(0.0, TRAJECTORY_DURATION_MAX_S),
+        )
+    }
+
+    fn circle(&self, p: &str, c: &CirclePath) -> Result<(), ConfigError> {
+        self.joints(&format!("{p}.centre_m"), &c.centre_m, Allowed::FINITE)?;
+        self.float(&format!("{p}.radius_m"), c.radius_m, Allowed::POSITIVE)?;
+        let (lo, hi) = CIRCLE_RATE_RANGE_RADPS;
+        self.float(
+            &format!("{p}.rate_radps"),
+            c.rate_radps,
+            Allowed::closed(lo, hi),
+        )?;
+        self.float(
+            &format!("{p}.ramp_s"),
+            c.ramp_s,
+            Allowed {
+                lo: Bound::Open(0.0),
+                hi: Bound::Closed(TRAJECTORY_DURATION_MAX_S),
+            },
+        )
+    }
+
+    fn trajectory(&self, p: &str, t: &Trajectory) -> Result<(), ConfigError> {
+        match t {
+            Trajectory::Door(d) => self.door(p, d),
+            Trajectory::Circle(c) => self.circle(p, c),
+        }
+    }
+
+    fn required<V>(
+        &self,
+        section: &str,
+        map: &BTreeMap<String, V>,
+        names: &[&str],
+    ) -> Result<(), ConfigError> {
+        for name in names {
+            if !map.contains_key(*name) {
+                let all: Vec<String> = names.iter().map(|n| format!("[{section}.{n}]")).collect();
+                return Err(ConfigError::Missing {
+                    file: self.file.to_path_buf(),
+                    key: format!("{section}.{name}"),
+                    required: all.join(" and "),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Runs every check in file order; returns the first breach.
+pub(crate) fn validate(config: &CellConfig, file: &Path) -> Result<(), ConfigError> {
+    let check = Checker { file };
+    check.cell(&config.cell)?;
+    check.geometry(&config.robot.geometry)?;
+    check.mass(&config.robot.mass, &config.robot.geometry)?;
+    check.limits(&config.robot.limits)?;
+    check.required("scenarios", &config.scenarios, &REQUIRED_SCENARIOS)?;
+    for (name, scenario) in &config.scenarios {
+        check.scenario(&crate::entry_key("scenarios", name), scenario)?;
+    }
+    check.required("profiles", &config.profiles, &REQUIRED_PROFILES)?;
+    for (name, profile) in &config.profiles {
+        check.profile(&crate::entry_key("profiles", name), profile)?;
+    }
+    check.required("trajectories", &config.trajectories, &REQUIRED_TRAJECTORIES)?;
+    for (name, trajectory) in &config.trajectories {
+        let key = crate::entry_key("trajectories", name);
+        check.trajectory(&key, trajectory)?;
+        trajectory
+            .check_workspace(
+                &config.robot.geometry,
+                &config.robot.limits,
+                config.cell.control_period_s,
+            )
+            .map_err(|source| ConfigError::Workspace {
+                file: file.to_path_buf(),
+                key,
+                source,
+            })?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn floats_print_as_toml_writes_them() {
+        assert_eq!(toml_float(f64::NAN), "nan");
+        assert_eq!(toml_float(f64::INFINITY), "inf");
+        assert_eq!(toml_float(f64::NEG_INFINITY), "-inf");
+        assert_eq!(toml_float(2.5), "2.5");
+        assert_eq!(toml_float(0.0005), "0.0005");
+        assert_eq!(toml_float(-0.42), "-0.42");
+        assert_eq!(toml_float(2.07e-6), "2.07e-6");
+        assert_eq!(toml_float(0.0), "0");
+        assert_eq!(derived_float(0.33 - 0.125), "0.205");
+    }
+
+    #[test]
+    fn ranges_describe_themselves() {
+        assert_eq!(Allowed::open(1.0, 2.0).describe("omega1"), "1 < omega1 < 2");
+        assert_eq!(Allowed::NON_NEGATIVE.describe("kp"), "kp >= 0 and finite");
+        assert_eq!(Allowed::FINITE.describe("start_m"), "start_m finite");
+        let b = Allowed {
+            lo: Bound::Closed(0.0),
+            hi: Bound::ClosedKey(50.0, "b_max"),
+        };
+        assert_eq!(b.describe("b0_initial"), "0 <= b0_initial <= b_max (50)");
+        assert!(!b.admits(50.5) && b.admits(50.0) && !b.admits(f64::NAN));
+        assert!(!Allowed::FINITE.admits(f64::INFINITY));
+    }
+
+    #[test]
+    fn leaf_strips_path_and_index() {
+        assert_eq!(leaf("profiles.table1.pid.kp[2]"), "kp");
+        assert_eq!(leaf("cell.name"), "name");
+    }
+}
