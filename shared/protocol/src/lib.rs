@@ -1,1 +1,35 @@
+//! The wire contract of a delta-rt cell: every sample that crosses iceoryx2 shared memory, the
+//! names of the services that carry them, and the quality of service they are opened with.
+//!
+//! - [`samples`]: fixed-layout `#[repr(C)]` payloads with explicit, versioned iceoryx2 type names
+//!   (`delta::JointState/v1`, ...). Every one starts with a [`Header`] (cycle `k`, monotonic
+//!   timestamp, producer epoch, protocol version) and has a `validate()` that a consumer calls on
+//!   receipt, so a NaN never reaches a drive.
+//! - [`names`]: the cell name and the service names under `delta/<cell>/...`.
+//! - [`services`]: opens those services with the QoS that the runtime design asks for, in one
+//!   place, and checks the limits that must hold exactly (one torque publisher).
+//! - [`ipc_config`](mod@ipc_config): builds the iceoryx2 [`Config`](iceoryx2::config::Config) from the project's own
+//!   root path and prefix, never from iceoryx2's defaults in `/tmp`.
+//!
+//! A layout change is a protocol change: bump the type name's `/vN` and [`PROTOCOL_VERSION`], and
+//! update the layout test (`tests/layout.rs`), which pins size, alignment and every field offset.
 
+pub mod header;
+pub mod ipc_config;
+pub mod names;
+pub mod samples;
+pub mod services;
+pub mod validate;
+
+pub use header::{Epoch, Header, PROTOCOL_VERSION};
+pub use ipc_config::{IpcConfigError, ipc_config};
+pub use names::{CellName, CellNameError};
+pub use samples::{
+    BackendKind, ClockKind, ControlLaw, ControllerMode, ControllerStatus, FaultCode, FaultRecord,
+    IoStatus, JointSetpoint, JointState, PlannerVerdict, SETPOINT_CHUNK_LEN, SetpointChunk,
+    TorqueCommand, WatchdogState,
+};
+pub use validate::{Field, ValidationError};
+
+/// Number of actuated joints of a Delta robot.
+pub const JOINTS: usize = 3;

@@ -1,0 +1,627 @@
+//! The samples. Each is `#[repr(C)]`, `Copy`, pointer-free, laid out without implicit padding
+//! (explicit `reserved` fields, always zero) and named for iceoryx2 with a versioned type name.
+//!
+//! What the header's cycle `k` means differs per sample and is said on each type.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+use crate::JOINTS;
+use crate::header::Header;
+use crate::validate::{
+    Field, MAX_ABS_ACCELERATION, MAX_ABS_ANGLE, MAX_ABS_TORQUE, MAX_ABS_VELOCITY, ValidationError,
+    check_finite, check_joints,
+};
+
+/// Setpoints carried by one [`SetpointChunk`]: 32 cycles, 8 ms at a 4 kHz bus.
+pub const SETPOINT_CHUNK_LEN: usize = 32;
+
+/// Defines a field-less enum carried as an integer code, with `code()` and `from_code()`.
+macro_rules! coded_enum {
+    ($(#[$meta:meta])* $name:ident : $repr:ty { $($(#[$vmeta:meta])* $variant:ident = $code:literal,)+ }) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+        pub enum $name {
+            $($(#[$vmeta])* $variant = $code,)+
+        }
+
+        impl $name {
+            pub const ALL: &'static [$name] = &[$($name::$variant,)+];
+
+            pub const fn code(self) -> $repr {
+                self as $repr
+            }
+
+            pub const fn from_code(code: $repr) -> Option<Self> {
+                match code {
+                    $($code => Some($name::$variant),)+
+                    _ => None,
+                }
+            }
+        }
+    };
+}
+
+coded_enum! {
+    /// The control law a controller runs (`ControllerStatus::law`).
+    ControlLaw: u8 {
+        Pid = 1,
+        Fopid = 2,
+        Instsmc = 3,
+        AbfNtsmc = 4,
+    }
+}
+
+coded_enum! {
+    /// What the controller is doing (`ControllerStatus::mode`).
+    ControllerMode: u8 {
+        /// Ports open, waiting for the first fresh state and setpoints.
+        Starting = 1,
+        /// Following the planner's setpoints.
+        Tracking = 2,
+        /// The planner is gone: running out the buffered setpoints.
+        RunningOut = 3,
+        /// Holding a reference at rest (buffer run out, or no planner yet).
+        Holding = 4,
+        /// Still commanding, with a degraded policy after deadline misses.
+        Degraded = 5,
+        /// Controlled stop: no torque commanded any more; see the fault record.
+        Stopped = 6,
+    }
+}
+
+coded_enum! {
+    /// The controller's verdict on the newest planner (`ControllerStatus::planner_verdict`).
+    PlannerVerdict: u8 {
+        /// No planner seen yet.
+        NoPlanner = 0,
+        Accepted = 1,
+        /// First setpoint not continuous with the current reference.
+        RejectedDiscontinuous = 2,
+        /// First setpoint's cycle already past.
+        RejectedLate = 3,
+        /// Chunk not contiguous with the buffered stream.
+        RejectedGap = 4,
+        /// Chunk failed `validate()`.
+        RejectedInvalid = 5,
+    }
+}
+
+coded_enum! {
+    /// The I/O process's torque watchdog (`IoStatus::watchdog`).
+    WatchdogState: u8 {
+        /// No torque seen since start or reset: drives held at zero torque.
+        Disarmed = 1,
+        /// Fresh torque arriving within the configured time.
+        Armed = 2,
+        /// Tripped and latched: drives in the safe state until an explicit reset.
+        Tripped = 3,
+    }
+}
+
+coded_enum! {
+    /// What the I/O process drives (`IoStatus::backend`).
+    BackendKind: u8 {
+        Simulation = 1,
+        EtherCat = 2,
+    }
+}
+
+coded_enum! {
+    /// How the I/O process keeps time (`IoStatus::clock`).
+    ClockKind: u8 {
+        /// Absolute-deadline sleeps on CLOCK_MONOTONIC.
+        Realtime = 1,
+        /// Steps only when the torque of the cycle has arrived.
+        Lockstep = 2,
+    }
+}
+
+coded_enum! {
+    /// Why a process stopped or degraded (`FaultRecord::code`).
+    FaultCode: u16 {
+        None = 0,
+        /// Too many deadline misses for the configured policy.
+        DeadlineMiss = 1,
+        TorqueLimit = 2,
+        PositionLimit = 3,
+        VelocityLimit = 4,
+        /// A singularity measure crossed its threshold (spec §2.6).
+        Singularity = 5,
+        /// A received or computed value was not finite; `value` may be NaN.
+        NonFiniteInput = 6,
+        /// A received sample failed `validate()`; `value` may be NaN.
+        InvalidSample = 7,
+        /// Joint state stopped arriving (I/O process dead or stalled).
+        StaleState = 8,
+        /// No fresh torque for the watchdog time.
+        TorqueTimeout = 9,
+        /// A drive reported a fault (CiA 402).
+        DriveFault = 10,
+        /// Bus error: lost frames, working-counter mismatch.
+        BusError = 11,
+    }
+}
+
+/// `FaultRecord::joint` when the fault concerns no particular joint.
+pub const NO_JOINT: u8 = u8::MAX;
+
+/// A latched fault with the numbers a user needs: which limit, on which joint, when, by how much.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("delta::FaultRecord/v1")]
+pub struct FaultRecord {
+    /// Cycle in which the fault was detected.
+    pub cycle: u64,
+    /// The offending value (NaN allowed for `NonFiniteInput` and `InvalidSample`).
+    pub value: f64,
+    /// The limit it breached (0 when there is none).
+    pub limit: f64,
+    /// A [`FaultCode`].
+    pub code: u16,
+    /// Joint index, or [`NO_JOINT`].
+    pub joint: u8,
+    pub reserved: [u8; 5],
+}
+
+impl FaultRecord {
+    /// No fault.
+    pub const NONE: Self = Self {
+        cycle: 0,
+        value: 0.0,
+        limit: 0.0,
+        code: 0,
+        joint: NO_JOINT,
+        reserved: [0; 5],
+    };
+
+    pub const fn new(
+        code: FaultCode,
+        cycle: u64,
+        joint: Option<u8>,
+        value: f64,
+        limit: f64,
+    ) -> Self {
+        let joint = match joint {
+            Some(j) => j,
+            None => NO_JOINT,
+        };
+        Self {
+            cycle,
+            value,
+            limit,
+            code: code as u16,
+            joint,
+            reserved: [0; 5],
+        }
+    }
+
+    /// The fault code; `None` for a code this build does not know.
+    pub const fn fault_code(&self) -> Option<FaultCode> {
+        FaultCode::from_code(self.code)
+    }
+
+    pub fn is_fault(&self) -> bool {
+        self.code != FaultCode::None as u16
+    }
+
+    pub fn validate(&self, sample: &'static str) -> Result<(), ValidationError> {
+        let Some(code) = self.fault_code() else {
+            return Err(ValidationError::UnknownCode {
+                sample,
+                field: "fault.code",
+                code: u32::from(self.code),
+            });
+        };
+        if self.joint != NO_JOINT && usize::from(self.joint) >= JOINTS {
+            return Err(ValidationError::UnknownCode {
+                sample,
+                field: "fault.joint",
+                code: u32::from(self.joint),
+            });
+        }
+        if !matches!(code, FaultCode::NonFiniteInput | FaultCode::InvalidSample) {
+            check_finite(sample, Field::scalar("fault.value"), self.value)?;
+        }
+        check_finite(sample, Field::scalar("fault.limit"), self.limit)
+    }
+}
+
+fn code_of<T>(
+    sample: &'static str,
+    field: &'static str,
+    code: u8,
+    decode: fn(u8) -> Option<T>,
+) -> Result<T, ValidationError> {
+    decode(code).ok_or(ValidationError::UnknownCode {
+        sample,
+        field,
+        code: u32::from(code),
+    })
+}
+
+/// Joint state measured by the I/O process. Header `k`: the I/O cycle in which it was sampled.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("delta::JointState/v1")]
+pub struct JointState {
+    pub header: Header,
+    /// Joint angles (rad).
+    pub q: [f64; JOINTS],
+    /// Joint velocities (rad/s).
+    pub qdot: [f64; JOINTS],
+    /// Measured (sim: applied) joint torque (N·m).
+    pub tau_measured: [f64; JOINTS],
+}
+
+impl JointState {
+    pub const NAME: &'static str = "JointState";
+
+    pub const fn new(
+        header: Header,
+        q: [f64; JOINTS],
+        qdot: [f64; JOINTS],
+        tau_measured: [f64; JOINTS],
+    ) -> Self {
+        Self {
+            header,
+            q,
+            qdot,
+            tau_measured,
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), ValidationError> {
+        self.header.validate(Self::NAME)?;
+        check_joints(Self::NAME, "q", None, &self.q, MAX_ABS_ANGLE)?;
+        check_joints(Self::NAME, "qdot", None, &self.qdot, MAX_ABS_VELOCITY)?;
+        check_joints(
+            Self::NAME,
+            "tau_measured",
+            None,
+            &self.tau_measured,
+            MAX_ABS_TORQUE,
+        )
+    }
+}
+
+/// Torque computed by the controller. Header `k`: the cycle of the [`JointState`] it answers; the
+/// I/O process applies it at cycle `k + 1`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("delta::TorqueCommand/v1")]
+pub struct TorqueCommand {
+    pub header: Header,
+    /// Epoch of the I/O process whose state this answers: a torque computed from a previous I/O
+    /// process's state is not applied by its successor.
+    pub state_epoch: u64,
+    /// Joint torques (N·m).
+    pub tau: [f64; JOINTS],
+}
+
+impl TorqueCommand {
+    pub const NAME: &'static str = "TorqueCommand";
+
+    pub const fn new(header: Header, state_epoch: u64, tau: [f64; JOINTS]) -> Self {
+        Self {
+            header,
+            state_epoch,
+            tau,
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), ValidationError> {
+        self.header.validate(Self::NAME)?;
+        if self.state_epoch == 0 {
+            return Err(ValidationError::MissingEpoch {
+                sample: "TorqueCommand.state_epoch",
+            });
+        }
+        check_joints(Self::NAME, "tau", None, &self.tau, MAX_ABS_TORQUE)
+    }
+}
+
+/// One cycle's joint reference.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("delta::JointSetpoint/v1")]
+pub struct JointSetpoint {
+    /// (rad)
+    pub q: [f64; JOINTS],
+    /// (rad/s)
+    pub qdot: [f64; JOINTS],
+    /// (rad/s²)
+    pub qddot: [f64; JOINTS],
+}
+
+impl JointSetpoint {
+    pub const ZERO: Self = Self {
+        q: [0.0; JOINTS],
+        qdot: [0.0; JOINTS],
+        qddot: [0.0; JOINTS],
+    };
+
+    /// At rest at `q`.
+    pub const fn at_rest(q: [f64; JOINTS]) -> Self {
+        Self {
+            q,
+            qdot: [0.0; JOINTS],
+            qddot: [0.0; JOINTS],
+        }
+    }
+
+    fn validate(&self, sample: &'static str, prefix: Prefix) -> Result<(), ValidationError> {
+        let (q, qdot, qddot, point) = match prefix {
+            Prefix::Point(p) => ("q", "qdot", "qddot", Some(p)),
+            Prefix::Reference => ("reference.q", "reference.qdot", "reference.qddot", None),
+        };
+        check_joints(sample, q, point, &self.q, MAX_ABS_ANGLE)?;
+        check_joints(sample, qdot, point, &self.qdot, MAX_ABS_VELOCITY)?;
+        check_joints(sample, qddot, point, &self.qddot, MAX_ABS_ACCELERATION)
+    }
+}
+
+#[derive(Clone, Copy)]
+enum Prefix {
+    Point(u16),
+    Reference,
+}
+
+/// Setpoints for `count` consecutive future cycles starting at `first_cycle`, from the planner.
+/// Header `k`: the newest controller cycle the planner had seen in `ctrl/status` when it wrote
+/// the chunk (so `first_cycle - k` is its lead). Only `points[..count]` are meaningful.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("delta::SetpointChunk/v1")]
+pub struct SetpointChunk {
+    pub header: Header,
+    /// Cycle of `points[0]`.
+    pub first_cycle: u64,
+    /// Valid points, `1..=SETPOINT_CHUNK_LEN`.
+    pub count: u32,
+    pub reserved: u32,
+    pub points: [JointSetpoint; SETPOINT_CHUNK_LEN],
+}
+
+impl SetpointChunk {
+    pub const NAME: &'static str = "SetpointChunk";
+
+    /// A chunk with no valid points (count 0): fill `points` and `count`, then send.
+    pub const fn empty(header: Header, first_cycle: u64) -> Self {
+        Self {
+            header,
+            first_cycle,
+            count: 0,
+            reserved: 0,
+            points: [JointSetpoint::ZERO; SETPOINT_CHUNK_LEN],
+        }
+    }
+
+    /// The valid points.
+    pub fn valid_points(&self) -> &[JointSetpoint] {
+        let n = (self.count as usize).min(SETPOINT_CHUNK_LEN);
+        &self.points[..n]
+    }
+
+    /// The cycle after the last valid point.
+    pub const fn end_cycle(&self) -> u64 {
+        self.first_cycle.saturating_add(self.count as u64)
+    }
+
+    pub fn validate(&self) -> Result<(), ValidationError> {
+        self.header.validate(Self::NAME)?;
+        if self.count == 0 || self.count as usize > SETPOINT_CHUNK_LEN {
+            return Err(ValidationError::SetpointCount {
+                count: self.count,
+                max: SETPOINT_CHUNK_LEN as u32,
+            });
+        }
+        if self
+            .first_cycle
+            .checked_add(u64::from(self.count))
+            .is_none()
+        {
+            return Err(ValidationError::CycleOverflow {
+                first_cycle: self.first_cycle,
+                count: self.count,
+            });
+        }
+        for (i, p) in self.valid_points().iter().enumerate() {
+            // i < SETPOINT_CHUNK_LEN = 32: fits a u16.
+            p.validate(Self::NAME, Prefix::Point(i as u16))?;
+        }
+        Ok(())
+    }
+}
+
+/// The controller's per-cycle report. Header `k`: the cycle whose torque it just published.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("delta::ControllerStatus/v1")]
+pub struct ControllerStatus {
+    pub header: Header,
+    /// The reference the controller tracked in this cycle (a new planner plans from here).
+    pub reference: JointSetpoint,
+    /// Tracking error `q_ref - q` (rad).
+    pub error: [f64; JOINTS],
+    /// The law's sliding variable (zero for PID and FOPID).
+    pub sliding: [f64; JOINTS],
+    /// Adaptive estimate B̂0 (ABF-NTSMC; zero otherwise) (N·m).
+    pub b0: f64,
+    /// Adaptive estimate B̂1 (ABF-NTSMC; zero otherwise).
+    pub b1: f64,
+    /// Wake-up latency of this cycle: from the state's arrival (or the timer's deadline) to the
+    /// controller running (ns).
+    pub wake_latency_ns: u64,
+    /// Time spent computing this cycle's torque (ns).
+    pub compute_ns: u64,
+    /// Time left before the deadline when the torque was published; negative on a miss (ns).
+    pub slack_ns: i64,
+    /// Deadline misses since start.
+    pub deadline_misses: u64,
+    /// Epoch of the planner whose setpoints are in the buffer (0: none).
+    pub planner_epoch: u64,
+    /// First cycle not covered by buffered setpoints.
+    pub setpoints_end: u64,
+    /// The latched fault, if any.
+    pub fault: FaultRecord,
+    /// Deadline misses in a row, up to this cycle.
+    pub consecutive_misses: u32,
+    /// A [`ControlLaw`] code.
+    pub law: u8,
+    /// A [`ControllerMode`] code.
+    pub mode: u8,
+    /// A [`PlannerVerdict`] code.
+    pub planner_verdict: u8,
+    pub reserved: u8,
+}
+
+impl ControllerStatus {
+    pub const NAME: &'static str = "ControllerStatus";
+
+    /// A status with everything zero but the header, law and mode.
+    pub const fn new(header: Header, law: ControlLaw, mode: ControllerMode) -> Self {
+        Self {
+            header,
+            reference: JointSetpoint::ZERO,
+            error: [0.0; JOINTS],
+            sliding: [0.0; JOINTS],
+            b0: 0.0,
+            b1: 0.0,
+            wake_latency_ns: 0,
+            compute_ns: 0,
+            slack_ns: 0,
+            deadline_misses: 0,
+            planner_epoch: 0,
+            setpoints_end: 0,
+            fault: FaultRecord::NONE,
+            consecutive_misses: 0,
+            law: law as u8,
+            mode: mode as u8,
+            planner_verdict: PlannerVerdict::NoPlanner as u8,
+            reserved: 0,
+        }
+    }
+
+    pub fn law(&self) -> Result<ControlLaw, ValidationError> {
+        code_of(Self::NAME, "law", self.law, ControlLaw::from_code)
+    }
+
+    pub fn mode(&self) -> Result<ControllerMode, ValidationError> {
+        code_of(Self::NAME, "mode", self.mode, ControllerMode::from_code)
+    }
+
+    pub fn planner_verdict(&self) -> Result<PlannerVerdict, ValidationError> {
+        code_of(
+            Self::NAME,
+            "planner_verdict",
+            self.planner_verdict,
+            PlannerVerdict::from_code,
+        )
+    }
+
+    pub fn validate(&self) -> Result<(), ValidationError> {
+        self.header.validate(Self::NAME)?;
+        self.law()?;
+        self.mode()?;
+        self.planner_verdict()?;
+        self.reference.validate(Self::NAME, Prefix::Reference)?;
+        check_joints(Self::NAME, "error", None, &self.error, 2.0 * MAX_ABS_ANGLE)?;
+        for (j, &s) in self.sliding.iter().enumerate() {
+            check_finite(Self::NAME, Field::joint("sliding", j as u8), s)?;
+        }
+        check_finite(Self::NAME, Field::scalar("b0"), self.b0)?;
+        check_finite(Self::NAME, Field::scalar("b1"), self.b1)?;
+        self.fault.validate(Self::NAME)
+    }
+}
+
+/// The I/O process's per-cycle report. Header `k`: the I/O cycle.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("delta::IoStatus/v1")]
+pub struct IoStatus {
+    pub header: Header,
+    /// Bus (or simulation step) period (ns).
+    pub bus_period_ns: u64,
+    /// Header `k` of the torque applied in this cycle (`u64::MAX`: none yet).
+    pub applied_torque_cycle: u64,
+    /// Timer overruns (periods skipped) since start.
+    pub overruns: u64,
+    /// Bus errors (lost frames, working-counter mismatches) since start.
+    pub bus_errors: u64,
+    /// Wake-up latency of this cycle (ns).
+    pub wake_latency_ns: u64,
+    /// The latched fault, if any.
+    pub fault: FaultRecord,
+    /// Cycles in a row without fresh torque.
+    pub cycles_without_torque: u32,
+    /// A [`WatchdogState`] code.
+    pub watchdog: u8,
+    /// A [`BackendKind`] code.
+    pub backend: u8,
+    /// A [`ClockKind`] code.
+    pub clock: u8,
+    /// Bit `j` set: drive `j` is enabled (CiA 402 Operation enabled).
+    pub drives_enabled: u8,
+}
+
+impl IoStatus {
+    pub const NAME: &'static str = "IoStatus";
+    /// Bits allowed in `drives_enabled`.
+    pub const DRIVE_BITS: u8 = (1 << JOINTS) - 1;
+
+    pub const fn new(
+        header: Header,
+        backend: BackendKind,
+        clock: ClockKind,
+        bus_period_ns: u64,
+    ) -> Self {
+        Self {
+            header,
+            bus_period_ns,
+            applied_torque_cycle: u64::MAX,
+            overruns: 0,
+            bus_errors: 0,
+            wake_latency_ns: 0,
+            fault: FaultRecord::NONE,
+            cycles_without_torque: 0,
+            watchdog: WatchdogState::Disarmed as u8,
+            backend: backend as u8,
+            clock: clock as u8,
+            drives_enabled: 0,
+        }
+    }
+
+    pub fn watchdog(&self) -> Result<WatchdogState, ValidationError> {
+        code_of(
+            Self::NAME,
+            "watchdog",
+            self.watchdog,
+            WatchdogState::from_code,
+        )
+    }
+
+    pub fn backend(&self) -> Result<BackendKind, ValidationError> {
+        code_of(Self::NAME, "backend", self.backend, BackendKind::from_code)
+    }
+
+    pub fn clock(&self) -> Result<ClockKind, ValidationError> {
+        code_of(Self::NAME, "clock", self.clock, ClockKind::from_code)
+    }
+
+    pub fn validate(&self) -> Result<(), ValidationError> {
+        self.header.validate(Self::NAME)?;
+        self.watchdog()?;
+        self.backend()?;
+        self.clock()?;
+        if self.drives_enabled & !Self::DRIVE_BITS != 0 {
+            return Err(ValidationError::InvalidBits {
+                sample: Self::NAME,
+                field: "drives_enabled",
+                value: u32::from(self.drives_enabled),
+                allowed: u32::from(Self::DRIVE_BITS),
+            });
+        }
+        self.fault.validate(Self::NAME)
+    }
+}

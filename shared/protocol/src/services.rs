@@ -1,0 +1,303 @@
+//! Opens the services of a cell with the quality of service the runtime design asks for, in one
+//! place: every process opens them through these functions, so the settings cannot drift apart
+//! (iceoryx2 refuses to open a service whose overflow behaviour differs, and treats the other
+//! limits as minimum requirements).
+//!
+//! | service | payload | publishers | history | why |
+//! |---|---|---|---|---|
+//! | `io/state` | [`JointState`] | exactly 1 | 0 | one I/O process owns the clock |
+//! | `ctrl/torque` | [`TorqueCommand`] | exactly 1 | 0 | a second controller or a stray process is refused |
+//! | `plan/setpoints` | [`SetpointChunk`] | 2 | 0 | predecessor and successor overlap in a hand-over |
+//! | `ctrl/status` | [`ControllerStatus`] | exactly 1 | 16 | late joiners get a short history |
+//! | `io/status` | [`IoStatus`] | exactly 1 | 16 | late joiners get a short history |
+//!
+//! Safe overflow is on everywhere: a slow or killed subscriber loses its oldest samples, it never
+//! blocks a real-time publisher (with it off, `send()` blocked 2 s on a SIGKILLed subscriber).
+//! The hot services have no history because the publisher delivers history to a new subscriber
+//! inside its next `send()`, on the real-time path.
+
+use std::fmt::Debug;
+
+use iceoryx2::config::Config;
+use iceoryx2::node::NodeCreationFailure;
+use iceoryx2::prelude::{
+    EventId, Node, NodeBuilder, NodeName, PortFactory as _, SemanticStringError, ServiceName,
+    SignalHandlingMode, ZeroCopySend, ipc,
+};
+use iceoryx2::service::builder::event::EventOpenOrCreateError;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+use iceoryx2::service::service_name::ServiceNameError;
+use thiserror::Error;
+
+use crate::names::CellName;
+use crate::samples::{ControllerStatus, IoStatus, JointState, SetpointChunk, TorqueCommand};
+
+/// The node type every delta-rt process uses (inter-process, ports are `!Send`).
+pub type IpcNode = Node<ipc::Service>;
+/// An opened publish-subscribe service carrying `T`.
+pub type PubSubService<T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
+/// An opened event service.
+pub type EventService = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+
+/// Quality of service of a publish-subscribe service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PubSubQos {
+    /// Checked to hold exactly on an existing service, not just as a minimum.
+    pub max_publishers: usize,
+    pub max_subscribers: usize,
+    pub max_nodes: usize,
+    pub history_size: usize,
+    /// The largest buffer a subscriber may ask for (each asks for what its role needs).
+    pub subscriber_max_buffer_size: usize,
+    pub subscriber_max_borrowed_samples: usize,
+    pub safe_overflow: bool,
+}
+
+/// Subscribers a service admits: controller or I/O, logger, monitor, deltactl, a bridge, and
+/// room for killed ones whose slot is not cleaned up yet.
+pub const MAX_SUBSCRIBERS: usize = 8;
+/// Nodes that may have a service open at once.
+pub const MAX_NODES: usize = 16;
+/// Buffer a polling subscriber (logger at 100 Hz behind a 4 kHz loop) needs, with margin.
+pub const MAX_SUBSCRIBER_BUFFER: usize = 256;
+
+const HOT: PubSubQos = PubSubQos {
+    max_publishers: 1,
+    max_subscribers: MAX_SUBSCRIBERS,
+    max_nodes: MAX_NODES,
+    history_size: 0,
+    subscriber_max_buffer_size: MAX_SUBSCRIBER_BUFFER,
+    subscriber_max_borrowed_samples: 2,
+    safe_overflow: true,
+};
+
+pub const JOINT_STATE_QOS: PubSubQos = HOT;
+pub const TORQUE_COMMAND_QOS: PubSubQos = HOT;
+pub const SETPOINTS_QOS: PubSubQos = PubSubQos {
+    max_publishers: 2,
+    subscriber_max_buffer_size: 64,
+    ..HOT
+};
+pub const CONTROLLER_STATUS_QOS: PubSubQos = PubSubQos {
+    history_size: 16,
+    ..HOT
+};
+pub const IO_STATUS_QOS: PubSubQos = PubSubQos {
+    history_size: 16,
+    ..HOT
+};
+
+/// `io/state_ready`: state `k` has been published.
+pub const STATE_READY: EventId = EventId::new(1);
+/// `io/state_ready`: the I/O process closed its notifier (orderly shutdown).
+pub const IO_STOPPED: EventId = EventId::new(2);
+/// `io/state_ready`: the I/O process was found dead (sent by whichever node cleans it up).
+pub const IO_DEAD: EventId = EventId::new(3);
+
+/// Quality of service of an event service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct EventQos {
+    /// Checked to hold exactly on an existing service.
+    pub max_notifiers: usize,
+    pub max_listeners: usize,
+    pub max_nodes: usize,
+    pub event_id_max_value: usize,
+    pub notifier_dropped_event: EventId,
+    pub notifier_dead_event: EventId,
+}
+
+pub const STATE_READY_QOS: EventQos = EventQos {
+    max_notifiers: 1,
+    max_listeners: 4,
+    max_nodes: MAX_NODES,
+    event_id_max_value: 3,
+    notifier_dropped_event: IO_STOPPED,
+    notifier_dead_event: IO_DEAD,
+};
+
+#[derive(Debug, Error)]
+pub enum NodeError {
+    #[error("invalid iceoryx2 node name {name:?}: {source}")]
+    InvalidName {
+        name: String,
+        source: SemanticStringError,
+    },
+    #[error(
+        "cannot create iceoryx2 node {name:?}: {source:?}; check the root path's permissions and that every process of the cell runs the same iceoryx2 version"
+    )]
+    Create {
+        name: String,
+        source: NodeCreationFailure,
+    },
+}
+
+#[derive(Debug, Error)]
+pub enum ServiceOpenError {
+    #[error("invalid service name {service:?}: {source:?}")]
+    InvalidName {
+        service: String,
+        source: ServiceNameError,
+    },
+    #[error(
+        "cannot open or create {service}: {source:?}; a process built from another protocol version or with other QoS may hold it"
+    )]
+    PubSub {
+        service: String,
+        source: PublishSubscribeOpenOrCreateError,
+    },
+    #[error("cannot open or create event {service}: {source:?}")]
+    Event {
+        service: String,
+        source: EventOpenOrCreateError,
+    },
+    #[error(
+        "{service} exists with {what} = {found}, the protocol requires exactly {expected}; a stray process created it: stop every process of the cell and let the service be recreated"
+    )]
+    QosMismatch {
+        service: String,
+        what: &'static str,
+        expected: usize,
+        found: usize,
+    },
+}
+
+/// Creates the node of one process, with the cell's iceoryx2 configuration (see
+/// [`ipc_config`](crate::ipc_config())).
+pub fn create_node(
+    name: &str,
+    config: &Config,
+    signals: SignalHandlingMode,
+) -> Result<IpcNode, NodeError> {
+    let node_name = NodeName::new(name).map_err(|source| NodeError::InvalidName {
+        name: name.to_owned(),
+        source,
+    })?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(config)
+        .signal_handling_mode(signals)
+        .create::<ipc::Service>()
+        .map_err(|source| NodeError::Create {
+            name: name.to_owned(),
+            source,
+        })
+}
+
+/// `delta/<cell>/io/state`.
+pub fn joint_state(
+    node: &IpcNode,
+    cell: &CellName,
+) -> Result<PubSubService<JointState>, ServiceOpenError> {
+    open_pub_sub(node, &cell.io_state(), &JOINT_STATE_QOS)
+}
+
+/// `delta/<cell>/ctrl/torque`: exactly one publisher.
+pub fn torque_command(
+    node: &IpcNode,
+    cell: &CellName,
+) -> Result<PubSubService<TorqueCommand>, ServiceOpenError> {
+    open_pub_sub(node, &cell.ctrl_torque(), &TORQUE_COMMAND_QOS)
+}
+
+/// `delta/<cell>/plan/setpoints`.
+pub fn setpoints(
+    node: &IpcNode,
+    cell: &CellName,
+) -> Result<PubSubService<SetpointChunk>, ServiceOpenError> {
+    open_pub_sub(node, &cell.plan_setpoints(), &SETPOINTS_QOS)
+}
+
+/// `delta/<cell>/ctrl/status`.
+pub fn controller_status(
+    node: &IpcNode,
+    cell: &CellName,
+) -> Result<PubSubService<ControllerStatus>, ServiceOpenError> {
+    open_pub_sub(node, &cell.ctrl_status(), &CONTROLLER_STATUS_QOS)
+}
+
+/// `delta/<cell>/io/status`.
+pub fn io_status(
+    node: &IpcNode,
+    cell: &CellName,
+) -> Result<PubSubService<IoStatus>, ServiceOpenError> {
+    open_pub_sub(node, &cell.io_status(), &IO_STATUS_QOS)
+}
+
+/// `delta/<cell>/io/state_ready`: the I/O process notifies [`STATE_READY`] after publishing
+/// state `k`; listeners also get [`IO_STOPPED`] and [`IO_DEAD`].
+pub fn state_ready(node: &IpcNode, cell: &CellName) -> Result<EventService, ServiceOpenError> {
+    let service = cell.io_state_ready();
+    let qos = &STATE_READY_QOS;
+    let name = service_name(&service)?;
+    let factory = node
+        .service_builder(&name)
+        .event()
+        .max_notifiers(qos.max_notifiers)
+        .max_listeners(qos.max_listeners)
+        .max_nodes(qos.max_nodes)
+        .event_id_max_value(qos.event_id_max_value)
+        .disable_notifier_created_event()
+        .notifier_dropped_event(qos.notifier_dropped_event)
+        .notifier_dead_event(qos.notifier_dead_event)
+        .disable_deadline()
+        .open_or_create()
+        .map_err(|source| ServiceOpenError::Event {
+            service: service.clone(),
+            source,
+        })?;
+    let found = factory.static_config().max_notifiers();
+    if found != qos.max_notifiers {
+        return Err(ServiceOpenError::QosMismatch {
+            service,
+            what: "max_notifiers",
+            expected: qos.max_notifiers,
+            found,
+        });
+    }
+    tracing::debug!(service, "event service open");
+    Ok(factory)
+}
+
+/// Opens (or creates) a publish-subscribe service with `qos`, and checks that an existing one
+/// admits exactly `qos.max_publishers`.
+pub fn open_pub_sub<T: Debug + ZeroCopySend + 'static>(
+    node: &IpcNode,
+    service: &str,
+    qos: &PubSubQos,
+) -> Result<PubSubService<T>, ServiceOpenError> {
+    let name = service_name(service)?;
+    let factory = node
+        .service_builder(&name)
+        .publish_subscribe::<T>()
+        .max_publishers(qos.max_publishers)
+        .max_subscribers(qos.max_subscribers)
+        .max_nodes(qos.max_nodes)
+        .history_size(qos.history_size)
+        .subscriber_max_buffer_size(qos.subscriber_max_buffer_size)
+        .subscriber_max_borrowed_samples(qos.subscriber_max_borrowed_samples)
+        .enable_safe_overflow(qos.safe_overflow)
+        .open_or_create()
+        .map_err(|source| ServiceOpenError::PubSub {
+            service: service.to_owned(),
+            source,
+        })?;
+    let found = factory.static_config().max_publishers();
+    if found != qos.max_publishers {
+        return Err(ServiceOpenError::QosMismatch {
+            service: service.to_owned(),
+            what: "max_publishers",
+            expected: qos.max_publishers,
+            found,
+        });
+    }
+    tracing::debug!(service, "publish-subscribe service open");
+    Ok(factory)
+}
+
+fn service_name(service: &str) -> Result<ServiceName, ServiceOpenError> {
+    ServiceName::new(service).map_err(|source| ServiceOpenError::InvalidName {
+        service: service.to_owned(),
+        source,
+    })
+}

@@ -1,0 +1,91 @@
+//! Pins the memory layout of every sample: size, alignment, every field offset and the iceoryx2
+//! type name. A failure here means the wire format changed: if that is deliberate, bump the type
+//! name's `/vN` and `PROTOCOL_VERSION`, then update the numbers below.
+
+use std::mem::{align_of, offset_of, size_of};
+
+use delta_protocol::samples::{FaultRecord, JointSetpoint};
+use delta_protocol::{
+    ControllerStatus, Header, IoStatus, JointState, PROTOCOL_VERSION, SETPOINT_CHUNK_LEN,
+    SetpointChunk, TorqueCommand,
+};
+use iceoryx2::prelude::ZeroCopySend;
+
+macro_rules! pin_layout {
+    ($ty:ty, size $size:literal, align $align:literal, name $name:literal, { $($field:ident : $off:literal),+ $(,)? }) => {{
+        assert_eq!(size_of::<$ty>(), $size, "size of {}", stringify!($ty));
+        assert_eq!(align_of::<$ty>(), $align, "alignment of {}", stringify!($ty));
+        $(assert_eq!(offset_of!($ty, $field), $off, "offset of {}::{}", stringify!($ty), stringify!($field));)+
+        // SAFETY: `type_name` is unsafe because implementors promise a matching layout across
+        // processes; calling it only reads a static string.
+        let name = unsafe { <$ty as ZeroCopySend>::type_name() };
+        assert_eq!(name, $name, "iceoryx2 type name of {}", stringify!($ty));
+    }};
+}
+
+#[test]
+fn protocol_version_is_pinned() {
+    assert_eq!(PROTOCOL_VERSION, 1);
+    assert_eq!(SETPOINT_CHUNK_LEN, 32);
+}
+
+#[test]
+fn header_layout() {
+    pin_layout!(Header, size 32, align 8, name "delta::Header/v1", {
+        cycle: 0, stamp_ns: 8, epoch: 16, protocol_version: 24, reserved: 28,
+    });
+}
+
+#[test]
+fn fault_record_layout() {
+    pin_layout!(FaultRecord, size 32, align 8, name "delta::FaultRecord/v1", {
+        cycle: 0, value: 8, limit: 16, code: 24, joint: 26, reserved: 27,
+    });
+}
+
+#[test]
+fn joint_setpoint_layout() {
+    pin_layout!(JointSetpoint, size 72, align 8, name "delta::JointSetpoint/v1", {
+        q: 0, qdot: 24, qddot: 48,
+    });
+}
+
+#[test]
+fn joint_state_layout() {
+    pin_layout!(JointState, size 104, align 8, name "delta::JointState/v1", {
+        header: 0, q: 32, qdot: 56, tau_measured: 80,
+    });
+}
+
+#[test]
+fn torque_command_layout() {
+    pin_layout!(TorqueCommand, size 64, align 8, name "delta::TorqueCommand/v1", {
+        header: 0, state_epoch: 32, tau: 40,
+    });
+}
+
+#[test]
+fn setpoint_chunk_layout() {
+    pin_layout!(SetpointChunk, size 2352, align 8, name "delta::SetpointChunk/v1", {
+        header: 0, first_cycle: 32, count: 40, reserved: 44, points: 48,
+    });
+}
+
+#[test]
+fn controller_status_layout() {
+    pin_layout!(ControllerStatus, size 256, align 8, name "delta::ControllerStatus/v1", {
+        header: 0, reference: 32, error: 104, sliding: 128, b0: 152, b1: 160,
+        wake_latency_ns: 168, compute_ns: 176, slack_ns: 184, deadline_misses: 192,
+        planner_epoch: 200, setpoints_end: 208, fault: 216, consecutive_misses: 248,
+        law: 252, mode: 253, planner_verdict: 254, reserved: 255,
+    });
+}
+
+#[test]
+fn io_status_layout() {
+    pin_layout!(IoStatus, size 112, align 8, name "delta::IoStatus/v1", {
+        header: 0, bus_period_ns: 32, applied_torque_cycle: 40, overruns: 48, bus_errors: 56,
+        wake_latency_ns: 64, fault: 72, cycles_without_torque: 104, watchdog: 108, backend: 109,
+        clock: 110, drives_enabled: 111,
+    });
+}

@@ -1,0 +1,163 @@
+//! The service module opens every service of a cell, and the limits the design depends on hold.
+
+mod common;
+
+use common::IpcSandbox;
+use delta_protocol::services::{self, ServiceOpenError, TORQUE_COMMAND_QOS};
+use delta_protocol::{CellName, JointState, TorqueCommand};
+use iceoryx2::node::NodeState;
+use iceoryx2::prelude::{
+    CallbackProgression, Node, PortFactory as _, ServiceName, SignalHandlingMode, ipc,
+};
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+
+fn node(sandbox: &IpcSandbox, name: &str) -> services::IpcNode {
+    services::create_node(name, &sandbox.config, SignalHandlingMode::Disabled).expect("node")
+}
+
+#[test]
+fn opens_every_service_twice() {
+    let sandbox = IpcSandbox::new("op");
+    let cell = CellName::new("c1").unwrap();
+    let a = node(&sandbox, "a");
+    let b = node(&sandbox, "b");
+    // Handles kept alive, so the second round opens what the first created.
+    let mut open = Vec::new();
+    for n in [&a, &b] {
+        open.push((
+            services::joint_state(n, &cell).unwrap(),
+            services::torque_command(n, &cell).unwrap(),
+            services::setpoints(n, &cell).unwrap(),
+            services::controller_status(n, &cell).unwrap(),
+            services::io_status(n, &cell).unwrap(),
+            services::state_ready(n, &cell).unwrap(),
+        ));
+    }
+    assert_eq!(open[0].0.unique_service_id(), open[1].0.unique_service_id());
+    assert_eq!(open[0].5.unique_service_id(), open[1].5.unique_service_id());
+    let mut alive = 0;
+    Node::<ipc::Service>::list(&sandbox.config, |state| {
+        if let NodeState::Alive(_) = state {
+            alive += 1;
+        }
+        CallbackProgression::Continue
+    })
+    .unwrap();
+    assert_eq!(alive, 2, "both nodes are listed under the sandbox's config");
+}
+
+#[test]
+fn torque_admits_exactly_one_publisher() {
+    let sandbox = IpcSandbox::new("tq");
+    let cell = CellName::new("c1").unwrap();
+    let a = node(&sandbox, "controller");
+    let b = node(&sandbox, "stray");
+    let torque_a = services::torque_command(&a, &cell).unwrap();
+    let torque_b = services::torque_command(&b, &cell).unwrap();
+    let _first = torque_a
+        .publisher_builder()
+        .create()
+        .expect("first publisher");
+    assert!(
+        torque_b.publisher_builder().create().is_err(),
+        "a second torque publisher was admitted"
+    );
+    // Subscribers are many: I/O, logger, monitor.
+    let _io = torque_b.subscriber_builder().create().unwrap();
+    let _logger = torque_a.subscriber_builder().create().unwrap();
+}
+
+#[test]
+fn refuses_a_torque_service_created_with_more_publishers() {
+    let sandbox = IpcSandbox::new("qm");
+    let cell = CellName::new("c1").unwrap();
+    let stray = node(&sandbox, "stray");
+    let name = ServiceName::new(&cell.ctrl_torque()).unwrap();
+    let _raw = stray
+        .service_builder(&name)
+        .publish_subscribe::<TorqueCommand>()
+        .max_publishers(3)
+        .max_subscribers(TORQUE_COMMAND_QOS.max_subscribers)
+        .max_nodes(TORQUE_COMMAND_QOS.max_nodes)
+        .history_size(TORQUE_COMMAND_QOS.history_size)
+        .subscriber_max_buffer_size(TORQUE_COMMAND_QOS.subscriber_max_buffer_size)
+        .subscriber_max_borrowed_samples(TORQUE_COMMAND_QOS.subscriber_max_borrowed_samples)
+        .enable_safe_overflow(TORQUE_COMMAND_QOS.safe_overflow)
+        .open_or_create()
+        .unwrap();
+    let controller = node(&sandbox, "controller");
+    match services::torque_command(&controller, &cell) {
+        Err(ServiceOpenError::QosMismatch {
+            what: "max_publishers",
+            expected: 1,
+            found: 3,
+            ..
+        }) => {}
+        other => panic!("expected a QoS mismatch, got {other:?}"),
+    }
+}
+
+#[test]
+fn refuses_the_wrong_payload_type() {
+    let sandbox = IpcSandbox::new("ty");
+    let cell = CellName::new("c1").unwrap();
+    let n = node(&sandbox, "n");
+    // Keep the service open: dropping the last handle removes it.
+    let _state = services::joint_state(&n, &cell).unwrap();
+    let err =
+        services::open_pub_sub::<TorqueCommand>(&n, &cell.io_state(), &services::JOINT_STATE_QOS)
+            .unwrap_err();
+    assert!(
+        matches!(
+            err,
+            ServiceOpenError::PubSub {
+                source: PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                    PublishSubscribeOpenError::IncompatibleTypes
+                ),
+                ..
+            }
+        ),
+        "{err:?}"
+    );
+    // The right type still opens.
+    services::open_pub_sub::<JointState>(&n, &cell.io_state(), &services::JOINT_STATE_QOS).unwrap();
+}
+
+#[test]
+fn sandbox_cleanup_leaves_nothing() {
+    let sandbox = IpcSandbox::new("cl");
+    let prefix = sandbox.prefix.clone();
+    let root = sandbox.config.global.root_path().to_string();
+    {
+        let n = node(&sandbox, "n");
+        let s = services::joint_state(&n, &CellName::new("c1").unwrap()).unwrap();
+        let p = s.publisher_builder().create().unwrap();
+        p.send_copy(JointState::new(
+            delta_protocol::Header::new(0, 0, delta_protocol::Epoch::generate()),
+            [0.0; 3],
+            [0.0; 3],
+            [0.0; 3],
+        ))
+        .unwrap();
+        assert!(
+            shm_entries(&prefix) > 0,
+            "iceoryx2 segments carry the sandbox prefix"
+        );
+        assert!(
+            std::fs::read_dir(&root).unwrap().count() > 0,
+            "static files live under the root"
+        );
+    }
+    drop(sandbox);
+    assert_eq!(shm_entries(&prefix), 0);
+    assert!(!std::path::Path::new(&root).exists());
+}
+
+fn shm_entries(prefix: &str) -> usize {
+    std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(prefix))
+        .count()
+}
