@@ -5,11 +5,11 @@ static ALLOC: CountingAllocator = CountingAllocator;
 
 #[test]
 fn counts_allocations_in_the_closure_only() {
-    let outside = vec![1u8; 16];
+    let outside: Vec<u8> = std::iter::repeat_n(1u8, 16).collect();
     let (v, n) = count_allocations(|| {
-        let a = vec![0u64; 10];
-        let b = Box::new(5);
-        a.len() + *b
+        let a: Vec<u64> = std::hint::black_box(Vec::with_capacity(10));
+        let b = std::hint::black_box(Box::new(5));
+        a.capacity() + *b
     });
     assert_eq!(v, 15);
     assert_eq!(n, 2);

@@ -25,10 +25,15 @@
 
 mod error;
 mod parse;
+mod runtime;
 mod validate;
 
 pub use error::{ConfigError, Location};
 pub use parse::trajectory_kind;
+pub use runtime::{
+    ControllerSection, IoSection, IpcSection, PlannerSection, RealtimePlacement,
+    RealtimeRequirement, RuntimeSections,
+};
 pub use validate::{
     CELL_NAME_MAX_LEN, CIRCLE_RATE_RANGE_RADPS, CONTROL_PERIOD_MAX_S, CONTROL_PERIOD_MIN_S,
     GL_MEMORY_MAX_SAMPLES, INITIAL_OFFSET_MAX_RAD, TRAJECTORY_DURATION_MAX_S,
@@ -91,6 +96,8 @@ pub struct CellConfig {
     pub profiles: BTreeMap<String, GainProfile>,
     /// `[trajectories.NAME]` with `kind = "door" | "circle"`; `door` and `circle` always present.
     pub trajectories: BTreeMap<String, Trajectory>,
+    /// `[ipc]`, `[controller]`, `[io]`, `[planner]`: how the processes run.
+    pub runtime: RuntimeSections,
 }
 
 /// `section.name`, quoting a name that is not a bare TOML key.
@@ -125,6 +132,12 @@ impl CellConfig {
             scenarios: parsed.raw.scenarios,
             profiles: parsed.raw.profiles,
             trajectories: parsed.trajectories,
+            runtime: RuntimeSections {
+                ipc: parsed.raw.ipc,
+                controller: parsed.raw.controller,
+                io: parsed.raw.io,
+                planner: parsed.raw.planner,
+            },
         };
         config.validate(origin)?;
         Ok(config)
@@ -161,6 +174,7 @@ impl CellConfig {
                 ("door", Trajectory::Door(DoorPath::SPEC)),
                 ("circle", Trajectory::Circle(CirclePath::SPEC)),
             ]),
+            runtime: RuntimeSections::shipped(),
         }
     }
 

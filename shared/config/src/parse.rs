@@ -43,6 +43,10 @@ pub(crate) struct RawConfig {
     pub robot: RobotSection,
     pub scenarios: BTreeMap<String, PlantKnobs>,
     pub profiles: BTreeMap<String, GainProfile>,
+    pub ipc: crate::IpcSection,
+    pub controller: crate::ControllerSection,
+    pub io: crate::IoSection,
+    pub planner: crate::PlannerSection,
 }
 
 /// The parsed document: serde sections plus the hand-decoded trajectories.

@@ -15,7 +15,7 @@ use std::f64::consts::PI;
 use std::path::Path;
 
 /// Longest cell name [characters].
-pub const CELL_NAME_MAX_LEN: usize = 64;
+pub const CELL_NAME_MAX_LEN: usize = delta_protocol::names::MAX_CELL_NAME_LEN;
 /// Shortest control period accepted [s] (100 kHz; bounds the cost of the workspace check).
 pub const CONTROL_PERIOD_MIN_S: f64 = 1e-5;
 /// Longest control period accepted [s].
@@ -211,16 +211,14 @@ impl Checker<'_> {
     }
 
     fn cell(&self, cell: &CellSection) -> Result<(), ConfigError> {
-        let name_ok = (1..=CELL_NAME_MAX_LEN).contains(&cell.name.len())
-            && cell
-                .name
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
-        if !name_ok {
+        // The protocol crate owns the rule: the name becomes a segment of every service name.
+        if delta_protocol::CellName::new(&cell.name).is_err() {
             return Err(self.invalid(
                 "cell.name",
                 format!("{:?}", cell.name),
-                format!("1 to {CELL_NAME_MAX_LEN} characters from A-Z a-z 0-9 _ -"),
+                format!(
+                    "1 to {CELL_NAME_MAX_LEN} characters from a-z 0-9 _ -, not starting with _ or -"
+                ),
             ));
         }
         self.float(
@@ -561,6 +559,90 @@ impl Checker<'_> {
     }
 }
 
+impl Checker<'_> {
+    fn placement(&self, section: &str, p: &crate::RealtimePlacement) -> Result<(), ConfigError> {
+        self.count(&format!("{section}.core"), p.core, 0, MAX_CORE_INDEX)?;
+        let prio = p.fifo_priority;
+        if !(1..=99).contains(&prio) {
+            return Err(self.invalid(
+                format!("{section}.fifo_priority"),
+                prio.to_string(),
+                "1 <= fifo_priority <= 99",
+            ));
+        }
+        Ok(())
+    }
+
+    fn runtime(&self, r: &crate::RuntimeSections) -> Result<(), ConfigError> {
+        let root = r.ipc.root_path.to_string_lossy();
+        if !r.ipc.root_path.is_absolute() || !root.ends_with('/') {
+            return Err(self.invalid(
+                "ipc.root_path",
+                format!("{root:?}"),
+                "an absolute directory path ending in '/'",
+            ));
+        }
+        let prefix_ok = (1..=delta_protocol::ipc_config::MAX_PREFIX_LEN)
+            .contains(&r.ipc.prefix.len())
+            && r.ipc
+                .prefix
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+        if !prefix_ok {
+            return Err(self.invalid(
+                "ipc.prefix",
+                format!("{:?}", r.ipc.prefix),
+                format!(
+                    "1 to {} characters from A-Z a-z 0-9 _ -",
+                    delta_protocol::ipc_config::MAX_PREFIX_LEN
+                ),
+            ));
+        }
+        let both = root.len() + r.ipc.prefix.len();
+        if both > delta_protocol::ipc_config::MAX_ROOT_AND_PREFIX_LEN {
+            return Err(self.invalid(
+                "ipc.root_path",
+                format!("{root:?}"),
+                format!(
+                    "root_path and prefix together at most {} bytes (a Unix socket path limit); \
+                     they are {both}",
+                    delta_protocol::ipc_config::MAX_ROOT_AND_PREFIX_LEN
+                ),
+            ));
+        }
+        self.placement("controller", &r.controller.placement)?;
+        self.float(
+            "controller.stale_state_timeout_s",
+            r.controller.stale_state_timeout_s,
+            Allowed::closed(0.001, 10.0),
+        )?;
+        self.placement("io", &r.io.placement)?;
+        self.float(
+            "io.watchdog_s",
+            r.io.watchdog_s,
+            Allowed::closed(0.001, 10.0),
+        )?;
+        self.float(
+            "io.lockstep_timeout_s",
+            r.io.lockstep_timeout_s,
+            Allowed::closed(0.01, 600.0),
+        )?;
+        if r.planner.lookahead_cycles < 1 || r.planner.lookahead_cycles > PLANNER_LOOKAHEAD_MAX {
+            return Err(self.invalid(
+                "planner.lookahead_cycles",
+                r.planner.lookahead_cycles.to_string(),
+                format!("1 <= lookahead_cycles <= {PLANNER_LOOKAHEAD_MAX}"),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Highest CPU core index accepted in `core` keys.
+pub const MAX_CORE_INDEX: usize = 1023;
+/// Most cycles a planner may publish ahead (the controller's setpoint ring holds this many).
+pub const PLANNER_LOOKAHEAD_MAX: u64 = 4096;
+
 /// Runs every check in file order; returns the first breach.
 pub(crate) fn validate(config: &CellConfig, file: &Path) -> Result<(), ConfigError> {
     let check = Checker { file };
@@ -592,6 +674,7 @@ pub(crate) fn validate(config: &CellConfig, file: &Path) -> Result<(), ConfigErr
                 source,
             })?;
     }
+    check.runtime(&config.runtime)?;
     Ok(())
 }
 

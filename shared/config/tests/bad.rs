@@ -524,7 +524,45 @@ fn bad_cell_name_is_rejected() {
         (key.as_str(), value.as_str()),
         ("cell.name", "\"cell 0/a\"")
     );
-    assert!(allowed.contains("A-Z a-z 0-9 _ -"), "{allowed}");
+    assert!(allowed.contains("a-z 0-9 _ -"), "{allowed}");
+}
+
+#[test]
+fn runtime_sections_are_checked() {
+    let cases = [
+        ("ipc", "root_path", "\"relative/\"", "ipc.root_path"),
+        ("ipc", "prefix", "\"has space\"", "ipc.prefix"),
+        (
+            "controller",
+            "fifo_priority",
+            "0",
+            "controller.fifo_priority",
+        ),
+        (
+            "controller",
+            "stale_state_timeout_s",
+            "nan",
+            "controller.stale_state_timeout_s",
+        ),
+        ("io", "watchdog_s", "-1.0", "io.watchdog_s"),
+        (
+            "planner",
+            "lookahead_cycles",
+            "0",
+            "planner.lookahead_cycles",
+        ),
+    ];
+    for (section, name, value, want_key) in cases {
+        let text = set(&good(), section, name, value);
+        let (key, got, _allowed) = invalid(&fail(&text));
+        assert_eq!(key, want_key, "{section}.{name} = {value}");
+        assert!(!got.is_empty());
+    }
+    let long_root = format!("\"/tmp/{}/\"", "x".repeat(60));
+    let text = set(&good(), "ipc", "root_path", &long_root);
+    let (key, _, allowed) = invalid(&fail(&text));
+    assert_eq!(key, "ipc.root_path");
+    assert!(allowed.contains("62 bytes"), "{allowed}");
 }
 
 #[test]

@@ -4,11 +4,22 @@
 //! A law is plain data plus a `compute`/`post_update` pair: no allocation after construction, no
 //! I/O, no clocks. The offline simulation and the real-time controller run exactly this code.
 
+pub mod abf_ntsmc;
+pub mod fopid;
 pub mod gains;
+pub mod gl;
+pub mod instsmc;
+pub mod pid;
+pub mod signal;
 
+pub use abf_ntsmc::AbfNtsmc;
+pub use fopid::Fopid;
 pub use gains::{AbfNtsmcGains, FopidGains, GainProfile, InstsmcGains, PidGains};
+pub use gl::{DualOrderGl, GlKernel, KernelUnavailable};
+pub use instsmc::Instsmc;
+pub use pid::Pid;
 
-use delta_robot::{JointReference, KinematicsError, PlantState, Vector3};
+use delta_robot::{DeltaModel, JointReference, KinematicsError, PlantState, Vector3};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -59,6 +70,10 @@ pub enum ControlError {
     NonFiniteReference { what: &'static str, value: [f64; 3] },
     #[error("nominal model cannot be evaluated at the measured state: {0}")]
     Model(#[from] KinematicsError),
+    /// Finite inputs that overflowed inside the law (for example an absurd joint rate squared in
+    /// Ĉq̇). The law's history has advanced by this sample; `reset` before reuse.
+    #[error("control law output is not finite: ({:.6}, {:.6}, {:.6})", .value[0], .value[1], .value[2])]
+    NonFiniteOutput { value: [f64; 3] },
 }
 
 /// Internal signals worth publishing and logging.
@@ -70,4 +85,213 @@ pub struct Diagnostics {
     pub b0: f64,
     /// Adaptive estimate B̂1 (ABF-NTSMC only).
     pub b1: f64,
+}
+
+/// One discrete-time control law of spec §5. Per sample k the caller runs `compute`, saturates
+/// the command to ±τ_max, applies it and then runs `post_update` with both values.
+///
+/// `compute` advances what depends only on the sample (the INSTSMC integral, the GL histories);
+/// `post_update` applies what depends on the torque actually applied (PID anti-windup) or must
+/// come after the torque (ABF-NTSMC adaptation). A `compute` that returns an error for bad input
+/// has changed nothing, and no `post_update` follows it.
+pub trait ControlLaw {
+    fn kind(&self) -> ControllerKind;
+    /// τ_cmd for sample k from the measurement at t_k and the reference at t_k (unsaturated).
+    fn compute(
+        &mut self,
+        measured: &PlantState,
+        reference: &JointReference,
+    ) -> Result<Vector3<f64>, ControlError>;
+    /// Called once after compute with the command and the value actually applied (saturated to
+    /// ±τ_max by the caller).
+    fn post_update(&mut self, tau_cmd: &Vector3<f64>, tau_applied: &Vector3<f64>);
+    fn diagnostics(&self) -> Diagnostics;
+    /// Back to the state at k = 0.
+    fn reset(&mut self);
+}
+
+/// Any of the four laws, dispatched statically (the real-time loop calls it 2000 times a second
+/// and must not go through a vtable or a heap box).
+#[derive(Debug, Clone)]
+pub enum Controller {
+    Pid(Pid),
+    Fopid(Fopid),
+    Instsmc(Instsmc),
+    AbfNtsmc(AbfNtsmc),
+}
+
+impl Controller {
+    /// The law `kind` with its gains from `profile`, the nominal model and the period Ts [s].
+    /// Allocates the GL tables of the fractional laws; nothing allocates after this.
+    pub fn new(
+        kind: ControllerKind,
+        profile: &GainProfile,
+        model: DeltaModel,
+        period_s: f64,
+    ) -> Controller {
+        match kind {
+            ControllerKind::Pid => Controller::Pid(Pid::new(&profile.pid, model, period_s)),
+            ControllerKind::Fopid => Controller::Fopid(Fopid::new(&profile.fopid, model, period_s)),
+            ControllerKind::Instsmc => {
+                Controller::Instsmc(Instsmc::new(&profile.instsmc, model, period_s))
+            }
+            ControllerKind::AbfNtsmc => {
+                Controller::AbfNtsmc(AbfNtsmc::new(&profile.abf_ntsmc, model, period_s))
+            }
+        }
+    }
+}
+
+impl Controller {
+    /// Same as [`Controller::new`] with the GL kernel of the fractional laws chosen explicitly
+    /// (PID and INSTSMC have none and ignore it). The offline simulation and the real-time
+    /// controller must run the same kernel to agree bit for bit.
+    pub fn with_kernel(
+        kind: ControllerKind,
+        profile: &GainProfile,
+        model: DeltaModel,
+        period_s: f64,
+        kernel: GlKernel,
+    ) -> Result<Controller, KernelUnavailable> {
+        Ok(match kind {
+            ControllerKind::Fopid => {
+                Controller::Fopid(Fopid::with_kernel(&profile.fopid, model, period_s, kernel)?)
+            }
+            ControllerKind::AbfNtsmc => Controller::AbfNtsmc(AbfNtsmc::with_kernel(
+                &profile.abf_ntsmc,
+                model,
+                period_s,
+                kernel,
+            )?),
+            ControllerKind::Pid | ControllerKind::Instsmc => {
+                if !kernel.is_available() {
+                    return Err(KernelUnavailable { kernel });
+                }
+                Controller::new(kind, profile, model, period_s)
+            }
+        })
+    }
+
+    /// The GL kernel of a fractional law; `None` for PID and INSTSMC.
+    pub fn gl_kernel(&self) -> Option<GlKernel> {
+        match self {
+            Controller::Fopid(law) => Some(law.operator().kernel()),
+            Controller::AbfNtsmc(law) => Some(law.operator().kernel()),
+            Controller::Pid(_) | Controller::Instsmc(_) => None,
+        }
+    }
+}
+
+macro_rules! dispatch {
+    ($self:expr, $law:ident => $body:expr) => {
+        match $self {
+            Controller::Pid($law) => $body,
+            Controller::Fopid($law) => $body,
+            Controller::Instsmc($law) => $body,
+            Controller::AbfNtsmc($law) => $body,
+        }
+    };
+}
+
+impl ControlLaw for Controller {
+    fn kind(&self) -> ControllerKind {
+        dispatch!(self, law => law.kind())
+    }
+
+    fn compute(
+        &mut self,
+        measured: &PlantState,
+        reference: &JointReference,
+    ) -> Result<Vector3<f64>, ControlError> {
+        dispatch!(self, law => law.compute(measured, reference))
+    }
+
+    fn post_update(&mut self, tau_cmd: &Vector3<f64>, tau_applied: &Vector3<f64>) {
+        dispatch!(self, law => law.post_update(tau_cmd, tau_applied))
+    }
+
+    fn diagnostics(&self) -> Diagnostics {
+        dispatch!(self, law => law.diagnostics())
+    }
+
+    fn reset(&mut self) {
+        dispatch!(self, law => law.reset())
+    }
+}
+
+impl From<Pid> for Controller {
+    fn from(law: Pid) -> Self {
+        Controller::Pid(law)
+    }
+}
+
+impl From<Fopid> for Controller {
+    fn from(law: Fopid) -> Self {
+        Controller::Fopid(law)
+    }
+}
+
+impl From<Instsmc> for Controller {
+    fn from(law: Instsmc) -> Self {
+        Controller::Instsmc(law)
+    }
+}
+
+impl From<AbfNtsmc> for Controller {
+    fn from(law: AbfNtsmc) -> Self {
+        Controller::AbfNtsmc(law)
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod test_support;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::test_support::*;
+
+    #[test]
+    fn controller_builds_the_requested_law() {
+        for profile in [GainProfile::TABLE1, GainProfile::RECOMMENDED] {
+            for kind in ControllerKind::ALL {
+                let controller = Controller::new(kind, &profile, nominal_model(), TS);
+                assert_eq!(controller.kind(), kind);
+                let fractional = matches!(kind, ControllerKind::Fopid | ControllerKind::AbfNtsmc);
+                assert_eq!(controller.gl_kernel().is_some(), fractional);
+            }
+        }
+    }
+
+    #[test]
+    fn controller_dispatch_matches_the_law_itself() {
+        let profile = GainProfile::RECOMMENDED;
+        let mut direct = AbfNtsmc::new(&profile.abf_ntsmc, nominal_model(), TS);
+        let mut wrapped = Controller::new(ControllerKind::AbfNtsmc, &profile, nominal_model(), TS);
+        assert_eq!(
+            run_sequence(&mut direct, 200),
+            run_sequence(&mut wrapped, 200)
+        );
+    }
+
+    #[test]
+    fn scalar_and_fast_kernels_agree_in_closed_sequences() {
+        for profile in [GainProfile::TABLE1, GainProfile::RECOMMENDED] {
+            for kind in [ControllerKind::Fopid, ControllerKind::AbfNtsmc] {
+                let best = GlKernel::best_available();
+                let mut fast =
+                    Controller::with_kernel(kind, &profile, nominal_model(), TS, best).unwrap();
+                let mut scalar =
+                    Controller::with_kernel(kind, &profile, nominal_model(), TS, GlKernel::Scalar)
+                        .unwrap();
+                assert_eq!(fast.gl_kernel(), Some(best));
+                assert_eq!(scalar.gl_kernel(), Some(GlKernel::Scalar));
+                let a = run_sequence(&mut fast, 500);
+                let b = run_sequence(&mut scalar, 500);
+                for ((tau_a, _), (tau_b, _)) in a.iter().zip(&b) {
+                    assert_vec_close(tau_a, tau_b, 1e-11);
+                }
+            }
+        }
+    }
 }

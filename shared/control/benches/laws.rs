@@ -1,0 +1,91 @@
+//! One control step (compute + post_update) of each law in steady state, GL history full
+//! (Nm = 4000), and the GL operator alone.
+//!
+//! `cargo bench -p delta-control --bench laws -- --warm-up-time 1 --measurement-time 3`
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use delta_control::gl::{DualOrderGl, GlKernel};
+use delta_control::{ControlLaw, Controller, ControllerKind, GainProfile};
+use delta_robot::{DeltaModel, Geometry, JointReference, MassParams, PlantState, Vector3};
+use std::hint::black_box;
+
+const TS: f64 = 0.5e-3;
+const TAU_MAX: f64 = 100.0;
+const MEMORY: usize = 4000;
+/// Distinct input samples cycled through, so that no step sees the same numbers twice in a row.
+const SAMPLES: usize = 4096;
+
+fn sample(k: usize) -> (PlantState, JointReference) {
+    let t = k as f64 * TS;
+    let w = 2.0 * std::f64::consts::PI * 0.7;
+    let angle = Vector3::new(w * t, w * t + 2.1, w * t + 4.2);
+    let reference = JointReference {
+        q: angle.map(|a| 0.325430 + 0.12 * a.sin()),
+        qdot: angle.map(|a| 0.12 * w * a.cos()),
+        qddot: angle.map(|a| -0.12 * w * w * a.sin()),
+    };
+    let measured = PlantState {
+        q: reference.q + angle.map(|a| 1e-3 * (a + 0.4).cos()),
+        qdot: reference.qdot + angle.map(|a| 1e-2 * (3.0 * a).sin()),
+    };
+    (measured, reference)
+}
+
+fn step(controller: &mut Controller, sample: &(PlantState, JointReference)) -> Vector3<f64> {
+    let tau = controller
+        .compute(&sample.0, &sample.1)
+        .expect("valid sample");
+    let applied = tau.map(|t| t.clamp(-TAU_MAX, TAU_MAX));
+    controller.post_update(&tau, &applied);
+    applied
+}
+
+fn bench_laws(c: &mut Criterion) {
+    let model = DeltaModel::new(Geometry::RL5, &MassParams::RL5, 0.0);
+    let samples: Vec<_> = (0..SAMPLES).map(sample).collect();
+    let mut group = c.benchmark_group("law_step");
+    for kind in ControllerKind::ALL {
+        let mut profile = GainProfile::RECOMMENDED;
+        profile.fopid.memory_samples = MEMORY;
+        profile.abf_ntsmc.memory_samples = MEMORY;
+        let mut controller = Controller::new(kind, &profile, model, TS);
+        // Fill the GL history so every step does the full Nm-long sums.
+        for s in samples.iter().cycle().take(MEMORY + 100) {
+            step(&mut controller, s);
+        }
+        let mut k = 0;
+        group.bench_function(kind.cli_name(), |b| {
+            b.iter(|| {
+                k = (k + 1) % SAMPLES;
+                black_box(step(&mut controller, black_box(&samples[k])))
+            })
+        });
+    }
+    group.finish();
+}
+
+fn bench_gl(c: &mut Criterion) {
+    let inputs: Vec<Vector3<f64>> = (0..SAMPLES).map(|k| sample(k).0.q).collect();
+    let mut group = c.benchmark_group("gl_push_and_eval");
+    let mut kernels = vec![GlKernel::Scalar];
+    if GlKernel::Avx2Fma.is_available() {
+        kernels.push(GlKernel::Avx2Fma);
+    }
+    for kernel in kernels {
+        let mut gl = DualOrderGl::with_kernel([-0.2, 0.8], MEMORY, TS, kernel).expect("available");
+        for x in inputs.iter().cycle().take(MEMORY + 100) {
+            gl.push_and_eval(x);
+        }
+        let mut k = 0;
+        group.bench_function(format!("{kernel:?}"), |b| {
+            b.iter(|| {
+                k = (k + 1) % SAMPLES;
+                black_box(gl.push_and_eval(black_box(&inputs[k])))
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_laws, bench_gl);
+criterion_main!(benches);

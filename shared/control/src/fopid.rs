@@ -1,0 +1,179 @@
+//! Fractional-order PID, PI^λ D^μ (spec §5.3).
+//!
+//! ```text
+//! e_k   = q_d,k − q_k
+//! τ_cmd = Kp ⊙ e_k + Ki ⊙ GL_{−λ}(e)_k + Kd ⊙ GL_{μ}(e)_k  [+ Ĝ(q_k) if gravity_ff]
+//! ```
+//!
+//! No anti-windup: the GL memory bounds the fractional integral.
+
+use crate::gl::{DualOrderGl, GlKernel, KernelUnavailable};
+use crate::signal::{check_inputs, check_output};
+use crate::{ControlError, ControlLaw, ControllerKind, Diagnostics, FopidGains};
+use delta_robot::{DeltaModel, JointReference, PlantState, Vector3};
+
+#[derive(Debug, Clone)]
+pub struct Fopid {
+    kp: Vector3<f64>,
+    ki: Vector3<f64>,
+    kd: Vector3<f64>,
+    gravity_ff: bool,
+    model: DeltaModel,
+    /// Orders [−λ, μ] on e.
+    integral_and_derivative: DualOrderGl,
+}
+
+impl Fopid {
+    /// The law on the fastest GL kernel this CPU has.
+    pub fn new(gains: &FopidGains, model: DeltaModel, period_s: f64) -> Fopid {
+        let operator = DualOrderGl::new(Self::orders(gains), gains.memory_samples, period_s);
+        Self::from_operator(gains, model, operator)
+    }
+
+    /// The law on an explicitly chosen GL kernel (so that two machines round identically).
+    pub fn with_kernel(
+        gains: &FopidGains,
+        model: DeltaModel,
+        period_s: f64,
+        kernel: GlKernel,
+    ) -> Result<Fopid, KernelUnavailable> {
+        let operator =
+            DualOrderGl::with_kernel(Self::orders(gains), gains.memory_samples, period_s, kernel)?;
+        Ok(Self::from_operator(gains, model, operator))
+    }
+
+    /// [−λ, μ]: the integral and the derivative of e.
+    fn orders(gains: &FopidGains) -> [f64; 2] {
+        [-gains.integral_order, gains.derivative_order]
+    }
+
+    fn from_operator(gains: &FopidGains, model: DeltaModel, operator: DualOrderGl) -> Fopid {
+        Fopid {
+            kp: gains.kp.into(),
+            ki: gains.ki.into(),
+            kd: gains.kd.into(),
+            gravity_ff: gains.gravity_ff,
+            model,
+            integral_and_derivative: operator,
+        }
+    }
+
+    /// The GL operator (orders [−λ, μ]).
+    pub fn operator(&self) -> &DualOrderGl {
+        &self.integral_and_derivative
+    }
+}
+
+impl ControlLaw for Fopid {
+    fn kind(&self) -> ControllerKind {
+        ControllerKind::Fopid
+    }
+
+    fn compute(
+        &mut self,
+        measured: &PlantState,
+        reference: &JointReference,
+    ) -> Result<Vector3<f64>, ControlError> {
+        check_inputs(measured, reference)?;
+        // Everything that can fail comes before the push, so an error leaves the history as it was.
+        let feed_forward = if self.gravity_ff {
+            self.model.terms(&measured.q, &measured.qdot)?.gravity
+        } else {
+            Vector3::zeros()
+        };
+        let error = reference.q - measured.q;
+        let [integral, derivative] = self.integral_and_derivative.push_and_eval(&error);
+        let tau = self.kp.component_mul(&error)
+            + self.ki.component_mul(&integral)
+            + self.kd.component_mul(&derivative)
+            + feed_forward;
+        check_output(tau)
+    }
+
+    fn post_update(&mut self, _tau_cmd: &Vector3<f64>, _tau_applied: &Vector3<f64>) {}
+
+    fn diagnostics(&self) -> Diagnostics {
+        Diagnostics::default()
+    }
+
+    fn reset(&mut self) {
+        self.integral_and_derivative.reset();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::GainProfile;
+    use crate::test_support::*;
+
+    #[test]
+    fn at_rest_on_the_reference_gives_the_feed_forward_only() {
+        let state = rest_state();
+        let reference = rest_reference();
+        let mut with_ff = Fopid::new(&GainProfile::RECOMMENDED.fopid, nominal_model(), TS);
+        let mut without_ff = Fopid::new(&GainProfile::TABLE1.fopid, nominal_model(), TS);
+        for _ in 0..10 {
+            let tau = with_ff.compute(&state, &reference).unwrap();
+            assert_vec_close(&tau, &nominal_terms(&state).gravity, 1e-14);
+            assert_eq!(
+                without_ff.compute(&state, &reference).unwrap(),
+                Vector3::zeros()
+            );
+        }
+    }
+
+    #[test]
+    fn first_two_samples_by_hand() {
+        for gains in [GainProfile::TABLE1.fopid, GainProfile::RECOMMENDED.fopid] {
+            let (lambda, mu) = (gains.integral_order, gains.derivative_order);
+            let mut fopid = Fopid::new(&gains, nominal_model(), TS);
+            let (state0, reference0) = moving_sample();
+            let (state1, reference1) = second_sample();
+            let tau0 = fopid.compute(&state0, &reference0).unwrap();
+            fopid.post_update(&tau0, &tau0);
+            let tau1 = fopid.compute(&state1, &reference1).unwrap();
+            let ff = |s: &PlantState| {
+                if gains.gravity_ff {
+                    nominal_terms(s).gravity
+                } else {
+                    Vector3::zeros()
+                }
+            };
+            let (g0, g1) = (ff(&state0), ff(&state1));
+            for i in 0..3 {
+                let e0 = reference0.q[i] - state0.q[i];
+                let e1 = reference1.q[i] - state1.q[i];
+                // GL_a at k = 0 is Ts^-a e0; at k = 1, Ts^-a (e1 + w1 e0) with w1 = −a.
+                let integral0 = TS.powf(lambda) * e0;
+                let derivative0 = TS.powf(-mu) * e0;
+                let expected0 =
+                    gains.kp[i] * e0 + gains.ki[i] * integral0 + gains.kd[i] * derivative0 + g0[i];
+                assert_close(tau0[i], expected0, 1e-12);
+                let integral1 = TS.powf(lambda) * (e1 + lambda * e0);
+                let derivative1 = TS.powf(-mu) * (e1 - mu * e0);
+                let expected1 =
+                    gains.kp[i] * e1 + gains.ki[i] * integral1 + gains.kd[i] * derivative1 + g1[i];
+                assert_close(tau1[i], expected1, 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn reset_replays_identically() {
+        let mut gains = GainProfile::RECOMMENDED.fopid;
+        gains.memory_samples = 120; // wraps inside the run
+        let mut fopid = Fopid::new(&gains, nominal_model(), TS);
+        let first = run_sequence(&mut fopid, 300);
+        fopid.reset();
+        assert_eq!(first, run_sequence(&mut fopid, 300));
+    }
+
+    #[test]
+    fn non_finite_input_is_an_error() {
+        for gains in [GainProfile::TABLE1.fopid, GainProfile::RECOMMENDED.fopid] {
+            let mut fopid = Fopid::new(&gains, nominal_model(), TS);
+            assert_rejects_non_finite(&mut fopid);
+        }
+    }
+}

@@ -1,0 +1,162 @@
+//! Offline closed-loop simulation (spec §7) and the metrics of spec §6.
+//!
+//! The loop below is the reference semantics of one control cycle: measure at t_k, compute with
+//! the reference at t_k, saturate, post-update, step the plant over [t_k, t_{k+1}). The real-time
+//! services split exactly these calls between processes, which is why a lockstep run reproduces
+//! this simulation bit for bit.
+
+pub mod metrics;
+
+pub use metrics::{Metrics, MetricsAccumulator};
+
+use delta_control::{ControlError, ControlLaw, Controller, ControllerKind, GainProfile};
+use delta_robot::{
+    DeltaModel, Geometry, JointReference, KinematicsError, MassParams, PlantError, PlantKnobs,
+    PlantState, Vector3, plant::Plant,
+};
+use delta_trajectory::Trajectory;
+use thiserror::Error;
+
+/// Everything one closed-loop run needs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimSetup {
+    pub geometry: Geometry,
+    pub mass: MassParams,
+    pub knobs: PlantKnobs,
+    pub gains: GainProfile,
+    pub controller: ControllerKind,
+    pub trajectory: Trajectory,
+    pub period_s: f64,
+    pub torque_limit_nm: f64,
+    pub duration_s: f64,
+}
+
+impl SimSetup {
+    /// Number of control samples N = round(duration / Ts).
+    pub fn cycles(&self) -> u64 {
+        (self.duration_s / self.period_s).round() as u64
+    }
+
+    /// The nominal model the controllers use (payload 0, no friction).
+    pub fn nominal_model(&self) -> DeltaModel {
+        DeltaModel::new(self.geometry, &self.mass, 0.0)
+    }
+
+    pub fn build_controller(&self) -> Controller {
+        Controller::new(
+            self.controller,
+            &self.gains,
+            self.nominal_model(),
+            self.period_s,
+        )
+    }
+
+    /// The plant at t = 0: q(0) = q_d(0) + offset, q̇(0) = 0.
+    pub fn build_plant(&self) -> Result<Plant, SimError> {
+        let kin = *self.nominal_model().kinematics();
+        let start = self
+            .trajectory
+            .joint_reference(&kin, 0.0)
+            .map_err(SimError::Reference0)?;
+        let offset = Vector3::from(self.knobs.initial_offset_rad);
+        let initial = PlantState {
+            q: start.q + offset,
+            qdot: Vector3::zeros(),
+        };
+        Ok(Plant::new(
+            self.geometry,
+            &self.mass,
+            self.knobs,
+            self.torque_limit_nm,
+            self.period_s,
+            initial,
+        )?)
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Error)]
+pub enum SimError {
+    #[error("trajectory start is not reachable: {0}")]
+    Reference0(KinematicsError),
+    #[error("reference at cycle {cycle} is not reachable: {source}")]
+    Reference { cycle: u64, source: KinematicsError },
+    #[error("controller failed at cycle {cycle}: {source}")]
+    Control { cycle: u64, source: ControlError },
+    #[error(transparent)]
+    Plant(#[from] PlantError),
+}
+
+/// One control cycle as recorded (spec §7 CSV columns).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CycleRecord {
+    pub cycle: u64,
+    pub t: f64,
+    pub reference: JointReference,
+    /// Measured state at t_k.
+    pub measured: PlantState,
+    /// Controller output before saturation.
+    pub tau_cmd: Vector3<f64>,
+    /// Saturated command, applied over [t_k, t_{k+1}) (after the plant's transport delay, if any).
+    pub tau: Vector3<f64>,
+    /// Nominal inverse-dynamics torque along the reference.
+    pub tau_id: Vector3<f64>,
+    /// Platform reference P_d.
+    pub p_d: Vector3<f64>,
+    pub sliding: Vector3<f64>,
+    pub b0: f64,
+    pub b1: f64,
+}
+
+/// Nominal inverse-dynamics torque M q̈_d + C q̇_d + G along a reference.
+pub fn inverse_dynamics_along(
+    model: &DeltaModel,
+    reference: &JointReference,
+    p_d: &Vector3<f64>,
+) -> Result<Vector3<f64>, KinematicsError> {
+    let jac = model.kinematics().terms_at(&reference.q, p_d)?;
+    Ok(model
+        .terms_from(&jac, &reference.qdot)
+        .inverse_dynamics(&reference.qddot))
+}
+
+/// Runs the closed loop for `setup.cycles()` samples, calling `record` once per cycle, and
+/// returns the metrics.
+pub fn run(setup: &SimSetup, mut record: impl FnMut(&CycleRecord)) -> Result<Metrics, SimError> {
+    let model = setup.nominal_model();
+    let kin = *model.kinematics();
+    let mut plant = setup.build_plant()?;
+    let mut controller = setup.build_controller();
+    let mut metrics = MetricsAccumulator::new(kin);
+    for cycle in 0..setup.cycles() {
+        let t = cycle as f64 * setup.period_s;
+        let sample = setup.trajectory.sample(t);
+        let reference = delta_trajectory::joint_reference(&kin, &sample)
+            .map_err(|source| SimError::Reference { cycle, source })?;
+        let measured = plant.measure();
+        let tau_cmd = controller
+            .compute(&measured, &reference)
+            .map_err(|source| SimError::Control { cycle, source })?;
+        let tau = plant.saturate(&tau_cmd)?;
+        controller.post_update(&tau_cmd, &tau);
+        let tau_id = inverse_dynamics_along(&model, &reference, &sample.p)
+            .map_err(|source| SimError::Reference { cycle, source })?;
+        let diag = controller.diagnostics();
+        let rec = CycleRecord {
+            cycle,
+            t,
+            reference,
+            measured,
+            tau_cmd,
+            tau,
+            tau_id,
+            p_d: sample.p,
+            sliding: diag.sliding,
+            b0: diag.b0,
+            b1: diag.b1,
+        };
+        metrics.add(&rec);
+        record(&rec);
+        plant.step(&tau)?;
+    }
+    Ok(metrics.finish())
+}
