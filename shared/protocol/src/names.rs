@@ -89,6 +89,18 @@ impl CellName {
         self.service("io/state_ready")
     }
 
+    /// `delta/<cell>/ctrl/torque_ready`: event service, the controller wakes a lockstep I/O
+    /// process when torque `k` is published.
+    pub fn ctrl_torque_ready(&self) -> String {
+        self.service("ctrl/torque_ready")
+    }
+
+    /// `delta/<cell>/plan/setpoints_ready`: event service, a planner wakes the controller when a
+    /// chunk is published.
+    pub fn plan_setpoints_ready(&self) -> String {
+        self.service("plan/setpoints_ready")
+    }
+
     fn service(&self, leaf: &str) -> String {
         format!("delta/{}/{leaf}", self.0)
     }

@@ -116,6 +116,39 @@ pub const STATE_READY_QOS: EventQos = EventQos {
     notifier_dead_event: IO_DEAD,
 };
 
+/// `ctrl/torque_ready`: torque `k` has been published.
+pub const TORQUE_READY: EventId = EventId::new(1);
+/// `ctrl/torque_ready`: the controller closed its notifier (orderly shutdown).
+pub const CTRL_STOPPED: EventId = EventId::new(2);
+/// `ctrl/torque_ready`: the controller was found dead.
+pub const CTRL_DEAD: EventId = EventId::new(3);
+
+pub const TORQUE_READY_QOS: EventQos = EventQos {
+    max_notifiers: 1,
+    max_listeners: 4,
+    max_nodes: MAX_NODES,
+    event_id_max_value: 3,
+    notifier_dropped_event: CTRL_STOPPED,
+    notifier_dead_event: CTRL_DEAD,
+};
+
+/// `plan/setpoints_ready`: a setpoint chunk has been published.
+pub const SETPOINTS_READY: EventId = EventId::new(1);
+/// `plan/setpoints_ready`: a planner closed its notifier.
+pub const PLANNER_STOPPED: EventId = EventId::new(2);
+/// `plan/setpoints_ready`: a planner was found dead.
+pub const PLANNER_DEAD: EventId = EventId::new(3);
+
+pub const SETPOINTS_READY_QOS: EventQos = EventQos {
+    // Predecessor and successor overlap during a hand-over, as on `plan/setpoints`.
+    max_notifiers: 2,
+    max_listeners: 4,
+    max_nodes: MAX_NODES,
+    event_id_max_value: 3,
+    notifier_dropped_event: PLANNER_STOPPED,
+    notifier_dead_event: PLANNER_DEAD,
+};
+
 #[derive(Debug, Error)]
 pub enum NodeError {
     #[error("invalid iceoryx2 node name {name:?}: {source}")]
@@ -227,9 +260,30 @@ pub fn io_status(
 /// `delta/<cell>/io/state_ready`: the I/O process notifies [`STATE_READY`] after publishing
 /// state `k`; listeners also get [`IO_STOPPED`] and [`IO_DEAD`].
 pub fn state_ready(node: &IpcNode, cell: &CellName) -> Result<EventService, ServiceOpenError> {
-    let service = cell.io_state_ready();
-    let qos = &STATE_READY_QOS;
-    let name = service_name(&service)?;
+    open_event(node, &cell.io_state_ready(), &STATE_READY_QOS)
+}
+
+/// `delta/<cell>/ctrl/torque_ready`: the controller notifies [`TORQUE_READY`] after publishing
+/// torque `k` (the lockstep I/O process waits on it); listeners also get [`CTRL_STOPPED`] and
+/// [`CTRL_DEAD`].
+pub fn torque_ready(node: &IpcNode, cell: &CellName) -> Result<EventService, ServiceOpenError> {
+    open_event(node, &cell.ctrl_torque_ready(), &TORQUE_READY_QOS)
+}
+
+/// `delta/<cell>/plan/setpoints_ready`: a planner notifies [`SETPOINTS_READY`] after publishing a
+/// chunk (a controller short of setpoints in lockstep waits on it).
+pub fn setpoints_ready(node: &IpcNode, cell: &CellName) -> Result<EventService, ServiceOpenError> {
+    open_event(node, &cell.plan_setpoints_ready(), &SETPOINTS_READY_QOS)
+}
+
+/// Opens (or creates) an event service with `qos`, and checks that an existing one admits exactly
+/// `qos.max_notifiers`.
+pub fn open_event(
+    node: &IpcNode,
+    service: &str,
+    qos: &EventQos,
+) -> Result<EventService, ServiceOpenError> {
+    let name = service_name(service)?;
     let factory = node
         .service_builder(&name)
         .event()
@@ -243,13 +297,13 @@ pub fn state_ready(node: &IpcNode, cell: &CellName) -> Result<EventService, Serv
         .disable_deadline()
         .open_or_create()
         .map_err(|source| ServiceOpenError::Event {
-            service: service.clone(),
+            service: service.to_owned(),
             source,
         })?;
     let found = factory.static_config().max_notifiers();
     if found != qos.max_notifiers {
         return Err(ServiceOpenError::QosMismatch {
-            service,
+            service: service.to_owned(),
             what: "max_notifiers",
             expected: qos.max_notifiers,
             found,

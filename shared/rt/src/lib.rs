@@ -22,6 +22,7 @@ pub mod histogram;
 pub mod memory;
 pub mod sched;
 pub mod setup;
+pub mod shutdown;
 pub mod timer;
 
 pub use affinity::{AffinityError, pin_current_thread};

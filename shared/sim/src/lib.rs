@@ -7,7 +7,7 @@
 
 pub mod metrics;
 
-pub use metrics::{Metrics, MetricsAccumulator};
+pub use metrics::{Metrics, MetricsAccumulator, TrackingStats};
 
 use delta_control::{ControlError, ControlLaw, Controller, ControllerKind, GainProfile};
 use delta_robot::{

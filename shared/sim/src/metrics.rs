@@ -29,14 +29,60 @@ pub struct Metrics {
     pub all_finite: bool,
 }
 
-/// Streaming accumulator behind [`Metrics`].
-#[derive(Debug, Clone)]
-pub struct MetricsAccumulator {
-    kinematics: DeltaKinematics,
+/// Tracking error and torque statistics: the part of the metrics a real-time controller keeps
+/// too. One implementation for both, so a lockstep run and the offline run agree to the bit.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TrackingStats {
     n: u64,
     sq_error: Vector3<f64>,
     max_error: Vector3<f64>,
     sq_torque: Vector3<f64>,
+}
+
+impl TrackingStats {
+    pub const fn new() -> Self {
+        Self {
+            n: 0,
+            sq_error: Vector3::new(0.0, 0.0, 0.0),
+            max_error: Vector3::new(0.0, 0.0, 0.0),
+            sq_torque: Vector3::new(0.0, 0.0, 0.0),
+        }
+    }
+
+    /// One sample: tracking error e = q − q_d and applied torque.
+    pub fn add(&mut self, error: &Vector3<f64>, torque: &Vector3<f64>) {
+        self.n += 1;
+        self.sq_error += error.component_mul(error);
+        self.max_error = self.max_error.sup(&error.abs());
+        self.sq_torque += torque.component_mul(torque);
+    }
+
+    pub fn samples(&self) -> u64 {
+        self.n
+    }
+
+    fn rms(&self, v: &Vector3<f64>) -> [f64; 3] {
+        (v / self.n.max(1) as f64).map(f64::sqrt).into()
+    }
+
+    pub fn rms_error_rad(&self) -> [f64; 3] {
+        self.rms(&self.sq_error)
+    }
+
+    pub fn max_error_rad(&self) -> [f64; 3] {
+        self.max_error.into()
+    }
+
+    pub fn rms_torque_nm(&self) -> [f64; 3] {
+        self.rms(&self.sq_torque)
+    }
+}
+
+/// Streaming accumulator behind [`Metrics`].
+#[derive(Debug, Clone)]
+pub struct MetricsAccumulator {
+    kinematics: DeltaKinematics,
+    tracking: TrackingStats,
     sq_correction: Vector3<f64>,
     tv: Vector3<f64>,
     tv_id: Vector3<f64>,
@@ -51,10 +97,7 @@ impl MetricsAccumulator {
     pub fn new(kinematics: DeltaKinematics) -> Self {
         Self {
             kinematics,
-            n: 0,
-            sq_error: Vector3::zeros(),
-            max_error: Vector3::zeros(),
-            sq_torque: Vector3::zeros(),
+            tracking: TrackingStats::new(),
             sq_correction: Vector3::zeros(),
             tv: Vector3::zeros(),
             tv_id: Vector3::zeros(),
@@ -74,10 +117,7 @@ impl MetricsAccumulator {
             .chain(r.measured.qdot.iter())
             .all(|x| x.is_finite());
         self.all_finite &= finite;
-        self.n += 1;
-        self.sq_error += e.component_mul(&e);
-        self.max_error = self.max_error.sup(&e.abs());
-        self.sq_torque += r.tau.component_mul(&r.tau);
+        self.tracking.add(&e, &r.tau);
         let corr = r.tau - r.tau_id;
         self.sq_correction += corr.component_mul(&corr);
         if let Some((tau_prev, id_prev)) = self.previous {
@@ -97,15 +137,14 @@ impl MetricsAccumulator {
     }
 
     pub fn finish(&self) -> Metrics {
-        let n = self.n.max(1) as f64;
-        let rms = |v: &Vector3<f64>| -> [f64; 3] { (v / n).map(f64::sqrt).into() };
+        let t = &self.tracking;
         let ci = self.tv.component_div(&self.tv_id);
         Metrics {
-            cycles: self.n,
-            rms_error_rad: rms(&self.sq_error),
-            max_error_rad: self.max_error.into(),
-            rms_torque_nm: rms(&self.sq_torque),
-            rms_correction_nm: rms(&self.sq_correction),
+            cycles: t.samples(),
+            rms_error_rad: t.rms_error_rad(),
+            max_error_rad: t.max_error_rad(),
+            rms_torque_nm: t.rms_torque_nm(),
+            rms_correction_nm: t.rms(&self.sq_correction),
             tv_nm: self.tv.into(),
             tv_id_nm: self.tv_id.into(),
             ci: ci.into(),

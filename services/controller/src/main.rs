@@ -1,0 +1,504 @@
+//! `delta-controller`: wakes on fresh joint state, runs one control law, publishes torque and
+//! status every cycle, and counts a miss whenever the torque is late for its cycle.
+//!
+//! Open ports → configure the real-time thread → loop { wait for state k → drain setpoints →
+//! step → publish torque k → publish status } → summary.
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+use delta_alloc_counter::CountingAllocator;
+use delta_control::{Controller, ControllerKind};
+use delta_controller::{ChunkVerdict, ControllerCore, ReferenceSource};
+use delta_protocol::services::{self, IO_DEAD, IO_STOPPED, STATE_READY, TORQUE_READY};
+use delta_protocol::{
+    ControlLaw as WireLaw, ControllerMode, ControllerStatus, Epoch, FaultCode, FaultRecord, Header,
+    JointSetpoint, JointState, PlannerVerdict, TorqueCommand,
+};
+use delta_robot::{DeltaModel, PlantState, Vector3};
+use delta_rt_support::{CycleStats, monotonic_ns, shutdown};
+use delta_service::{
+    Cell, CommonArgs, LatencyUs, publish, realtime_config, wait_event, write_summary,
+};
+use serde::Serialize;
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
+
+/// Cycles after the first state before allocations are counted: the first sends and receives
+/// connect to their peers, which allocates inside iceoryx2.
+const WARM_UP_CYCLES: u64 = 1000;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "delta-controller",
+    version,
+    about = "delta-rt controller process"
+)]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Control law.
+    #[arg(long, value_enum, default_value = "abf-ntsmc")]
+    controller: LawArg,
+    /// Gain profile from the configuration.
+    #[arg(long, default_value = "recommended")]
+    profile: String,
+    /// `lockstep` waits for the setpoint of every cycle instead of holding; no real-time setup.
+    #[arg(long, value_enum, default_value = "realtime")]
+    clock: ClockArg,
+    /// Control rate [Hz]; overrides [cell].control_period_s.
+    #[arg(long, value_name = "HZ")]
+    rate: Option<f64>,
+    /// Write the torque of every cycle to FILE (CSV) when the controller ends.
+    #[arg(long, value_name = "FILE")]
+    trace: Option<PathBuf>,
+    /// Cycles the torque trace holds (preallocated).
+    #[arg(long, default_value_t = 200_000)]
+    trace_cycles: usize,
+}
+
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+enum LawArg {
+    Pid,
+    Fopid,
+    Instsmc,
+    AbfNtsmc,
+}
+
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+enum ClockArg {
+    Realtime,
+    Lockstep,
+}
+
+impl LawArg {
+    fn kind(self) -> ControllerKind {
+        match self {
+            LawArg::Pid => ControllerKind::Pid,
+            LawArg::Fopid => ControllerKind::Fopid,
+            LawArg::Instsmc => ControllerKind::Instsmc,
+            LawArg::AbfNtsmc => ControllerKind::AbfNtsmc,
+        }
+    }
+    fn wire(self) -> WireLaw {
+        match self {
+            LawArg::Pid => WireLaw::Pid,
+            LawArg::Fopid => WireLaw::Fopid,
+            LawArg::Instsmc => WireLaw::Instsmc,
+            LawArg::AbfNtsmc => WireLaw::AbfNtsmc,
+        }
+    }
+}
+
+/// What the controller reports when it ends.
+#[derive(Serialize)]
+struct Summary {
+    controller: &'static str,
+    profile: String,
+    clock: &'static str,
+    cycles: u64,
+    rms_error_rad: [f64; 3],
+    max_error_rad: [f64; 3],
+    rms_torque_nm: [f64; 3],
+    deadline_misses: u64,
+    hold_cycles: u64,
+    rejected_states: u64,
+    rejected_chunks: u64,
+    wake_latency_us: LatencyUs,
+    compute_us: LatencyUs,
+    slack_min_us: f64,
+    /// Heap allocations on the cycle thread after the warm-up, and over how many cycles.
+    steady_state_allocations: u64,
+    counted_cycles: u64,
+    realtime_degraded: bool,
+    debug_build: bool,
+    fault: Option<String>,
+}
+
+/// Preallocated torque trace: the cycle loop writes into it, the file is written at the end.
+struct Trace {
+    rows: Vec<(u64, [f64; 3])>,
+}
+
+impl Trace {
+    fn with_capacity(n: usize) -> Self {
+        Self {
+            rows: Vec::with_capacity(n),
+        }
+    }
+    fn record(&mut self, k: u64, tau: &Vector3<f64>) {
+        if self.rows.len() < self.rows.capacity() {
+            self.rows.push((k, (*tau).into()));
+        }
+    }
+    fn write(&self, path: &std::path::Path) -> Result<()> {
+        let file = std::fs::File::create(path)
+            .with_context(|| format!("creating the torque trace {}", path.display()))?;
+        let mut w = std::io::BufWriter::new(file);
+        writeln!(w, "cycle,tau1,tau2,tau3")?;
+        for (k, t) in &self.rows {
+            // `{:?}` prints the shortest representation that reads back to the same f64.
+            writeln!(w, "{k},{:?},{:?},{:?}", t[0], t[1], t[2])?;
+        }
+        w.flush()?;
+        Ok(())
+    }
+}
+
+fn main() -> std::process::ExitCode {
+    delta_service::init_tracing();
+    match run(Args::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("delta-controller: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: Args) -> Result<()> {
+    let cell = Cell::open(&args.common)?;
+    let cfg = &cell.config;
+    let period_s = match args.rate {
+        Some(hz) if hz.is_finite() && (100.0..=100_000.0).contains(&hz) => 1.0 / hz,
+        Some(hz) => bail!("--rate {hz}: allowed 100 <= rate <= 100000 Hz"),
+        None => cfg.cell.control_period_s,
+    };
+    let gains = cfg.profile(&args.profile).context("--profile")?;
+    let model = DeltaModel::new(cfg.robot.geometry, &cfg.robot.mass, 0.0);
+    let law = Controller::new(args.controller.kind(), gains, model, period_s);
+    let mut core = ControllerCore::new(law, cfg.cell.torque_limit_nm);
+    let debug_build = delta_rt_support::warn_if_debug_build("delta-controller");
+
+    let node = cell.node("controller")?;
+    let state_sub = services::joint_state(&node, &cell.name)?
+        .subscriber_builder()
+        .buffer_size(4)
+        .create()
+        .map_err(|e| anyhow::anyhow!("io/state subscriber: {e:?}"))?;
+    let state_ready = services::state_ready(&node, &cell.name)?
+        .listener_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("io/state_ready listener: {e:?}"))?;
+    let setpoint_sub = services::setpoints(&node, &cell.name)?
+        .subscriber_builder()
+        .buffer_size(64)
+        .create()
+        .map_err(|e| anyhow::anyhow!("plan/setpoints subscriber: {e:?}"))?;
+    let lockstep = args.clock == ClockArg::Lockstep;
+    // Only a lockstep controller waits for setpoints; a listener nobody drains would fill its
+    // socket and make every planner notification fail.
+    let setpoints_ready = match lockstep {
+        true => Some(
+            services::setpoints_ready(&node, &cell.name)?
+                .listener_builder()
+                .create()
+                .map_err(|e| anyhow::anyhow!("plan/setpoints_ready listener: {e:?}"))?,
+        ),
+        false => None,
+    };
+    let torque_service = services::torque_command(&node, &cell.name)?;
+    let torque_pub = torque_service.publisher_builder().create().map_err(|e| {
+        anyhow::anyhow!(
+            "cannot publish on {}: {e:?}. The torque service admits exactly one publisher: another \
+             controller of cell '{}' is running (see `deltactl status`); stop it first",
+            cell.name.ctrl_torque(),
+            cell.name
+        )
+    })?;
+    let torque_ready = services::torque_ready(&node, &cell.name)?
+        .notifier_builder()
+        .default_event_id(TORQUE_READY)
+        .create()
+        .map_err(|e| anyhow::anyhow!("ctrl/torque_ready notifier: {e:?}"))?;
+    let status_pub = services::controller_status(&node, &cell.name)?
+        .publisher_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("ctrl/status publisher: {e:?}"))?;
+
+    let epoch = Epoch::generate();
+    let mut trace = args
+        .trace
+        .as_ref()
+        .map(|_| Trace::with_capacity(args.trace_cycles));
+    let rt = realtime_config(&cfg.runtime.controller.placement, lockstep)
+        .apply()
+        .context("real-time setup of the controller thread ([controller] in the config)")?;
+    let wire_law = args.controller.wire();
+    let stale_timeout = Duration::from_secs_f64(cfg.runtime.controller.stale_state_timeout_s);
+    let lockstep_timeout = Duration::from_secs_f64(cfg.runtime.io.lockstep_timeout_s);
+    let max_misses = cfg.runtime.controller.max_consecutive_misses;
+    let period_ns = (period_s * 1e9).round() as u64;
+
+    // Announce readiness: the I/O process starts cycling once it sees a controller status.
+    let mut status = ControllerStatus::new(
+        Header::new(0, monotonic_ns(), epoch),
+        wire_law,
+        ControllerMode::Starting,
+    );
+    publish(&status_pub, &status)?;
+    tracing::info!(law = args.controller.kind().display_name(), profile = %args.profile, clock = ?args.clock, "controller ready");
+
+    let mut stats = CycleStats::new();
+    let mut cycles: u64 = 0;
+    let mut hold_cycles: u64 = 0;
+    let mut rejected_states: u64 = 0;
+    let mut rejected_chunks: u64 = 0;
+    let mut consecutive_misses: u32 = 0;
+    let mut fault = FaultRecord::NONE;
+    let mut verdict = PlannerVerdict::NoPlanner;
+    let mut planner_epoch: u64 = 0;
+    let mut counting_from: Option<(u64, u64)> = None;
+    let mut stop_reason: Option<String> = None;
+
+    'cycles: loop {
+        if shutdown::requested() {
+            break;
+        }
+        // Wait for the state of the next cycle.
+        let event = wait_event(&state_ready, stale_timeout).context("waiting on io/state_ready")?;
+        match event {
+            Some(id) if id == IO_STOPPED => break,
+            Some(id) if id == IO_DEAD => {
+                stop_reason = Some("the I/O process died".into());
+                break;
+            }
+            Some(id) if id == STATE_READY => {}
+            Some(_) => continue,
+            None => {
+                if cycles == 0 {
+                    // Not started yet: re-announce, so an I/O process or planner that subscribed
+                    // after the first announcement sees it (status history reaches a new
+                    // subscriber only with the next send).
+                    status.header = Header::new(0, monotonic_ns(), epoch);
+                    publish(&status_pub, &status)?;
+                    continue;
+                }
+                if !fault.is_fault() {
+                    fault = FaultRecord::new(
+                        FaultCode::StaleState,
+                        status.header.cycle,
+                        None,
+                        stale_timeout.as_secs_f64(),
+                        stale_timeout.as_secs_f64(),
+                    );
+                    status.fault = fault;
+                    status.mode = ControllerMode::Stopped as u8;
+                    publish(&status_pub, &status)?;
+                    tracing::error!(
+                        "no fresh joint state for {stale_timeout:?}: stopped commanding"
+                    );
+                }
+                continue;
+            }
+        }
+        let mut newest: Option<JointState> = None;
+        while let Some(s) = state_sub
+            .receive()
+            .map_err(|e| anyhow::anyhow!("io/state receive: {e:?}"))?
+        {
+            newest = Some(*s.payload());
+        }
+        let Some(state) = newest else { continue };
+        let wake_ns = monotonic_ns();
+        if state.validate().is_err() {
+            rejected_states += 1;
+            continue;
+        }
+        let k = state.header.cycle;
+
+        // Setpoints: everything published so far; in lockstep, wait for the one of this cycle.
+        if let Some(l) = &setpoints_ready {
+            while l
+                .try_wait_one()
+                .map_err(|e| anyhow::anyhow!("plan/setpoints_ready: {e:?}"))?
+                .is_some()
+            {}
+        }
+        loop {
+            while let Some(chunk) = setpoint_sub
+                .receive()
+                .map_err(|e| anyhow::anyhow!("plan/setpoints receive: {e:?}"))?
+            {
+                let chunk = *chunk.payload();
+                if chunk.validate().is_err() {
+                    rejected_chunks += 1;
+                    verdict = PlannerVerdict::RejectedInvalid;
+                    continue;
+                }
+                match core.ring_mut().insert(&chunk) {
+                    ChunkVerdict::Accepted => {
+                        verdict = PlannerVerdict::Accepted;
+                        planner_epoch = chunk.header.epoch;
+                    }
+                    ChunkVerdict::Gap { .. } => {
+                        rejected_chunks += 1;
+                        verdict = PlannerVerdict::RejectedGap;
+                    }
+                    ChunkVerdict::Late { .. } | ChunkVerdict::TooFarAhead { .. } => {
+                        rejected_chunks += 1;
+                        verdict = PlannerVerdict::RejectedLate;
+                    }
+                }
+            }
+            let Some(listener) = setpoints_ready
+                .as_ref()
+                .filter(|_| core.ring().get(k).is_none())
+            else {
+                break;
+            };
+            match wait_event(listener, lockstep_timeout)
+                .context("waiting on plan/setpoints_ready")?
+            {
+                Some(_) => {}
+                None => {
+                    stop_reason = Some(format!(
+                        "lockstep: no setpoint for cycle {k} within {lockstep_timeout:?}"
+                    ));
+                    break 'cycles;
+                }
+            }
+            if shutdown::requested() {
+                break 'cycles;
+            }
+        }
+
+        if fault.is_fault() {
+            // Stopped: no torque any more; the I/O watchdog drives the robot to its safe state.
+            publish(&status_pub, &status)?;
+            continue;
+        }
+        let measured = PlantState {
+            q: state.q.into(),
+            qdot: state.qdot.into(),
+        };
+        let out = match core.step(k, &measured) {
+            Ok(o) => o,
+            Err(e) => {
+                fault = FaultRecord::new(FaultCode::NonFiniteInput, k, None, f64::NAN, 0.0);
+                status.fault = fault;
+                status.mode = ControllerMode::Stopped as u8;
+                publish(&status_pub, &status)?;
+                tracing::error!(cycle = k, error = %e, "control step failed: stopped commanding");
+                continue;
+            }
+        };
+        let torque = TorqueCommand::new(
+            Header::new(k, monotonic_ns(), epoch),
+            state.header.epoch,
+            out.tau.into(),
+        );
+        publish(&torque_pub, &torque)?;
+        torque_ready
+            .notify()
+            .map_err(|e| anyhow::anyhow!("ctrl/torque_ready notify: {e:?}"))?;
+        let done_ns = monotonic_ns();
+
+        // The torque must reach the I/O process before its next cycle.
+        let wake_latency = wake_ns.saturating_sub(state.header.stamp_ns);
+        let compute = done_ns.saturating_sub(wake_ns);
+        let slack = (state.header.stamp_ns + period_ns) as i64 - done_ns as i64;
+        if !lockstep {
+            stats.record(wake_latency, compute, slack);
+            consecutive_misses = if slack < 0 { consecutive_misses + 1 } else { 0 };
+        } else {
+            stats.record(wake_latency, compute, 0);
+        }
+        if out.source == ReferenceSource::Hold {
+            hold_cycles += 1;
+        }
+        if let Some(t) = trace.as_mut() {
+            t.record(k, &out.tau);
+        }
+        cycles += 1;
+
+        status.header = Header::new(k, done_ns, epoch);
+        status.reference = JointSetpoint {
+            q: out.reference.q.into(),
+            qdot: out.reference.qdot.into(),
+            qddot: out.reference.qddot.into(),
+        };
+        status.error = (measured.q - out.reference.q).into();
+        status.sliding = out.diagnostics.sliding.into();
+        status.b0 = out.diagnostics.b0;
+        status.b1 = out.diagnostics.b1;
+        status.wake_latency_ns = wake_latency;
+        status.compute_ns = compute;
+        status.slack_ns = slack;
+        status.deadline_misses = stats.misses;
+        status.consecutive_misses = consecutive_misses;
+        status.planner_epoch = planner_epoch;
+        status.setpoints_end = core.ring().end();
+        status.planner_verdict = verdict as u8;
+        status.mode = match out.source {
+            ReferenceSource::Planner => ControllerMode::Tracking,
+            ReferenceSource::Hold => ControllerMode::Holding,
+        } as u8;
+        if max_misses > 0 && consecutive_misses >= max_misses {
+            fault = FaultRecord::new(
+                FaultCode::DeadlineMiss,
+                k,
+                None,
+                f64::from(consecutive_misses),
+                f64::from(max_misses),
+            );
+            status.fault = fault;
+            status.mode = ControllerMode::Stopped as u8;
+        }
+        publish(&status_pub, &status)?;
+
+        // Count allocations on this thread once the peers are connected.
+        if cycles == WARM_UP_CYCLES {
+            counting_from = Some((delta_alloc_counter::allocations(), cycles));
+            delta_alloc_counter::set_counting(true);
+        }
+    }
+    delta_alloc_counter::set_counting(false);
+    let (steady_state_allocations, counted_cycles) = match counting_from {
+        Some((before, at)) => (delta_alloc_counter::allocations() - before, cycles - at),
+        None => (0, 0),
+    };
+    if let Some(reason) = &stop_reason {
+        tracing::warn!("{reason}");
+    }
+    if let (Some(t), Some(path)) = (&trace, &args.trace) {
+        t.write(path)?;
+    }
+    let s = stats.summary();
+    let tracking = core.stats();
+    let summary = Summary {
+        controller: args.controller.kind().display_name(),
+        profile: args.profile.clone(),
+        clock: if lockstep { "lockstep" } else { "realtime" },
+        cycles,
+        rms_error_rad: tracking.rms_error_rad(),
+        max_error_rad: tracking.max_error_rad(),
+        rms_torque_nm: tracking.rms_torque_nm(),
+        deadline_misses: s.misses,
+        hold_cycles,
+        rejected_states,
+        rejected_chunks,
+        wake_latency_us: s.wake_latency.into(),
+        compute_us: s.compute.into(),
+        slack_min_us: s.min_slack_ns as f64 / 1000.0,
+        steady_state_allocations,
+        counted_cycles,
+        realtime_degraded: rt.is_degraded(),
+        debug_build,
+        fault: fault
+            .is_fault()
+            .then(|| format!("{:?} at cycle {}", fault.fault_code(), fault.cycle))
+            .or(stop_reason.clone()),
+    };
+    if let Some(path) = &args.common.summary {
+        write_summary(path, &summary)?;
+    }
+    tracing::info!(cycles, misses = s.misses, "controller stopped");
+    if let Some(reason) = stop_reason {
+        bail!(reason);
+    }
+    Ok(())
+}

@@ -1,0 +1,184 @@
+//! Setpoints indexed by cycle, fed by planner chunks ahead of time.
+
+use delta_protocol::{JointSetpoint, SetpointChunk};
+
+/// Cycles the ring holds: the largest planner look-ahead (4096) plus a chunk, rounded up.
+pub const RING_CAPACITY: usize = 8192;
+
+/// The controller's verdict on one chunk.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ChunkVerdict {
+    Accepted,
+    /// Its first cycle is past the end of the buffered stream: a hole.
+    Gap {
+        expected: u64,
+        first: u64,
+    },
+    /// Its cycles are already consumed.
+    Late {
+        first: u64,
+        next_needed: u64,
+    },
+    /// It reaches further ahead than the ring holds.
+    TooFarAhead {
+        end: u64,
+        limit: u64,
+    },
+}
+
+/// A contiguous run of setpoints `[start, end)` in a fixed ring; `next_needed` is the first cycle
+/// not yet consumed by the controller.
+pub struct SetpointRing {
+    points: Box<[JointSetpoint]>,
+    start: u64,
+    end: u64,
+    next_needed: u64,
+}
+
+impl Default for SetpointRing {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl SetpointRing {
+    /// Allocates the ring once; nothing allocates afterwards.
+    pub fn new() -> Self {
+        Self {
+            points: vec![JointSetpoint::ZERO; RING_CAPACITY].into_boxed_slice(),
+            start: 0,
+            end: 0,
+            next_needed: 0,
+        }
+    }
+
+    /// End (exclusive) of the buffered stream.
+    pub fn end(&self) -> u64 {
+        self.end
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.end == self.start
+    }
+
+    /// Adds a validated chunk. The first chunk may start anywhere; later ones must continue or
+    /// overlap the stream (an overlap rewrites the cycles not yet consumed).
+    pub fn insert(&mut self, chunk: &SetpointChunk) -> ChunkVerdict {
+        let first = chunk.first_cycle;
+        let end = chunk.end_cycle();
+        if end <= self.next_needed && !self.is_empty() {
+            return ChunkVerdict::Late {
+                first,
+                next_needed: self.next_needed,
+            };
+        }
+        let limit = self.next_needed.max(first) + RING_CAPACITY as u64;
+        if end > limit {
+            return ChunkVerdict::TooFarAhead { end, limit };
+        }
+        if self.is_empty() {
+            self.start = first.max(self.next_needed);
+            self.end = self.start;
+        } else if first > self.end {
+            return ChunkVerdict::Gap {
+                expected: self.end,
+                first,
+            };
+        }
+        for (i, p) in chunk.valid_points().iter().enumerate() {
+            let k = first + i as u64;
+            if k >= self.next_needed {
+                self.points[(k % RING_CAPACITY as u64) as usize] = *p;
+            }
+        }
+        self.end = self.end.max(end);
+        ChunkVerdict::Accepted
+    }
+
+    /// The setpoint of cycle `k`, if buffered.
+    pub fn get(&self, k: u64) -> Option<&JointSetpoint> {
+        (k >= self.start && k < self.end).then(|| &self.points[(k % RING_CAPACITY as u64) as usize])
+    }
+
+    /// Cycle `k` has been used; earlier ones may be overwritten.
+    pub fn consumed_through(&mut self, k: u64) {
+        self.next_needed = self.next_needed.max(k + 1);
+        if self.start < self.next_needed.min(self.end) {
+            self.start = self.next_needed.min(self.end);
+        }
+        if self.next_needed > self.end {
+            // The stream ran out: a later chunk may start afresh.
+            self.start = self.next_needed;
+            self.end = self.next_needed;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use delta_protocol::{Epoch, Header, SETPOINT_CHUNK_LEN};
+
+    fn chunk(first: u64, count: u32) -> SetpointChunk {
+        let mut c = SetpointChunk::empty(Header::new(0, 1, Epoch::from_raw(7).unwrap()), first);
+        c.count = count;
+        for i in 0..count as usize {
+            c.points[i] = JointSetpoint::at_rest([(first + i as u64) as f64, 0.0, 0.0]);
+        }
+        c
+    }
+
+    #[test]
+    fn contiguous_chunks_fill_and_drain() {
+        let mut r = SetpointRing::new();
+        assert_eq!(r.insert(&chunk(0, 32)), ChunkVerdict::Accepted);
+        assert_eq!(r.insert(&chunk(32, 32)), ChunkVerdict::Accepted);
+        assert_eq!(r.end(), 64);
+        for k in 0..64 {
+            assert_eq!(r.get(k).unwrap().q[0], k as f64);
+            r.consumed_through(k);
+        }
+        assert!(r.get(64).is_none());
+    }
+
+    #[test]
+    fn gaps_late_and_far_chunks_are_refused() {
+        let mut r = SetpointRing::new();
+        r.insert(&chunk(0, 32));
+        assert_eq!(
+            r.insert(&chunk(40, 8)),
+            ChunkVerdict::Gap {
+                expected: 32,
+                first: 40
+            }
+        );
+        for k in 0..20 {
+            r.consumed_through(k);
+        }
+        assert!(matches!(r.insert(&chunk(0, 16)), ChunkVerdict::Late { .. }));
+        let far = RING_CAPACITY as u64 + 100;
+        assert!(matches!(
+            r.insert(&chunk(far, 8)),
+            ChunkVerdict::TooFarAhead { .. }
+        ));
+        // Overlap rewrites what is not yet consumed.
+        let mut c = chunk(24, 16);
+        c.points[0].q[0] = -1.0;
+        assert_eq!(r.insert(&c), ChunkVerdict::Accepted);
+        assert_eq!(r.get(24).unwrap().q[0], -1.0);
+        assert_eq!(r.end(), 40);
+        assert!(SETPOINT_CHUNK_LEN >= 16);
+    }
+
+    #[test]
+    fn a_stream_that_ran_out_restarts_where_the_controller_is() {
+        let mut r = SetpointRing::new();
+        r.insert(&chunk(0, 8));
+        for k in 0..20 {
+            r.consumed_through(k);
+        }
+        assert!(r.get(20).is_none());
+        assert_eq!(r.insert(&chunk(20, 8)), ChunkVerdict::Accepted);
+        assert_eq!(r.get(20).unwrap().q[0], 20.0);
+    }
+}

@@ -1,0 +1,400 @@
+//! `delta-sim-io`: the plant of spec §3.2 in place of the drives. It owns the cell's clock, as an
+//! EtherCAT bus cycle does: in cycle k it takes the newest torque, publishes state k, and steps
+//! the plant over [t_k, t_{k+1}).
+//!
+//! - `realtime`: absolute-deadline ticks; the torque computed from state k−1 is applied in cycle
+//!   k (one-cycle transport delay, as on a real bus). Late torque is counted; the last one is held
+//!   up to the watchdog time, then zero torque and a latched fault.
+//! - `lockstep`: state k is published, then the process waits for torque k and applies it, so a
+//!   run reproduces the offline simulation bit for bit.
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+use delta_alloc_counter::CountingAllocator;
+use delta_protocol::services::{self, CTRL_DEAD, CTRL_STOPPED, STATE_READY, TORQUE_READY};
+use delta_protocol::{
+    BackendKind, ClockKind, ControllerStatus, Epoch, FaultCode, FaultRecord, Header, IoStatus,
+    JointState, TorqueCommand, WatchdogState,
+};
+use delta_robot::{PlantState, Vector3, plant::Plant};
+use delta_rt_support::{Histogram, PeriodicTimer, monotonic_ns, shutdown};
+use delta_service::{
+    Cell, CommonArgs, LatencyUs, publish, realtime_config, wait_event, write_summary,
+};
+use serde::Serialize;
+use std::time::{Duration, Instant};
+
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
+
+/// Cycles before allocations are counted (peers connect inside the first sends and receives).
+const WARM_UP_CYCLES: u64 = 1000;
+/// How long to wait for a controller before the first cycle.
+const STARTUP_TIMEOUT: Duration = Duration::from_secs(30);
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "delta-sim-io",
+    version,
+    about = "delta-rt simulated I/O process (the plant)"
+)]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Plant scenario from the configuration.
+    #[arg(long, default_value = "paper")]
+    scenario: String,
+    /// Trajectory whose start pose the robot is placed at.
+    #[arg(long, default_value = "door")]
+    trajectory: String,
+    #[arg(long, value_enum, default_value = "realtime")]
+    clock: ClockArg,
+    /// Cycle rate [Hz]; overrides [cell].control_period_s.
+    #[arg(long, value_name = "HZ")]
+    rate: Option<f64>,
+    /// Run this long [s], then stop; 0 runs until SIGINT/SIGTERM.
+    #[arg(long, default_value_t = 10.0)]
+    duration: f64,
+}
+
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+enum ClockArg {
+    Realtime,
+    Lockstep,
+}
+
+#[derive(Serialize)]
+struct Summary {
+    clock: &'static str,
+    cycles: u64,
+    /// Timer periods skipped (the plant was stepped through them with the held torque).
+    overruns: u64,
+    /// Cycles whose applied torque was not the one computed from the previous state.
+    late_torque_cycles: u64,
+    rejected_torques: u64,
+    watchdog_tripped: bool,
+    wake_latency_us: LatencyUs,
+    steady_state_allocations: u64,
+    counted_cycles: u64,
+    realtime_degraded: bool,
+    debug_build: bool,
+    fault: Option<String>,
+}
+
+fn main() -> std::process::ExitCode {
+    delta_service::init_tracing();
+    match run(Args::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("delta-sim-io: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: Args) -> Result<()> {
+    let cell = Cell::open(&args.common)?;
+    let cfg = &cell.config;
+    let period_s = match args.rate {
+        Some(hz) if hz.is_finite() && (100.0..=100_000.0).contains(&hz) => 1.0 / hz,
+        Some(hz) => bail!("--rate {hz}: allowed 100 <= rate <= 100000 Hz"),
+        None => cfg.cell.control_period_s,
+    };
+    if !(args.duration.is_finite() && args.duration >= 0.0) {
+        bail!(
+            "--duration {}: allowed a finite number of seconds >= 0",
+            args.duration
+        );
+    }
+    let total_cycles = (args.duration / period_s).round() as u64;
+    let knobs = *cfg.scenario(&args.scenario).context("--scenario")?;
+    let trajectory = cfg.trajectory(&args.trajectory).context("--trajectory")?;
+    let kin = delta_robot::DeltaKinematics::new(cfg.robot.geometry);
+    let start = trajectory
+        .joint_reference(&kin, 0.0)
+        .context("start pose of the trajectory")?;
+    let initial = PlantState {
+        q: start.q + Vector3::from(knobs.initial_offset_rad),
+        qdot: Vector3::zeros(),
+    };
+    let mut plant = Plant::new(
+        cfg.robot.geometry,
+        &cfg.robot.mass,
+        knobs,
+        cfg.cell.torque_limit_nm,
+        period_s,
+        initial,
+    )?;
+    let debug_build = delta_rt_support::warn_if_debug_build("delta-sim-io");
+
+    let node = cell.node("sim-io")?;
+    let state_service = services::joint_state(&node, &cell.name)?;
+    let state_pub = state_service.publisher_builder().create().map_err(|e| {
+        anyhow::anyhow!(
+            "cannot publish on {}: {e:?}; another I/O process of cell '{}' owns the clock",
+            cell.name.io_state(),
+            cell.name
+        )
+    })?;
+    let state_ready = services::state_ready(&node, &cell.name)?
+        .notifier_builder()
+        .default_event_id(STATE_READY)
+        .create()
+        .map_err(|e| anyhow::anyhow!("io/state_ready notifier: {e:?}"))?;
+    let torque_sub = services::torque_command(&node, &cell.name)?
+        .subscriber_builder()
+        .buffer_size(4)
+        .create()
+        .map_err(|e| anyhow::anyhow!("ctrl/torque subscriber: {e:?}"))?;
+    let lockstep = args.clock == ClockArg::Lockstep;
+    // Only lockstep waits for torque; an undrained listener would make every notify fail.
+    let torque_ready = match lockstep {
+        true => Some(
+            services::torque_ready(&node, &cell.name)?
+                .listener_builder()
+                .create()
+                .map_err(|e| anyhow::anyhow!("ctrl/torque_ready listener: {e:?}"))?,
+        ),
+        false => None,
+    };
+    let ctrl_status_sub = services::controller_status(&node, &cell.name)?
+        .subscriber_builder()
+        .buffer_size(16)
+        .create()
+        .map_err(|e| anyhow::anyhow!("ctrl/status subscriber: {e:?}"))?;
+    let status_pub = services::io_status(&node, &cell.name)?
+        .publisher_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("io/status publisher: {e:?}"))?;
+
+    // The clock starts once a controller has announced itself.
+    let waited = Instant::now();
+    loop {
+        let announced: Option<ControllerStatus> = ctrl_status_sub
+            .receive()
+            .map_err(|e| anyhow::anyhow!("ctrl/status: {e:?}"))?
+            .map(|s| *s.payload());
+        if announced.is_some() {
+            break;
+        }
+        if shutdown::requested() {
+            return Ok(());
+        }
+        if waited.elapsed() > STARTUP_TIMEOUT {
+            bail!(
+                "no controller of cell '{}' announced itself within {STARTUP_TIMEOUT:?}",
+                cell.name
+            );
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    tracing::info!(clock = ?args.clock, cycles = total_cycles, "controller present: starting the clock");
+
+    let epoch = Epoch::generate();
+    let rt = realtime_config(&cfg.runtime.io.placement, lockstep)
+        .apply()
+        .context("real-time setup of the I/O thread ([io] in the config)")?;
+    let period = Duration::from_secs_f64(period_s);
+    let watchdog_ns = (cfg.runtime.io.watchdog_s * 1e9) as u64;
+    let lockstep_timeout = Duration::from_secs_f64(cfg.runtime.io.lockstep_timeout_s);
+    let mut timer = PeriodicTimer::new(period, None)?;
+    let mut wake_hist = Histogram::new();
+    let mut status = IoStatus::new(
+        Header::new(0, monotonic_ns(), epoch),
+        BackendKind::Simulation,
+        if lockstep {
+            ClockKind::Lockstep
+        } else {
+            ClockKind::Realtime
+        },
+        (period_s * 1e9).round() as u64,
+    );
+    let mut held = Vector3::zeros();
+    let mut last_fresh_ns = monotonic_ns();
+    let mut late_torque_cycles: u64 = 0;
+    let mut rejected_torques: u64 = 0;
+    let mut fault = FaultRecord::NONE;
+    let mut stop_reason: Option<String> = None;
+    let mut counting_from: Option<(u64, u64)> = None;
+    let mut k: u64 = 0;
+
+    while total_cycles == 0 || k < total_cycles {
+        if shutdown::requested() {
+            break;
+        }
+        if !lockstep {
+            let wake = timer.wait();
+            wake_hist.record(wake.latency_ns);
+            status.wake_latency_ns = wake.latency_ns;
+            // Periods the thread slept through: the robot kept moving under the held torque.
+            for _ in 0..wake.missed {
+                plant.step(&held)?;
+                k += 1;
+                late_torque_cycles += 1;
+            }
+            // The newest torque; fresh when computed from the previous cycle's state.
+            let mut fresh = false;
+            while let Some(s) = torque_sub
+                .receive()
+                .map_err(|e| anyhow::anyhow!("ctrl/torque: {e:?}"))?
+            {
+                let t: TorqueCommand = *s.payload();
+                if t.validate().is_err() || t.state_epoch != epoch.raw() {
+                    rejected_torques += 1;
+                    continue;
+                }
+                // Never go back to an older command than the one applied.
+                let newer = status.applied_torque_cycle == u64::MAX
+                    || t.header.cycle > status.applied_torque_cycle;
+                if newer && t.header.cycle < k {
+                    held = t.tau.into();
+                    status.applied_torque_cycle = t.header.cycle;
+                    fresh = t.header.cycle + 1 == k;
+                }
+            }
+            let now = monotonic_ns();
+            if fresh {
+                last_fresh_ns = now;
+                status.cycles_without_torque = 0;
+                if status.watchdog == WatchdogState::Disarmed as u8 {
+                    status.watchdog = WatchdogState::Armed as u8;
+                }
+            } else if k > 0 {
+                late_torque_cycles += 1;
+                status.cycles_without_torque = status.cycles_without_torque.saturating_add(1);
+            }
+            if status.watchdog == WatchdogState::Armed as u8
+                && now.saturating_sub(last_fresh_ns) > watchdog_ns
+            {
+                fault = FaultRecord::new(
+                    FaultCode::TorqueTimeout,
+                    k,
+                    None,
+                    now.saturating_sub(last_fresh_ns) as f64 * 1e-9,
+                    cfg.runtime.io.watchdog_s,
+                );
+                status.fault = fault;
+                status.watchdog = WatchdogState::Tripped as u8;
+            }
+            if status.watchdog == WatchdogState::Tripped as u8 {
+                // Safe state: zero torque until an explicit reset.
+                held = Vector3::zeros();
+            }
+        }
+
+        let measured = plant.measure();
+        let state = JointState::new(
+            Header::new(k, monotonic_ns(), epoch),
+            measured.q.into(),
+            measured.qdot.into(),
+            (*plant.last_applied()).into(),
+        );
+        publish(&state_pub, &state)?;
+        state_ready
+            .notify()
+            .map_err(|e| anyhow::anyhow!("io/state_ready notify: {e:?}"))?;
+
+        if let Some(torque_ready) = &torque_ready {
+            match wait_for_torque(
+                &torque_sub,
+                torque_ready,
+                k,
+                epoch,
+                lockstep_timeout,
+                &mut rejected_torques,
+            )? {
+                Some(tau) => {
+                    held = tau;
+                    status.applied_torque_cycle = k;
+                }
+                None => {
+                    stop_reason = Some(format!(
+                        "lockstep: no torque for cycle {k} within {lockstep_timeout:?}"
+                    ));
+                    break;
+                }
+            }
+        }
+        plant.step(&held)?;
+        status.header = Header::new(k, monotonic_ns(), epoch);
+        status.overruns = timer.overruns();
+        publish(&status_pub, &status)?;
+        k += 1;
+        if k == WARM_UP_CYCLES {
+            counting_from = Some((delta_alloc_counter::allocations(), k));
+            delta_alloc_counter::set_counting(true);
+        }
+    }
+    delta_alloc_counter::set_counting(false);
+    let (steady_state_allocations, counted_cycles) = match counting_from {
+        Some((before, at)) => (delta_alloc_counter::allocations() - before, k - at),
+        None => (0, 0),
+    };
+    // Dropping the notifier tells the controller the clock stopped (IO_STOPPED).
+    drop(state_ready);
+    let summary = Summary {
+        clock: if lockstep { "lockstep" } else { "realtime" },
+        cycles: k,
+        overruns: timer.overruns(),
+        late_torque_cycles,
+        rejected_torques,
+        watchdog_tripped: fault.is_fault(),
+        wake_latency_us: wake_hist.summary().into(),
+        steady_state_allocations,
+        counted_cycles,
+        realtime_degraded: rt.is_degraded(),
+        debug_build,
+        fault: fault
+            .is_fault()
+            .then(|| format!("{:?} at cycle {}", fault.fault_code(), fault.cycle))
+            .or(stop_reason.clone()),
+    };
+    if let Some(path) = &args.common.summary {
+        write_summary(path, &summary)?;
+    }
+    tracing::info!(cycles = k, "clock stopped");
+    if let Some(reason) = stop_reason {
+        bail!(reason);
+    }
+    Ok(())
+}
+
+/// Lockstep: waits until torque `k` (computed from this process's state) arrives.
+fn wait_for_torque(
+    torque_sub: &iceoryx2::port::subscriber::Subscriber<
+        iceoryx2::prelude::ipc::Service,
+        TorqueCommand,
+        (),
+    >,
+    torque_ready: &iceoryx2::port::listener::Listener<iceoryx2::prelude::ipc::Service>,
+    k: u64,
+    epoch: Epoch,
+    timeout: Duration,
+    rejected: &mut u64,
+) -> Result<Option<Vector3<f64>>> {
+    let deadline = Instant::now() + timeout;
+    loop {
+        while let Some(s) = torque_sub
+            .receive()
+            .map_err(|e| anyhow::anyhow!("ctrl/torque: {e:?}"))?
+        {
+            let t: TorqueCommand = *s.payload();
+            if t.validate().is_err() || t.state_epoch != epoch.raw() {
+                *rejected += 1;
+                continue;
+            }
+            if t.header.cycle == k {
+                return Ok(Some(t.tau.into()));
+            }
+        }
+        let left = deadline.saturating_duration_since(Instant::now());
+        if left.is_zero() || shutdown::requested() {
+            return Ok(None);
+        }
+        match wait_event(torque_ready, left).context("waiting on ctrl/torque_ready")? {
+            Some(id) if id == CTRL_STOPPED || id == CTRL_DEAD => return Ok(None),
+            Some(id) if id == TORQUE_READY => {}
+            _ => {}
+        }
+    }
+}

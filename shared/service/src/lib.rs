@@ -1,0 +1,237 @@
+//! What every delta-rt process shares: the common command-line options, the cell configuration
+//! with its overrides, the iceoryx2 configuration and node, orderly shutdown on SIGINT/SIGTERM,
+//! and the JSON summary a process writes when it ends.
+
+use clap::Args;
+use delta_config::{CellConfig, ConfigError, RealtimePlacement, RealtimeRequirement};
+use delta_protocol::services::{IpcNode, NodeError, create_node};
+use delta_protocol::{CellName, CellNameError, IpcConfigError};
+use delta_rt_support::{RealtimeConfig, Requirement};
+use iceoryx2::config::Config;
+use iceoryx2::prelude::SignalHandlingMode;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+
+/// Options every process takes. `deltactl run` passes the same ones to each process of a cell.
+#[derive(Args, Debug, Clone, Default)]
+pub struct CommonArgs {
+    /// Cell configuration file (default: config/delta-rt.toml of the checkout, or $DELTA_RT_CONFIG).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Override [cell].name: the cell whose services to use.
+    #[arg(long, value_name = "NAME")]
+    pub cell: Option<String>,
+    /// Override [ipc].root_path (an absolute directory ending in '/').
+    #[arg(long, value_name = "DIR")]
+    pub ipc_root: Option<PathBuf>,
+    /// Override [ipc].prefix (tests give every run its own).
+    #[arg(long, value_name = "PREFIX")]
+    pub ipc_prefix: Option<String>,
+    /// Write this process's summary as JSON to FILE when it ends.
+    #[arg(long, value_name = "FILE")]
+    pub summary: Option<PathBuf>,
+}
+
+#[derive(Debug, Error)]
+pub enum ServiceError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error("--cell: {0}")]
+    CellName(#[from] CellNameError),
+    #[error("iceoryx2 configuration: {0}")]
+    Ipc(#[from] IpcConfigError),
+    #[error(transparent)]
+    Node(#[from] NodeError),
+    #[error("cannot install the SIGINT/SIGTERM handler: {0}")]
+    Signals(std::io::Error),
+    #[error("cannot write the summary {path}: {source}")]
+    Summary {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+/// A process's view of its cell: the validated configuration with the command-line overrides
+/// applied, the cell name and the iceoryx2 configuration.
+pub struct Cell {
+    pub config: CellConfig,
+    pub config_path: PathBuf,
+    pub name: CellName,
+    pub ipc: Config,
+}
+
+impl Cell {
+    /// Loads the configuration, applies the overrides, prepares the iceoryx2 root directory (0700)
+    /// and installs the shutdown handler.
+    pub fn open(args: &CommonArgs) -> Result<Cell, ServiceError> {
+        let config_path = args.config.clone().unwrap_or_else(CellConfig::default_path);
+        let mut config = CellConfig::load(&config_path)?;
+        if let Some(cell) = &args.cell {
+            config.cell.name = cell.clone();
+        }
+        if let Some(root) = &args.ipc_root {
+            config.runtime.ipc.root_path = root.clone();
+        }
+        if let Some(prefix) = &args.ipc_prefix {
+            config.runtime.ipc.prefix = prefix.clone();
+        }
+        // The overrides go through the same checks as the file.
+        config.validate(&config_path)?;
+        let name = CellName::new(&config.cell.name)?;
+        delta_protocol::ipc_config::prepare_root_dir(&config.runtime.ipc.root_path)?;
+        let ipc =
+            delta_protocol::ipc_config(&config.runtime.ipc.root_path, &config.runtime.ipc.prefix)?;
+        delta_rt_support::shutdown::install().map_err(ServiceError::Signals)?;
+        Ok(Cell {
+            config,
+            config_path,
+            name,
+            ipc,
+        })
+    }
+
+    /// This process's iceoryx2 node. Signals are handled by [`delta_rt_support::shutdown`], not
+    /// by iceoryx2, so every loop sees the same flag.
+    pub fn node(&self, role: &str) -> Result<IpcNode, ServiceError> {
+        let name = format!("{role}.{}", self.name);
+        Ok(create_node(&name, &self.ipc, SignalHandlingMode::Disabled)?)
+    }
+}
+
+/// The real-time setup a placement from the configuration asks for. `lockstep` runs skip it:
+/// nothing there depends on wall time, and pinning two processes to one core would serialise them.
+pub fn realtime_config(placement: &RealtimePlacement, lockstep: bool) -> RealtimeConfig {
+    if lockstep {
+        return RealtimeConfig::NONE;
+    }
+    RealtimeConfig {
+        core: Some(placement.core),
+        fifo_priority: Some(placement.fifo_priority),
+        reset_on_fork: true,
+        lock_memory: true,
+        prefault_stack_bytes: 256 * 1024,
+        requirement: match placement.realtime {
+            RealtimeRequirement::Required => Requirement::Required,
+            RealtimeRequirement::BestEffort => Requirement::BestEffort,
+        },
+    }
+}
+
+/// Logs to stderr, filtered by `DELTA_LOG` (default `info`). iceoryx2's own log is limited to
+/// errors (`IOX2_LOG_LEVEL` overrides): its warnings print whole port structures, and formatting
+/// them would allocate inside a cycle.
+pub fn init_tracing() {
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    let filter = tracing_subscriber::EnvFilter::try_from_env("DELTA_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+/// Writes `summary` as pretty JSON to `path` (through a temporary file, so a reader never sees a
+/// half-written summary).
+pub fn write_summary(path: &Path, summary: &impl Serialize) -> Result<(), ServiceError> {
+    let fail = |source| ServiceError::Summary {
+        path: path.to_path_buf(),
+        source,
+    };
+    let text = serde_json::to_string_pretty(summary).map_err(|e| fail(std::io::Error::other(e)))?;
+    let tmp = path.with_extension("json.tmp");
+    std::fs::write(&tmp, text).map_err(fail)?;
+    std::fs::rename(&tmp, path).map_err(fail)
+}
+
+/// Latency figures of one histogram in µs, as the summaries print them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LatencyUs {
+    pub p50: f64,
+    pub p99: f64,
+    pub max: f64,
+}
+
+impl From<delta_rt_support::Summary> for LatencyUs {
+    fn from(s: delta_rt_support::Summary) -> Self {
+        let us = |ns: u64| ns as f64 / 1000.0;
+        LatencyUs {
+            p50: us(s.p50),
+            p99: us(s.p99),
+            max: us(s.max),
+        }
+    }
+}
+
+/// Loans a sample, writes `value` and sends it: the one way every process publishes (no heap
+/// allocation with the pinned iceoryx2).
+pub fn publish<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend>(
+    publisher: &iceoryx2::port::publisher::Publisher<iceoryx2::prelude::ipc::Service, T, ()>,
+    value: &T,
+) -> Result<(), PublishError> {
+    let sample = publisher
+        .loan_uninit()
+        .map_err(|e| PublishError(format!("loan: {e:?}")))?;
+    sample
+        .write_payload(*value)
+        .send()
+        .map_err(|e| PublishError(format!("send: {e:?}")))?;
+    Ok(())
+}
+
+/// A failed publish (iceoryx2's loan or send error, as text: it is fatal for the process).
+#[derive(Debug, Error)]
+#[error("publishing failed: {0}")]
+pub struct PublishError(String);
+
+/// Waits up to `timeout` for the next event on `listener`, without allocating.
+///
+/// iceoryx2 0.9.3's own `Listener::timed_wait_one` formats an error-context string on every call
+/// (one heap allocation per wait, measured by the controller's allocation count), so the wait is
+/// done here: `ppoll` on the listener's socket with nanosecond timeout, then a non-blocking
+/// `try_wait_one`.
+pub fn wait_event(
+    listener: &iceoryx2::port::listener::Listener<iceoryx2::prelude::ipc::Service>,
+    timeout: std::time::Duration,
+) -> Result<Option<iceoryx2::prelude::EventId>, WaitError> {
+    use iceoryx2::prelude::FileDescriptorBased;
+    let take = || {
+        listener
+            .try_wait_one()
+            .map_err(|e| WaitError(format!("{e:?}")))
+    };
+    if let Some(id) = take()? {
+        return Ok(Some(id));
+    }
+    // SAFETY: the descriptor is only read for the duration of this call, while `listener` (its
+    // owner) is borrowed, so it stays open; it is never stored or closed here.
+    let fd = unsafe { listener.file_descriptor().native_handle() };
+    let mut pfd = libc::pollfd {
+        fd,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    let ts = libc::timespec {
+        tv_sec: timeout.as_secs() as libc::time_t,
+        tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
+    };
+    // SAFETY: `pfd` and `ts` are valid for the call; one descriptor is passed; a null signal
+    // mask keeps the thread's mask.
+    let rc = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+    if rc < 0 {
+        let err = std::io::Error::last_os_error();
+        if err.kind() == std::io::ErrorKind::Interrupted {
+            return Ok(None);
+        }
+        return Err(WaitError(format!("ppoll: {err}")));
+    }
+    if rc == 0 {
+        return Ok(None);
+    }
+    take()
+}
+
+/// A failed event wait.
+#[derive(Debug, Error)]
+#[error("waiting for an event failed: {0}")]
+pub struct WaitError(String);
