@@ -72,7 +72,13 @@ impl SetpointRing {
                 next_needed: self.next_needed,
             };
         }
-        let limit = self.next_needed.max(first) + RING_CAPACITY as u64;
+        // Nothing may overwrite a cycle not yet consumed.
+        let base = if self.is_empty() {
+            first.max(self.next_needed)
+        } else {
+            self.next_needed
+        };
+        let limit = base + RING_CAPACITY as u64;
         if end > limit {
             return ChunkVerdict::TooFarAhead { end, limit };
         }
@@ -117,7 +123,7 @@ impl SetpointRing {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use delta_protocol::{Epoch, Header, SETPOINT_CHUNK_LEN};
+    use delta_protocol::{Epoch, Header};
 
     fn chunk(first: u64, count: u32) -> SetpointChunk {
         let mut c = SetpointChunk::empty(Header::new(0, 1, Epoch::from_raw(7).unwrap()), first);
@@ -167,7 +173,21 @@ mod tests {
         assert_eq!(r.insert(&c), ChunkVerdict::Accepted);
         assert_eq!(r.get(24).unwrap().q[0], -1.0);
         assert_eq!(r.end(), 40);
-        assert!(SETPOINT_CHUNK_LEN >= 16);
+        // Contiguous chunks are accepted up to one ring ahead of the controller, no further.
+        let mut first = 40;
+        let verdict = loop {
+            let v = r.insert(&chunk(first, 32));
+            if v != ChunkVerdict::Accepted {
+                break v;
+            }
+            first += 32;
+        };
+        let want = 20 + RING_CAPACITY as u64;
+        assert!(
+            matches!(verdict, ChunkVerdict::TooFarAhead { limit, .. } if limit == want),
+            "{verdict:?}"
+        );
+        assert!(r.end() <= want);
     }
 
     #[test]
