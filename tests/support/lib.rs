@@ -1,14 +1,130 @@
 //! Helpers shared by the workspace-level integration tests.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::atomic::{AtomicU32, Ordering};
 
 /// The workspace root (this crate lives in `<root>/tests`).
 pub fn workspace_root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
+/// The shipped cell configuration file.
+pub fn config_path() -> PathBuf {
+    workspace_root().join("config/delta-rt.toml")
+}
+
 /// The shipped cell configuration.
 pub fn shipped_config() -> delta_config::CellConfig {
-    let path = workspace_root().join("config/delta-rt.toml");
-    delta_config::CellConfig::load(&path).unwrap_or_else(|e| panic!("shipped config: {e}"))
+    delta_config::CellConfig::load(&config_path()).unwrap_or_else(|e| panic!("shipped config: {e}"))
+}
+
+/// The directory holding the workspace's binaries of the profile these tests were built with
+/// (`target/<profile>`; the test executable itself sits in `target/<profile>/deps`).
+pub fn bin_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    let dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target/<profile>")
+        .to_path_buf();
+    for name in [
+        "deltactl",
+        "delta-controller",
+        "delta-sim-io",
+        "delta-planner",
+    ] {
+        assert!(
+            dir.join(name).is_file(),
+            "{name} is not built in {}: run the tests with `cargo test --workspace`",
+            dir.display()
+        );
+    }
+    dir
+}
+
+/// A private iceoryx2 world for one test: its own prefix and root directory, removed (with the
+/// prefix's files in /dev/shm) when dropped, also when the test fails.
+pub struct Sandbox {
+    pub prefix: String,
+    pub root: PathBuf,
+    pub out: PathBuf,
+}
+
+impl Sandbox {
+    pub fn new(test: &str) -> Sandbox {
+        static N: AtomicU32 = AtomicU32::new(0);
+        let n = N.fetch_add(1, Ordering::Relaxed);
+        let prefix = format!("dt{}x{n}_", std::process::id());
+        // Short root path: iceoryx2 puts Unix sockets under it (108-byte path limit).
+        let root = PathBuf::from(format!("/tmp/dt-{}-{n}/", std::process::id()));
+        let out =
+            std::env::temp_dir().join(format!("delta-rt-test-{test}-{}-{n}", std::process::id()));
+        std::fs::create_dir_all(&out).expect("test output directory");
+        Sandbox { prefix, root, out }
+    }
+
+    /// `--ipc-root R --ipc-prefix P` for a process of this sandbox.
+    pub fn ipc_args(&self) -> Vec<String> {
+        vec![
+            "--ipc-root".into(),
+            self.root.display().to_string(),
+            "--ipc-prefix".into(),
+            self.prefix.clone(),
+        ]
+    }
+
+    /// Runs `deltactl --config <shipped> ARGS --ipc-root .. --ipc-prefix .. --out <sandbox>`.
+    pub fn deltactl_run(&self, args: &[&str]) -> Output {
+        let mut cmd = Command::new(bin_dir().join("deltactl"));
+        cmd.arg("--config")
+            .arg(config_path())
+            .arg("run")
+            .args(args)
+            .args(self.ipc_args());
+        cmd.arg("--out").arg(&self.out);
+        cmd.env("DELTA_RT_BIN_DIR", bin_dir());
+        cmd.output().expect("deltactl runs")
+    }
+
+    /// Files of this sandbox's prefix left in /dev/shm.
+    pub fn shm_leftovers(&self) -> Vec<String> {
+        std::fs::read_dir("/dev/shm")
+            .map(|d| {
+                d.filter_map(|e| e.ok())
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .filter(|n| n.starts_with(&self.prefix))
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+}
+
+impl Drop for Sandbox {
+    fn drop(&mut self) {
+        for name in self.shm_leftovers() {
+            let _ = std::fs::remove_file(Path::new("/dev/shm").join(name));
+        }
+        let _ = std::fs::remove_dir_all(&self.root);
+        let _ = std::fs::remove_dir_all(&self.out);
+    }
+}
+
+/// Reads the controller's torque trace (`cycle,tau1,tau2,tau3`).
+pub fn read_torque_trace(path: &Path) -> Vec<(u64, [f64; 3])> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    text.lines()
+        .skip(1)
+        .map(|line| {
+            let f: Vec<&str> = line.split(',').collect();
+            let t = |i: usize| f[i].parse::<f64>().expect("torque value");
+            (f[0].parse().expect("cycle"), [t(1), t(2), t(3)])
+        })
+        .collect()
+}
+
+/// The JSON summary a process wrote.
+pub fn read_json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).expect("summary JSON")
 }

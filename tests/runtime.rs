@@ -1,0 +1,207 @@
+//! The multi-process runtime on real processes over real iceoryx2 shared memory: determinism of
+//! the lockstep clock against the offline simulation, allocation-free cycles, the single torque
+//! publisher, and a realtime run that completes and reports its misses.
+
+use delta_control::ControllerKind;
+use delta_integration_tests::{
+    Sandbox, bin_dir, config_path, read_json, read_torque_trace, shipped_config,
+};
+use delta_sim::{SimSetup, run};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+fn offline(
+    controller: ControllerKind,
+    profile: &str,
+    scenario: &str,
+    duration_s: f64,
+) -> (Vec<[f64; 3]>, delta_sim::Metrics) {
+    let cfg = shipped_config();
+    let setup = SimSetup {
+        geometry: cfg.robot.geometry,
+        mass: cfg.robot.mass,
+        knobs: *cfg.scenario(scenario).unwrap(),
+        gains: *cfg.profile(profile).unwrap(),
+        controller,
+        trajectory: *cfg.trajectory("door").unwrap(),
+        period_s: cfg.cell.control_period_s,
+        torque_limit_nm: cfg.cell.torque_limit_nm,
+        duration_s,
+    };
+    let mut torques = Vec::new();
+    let metrics = run(&setup, |r| torques.push(r.tau.into())).unwrap();
+    (torques, metrics)
+}
+
+fn assert_clean(sandbox: &Sandbox) {
+    let left = sandbox.shm_leftovers();
+    // iceoryx2 keeps one 16-byte management file per prefix; segments of the services must be gone.
+    assert!(
+        left.iter().all(|n| n.ends_with(".global_mgmt")),
+        "segments left in /dev/shm: {left:?}"
+    );
+}
+
+#[test]
+fn lockstep_reproduces_the_offline_simulation_bit_for_bit() {
+    for (law, cli) in [
+        (ControllerKind::Pid, "pid"),
+        (ControllerKind::Fopid, "fopid"),
+        (ControllerKind::Instsmc, "instsmc"),
+        (ControllerKind::AbfNtsmc, "abf-ntsmc"),
+    ] {
+        let sandbox = Sandbox::new("determinism");
+        let out = sandbox.deltactl_run(&[
+            "--clock",
+            "lockstep",
+            "--controller",
+            cli,
+            "--profile",
+            "table1",
+            "--scenario",
+            "paper",
+            "--duration",
+            "1",
+            "--json",
+        ]);
+        assert!(
+            out.status.success(),
+            "{cli}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let report: serde_json::Value =
+            serde_json::from_slice(&out.stdout).expect("one JSON object");
+        let trace = read_torque_trace(&sandbox.out.join("torque.csv"));
+        let (reference, metrics) = offline(law, "table1", "paper", 1.0);
+        assert_eq!(trace.len(), reference.len(), "{cli}: cycles");
+        for (k, ((cycle, tau), want)) in trace.iter().zip(&reference).enumerate() {
+            assert_eq!(*cycle, k as u64, "{cli}: cycle order");
+            assert_eq!(tau, want, "{cli}: torque differs at cycle {k}");
+        }
+        for j in 0..3 {
+            assert_eq!(
+                report["rms_error_rad"][j].as_f64().unwrap(),
+                metrics.rms_error_rad[j],
+                "{cli}: RMS error"
+            );
+            assert_eq!(
+                report["rms_torque_nm"][j].as_f64().unwrap(),
+                metrics.rms_torque_nm[j],
+                "{cli}: RMS torque"
+            );
+        }
+        assert_eq!(report["cycles"], 2000);
+        assert_clean(&sandbox);
+    }
+}
+
+#[test]
+fn cycles_allocate_nothing_in_steady_state() {
+    let sandbox = Sandbox::new("alloc");
+    // 6 s at 2 kHz: 11 000 cycles after the 1 000-cycle warm-up.
+    let out = sandbox.deltactl_run(&["--clock", "lockstep", "--duration", "6", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for name in ["delta-controller", "delta-sim-io"] {
+        let s = read_json(&sandbox.out.join(format!("{name}.json")));
+        assert!(
+            s["counted_cycles"].as_u64().unwrap() >= 10_000,
+            "{name}: {s}"
+        );
+        assert_eq!(
+            s["steady_state_allocations"], 0,
+            "{name} allocated in its cycle: {s}"
+        );
+    }
+    assert_clean(&sandbox);
+}
+
+#[test]
+fn a_second_controller_is_refused() {
+    let sandbox = Sandbox::new("second");
+    let spawn = || {
+        Command::new(bin_dir().join("delta-controller"))
+            .arg("--config")
+            .arg(config_path())
+            .args(sandbox.ipc_args())
+            .arg("--clock")
+            .arg("lockstep")
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("controller starts")
+    };
+    let mut first = spawn();
+    // Let the first one open its torque publisher.
+    std::thread::sleep(Duration::from_millis(500));
+    let second = spawn().wait_with_output().expect("second controller ends");
+    // SAFETY-free cleanup of the first: SIGTERM lets it remove its resources.
+    let _ = Command::new("kill")
+        .arg("-TERM")
+        .arg(first.id().to_string())
+        .status();
+    let first_status = first.wait().expect("first controller ends");
+    assert!(
+        !second.status.success(),
+        "a second controller must not start"
+    );
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(
+        err.contains("exactly one publisher") && err.contains("another controller"),
+        "the refusal must say why: {err}"
+    );
+    assert!(
+        first_status.success(),
+        "the first controller stops cleanly on SIGTERM"
+    );
+    assert_clean(&sandbox);
+}
+
+#[test]
+fn a_realtime_run_completes_and_reports_its_misses() {
+    let sandbox = Sandbox::new("realtime");
+    let out = sandbox.deltactl_run(&["--clock", "realtime", "--duration", "1", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for key in [
+        "cycles",
+        "rms_error_rad",
+        "max_error_rad",
+        "rms_torque_nm",
+        "deadline_misses",
+        "wake_latency_us",
+        "compute_us",
+    ] {
+        assert!(r.get(key).is_some(), "missing {key}: {r}");
+    }
+    for key in ["p50", "p99", "max"] {
+        assert!(
+            r["wake_latency_us"][key].as_f64().is_some() && r["compute_us"][key].as_f64().is_some()
+        );
+    }
+    // The clock ran its 2000 cycles whatever the machine did; misses are counted, not asserted.
+    assert_eq!(r["cycles"], 2000);
+    assert!(r["deadline_misses"].as_u64().is_some());
+    // Tracking still works with the one-cycle transport delay of a real bus.
+    assert!(r["rms_error_rad"][0].as_f64().unwrap() < 1e-2, "{r}");
+    assert_clean(&sandbox);
+}
+
+#[test]
+fn a_failed_process_makes_run_fail() {
+    let sandbox = Sandbox::new("fail");
+    let out = sandbox.deltactl_run(&["--profile", "nonexistent", "--duration", "1"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--profile") && err.contains("nonexistent"),
+        "{err}"
+    );
+}
