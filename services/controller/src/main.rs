@@ -7,6 +7,7 @@
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use delta_alloc_counter::CountingAllocator;
+use delta_config::WakeMode;
 use delta_control::{Controller, ControllerKind};
 use delta_controller::{ChunkVerdict, ControllerCore, ReferenceSource};
 use delta_protocol::services::{self, IO_DEAD, IO_STOPPED, STATE_READY, TORQUE_READY};
@@ -55,6 +56,9 @@ struct Args {
     /// Write the torque of every cycle to FILE (CSV) when the controller ends.
     #[arg(long, value_name = "FILE")]
     trace: Option<PathBuf>,
+    /// Override [controller].wake: `event` or `spin`.
+    #[arg(long, value_enum)]
+    wake: Option<WakeArg>,
     /// Cycles the torque trace holds (preallocated).
     #[arg(long, default_value_t = 200_000)]
     trace_cycles: usize,
@@ -66,6 +70,21 @@ enum LawArg {
     Fopid,
     Instsmc,
     AbfNtsmc,
+}
+
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+enum WakeArg {
+    Event,
+    Spin,
+}
+
+impl From<WakeArg> for WakeMode {
+    fn from(w: WakeArg) -> Self {
+        match w {
+            WakeArg::Event => WakeMode::Event,
+            WakeArg::Spin => WakeMode::Spin,
+        }
+    }
 }
 
 #[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
@@ -231,6 +250,16 @@ fn run(args: Args) -> Result<()> {
     let stale_timeout = Duration::from_secs_f64(cfg.runtime.controller.stale_state_timeout_s);
     let lockstep_timeout = Duration::from_secs_f64(cfg.runtime.io.lockstep_timeout_s);
     let max_misses = cfg.runtime.controller.max_consecutive_misses;
+    // Lockstep never spins: nothing there is timed, and spinning would take a core from the others.
+    let wake = match (
+        lockstep,
+        args.wake
+            .map(WakeMode::from)
+            .unwrap_or(cfg.runtime.controller.wake),
+    ) {
+        (true, _) => WakeMode::Event,
+        (false, w) => w,
+    };
     let period_ns = (period_s * 1e9).round() as u64;
 
     // Announce readiness: the I/O process starts cycling once it sees a controller status.
@@ -259,7 +288,12 @@ fn run(args: Args) -> Result<()> {
             break;
         }
         // Wait for the state of the next cycle.
-        let event = wait_event(&state_ready, stale_timeout).context("waiting on io/state_ready")?;
+        let event = match wake {
+            WakeMode::Event => {
+                wait_event(&state_ready, stale_timeout).context("waiting on io/state_ready")?
+            }
+            WakeMode::Spin => spin_for_state(&state_sub, &state_ready, stale_timeout)?,
+        };
         match event {
             Some(id) if id == IO_STOPPED => break,
             Some(id) if id == IO_DEAD => {
@@ -501,4 +535,42 @@ fn run(args: Args) -> Result<()> {
         bail!(reason);
     }
     Ok(())
+}
+
+/// Spin mode: busy-polls the state subscriber until a sample is there, then takes the wake-up
+/// events the I/O process sent meanwhile (so its socket never fills, and a stop is seen).
+fn spin_for_state(
+    state_sub: &iceoryx2::port::subscriber::Subscriber<
+        iceoryx2::prelude::ipc::Service,
+        JointState,
+        (),
+    >,
+    state_ready: &iceoryx2::port::listener::Listener<iceoryx2::prelude::ipc::Service>,
+    timeout: Duration,
+) -> Result<Option<iceoryx2::prelude::EventId>> {
+    let give_up = monotonic_ns() + timeout.as_nanos() as u64;
+    loop {
+        let ready = state_sub
+            .has_samples()
+            .map_err(|e| anyhow::anyhow!("io/state: {e:?}"))?;
+        if ready {
+            let mut event = Some(STATE_READY);
+            while let Some(id) = state_ready
+                .try_wait_one()
+                .map_err(|e| anyhow::anyhow!("io/state_ready: {e:?}"))?
+            {
+                if id != STATE_READY {
+                    event = Some(id);
+                }
+            }
+            return Ok(event);
+        }
+        if monotonic_ns() > give_up || shutdown::requested() {
+            // Quiet too long: the events say whether the I/O process stopped or died.
+            return Ok(state_ready
+                .try_wait_one()
+                .map_err(|e| anyhow::anyhow!("io/state_ready: {e:?}"))?);
+        }
+        std::hint::spin_loop();
+    }
 }

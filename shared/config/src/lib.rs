@@ -32,7 +32,7 @@ pub use error::{ConfigError, Location};
 pub use parse::trajectory_kind;
 pub use runtime::{
     ControllerSection, IoSection, IpcSection, PlannerSection, RealtimePlacement,
-    RealtimeRequirement, RuntimeSections,
+    RealtimeRequirement, RuntimeSections, WakeMode,
 };
 pub use validate::{
     CELL_NAME_MAX_LEN, CIRCLE_RATE_RANGE_RADPS, CONTROL_PERIOD_MAX_S, CONTROL_PERIOD_MIN_S,

@@ -36,12 +36,24 @@ pub struct RealtimePlacement {
     pub realtime: RealtimeRequirement,
 }
 
+/// How the controller learns that fresh state is there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WakeMode {
+    /// Sleep on the I/O process's event (a Unix datagram wake-up, tens of µs on a stock kernel).
+    Event,
+    /// Busy-poll the state subscriber on the pinned core: lowest latency, one core fully used.
+    Spin,
+}
+
 /// `[controller]`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerSection {
     #[serde(flatten)]
     pub placement: RealtimePlacement,
+    /// `event` or `spin`.
+    pub wake: WakeMode,
     /// Consecutive deadline misses that end in a controlled stop; 0 counts them and never stops.
     pub max_consecutive_misses: u32,
     /// No fresh state for this long: stop commanding and report stale state [s].
@@ -91,6 +103,7 @@ impl RuntimeSections {
                     fifo_priority: 80,
                     realtime: RealtimeRequirement::BestEffort,
                 },
+                wake: WakeMode::Event,
                 max_consecutive_misses: 0,
                 stale_state_timeout_s: 0.05,
             },

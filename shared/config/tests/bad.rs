@@ -902,3 +902,20 @@ fn integers_are_accepted_where_floats_are_expected() {
     let text = set(&good(), "cell", "torque_limit_nm", "100");
     assert_eq!(load(&text).unwrap().cell.torque_limit_nm, 100.0);
 }
+
+#[test]
+fn unknown_key_in_a_runtime_section_is_rejected() {
+    // [controller] flattens its placement keys; serde must still refuse a stray key there.
+    let text = good().replace("wake = \"event\"", "wake = \"event\"\nbogus_key = 1");
+    let msg = fail(&text).to_string();
+    assert!(
+        msg.contains("controller") && msg.contains("bogus_key"),
+        "{msg}"
+    );
+    let text = good().replace("wake = \"event\"", "wake = \"sometimes\"");
+    let msg = fail(&text).to_string();
+    assert!(
+        msg.contains("controller") && msg.contains("sometimes"),
+        "{msg}"
+    );
+}
