@@ -16,7 +16,7 @@ use delta_protocol::{
     JointSetpoint, JointState, PlannerVerdict, TorqueCommand,
 };
 use delta_robot::{DeltaModel, PlantState, Vector3};
-use delta_rt_support::{CycleStats, monotonic_ns, shutdown};
+use delta_rt_support::{CycleStats, Histogram, monotonic_ns, shutdown};
 use delta_service::{
     Cell, CommonArgs, LatencyUs, publish, realtime_config, wait_event, write_summary,
 };
@@ -128,6 +128,8 @@ struct Summary {
     rejected_chunks: u64,
     wake_latency_us: LatencyUs,
     compute_us: LatencyUs,
+    /// From the I/O process publishing state k to this process publishing torque k.
+    state_to_torque_us: LatencyUs,
     slack_min_us: f64,
     /// Heap allocations on the cycle thread after the warm-up, and over how many cycles.
     steady_state_allocations: u64,
@@ -272,6 +274,7 @@ fn run(args: Args) -> Result<()> {
     tracing::info!(law = args.controller.kind().display_name(), profile = %args.profile, clock = ?args.clock, "controller ready");
 
     let mut stats = CycleStats::new();
+    let mut state_to_torque = Histogram::new();
     let mut cycles: u64 = 0;
     let mut hold_cycles: u64 = 0;
     let mut rejected_states: u64 = 0;
@@ -426,6 +429,7 @@ fn run(args: Args) -> Result<()> {
             out.tau.into(),
         );
         publish(&torque_pub, &torque)?;
+        state_to_torque.record(monotonic_ns().saturating_sub(state.header.stamp_ns));
         torque_ready
             .notify()
             .map_err(|e| anyhow::anyhow!("ctrl/torque_ready notify: {e:?}"))?;
@@ -517,6 +521,7 @@ fn run(args: Args) -> Result<()> {
         rejected_chunks,
         wake_latency_us: s.wake_latency.into(),
         compute_us: s.compute.into(),
+        state_to_torque_us: state_to_torque.summary().into(),
         slack_min_us: s.min_slack_ns as f64 / 1000.0,
         steady_state_allocations,
         counted_cycles,
