@@ -53,7 +53,7 @@ struct Args {
     #[arg(long, value_name = "HZ")]
     rate: Option<f64>,
     /// Run this long [s], then stop; 0 runs until SIGINT/SIGTERM.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     duration: f64,
 }
 

@@ -1,7 +1,10 @@
 //! `deltactl`: the operator's tool of delta-rt, one subcommand per job.
 
 mod args;
+mod cell;
 mod model;
+mod reproduce;
+mod run;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -25,6 +28,11 @@ struct Cli {
 enum Command {
     /// Kinematics and dynamics of the configured robot at one pose.
     Model(model::ModelArgs),
+    /// Re-run the four-law comparison of Zhu, He & Li (2024) offline (spec §7): tables,
+    /// results.json, CSV files, figures and REPORT.md.
+    Reproduce(reproduce::ReproduceArgs),
+    /// Run the cell: controller, planner and simulated I/O as separate processes over iceoryx2.
+    Run(run::RunArgs),
 }
 
 /// Exit code for input that is well-formed but physically impossible (unreachable, non-assemblable).
@@ -44,6 +52,8 @@ fn main() -> ExitCode {
         .unwrap_or_else(delta_config::CellConfig::default_path);
     let result = match cli.command {
         Command::Model(a) => model::run(&config_path, &a),
+        Command::Reproduce(a) => reproduce::run(&config_path, &a),
+        Command::Run(a) => run::run(&config_path, &a),
     };
     match result {
         Ok(code) => code,

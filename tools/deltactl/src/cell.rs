@@ -1,0 +1,167 @@
+//! Starting and stopping the processes of a cell: where the binaries are, how they are spawned,
+//! and how a whole cell is shut down in order.
+
+use anyhow::{Context, Result, bail};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+/// The service binaries `deltactl` starts.
+pub const CONTROLLER: &str = "delta-controller";
+pub const SIM_IO: &str = "delta-sim-io";
+pub const PLANNER: &str = "delta-planner";
+
+/// Where a service binary is: `$DELTA_RT_BIN_DIR`, else next to this `deltactl` (a cargo target
+/// directory or an install prefix), else the `PATH`.
+pub fn binary(name: &str) -> Result<PathBuf> {
+    if let Some(dir) = std::env::var_os("DELTA_RT_BIN_DIR") {
+        let p = Path::new(&dir).join(name);
+        if p.is_file() {
+            return Ok(p);
+        }
+        bail!(
+            "{name} is not in DELTA_RT_BIN_DIR={}",
+            p.parent().unwrap_or(Path::new("")).display()
+        );
+    }
+    if let Some(dir) = std::env::current_exe()
+        .ok()
+        .and_then(|p| p.parent().map(Path::to_path_buf))
+    {
+        // Integration tests run from target/<profile>/deps; the binaries sit one level up.
+        for d in [dir.clone(), dir.join("..")] {
+            let p = d.join(name);
+            if p.is_file() {
+                return Ok(p);
+            }
+        }
+    }
+    if let Some(path) = std::env::var_os("PATH") {
+        for d in std::env::split_paths(&path) {
+            let p = d.join(name);
+            if p.is_file() {
+                return Ok(p);
+            }
+        }
+    }
+    bail!(
+        "cannot find {name}: build the workspace (`cargo build --release`), install the cell \
+         (`deltactl install`), or point DELTA_RT_BIN_DIR at the binaries"
+    )
+}
+
+/// The options every process of one cell gets.
+#[derive(Debug, Clone)]
+pub struct CellOptions {
+    pub config: PathBuf,
+    pub ipc_root: Option<PathBuf>,
+    pub ipc_prefix: Option<String>,
+    pub cell: Option<String>,
+}
+
+impl CellOptions {
+    pub fn apply(&self, cmd: &mut Command) {
+        cmd.arg("--config").arg(&self.config);
+        if let Some(r) = &self.ipc_root {
+            cmd.arg("--ipc-root").arg(r);
+        }
+        if let Some(p) = &self.ipc_prefix {
+            cmd.arg("--ipc-prefix").arg(p);
+        }
+        if let Some(c) = &self.cell {
+            cmd.arg("--cell").arg(c);
+        }
+    }
+}
+
+/// One spawned process, its log file and its summary file.
+pub struct Process {
+    pub name: &'static str,
+    pub child: Child,
+    pub log: PathBuf,
+    pub summary: PathBuf,
+    pub status: Option<ExitStatus>,
+}
+
+impl Process {
+    /// Spawns `name` with the cell options, `args`, stdout and stderr to `dir/<name>.log` and a
+    /// summary to `dir/<name>.json`.
+    pub fn spawn(
+        name: &'static str,
+        cell: &CellOptions,
+        args: &[String],
+        dir: &Path,
+    ) -> Result<Process> {
+        let exe = binary(name)?;
+        let log = dir.join(format!("{name}.log"));
+        let summary = dir.join(format!("{name}.json"));
+        let out =
+            std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
+        let err = out.try_clone()?;
+        let mut cmd = Command::new(&exe);
+        cell.apply(&mut cmd);
+        cmd.arg("--summary").arg(&summary).args(args);
+        cmd.stdin(Stdio::null()).stdout(out).stderr(err);
+        let child = cmd
+            .spawn()
+            .with_context(|| format!("starting {}", exe.display()))?;
+        Ok(Process {
+            name,
+            child,
+            log,
+            summary,
+            status: None,
+        })
+    }
+
+    /// Polls for exit; returns the status once the process has ended.
+    pub fn poll(&mut self) -> Result<Option<ExitStatus>> {
+        if self.status.is_none() {
+            self.status = self.child.try_wait()?;
+        }
+        Ok(self.status)
+    }
+
+    pub fn signal(&self, signal: i32) {
+        if self.status.is_none() {
+            // SAFETY: `kill` with a pid this process spawned and has not reaped yet (status is
+            // None), so the pid cannot have been reused.
+            unsafe { libc::kill(self.child.id() as libc::pid_t, signal) };
+        }
+    }
+
+    /// Waits up to `timeout` for the process to end, then kills it.
+    pub fn wait_or_kill(&mut self, timeout: Duration) -> Result<ExitStatus> {
+        let start = Instant::now();
+        loop {
+            if let Some(s) = self.poll()? {
+                return Ok(s);
+            }
+            if start.elapsed() > timeout {
+                self.signal(libc::SIGKILL);
+                let s = self.child.wait()?;
+                self.status = Some(s);
+                return Ok(s);
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// The last lines of the log, to quote when the process failed.
+    pub fn log_tail(&self, lines: usize) -> String {
+        let text = std::fs::read_to_string(&self.log).unwrap_or_default();
+        let all: Vec<&str> = text.lines().collect();
+        all[all.len().saturating_sub(lines)..].join("\n")
+    }
+
+    pub fn read_summary(&self) -> Result<serde_json::Value> {
+        let text = std::fs::read_to_string(&self.summary).with_context(|| {
+            format!(
+                "{} wrote no summary ({})",
+                self.name,
+                self.summary.display()
+            )
+        })?;
+        Ok(serde_json::from_str(&text)?)
+    }
+}

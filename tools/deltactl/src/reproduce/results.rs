@@ -1,0 +1,155 @@
+//! The files of the runs: one CSV per run, streamed while it runs, and `results.json`.
+
+use super::{Run, Session};
+use delta_sim::CycleRecord;
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::path::Path;
+
+/// Columns of a run's CSV file: one row per control sample, SI units, e = q − q_d (the sign of
+/// the sliding-mode laws), τ the saturated torque actually applied, s the law's sliding variable
+/// (σ for INSTSMC, s for ABF-NTSMC, 0 for PID and FOPID), B̂0 and B̂1 the ABF-NTSMC estimates.
+pub const CSV_HEADER: &str = "t,q_d1,q_d2,q_d3,q1,q2,q3,e1,e2,e3,tau1,tau2,tau3,\
+qdot1,qdot2,qdot3,tau_id1,tau_id2,tau_id3,s1,s2,s3,b0,b1";
+
+/// A buffered CSV file written row by row from inside the simulation's callback. The callback
+/// cannot return an error, so the first one is kept and returned by [`CsvWriter::finish`].
+pub struct CsvWriter {
+    out: BufWriter<File>,
+    line: String,
+    error: Option<io::Error>,
+}
+
+impl CsvWriter {
+    pub fn create(path: &Path) -> io::Result<CsvWriter> {
+        let mut out = BufWriter::with_capacity(1 << 18, File::create(path)?);
+        out.write_all(CSV_HEADER.as_bytes())?;
+        out.write_all(b"\n")?;
+        Ok(CsvWriter {
+            out,
+            line: String::with_capacity(512),
+            error: None,
+        })
+    }
+
+    pub fn row(&mut self, r: &CycleRecord) {
+        if self.error.is_some() {
+            return;
+        }
+        self.line.clear();
+        let e = r.measured.q - r.reference.q;
+        // Writing to a String cannot fail. `{}` prints the shortest text that reads back as the
+        // same f64, so the files keep full precision.
+        let _ = write!(self.line, "{}", r.t);
+        for v in [
+            &r.reference.q,
+            &r.measured.q,
+            &e,
+            &r.tau,
+            &r.measured.qdot,
+            &r.tau_id,
+            &r.sliding,
+        ] {
+            let _ = write!(self.line, ",{},{},{}", v[0], v[1], v[2]);
+        }
+        let _ = writeln!(self.line, ",{},{}", r.b0, r.b1);
+        if let Err(e) = self.out.write_all(self.line.as_bytes()) {
+            self.error = Some(e);
+        }
+    }
+
+    pub fn finish(mut self) -> io::Result<()> {
+        if let Some(e) = self.error.take() {
+            return Err(e);
+        }
+        self.out.flush()
+    }
+}
+
+/// One object of `results.json`. The metric fields are `null` for a run that failed (`error`
+/// then says why) and for a value that is not finite.
+#[derive(Debug, Serialize)]
+pub struct RunResult<'a> {
+    pub scenario: &'a str,
+    pub path: &'a str,
+    pub profile: &'a str,
+    /// `PID`, `FOPID`, `INSTSMC` or `ABF-NTSMC`.
+    pub controller: &'static str,
+    /// Per joint, spec §6 [rad].
+    pub rms_error_rad: Option<[f64; 3]>,
+    pub max_error_rad: Option<[f64; 3]>,
+    /// RMS of the applied (saturated) torque [N·m].
+    pub rms_torque_nm: Option<[f64; 3]>,
+    /// RMS of τ − τ_id [N·m].
+    pub rms_correction_nm: Option<[f64; 3]>,
+    /// Total variation Σ|τ_k − τ_{k−1}| [N·m].
+    pub tv_nm: Option<[f64; 3]>,
+    /// Chattering index TV(τ)/TV(τ_id).
+    pub ci: Option<[f64; 3]>,
+    /// RMS of |FK(q) − P_d| over every 10th sample [mm].
+    pub cart_rms_mm: Option<f64>,
+    /// Wall time of the run, CSV streaming included [s].
+    pub wall_s: f64,
+    /// Requested horizon [s].
+    pub duration_s: f64,
+    /// Simulated time covered [s] (less than `duration_s` only if the run failed).
+    pub simulated_s: f64,
+    pub sim_s_per_wall_s: f64,
+    /// Control samples evaluated.
+    pub cycles: Option<u64>,
+    /// TV of the inverse-dynamics torque along the reference, the CI's denominator [N·m].
+    pub tv_id_nm: Option<[f64; 3]>,
+    /// Whether every error, torque and rate of the run was finite.
+    pub all_finite: Option<bool>,
+    /// Cartesian samples whose measured q could not be assembled.
+    pub cart_failures: Option<u64>,
+    /// Largest ABF-NTSMC estimates B̂0, B̂1 over the run (0 for the other laws).
+    pub b0_max: f64,
+    pub b1_max: f64,
+    /// The run's CSV file, relative to the output directory.
+    pub csv: String,
+    pub error: Option<String>,
+}
+
+impl<'a> RunResult<'a> {
+    pub fn new(ctx: &'a Session, run: &'a Run) -> RunResult<'a> {
+        let combo = &ctx.combos[run.combo];
+        let m = run.metrics();
+        RunResult {
+            scenario: &combo.scenario,
+            path: &combo.path,
+            profile: &combo.profile,
+            controller: run.controller.display_name(),
+            rms_error_rad: m.map(|m| m.rms_error_rad),
+            max_error_rad: m.map(|m| m.max_error_rad),
+            rms_torque_nm: m.map(|m| m.rms_torque_nm),
+            rms_correction_nm: m.map(|m| m.rms_correction_nm),
+            tv_nm: m.map(|m| m.tv_nm),
+            ci: m.map(|m| m.ci),
+            cart_rms_mm: m.map(|m| m.cart_rms_mm),
+            wall_s: run.wall_s,
+            duration_s: ctx.duration_s,
+            simulated_s: run.simulated_s,
+            sim_s_per_wall_s: run.simulated_s / run.wall_s.max(1e-9),
+            cycles: m.map(|m| m.cycles),
+            tv_id_nm: m.map(|m| m.tv_id_nm),
+            all_finite: m.map(|m| m.all_finite),
+            cart_failures: m.map(|m| m.cart_failures),
+            b0_max: run.series.b0_max,
+            b1_max: run.series.b1_max,
+            csv: run.csv.to_string_lossy().into_owned(),
+            error: run.outcome.as_ref().err().cloned(),
+        }
+    }
+}
+
+pub fn write_json(path: &Path, ctx: &Session, runs: &[Run]) -> anyhow::Result<()> {
+    let rows: Vec<RunResult> = runs.iter().map(|r| RunResult::new(ctx, r)).collect();
+    let mut out = BufWriter::new(File::create(path)?);
+    serde_json::to_writer_pretty(&mut out, &rows)?;
+    out.write_all(b"\n")?;
+    out.flush()?;
+    Ok(())
+}

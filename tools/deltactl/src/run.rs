@@ -1,0 +1,368 @@
+//! `deltactl run`: the main job. Starts a cell's processes as separate OS processes (controller,
+//! planner, simulated I/O), runs for the duration, stops them in order (also on Ctrl-C) and prints
+//! the summary.
+
+use crate::cell::{CONTROLLER, CellOptions, PLANNER, Process, SIM_IO};
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    #[arg(long, value_enum, default_value = "abf-ntsmc")]
+    controller: Law,
+    #[arg(long, default_value = "recommended")]
+    profile: String,
+    #[arg(long, default_value = "paper")]
+    scenario: String,
+    #[arg(long, default_value = "door")]
+    trajectory: String,
+    /// `realtime`: absolute-deadline cycles; `lockstep`: deterministic, as fast as the processes go.
+    #[arg(long, value_enum, default_value = "realtime")]
+    clock: Clock,
+    /// Cycle rate [Hz] (default: 1 / [cell].control_period_s).
+    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
+    rate: Option<f64>,
+    /// Run time [s].
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
+    duration: f64,
+    /// One JSON object instead of the table.
+    #[arg(long)]
+    json: bool,
+    /// Directory for the processes' logs, summaries and the torque trace (default: runs/run-<time>).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// iceoryx2 root path override (tests give every run its own).
+    #[arg(long, value_name = "DIR")]
+    ipc_root: Option<PathBuf>,
+    /// iceoryx2 prefix override.
+    #[arg(long, value_name = "PREFIX")]
+    ipc_prefix: Option<String>,
+    /// Cell name override.
+    #[arg(long, value_name = "NAME")]
+    cell: Option<String>,
+}
+
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+enum Law {
+    Pid,
+    Fopid,
+    Instsmc,
+    AbfNtsmc,
+}
+
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+enum Clock {
+    Realtime,
+    Lockstep,
+}
+
+impl Law {
+    fn arg(self) -> &'static str {
+        match self {
+            Law::Pid => "pid",
+            Law::Fopid => "fopid",
+            Law::Instsmc => "instsmc",
+            Law::AbfNtsmc => "abf-ntsmc",
+        }
+    }
+}
+
+impl Clock {
+    fn arg(self) -> &'static str {
+        match self {
+            Clock::Realtime => "realtime",
+            Clock::Lockstep => "lockstep",
+        }
+    }
+}
+
+/// `deltactl run --json`.
+#[derive(Serialize)]
+struct RunReport {
+    controller: String,
+    profile: String,
+    scenario: String,
+    trajectory: String,
+    clock: &'static str,
+    cycles: u64,
+    rms_error_rad: serde_json::Value,
+    max_error_rad: serde_json::Value,
+    rms_torque_nm: serde_json::Value,
+    deadline_misses: u64,
+    late_torque_cycles: u64,
+    wake_latency_us: serde_json::Value,
+    compute_us: serde_json::Value,
+    steady_state_allocations: serde_json::Value,
+    out_dir: PathBuf,
+}
+
+/// Grace period for the processes to stop after the clock stops or a signal.
+const STOP_GRACE: Duration = Duration::from_secs(10);
+
+pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
+    // Validate what the processes will be given, so a mistake is reported once, here.
+    let config = delta_config::CellConfig::load(config_path)?;
+    config.profile(&args.profile).context("--profile")?;
+    config.scenario(&args.scenario).context("--scenario")?;
+    config
+        .trajectory(&args.trajectory)
+        .context("--trajectory")?;
+    if !(args.duration.is_finite() && args.duration > 0.0 && args.duration <= 86_400.0) {
+        bail!(
+            "--duration {}: allowed 0 < duration <= 86400 s",
+            args.duration
+        );
+    }
+    if let Some(hz) = args.rate
+        && !(hz.is_finite() && (100.0..=100_000.0).contains(&hz))
+    {
+        bail!("--rate {hz}: allowed 100 <= rate <= 100000 Hz");
+    }
+    let out = match &args.out {
+        Some(d) => d.clone(),
+        None => PathBuf::from("runs").join(format!(
+            "run-{}",
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)?
+                .as_secs()
+        )),
+    };
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let cell = CellOptions {
+        config: config_path.to_path_buf(),
+        ipc_root: args.ipc_root.clone(),
+        ipc_prefix: args.ipc_prefix.clone(),
+        cell: args.cell.clone(),
+    };
+    let rate: Vec<String> = args
+        .rate
+        .map(|hz| vec!["--rate".into(), hz.to_string()])
+        .unwrap_or_default();
+    delta_rt_support::shutdown::install().context("installing the Ctrl-C handler")?;
+
+    let trace = out.join("torque.csv");
+    let cycles_hint = ((args.duration * args.rate.unwrap_or(1.0 / config.cell.control_period_s))
+        .ceil() as usize)
+        + 16;
+    let mut controller_args: Vec<String> = vec![
+        "--controller".into(),
+        args.controller.arg().into(),
+        "--profile".into(),
+        args.profile.clone(),
+        "--clock".into(),
+        args.clock.arg().into(),
+        "--trace".into(),
+        trace.display().to_string(),
+        "--trace-cycles".into(),
+        cycles_hint.to_string(),
+    ];
+    controller_args.extend(rate.iter().cloned());
+    let mut planner_args: Vec<String> = vec!["--trajectory".into(), args.trajectory.clone()];
+    planner_args.extend(rate.iter().cloned());
+    let mut io_args: Vec<String> = vec![
+        "--scenario".into(),
+        args.scenario.clone(),
+        "--trajectory".into(),
+        args.trajectory.clone(),
+        "--clock".into(),
+        args.clock.arg().into(),
+        "--duration".into(),
+        args.duration.to_string(),
+    ];
+    io_args.extend(rate.iter().cloned());
+
+    // Controller first (the others wait for its announcement), then planner, then the clock.
+    let mut procs = vec![Process::spawn(CONTROLLER, &cell, &controller_args, &out)?];
+    procs.push(Process::spawn(PLANNER, &cell, &planner_args, &out)?);
+    procs.push(Process::spawn(SIM_IO, &cell, &io_args, &out)?);
+    if !args.json {
+        eprintln!(
+            "deltactl run: {} / {} / {} / {} on simulated I/O, {} clock, {} s (logs in {})",
+            args.controller.arg(),
+            args.profile,
+            args.scenario,
+            args.trajectory,
+            args.clock.arg(),
+            args.duration,
+            out.display()
+        );
+    }
+
+    let failed = supervise(&mut procs)?;
+    let [controller, _planner, io] = &procs[..] else {
+        unreachable!("three processes")
+    };
+    if let Some(name) = failed {
+        let p = procs
+            .iter()
+            .find(|p| p.name == name)
+            .expect("a failed process is one of ours");
+        eprintln!(
+            "deltactl run: {name} failed ({}):\n{}",
+            p.status.map_or("killed".into(), |s| s.to_string()),
+            p.log_tail(15)
+        );
+        for p in &procs {
+            if p.name != name && !p.status.is_some_and(|s| s.success()) {
+                eprintln!(
+                    "deltactl run: {} ended with {}",
+                    p.name,
+                    p.status.map_or("no status".into(), |s| s.to_string())
+                );
+            }
+        }
+        return Ok(ExitCode::FAILURE);
+    }
+    let c = controller.read_summary()?;
+    let i = io.read_summary()?;
+    let report = RunReport {
+        controller: c["controller"].as_str().unwrap_or_default().to_string(),
+        profile: args.profile.clone(),
+        scenario: args.scenario.clone(),
+        trajectory: args.trajectory.clone(),
+        clock: args.clock.arg(),
+        cycles: i["cycles"].as_u64().unwrap_or(0),
+        rms_error_rad: c["rms_error_rad"].clone(),
+        max_error_rad: c["max_error_rad"].clone(),
+        rms_torque_nm: c["rms_torque_nm"].clone(),
+        deadline_misses: c["deadline_misses"].as_u64().unwrap_or(0),
+        late_torque_cycles: i["late_torque_cycles"].as_u64().unwrap_or(0),
+        wake_latency_us: c["wake_latency_us"].clone(),
+        compute_us: c["compute_us"].clone(),
+        steady_state_allocations: serde_json::json!({
+            "controller": c["steady_state_allocations"],
+            "sim_io": i["steady_state_allocations"],
+        }),
+        out_dir: out.clone(),
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        print_report(&report, &c, &i);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Waits for the clock (sim-io) to end, then the controller, then stops the planner. Forwards
+/// Ctrl-C to the clock, which stops the cell in order. Returns the first process that failed.
+fn supervise(procs: &mut [Process]) -> Result<Option<&'static str>> {
+    let mut stopping_since: Option<Instant> = None;
+    loop {
+        let mut failed = None;
+        for p in procs.iter_mut() {
+            if let Some(s) = p.poll()?
+                && !s.success()
+                && failed.is_none()
+            {
+                failed = Some(p.name);
+            }
+        }
+        let io_done = procs[2].status.is_some();
+        let controller_done = procs[0].status.is_some();
+        if failed.is_some() || io_done || controller_done || delta_rt_support::shutdown::requested()
+        {
+            if stopping_since.is_none() {
+                stopping_since = Some(Instant::now());
+                // Stopping the clock stops the controller (it sees IO_STOPPED); the planner is told.
+                procs[2].signal(libc::SIGTERM);
+            }
+            if procs[2].status.is_some() && controller_done {
+                procs[1].signal(libc::SIGTERM);
+            }
+            if procs.iter().all(|p| p.status.is_some()) {
+                return Ok(failed.or_else(|| {
+                    procs
+                        .iter()
+                        .find(|p| !p.status.is_some_and(|s| s.success()))
+                        .map(|p| p.name)
+                }));
+            }
+            if stopping_since.is_some_and(|t| t.elapsed() > STOP_GRACE) {
+                for p in procs.iter_mut() {
+                    p.wait_or_kill(Duration::ZERO)?;
+                }
+                return Ok(Some(failed.unwrap_or(procs[0].name)));
+            }
+            if controller_done && !io_done {
+                procs[2].signal(libc::SIGTERM);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn print_report(r: &RunReport, c: &serde_json::Value, i: &serde_json::Value) {
+    let joints = |v: &serde_json::Value, scale: f64, prec: usize| -> String {
+        (0..3)
+            .map(|j| format!("{:>12.prec$e}", v[j].as_f64().unwrap_or(f64::NAN) * scale))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    let lat = |v: &serde_json::Value| {
+        format!(
+            "p50 {:>8.1}  p99 {:>8.1}  max {:>9.1} µs",
+            v["p50"].as_f64().unwrap_or(0.0),
+            v["p99"].as_f64().unwrap_or(0.0),
+            v["max"].as_f64().unwrap_or(0.0)
+        )
+    };
+    println!(
+        "{} / {} / {} / {}, {} clock",
+        r.controller, r.profile, r.scenario, r.trajectory, r.clock
+    );
+    println!(
+        "{:<26}{:>12} {:>12} {:>12}",
+        "", "joint 1", "joint 2", "joint 3"
+    );
+    println!(
+        "{:<26}{}",
+        "RMS error [rad]",
+        joints(&r.rms_error_rad, 1.0, 3)
+    );
+    println!(
+        "{:<26}{}",
+        "max error [rad]",
+        joints(&r.max_error_rad, 1.0, 3)
+    );
+    println!(
+        "{:<26}{}",
+        "RMS torque [N m]",
+        joints(&r.rms_torque_nm, 1.0, 3)
+    );
+    println!("{:<26}{}", "cycles", r.cycles);
+    println!(
+        "{:<26}{} (late torque applied in {} cycles, {} timer overruns)",
+        "deadline misses",
+        r.deadline_misses,
+        r.late_torque_cycles,
+        i["overruns"].as_u64().unwrap_or(0)
+    );
+    println!(
+        "{:<26}{}",
+        "controller wake latency",
+        lat(&r.wake_latency_us)
+    );
+    println!("{:<26}{}", "controller compute", lat(&r.compute_us));
+    println!(
+        "{:<26}controller {}, sim-io {} (after warm-up)",
+        "heap allocations", c["steady_state_allocations"], i["steady_state_allocations"]
+    );
+    if c["realtime_degraded"].as_bool() == Some(true)
+        || i["realtime_degraded"].as_bool() == Some(true)
+    {
+        println!(
+            "note: real-time setup was degraded (no SCHED_FIFO or pinning permitted): timing is not representative"
+        );
+    }
+    if c["debug_build"].as_bool() == Some(true) {
+        println!("note: DEBUG BUILD: timing is meaningless; use --release");
+    }
+    println!(
+        "logs, summaries and the torque trace: {}",
+        r.out_dir.display()
+    );
+}
