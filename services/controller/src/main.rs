@@ -572,9 +572,9 @@ fn spin_for_state(
         }
         if monotonic_ns() > give_up || shutdown::requested() {
             // Quiet too long: the events say whether the I/O process stopped or died.
-            return Ok(state_ready
+            return state_ready
                 .try_wait_one()
-                .map_err(|e| anyhow::anyhow!("io/state_ready: {e:?}"))?);
+                .map_err(|e| anyhow::anyhow!("io/state_ready: {e:?}"));
         }
         std::hint::spin_loop();
     }
