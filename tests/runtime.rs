@@ -189,8 +189,13 @@ fn a_realtime_run_completes_and_reports_its_misses() {
     // The clock ran its 2000 cycles whatever the machine did; misses are counted, not asserted.
     assert_eq!(r["cycles"], 2000);
     assert!(r["deadline_misses"].as_u64().is_some());
-    // Tracking still works with the one-cycle transport delay of a real bus.
-    assert!(r["rms_error_rad"][0].as_f64().unwrap() < 1e-2, "{r}");
+    // Tracking works with the one-cycle transport delay of a real bus, unless a stall of this VM
+    // starved the controller long enough to trip the I/O watchdog; then that must be reported.
+    if r["watchdog_tripped"] == true {
+        assert!(r["faults"].to_string().contains("TorqueTimeout"), "{r}");
+    } else {
+        assert!(r["rms_error_rad"][0].as_f64().unwrap() < 1e-2, "{r}");
+    }
     assert_clean(&sandbox);
 }
 

@@ -195,7 +195,6 @@ fn run(args: Args) -> Result<()> {
         .apply()
         .context("real-time setup of the I/O thread ([io] in the config)")?;
     let period = Duration::from_secs_f64(period_s);
-    let watchdog_ns = (cfg.runtime.io.watchdog_s * 1e9) as u64;
     let lockstep_timeout = Duration::from_secs_f64(cfg.runtime.io.lockstep_timeout_s);
     let mut timer = PeriodicTimer::new(period, None)?;
     let mut wake_hist = Histogram::new();
@@ -210,7 +209,6 @@ fn run(args: Args) -> Result<()> {
         (period_s * 1e9).round() as u64,
     );
     let mut held = Vector3::zeros();
-    let mut last_fresh_ns = monotonic_ns();
     let mut late_torque_cycles: u64 = 0;
     let mut rejected_torques: u64 = 0;
     let mut fault = FaultRecord::NONE;
@@ -226,12 +224,9 @@ fn run(args: Args) -> Result<()> {
             let wake = timer.wait();
             wake_hist.record(wake.latency_ns);
             status.wake_latency_ns = wake.latency_ns;
-            // Periods the thread slept through: the robot kept moving under the held torque.
-            for _ in 0..wake.missed {
-                plant.step(&held)?;
-                k += 1;
-                late_torque_cycles += 1;
-            }
+            // Periods this thread slept through are skipped, not stepped: the simulated drives
+            // stall with the process (the plant's time is the cycle count), so a stall of the
+            // host never runs the robot open-loop on a stale torque. They are counted as overruns.
             // The newest torque; fresh when computed from the previous cycle's state.
             let mut fresh = false;
             while let Some(s) = torque_sub
@@ -252,9 +247,7 @@ fn run(args: Args) -> Result<()> {
                     fresh = t.header.cycle + 1 == k;
                 }
             }
-            let now = monotonic_ns();
             if fresh {
-                last_fresh_ns = now;
                 status.cycles_without_torque = 0;
                 if status.watchdog == WatchdogState::Disarmed as u8 {
                     status.watchdog = WatchdogState::Armed as u8;
@@ -263,21 +256,22 @@ fn run(args: Args) -> Result<()> {
                 late_torque_cycles += 1;
                 status.cycles_without_torque = status.cycles_without_torque.saturating_add(1);
             }
-            if status.watchdog == WatchdogState::Armed as u8
-                && now.saturating_sub(last_fresh_ns) > watchdog_ns
+            // The watchdog counts this process's cycles, so only a controller that falls
+            // behind trips it, not a stall of this thread.
+            let stale_s = f64::from(status.cycles_without_torque) * period_s;
+            if status.watchdog == WatchdogState::Armed as u8 && stale_s > cfg.runtime.io.watchdog_s
             {
                 fault = FaultRecord::new(
                     FaultCode::TorqueTimeout,
                     k,
                     None,
-                    now.saturating_sub(last_fresh_ns) as f64 * 1e-9,
+                    stale_s,
                     cfg.runtime.io.watchdog_s,
                 );
                 status.fault = fault;
                 status.watchdog = WatchdogState::Tripped as u8;
-            }
-            if status.watchdog == WatchdogState::Tripped as u8 {
-                // Safe state: zero torque until an explicit reset.
+                // Safe state: zero torque and the brakes in, until an explicit reset.
+                plant.set_brakes(true);
                 held = Vector3::zeros();
             }
         }

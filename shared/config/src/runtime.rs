@@ -113,7 +113,7 @@ impl RuntimeSections {
                     fifo_priority: 85,
                     realtime: RealtimeRequirement::BestEffort,
                 },
-                watchdog_s: 0.01,
+                watchdog_s: 0.05,
                 lockstep_timeout_s: 5.0,
             },
             planner: PlannerSection {

@@ -119,6 +119,7 @@ pub struct Plant {
     delay_line: [Vector3<f64>; MAX_TRANSPORT_DELAY + 1],
     delay_head: usize,
     last_applied: Vector3<f64>,
+    brakes: bool,
 }
 
 impl Plant {
@@ -159,6 +160,7 @@ impl Plant {
             delay_line: [Vector3::zeros(); MAX_TRANSPORT_DELAY + 1],
             delay_head: 0,
             last_applied: Vector3::zeros(),
+            brakes: false,
         })
     }
 
@@ -239,9 +241,27 @@ impl Plant {
         Ok(chol.solve(&rhs))
     }
 
+    /// Engages or releases the joint brakes. With the brakes in, the joints are held where they
+    /// are (rates zero) and no torque is applied: the drives' safe state after a quick stop.
+    pub fn set_brakes(&mut self, engaged: bool) {
+        self.brakes = engaged;
+        if engaged {
+            self.state.qdot = Vector3::zeros();
+        }
+    }
+
+    pub fn brakes_engaged(&self) -> bool {
+        self.brakes
+    }
+
     /// Advances from t_k to t_{k+1} under the torque command computed at t_k.
     pub fn step(&mut self, tau_cmd: &Vector3<f64>) -> Result<(), PlantError> {
         let saturated = self.saturate(tau_cmd)?;
+        if self.brakes {
+            self.last_applied = Vector3::zeros();
+            self.cycle += 1;
+            return Ok(());
+        }
         let delay = self.knobs.transport_delay_samples;
         let applied = if delay == 0 {
             saturated
@@ -372,6 +392,27 @@ mod tests {
             1,
             "a rejected command does not advance the plant"
         );
+    }
+
+    #[test]
+    fn brakes_hold_the_joints_and_apply_no_torque() {
+        let mut p = plant(PlantKnobs::PAPER);
+        for _ in 0..50 {
+            p.step(&Vector3::zeros()).unwrap();
+        }
+        assert!(p.state().qdot.norm() > 0.0, "falling without torque");
+        p.set_brakes(true);
+        let q = p.state().q;
+        for _ in 0..50 {
+            p.step(&Vector3::new(100.0, 100.0, 100.0)).unwrap();
+        }
+        assert_eq!(p.state().q, q);
+        assert_eq!(p.state().qdot, Vector3::zeros());
+        assert_eq!(*p.last_applied(), Vector3::zeros());
+        assert_eq!(p.cycle(), 100);
+        p.set_brakes(false);
+        p.step(&Vector3::zeros()).unwrap();
+        assert!(p.state().qdot.norm() > 0.0);
     }
 
     #[test]

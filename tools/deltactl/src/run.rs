@@ -94,6 +94,9 @@ struct RunReport {
     rms_torque_nm: serde_json::Value,
     deadline_misses: u64,
     late_torque_cycles: u64,
+    /// The I/O watchdog tripped (zero torque, brakes in): the rest of the run did not track.
+    watchdog_tripped: bool,
+    faults: Vec<String>,
     wake_latency_us: serde_json::Value,
     compute_us: serde_json::Value,
     steady_state_allocations: serde_json::Value,
@@ -231,6 +234,11 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
         rms_torque_nm: c["rms_torque_nm"].clone(),
         deadline_misses: c["deadline_misses"].as_u64().unwrap_or(0),
         late_torque_cycles: i["late_torque_cycles"].as_u64().unwrap_or(0),
+        watchdog_tripped: i["watchdog_tripped"].as_bool().unwrap_or(false),
+        faults: [("controller", &c), ("sim-io", &i)]
+            .iter()
+            .filter_map(|(who, s)| s["fault"].as_str().map(|f| format!("{who}: {f}")))
+            .collect(),
         wake_latency_us: c["wake_latency_us"].clone(),
         compute_us: c["compute_us"].clone(),
         steady_state_allocations: serde_json::json!({
