@@ -210,3 +210,142 @@ fn a_failed_process_makes_run_fail() {
         "{err}"
     );
 }
+
+#[test]
+fn after_kill_9_of_every_process_a_new_run_starts_cleanly() {
+    let sandbox = Sandbox::new("kill9");
+    let mut run = Command::new(bin_dir().join("deltactl"))
+        .arg("--config")
+        .arg(config_path())
+        .args(["run", "--no-log", "--clock", "realtime", "--duration", "30"])
+        .args(sandbox.ipc_args())
+        .arg("--out")
+        .arg(sandbox.out.join("first"))
+        .env("DELTA_RT_BIN_DIR", bin_dir())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait until the three processes are up, then kill every one of them, supervisor included.
+    let status = || {
+        let out = Command::new(bin_dir().join("deltactl"))
+            .arg("--config")
+            .arg(config_path())
+            .args(["status", "--json"])
+            .args(sandbox.ipc_args())
+            .output()
+            .unwrap();
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap_or_default()
+    };
+    let start = std::time::Instant::now();
+    let pids: Vec<i64> = loop {
+        let s = status();
+        let alive: Vec<i64> = s["processes"]
+            .as_array()
+            .map(|a| {
+                a.iter()
+                    .filter(|p| p["state"] == "alive")
+                    .filter_map(|p| p["pid"].as_i64())
+                    .collect()
+            })
+            .unwrap_or_default();
+        if alive.len() == 3 && s["controller"]["mode"] == "Tracking" {
+            break alive;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "cell did not come up: {s}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let _ = Command::new("kill")
+        .arg("-KILL")
+        .arg(run.id().to_string())
+        .status();
+    let _ = run.wait();
+    for pid in &pids {
+        let _ = Command::new("kill")
+            .arg("-KILL")
+            .arg(pid.to_string())
+            .status();
+    }
+    // The dead nodes are visible as dead until the next process cleans them up.
+    std::thread::sleep(Duration::from_millis(200));
+    let s = status();
+    assert!(
+        s["processes"]
+            .as_array()
+            .is_some_and(|a| a.iter().all(|p| p["state"] != "alive")),
+        "all killed: {s}"
+    );
+    let out = sandbox.deltactl_run(&[
+        "--no-log",
+        "--clock",
+        "lockstep",
+        "--duration",
+        "1",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "a new run after kill -9: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(r["cycles"], 2000);
+    let s = status();
+    assert!(
+        s["processes"].as_array().is_some_and(|a| a.is_empty()),
+        "dead nodes were cleaned up: {s}"
+    );
+}
+
+#[test]
+fn a_torque_limit_breach_is_a_controlled_stop_with_the_reason_published() {
+    // A torque limit below the gravity load (≈ 18 N·m) keeps the command saturated: after
+    // [controller].max_saturated_cycles the controller stops, and the I/O watchdog brakes.
+    let sandbox = Sandbox::new("torque-limit");
+    let text = std::fs::read_to_string(config_path()).unwrap();
+    let weak = text.replacen("torque_limit_nm = 100.0", "torque_limit_nm = 10.0", 1);
+    assert_ne!(
+        weak, text,
+        "the shipped config sets torque_limit_nm = 100.0"
+    );
+    let config = sandbox.out.join("weak.toml");
+    std::fs::write(&config, weak).unwrap();
+    let out = Command::new(bin_dir().join("deltactl"))
+        .arg("--config")
+        .arg(&config)
+        .args([
+            "run",
+            "--no-log",
+            "--clock",
+            "realtime",
+            "--duration",
+            "1",
+            "--json",
+        ])
+        .args(sandbox.ipc_args())
+        .arg("--out")
+        .arg(sandbox.out.join("run"))
+        .env("DELTA_RT_BIN_DIR", bin_dir())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let faults = r["faults"].to_string();
+    assert!(
+        faults.contains("TorqueLimit"),
+        "the stop names its reason: {r}"
+    );
+    assert_eq!(
+        r["watchdog_tripped"], true,
+        "no torque after the stop: the drives brake: {r}"
+    );
+    let c = read_json(&sandbox.out.join("run/delta-controller.json"));
+    assert!(c["fault"].as_str().unwrap().contains("TorqueLimit"), "{c}");
+}

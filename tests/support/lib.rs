@@ -33,6 +33,7 @@ pub fn bin_dir() -> PathBuf {
         "delta-controller",
         "delta-sim-io",
         "delta-planner",
+        "delta-logger",
     ] {
         assert!(
             dir.join(name).is_file(),

@@ -6,7 +6,7 @@ pub mod ring;
 pub use ring::{ChunkVerdict, SetpointRing};
 
 use delta_control::{ControlError, ControlLaw, Controller, Diagnostics};
-use delta_protocol::JointSetpoint;
+use delta_protocol::{JointSetpoint, SetpointChunk};
 use delta_robot::{JointReference, PlantState, Vector3};
 use delta_sim::TrackingStats;
 
@@ -15,8 +15,32 @@ use delta_sim::TrackingStats;
 pub enum ReferenceSource {
     /// The planner's setpoint for this very cycle.
     Planner,
-    /// No setpoint for this cycle: the last reference, held at rest.
+    /// The setpoints ran out: the last reference brought to rest with bounded deceleration.
+    RunningOut,
+    /// At rest on the last reference (or on the measured position before any setpoint).
     Hold,
+}
+
+/// How the controller leaves a planner's stream and takes up the next one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HandoverLimits {
+    /// Deceleration that brings the reference to rest when the setpoints run out [rad/s²].
+    pub deceleration_radps2: f64,
+    /// Largest position jump accepted when a new stream starts [rad].
+    pub position_tolerance_rad: f64,
+    /// Largest velocity jump accepted when a new stream starts [rad/s].
+    pub velocity_tolerance_radps: f64,
+}
+
+/// Why the last stream switch was refused, for the status.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Discontinuity {
+    pub cycle: u64,
+    pub joint: usize,
+    /// Position (or velocity) jump and its tolerance.
+    pub jump: f64,
+    pub tolerance: f64,
+    pub is_velocity: bool,
 }
 
 /// What one control step produced.
@@ -27,15 +51,43 @@ pub struct StepOutput {
     pub reference: JointReference,
     pub source: ReferenceSource,
     pub diagnostics: Diagnostics,
+    /// Whether the law's command exceeded the torque limit on some joint (and was clamped).
+    pub saturated: bool,
 }
 
 /// The law, the torque limit, the reference bookkeeping and the tracking statistics.
 pub struct ControllerCore {
     law: Controller,
+    period_s: f64,
     torque_limit_nm: f64,
+    limits: HandoverLimits,
     ring: SetpointRing,
     last_reference: Option<JointReference>,
+    /// Whether the last reference came from a planner (a later stream must then be continuous).
+    tracked_a_stream: bool,
+    last_source: ReferenceSource,
+    refused: Option<Discontinuity>,
+    /// Epoch of the planner whose stream is buffered (0: none yet).
+    stream_epoch: u64,
+    /// Epoch of the planner taken over from last: its late chunks are dropped.
+    retired_epoch: u64,
+    /// Epoch of the planner whose stream was refused last: none of its chunks is taken again, so
+    /// it cannot crowd out a planner that does start where the reference is.
+    refused_epoch: u64,
     stats: TrackingStats,
+}
+
+/// What became of one chunk offered by a planner.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Offer {
+    /// Buffered; `handover` when it came from a new planner continuing the stream.
+    Accepted { handover: bool },
+    /// From a planner that has been taken over from: dropped without effect.
+    Ignored,
+    /// Not buffered, with the ring's reason.
+    Rejected(ChunkVerdict),
+    /// A new planner's chunk that does not continue the buffered stream.
+    Discontinuous(Discontinuity),
 }
 
 pub fn reference_of(p: &JointSetpoint) -> JointReference {
@@ -47,14 +99,155 @@ pub fn reference_of(p: &JointSetpoint) -> JointReference {
 }
 
 impl ControllerCore {
-    pub fn new(law: Controller, torque_limit_nm: f64) -> Self {
+    pub fn new(
+        law: Controller,
+        period_s: f64,
+        torque_limit_nm: f64,
+        limits: HandoverLimits,
+    ) -> Self {
         Self {
             law,
+            period_s,
             torque_limit_nm,
+            limits,
             ring: SetpointRing::new(),
             last_reference: None,
+            tracked_a_stream: false,
+            last_source: ReferenceSource::Hold,
+            refused: None,
+            stream_epoch: 0,
+            retired_epoch: 0,
+            refused_epoch: 0,
             stats: TrackingStats::new(),
         }
+    }
+
+    /// Epoch of the planner whose stream is buffered (0 before any).
+    pub fn stream_epoch(&self) -> u64 {
+        self.stream_epoch
+    }
+
+    /// Offers a validated chunk. The planner of the buffered stream extends it; another planner
+    /// takes over only by continuing it (its first setpoint continuous with the buffered one of
+    /// that cycle, or with the last one extrapolated by one period); once the stream has run out
+    /// any planner may start a new one, whose continuity `step` checks when it takes it up.
+    pub fn offer(&mut self, chunk: &SetpointChunk) -> Offer {
+        let epoch = chunk.header.epoch;
+        if self.is_retired(epoch) {
+            return Offer::Ignored;
+        }
+        if epoch != self.stream_epoch && !self.ring.is_empty() {
+            let first = chunk.first_cycle;
+            let own = match self.ring.get(first) {
+                Some(p) => Some(reference_of(p)),
+                None if first == self.ring.end() => self.ring.get(first - 1).map(|p| {
+                    let r = reference_of(p);
+                    JointReference {
+                        q: r.q + r.qdot * self.period_s,
+                        ..r
+                    }
+                }),
+                None => None,
+            };
+            let Some(own) = own else {
+                return Offer::Rejected(ChunkVerdict::Gap {
+                    expected: self.ring.end(),
+                    first,
+                });
+            };
+            let candidate = reference_of(&chunk.points[0]);
+            if let Some(d) = self.continuity(first, &candidate, &own) {
+                return Offer::Discontinuous(d);
+            }
+            return match self.ring.insert(chunk) {
+                ChunkVerdict::Accepted => {
+                    self.retired_epoch = self.stream_epoch;
+                    self.stream_epoch = epoch;
+                    Offer::Accepted { handover: true }
+                }
+                other => Offer::Rejected(other),
+            };
+        }
+        match self.ring.insert(chunk) {
+            ChunkVerdict::Accepted => {
+                self.stream_epoch = epoch;
+                Offer::Accepted { handover: false }
+            }
+            other => Offer::Rejected(other),
+        }
+    }
+
+    fn is_retired(&self, epoch: u64) -> bool {
+        epoch != 0 && (epoch == self.retired_epoch || epoch == self.refused_epoch)
+    }
+
+    /// The last refused stream switch, if any.
+    pub fn refused(&self) -> Option<&Discontinuity> {
+        self.refused.as_ref()
+    }
+
+    /// The reference of cycle `k` when no planner provides one: the previous reference brought to
+    /// rest joint by joint with the configured deceleration, then held.
+    fn internal_reference(&self, measured: &PlantState) -> (JointReference, ReferenceSource) {
+        let Some(prev) = self.last_reference else {
+            let rest = JointReference {
+                q: measured.q,
+                qdot: Vector3::zeros(),
+                qddot: Vector3::zeros(),
+            };
+            return (rest, ReferenceSource::Hold);
+        };
+        if prev.qdot == Vector3::zeros() {
+            let rest = JointReference {
+                q: prev.q,
+                qdot: Vector3::zeros(),
+                qddot: Vector3::zeros(),
+            };
+            return (rest, ReferenceSource::Hold);
+        }
+        let ts = self.period_s;
+        let dv = self.limits.deceleration_radps2 * ts;
+        let qdot = prev.qdot.map(|v| v - v.signum() * v.abs().min(dv));
+        let q = prev.q + (prev.qdot + qdot) * (0.5 * ts);
+        let qddot = (qdot - prev.qdot) / ts;
+        (
+            JointReference { q, qdot, qddot },
+            ReferenceSource::RunningOut,
+        )
+    }
+
+    /// Whether a new stream's first setpoint is continuous with the reference the controller
+    /// would use instead.
+    fn continuity(
+        &self,
+        k: u64,
+        candidate: &JointReference,
+        own: &JointReference,
+    ) -> Option<Discontinuity> {
+        let l = &self.limits;
+        for joint in 0..3 {
+            let dq = (candidate.q[joint] - own.q[joint]).abs();
+            if dq.is_nan() || dq > l.position_tolerance_rad {
+                return Some(Discontinuity {
+                    cycle: k,
+                    joint,
+                    jump: dq,
+                    tolerance: l.position_tolerance_rad,
+                    is_velocity: false,
+                });
+            }
+            let dv = (candidate.qdot[joint] - own.qdot[joint]).abs();
+            if dv.is_nan() || dv > l.velocity_tolerance_radps {
+                return Some(Discontinuity {
+                    cycle: k,
+                    joint,
+                    jump: dv,
+                    tolerance: l.velocity_tolerance_radps,
+                    is_velocity: true,
+                });
+            }
+        }
+        None
     }
 
     pub fn ring(&self) -> &SetpointRing {
@@ -73,32 +266,274 @@ impl ControllerCore {
     /// one held at rest, or the measured position at rest before any setpoint), compute, saturate,
     /// post-update. The same calls, in the same order, as `delta_sim::run`.
     pub fn step(&mut self, k: u64, measured: &PlantState) -> Result<StepOutput, ControlError> {
-        let (reference, source) = match self.ring.get(k) {
+        let (mut reference, mut source) = match self.ring.get(k) {
             Some(p) => (reference_of(p), ReferenceSource::Planner),
-            None => {
-                let q = self.last_reference.map_or(measured.q, |r| r.q);
-                (
-                    JointReference {
-                        q,
-                        qdot: Vector3::zeros(),
-                        qddot: Vector3::zeros(),
-                    },
-                    ReferenceSource::Hold,
-                )
-            }
+            None => self.internal_reference(measured),
         };
+        // Taking up a new stream after the last one ran out: only if it starts where the
+        // reference is; otherwise refuse it and keep bringing the robot to rest.
+        // The same holds for a controller (re)started into a running cell (k > 0): it must not
+        // jump onto a stream that is elsewhere. Only a fresh cell's first stream, at k = 0, is
+        // taken as it comes (the I/O process put the robot at its start).
+        if source == ReferenceSource::Planner
+            && self.last_source != ReferenceSource::Planner
+            && (self.tracked_a_stream || k > 0)
+        {
+            let (own, own_source) = self.internal_reference(measured);
+            if let Some(d) = self.continuity(k, &reference, &own) {
+                self.refused = Some(d);
+                self.refused_epoch = self.stream_epoch;
+                self.stream_epoch = 0;
+                self.ring.clear_from(k);
+                reference = own;
+                source = own_source;
+            } else {
+                self.refused = None;
+            }
+        }
         let tau_cmd = self.law.compute(measured, &reference)?;
         let limit = self.torque_limit_nm;
         let tau = tau_cmd.map(|t| t.clamp(-limit, limit));
+        let saturated = tau != tau_cmd;
         self.law.post_update(&tau_cmd, &tau);
         self.ring.consumed_through(k);
         self.last_reference = Some(reference);
+        self.last_source = source;
+        self.tracked_a_stream |= source == ReferenceSource::Planner;
         self.stats.add(&(measured.q - reference.q), &tau);
         Ok(StepOutput {
             tau,
             reference,
             source,
             diagnostics: self.law.diagnostics(),
+            saturated,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use delta_control::{ControllerKind, GainProfile};
+    use delta_protocol::{Epoch, Header, SetpointChunk};
+    use delta_robot::{DeltaModel, Geometry, MassParams};
+
+    const TS: f64 = 0.0005;
+    const LIMITS: HandoverLimits = HandoverLimits {
+        deceleration_radps2: 20.0,
+        position_tolerance_rad: 1e-3,
+        velocity_tolerance_radps: 1e-2,
+    };
+
+    fn core() -> ControllerCore {
+        let model = DeltaModel::new(Geometry::RL5, &MassParams::RL5, 0.0);
+        let law = Controller::new(ControllerKind::Pid, &GainProfile::RECOMMENDED, model, TS);
+        ControllerCore::new(law, TS, 100.0, LIMITS)
+    }
+
+    /// A chunk moving every joint at `v` rad/s from `q0` at cycle `first`.
+    fn moving(first: u64, q0: f64, v: f64) -> SetpointChunk {
+        let mut c = SetpointChunk::empty(Header::new(0, 1, Epoch::from_raw(3).unwrap()), first);
+        c.count = 32;
+        for (i, p) in c.points.iter_mut().enumerate() {
+            let q = q0 + v * i as f64 * TS;
+            *p = JointSetpoint {
+                q: [q; 3],
+                qdot: [v; 3],
+                qddot: [0.0; 3],
+            };
+        }
+        c
+    }
+
+    fn state(q: f64) -> PlantState {
+        PlantState {
+            q: Vector3::repeat(q),
+            qdot: Vector3::zeros(),
+        }
+    }
+
+    #[test]
+    fn a_stream_that_runs_out_is_brought_to_rest_with_bounded_deceleration() {
+        let mut c = core();
+        assert_eq!(
+            c.ring_mut().insert(&moving(0, 0.3, 0.5)),
+            ChunkVerdict::Accepted
+        );
+        let mut k = 0;
+        let mut last = None;
+        while k < 32 {
+            let out = c.step(k, &state(0.3)).unwrap();
+            assert_eq!(out.source, ReferenceSource::Planner);
+            last = Some(out.reference);
+            k += 1;
+        }
+        let mut prev = last.unwrap();
+        let mut saw_running_out = false;
+        loop {
+            let out = c.step(k, &state(0.3)).unwrap();
+            let r = out.reference;
+            let accel = (r.qdot - prev.qdot).amax() / TS;
+            assert!(
+                accel <= LIMITS.deceleration_radps2 * (1.0 + 1e-9),
+                "deceleration {accel}"
+            );
+            assert!(r.qdot.iter().all(|v| *v >= 0.0), "never reverses");
+            prev = r;
+            k += 1;
+            match out.source {
+                ReferenceSource::RunningOut => saw_running_out = true,
+                ReferenceSource::Hold => break,
+                ReferenceSource::Planner => panic!("no planner any more"),
+            }
+            assert!(
+                k < 1000,
+                "comes to rest: 0.5 rad/s at 20 rad/s² takes 50 cycles"
+            );
+        }
+        assert!(saw_running_out);
+        assert_eq!(prev.qdot, Vector3::zeros());
+        // Held from now on, where it stopped.
+        let held = c.step(k, &state(0.3)).unwrap();
+        assert_eq!(held.source, ReferenceSource::Hold);
+        assert_eq!(held.reference.q, prev.q);
+    }
+
+    #[test]
+    fn a_new_stream_must_start_where_the_reference_is() {
+        let mut c = core();
+        c.offer(&moving(0, 0.3, 0.0));
+        for k in 0..40 {
+            c.step(k, &state(0.3)).unwrap();
+        }
+        // Holding at 0.3 rad. A stream starting 0.05 rad away (another planner) is refused.
+        let mut jumpy = moving(40, 0.35, 0.0);
+        jumpy.header = Header::new(0, 1, Epoch::from_raw(5).unwrap());
+        assert_eq!(c.offer(&jumpy), Offer::Accepted { handover: false });
+        let out = c.step(40, &state(0.3)).unwrap();
+        assert_eq!(out.source, ReferenceSource::Hold);
+        let d = c.refused().copied().expect("refused");
+        assert!(!d.is_velocity && (d.jump - 0.05).abs() < 1e-12 && d.cycle == 40);
+        assert_eq!(out.reference.q, Vector3::repeat(0.3));
+        // One starting at the held position is taken up (from another planner: the refused one
+        // is not listened to any more).
+        let mut again = moving(41, 0.3, 0.0);
+        again.header = jumpy.header;
+        assert_eq!(c.offer(&again), Offer::Ignored);
+        let mut other = moving(41, 0.3, 0.0);
+        other.header = Header::new(0, 1, Epoch::from_raw(9).unwrap());
+        assert_eq!(c.offer(&other), Offer::Accepted { handover: false });
+        let out = c.step(41, &state(0.3)).unwrap();
+        assert_eq!(out.source, ReferenceSource::Planner);
+        assert!(c.refused().is_none());
+    }
+
+    fn with_epoch(mut c: SetpointChunk, epoch: u64) -> SetpointChunk {
+        c.header = Header::new(0, 1, Epoch::from_raw(epoch).unwrap());
+        c
+    }
+
+    #[test]
+    fn a_successor_takes_over_only_by_continuing_the_stream() {
+        let mut c = core();
+        assert_eq!(
+            c.offer(&with_epoch(moving(0, 0.3, 0.2), 1)),
+            Offer::Accepted { handover: false }
+        );
+        for k in 0..10 {
+            c.step(k, &state(0.3)).unwrap();
+        }
+        // A planner with another plan for the buffered cycles is refused.
+        let other = with_epoch(moving(16, 0.4, 0.2), 2);
+        assert!(matches!(c.offer(&other), Offer::Discontinuous(_)));
+        assert_eq!(c.stream_epoch(), 1);
+        // The successor continuing the stream (overlapping, same plan) takes over.
+        let successor = with_epoch(moving(16, 0.3 + 0.2 * 16.0 * TS, 0.2), 3);
+        assert_eq!(c.offer(&successor), Offer::Accepted { handover: true });
+        assert_eq!(c.stream_epoch(), 3);
+        // The retired predecessor's late chunks are dropped.
+        assert_eq!(
+            c.offer(&with_epoch(moving(32, 0.3 + 0.2 * 32.0 * TS, 0.2), 1)),
+            Offer::Ignored
+        );
+        // Continuing at the very end works too (extrapolated by one period).
+        let end = c.ring().end();
+        let next = with_epoch(moving(end, 0.3 + 0.2 * end as f64 * TS, 0.2), 4);
+        assert_eq!(c.offer(&next), Offer::Accepted { handover: true });
+    }
+
+    #[test]
+    fn only_a_fresh_cells_first_stream_is_taken_as_it_comes() {
+        // At k = 0 of a fresh cell the first stream is taken even away from the robot.
+        let mut c = core();
+        c.offer(&moving(0, 0.3, 0.1));
+        let out = c.step(0, &state(0.2)).unwrap();
+        assert_eq!(out.source, ReferenceSource::Planner);
+        // A controller started into a running cell holds where the robot is and refuses a
+        // stream that is elsewhere.
+        let mut late = core();
+        let out = late.step(500, &state(0.2)).unwrap();
+        assert_eq!(
+            (out.source, out.reference.q),
+            (ReferenceSource::Hold, Vector3::repeat(0.2))
+        );
+        late.offer(&moving(501, 0.3, 0.1));
+        let out = late.step(501, &state(0.2)).unwrap();
+        assert_eq!(out.source, ReferenceSource::Hold);
+        assert!(late.refused().is_some());
+    }
+}
+
+#[cfg(test)]
+mod recovery_tests {
+    use super::*;
+    use delta_control::{ControllerKind, GainProfile};
+    use delta_protocol::{Epoch, Header, SetpointChunk};
+    use delta_robot::{DeltaModel, Geometry, MassParams};
+
+    #[test]
+    fn after_a_run_out_a_new_stream_ahead_of_time_is_taken_up() {
+        let ts = 0.0005;
+        let model = DeltaModel::new(Geometry::RL5, &MassParams::RL5, 0.0);
+        let law = Controller::new(ControllerKind::Pid, &GainProfile::RECOMMENDED, model, ts);
+        let limits = HandoverLimits {
+            deceleration_radps2: 20.0,
+            position_tolerance_rad: 1e-3,
+            velocity_tolerance_radps: 1e-2,
+        };
+        let mut c = ControllerCore::new(law, ts, 100.0, limits);
+        let chunk = |first: u64, q: f64, epoch: u64| {
+            let mut ch =
+                SetpointChunk::empty(Header::new(0, 1, Epoch::from_raw(epoch).unwrap()), first);
+            ch.count = 32;
+            for p in ch.points.iter_mut() {
+                *p = JointSetpoint::at_rest([q; 3]);
+            }
+            ch
+        };
+        let st = PlantState {
+            q: Vector3::repeat(0.3),
+            qdot: Vector3::zeros(),
+        };
+        assert_eq!(
+            c.offer(&chunk(0, 0.3, 1)),
+            Offer::Accepted { handover: false }
+        );
+        for k in 0..100 {
+            c.step(k, &st).unwrap();
+        }
+        // Ran out at 32, holding since. A new planner starts 40 cycles ahead, at the held pose.
+        assert_eq!(
+            c.offer(&chunk(140, 0.3, 2)),
+            Offer::Accepted { handover: false }
+        );
+        for k in 100..140 {
+            assert_eq!(
+                c.step(k, &st).unwrap().source,
+                ReferenceSource::Hold,
+                "cycle {k}"
+            );
+        }
+        assert_eq!(c.step(140, &st).unwrap().source, ReferenceSource::Planner);
     }
 }

@@ -9,7 +9,7 @@ use clap::Parser;
 use delta_alloc_counter::CountingAllocator;
 use delta_config::WakeMode;
 use delta_control::{Controller, ControllerKind};
-use delta_controller::{ChunkVerdict, ControllerCore, ReferenceSource};
+use delta_controller::{ChunkVerdict, ControllerCore, HandoverLimits, Offer, ReferenceSource};
 use delta_protocol::services::{self, IO_DEAD, IO_STOPPED, STATE_READY, TORQUE_READY};
 use delta_protocol::{
     ControlLaw as WireLaw, ControllerMode, ControllerStatus, Epoch, FaultCode, FaultRecord, Header,
@@ -31,6 +31,8 @@ static ALLOCATOR: CountingAllocator = CountingAllocator;
 /// Cycles after the first state before allocations are counted: the first sends and receives
 /// connect to their peers, which allocates inside iceoryx2.
 const WARM_UP_CYCLES: u64 = 1000;
+/// While a lockstep controller waits for setpoints it re-publishes its status this often.
+const STATUS_REPUBLISH: Duration = Duration::from_millis(50);
 
 #[derive(Parser, Debug)]
 #[command(
@@ -126,6 +128,10 @@ struct Summary {
     hold_cycles: u64,
     rejected_states: u64,
     rejected_chunks: u64,
+    /// New planner streams refused because they did not start where the reference was.
+    refused_streams: u64,
+    /// Planner hand-overs (a successor continuing the stream).
+    handovers: u64,
     wake_latency_us: LatencyUs,
     compute_us: LatencyUs,
     /// From the I/O process publishing state k to this process publishing torque k.
@@ -136,6 +142,10 @@ struct Summary {
     counted_cycles: u64,
     realtime_degraded: bool,
     debug_build: bool,
+    /// `deltactl doctor`'s verdict on this machine at start (fast checks, no latency probe).
+    machine_verdict: delta_doctor::Verdict,
+    /// Names of the machine checks that were not ok.
+    machine_issues: Vec<String>,
     fault: Option<String>,
 }
 
@@ -191,8 +201,21 @@ fn run(args: Args) -> Result<()> {
     let gains = cfg.profile(&args.profile).context("--profile")?;
     let model = DeltaModel::new(cfg.robot.geometry, &cfg.robot.mass, 0.0);
     let law = Controller::new(args.controller.kind(), gains, model, period_s);
-    let mut core = ControllerCore::new(law, cfg.cell.torque_limit_nm);
+    let c = &cfg.runtime.controller;
+    let limits = HandoverLimits {
+        deceleration_radps2: c.hold_deceleration_radps2,
+        position_tolerance_rad: c.continuity_position_rad,
+        velocity_tolerance_radps: c.continuity_velocity_radps,
+    };
+    let mut core = ControllerCore::new(law, period_s, cfg.cell.torque_limit_nm, limits);
     let debug_build = delta_rt_support::warn_if_debug_build("delta-controller");
+    // The fast checks of `deltactl doctor` (no latency probe): a degraded machine is logged and
+    // reported in the summary, never silent. (The status sample has no field for it yet.)
+    let machine = delta_doctor::run_fast_checks(
+        &delta_doctor::SystemView::host(),
+        &delta_doctor::Target::for_controller(cfg),
+    );
+    machine.log("delta-controller", args.clock != ClockArg::Lockstep);
 
     let node = cell.node("controller")?;
     let state_sub = services::joint_state(&node, &cell.name)?
@@ -279,6 +302,16 @@ fn run(args: Args) -> Result<()> {
     let mut hold_cycles: u64 = 0;
     let mut rejected_states: u64 = 0;
     let mut rejected_chunks: u64 = 0;
+    let mut refused_streams: u64 = 0;
+    let mut handovers: u64 = 0;
+    let mut waited_for_setpoints = Duration::ZERO;
+    let mut bad_in_a_row: u32 = 0;
+    let mut bad_chunks_in_a_row: u32 = 0;
+    let mut saturated_in_a_row: u32 = 0;
+    let max_bad = cfg.runtime.controller.max_consecutive_bad_samples;
+    let max_saturated = cfg.runtime.controller.max_saturated_cycles;
+    let kin = *model.kinematics();
+    let limits_cfg = cfg.robot.limits;
     let mut consecutive_misses: u32 = 0;
     let mut fault = FaultRecord::NONE;
     let mut verdict = PlannerVerdict::NoPlanner;
@@ -290,10 +323,16 @@ fn run(args: Args) -> Result<()> {
         if shutdown::requested() {
             break;
         }
-        // Wait for the state of the next cycle.
+        // Wait for the state of the next cycle. A running lockstep clock may pause (waiting for a
+        // pacing logger): wall time between its cycles means nothing, so only its own timeout
+        // counts there; before the first cycle the short wait paces the re-announcements.
+        let state_timeout = match lockstep && cycles > 0 {
+            true => lockstep_timeout,
+            false => stale_timeout,
+        };
         let event = match wake {
             WakeMode::Event => {
-                wait_event(&state_ready, stale_timeout).context("waiting on io/state_ready")?
+                wait_event(&state_ready, state_timeout).context("waiting on io/state_ready")?
             }
             WakeMode::Spin => spin_for_state(&state_sub, &state_ready, stale_timeout)?,
         };
@@ -319,14 +358,14 @@ fn run(args: Args) -> Result<()> {
                         FaultCode::StaleState,
                         status.header.cycle,
                         None,
-                        stale_timeout.as_secs_f64(),
-                        stale_timeout.as_secs_f64(),
+                        state_timeout.as_secs_f64(),
+                        state_timeout.as_secs_f64(),
                     );
                     status.fault = fault;
                     status.mode = ControllerMode::Stopped as u8;
                     publish(&status_pub, &status)?;
                     tracing::error!(
-                        "no fresh joint state for {stale_timeout:?}: stopped commanding"
+                        "no fresh joint state for {state_timeout:?}: stopped commanding"
                     );
                 }
                 continue;
@@ -343,8 +382,21 @@ fn run(args: Args) -> Result<()> {
         let wake_ns = monotonic_ns();
         if state.validate().is_err() {
             rejected_states += 1;
+            bad_in_a_row += 1;
+            if bad_in_a_row >= max_bad && !fault.is_fault() {
+                fault = FaultRecord::new(
+                    FaultCode::InvalidSample,
+                    status.header.cycle,
+                    None,
+                    f64::NAN,
+                    f64::from(max_bad),
+                );
+                stop(&mut status, fault, "invalid joint state samples in a row");
+                publish(&status_pub, &status)?;
+            }
             continue;
         }
+        bad_in_a_row = 0;
         let k = state.header.cycle;
 
         // Setpoints: everything published so far; in lockstep, wait for the one of this cycle.
@@ -364,18 +416,36 @@ fn run(args: Args) -> Result<()> {
                 if chunk.validate().is_err() {
                     rejected_chunks += 1;
                     verdict = PlannerVerdict::RejectedInvalid;
+                    bad_chunks_in_a_row += 1;
+                    if bad_chunks_in_a_row >= max_bad && !fault.is_fault() {
+                        fault = FaultRecord::new(
+                            FaultCode::InvalidSample,
+                            k,
+                            None,
+                            f64::NAN,
+                            f64::from(max_bad),
+                        );
+                        stop(&mut status, fault, "invalid setpoint chunks in a row");
+                    }
                     continue;
                 }
-                match core.ring_mut().insert(&chunk) {
-                    ChunkVerdict::Accepted => {
+                bad_chunks_in_a_row = 0;
+                match core.offer(&chunk) {
+                    Offer::Accepted { handover } => {
                         verdict = PlannerVerdict::Accepted;
                         planner_epoch = chunk.header.epoch;
+                        handovers += u64::from(handover);
                     }
-                    ChunkVerdict::Gap { .. } => {
+                    Offer::Ignored => {}
+                    Offer::Discontinuous(_) => {
+                        rejected_chunks += 1;
+                        verdict = PlannerVerdict::RejectedDiscontinuous;
+                    }
+                    Offer::Rejected(ChunkVerdict::Gap { .. }) => {
                         rejected_chunks += 1;
                         verdict = PlannerVerdict::RejectedGap;
                     }
-                    ChunkVerdict::Late { .. } | ChunkVerdict::TooFarAhead { .. } => {
+                    Offer::Rejected(_) => {
                         rejected_chunks += 1;
                         verdict = PlannerVerdict::RejectedLate;
                     }
@@ -387,15 +457,21 @@ fn run(args: Args) -> Result<()> {
             else {
                 break;
             };
-            match wait_event(listener, lockstep_timeout)
+            // Wait in short slices and re-publish the status meanwhile, so that a planner started
+            // now (a successor or a replacement) sees where the controller is.
+            match wait_event(listener, STATUS_REPUBLISH)
                 .context("waiting on plan/setpoints_ready")?
             {
-                Some(_) => {}
+                Some(_) => waited_for_setpoints = Duration::ZERO,
                 None => {
-                    stop_reason = Some(format!(
-                        "lockstep: no setpoint for cycle {k} within {lockstep_timeout:?}"
-                    ));
-                    break 'cycles;
+                    waited_for_setpoints += STATUS_REPUBLISH;
+                    publish(&status_pub, &status)?;
+                    if waited_for_setpoints >= lockstep_timeout {
+                        stop_reason = Some(format!(
+                            "lockstep: no setpoint for cycle {k} within {lockstep_timeout:?}"
+                        ));
+                        break 'cycles;
+                    }
                 }
             }
             if shutdown::requested() {
@@ -412,6 +488,17 @@ fn run(args: Args) -> Result<()> {
             q: state.q.into(),
             qdot: state.qdot.into(),
         };
+        // Limits are a controlled stop with the reason published, never a silent clamp.
+        if let Some(f) = limit_fault(&kin, &limits_cfg, &measured, k) {
+            fault = f;
+            stop(
+                &mut status,
+                fault,
+                "a joint or singularity limit was breached",
+            );
+            publish(&status_pub, &status)?;
+            continue;
+        }
         let out = match core.step(k, &measured) {
             Ok(o) => o,
             Err(e) => {
@@ -423,6 +510,28 @@ fn run(args: Args) -> Result<()> {
                 continue;
             }
         };
+        saturated_in_a_row = if out.saturated {
+            saturated_in_a_row + 1
+        } else {
+            0
+        };
+        if saturated_in_a_row >= max_saturated {
+            let peak = (0..3).map(|j| out.tau[j].abs()).fold(0.0, f64::max);
+            fault = FaultRecord::new(
+                FaultCode::TorqueLimit,
+                k,
+                None,
+                peak,
+                cfg.cell.torque_limit_nm,
+            );
+            stop(
+                &mut status,
+                fault,
+                "the torque command stayed at the torque limit",
+            );
+            publish(&status_pub, &status)?;
+            continue;
+        }
         let torque = TorqueCommand::new(
             Header::new(k, monotonic_ns(), epoch),
             state.header.epoch,
@@ -445,7 +554,7 @@ fn run(args: Args) -> Result<()> {
         } else {
             stats.record(wake_latency, compute, 0);
         }
-        if out.source == ReferenceSource::Hold {
+        if out.source != ReferenceSource::Planner {
             hold_cycles += 1;
         }
         if let Some(t) = trace.as_mut() {
@@ -473,8 +582,16 @@ fn run(args: Args) -> Result<()> {
         status.planner_verdict = verdict as u8;
         status.mode = match out.source {
             ReferenceSource::Planner => ControllerMode::Tracking,
+            ReferenceSource::RunningOut => ControllerMode::RunningOut,
             ReferenceSource::Hold => ControllerMode::Holding,
         } as u8;
+        if let Some(d) = core.refused().filter(|d| d.cycle == k) {
+            // A new stream did not start where the reference is: refused, the robot keeps
+            // coming to rest. The status says by how much.
+            verdict = PlannerVerdict::RejectedDiscontinuous;
+            refused_streams += 1;
+            let _ = d;
+        }
         if max_misses > 0 && consecutive_misses >= max_misses {
             fault = FaultRecord::new(
                 FaultCode::DeadlineMiss,
@@ -519,6 +636,8 @@ fn run(args: Args) -> Result<()> {
         hold_cycles,
         rejected_states,
         rejected_chunks,
+        refused_streams,
+        handovers,
         wake_latency_us: s.wake_latency.into(),
         compute_us: s.compute.into(),
         state_to_torque_us: state_to_torque.summary().into(),
@@ -527,6 +646,8 @@ fn run(args: Args) -> Result<()> {
         counted_cycles,
         realtime_degraded: rt.is_degraded(),
         debug_build,
+        machine_verdict: machine.verdict,
+        machine_issues: machine.not_ok(),
         fault: fault
             .is_fault()
             .then(|| format!("{:?} at cycle {}", fault.fault_code(), fault.cycle))
@@ -577,5 +698,78 @@ fn spin_for_state(
                 .map_err(|e| anyhow::anyhow!("io/state_ready: {e:?}"));
         }
         std::hint::spin_loop();
+    }
+}
+
+/// A controlled stop: no torque from now on (the I/O watchdog then brings the drives to their
+/// safe state), the reason in the status. Logged once; never reached in a healthy cycle.
+fn stop(status: &mut ControllerStatus, fault: FaultRecord, why: &str) {
+    status.fault = fault;
+    status.mode = ControllerMode::Stopped as u8;
+    tracing::error!(cycle = fault.cycle, code = ?fault.fault_code(), value = fault.value, limit = fault.limit, "controlled stop: {why}");
+}
+
+/// The first breached limit of spec §2.6 at the measured state, as a fault record.
+fn limit_fault(
+    kin: &delta_robot::DeltaKinematics,
+    limits: &delta_robot::WorkspaceLimits,
+    measured: &PlantState,
+    k: u64,
+) -> Option<FaultRecord> {
+    use delta_robot::LimitViolation as V;
+    let terms = match kin.terms(&measured.q) {
+        Ok(t) => t,
+        Err(_) => {
+            return Some(FaultRecord::new(
+                FaultCode::Singularity,
+                k,
+                None,
+                0.0,
+                limits.min_mu_ii,
+            ));
+        }
+    };
+    let j = |joint: usize| Some(joint as u8);
+    match limits.check(&terms, &measured.qdot, kin.geometry()) {
+        Ok(_) => None,
+        Err(V::JointPosition {
+            joint,
+            value,
+            min,
+            max,
+        }) => {
+            let limit = if value < min { min } else { max };
+            Some(FaultRecord::new(
+                FaultCode::PositionLimit,
+                k,
+                j(joint),
+                value,
+                limit,
+            ))
+        }
+        Err(V::JointRate { joint, value, max }) => Some(FaultRecord::new(
+            FaultCode::VelocityLimit,
+            k,
+            j(joint),
+            value,
+            max,
+        )),
+        Err(V::SerialMeasure { value, min }) | Err(V::ParallelMeasure { value, min }) => Some(
+            FaultRecord::new(FaultCode::Singularity, k, None, value, min),
+        ),
+        Err(V::Condition { value, max }) => Some(FaultRecord::new(
+            FaultCode::Singularity,
+            k,
+            None,
+            value,
+            max,
+        )),
+        Err(V::Kinematics(_)) => Some(FaultRecord::new(
+            FaultCode::Singularity,
+            k,
+            None,
+            0.0,
+            limits.min_mu_ii,
+        )),
     }
 }

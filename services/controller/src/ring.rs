@@ -106,6 +106,13 @@ impl SetpointRing {
         (k >= self.start && k < self.end).then(|| &self.points[(k % RING_CAPACITY as u64) as usize])
     }
 
+    /// Discards everything buffered from cycle `k` on (a refused stream).
+    pub fn clear_from(&mut self, k: u64) {
+        self.next_needed = self.next_needed.max(k);
+        self.start = self.next_needed;
+        self.end = self.next_needed;
+    }
+
     /// Cycle `k` has been used; earlier ones may be overwritten.
     pub fn consumed_through(&mut self, k: u64) {
         self.next_needed = self.next_needed.max(k + 1);

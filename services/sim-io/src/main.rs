@@ -6,7 +6,10 @@
 //!   k (one-cycle transport delay, as on a real bus). Late torque is counted; the last one is held
 //!   up to the watchdog time, then zero torque and a latched fault.
 //! - `lockstep`: state k is published, then the process waits for torque k and applies it, so a
-//!   run reproduces the offline simulation bit for bit.
+//!   run reproduces the offline simulation bit for bit. With `--pace-logger` it also stays within
+//!   128 cycles of the slowest pacing logger (see `pace`), which only delays cycles.
+
+mod pace;
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
@@ -55,6 +58,10 @@ struct Args {
     /// Run this long [s], then stop; 0 runs until SIGINT/SIGTERM.
     #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     duration: f64,
+    /// Lockstep only: wait for a logger started with `delta-logger --pace`, and never run more
+    /// than 128 cycles ahead of the slowest such logger (lossless logging at any speed).
+    #[arg(long)]
+    pace_logger: bool,
 }
 
 #[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
@@ -72,7 +79,14 @@ struct Summary {
     /// Cycles whose applied torque was not the one computed from the previous state.
     late_torque_cycles: u64,
     rejected_torques: u64,
+    /// `--pace-logger`: cycles that waited for a logger, the total wait, loggers given up on.
+    logger_waits: u64,
+    logger_wait_s: f64,
+    loggers_dropped: u64,
     watchdog_tripped: bool,
+    /// Watchdog trips, and operator resets refused because no fresh torque came.
+    watchdog_trips: u64,
+    resets_refused: u64,
     wake_latency_us: LatencyUs,
     steady_state_allocations: u64,
     counted_cycles: u64,
@@ -104,6 +118,12 @@ fn run(args: Args) -> Result<()> {
         bail!(
             "--duration {}: allowed a finite number of seconds >= 0",
             args.duration
+        );
+    }
+    if args.pace_logger && args.clock != ClockArg::Lockstep {
+        bail!(
+            "--pace-logger: allowed only with --clock lockstep (a realtime clock never waits for \
+             a logger)"
         );
     }
     let total_cycles = (args.duration / period_s).round() as u64;
@@ -166,6 +186,20 @@ fn run(args: Args) -> Result<()> {
         .publisher_builder()
         .create()
         .map_err(|e| anyhow::anyhow!("io/status publisher: {e:?}"))?;
+    let reset_requests = services::io_reset(&node, &cell.name)?
+        .listener_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("io/reset listener: {e:?}"))?;
+
+    let lockstep_timeout = Duration::from_secs_f64(cfg.runtime.io.lockstep_timeout_s);
+    let mut pacer = match args.pace_logger {
+        true => Some(pace::LoggerPacer::new(
+            &node,
+            &cell.name,
+            lockstep_timeout / 2,
+        )?),
+        false => None,
+    };
 
     // The clock starts once a controller has announced itself.
     let waited = Instant::now();
@@ -188,14 +222,19 @@ fn run(args: Args) -> Result<()> {
         }
         std::thread::sleep(Duration::from_millis(1));
     }
-    tracing::info!(clock = ?args.clock, cycles = total_cycles, "controller present: starting the clock");
+    if let Some(p) = pacer.as_mut() {
+        p.wait_for_logger(STARTUP_TIMEOUT, &cell.name)?;
+        if shutdown::requested() {
+            return Ok(());
+        }
+    }
+    tracing::info!(clock = ?args.clock, cycles = total_cycles, pace_logger = args.pace_logger, "controller present: starting the clock");
 
     let epoch = Epoch::generate();
     let rt = realtime_config(&cfg.runtime.io.placement, lockstep)
         .apply()
         .context("real-time setup of the I/O thread ([io] in the config)")?;
     let period = Duration::from_secs_f64(period_s);
-    let lockstep_timeout = Duration::from_secs_f64(cfg.runtime.io.lockstep_timeout_s);
     let mut timer = PeriodicTimer::new(period, None)?;
     let mut wake_hist = Histogram::new();
     let mut status = IoStatus::new(
@@ -210,6 +249,8 @@ fn run(args: Args) -> Result<()> {
     );
     let mut held = Vector3::zeros();
     let mut late_torque_cycles: u64 = 0;
+    let mut trips: u64 = 0;
+    let mut resets_refused: u64 = 0;
     let mut rejected_torques: u64 = 0;
     let mut fault = FaultRecord::NONE;
     let mut stop_reason: Option<String> = None;
@@ -273,9 +314,39 @@ fn run(args: Args) -> Result<()> {
                 // Safe state: zero torque and the brakes in, until an explicit reset.
                 plant.set_brakes(true);
                 held = Vector3::zeros();
+                trips += 1;
+            }
+            if status.watchdog == WatchdogState::Tripped as u8 {
+                // Only an operator's reset (`deltactl reset`) releases the drives, and only while
+                // a controller is commanding fresh torque: released without one, the arms would
+                // fall.
+                while let Some(id) = reset_requests
+                    .try_wait_one()
+                    .map_err(|e| anyhow::anyhow!("io/reset: {e:?}"))?
+                {
+                    if id != services::RESET_REQUEST {
+                        continue;
+                    }
+                    if fresh {
+                        plant.set_brakes(false);
+                        fault = FaultRecord::NONE;
+                        status.fault = fault;
+                        status.watchdog = WatchdogState::Armed as u8;
+                        tracing::warn!(cycle = k, "reset: drives released");
+                    } else {
+                        resets_refused += 1;
+                        tracing::warn!(
+                            cycle = k,
+                            "reset refused: no controller commands fresh torque"
+                        );
+                    }
+                }
             }
         }
 
+        if let Some(p) = pacer.as_mut() {
+            p.before_cycle(k)?;
+        }
         let measured = plant.measure();
         let state = JointState::new(
             Header::new(k, monotonic_ns(), epoch),
@@ -332,7 +403,12 @@ fn run(args: Args) -> Result<()> {
         overruns: timer.overruns(),
         late_torque_cycles,
         rejected_torques,
-        watchdog_tripped: fault.is_fault(),
+        logger_waits: pacer.as_ref().map_or(0, |p| p.waits),
+        logger_wait_s: pacer.as_ref().map_or(0.0, |p| p.waited.as_secs_f64()),
+        loggers_dropped: pacer.as_ref().map_or(0, |p| p.dropped),
+        watchdog_tripped: trips > 0,
+        watchdog_trips: trips,
+        resets_refused,
         wake_latency_us: wake_hist.summary().into(),
         steady_state_allocations,
         counted_cycles,

@@ -35,3 +35,19 @@ fn unknown_scenario_lists_the_choices() {
         "{err}"
     );
 }
+
+#[test]
+fn pace_logger_is_refused_with_the_realtime_clock() {
+    let (ok, err) = sim_io(&[
+        "--clock",
+        "realtime",
+        "--pace-logger",
+        "--ipc-prefix",
+        "iocli3_",
+    ]);
+    assert!(!ok);
+    assert!(
+        err.contains("--pace-logger") && err.contains("only with --clock lockstep"),
+        "{err}"
+    );
+}

@@ -31,8 +31,8 @@ mod validate;
 pub use error::{ConfigError, Location};
 pub use parse::trajectory_kind;
 pub use runtime::{
-    ControllerSection, IoSection, IpcSection, PlannerSection, RealtimePlacement,
-    RealtimeRequirement, RuntimeSections, WakeMode,
+    ControllerSection, IoSection, IpcSection, LogCompression, LoggerSection, PlannerSection,
+    RealtimePlacement, RealtimeRequirement, RuntimeSections, WakeMode,
 };
 pub use validate::{
     CELL_NAME_MAX_LEN, CIRCLE_RATE_RANGE_RADPS, CONTROL_PERIOD_MAX_S, CONTROL_PERIOD_MIN_S,
@@ -96,7 +96,7 @@ pub struct CellConfig {
     pub profiles: BTreeMap<String, GainProfile>,
     /// `[trajectories.NAME]` with `kind = "door" | "circle"`; `door` and `circle` always present.
     pub trajectories: BTreeMap<String, Trajectory>,
-    /// `[ipc]`, `[controller]`, `[io]`, `[planner]`: how the processes run.
+    /// `[ipc]`, `[controller]`, `[io]`, `[planner]`, `[logger]`: how the processes run.
     pub runtime: RuntimeSections,
 }
 
@@ -137,6 +137,7 @@ impl CellConfig {
                 controller: parsed.raw.controller,
                 io: parsed.raw.io,
                 planner: parsed.raw.planner,
+                logger: parsed.raw.logger,
             },
         };
         config.validate(origin)?;

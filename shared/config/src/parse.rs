@@ -47,6 +47,7 @@ pub(crate) struct RawConfig {
     pub controller: crate::ControllerSection,
     pub io: crate::IoSection,
     pub planner: crate::PlannerSection,
+    pub logger: crate::LoggerSection,
 }
 
 /// The parsed document: serde sections plus the hand-decoded trajectories.

@@ -1,4 +1,4 @@
-//! `[ipc]`, `[controller]`, `[io]` and `[planner]`: how the processes of a cell run.
+//! `[ipc]`, `[controller]`, `[io]`, `[planner]` and `[logger]`: how the processes of a cell run.
 
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -58,6 +58,16 @@ pub struct ControllerSection {
     pub max_consecutive_misses: u32,
     /// No fresh state for this long: stop commanding and report stale state [s].
     pub stale_state_timeout_s: f64,
+    /// Deceleration bringing the reference to rest when the setpoints run out [rad/s²].
+    pub hold_deceleration_radps2: f64,
+    /// Largest position jump accepted when a new planner's stream starts [rad].
+    pub continuity_position_rad: f64,
+    /// Largest velocity jump accepted when a new planner's stream starts [rad/s].
+    pub continuity_velocity_radps: f64,
+    /// Invalid state samples or setpoint chunks in a row that end in a controlled stop.
+    pub max_consecutive_bad_samples: u32,
+    /// Cycles in a row with a saturated torque command that end in a controlled stop.
+    pub max_saturated_cycles: u32,
 }
 
 /// `[io]`.
@@ -80,6 +90,36 @@ pub struct PlannerSection {
     pub lookahead_cycles: u64,
 }
 
+/// How the logger compresses the chunks of its MCAP files.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LogCompression {
+    /// Zstandard (what Foxglove and PlotJuggler read; JSON shrinks about tenfold).
+    Zstd,
+    /// Uncompressed chunks.
+    None,
+}
+
+/// `[logger]`: where and how `delta-logger` writes the cell's MCAP files.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoggerSection {
+    /// Directory of the MCAP files (a relative path is taken from the working directory).
+    pub directory: PathBuf,
+    /// Start a new file when the current one reaches this size [MiB]; 0: never.
+    pub rotate_size_mib: u64,
+    /// Start a new file after this long [s]; 0: never.
+    pub rotate_interval_s: f64,
+    /// Close a chunk (compress, write, index) at this much uncompressed data [KiB].
+    pub chunk_size_kib: u64,
+    /// Close a chunk at least this often [s]: a SIGKILL loses at most this much.
+    pub flush_interval_s: f64,
+    /// `zstd` or `none`.
+    pub compression: LogCompression,
+    /// How often the logger drains its subscribers [s].
+    pub poll_interval_s: f64,
+}
+
 /// Everything that says how the cell's processes run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RuntimeSections {
@@ -87,6 +127,7 @@ pub struct RuntimeSections {
     pub controller: ControllerSection,
     pub io: IoSection,
     pub planner: PlannerSection,
+    pub logger: LoggerSection,
 }
 
 impl RuntimeSections {
@@ -106,6 +147,11 @@ impl RuntimeSections {
                 wake: WakeMode::Event,
                 max_consecutive_misses: 0,
                 stale_state_timeout_s: 0.05,
+                hold_deceleration_radps2: 20.0,
+                continuity_position_rad: 1e-3,
+                continuity_velocity_radps: 1e-2,
+                max_consecutive_bad_samples: 3,
+                max_saturated_cycles: 100,
             },
             io: IoSection {
                 placement: RealtimePlacement {
@@ -118,6 +164,15 @@ impl RuntimeSections {
             },
             planner: PlannerSection {
                 lookahead_cycles: 200,
+            },
+            logger: LoggerSection {
+                directory: PathBuf::from("runs/logs"),
+                rotate_size_mib: 0,
+                rotate_interval_s: 0.0,
+                chunk_size_kib: 1024,
+                flush_interval_s: 1.0,
+                compression: LogCompression::Zstd,
+                poll_interval_s: 0.001,
             },
         }
     }

@@ -616,6 +616,36 @@ impl Checker<'_> {
             r.controller.stale_state_timeout_s,
             Allowed::closed(0.001, 10.0),
         )?;
+        self.float(
+            "controller.hold_deceleration_radps2",
+            r.controller.hold_deceleration_radps2,
+            Allowed::closed(0.1, 1000.0),
+        )?;
+        self.float(
+            "controller.continuity_position_rad",
+            r.controller.continuity_position_rad,
+            Allowed::closed(1e-9, 0.1),
+        )?;
+        self.float(
+            "controller.continuity_velocity_radps",
+            r.controller.continuity_velocity_radps,
+            Allowed::closed(1e-9, 1.0),
+        )?;
+        let c = &r.controller;
+        if !(1..=1000).contains(&c.max_consecutive_bad_samples) {
+            return Err(self.invalid(
+                "controller.max_consecutive_bad_samples",
+                c.max_consecutive_bad_samples.to_string(),
+                "1 <= max_consecutive_bad_samples <= 1000",
+            ));
+        }
+        if !(1..=100_000).contains(&c.max_saturated_cycles) {
+            return Err(self.invalid(
+                "controller.max_saturated_cycles",
+                c.max_saturated_cycles.to_string(),
+                "1 <= max_saturated_cycles <= 100000",
+            ));
+        }
         self.placement("io", &r.io.placement)?;
         self.float(
             "io.watchdog_s",
@@ -637,6 +667,90 @@ impl Checker<'_> {
         Ok(())
     }
 }
+
+impl Checker<'_> {
+    /// A value that is 0 (off) or inside `lo..=hi`.
+    fn off_or_float(&self, key: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
+        if v == 0.0 || (v.is_finite() && (lo..=hi).contains(&v)) {
+            return Ok(());
+        }
+        let name = leaf(key);
+        Err(self.invalid(
+            key,
+            toml_float(v),
+            format!(
+                "{name} = 0 (off) or {} <= {name} <= {}",
+                toml_float(lo),
+                toml_float(hi)
+            ),
+        ))
+    }
+
+    fn logger(&self, l: &crate::LoggerSection, control_period_s: f64) -> Result<(), ConfigError> {
+        if l.directory.as_os_str().is_empty() {
+            return Err(self.invalid("logger.directory", "\"\"", "a non-empty directory path"));
+        }
+        if l.rotate_size_mib != 0 && !(1..=LOG_ROTATE_SIZE_MAX_MIB).contains(&l.rotate_size_mib) {
+            return Err(self.invalid(
+                "logger.rotate_size_mib",
+                l.rotate_size_mib.to_string(),
+                format!(
+                    "rotate_size_mib = 0 (off) or 1 <= rotate_size_mib <= {LOG_ROTATE_SIZE_MAX_MIB}"
+                ),
+            ));
+        }
+        self.off_or_float(
+            "logger.rotate_interval_s",
+            l.rotate_interval_s,
+            1.0,
+            LOG_ROTATE_INTERVAL_MAX_S,
+        )?;
+        if !(LOG_CHUNK_MIN_KIB..=LOG_CHUNK_MAX_KIB).contains(&l.chunk_size_kib) {
+            return Err(self.invalid(
+                "logger.chunk_size_kib",
+                l.chunk_size_kib.to_string(),
+                format!("{LOG_CHUNK_MIN_KIB} <= chunk_size_kib <= {LOG_CHUNK_MAX_KIB}"),
+            ));
+        }
+        self.float(
+            "logger.flush_interval_s",
+            l.flush_interval_s,
+            Allowed::closed(0.05, 60.0),
+        )?;
+        // A subscriber holds MAX_SUBSCRIBER_BUFFER samples of a per-cycle service: draining at
+        // least four times per buffer's worth of cycles leaves room for a stalled drain.
+        let buffer = delta_protocol::services::MAX_SUBSCRIBER_BUFFER as f64;
+        let hi = LOG_POLL_MAX_S.min(buffer / 4.0 * control_period_s);
+        let v = l.poll_interval_s;
+        if !(v.is_finite() && (LOG_POLL_MIN_S..=hi).contains(&v)) {
+            return Err(self.invalid(
+                "logger.poll_interval_s",
+                toml_float(v),
+                format!(
+                    "{} <= poll_interval_s <= {} (the smaller of {} s and {} control periods of \
+                     cell.control_period_s = {}: a subscriber buffers {buffer} samples)",
+                    toml_float(LOG_POLL_MIN_S),
+                    derived_float(hi),
+                    toml_float(LOG_POLL_MAX_S),
+                    buffer / 4.0,
+                    toml_float(control_period_s)
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Largest `logger.rotate_size_mib` (1 TiB).
+pub const LOG_ROTATE_SIZE_MAX_MIB: u64 = 1 << 20;
+/// Longest `logger.rotate_interval_s` (one week).
+pub const LOG_ROTATE_INTERVAL_MAX_S: f64 = 604_800.0;
+/// Smallest and largest `logger.chunk_size_kib`.
+pub const LOG_CHUNK_MIN_KIB: u64 = 16;
+pub const LOG_CHUNK_MAX_KIB: u64 = 65_536;
+/// Shortest and longest `logger.poll_interval_s` (the longest also bounded by the control period).
+pub const LOG_POLL_MIN_S: f64 = 0.0002;
+pub const LOG_POLL_MAX_S: f64 = 0.02;
 
 /// Highest CPU core index accepted in `core` keys.
 pub const MAX_CORE_INDEX: usize = 1023;
@@ -675,6 +789,7 @@ pub(crate) fn validate(config: &CellConfig, file: &Path) -> Result<(), ConfigErr
             })?;
     }
     check.runtime(&config.runtime)?;
+    check.logger(&config.runtime.logger, config.cell.control_period_s)?;
     Ok(())
 }
 

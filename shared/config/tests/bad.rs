@@ -566,6 +566,107 @@ fn runtime_sections_are_checked() {
 }
 
 #[test]
+fn logger_section_is_checked() {
+    let cases = [
+        (
+            "directory",
+            "\"\"",
+            "logger.directory",
+            "\"\"",
+            "a non-empty directory path",
+        ),
+        (
+            "rotate_size_mib",
+            "2000000",
+            "logger.rotate_size_mib",
+            "2000000",
+            "rotate_size_mib = 0 (off) or 1 <= rotate_size_mib <= 1048576",
+        ),
+        (
+            "rotate_interval_s",
+            "0.5",
+            "logger.rotate_interval_s",
+            "0.5",
+            "rotate_interval_s = 0 (off) or 1 <= rotate_interval_s <= 604800",
+        ),
+        (
+            "rotate_interval_s",
+            "nan",
+            "logger.rotate_interval_s",
+            "nan",
+            "rotate_interval_s = 0 (off) or 1 <= rotate_interval_s <= 604800",
+        ),
+        (
+            "chunk_size_kib",
+            "8",
+            "logger.chunk_size_kib",
+            "8",
+            "16 <= chunk_size_kib <= 65536",
+        ),
+        (
+            "flush_interval_s",
+            "0.01",
+            "logger.flush_interval_s",
+            "0.01",
+            "0.05 <= flush_interval_s <= 60",
+        ),
+    ];
+    for (name, value, want_key, want_value, want_allowed) in cases {
+        let text = set(&good(), "logger", name, value);
+        let (key, got, allowed) = invalid(&fail(&text));
+        assert_eq!(
+            (key.as_str(), got.as_str(), allowed.as_str()),
+            (want_key, want_value, want_allowed),
+            "logger.{name} = {value}"
+        );
+    }
+    // Off and the ends of the ranges are accepted.
+    let text = set(&good(), "logger", "rotate_size_mib", "1");
+    let text = set(&text, "logger", "rotate_interval_s", "604800.0");
+    let text = set(&text, "logger", "chunk_size_kib", "16");
+    let c = load(&text).unwrap();
+    assert_eq!(c.runtime.logger.rotate_size_mib, 1);
+    assert_eq!(c.runtime.logger.rotate_interval_s, 604800.0);
+}
+
+#[test]
+fn logger_compression_names_the_choices() {
+    let text = set(&good(), "logger", "compression", "\"lz77\"");
+    let (key, message, _) = parse_failure(&fail(&text));
+    assert_eq!(key, "logger.compression");
+    assert!(
+        message.contains("lz77") && message.contains("zstd") && message.contains("none"),
+        "{message}"
+    );
+}
+
+#[test]
+fn logger_poll_interval_is_bounded_by_the_control_period() {
+    // 2 kHz: a subscriber's 256 samples last 128 ms; the 20 ms ceiling applies.
+    let (key, value, allowed) = invalid(&fail(&set(&good(), "logger", "poll_interval_s", "0.05")));
+    assert_eq!(
+        (key.as_str(), value.as_str()),
+        ("logger.poll_interval_s", "0.05")
+    );
+    assert!(
+        allowed.starts_with("0.0002 <= poll_interval_s <= 0.02 "),
+        "{allowed}"
+    );
+    // 100 kHz: 256 samples last 2.56 ms, so 1 ms is too slow a drain.
+    let text = set(&good(), "cell", "control_period_s", "1e-5");
+    match load(&text) {
+        Err(ConfigError::Invalid { key, allowed, .. }) if key == "logger.poll_interval_s" => {
+            assert!(allowed.contains("<= 0.00064"), "{allowed}");
+            assert!(
+                allowed.contains("cell.control_period_s = 0.00001"),
+                "{allowed}"
+            );
+        }
+        other => panic!("expected logger.poll_interval_s to be refused, got {other:?}"),
+    }
+}
+
+#[test]
 fn joint_limits_must_be_ordered() {
     let text = set(&good(), "robot.limits", "joint_max_rad", "-0.7");
     let (key, value, allowed) = invalid(&fail(&text));

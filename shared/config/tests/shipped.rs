@@ -171,3 +171,14 @@ fn a_missing_file_is_an_io_error_naming_it() {
         "{e}"
     );
 }
+
+#[test]
+fn logger_section_is_shipped() {
+    let l = shipped().runtime.logger;
+    assert_eq!(l.directory, Path::new("runs/logs"));
+    assert_eq!((l.rotate_size_mib, l.rotate_interval_s), (0, 0.0));
+    assert_eq!(l.chunk_size_kib, 1024);
+    assert_eq!(l.flush_interval_s, 1.0);
+    assert_eq!(l.compression, delta_config::LogCompression::Zstd);
+    assert_eq!(l.poll_interval_s, 0.001);
+}

@@ -26,8 +26,9 @@ pub use ipc_config::{IpcConfigError, ipc_config};
 pub use names::{CellName, CellNameError};
 pub use samples::{
     BackendKind, ClockKind, ControlLaw, ControllerMode, ControllerStatus, FaultCode, FaultRecord,
-    IoStatus, JointSetpoint, JointState, PlannerVerdict, SETPOINT_CHUNK_LEN, SetpointChunk,
-    TorqueCommand, WatchdogState,
+    IoStatus, JointSetpoint, JointState, LOGGED_CHANNELS, LOGGER_PACE_WINDOW, LoggerChannelStatus,
+    LoggerState, LoggerStatus, PlannerVerdict, SETPOINT_CHUNK_LEN, SetpointChunk, TorqueCommand,
+    WatchdogState,
 };
 pub use validate::{Field, ValidationError};
 

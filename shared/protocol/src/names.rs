@@ -83,6 +83,11 @@ impl CellName {
         self.service("io/status")
     }
 
+    /// `delta/<cell>/log/status`: [`LoggerStatus`](crate::LoggerStatus), each logger's report.
+    pub fn log_status(&self) -> String {
+        self.service("log/status")
+    }
+
     /// `delta/<cell>/io/state_ready`: event service, the I/O process wakes the controller when
     /// state `k` is published.
     pub fn io_state_ready(&self) -> String {
@@ -99,6 +104,12 @@ impl CellName {
     /// chunk is published.
     pub fn plan_setpoints_ready(&self) -> String {
         self.service("plan/setpoints_ready")
+    }
+
+    /// `delta/<cell>/io/reset`: event service, an operator asks the I/O process to clear its
+    /// latched fault.
+    pub fn io_reset(&self) -> String {
+        self.service("io/reset")
     }
 
     fn service(&self, leaf: &str) -> String {
@@ -133,6 +144,7 @@ mod tests {
         assert_eq!(c.ctrl_status(), "delta/cell0/ctrl/status");
         assert_eq!(c.io_status(), "delta/cell0/io/status");
         assert_eq!(c.io_state_ready(), "delta/cell0/io/state_ready");
+        assert_eq!(c.log_status(), "delta/cell0/log/status");
     }
 
     #[test]

@@ -625,3 +625,129 @@ impl IoStatus {
         self.fault.validate(Self::NAME)
     }
 }
+
+coded_enum! {
+    /// What a logger is doing (`LoggerStatus::state`).
+    LoggerState: u8 {
+        /// Subscribed to every service of the cell, writing.
+        Logging = 1,
+        /// Finalising its file and leaving: a lockstep clock stops waiting for it.
+        Closing = 2,
+    }
+}
+
+/// The services a logger records, in the order of [`LoggerStatus::channels`].
+pub const LOGGED_CHANNELS: usize = 5;
+/// Index of `io/state` in [`LoggerStatus::channels`].
+pub const LOG_IO_STATE: usize = 0;
+/// Index of `ctrl/torque`.
+pub const LOG_CTRL_TORQUE: usize = 1;
+/// Index of `plan/setpoints`.
+pub const LOG_PLAN_SETPOINTS: usize = 2;
+/// Index of `ctrl/status`.
+pub const LOG_CTRL_STATUS: usize = 3;
+/// Index of `io/status`.
+pub const LOG_IO_STATUS: usize = 4;
+
+/// How far (in cycles) a lockstep clock that paces itself to a logger may run ahead of what the
+/// logger has drained: half of a subscriber's buffer
+/// ([`MAX_SUBSCRIBER_BUFFER`](crate::services::MAX_SUBSCRIBER_BUFFER)), so no buffer overflows.
+pub const LOGGER_PACE_WINDOW: u64 = 128;
+
+/// One logged service's accounting (`LoggerStatus::channels`). Cycles: the header cycle of
+/// per-cycle samples, the setpoint cycles `first_cycle..first_cycle + count` of chunks; holes are
+/// counted per producer epoch.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[type_name("delta::LoggerChannelStatus/v1")]
+pub struct LoggerChannelStatus {
+    /// Samples received.
+    pub received: u64,
+    /// Newest cycle received (`u64::MAX`: none yet).
+    pub last_cycle: u64,
+    /// Cycles missing from the received sequence, whatever the cause (a producer that skipped
+    /// cycles, e.g. timer overruns, or samples lost).
+    pub missing_cycles: u64,
+    /// Of those, the cycles that may have been lost by the logger: missing across a drain that
+    /// found the subscriber's buffer full, so an overflow may have dropped them. Zero: every
+    /// sample published while the logger was subscribed was logged.
+    pub gaps: u64,
+    /// Drains that found the subscriber's buffer full.
+    pub saturated_drains: u64,
+}
+
+impl LoggerChannelStatus {
+    pub const EMPTY: Self = Self {
+        received: 0,
+        last_cycle: u64::MAX,
+        missing_cycles: 0,
+        gaps: 0,
+        saturated_drains: 0,
+    };
+}
+
+/// A logger's report, published after every drain of its subscribers. Header `k`: the logger's
+/// drain round.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[type_name("delta::LoggerStatus/v1")]
+pub struct LoggerStatus {
+    pub header: Header,
+    /// Newest cycle `k` through which every per-cycle service (`io/state`, `ctrl/torque`,
+    /// `ctrl/status`, `io/status`) has been received (`u64::MAX`: not yet). A lockstep clock
+    /// pacing itself to this logger publishes state `k` only once `k <= drained_cycle +
+    /// LOGGER_PACE_WINDOW`.
+    pub drained_cycle: u64,
+    /// Bytes written to disk so far, over all files.
+    pub bytes_written: u64,
+    /// Per service, in the order `io/state`, `ctrl/torque`, `plan/setpoints`, `ctrl/status`,
+    /// `io/status` ([`LOG_IO_STATE`] ...).
+    pub channels: [LoggerChannelStatus; LOGGED_CHANNELS],
+    /// Files started so far (rotation).
+    pub files: u32,
+    /// A [`LoggerState`] code.
+    pub state: u8,
+    /// 1: this logger asks a lockstep clock started with `--pace-logger` to wait for it; 0: it
+    /// only watches.
+    pub pace: u8,
+    pub reserved: [u8; 2],
+}
+
+impl LoggerStatus {
+    pub const NAME: &'static str = "LoggerStatus";
+
+    pub const fn new(header: Header, pace: bool) -> Self {
+        Self {
+            header,
+            drained_cycle: u64::MAX,
+            bytes_written: 0,
+            channels: [LoggerChannelStatus::EMPTY; LOGGED_CHANNELS],
+            files: 0,
+            state: LoggerState::Logging as u8,
+            pace: pace as u8,
+            reserved: [0; 2],
+        }
+    }
+
+    pub fn logger_state(&self) -> Result<LoggerState, ValidationError> {
+        code_of(Self::NAME, "state", self.state, LoggerState::from_code)
+    }
+
+    /// Whether this logger asks a pacing lockstep clock to wait for it.
+    pub const fn paces(&self) -> bool {
+        self.pace == 1
+    }
+
+    pub fn validate(&self) -> Result<(), ValidationError> {
+        self.header.validate(Self::NAME)?;
+        self.logger_state()?;
+        if self.pace > 1 {
+            return Err(ValidationError::UnknownCode {
+                sample: Self::NAME,
+                field: "pace",
+                code: u32::from(self.pace),
+            });
+        }
+        Ok(())
+    }
+}

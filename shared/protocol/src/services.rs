@@ -10,6 +10,7 @@
 //! | `plan/setpoints` | [`SetpointChunk`] | 2 | 0 | predecessor and successor overlap in a hand-over |
 //! | `ctrl/status` | [`ControllerStatus`] | exactly 1 | 16 | late joiners get a short history |
 //! | `io/status` | [`IoStatus`] | exactly 1 | 16 | late joiners get a short history |
+//! | `log/status` | [`LoggerStatus`] | 4 | 1 | several loggers; a pacing lockstep clock reads it |
 //!
 //! Safe overflow is on everywhere: a slow or killed subscriber loses its oldest samples, it never
 //! blocks a real-time publisher (with it off, `send()` blocked 2 s on a SIGKILLed subscriber).
@@ -30,7 +31,9 @@ use iceoryx2::service::service_name::ServiceNameError;
 use thiserror::Error;
 
 use crate::names::CellName;
-use crate::samples::{ControllerStatus, IoStatus, JointState, SetpointChunk, TorqueCommand};
+use crate::samples::{
+    ControllerStatus, IoStatus, JointState, LoggerStatus, SetpointChunk, TorqueCommand,
+};
 
 /// The node type every delta-rt process uses (inter-process, ports are `!Send`).
 pub type IpcNode = Node<ipc::Service>;
@@ -86,6 +89,21 @@ pub const CONTROLLER_STATUS_QOS: PubSubQos = PubSubQos {
 pub const IO_STATUS_QOS: PubSubQos = PubSubQos {
     history_size: 16,
     ..HOT
+};
+
+/// Loggers that may publish on `log/status` at once.
+pub const MAX_LOGGERS: usize = 4;
+
+/// `log/status`: not on any real-time path (only a lockstep clock with `--pace-logger`
+/// subscribes); the newest status is all a reader needs.
+pub const LOGGER_STATUS_QOS: PubSubQos = PubSubQos {
+    max_publishers: MAX_LOGGERS,
+    max_subscribers: MAX_SUBSCRIBERS,
+    max_nodes: MAX_NODES,
+    history_size: 1,
+    subscriber_max_buffer_size: 16,
+    subscriber_max_borrowed_samples: 2,
+    safe_overflow: true,
 };
 
 /// `io/state_ready`: state `k` has been published.
@@ -257,6 +275,14 @@ pub fn io_status(
     open_pub_sub(node, &cell.io_status(), &IO_STATUS_QOS)
 }
 
+/// `delta/<cell>/log/status`: up to [`MAX_LOGGERS`] publishers.
+pub fn logger_status(
+    node: &IpcNode,
+    cell: &CellName,
+) -> Result<PubSubService<LoggerStatus>, ServiceOpenError> {
+    open_pub_sub(node, &cell.log_status(), &LOGGER_STATUS_QOS)
+}
+
 /// `delta/<cell>/io/state_ready`: the I/O process notifies [`STATE_READY`] after publishing
 /// state `k`; listeners also get [`IO_STOPPED`] and [`IO_DEAD`].
 pub fn state_ready(node: &IpcNode, cell: &CellName) -> Result<EventService, ServiceOpenError> {
@@ -274,6 +300,25 @@ pub fn torque_ready(node: &IpcNode, cell: &CellName) -> Result<EventService, Ser
 /// chunk (a controller short of setpoints in lockstep waits on it).
 pub fn setpoints_ready(node: &IpcNode, cell: &CellName) -> Result<EventService, ServiceOpenError> {
     open_event(node, &cell.plan_setpoints_ready(), &SETPOINTS_READY_QOS)
+}
+
+/// `io/reset`: an operator (`deltactl reset`) asks the I/O process to clear its latched fault.
+pub const RESET_REQUEST: EventId = EventId::new(1);
+
+pub const IO_RESET_QOS: EventQos = EventQos {
+    // Any operator tool may ask; the I/O process alone listens.
+    max_notifiers: 4,
+    max_listeners: 2,
+    max_nodes: MAX_NODES,
+    event_id_max_value: 3,
+    notifier_dropped_event: EventId::new(2),
+    notifier_dead_event: EventId::new(3),
+};
+
+/// `delta/<cell>/io/reset`: [`RESET_REQUEST`] clears the I/O process's latched fault; the drives
+/// move again only after it.
+pub fn io_reset(node: &IpcNode, cell: &CellName) -> Result<EventService, ServiceOpenError> {
+    open_event(node, &cell.io_reset(), &IO_RESET_QOS)
 }
 
 /// Opens (or creates) an event service with `qos`, and checks that an existing one admits exactly

@@ -4,7 +4,7 @@
 
 use std::mem::{align_of, offset_of, size_of};
 
-use delta_protocol::samples::{FaultRecord, JointSetpoint};
+use delta_protocol::samples::{FaultRecord, JointSetpoint, LoggerChannelStatus, LoggerStatus};
 use delta_protocol::{
     ControllerStatus, Header, IoStatus, JointState, PROTOCOL_VERSION, SETPOINT_CHUNK_LEN,
     SetpointChunk, TorqueCommand,
@@ -87,5 +87,16 @@ fn io_status_layout() {
         header: 0, bus_period_ns: 32, applied_torque_cycle: 40, overruns: 48, bus_errors: 56,
         wake_latency_ns: 64, fault: 72, cycles_without_torque: 104, watchdog: 108, backend: 109,
         clock: 110, drives_enabled: 111,
+    });
+}
+
+#[test]
+fn logger_status_layout() {
+    pin_layout!(LoggerChannelStatus, size 40, align 8, name "delta::LoggerChannelStatus/v1", {
+        received: 0, last_cycle: 8, missing_cycles: 16, gaps: 24, saturated_drains: 32,
+    });
+    pin_layout!(LoggerStatus, size 256, align 8, name "delta::LoggerStatus/v1", {
+        header: 0, drained_cycle: 32, bytes_written: 40, channels: 48, files: 248, state: 252,
+        pace: 253, reserved: 254,
     });
 }

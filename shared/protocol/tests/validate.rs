@@ -325,3 +325,19 @@ fn codes_round_trip() {
     }
     assert_eq!(ControlLaw::from_code(5), None);
 }
+
+#[test]
+fn logger_status_validation() {
+    use delta_protocol::{Epoch, Header, LoggerState, LoggerStatus};
+    let s = LoggerStatus::new(Header::new(3, 1, Epoch::generate()), true);
+    assert_eq!(s.validate(), Ok(()));
+    assert!(s.paces());
+    assert_eq!(s.logger_state(), Ok(LoggerState::Logging));
+    assert_eq!(s.drained_cycle, u64::MAX, "nothing drained yet");
+    let mut bad = s;
+    bad.state = 9;
+    assert!(bad.validate().unwrap_err().to_string().contains("state"));
+    let mut bad = s;
+    bad.pace = 2;
+    assert!(bad.validate().unwrap_err().to_string().contains("pace"));
+}

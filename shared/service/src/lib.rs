@@ -45,6 +45,8 @@ pub enum ServiceError {
     Node(#[from] NodeError),
     #[error("cannot install the SIGINT/SIGTERM handler: {0}")]
     Signals(std::io::Error),
+    #[error("cannot list the cell's iceoryx2 nodes: {0}")]
+    NodeList(String),
     #[error("cannot write the summary {path}: {source}")]
     Summary {
         path: PathBuf,
@@ -235,3 +237,48 @@ pub fn wait_event(
 #[derive(Debug, Error)]
 #[error("waiting for an event failed: {0}")]
 pub struct WaitError(String);
+
+/// One iceoryx2 node of the cell's iceoryx2 world, as `Node::list` sees it.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct NodeEntry {
+    /// Node name, `<role>.<cell>` for delta-rt processes.
+    pub name: String,
+    pub pid: i32,
+    /// `alive`, `dead` (killed without cleaning up), `inaccessible` or `undefined`.
+    pub state: &'static str,
+}
+
+/// Lists the nodes of the iceoryx2 world `ipc` (root path + prefix).
+pub fn list_nodes(ipc: &Config) -> Result<Vec<NodeEntry>, ServiceError> {
+    use iceoryx2::node::{NodeState, NodeView};
+    use iceoryx2::prelude::{CallbackProgression, Node, ipc::Service};
+    let mut out = Vec::new();
+    let entry = |view: &dyn NodeView, state| NodeEntry {
+        name: view
+            .details()
+            .as_ref()
+            .map(|d| d.name().to_string())
+            .unwrap_or_default(),
+        pid: view.id().pid().value(),
+        state,
+    };
+    Node::<Service>::list(ipc, |node| {
+        match &node {
+            NodeState::Alive(v) => out.push(entry(v, "alive")),
+            NodeState::Dead(v) => out.push(entry(v, "dead")),
+            NodeState::Inaccessible(id) => out.push(NodeEntry {
+                name: String::new(),
+                pid: id.pid().value(),
+                state: "inaccessible",
+            }),
+            NodeState::Undefined(id) => out.push(NodeEntry {
+                name: String::new(),
+                pid: id.pid().value(),
+                state: "undefined",
+            }),
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| ServiceError::NodeList(format!("{e:?}")))?;
+    Ok(out)
+}

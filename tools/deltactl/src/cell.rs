@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 pub const CONTROLLER: &str = "delta-controller";
 pub const SIM_IO: &str = "delta-sim-io";
 pub const PLANNER: &str = "delta-planner";
+pub const LOGGER: &str = "delta-logger";
 
 /// Where a service binary is: `$DELTA_RT_BIN_DIR`, else next to this `deltactl` (a cargo target
 /// directory or an install prefix), else the `PATH`.

@@ -2,9 +2,16 @@
 
 mod args;
 mod cell;
+mod doctor;
+mod export;
+mod install;
 mod model;
 mod reproduce;
+mod reset;
 mod run;
+mod runlog;
+mod status;
+mod swap;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -33,6 +40,19 @@ enum Command {
     Reproduce(reproduce::ReproduceArgs),
     /// Run the cell: controller, planner and simulated I/O as separate processes over iceoryx2.
     Run(run::RunArgs),
+    /// Write the messages of an MCAP log (delta-logger's) as one CSV file per channel.
+    Export(export::ExportArgs),
+    /// Replace the running planner with a successor that continues its stream (no hold cycle).
+    SwapPlanner(swap::SwapArgs),
+    /// The cell's processes, services, controller mode, planner and faults.
+    Status(status::StatusArgs),
+    /// Clear the I/O process's latched fault so the drives move again (after a fault stop).
+    Reset(reset::ResetArgs),
+    /// Check whether this machine fits the cell (kernel, real-time rights, isolation, IRQs,
+    /// /dev/shm, iceoryx2 root, NIC, wake-up latency); exit 0 fit, 1 degraded, 2 unfit.
+    Doctor(doctor::DoctorArgs),
+    /// Install the release binaries, the config and systemd units generated from it.
+    Install(install::InstallArgs),
 }
 
 /// Exit code for input that is well-formed but physically impossible (unreachable, non-assemblable).
@@ -54,6 +74,12 @@ fn main() -> ExitCode {
         Command::Model(a) => model::run(&config_path, &a),
         Command::Reproduce(a) => reproduce::run(&config_path, &a),
         Command::Run(a) => run::run(&config_path, &a),
+        Command::Export(a) => export::run(&a),
+        Command::SwapPlanner(a) => swap::run(&config_path, &a),
+        Command::Status(a) => status::run(&config_path, &a),
+        Command::Reset(a) => reset::run(&config_path, &a),
+        Command::Doctor(a) => doctor::run(&config_path, &a),
+        Command::Install(a) => install::run(&config_path, &a),
     };
     match result {
         Ok(code) => code,

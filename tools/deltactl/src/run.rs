@@ -44,6 +44,28 @@ pub struct RunArgs {
     /// Cell name override.
     #[arg(long, value_name = "NAME")]
     cell: Option<String>,
+    /// Controller wake-up, passed on as its `--wake`: `event` or `spin` (default: [controller].wake).
+    #[arg(long, value_enum)]
+    wake: Option<Wake>,
+    /// Do not start the logger (by default `delta-logger` writes MCAP files into the run directory).
+    #[arg(long)]
+    no_log: bool,
+}
+
+/// `--wake` of the controller.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+enum Wake {
+    Event,
+    Spin,
+}
+
+impl Wake {
+    fn arg(self) -> &'static str {
+        match self {
+            Wake::Event => "event",
+            Wake::Spin => "spin",
+        }
+    }
 }
 
 #[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
@@ -101,6 +123,9 @@ struct RunReport {
     compute_us: serde_json::Value,
     steady_state_allocations: serde_json::Value,
     out_dir: PathBuf,
+    /// The logger's MCAP files (none with `--no-log`) and the cycles it may have lost.
+    log_files: Vec<PathBuf>,
+    log_gaps: Option<u64>,
 }
 
 /// Grace period for the processes to stop after the clock stops or a signal.
@@ -164,6 +189,9 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
         cycles_hint.to_string(),
     ];
     controller_args.extend(rate.iter().cloned());
+    if let Some(w) = args.wake {
+        controller_args.extend(["--wake".into(), w.arg().into()]);
+    }
     let mut planner_args: Vec<String> = vec!["--trajectory".into(), args.trajectory.clone()];
     planner_args.extend(rate.iter().cloned());
     let mut io_args: Vec<String> = vec![
@@ -178,7 +206,16 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     ];
     io_args.extend(rate.iter().cloned());
 
-    // Controller first (the others wait for its announcement), then planner, then the clock.
+    // The logger before everything (subscribed before the first sample; in lockstep it paces the
+    // clock), then the controller (the others wait for its announcement), planner, the clock.
+    let lockstep = args.clock == Clock::Lockstep;
+    let mut logger = match args.no_log {
+        true => None,
+        false => Some(crate::runlog::start(&cell, &out, lockstep)?),
+    };
+    if logger.is_some() {
+        io_args.extend(crate::runlog::clock_args(lockstep));
+    }
     let mut procs = vec![Process::spawn(CONTROLLER, &cell, &controller_args, &out)?];
     procs.push(Process::spawn(PLANNER, &cell, &planner_args, &out)?);
     procs.push(Process::spawn(SIM_IO, &cell, &io_args, &out)?);
@@ -193,9 +230,13 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
             args.duration,
             out.display()
         );
+        if let Some(l) = &logger {
+            eprintln!("deltactl run: logging to {}", l.first_file.display());
+        }
     }
 
     let failed = supervise(&mut procs)?;
+    let log = logger.as_mut().map(|l| l.stop()).transpose()?;
     let [controller, _planner, io] = &procs[..] else {
         unreachable!("three processes")
     };
@@ -218,6 +259,10 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
                 );
             }
         }
+        return Ok(ExitCode::FAILURE);
+    }
+    if let Some(reason) = log.as_ref().and_then(|l| l.failure.as_ref()) {
+        eprintln!("deltactl run: {} failed: {reason}", crate::cell::LOGGER);
         return Ok(ExitCode::FAILURE);
     }
     let c = controller.read_summary()?;
@@ -246,6 +291,8 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
             "sim_io": i["steady_state_allocations"],
         }),
         out_dir: out.clone(),
+        log_files: log.as_ref().map(|l| l.files.clone()).unwrap_or_default(),
+        log_gaps: log.as_ref().map(|l| l.gaps),
     };
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
@@ -373,4 +420,13 @@ fn print_report(r: &RunReport, c: &serde_json::Value, i: &serde_json::Value) {
         "logs, summaries and the torque trace: {}",
         r.out_dir.display()
     );
+    for f in &r.log_files {
+        println!(
+            "MCAP log (Foxglove, PlotJuggler, `deltactl export`): {}",
+            f.display()
+        );
+    }
+    if let Some(gaps) = r.log_gaps.filter(|&g| g > 0) {
+        println!("note: the logger may have lost {gaps} cycles (see delta-logger.json)");
+    }
 }

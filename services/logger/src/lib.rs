@@ -1,0 +1,3 @@
+pub mod account;
+pub mod json;
+pub mod sink;

@@ -1,0 +1,112 @@
+//! How much of `/dev/shm` the services of one cell take, from the protocol's payload sizes and
+//! quality of service.
+//!
+//! iceoryx2 0.9.3 gives every publisher one data segment of
+//! `max_subscribers × (subscriber_max_buffer_size + subscriber_max_borrowed_samples) +
+//! history_size + publisher_max_loaned_samples` samples (`required_amount_of_samples_per_data_segment`),
+//! each sample the payload plus iceoryx2's header. Every service also has a dynamic segment (its
+//! port lists) and every subscriber a connection queue per publisher; both are small and covered
+//! by a fixed allowance per service. The figure is an upper estimate, not an exact count.
+
+use delta_protocol::services::{
+    CONTROLLER_STATUS_QOS, IO_STATUS_QOS, JOINT_STATE_QOS, LOGGER_STATUS_QOS, PubSubQos,
+    SETPOINTS_QOS, TORQUE_COMMAND_QOS,
+};
+use delta_protocol::{
+    ControllerStatus, IoStatus, JointState, LoggerStatus, SetpointChunk, TorqueCommand,
+};
+
+/// iceoryx2's default `publisher_max_loaned_samples`.
+pub const PUBLISHER_MAX_LOANED_SAMPLES: usize = 2;
+/// Bytes added to each sample for iceoryx2's header and alignment (an upper estimate).
+pub const SAMPLE_OVERHEAD_BYTES: usize = 64;
+/// Dynamic segment, connection queues and management files of one service (an upper estimate).
+pub const SERVICE_ALLOWANCE_BYTES: u64 = 256 * 1024;
+/// Event services of a cell (`io/state_ready`, `ctrl/torque_ready`, `plan/setpoints_ready`).
+pub const EVENT_SERVICES: u64 = 3;
+
+/// One publish-subscribe service of the cell.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ServiceDemand {
+    pub name: &'static str,
+    pub payload_bytes: usize,
+    pub qos: PubSubQos,
+}
+
+impl ServiceDemand {
+    /// Samples in one publisher's data segment.
+    pub fn samples_per_publisher(&self) -> usize {
+        self.qos.max_subscribers
+            * (self.qos.subscriber_max_buffer_size + self.qos.subscriber_max_borrowed_samples)
+            + self.qos.history_size
+            + PUBLISHER_MAX_LOANED_SAMPLES
+    }
+
+    /// Bytes of all publishers' data segments plus the per-service allowance.
+    pub fn bytes(&self) -> u64 {
+        let sample = (self.payload_bytes + SAMPLE_OVERHEAD_BYTES).next_multiple_of(8);
+        (self.samples_per_publisher() * sample * self.qos.max_publishers) as u64
+            + SERVICE_ALLOWANCE_BYTES
+    }
+}
+
+/// The publish-subscribe services of one cell.
+pub fn cell_services() -> [ServiceDemand; 6] {
+    [
+        ServiceDemand {
+            name: "io/state",
+            payload_bytes: size_of::<JointState>(),
+            qos: JOINT_STATE_QOS,
+        },
+        ServiceDemand {
+            name: "ctrl/torque",
+            payload_bytes: size_of::<TorqueCommand>(),
+            qos: TORQUE_COMMAND_QOS,
+        },
+        ServiceDemand {
+            name: "plan/setpoints",
+            payload_bytes: size_of::<SetpointChunk>(),
+            qos: SETPOINTS_QOS,
+        },
+        ServiceDemand {
+            name: "ctrl/status",
+            payload_bytes: size_of::<ControllerStatus>(),
+            qos: CONTROLLER_STATUS_QOS,
+        },
+        ServiceDemand {
+            name: "io/status",
+            payload_bytes: size_of::<IoStatus>(),
+            qos: IO_STATUS_QOS,
+        },
+        ServiceDemand {
+            name: "log/status",
+            payload_bytes: size_of::<LoggerStatus>(),
+            qos: LOGGER_STATUS_QOS,
+        },
+    ]
+}
+
+/// Bytes of `/dev/shm` one running cell takes (upper estimate).
+pub fn cell_demand_bytes() -> u64 {
+    cell_services()
+        .iter()
+        .map(ServiceDemand::bytes)
+        .sum::<u64>()
+        + EVENT_SERVICES * SERVICE_ALLOWANCE_BYTES
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn demand_is_megabytes_not_gigabytes() {
+        let s = cell_services();
+        // io/state: 8 subscribers × (256 + 2) + 0 + 2 loans.
+        assert_eq!(s[0].samples_per_publisher(), 2066);
+        // The setpoint service has room for two planners (hand-over).
+        assert_eq!(s[2].qos.max_publishers, 2);
+        let total = cell_demand_bytes();
+        assert!(total > 2 << 20 && total < 64 << 20, "{total}");
+    }
+}

@@ -1,0 +1,486 @@
+//! Hot-swap of the planner on real processes: a hand-over without a single hold cycle, and a
+//! crashed planner that ends in a held reference and a replacement that is accepted only when it
+//! starts where the reference is.
+
+use delta_control::ControllerKind;
+use delta_integration_tests::{
+    Sandbox, bin_dir, config_path, read_json, read_torque_trace, shipped_config,
+};
+use delta_protocol::services;
+use delta_protocol::{ControllerMode, ControllerStatus, PlannerVerdict};
+use delta_sim::{SimSetup, run};
+use std::process::{Child, Command};
+use std::time::{Duration, Instant};
+
+fn spawn(sandbox: &Sandbox, name: &str, args: &[&str]) -> Child {
+    let log = std::fs::File::create(sandbox.out.join(format!(
+        "{name}-{}.log",
+        std::time::Instant::now().elapsed().as_nanos()
+    )))
+    .unwrap();
+    Command::new(bin_dir().join(name))
+        .arg("--config")
+        .arg(config_path())
+        .args(sandbox.ipc_args())
+        .args(args)
+        .stdout(log.try_clone().unwrap())
+        .stderr(log)
+        .spawn()
+        .unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+fn kill(child: &mut Child, signal: &str) {
+    let _ = Command::new("kill")
+        .arg(format!("-{signal}"))
+        .arg(child.id().to_string())
+        .status();
+    let _ = child.wait();
+}
+
+fn max_step(series: &[[f64; 3]]) -> f64 {
+    series
+        .windows(2)
+        .flat_map(|w| (0..3).map(move |j| (w[1][j] - w[0][j]).abs()))
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn swap_planner_hands_over_without_holding() {
+    let sandbox = Sandbox::new("swap");
+    let summary = sandbox.out.join("ctrl.json");
+    let trace = sandbox.out.join("torque.csv");
+    let (s, t) = (summary.to_str().unwrap(), trace.to_str().unwrap());
+    let mut controller = spawn(
+        &sandbox,
+        "delta-controller",
+        &[
+            "--clock",
+            "lockstep",
+            "--profile",
+            "table1",
+            "--summary",
+            s,
+            "--trace",
+            t,
+        ],
+    );
+    let mut planner = spawn(&sandbox, "delta-planner", &[]);
+    let mut io = spawn(
+        &sandbox,
+        "delta-sim-io",
+        &["--clock", "lockstep", "--duration", "20"],
+    );
+    std::thread::sleep(Duration::from_millis(600));
+    let swap = Command::new(bin_dir().join("deltactl"))
+        .arg("--config")
+        .arg(config_path())
+        .arg("swap-planner")
+        .args(sandbox.ipc_args())
+        .arg("--log")
+        .arg(sandbox.out.join("successor.log"))
+        .env("DELTA_RT_BIN_DIR", bin_dir())
+        .output()
+        .unwrap();
+    let swapped = String::from_utf8_lossy(&swap.stdout).into_owned();
+    assert!(
+        swap.status.success(),
+        "swap-planner: {}{}",
+        swapped,
+        String::from_utf8_lossy(&swap.stderr)
+    );
+    let io_status = io.wait().unwrap();
+    let ctrl_status = controller.wait().unwrap();
+    let _ = planner.wait();
+    // The successor ends by itself once the cell is gone; do not leave it behind.
+    if let Some(pid) = swapped
+        .split("→ pid ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+    {
+        let _ = Command::new("kill").arg("-TERM").arg(pid).status();
+    }
+    assert!(io_status.success() && ctrl_status.success());
+    let c = read_json(&summary);
+    assert_eq!(c["handovers"], 1, "{c}");
+    assert_eq!(c["hold_cycles"], 0, "no hold cycle at all: {c}");
+    assert_eq!(c["cycles"], 40000);
+    // The largest torque step is no larger than twice that of the same run without a swap; with
+    // the successor continuing the very same stream, the torque series is the unswapped one.
+    let cfg = shipped_config();
+    let setup = SimSetup {
+        geometry: cfg.robot.geometry,
+        mass: cfg.robot.mass,
+        knobs: *cfg.scenario("paper").unwrap(),
+        gains: *cfg.profile("table1").unwrap(),
+        controller: ControllerKind::AbfNtsmc,
+        trajectory: *cfg.trajectory("door").unwrap(),
+        period_s: cfg.cell.control_period_s,
+        torque_limit_nm: cfg.cell.torque_limit_nm,
+        duration_s: 20.0,
+    };
+    let mut unswapped = Vec::new();
+    run(&setup, |r| unswapped.push(<[f64; 3]>::from(r.tau))).unwrap();
+    let swapped_series: Vec<[f64; 3]> = read_torque_trace(&trace)
+        .into_iter()
+        .map(|(_, t)| t)
+        .collect();
+    assert!(max_step(&swapped_series) <= 2.0 * max_step(&unswapped));
+    assert_eq!(swapped_series, unswapped);
+}
+
+/// The controller's newest status, read through this test's own iceoryx2 node.
+struct StatusProbe {
+    _node: delta_protocol::services::IpcNode,
+    sub: iceoryx2::port::subscriber::Subscriber<
+        iceoryx2::prelude::ipc::Service,
+        ControllerStatus,
+        (),
+    >,
+    last: Option<ControllerStatus>,
+}
+
+impl StatusProbe {
+    fn new(sandbox: &Sandbox) -> StatusProbe {
+        let ipc = delta_protocol::ipc_config(&sandbox.root, &sandbox.prefix).unwrap();
+        let node = services::create_node(
+            "probe.cell0",
+            &ipc,
+            iceoryx2::prelude::SignalHandlingMode::Disabled,
+        )
+        .unwrap();
+        let cell = delta_protocol::CellName::new("cell0").unwrap();
+        let sub = services::controller_status(&node, &cell)
+            .unwrap()
+            .subscriber_builder()
+            .buffer_size(256)
+            .create()
+            .unwrap();
+        StatusProbe {
+            _node: node,
+            sub,
+            last: None,
+        }
+    }
+
+    /// Polls until `pred` holds for the newest status, or panics after `timeout`.
+    fn wait_for(
+        &mut self,
+        what: &str,
+        timeout: Duration,
+        pred: impl Fn(&ControllerStatus) -> bool,
+    ) -> ControllerStatus {
+        let start = Instant::now();
+        loop {
+            while let Some(s) = self.sub.receive().unwrap() {
+                self.last = Some(*s.payload());
+            }
+            if let Some(s) = self.last.filter(|s| pred(s)) {
+                return s;
+            }
+            assert!(
+                start.elapsed() < timeout,
+                "{what} not reached within {timeout:?}; last status {:?}",
+                self.last
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+}
+
+#[test]
+fn a_crashed_planner_ends_in_a_hold_and_only_a_continuous_replacement_is_accepted() {
+    let sandbox = Sandbox::new("crash");
+    let summary = sandbox.out.join("ctrl.json");
+    std::fs::create_dir_all(&sandbox.root).unwrap();
+    let mut controller = spawn(
+        &sandbox,
+        "delta-controller",
+        &[
+            "--clock",
+            "realtime",
+            "--summary",
+            summary.to_str().unwrap(),
+        ],
+    );
+    let mut probe = StatusProbe::new(&sandbox);
+    let mut planner = spawn(&sandbox, "delta-planner", &[]);
+    let mut io = spawn(
+        &sandbox,
+        "delta-sim-io",
+        &["--clock", "realtime", "--duration", "30"],
+    );
+    let generous = Duration::from_secs(10);
+    probe.wait_for("tracking", generous, |s| {
+        s.mode == ControllerMode::Tracking as u8 && s.header.cycle > 2500
+    });
+    // Mid-move: kill -9 the planner. The buffered setpoints run out, then the reference comes to rest.
+    kill(&mut planner, "KILL");
+    let held = probe.wait_for("holding", generous, |s| {
+        s.mode == ControllerMode::Holding as u8
+    });
+    assert_eq!(held.reference.qdot, [0.0; 3], "held at rest");
+    assert!(
+        held.fault.code == 0,
+        "a planner crash is not a fault: {held:?}"
+    );
+
+    // A replacement that starts the trajectory without moving there first is refused, unless the
+    // robot happens to hold at the start pose; the robot keeps holding.
+    let cfg = shipped_config();
+    let kin = delta_robot::DeltaKinematics::new(cfg.robot.geometry);
+    let start = cfg
+        .trajectory("door")
+        .unwrap()
+        .joint_reference(&kin, 0.0)
+        .unwrap()
+        .q;
+    let away = (0..3).any(|j| {
+        (start[j] - held.reference.q[j]).abs() > cfg.runtime.controller.continuity_position_rad
+    });
+    let mut jumpy = spawn(&sandbox, "delta-planner", &["--no-transfer"]);
+    if away {
+        let refused = probe.wait_for("refusal", generous, |s| {
+            s.planner_verdict == PlannerVerdict::RejectedDiscontinuous as u8
+        });
+        assert_eq!(refused.mode, ControllerMode::Holding as u8);
+        std::thread::sleep(Duration::from_millis(300));
+        let still = probe.wait_for("still holding", generous, |_| true);
+        assert_eq!(still.mode, ControllerMode::Holding as u8, "{still:?}");
+        assert_eq!(
+            still.reference.q, held.reference.q,
+            "the held reference did not move"
+        );
+    }
+    kill(&mut jumpy, "TERM");
+
+    // A planner that plans from the current reference (transfer move, then the trajectory) is taken.
+    let mut replacement = spawn(&sandbox, "delta-planner", &[]);
+    let back = probe.wait_for("tracking again", generous, |s| {
+        s.mode == ControllerMode::Tracking as u8
+            && s.planner_verdict == PlannerVerdict::Accepted as u8
+    });
+    assert!(back.header.cycle > held.header.cycle);
+    kill(&mut io, "TERM");
+    assert!(controller.wait().unwrap().success());
+    kill(&mut replacement, "TERM");
+    let c = read_json(&summary);
+    assert!(c["hold_cycles"].as_u64().unwrap() > 0, "{c}");
+    assert!(c["fault"].is_null(), "{c}");
+    if away {
+        assert!(c["refused_streams"].as_u64().unwrap() >= 1, "{c}");
+    }
+}
+
+#[test]
+fn attaching_detaching_and_killing_subscribers_changes_nothing_the_controller_computes() {
+    let sandbox = Sandbox::new("attach");
+    let summary = sandbox.out.join("ctrl.json");
+    let trace = sandbox.out.join("torque.csv");
+    let (s, t) = (summary.to_str().unwrap(), trace.to_str().unwrap());
+    let mut controller = spawn(
+        &sandbox,
+        "delta-controller",
+        &[
+            "--clock",
+            "lockstep",
+            "--profile",
+            "table1",
+            "--summary",
+            s,
+            "--trace",
+            t,
+        ],
+    );
+    let mut planner = spawn(&sandbox, "delta-planner", &[]);
+    let mut io = spawn(
+        &sandbox,
+        "delta-sim-io",
+        &["--clock", "lockstep", "--duration", "20"],
+    );
+    let status = |extra: &[&str]| {
+        Command::new(bin_dir().join("deltactl"))
+            .arg("--config")
+            .arg(config_path())
+            .arg("status")
+            .args(sandbox.ipc_args())
+            .args(extra)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    // 20 events while the loop runs: ten subscribers that attach, read and detach, ten that stay
+    // attached and are killed with SIGKILL.
+    let mut events = 0;
+    for i in 0..10 {
+        let mut short = status(&[]);
+        let _ = short.wait();
+        let mut watcher = status(&["--watch", "0.05"]);
+        std::thread::sleep(Duration::from_millis(20 + 10 * i));
+        kill(&mut watcher, "KILL");
+        events += 2;
+    }
+    assert_eq!(events, 20);
+    assert!(io.wait().unwrap().success());
+    assert!(controller.wait().unwrap().success());
+    kill(&mut planner, "TERM");
+    let c = read_json(&summary);
+    assert_eq!(c["cycles"], 40000, "{c}");
+    let cfg = shipped_config();
+    let setup = SimSetup {
+        geometry: cfg.robot.geometry,
+        mass: cfg.robot.mass,
+        knobs: *cfg.scenario("paper").unwrap(),
+        gains: *cfg.profile("table1").unwrap(),
+        controller: ControllerKind::AbfNtsmc,
+        trajectory: *cfg.trajectory("door").unwrap(),
+        period_s: cfg.cell.control_period_s,
+        torque_limit_nm: cfg.cell.torque_limit_nm,
+        duration_s: 20.0,
+    };
+    let mut alone = Vec::new();
+    run(&setup, |r| alone.push(<[f64; 3]>::from(r.tau))).unwrap();
+    let with_attachments: Vec<[f64; 3]> = read_torque_trace(&trace)
+        .into_iter()
+        .map(|(_, t)| t)
+        .collect();
+    assert_eq!(
+        with_attachments, alone,
+        "the torque series with 20 attach/detach/kill events equals the one without"
+    );
+}
+
+/// The newest sample of any status-like service, through this test's own node.
+struct Probe<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'static> {
+    _node: delta_protocol::services::IpcNode,
+    sub: iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, T, ()>,
+    last: Option<T>,
+}
+
+impl<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'static> Probe<T> {
+    fn new(sandbox: &Sandbox, service: &str, qos: &services::PubSubQos) -> Self {
+        let ipc = delta_protocol::ipc_config(&sandbox.root, &sandbox.prefix).unwrap();
+        let node = services::create_node(
+            &format!("probe{}.cell0", std::process::id()),
+            &ipc,
+            iceoryx2::prelude::SignalHandlingMode::Disabled,
+        )
+        .unwrap();
+        let sub = services::open_pub_sub::<T>(&node, service, qos)
+            .unwrap()
+            .subscriber_builder()
+            .buffer_size(16)
+            .create()
+            .unwrap();
+        Probe {
+            _node: node,
+            sub,
+            last: None,
+        }
+    }
+
+    fn wait_for(&mut self, what: &str, timeout: Duration, pred: impl Fn(&T) -> bool) -> T {
+        let start = Instant::now();
+        loop {
+            while let Some(s) = self.sub.receive().unwrap() {
+                self.last = Some(*s.payload());
+            }
+            if let Some(s) = self.last.filter(|s| pred(s)) {
+                return s;
+            }
+            assert!(
+                start.elapsed() < timeout,
+                "{what} not reached within {timeout:?}; last {:?}",
+                self.last
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+}
+
+#[test]
+fn a_dead_controller_ends_in_the_safe_state_and_nothing_moves_until_reset() {
+    use delta_protocol::{FaultCode, IoStatus, JointState, WatchdogState};
+    let sandbox = Sandbox::new("ctrl-dies");
+    std::fs::create_dir_all(&sandbox.root).unwrap();
+    let cell = delta_protocol::CellName::new("cell0").unwrap();
+    let mut controller = spawn(&sandbox, "delta-controller", &[]);
+    let mut planner = spawn(&sandbox, "delta-planner", &[]);
+    let mut io = spawn(&sandbox, "delta-sim-io", &["--duration", "60"]);
+    let mut io_status =
+        Probe::<IoStatus>::new(&sandbox, &cell.io_status(), &services::IO_STATUS_QOS);
+    let mut state =
+        Probe::<JointState>::new(&sandbox, &cell.io_state(), &services::JOINT_STATE_QOS);
+    let generous = Duration::from_secs(10);
+    io_status.wait_for("armed", generous, |s| {
+        s.watchdog == WatchdogState::Armed as u8 && s.header.cycle > 2000
+    });
+    kill(&mut controller, "KILL");
+    let tripped = io_status.wait_for("watchdog trip", generous, |s| {
+        s.watchdog == WatchdogState::Tripped as u8
+    });
+    assert_eq!(
+        tripped.fault.code,
+        FaultCode::TorqueTimeout as u16,
+        "{tripped:?}"
+    );
+    // Brakes in: the joints stand still.
+    let a = state.wait_for("state", generous, |_| true);
+    std::thread::sleep(Duration::from_millis(300));
+    let b = state.wait_for("later state", generous, |s| {
+        s.header.cycle > a.header.cycle + 100
+    });
+    assert_eq!(a.q, b.q, "nothing moves in the safe state");
+    assert_eq!(b.qdot, [0.0; 3]);
+    // A restarted controller does not move the robot before a reset.
+    let summary = sandbox.out.join("ctrl2.json");
+    let mut restarted = spawn(
+        &sandbox,
+        "delta-controller",
+        &["--summary", summary.to_str().unwrap()],
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    let c = state.wait_for("state with the new controller", generous, |s| {
+        s.header.cycle > b.header.cycle + 100
+    });
+    assert_eq!(c.q, a.q, "the restarted controller did not move the robot");
+    let still = io_status.wait_for("still tripped", generous, |_| true);
+    assert_eq!(still.watchdog, WatchdogState::Tripped as u8);
+    // The operator resets: the drives are released, the new controller holds the robot where it
+    // stands (it refuses the old planner's moving stream) and nothing jumps.
+    let reset = Command::new(bin_dir().join("deltactl"))
+        .arg("--config")
+        .arg(config_path())
+        .arg("reset")
+        .args(sandbox.ipc_args())
+        .output()
+        .unwrap();
+    assert!(
+        reset.status.success(),
+        "reset: {}",
+        String::from_utf8_lossy(&reset.stderr)
+    );
+    io_status.wait_for("re-armed", generous, |s| {
+        s.watchdog == WatchdogState::Armed as u8 && s.fault.code == 0
+    });
+    std::thread::sleep(Duration::from_millis(500));
+    let d = state.wait_for("state after reset", generous, |s| {
+        s.header.cycle > c.header.cycle + 500
+    });
+    for j in 0..3 {
+        assert!(
+            (d.q[j] - a.q[j]).abs() < 5e-3,
+            "held after reset: {:?} vs {:?}",
+            d.q,
+            a.q
+        );
+    }
+    kill(&mut io, "TERM");
+    let _ = restarted.wait();
+    kill(&mut planner, "TERM");
+    let s = read_json(&summary);
+    assert!(
+        s["refused_streams"].as_u64().unwrap() >= 1,
+        "the old planner's stream was refused: {s}"
+    );
+}

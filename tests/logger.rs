@@ -1,0 +1,448 @@
+//! The logger on real cells over real iceoryx2: a 10 s lockstep run and a 10 s realtime run at
+//! 2 kHz logged with zero gaps and the controller's exact torque series; SIGINT finalises the
+//! file; SIGKILL leaves a file readable up to its last flushed chunk; rotation splits a run into
+//! several finalised files that lose nothing between them; `deltactl export` writes the torque
+//! CSV the controller's trace equals.
+
+use delta_integration_tests::{Sandbox, bin_dir, config_path, read_json, read_torque_trace};
+use mcap::sans_io::LinearReaderOptions;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// One cell at a time: two 2 kHz cells on two cores would measure each other.
+static ONE_CELL: Mutex<()> = Mutex::new(());
+
+fn one_cell() -> std::sync::MutexGuard<'static, ()> {
+    ONE_CELL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+const TOPICS: [&str; 5] = [
+    "/delta/cell0/io/state",
+    "/delta/cell0/ctrl/torque",
+    "/delta/cell0/plan/setpoints",
+    "/delta/cell0/ctrl/status",
+    "/delta/cell0/io/status",
+];
+
+/// `deltactl --config CONFIG run ARGS` in the sandbox.
+fn deltactl_run(sandbox: &Sandbox, config: &Path, args: &[&str]) -> Output {
+    Command::new(bin_dir().join("deltactl"))
+        .arg("--config")
+        .arg(config)
+        .arg("run")
+        .args(args)
+        .args(sandbox.ipc_args())
+        .arg("--out")
+        .arg(&sandbox.out)
+        .env("DELTA_RT_BIN_DIR", bin_dir())
+        .output()
+        .expect("deltactl runs")
+}
+
+/// A logger of its own (not deltactl's), writing into `<out>/standalone`.
+fn spawn_logger(sandbox: &Sandbox, extra: &[&str], stderr: Stdio) -> (Child, PathBuf) {
+    let dir = sandbox.out.join("standalone");
+    std::fs::create_dir_all(&dir).unwrap();
+    let ready = dir.join("ready");
+    let mut child = Command::new(bin_dir().join("delta-logger"))
+        .arg("--config")
+        .arg(config_path())
+        .args(sandbox.ipc_args())
+        .arg("--out-dir")
+        .arg(&dir)
+        .arg("--summary")
+        .arg(dir.join("logger.json"))
+        .arg("--ready-file")
+        .arg(&ready)
+        .args(extra)
+        .env("DELTA_LOG", "info,delta_logger=debug")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(stderr)
+        .spawn()
+        .expect("delta-logger starts");
+    let start = Instant::now();
+    let file = loop {
+        if let Ok(t) = std::fs::read_to_string(&ready) {
+            break PathBuf::from(t.trim());
+        }
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the logger ended early"
+        );
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "logger not ready"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    (child, file)
+}
+
+fn signal(child: &Child, sig: i32) {
+    // SAFETY: the pid is that of our own child, which has not been reaped yet.
+    unsafe { libc::kill(child.id() as libc::pid_t, sig) };
+}
+
+/// What a set of MCAP files holds.
+#[derive(Default)]
+struct Logged {
+    /// `ctrl/torque`: (header cycle, tau).
+    torque: Vec<(u64, [f64; 3])>,
+    /// `io/state` header cycles.
+    state_cycles: Vec<u64>,
+    messages: BTreeMap<String, u64>,
+}
+
+/// Reads finalised files: each must have its summary section (statistics, chunk indexes, the
+/// five channels with JSON schemas) and read back strictly to its footer.
+fn read_finalised(files: &[PathBuf]) -> Logged {
+    let mut logged = Logged::default();
+    for file in files {
+        let bytes = std::fs::read(file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+        let summary = mcap::Summary::read(&bytes)
+            .unwrap_or_else(|e| panic!("{}: {e}", file.display()))
+            .unwrap_or_else(|| panic!("{} has no summary section", file.display()));
+        assert!(
+            !summary.chunk_indexes.is_empty(),
+            "{}: chunk index",
+            file.display()
+        );
+        let stats = summary.stats.as_ref().expect("statistics record");
+        let topics: Vec<&str> = {
+            let mut t: Vec<&str> = summary
+                .channels
+                .values()
+                .map(|c| c.topic.as_str())
+                .collect();
+            t.sort();
+            t
+        };
+        let mut want = TOPICS.to_vec();
+        want.sort();
+        assert_eq!(topics, want, "one channel per service");
+        for c in summary.channels.values() {
+            assert_eq!(c.message_encoding, "json");
+            let schema = c.schema.as_ref().expect("every channel has a schema");
+            assert_eq!(schema.encoding, "jsonschema");
+            let s: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
+            assert_eq!(s["type"], "object", "{}", schema.name);
+        }
+        let mut n = 0;
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let m = m.unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+            n += 1;
+            collect(&mut logged, &m);
+        }
+        assert_eq!(n, stats.message_count, "{}: statistics", file.display());
+    }
+    logged
+}
+
+fn collect(logged: &mut Logged, m: &mcap::Message) {
+    let v: serde_json::Value = serde_json::from_slice(&m.data).expect("JSON message");
+    assert_eq!(
+        v["header"]["stamp_ns"].as_u64(),
+        Some(m.log_time),
+        "log time is the sample's stamp"
+    );
+    assert_eq!(m.publish_time, m.log_time);
+    *logged.messages.entry(m.channel.topic.clone()).or_default() += 1;
+    let cycle = v["header"]["cycle"].as_u64().unwrap();
+    if m.channel.topic.ends_with("/ctrl/torque") {
+        let tau = |j: usize| v["tau"][j].as_f64().unwrap();
+        logged.torque.push((cycle, [tau(0), tau(1), tau(2)]));
+    } else if m.channel.topic.ends_with("/io/state") {
+        logged.state_cycles.push(cycle);
+    }
+}
+
+fn report_of(out: &Output) -> serde_json::Value {
+    assert!(
+        out.status.success(),
+        "deltactl run failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("one JSON object")
+}
+
+fn log_files(report: &serde_json::Value) -> Vec<PathBuf> {
+    report["log_files"]
+        .as_array()
+        .expect("log_files")
+        .iter()
+        .map(|f| PathBuf::from(f.as_str().unwrap()))
+        .collect()
+}
+
+/// A logged run lost nothing: zero gaps on every channel, every state from cycle 0, the torque
+/// series equal to the controller's trace bit for bit.
+fn assert_lossless(sandbox: &Sandbox, report: &serde_json::Value) -> Vec<PathBuf> {
+    let cycles = report["cycles"].as_u64().unwrap();
+    assert_eq!(report["log_gaps"], 0, "{report}");
+    let files = log_files(report);
+    assert!(!files.is_empty());
+    let summary = read_json(&sandbox.out.join("delta-logger.json"));
+    assert_eq!(summary["gaps"], 0, "{summary}");
+    for (service, a) in summary["channels"].as_object().unwrap() {
+        assert_eq!(a["gaps"], 0, "{service}: {a}");
+        assert_eq!(a["saturated_drains"], 0, "{service}: {a}");
+        assert_eq!(
+            a["first_cycle"], 0,
+            "{service}: logged from the first cycle"
+        );
+    }
+    let trace = read_torque_trace(&sandbox.out.join("torque.csv"));
+    let logged = read_finalised(&files);
+    assert_eq!(
+        logged.state_cycles,
+        (0..cycles).collect::<Vec<_>>(),
+        "every state, in order"
+    );
+    assert_eq!(logged.torque.len(), trace.len(), "torque samples");
+    for (got, want) in logged.torque.iter().zip(&trace) {
+        assert_eq!(got, want, "logged torque differs from the controller's");
+    }
+    files
+}
+
+#[test]
+fn a_10_s_lockstep_run_is_logged_without_gaps() {
+    let _cell = one_cell();
+    let sandbox = Sandbox::new("log-lockstep");
+    let out = deltactl_run(
+        &sandbox,
+        &config_path(),
+        &["--clock", "lockstep", "--duration", "10", "--json"],
+    );
+    let report = report_of(&out);
+    assert_eq!(report["cycles"], 20_000);
+    let files = assert_lossless(&sandbox, &report);
+    // The clock was paced by the logger (how often it waited depends on the machine).
+    let io = read_json(&sandbox.out.join("delta-sim-io.json"));
+    assert!(io["logger_waits"].as_u64().is_some(), "{io}");
+    assert_eq!(io["loggers_dropped"], 0, "{io}");
+
+    // deltactl export: the torque CSV is the controller's trace again.
+    let csv = sandbox.out.join("csv");
+    let export = Command::new(bin_dir().join("deltactl"))
+        .arg("export")
+        .arg(&files[0])
+        .arg("--csv")
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert!(
+        export.status.success(),
+        "{}",
+        String::from_utf8_lossy(&export.stderr)
+    );
+    let mut names: Vec<String> = std::fs::read_dir(&csv)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        [
+            "delta_cell0_ctrl_status.csv",
+            "delta_cell0_ctrl_torque.csv",
+            "delta_cell0_io_state.csv",
+            "delta_cell0_io_status.csv",
+            "delta_cell0_plan_setpoints.csv",
+        ]
+    );
+    let text = std::fs::read_to_string(csv.join("delta_cell0_ctrl_torque.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (c, t0, t1, t2) = (
+        col("header.cycle"),
+        col("tau[0]"),
+        col("tau[1]"),
+        col("tau[2]"),
+    );
+    let rows: Vec<(u64, [f64; 3])> = lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let x = |i: usize| f[i].parse::<f64>().unwrap();
+            (f[c].parse().unwrap(), [x(t0), x(t1), x(t2)])
+        })
+        .collect();
+    assert_eq!(rows, read_torque_trace(&sandbox.out.join("torque.csv")));
+    // One row per setpoint: 20 000 cycles are covered.
+    let sp = std::fs::read_to_string(csv.join("delta_cell0_plan_setpoints.csv")).unwrap();
+    assert!(sp.lines().next().unwrap().contains("points.cycle"));
+    assert!(sp.lines().count() > 20_000);
+}
+
+#[test]
+fn a_10_s_realtime_run_is_logged_without_gaps() {
+    let _cell = one_cell();
+    let sandbox = Sandbox::new("log-realtime");
+    let out = deltactl_run(
+        &sandbox,
+        &config_path(),
+        &["--clock", "realtime", "--duration", "10", "--json"],
+    );
+    let report = report_of(&out);
+    assert_eq!(report["cycles"], 20_000);
+    assert_lossless(&sandbox, &report);
+    // The realtime clock never waits for a logger.
+    let io = read_json(&sandbox.out.join("delta-sim-io.json"));
+    assert_eq!(io["logger_waits"], 0, "{io}");
+}
+
+#[test]
+fn sigint_finalises_the_file() {
+    let _cell = one_cell();
+    let sandbox = Sandbox::new("log-sigint");
+    let (logger, file) = spawn_logger(&sandbox, &["--keep-running"], Stdio::null());
+    let report = report_of(&deltactl_run(
+        &sandbox,
+        &config_path(),
+        &[
+            "--clock",
+            "lockstep",
+            "--duration",
+            "2",
+            "--no-log",
+            "--json",
+        ],
+    ));
+    assert_eq!(
+        log_files(&report),
+        Vec::<PathBuf>::new(),
+        "--no-log starts no logger"
+    );
+    assert!(!sandbox.out.join("delta-logger.json").exists());
+    signal(&logger, libc::SIGINT);
+    let status = logger.wait_with_output().unwrap().status;
+    assert!(status.success(), "{status}");
+    let summary = read_json(&sandbox.out.join("standalone/logger.json"));
+    assert_eq!(summary["stopped_by"], "SIGINT");
+    let logged = read_finalised(&[file]);
+    let total: u64 = logged.messages.values().sum();
+    assert_eq!(total, summary["messages"].as_u64().unwrap());
+    assert!(logged.messages["/delta/cell0/io/state"] > 0);
+}
+
+/// `messages_flushed=N` of the logger's last "chunk flushed" line (ANSI colours removed).
+fn last_flushed(stderr: &str) -> Option<u64> {
+    let mut plain = String::with_capacity(stderr.len());
+    let mut chars = stderr.chars();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            for d in chars.by_ref() {
+                if d.is_ascii_alphabetic() {
+                    break;
+                }
+            }
+        } else {
+            plain.push(c);
+        }
+    }
+    plain
+        .lines()
+        .filter(|l| l.contains("chunk flushed"))
+        .filter_map(|l| {
+            let at = l.find("messages_flushed=")? + "messages_flushed=".len();
+            l[at..].split_whitespace().next()?.parse().ok()
+        })
+        .next_back()
+}
+
+#[test]
+fn sigkill_leaves_a_file_readable_up_to_its_last_chunk() {
+    let _cell = one_cell();
+    let sandbox = Sandbox::new("log-sigkill");
+    let err_path = sandbox.out.join("standalone-logger.err");
+    let err = std::fs::File::create(&err_path).unwrap();
+    let (logger, file) = spawn_logger(
+        &sandbox,
+        &["--keep-running", "--flush-interval", "0.1"],
+        Stdio::from(err),
+    );
+    let mut cell = Command::new(bin_dir().join("deltactl"))
+        .arg("--config")
+        .arg(config_path())
+        .args(["run", "--clock", "lockstep", "--duration", "60", "--no-log"])
+        .args(sandbox.ipc_args())
+        .arg("--out")
+        .arg(&sandbox.out)
+        .env("DELTA_RT_BIN_DIR", bin_dir())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Let a few chunks reach the file, then kill the logger mid-run.
+    let start = Instant::now();
+    loop {
+        let text = std::fs::read_to_string(&err_path).unwrap_or_default();
+        if text.matches("chunk flushed").count() >= 5 {
+            break;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "no chunks flushed: {text}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    signal(&logger, libc::SIGKILL);
+    let status = logger.wait_with_output().unwrap().status;
+    assert_eq!(status.code(), None, "killed by a signal");
+    signal(&cell, libc::SIGINT);
+    let _ = cell.wait();
+
+    let flushed =
+        last_flushed(&std::fs::read_to_string(&err_path).unwrap()).expect("a chunk flushed line");
+    assert!(flushed > 0);
+    let bytes = std::fs::read(&file).unwrap();
+    assert!(
+        !matches!(mcap::Summary::read(&bytes), Ok(Some(_))),
+        "a killed logger wrote no summary"
+    );
+    let mut logged = Logged::default();
+    let mut read = 0u64;
+    for m in mcap::io::MessageReader::new_with_options(
+        std::io::Cursor::new(&bytes),
+        LinearReaderOptions::default().with_skip_end_magic(true),
+    ) {
+        let Ok(m) = m else { break };
+        collect(&mut logged, &m);
+        read += 1;
+    }
+    assert!(
+        read >= flushed,
+        "{read} messages read back, {flushed} were flushed before the kill"
+    );
+    assert!(logged.messages["/delta/cell0/ctrl/torque"] > 0);
+    // What was read is in order: the chunks are whole.
+    assert!(logged.state_cycles.windows(2).all(|p| p[0] < p[1]));
+}
+
+#[test]
+fn rotation_splits_a_run_into_finalised_files_that_lose_nothing() {
+    let _cell = one_cell();
+    let sandbox = Sandbox::new("log-rotate");
+    let text = std::fs::read_to_string(config_path()).unwrap();
+    let rotating = text.replace("rotate_size_mib = 0 ", "rotate_size_mib = 1 ");
+    assert_ne!(rotating, text, "the shipped file has rotate_size_mib = 0");
+    let config = sandbox.out.join("rotating.toml");
+    std::fs::write(&config, rotating).unwrap();
+    let report = report_of(&deltactl_run(
+        &sandbox,
+        &config,
+        &["--clock", "lockstep", "--duration", "5", "--json"],
+    ));
+    let files = log_files(&report);
+    assert!(files.len() >= 3, "1 MiB files: {files:?}");
+    for f in &files {
+        let size = std::fs::metadata(f).unwrap().len();
+        assert!(size < 3 << 20, "{}: {size} bytes", f.display());
+    }
+    assert_lossless(&sandbox, &report);
+}

@@ -1,0 +1,98 @@
+//! `deltactl reset`: after a fault, asks the I/O process to release the drives. It does so only
+//! while a controller commands fresh torque (released without one, the arms would fall).
+
+use anyhow::{Result, anyhow, bail};
+use clap::Args;
+use delta_protocol::services;
+use delta_protocol::{IoStatus, WatchdogState};
+use delta_service::{Cell, CommonArgs};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+#[derive(Args, Debug)]
+pub struct ResetArgs {
+    /// iceoryx2 root path override (as given to the cell).
+    #[arg(long, value_name = "DIR")]
+    ipc_root: Option<PathBuf>,
+    /// iceoryx2 prefix override (as given to the cell).
+    #[arg(long, value_name = "PREFIX")]
+    ipc_prefix: Option<String>,
+    /// Cell name override.
+    #[arg(long, value_name = "NAME")]
+    cell: Option<String>,
+}
+
+const RESET_TIMEOUT: Duration = Duration::from_secs(2);
+
+pub fn run(config_path: &Path, args: &ResetArgs) -> Result<ExitCode> {
+    let common = CommonArgs {
+        config: Some(config_path.to_path_buf()),
+        cell: args.cell.clone(),
+        ipc_root: args.ipc_root.clone(),
+        ipc_prefix: args.ipc_prefix.clone(),
+        summary: None,
+    };
+    let cell = Cell::open(&common)?;
+    let node = cell.node("reset")?;
+    let status_sub = services::io_status(&node, &cell.name)?
+        .subscriber_builder()
+        .buffer_size(16)
+        .create()
+        .map_err(|e| anyhow!("io/status subscriber: {e:?}"))?;
+    let newest = || -> Result<Option<IoStatus>> {
+        let mut last = None;
+        while let Some(s) = status_sub
+            .receive()
+            .map_err(|e| anyhow!("io/status: {e:?}"))?
+        {
+            last = Some(*s.payload());
+        }
+        Ok(last)
+    };
+    let start = Instant::now();
+    let before = loop {
+        if let Some(s) = newest()? {
+            break s;
+        }
+        if start.elapsed() > RESET_TIMEOUT {
+            bail!(
+                "no I/O process of cell '{}' publishes a status: nothing to reset",
+                cell.name
+            );
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    if before.watchdog != WatchdogState::Tripped as u8 {
+        println!("cell '{}': no latched fault, nothing to reset", cell.name);
+        return Ok(ExitCode::SUCCESS);
+    }
+    let notifier = services::io_reset(&node, &cell.name)?
+        .notifier_builder()
+        .default_event_id(services::RESET_REQUEST)
+        .create()
+        .map_err(|e| anyhow!("io/reset notifier: {e:?}"))?;
+    notifier
+        .notify()
+        .map_err(|e| anyhow!("io/reset notify: {e:?}"))?;
+    let start = Instant::now();
+    loop {
+        if let Some(s) = newest()?
+            && s.watchdog != WatchdogState::Tripped as u8
+        {
+            println!(
+                "cell '{}': fault cleared at cycle {}, drives released",
+                cell.name, s.header.cycle
+            );
+            return Ok(ExitCode::SUCCESS);
+        }
+        if start.elapsed() > RESET_TIMEOUT {
+            bail!(
+                "the I/O process of cell '{}' kept its fault: it releases the drives only while a \
+                 controller commands fresh torque (is delta-controller running? see `deltactl status`)",
+                cell.name
+            );
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}

@@ -1,0 +1,331 @@
+//! `deltactl status`: the cell as it is now. Its processes (alive or dead), its services with
+//! their publishers and subscribers, and the controller's and I/O process's newest status.
+
+use anyhow::{Result, anyhow};
+use clap::Args;
+use delta_protocol::services::{self, IpcNode};
+use delta_protocol::{
+    ControllerMode, ControllerStatus, FaultRecord, IoStatus, PlannerVerdict, WatchdogState,
+};
+use delta_service::{Cell, CommonArgs, NodeEntry, list_nodes};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+#[derive(Args, Debug)]
+pub struct StatusArgs {
+    /// One JSON object instead of the text.
+    #[arg(long)]
+    json: bool,
+    /// iceoryx2 root path override (as given to the cell).
+    #[arg(long, value_name = "DIR")]
+    ipc_root: Option<PathBuf>,
+    /// iceoryx2 prefix override (as given to the cell).
+    #[arg(long, value_name = "PREFIX")]
+    ipc_prefix: Option<String>,
+    /// Cell name override.
+    #[arg(long, value_name = "NAME")]
+    cell: Option<String>,
+    /// Keep attached and report every SECONDS until Ctrl-C (a live subscriber of the cell).
+    #[arg(long, value_name = "SECONDS")]
+    watch: Option<f64>,
+}
+
+/// How long to wait for the newest status samples (they come every cycle while the cell runs).
+const SAMPLE_WAIT: Duration = Duration::from_millis(300);
+
+#[derive(Serialize)]
+struct ServiceReport {
+    name: String,
+    publishers: usize,
+    subscribers: usize,
+}
+
+#[derive(Serialize)]
+struct ControllerReport {
+    cycle: u64,
+    law: String,
+    mode: String,
+    deadline_misses: u64,
+    consecutive_misses: u32,
+    planner_epoch: String,
+    planner_verdict: String,
+    setpoints_end: u64,
+    fault: Option<String>,
+}
+
+#[derive(Serialize)]
+struct IoReport {
+    cycle: u64,
+    clock: String,
+    watchdog: String,
+    overruns: u64,
+    cycles_without_torque: u32,
+    fault: Option<String>,
+}
+
+#[derive(Serialize)]
+struct StatusReport {
+    cell: String,
+    ipc_root: PathBuf,
+    ipc_prefix: String,
+    processes: Vec<NodeEntry>,
+    services: Vec<ServiceReport>,
+    controller: Option<ControllerReport>,
+    io: Option<IoReport>,
+}
+
+fn fault_text(f: &FaultRecord) -> Option<String> {
+    f.is_fault().then(|| {
+        let joint = if usize::from(f.joint) < 3 {
+            format!(" joint {}", f.joint + 1)
+        } else {
+            String::new()
+        };
+        format!(
+            "{:?} at cycle {}{joint}: value {} (limit {})",
+            f.fault_code(),
+            f.cycle,
+            f.value,
+            f.limit
+        )
+    })
+}
+
+fn mode_name(code: u8) -> String {
+    ControllerMode::from_code(code).map_or(format!("unknown ({code})"), |m| format!("{m:?}"))
+}
+
+pub fn run(config_path: &Path, args: &StatusArgs) -> Result<ExitCode> {
+    let common = CommonArgs {
+        config: Some(config_path.to_path_buf()),
+        cell: args.cell.clone(),
+        ipc_root: args.ipc_root.clone(),
+        ipc_prefix: args.ipc_prefix.clone(),
+        summary: None,
+    };
+    let cell = Cell::open(&common)?;
+    let node = cell.node("status")?;
+    let interval = match args.watch {
+        None => None,
+        Some(s) if s.is_finite() && (0.05..=3600.0).contains(&s) => {
+            Some(Duration::from_secs_f64(s))
+        }
+        Some(s) => anyhow::bail!("--watch {s}: allowed 0.05 <= seconds <= 3600"),
+    };
+    loop {
+        let report = report(&cell, &node)?;
+        if args.json {
+            println!("{}", serde_json::to_string(&report)?);
+        } else {
+            print(&report);
+        }
+        let Some(every) = interval else { break };
+        let until = Instant::now() + every;
+        while Instant::now() < until {
+            if delta_rt_support::shutdown::requested() {
+                return Ok(ExitCode::SUCCESS);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        if !args.json {
+            println!();
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn report(cell: &Cell, node: &IpcNode) -> Result<StatusReport> {
+    let suffix = format!(".{}", cell.name);
+    // Only this cell's nodes (and nameless ones iceoryx2 could not read), not this one.
+    let own = format!("status.{}", cell.name);
+    let processes: Vec<NodeEntry> = list_nodes(&cell.ipc)?
+        .into_iter()
+        .filter(|n| (n.name.ends_with(&suffix) || n.name.is_empty()) && n.name != own)
+        .collect();
+    let services = service_counts(node, cell)?;
+    let controller =
+        newest::<ControllerStatus>(node, cell, Which::Controller)?.map(|s| ControllerReport {
+            cycle: s.header.cycle,
+            law: s.law().map_or("unknown".into(), |l| format!("{l:?}")),
+            mode: mode_name(s.mode),
+            deadline_misses: s.deadline_misses,
+            consecutive_misses: s.consecutive_misses,
+            planner_epoch: format!("{:#x}", s.planner_epoch),
+            planner_verdict: PlannerVerdict::from_code(s.planner_verdict)
+                .map_or("unknown".into(), |v| format!("{v:?}")),
+            setpoints_end: s.setpoints_end,
+            fault: fault_text(&s.fault),
+        });
+    let io = newest::<IoStatus>(node, cell, Which::Io)?.map(|s| IoReport {
+        cycle: s.header.cycle,
+        clock: s.clock().map_or("unknown".into(), |c| format!("{c:?}")),
+        watchdog: s
+            .watchdog()
+            .map_or("unknown".into(), |w: WatchdogState| format!("{w:?}")),
+        overruns: s.overruns,
+        cycles_without_torque: s.cycles_without_torque,
+        fault: fault_text(&s.fault),
+    });
+    Ok(StatusReport {
+        cell: cell.name.to_string(),
+        ipc_root: cell.config.runtime.ipc.root_path.clone(),
+        ipc_prefix: cell.config.runtime.ipc.prefix.clone(),
+        processes,
+        services,
+        controller,
+        io,
+    })
+}
+
+enum Which {
+    Controller,
+    Io,
+}
+
+/// The newest sample of a status service, waiting briefly for its history.
+fn newest<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'static>(
+    node: &IpcNode,
+    cell: &Cell,
+    which: Which,
+) -> Result<Option<T>> {
+    let name = match which {
+        Which::Controller => cell.name.ctrl_status(),
+        Which::Io => cell.name.io_status(),
+    };
+    let qos = match which {
+        Which::Controller => services::CONTROLLER_STATUS_QOS,
+        Which::Io => services::IO_STATUS_QOS,
+    };
+    let sub = services::open_pub_sub::<T>(node, &name, &qos)?
+        .subscriber_builder()
+        .buffer_size(16)
+        .create()
+        .map_err(|e| anyhow!("{name} subscriber: {e:?}"))?;
+    let start = Instant::now();
+    let mut last = None;
+    while start.elapsed() < SAMPLE_WAIT {
+        while let Some(s) = sub.receive().map_err(|e| anyhow!("{name}: {e:?}"))? {
+            last = Some(*s.payload());
+        }
+        if last.is_some() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    Ok(last)
+}
+
+fn service_counts(node: &IpcNode, cell: &Cell) -> Result<Vec<ServiceReport>> {
+    use iceoryx2::prelude::PortFactory;
+    let n = &cell.name;
+    let mut out = Vec::new();
+    let pubsub = |name: String, publishers: usize, subscribers: usize| ServiceReport {
+        name,
+        publishers,
+        subscribers,
+    };
+    let s = services::joint_state(node, n)?;
+    out.push(pubsub(
+        n.io_state(),
+        s.dynamic_config().number_of_publishers(),
+        s.dynamic_config().number_of_subscribers(),
+    ));
+    let s = services::torque_command(node, n)?;
+    out.push(pubsub(
+        n.ctrl_torque(),
+        s.dynamic_config().number_of_publishers(),
+        s.dynamic_config().number_of_subscribers(),
+    ));
+    let s = services::setpoints(node, n)?;
+    out.push(pubsub(
+        n.plan_setpoints(),
+        s.dynamic_config().number_of_publishers(),
+        s.dynamic_config().number_of_subscribers(),
+    ));
+    let s = services::controller_status(node, n)?;
+    out.push(pubsub(
+        n.ctrl_status(),
+        s.dynamic_config().number_of_publishers(),
+        s.dynamic_config().number_of_subscribers(),
+    ));
+    let s = services::io_status(node, n)?;
+    out.push(pubsub(
+        n.io_status(),
+        s.dynamic_config().number_of_publishers(),
+        s.dynamic_config().number_of_subscribers(),
+    ));
+    for (name, e) in [
+        (n.io_state_ready(), services::state_ready(node, n)?),
+        (n.ctrl_torque_ready(), services::torque_ready(node, n)?),
+        (
+            n.plan_setpoints_ready(),
+            services::setpoints_ready(node, n)?,
+        ),
+    ] {
+        out.push(pubsub(
+            name,
+            e.dynamic_config().number_of_notifiers(),
+            e.dynamic_config().number_of_listeners(),
+        ));
+    }
+    Ok(out)
+}
+
+fn print(r: &StatusReport) {
+    println!(
+        "cell {} (iceoryx2 root {}, prefix {})",
+        r.cell,
+        r.ipc_root.display(),
+        r.ipc_prefix
+    );
+    println!("processes:");
+    if r.processes.is_empty() {
+        println!("  none");
+    }
+    for p in &r.processes {
+        let note = if p.state == "dead" {
+            " (killed without cleaning up; removed when the next process starts)"
+        } else {
+            ""
+        };
+        println!(
+            "  {:<24} pid {:<8} {}{note}",
+            if p.name.is_empty() { "?" } else { &p.name },
+            p.pid,
+            p.state
+        );
+    }
+    println!("services:{:>36}{:>13}", "publishers", "subscribers");
+    for s in &r.services {
+        println!("  {:<36}{:>8}{:>13}", s.name, s.publishers, s.subscribers);
+    }
+    match &r.controller {
+        Some(c) => println!(
+            "controller: cycle {}, {} {}, deadline misses {} ({} in a row), planner {} ({}), setpoints to cycle {}, fault {}",
+            c.cycle,
+            c.law,
+            c.mode,
+            c.deadline_misses,
+            c.consecutive_misses,
+            c.planner_epoch,
+            c.planner_verdict,
+            c.setpoints_end,
+            c.fault.as_deref().unwrap_or("none")
+        ),
+        None => println!("controller: no status (not running)"),
+    }
+    match &r.io {
+        Some(i) => println!(
+            "I/O: cycle {}, {} clock, watchdog {}, overruns {}, cycles without torque {}, fault {}",
+            i.cycle,
+            i.clock,
+            i.watchdog,
+            i.overruns,
+            i.cycles_without_torque,
+            i.fault.as_deref().unwrap_or("none")
+        ),
+        None => println!("I/O: no status (not running)"),
+    }
+}

@@ -1,0 +1,177 @@
+//! `deltactl swap-planner`: replaces the running planner without a single hold cycle. A successor
+//! starts with `--continue` (same trajectory and time base, from the last cycle its predecessor
+//! published); once the controller has taken its stream the predecessor is retired.
+
+use crate::cell::{PLANNER, binary};
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use delta_protocol::services;
+use delta_service::{Cell, CommonArgs, list_nodes};
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitCode, Stdio};
+use std::time::{Duration, Instant};
+
+#[derive(Args, Debug)]
+pub struct SwapArgs {
+    /// Trajectory of the successor (it must be the running one: the successor continues it).
+    #[arg(long, default_value = "door")]
+    trajectory: String,
+    /// Cycle rate [Hz] of the cell, if it runs at another than the configured one.
+    #[arg(long, value_name = "HZ")]
+    rate: Option<f64>,
+    /// iceoryx2 root path override (as given to the cell).
+    #[arg(long, value_name = "DIR")]
+    ipc_root: Option<PathBuf>,
+    /// iceoryx2 prefix override (as given to the cell).
+    #[arg(long, value_name = "PREFIX")]
+    ipc_prefix: Option<String>,
+    /// Cell name override.
+    #[arg(long, value_name = "NAME")]
+    cell: Option<String>,
+    /// Log file of the successor (default: runs/planner-<time>.log).
+    #[arg(long, value_name = "FILE")]
+    log: Option<PathBuf>,
+}
+
+const TAKEOVER_TIMEOUT: Duration = Duration::from_secs(10);
+
+pub fn run(config_path: &Path, args: &SwapArgs) -> Result<ExitCode> {
+    let common = CommonArgs {
+        config: Some(config_path.to_path_buf()),
+        cell: args.cell.clone(),
+        ipc_root: args.ipc_root.clone(),
+        ipc_prefix: args.ipc_prefix.clone(),
+        summary: None,
+    };
+    let cell = Cell::open(&common)?;
+    let planner_node = format!("planner.{}", cell.name);
+    let predecessors: Vec<i32> = list_nodes(&cell.ipc)?
+        .into_iter()
+        .filter(|n| n.state == "alive" && n.name == planner_node)
+        .map(|n| n.pid)
+        .collect();
+    if predecessors.is_empty() {
+        bail!(
+            "no planner is running in cell '{}' (no live node {planner_node}); start one with \
+             `delta-planner` or `deltactl run`",
+            cell.name
+        );
+    }
+
+    let node = cell.node("deltactl")?;
+    let status_sub = services::controller_status(&node, &cell.name)?
+        .subscriber_builder()
+        .buffer_size(256)
+        .create()
+        .map_err(|e| anyhow::anyhow!("ctrl/status subscriber: {e:?}"))?;
+    // The stream epoch before the swap: a status must be there to compare against.
+    let waited = Instant::now();
+    let before = loop {
+        if let Some(e) = newest_planner_epoch(&status_sub)? {
+            break e;
+        }
+        if waited.elapsed() > Duration::from_secs(2) {
+            bail!(
+                "the controller of cell '{}' publishes no status; nothing to swap into",
+                cell.name
+            );
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    };
+
+    let log = match &args.log {
+        Some(p) => p.clone(),
+        None => {
+            std::fs::create_dir_all("runs").context("creating runs/")?;
+            PathBuf::from("runs").join(format!(
+                "planner-{}.log",
+                std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)?
+                    .as_secs()
+            ))
+        }
+    };
+    let out = std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
+    let mut cmd = Command::new(binary(PLANNER)?);
+    cmd.arg("--config").arg(config_path);
+    if let Some(r) = &args.ipc_root {
+        cmd.arg("--ipc-root").arg(r);
+    }
+    if let Some(p) = &args.ipc_prefix {
+        cmd.arg("--ipc-prefix").arg(p);
+    }
+    if let Some(c) = &args.cell {
+        cmd.arg("--cell").arg(c);
+    }
+    if let Some(hz) = args.rate {
+        cmd.arg("--rate").arg(hz.to_string());
+    }
+    cmd.args(["--trajectory", &args.trajectory, "--continue"]);
+    // Its own process group: the successor outlives this command and a Ctrl-C in its terminal.
+    cmd.process_group(0)
+        .stdin(Stdio::null())
+        .stdout(out.try_clone()?)
+        .stderr(out);
+    let mut successor = cmd.spawn().context("starting the successor planner")?;
+
+    let start = Instant::now();
+    let taken = loop {
+        if let Some(status) = successor.try_wait()? {
+            let text = std::fs::read_to_string(&log).unwrap_or_default();
+            bail!(
+                "the successor planner ended ({status}) before taking over:\n{}",
+                text.trim_end()
+            );
+        }
+        let now = newest_planner_epoch(&status_sub)?;
+        if let Some(e) = now.filter(|e| *e != before && *e != 0) {
+            break e;
+        }
+        if start.elapsed() > TAKEOVER_TIMEOUT {
+            // Leave the cell as it was: the predecessor keeps planning.
+            // SAFETY: signalling the child this command spawned and has not reaped.
+            unsafe { libc::kill(successor.id() as libc::pid_t, libc::SIGTERM) };
+            let _ = successor.wait();
+            bail!(
+                "the controller did not take the successor's stream within {TAKEOVER_TIMEOUT:?}; the running planner was left in place (successor log: {})",
+                log.display()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    };
+    for pid in &predecessors {
+        // SAFETY: `kill` on a pid that iceoryx2 reports as a live planner node of this cell.
+        unsafe { libc::kill(*pid as libc::pid_t, libc::SIGTERM) };
+    }
+    println!(
+        "planner swapped in cell '{}': pid {} → pid {} (stream epoch {taken:#x}); successor log: {}",
+        cell.name,
+        predecessors
+            .iter()
+            .map(|p| p.to_string())
+            .collect::<Vec<_>>()
+            .join(","),
+        successor.id(),
+        log.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+type StatusSubscriber = iceoryx2::port::subscriber::Subscriber<
+    iceoryx2::prelude::ipc::Service,
+    delta_protocol::ControllerStatus,
+    (),
+>;
+
+/// The planner epoch in the controller's newest status, if a status arrived.
+fn newest_planner_epoch(sub: &StatusSubscriber) -> Result<Option<u64>> {
+    let mut epoch = None;
+    while let Some(s) = sub
+        .receive()
+        .map_err(|e| anyhow::anyhow!("ctrl/status: {e:?}"))?
+    {
+        epoch = Some(s.payload().planner_epoch);
+    }
+    Ok(epoch)
+}
