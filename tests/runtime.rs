@@ -250,6 +250,15 @@ fn after_kill_9_of_every_process_a_new_run_starts_cleanly() {
             })
             .unwrap_or_default();
         if alive.len() == 3 && s["controller"]["mode"] == "Tracking" {
+            // The machine check of the controller's start is on the bus, not only in its log.
+            let machine = s["controller"]["machine"]
+                .as_str()
+                .unwrap_or_default()
+                .to_string();
+            assert!(
+                ["fit", "degraded", "unfit"].contains(&machine.as_str()),
+                "{s}"
+            );
             break alive;
         }
         assert!(

@@ -216,6 +216,11 @@ fn run(args: Args) -> Result<()> {
         &delta_doctor::Target::for_controller(cfg),
     );
     machine.log("delta-controller", args.clock != ClockArg::Lockstep);
+    let machine_code = match machine.verdict {
+        delta_doctor::Verdict::Ok => 1,
+        delta_doctor::Verdict::Degraded => 2,
+        delta_doctor::Verdict::Unfit => 3,
+    };
 
     let node = cell.node("controller")?;
     let state_sub = services::joint_state(&node, &cell.name)?
@@ -293,6 +298,7 @@ fn run(args: Args) -> Result<()> {
         wire_law,
         ControllerMode::Starting,
     );
+    status.machine_verdict = machine_code;
     publish(&status_pub, &status)?;
     tracing::info!(law = args.controller.kind().display_name(), profile = %args.profile, clock = ?args.clock, "controller ready");
 

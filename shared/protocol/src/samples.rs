@@ -472,7 +472,9 @@ pub struct ControllerStatus {
     pub mode: u8,
     /// A [`PlannerVerdict`] code.
     pub planner_verdict: u8,
-    pub reserved: u8,
+    /// The machine check at controller start (`deltactl doctor`'s fast checks): 0 not run,
+    /// 1 fit, 2 degraded, 3 unfit. A degraded machine is visible on the bus, not only in a log.
+    pub machine_verdict: u8,
 }
 
 impl ControllerStatus {
@@ -498,7 +500,7 @@ impl ControllerStatus {
             law: law as u8,
             mode: mode as u8,
             planner_verdict: PlannerVerdict::NoPlanner as u8,
-            reserved: 0,
+            machine_verdict: 0,
         }
     }
 

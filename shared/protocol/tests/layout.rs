@@ -77,7 +77,7 @@ fn controller_status_layout() {
         header: 0, reference: 32, error: 104, sliding: 128, b0: 152, b1: 160,
         wake_latency_ns: 168, compute_ns: 176, slack_ns: 184, deadline_misses: 192,
         planner_epoch: 200, setpoints_end: 208, fault: 216, consecutive_misses: 248,
-        law: 252, mode: 253, planner_verdict: 254, reserved: 255,
+        law: 252, mode: 253, planner_verdict: 254, machine_verdict: 255,
     });
 }
 

@@ -52,6 +52,8 @@ struct ControllerReport {
     planner_epoch: String,
     planner_verdict: String,
     setpoints_end: u64,
+    /// The controller's machine check at start: `fit`, `degraded`, `unfit` or `not run`.
+    machine: &'static str,
     fault: Option<String>,
 }
 
@@ -156,6 +158,12 @@ fn report(cell: &Cell, node: &IpcNode) -> Result<StatusReport> {
             planner_verdict: PlannerVerdict::from_code(s.planner_verdict)
                 .map_or("unknown".into(), |v| format!("{v:?}")),
             setpoints_end: s.setpoints_end,
+            machine: match s.machine_verdict {
+                1 => "fit",
+                2 => "degraded",
+                3 => "unfit",
+                _ => "not run",
+            },
             fault: fault_text(&s.fault),
         });
     let io = newest::<IoStatus>(node, cell, Which::Io)?.map(|s| IoReport {
@@ -303,7 +311,7 @@ fn print(r: &StatusReport) {
     }
     match &r.controller {
         Some(c) => println!(
-            "controller: cycle {}, {} {}, deadline misses {} ({} in a row), planner {} ({}), setpoints to cycle {}, fault {}",
+            "controller: cycle {}, {} {}, deadline misses {} ({} in a row), planner {} ({}), setpoints to cycle {}, machine {}, fault {}",
             c.cycle,
             c.law,
             c.mode,
@@ -312,6 +320,7 @@ fn print(r: &StatusReport) {
             c.planner_epoch,
             c.planner_verdict,
             c.setpoints_end,
+            c.machine,
             c.fault.as_deref().unwrap_or("none")
         ),
         None => println!("controller: no status (not running)"),
