@@ -484,3 +484,47 @@ fn a_dead_controller_ends_in_the_safe_state_and_nothing_moves_until_reset() {
         "the old planner's stream was refused: {s}"
     );
 }
+
+#[test]
+fn a_dead_io_process_stops_the_controller_with_the_reason_published() {
+    use delta_protocol::FaultCode;
+    let sandbox = Sandbox::new("io-dies");
+    std::fs::create_dir_all(&sandbox.root).unwrap();
+    let cell = delta_protocol::CellName::new("cell0").unwrap();
+    let summary = sandbox.out.join("ctrl.json");
+    let mut controller = spawn(
+        &sandbox,
+        "delta-controller",
+        &["--summary", summary.to_str().unwrap()],
+    );
+    let mut status = Probe::<ControllerStatus>::new(
+        &sandbox,
+        &cell.ctrl_status(),
+        &services::CONTROLLER_STATUS_QOS,
+    );
+    let mut planner = spawn(&sandbox, "delta-planner", &[]);
+    let mut io = spawn(&sandbox, "delta-sim-io", &["--duration", "60"]);
+    let generous = Duration::from_secs(10);
+    status.wait_for("tracking", generous, |s| {
+        s.mode == ControllerMode::Tracking as u8 && s.header.cycle > 1000
+    });
+    kill(&mut io, "KILL");
+    let stopped = status.wait_for("stale-state stop", generous, |s| {
+        s.mode == ControllerMode::Stopped as u8
+    });
+    assert_eq!(
+        stopped.fault.code,
+        FaultCode::StaleState as u16,
+        "{stopped:?}"
+    );
+    kill(&mut controller, "TERM");
+    kill(&mut planner, "TERM");
+    let c = read_json(&summary);
+    assert!(
+        c["fault"]
+            .as_str()
+            .unwrap_or_default()
+            .contains("StaleState"),
+        "{c}"
+    );
+}
