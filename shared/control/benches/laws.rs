@@ -68,8 +68,10 @@ fn bench_gl(c: &mut Criterion) {
     let inputs: Vec<Vector3<f64>> = (0..SAMPLES).map(|k| sample(k).0.q).collect();
     let mut group = c.benchmark_group("gl_push_and_eval");
     let mut kernels = vec![GlKernel::Scalar];
-    if GlKernel::Avx2Fma.is_available() {
-        kernels.push(GlKernel::Avx2Fma);
+    for fast in [GlKernel::Avx2Fma, GlKernel::Avx512F] {
+        if fast.is_available() {
+            kernels.push(fast);
+        }
     }
     for kernel in kernels {
         let mut gl = DualOrderGl::with_kernel([-0.2, 0.8], MEMORY, TS, kernel).expect("available");

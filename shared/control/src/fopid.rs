@@ -77,7 +77,7 @@ impl ControlLaw for Fopid {
         check_inputs(measured, reference)?;
         // Everything that can fail comes before the push, so an error leaves the history as it was.
         let feed_forward = if self.gravity_ff {
-            self.model.terms(&measured.q, &measured.qdot)?.gravity
+            self.model.gravity(&measured.q)?
         } else {
             Vector3::zeros()
         };

@@ -16,7 +16,16 @@
 //! * the weights are stored oldest-lag first (`w_{Nm−1}, …, w_1, w_0`), so the sum is a plain dot
 //!   product of that table with that slice;
 //! * samples before k = 0 are the zeros the history starts with, which is what makes
-//!   `m = min(k + 1, Nm)` fall out without a branch.
+//!   `m = min(k + 1, Nm)` fall out without a branch;
+//! * every ring and table starts on a 64-byte boundary (one cache line, one AVX-512 vector), the
+//!   tables have `WEIGHT_PAD` zeros on either side and the rings `BLOCK` zeros past their end.
+//!   The window moves by one sample per step, so at most one of the two operands of the dot
+//!   product can be aligned; a load that straddles two cache lines costs about as much as two, and
+//!   at Nm = 4000 the straddling loads made the step 25–50 % slower (measured, see
+//!   [`GlKernel::Avx512F`]). The AVX-512 kernel therefore reads the history in aligned blocks from
+//!   the cache line the window starts in, masks the lanes outside the window, and shifts the
+//!   aligned weight vectors into place in registers (`valignq`), which is what the padding is for.
+//!   The scalar and AVX2 kernels see the same two slices as before and ignore the padding.
 //!
 //! The Ts^(−a) factor is applied after the sum, as the formula is written.
 
@@ -27,25 +36,45 @@ use thiserror::Error;
 /// Channels of the signal (one per joint).
 pub const CHANNELS: usize = 3;
 
+/// `f64` per AVX-512 vector and per cache line: the unit the AVX-512 kernel reads the history in.
+const BLOCK: usize = 8;
+
+/// Zeros before and after each weight table. The AVX-512 kernel reads the weights as aligned
+/// vectors around the window's lags: up to one vector before the table and 14 values past its end.
+const WEIGHT_PAD: usize = 2 * BLOCK;
+
 /// The implementation of the fused dot product. Chosen once, at construction, and kept: the
-/// choice changes rounding (FMA), and the offline simulation and the real-time controller must run
-/// the same path to match bit for bit.
+/// choice changes rounding (FMA, order of the partial sums), and the offline simulation and the
+/// real-time controller must run the same path to match bit for bit. Every kernel's rounding
+/// depends only on the data and on the ring position, never on where the allocator put the
+/// buffers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum GlKernel {
     /// Portable code, plain multiply and add.
     Scalar,
     /// x86-64 AVX2 with fused multiply-add.
     Avx2Fma,
+    /// x86-64 AVX-512F (512-bit vectors; fused multiply-add is part of AVX-512F), history read in
+    /// aligned blocks with the weights realigned in registers.
+    ///
+    /// Measured on the 2-vCPU Xeon KVM guest of BENCHMARKS.md, one `push_and_eval` at Nm = 4000,
+    /// quiet machine, medians: `Avx2Fma` 1.82 µs on the old unaligned tables and 1.65–1.82 µs on
+    /// the aligned ones; this kernel 1.20–1.34 µs (criterion, three runs). In a stand-alone loop
+    /// over the same layout: a plain AVX-512 version of the AVX2 kernel (unaligned loads, 12
+    /// accumulators) 1.39 µs, this kernel 1.16 µs, the same five streams only loaded, aligned,
+    /// 1.0 µs, which is the floor for a direct sum. With the tables deliberately misaligned by 8
+    /// or 16 bytes this kernel drops to 1.75–1.84 µs, hence `CacheAligned`. It is the fastest
+    /// of the three, so `best_available` picks it where the CPU has it.
+    Avx512F,
 }
 
 impl GlKernel {
-    /// The fastest kernel this CPU supports.
+    /// The fastest kernel this CPU supports: `Avx512F`, else `Avx2Fma`, else `Scalar`.
     pub fn best_available() -> GlKernel {
-        if GlKernel::Avx2Fma.is_available() {
-            GlKernel::Avx2Fma
-        } else {
-            GlKernel::Scalar
-        }
+        [GlKernel::Avx512F, GlKernel::Avx2Fma]
+            .into_iter()
+            .find(|kernel| kernel.is_available())
+            .unwrap_or(GlKernel::Scalar)
     }
 
     /// Whether this CPU can run the kernel.
@@ -53,6 +82,7 @@ impl GlKernel {
         match self {
             GlKernel::Scalar => true,
             GlKernel::Avx2Fma => avx2_fma_detected(),
+            GlKernel::Avx512F => avx512f_detected(),
         }
     }
 }
@@ -64,6 +94,16 @@ fn avx2_fma_detected() -> bool {
 
 #[cfg(not(target_arch = "x86_64"))]
 fn avx2_fma_detected() -> bool {
+    false
+}
+
+#[cfg(target_arch = "x86_64")]
+fn avx512f_detected() -> bool {
+    is_x86_feature_detected!("avx512f")
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn avx512f_detected() -> bool {
     false
 }
 
@@ -88,6 +128,52 @@ pub fn grunwald_letnikov_weights(order: f64, count: usize) -> Vec<f64> {
     weights
 }
 
+/// A zero-initialised heap array of `f64` that starts on a 64-byte boundary whenever the allocator
+/// leaves room for it (it always does: the slack is seven elements). Only speed depends on the
+/// alignment, never correctness or rounding: the kernels use unaligned-load instructions, which
+/// cost nothing extra on aligned addresses, and split the sums by index, not by address. Cloning
+/// aligns the copy afresh (a derived `Clone` would keep the old offset into a new allocation).
+struct CacheAligned {
+    storage: Box<[f64]>,
+    start: usize,
+    len: usize,
+}
+
+impl CacheAligned {
+    const ALIGN_BYTES: usize = 64;
+
+    fn zeros(len: usize) -> CacheAligned {
+        let slack = Self::ALIGN_BYTES / std::mem::size_of::<f64>() - 1;
+        let storage = vec![0.0; len + slack].into_boxed_slice();
+        // `align_offset` may answer "impossible" (usize::MAX); then the array is merely unaligned.
+        let start = match storage.as_ptr().align_offset(Self::ALIGN_BYTES) {
+            offset if offset <= slack => offset,
+            _ => 0,
+        };
+        CacheAligned {
+            storage,
+            start,
+            len,
+        }
+    }
+
+    fn as_slice(&self) -> &[f64] {
+        &self.storage[self.start..self.start + self.len]
+    }
+
+    fn as_mut_slice(&mut self) -> &mut [f64] {
+        &mut self.storage[self.start..self.start + self.len]
+    }
+}
+
+impl Clone for CacheAligned {
+    fn clone(&self) -> CacheAligned {
+        let mut copy = CacheAligned::zeros(self.len);
+        copy.as_mut_slice().copy_from_slice(self.as_slice());
+        copy
+    }
+}
+
 /// GL_{a}(x) and GL_{b}(x) of one 3-channel signal x with memory Nm.
 #[derive(Clone)]
 pub struct DualOrderGl {
@@ -96,10 +182,12 @@ pub struct DualOrderGl {
     memory: usize,
     /// `Ts^(−a)` per order.
     scales: [f64; 2],
-    /// Per order, `w_{Nm−1}, …, w_0`: aligned element by element with the history window.
-    weights_oldest_lag_first: [Box<[f64]>; 2],
-    /// Per channel, 2·Nm samples: the mirrored ring described in the module docs.
-    history: [Box<[f64]>; CHANNELS],
+    /// Per order, [`WEIGHT_PAD`] zeros, `w_{Nm−1}, …, w_0`, [`WEIGHT_PAD`] zeros: the middle part
+    /// is aligned element by element with the history window.
+    padded_weights: [CacheAligned; 2],
+    /// Per channel, the mirrored ring of 2·Nm samples described in the module docs, then
+    /// [`BLOCK`] zeros so that the AVX-512 kernel's last block is in bounds.
+    history: [CacheAligned; CHANNELS],
     /// Where the next sample goes, in `0..Nm`.
     next_slot: usize,
     kernel: GlKernel,
@@ -142,18 +230,20 @@ impl DualOrderGl {
     }
 
     fn build(orders: [f64; 2], memory: usize, period_s: f64, kernel: GlKernel) -> DualOrderGl {
-        let table = |order: f64| -> Box<[f64]> {
-            let mut weights = grunwald_letnikov_weights(order, memory);
-            weights.reverse();
-            weights.into_boxed_slice()
+        let table = |order: f64| -> CacheAligned {
+            let mut padded = CacheAligned::zeros(WEIGHT_PAD + memory + WEIGHT_PAD);
+            let table = &mut padded.as_mut_slice()[WEIGHT_PAD..WEIGHT_PAD + memory];
+            table.copy_from_slice(&grunwald_letnikov_weights(order, memory));
+            table.reverse();
+            padded
         };
-        let ring = || vec![0.0; 2 * memory].into_boxed_slice();
+        let ring = || CacheAligned::zeros(2 * memory + BLOCK);
         DualOrderGl {
             orders,
             period_s,
             memory,
             scales: orders.map(|a| period_s.powf(-a)),
-            weights_oldest_lag_first: [table(orders[0]), table(orders[1])],
+            padded_weights: [table(orders[0]), table(orders[1])],
             history: [ring(), ring(), ring()],
             next_slot: 0,
             kernel,
@@ -177,12 +267,21 @@ impl DualOrderGl {
         self.kernel
     }
 
+    /// `w_{Nm−1}, …, w_0` of order `orders[order_index]`.
+    fn weights_oldest_lag_first(&self, order_index: usize) -> &[f64] {
+        &self.padded_weights[order_index].as_slice()[WEIGHT_PAD..WEIGHT_PAD + self.memory]
+    }
+
     /// Weight `w_lag` of order `orders[order_index]`; `None` past the memory or for an index
     /// other than 0 or 1.
     pub fn weight(&self, order_index: usize, lag: usize) -> Option<f64> {
-        let table = self.weights_oldest_lag_first.get(order_index)?;
+        if order_index >= self.padded_weights.len() {
+            return None;
+        }
         let index = self.memory.checked_sub(1)?.checked_sub(lag)?;
-        table.get(index).copied()
+        self.weights_oldest_lag_first(order_index)
+            .get(index)
+            .copied()
     }
 
     /// Appends `x_k` to the history and returns `[GL_{orders[0]}(x)_k, GL_{orders[1]}(x)_k]`.
@@ -195,31 +294,52 @@ impl DualOrderGl {
         }
         let slot = self.next_slot;
         for (channel, ring) in self.history.iter_mut().enumerate() {
+            let ring = ring.as_mut_slice();
             ring[slot] = x[channel];
             ring[slot + memory] = x[channel];
         }
         self.next_slot = if slot + 1 == memory { 0 } else { slot + 1 };
 
         // The newest sample sits at slot + memory (its mirror), the oldest kept one at slot + 1.
-        let window = slot + 1..slot + 1 + memory;
-        let history = [
-            &self.history[0][window.clone()],
-            &self.history[1][window.clone()],
-            &self.history[2][window],
-        ];
-        let weights = [
-            &*self.weights_oldest_lag_first[0],
-            &*self.weights_oldest_lag_first[1],
-        ];
+        let window_start = slot + 1;
         let sums = match self.kernel {
             #[cfg(target_arch = "x86_64")]
-            GlKernel::Avx2Fma => {
-                // SAFETY: the kernel is `Avx2Fma` only if `with_kernel`/`new` saw the CPU report
-                // both AVX2 and FMA (`GlKernel::is_available`), and the field is private and never
-                // changed after construction.
-                unsafe { fused_dot_avx2_fma(weights, history) }
+            GlKernel::Avx512F => {
+                // From the start of the block the window starts in to the end of the block it
+                // ends in: at most 2·Nm + 7 < 2·Nm + BLOCK, the ring's length.
+                let lead = window_start % BLOCK;
+                let blocks = window_start - lead..(window_start + memory).next_multiple_of(BLOCK);
+                let history = self
+                    .history
+                    .each_ref()
+                    .map(|ring| &ring.as_slice()[blocks.clone()]);
+                let weights = self.padded_weights.each_ref().map(CacheAligned::as_slice);
+                // SAFETY: the kernel is `Avx512F` only if `with_kernel`/`new` saw the CPU report
+                // AVX-512F (`GlKernel::is_available`), and the field is private and never changed
+                // after construction.
+                unsafe { fused_dot_avx512f(weights, history, lead) }
             }
-            _ => fused_dot_scalar(weights, history),
+            kernel => {
+                let window = window_start..window_start + memory;
+                let history = self
+                    .history
+                    .each_ref()
+                    .map(|ring| &ring.as_slice()[window.clone()]);
+                let weights = [
+                    self.weights_oldest_lag_first(0),
+                    self.weights_oldest_lag_first(1),
+                ];
+                match kernel {
+                    #[cfg(target_arch = "x86_64")]
+                    GlKernel::Avx2Fma => {
+                        // SAFETY: the kernel is `Avx2Fma` only if `with_kernel`/`new` saw the CPU
+                        // report both AVX2 and FMA (`GlKernel::is_available`), and the field is
+                        // private and never changed after construction.
+                        unsafe { fused_dot_avx2_fma(weights, history) }
+                    }
+                    _ => fused_dot_scalar(weights, history),
+                }
+            }
         };
         let [first, second] = sums;
         [
@@ -231,7 +351,7 @@ impl DualOrderGl {
     /// Back to k = 0: an all-zero history.
     pub fn reset(&mut self) {
         for ring in &mut self.history {
-            ring.fill(0.0);
+            ring.as_mut_slice().fill(0.0);
         }
         self.next_slot = 0;
     }
@@ -239,10 +359,11 @@ impl DualOrderGl {
 
 /// The six dot products `weights[order] · history[channel]`, portable code: plain multiply and
 /// add, two partial sums per product to break the add dependency chain. This is the fallback for
-/// CPUs without AVX2 + FMA, not the hot path on ours: the compiler's vectoriser pairs the two
-/// orders in one register with shuffles, and a step at Nm = 4000 takes about 6 µs here against
-/// 1.8 µs for the AVX2 kernel. Never inlined, so that its code (and speed) does not depend on the
-/// caller.
+/// CPUs without AVX2 + FMA, not the hot path on ours: a step at Nm = 4000 takes 2.4 µs here
+/// against 1.2 µs for the AVX-512 kernel. (It took 5.8 µs before the AVX-512 kernel was added,
+/// with the same source: LLVM then paired the two orders in one register with shuffles. Its
+/// rounding is the same either way, since the vectoriser never reassociates.) Never inlined, so
+/// that its code depends on the caller as little as possible.
 #[inline(never)]
 fn fused_dot_scalar(weights: [&[f64]; 2], history: [&[f64]; CHANNELS]) -> [[f64; CHANNELS]; 2] {
     const LANES: usize = 2;
@@ -375,6 +496,217 @@ fn horizontal_sum(v: std::arch::x86_64::__m256d) -> f64 {
     _mm_cvtsd_f64(_mm_add_sd(pair, _mm_unpackhi_pd(pair, pair)))
 }
 
+/// The six dot products with AVX-512F, read in aligned blocks.
+///
+/// `history[channel]` is a run of whole blocks of [`BLOCK`] samples holding the window (Nm
+/// samples, oldest first) at `lead .. lead + Nm`, `lead < BLOCK`; when the ring is aligned, each
+/// block is one cache line. `padded_weights[order]` is the table `w_{Nm−1}, …, w_0` with
+/// [`WEIGHT_PAD`] values on either side. Lag i of the window is lane `(lead + i) % 8` of block
+/// `(lead + i) / 8`, so block t pairs with the weights `lead` places before the aligned weight
+/// vector t; one `valignq` cuts that vector out of the two aligned ones it straddles (none when
+/// `lead` is 0). Lanes outside the window, in the first and the last block, are set to zero in
+/// both operands: the sum is over exactly the Nm lags, whatever the ring and the padding hold
+/// there (an infinite sample gives ±∞ as in the other kernels, not ∞ · 0 = NaN).
+///
+/// Per block: 2 weight loads, 3 history loads, 2 shuffles and 6 FMAs into 6 accumulators, with
+/// even and odd blocks in separate sets (12 accumulators) to cover the FMA latency. The loop is
+/// bound by the L2 bandwidth. The order of the additions depends on `lead` (the ring position)
+/// and Nm only, never on addresses, so equal inputs round equally in every process.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn fused_dot_avx512f(
+    padded_weights: [&[f64]; 2],
+    history: [&[f64]; CHANNELS],
+    lead: usize,
+) -> [[f64; CHANNELS]; 2] {
+    assert!(lead < BLOCK, "the window must start in the first block");
+    // As in `common_len`: the lengths the loads below rely on are taken from the slices.
+    let table_len = padded_weights
+        .iter()
+        .map(|table| table.len())
+        .min()
+        .unwrap_or(0)
+        .saturating_sub(2 * WEIGHT_PAD);
+    let whole_blocks = history.iter().map(|ring| ring.len()).min().unwrap_or(0) / BLOCK;
+    let len = table_len.min((whole_blocks * BLOCK).saturating_sub(lead));
+    if len == 0 {
+        return [[0.0; CHANNELS]; 2];
+    }
+    let w = padded_weights.map(<[f64]>::as_ptr);
+    let x = history.map(<[f64]>::as_ptr);
+    // SAFETY: `lead < BLOCK`; `lead + len <= whole_blocks · BLOCK`, so the
+    // `(lead + len).div_ceil(BLOCK)` blocks read from every history slice are in it; every weight
+    // slice holds `2 · WEIGHT_PAD + len` values. That is the contract of `avx512_blocks`, and this
+    // function's own precondition is that the CPU supports AVX-512F.
+    unsafe {
+        match lead {
+            0 => avx512_blocks::<0>(w, x, len),
+            1 => avx512_blocks::<1>(w, x, len),
+            2 => avx512_blocks::<2>(w, x, len),
+            3 => avx512_blocks::<3>(w, x, len),
+            4 => avx512_blocks::<4>(w, x, len),
+            5 => avx512_blocks::<5>(w, x, len),
+            6 => avx512_blocks::<6>(w, x, len),
+            _ => avx512_blocks::<7>(w, x, len),
+        }
+    }
+}
+
+/// The loop of [`fused_dot_avx512f`] for one `lead`, which fixes the shuffle.
+///
+/// # Safety
+/// The CPU supports AVX-512F; `len > 0`; every `x[channel]` is valid for reading
+/// `(LEAD + len).div_ceil(BLOCK) · BLOCK` values and every `w[order]` for
+/// `2 · WEIGHT_PAD + len` values.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn avx512_blocks<const LEAD: usize>(
+    w: [*const f64; 2],
+    x: [*const f64; CHANNELS],
+    len: usize,
+) -> [[f64; CHANNELS]; 2] {
+    use std::arch::x86_64::{
+        _mm512_add_pd, _mm512_loadu_pd, _mm512_reduce_add_pd, _mm512_setzero_pd,
+    };
+
+    let last = (LEAD + len).div_ceil(BLOCK) - 1;
+    let mut even = [[_mm512_setzero_pd(); CHANNELS]; 2];
+    let mut odd = [[_mm512_setzero_pd(); CHANNELS]; 2];
+    // SAFETY: WEIGHT_PAD − BLOCK .. WEIGHT_PAD is the front padding of each weight table, which
+    // the caller guarantees readable.
+    let mut below = unsafe {
+        [
+            _mm512_loadu_pd(w[0].add(WEIGHT_PAD - BLOCK)),
+            _mm512_loadu_pd(w[1].add(WEIGHT_PAD - BLOCK)),
+        ]
+    };
+    // SAFETY: every call is for a block in 0 ..= last, and (last + 1) · BLOCK =
+    // (LEAD + len).div_ceil(BLOCK) · BLOCK values of each history are readable (the caller's
+    // guarantee); (last + 1) · BLOCK <= LEAD + len + 7 <= len + WEIGHT_PAD, so the
+    // WEIGHT_PAD + (last + 1) · BLOCK values `avx512_block` reads from a weight table are within
+    // its 2 · WEIGHT_PAD + len. The caller guarantees AVX-512F.
+    unsafe {
+        avx512_block::<LEAD>(&mut even, &mut below, w, x, 0, window_lanes(0, LEAD, len));
+        let mut block = 1;
+        while block + 1 < last {
+            avx512_block::<LEAD>(&mut odd, &mut below, w, x, block, ALL_LANES);
+            avx512_block::<LEAD>(&mut even, &mut below, w, x, block + 1, ALL_LANES);
+            block += 2;
+        }
+        if block < last {
+            avx512_block::<LEAD>(&mut odd, &mut below, w, x, block, ALL_LANES);
+        }
+        if last > 0 {
+            avx512_block::<LEAD>(
+                &mut odd,
+                &mut below,
+                w,
+                x,
+                last,
+                window_lanes(last, LEAD, len),
+            );
+        }
+    }
+    let mut sums = [[0.0; CHANNELS]; 2];
+    for (order, per_order) in sums.iter_mut().enumerate() {
+        for (channel, sum) in per_order.iter_mut().enumerate() {
+            *sum = _mm512_reduce_add_pd(_mm512_add_pd(even[order][channel], odd[order][channel]));
+        }
+    }
+    sums
+}
+
+/// All eight lanes of a block.
+#[cfg(target_arch = "x86_64")]
+const ALL_LANES: std::arch::x86_64::__mmask8 = 0xff;
+
+/// The lanes of block `block` that hold lags of a window at `lead .. lead + len`.
+#[cfg(target_arch = "x86_64")]
+fn window_lanes(block: usize, lead: usize, len: usize) -> std::arch::x86_64::__mmask8 {
+    let first = block * BLOCK;
+    let below = |end: usize| -> u16 { (1 << end.saturating_sub(first).min(BLOCK)) - 1 };
+    // Lanes below the window's end that are not below its start; the result fits in 8 bits.
+    (below(lead + len) & !below(lead)) as std::arch::x86_64::__mmask8
+}
+
+/// Block `block` of [`avx512_blocks`]: `acc[order][channel] += weights · x[channel][block]`, lanes
+/// outside `lanes` zero in both operands. `below[order]` holds the aligned weight vector just
+/// below this block's and is moved on to this block's.
+///
+/// # Safety
+/// The CPU supports AVX-512F; `x[channel]` is valid for reading block `block`, and `w[order]` for
+/// reading `WEIGHT_PAD + (block + 1) · BLOCK` values.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn avx512_block<const LEAD: usize>(
+    acc: &mut [[std::arch::x86_64::__m512d; CHANNELS]; 2],
+    below: &mut [std::arch::x86_64::__m512d; 2],
+    w: [*const f64; 2],
+    x: [*const f64; CHANNELS],
+    block: usize,
+    lanes: std::arch::x86_64::__mmask8,
+) {
+    use std::arch::x86_64::{
+        _mm512_fmadd_pd, _mm512_loadu_pd, _mm512_maskz_loadu_pd, _mm512_maskz_mov_pd,
+        _mm512_setzero_pd,
+    };
+    let offset = block * BLOCK;
+    let mut weights = [_mm512_setzero_pd(); 2];
+    for ((weight, below), table) in weights.iter_mut().zip(below.iter_mut()).zip(w) {
+        // SAFETY: WEIGHT_PAD + offset + BLOCK values are readable (the caller's guarantee).
+        let aligned = unsafe { _mm512_loadu_pd(table.add(WEIGHT_PAD + offset)) };
+        let shifted = realign::<LEAD>(aligned, *below);
+        *below = aligned;
+        *weight = if lanes == ALL_LANES {
+            shifted
+        } else {
+            _mm512_maskz_mov_pd(lanes, shifted)
+        };
+    }
+    let [acc_a, acc_b] = acc;
+    for ((sum_a, sum_b), channel) in acc_a.iter_mut().zip(acc_b.iter_mut()).zip(x) {
+        // SAFETY: block `block` of this channel is readable (the caller's guarantee); `loadu`
+        // has no alignment requirement and the masked load reads a subset of the same values.
+        let xv = unsafe {
+            if lanes == ALL_LANES {
+                _mm512_loadu_pd(channel.add(offset))
+            } else {
+                _mm512_maskz_loadu_pd(lanes, channel.add(offset))
+            }
+        };
+        *sum_a = _mm512_fmadd_pd(weights[0], xv, *sum_a);
+        *sum_b = _mm512_fmadd_pd(weights[1], xv, *sum_b);
+    }
+}
+
+/// The weights `LEAD` places before the aligned vector `aligned`: the top `LEAD` lanes of `below`
+/// (the aligned vector before it), then the bottom `8 − LEAD` lanes of `aligned`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[inline]
+fn realign<const LEAD: usize>(
+    aligned: std::arch::x86_64::__m512d,
+    below: std::arch::x86_64::__m512d,
+) -> std::arch::x86_64::__m512d {
+    use std::arch::x86_64::{_mm512_alignr_epi64, _mm512_castpd_si512, _mm512_castsi512_pd};
+    const { assert!(LEAD < BLOCK) };
+    let (high, low) = (_mm512_castpd_si512(aligned), _mm512_castpd_si512(below));
+    // valignq(high, low, n) is lanes n..8 of `low` followed by lanes 0..n of `high`.
+    let shifted = match LEAD {
+        0 => return aligned,
+        1 => _mm512_alignr_epi64::<7>(high, low),
+        2 => _mm512_alignr_epi64::<6>(high, low),
+        3 => _mm512_alignr_epi64::<5>(high, low),
+        4 => _mm512_alignr_epi64::<4>(high, low),
+        5 => _mm512_alignr_epi64::<3>(high, low),
+        6 => _mm512_alignr_epi64::<2>(high, low),
+        7 => _mm512_alignr_epi64::<1>(high, low),
+        _ => unreachable!("LEAD < BLOCK is asserted at compile time"),
+    };
+    _mm512_castsi512_pd(shifted)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -478,6 +810,14 @@ mod tests {
         }
     }
 
+    /// Every kernel this CPU can run, the scalar reference first.
+    fn available_kernels() -> Vec<GlKernel> {
+        [GlKernel::Scalar, GlKernel::Avx2Fma, GlKernel::Avx512F]
+            .into_iter()
+            .filter(|kernel| kernel.is_available())
+            .collect()
+    }
+
     #[test]
     fn weights_follow_the_recursion() {
         for order in [-1.2, -0.8, -0.2, 0.3, 0.7, 1.0, 1.5] {
@@ -521,7 +861,7 @@ mod tests {
         let w = grunwald_letnikov_weights(1.0, 10);
         assert_eq!(&w[..3], &[1.0, -1.0, 0.0]);
         assert!(w[3..].iter().all(|&v| v == 0.0));
-        for kernel in [GlKernel::Scalar, GlKernel::best_available()] {
+        for kernel in available_kernels() {
             let mut gl = DualOrderGl::with_kernel([1.0, -1.0], 37, TS, kernel).unwrap();
             let mut previous = Vector3::zeros();
             let mut window = std::collections::VecDeque::new();
@@ -584,27 +924,17 @@ mod tests {
         }
     }
 
-    #[test]
-    fn kernels_match_the_formula_through_the_wrap() {
-        for kernel in [GlKernel::Scalar, GlKernel::best_available()] {
-            // Memories that are and are not multiples of the SIMD step; runs past several wraps.
-            for memory in [1, 2, 3, 7, 8, 9, 64, 101] {
-                compare_with_reference(kernel, [-0.8, 0.7], memory, 4 * memory + 13);
-            }
-            compare_with_reference(kernel, [-0.2, 0.8], 257, 700);
+    /// Memories that are and are not multiples of the SIMD steps (4 lags for AVX2, blocks of 8
+    /// and pairs of blocks for AVX-512), each run past several wraps so that the window starts at
+    /// every position in a block.
+    fn check_through_the_wrap(kernel: GlKernel) {
+        for memory in [1, 2, 3, 7, 8, 9, 15, 16, 17, 23, 24, 25, 64, 101] {
+            compare_with_reference(kernel, [-0.8, 0.7], memory, 4 * memory + 13);
         }
+        compare_with_reference(kernel, [-0.2, 0.8], 257, 700);
     }
 
-    #[test]
-    fn kernels_match_the_formula_at_full_memory() {
-        for kernel in [GlKernel::Scalar, GlKernel::best_available()] {
-            compare_with_reference(kernel, [-0.8, 0.7], 4000, 4100);
-        }
-    }
-
-    #[test]
-    fn fast_kernel_matches_scalar_kernel_in_steady_state() {
-        let kernel = GlKernel::best_available();
+    fn check_steady_state_against_scalar(kernel: GlKernel) {
         let mut fast = DualOrderGl::with_kernel([-0.2, 0.8], 4000, TS, kernel).unwrap();
         let mut scalar = DualOrderGl::with_kernel([-0.2, 0.8], 4000, TS, GlKernel::Scalar).unwrap();
         // Bound on Ts^-a Σ|w_j x_{k−j}|: |x| ≤ 1.1, Σ|w_j| ≤ 2 for the derivative and
@@ -619,9 +949,182 @@ mod tests {
                     let error = (a[o][c] - b[o][c]).abs();
                     assert!(
                         error <= 1e-12 * magnitude[o],
-                        "k {k} order {o} ch {c}: {error:e}"
+                        "{kernel:?} k {k} order {o} ch {c}: {error:e}"
                     );
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn kernels_match_the_formula_through_the_wrap() {
+        for kernel in available_kernels() {
+            check_through_the_wrap(kernel);
+        }
+    }
+
+    #[test]
+    fn kernels_match_the_formula_at_full_memory() {
+        for kernel in available_kernels() {
+            compare_with_reference(kernel, [-0.8, 0.7], 4000, 4100);
+        }
+    }
+
+    #[test]
+    fn fast_kernels_match_scalar_kernel_in_steady_state() {
+        for kernel in available_kernels() {
+            check_steady_state_against_scalar(kernel);
+        }
+    }
+
+    /// The AVX-512 kernel by name, so that a run on a CPU without it says so instead of passing
+    /// by testing nothing: there it must be reported unavailable and refused.
+    #[test]
+    fn avx512_kernel_matches_the_formula_or_is_refused() {
+        let kernel = GlKernel::Avx512F;
+        if !kernel.is_available() {
+            eprintln!("AVX-512F not available on this CPU: checking that it is refused");
+            assert_ne!(GlKernel::best_available(), kernel);
+            assert_eq!(
+                DualOrderGl::with_kernel([-0.8, 0.7], 4000, TS, kernel).unwrap_err(),
+                KernelUnavailable { kernel }
+            );
+            return;
+        }
+        check_through_the_wrap(kernel);
+        compare_with_reference(kernel, [-0.8, 0.7], 4000, 4100);
+        compare_with_reference(kernel, [-0.2, 0.8], 4000, 2 * 4000 + 37);
+        check_steady_state_against_scalar(kernel);
+    }
+
+    #[test]
+    fn best_available_is_the_widest_kernel_present() {
+        let expected = if GlKernel::Avx512F.is_available() {
+            GlKernel::Avx512F
+        } else if GlKernel::Avx2Fma.is_available() {
+            GlKernel::Avx2Fma
+        } else {
+            GlKernel::Scalar
+        };
+        assert_eq!(GlKernel::best_available(), expected);
+        assert_eq!(DualOrderGl::new([-0.8, 0.7], 10, TS).kernel(), expected);
+    }
+
+    /// The AVX-512 kernel splits the sums by ring position, not by address: the same data at
+    /// every alignment gives the same bits. (Otherwise two processes whose allocator placed the
+    /// tables differently would not match bit for bit.)
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx512_rounding_does_not_depend_on_addresses() {
+        if !GlKernel::Avx512F.is_available() {
+            eprintln!("AVX-512F not available on this CPU: nothing to check");
+            return;
+        }
+        let memory = 203;
+        let mut gl = DualOrderGl::with_kernel([-0.8, 0.7], memory, TS, GlKernel::Avx512F).unwrap();
+        for k in 0..memory + 50 {
+            gl.push_and_eval(&test_signal(k));
+        }
+        let weights: Vec<Vec<f64>> = gl
+            .padded_weights
+            .iter()
+            .map(|table| table.as_slice().to_vec())
+            .collect();
+        let history: Vec<Vec<f64>> = gl
+            .history
+            .iter()
+            .map(|ring| ring.as_slice().to_vec())
+            .collect();
+        for window_start in [1, 5, 8, 9, 100, memory] {
+            let lead = window_start % BLOCK;
+            let blocks = window_start - lead..(window_start + memory).next_multiple_of(BLOCK);
+            let mut results = Vec::new();
+            for shift in 0..BLOCK {
+                // Copies of the tables starting `shift` elements into fresh buffers.
+                let place = |data: &[f64]| {
+                    let mut buffer = vec![f64::NAN; shift];
+                    buffer.extend_from_slice(data);
+                    buffer
+                };
+                let w: Vec<Vec<f64>> = weights.iter().map(|t| place(t)).collect();
+                let x: Vec<Vec<f64>> = history.iter().map(|r| place(&r[blocks.clone()])).collect();
+                // SAFETY: this branch runs only where AVX-512F is available (checked above).
+                let sums = unsafe {
+                    fused_dot_avx512f(
+                        [&w[0][shift..], &w[1][shift..]],
+                        [&x[0][shift..], &x[1][shift..], &x[2][shift..]],
+                        lead,
+                    )
+                };
+                results.push(sums.map(|per_order| per_order.map(f64::to_bits)));
+            }
+            assert!(
+                results.iter().all(|r| *r == results[0]),
+                "window start {window_start}: {results:?}"
+            );
+        }
+    }
+
+    /// Lanes outside the window are masked, not multiplied by a zero weight: an infinite sample
+    /// gives the infinity the scalar formula gives, not ∞ · 0 = NaN.
+    #[test]
+    fn an_infinite_sample_gives_the_same_infinity_in_every_kernel() {
+        for memory in [5, 12, 40] {
+            let outputs: Vec<_> = available_kernels()
+                .into_iter()
+                .map(|kernel| {
+                    let mut gl = DualOrderGl::with_kernel([-0.8, 0.7], memory, TS, kernel).unwrap();
+                    let mut out = Vec::new();
+                    for k in 0..3 * memory {
+                        let mut x = test_signal(k);
+                        if k == memory + 2 {
+                            x[1] = f64::INFINITY;
+                        }
+                        out.push(gl.push_and_eval(&x));
+                    }
+                    out
+                })
+                .collect();
+            for (k, scalar) in outputs[0].iter().enumerate() {
+                for other in &outputs[1..] {
+                    for o in 0..2 {
+                        for c in 0..CHANNELS {
+                            let (a, b) = (scalar[o][c], other[k][o][c]);
+                            assert_eq!(
+                                (
+                                    a.is_nan(),
+                                    a.is_infinite(),
+                                    a.is_sign_positive() || a.is_nan()
+                                ),
+                                (
+                                    b.is_nan(),
+                                    b.is_infinite(),
+                                    b.is_sign_positive() || b.is_nan()
+                                ),
+                                "Nm {memory} k {k} order {o} ch {c}: {a} vs {b}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn clones_continue_identically() {
+        for kernel in available_kernels() {
+            let mut gl = DualOrderGl::with_kernel([-0.8, 0.7], 333, TS, kernel).unwrap();
+            for k in 0..500 {
+                gl.push_and_eval(&test_signal(k));
+            }
+            let mut copy = gl.clone();
+            for k in 500..1200 {
+                let x = test_signal(k);
+                assert_eq!(
+                    gl.push_and_eval(&x),
+                    copy.push_and_eval(&x),
+                    "{kernel:?} k {k}"
+                );
             }
         }
     }
@@ -650,8 +1153,13 @@ mod tests {
 
     #[test]
     fn unavailable_kernel_is_an_error_not_a_fallback() {
-        if !GlKernel::Avx2Fma.is_available() {
-            assert!(DualOrderGl::with_kernel([0.5, -0.5], 10, TS, GlKernel::Avx2Fma).is_err());
+        for kernel in [GlKernel::Avx2Fma, GlKernel::Avx512F] {
+            let built = DualOrderGl::with_kernel([0.5, -0.5], 10, TS, kernel);
+            if kernel.is_available() {
+                assert_eq!(built.unwrap().kernel(), kernel);
+            } else {
+                assert_eq!(built.unwrap_err(), KernelUnavailable { kernel });
+            }
         }
         assert!(DualOrderGl::with_kernel([0.5, -0.5], 10, TS, GlKernel::Scalar).is_ok());
     }

@@ -65,7 +65,7 @@ impl ControlLaw for Pid {
         check_inputs(measured, reference)?;
         // Without feed-forward the law needs no model, so it must not fail where the model would.
         let feed_forward = if self.gravity_ff {
-            self.model.terms(&measured.q, &measured.qdot)?.gravity
+            self.model.gravity(&measured.q)?
         } else {
             Vector3::zeros()
         };

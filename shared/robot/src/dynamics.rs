@@ -105,6 +105,9 @@ impl ModelTerms {
     }
 }
 
+/// (M, C q̇, G): [`ModelTerms`] without the Jacobian terms.
+pub(crate) type MassCoriolisGravity = (Matrix3<f64>, Vector3<f64>, Vector3<f64>);
+
 /// The dynamics model of one robot with one set of lumped parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DeltaModel {
@@ -133,30 +136,75 @@ impl DeltaModel {
         &self.lumped
     }
 
-    /// M, C q̇ and G at (q, q̇); runs FK once.
+    /// M, C q̇ and G at (q, q̇); runs FK once, and evaluates sin/cos of each joint angle once for
+    /// FK, the Jacobian terms and G together.
     pub fn terms(
         &self,
         q: &Vector3<f64>,
         qdot: &Vector3<f64>,
     ) -> Result<ModelTerms, KinematicsError> {
-        let jac = self.kinematics.terms(q)?;
-        Ok(self.terms_from(&jac, qdot))
+        let (jacobian, cos) = self.kinematics.terms_and_cos(q)?;
+        let (mass, coriolis_qdot, gravity) = self.mass_coriolis_gravity(&jacobian, &cos, qdot);
+        Ok(ModelTerms {
+            jacobian,
+            mass,
+            coriolis_qdot,
+            gravity,
+        })
     }
 
     /// M, C q̇ and G from already computed Jacobian terms.
     pub fn terms_from(&self, jac: &JacobianTerms, qdot: &Vector3<f64>) -> ModelTerms {
-        let lp = &self.lumped;
-        let j = jac.jacobian();
-        let mass = Matrix3::from_diagonal_element(lp.i_arm) + j.tr_mul(&j) * lp.m_p;
-        let coriolis_qdot = j.tr_mul(&jac.jdot_qdot(qdot)) * lp.m_p;
-        let gravity = jac.q.map(|t| -lp.gravity * lp.k_arm * t.cos())
-            + j.row(2).transpose() * (lp.m_p * lp.gravity);
+        let cos = jac.q.map(f64::cos).into();
+        let (mass, coriolis_qdot, gravity) = self.mass_coriolis_gravity(jac, &cos, qdot);
         ModelTerms {
             jacobian: *jac,
             mass,
             coriolis_qdot,
             gravity,
         }
+    }
+
+    /// G(q) alone (what a gravity feed-forward needs), exactly `terms(q, ·).gravity` with the
+    /// same errors, without forming M and C q̇.
+    pub fn gravity(&self, q: &Vector3<f64>) -> Result<Vector3<f64>, KinematicsError> {
+        let (jacobian, cos) = self.kinematics.terms_and_cos(q)?;
+        Ok(self.gravity_at(&jacobian.jacobian(), &cos))
+    }
+
+    /// M, C q̇ and G without the Jacobian terms: what the plant integrates. Saves copying the
+    /// terms (about 430 bytes) into a `ModelTerms` four times per RK4 sub-step.
+    pub(crate) fn dynamics(
+        &self,
+        q: &Vector3<f64>,
+        qdot: &Vector3<f64>,
+    ) -> Result<MassCoriolisGravity, KinematicsError> {
+        let (jacobian, cos) = self.kinematics.terms_and_cos(q)?;
+        Ok(self.mass_coriolis_gravity(&jacobian, &cos, qdot))
+    }
+
+    /// (M, C q̇, G) from the Jacobian terms at q and cos θ_i (`cos[i]` = `jac.q[i].cos()`). J is
+    /// formed once and shared by the three.
+    #[inline(always)]
+    fn mass_coriolis_gravity(
+        &self,
+        jac: &JacobianTerms,
+        cos: &[f64; 3],
+        qdot: &Vector3<f64>,
+    ) -> MassCoriolisGravity {
+        let lp = &self.lumped;
+        let j = jac.jacobian();
+        let mass = Matrix3::from_diagonal_element(lp.i_arm) + j.tr_mul(&j) * lp.m_p;
+        let coriolis_qdot = j.tr_mul(&jac.jdot_qdot(qdot)) * lp.m_p;
+        (mass, coriolis_qdot, self.gravity_at(&j, cos))
+    }
+
+    /// G from J and cos θ_i.
+    #[inline(always)]
+    fn gravity_at(&self, j: &Matrix3<f64>, cos: &[f64; 3]) -> Vector3<f64> {
+        let lp = &self.lumped;
+        Vector3::from(cos.map(|c| -lp.gravity * lp.k_arm * c))
+            + j.row(2).transpose() * (lp.m_p * lp.gravity)
     }
 
     /// The matrix C(q, q̇) = m_P Jᵀ J̇ (only C q̇ is needed in control; this is for checks).
@@ -182,5 +230,45 @@ impl DeltaModel {
         let potential = -lp.gravity * lp.k_arm * q.iter().map(|t| t.sin()).sum::<f64>()
             + lp.m_p * lp.gravity * jac.p.z;
         Ok((kinetic, potential))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `terms` takes cos θ from the `sin_cos` that FK needs, `terms_from` calls `cos`, `gravity`
+    /// skips M and C q̇: all three agree bit for bit, and fail where `terms` fails.
+    #[test]
+    fn the_model_entry_points_agree_bit_for_bit() {
+        let model = DeltaModel::new(Geometry::RL5, &MassParams::RL5, 0.0);
+        let kin = model.kinematics();
+        let mut state = 11u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        };
+        for _ in 0..5000 {
+            let q = Vector3::new(0.9 * next(), 0.9 * next(), 0.9 * next()).add_scalar(0.3);
+            let qdot = Vector3::new(3.0 * next(), 3.0 * next(), 3.0 * next());
+            match model.terms(&q, &qdot) {
+                Ok(terms) => {
+                    let jacobian = kin.terms(&q).unwrap();
+                    assert_eq!(model.terms_from(&jacobian, &qdot), terms);
+                    assert_eq!(model.gravity(&q).unwrap(), terms.gravity);
+                    let (mass, coriolis_qdot, gravity) = model.dynamics(&q, &qdot).unwrap();
+                    assert_eq!(
+                        (mass, coriolis_qdot, gravity),
+                        (terms.mass, terms.coriolis_qdot, terms.gravity)
+                    );
+                }
+                Err(error) => {
+                    assert_eq!(model.gravity(&q).unwrap_err(), error);
+                    assert_eq!(model.dynamics(&q, &qdot).unwrap_err(), error);
+                }
+            }
+        }
     }
 }

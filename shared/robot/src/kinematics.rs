@@ -93,6 +93,40 @@ pub struct JacobianTerms {
     pub bq: Vector3<f64>,
 }
 
+/// Per arm, sin θ_i, cos θ_i and the sphere centre c_i (see [`DeltaKinematics::fk`]).
+///
+/// The helpers that pass this (and `JacobianTerms`) between FK, the Jacobian terms and the model
+/// are `#[inline(always)]`: as separate functions they handed the structs over through memory,
+/// which made FK 40 % slower (the loads waited on the partly written struct) and made
+/// `DeltaModel::terms` copy the 430-byte terms several times; inlined, they stay in registers.
+struct ArmAngles {
+    sin: [f64; 3],
+    cos: [f64; 3],
+    centre: [Vector3<f64>; 3],
+}
+
+/// det A and the adjugate of a 3×3 matrix A, so that A⁻¹ = adj(A) / det A: the determinant
+/// checked against the singularity threshold is the one the inverse divides by, computed once.
+/// These are the cofactor expressions of nalgebra's `determinant` and `try_inverse` for 3×3, in
+/// the same order, so the results are bit for bit the ones those two calls gave (the
+/// `inverse_matches_nalgebra_bit_for_bit` test checks it).
+fn determinant_and_adjugate(a: &Matrix3<f64>) -> (f64, Matrix3<f64>) {
+    let (m11, m12, m13) = (a[(0, 0)], a[(0, 1)], a[(0, 2)]);
+    let (m21, m22, m23) = (a[(1, 0)], a[(1, 1)], a[(1, 2)]);
+    let (m31, m32, m33) = (a[(2, 0)], a[(2, 1)], a[(2, 2)]);
+    let minor_m12_m23 = m22 * m33 - m32 * m23;
+    let minor_m11_m23 = m21 * m33 - m31 * m23;
+    let minor_m11_m22 = m21 * m32 - m31 * m22;
+    let det = m11 * minor_m12_m23 - m12 * minor_m11_m23 + m13 * minor_m11_m22;
+    #[rustfmt::skip]
+    let adjugate = Matrix3::new(
+        minor_m12_m23,  m13 * m32 - m33 * m12, m12 * m23 - m22 * m13,
+        -minor_m11_m23, m11 * m33 - m31 * m13, m13 * m21 - m23 * m11,
+        minor_m11_m22,  m12 * m31 - m32 * m11, m11 * m22 - m21 * m12,
+    );
+    (det, adjugate)
+}
+
 /// Singularity measures of spec §2.6.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Singularity {
@@ -147,22 +181,41 @@ impl DeltaKinematics {
         Ok(q)
     }
 
-    /// Sphere centre c_i = B_i − r·u_i of arm i at joint angle θ_i.
-    fn sphere_centre(&self, arm: usize, theta: f64) -> Vector3<f64> {
+    /// sin θ_i, cos θ_i and the sphere centres c_i = B_i − r·u_i at joint angles q: what FK, the
+    /// Jacobian terms and the gravity torque all start from. Computed once per configuration,
+    /// because the three `sin_cos` are most of the cost of FK and used to be evaluated up to four
+    /// times per `DeltaModel::terms`.
+    #[inline(always)]
+    fn arms(&self, q: &Vector3<f64>) -> ArmAngles {
         let g = &self.geometry;
-        let (s, c) = theta.sin_cos();
-        self.u[arm] * (g.base_radius_m - g.platform_radius_m + g.upper_arm_m * c)
-            - Vector3::z() * (g.upper_arm_m * s)
+        let mut arms = ArmAngles {
+            sin: [0.0; 3],
+            cos: [0.0; 3],
+            centre: [Vector3::zeros(); 3],
+        };
+        for i in 0..3 {
+            let (s, c) = q[i].sin_cos();
+            arms.sin[i] = s;
+            arms.cos[i] = c;
+            arms.centre[i] = self.u[i]
+                * (g.base_radius_m - g.platform_radius_m + g.upper_arm_m * c)
+                - Vector3::z() * (g.upper_arm_m * s);
+        }
+        arms
     }
 
     /// Forward kinematics by three-sphere intersection, choosing the solution below the base
     /// (spec §2.4).
     pub fn fk(&self, q: &Vector3<f64>) -> Result<Vector3<f64>, KinematicsError> {
         finite("joint angles", q)?;
+        self.fk_from(q, &self.arms(q))
+    }
+
+    /// FK from the sphere centres of `arms` (evaluated at the finite q).
+    #[inline(always)]
+    fn fk_from(&self, q: &Vector3<f64>, arms: &ArmAngles) -> Result<Vector3<f64>, KinematicsError> {
         let l = self.geometry.forearm_m;
-        let c1 = self.sphere_centre(0, q[0]);
-        let c2 = self.sphere_centre(1, q[1]);
-        let c3 = self.sphere_centre(2, q[2]);
+        let [c1, c2, c3] = arms.centre;
         let d12 = c2 - c1;
         let d = d12.norm();
         if d < DEGENERATE_EPS {
@@ -200,8 +253,20 @@ impl DeltaKinematics {
 
     /// Jacobian terms at q, with P from forward kinematics.
     pub fn terms(&self, q: &Vector3<f64>) -> Result<JacobianTerms, KinematicsError> {
-        let p = self.fk(q)?;
-        self.terms_at(q, &p)
+        Ok(self.terms_and_cos(q)?.0)
+    }
+
+    /// [`DeltaKinematics::terms`] and cos θ_i, which the gravity torque needs as well.
+    #[inline(always)]
+    pub(crate) fn terms_and_cos(
+        &self,
+        q: &Vector3<f64>,
+    ) -> Result<(JacobianTerms, [f64; 3]), KinematicsError> {
+        finite("joint angles", q)?;
+        let arms = self.arms(q);
+        let p = self.fk_from(q, &arms)?;
+        finite("platform position", &p)?;
+        Ok((self.terms_from_arms(q, &p, &arms)?, arms.cos))
     }
 
     /// Jacobian terms at q with a known platform position P (for example P_d with q_d = IK(P_d)),
@@ -213,14 +278,25 @@ impl DeltaKinematics {
     ) -> Result<JacobianTerms, KinematicsError> {
         finite("joint angles", q)?;
         finite("platform position", p)?;
+        self.terms_from_arms(q, p, &self.arms(q))
+    }
+
+    /// The Jacobian terms at finite q and P, with `arms` evaluated at q.
+    #[inline(always)]
+    fn terms_from_arms(
+        &self,
+        q: &Vector3<f64>,
+        p: &Vector3<f64>,
+        arms: &ArmAngles,
+    ) -> Result<JacobianTerms, KinematicsError> {
         let big_l = self.geometry.upper_arm_m;
         let mut s = [Vector3::zeros(); 3];
         let mut b = [Vector3::zeros(); 3];
         let mut b_prime = [Vector3::zeros(); 3];
         let mut bq = Vector3::zeros();
         for i in 0..3 {
-            let (sin, cos) = q[i].sin_cos();
-            s[i] = p - self.sphere_centre(i, q[i]);
+            let (sin, cos) = (arms.sin[i], arms.cos[i]);
+            s[i] = p - arms.centre[i];
             b[i] = (self.u[i] * (-sin) - Vector3::z() * cos) * big_l;
             b_prime[i] = (self.u[i] * (-cos) + Vector3::z() * sin) * big_l;
             bq[i] = s[i].dot(&b[i]);
@@ -236,17 +312,16 @@ impl DeltaKinematics {
             }
         }
         let ax = Matrix3::from_rows(&[s[0].transpose(), s[1].transpose(), s[2].transpose()]);
-        let det = ax.determinant();
+        let (det, adjugate) = determinant_and_adjugate(&ax);
         let l3 = self.geometry.forearm_m.powi(3);
-        let ax_inv = match ax.try_inverse() {
-            Some(inv) if det.abs() / l3 >= DEGENERATE_EPS => inv,
-            _ => {
-                return Err(KinematicsError::ParallelSingular {
-                    q: (*q).into(),
-                    det,
-                });
-            }
-        };
+        let measure = det.abs() / l3;
+        if measure.is_nan() || measure < DEGENERATE_EPS {
+            return Err(KinematicsError::ParallelSingular {
+                q: (*q).into(),
+                det,
+            });
+        }
+        let ax_inv = adjugate / det;
         Ok(JacobianTerms {
             q: *q,
             p: *p,
@@ -267,6 +342,7 @@ impl DeltaKinematics {
 
 impl JacobianTerms {
     /// J = Ax⁻¹ Bq, column c = ∂P/∂θ_c.
+    #[inline]
     pub fn jacobian(&self) -> Matrix3<f64> {
         let mut j = self.ax_inv;
         for c in 0..3 {
@@ -276,6 +352,7 @@ impl JacobianTerms {
     }
 
     /// Platform velocity Ṗ = J q̇.
+    #[inline]
     pub fn platform_velocity(&self, qdot: &Vector3<f64>) -> Vector3<f64> {
         self.ax_inv * self.bq.component_mul(qdot)
     }
@@ -286,6 +363,7 @@ impl JacobianTerms {
     }
 
     /// (ṡ_i, Bq˙_ii) at joint rates q̇ given the platform velocity Ṗ.
+    #[inline]
     fn rates(&self, qdot: &Vector3<f64>, pdot: &Vector3<f64>) -> ([Vector3<f64>; 3], Vector3<f64>) {
         let mut s_dot = [Vector3::zeros(); 3];
         let mut bq_dot = Vector3::zeros();
@@ -297,6 +375,7 @@ impl JacobianTerms {
     }
 
     /// J̇ q̇ = Ax⁻¹ (Bq˙ q̇ − Ax˙ Ṗ), without forming J̇ (spec §3.1).
+    #[inline]
     pub fn jdot_qdot(&self, qdot: &Vector3<f64>) -> Vector3<f64> {
         let pdot = self.platform_velocity(qdot);
         let (s_dot, bq_dot) = self.rates(qdot, &pdot);
@@ -441,5 +520,52 @@ impl WorkspaceLimits {
             });
         }
         Ok(m)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Deterministic numbers in [−1, 1).
+    fn lcg(state: &mut u64) -> f64 {
+        *state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (*state >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    }
+
+    #[test]
+    fn inverse_matches_nalgebra_bit_for_bit() {
+        let mut state = 3;
+        for _ in 0..10_000 {
+            let a = Matrix3::from_fn(|_, _| lcg(&mut state));
+            let (det, adjugate) = determinant_and_adjugate(&a);
+            assert_eq!(det.to_bits(), a.determinant().to_bits(), "{a}");
+            let inverse = a.try_inverse().unwrap();
+            assert_eq!(
+                (adjugate / det).map(f64::to_bits),
+                inverse.map(f64::to_bits),
+                "{a}"
+            );
+        }
+    }
+
+    /// `terms` shares one evaluation of the arm angles between FK and the Jacobian terms;
+    /// `terms_at` evaluates them again. Both give the same bits.
+    #[test]
+    fn terms_equal_terms_at_the_forward_kinematics() {
+        let kin = DeltaKinematics::new(Geometry::RL5);
+        let mut state = 5;
+        for _ in 0..2000 {
+            let p = Vector3::new(
+                0.3 * lcg(&mut state),
+                0.3 * lcg(&mut state),
+                -1.0 + 0.25 * lcg(&mut state),
+            );
+            let q = kin.ik(&p).unwrap();
+            let fk = kin.fk(&q).unwrap();
+            assert_eq!(kin.terms(&q).unwrap(), kin.terms_at(&q, &fk).unwrap());
+        }
     }
 }

@@ -218,26 +218,20 @@ impl Plant {
         Ok(out)
     }
 
+    /// q̈ at (q, q̇) under `drive`, the applied torque plus the disturbance at that time.
     fn acceleration(
         &self,
-        t: f64,
+        drive: &Vector3<f64>,
         q: &Vector3<f64>,
         qdot: &Vector3<f64>,
-        tau: &Vector3<f64>,
     ) -> Result<Vector3<f64>, PlantError> {
         let cycle = self.cycle;
-        let terms = self
+        let (mass, coriolis_qdot, gravity) = self
             .model
-            .terms(q, qdot)
+            .dynamics(q, qdot)
             .map_err(|source| PlantError::Kinematics { cycle, source })?;
-        let rhs = tau + self.knobs.disturbance(t)
-            - self.knobs.friction(qdot)
-            - terms.coriolis_qdot
-            - terms.gravity;
-        let chol = terms
-            .mass
-            .cholesky()
-            .ok_or(PlantError::MassMatrix { cycle })?;
+        let rhs = drive - self.knobs.friction(qdot) - coriolis_qdot - gravity;
+        let chol = mass.cholesky().ok_or(PlantError::MassMatrix { cycle })?;
         Ok(chol.solve(&rhs))
     }
 
@@ -275,19 +269,22 @@ impl Plant {
         let h = self.period_s / f64::from(RK4_SUBSTEPS);
         let t0 = self.time();
         let (mut q, mut w) = (self.state.q, self.state.qdot);
+        // The torque plus the disturbance d(t); the two midpoint stages share one evaluation.
+        let drive = |t: f64| applied + self.knobs.disturbance(t);
         for sub in 0..RK4_SUBSTEPS {
             let t = t0 + f64::from(sub) * h;
+            let midpoint_drive = drive(t + h / 2.0);
             let k1q = w;
-            let k1w = self.acceleration(t, &q, &w, &applied)?;
+            let k1w = self.acceleration(&drive(t), &q, &w)?;
             let q2 = q + k1q * (h / 2.0);
             let w2 = w + k1w * (h / 2.0);
-            let k2w = self.acceleration(t + h / 2.0, &q2, &w2, &applied)?;
+            let k2w = self.acceleration(&midpoint_drive, &q2, &w2)?;
             let q3 = q + w2 * (h / 2.0);
             let w3 = w + k2w * (h / 2.0);
-            let k3w = self.acceleration(t + h / 2.0, &q3, &w3, &applied)?;
+            let k3w = self.acceleration(&midpoint_drive, &q3, &w3)?;
             let q4 = q + w3 * h;
             let w4 = w + k3w * h;
-            let k4w = self.acceleration(t + h, &q4, &w4, &applied)?;
+            let k4w = self.acceleration(&drive(t + h), &q4, &w4)?;
             q += (k1q + w2 * 2.0 + w3 * 2.0 + w4) * (h / 6.0);
             w += (k1w + k2w * 2.0 + k3w * 2.0 + k4w) * (h / 6.0);
         }
