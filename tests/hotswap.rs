@@ -128,65 +128,6 @@ fn swap_planner_hands_over_without_holding() {
     assert_eq!(swapped_series, unswapped);
 }
 
-/// The controller's newest status, read through this test's own iceoryx2 node.
-struct StatusProbe {
-    _node: delta_protocol::services::IpcNode,
-    sub: iceoryx2::port::subscriber::Subscriber<
-        iceoryx2::prelude::ipc::Service,
-        ControllerStatus,
-        (),
-    >,
-    last: Option<ControllerStatus>,
-}
-
-impl StatusProbe {
-    fn new(sandbox: &Sandbox) -> StatusProbe {
-        let ipc = delta_protocol::ipc_config(&sandbox.root, &sandbox.prefix).unwrap();
-        let node = services::create_node(
-            "probe.cell0",
-            &ipc,
-            iceoryx2::prelude::SignalHandlingMode::Disabled,
-        )
-        .unwrap();
-        let cell = delta_protocol::CellName::new("cell0").unwrap();
-        let sub = services::controller_status(&node, &cell)
-            .unwrap()
-            .subscriber_builder()
-            .buffer_size(256)
-            .create()
-            .unwrap();
-        StatusProbe {
-            _node: node,
-            sub,
-            last: None,
-        }
-    }
-
-    /// Polls until `pred` holds for the newest status, or panics after `timeout`.
-    fn wait_for(
-        &mut self,
-        what: &str,
-        timeout: Duration,
-        pred: impl Fn(&ControllerStatus) -> bool,
-    ) -> ControllerStatus {
-        let start = Instant::now();
-        loop {
-            while let Some(s) = self.sub.receive().unwrap() {
-                self.last = Some(*s.payload());
-            }
-            if let Some(s) = self.last.filter(|s| pred(s)) {
-                return s;
-            }
-            assert!(
-                start.elapsed() < timeout,
-                "{what} not reached within {timeout:?}; last status {:?}",
-                self.last
-            );
-            std::thread::sleep(Duration::from_millis(5));
-        }
-    }
-}
-
 #[test]
 fn a_crashed_planner_ends_in_a_hold_and_only_a_continuous_replacement_is_accepted() {
     let sandbox = Sandbox::new("crash");
@@ -202,7 +143,12 @@ fn a_crashed_planner_ends_in_a_hold_and_only_a_continuous_replacement_is_accepte
             summary.to_str().unwrap(),
         ],
     );
-    let mut probe = StatusProbe::new(&sandbox);
+    let cell = delta_protocol::CellName::new("cell0").unwrap();
+    let mut probe = Probe::<ControllerStatus>::new(
+        &sandbox,
+        &cell.ctrl_status(),
+        &services::CONTROLLER_STATUS_QOS,
+    );
     let mut planner = spawn(&sandbox, "delta-planner", &[]);
     let mut io = spawn(
         &sandbox,

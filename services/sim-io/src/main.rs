@@ -109,11 +109,7 @@ fn main() -> std::process::ExitCode {
 fn run(args: Args) -> Result<()> {
     let cell = Cell::open(&args.common)?;
     let cfg = &cell.config;
-    let period_s = match args.rate {
-        Some(hz) if hz.is_finite() && (100.0..=100_000.0).contains(&hz) => 1.0 / hz,
-        Some(hz) => bail!("--rate {hz}: allowed 100 <= rate <= 100000 Hz"),
-        None => cfg.cell.control_period_s,
-    };
+    let period_s = cell.period_s(args.rate)?;
     if !(args.duration.is_finite() && args.duration >= 0.0) {
         bail!(
             "--duration {}: allowed a finite number of seconds >= 0",

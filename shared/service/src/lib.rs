@@ -45,6 +45,8 @@ pub enum ServiceError {
     Node(#[from] NodeError),
     #[error("cannot install the SIGINT/SIGTERM handler: {0}")]
     Signals(std::io::Error),
+    #[error("--rate {0}: allowed 100 <= rate <= 100000 Hz")]
+    Rate(f64),
     #[error("cannot list the cell's iceoryx2 nodes: {0}")]
     NodeList(String),
     #[error("cannot write the summary {path}: {source}")]
@@ -63,7 +65,21 @@ pub struct Cell {
     pub ipc: Config,
 }
 
+/// Lowest and highest cycle rate a process accepts with `--rate` [Hz].
+pub const RATE_RANGE_HZ: (f64, f64) = (100.0, 100_000.0);
+
 impl Cell {
+    /// The cycle period: from `--rate HZ` when given (checked against [`RATE_RANGE_HZ`]), else
+    /// `[cell].control_period_s`.
+    pub fn period_s(&self, rate_hz: Option<f64>) -> Result<f64, ServiceError> {
+        let (lo, hi) = RATE_RANGE_HZ;
+        match rate_hz {
+            None => Ok(self.config.cell.control_period_s),
+            Some(hz) if hz.is_finite() && (lo..=hi).contains(&hz) => Ok(1.0 / hz),
+            Some(hz) => Err(ServiceError::Rate(hz)),
+        }
+    }
+
     /// Loads the configuration, applies the overrides, prepares the iceoryx2 root directory (0700)
     /// and installs the shutdown handler.
     pub fn open(args: &CommonArgs) -> Result<Cell, ServiceError> {

@@ -166,3 +166,30 @@ impl Process {
         Ok(serde_json::from_str(&text)?)
     }
 }
+
+/// Which cell a command on a running cell talks to: the same overrides the cell was started with.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct CellTarget {
+    /// iceoryx2 root path override (as given to the cell).
+    #[arg(long, value_name = "DIR")]
+    pub ipc_root: Option<PathBuf>,
+    /// iceoryx2 prefix override (as given to the cell).
+    #[arg(long, value_name = "PREFIX")]
+    pub ipc_prefix: Option<String>,
+    /// Cell name override.
+    #[arg(long, value_name = "NAME")]
+    pub cell: Option<String>,
+}
+
+impl CellTarget {
+    /// The process options that reach this cell with the configuration at `config`.
+    pub fn common(&self, config: &Path) -> delta_service::CommonArgs {
+        delta_service::CommonArgs {
+            config: Some(config.to_path_buf()),
+            cell: self.cell.clone(),
+            ipc_root: self.ipc_root.clone(),
+            ipc_prefix: self.ipc_prefix.clone(),
+            summary: None,
+        }
+    }
+}

@@ -5,34 +5,21 @@ use anyhow::{Result, anyhow, bail};
 use clap::Args;
 use delta_protocol::services;
 use delta_protocol::{IoStatus, WatchdogState};
-use delta_service::{Cell, CommonArgs};
-use std::path::{Path, PathBuf};
+use delta_service::Cell;
+use std::path::Path;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 #[derive(Args, Debug)]
 pub struct ResetArgs {
-    /// iceoryx2 root path override (as given to the cell).
-    #[arg(long, value_name = "DIR")]
-    ipc_root: Option<PathBuf>,
-    /// iceoryx2 prefix override (as given to the cell).
-    #[arg(long, value_name = "PREFIX")]
-    ipc_prefix: Option<String>,
-    /// Cell name override.
-    #[arg(long, value_name = "NAME")]
-    cell: Option<String>,
+    #[command(flatten)]
+    target: crate::cell::CellTarget,
 }
 
 const RESET_TIMEOUT: Duration = Duration::from_secs(2);
 
 pub fn run(config_path: &Path, args: &ResetArgs) -> Result<ExitCode> {
-    let common = CommonArgs {
-        config: Some(config_path.to_path_buf()),
-        cell: args.cell.clone(),
-        ipc_root: args.ipc_root.clone(),
-        ipc_prefix: args.ipc_prefix.clone(),
-        summary: None,
-    };
+    let common = args.target.common(config_path);
     let cell = Cell::open(&common)?;
     let node = cell.node("reset")?;
     let status_sub = services::io_status(&node, &cell.name)?

@@ -7,7 +7,7 @@ use delta_protocol::services::{self, IpcNode};
 use delta_protocol::{
     ControllerMode, ControllerStatus, FaultRecord, IoStatus, PlannerVerdict, WatchdogState,
 };
-use delta_service::{Cell, CommonArgs, NodeEntry, list_nodes};
+use delta_service::{Cell, NodeEntry, list_nodes};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -18,15 +18,8 @@ pub struct StatusArgs {
     /// One JSON object instead of the text.
     #[arg(long)]
     json: bool,
-    /// iceoryx2 root path override (as given to the cell).
-    #[arg(long, value_name = "DIR")]
-    ipc_root: Option<PathBuf>,
-    /// iceoryx2 prefix override (as given to the cell).
-    #[arg(long, value_name = "PREFIX")]
-    ipc_prefix: Option<String>,
-    /// Cell name override.
-    #[arg(long, value_name = "NAME")]
-    cell: Option<String>,
+    #[command(flatten)]
+    target: crate::cell::CellTarget,
     /// Keep attached and report every SECONDS until Ctrl-C (a live subscriber of the cell).
     #[arg(long, value_name = "SECONDS")]
     watch: Option<f64>,
@@ -100,13 +93,7 @@ fn mode_name(code: u8) -> String {
 }
 
 pub fn run(config_path: &Path, args: &StatusArgs) -> Result<ExitCode> {
-    let common = CommonArgs {
-        config: Some(config_path.to_path_buf()),
-        cell: args.cell.clone(),
-        ipc_root: args.ipc_root.clone(),
-        ipc_prefix: args.ipc_prefix.clone(),
-        summary: None,
-    };
+    let common = args.target.common(config_path);
     let cell = Cell::open(&common)?;
     let node = cell.node("status")?;
     let interval = match args.watch {

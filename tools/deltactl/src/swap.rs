@@ -2,11 +2,11 @@
 //! starts with `--continue` (same trajectory and time base, from the last cycle its predecessor
 //! published); once the controller has taken its stream the predecessor is retired.
 
-use crate::cell::{PLANNER, binary};
+use crate::cell::{CellOptions, PLANNER, binary};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use delta_protocol::services;
-use delta_service::{Cell, CommonArgs, list_nodes};
+use delta_service::{Cell, list_nodes};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode, Stdio};
@@ -20,15 +20,8 @@ pub struct SwapArgs {
     /// Cycle rate [Hz] of the cell, if it runs at another than the configured one.
     #[arg(long, value_name = "HZ")]
     rate: Option<f64>,
-    /// iceoryx2 root path override (as given to the cell).
-    #[arg(long, value_name = "DIR")]
-    ipc_root: Option<PathBuf>,
-    /// iceoryx2 prefix override (as given to the cell).
-    #[arg(long, value_name = "PREFIX")]
-    ipc_prefix: Option<String>,
-    /// Cell name override.
-    #[arg(long, value_name = "NAME")]
-    cell: Option<String>,
+    #[command(flatten)]
+    target: crate::cell::CellTarget,
     /// Log file of the successor (default: runs/planner-<time>.log).
     #[arg(long, value_name = "FILE")]
     log: Option<PathBuf>,
@@ -37,13 +30,7 @@ pub struct SwapArgs {
 const TAKEOVER_TIMEOUT: Duration = Duration::from_secs(10);
 
 pub fn run(config_path: &Path, args: &SwapArgs) -> Result<ExitCode> {
-    let common = CommonArgs {
-        config: Some(config_path.to_path_buf()),
-        cell: args.cell.clone(),
-        ipc_root: args.ipc_root.clone(),
-        ipc_prefix: args.ipc_prefix.clone(),
-        summary: None,
-    };
+    let common = args.target.common(config_path);
     let cell = Cell::open(&common)?;
     let planner_node = format!("planner.{}", cell.name);
     let predecessors: Vec<i32> = list_nodes(&cell.ipc)?
@@ -94,16 +81,13 @@ pub fn run(config_path: &Path, args: &SwapArgs) -> Result<ExitCode> {
     };
     let out = std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
     let mut cmd = Command::new(binary(PLANNER)?);
-    cmd.arg("--config").arg(config_path);
-    if let Some(r) = &args.ipc_root {
-        cmd.arg("--ipc-root").arg(r);
+    CellOptions {
+        config: config_path.to_path_buf(),
+        ipc_root: args.target.ipc_root.clone(),
+        ipc_prefix: args.target.ipc_prefix.clone(),
+        cell: args.target.cell.clone(),
     }
-    if let Some(p) = &args.ipc_prefix {
-        cmd.arg("--ipc-prefix").arg(p);
-    }
-    if let Some(c) = &args.cell {
-        cmd.arg("--cell").arg(c);
-    }
+    .apply(&mut cmd);
     if let Some(hz) = args.rate {
         cmd.arg("--rate").arg(hz.to_string());
     }
