@@ -1,0 +1,396 @@
+//! The cell under test: `deltactl run --clock realtime ... --json` with one wake mode, and the
+//! figures its processes write into their summaries.
+
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use crate::sandbox::Sandbox;
+
+/// p50 / p99 / max in µs, as the process summaries give them.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct P50P99Max {
+    pub p50: f64,
+    pub p99: f64,
+    pub max: f64,
+}
+
+impl P50P99Max {
+    fn from_json(v: &serde_json::Value) -> Option<Self> {
+        Some(Self {
+            p50: v["p50"].as_f64()?,
+            p99: v["p99"].as_f64()?,
+            max: v["max"].as_f64()?,
+        })
+    }
+}
+
+/// The figures of one cell run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CellFigures {
+    /// Cycles the controller computed (it never sees a state that was overwritten while it
+    /// did not run: those show only in `late_torque_cycles`).
+    pub cycles: u64,
+    /// Cycles of the I/O clock (skipped periods included).
+    #[serde(default)]
+    pub io_cycles: u64,
+    /// The controller's fault or stop reason, if it stopped commanding.
+    #[serde(default)]
+    pub controller_fault: Option<String>,
+    /// Controller: from the state's stamp (sim-io, just before publishing) to the controller
+    /// holding the sample: one hop plus the wake-up.
+    pub controller_wake_us: P50P99Max,
+    /// Controller: from holding the sample to after `torque_ready.notify()`: receive of the
+    /// setpoints, the law, torque publish, notify.
+    pub compute_us: P50P99Max,
+    /// From the state's stamp to the torque being published.
+    pub state_to_torque_us: P50P99Max,
+    pub deadline_misses: u64,
+    pub slack_min_us: Option<f64>,
+    pub controller_realtime_degraded: bool,
+    pub controller_allocations: Option<u64>,
+    /// The I/O clock thread's wake latency (absolute-deadline timer, like the floor thread).
+    pub io_wake_us: P50P99Max,
+    pub io_overruns: u64,
+    pub late_torque_cycles: u64,
+    pub watchdog_tripped: bool,
+    #[serde(default)]
+    pub watchdog_trips: Option<u64>,
+    pub io_realtime_degraded: bool,
+    pub io_allocations: Option<u64>,
+    pub debug_build: bool,
+    /// Holes in the controller's torque trace: cycles it computed no torque for.
+    #[serde(default)]
+    pub gaps: Option<Gaps>,
+}
+
+/// Runs of consecutive cycles without a computed torque, from the controller's torque trace
+/// (`torque.csv`, one row per computed cycle).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Gaps {
+    pub first_cycle: u64,
+    pub last_cycle: u64,
+    /// Cycles between the first and the last computed one that were not computed.
+    pub missing: u64,
+    pub gaps: u64,
+    pub longest: u64,
+    /// Gaps of 10 cycles or more: (first missing cycle, length).
+    pub long_gaps: Vec<(u64, u64)>,
+}
+
+impl Gaps {
+    /// From the computed cycles, in order.
+    pub fn of(cycles: &[u64]) -> Option<Gaps> {
+        let (&first, &last) = (cycles.first()?, cycles.last()?);
+        let mut g = Gaps {
+            first_cycle: first,
+            last_cycle: last,
+            missing: 0,
+            gaps: 0,
+            longest: 0,
+            long_gaps: Vec::new(),
+        };
+        for w in cycles.windows(2) {
+            let hole = w[1].saturating_sub(w[0]).saturating_sub(1);
+            if hole > 0 {
+                g.missing += hole;
+                g.gaps += 1;
+                g.longest = g.longest.max(hole);
+                if hole >= 10 {
+                    g.long_gaps.push((w[0] + 1, hole));
+                }
+            }
+        }
+        Some(g)
+    }
+
+    /// Reads the cycle column of a torque trace.
+    pub fn read(path: &Path) -> Result<Option<Gaps>> {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let cycles: Vec<u64> = text
+            .lines()
+            .skip(1)
+            .filter_map(|l| l.split(',').next()?.parse().ok())
+            .collect();
+        Ok(Gaps::of(&cycles))
+    }
+
+    /// Spacing of the long gaps in cycles (periodic gaps point at RT throttling).
+    pub fn long_gap_spacing(&self) -> Vec<u64> {
+        self.long_gaps.windows(2).map(|w| w[1].0 - w[0].0).collect()
+    }
+}
+
+/// One cell run: what was run, whether it completed, and its figures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CellRun {
+    pub wake: String,
+    pub command: String,
+    pub out_dir: PathBuf,
+    pub exit_ok: bool,
+    /// Why the run has no figures, or what went wrong.
+    pub error: Option<String>,
+    pub figures: Option<CellFigures>,
+    pub wall_s: f64,
+    /// The faults `deltactl run --json` listed (its `faults`), as it printed them.
+    #[serde(default)]
+    pub deltactl_faults: Vec<String>,
+}
+
+/// What every cell run gets.
+pub struct CellSpec<'a> {
+    pub deltactl: &'a Path,
+    pub config: &'a Path,
+    pub controller: &'a str,
+    pub rate_hz: f64,
+    pub duration_s: f64,
+}
+
+/// Where `deltactl` is: `$DELTA_RT_BIN_DIR`, else next to this executable (or one level up, for
+/// `target/<profile>/deps`).
+pub fn find_deltactl() -> Result<PathBuf> {
+    if let Some(dir) = std::env::var_os("DELTA_RT_BIN_DIR") {
+        let p = Path::new(&dir).join("deltactl");
+        if p.is_file() {
+            return Ok(p);
+        }
+        bail!(
+            "deltactl is not in DELTA_RT_BIN_DIR={}",
+            Path::new(&dir).display()
+        );
+    }
+    let exe = std::env::current_exe().context("locating this executable")?;
+    let dir = exe.parent().unwrap_or(Path::new("."));
+    for d in [dir.to_path_buf(), dir.join("..")] {
+        let p = d.join("deltactl");
+        if p.is_file() {
+            return Ok(p);
+        }
+    }
+    bail!(
+        "cannot find deltactl next to {} or in DELTA_RT_BIN_DIR: build the workspace first \
+         (`cargo build --release --workspace`)",
+        exe.display()
+    )
+}
+
+/// Runs the cell once with `wake` (`event` or `spin`), output under `out_dir`.
+pub fn run(spec: &CellSpec, wake: &str, out_dir: &Path, tag: &str) -> Result<CellRun> {
+    let sandbox = Sandbox::new(tag)?;
+    std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    let args: Vec<String> = vec![
+        "--config".into(),
+        spec.config.display().to_string(),
+        "run".into(),
+        "--clock".into(),
+        "realtime".into(),
+        "--rate".into(),
+        spec.rate_hz.to_string(),
+        "--duration".into(),
+        spec.duration_s.to_string(),
+        "--controller".into(),
+        spec.controller.into(),
+        "--wake".into(),
+        wake.into(),
+        "--json".into(),
+        "--out".into(),
+        out_dir.display().to_string(),
+        "--ipc-prefix".into(),
+        sandbox.prefix.clone(),
+        "--ipc-root".into(),
+        sandbox.root.display().to_string(),
+    ];
+    let command = format!("{} {}", spec.deltactl.display(), args.join(" "));
+    let stdout_path = out_dir.join("deltactl.stdout");
+    let stderr_path = out_dir.join("deltactl.stderr");
+    let stdout = std::fs::File::create(&stdout_path)?;
+    let stderr = std::fs::File::create(&stderr_path)?;
+    let started = Instant::now();
+    let mut child = Command::new(spec.deltactl)
+        .args(&args)
+        .stdin(Stdio::null())
+        .stdout(stdout)
+        .stderr(stderr)
+        .spawn()
+        .with_context(|| format!("starting {}", spec.deltactl.display()))?;
+    // deltactl stops its cell itself; this is only the last resort against a hang.
+    let timeout = Duration::from_secs_f64(spec.duration_s + 60.0);
+    let status = loop {
+        if let Some(s) = child.try_wait()? {
+            break Some(s);
+        }
+        if started.elapsed() > timeout {
+            let _ = child.kill();
+            let _ = child.wait();
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let wall_s = started.elapsed().as_secs_f64();
+    drop(sandbox);
+    let exit_ok = status.is_some_and(|s| s.success());
+    let mut error = match status {
+        None => Some(format!("deltactl did not end within {timeout:?}: killed")),
+        Some(s) if !s.success() => Some(format!(
+            "deltactl exited with {s}: {}",
+            tail(&stderr_path, 12)
+        )),
+        Some(_) => None,
+    };
+    let figures = match read_figures(out_dir) {
+        Ok(f) => Some(f),
+        Err(e) => {
+            error.get_or_insert_with(|| format!("{e:#}"));
+            None
+        }
+    };
+    let deltactl_faults = std::fs::read_to_string(&stdout_path)
+        .ok()
+        .and_then(|t| {
+            let line = t
+                .lines()
+                .rev()
+                .find(|l| l.trim_start().starts_with('{'))?
+                .to_string();
+            serde_json::from_str::<serde_json::Value>(&line).ok()
+        })
+        .and_then(|v| {
+            v["faults"].as_array().map(|a| {
+                a.iter()
+                    .filter_map(|x| x.as_str().map(str::to_string))
+                    .collect()
+            })
+        })
+        .unwrap_or_default();
+    Ok(CellRun {
+        deltactl_faults,
+        wake: wake.into(),
+        command,
+        out_dir: out_dir.to_path_buf(),
+        exit_ok,
+        error,
+        figures,
+        wall_s,
+    })
+}
+
+fn tail(path: &Path, lines: usize) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let all: Vec<&str> = text.lines().collect();
+    all[all.len().saturating_sub(lines)..].join("\n")
+}
+
+fn read_json(path: &Path) -> Result<serde_json::Value> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+}
+
+/// Reads `delta-controller.json` and `delta-sim-io.json` of a run directory.
+pub fn read_figures(out_dir: &Path) -> Result<CellFigures> {
+    let c = read_json(&out_dir.join("delta-controller.json"))?;
+    let i = read_json(&out_dir.join("delta-sim-io.json"))?;
+    let mut f = figures_of(&c, &i)?;
+    // A missing or unreadable trace only loses the gap analysis.
+    f.gaps = Gaps::read(&out_dir.join("torque.csv")).ok().flatten();
+    Ok(f)
+}
+
+/// The figures from the two summaries' JSON.
+pub fn figures_of(c: &serde_json::Value, i: &serde_json::Value) -> Result<CellFigures> {
+    let lat = |v: &serde_json::Value, key: &str, who: &str| {
+        P50P99Max::from_json(&v[key]).with_context(|| format!("{who} summary has no {key}"))
+    };
+    let num = |v: &serde_json::Value, key: &str, who: &str| {
+        v[key]
+            .as_u64()
+            .with_context(|| format!("{who} summary has no {key}"))
+    };
+    Ok(CellFigures {
+        cycles: num(c, "cycles", "controller")?,
+        io_cycles: num(i, "cycles", "sim-io")?,
+        controller_fault: c["fault"].as_str().map(str::to_string),
+        controller_wake_us: lat(c, "wake_latency_us", "controller")?,
+        compute_us: lat(c, "compute_us", "controller")?,
+        state_to_torque_us: lat(c, "state_to_torque_us", "controller")?,
+        deadline_misses: num(c, "deadline_misses", "controller")?,
+        slack_min_us: c["slack_min_us"].as_f64(),
+        controller_realtime_degraded: c["realtime_degraded"].as_bool().unwrap_or(true),
+        controller_allocations: c["steady_state_allocations"].as_u64(),
+        io_wake_us: lat(i, "wake_latency_us", "sim-io")?,
+        io_overruns: num(i, "overruns", "sim-io")?,
+        late_torque_cycles: num(i, "late_torque_cycles", "sim-io")?,
+        watchdog_tripped: i["watchdog_tripped"].as_bool().unwrap_or(false),
+        watchdog_trips: i["watchdog_trips"].as_u64(),
+        io_realtime_degraded: i["realtime_degraded"].as_bool().unwrap_or(true),
+        io_allocations: i["steady_state_allocations"].as_u64(),
+        debug_build: c["debug_build"].as_bool().unwrap_or(false)
+            || i["debug_build"].as_bool().unwrap_or(false),
+        gaps: None,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn reads_the_summaries() {
+        let c = json!({
+            "cycles": 20000, "deadline_misses": 3, "slack_min_us": -120.5,
+            "wake_latency_us": {"p50": 50.0, "p99": 300.0, "max": 9000.0},
+            "compute_us": {"p50": 6.0, "p99": 20.0, "max": 400.0},
+            "state_to_torque_us": {"p50": 55.0, "p99": 310.0, "max": 9100.0},
+            "realtime_degraded": false, "steady_state_allocations": 0, "debug_build": false,
+            "fault": null
+        });
+        let i = json!({
+            "cycles": 20000, "watchdog_trips": 0,
+            "overruns": 4, "late_torque_cycles": 9, "watchdog_tripped": false,
+            "wake_latency_us": {"p50": 30.0, "p99": 280.0, "max": 100000.0},
+            "realtime_degraded": false, "steady_state_allocations": 0, "debug_build": false
+        });
+        let f = figures_of(&c, &i).unwrap();
+        assert_eq!(f.cycles, 20000);
+        assert_eq!(f.deadline_misses, 3);
+        assert_eq!(f.state_to_torque_us.p50, 55.0);
+        assert_eq!(f.io_wake_us.p99, 280.0);
+        assert_eq!((f.io_overruns, f.late_torque_cycles), (4, 9));
+        assert!(!f.controller_realtime_degraded && !f.debug_build);
+        assert_eq!(
+            (f.io_cycles, f.controller_fault.clone(), f.watchdog_trips),
+            (20000, None, Some(0))
+        );
+    }
+
+    #[test]
+    fn gaps_are_found_and_measured() {
+        let mut cycles: Vec<u64> = (0..100).collect();
+        cycles.retain(|k| !(20..32).contains(k) && *k != 50 && !(70..81).contains(k));
+        let g = Gaps::of(&cycles).unwrap();
+        assert_eq!((g.first_cycle, g.last_cycle), (0, 99));
+        assert_eq!((g.missing, g.gaps, g.longest), (12 + 1 + 11, 3, 12));
+        assert_eq!(g.long_gaps, vec![(20, 12), (70, 11)]);
+        assert_eq!(g.long_gap_spacing(), vec![50]);
+        assert_eq!(Gaps::of(&[]), None);
+    }
+
+    #[test]
+    fn a_missing_figure_is_an_error_naming_it() {
+        let c = json!({"cycles": 1});
+        let e = figures_of(&c, &json!({"cycles": 1})).unwrap_err();
+        assert!(
+            format!("{e:#}").contains("controller summary has no wake_latency_us"),
+            "{e:#}"
+        );
+        let e = figures_of(&c, &json!({})).unwrap_err();
+        assert!(
+            format!("{e:#}").contains("sim-io summary has no cycles"),
+            "{e:#}"
+        );
+    }
+}

@@ -1,0 +1,479 @@
+//! `delta-rt-bench`: the real-time latency benchmark of a delta-rt cell, measured against the
+//! machine's own floor in the same run.
+//!
+//! 1. Machine floor: cyclictest-like `PeriodicTimer` threads on the controller's core (and the
+//!    I/O core), SCHED_FIFO, at the cell's rate, before (and after) the cell runs.
+//! 2. Raw iceoryx2 ping-pong between two pinned, busy-polling processes (this binary re-executed
+//!    with a hidden `--role`).
+//! 3. The cell: `deltactl run --clock realtime ... --json` once per wake mode, and the summaries
+//!    its processes write.
+//! 4. A report: text on stdout, JSON (`--json-out`), Markdown (`--md-out`); `--summarize` turns
+//!    the JSON of several runs into the spread table for BENCHMARKS.md.
+//!
+//! This is a measurement, never a test: nothing here asserts a latency.
+
+mod cell;
+mod floor;
+mod machine;
+mod pingpong;
+mod report;
+mod sandbox;
+mod stats;
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use floor::FloorThread;
+use report::{Params, Report};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "delta-rt-bench",
+    version,
+    about = "Real-time latency of a delta-rt cell against the machine's own floor (cyclictest-like \
+             thread, raw iceoryx2 ping-pong), in one run"
+)]
+struct Args {
+    /// Cell configuration (default: config/delta-rt.toml of the checkout, or $DELTA_RT_CONFIG).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Cycle rate of the floor threads and of the cell [Hz].
+    #[arg(long, default_value_t = 2000.0, value_name = "HZ")]
+    rate: f64,
+    /// Length of each floor phase and of each cell run [s].
+    #[arg(long, default_value_t = 10.0, value_name = "S")]
+    duration: f64,
+    /// Ping-pong round trips measured after the warm-up.
+    #[arg(long, default_value_t = 200_000, value_name = "N")]
+    round_trips: u64,
+    /// Ping-pong round trips before measuring (connect, caches, branch predictors).
+    #[arg(long, default_value_t = 10_000, value_name = "N")]
+    warm_up: u64,
+    /// The ping-pong is killed after this long [s].
+    #[arg(long, default_value_t = 60.0, value_name = "S")]
+    pingpong_timeout: f64,
+    /// Control law of the cell.
+    #[arg(long, default_value = "abf-ntsmc")]
+    controller: String,
+    /// Wake modes of the controller to run the cell with, in order.
+    #[arg(long, value_delimiter = ',', default_value = "event,spin")]
+    wake: Vec<WakeMode>,
+    /// Measure the floor only before the cells (default: before and after, merged).
+    #[arg(long)]
+    no_floor_after: bool,
+    /// Skip the ping-pong.
+    #[arg(long)]
+    no_pingpong: bool,
+    /// Directory for the cell runs' logs and summaries (default: runs/rt-bench-<unix time>).
+    #[arg(long, value_name = "DIR")]
+    out_dir: Option<PathBuf>,
+    /// Write the whole report as JSON to FILE.
+    #[arg(long, value_name = "FILE")]
+    json_out: Option<PathBuf>,
+    /// Write the report as a Markdown section to FILE.
+    #[arg(long, value_name = "FILE")]
+    md_out: Option<PathBuf>,
+    /// Measure nothing: read the JSON reports FILE... of earlier runs and print their spread
+    /// (Markdown) and each run's section.
+    #[arg(long, value_name = "FILE", num_args = 1..)]
+    summarize: Vec<PathBuf>,
+
+    // The ping-pong roles (this binary re-executed by itself).
+    #[arg(long, value_enum, hide = true)]
+    role: Option<pingpong::Role>,
+    #[arg(long, hide = true, default_value_t = 0)]
+    role_core: usize,
+    #[arg(long, hide = true, default_value_t = 80)]
+    role_priority: i32,
+    #[arg(long, hide = true)]
+    role_root: Option<PathBuf>,
+    #[arg(long, hide = true)]
+    role_prefix: Option<String>,
+    #[arg(long, hide = true, default_value_t = 50.0)]
+    role_budget_s: f64,
+    #[arg(long, hide = true)]
+    role_result: Option<PathBuf>,
+}
+
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+enum WakeMode {
+    Event,
+    Spin,
+}
+
+impl WakeMode {
+    fn arg(self) -> &'static str {
+        match self {
+            WakeMode::Event => "event",
+            WakeMode::Spin => "spin",
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    delta_service::init_tracing();
+    let args = Args::parse();
+    let result = if let Some(role) = args.role {
+        run_role(role, &args)
+    } else if !args.summarize.is_empty() {
+        summarize(&args)
+    } else {
+        bench(&args)
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("delta-rt-bench: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run_role(role: pingpong::Role, a: &Args) -> Result<()> {
+    let spec = pingpong::RoleSpec {
+        role,
+        core: a.role_core,
+        fifo_priority: a.role_priority,
+        root: a.role_root.clone().context("--role-root")?,
+        prefix: a.role_prefix.clone().context("--role-prefix")?,
+        round_trips: a.round_trips,
+        warm_up: a.warm_up,
+        budget: Duration::from_secs_f64(a.role_budget_s),
+        result: a.role_result.clone().context("--role-result")?,
+    };
+    pingpong::run_role(&spec)
+}
+
+fn summarize(a: &Args) -> Result<()> {
+    let runs: Vec<Report> = a
+        .summarize
+        .iter()
+        .map(|p| {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))
+        })
+        .collect::<Result<_>>()?;
+    let mut md = String::new();
+    md.push_str(&report::markdown_spread(&runs));
+    for (i, r) in runs.iter().enumerate() {
+        md.push('\n');
+        md.push_str(&r.markdown(&format!("Run {} in detail", i + 1)));
+    }
+    print!("{md}");
+    if let Some(p) = &a.md_out {
+        std::fs::write(p, &md).with_context(|| format!("writing {}", p.display()))?;
+    }
+    Ok(())
+}
+
+/// Validates the numbers before anything runs.
+fn check_args(a: &Args) -> Result<()> {
+    if !(a.rate.is_finite() && (100.0..=100_000.0).contains(&a.rate)) {
+        bail!("--rate {}: allowed 100 <= rate <= 100000 Hz", a.rate);
+    }
+    if !(a.duration.is_finite() && a.duration > 0.0 && a.duration <= 3600.0) {
+        bail!("--duration {}: allowed 0 < duration <= 3600 s", a.duration);
+    }
+    if a.round_trips == 0 {
+        bail!("--round-trips 0: allowed at least 1");
+    }
+    if !(a.pingpong_timeout.is_finite() && a.pingpong_timeout >= 2.0) {
+        bail!(
+            "--pingpong-timeout {}: allowed at least 2 s",
+            a.pingpong_timeout
+        );
+    }
+    Ok(())
+}
+
+fn bench(a: &Args) -> Result<()> {
+    check_args(a)?;
+    let started = Instant::now();
+    let started_unix_s = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)?
+        .as_secs();
+    let config_path = a
+        .config
+        .clone()
+        .unwrap_or_else(delta_config::CellConfig::default_path);
+    let config = delta_config::CellConfig::load(&config_path)?;
+    let ctrl = config.runtime.controller.placement;
+    let io = config.runtime.io.placement;
+    let debug = delta_rt_support::warn_if_debug_build("delta-rt-bench");
+    if debug {
+        eprintln!("delta-rt-bench: DEBUG BUILD: the figures mean nothing; use --release");
+    }
+    let out_dir = a
+        .out_dir
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs").join(format!("rt-bench-{started_unix_s}")));
+    std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    let exe = std::env::current_exe().context("locating this executable")?;
+    let deltactl = if a.wake.is_empty() {
+        None
+    } else {
+        Some(cell::find_deltactl()?)
+    };
+
+    eprintln!("delta-rt-bench: probing the machine (1 s of load sampling)");
+    let machine = machine::Machine::probe();
+    eprintln!("delta-rt-bench: {}", machine.one_line());
+
+    let mut threads = vec![FloorThread {
+        core: ctrl.core,
+        fifo_priority: ctrl.fifo_priority,
+    }];
+    if io.core != ctrl.core {
+        threads.push(FloorThread {
+            core: io.core,
+            fifo_priority: io.fifo_priority,
+        });
+    }
+    let duration = Duration::from_secs_f64(a.duration);
+    // Memory is locked process-wide only while a floor phase runs: the children spawned later
+    // lock their own.
+    let floor_phase = |label: &str| -> Result<(Vec<(floor::FloorCore, stats::Recorder)>, String)> {
+        eprintln!(
+            "delta-rt-bench: machine floor {label}: {} thread(s), {} Hz, {} s",
+            threads.len(),
+            a.rate,
+            a.duration
+        );
+        let locked = delta_rt_support::lock_all();
+        let r = floor::measure(&threads, a.rate, duration);
+        let status = match &locked {
+            Ok(()) => {
+                let _ = delta_rt_support::unlock_all();
+                "yes (mlockall MCL_CURRENT|MCL_FUTURE)".to_string()
+            }
+            Err(e) => format!("no: {e}"),
+        };
+        Ok((r?, status))
+    };
+    let nproc = machine.nproc;
+    let mut load = Vec::new();
+    let meter = machine::CpuMeter::start("floor before");
+    let (before, memory_locked) = floor_phase("before the cells")?;
+    load.push(meter.stop(nproc));
+
+    let (pingpong, pingpong_error) = if a.no_pingpong {
+        (None, None)
+    } else {
+        eprintln!(
+            "delta-rt-bench: raw iceoryx2 ping-pong, {} round trips after {} warm-up",
+            a.round_trips, a.warm_up
+        );
+        let placement = pingpong::Placement {
+            ping_core: io.core,
+            ping_priority: io.fifo_priority,
+            pong_core: ctrl.core,
+            pong_priority: ctrl.fifo_priority,
+        };
+        let meter = machine::CpuMeter::start("ping-pong");
+        let r = pingpong::run(
+            &exe,
+            &placement,
+            a.round_trips,
+            a.warm_up,
+            Duration::from_secs_f64(a.pingpong_timeout),
+            &out_dir,
+            "p",
+        );
+        load.push(meter.stop(nproc));
+        match r {
+            Ok(p) => (Some(p), None),
+            Err(e) => {
+                eprintln!("delta-rt-bench: ping-pong failed: {e:#}");
+                (None, Some(format!("{e:#}")))
+            }
+        }
+    };
+
+    let mut cells = Vec::new();
+    if let Some(deltactl) = &deltactl {
+        let spec = cell::CellSpec {
+            deltactl,
+            config: &config_path,
+            controller: &a.controller,
+            rate_hz: a.rate,
+            duration_s: a.duration,
+        };
+        for w in &a.wake {
+            eprintln!(
+                "delta-rt-bench: the cell, --wake {}, {} s at {} Hz",
+                w.arg(),
+                a.duration,
+                a.rate
+            );
+            let tag = &w.arg()[..1];
+            let meter = machine::CpuMeter::start(&format!("cell --wake {}", w.arg()));
+            let run = cell::run(
+                &spec,
+                w.arg(),
+                &out_dir.join(format!("cell-{}", w.arg())),
+                tag,
+            )?;
+            load.push(meter.stop(nproc));
+            if let Some(e) = &run.error {
+                eprintln!("delta-rt-bench: cell --wake {}: {e}", w.arg());
+            }
+            cells.push(run);
+        }
+    }
+
+    let after = if a.no_floor_after {
+        Vec::new()
+    } else {
+        let meter = machine::CpuMeter::start("floor after");
+        let r = floor_phase("after the cells")?.0;
+        load.push(meter.stop(nproc));
+        r
+    };
+    let floor = report::merge_floor(&before, &after);
+    let targets = report::evaluate(&floor, pingpong.as_ref(), &cells, ctrl.core, io.core);
+    let report = Report {
+        bench_version: env!("CARGO_PKG_VERSION").into(),
+        started_unix_s,
+        command: command_line(),
+        source_revision: machine::source_revision(),
+        out_dir: out_dir.clone(),
+        machine,
+        params: Params {
+            config: config_path.clone(),
+            rate_hz: a.rate,
+            duration_s: a.duration,
+            round_trips: a.round_trips,
+            warm_up: a.warm_up,
+            controller: a.controller.clone(),
+            controller_core: ctrl.core,
+            controller_priority: ctrl.fifo_priority,
+            io_core: io.core,
+            io_priority: io.fifo_priority,
+            wake_modes: a.wake.iter().map(|w| w.arg().to_string()).collect(),
+            floor_after: !a.no_floor_after,
+        },
+        memory_locked,
+        floor_before: before.into_iter().map(|(f, _)| f).collect(),
+        floor_after: after.into_iter().map(|(f, _)| f).collect(),
+        floor,
+        pingpong,
+        pingpong_error,
+        cells,
+        targets,
+        load,
+        loadavg_at_end: std::fs::read_to_string("/proc/loadavg")
+            .map(|s| s.trim().to_string())
+            .unwrap_or_default(),
+        wall_s: started.elapsed().as_secs_f64(),
+    };
+    print!("{}", report.text());
+    let json_path = a
+        .json_out
+        .clone()
+        .unwrap_or_else(|| out_dir.join("rt-bench.json"));
+    write(&json_path, &serde_json::to_string_pretty(&report)?)?;
+    let md_path = a
+        .md_out
+        .clone()
+        .unwrap_or_else(|| out_dir.join("rt-bench.md"));
+    write(&md_path, &report.markdown("One run"))?;
+    eprintln!(
+        "delta-rt-bench: report in {} and {}",
+        json_path.display(),
+        md_path.display()
+    );
+    Ok(())
+}
+
+fn write(path: &Path, text: &str) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+}
+
+/// This process's command line, as run (program name without its directory).
+fn command_line() -> String {
+    let mut args = std::env::args();
+    let prog = args
+        .next()
+        .map(|p| {
+            Path::new(&p)
+                .file_name()
+                .map_or(p.clone(), |n| n.to_string_lossy().into_owned())
+        })
+        .unwrap_or_else(|| "delta-rt-bench".into());
+    std::iter::once(prog)
+        .chain(args)
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_follow_the_issue() {
+        let a = Args::try_parse_from(["delta-rt-bench"]).unwrap();
+        assert_eq!(a.rate, 2000.0);
+        assert_eq!(a.duration, 10.0);
+        assert_eq!(a.round_trips, 200_000);
+        assert_eq!(a.wake, vec![WakeMode::Event, WakeMode::Spin]);
+        assert_eq!(a.controller, "abf-ntsmc");
+        assert!(a.role.is_none() && a.summarize.is_empty());
+        check_args(&a).unwrap();
+    }
+
+    #[test]
+    fn parses_options_and_rejects_bad_numbers() {
+        let a = Args::try_parse_from([
+            "delta-rt-bench",
+            "--rate",
+            "1000",
+            "--duration",
+            "2",
+            "--wake",
+            "spin",
+            "--json-out",
+            "/tmp/x.json",
+        ])
+        .unwrap();
+        assert_eq!(a.wake, vec![WakeMode::Spin]);
+        assert_eq!(a.json_out.as_deref(), Some(Path::new("/tmp/x.json")));
+        check_args(&a).unwrap();
+        for bad in [
+            vec!["delta-rt-bench", "--rate", "50"],
+            vec!["delta-rt-bench", "--duration", "0"],
+            vec!["delta-rt-bench", "--round-trips", "0"],
+        ] {
+            let a = Args::try_parse_from(&bad).unwrap();
+            assert!(check_args(&a).is_err(), "{bad:?} accepted");
+        }
+        assert!(Args::try_parse_from(["delta-rt-bench", "--wake", "nap"]).is_err());
+    }
+
+    #[test]
+    fn the_hidden_role_parses() {
+        let a = Args::try_parse_from([
+            "delta-rt-bench",
+            "--role",
+            "pong",
+            "--role-core",
+            "1",
+            "--role-root",
+            "/tmp/drb1p/",
+            "--role-prefix",
+            "drb1p_",
+            "--role-result",
+            "/tmp/r.json",
+        ])
+        .unwrap();
+        assert_eq!(a.role, Some(pingpong::Role::Pong));
+        assert_eq!(a.role_core, 1);
+    }
+}
