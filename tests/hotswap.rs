@@ -4,11 +4,10 @@
 
 use delta_control::ControllerKind;
 use delta_integration_tests::{
-    Sandbox, bin_dir, config_path, read_json, read_torque_trace, shipped_config,
+    Sandbox, bin_dir, config_path, offline, read_json, read_torque_trace, shipped_config,
 };
 use delta_protocol::services;
 use delta_protocol::{ControllerMode, ControllerStatus, PlannerVerdict};
-use delta_sim::{SimSetup, run};
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
@@ -106,20 +105,7 @@ fn swap_planner_hands_over_without_holding() {
     assert_eq!(c["cycles"], 40000);
     // The largest torque step is no larger than twice that of the same run without a swap; with
     // the successor continuing the very same stream, the torque series is the unswapped one.
-    let cfg = shipped_config();
-    let setup = SimSetup {
-        geometry: cfg.robot.geometry,
-        mass: cfg.robot.mass,
-        knobs: *cfg.scenario("paper").unwrap(),
-        gains: *cfg.profile("table1").unwrap(),
-        controller: ControllerKind::AbfNtsmc,
-        trajectory: *cfg.trajectory("door").unwrap(),
-        period_s: cfg.cell.control_period_s,
-        torque_limit_nm: cfg.cell.torque_limit_nm,
-        duration_s: 20.0,
-    };
-    let mut unswapped = Vec::new();
-    run(&setup, |r| unswapped.push(<[f64; 3]>::from(r.tau))).unwrap();
+    let (unswapped, _) = offline(ControllerKind::AbfNtsmc, "table1", "paper", 20.0);
     let swapped_series: Vec<[f64; 3]> = read_torque_trace(&trace)
         .into_iter()
         .map(|(_, t)| t)
@@ -272,20 +258,7 @@ fn attaching_detaching_and_killing_subscribers_changes_nothing_the_controller_co
     kill(&mut planner, "TERM");
     let c = read_json(&summary);
     assert_eq!(c["cycles"], 40000, "{c}");
-    let cfg = shipped_config();
-    let setup = SimSetup {
-        geometry: cfg.robot.geometry,
-        mass: cfg.robot.mass,
-        knobs: *cfg.scenario("paper").unwrap(),
-        gains: *cfg.profile("table1").unwrap(),
-        controller: ControllerKind::AbfNtsmc,
-        trajectory: *cfg.trajectory("door").unwrap(),
-        period_s: cfg.cell.control_period_s,
-        torque_limit_nm: cfg.cell.torque_limit_nm,
-        duration_s: 20.0,
-    };
-    let mut alone = Vec::new();
-    run(&setup, |r| alone.push(<[f64; 3]>::from(r.tau))).unwrap();
+    let (alone, _) = offline(ControllerKind::AbfNtsmc, "table1", "paper", 20.0);
     let with_attachments: Vec<[f64; 3]> = read_torque_trace(&trace)
         .into_iter()
         .map(|(_, t)| t)

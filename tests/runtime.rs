@@ -4,34 +4,10 @@
 
 use delta_control::ControllerKind;
 use delta_integration_tests::{
-    Sandbox, bin_dir, config_path, read_json, read_torque_trace, shipped_config,
+    Sandbox, bin_dir, config_path, offline, read_json, read_torque_trace,
 };
-use delta_sim::{SimSetup, run};
 use std::process::{Command, Stdio};
 use std::time::Duration;
-
-fn offline(
-    controller: ControllerKind,
-    profile: &str,
-    scenario: &str,
-    duration_s: f64,
-) -> (Vec<[f64; 3]>, delta_sim::Metrics) {
-    let cfg = shipped_config();
-    let setup = SimSetup {
-        geometry: cfg.robot.geometry,
-        mass: cfg.robot.mass,
-        knobs: *cfg.scenario(scenario).unwrap(),
-        gains: *cfg.profile(profile).unwrap(),
-        controller,
-        trajectory: *cfg.trajectory("door").unwrap(),
-        period_s: cfg.cell.control_period_s,
-        torque_limit_nm: cfg.cell.torque_limit_nm,
-        duration_s,
-    };
-    let mut torques = Vec::new();
-    let metrics = run(&setup, |r| torques.push(r.tau.into())).unwrap();
-    (torques, metrics)
-}
 
 fn assert_clean(sandbox: &Sandbox) {
     let left = sandbox.shm_leftovers();

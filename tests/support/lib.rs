@@ -129,3 +129,28 @@ pub fn read_json(path: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     serde_json::from_str(&text).expect("summary JSON")
 }
+
+/// The offline simulation of the shipped configuration on the door path: the torque series and
+/// the metrics a multi-process run must reproduce.
+pub fn offline(
+    controller: delta_control::ControllerKind,
+    profile: &str,
+    scenario: &str,
+    duration_s: f64,
+) -> (Vec<[f64; 3]>, delta_sim::Metrics) {
+    let cfg = shipped_config();
+    let setup = delta_sim::SimSetup {
+        geometry: cfg.robot.geometry,
+        mass: cfg.robot.mass,
+        knobs: *cfg.scenario(scenario).unwrap(),
+        gains: *cfg.profile(profile).unwrap(),
+        controller,
+        trajectory: *cfg.trajectory("door").unwrap(),
+        period_s: cfg.cell.control_period_s,
+        torque_limit_nm: cfg.cell.torque_limit_nm,
+        duration_s,
+    };
+    let mut torques = Vec::new();
+    let metrics = delta_sim::run(&setup, |r| torques.push(r.tau.into())).unwrap();
+    (torques, metrics)
+}
