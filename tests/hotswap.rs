@@ -43,16 +43,22 @@ fn max_step(series: &[[f64; 3]]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-#[test]
-fn swap_planner_hands_over_without_holding() {
-    let sandbox = Sandbox::new("swap");
-    let summary = sandbox.out.join("ctrl.json");
-    let trace = sandbox.out.join("torque.csv");
-    let (s, t) = (summary.to_str().unwrap(), trace.to_str().unwrap());
-    let mut controller = spawn(
-        &sandbox,
-        "delta-controller",
-        &[
+/// A lockstep cell of 20 s (ABF-NTSMC, table1, paper scenario) whose controller writes its
+/// summary and torque trace into the sandbox.
+struct LockstepCell {
+    controller: Child,
+    planner: Child,
+    io: Child,
+    summary: std::path::PathBuf,
+    trace: std::path::PathBuf,
+}
+
+impl LockstepCell {
+    fn start(sandbox: &Sandbox) -> LockstepCell {
+        let summary = sandbox.out.join("ctrl.json");
+        let trace = sandbox.out.join("torque.csv");
+        let (s, t) = (summary.to_str().unwrap(), trace.to_str().unwrap());
+        let controller_args = [
             "--clock",
             "lockstep",
             "--profile",
@@ -61,14 +67,34 @@ fn swap_planner_hands_over_without_holding() {
             s,
             "--trace",
             t,
-        ],
-    );
-    let mut planner = spawn(&sandbox, "delta-planner", &[]);
-    let mut io = spawn(
-        &sandbox,
-        "delta-sim-io",
-        &["--clock", "lockstep", "--duration", "20"],
-    );
+        ];
+        let controller = spawn(sandbox, "delta-controller", &controller_args);
+        let planner = spawn(sandbox, "delta-planner", &[]);
+        let io = spawn(
+            sandbox,
+            "delta-sim-io",
+            &["--clock", "lockstep", "--duration", "20"],
+        );
+        LockstepCell {
+            controller,
+            planner,
+            io,
+            summary,
+            trace,
+        }
+    }
+}
+
+#[test]
+fn swap_planner_hands_over_without_holding() {
+    let sandbox = Sandbox::new("swap");
+    let LockstepCell {
+        mut controller,
+        mut planner,
+        mut io,
+        summary,
+        trace,
+    } = LockstepCell::start(&sandbox);
     std::thread::sleep(Duration::from_millis(600));
     let swap = Command::new(bin_dir().join("deltactl"))
         .arg("--config")
@@ -206,29 +232,13 @@ fn a_crashed_planner_ends_in_a_hold_and_only_a_continuous_replacement_is_accepte
 #[test]
 fn attaching_detaching_and_killing_subscribers_changes_nothing_the_controller_computes() {
     let sandbox = Sandbox::new("attach");
-    let summary = sandbox.out.join("ctrl.json");
-    let trace = sandbox.out.join("torque.csv");
-    let (s, t) = (summary.to_str().unwrap(), trace.to_str().unwrap());
-    let mut controller = spawn(
-        &sandbox,
-        "delta-controller",
-        &[
-            "--clock",
-            "lockstep",
-            "--profile",
-            "table1",
-            "--summary",
-            s,
-            "--trace",
-            t,
-        ],
-    );
-    let mut planner = spawn(&sandbox, "delta-planner", &[]);
-    let mut io = spawn(
-        &sandbox,
-        "delta-sim-io",
-        &["--clock", "lockstep", "--duration", "20"],
-    );
+    let LockstepCell {
+        mut controller,
+        mut planner,
+        mut io,
+        summary,
+        trace,
+    } = LockstepCell::start(&sandbox);
     let status = |extra: &[&str]| {
         Command::new(bin_dir().join("deltactl"))
             .arg("--config")
