@@ -4,7 +4,7 @@
 
 use delta_control::ControllerKind;
 use delta_integration_tests::{
-    Sandbox, bin_dir, config_path, offline, read_json, read_torque_trace, shipped_config,
+    Sandbox, bin_dir, offline, read_json, read_torque_trace, shipped_config,
 };
 use delta_protocol::services;
 use delta_protocol::{ControllerMode, ControllerStatus, PlannerVerdict};
@@ -19,7 +19,7 @@ fn spawn(sandbox: &Sandbox, name: &str, args: &[&str]) -> Child {
     .unwrap();
     Command::new(bin_dir().join(name))
         .arg("--config")
-        .arg(config_path())
+        .arg(sandbox.config())
         .args(sandbox.ipc_args())
         .args(args)
         .stdout(log.try_clone().unwrap())
@@ -98,7 +98,7 @@ fn swap_planner_hands_over_without_holding() {
     std::thread::sleep(Duration::from_millis(600));
     let swap = Command::new(bin_dir().join("deltactl"))
         .arg("--config")
-        .arg(config_path())
+        .arg(sandbox.config())
         .arg("swap-planner")
         .args(sandbox.ipc_args())
         .arg("--log")
@@ -242,7 +242,7 @@ fn attaching_detaching_and_killing_subscribers_changes_nothing_the_controller_co
     let status = |extra: &[&str]| {
         Command::new(bin_dir().join("deltactl"))
             .arg("--config")
-            .arg(config_path())
+            .arg(sandbox.config())
             .arg("status")
             .args(sandbox.ipc_args())
             .args(extra)
@@ -379,7 +379,7 @@ fn a_dead_controller_ends_in_the_safe_state_and_nothing_moves_until_reset() {
     // stands (it refuses the old planner's moving stream) and nothing jumps.
     let reset = Command::new(bin_dir().join("deltactl"))
         .arg("--config")
-        .arg(config_path())
+        .arg(sandbox.config())
         .arg("reset")
         .args(sandbox.ipc_args())
         .output()

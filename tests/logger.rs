@@ -4,7 +4,7 @@
 //! several finalised files that lose nothing between them; `deltactl export` writes the torque
 //! CSV the controller's trace equals.
 
-use delta_integration_tests::{Sandbox, bin_dir, config_path, read_json, read_torque_trace};
+use delta_integration_tests::{Sandbox, bin_dir, read_json, read_torque_trace};
 use mcap::sans_io::LinearReaderOptions;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -49,7 +49,7 @@ fn spawn_logger(sandbox: &Sandbox, extra: &[&str], stderr: Stdio) -> (Child, Pat
     let ready = dir.join("ready");
     let mut child = Command::new(bin_dir().join("delta-logger"))
         .arg("--config")
-        .arg(config_path())
+        .arg(sandbox.config())
         .args(sandbox.ipc_args())
         .arg("--out-dir")
         .arg(&dir)
@@ -215,7 +215,7 @@ fn a_10_s_lockstep_run_is_logged_without_gaps() {
     let sandbox = Sandbox::new("log-lockstep");
     let out = deltactl_run(
         &sandbox,
-        &config_path(),
+        sandbox.config(),
         &["--clock", "lockstep", "--duration", "10", "--json"],
     );
     let report = report_of(&out);
@@ -285,7 +285,7 @@ fn a_10_s_realtime_run_is_logged_without_gaps() {
     let sandbox = Sandbox::new("log-realtime");
     let out = deltactl_run(
         &sandbox,
-        &config_path(),
+        sandbox.config(),
         &["--clock", "realtime", "--duration", "10", "--json"],
     );
     let report = report_of(&out);
@@ -303,7 +303,7 @@ fn sigint_finalises_the_file() {
     let (logger, file) = spawn_logger(&sandbox, &["--keep-running"], Stdio::null());
     let report = report_of(&deltactl_run(
         &sandbox,
-        &config_path(),
+        sandbox.config(),
         &[
             "--clock",
             "lockstep",
@@ -368,7 +368,7 @@ fn sigkill_leaves_a_file_readable_up_to_its_last_chunk() {
     );
     let mut cell = Command::new(bin_dir().join("deltactl"))
         .arg("--config")
-        .arg(config_path())
+        .arg(sandbox.config())
         .args(["run", "--clock", "lockstep", "--duration", "60", "--no-log"])
         .args(sandbox.ipc_args())
         .arg("--out")
@@ -428,7 +428,7 @@ fn sigkill_leaves_a_file_readable_up_to_its_last_chunk() {
 fn rotation_splits_a_run_into_finalised_files_that_lose_nothing() {
     let _cell = one_cell();
     let sandbox = Sandbox::new("log-rotate");
-    let text = std::fs::read_to_string(config_path()).unwrap();
+    let text = std::fs::read_to_string(sandbox.config()).unwrap();
     let rotating = text.replace("rotate_size_mib = 0 ", "rotate_size_mib = 1 ");
     assert_ne!(rotating, text, "the shipped file has rotate_size_mib = 0");
     let config = sandbox.out.join("rotating.toml");

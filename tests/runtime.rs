@@ -3,9 +3,7 @@
 //! publisher, and a realtime run that completes and reports its misses.
 
 use delta_control::ControllerKind;
-use delta_integration_tests::{
-    Sandbox, bin_dir, config_path, offline, read_json, read_torque_trace,
-};
+use delta_integration_tests::{Sandbox, bin_dir, offline, read_json, read_torque_trace};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -101,7 +99,7 @@ fn a_second_controller_is_refused() {
     let spawn = || {
         Command::new(bin_dir().join("delta-controller"))
             .arg("--config")
-            .arg(config_path())
+            .arg(sandbox.config())
             .args(sandbox.ipc_args())
             .arg("--clock")
             .arg("lockstep")
@@ -192,7 +190,7 @@ fn after_kill_9_of_every_process_a_new_run_starts_cleanly() {
     let sandbox = Sandbox::new("kill9");
     let mut run = Command::new(bin_dir().join("deltactl"))
         .arg("--config")
-        .arg(config_path())
+        .arg(sandbox.config())
         .args(["run", "--no-log", "--clock", "realtime", "--duration", "30"])
         .args(sandbox.ipc_args())
         .arg("--out")
@@ -206,7 +204,7 @@ fn after_kill_9_of_every_process_a_new_run_starts_cleanly() {
     let status = || {
         let out = Command::new(bin_dir().join("deltactl"))
             .arg("--config")
-            .arg(config_path())
+            .arg(sandbox.config())
             .args(["status", "--json"])
             .args(sandbox.ipc_args())
             .output()
@@ -290,7 +288,7 @@ fn a_torque_limit_breach_is_a_controlled_stop_with_the_reason_published() {
     // A torque limit below the gravity load (≈ 18 N·m) keeps the command saturated: after
     // [controller].max_saturated_cycles the controller stops, and the I/O watchdog brakes.
     let sandbox = Sandbox::new("torque-limit");
-    let text = std::fs::read_to_string(config_path()).unwrap();
+    let text = std::fs::read_to_string(sandbox.config()).unwrap();
     let weak = text.replacen("torque_limit_nm = 100.0", "torque_limit_nm = 10.0", 1);
     assert_ne!(
         weak, text,

@@ -50,6 +50,28 @@ pub struct Sandbox {
     pub prefix: String,
     pub root: PathBuf,
     pub out: PathBuf,
+    config: PathBuf,
+}
+
+/// The timeouts a test cell runs with instead of the shipped 50 ms ones: these shared 2-core VMs
+/// stall a process for up to ~100 ms, which is a fault on a tuned machine but must not fail a test
+/// that asserts something else. Tests that exercise a timeout still see it trip, 0.5 s later.
+pub const TEST_TIMEOUT_S: f64 = 0.5;
+
+/// The shipped configuration with the stall-sensitive timeouts raised to [`TEST_TIMEOUT_S`].
+pub fn stall_tolerant_config_text() -> String {
+    let text = std::fs::read_to_string(config_path()).expect("shipped config");
+    let mut tolerant = text.clone();
+    for key in ["stale_state_timeout_s", "watchdog_s"] {
+        let shipped = format!("{key} = 0.05 ");
+        assert_eq!(
+            tolerant.matches(&shipped).count(),
+            1,
+            "the shipped config sets `{shipped}` once"
+        );
+        tolerant = tolerant.replacen(&shipped, &format!("{key} = {TEST_TIMEOUT_S} "), 1);
+    }
+    tolerant
 }
 
 impl Sandbox {
@@ -62,7 +84,19 @@ impl Sandbox {
         let out =
             std::env::temp_dir().join(format!("delta-rt-test-{test}-{}-{n}", std::process::id()));
         std::fs::create_dir_all(&out).expect("test output directory");
-        Sandbox { prefix, root, out }
+        let config = out.join("cell.toml");
+        std::fs::write(&config, stall_tolerant_config_text()).expect("test config");
+        Sandbox {
+            prefix,
+            root,
+            out,
+            config,
+        }
+    }
+
+    /// This sandbox's cell configuration: the shipped one with [`TEST_TIMEOUT_S`] timeouts.
+    pub fn config(&self) -> &Path {
+        &self.config
     }
 
     /// `--ipc-root R --ipc-prefix P` for a process of this sandbox.
@@ -79,7 +113,7 @@ impl Sandbox {
     pub fn deltactl_run(&self, args: &[&str]) -> Output {
         let mut cmd = Command::new(bin_dir().join("deltactl"));
         cmd.arg("--config")
-            .arg(config_path())
+            .arg(self.config())
             .arg("run")
             .args(args)
             .args(self.ipc_args());
