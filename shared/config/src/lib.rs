@@ -24,11 +24,13 @@
 //! which covers its start pose.
 
 mod error;
+mod ethercat;
 mod parse;
 mod runtime;
 mod validate;
 
 pub use error::{ConfigError, Location};
+pub use ethercat::{DriveDirection, DriveEntry, ETHERCAT_DRIVES, EthercatSection};
 pub use parse::trajectory_kind;
 pub use runtime::{
     ControllerSection, IoSection, IpcSection, LogCompression, LoggerSection, PlannerSection,
@@ -98,6 +100,8 @@ pub struct CellConfig {
     pub trajectories: BTreeMap<String, Trajectory>,
     /// `[ipc]`, `[controller]`, `[io]`, `[planner]`, `[logger]`: how the processes run.
     pub runtime: RuntimeSections,
+    /// `[ethercat]`: the drives of `delta-ethercat-io` (optional).
+    pub ethercat: Option<EthercatSection>,
 }
 
 /// `section.name`, quoting a name that is not a bare TOML key.
@@ -139,6 +143,7 @@ impl CellConfig {
                 planner: parsed.raw.planner,
                 logger: parsed.raw.logger,
             },
+            ethercat: parsed.raw.ethercat,
         };
         config.validate(origin)?;
         Ok(config)
@@ -176,6 +181,7 @@ impl CellConfig {
                 ("circle", Trajectory::Circle(CirclePath::SPEC)),
             ]),
             runtime: RuntimeSections::shipped(),
+            ethercat: Some(EthercatSection::shipped()),
         }
     }
 

@@ -48,6 +48,8 @@ pub(crate) struct RawConfig {
     pub io: crate::IoSection,
     pub planner: crate::PlannerSection,
     pub logger: crate::LoggerSection,
+    #[serde(default)]
+    pub ethercat: Option<crate::EthercatSection>,
 }
 
 /// The parsed document: serde sections plus the hand-decoded trajectories.

@@ -1,0 +1,333 @@
+//! `[ethercat]`: the EtherCAT segment of `delta-ethercat-io` (and of the emulator
+//! `delta-ecat-sim`, which models the same drives): the interface, the bus timeouts and one
+//! `[[ethercat.drives]]` entry per joint with the drive's identity, its bus position and the unit
+//! conversion between the drive's counts and per-mille and the joint's rad and N·m.
+//!
+//! The section is optional (a cell on `delta-sim-io` needs none); `delta-ethercat-io` refuses to
+//! start without it.
+
+use crate::error::ConfigError;
+use crate::validate::toml_float;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Drives a cell has: one per joint.
+pub const ETHERCAT_DRIVES: usize = 3;
+/// Longest interface name (Linux IFNAMSIZ − 1).
+pub const INTERFACE_MAX_LEN: usize = 15;
+/// PDU timeout range [s].
+pub const PDU_TIMEOUT_RANGE_S: (f64, f64) = (0.000_1, 10.0);
+/// Most retries of a PDU.
+pub const PDU_RETRIES_MAX: u32 = 100;
+/// State transition timeout range [s].
+pub const STATE_TIMEOUT_RANGE_S: (f64, f64) = (0.01, 60.0);
+/// Re-initialisation interval range after a lost segment [s].
+pub const REINIT_INTERVAL_RANGE_S: (f64, f64) = (0.01, 60.0);
+/// Highest bus position (a segment has at most this many SubDevices before the drives).
+pub const MAX_BUS_POSITION: u16 = 255;
+/// Encoder counts per motor revolution accepted.
+pub const COUNTS_PER_REV_RANGE: (u32, u32) = (4, 1 << 30);
+/// Gear ratio (motor revolutions per joint revolution) accepted.
+pub const GEAR_RATIO_RANGE: (f64, f64) = (0.01, 1000.0);
+/// Rated motor torque (object 0x6076) accepted [N·m].
+pub const RATED_TORQUE_RANGE_NM: (f64, f64) = (0.001, 10_000.0);
+/// Largest target torque a drive takes (object 0x6071, INT16, per mille of rated torque).
+pub const MAX_TORQUE_PERMILLE: f64 = i16::MAX as f64;
+
+/// `[ethercat]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EthercatSection {
+    /// Network interface of the segment (`--interface` overrides).
+    pub interface: String,
+    /// How long a PDU may take to come back before it counts as lost [s].
+    pub pdu_timeout_s: f64,
+    /// How often a lost PDU is sent again before the cycle fails.
+    pub pdu_retries: u32,
+    /// Longest wait for an EtherCAT state transition (INIT → PRE-OP → SAFE-OP → OP) [s].
+    pub state_transition_timeout_s: f64,
+    /// After a lost segment: how often re-initialisation is tried [s].
+    pub reinit_interval_s: f64,
+    /// One entry per joint.
+    pub drives: Vec<DriveEntry>,
+}
+
+/// Rotation sense of a drive relative to its joint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DriveDirection {
+    /// Positive counts and torque turn the joint positively.
+    Positive,
+    /// Counts and torque are negated.
+    Negative,
+}
+
+impl DriveDirection {
+    pub fn sign(self) -> f64 {
+        match self {
+            DriveDirection::Positive => 1.0,
+            DriveDirection::Negative => -1.0,
+        }
+    }
+}
+
+/// `[[ethercat.drives]]`: one CiA 402 drive.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriveEntry {
+    /// Joint index 0..2 this drive moves.
+    pub joint: u8,
+    /// Position on the bus: 0 is the first SubDevice after the MainDevice.
+    pub position: u16,
+    /// Expected vendor id (SII EEPROM word 0x08).
+    pub vendor_id: u32,
+    /// Expected product code (SII EEPROM word 0x0A).
+    pub product_id: u32,
+    /// Encoder counts per motor revolution (object 0x6064 is in these counts).
+    pub encoder_counts_per_rev: u32,
+    /// Motor revolutions per joint revolution.
+    pub gear_ratio: f64,
+    /// Rated motor torque, object 0x6076 [N·m]: 1000 ‰ of target torque 0x6071.
+    pub rated_torque_nm: f64,
+    /// `positive` or `negative`.
+    pub direction: DriveDirection,
+    /// Encoder count at joint angle 0.
+    pub zero_offset_counts: i64,
+}
+
+impl EthercatSection {
+    /// The shipped section: three identical drives at bus positions 0, 1, 2 (the emulator's
+    /// identity).
+    pub fn shipped() -> Self {
+        let drive = |joint: u8| DriveEntry {
+            joint,
+            position: u16::from(joint),
+            vendor_id: 0x0000_0de1,
+            product_id: 0x0000_0402,
+            encoder_counts_per_rev: 1 << 20,
+            gear_ratio: 20.0,
+            rated_torque_nm: 2.0,
+            direction: DriveDirection::Positive,
+            zero_offset_counts: 0,
+        };
+        Self {
+            interface: "eth1".into(),
+            pdu_timeout_s: 0.2,
+            pdu_retries: 2,
+            state_transition_timeout_s: 5.0,
+            reinit_interval_s: 0.5,
+            drives: vec![drive(0), drive(1), drive(2)],
+        }
+    }
+
+    /// The drive of joint `j`.
+    pub fn drive_of_joint(&self, j: usize) -> Option<&DriveEntry> {
+        self.drives.iter().find(|d| usize::from(d.joint) == j)
+    }
+}
+
+fn invalid(file: &Path, key: String, value: String, allowed: String) -> ConfigError {
+    ConfigError::Invalid {
+        file: file.to_path_buf(),
+        key,
+        value,
+        allowed,
+    }
+}
+
+fn float_in(file: &Path, key: &str, v: f64, (lo, hi): (f64, f64)) -> Result<(), ConfigError> {
+    if v.is_finite() && (lo..=hi).contains(&v) {
+        return Ok(());
+    }
+    let leaf = key.rsplit('.').next().unwrap_or(key);
+    Err(invalid(
+        file,
+        key.into(),
+        toml_float(v),
+        format!("{} <= {leaf} <= {}", toml_float(lo), toml_float(hi)),
+    ))
+}
+
+/// Checks `[ethercat]`; `torque_limit_nm` is `[cell].torque_limit_nm`, which every drive must be
+/// able to command within the INT16 range of its target torque.
+pub(crate) fn validate(
+    s: &EthercatSection,
+    torque_limit_nm: f64,
+    file: &Path,
+) -> Result<(), ConfigError> {
+    let name_ok = !s.interface.is_empty()
+        && s.interface.len() <= INTERFACE_MAX_LEN
+        && s
+            .interface
+            .chars()
+            .all(|c| c.is_ascii_graphic() && c != '/' && c != ':');
+    if !name_ok {
+        return Err(invalid(
+            file,
+            "ethercat.interface".into(),
+            format!("{:?}", s.interface),
+            format!(
+                "1 to {INTERFACE_MAX_LEN} printable ASCII characters without '/' or ':' (a \
+                 network interface name)"
+            ),
+        ));
+    }
+    float_in(
+        file,
+        "ethercat.pdu_timeout_s",
+        s.pdu_timeout_s,
+        PDU_TIMEOUT_RANGE_S,
+    )?;
+    if s.pdu_retries > PDU_RETRIES_MAX {
+        return Err(invalid(
+            file,
+            "ethercat.pdu_retries".into(),
+            s.pdu_retries.to_string(),
+            format!("0 <= pdu_retries <= {PDU_RETRIES_MAX}"),
+        ));
+    }
+    float_in(
+        file,
+        "ethercat.state_transition_timeout_s",
+        s.state_transition_timeout_s,
+        STATE_TIMEOUT_RANGE_S,
+    )?;
+    float_in(
+        file,
+        "ethercat.reinit_interval_s",
+        s.reinit_interval_s,
+        REINIT_INTERVAL_RANGE_S,
+    )?;
+    if s.drives.len() != ETHERCAT_DRIVES {
+        return Err(invalid(
+            file,
+            "ethercat.drives".into(),
+            format!("{} entries", s.drives.len()),
+            format!("exactly {ETHERCAT_DRIVES} entries, one per joint"),
+        ));
+    }
+    for (i, d) in s.drives.iter().enumerate() {
+        let key = |leaf: &str| format!("ethercat.drives[{i}].{leaf}");
+        if usize::from(d.joint) >= ETHERCAT_DRIVES {
+            return Err(invalid(
+                file,
+                key("joint"),
+                d.joint.to_string(),
+                format!("0 <= joint <= {}", ETHERCAT_DRIVES - 1),
+            ));
+        }
+        if let Some(other) = s.drives[..i].iter().position(|o| o.joint == d.joint) {
+            return Err(invalid(
+                file,
+                key("joint"),
+                d.joint.to_string(),
+                format!("each joint once (drives[{other}] already moves joint {})", d.joint),
+            ));
+        }
+        if d.position > MAX_BUS_POSITION {
+            return Err(invalid(
+                file,
+                key("position"),
+                d.position.to_string(),
+                format!("0 <= position <= {MAX_BUS_POSITION}"),
+            ));
+        }
+        if let Some(other) = s.drives[..i].iter().position(|o| o.position == d.position) {
+            return Err(invalid(
+                file,
+                key("position"),
+                d.position.to_string(),
+                format!("a distinct bus position (drives[{other}] is at {})", d.position),
+            ));
+        }
+        let (lo, hi) = COUNTS_PER_REV_RANGE;
+        if !(lo..=hi).contains(&d.encoder_counts_per_rev) {
+            return Err(invalid(
+                file,
+                key("encoder_counts_per_rev"),
+                d.encoder_counts_per_rev.to_string(),
+                format!("{lo} <= encoder_counts_per_rev <= {hi}"),
+            ));
+        }
+        float_in(file, &key("gear_ratio"), d.gear_ratio, GEAR_RATIO_RANGE)?;
+        float_in(
+            file,
+            &key("rated_torque_nm"),
+            d.rated_torque_nm,
+            RATED_TORQUE_RANGE_NM,
+        )?;
+        if !(i64::from(i32::MIN)..=i64::from(i32::MAX)).contains(&d.zero_offset_counts) {
+            return Err(invalid(
+                file,
+                key("zero_offset_counts"),
+                d.zero_offset_counts.to_string(),
+                format!("{} <= zero_offset_counts <= {}", i32::MIN, i32::MAX),
+            ));
+        }
+        // The torque limit must be commandable: τ_max / (gear · rated) · 1000 ≤ 32767 ‰.
+        let permille = torque_limit_nm / (d.gear_ratio * d.rated_torque_nm) * 1000.0;
+        if permille > MAX_TORQUE_PERMILLE {
+            return Err(invalid(
+                file,
+                key("rated_torque_nm"),
+                toml_float(d.rated_torque_nm),
+                format!(
+                    "gear_ratio * rated_torque_nm >= {} N·m, so that cell.torque_limit_nm = {} \
+                     fits the drive's INT16 target torque in per mille",
+                    toml_float(torque_limit_nm * 1000.0 / MAX_TORQUE_PERMILLE),
+                    toml_float(torque_limit_nm)
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn check(s: &EthercatSection) -> Result<(), String> {
+        validate(s, 100.0, Path::new("cell.toml")).map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn shipped_section_is_valid() {
+        check(&EthercatSection::shipped()).unwrap();
+    }
+
+    #[test]
+    fn errors_name_file_key_value_and_range() {
+        let mut s = EthercatSection::shipped();
+        s.pdu_timeout_s = 0.0;
+        assert_eq!(
+            check(&s).unwrap_err(),
+            "cell.toml: ethercat.pdu_timeout_s = 0 is out of range (allowed: 0.0001 <= \
+             pdu_timeout_s <= 10)"
+        );
+        let mut s = EthercatSection::shipped();
+        s.drives[2].joint = 0;
+        let e = check(&s).unwrap_err();
+        assert!(e.contains("ethercat.drives[2].joint = 0"), "{e}");
+        let mut s = EthercatSection::shipped();
+        s.drives[1].position = 0;
+        assert!(check(&s).unwrap_err().contains("drives[1].position"));
+        let mut s = EthercatSection::shipped();
+        s.drives.pop();
+        assert!(check(&s).unwrap_err().contains("exactly 3 entries"));
+        let mut s = EthercatSection::shipped();
+        s.interface = "a/b".into();
+        assert!(check(&s).unwrap_err().contains("ethercat.interface"));
+        let mut s = EthercatSection::shipped();
+        s.drives[0].rated_torque_nm = 0.1;
+        s.drives[0].gear_ratio = 1.0;
+        let e = check(&s).unwrap_err();
+        assert!(e.contains("drives[0].rated_torque_nm = 0.1"), "{e}");
+        let mut s = EthercatSection::shipped();
+        s.drives[0].zero_offset_counts = i64::from(i32::MAX) + 1;
+        assert!(check(&s).unwrap_err().contains("zero_offset_counts"));
+        let mut s = EthercatSection::shipped();
+        s.drives[0].encoder_counts_per_rev = 1;
+        assert!(check(&s).unwrap_err().contains("encoder_counts_per_rev = 1"));
+    }
+}
