@@ -3,7 +3,8 @@
 //!
 //! Outputs (RxPDO 0x1600, sync manager 2): controlword 0x6040, mode 0x6060, target torque 0x6071.
 //! Inputs (TxPDO 0x1A00, sync manager 3): statusword 0x6041, mode display 0x6061, position 0x6064,
-//! velocity 0x606C, torque 0x6077. All little-endian, byte-aligned.
+//! velocity 0x606C, torque 0x6077, error code 0x603F (so a drive fault's code arrives with the
+//! statusword, without SDO traffic while the drive faults). All little-endian, byte-aligned.
 
 use crate::cia402::*;
 use thiserror::Error;
@@ -56,12 +57,13 @@ pub const OUTPUT_ENTRIES: [Entry; 3] = [
 ];
 
 /// The input mapping, in order.
-pub const INPUT_ENTRIES: [Entry; 5] = [
+pub const INPUT_ENTRIES: [Entry; 6] = [
     Entry::new(STATUSWORD, 0, 16),
     Entry::new(MODES_OF_OPERATION_DISPLAY, 0, 8),
     Entry::new(POSITION_ACTUAL, 0, 32),
     Entry::new(VELOCITY_ACTUAL, 0, 32),
     Entry::new(TORQUE_ACTUAL, 0, 16),
+    Entry::new(ERROR_CODE, 0, 16),
 ];
 
 const fn bytes_of(entries: &[Entry]) -> usize {
@@ -104,6 +106,7 @@ pub struct Inputs {
     pub position: i32,
     pub velocity: i32,
     pub torque: i16,
+    pub error_code: u16,
 }
 
 fn check(what: &'static str, len: usize, expected: usize) -> Result<(), LayoutError> {
@@ -145,18 +148,21 @@ impl Inputs {
         out[3..7].copy_from_slice(&self.position.to_le_bytes());
         out[7..11].copy_from_slice(&self.velocity.to_le_bytes());
         out[11..13].copy_from_slice(&self.torque.to_le_bytes());
+        out[13..15].copy_from_slice(&self.error_code.to_le_bytes());
         Ok(())
     }
 
     pub fn unpack(data: &[u8]) -> Result<Self, LayoutError> {
         check("input", data.len(), INPUT_LEN)?;
-        let i32_at = |o: usize| i32::from_le_bytes([data[o], data[o + 1], data[o + 2], data[o + 3]]);
+        let i32_at =
+            |o: usize| i32::from_le_bytes([data[o], data[o + 1], data[o + 2], data[o + 3]]);
         Ok(Self {
             statusword: u16::from_le_bytes([data[0], data[1]]),
             mode_display: data[2] as i8,
             position: i32_at(3),
             velocity: i32_at(7),
             torque: i16::from_le_bytes([data[11], data[12]]),
+            error_code: u16::from_le_bytes([data[13], data[14]]),
         })
     }
 }
@@ -168,7 +174,7 @@ mod tests {
     #[test]
     fn layout_sizes() {
         assert_eq!(OUTPUT_LEN, 5);
-        assert_eq!(INPUT_LEN, 13);
+        assert_eq!(INPUT_LEN, 15);
     }
 
     #[test]
@@ -197,6 +203,7 @@ mod tests {
             position: -5_000_000,
             velocity: 123_456,
             torque: 321,
+            error_code: 0x7500,
         };
         let mut buf = [0u8; INPUT_LEN];
         i.pack(&mut buf).unwrap();
@@ -206,7 +213,7 @@ mod tests {
             LayoutError {
                 what: "input",
                 len: 12,
-                expected: 13
+                expected: 15
             }
         );
     }

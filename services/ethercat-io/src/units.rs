@@ -179,14 +179,24 @@ mod tests {
             "a joint revolution is gear · counts"
         );
         assert_eq!(neg.position_counts(TAU).unwrap(), 1000 - one_rev as i32);
-        assert_eq!(pos.torque_permille(4.0).unwrap(), 100, "4 N·m = 100 ‰ of 20 · 2 N·m");
+        assert_eq!(
+            pos.torque_permille(4.0).unwrap(),
+            100,
+            "4 N·m = 100 ‰ of 20 · 2 N·m"
+        );
         assert_eq!(neg.torque_permille(4.0).unwrap(), -100);
         assert_eq!(neg.torque_nm(-100), 4.0);
-        assert_eq!(pos.velocity_counts(1.0).unwrap(), (one_rev / TAU).round() as i32);
-        assert_eq!(neg.velocity_radps(neg.velocity_counts(1.0).unwrap()), 1.0 * {
-            let c = (one_rev / TAU).round();
-            c / (one_rev / TAU)
-        });
+        assert_eq!(
+            pos.velocity_counts(1.0).unwrap(),
+            (one_rev / TAU).round() as i32
+        );
+        assert_eq!(
+            neg.velocity_radps(neg.velocity_counts(1.0).unwrap()),
+            1.0 * {
+                let c = (one_rev / TAU).round();
+                c / (one_rev / TAU)
+            }
+        );
     }
 
     #[test]
@@ -205,8 +215,20 @@ mod tests {
     fn range_errors() {
         let s = drive(DriveDirection::Positive, 0);
         let e = s.torque_permille(2000.0).unwrap_err();
-        assert!(matches!(e, UnitError::OutOfRange { quantity: "torque", .. }), "{e}");
-        assert!(e.to_string().contains("beyond the drive's range ±1310.68"), "{e}");
+        assert!(
+            matches!(
+                e,
+                UnitError::OutOfRange {
+                    quantity: "torque",
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        assert!(
+            e.to_string().contains("beyond the drive's range ±1310.68"),
+            "{e}"
+        );
         assert!(matches!(
             s.torque_permille(f64::NAN),
             Err(UnitError::NotFinite { .. })

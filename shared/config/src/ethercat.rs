@@ -157,8 +157,7 @@ pub(crate) fn validate(
 ) -> Result<(), ConfigError> {
     let name_ok = !s.interface.is_empty()
         && s.interface.len() <= INTERFACE_MAX_LEN
-        && s
-            .interface
+        && s.interface
             .chars()
             .all(|c| c.is_ascii_graphic() && c != '/' && c != ':');
     if !name_ok {
@@ -221,7 +220,10 @@ pub(crate) fn validate(
                 file,
                 key("joint"),
                 d.joint.to_string(),
-                format!("each joint once (drives[{other}] already moves joint {})", d.joint),
+                format!(
+                    "each joint once (drives[{other}] already moves joint {})",
+                    d.joint
+                ),
             ));
         }
         if d.position > MAX_BUS_POSITION {
@@ -237,7 +239,10 @@ pub(crate) fn validate(
                 file,
                 key("position"),
                 d.position.to_string(),
-                format!("a distinct bus position (drives[{other}] is at {})", d.position),
+                format!(
+                    "a distinct bus position (drives[{other}] is at {})",
+                    d.position
+                ),
             ));
         }
         let (lo, hi) = COUNTS_PER_REV_RANGE;
@@ -328,6 +333,10 @@ mod tests {
         assert!(check(&s).unwrap_err().contains("zero_offset_counts"));
         let mut s = EthercatSection::shipped();
         s.drives[0].encoder_counts_per_rev = 1;
-        assert!(check(&s).unwrap_err().contains("encoder_counts_per_rev = 1"));
+        assert!(
+            check(&s)
+                .unwrap_err()
+                .contains("encoder_counts_per_rev = 1")
+        );
     }
 }

@@ -1,0 +1,372 @@
+//! The drives on an ethercrab MainDevice: bring-up (identity check against `[ethercat]`, PDO
+//! mapping by SDO in PRE-OP, CST mode, SAFE-OP, OP) and the cycle (outputs packed, one
+//! `tx_rx`, working counter and AL states checked, inputs unpacked and converted, the CiA 402
+//! sequencer advanced).
+//!
+//! The cycle allocates nothing: errors of the cycle are `Copy` values, the process image is the
+//! group's own, and the future is polled by a caller's `block_on`.
+
+use crate::cia402::{self, Goal, Sequencer, State};
+use crate::pdo::{self, INPUT_ENTRIES, INPUT_LEN, Inputs, OUTPUT_ENTRIES, OUTPUT_LEN, Outputs};
+use crate::units::{Scaling, UnitError};
+use delta_config::{ETHERCAT_DRIVES, EthercatSection};
+use ethercrab::subdevice_group::Op;
+use ethercrab::{
+    DefaultLock, MainDevice, MainDeviceConfig, PduStorage, RetryBehaviour, SubDeviceGroup,
+    SubDeviceState, Timeouts,
+};
+use std::time::Duration;
+use thiserror::Error;
+
+/// Most SubDevices on the segment.
+pub const MAX_SUBDEVICES: usize = 16;
+/// Process image bytes of the group.
+pub const MAX_PDI: usize = 512;
+/// Frames in flight.
+pub const MAX_FRAMES: usize = 16;
+/// Bytes of one frame's PDU storage.
+pub const MAX_PDU_DATA: usize = PduStorage::element_size(1100);
+
+/// The PDU storage a process needs (a `static`, split once).
+pub type Storage = PduStorage<MAX_FRAMES, MAX_PDU_DATA>;
+/// The drives' group in OP.
+pub type OpGroup = SubDeviceGroup<MAX_SUBDEVICES, MAX_PDI, DefaultLock, Op>;
+
+/// ethercrab's timeouts from `[ethercat]`.
+pub fn timeouts(cfg: &EthercatSection) -> Timeouts {
+    let pdu = Duration::from_secs_f64(cfg.pdu_timeout_s);
+    Timeouts {
+        state_transition: Duration::from_secs_f64(cfg.state_transition_timeout_s),
+        pdu,
+        eeprom: Duration::from_millis(100).max(pdu),
+        wait_loop_delay: Duration::from_millis(1),
+        mailbox_echo: Duration::from_millis(500).max(pdu),
+        mailbox_response: Duration::from_millis(1000).max(pdu * 2),
+    }
+}
+
+/// ethercrab's MainDevice configuration from `[ethercat]` (no DC: the drives run free-running
+/// CST on the frame's arrival).
+pub fn maindevice_config(cfg: &EthercatSection) -> MainDeviceConfig {
+    MainDeviceConfig {
+        retry_behaviour: if cfg.pdu_retries == 0 {
+            RetryBehaviour::None
+        } else {
+            RetryBehaviour::Count(cfg.pdu_retries as usize)
+        },
+        dc_static_sync_iterations: 0,
+    }
+}
+
+/// Bring-up failed.
+#[derive(Debug, Error)]
+pub enum BringUpError {
+    #[error("EtherCAT {step}: {source}")]
+    Bus {
+        step: &'static str,
+        source: ethercrab::error::Error,
+    },
+    #[error(
+        "found {found} SubDevice(s) on the segment; [ethercat].drives[{entry}] expects a drive at \
+         bus position {position}"
+    )]
+    Missing {
+        found: usize,
+        entry: usize,
+        position: u16,
+    },
+    #[error(
+        "SubDevice at bus position {position} ({name}) is vendor {vendor:#010x} product \
+         {product:#010x}; [ethercat].drives[{entry}] expects vendor {want_vendor:#010x} product \
+         {want_product:#010x}"
+    )]
+    Identity {
+        position: u16,
+        entry: usize,
+        name: String,
+        vendor: u32,
+        product: u32,
+        want_vendor: u32,
+        want_product: u32,
+    },
+    #[error("drive at bus position {position}: {source} (the PDO mapping did not take)")]
+    Layout {
+        position: u16,
+        source: pdo::LayoutError,
+    },
+    #[error("[ethercat] has no drive for joint {0}")]
+    NoDriveForJoint(usize),
+}
+
+/// A failed cycle. `Copy`, so that reporting it allocates nothing.
+#[derive(Debug, Clone, Copy, PartialEq, Error)]
+pub enum CycleError {
+    #[error("EtherCAT exchange: {0}")]
+    Bus(ethercrab::error::Error),
+    #[error("working counter {got}, expected {expected}")]
+    WorkingCounter { got: u16, expected: u16 },
+    #[error("SubDevice {index} of the group is in {state}, not OP")]
+    NotOp { index: usize, state: SubDeviceState },
+    #[error("process image: {0}")]
+    Layout(pdo::LayoutError),
+    #[error(transparent)]
+    Units(UnitError),
+}
+
+impl CycleError {
+    /// A value for `FaultRecord::value`: the working counter, the AL state, else 0.
+    pub fn value(&self) -> f64 {
+        match self {
+            CycleError::WorkingCounter { got, .. } => f64::from(*got),
+            CycleError::NotOp { state, .. } => f64::from(u8::from(*state)),
+            _ => 0.0,
+        }
+    }
+}
+
+/// What the drives report in one cycle, in joint units and joint order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Feedback {
+    pub q: [f64; ETHERCAT_DRIVES],
+    pub qdot: [f64; ETHERCAT_DRIVES],
+    pub tau: [f64; ETHERCAT_DRIVES],
+    pub states: [Option<State>; ETHERCAT_DRIVES],
+    /// Drive error codes (0x603F).
+    pub error_codes: [u16; ETHERCAT_DRIVES],
+    /// Bit j: joint j's drive is in operation enabled, in CST.
+    pub enabled: u8,
+}
+
+impl Feedback {
+    /// The first joint whose drive is in fault, with its error code.
+    pub fn fault(&self) -> Option<(usize, u16)> {
+        (0..ETHERCAT_DRIVES).find_map(|j| {
+            self.states[j]
+                .is_some_and(State::is_fault)
+                .then_some((j, self.error_codes[j]))
+        })
+    }
+
+    pub fn all_enabled(&self) -> bool {
+        self.enabled == (1 << ETHERCAT_DRIVES) - 1
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Slot {
+    /// Index in the group (the bus position).
+    index: usize,
+    scaling: Scaling,
+    sequencer: Sequencer,
+    state: Option<State>,
+    mode: i8,
+}
+
+/// The drives of the cell, in OP.
+pub struct Drives<'md> {
+    md: &'md MainDevice<'md>,
+    group: OpGroup,
+    /// Per joint.
+    slots: [Slot; ETHERCAT_DRIVES],
+    expected_wkc: u16,
+}
+
+/// Maps the drive's PDOs and selects CST (PRE-OP, by SDO).
+async fn map_drive<S>(sd: &ethercrab::SubDeviceRef<'_, S>) -> Result<(), ethercrab::error::Error>
+where
+    S: std::ops::Deref<Target = ethercrab::SubDevice>,
+{
+    sd.sdo_write(pdo::SM2_ASSIGN, 0, 0u8).await?;
+    sd.sdo_write(pdo::SM3_ASSIGN, 0, 0u8).await?;
+    let out: [u32; OUTPUT_ENTRIES.len()] = OUTPUT_ENTRIES.map(|e| e.raw());
+    let inp: [u32; INPUT_ENTRIES.len()] = INPUT_ENTRIES.map(|e| e.raw());
+    sd.sdo_write_array(pdo::RX_PDO, out).await?;
+    sd.sdo_write_array(pdo::TX_PDO, inp).await?;
+    sd.sdo_write_array(pdo::SM2_ASSIGN, [pdo::RX_PDO]).await?;
+    sd.sdo_write_array(pdo::SM3_ASSIGN, [pdo::TX_PDO]).await?;
+    sd.sdo_write(cia402::MODES_OF_OPERATION, 0, cia402::MODE_CST)
+        .await?;
+    sd.sdo_write(cia402::TARGET_TORQUE, 0, 0i16).await?;
+    Ok(())
+}
+
+impl<'md> Drives<'md> {
+    /// Initialises the segment from scratch (also after a lost segment: the drives may have
+    /// been power-cycled, so identity and mapping are done again), and brings it to OP. The
+    /// drives stay in "switch on disabled" until cycles with [`Goal::Enable`] walk them up.
+    pub async fn bring_up(
+        md: &'md MainDevice<'md>,
+        cfg: &EthercatSection,
+    ) -> Result<Self, BringUpError> {
+        let bus = |step| move |source| BringUpError::Bus { step, source };
+        let group = md
+            .init_single_group::<MAX_SUBDEVICES, MAX_PDI>(ethercrab::std::ethercat_now)
+            .await
+            .map_err(bus("init (INIT -> PRE-OP)"))?;
+        let found = group.len();
+        for (entry, d) in cfg.drives.iter().enumerate() {
+            let index = usize::from(d.position);
+            let Ok(sd) = group.subdevice(md, index) else {
+                return Err(BringUpError::Missing {
+                    found,
+                    entry,
+                    position: d.position,
+                });
+            };
+            let id = sd.identity();
+            if id.vendor_id != d.vendor_id || id.product_id != d.product_id {
+                return Err(BringUpError::Identity {
+                    position: d.position,
+                    entry,
+                    name: sd.name().to_string(),
+                    vendor: id.vendor_id,
+                    product: id.product_id,
+                    want_vendor: d.vendor_id,
+                    want_product: d.product_id,
+                });
+            }
+            map_drive(&sd)
+                .await
+                .map_err(bus("PDO mapping by SDO (PRE-OP)"))?;
+        }
+        let group = group
+            .into_safe_op(md)
+            .await
+            .map_err(bus("PRE-OP -> SAFE-OP"))?;
+        for d in &cfg.drives {
+            let sd = group
+                .subdevice(md, usize::from(d.position))
+                .map_err(bus("process image"))?;
+            let io = sd.io_raw();
+            let layout = |what, len, expected| {
+                (len != expected).then_some(BringUpError::Layout {
+                    position: d.position,
+                    source: pdo::LayoutError {
+                        what,
+                        len,
+                        expected,
+                    },
+                })
+            };
+            if let Some(e) = layout("input", io.inputs().len(), INPUT_LEN)
+                .or_else(|| layout("output", io.outputs().len(), OUTPUT_LEN))
+            {
+                return Err(e);
+            }
+        }
+        let group = group.into_op(md).await.map_err(bus("SAFE-OP -> OP"))?;
+        let mut expected_wkc = 0u16;
+        for sd in group.iter(md) {
+            let io = sd.io_raw();
+            expected_wkc +=
+                u16::from(!io.inputs().is_empty()) + 2 * u16::from(!io.outputs().is_empty());
+        }
+        let mut slots = [None; ETHERCAT_DRIVES];
+        for (j, slot) in slots.iter_mut().enumerate() {
+            let d = cfg
+                .drive_of_joint(j)
+                .ok_or(BringUpError::NoDriveForJoint(j))?;
+            *slot = Some(Slot {
+                index: usize::from(d.position),
+                scaling: Scaling::new(d),
+                sequencer: Sequencer::new(),
+                state: None,
+                mode: 0,
+            });
+        }
+        let slots = slots.map(|s| s.expect("every joint was given a slot above"));
+        tracing::info!(subdevices = found, expected_wkc, "EtherCAT segment in OP");
+        Ok(Self {
+            md,
+            group,
+            slots,
+            expected_wkc,
+        })
+    }
+
+    pub fn scaling(&self, joint: usize) -> &Scaling {
+        &self.slots[joint].scaling
+    }
+
+    pub fn expected_working_counter(&self) -> u16 {
+        self.expected_wkc
+    }
+
+    /// One bus cycle. `tau`: joint torques to command [N·m], applied only by drives already in
+    /// operation enabled and only with `Goal::Enable`; `None` commands zero torque. With
+    /// `Goal::QuickStop` the drives get zero torque and a quick stop.
+    pub async fn cycle(
+        &mut self,
+        tau: Option<&[f64; ETHERCAT_DRIVES]>,
+        goal: Goal,
+    ) -> Result<Feedback, CycleError> {
+        for (j, slot) in self.slots.iter_mut().enumerate() {
+            let cw = slot.sequencer.controlword(slot.state, goal);
+            let enabled =
+                slot.state.is_some_and(State::is_enabled) && slot.mode == cia402::MODE_CST;
+            let target_torque = match (goal, tau, enabled) {
+                (Goal::Enable, Some(t), true) => slot
+                    .scaling
+                    .torque_permille(t[j])
+                    .map_err(CycleError::Units)?,
+                _ => 0,
+            };
+            let out = Outputs {
+                controlword: cw,
+                mode: cia402::MODE_CST,
+                target_torque,
+            };
+            let sd = self
+                .group
+                .subdevice(self.md, slot.index)
+                .map_err(CycleError::Bus)?;
+            let mut io = sd.io_raw_mut();
+            out.pack(io.outputs()).map_err(CycleError::Layout)?;
+        }
+        let response = self.group.tx_rx(self.md).await.map_err(CycleError::Bus)?;
+        if response.working_counter != self.expected_wkc {
+            return Err(CycleError::WorkingCounter {
+                got: response.working_counter,
+                expected: self.expected_wkc,
+            });
+        }
+        if let Some((index, state)) = response
+            .subdevice_states
+            .iter()
+            .enumerate()
+            .find(|(_, s)| **s != SubDeviceState::Op)
+        {
+            return Err(CycleError::NotOp {
+                index,
+                state: *state,
+            });
+        }
+        let mut fb = Feedback {
+            q: [0.0; ETHERCAT_DRIVES],
+            qdot: [0.0; ETHERCAT_DRIVES],
+            tau: [0.0; ETHERCAT_DRIVES],
+            states: [None; ETHERCAT_DRIVES],
+            error_codes: [0; ETHERCAT_DRIVES],
+            enabled: 0,
+        };
+        for (j, slot) in self.slots.iter_mut().enumerate() {
+            let sd = self
+                .group
+                .subdevice(self.md, slot.index)
+                .map_err(CycleError::Bus)?;
+            let io = sd.io_raw();
+            let i = Inputs::unpack(io.inputs()).map_err(CycleError::Layout)?;
+            slot.state = State::from_statusword(i.statusword);
+            slot.mode = i.mode_display;
+            fb.q[j] = slot.scaling.position_rad(i.position);
+            fb.qdot[j] = slot.scaling.velocity_radps(i.velocity);
+            fb.tau[j] = slot.scaling.torque_nm(i.torque);
+            fb.states[j] = slot.state;
+            fb.error_codes[j] = i.error_code;
+            if slot.state.is_some_and(State::is_enabled) && slot.mode == cia402::MODE_CST {
+                fb.enabled |= 1 << j;
+            }
+        }
+        Ok(fb)
+    }
+}

@@ -1,0 +1,598 @@
+//! One emulated EtherCAT SubDevice controller (ESC): its register and process memory, the
+//! datagram commands it answers, the SII EEPROM interface, the sync managers with the CoE
+//! mailbox, the FMMUs and the AL state machine, around one [`DriveApp`].
+//!
+//! Enough of ETG.1000.4 for an unmodified MainDevice (measured against ethercrab 0.7.1): no
+//! distributed clocks (registers 0x09xx do not count in the working counter), no EoE/FoE,
+//! expedited SDO only (what ethercrab sends), mailbox write completes on its last byte and the
+//! reply's "full" flag clears when its last byte is read.
+
+use crate::drive::DriveApp;
+
+/// Bytes of register and process memory (8 KiB, as a small ESC).
+pub const MEM_LEN: usize = 0x2000;
+/// Mailbox sync managers: SM0 MainDevice → drive, SM1 drive → MainDevice.
+pub const MBX_OUT_ADDR: u16 = 0x1000;
+pub const MBX_IN_ADDR: u16 = 0x1080;
+pub const MBX_LEN: u16 = 128;
+/// Process data sync managers: SM2 outputs, SM3 inputs.
+pub const PD_OUT_ADDR: u16 = 0x1100;
+pub const PD_IN_ADDR: u16 = 0x1180;
+
+/// Registers used here (ETG.1000.4).
+pub mod reg {
+    pub const TYPE: u16 = 0x0000;
+    pub const FEATURES: u16 = 0x0008;
+    pub const STATION_ADDRESS: u16 = 0x0010;
+    pub const DL_STATUS: u16 = 0x0110;
+    pub const AL_CONTROL: u16 = 0x0120;
+    pub const AL_STATUS: u16 = 0x0130;
+    pub const AL_STATUS_CODE: u16 = 0x0134;
+    pub const SII_CONTROL: u16 = 0x0502;
+    pub const SII_ADDRESS: u16 = 0x0504;
+    pub const SII_DATA: u16 = 0x0508;
+    pub const FMMU: u16 = 0x0600;
+    pub const SM: u16 = 0x0800;
+    pub const DC_FIRST: u16 = 0x0900;
+    pub const DC_END: u16 = 0x0A00;
+}
+
+/// Datagram commands (ETG.1000.4 Table 12).
+pub mod cmd {
+    pub const NOP: u8 = 0;
+    pub const APRD: u8 = 1;
+    pub const APWR: u8 = 2;
+    pub const APRW: u8 = 3;
+    pub const FPRD: u8 = 4;
+    pub const FPWR: u8 = 5;
+    pub const FPRW: u8 = 6;
+    pub const BRD: u8 = 7;
+    pub const BWR: u8 = 8;
+    pub const BRW: u8 = 9;
+    pub const LRD: u8 = 10;
+    pub const LWR: u8 = 11;
+    pub const LRW: u8 = 12;
+    pub const ARMW: u8 = 13;
+    pub const FRMW: u8 = 14;
+}
+
+/// AL states.
+pub mod al {
+    pub const INIT: u8 = 1;
+    pub const PRE_OP: u8 = 2;
+    pub const BOOT: u8 = 3;
+    pub const SAFE_OP: u8 = 4;
+    pub const OP: u8 = 8;
+    /// AL status codes (ETG.1000.6 Table 11).
+    pub const INVALID_STATE_CHANGE: u16 = 0x0011;
+    pub const UNKNOWN_STATE: u16 = 0x0012;
+    pub const BOOTSTRAP_NOT_SUPPORTED: u16 = 0x0013;
+    pub const INVALID_MAILBOX_CONFIG: u16 = 0x0016;
+    pub const INVALID_OUTPUT_CONFIG: u16 = 0x001D;
+    pub const INVALID_INPUT_CONFIG: u16 = 0x001E;
+}
+
+/// Vendor-independent identity of the emulated ESC in the type register.
+const ESC_TYPE: u8 = 0xDE;
+
+/// One SubDevice.
+#[derive(Debug, Clone)]
+pub struct Esc {
+    mem: Vec<u8>,
+    sii: Vec<u8>,
+    /// Internal copy of the sync manager status bytes (read-only for the MainDevice).
+    sm_status: [u8; 8],
+    al_state: u8,
+    al_error: bool,
+    al_code: u16,
+    last_in_chain: bool,
+    pub app: DriveApp,
+    /// Process data was exchanged in the frame being processed.
+    pub(crate) pd_touched: bool,
+}
+
+fn put16(buf: &mut [u8], at: usize, v: u16) {
+    buf[at..at + 2].copy_from_slice(&v.to_le_bytes());
+}
+
+fn put32(buf: &mut [u8], at: usize, v: u32) {
+    buf[at..at + 4].copy_from_slice(&v.to_le_bytes());
+}
+
+fn get16(buf: &[u8], at: usize) -> u16 {
+    u16::from_le_bytes([buf[at], buf[at + 1]])
+}
+
+fn get32(buf: &[u8], at: usize) -> u32 {
+    u32::from_le_bytes([buf[at], buf[at + 1], buf[at + 2], buf[at + 3]])
+}
+
+/// The SII EEPROM image of a drive (ETG.2010): identity, the standard mailbox, and the strings,
+/// general, FMMU and sync manager categories.
+pub fn sii_image(vendor: u32, product: u32, serial: u32, name: &str) -> Vec<u8> {
+    let mut e = vec![0u8; 0x80];
+    put32(&mut e, 0x08 * 2, vendor);
+    put32(&mut e, 0x0A * 2, product);
+    put32(&mut e, 0x0C * 2, 1);
+    put32(&mut e, 0x0E * 2, serial);
+    put16(&mut e, 0x18 * 2, MBX_OUT_ADDR);
+    put16(&mut e, 0x19 * 2, MBX_LEN);
+    put16(&mut e, 0x1A * 2, MBX_IN_ADDR);
+    put16(&mut e, 0x1B * 2, MBX_LEN);
+    put16(&mut e, 0x1C * 2, 0x0004); // CoE
+    put16(&mut e, 0x3E * 2, 3); // 4 kbit
+    let category = |e: &mut Vec<u8>, kind: u16, mut data: Vec<u8>| {
+        if data.len() % 2 == 1 {
+            data.push(0);
+        }
+        e.extend_from_slice(&kind.to_le_bytes());
+        e.extend_from_slice(&((data.len() / 2) as u16).to_le_bytes());
+        e.extend_from_slice(&data);
+    };
+    // Strings (10): one string, the device name.
+    let mut strings = vec![1u8, name.len() as u8];
+    strings.extend_from_slice(name.as_bytes());
+    category(&mut e, 10, strings);
+    // General (30): order and name string 1; CoE with SDO, PDO assign and PDO configuration.
+    let mut general = vec![0u8; 32];
+    general[2] = 1;
+    general[3] = 1;
+    general[5] = 0x01 | 0x04 | 0x08;
+    category(&mut e, 30, general);
+    // FMMU (40): FMMU0 outputs, FMMU1 inputs.
+    category(&mut e, 40, vec![0x01, 0x02]);
+    // Sync managers (41): start, length, control, status, enable, type.
+    let mut sms = Vec::new();
+    for (start, len, control, kind) in [
+        (MBX_OUT_ADDR, MBX_LEN, 0x26u8, 1u8),
+        (MBX_IN_ADDR, MBX_LEN, 0x22, 2),
+        (PD_OUT_ADDR, 0, 0x64, 3),
+        (PD_IN_ADDR, 0, 0x20, 4),
+    ] {
+        sms.extend_from_slice(&start.to_le_bytes());
+        sms.extend_from_slice(&len.to_le_bytes());
+        sms.extend_from_slice(&[control, 0, 0x01, kind]);
+    }
+    category(&mut e, 41, sms);
+    e.extend_from_slice(&[0xFF, 0xFF, 0x00, 0x00]);
+    e.resize(512, 0xFF);
+    e
+}
+
+impl Esc {
+    /// A powered-on ESC (INIT, no station address) of `app`; `last_in_chain`: port 1 is open.
+    pub fn new(app: DriveApp, serial: u32, last_in_chain: bool) -> Self {
+        let entry = *app.entry();
+        let mut esc = Self {
+            mem: vec![0; MEM_LEN],
+            sii: sii_image(
+                entry.vendor_id,
+                entry.product_id,
+                serial,
+                "DELTA-ECAT-DRIVE",
+            ),
+            sm_status: [0; 8],
+            al_state: al::INIT,
+            al_error: false,
+            al_code: 0,
+            last_in_chain,
+            app,
+            pd_touched: false,
+        };
+        esc.mem[usize::from(reg::TYPE)] = ESC_TYPE;
+        esc.mem[0x0001] = 1; // revision
+        esc.mem[0x0004] = 8; // FMMUs
+        esc.mem[0x0005] = 8; // sync managers
+        esc.mem[0x0006] = (MEM_LEN / 1024) as u8; // process RAM [KiB]
+        esc.mem[0x0007] = 0x0F; // ports 0 and 1: MII
+        put16(&mut esc.mem, usize::from(reg::FEATURES), 0); // no DC
+        // DL status: PDI operational, watchdog ok, link and communication on port 0; port 1
+        // linked unless last in the chain (then its loop is closed); ports 2, 3 closed.
+        let mut dl: u16 = 0x0001 | 0x0002 | 0x0010 | 0x0200 | 0x1000 | 0x4000;
+        if last_in_chain {
+            dl |= 0x0400;
+        } else {
+            dl |= 0x0020 | 0x0800;
+        }
+        put16(&mut esc.mem, usize::from(reg::DL_STATUS), dl);
+        esc.sync_al_status();
+        esc
+    }
+
+    pub fn al_state(&self) -> u8 {
+        self.al_state
+    }
+
+    pub fn station_address(&self) -> u16 {
+        get16(&self.mem, usize::from(reg::STATION_ADDRESS))
+    }
+
+    pub fn last_in_chain(&self) -> bool {
+        self.last_in_chain
+    }
+
+    fn sync_al_status(&mut self) {
+        let status = u16::from(self.al_state) | if self.al_error { 0x10 } else { 0 };
+        put16(&mut self.mem, usize::from(reg::AL_STATUS), status);
+        put16(
+            &mut self.mem,
+            usize::from(reg::AL_STATUS_CODE),
+            self.al_code,
+        );
+    }
+
+    /// Sync manager `n`: (start, length, enabled).
+    fn sm(&self, n: usize) -> (u16, u16, bool) {
+        let base = usize::from(reg::SM) + 8 * n;
+        (
+            get16(&self.mem, base),
+            get16(&self.mem, base + 2),
+            self.mem[base + 6] & 0x01 != 0,
+        )
+    }
+
+    fn set_sm_status(&mut self, n: usize, full: bool) {
+        if full {
+            self.sm_status[n] |= 0x08;
+        } else {
+            self.sm_status[n] &= !0x08;
+        }
+        self.mem[usize::from(reg::SM) + 8 * n + 5] = self.sm_status[n];
+    }
+
+    fn request_state(&mut self, control: u16) {
+        let requested = (control & 0x0F) as u8;
+        let ack = control & 0x10 != 0;
+        if self.al_error && !ack && requested != al::INIT {
+            return;
+        }
+        if ack {
+            self.al_error = false;
+            self.al_code = 0;
+        }
+        let fail = |s: &mut Self, code: u16| {
+            s.al_error = true;
+            s.al_code = code;
+        };
+        match requested {
+            al::INIT => {
+                self.al_state = al::INIT;
+                self.al_error = false;
+                self.al_code = 0;
+            }
+            al::PRE_OP => match self.al_state {
+                al::INIT => {
+                    let (out_start, out_len, out_on) = self.sm(0);
+                    let (in_start, in_len, in_on) = self.sm(1);
+                    if out_on
+                        && in_on
+                        && out_start == MBX_OUT_ADDR
+                        && in_start == MBX_IN_ADDR
+                        && out_len == MBX_LEN
+                        && in_len == MBX_LEN
+                    {
+                        self.al_state = al::PRE_OP;
+                    } else {
+                        fail(self, al::INVALID_MAILBOX_CONFIG);
+                    }
+                }
+                _ => self.al_state = al::PRE_OP,
+            },
+            al::SAFE_OP => match self.al_state {
+                al::PRE_OP => {
+                    let (_, out_len, out_on) = self.sm(2);
+                    let (_, in_len, in_on) = self.sm(3);
+                    let out_ok =
+                        usize::from(out_len) == self.app.output_len() && (out_on || out_len == 0);
+                    let in_ok =
+                        usize::from(in_len) == self.app.input_len() && (in_on || in_len == 0);
+                    if !out_ok {
+                        fail(self, al::INVALID_OUTPUT_CONFIG);
+                    } else if !in_ok {
+                        fail(self, al::INVALID_INPUT_CONFIG);
+                    } else {
+                        self.al_state = al::SAFE_OP;
+                    }
+                }
+                al::SAFE_OP | al::OP => self.al_state = al::SAFE_OP,
+                _ => fail(self, al::INVALID_STATE_CHANGE),
+            },
+            al::OP => match self.al_state {
+                al::SAFE_OP | al::OP => self.al_state = al::OP,
+                _ => fail(self, al::INVALID_STATE_CHANGE),
+            },
+            al::BOOT => fail(self, al::BOOTSTRAP_NOT_SUPPORTED),
+            _ => fail(self, al::UNKNOWN_STATE),
+        }
+        self.sync_al_status();
+    }
+
+    fn sii_command(&mut self) {
+        let control = usize::from(reg::SII_CONTROL);
+        if self.mem[control + 1] & 0x01 != 0 {
+            let word = usize::from(get16(&self.mem, usize::from(reg::SII_ADDRESS)));
+            for i in 0..8 {
+                self.mem[usize::from(reg::SII_DATA) + i] =
+                    self.sii.get(word * 2 + i).copied().unwrap_or(0xFF);
+            }
+        }
+        // Done, not busy; reads deliver 8 bytes.
+        self.mem[control] = 0x40;
+        self.mem[control + 1] = 0x00;
+    }
+
+    /// A complete mailbox request in SM0: answer it into SM1 (CoE SDO, expedited).
+    fn mailbox(&mut self) {
+        let (start, len, _) = self.sm(0);
+        let start = usize::from(start);
+        let req = self.mem[start..start + usize::from(len)].to_vec();
+        self.set_sm_status(0, false);
+        let mbx_type = req[5] & 0x0F;
+        let counter = req[5] & 0x70;
+        let service = get16(&req, 6) >> 12;
+        let mut reply = [0u8; 16];
+        put16(&mut reply, 0, 10);
+        reply[5] = 0x03 | counter;
+        put16(&mut reply, 6, 3 << 12);
+        let sdo = req[8];
+        let index = get16(&req, 9);
+        let sub = req[11];
+        put16(&mut reply, 9, index);
+        reply[11] = sub;
+        let abort = |reply: &mut [u8; 16], code: u32| {
+            reply[8] = 4 << 5;
+            put32(reply, 12, code);
+        };
+        if mbx_type != 0x03 || service != 2 {
+            abort(&mut reply, crate::drive::abort::UNSUPPORTED_ACCESS);
+        } else {
+            match sdo >> 5 {
+                // Download (write) request.
+                1 => {
+                    let expedited = sdo & 0x02 != 0;
+                    let n = if sdo & 0x01 != 0 {
+                        4 - usize::from((sdo >> 2) & 0x03)
+                    } else {
+                        4
+                    };
+                    let value =
+                        get32(&req, 12) & if n == 4 { u32::MAX } else { (1 << (8 * n)) - 1 };
+                    let pre_op = self.al_state == al::PRE_OP;
+                    match (expedited, self.app.sdo_write(index, sub, value, n, pre_op)) {
+                        (false, _) => abort(&mut reply, crate::drive::abort::UNSUPPORTED_ACCESS),
+                        (true, Ok(())) => reply[8] = 3 << 5,
+                        (true, Err(code)) => abort(&mut reply, code),
+                    }
+                }
+                // Upload (read) request.
+                2 => match self.app.sdo_read(index, sub) {
+                    Ok((value, n)) => {
+                        reply[8] = (2 << 5) | 0x02 | 0x01 | (((4 - n) as u8) << 2);
+                        put32(&mut reply, 12, value);
+                    }
+                    Err(code) => abort(&mut reply, code),
+                },
+                _ => abort(&mut reply, crate::drive::abort::UNSUPPORTED_ACCESS),
+            }
+        }
+        let (in_start, in_len, _) = self.sm(1);
+        let in_start = usize::from(in_start);
+        let area = &mut self.mem[in_start..in_start + usize::from(in_len)];
+        area.fill(0);
+        let n = area.len().min(reply.len());
+        area[..n].copy_from_slice(&reply[..n]);
+        self.set_sm_status(1, true);
+    }
+
+    /// Reads `out.len()` bytes at `addr` with the side effects of a read.
+    fn read(&mut self, addr: u16, out: &mut [u8], or: bool) {
+        let a = usize::from(addr);
+        for (i, b) in out.iter_mut().enumerate() {
+            let v = self.mem.get(a + i).copied().unwrap_or(0);
+            if or {
+                *b |= v;
+            } else {
+                *b = v;
+            }
+        }
+        // Reading the last byte of a full SM1 mailbox empties it.
+        let (start, len, on) = self.sm(1);
+        let last = usize::from(start) + usize::from(len);
+        if on && len > 0 && a < last && a + out.len() >= last && self.sm_status[1] & 0x08 != 0 {
+            self.set_sm_status(1, false);
+        }
+    }
+
+    /// Writes `data` at `addr` with the side effects of a write.
+    fn write(&mut self, addr: u16, data: &[u8]) {
+        let a = usize::from(addr);
+        let end = (a + data.len()).min(MEM_LEN);
+        if a >= MEM_LEN {
+            return;
+        }
+        self.mem[a..end].copy_from_slice(&data[..end - a]);
+        let touches = |lo: u16, hi: u16| a < usize::from(hi) && end > usize::from(lo);
+        // Status registers are read-only for the MainDevice.
+        if touches(reg::AL_STATUS, reg::AL_STATUS_CODE + 2) {
+            self.sync_al_status();
+        }
+        if touches(reg::SM, reg::SM + 8 * 8) {
+            for n in 0..8 {
+                self.mem[usize::from(reg::SM) + 8 * n + 5] = self.sm_status[n];
+                if !self.sm(n).2 {
+                    self.set_sm_status(n, false);
+                }
+            }
+        }
+        if touches(reg::AL_CONTROL, reg::AL_CONTROL + 1) {
+            let control = get16(&self.mem, usize::from(reg::AL_CONTROL));
+            self.request_state(control);
+        }
+        if touches(reg::SII_CONTROL + 1, reg::SII_CONTROL + 2) {
+            self.sii_command();
+        }
+        let (start, len, on) = self.sm(0);
+        let last = usize::from(start) + usize::from(len);
+        if on && len > 0 && a < last && end >= last && self.al_state != al::BOOT {
+            self.set_sm_status(0, true);
+            self.mailbox();
+        }
+    }
+
+    fn is_dc_register(ado: u16, len: usize) -> bool {
+        let end = usize::from(ado) + len;
+        usize::from(ado) < usize::from(reg::DC_END) && end > usize::from(reg::DC_FIRST)
+    }
+
+    /// A register datagram addressed to this ESC.
+    fn register(&mut self, command: u8, ado: u16, data: &mut [u8], wkc: &mut u16) {
+        if Self::is_dc_register(ado, data.len()) {
+            // No DC unit: not addressed.
+            return;
+        }
+        match command {
+            cmd::APRD | cmd::FPRD => {
+                self.read(ado, data, false);
+                *wkc += 1;
+            }
+            cmd::BRD => {
+                self.read(ado, data, true);
+                *wkc += 1;
+            }
+            cmd::APWR | cmd::FPWR | cmd::BWR => {
+                self.write(ado, data);
+                *wkc += 1;
+            }
+            cmd::APRW | cmd::FPRW | cmd::BRW => {
+                let written = data.to_vec();
+                self.read(ado, data, command == cmd::BRW);
+                self.write(ado, &written);
+                *wkc += 3;
+            }
+            _ => {}
+        }
+    }
+
+    /// Logical datagram: the FMMUs map the logical address range onto physical memory.
+    fn logical(&mut self, command: u8, address: u32, data: &mut [u8], wkc: &mut u16) {
+        if self.al_state < al::SAFE_OP {
+            return;
+        }
+        let (mut read, mut written) = (false, false);
+        for n in 0..8 {
+            let base = usize::from(reg::FMMU) + 16 * n;
+            if self.mem[base + 12] & 0x01 == 0 {
+                continue;
+            }
+            let log = get32(&self.mem, base);
+            let len = u32::from(get16(&self.mem, base + 4));
+            let phys = u32::from(get16(&self.mem, base + 8));
+            let kind = self.mem[base + 11];
+            let dg_end = address as u64 + data.len() as u64;
+            let lo = u64::from(log).max(u64::from(address));
+            let hi = (u64::from(log) + u64::from(len)).min(dg_end);
+            if lo >= hi {
+                continue;
+            }
+            let frame_at = (lo - u64::from(address)) as usize;
+            let phys_at = (u64::from(phys) + lo - u64::from(log)) as usize;
+            let n_bytes = (hi - lo) as usize;
+            if phys_at + n_bytes > MEM_LEN {
+                continue;
+            }
+            let is_read = kind & 0x01 != 0 && command != cmd::LWR;
+            let is_write = kind & 0x02 != 0 && command != cmd::LRD;
+            if is_read {
+                let src = &self.mem[phys_at..phys_at + n_bytes];
+                data[frame_at..frame_at + n_bytes].copy_from_slice(src);
+                read = true;
+            }
+            if is_write {
+                let src = &data[frame_at..frame_at + n_bytes];
+                self.mem[phys_at..phys_at + n_bytes].copy_from_slice(src);
+                written = true;
+            }
+        }
+        if read {
+            *wkc += 1;
+        }
+        if written {
+            *wkc += 2;
+        }
+        if read || written {
+            self.pd_touched = true;
+        }
+    }
+
+    /// One datagram passing this ESC; `adp` is incremented as by a real ESC where the
+    /// addressing mode says so.
+    pub fn datagram(
+        &mut self,
+        command: u8,
+        adp: &mut u16,
+        ado: u16,
+        data: &mut [u8],
+        wkc: &mut u16,
+    ) {
+        match command {
+            cmd::APRD | cmd::APWR | cmd::APRW => {
+                if *adp == 0 {
+                    self.register(command, ado, data, wkc);
+                }
+                *adp = adp.wrapping_add(1);
+            }
+            cmd::FPRD | cmd::FPWR | cmd::FPRW if *adp == self.station_address() => {
+                self.register(command, ado, data, wkc);
+            }
+            cmd::BRD | cmd::BWR | cmd::BRW => {
+                self.register(command, ado, data, wkc);
+                *adp = adp.wrapping_add(1);
+            }
+            cmd::LRD | cmd::LWR | cmd::LRW => {
+                let address = u32::from(*adp) | (u32::from(ado) << 16);
+                self.logical(command, address, data, wkc);
+            }
+            cmd::ARMW => {
+                if *adp == 0 {
+                    self.register(cmd::APRD, ado, data, wkc);
+                } else if !Self::is_dc_register(ado, data.len()) {
+                    self.register(cmd::APWR, ado, data, wkc);
+                }
+                *adp = adp.wrapping_add(1);
+            }
+            cmd::FRMW => {
+                if *adp == self.station_address() {
+                    self.register(cmd::FPRD, ado, data, wkc);
+                } else if !Self::is_dc_register(ado, data.len()) {
+                    self.register(cmd::BWR, ado, data, wkc);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// The sync manager 2 (outputs) image, as the application sees it.
+    pub fn output_image(&self) -> &[u8] {
+        let (start, len, _) = self.sm(2);
+        let s = usize::from(start).min(MEM_LEN);
+        &self.mem[s..(s + usize::from(len)).min(MEM_LEN)]
+    }
+
+    /// Runs the application over one bus cycle: outputs in, shaft state latched into inputs.
+    pub(crate) fn take_outputs(&mut self) -> Option<f64> {
+        let operational = self.al_state == al::OP;
+        let (start, len, _) = self.sm(2);
+        let s = usize::from(start).min(MEM_LEN);
+        let e = (s + usize::from(len)).min(MEM_LEN);
+        let image = self.mem[s..e].to_vec();
+        self.app.take_outputs(&image, operational)
+    }
+
+    pub(crate) fn latch_inputs(&mut self, q: f64, qdot: f64, applied: f64) {
+        let (start, len, _) = self.sm(3);
+        let s = usize::from(start).min(MEM_LEN);
+        let e = (s + usize::from(len)).min(MEM_LEN);
+        let (app, mem) = (&mut self.app, &mut self.mem);
+        app.latch_inputs(q, qdot, applied, &mut mem[s..e]);
+    }
+}

@@ -1,0 +1,19 @@
+//! `delta-ecat-sim`: an emulator of CiA 402 EtherCAT drives, good enough for an unmodified
+//! ethercrab MainDevice, whose shafts are the Delta plant of spec §3.2: torque in, motion out.
+//!
+//! - [`esc`]: one SubDevice controller (registers, SII EEPROM, sync managers and the CoE
+//!   mailbox, FMMUs, AL states);
+//! - [`drive`]: the drive application (object dictionary, PDO mapping, CiA 402, CST);
+//! - [`segment`]: the drives in bus order, the plant, the fault knobs;
+//! - [`inprocess`]: the segment behind ethercrab's `PduTx`/`PduRx` in the same process (tests,
+//!   no privileges); [`raw`]: the segment on an `AF_PACKET` socket (the `delta-ecat-sim` binary);
+//! - [`knobs`]: the text commands that turn the fault knobs.
+
+pub mod drive;
+pub mod esc;
+pub mod inprocess;
+pub mod knobs;
+pub mod raw;
+pub mod segment;
+
+pub use segment::{Knobs, Outcome, Segment, SegmentError, Stats};

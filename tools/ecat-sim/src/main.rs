@@ -1,0 +1,156 @@
+//! `delta-ecat-sim`: N emulated CiA 402 drives on a raw socket, their shafts the Delta plant.
+//!
+//! ```text
+//! delta-ecat-sim --interface veth-sim [--drives 3] [--scenario paper] [--trajectory door]
+//! ```
+//!
+//! The drives are those of `[ethercat].drives` (identity, units, bus position); the plant is
+//! placed at the trajectory's start, as `delta-sim-io` does. Fault knobs are read as lines from
+//! standard input (`drop N`, `delay MS`, `fault I CODE`, `unplug`, `plug`, `status`).
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+use delta_config::{CellConfig, DriveEntry};
+use delta_ecat_sim::raw::{RawSocket, serve};
+use delta_ecat_sim::{Segment, knobs};
+use delta_robot::plant::Plant;
+use delta_robot::{PlantState, Vector3};
+use std::io::BufRead;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, PoisonError};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "delta-ecat-sim",
+    version,
+    about = "Emulated CiA 402 EtherCAT drives moving the Delta plant"
+)]
+struct Args {
+    /// Network interface to serve the segment on (raw socket: root or CAP_NET_RAW).
+    #[arg(long, value_name = "IF")]
+    interface: String,
+    /// Drives on the segment: the first three are the joints of [ethercat].drives, more are
+    /// free rotors.
+    #[arg(long, default_value_t = 3)]
+    drives: usize,
+    /// Cell configuration file (default: config/delta-rt.toml of the checkout, or $DELTA_RT_CONFIG).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Plant scenario from the configuration.
+    #[arg(long, default_value = "paper")]
+    scenario: String,
+    /// Trajectory whose start pose the robot is placed at.
+    #[arg(long, default_value = "door")]
+    trajectory: String,
+    /// Bus cycle rate the MainDevice runs at [Hz] (one plant step per cycle); default from
+    /// [cell].control_period_s.
+    #[arg(long, value_name = "HZ")]
+    rate: Option<f64>,
+    /// Do not read fault knobs from standard input.
+    #[arg(long)]
+    no_knobs: bool,
+}
+
+fn main() -> std::process::ExitCode {
+    let filter = tracing_subscriber::EnvFilter::try_from_env("DELTA_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+    match run(Args::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("delta-ecat-sim: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: Args) -> Result<()> {
+    let path = args.config.clone().unwrap_or_else(CellConfig::default_path);
+    let cfg = CellConfig::load(&path)?;
+    let ecat = cfg
+        .ethercat
+        .as_ref()
+        .with_context(|| format!("{}: no [ethercat] section", path.display()))?;
+    if !(1..=16).contains(&args.drives) {
+        bail!("--drives {}: allowed 1..=16", args.drives);
+    }
+    let period_s = match args.rate {
+        None => cfg.cell.control_period_s,
+        Some(hz) if hz.is_finite() && (100.0..=100_000.0).contains(&hz) => 1.0 / hz,
+        Some(hz) => bail!("--rate {hz}: allowed 100 <= rate <= 100000 Hz"),
+    };
+    // Bus order: the configured drives sorted by position, then free rotors.
+    let mut drives: Vec<DriveEntry> = ecat.drives.clone();
+    drives.sort_by_key(|d| d.position);
+    drives.truncate(args.drives);
+    while drives.len() < args.drives {
+        let mut extra = drives[0];
+        extra.joint = drives.len() as u8;
+        extra.position = drives.len() as u16;
+        drives.push(extra);
+    }
+    let knobs_cfg = *cfg.scenario(&args.scenario).context("--scenario")?;
+    let trajectory = cfg.trajectory(&args.trajectory).context("--trajectory")?;
+    let kin = delta_robot::DeltaKinematics::new(cfg.robot.geometry);
+    let start = trajectory
+        .joint_reference(&kin, 0.0)
+        .context("start pose of the trajectory")?;
+    let plant = Plant::new(
+        cfg.robot.geometry,
+        &cfg.robot.mass,
+        knobs_cfg,
+        cfg.cell.torque_limit_nm,
+        period_s,
+        PlantState {
+            q: start.q + Vector3::from(knobs_cfg.initial_offset_rad),
+            qdot: Vector3::zeros(),
+        },
+    )?;
+    let segment = Arc::new(Mutex::new(Segment::new(&drives, plant, period_s)?));
+    let socket = RawSocket::open(&args.interface)?;
+    delta_rt_support::shutdown::install().context("signal handler")?;
+    let stop = Arc::new(AtomicBool::new(false));
+    if !args.no_knobs {
+        let seg = Arc::clone(&segment);
+        std::thread::Builder::new()
+            .name("knobs".into())
+            .spawn(move || {
+                for line in std::io::stdin().lock().lines() {
+                    let Ok(line) = line else { break };
+                    let mut s = seg.lock().unwrap_or_else(PoisonError::into_inner);
+                    match knobs::apply(&mut s, &line) {
+                        Ok(msg) if !msg.is_empty() => println!("{msg}"),
+                        Ok(_) => {}
+                        Err(e) => println!("error: {e}"),
+                    }
+                }
+            })
+            .context("knob thread")?;
+    }
+    {
+        let stop = Arc::clone(&stop);
+        std::thread::Builder::new()
+            .name("shutdown".into())
+            .spawn(move || {
+                while !delta_rt_support::shutdown::requested() {
+                    std::thread::sleep(std::time::Duration::from_millis(50));
+                }
+                stop.store(true, Ordering::Release);
+            })
+            .context("shutdown thread")?;
+    }
+    tracing::info!(
+        interface = %args.interface,
+        drives = args.drives,
+        period_s,
+        "serving the emulated segment"
+    );
+    serve(&socket, &segment, &stop)?;
+    let s = segment.lock().unwrap_or_else(PoisonError::into_inner);
+    tracing::info!(stats = ?s.stats(), "stopped");
+    Ok(())
+}

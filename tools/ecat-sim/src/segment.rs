@@ -1,0 +1,304 @@
+//! A segment of emulated drives: the frames' path through the ESCs in bus order, the shafts (the
+//! Delta plant of spec §3.2 for joints 0–2, a plain inertia for any further drive), and the fault
+//! knobs (drop or delay replies, a drive fault with an error code, unplug and re-plug).
+//!
+//! Clocking: every frame whose logical datagram exchanged process data with a drive is one bus
+//! cycle. The reply carries the inputs latched at the end of the previous cycle (the state at
+//! t_k); the outputs it brought are then applied over [t_k, t_{k+1}): the plant is stepped once,
+//! and the new state is latched for the next frame. A stalled MainDevice thus pauses the
+//! emulated drives, like `delta-sim-io`'s plant.
+
+use crate::drive::{DriveApp, ERROR_PLANT};
+use crate::esc::Esc;
+use delta_config::DriveEntry;
+use delta_robot::Vector3;
+use delta_robot::plant::Plant;
+use std::time::Duration;
+use thiserror::Error;
+
+/// EtherCAT's EtherType.
+pub const ETHERTYPE: u16 = 0x88A4;
+/// Inertia of a drive beyond the three joints (a free rotor) [kg·m²].
+pub const FREE_ROTOR_INERTIA: f64 = 0.01;
+
+#[derive(Debug, Error)]
+pub enum SegmentError {
+    #[error("a segment needs 1 to 16 drives, got {0}")]
+    DriveCount(usize),
+    #[error("drive {index}: no such drive (the segment has {count})")]
+    NoSuchDrive { index: usize, count: usize },
+}
+
+/// The fault knobs.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Knobs {
+    /// Replies still to drop (the frame is processed, its reply lost).
+    pub drop_replies: u64,
+    /// Every reply is held this long before it is sent.
+    pub reply_delay: Duration,
+}
+
+/// What happened to one frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    /// Not an EtherCAT frame, or one of our own replies.
+    Ignored,
+    /// Unplugged: the frame went nowhere.
+    Lost,
+    /// Processed; the reply was dropped by the knob.
+    Dropped,
+    /// Processed; the reply is in the buffer.
+    Reply,
+}
+
+/// Counters of a segment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Stats {
+    pub frames: u64,
+    pub replies: u64,
+    pub dropped: u64,
+    pub lost: u64,
+    /// Bus cycles (frames that exchanged process data).
+    pub cycles: u64,
+}
+
+/// A free rotor (drives beyond the plant's three joints).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Rotor {
+    q: f64,
+    qdot: f64,
+    applied: f64,
+}
+
+/// N drives in a line, and their shafts.
+#[derive(Debug)]
+pub struct Segment {
+    escs: Vec<Esc>,
+    entries: Vec<DriveEntry>,
+    plant: Plant,
+    period_s: f64,
+    rotors: Vec<Rotor>,
+    plugged: bool,
+    pub knobs: Knobs,
+    stats: Stats,
+    plant_fault: Option<String>,
+}
+
+impl Segment {
+    /// `drives[i]` is the drive at bus position i (its `joint` names the plant joint; drives
+    /// beyond the third are free rotors). `plant` is stepped once per bus cycle of `period_s`.
+    pub fn new(drives: &[DriveEntry], plant: Plant, period_s: f64) -> Result<Self, SegmentError> {
+        if drives.is_empty() || drives.len() > 16 {
+            return Err(SegmentError::DriveCount(drives.len()));
+        }
+        let mut s = Self {
+            escs: Vec::new(),
+            entries: drives.to_vec(),
+            plant,
+            period_s,
+            rotors: vec![Rotor::default(); drives.len()],
+            plugged: true,
+            knobs: Knobs::default(),
+            stats: Stats::default(),
+            plant_fault: None,
+        };
+        s.power_on();
+        Ok(s)
+    }
+
+    fn power_on(&mut self) {
+        let n = self.entries.len();
+        self.escs = self
+            .entries
+            .iter()
+            .enumerate()
+            .map(|(i, e)| {
+                let serial = i as u32 + 1;
+                Esc::new(DriveApp::new(*e, serial), serial, i + 1 == n)
+            })
+            .collect();
+        self.plant.set_brakes(true);
+        self.latch_all();
+    }
+
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+
+    pub fn drives(&self) -> usize {
+        self.escs.len()
+    }
+
+    pub fn esc(&self, i: usize) -> Option<&Esc> {
+        self.escs.get(i)
+    }
+
+    pub fn stats(&self) -> Stats {
+        self.stats
+    }
+
+    /// Why the plant stopped (it left the workspace), if it did.
+    pub fn plant_fault(&self) -> Option<&str> {
+        self.plant_fault.as_deref()
+    }
+
+    /// Puts drive `index` (bus position) into fault with `code` (0x603F).
+    pub fn fault_drive(&mut self, index: usize, code: u16) -> Result<(), SegmentError> {
+        let count = self.escs.len();
+        let esc = self
+            .escs
+            .get_mut(index)
+            .ok_or(SegmentError::NoSuchDrive { index, count })?;
+        esc.app.fault(code);
+        tracing::warn!(
+            drive = index,
+            code = format_args!("{code:#06x}"),
+            "drive fault injected"
+        );
+        Ok(())
+    }
+
+    /// Pulls the cable: frames go nowhere.
+    pub fn unplug(&mut self) {
+        self.plugged = false;
+        tracing::warn!("segment unplugged");
+    }
+
+    /// Plugs the cable back in. The drives were without power meanwhile: they come back as at
+    /// power-on (INIT, no station address, default mapping, CiA 402 not ready); the arms stayed
+    /// on their brakes.
+    pub fn plug(&mut self) {
+        if !self.plugged {
+            self.power_on();
+            self.plugged = true;
+            tracing::warn!("segment plugged in again (drives power-cycled)");
+        }
+    }
+
+    pub fn is_plugged(&self) -> bool {
+        self.plugged
+    }
+
+    fn latch_all(&mut self) {
+        let s = self.plant.measure();
+        let applied = *self.plant.last_applied();
+        for (i, esc) in self.escs.iter_mut().enumerate() {
+            let j = usize::from(self.entries[i].joint);
+            let (q, qdot, tau) = if i < 3 && j < 3 {
+                (s.q[j], s.qdot[j], applied[j])
+            } else {
+                let r = self.rotors[i];
+                (r.q, r.qdot, r.applied)
+            };
+            esc.latch_inputs(q, qdot, tau);
+        }
+    }
+
+    /// One bus cycle of the drives' applications and shafts.
+    fn cycle(&mut self) {
+        self.stats.cycles += 1;
+        let mut tau = Vector3::zeros();
+        let mut joints_enabled = 0usize;
+        for i in 0..self.escs.len() {
+            let cmd = self.escs[i].take_outputs();
+            let j = usize::from(self.entries[i].joint);
+            if i < 3 && j < 3 {
+                if let Some(t) = cmd {
+                    tau[j] = t;
+                    joints_enabled += 1;
+                }
+            } else {
+                let r = &mut self.rotors[i];
+                r.applied = cmd.unwrap_or(0.0);
+                if cmd.is_none() {
+                    r.qdot = 0.0;
+                }
+                r.qdot += r.applied / FREE_ROTOR_INERTIA * self.period_s;
+                r.q += r.qdot * self.period_s;
+            }
+        }
+        // The plant's brakes are one: released only while all three joints' drives are enabled.
+        self.plant.set_brakes(joints_enabled < 3);
+        if self.plant_fault.is_none()
+            && let Err(e) = self.plant.step(&tau)
+        {
+            tracing::error!("plant: {e}; all drives fault");
+            self.plant_fault = Some(e.to_string());
+        }
+        if self.plant_fault.is_some() {
+            self.plant.set_brakes(true);
+            for esc in &mut self.escs {
+                if !esc.app.state().is_fault() {
+                    esc.app.fault(ERROR_PLANT);
+                }
+            }
+        }
+        self.latch_all();
+    }
+
+    /// Processes one Ethernet frame; the reply (when there is one) is written to `reply`.
+    pub fn process(&mut self, frame: &[u8], reply: &mut Vec<u8>) -> Outcome {
+        if frame.len() < 16 || u16::from_be_bytes([frame[12], frame[13]]) != ETHERTYPE {
+            return Outcome::Ignored;
+        }
+        // Our own replies carry the locally administered bit in the source address.
+        if frame[6] & 0x02 != 0 {
+            return Outcome::Ignored;
+        }
+        self.stats.frames += 1;
+        if !self.plugged {
+            self.stats.lost += 1;
+            return Outcome::Lost;
+        }
+        reply.clear();
+        reply.extend_from_slice(frame);
+        reply[6] |= 0x02;
+        let header = u16::from_le_bytes([reply[14], reply[15]]);
+        let payload_len = usize::from(header & 0x07FF);
+        let kind = header >> 12;
+        if kind != 1 || 16 + payload_len > reply.len() {
+            return Outcome::Ignored;
+        }
+        for esc in &mut self.escs {
+            esc.pd_touched = false;
+        }
+        let mut at = 16;
+        let end = 16 + payload_len;
+        while at + 12 <= end {
+            let command = reply[at];
+            let mut adp = u16::from_le_bytes([reply[at + 2], reply[at + 3]]);
+            let ado = u16::from_le_bytes([reply[at + 4], reply[at + 5]]);
+            let flags = u16::from_le_bytes([reply[at + 6], reply[at + 7]]);
+            let len = usize::from(flags & 0x07FF);
+            let more = flags & 0x8000 != 0;
+            let data_at = at + 10;
+            if data_at + len + 2 > end {
+                break;
+            }
+            let mut wkc = u16::from_le_bytes([reply[data_at + len], reply[data_at + len + 1]]);
+            {
+                let (_, rest) = reply.split_at_mut(data_at);
+                let data = &mut rest[..len];
+                for esc in &mut self.escs {
+                    esc.datagram(command, &mut adp, ado, data, &mut wkc);
+                }
+            }
+            reply[at + 2..at + 4].copy_from_slice(&adp.to_le_bytes());
+            reply[data_at + len..data_at + len + 2].copy_from_slice(&wkc.to_le_bytes());
+            at = data_at + len + 2;
+            if !more {
+                break;
+            }
+        }
+        if self.escs.iter().any(|e| e.pd_touched) {
+            self.cycle();
+        }
+        if self.knobs.drop_replies > 0 {
+            self.knobs.drop_replies -= 1;
+            self.stats.dropped += 1;
+            return Outcome::Dropped;
+        }
+        self.stats.replies += 1;
+        Outcome::Reply
+    }
+}

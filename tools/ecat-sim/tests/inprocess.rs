@@ -1,0 +1,145 @@
+//! Unmodified ethercrab against three emulated drives in the same process (no sockets, no
+//! privileges): bring-up to OP with the PDO mapping by SDO, CiA 402 enable, and a torque command
+//! that moves the emulated plant exactly as the plant model stepped directly predicts.
+
+use delta_config::{DriveDirection, EthercatSection};
+use delta_ecat_sim::Segment;
+use delta_ecat_sim::inprocess::InProcess;
+use delta_ethercat_io::bus::{self, Drives, Storage};
+use delta_ethercat_io::cia402::{Goal, State};
+use delta_robot::plant::{Plant, PlantKnobs, PlantState};
+use delta_robot::{DeltaKinematics, Geometry, MassParams, Vector3};
+use ethercrab::MainDevice;
+use futures_lite::future::block_on;
+use std::sync::{Arc, Mutex};
+
+const PERIOD_S: f64 = 0.0005;
+
+/// Drives with different directions and offsets, so the conversion is exercised.
+fn config() -> EthercatSection {
+    let mut cfg = EthercatSection::shipped();
+    cfg.drives[1].direction = DriveDirection::Negative;
+    cfg.drives[1].zero_offset_counts = 123_456_789;
+    cfg.drives[2].zero_offset_counts = -4_321;
+    cfg
+}
+
+fn knobs() -> PlantKnobs {
+    // No time-dependent disturbance: the emulated plant's clock started before the reference's.
+    PlantKnobs {
+        disturbance_gain: 0.0,
+        ..PlantKnobs::PAPER
+    }
+}
+
+fn plant(initial: PlantState) -> Plant {
+    Plant::new(
+        Geometry::RL5,
+        &MassParams::RL5,
+        knobs(),
+        100.0,
+        PERIOD_S,
+        initial,
+    )
+    .unwrap()
+}
+
+fn home() -> PlantState {
+    let q = DeltaKinematics::new(Geometry::RL5)
+        .ik(&Vector3::new(0.02, -0.01, -0.9))
+        .unwrap();
+    PlantState {
+        q,
+        qdot: Vector3::zeros(),
+    }
+}
+
+#[test]
+fn three_drives_to_op_enabled_and_torque_moves_the_plant_as_the_model_predicts() {
+    static STORAGE: Storage = Storage::new();
+    let (tx, rx, pdu_loop) = STORAGE.try_split().expect("split once");
+    let cfg = config();
+    let segment = Arc::new(Mutex::new(
+        Segment::new(&cfg.drives, plant(home()), PERIOD_S).unwrap(),
+    ));
+    let _sim = InProcess::spawn(tx, rx, Arc::clone(&segment));
+    let md = MainDevice::new(pdu_loop, bus::timeouts(&cfg), bus::maindevice_config(&cfg));
+
+    block_on(async {
+        let mut drives = Drives::bring_up(&md, &cfg).await.expect("bring-up to OP");
+        assert_eq!(
+            drives.expected_working_counter(),
+            9,
+            "3 drives × (1 in + 2 out)"
+        );
+        {
+            let seg = segment.lock().unwrap();
+            for i in 0..3 {
+                assert_eq!(seg.esc(i).unwrap().al_state(), 8, "drive {i} in OP");
+                assert_eq!(seg.esc(i).unwrap().app.mode_display(), 10, "CST");
+            }
+        }
+        // Walk the drives up through CiA 402; the brakes hold the arms meanwhile.
+        let mut fb = drives.cycle(None, Goal::Enable).await.unwrap();
+        let mut cycles = 0;
+        while !fb.all_enabled() {
+            fb = drives.cycle(None, Goal::Enable).await.unwrap();
+            cycles += 1;
+            assert!(cycles < 20, "drives not enabled: {:?}", fb.states);
+        }
+        assert_eq!(fb.states, [Some(State::OperationEnabled); 3]);
+
+        // From the exact emulated state on, the reference plant is stepped with the same torque.
+        let start = *segment.lock().unwrap().plant().state();
+        let mut reference = plant(start);
+        let hold = reference
+            .model()
+            .terms(&start.q, &Vector3::zeros())
+            .unwrap()
+            .gravity;
+        let tau = [hold[0] + 3.0, hold[1] - 2.0, hold[2] + 1.0];
+        // The drives take torque in per mille: the reference gets the quantised torque.
+        let quantised = Vector3::from_fn(|j, _| {
+            let s = drives.scaling(j);
+            s.torque_nm(s.torque_permille(tau[j]).unwrap())
+        });
+        let rad_per_count = drives.scaling(0).rad_per_count();
+        for k in 0..400 {
+            let fb = drives.cycle(Some(&tau), Goal::Enable).await.unwrap();
+            assert!(fb.all_enabled(), "cycle {k}: {:?}", fb.states);
+            // The reply of cycle k carries the state before its torque: the reference after k
+            // steps, measured in counts.
+            for j in 0..3 {
+                let err = (fb.q[j] - reference.state().q[j]).abs();
+                assert!(
+                    err <= rad_per_count,
+                    "cycle {k} joint {j}: bus {} vs model {} ({err} rad)",
+                    fb.q[j],
+                    reference.state().q[j]
+                );
+            }
+            if k > 0 {
+                for j in 0..3 {
+                    assert!((fb.tau[j] - quantised[j]).abs() < 1e-9, "torque actual");
+                }
+            }
+            reference.step(&quantised).unwrap();
+            // Same torque, same model, same state: the emulated plant is the reference, exactly.
+            let emulated = *segment.lock().unwrap().plant().state();
+            assert_eq!(emulated, *reference.state(), "cycle {k}");
+        }
+        let moved = (reference.state().q - start.q).amax();
+        assert!(moved > 1e-3, "the torque moved the robot ({moved} rad)");
+
+        // A quick stop takes the drives out of operation and the brakes hold the arms.
+        for _ in 0..3 {
+            fb = drives.cycle(Some(&tau), Goal::QuickStop).await.unwrap();
+        }
+        assert_eq!(fb.enabled, 0);
+        let held = *segment.lock().unwrap().plant().state();
+        for _ in 0..10 {
+            drives.cycle(Some(&tau), Goal::QuickStop).await.unwrap();
+        }
+        assert_eq!(segment.lock().unwrap().plant().state().q, held.q);
+    });
+}
