@@ -6,6 +6,7 @@ mod doctor;
 mod export;
 mod install;
 mod model;
+mod plot;
 mod reproduce;
 mod reset;
 mod run;
@@ -42,6 +43,9 @@ enum Command {
     Run(run::RunArgs),
     /// Write the messages of an MCAP log (delta-logger's) as one CSV file per channel.
     Export(export::ExportArgs),
+    /// Draw PNG figures of an MCAP log (delta-logger's): tracking, error, torque, sliding
+    /// variable and adaptive estimates, controller timing histograms.
+    Plot(plot::PlotArgs),
     /// Replace the running planner with a successor that continues its stream (no hold cycle).
     SwapPlanner(swap::SwapArgs),
     /// The cell's processes, services, controller mode, planner and faults.
@@ -75,6 +79,7 @@ fn main() -> ExitCode {
         Command::Reproduce(a) => reproduce::run(&config_path, &a),
         Command::Run(a) => run::run(&config_path, &a),
         Command::Export(a) => export::run(&a),
+        Command::Plot(a) => plot::run(&a),
         Command::SwapPlanner(a) => swap::run(&config_path, &a),
         Command::Status(a) => status::run(&config_path, &a),
         Command::Reset(a) => reset::run(&config_path, &a),

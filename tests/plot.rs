@@ -1,0 +1,143 @@
+//! `deltactl plot` on a real logged cell: a 2 s lockstep run logged to MCAP, plotted; every PNG
+//! exists, decodes, has the figure size and is not blank. Bad inputs are refused with the file's
+//! name.
+
+use delta_integration_tests::{Sandbox, bin_dir};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// The figures `deltactl plot` writes.
+const FIGURES: [&str; 4] = ["joints.png", "torque.png", "sliding.png", "timing.png"];
+const SIZE: (u32, u32) = (1600, 1200);
+
+fn deltactl(args: &[&std::ffi::OsStr]) -> Output {
+    Command::new(bin_dir().join("deltactl"))
+        .args(args)
+        .env("DELTA_RT_BIN_DIR", bin_dir())
+        .output()
+        .expect("deltactl runs")
+}
+
+/// Decodes `file`: (width, height, distinct colours among a sample of pixels, share of
+/// non-white pixels).
+fn decode(file: &Path) -> (u32, u32, usize, f64) {
+    let f = std::fs::File::open(file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+    let mut decoder = png::Decoder::new(std::io::BufReader::new(f));
+    decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
+    let mut reader = decoder
+        .read_info()
+        .unwrap_or_else(|e| panic!("{} is not a PNG: {e}", file.display()));
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader
+        .next_frame(&mut buf)
+        .unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+    let channels = info.color_type.samples();
+    let pixels = &buf[..info.buffer_size()];
+    let mut colours = std::collections::BTreeSet::new();
+    let mut ink = 0usize;
+    let n = (info.width * info.height) as usize;
+    for p in pixels.chunks(channels).take(n) {
+        let rgb = [p[0], p[channels.min(2) - 1], p[channels.min(3) - 1]];
+        if rgb != [255, 255, 255] {
+            ink += 1;
+        }
+        colours.insert(rgb);
+    }
+    (
+        info.width,
+        info.height,
+        colours.len(),
+        ink as f64 / n as f64,
+    )
+}
+
+#[test]
+fn a_logged_lockstep_run_is_plotted() {
+    let sandbox = Sandbox::new("plot");
+    let run = sandbox.deltactl_run(&["--clock", "lockstep", "--duration", "2", "--json"]);
+    assert!(
+        run.status.success(),
+        "deltactl run failed: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&run.stdout).expect("one JSON object");
+    let file = PathBuf::from(
+        report["log_files"][0]
+            .as_str()
+            .unwrap_or_else(|| panic!("no log file: {report}")),
+    );
+    let out = sandbox.out.join("plots");
+    let plot = deltactl(&[
+        "plot".as_ref(),
+        file.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]);
+    assert!(
+        plot.status.success(),
+        "deltactl plot failed: {}",
+        String::from_utf8_lossy(&plot.stderr)
+    );
+    let printed = String::from_utf8_lossy(&plot.stdout);
+    for name in FIGURES {
+        let png = out.join(name);
+        assert!(printed.contains(&png.display().to_string()), "{printed}");
+        let (w, h, colours, ink) = decode(&png);
+        assert_eq!((w, h), SIZE, "{name}");
+        // Axes, text and at least one coloured series: many colours (anti-aliased text and
+        // lines), and a fair share of ink, but not a filled image.
+        assert!(colours > 20, "{name}: {colours} colours: blank?");
+        assert!(
+            (0.01..0.9).contains(&ink),
+            "{name}: {:.1} % ink",
+            ink * 100.0
+        );
+    }
+}
+
+#[test]
+fn bad_files_are_refused_by_name() {
+    let sandbox = Sandbox::new("plot-bad");
+    let missing = sandbox.out.join("missing.mcap");
+    let out = deltactl(&["plot".as_ref(), missing.as_os_str()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("missing.mcap"), "{err}");
+
+    let corrupt = sandbox.out.join("corrupt.mcap");
+    std::fs::write(&corrupt, b"not an mcap file at all").unwrap();
+    let out = deltactl(&["plot".as_ref(), corrupt.as_os_str()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("corrupt.mcap") && err.contains("not an MCAP file"),
+        "{err}"
+    );
+
+    // A valid MCAP file without the cell's channels.
+    let foreign = sandbox.out.join("foreign.mcap");
+    {
+        let f = std::fs::File::create(&foreign).unwrap();
+        let mut w = mcap::WriteOptions::new()
+            .create(std::io::BufWriter::new(f))
+            .unwrap();
+        let ch = w
+            .add_channel(0, "/camera", "json", &Default::default())
+            .unwrap();
+        let header = mcap::records::MessageHeader {
+            channel_id: ch,
+            sequence: 0,
+            log_time: 1,
+            publish_time: 1,
+        };
+        w.write_to_known_channel(&header, b"{}").unwrap();
+        w.finish().unwrap();
+    }
+    let out = deltactl(&["plot".as_ref(), foreign.as_os_str()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("foreign.mcap") && err.contains("ctrl/status"),
+        "{err}"
+    );
+}

@@ -1,0 +1,854 @@
+//! `deltactl plot FILE.mcap [--out DIR]`: PNG figures of a `delta-logger` MCAP file.
+//!
+//! Reads the file linearly (like `deltactl export`, so a file whose logger was killed is read up to
+//! its last complete chunk) and draws:
+//!
+//! * `joints.png`: per joint the measured angle q (`io/state`) over the reference q_d
+//!   (`ctrl/status` `reference.q`), and the tracking error e = q_d − q (`ctrl/status` `error`);
+//! * `torque.png`: per joint the commanded torque (`ctrl/torque` `tau`);
+//! * `sliding.png`: per joint the law's sliding variable, and the adaptive estimates B̂0 and B̂1
+//!   (`ctrl/status`; zero for the laws without them);
+//! * `timing.png`: histograms of the controller's wake latency and compute time, and of its slack
+//!   (`ctrl/status`), with the deadline misses in the caption.
+//!
+//! Time on the x axes is the cycle times the bus period (`io/status` `bus_period_ns`; the sample
+//! stamps when the file has no I/O status), so a lockstep run is drawn on the simulated time
+//! axis it computed, not on the wall time it happened to take. Only the first producer epoch of
+//! each channel is drawn (a restarted process starts its cycles anew); the others are counted and
+//! reported. Long signals are reduced to a min/max envelope per horizontal pixel bucket, which
+//! keeps every extreme.
+
+use anyhow::{Context, Result, anyhow, bail};
+use clap::Args;
+use mcap::sans_io::LinearReaderOptions;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::OnceLock;
+
+const FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+const FONT: &str = "sans-serif";
+
+/// Size of every figure [px].
+pub const FIGURE_SIZE: (u32, u32) = (1600, 1200);
+/// The figures `plot` writes, in this order.
+pub const FIGURES: [&str; 4] = ["joints.png", "torque.png", "sliding.png", "timing.png"];
+/// Bins of each timing histogram.
+const HISTOGRAM_BINS: usize = 60;
+
+#[derive(Args, Debug)]
+pub struct PlotArgs {
+    /// The MCAP file written by delta-logger (finalised, or cut short by a crash).
+    file: PathBuf,
+    /// Directory for the PNG files (created if missing; default: the file's directory).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+}
+
+pub fn run(args: &PlotArgs) -> Result<ExitCode> {
+    let out = match &args.out {
+        Some(d) => d.clone(),
+        None => args
+            .file
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .map_or_else(|| PathBuf::from("."), Path::to_path_buf),
+    };
+    let report = plot(&args.file, &out)?;
+    for f in &report.figures {
+        println!("{}", f.display());
+    }
+    for (topic, n) in &report.other_epochs {
+        eprintln!(
+            "deltactl plot: {topic}: {n} messages of a later producer epoch (a restarted process) \
+             not drawn"
+        );
+    }
+    if let Some(why) = &report.truncated {
+        eprintln!(
+            "deltactl plot: {} is not finalised ({why}): plotted up to its last complete chunk",
+            args.file.display()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// What one `plot` wrote.
+#[derive(Debug)]
+pub struct PlotReport {
+    pub figures: Vec<PathBuf>,
+    /// Per topic, messages of producer epochs other than the first (not drawn).
+    pub other_epochs: BTreeMap<String, u64>,
+    /// Why the file ended early (no footer), if it did.
+    pub truncated: Option<String>,
+}
+
+/// The signals the figures need, read from one file.
+#[derive(Debug, Default)]
+struct Log {
+    /// `ctrl/status`: cycle, stamp, reference q, error, sliding, b0, b1, wake, compute, slack.
+    status: Vec<StatusRow>,
+    /// `io/state`: cycle, stamp, q.
+    state: Vec<(u64, u64, [f64; 3])>,
+    /// `ctrl/torque`: cycle, stamp, tau.
+    torque: Vec<(u64, u64, [f64; 3])>,
+    bus_period_ns: Option<u64>,
+    deadline_misses: u64,
+    law: Option<String>,
+    cell: Option<String>,
+    epochs: BTreeMap<String, String>,
+    other_epochs: BTreeMap<String, u64>,
+    truncated: Option<String>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct StatusRow {
+    cycle: u64,
+    stamp_ns: u64,
+    q_d: [f64; 3],
+    error: [f64; 3],
+    sliding: [f64; 3],
+    b0: f64,
+    b1: f64,
+    wake_ns: u64,
+    compute_ns: u64,
+    slack_ns: i64,
+    /// Whether the controller was tracking a reference (not `Starting`, whose reference is zero).
+    referenced: bool,
+}
+
+/// Which logged service a topic `/delta/<cell>/<leaf>` is.
+fn leaf_of(topic: &str) -> Option<(&str, &str)> {
+    let rest = topic.strip_prefix("/delta/")?;
+    let (cell, leaf) = rest.split_once('/')?;
+    Some((cell, leaf))
+}
+
+fn joints3(v: &Value, what: &str) -> Result<[f64; 3]> {
+    let a = v
+        .as_array()
+        .filter(|a| a.len() == 3)
+        .ok_or_else(|| anyhow!("{what} is not an array of three numbers"))?;
+    let mut out = [f64::NAN; 3];
+    for (o, x) in out.iter_mut().zip(a) {
+        // null: a non-finite value (only in a sample that failed validation).
+        *o = x.as_f64().unwrap_or(f64::NAN);
+    }
+    Ok(out)
+}
+
+fn field_u64(v: &Value, key: &str) -> Result<u64> {
+    v[key]
+        .as_u64()
+        .ok_or_else(|| anyhow!("{key} is not an unsigned integer"))
+}
+
+fn field_f64(v: &Value, key: &str) -> f64 {
+    v[key].as_f64().unwrap_or(f64::NAN)
+}
+
+/// Reads the channels the figures need.
+fn read(file: &Path) -> Result<Log> {
+    let mut input =
+        std::fs::File::open(file).with_context(|| format!("opening {}", file.display()))?;
+    {
+        use std::io::{Read, Seek};
+        let mut magic = [0u8; 8];
+        let n = input.read(&mut magic).unwrap_or(0);
+        if n < magic.len() || magic[..] != *mcap::MAGIC {
+            bail!(
+                "{} is not an MCAP file (it does not start with the MCAP magic bytes)",
+                file.display()
+            );
+        }
+        input
+            .rewind()
+            .with_context(|| format!("reading {}", file.display()))?;
+    }
+    let reader = mcap::io::MessageReader::new_with_options(
+        std::io::BufReader::new(input),
+        LinearReaderOptions::default().with_skip_end_magic(true),
+    );
+    let mut log = Log::default();
+    for message in reader {
+        let message = match message {
+            Ok(m) => m,
+            Err(e) => {
+                log.truncated = Some(e.to_string());
+                break;
+            }
+        };
+        let ch = &message.channel;
+        let Some((cell, leaf)) = leaf_of(&ch.topic) else {
+            continue;
+        };
+        if !matches!(
+            leaf,
+            "ctrl/status" | "io/state" | "ctrl/torque" | "io/status"
+        ) || ch.message_encoding != "json"
+        {
+            continue;
+        }
+        if log.cell.as_deref().is_some_and(|c| c != cell) {
+            // A file holds one cell; a foreign topic is not drawn.
+            continue;
+        }
+        let context = || {
+            format!(
+                "{}: {} message {} (log time {})",
+                file.display(),
+                ch.topic,
+                message.sequence,
+                message.log_time
+            )
+        };
+        let v: Value = serde_json::from_slice(&message.data)
+            .with_context(|| format!("{} is not valid JSON", context()))?;
+        let header = &v["header"];
+        let epoch = header["epoch"].as_str().unwrap_or("").to_string();
+        match log.epochs.get(leaf) {
+            None => {
+                log.epochs.insert(leaf.to_string(), epoch);
+            }
+            Some(first) if *first != epoch => {
+                *log.other_epochs.entry(ch.topic.clone()).or_default() += 1;
+                continue;
+            }
+            Some(_) => {}
+        }
+        log.cell.get_or_insert_with(|| cell.to_string());
+        let mut decode = || -> Result<()> {
+            let cycle = field_u64(header, "cycle")?;
+            let stamp = field_u64(header, "stamp_ns")?;
+            match leaf {
+                "ctrl/status" => {
+                    log.status.push(StatusRow {
+                        cycle,
+                        stamp_ns: stamp,
+                        q_d: joints3(&v["reference"]["q"], "reference.q")?,
+                        error: joints3(&v["error"], "error")?,
+                        sliding: joints3(&v["sliding"], "sliding")?,
+                        b0: field_f64(&v, "b0"),
+                        b1: field_f64(&v, "b1"),
+                        wake_ns: field_u64(&v, "wake_latency_ns")?,
+                        compute_ns: field_u64(&v, "compute_ns")?,
+                        slack_ns: v["slack_ns"]
+                            .as_i64()
+                            .ok_or_else(|| anyhow!("slack_ns is not an integer"))?,
+                        referenced: v["mode"].as_str() != Some("Starting"),
+                    });
+                    log.deadline_misses =
+                        log.deadline_misses.max(field_u64(&v, "deadline_misses")?);
+                    if log.law.is_none() {
+                        log.law = v["law"].as_str().map(str::to_string);
+                    }
+                }
+                "io/state" => log.state.push((cycle, stamp, joints3(&v["q"], "q")?)),
+                "ctrl/torque" => log.torque.push((cycle, stamp, joints3(&v["tau"], "tau")?)),
+                _ => {
+                    if log.bus_period_ns.is_none() {
+                        log.bus_period_ns = v["bus_period_ns"].as_u64().filter(|&p| p > 0);
+                    }
+                }
+            }
+            Ok(())
+        };
+        decode().with_context(context)?;
+    }
+    Ok(log)
+}
+
+/// Reads `file` and writes the figures into `out`.
+pub fn plot(file: &Path, out: &Path) -> Result<PlotReport> {
+    let log = read(file)?;
+    let mut missing = Vec::new();
+    if log.status.is_empty() {
+        missing.push("ctrl/status (reference, error, sliding variable, estimates, timing)");
+    }
+    if log.state.is_empty() {
+        missing.push("io/state (measured joint angles)");
+    }
+    if log.torque.is_empty() {
+        missing.push("ctrl/torque (commanded torque)");
+    }
+    if !missing.is_empty() {
+        bail!(
+            "{} has no messages on {}: is it a delta-logger file of a cell that ran?",
+            file.display(),
+            missing.join(", ")
+        );
+    }
+    register_font()?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let clock = Clock::of(&log);
+    let title = format!(
+        "{} — cell {}, {}",
+        file.file_name()
+            .map_or_else(String::new, |n| n.to_string_lossy().into_owned()),
+        log.cell.as_deref().unwrap_or("?"),
+        log.law.as_deref().unwrap_or("unknown law"),
+    );
+    let mut figures = Vec::new();
+    for name in FIGURES {
+        let path = out.join(name);
+        let drawn = match name {
+            "joints.png" => joints(&path, &title, &log, &clock),
+            "torque.png" => torque(&path, &title, &log, &clock),
+            "sliding.png" => sliding(&path, &title, &log, &clock),
+            _ => timing(&path, &title, &log),
+        };
+        drawn.with_context(|| format!("drawing {}", path.display()))?;
+        figures.push(path);
+    }
+    Ok(PlotReport {
+        figures,
+        other_epochs: log.other_epochs,
+        truncated: log.truncated,
+    })
+}
+
+/// Cycle (or stamp) to seconds since the start of the file.
+struct Clock {
+    period_s: Option<f64>,
+    first_cycle: u64,
+    first_stamp: u64,
+    x_desc: &'static str,
+}
+
+impl Clock {
+    fn of(log: &Log) -> Clock {
+        let first_cycle = log
+            .status
+            .iter()
+            .map(|r| r.cycle)
+            .chain(log.state.iter().map(|s| s.0))
+            .chain(log.torque.iter().map(|s| s.0))
+            .min()
+            .unwrap_or(0);
+        let first_stamp = log
+            .status
+            .iter()
+            .map(|r| r.stamp_ns)
+            .chain(log.state.iter().map(|s| s.1))
+            .chain(log.torque.iter().map(|s| s.1))
+            .min()
+            .unwrap_or(0);
+        let period_s = log.bus_period_ns.map(|p| p as f64 * 1e-9);
+        Clock {
+            period_s,
+            first_cycle,
+            first_stamp,
+            x_desc: if period_s.is_some() {
+                "t = cycle × bus period [s]"
+            } else {
+                "t (sample stamps) [s]"
+            },
+        }
+    }
+
+    fn t(&self, cycle: u64, stamp_ns: u64) -> f64 {
+        match self.period_s {
+            Some(p) => cycle.saturating_sub(self.first_cycle) as f64 * p,
+            None => stamp_ns.saturating_sub(self.first_stamp) as f64 * 1e-9,
+        }
+    }
+}
+
+fn register_font() -> Result<()> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| {
+        plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES).is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(anyhow!(
+            "the font compiled in from assets/DejaVuSans.ttf is not a valid TrueType font"
+        ))
+    }
+}
+
+const JOINT_COLORS: [RGBColor; 3] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+];
+const REFERENCE: RGBColor = RGBColor(120, 120, 120);
+const ESTIMATE: RGBColor = RGBColor(214, 39, 40);
+type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+
+/// One polyline of a panel.
+struct Line {
+    label: String,
+    color: RGBColor,
+    points: Vec<(f64, f64)>,
+    /// Stroke width [px].
+    width: u32,
+}
+
+/// The points (x, y) sorted by x, reduced to the first minimum and maximum of each of `buckets`
+/// equal slices when there are more than 2·`buckets` of them; non-finite values are dropped.
+fn envelope(mut points: Vec<(f64, f64)>, buckets: usize) -> Vec<(f64, f64)> {
+    points.retain(|(x, y)| x.is_finite() && y.is_finite());
+    points.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let n = points.len();
+    if n <= 2 * buckets.max(1) {
+        return points;
+    }
+    let mut out = Vec::with_capacity(2 * buckets);
+    for b in 0..buckets {
+        let slice = &points[b * n / buckets..(b + 1) * n / buckets];
+        if slice.is_empty() {
+            continue;
+        }
+        let (mut lo, mut hi) = (0, 0);
+        for (i, p) in slice.iter().enumerate() {
+            if p.1 < slice[lo].1 {
+                lo = i;
+            }
+            if p.1 > slice[hi].1 {
+                hi = i;
+            }
+        }
+        let (a, b) = if lo <= hi { (lo, hi) } else { (hi, lo) };
+        out.push(slice[a]);
+        if b != a {
+            out.push(slice[b]);
+        }
+    }
+    out
+}
+
+fn range_of(values: impl Iterator<Item = f64>) -> Range<f64> {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return -1.0..1.0;
+    }
+    let span = hi - lo;
+    let pad = if span > 0.0 {
+        0.05 * span
+    } else {
+        (0.05 * lo.abs()).max(1e-9)
+    };
+    (lo - pad)..(hi + pad)
+}
+
+/// Tick labels for an axis over `range`: values within a millionth of the span of zero are 0.
+fn ticker(range: &Range<f64>) -> impl Fn(&f64) -> String + use<> {
+    let span = (range.end - range.start).abs();
+    move |v: &f64| {
+        if v.abs() < span * 1e-6 {
+            "0".into()
+        } else {
+            tick(v)
+        }
+    }
+}
+
+fn tick(v: &f64) -> String {
+    let a = v.abs();
+    if a == 0.0 {
+        "0".into()
+    } else if !(1e-3..1e4).contains(&a) {
+        format!("{v:.2e}")
+    } else if a >= 100.0 {
+        format!("{v:.0}")
+    } else {
+        let digits = if a >= 1.0 { 2 } else { 4 };
+        let text = format!("{v:.digits$}");
+        text.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}
+
+/// A line chart of `lines` over `x` on `area`.
+fn panel(area: &Area, caption: &str, x_desc: &str, y_desc: &str, lines: &[Line]) -> Result<()> {
+    let (w, _) = area.dim_in_pixel();
+    let lines: Vec<Line> = lines
+        .iter()
+        .map(|l| Line {
+            label: l.label.clone(),
+            color: l.color,
+            width: l.width,
+            points: envelope(l.points.clone(), (w as usize).max(50)),
+        })
+        .collect();
+    let x = range_of(lines.iter().flat_map(|l| l.points.iter().map(|p| p.0)));
+    let y = range_of(lines.iter().flat_map(|l| l.points.iter().map(|p| p.1)));
+    let (x_fmt, y_fmt) = (ticker(&x), ticker(&y));
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, (FONT, 18))
+        .margin(8)
+        .margin_right(16)
+        .x_label_area_size(40)
+        .y_label_area_size(80)
+        .build_cartesian_2d(x, y)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .x_label_formatter(&x_fmt)
+        .y_label_formatter(&y_fmt)
+        .x_labels(8)
+        .y_labels(6)
+        .label_style((FONT, 13))
+        .axis_desc_style((FONT, 14))
+        .light_line_style(RGBColor(238, 238, 238))
+        .bold_line_style(RGBColor(215, 215, 215))
+        .draw()?;
+    for line in &lines {
+        let color = line.color;
+        let style = color.stroke_width(line.width);
+        chart
+            .draw_series(LineSeries::new(line.points.iter().copied(), style))?
+            .label(line.label.as_str())
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3))
+            });
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(160, 160, 160))
+        .label_font((FONT, 13))
+        .draw()?;
+    Ok(())
+}
+
+fn root<'a>(file: &'a Path, title: &str, what: &str) -> Result<Area<'a>> {
+    let root = BitMapBackend::new(file, FIGURE_SIZE).into_drawing_area();
+    root.fill(&WHITE)?;
+    Ok(root
+        .margin(8, 4, 4, 4)
+        .titled(&format!("{what} — {title}"), (FONT, 22))?)
+}
+
+fn joints(file: &Path, title: &str, log: &Log, clock: &Clock) -> Result<()> {
+    let root = root(file, title, "Joint tracking and error")?;
+    let areas = root.split_evenly((3, 2));
+    for j in 0..3 {
+        let q: Vec<(f64, f64)> = log
+            .state
+            .iter()
+            .map(|&(k, s, q)| (clock.t(k, s), q[j]))
+            .collect();
+        let q_d: Vec<(f64, f64)> = log
+            .status
+            .iter()
+            .filter(|r| r.referenced)
+            .map(|r| (clock.t(r.cycle, r.stamp_ns), r.q_d[j]))
+            .collect();
+        panel(
+            &areas[2 * j],
+            &format!("joint {}: q and q_d", j + 1),
+            clock.x_desc,
+            "angle [rad]",
+            &[
+                Line {
+                    label: "q_d (reference)".into(),
+                    color: REFERENCE,
+                    width: 3,
+                    points: q_d,
+                },
+                Line {
+                    label: "q (measured)".into(),
+                    color: JOINT_COLORS[j],
+                    width: 1,
+                    points: q,
+                },
+            ],
+        )?;
+        let e: Vec<(f64, f64)> = log
+            .status
+            .iter()
+            .filter(|r| r.referenced)
+            .map(|r| (clock.t(r.cycle, r.stamp_ns), r.error[j]))
+            .collect();
+        panel(
+            &areas[2 * j + 1],
+            &format!("joint {}: error e = q_d − q", j + 1),
+            clock.x_desc,
+            "error [rad]",
+            &[Line {
+                label: format!("e{}", j + 1),
+                color: JOINT_COLORS[j],
+                width: 1,
+                points: e,
+            }],
+        )?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+fn torque(file: &Path, title: &str, log: &Log, clock: &Clock) -> Result<()> {
+    let root = root(file, title, "Commanded torque")?;
+    let areas = root.split_evenly((3, 1));
+    for (j, area) in areas.iter().enumerate() {
+        let tau: Vec<(f64, f64)> = log
+            .torque
+            .iter()
+            .map(|&(k, s, t)| (clock.t(k, s), t[j]))
+            .collect();
+        panel(
+            area,
+            &format!("joint {}: torque τ", j + 1),
+            clock.x_desc,
+            "torque [N m]",
+            &[Line {
+                label: format!("τ{}", j + 1),
+                color: JOINT_COLORS[j],
+                width: 1,
+                points: tau,
+            }],
+        )?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+fn sliding(file: &Path, title: &str, log: &Log, clock: &Clock) -> Result<()> {
+    let root = root(file, title, "Sliding variable and adaptive estimates")?;
+    let (top, bottom) = root.split_vertically(FIGURE_SIZE.1 * 3 / 5);
+    let s: Vec<Line> = (0..3)
+        .map(|j| Line {
+            label: format!("s{}", j + 1),
+            color: JOINT_COLORS[j],
+            width: 1,
+            points: log
+                .status
+                .iter()
+                .map(|r| (clock.t(r.cycle, r.stamp_ns), r.sliding[j]))
+                .collect(),
+        })
+        .collect();
+    panel(
+        &top,
+        "sliding variable s (zero for PID and FOPID)",
+        clock.x_desc,
+        "s",
+        &s,
+    )?;
+    let halves = bottom.split_evenly((1, 2));
+    for (area, (name, unit, get)) in halves.iter().zip([
+        (
+            "B̂0",
+            "B̂0 [N m]",
+            (|r: &StatusRow| r.b0) as fn(&StatusRow) -> f64,
+        ),
+        ("B̂1", "B̂1", |r: &StatusRow| r.b1),
+    ]) {
+        panel(
+            area,
+            &format!("adaptive estimate {name} (ABF-NTSMC; zero otherwise)"),
+            clock.x_desc,
+            unit,
+            &[Line {
+                label: name.into(),
+                color: ESTIMATE,
+                width: 1,
+                points: log
+                    .status
+                    .iter()
+                    .map(|r| (clock.t(r.cycle, r.stamp_ns), get(r)))
+                    .collect(),
+            }],
+        )?;
+    }
+    root.present()?;
+    Ok(())
+}
+
+/// Counts of `values` in `bins` equal bins over their range: (bin start, bin end, count).
+fn histogram(values: &[f64], bins: usize) -> Vec<(f64, f64, u64)> {
+    let finite: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
+    let Some(lo) = finite.iter().copied().reduce(f64::min) else {
+        return Vec::new();
+    };
+    let hi = finite.iter().copied().fold(lo, f64::max);
+    let width = if hi > lo {
+        (hi - lo) / bins as f64
+    } else {
+        1.0
+    };
+    let mut counts = vec![0u64; bins];
+    for v in finite {
+        let i = (((v - lo) / width) as usize).min(bins - 1);
+        counts[i] += 1;
+    }
+    counts
+        .into_iter()
+        .enumerate()
+        .map(|(i, c)| (lo + i as f64 * width, lo + (i + 1) as f64 * width, c))
+        .collect()
+}
+
+/// p-quantile (0..=1) of `values`.
+fn quantile(values: &[f64], p: f64) -> f64 {
+    let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let i = ((v.len() - 1) as f64 * p).round() as usize;
+    v[i.min(v.len() - 1)]
+}
+
+fn histogram_panel(area: &Area, caption: &str, x_desc: &str, values: &[f64]) -> Result<()> {
+    let bins = histogram(values, HISTOGRAM_BINS);
+    let x = match (bins.first(), bins.last()) {
+        (Some(a), Some(b)) => a.0..b.1,
+        _ => 0.0..1.0,
+    };
+    let top = bins.iter().map(|b| b.2).max().unwrap_or(1).max(1);
+    let caption = format!(
+        "{caption}: p50 {} p99 {} max {} ({} cycles)",
+        tick(&quantile(values, 0.5)),
+        tick(&quantile(values, 0.99)),
+        tick(&quantile(values, 1.0)),
+        values.len()
+    );
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, (FONT, 18))
+        .margin(8)
+        .margin_right(16)
+        .x_label_area_size(40)
+        .y_label_area_size(80)
+        .build_cartesian_2d(x, (0.5f64..(top as f64) * 2.0).log_scale())?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc("cycles (log)")
+        .x_label_formatter(&tick)
+        .y_label_formatter(&|v| format!("{v:.0}"))
+        .x_labels(10)
+        .label_style((FONT, 13))
+        .axis_desc_style((FONT, 14))
+        .light_line_style(RGBColor(238, 238, 238))
+        .bold_line_style(RGBColor(215, 215, 215))
+        .draw()?;
+    chart.draw_series(
+        bins.iter()
+            .filter(|b| b.2 > 0)
+            .map(|&(a, b, c)| Rectangle::new([(a, 0.5), (b, c as f64)], JOINT_COLORS[0].filled())),
+    )?;
+    Ok(())
+}
+
+fn timing(file: &Path, title: &str, log: &Log) -> Result<()> {
+    let root = root(
+        file,
+        title,
+        &format!(
+            "Controller cycle timing ({} deadline misses)",
+            log.deadline_misses
+        ),
+    )?;
+    let areas = root.split_evenly((3, 1));
+    let us = |f: fn(&StatusRow) -> f64| -> Vec<f64> { log.status.iter().map(f).collect() };
+    histogram_panel(
+        &areas[0],
+        "wake latency",
+        "wake latency [µs]",
+        &us(|r| r.wake_ns as f64 / 1e3),
+    )?;
+    histogram_panel(
+        &areas[1],
+        "compute time",
+        "compute time [µs]",
+        &us(|r| r.compute_ns as f64 / 1e3),
+    )?;
+    histogram_panel(
+        &areas[2],
+        "slack before the deadline (negative: a miss)",
+        "slack [µs]",
+        &us(|r| r.slack_ns as f64 / 1e3),
+    )?;
+    root.present()?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tmp(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("deltactl-plot-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    #[test]
+    fn envelope_keeps_extremes_and_drops_non_finite() {
+        let pts: Vec<(f64, f64)> = (0..1000)
+            .map(|i| (i as f64, if i == 501 { 9.0 } else { (i % 7) as f64 }))
+            .chain([(1000.0, f64::NAN)])
+            .collect();
+        let e = envelope(pts, 10);
+        assert!(e.len() <= 20);
+        assert!(e.iter().any(|p| p.1 == 9.0));
+        assert!(e.iter().all(|p| p.1.is_finite()));
+        assert!(e.windows(2).all(|w| w[0].0 <= w[1].0));
+    }
+
+    #[test]
+    fn histogram_counts_everything() {
+        let v: Vec<f64> = (0..100).map(f64::from).collect();
+        let h = histogram(&v, 10);
+        assert_eq!(h.len(), 10);
+        assert_eq!(h.iter().map(|b| b.2).sum::<u64>(), 100);
+        assert_eq!(
+            histogram(&[3.0, 3.0], 5).iter().map(|b| b.2).sum::<u64>(),
+            2
+        );
+        assert!(histogram(&[], 5).is_empty());
+        assert_eq!(quantile(&v, 0.5), 50.0);
+    }
+
+    #[test]
+    fn missing_and_foreign_files_are_named() {
+        let d = tmp("bad");
+        let e = plot(&d.join("nope.mcap"), &d).unwrap_err();
+        assert!(format!("{e:#}").contains("nope.mcap"), "{e:#}");
+        let text = d.join("x.mcap");
+        std::fs::write(&text, "cycle,tau\n").unwrap();
+        let e = plot(&text, &d).unwrap_err().to_string();
+        assert!(
+            e.contains("x.mcap") && e.contains("not an MCAP file"),
+            "{e}"
+        );
+        // An MCAP file without the cell's channels.
+        let empty = d.join("empty.mcap");
+        let f = std::fs::File::create(&empty).unwrap();
+        let mut w = mcap::WriteOptions::new()
+            .create(std::io::BufWriter::new(f))
+            .unwrap();
+        let ch = w
+            .add_channel(0, "/other", "json", &BTreeMap::new())
+            .unwrap();
+        let header = mcap::records::MessageHeader {
+            channel_id: ch,
+            sequence: 0,
+            log_time: 1,
+            publish_time: 1,
+        };
+        w.write_to_known_channel(&header, b"{}").unwrap();
+        w.finish().unwrap();
+        drop(w);
+        let e = plot(&empty, &d).unwrap_err().to_string();
+        assert!(
+            e.contains("empty.mcap") && e.contains("ctrl/status") && e.contains("io/state"),
+            "{e}"
+        );
+        let _ = std::fs::remove_dir_all(&d);
+    }
+}
