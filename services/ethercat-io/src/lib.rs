@@ -3,5 +3,6 @@
 
 pub mod bus;
 pub mod cia402;
+pub mod engine;
 pub mod pdo;
 pub mod units;

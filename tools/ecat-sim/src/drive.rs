@@ -377,7 +377,12 @@ impl DriveApp {
                 at += n;
             }
         }
+        let before = self.machine.state();
         let state = self.machine.update(self.controlword);
+        if before == State::Fault && state != State::Fault {
+            // Fault reset clears the error code.
+            self.error_code = 0;
+        }
         (state.is_enabled() && self.mode == cia402::MODE_CST)
             .then(|| self.scaling.torque_nm(self.target_torque))
     }

@@ -1,0 +1,304 @@
+//! The I/O cycle policy of `delta-ethercat-io`, apart from IPC and the timer so that it runs
+//! in-process against the emulator in tests: torque intake and the torque watchdog (in I/O
+//! cycles), the drives' goal, the bus cycle and its checks, the latched fault, the operator's
+//! reset, and re-initialisation of a lost segment.
+//!
+//! Fault policy: any bus error (PDU timeout after the configured retries, working counter,
+//! SubDevice out of OP), a drive fault (CiA 402 fault; its error code 0x603F goes into the
+//! fault record's `value`) or the torque watchdog latches the first fault and puts the drives
+//! in the safe state: zero torque and quick stop, on every cycle the bus still answers. After
+//! [`LOST_AFTER_ERRORS`] failed cycles in a row the segment counts as lost: the group is
+//! dropped and initialised anew every `reinit_interval_s` (identity check and PDO mapping
+//! redone: a re-plugged drive has forgotten both). The fault stays latched, and the drives
+//! stay out of operation, until a reset while a controller commands fresh torque.
+//!
+//! A torque is applied only while it is fresh or held within the watchdog time, and only from
+//! this process's epoch (checked by the caller); the cycle allocates nothing.
+
+use crate::bus::{BringUpError, CycleError, Drives, Feedback};
+use crate::cia402::Goal;
+use delta_config::{ETHERCAT_DRIVES, EthercatSection};
+use delta_protocol::{FaultCode, FaultRecord, IoStatus, WatchdogState};
+use ethercrab::MainDevice;
+use std::time::{Duration, Instant};
+
+/// Failed bus cycles in a row after which the segment counts as lost.
+pub const LOST_AFTER_ERRORS: u32 = 3;
+/// Cycles after a reset in which a drive still in fault is given time to take the fault reset
+/// (a drive that enters fault is latched at once; one that stays in fault past this is latched
+/// again).
+pub const FAULT_RESET_GRACE_CYCLES: u32 = 200;
+
+/// The newest torque command the caller received in this cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TorqueIn {
+    /// Header cycle of the command (the state it answers).
+    pub cycle: u64,
+    pub tau: [f64; ETHERCAT_DRIVES],
+}
+
+/// Counters for the summary.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Counters {
+    pub late_torque_cycles: u64,
+    pub watchdog_trips: u64,
+    pub resets_refused: u64,
+    pub resets: u64,
+    pub bus_error_cycles: u64,
+    pub drive_faults: u64,
+    pub segment_lost: u64,
+    pub reinit_attempts: u64,
+    pub reinits: u64,
+}
+
+/// The cycle policy around the drives.
+pub struct Engine<'md> {
+    md: &'md MainDevice<'md>,
+    cfg: EthercatSection,
+    drives: Option<Drives<'md>>,
+    period_s: f64,
+    watchdog_s: f64,
+    torque_limit_nm: f64,
+    held: [f64; ETHERCAT_DRIVES],
+    errors_in_row: u32,
+    next_reinit: Instant,
+    /// The fields of `IoStatus` this policy owns: applied torque cycle, watchdog, fault, cycles
+    /// without torque, bus errors, drives enabled.
+    pub status: IoStatus,
+    pub counters: Counters,
+    last_error: Option<CycleError>,
+    /// Per joint: the drive was in fault in the last cycle.
+    in_fault: [bool; ETHERCAT_DRIVES],
+    /// Cycles since the last reset (saturating).
+    since_reset: u32,
+}
+
+/// What one cycle measured.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Measured {
+    /// The drives answered: the state to publish.
+    State(Feedback),
+    /// No measurement this cycle (bus error, segment lost, re-initialising).
+    Nothing,
+}
+
+impl<'md> Engine<'md> {
+    /// Brings the segment up (a mismatch with `[ethercat]` is an error here, at start).
+    pub async fn start(
+        md: &'md MainDevice<'md>,
+        cfg: &EthercatSection,
+        period_s: f64,
+        watchdog_s: f64,
+        torque_limit_nm: f64,
+        status: IoStatus,
+    ) -> Result<Engine<'md>, BringUpError> {
+        let drives = Drives::bring_up(md, cfg).await?;
+        Ok(Self {
+            md,
+            cfg: cfg.clone(),
+            drives: Some(drives),
+            period_s,
+            watchdog_s,
+            torque_limit_nm,
+            held: [0.0; ETHERCAT_DRIVES],
+            errors_in_row: 0,
+            next_reinit: Instant::now(),
+            status,
+            counters: Counters::default(),
+            last_error: None,
+            in_fault: [false; ETHERCAT_DRIVES],
+            since_reset: u32::MAX,
+        })
+    }
+
+    /// The fault latched, if any.
+    pub fn fault(&self) -> FaultRecord {
+        self.status.fault
+    }
+
+    pub fn is_lost(&self) -> bool {
+        self.drives.is_none()
+    }
+
+    /// The last bus error.
+    pub fn last_error(&self) -> Option<CycleError> {
+        self.last_error
+    }
+
+    fn watchdog(&self) -> WatchdogState {
+        WatchdogState::from_code(self.status.watchdog).unwrap_or(WatchdogState::Tripped)
+    }
+
+    fn latch(&mut self, record: FaultRecord) {
+        if !self.status.fault.is_fault() {
+            self.status.fault = record;
+        }
+        self.held = [0.0; ETHERCAT_DRIVES];
+    }
+
+    /// A cycle while no controller is there yet: the drives are kept out of operation and the
+    /// bus alive (a real ESC's watchdog would drop to SAFE-OP without cycles).
+    pub async fn idle(&mut self) -> Result<(), CycleError> {
+        match self.drives.as_mut() {
+            Some(d) => d.cycle(None, Goal::QuickStop).await.map(|_| ()),
+            None => Ok(()),
+        }
+    }
+
+    /// One I/O cycle k. `newest`: the newest valid torque received since the last cycle (of
+    /// this process's epoch), if any; `reset`: an operator's reset request arrived.
+    pub async fn cycle(&mut self, k: u64, newest: Option<TorqueIn>, reset: bool) -> Measured {
+        // Torque intake, as delta-sim-io: never back to an older command; fresh when computed
+        // from the previous cycle's state.
+        let mut fresh = false;
+        if let Some(t) = newest {
+            let newer = self.status.applied_torque_cycle == u64::MAX
+                || t.cycle > self.status.applied_torque_cycle;
+            if newer && t.cycle < k {
+                self.held = t.tau;
+                self.status.applied_torque_cycle = t.cycle;
+                fresh = t.cycle + 1 == k;
+            }
+        }
+        if fresh {
+            self.status.cycles_without_torque = 0;
+            if self.watchdog() == WatchdogState::Disarmed {
+                self.status.watchdog = WatchdogState::Armed as u8;
+            }
+        } else if k > 0 {
+            self.counters.late_torque_cycles += 1;
+            self.status.cycles_without_torque = self.status.cycles_without_torque.saturating_add(1);
+        }
+        let stale_s = f64::from(self.status.cycles_without_torque) * self.period_s;
+        if self.watchdog() == WatchdogState::Armed && stale_s > self.watchdog_s {
+            self.status.watchdog = WatchdogState::Tripped as u8;
+            self.counters.watchdog_trips += 1;
+            self.latch(FaultRecord::new(
+                FaultCode::TorqueTimeout,
+                k,
+                None,
+                stale_s,
+                self.watchdog_s,
+            ));
+        }
+        if reset {
+            let latched = self.status.fault.is_fault() || self.watchdog() == WatchdogState::Tripped;
+            if latched && fresh && self.drives.is_some() {
+                self.status.fault = FaultRecord::NONE;
+                self.status.watchdog = WatchdogState::Armed as u8;
+                self.counters.resets += 1;
+                self.since_reset = 0;
+                tracing::warn!(cycle = k, "reset: drives released");
+            } else if latched {
+                self.counters.resets_refused += 1;
+                tracing::warn!(
+                    cycle = k,
+                    lost = self.drives.is_none(),
+                    "reset refused: needs a controller commanding fresh torque and a segment that answers"
+                );
+            }
+        }
+
+        let run = !self.status.fault.is_fault() && self.watchdog() == WatchdogState::Armed;
+        let Some(drives) = self.drives.as_mut() else {
+            self.try_reinit(k).await;
+            return Measured::Nothing;
+        };
+        // Saturate at the cell's limit (the drives' own), as the plant of delta-sim-io does.
+        let limit = self.torque_limit_nm;
+        let tau = self.held.map(|t| t.clamp(-limit, limit));
+        let result = if run {
+            drives.cycle(Some(&tau), Goal::Enable).await
+        } else {
+            drives.cycle(None, Goal::QuickStop).await
+        };
+        match result {
+            Ok(fb) => {
+                self.errors_in_row = 0;
+                self.status.drives_enabled = fb.enabled;
+                self.since_reset = self.since_reset.saturating_add(1);
+                let mut new_fault = None;
+                for j in 0..ETHERCAT_DRIVES {
+                    let faulted = fb.states[j].is_some_and(crate::cia402::State::is_fault);
+                    let entered = faulted && !self.in_fault[j];
+                    let stuck = faulted && self.since_reset > FAULT_RESET_GRACE_CYCLES;
+                    if (entered || stuck) && new_fault.is_none() {
+                        new_fault = Some((j, fb.error_codes[j]));
+                    }
+                    self.in_fault[j] = faulted;
+                }
+                if let Some((joint, code)) = new_fault
+                    && !self.status.fault.is_fault()
+                {
+                    self.counters.drive_faults += 1;
+                    tracing::error!(
+                        joint,
+                        code = format_args!("{code:#06x}"),
+                        cycle = k,
+                        "drive fault: safe state"
+                    );
+                    self.latch(FaultRecord::new(
+                        FaultCode::DriveFault,
+                        k,
+                        Some(joint as u8),
+                        f64::from(code),
+                        0.0,
+                    ));
+                }
+                Measured::State(fb)
+            }
+            Err(e) => {
+                self.status.bus_errors += 1;
+                self.status.drives_enabled = 0;
+                self.counters.bus_error_cycles += 1;
+                self.errors_in_row += 1;
+                if !self.status.fault.is_fault() {
+                    tracing::error!(cycle = k, "bus error: {e}; safe state");
+                }
+                self.last_error = Some(e);
+                self.latch(FaultRecord::new(
+                    FaultCode::BusError,
+                    k,
+                    None,
+                    e.value(),
+                    0.0,
+                ));
+                if self.errors_in_row >= LOST_AFTER_ERRORS {
+                    tracing::error!(
+                        cycle = k,
+                        "segment lost; re-initialising every {:.2} s",
+                        self.cfg.reinit_interval_s
+                    );
+                    self.drives = None;
+                    self.counters.segment_lost += 1;
+                    self.next_reinit =
+                        Instant::now() + Duration::from_secs_f64(self.cfg.reinit_interval_s);
+                }
+                Measured::Nothing
+            }
+        }
+    }
+
+    async fn try_reinit(&mut self, k: u64) {
+        if Instant::now() < self.next_reinit {
+            return;
+        }
+        self.counters.reinit_attempts += 1;
+        match Drives::bring_up(self.md, &self.cfg).await {
+            Ok(d) => {
+                tracing::warn!(
+                    cycle = k,
+                    "segment re-initialised (mapping redone); fault stays latched until reset"
+                );
+                self.drives = Some(d);
+                self.errors_in_row = 0;
+                self.counters.reinits += 1;
+            }
+            Err(e) => {
+                tracing::debug!("re-initialisation failed: {e}");
+                self.next_reinit =
+                    Instant::now() + Duration::from_secs_f64(self.cfg.reinit_interval_s);
+            }
+        }
+    }
+}

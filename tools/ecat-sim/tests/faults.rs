@@ -1,0 +1,305 @@
+//! Fault handling of delta-ethercat-io's cycle policy (`Engine`) against the in-process
+//! emulator: a drive fault ends in the safe state with the drive's error code in the fault
+//! record; an unplugged segment gives a timeout, the safe state, and re-initialisation (mapping
+//! redone) once it is plugged in again; a reset with fresh torque releases the drives.
+
+use delta_config::EthercatSection;
+use delta_ecat_sim::Segment;
+use delta_ecat_sim::inprocess::InProcess;
+use delta_ethercat_io::bus::{self, CycleError, Storage};
+use delta_ethercat_io::cia402::State;
+use delta_ethercat_io::engine::{Engine, Measured, TorqueIn};
+use delta_ethercat_io::pdo::INPUT_LEN;
+use delta_protocol::{BackendKind, ClockKind, Epoch, FaultCode, Header, IoStatus, WatchdogState};
+use delta_robot::plant::{Plant, PlantKnobs, PlantState};
+use delta_robot::{DeltaKinematics, Geometry, MassParams, Vector3};
+use ethercrab::MainDevice;
+use futures_lite::future::block_on;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+const PERIOD_S: f64 = 0.0005;
+
+fn config() -> EthercatSection {
+    EthercatSection {
+        // Generous for a loaded VM, short enough for the test.
+        pdu_timeout_s: 0.1,
+        pdu_retries: 1,
+        reinit_interval_s: 0.05,
+        ..EthercatSection::shipped()
+    }
+}
+
+fn segment() -> Arc<Mutex<Segment>> {
+    let q = DeltaKinematics::new(Geometry::RL5)
+        .ik(&Vector3::new(0.0, 0.0, -0.9))
+        .unwrap();
+    let plant = Plant::new(
+        Geometry::RL5,
+        &MassParams::RL5,
+        PlantKnobs::PAPER,
+        100.0,
+        PERIOD_S,
+        PlantState {
+            q,
+            qdot: Vector3::zeros(),
+        },
+    )
+    .unwrap();
+    Arc::new(Mutex::new(
+        Segment::new(&config().drives, plant, PERIOD_S).unwrap(),
+    ))
+}
+
+fn status() -> IoStatus {
+    IoStatus::new(
+        Header::new(0, 0, Epoch::generate()),
+        BackendKind::EtherCat,
+        ClockKind::Realtime,
+        500_000,
+    )
+}
+
+/// A controller stand-in: gravity compensation from the emulated plant's model at the measured
+/// state, answering every state (fresh torque every cycle).
+struct Loop<'e, 'md> {
+    engine: &'e mut Engine<'md>,
+    segment: Arc<Mutex<Segment>>,
+    k: u64,
+    last: Option<[f64; 3]>,
+}
+
+impl Loop<'_, '_> {
+    async fn step(&mut self, reset: bool) -> Measured {
+        let newest = self.last.map(|tau| TorqueIn {
+            cycle: self.k - 1,
+            tau,
+        });
+        let m = self.engine.cycle(self.k, newest, reset).await;
+        self.last = match m {
+            Measured::State(fb) => {
+                let seg = self.segment.lock().unwrap();
+                let q = Vector3::from(fb.q);
+                let g = seg
+                    .plant()
+                    .model()
+                    .terms(&q, &Vector3::zeros())
+                    .unwrap()
+                    .gravity;
+                Some([g[0], g[1], g[2]])
+            }
+            Measured::Nothing => None,
+        };
+        self.k += 1;
+        m
+    }
+
+    /// Steps until all drives are enabled.
+    async fn enable(&mut self) {
+        for _ in 0..50 {
+            if let Measured::State(fb) = self.step(false).await
+                && fb.all_enabled()
+            {
+                return;
+            }
+        }
+        panic!("drives not enabled; fault {:?}", self.engine.fault());
+    }
+}
+
+#[test]
+fn drive_fault_ends_in_the_safe_state_with_the_drive_error_code() {
+    static STORAGE: Storage = Storage::new();
+    let (tx, rx, pdu_loop) = STORAGE.try_split().expect("split once");
+    let cfg = config();
+    let seg = segment();
+    let _sim = InProcess::spawn(tx, rx, Arc::clone(&seg));
+    let md = MainDevice::new(pdu_loop, bus::timeouts(&cfg), bus::maindevice_config(&cfg));
+    block_on(async {
+        let mut engine = Engine::start(&md, &cfg, PERIOD_S, 0.05, 100.0, status())
+            .await
+            .unwrap();
+        let mut lp = Loop {
+            engine: &mut engine,
+            segment: Arc::clone(&seg),
+            k: 0,
+            last: None,
+        };
+        lp.enable().await;
+        assert_eq!(lp.engine.status.watchdog, WatchdogState::Armed as u8);
+        assert!(!seg.lock().unwrap().plant().brakes_engaged());
+
+        seg.lock().unwrap().fault_drive(1, 0x7500).unwrap();
+        let mut fb = None;
+        for _ in 0..5 {
+            if let Measured::State(f) = lp.step(false).await {
+                fb = Some(f);
+            }
+        }
+        let fault = lp.engine.fault();
+        assert_eq!(fault.fault_code(), Some(FaultCode::DriveFault));
+        assert_eq!(fault.joint, 1, "drive at position 1 moves joint 1");
+        assert_eq!(fault.value, f64::from(0x7500u16), "the drive's error code");
+        let fb = fb.unwrap();
+        assert_eq!(fb.enabled, 0, "all drives out of operation");
+        assert_eq!(fb.states[1], Some(State::Fault));
+        assert_eq!(fb.states[0], Some(State::QuickStopActive));
+        assert_eq!(lp.engine.status.drives_enabled, 0);
+        // The safe state: the arms are held, the controller's torque is not applied.
+        let held = seg.lock().unwrap().plant().state().q;
+        for _ in 0..20 {
+            lp.step(false).await;
+        }
+        assert!(seg.lock().unwrap().plant().brakes_engaged());
+        assert_eq!(seg.lock().unwrap().plant().state().q, held);
+        assert_eq!(
+            lp.engine.fault().fault_code(),
+            Some(FaultCode::DriveFault),
+            "latched"
+        );
+
+        // A reset while fresh torque comes resets the drive fault and re-enables.
+        lp.step(true).await;
+        assert!(!lp.engine.fault().is_fault());
+        lp.enable().await;
+        let s = seg.lock().unwrap();
+        assert_eq!(
+            s.esc(1).unwrap().app.error_code(),
+            0,
+            "fault reset clears 0x603F"
+        );
+        assert!(!s.plant().brakes_engaged());
+    });
+}
+
+#[test]
+fn unplugged_segment_times_out_to_the_safe_state_and_is_reinitialised_when_plugged_in() {
+    static STORAGE: Storage = Storage::new();
+    let (tx, rx, pdu_loop) = STORAGE.try_split().expect("split once");
+    let cfg = config();
+    let seg = segment();
+    let _sim = InProcess::spawn(tx, rx, Arc::clone(&seg));
+    let md = MainDevice::new(pdu_loop, bus::timeouts(&cfg), bus::maindevice_config(&cfg));
+    block_on(async {
+        let mut engine = Engine::start(&md, &cfg, PERIOD_S, 0.05, 100.0, status())
+            .await
+            .unwrap();
+        let mut lp = Loop {
+            engine: &mut engine,
+            segment: Arc::clone(&seg),
+            k: 0,
+            last: None,
+        };
+        lp.enable().await;
+
+        seg.lock().unwrap().unplug();
+        let first = lp.step(false).await;
+        assert_eq!(first, Measured::Nothing);
+        assert!(
+            matches!(
+                lp.engine.last_error(),
+                Some(CycleError::Bus(ethercrab::error::Error::Timeout(_)))
+            ),
+            "{:?}",
+            lp.engine.last_error()
+        );
+        let fault = lp.engine.fault();
+        assert_eq!(fault.fault_code(), Some(FaultCode::BusError));
+        assert_eq!(fault.joint, delta_protocol::samples::NO_JOINT);
+        assert_eq!(lp.engine.status.drives_enabled, 0);
+        for _ in 0..2 {
+            lp.step(false).await;
+        }
+        assert!(lp.engine.is_lost(), "lost after 3 failed cycles");
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while lp.engine.counters.reinit_attempts < 2 {
+            assert!(Instant::now() < deadline, "no re-initialisation attempt");
+            lp.step(false).await;
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert_eq!(lp.engine.counters.reinits, 0);
+        // A reset is refused while the segment does not answer.
+        lp.step(true).await;
+        assert!(lp.engine.fault().is_fault());
+
+        seg.lock().unwrap().plug();
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while lp.engine.is_lost() {
+            assert!(Instant::now() < deadline, "not re-initialised");
+            lp.step(false).await;
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert_eq!(lp.engine.counters.reinits, 1);
+        {
+            let s = seg.lock().unwrap();
+            for i in 0..3 {
+                let esc = s.esc(i).unwrap();
+                assert_eq!(esc.al_state(), 8, "drive {i} back in OP");
+                assert_eq!(
+                    esc.app.input_len(),
+                    INPUT_LEN,
+                    "mapping redone after the power cycle"
+                );
+            }
+        }
+        // Still latched: the drives stay out of operation until a reset.
+        for _ in 0..10 {
+            if let Measured::State(fb) = lp.step(false).await {
+                assert_eq!(fb.enabled, 0);
+            }
+        }
+        assert_eq!(lp.engine.fault().fault_code(), Some(FaultCode::BusError));
+        lp.step(true).await;
+        assert!(!lp.engine.fault().is_fault(), "reset with fresh torque");
+        lp.enable().await;
+        assert!(lp.engine.counters.segment_lost == 1);
+    });
+}
+
+#[test]
+fn torque_watchdog_trips_to_zero_torque_and_quick_stop() {
+    static STORAGE: Storage = Storage::new();
+    let (tx, rx, pdu_loop) = STORAGE.try_split().expect("split once");
+    let cfg = config();
+    let seg = segment();
+    let _sim = InProcess::spawn(tx, rx, Arc::clone(&seg));
+    let md = MainDevice::new(pdu_loop, bus::timeouts(&cfg), bus::maindevice_config(&cfg));
+    block_on(async {
+        let mut engine = Engine::start(&md, &cfg, PERIOD_S, 0.01, 100.0, status())
+            .await
+            .unwrap();
+        let mut lp = Loop {
+            engine: &mut engine,
+            segment: Arc::clone(&seg),
+            k: 0,
+            last: None,
+        };
+        lp.enable().await;
+        // The controller goes silent: 0.01 s is 20 cycles.
+        let mut k = lp.k;
+        for _ in 0..19 {
+            lp.engine.cycle(k, None, false).await;
+            k += 1;
+        }
+        assert!(
+            !lp.engine.fault().is_fault(),
+            "held within the watchdog time"
+        );
+        assert_eq!(lp.engine.status.drives_enabled, 0b111);
+        for _ in 0..5 {
+            lp.engine.cycle(k, None, false).await;
+            k += 1;
+        }
+        assert_eq!(
+            lp.engine.fault().fault_code(),
+            Some(FaultCode::TorqueTimeout)
+        );
+        assert_eq!(lp.engine.status.watchdog, WatchdogState::Tripped as u8);
+        assert_eq!(lp.engine.status.drives_enabled, 0);
+        assert!(seg.lock().unwrap().plant().brakes_engaged());
+        // A reset without fresh torque is refused.
+        lp.engine.cycle(k, None, true).await;
+        assert_eq!(lp.engine.counters.resets_refused, 1);
+        assert!(lp.engine.fault().is_fault());
+    });
+}
