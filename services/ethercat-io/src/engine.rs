@@ -120,6 +120,11 @@ impl<'md> Engine<'md> {
         self.drives.is_none()
     }
 
+    /// The working counter a cycle must return (`None` while the segment is lost).
+    pub fn expected_working_counter(&self) -> Option<u16> {
+        self.drives.as_ref().map(Drives::expected_working_counter)
+    }
+
     /// The last bus error.
     pub fn last_error(&self) -> Option<CycleError> {
         self.last_error

@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 /// The service binaries `deltactl` starts.
 pub const CONTROLLER: &str = "delta-controller";
 pub const SIM_IO: &str = "delta-sim-io";
+pub const ETHERCAT_IO: &str = "delta-ethercat-io";
 pub const PLANNER: &str = "delta-planner";
 pub const LOGGER: &str = "delta-logger";
 

@@ -2,7 +2,7 @@
 //! planner, simulated I/O), runs for the duration, stops them in order (also on Ctrl-C) and prints
 //! the summary.
 
-use crate::cell::{CONTROLLER, CellOptions, PLANNER, Process, SIM_IO};
+use crate::cell::{CONTROLLER, CellOptions, ETHERCAT_IO, PLANNER, Process, SIM_IO};
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use serde::Serialize;
@@ -50,6 +50,20 @@ pub struct RunArgs {
     /// Do not start the logger (by default `delta-logger` writes MCAP files into the run directory).
     #[arg(long)]
     no_log: bool,
+    /// The I/O process: `sim` (delta-sim-io, the plant) or `ethercat` (delta-ethercat-io, CiA 402
+    /// drives on the EtherCAT segment of [ethercat]; realtime clock only).
+    #[arg(long, value_enum, default_value = "sim")]
+    io: Io,
+    /// `--io ethercat`: the segment's network interface (overrides [ethercat].interface).
+    #[arg(long, value_name = "IF")]
+    interface: Option<String>,
+}
+
+/// `--io`.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+enum Io {
+    Sim,
+    Ethercat,
 }
 
 /// `--wake` of the controller.
@@ -194,16 +208,39 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     }
     let mut planner_args: Vec<String> = vec!["--trajectory".into(), args.trajectory.clone()];
     planner_args.extend(rate.iter().cloned());
-    let mut io_args: Vec<String> = vec![
-        "--scenario".into(),
-        args.scenario.clone(),
-        "--trajectory".into(),
-        args.trajectory.clone(),
+    if args.interface.is_some() && args.io != Io::Ethercat {
+        bail!("--interface: only with --io ethercat");
+    }
+    let mut io_args: Vec<String> = match args.io {
+        Io::Sim => vec![
+            "--scenario".into(),
+            args.scenario.clone(),
+            "--trajectory".into(),
+            args.trajectory.clone(),
+        ],
+        Io::Ethercat => {
+            if args.clock != Clock::Realtime {
+                bail!("--io ethercat: only --clock realtime (a bus has no lockstep)");
+            }
+            if config.ethercat.is_none() {
+                bail!(
+                    "--io ethercat: {} has no [ethercat] section",
+                    config_path.display()
+                );
+            }
+            let mut a = Vec::new();
+            if let Some(i) = &args.interface {
+                a.extend(["--interface".into(), i.clone()]);
+            }
+            a
+        }
+    };
+    io_args.extend([
         "--clock".into(),
         args.clock.arg().into(),
         "--duration".into(),
         args.duration.to_string(),
-    ];
+    ]);
     io_args.extend(rate.iter().cloned());
 
     // The logger before everything (subscribed before the first sample; in lockstep it paces the
@@ -218,10 +255,23 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     }
     let mut procs = vec![Process::spawn(CONTROLLER, &cell, &controller_args, &out)?];
     procs.push(Process::spawn(PLANNER, &cell, &planner_args, &out)?);
-    procs.push(Process::spawn(SIM_IO, &cell, &io_args, &out)?);
+    let (io_name, io_text) = match args.io {
+        Io::Sim => (SIM_IO, "simulated I/O".to_string()),
+        Io::Ethercat => (
+            ETHERCAT_IO,
+            format!(
+                "EtherCAT on {}",
+                args.interface
+                    .as_deref()
+                    .or(config.ethercat.as_ref().map(|e| e.interface.as_str()))
+                    .unwrap_or("?")
+            ),
+        ),
+    };
+    procs.push(Process::spawn(io_name, &cell, &io_args, &out)?);
     if !args.json {
         eprintln!(
-            "deltactl run: {} / {} / {} / {} on simulated I/O, {} clock, {} s (logs in {})",
+            "deltactl run: {} / {} / {} / {} on {io_text}, {} clock, {} s (logs in {})",
             args.controller.arg(),
             args.profile,
             args.scenario,
