@@ -30,6 +30,7 @@ pub use samples::{
     LoggerState, LoggerStatus, PlannerVerdict, SETPOINT_CHUNK_LEN, SetpointChunk, TorqueCommand,
     WatchdogState,
 };
+pub use services::{BuildVersions, ICEORYX2_VERSION};
 pub use validate::{Field, ValidationError};
 
 /// Number of actuated joints of a Delta robot.

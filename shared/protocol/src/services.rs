@@ -21,15 +21,19 @@ use std::fmt::Debug;
 
 use iceoryx2::config::Config;
 use iceoryx2::node::NodeCreationFailure;
+use iceoryx2::prelude::{AttributeVerifier, SemanticString as _, Service as _};
 use iceoryx2::prelude::{
     EventId, Node, NodeBuilder, NodeName, PortFactory as _, SemanticStringError, ServiceName,
     SignalHandlingMode, ZeroCopySend, ipc,
 };
+use iceoryx2::service::attribute::{AttributeKey, AttributeValue};
 use iceoryx2::service::builder::event::EventOpenOrCreateError;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+use iceoryx2::service::messaging_pattern::MessagingPattern;
 use iceoryx2::service::service_name::ServiceNameError;
 use thiserror::Error;
 
+use crate::header::PROTOCOL_VERSION;
 use crate::names::CellName;
 use crate::samples::{
     ControllerStatus, IoStatus, JointState, LoggerStatus, SetpointChunk, TorqueCommand,
@@ -203,6 +207,14 @@ pub enum ServiceOpenError {
         source: EventOpenOrCreateError,
     },
     #[error(
+        "{service} was created by a process of {theirs}, this process is {ours}: every process of a cell must be built from the same delta-rt protocol and iceoryx2 versions; stop the other build's processes (or rebuild this one) and start again"
+    )]
+    VersionMismatch {
+        service: String,
+        ours: BuildVersions,
+        theirs: BuildVersions,
+    },
+    #[error(
         "{service} exists with {what} = {found}, the protocol requires exactly {expected}; a stray process created it: stop every process of the cell and let the service be recreated"
     )]
     QosMismatch {
@@ -211,6 +223,89 @@ pub enum ServiceOpenError {
         expected: usize,
         found: usize,
     },
+}
+
+/// The iceoryx2 version this build links. The workspace pins iceoryx2 to exactly this version
+/// (a unit test compares them), because iceoryx2 refuses peers of another version with an error
+/// that names neither.
+pub const ICEORYX2_VERSION: &str = "0.9.3";
+
+/// Service attribute carrying the [`PROTOCOL_VERSION`] of the process that created a service.
+pub const PROTOCOL_ATTRIBUTE: &str = "delta-rt.protocol";
+/// Service attribute carrying the [`ICEORYX2_VERSION`] of the process that created a service.
+pub const ICEORYX2_ATTRIBUTE: &str = "delta-rt.iceoryx2";
+
+/// The versions a process was built with, as read back from a service's attributes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BuildVersions {
+    /// `None`: the creator set no such attribute (a build older than the attributes).
+    pub protocol: Option<String>,
+    pub iceoryx2: Option<String>,
+}
+
+impl BuildVersions {
+    /// The versions of this build.
+    pub fn this_build() -> BuildVersions {
+        BuildVersions {
+            protocol: Some(PROTOCOL_VERSION.to_string()),
+            iceoryx2: Some(ICEORYX2_VERSION.to_owned()),
+        }
+    }
+}
+
+impl std::fmt::Display for BuildVersions {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let or_unknown = |v: &Option<String>| v.clone().unwrap_or_else(|| "unknown".to_owned());
+        write!(
+            f,
+            "delta-rt protocol {} with iceoryx2 {}",
+            or_unknown(&self.protocol),
+            or_unknown(&self.iceoryx2)
+        )
+    }
+}
+
+/// What every service of a cell requires on open and defines on create: this build's versions.
+pub fn version_attributes() -> AttributeVerifier {
+    let attribute = |key: &str, value: &str| {
+        (
+            AttributeKey::new(key.as_bytes()).expect("attribute keys are short ASCII constants"),
+            AttributeValue::new(value.as_bytes())
+                .expect("attribute values are short ASCII constants"),
+        )
+    };
+    let (pk, pv) = attribute(PROTOCOL_ATTRIBUTE, &PROTOCOL_VERSION.to_string());
+    let (ik, iv) = attribute(ICEORYX2_ATTRIBUTE, ICEORYX2_VERSION);
+    AttributeVerifier::new()
+        .require(&pk, &pv)
+        .and_then(|v| v.require(&ik, &iv))
+        .expect("two attributes are within iceoryx2's limit")
+}
+
+/// After an open failed: if the service exists with other version attributes, the error that
+/// names both builds; `None` when the versions agree (the failure has another cause).
+fn version_mismatch(
+    node: &IpcNode,
+    name: &ServiceName,
+    service: &str,
+    pattern: MessagingPattern,
+) -> Option<ServiceOpenError> {
+    let details = ipc::Service::details(name, node.config(), pattern).ok()??;
+    let attributes = details.static_details.attributes();
+    let read = |key: &str| {
+        let key = AttributeKey::new(key.as_bytes()).ok()?;
+        attributes.key_value(&key, 0).map(|v| v.to_string())
+    };
+    let theirs = BuildVersions {
+        protocol: read(PROTOCOL_ATTRIBUTE),
+        iceoryx2: read(ICEORYX2_ATTRIBUTE),
+    };
+    let ours = BuildVersions::this_build();
+    (theirs != ours).then(|| ServiceOpenError::VersionMismatch {
+        service: service.to_owned(),
+        ours,
+        theirs,
+    })
 }
 
 /// Creates the node of one process, with the cell's iceoryx2 configuration (see
@@ -340,10 +435,14 @@ pub fn open_event(
         .notifier_dropped_event(qos.notifier_dropped_event)
         .notifier_dead_event(qos.notifier_dead_event)
         .disable_deadline()
-        .open_or_create()
-        .map_err(|source| ServiceOpenError::Event {
-            service: service.to_owned(),
-            source,
+        .open_or_create_with_attributes(&version_attributes())
+        .map_err(|source| {
+            version_mismatch(node, &name, service, MessagingPattern::Event).unwrap_or(
+                ServiceOpenError::Event {
+                    service: service.to_owned(),
+                    source,
+                },
+            )
         })?;
     let found = factory.static_config().max_notifiers();
     if found != qos.max_notifiers {
@@ -366,21 +465,24 @@ pub fn open_pub_sub<T: Debug + ZeroCopySend + 'static>(
     qos: &PubSubQos,
 ) -> Result<PubSubService<T>, ServiceOpenError> {
     let name = service_name(service)?;
-    let factory = node
-        .service_builder(&name)
-        .publish_subscribe::<T>()
-        .max_publishers(qos.max_publishers)
-        .max_subscribers(qos.max_subscribers)
-        .max_nodes(qos.max_nodes)
-        .history_size(qos.history_size)
-        .subscriber_max_buffer_size(qos.subscriber_max_buffer_size)
-        .subscriber_max_borrowed_samples(qos.subscriber_max_borrowed_samples)
-        .enable_safe_overflow(qos.safe_overflow)
-        .open_or_create()
-        .map_err(|source| ServiceOpenError::PubSub {
-            service: service.to_owned(),
-            source,
-        })?;
+    let factory =
+        node.service_builder(&name)
+            .publish_subscribe::<T>()
+            .max_publishers(qos.max_publishers)
+            .max_subscribers(qos.max_subscribers)
+            .max_nodes(qos.max_nodes)
+            .history_size(qos.history_size)
+            .subscriber_max_buffer_size(qos.subscriber_max_buffer_size)
+            .subscriber_max_borrowed_samples(qos.subscriber_max_borrowed_samples)
+            .enable_safe_overflow(qos.safe_overflow)
+            .open_or_create_with_attributes(&version_attributes())
+            .map_err(|source| {
+                version_mismatch(node, &name, service, MessagingPattern::PublishSubscribe)
+                    .unwrap_or(ServiceOpenError::PubSub {
+                        service: service.to_owned(),
+                        source,
+                    })
+            })?;
     let found = factory.static_config().max_publishers();
     if found != qos.max_publishers {
         return Err(ServiceOpenError::QosMismatch {
@@ -399,4 +501,41 @@ fn service_name(service: &str) -> Result<ServiceName, ServiceOpenError> {
         service: service.to_owned(),
         source,
     })
+}
+
+#[cfg(test)]
+mod version_tests {
+    use super::*;
+
+    #[test]
+    fn the_iceoryx2_version_constant_is_the_workspace_pin() {
+        let manifest =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../Cargo.toml"))
+                .expect("workspace manifest");
+        let pin = manifest
+            .lines()
+            .find(|l| l.starts_with("iceoryx2 = "))
+            .expect("the workspace pins iceoryx2");
+        assert!(
+            pin.contains(&format!("\"={ICEORYX2_VERSION}\"")),
+            "ICEORYX2_VERSION = {ICEORYX2_VERSION} but the workspace pins: {pin}"
+        );
+    }
+
+    #[test]
+    fn build_versions_name_both_parts() {
+        let ours = BuildVersions::this_build().to_string();
+        assert_eq!(
+            ours,
+            format!("delta-rt protocol {PROTOCOL_VERSION} with iceoryx2 {ICEORYX2_VERSION}")
+        );
+        let unknown = BuildVersions {
+            protocol: None,
+            iceoryx2: Some("0.10.0".into()),
+        };
+        assert_eq!(
+            unknown.to_string(),
+            "delta-rt protocol unknown with iceoryx2 0.10.0"
+        );
+    }
 }

@@ -7,8 +7,10 @@ use delta_protocol::services::{self, ServiceOpenError, TORQUE_COMMAND_QOS};
 use delta_protocol::{CellName, JointState, TorqueCommand};
 use iceoryx2::node::NodeState;
 use iceoryx2::prelude::{
-    CallbackProgression, Node, PortFactory as _, ServiceName, SignalHandlingMode, ipc,
+    AttributeSpecifier, CallbackProgression, Node, PortFactory as _, SemanticString as _,
+    ServiceName, SignalHandlingMode, ZeroCopySend, ipc,
 };
+use iceoryx2::service::attribute::{AttributeKey, AttributeValue};
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 
@@ -84,7 +86,7 @@ fn refuses_a_torque_service_created_with_more_publishers() {
         .subscriber_max_buffer_size(TORQUE_COMMAND_QOS.subscriber_max_buffer_size)
         .subscriber_max_borrowed_samples(TORQUE_COMMAND_QOS.subscriber_max_borrowed_samples)
         .enable_safe_overflow(TORQUE_COMMAND_QOS.safe_overflow)
-        .open_or_create()
+        .open_or_create_with_attributes(&services::version_attributes())
         .unwrap();
     let controller = node(&sandbox, "controller");
     match services::torque_command(&controller, &cell) {
@@ -160,4 +162,92 @@ fn shm_entries(prefix: &str) -> usize {
         .flatten()
         .filter(|e| e.file_name().to_string_lossy().starts_with(prefix))
         .count()
+}
+
+/// A service as a build of another protocol or iceoryx2 version would create it.
+fn other_build_attributes(protocol: &str, iceoryx2: &str) -> AttributeSpecifier {
+    let attr = |k: &str| AttributeKey::new(k.as_bytes()).unwrap();
+    let val = |v: &str| AttributeValue::new(v.as_bytes()).unwrap();
+    AttributeSpecifier::new()
+        .define(&attr(services::PROTOCOL_ATTRIBUTE), &val(protocol))
+        .unwrap()
+        .define(&attr(services::ICEORYX2_ATTRIBUTE), &val(iceoryx2))
+        .unwrap()
+}
+
+#[test]
+fn a_service_of_another_build_is_refused_naming_both_versions() {
+    let sandbox = IpcSandbox::new("ver");
+    let cell = CellName::new("c1").unwrap();
+    let other = node(&sandbox, "other");
+    let name = ServiceName::new(&cell.io_state()).unwrap();
+    let q = services::JOINT_STATE_QOS;
+    let _theirs = other
+        .service_builder(&name)
+        .publish_subscribe::<JointState>()
+        .max_publishers(q.max_publishers)
+        .max_subscribers(q.max_subscribers)
+        .max_nodes(q.max_nodes)
+        .history_size(q.history_size)
+        .subscriber_max_buffer_size(q.subscriber_max_buffer_size)
+        .subscriber_max_borrowed_samples(q.subscriber_max_borrowed_samples)
+        .enable_safe_overflow(q.safe_overflow)
+        .create_with_attributes(&other_build_attributes("1", "0.10.0"))
+        .unwrap();
+    let ours = node(&sandbox, "ours");
+    let err = services::joint_state(&ours, &cell).unwrap_err();
+    let text = err.to_string();
+    assert!(
+        matches!(err, ServiceOpenError::VersionMismatch { .. }),
+        "{err:?}"
+    );
+    for part in [
+        "delta/c1/io/state",
+        "delta-rt protocol 1 with iceoryx2 0.10.0",
+        &format!(
+            "delta-rt protocol 1 with iceoryx2 {}",
+            delta_protocol::ICEORYX2_VERSION
+        ),
+    ] {
+        assert!(text.contains(part), "{part:?} missing from: {text}");
+    }
+}
+
+/// The payload of a future protocol: another type name, another layout.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("delta::JointState/v2")]
+#[repr(C)]
+struct JointStateV2 {
+    header: delta_protocol::Header,
+    q: [f64; 3],
+    qdot: [f64; 3],
+    tau_measured: [f64; 3],
+    motor_temperature: [f64; 3],
+}
+
+#[test]
+fn a_service_of_a_newer_protocol_is_refused_naming_both_versions() {
+    let sandbox = IpcSandbox::new("ver2");
+    let cell = CellName::new("c1").unwrap();
+    let other = node(&sandbox, "other");
+    let name = ServiceName::new(&cell.io_state()).unwrap();
+    let _theirs = other
+        .service_builder(&name)
+        .publish_subscribe::<JointStateV2>()
+        .create_with_attributes(&other_build_attributes(
+            "2",
+            delta_protocol::ICEORYX2_VERSION,
+        ))
+        .unwrap();
+    let ours = node(&sandbox, "ours");
+    let err = services::joint_state(&ours, &cell).unwrap_err();
+    let text = err.to_string();
+    assert!(
+        text.contains("created by a process of delta-rt protocol 2 with"),
+        "{text}"
+    );
+    assert!(
+        text.contains("this process is delta-rt protocol 1 with"),
+        "{text}"
+    );
 }
