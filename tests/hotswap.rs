@@ -4,12 +4,12 @@
 
 use delta_control::ControllerKind;
 use delta_integration_tests::{
-    Sandbox, bin_dir, offline, read_json, read_torque_trace, shipped_config,
+    Probe, Sandbox, bin_dir, offline, read_json, read_torque_trace, shipped_config,
 };
 use delta_protocol::services;
 use delta_protocol::{ControllerMode, ControllerStatus, PlannerVerdict};
 use std::process::{Child, Command};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 fn spawn(sandbox: &Sandbox, name: &str, args: &[&str]) -> Child {
     let log = std::fs::File::create(sandbox.out.join(format!(
@@ -277,54 +277,6 @@ fn attaching_detaching_and_killing_subscribers_changes_nothing_the_controller_co
         with_attachments, alone,
         "the torque series with 20 attach/detach/kill events equals the one without"
     );
-}
-
-/// The newest sample of any status-like service, through this test's own node.
-struct Probe<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'static> {
-    _node: delta_protocol::services::IpcNode,
-    sub: iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, T, ()>,
-    last: Option<T>,
-}
-
-impl<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'static> Probe<T> {
-    fn new(sandbox: &Sandbox, service: &str, qos: &services::PubSubQos) -> Self {
-        let ipc = delta_protocol::ipc_config(&sandbox.root, &sandbox.prefix).unwrap();
-        let node = services::create_node(
-            &format!("probe{}.cell0", std::process::id()),
-            &ipc,
-            iceoryx2::prelude::SignalHandlingMode::Disabled,
-        )
-        .unwrap();
-        let sub = services::open_pub_sub::<T>(&node, service, qos)
-            .unwrap()
-            .subscriber_builder()
-            .buffer_size(16)
-            .create()
-            .unwrap();
-        Probe {
-            _node: node,
-            sub,
-            last: None,
-        }
-    }
-
-    fn wait_for(&mut self, what: &str, timeout: Duration, pred: impl Fn(&T) -> bool) -> T {
-        let start = Instant::now();
-        loop {
-            while let Some(s) = self.sub.receive().unwrap() {
-                self.last = Some(*s.payload());
-            }
-            if let Some(s) = self.last.filter(|s| pred(s)) {
-                return s;
-            }
-            assert!(
-                start.elapsed() < timeout,
-                "{what} not reached within {timeout:?}; last {:?}",
-                self.last
-            );
-            std::thread::sleep(Duration::from_millis(5));
-        }
-    }
 }
 
 #[test]

@@ -188,3 +188,60 @@ pub fn offline(
     let metrics = delta_sim::run(&setup, |r| torques.push(r.tau.into())).unwrap();
     (torques, metrics)
 }
+
+/// The newest sample of any status-like service, through this test's own node.
+pub struct Probe<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'static> {
+    _node: delta_protocol::services::IpcNode,
+    sub: iceoryx2::port::subscriber::Subscriber<iceoryx2::prelude::ipc::Service, T, ()>,
+    last: Option<T>,
+}
+
+impl<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'static> Probe<T> {
+    pub fn new(
+        sandbox: &Sandbox,
+        service: &str,
+        qos: &delta_protocol::services::PubSubQos,
+    ) -> Self {
+        let ipc = delta_protocol::ipc_config(&sandbox.root, &sandbox.prefix).unwrap();
+        let node = delta_protocol::services::create_node(
+            &format!("probe{}.cell0", std::process::id()),
+            &ipc,
+            iceoryx2::prelude::SignalHandlingMode::Disabled,
+        )
+        .unwrap();
+        let sub = delta_protocol::services::open_pub_sub::<T>(&node, service, qos)
+            .unwrap()
+            .subscriber_builder()
+            .buffer_size(16)
+            .create()
+            .unwrap();
+        Probe {
+            _node: node,
+            sub,
+            last: None,
+        }
+    }
+
+    pub fn wait_for(
+        &mut self,
+        what: &str,
+        timeout: std::time::Duration,
+        pred: impl Fn(&T) -> bool,
+    ) -> T {
+        let start = std::time::Instant::now();
+        loop {
+            while let Some(s) = self.sub.receive().unwrap() {
+                self.last = Some(*s.payload());
+            }
+            if let Some(s) = self.last.filter(|s| pred(s)) {
+                return s;
+            }
+            assert!(
+                start.elapsed() < timeout,
+                "{what} not reached within {timeout:?}; last {:?}",
+                self.last
+            );
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+    }
+}

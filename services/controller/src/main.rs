@@ -206,7 +206,7 @@ fn run(args: Args) -> Result<()> {
     let mut core = ControllerCore::new(law, period_s, cfg.cell.torque_limit_nm, limits);
     let debug_build = delta_rt_support::warn_if_debug_build("delta-controller");
     // The fast checks of `deltactl doctor` (no latency probe): a degraded machine is logged and
-    // reported in the summary, never silent. (The status sample has no field for it yet.)
+    // reported in the summary and in `ControllerStatus.machine_verdict`, never silent.
     let machine = delta_doctor::run_fast_checks(
         &delta_doctor::SystemView::host(),
         &delta_doctor::Target::for_controller(cfg),
@@ -652,7 +652,7 @@ fn run(args: Args) -> Result<()> {
         machine_issues: machine.not_ok(),
         fault: fault
             .is_fault()
-            .then(|| format!("{:?} at cycle {}", fault.fault_code(), fault.cycle))
+            .then(|| fault.to_string())
             .or(stop_reason.clone()),
     };
     if let Some(path) = &args.common.summary {

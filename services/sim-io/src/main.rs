@@ -412,7 +412,7 @@ fn run(args: Args) -> Result<()> {
         debug_build,
         fault: fault
             .is_fault()
-            .then(|| format!("{:?} at cycle {}", fault.fault_code(), fault.cycle))
+            .then(|| fault.to_string())
             .or(stop_reason.clone()),
     };
     if let Some(path) = &args.common.summary {

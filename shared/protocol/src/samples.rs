@@ -226,6 +226,22 @@ impl FaultRecord {
     }
 }
 
+/// "PositionLimit at cycle 51 on joint 2: value 1.35, limit 1.3" (joints counted from 1, as on
+/// the machine's nameplate).
+impl std::fmt::Display for FaultRecord {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.fault_code() {
+            Some(code) => write!(f, "{code:?}")?,
+            None => write!(f, "unknown fault code {}", self.code)?,
+        }
+        write!(f, " at cycle {}", self.cycle)?;
+        if usize::from(self.joint) < JOINTS {
+            write!(f, " on joint {}", self.joint + 1)?;
+        }
+        write!(f, ": value {}, limit {}", self.value, self.limit)
+    }
+}
+
 fn code_of<T>(
     sample: &'static str,
     field: &'static str,

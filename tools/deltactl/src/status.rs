@@ -72,20 +72,7 @@ struct StatusReport {
 }
 
 fn fault_text(f: &FaultRecord) -> Option<String> {
-    f.is_fault().then(|| {
-        let joint = if usize::from(f.joint) < 3 {
-            format!(" joint {}", f.joint + 1)
-        } else {
-            String::new()
-        };
-        format!(
-            "{:?} at cycle {}{joint}: value {} (limit {})",
-            f.fault_code(),
-            f.cycle,
-            f.value,
-            f.limit
-        )
-    })
+    f.is_fault().then(|| f.to_string())
 }
 
 fn mode_name(code: u8) -> String {
