@@ -18,7 +18,8 @@ use delta_protocol::{
 use delta_robot::{DeltaModel, PlantState, Vector3};
 use delta_rt_support::{CycleStats, Histogram, monotonic_ns, shutdown};
 use delta_service::{
-    Cell, CommonArgs, LatencyUs, publish, realtime_config, wait_event, write_summary,
+    Cell, CommonArgs, LatencyUs, connect_new_subscribers, publish, realtime_config, wait_event,
+    write_summary,
 };
 use serde::Serialize;
 use std::io::Write;
@@ -140,6 +141,8 @@ struct Summary {
     /// Heap allocations on the cycle thread after the warm-up, and over how many cycles.
     steady_state_allocations: u64,
     counted_cycles: u64,
+    /// Connections to new subscribers that failed (the sample went to the others).
+    connection_failures: u64,
     realtime_degraded: bool,
     debug_build: bool,
     /// `deltactl doctor`'s verdict on this machine at start (fast checks, no latency probe).
@@ -336,7 +339,10 @@ fn run(args: Args) -> Result<()> {
             WakeMode::Event => {
                 wait_event(&state_ready, state_timeout).context("waiting on io/state_ready")?
             }
-            WakeMode::Spin => spin_for_state(&state_sub, &state_ready, stale_timeout)?,
+            WakeMode::Spin => spin_for_state(&state_sub, &state_ready, stale_timeout, || {
+                connect_new_subscribers(&torque_pub);
+                connect_new_subscribers(&status_pub);
+            })?,
         };
         match event {
             Some(id) if id == IO_STOPPED => break,
@@ -606,6 +612,10 @@ fn run(args: Args) -> Result<()> {
             status.mode = ControllerMode::Stopped as u8;
         }
         publish(&status_pub, &status)?;
+        // Subscribers that attached during this cycle are connected here, in the slack, not in
+        // the next cycle's torque send (in spin mode the idle poll does it as well).
+        connect_new_subscribers(&torque_pub);
+        connect_new_subscribers(&status_pub);
 
         // Count allocations on this thread once the peers are connected.
         if cycles == WARM_UP_CYCLES {
@@ -646,6 +656,7 @@ fn run(args: Args) -> Result<()> {
         slack_min_us: s.min_slack_ns as f64 / 1000.0,
         steady_state_allocations,
         counted_cycles,
+        connection_failures: delta_service::connection_failures(),
         realtime_degraded: rt.is_degraded(),
         debug_build,
         machine_verdict: machine.verdict,
@@ -665,8 +676,11 @@ fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
-/// Spin mode: busy-polls the state subscriber until a sample is there, then takes the wake-up
-/// events the I/O process sent meanwhile (so its socket never fills, and a stop is seen).
+/// Busy-polls the state subscriber until a sample is there: returns at once, without a
+/// syscall, so the state reaches the law as soon as it is in shared memory. The event socket
+/// (which the I/O process notifies after every state) is drained while idle instead, every
+/// [`SPIN_IDLE_EVERY`] polls, together with `idle` (connecting new subscribers); an event other
+/// than [`STATE_READY`] (the I/O process stopped or died) is returned from there.
 fn spin_for_state(
     state_sub: &iceoryx2::port::subscriber::Subscriber<
         iceoryx2::prelude::ipc::Service,
@@ -675,33 +689,39 @@ fn spin_for_state(
     >,
     state_ready: &iceoryx2::port::listener::Listener<iceoryx2::prelude::ipc::Service>,
     timeout: Duration,
+    idle: impl Fn(),
 ) -> Result<Option<iceoryx2::prelude::EventId>> {
     let give_up = monotonic_ns() + timeout.as_nanos() as u64;
+    let mut polls: u32 = 0;
     loop {
-        let ready = state_sub
+        if state_sub
             .has_samples()
-            .map_err(|e| anyhow::anyhow!("io/state: {e:?}"))?;
-        if ready {
-            let mut event = Some(STATE_READY);
+            .map_err(|e| anyhow::anyhow!("io/state: {e:?}"))?
+        {
+            return Ok(Some(STATE_READY));
+        }
+        polls = polls.wrapping_add(1);
+        if polls % SPIN_IDLE_EVERY == 0 {
             while let Some(id) = state_ready
                 .try_wait_one()
                 .map_err(|e| anyhow::anyhow!("io/state_ready: {e:?}"))?
             {
                 if id != STATE_READY {
-                    event = Some(id);
+                    return Ok(Some(id));
                 }
             }
-            return Ok(event);
-        }
-        if monotonic_ns() > give_up || shutdown::requested() {
-            // Quiet too long: the events say whether the I/O process stopped or died.
-            return state_ready
-                .try_wait_one()
-                .map_err(|e| anyhow::anyhow!("io/state_ready: {e:?}"));
+            idle();
+            if monotonic_ns() > give_up || shutdown::requested() {
+                return Ok(None);
+            }
         }
         std::hint::spin_loop();
     }
 }
+
+/// Polls between two idle tasks of [`spin_for_state`] (event drain, new connections): a few
+/// microseconds of polling, so the syscall rarely overlaps the arrival of a state.
+const SPIN_IDLE_EVERY: u32 = 256;
 
 /// A controlled stop: no torque from now on (the I/O watchdog then brings the drives to their
 /// safe state), the reason in the status. Logged once; never reached in a healthy cycle.

@@ -22,7 +22,8 @@ use delta_protocol::{
 use delta_robot::{PlantState, Vector3, plant::Plant};
 use delta_rt_support::{Histogram, PeriodicTimer, monotonic_ns, shutdown};
 use delta_service::{
-    Cell, CommonArgs, LatencyUs, publish, realtime_config, wait_event, write_summary,
+    Cell, CommonArgs, LatencyUs, connect_new_subscribers, publish, realtime_config, wait_event,
+    write_summary,
 };
 use serde::Serialize;
 use std::time::{Duration, Instant};
@@ -90,6 +91,8 @@ struct Summary {
     wake_latency_us: LatencyUs,
     steady_state_allocations: u64,
     counted_cycles: u64,
+    /// Connections to new subscribers that failed (the sample went to the others).
+    connection_failures: u64,
     realtime_degraded: bool,
     debug_build: bool,
     fault: Option<String>,
@@ -380,6 +383,10 @@ fn run(args: Args) -> Result<()> {
         status.header = Header::new(k, monotonic_ns(), epoch);
         status.overruns = timer.overruns();
         publish(&status_pub, &status)?;
+        // New subscribers (a logger, a monitor) are connected here, in the slack, rather than in
+        // the next cycle's state send on which the controller waits.
+        connect_new_subscribers(&state_pub);
+        connect_new_subscribers(&status_pub);
         k += 1;
         if k == WARM_UP_CYCLES {
             counting_from = Some((delta_alloc_counter::allocations(), k));
@@ -408,6 +415,7 @@ fn run(args: Args) -> Result<()> {
         wake_latency_us: wake_hist.summary().into(),
         steady_state_allocations,
         counted_cycles,
+        connection_failures: delta_service::connection_failures(),
         realtime_degraded: rt.is_degraded(),
         debug_build,
         fault: fault

@@ -183,18 +183,53 @@ impl From<delta_rt_support::Summary> for LatencyUs {
 
 /// Loans a sample, writes `value` and sends it: the one way every process publishes (no heap
 /// allocation with the pinned iceoryx2).
+///
+/// iceoryx2 connects to subscribers that appeared since the last call inside `send()`; when one
+/// of those connections fails (a subscriber killed while it was being created), that `send()`
+/// delivers to nobody and reports the failure. The failed peer is then known, so the sample is
+/// sent once more: a broken observer never costs the cell a torque or a state. The failure is
+/// counted ([`connection_failures`]).
 pub fn publish<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend>(
     publisher: &iceoryx2::port::publisher::Publisher<iceoryx2::prelude::ipc::Service, T, ()>,
     value: &T,
 ) -> Result<(), PublishError> {
-    let sample = publisher
-        .loan_uninit()
-        .map_err(|e| PublishError(format!("loan: {e:?}")))?;
-    sample
-        .write_payload(*value)
-        .send()
-        .map_err(|e| PublishError(format!("send: {e:?}")))?;
-    Ok(())
+    let send = || {
+        publisher
+            .loan_uninit()
+            .map_err(iceoryx2::port::SendError::from)
+            .and_then(|sample| sample.write_payload(*value).send())
+    };
+    match send() {
+        Ok(_) => Ok(()),
+        Err(iceoryx2::port::SendError::ConnectionError(_)) => {
+            CONNECTION_FAILURES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            send()
+                .map(|_| ())
+                .map_err(|e| PublishError(format!("send after a failed connection: {e:?}")))
+        }
+        Err(e) => Err(PublishError(format!("send: {e:?}"))),
+    }
+}
+
+static CONNECTION_FAILURES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// Connections to new subscribers that failed in this process (each was retried without them).
+pub fn connection_failures() -> u64 {
+    CONNECTION_FAILURES.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// Connects `publisher` to subscribers that attached since its last send, now rather than in its
+/// next `send()`. iceoryx2 connects lazily, and one connection took 47–125 µs with up to 53
+/// allocations here: a cycle process calls this in its slack, after the cycle's sends, so a live
+/// attach lands there instead of between a state and its torque. Costs one shared-memory counter
+/// comparison when nothing changed.
+pub fn connect_new_subscribers<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
+    publisher: &iceoryx2::port::publisher::Publisher<iceoryx2::prelude::ipc::Service, T, ()>,
+) {
+    use iceoryx2::port::update_connections::UpdateConnections;
+    if publisher.update_connections().is_err() {
+        CONNECTION_FAILURES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    }
 }
 
 /// A failed publish (iceoryx2's loan or send error, as text: it is fatal for the process).
