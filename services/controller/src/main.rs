@@ -701,7 +701,7 @@ fn spin_for_state(
             return Ok(Some(STATE_READY));
         }
         polls = polls.wrapping_add(1);
-        if polls % SPIN_IDLE_EVERY == 0 {
+        if polls.is_multiple_of(SPIN_IDLE_EVERY) {
             while let Some(id) = state_ready
                 .try_wait_one()
                 .map_err(|e| anyhow::anyhow!("io/state_ready: {e:?}"))?
