@@ -138,6 +138,9 @@ pub struct CellRun {
     /// The faults `deltactl run --json` listed (its `faults`), as it printed them.
     #[serde(default)]
     pub deltactl_faults: Vec<String>,
+    /// `Some(n)`: observers attached and detached or were killed `n` times during the run.
+    #[serde(default)]
+    pub attach_events: Option<u64>,
 }
 
 /// What every cell run gets.
@@ -178,7 +181,13 @@ pub fn find_deltactl() -> Result<PathBuf> {
 }
 
 /// Runs the cell once with `wake` (`event` or `spin`), output under `out_dir`.
-pub fn run(spec: &CellSpec, wake: &str, out_dir: &Path, tag: &str) -> Result<CellRun> {
+pub fn run(
+    spec: &CellSpec,
+    wake: &str,
+    out_dir: &Path,
+    tag: &str,
+    attach: bool,
+) -> Result<CellRun> {
     let sandbox = Sandbox::new(tag)?;
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
     let args: Vec<String> = vec![
@@ -216,6 +225,23 @@ pub fn run(spec: &CellSpec, wake: &str, out_dir: &Path, tag: &str) -> Result<Cel
         .stderr(stderr)
         .spawn()
         .with_context(|| format!("starting {}", spec.deltactl.display()))?;
+    let stop_attaching = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let attacher = attach.then(|| {
+        let observer = Observers {
+            deltactl: spec.deltactl.to_path_buf(),
+            config: spec.config.to_path_buf(),
+            ipc: vec![
+                "--ipc-prefix".into(),
+                sandbox.prefix.clone(),
+                "--ipc-root".into(),
+                sandbox.root.display().to_string(),
+            ],
+            log_dir: out_dir.join("attached-logs"),
+            until: spec.duration_s - 1.0,
+        };
+        let stop = stop_attaching.clone();
+        std::thread::spawn(move || observer.run(&stop))
+    });
     // deltactl stops its cell itself; this is only the last resort against a hang.
     let timeout = Duration::from_secs_f64(spec.duration_s + 60.0);
     let status = loop {
@@ -230,6 +256,8 @@ pub fn run(spec: &CellSpec, wake: &str, out_dir: &Path, tag: &str) -> Result<Cel
         std::thread::sleep(Duration::from_millis(100));
     };
     let wall_s = started.elapsed().as_secs_f64();
+    stop_attaching.store(true, std::sync::atomic::Ordering::Relaxed);
+    let attach_events = attacher.map(|t| t.join().unwrap_or(0));
     drop(sandbox);
     let exit_ok = status.is_some_and(|s| s.success());
     let mut error = match status {
@@ -267,6 +295,7 @@ pub fn run(spec: &CellSpec, wake: &str, out_dir: &Path, tag: &str) -> Result<Cel
         .unwrap_or_default();
     Ok(CellRun {
         deltactl_faults,
+        attach_events,
         wake: wake.into(),
         command,
         out_dir: out_dir.to_path_buf(),
@@ -275,6 +304,76 @@ pub fn run(spec: &CellSpec, wake: &str, out_dir: &Path, tag: &str) -> Result<Cel
         figures,
         wall_s,
     })
+}
+
+/// Observers that come and go while a cell runs: `deltactl status --watch` subscribers that
+/// detach or are SIGKILLed, and now and then a `delta-logger` stopped with SIGTERM or SIGKILL.
+struct Observers {
+    deltactl: PathBuf,
+    config: PathBuf,
+    ipc: Vec<String>,
+    log_dir: PathBuf,
+    /// Seconds after the start; none attaches later (the cell is about to end).
+    until: f64,
+}
+
+impl Observers {
+    /// Attaches and detaches until `stop` or `until`; returns the number of events.
+    fn run(&self, stop: &std::sync::atomic::AtomicBool) -> u64 {
+        let started = Instant::now();
+        let quiet = |d: Duration| {
+            std::thread::sleep(d);
+            !stop.load(std::sync::atomic::Ordering::Relaxed)
+                && started.elapsed().as_secs_f64() < self.until
+        };
+        let mut events = 0;
+        // The first second runs without observers (warm-up).
+        if !quiet(Duration::from_secs(1)) {
+            return 0;
+        }
+        let logger = self.deltactl.with_file_name("delta-logger");
+        let _ = std::fs::create_dir_all(&self.log_dir);
+        for i in 0u64.. {
+            let watcher = Command::new(&self.deltactl)
+                .arg("--config")
+                .arg(&self.config)
+                .args(["status", "--watch", "0.05"])
+                .args(&self.ipc)
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn();
+            let logging = (i % 4 == 0)
+                .then(|| {
+                    Command::new(&logger)
+                        .arg("--config")
+                        .arg(&self.config)
+                        .args(&self.ipc)
+                        .arg("--out-dir")
+                        .arg(&self.log_dir)
+                        .stdin(Stdio::null())
+                        .stdout(Stdio::null())
+                        .stderr(Stdio::null())
+                        .spawn()
+                        .ok()
+                })
+                .flatten();
+            let go_on = quiet(Duration::from_millis(150 + 50 * (i % 5)));
+            let signal = if i % 2 == 0 { "-KILL" } else { "-TERM" };
+            for mut child in watcher.ok().into_iter().chain(logging) {
+                let _ = Command::new("kill")
+                    .arg(signal)
+                    .arg(child.id().to_string())
+                    .status();
+                let _ = child.wait();
+                events += 2;
+            }
+            if !go_on || !quiet(Duration::from_millis(100)) {
+                break;
+            }
+        }
+        events
+    }
 }
 
 fn tail(path: &Path, lines: usize) -> String {

@@ -67,6 +67,10 @@ struct Args {
     /// Skip the ping-pong.
     #[arg(long)]
     no_pingpong: bool,
+    /// Run every cell a second time with observers (`deltactl status --watch`, `delta-logger`)
+    /// attaching, detaching and being killed throughout, and compare.
+    #[arg(long)]
+    attach: bool,
     /// Directory for the cell runs' logs and summaries (default: runs/rt-bench-<unix time>).
     #[arg(long, value_name = "DIR")]
     out_dir: Option<PathBuf>,
@@ -309,19 +313,24 @@ fn bench(a: &Args) -> Result<()> {
                 a.duration,
                 a.rate
             );
-            let tag = &w.arg()[..1];
-            let meter = machine::CpuMeter::start(&format!("cell --wake {}", w.arg()));
-            let run = cell::run(
-                &spec,
-                w.arg(),
-                &out_dir.join(format!("cell-{}", w.arg())),
-                tag,
-            )?;
-            load.push(meter.stop(nproc));
-            if let Some(e) = &run.error {
-                eprintln!("delta-rt-bench: cell --wake {}: {e}", w.arg());
+            for attach in [false, true].into_iter().filter(|&x| !x || a.attach) {
+                let name = match attach {
+                    false => format!("cell-{}", w.arg()),
+                    true => format!("cell-{}-attach", w.arg()),
+                };
+                let tag = format!("{}{}", &w.arg()[..1], if attach { "a" } else { "" });
+                let meter = machine::CpuMeter::start(&format!(
+                    "cell --wake {}{}",
+                    w.arg(),
+                    if attach { " with observers" } else { "" }
+                ));
+                let run = cell::run(&spec, w.arg(), &out_dir.join(name), &tag, attach)?;
+                load.push(meter.stop(nproc));
+                if let Some(e) = &run.error {
+                    eprintln!("delta-rt-bench: cell --wake {}: {e}", w.arg());
+                }
+                cells.push(run);
             }
-            cells.push(run);
         }
     }
 

@@ -132,6 +132,21 @@ fn s2t_target(reference: &str, reference_us: f64, compute: f64, s2t: f64) -> S2t
 }
 
 /// Evaluates both targets for every cell run that has figures.
+/// One wake mode with and without observers (each pair: without, with).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AttachComparison {
+    pub wake: String,
+    pub events: u64,
+    pub compute_p99_us: (f64, f64),
+    pub compute_max_us: (f64, f64),
+    pub misses: (u64, u64),
+    pub cycles: (u64, u64),
+    /// with ÷ without.
+    pub compute_p99_ratio: Option<f64>,
+    /// with ÷ without; `None` when there were none without.
+    pub miss_ratio: Option<f64>,
+}
+
 pub fn evaluate(
     floor: &[FloorCore],
     pingpong: Option<&PingPong>,
@@ -141,6 +156,7 @@ pub fn evaluate(
 ) -> Vec<CellTargets> {
     cells
         .iter()
+        .filter(|c| c.attach_events.is_none())
         .filter_map(|c| {
             let f = c.figures.as_ref()?;
             let io_p99 = f.io_wake_us.p99;
@@ -243,7 +259,71 @@ impl Report {
     }
 
     fn cell(&self, wake: &str) -> Option<&CellRun> {
-        self.cells.iter().find(|c| c.wake == wake)
+        self.cells
+            .iter()
+            .find(|c| c.wake == wake && c.attach_events.is_none())
+    }
+
+    /// Each wake mode's run with observers against the one without: compute p99 and misses, and
+    /// their ratio (`--attach`). Empty when no run had observers.
+    pub fn attach_comparison(&self) -> Vec<AttachComparison> {
+        self.cells
+            .iter()
+            .filter_map(|with| {
+                let events = with.attach_events?;
+                let without = self.cell(&with.wake)?;
+                let (a, b) = (without.figures.as_ref()?, with.figures.as_ref()?);
+                let ratio = |x: f64, y: f64| (x > 0.0).then(|| y / x);
+                Some(AttachComparison {
+                    wake: with.wake.clone(),
+                    events,
+                    compute_p99_us: (a.compute_us.p99, b.compute_us.p99),
+                    compute_max_us: (a.compute_us.max, b.compute_us.max),
+                    misses: (a.deadline_misses, b.deadline_misses),
+                    cycles: (a.cycles, b.cycles),
+                    compute_p99_ratio: ratio(a.compute_us.p99, b.compute_us.p99),
+                    miss_ratio: ratio(a.deadline_misses as f64, b.deadline_misses as f64),
+                })
+            })
+            .collect()
+    }
+
+    fn attach_markdown(&self, s: &mut String) {
+        let rows = self.attach_comparison();
+        if rows.is_empty() {
+            return;
+        }
+        let _ = writeln!(
+            s,
+            "Live attach (`--attach`): the same cell again while `deltactl status --watch` \
+             subscribers attach and detach or are SIGKILLed every few hundred ms, and every fourth \
+             round a `delta-logger` attaches and is stopped (SIGTERM or SIGKILL).\n"
+        );
+        let _ = writeln!(
+            s,
+            "| wake | attach events | compute p99 without → with [µs] | ratio | compute max without → with [µs] | misses without → with (of cycles) | ratio |\n|---|---:|---:|---:|---:|---:|---:|"
+        );
+        for r in rows {
+            let _ = writeln!(
+                s,
+                "| `{}` | {} | {} → {} | {} | {} → {} | {} → {} (of {} / {}) | {} |",
+                r.wake,
+                r.events,
+                num(r.compute_p99_us.0),
+                num(r.compute_p99_us.1),
+                r.compute_p99_ratio
+                    .map_or("–".into(), |x| format!("{x:.2}")),
+                num(r.compute_max_us.0),
+                num(r.compute_max_us.1),
+                r.misses.0,
+                r.misses.1,
+                r.cycles.0,
+                r.cycles.1,
+                r.miss_ratio
+                    .map_or("– (none without)".into(), |x| format!("{x:.2}")),
+            );
+        }
+        let _ = writeln!(s);
     }
 
     fn target(&self, wake: &str) -> Option<&CellTargets> {
@@ -498,8 +578,13 @@ impl Report {
         for c in &self.cells {
             let _ = writeln!(
                 s,
-                "   --wake {}: {} in {:.1} s{}",
+                "   --wake {}{}: {} in {:.1} s{}",
                 c.wake,
+                if c.attach_events.is_some() {
+                    " with observers"
+                } else {
+                    ""
+                },
                 if c.exit_ok { "completed" } else { "FAILED" },
                 c.wall_s,
                 c.error
@@ -597,6 +682,22 @@ impl Report {
                     met(x.met)
                 );
             }
+        }
+        for r in self.attach_comparison() {
+            let _ = writeln!(
+                s,
+                "\nlive attach, --wake {}: {} events; compute p99 {} → {} µs (×{}), max {} → {} µs, misses {} → {}",
+                r.wake,
+                r.events,
+                num(r.compute_p99_us.0),
+                num(r.compute_p99_us.1),
+                r.compute_p99_ratio
+                    .map_or("–".into(), |x| format!("{x:.2}")),
+                num(r.compute_max_us.0),
+                num(r.compute_max_us.1),
+                r.misses.0,
+                r.misses.1
+            );
         }
         for n in self.notes() {
             let _ = writeln!(s, "\nnote: {n}");
@@ -737,7 +838,12 @@ impl Report {
         let modes: Vec<&CellRun> = self.cells.iter().collect();
         let _ = write!(s, "| |");
         for c in &modes {
-            let _ = write!(s, " `--wake {}` |", c.wake);
+            let observers = if c.attach_events.is_some() {
+                " + observers"
+            } else {
+                ""
+            };
+            let _ = write!(s, " `--wake {}`{observers} |", c.wake);
         }
         let _ = write!(s, "\n|---|");
         for _ in &modes {
@@ -848,6 +954,7 @@ impl Report {
             })
         });
         let _ = writeln!(s, "\n(latencies in µs.)\n");
+        self.attach_markdown(&mut s);
 
         let _ = writeln!(s, "Targets:\n");
         let _ = write!(s, "| target |");
@@ -1271,6 +1378,7 @@ mod tests {
             figures: Some(f),
             wall_s: 11.0,
             deltactl_faults: Vec::new(),
+            attach_events: None,
         }
     }
 
@@ -1427,5 +1535,25 @@ mod tests {
         assert_eq!(num(33.04), "33.0");
         assert_eq!(num(189_000.4), "189000");
         assert_eq!(num(f64::NAN), "–");
+    }
+
+    #[test]
+    fn attached_runs_are_compared_with_their_plain_twin_and_kept_out_of_the_targets() {
+        let mut r = report();
+        let plain = r.cells.len();
+        let mut attached = r.cells[0].clone();
+        attached.attach_events = Some(40);
+        let f = attached.figures.as_mut().unwrap();
+        f.compute_us.p99 *= 2.0;
+        f.deadline_misses = 3;
+        r.cells.push(attached);
+        let c = r.attach_comparison();
+        assert_eq!(c.len(), 1);
+        assert_eq!(c[0].events, 40);
+        assert!((c[0].compute_p99_ratio.unwrap() - 2.0).abs() < 1e-12);
+        assert_eq!(c[0].misses.1, 3);
+        assert!(r.markdown("t").contains("Live attach"));
+        assert!(r.text().contains("live attach, --wake"));
+        assert_eq!(evaluate(&[], None, &r.cells, 1, 0).len(), plain);
     }
 }
