@@ -138,12 +138,19 @@ fn a_second_controller_is_refused() {
 fn a_realtime_run_completes_and_reports_its_misses() {
     let sandbox = Sandbox::new("realtime");
     let out = sandbox.deltactl_run(&["--clock", "realtime", "--duration", "1", "--json"]);
+    // 0, or 2 when a stall of this VM made a fault (then the report must name it, below).
     assert!(
-        out.status.success(),
+        matches!(out.status.code(), Some(0 | 2)),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
     let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let faulted = !r["faults"].as_array().unwrap().is_empty() || r["watchdog_tripped"] == true;
+    assert_eq!(
+        out.status.code() == Some(2),
+        faulted,
+        "exit code 2 if and only if a fault: {r}"
+    );
     for key in [
         "cycles",
         "rms_error_rad",
@@ -314,9 +321,10 @@ fn a_torque_limit_breach_is_a_controlled_stop_with_the_reason_published() {
         .env("DELTA_RT_BIN_DIR", bin_dir())
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "a run stopped by a fault exits 2: {}",
         String::from_utf8_lossy(&out.stderr)
     );
     let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();

@@ -349,8 +349,16 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     } else {
         print_report(&report, &c, &i);
     }
+    // A run that ended because a fault stopped it is not a success, even though every process
+    // did what it had to: scripts must not read it as a clean run.
+    if !report.faults.is_empty() || report.watchdog_tripped {
+        return Ok(ExitCode::from(RUN_FAULTED));
+    }
     Ok(ExitCode::SUCCESS)
 }
+
+/// Exit code of a run that completed but was stopped by a fault or tripped the I/O watchdog.
+pub const RUN_FAULTED: u8 = 2;
 
 /// Waits for the clock (sim-io) to end, then the controller, then stops the planner. Forwards
 /// Ctrl-C to the clock, which stops the cell in order. Returns the first process that failed.
