@@ -1,0 +1,342 @@
+//! End to end over a real Ethernet link, as root: a veth pair between two network namespaces,
+//! `delta-ecat-sim` on one end, `deltactl run --io ethercat` (controller, planner,
+//! `delta-ethercat-io` with ethercrab's raw-socket TX/RX) on the other, ABF-NTSMC tracking the
+//! door path. Its RMS tracking error must be within 20 % of the same configuration on
+//! `delta-sim-io` in realtime.
+//!
+//! Skips (with the reason printed) when not root, without `ip`, when network namespaces cannot
+//! be made, in a debug build, or when the workspace's binaries are not built (`cargo test
+//! --workspace --release` builds them). The namespaces and the emulator are removed even when
+//! the test fails.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const BINARIES: [&str; 7] = [
+    "deltactl",
+    "delta-controller",
+    "delta-planner",
+    "delta-logger",
+    "delta-sim-io",
+    "delta-ethercat-io",
+    "delta-ecat-sim",
+];
+
+/// Run time of each cell [s].
+const DURATION_S: f64 = 6.0;
+
+fn skip(reason: &str) {
+    println!("SKIPPED veth end-to-end test: {reason}");
+    eprintln!("SKIPPED veth end-to-end test: {reason}");
+}
+
+fn workspace_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// `target/<profile>`: the test executable sits in its `deps`.
+fn bin_dir() -> Option<PathBuf> {
+    let exe = std::env::current_exe().ok()?;
+    let dir = exe.parent()?.parent()?.to_path_buf();
+    BINARIES
+        .iter()
+        .all(|b| dir.join(b).is_file())
+        .then_some(dir)
+}
+
+fn ip(args: &[&str]) -> Result<(), String> {
+    let out = Command::new("ip")
+        .args(args)
+        .output()
+        .map_err(|e| format!("ip {}: {e}", args.join(" ")))?;
+    if out.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "ip {}: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ))
+    }
+}
+
+/// Two namespaces joined by a veth pair; deleted on drop (which deletes the pair too).
+struct Netns {
+    main: String,
+    sim: String,
+    main_if: String,
+    sim_if: String,
+}
+
+impl Netns {
+    fn create() -> Result<Netns, String> {
+        let id = std::process::id();
+        let n = Netns {
+            main: format!("decat{id}m"),
+            sim: format!("decat{id}s"),
+            main_if: format!("vem{id}"),
+            sim_if: format!("ves{id}"),
+        };
+        ip(&["netns", "add", &n.main])?;
+        ip(&["netns", "add", &n.sim])?;
+        ip(&[
+            "link", "add", &n.main_if, "type", "veth", "peer", "name", &n.sim_if,
+        ])?;
+        ip(&["link", "set", &n.main_if, "netns", &n.main])?;
+        ip(&["link", "set", &n.sim_if, "netns", &n.sim])?;
+        ip(&["-n", &n.main, "link", "set", &n.main_if, "up"])?;
+        ip(&["-n", &n.sim, "link", "set", &n.sim_if, "up"])?;
+        Ok(n)
+    }
+}
+
+impl Drop for Netns {
+    fn drop(&mut self) {
+        let _ = ip(&["netns", "del", &self.main]);
+        let _ = ip(&["netns", "del", &self.sim]);
+        let _ = ip(&["link", "del", &self.main_if]);
+    }
+}
+
+/// A child killed on drop.
+struct Guard(Child);
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        // SAFETY: the pid is our own unreaped child's.
+        unsafe { libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM) };
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while Instant::now() < deadline {
+            if let Ok(Some(_)) = self.0.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// A private iceoryx2 world and output directory; removed on drop.
+struct Sandbox {
+    prefix: String,
+    root: PathBuf,
+    out: PathBuf,
+}
+
+impl Sandbox {
+    fn new(tag: &str) -> Sandbox {
+        let id = std::process::id();
+        let s = Sandbox {
+            prefix: format!("de{id}{tag}_"),
+            root: PathBuf::from(format!("/tmp/de-{id}-{tag}/")),
+            out: std::env::temp_dir().join(format!("delta-ecat-e2e-{id}-{tag}")),
+        };
+        std::fs::create_dir_all(&s.out).unwrap();
+        s
+    }
+}
+
+impl Drop for Sandbox {
+    fn drop(&mut self) {
+        if let Ok(d) = std::fs::read_dir("/dev/shm") {
+            for e in d.flatten() {
+                if e.file_name().to_string_lossy().starts_with(&self.prefix) {
+                    let _ = std::fs::remove_file(e.path());
+                }
+            }
+        }
+        let _ = std::fs::remove_dir_all(&self.root);
+        let _ = std::fs::remove_dir_all(&self.out);
+    }
+}
+
+/// The shipped configuration with stall-tolerant timeouts (this VM stalls up to ~100 ms) and
+/// the segment on `interface`.
+fn config_text(interface: &str) -> String {
+    let text = std::fs::read_to_string(workspace_root().join("config/delta-rt.toml")).unwrap();
+    let mut t = text;
+    for key in ["stale_state_timeout_s", "watchdog_s"] {
+        let shipped = format!("{key} = 0.05 ");
+        assert_eq!(t.matches(&shipped).count(), 1, "{shipped}");
+        t = t.replacen(&shipped, &format!("{key} = 0.5 "), 1);
+    }
+    let shipped_if = "interface = \"eth1\" ";
+    assert_eq!(t.matches(shipped_if).count(), 1);
+    t.replacen(shipped_if, &format!("interface = \"{interface}\" "), 1)
+}
+
+/// `deltactl run --json` in namespace `ns` (none: this one); the report.
+fn deltactl_run(
+    bins: &Path,
+    ns: Option<&str>,
+    config: &Path,
+    sandbox: &Sandbox,
+    extra: &[&str],
+) -> Result<serde_json::Value, String> {
+    let deltactl = bins.join("deltactl");
+    let mut cmd = match ns {
+        Some(ns) => {
+            let mut c = Command::new("ip");
+            c.args(["netns", "exec", ns]).arg(&deltactl);
+            c
+        }
+        None => Command::new(&deltactl),
+    };
+    cmd.arg("--config")
+        .arg(config)
+        .args([
+            "run",
+            "--controller",
+            "abf-ntsmc",
+            "--trajectory",
+            "door",
+            "--scenario",
+            "paper",
+            "--no-log",
+            "--json",
+            "--duration",
+            &DURATION_S.to_string(),
+        ])
+        .args(extra)
+        .arg("--ipc-root")
+        .arg(&sandbox.root)
+        .arg("--ipc-prefix")
+        .arg(&sandbox.prefix)
+        .arg("--out")
+        .arg(&sandbox.out)
+        .env("DELTA_RT_BIN_DIR", bins);
+    let out = cmd.output().map_err(|e| format!("deltactl: {e}"))?;
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    if !out.status.success() {
+        let logs: String = [
+            "delta-ethercat-io.log",
+            "delta-controller.log",
+            "delta-sim-io.log",
+        ]
+        .iter()
+        .filter_map(|f| std::fs::read_to_string(sandbox.out.join(f)).ok())
+        .collect::<Vec<_>>()
+        .join("\n---\n");
+        return Err(format!(
+            "deltactl run failed ({}):\n{stdout}\n{}\n{logs}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        ));
+    }
+    let line = stdout.lines().last().unwrap_or("");
+    serde_json::from_str(line).map_err(|e| format!("report {line:?}: {e}"))
+}
+
+fn rms(report: &serde_json::Value) -> [f64; 3] {
+    let a = report["rms_error_rad"].as_array().expect("rms_error_rad");
+    [0, 1, 2].map(|j| a[j].as_f64().expect("finite rms"))
+}
+
+#[test]
+fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        return skip("not root (needs network namespaces and raw sockets)");
+    }
+    if Command::new("ip").arg("-V").output().is_err() {
+        return skip("no `ip` (Debian package iproute2)");
+    }
+    if cfg!(debug_assertions) {
+        return skip("debug build: realtime tracking is only comparable with --release");
+    }
+    let Some(bins) = bin_dir() else {
+        return skip(
+            "the workspace's binaries are not built next to this test (cargo test --workspace --release)",
+        );
+    };
+    let netns = match Netns::create() {
+        Ok(n) => n,
+        Err(e) => return skip(&format!("cannot make network namespaces: {e}")),
+    };
+    let sandbox = Sandbox::new("e");
+    let config = sandbox.out.join("cell.toml");
+    std::fs::write(&config, config_text(&netns.main_if)).unwrap();
+
+    // The emulator on the far end, its knobs on stdin (kept open, unused here).
+    let sim_log = sandbox.out.join("delta-ecat-sim.log");
+    let log = std::fs::File::create(&sim_log).unwrap();
+    let child = Command::new("ip")
+        .args(["netns", "exec", &netns.sim])
+        .arg(bins.join("delta-ecat-sim"))
+        .args([
+            "--interface",
+            &netns.sim_if,
+            "--trajectory",
+            "door",
+            "--scenario",
+            "paper",
+        ])
+        .arg("--config")
+        .arg(&config)
+        .stdin(Stdio::piped())
+        .stdout(log.try_clone().unwrap())
+        .stderr(log)
+        .spawn()
+        .expect("delta-ecat-sim starts");
+    let mut sim = Guard(child);
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !std::fs::read_to_string(&sim_log)
+        .unwrap_or_default()
+        .contains("serving the emulated segment")
+    {
+        if let Ok(Some(s)) = sim.0.try_wait() {
+            panic!(
+                "delta-ecat-sim ended ({s}): {}",
+                std::fs::read_to_string(&sim_log).unwrap_or_default()
+            );
+        }
+        assert!(Instant::now() < deadline, "delta-ecat-sim did not start");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+
+    let ecat = deltactl_run(
+        &bins,
+        Some(&netns.main),
+        &config,
+        &sandbox,
+        &["--io", "ethercat"],
+    )
+    .unwrap_or_else(|e| {
+        panic!(
+            "{e}\nemulator log:\n{}",
+            std::fs::read_to_string(&sim_log).unwrap_or_default()
+        )
+    });
+    if let Some(stdin) = sim.0.stdin.as_mut() {
+        let _ = writeln!(stdin, "status");
+    }
+    let sim_sandbox = Sandbox::new("s");
+    let reference = deltactl_run(&bins, None, &config, &sim_sandbox, &["--io", "sim"])
+        .unwrap_or_else(|e| panic!("{e}"));
+
+    println!("ethercat: {ecat}");
+    println!("sim-io:   {reference}");
+    assert!(
+        ecat["faults"].as_array().is_some_and(|f| f.is_empty()),
+        "{ecat}"
+    );
+    assert_eq!(ecat["watchdog_tripped"], false, "{ecat}");
+    // deltactl reports the I/O process's count under `sim_io` whichever it runs.
+    assert_eq!(
+        ecat["steady_state_allocations"]["sim_io"], 0,
+        "delta-ethercat-io's cycle allocates nothing: {ecat}"
+    );
+    let (e, s) = (rms(&ecat), rms(&reference));
+    let norm = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let (ne, ns) = (norm(e), norm(s));
+    assert!(
+        (ne - ns).abs() <= 0.2 * ns,
+        "RMS tracking error over EtherCAT {e:?} (norm {ne:.3e}) vs sim-io {s:?} (norm {ns:.3e}): \
+         more than 20 % apart"
+    );
+    drop(sim);
+    drop(netns);
+}
