@@ -2,8 +2,10 @@
 //! ring fed by planner chunks, one control step, and the statistics the summary reports.
 
 pub mod ring;
+pub mod spin;
 
 pub use ring::{ChunkVerdict, SetpointRing};
+pub use spin::SpinSchedule;
 
 use delta_control::{ControlError, ControlLaw, Controller, Diagnostics};
 use delta_protocol::{JointSetpoint, SetpointChunk};

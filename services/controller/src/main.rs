@@ -9,7 +9,9 @@ use clap::Parser;
 use delta_alloc_counter::CountingAllocator;
 use delta_config::WakeMode;
 use delta_control::{Controller, ControllerKind};
-use delta_controller::{ChunkVerdict, ControllerCore, HandoverLimits, Offer, ReferenceSource};
+use delta_controller::{
+    ChunkVerdict, ControllerCore, HandoverLimits, Offer, ReferenceSource, SpinSchedule,
+};
 use delta_protocol::services::{self, IO_DEAD, IO_STOPPED, STATE_READY, TORQUE_READY};
 use delta_protocol::{
     ControlLaw as WireLaw, ControllerMode, ControllerStatus, Epoch, FaultCode, FaultRecord, Header,
@@ -290,6 +292,20 @@ fn run(args: Args) -> Result<()> {
         (false, w) => w,
     };
     let period_ns = (period_s * 1e9).round() as u64;
+    let spin_lead_ns = u64::from(cfg.runtime.controller.spin_lead_us) * 1000;
+    if wake == WakeMode::Spin && spin_lead_ns >= period_ns {
+        anyhow::bail!(
+            "[controller].spin_lead_us = {} in {} is not below the cycle period of {} µs: \
+             allowed 0 (poll the whole cycle) up to {} µs at this rate",
+            cfg.runtime.controller.spin_lead_us,
+            cell.config_path.display(),
+            period_ns / 1000,
+            period_ns / 1000 - 1
+        );
+    }
+    let mut spin_schedule = SpinSchedule::new(period_ns, spin_lead_ns);
+    let mut last_state_stamp: Option<u64> = None;
+    let mut state_was_waiting = false;
 
     // Announce readiness: the I/O process starts cycling once it sees a controller status.
     let mut status = ControllerStatus::new(
@@ -339,10 +355,16 @@ fn run(args: Args) -> Result<()> {
             WakeMode::Event => {
                 wait_event(&state_ready, state_timeout).context("waiting on io/state_ready")?
             }
-            WakeMode::Spin => spin_for_state(&state_sub, &state_ready, stale_timeout, || {
-                connect_new_subscribers(&torque_pub);
-                connect_new_subscribers(&status_pub);
-            })?,
+            WakeMode::Spin => {
+                let poll_from = last_state_stamp.and_then(|t| spin_schedule.poll_from(t));
+                let (event, waiting) =
+                    spin_for_state(&state_sub, &state_ready, stale_timeout, poll_from, || {
+                        connect_new_subscribers(&torque_pub);
+                        connect_new_subscribers(&status_pub);
+                    })?;
+                state_was_waiting = waiting;
+                event
+            }
         };
         match event {
             Some(id) if id == IO_STOPPED => break,
@@ -388,6 +410,8 @@ fn run(args: Args) -> Result<()> {
         }
         let Some(state) = newest else { continue };
         let wake_ns = monotonic_ns();
+        spin_schedule.observe(state.header.stamp_ns, state_was_waiting);
+        last_state_stamp = Some(state.header.stamp_ns);
         if state.validate().is_err() {
             rejected_states += 1;
             bad_in_a_row += 1;
@@ -676,8 +700,9 @@ fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
-/// Busy-polls the state subscriber until a sample is there: returns at once, without a
-/// syscall, so the state reaches the law as soon as it is in shared memory. The event socket
+/// Sleeps until `poll_from` (see [`SpinSchedule`]), then busy-polls the state subscriber until a
+/// sample is there: returns at once, without a syscall, so the state reaches the law as soon as
+/// it is in shared memory; also whether the sample was already waiting when polling began. The event socket
 /// (which the I/O process notifies after every state) is drained while idle instead, every
 /// [`SPIN_IDLE_EVERY`] polls, together with `idle` (connecting new subscribers); an event other
 /// than [`STATE_READY`] (the I/O process stopped or died) is returned from there.
@@ -689,16 +714,28 @@ fn spin_for_state(
     >,
     state_ready: &iceoryx2::port::listener::Listener<iceoryx2::prelude::ipc::Service>,
     timeout: Duration,
+    poll_from: Option<u64>,
     idle: impl Fn(),
-) -> Result<Option<iceoryx2::prelude::EventId>> {
+) -> Result<(Option<iceoryx2::prelude::EventId>, bool)> {
     let give_up = monotonic_ns() + timeout.as_nanos() as u64;
+    let has_samples = || {
+        state_sub
+            .has_samples()
+            .map_err(|e| anyhow::anyhow!("io/state: {e:?}"))
+    };
+    if has_samples()? {
+        return Ok((Some(STATE_READY), true));
+    }
+    if let Some(t) = poll_from.filter(|&t| t > monotonic_ns()) {
+        delta_rt_support::sleep_until(t);
+        if has_samples()? {
+            return Ok((Some(STATE_READY), true));
+        }
+    }
     let mut polls: u32 = 0;
     loop {
-        if state_sub
-            .has_samples()
-            .map_err(|e| anyhow::anyhow!("io/state: {e:?}"))?
-        {
-            return Ok(Some(STATE_READY));
+        if has_samples()? {
+            return Ok((Some(STATE_READY), false));
         }
         polls = polls.wrapping_add(1);
         if polls.is_multiple_of(SPIN_IDLE_EVERY) {
@@ -707,12 +744,12 @@ fn spin_for_state(
                 .map_err(|e| anyhow::anyhow!("io/state_ready: {e:?}"))?
             {
                 if id != STATE_READY {
-                    return Ok(Some(id));
+                    return Ok((Some(id), false));
                 }
             }
             idle();
             if monotonic_ns() > give_up || shutdown::requested() {
-                return Ok(None);
+                return Ok((None, false));
             }
         }
         std::hint::spin_loop();

@@ -54,6 +54,9 @@ pub struct ControllerSection {
     pub placement: RealtimePlacement,
     /// `event` or `spin`.
     pub wake: WakeMode,
+    /// `spin` only: sleep until this long before the next state is due, then busy-poll [µs];
+    /// 0 busy-polls the whole cycle.
+    pub spin_lead_us: u32,
     /// Consecutive deadline misses that end in a controlled stop; 0 counts them and never stops.
     pub max_consecutive_misses: u32,
     /// No fresh state for this long: stop commanding and report stale state [s].
@@ -145,6 +148,7 @@ impl RuntimeSections {
                     realtime: RealtimeRequirement::BestEffort,
                 },
                 wake: WakeMode::Event,
+                spin_lead_us: 200,
                 max_consecutive_misses: 0,
                 stale_state_timeout_s: 0.05,
                 hold_deceleration_radps2: 20.0,

@@ -632,6 +632,13 @@ impl Checker<'_> {
             Allowed::closed(1e-9, 1.0),
         )?;
         let c = &r.controller;
+        if c.spin_lead_us > 100_000 {
+            return Err(self.invalid(
+                "controller.spin_lead_us",
+                c.spin_lead_us.to_string(),
+                "0 <= spin_lead_us <= 100000 (and below the cycle period)",
+            ));
+        }
         if !(1..=1000).contains(&c.max_consecutive_bad_samples) {
             return Err(self.invalid(
                 "controller.max_consecutive_bad_samples",

@@ -546,6 +546,12 @@ fn runtime_sections_are_checked() {
         ),
         ("io", "watchdog_s", "-1.0", "io.watchdog_s"),
         (
+            "controller",
+            "spin_lead_us",
+            "200000",
+            "controller.spin_lead_us",
+        ),
+        (
             "planner",
             "lookahead_cycles",
             "0",

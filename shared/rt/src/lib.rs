@@ -31,7 +31,7 @@ pub use histogram::{CycleStats, CycleSummary, Histogram, Summary};
 pub use memory::{MemLockError, lock_all, prefault_stack, unlock_all};
 pub use sched::{SchedError, Scheduling, current_scheduling, set_fifo};
 pub use setup::{Outcome, RealtimeConfig, RealtimeError, RealtimeReport, Requirement};
-pub use timer::{PeriodicTimer, TimerError, Wake};
+pub use timer::{PeriodicTimer, TimerError, Wake, sleep_until};
 
 /// Logs a loud warning when this is a debug build (`debug_assertions` on), and returns whether
 /// it did. Timing from an unoptimised build is several times slower and its latency figures are

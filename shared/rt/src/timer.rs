@@ -134,7 +134,7 @@ fn to_ns(d: Duration) -> Result<u64, TimerError> {
 }
 
 /// `clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)` until `deadline_ns`, resumed after signals.
-fn sleep_until(deadline_ns: u64) {
+pub fn sleep_until(deadline_ns: u64) {
     let ts = to_timespec(deadline_ns);
     loop {
         // SAFETY: `ts` is a valid timespec that outlives the call; with TIMER_ABSTIME the
