@@ -23,7 +23,7 @@ const PERIOD_S: f64 = 0.0005;
 fn config() -> EthercatSection {
     EthercatSection {
         // Generous for a loaded VM, short enough for the test.
-        pdu_timeout_s: 0.1,
+        pdu_timeout_s: 0.15,
         pdu_retries: 1,
         reinit_interval_s: 0.05,
         ..EthercatSection::shipped()
@@ -301,5 +301,95 @@ fn torque_watchdog_trips_to_zero_torque_and_quick_stop() {
         lp.engine.cycle(k, None, true).await;
         assert_eq!(lp.engine.counters.resets_refused, 1);
         assert!(lp.engine.fault().is_fault());
+    });
+}
+
+#[test]
+fn dropped_replies_are_retried_and_too_many_or_too_late_are_a_bus_error() {
+    static STORAGE: Storage = Storage::new();
+    let (tx, rx, pdu_loop) = STORAGE.try_split().expect("split once");
+    let cfg = config();
+    let seg = segment();
+    let _sim = InProcess::spawn(tx, rx, Arc::clone(&seg));
+    let md = MainDevice::new(pdu_loop, bus::timeouts(&cfg), bus::maindevice_config(&cfg));
+    block_on(async {
+        let mut engine = Engine::start(&md, &cfg, PERIOD_S, 0.5, 100.0, status())
+            .await
+            .unwrap();
+        let mut lp = Loop {
+            engine: &mut engine,
+            segment: Arc::clone(&seg),
+            k: 0,
+            last: None,
+        };
+        lp.enable().await;
+        // One lost reply: the retry (pdu_retries = 1) brings the cycle through.
+        seg.lock().unwrap().knobs.drop_replies = 1;
+        assert!(matches!(lp.step(false).await, Measured::State(_)));
+        assert!(!lp.engine.fault().is_fault());
+        assert_eq!(seg.lock().unwrap().stats().dropped, 1);
+        // A reply later than the PDU timeout (0.15 s) on every attempt: a bus error.
+        seg.lock().unwrap().knobs.reply_delay = Duration::from_millis(20);
+        assert!(
+            matches!(lp.step(false).await, Measured::State(_)),
+            "20 ms is in time"
+        );
+        assert!(!lp.engine.fault().is_fault());
+        seg.lock().unwrap().knobs.reply_delay = Duration::from_millis(400);
+        assert_eq!(lp.step(false).await, Measured::Nothing);
+        assert_eq!(lp.engine.fault().fault_code(), Some(FaultCode::BusError));
+        seg.lock().unwrap().knobs.reply_delay = Duration::ZERO;
+        // Two lost replies in a row: retries exhausted, also a bus error (already latched).
+        std::thread::sleep(Duration::from_millis(500));
+        seg.lock().unwrap().knobs.drop_replies = 2;
+        assert_eq!(lp.step(false).await, Measured::Nothing);
+        assert_eq!(lp.engine.status.bus_errors, 2);
+        // The bus answers again: the drives report, out of operation (latched).
+        let mut answered = false;
+        for _ in 0..10 {
+            if let Measured::State(fb) = lp.step(false).await {
+                assert_eq!(fb.enabled, 0);
+                answered = true;
+            }
+        }
+        assert!(answered, "the segment answers again");
+        assert!(!lp.engine.is_lost());
+    });
+}
+
+#[test]
+fn a_drive_other_than_configured_is_an_error_at_start() {
+    static STORAGE: Storage = Storage::new();
+    let (tx, rx, pdu_loop) = STORAGE.try_split().expect("split once");
+    let seg = segment();
+    let _sim = InProcess::spawn(tx, rx, Arc::clone(&seg));
+    let mut cfg = config();
+    cfg.drives[2].product_id = 0x0000_1234;
+    let md = MainDevice::new(pdu_loop, bus::timeouts(&cfg), bus::maindevice_config(&cfg));
+    block_on(async {
+        let e = Engine::start(&md, &cfg, PERIOD_S, 0.05, 100.0, status())
+            .await
+            .err()
+            .expect("identity mismatch");
+        assert_eq!(
+            e.to_string(),
+            "SubDevice at bus position 2 (DELTA-ECAT-DRIVE) is vendor 0x00000de1 product \
+             0x00000402; [ethercat].drives[2] expects vendor 0x00000de1 product 0x00001234"
+        );
+        let mut cfg = config();
+        cfg.drives[0].position = 5;
+        let e = Engine::start(&md, &cfg, PERIOD_S, 0.05, 100.0, status())
+            .await
+            .err()
+            .expect("no drive at position 5");
+        assert_eq!(
+            e.to_string(),
+            "found 3 SubDevice(s) on the segment; [ethercat].drives[0] expects a drive at bus \
+             position 5"
+        );
+        // The right configuration still comes up on the same MainDevice.
+        Engine::start(&md, &config(), PERIOD_S, 0.05, 100.0, status())
+            .await
+            .expect("bring-up");
     });
 }

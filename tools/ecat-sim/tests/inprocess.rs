@@ -143,3 +143,34 @@ fn three_drives_to_op_enabled_and_torque_moves_the_plant_as_the_model_predicts()
         assert_eq!(segment.lock().unwrap().plant().state().q, held.q);
     });
 }
+
+#[test]
+fn a_fourth_subdevice_on_the_segment_counts_in_the_working_counter() {
+    static STORAGE: Storage = Storage::new();
+    let (tx, rx, pdu_loop) = STORAGE.try_split().expect("split once");
+    let cfg = config();
+    // Bus order: the three joint drives, then a free rotor the cell does not use (left with its
+    // default mapping).
+    let mut drives = cfg.drives.clone();
+    let mut extra = drives[0];
+    extra.joint = 3;
+    extra.position = 3;
+    drives.push(extra);
+    let segment = Arc::new(Mutex::new(
+        Segment::new(&drives, plant(home()), PERIOD_S).unwrap(),
+    ));
+    let _sim = InProcess::spawn(tx, rx, Arc::clone(&segment));
+    let md = MainDevice::new(pdu_loop, bus::timeouts(&cfg), bus::maindevice_config(&cfg));
+    block_on(async {
+        let mut drives = Drives::bring_up(&md, &cfg).await.expect("bring-up to OP");
+        assert_eq!(drives.expected_working_counter(), 12);
+        let mut fb = drives.cycle(None, Goal::Enable).await.unwrap();
+        for _ in 0..10 {
+            fb = drives.cycle(None, Goal::Enable).await.unwrap();
+        }
+        assert!(fb.all_enabled());
+        let s = segment.lock().unwrap();
+        assert_eq!(s.esc(3).unwrap().al_state(), 8);
+        assert_eq!(s.esc(3).unwrap().app.input_len(), 6, "default mapping kept");
+    });
+}
