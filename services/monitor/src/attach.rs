@@ -1,0 +1,273 @@
+//! The monitor's side of the cell's shared memory: subscribers only.
+//!
+//! - It opens services, it never creates one (`open()`, not `open_or_create()`): while the cell
+//!   is absent the monitor leaves no trace in its iceoryx2 world, and a service it opens has been
+//!   created by a process of the cell with the protocol's QoS. It checks the exact
+//!   `max_publishers` like every process does.
+//! - It has no publisher and no notifier on any service, so the exact publisher counts the
+//!   real-time processes rely on (one I/O process, one controller) are never touched.
+//! - Its subscribers use safe overflow like every port of the cell: a monitor that stalls loses
+//!   its oldest samples and never blocks a publisher.
+//! - [`Ports::detach`] drops every port; a service the cell has left goes away with it.
+
+use crate::model::Sample;
+use delta_protocol::services::{
+    CONTROLLER_STATUS_QOS, IO_STATUS_QOS, IpcNode, JOINT_STATE_QOS, LOGGER_STATUS_QOS,
+    MAX_SUBSCRIBER_BUFFER, PubSubQos, PubSubService, SETPOINTS_QOS, TORQUE_COMMAND_QOS,
+};
+use delta_protocol::{
+    CellName, ControllerStatus, IoStatus, JointState, LoggerStatus, SetpointChunk, TorqueCommand,
+};
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::{PortFactory as _, ServiceName, ZeroCopySend, ipc};
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
+use thiserror::Error;
+
+/// Why a service could not be subscribed to (the monitor retries later).
+#[derive(Debug, Error)]
+pub enum AttachError {
+    #[error("invalid service name {service:?}: {reason}")]
+    InvalidName { service: String, reason: String },
+    #[error("cannot open {service}: {source:?}")]
+    Open {
+        service: String,
+        source: PublishSubscribeOpenError,
+    },
+    #[error(
+        "{service} exists with max_publishers = {found}, the protocol requires exactly {expected}: a stray process created it"
+    )]
+    QosMismatch {
+        service: String,
+        expected: usize,
+        found: usize,
+    },
+    #[error("cannot subscribe to {service}: {reason}")]
+    Subscribe { service: String, reason: String },
+    #[error("receiving on {service}: {reason}")]
+    Receive { service: String, reason: String },
+}
+
+/// One subscribed service.
+struct Port<T: std::fmt::Debug + ZeroCopySend + 'static> {
+    service: String,
+    // Keeps the service open while the subscriber lives.
+    _factory: PubSubService<T>,
+    sub: Subscriber<ipc::Service, T, ()>,
+}
+
+/// Opens `service` if it exists (`Ok(None)` if not) and subscribes with `buffer` samples.
+fn open<T: std::fmt::Debug + ZeroCopySend + 'static>(
+    node: &IpcNode,
+    service: &str,
+    qos: &PubSubQos,
+    buffer: usize,
+) -> Result<Option<Port<T>>, AttachError> {
+    let name = ServiceName::new(service).map_err(|e| AttachError::InvalidName {
+        service: service.to_owned(),
+        reason: format!("{e:?}"),
+    })?;
+    let factory = match node
+        .service_builder(&name)
+        .publish_subscribe::<T>()
+        .max_publishers(qos.max_publishers)
+        .max_subscribers(qos.max_subscribers)
+        .max_nodes(qos.max_nodes)
+        .history_size(qos.history_size)
+        .subscriber_max_buffer_size(qos.subscriber_max_buffer_size)
+        .subscriber_max_borrowed_samples(qos.subscriber_max_borrowed_samples)
+        .enable_safe_overflow(qos.safe_overflow)
+        .open()
+    {
+        Ok(f) => f,
+        Err(PublishSubscribeOpenError::DoesNotExist) => return Ok(None),
+        Err(source) => {
+            return Err(AttachError::Open {
+                service: service.to_owned(),
+                source,
+            });
+        }
+    };
+    let found = factory.static_config().max_publishers();
+    if found != qos.max_publishers {
+        return Err(AttachError::QosMismatch {
+            service: service.to_owned(),
+            expected: qos.max_publishers,
+            found,
+        });
+    }
+    let sub = factory
+        .subscriber_builder()
+        .buffer_size(buffer.min(qos.subscriber_max_buffer_size))
+        .create()
+        .map_err(|e| AttachError::Subscribe {
+            service: service.to_owned(),
+            reason: format!("{e:?}"),
+        })?;
+    tracing::debug!(service, "subscribed");
+    Ok(Some(Port {
+        service: service.to_owned(),
+        _factory: factory,
+        sub,
+    }))
+}
+
+impl<T: std::fmt::Debug + Copy + ZeroCopySend + 'static> Port<T> {
+    /// Takes everything buffered.
+    fn drain(
+        &self,
+        wrap: impl Fn(T) -> Sample,
+        out: &mut impl FnMut(Sample),
+    ) -> Result<(), AttachError> {
+        loop {
+            let received = self.sub.receive().map_err(|e| AttachError::Receive {
+                service: self.service.clone(),
+                reason: format!("{e:?}"),
+            })?;
+            let Some(sample) = received else {
+                return Ok(());
+            };
+            let value = *sample.payload();
+            drop(sample);
+            out(wrap(value));
+        }
+    }
+}
+
+/// The monitor's subscribers on the six services of a cell; each is opened once it exists.
+#[derive(Default)]
+pub struct Ports {
+    state: Option<Port<JointState>>,
+    torque: Option<Port<TorqueCommand>>,
+    setpoints: Option<Port<SetpointChunk>>,
+    controller: Option<Port<ControllerStatus>>,
+    io: Option<Port<IoStatus>>,
+    logger: Option<Port<LoggerStatus>>,
+}
+
+fn try_open<T: std::fmt::Debug + ZeroCopySend + 'static>(
+    slot: &mut Option<Port<T>>,
+    node: &IpcNode,
+    service: String,
+    qos: &PubSubQos,
+    buffer: usize,
+    errors: &mut Vec<AttachError>,
+) {
+    if slot.is_none() {
+        match open(node, &service, qos, buffer) {
+            Ok(p) => *slot = p,
+            Err(e) => errors.push(e),
+        }
+    }
+}
+
+impl Ports {
+    /// Subscribes to every service of `cell` that exists and is not subscribed yet; returns what
+    /// failed (the rest is attached all the same).
+    pub fn attach(&mut self, node: &IpcNode, cell: &CellName) -> Vec<AttachError> {
+        let hot = MAX_SUBSCRIBER_BUFFER;
+        let mut errors = Vec::new();
+        let e = &mut errors;
+        try_open(
+            &mut self.state,
+            node,
+            cell.io_state(),
+            &JOINT_STATE_QOS,
+            hot,
+            e,
+        );
+        try_open(
+            &mut self.torque,
+            node,
+            cell.ctrl_torque(),
+            &TORQUE_COMMAND_QOS,
+            hot,
+            e,
+        );
+        let sp = SETPOINTS_QOS.subscriber_max_buffer_size;
+        try_open(
+            &mut self.setpoints,
+            node,
+            cell.plan_setpoints(),
+            &SETPOINTS_QOS,
+            sp,
+            e,
+        );
+        try_open(
+            &mut self.controller,
+            node,
+            cell.ctrl_status(),
+            &CONTROLLER_STATUS_QOS,
+            hot,
+            e,
+        );
+        try_open(&mut self.io, node, cell.io_status(), &IO_STATUS_QOS, hot, e);
+        let lg = LOGGER_STATUS_QOS.subscriber_max_buffer_size;
+        try_open(
+            &mut self.logger,
+            node,
+            cell.log_status(),
+            &LOGGER_STATUS_QOS,
+            lg,
+            e,
+        );
+        errors
+    }
+
+    /// Whether every service is subscribed (`log/status` exists only while a logger runs).
+    pub fn complete(&self) -> bool {
+        self.cell_complete() && self.logger.is_some()
+    }
+
+    /// Whether the five services of the cell proper are subscribed.
+    pub fn cell_complete(&self) -> bool {
+        self.state.is_some()
+            && self.torque.is_some()
+            && self.setpoints.is_some()
+            && self.controller.is_some()
+            && self.io.is_some()
+    }
+
+    /// The services subscribed to.
+    pub fn attached(&self) -> Vec<String> {
+        [
+            self.state.as_ref().map(|p| &p.service),
+            self.torque.as_ref().map(|p| &p.service),
+            self.setpoints.as_ref().map(|p| &p.service),
+            self.controller.as_ref().map(|p| &p.service),
+            self.io.as_ref().map(|p| &p.service),
+            self.logger.as_ref().map(|p| &p.service),
+        ]
+        .into_iter()
+        .flatten()
+        .cloned()
+        .collect()
+    }
+
+    /// Drops every subscriber (and with it the monitor's hold on the services).
+    pub fn detach(&mut self) {
+        *self = Ports::default();
+    }
+
+    /// Hands everything buffered on every subscribed service to `out`.
+    pub fn drain(&mut self, out: &mut impl FnMut(Sample)) -> Result<(), AttachError> {
+        if let Some(p) = &self.state {
+            p.drain(Sample::State, out)?;
+        }
+        if let Some(p) = &self.torque {
+            p.drain(Sample::Torque, out)?;
+        }
+        if let Some(p) = &self.setpoints {
+            p.drain(|c| Sample::Setpoints(Box::new(c)), out)?;
+        }
+        if let Some(p) = &self.controller {
+            p.drain(Sample::Controller, out)?;
+        }
+        if let Some(p) = &self.io {
+            p.drain(Sample::Io, out)?;
+        }
+        if let Some(p) = &self.logger {
+            p.drain(Sample::Logger, out)?;
+        }
+        Ok(())
+    }
+}

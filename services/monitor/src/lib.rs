@@ -1,0 +1,63 @@
+//! `delta-monitor`: a live view of a running cell. See `main.rs` for the modes.
+//!
+//! - [`attach`]: subscribers only, opened on services the cell created, dropped when it goes;
+//! - [`model`]: the newest samples, sparkline histories, timing window and the [`model::Snapshot`];
+//! - [`fox`]: the same channels over the Foxglove WebSocket protocol;
+//! - [`tui`]: the terminal UI.
+
+pub mod attach;
+pub mod fox;
+pub mod model;
+pub mod tui;
+
+use delta_service::NodeEntry;
+
+/// Node roles (`<role>.<cell>`) that watch a cell but are not part of it: their presence alone
+/// does not make a cell present.
+pub const OBSERVER_ROLES: [&str; 5] = ["monitor", "status", "logger", "reset", "deltactl"];
+
+/// The nodes of `cell` among `nodes`, without this process's own; and whether a process of the
+/// cell proper (controller, I/O, planner, ...) is alive.
+pub fn cell_nodes(nodes: Vec<NodeEntry>, cell: &str, own_pid: i32) -> (Vec<NodeEntry>, bool) {
+    let suffix = format!(".{cell}");
+    let mine: Vec<NodeEntry> = nodes
+        .into_iter()
+        .filter(|n| n.pid != own_pid && (n.name.ends_with(&suffix) || n.name.is_empty()))
+        .collect();
+    let alive = mine.iter().any(|n| {
+        n.state == "alive"
+            && n.name
+                .strip_suffix(&suffix)
+                .is_some_and(|role| !OBSERVER_ROLES.contains(&role))
+    });
+    (mine, alive)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn node(name: &str, pid: i32, state: &'static str) -> NodeEntry {
+        NodeEntry {
+            name: name.into(),
+            pid,
+            state,
+        }
+    }
+
+    #[test]
+    fn only_the_cell_proper_makes_it_present() {
+        let nodes = vec![
+            node("monitor.cell0", 1, "alive"),
+            node("logger.cell0", 2, "alive"),
+            node("controller.cell1", 3, "alive"),
+            node("controller.cell0", 4, "dead"),
+        ];
+        let (mine, alive) = cell_nodes(nodes.clone(), "cell0", 1);
+        assert!(!alive, "observers and dead nodes are not the cell");
+        assert_eq!(mine.len(), 2, "own node and the other cell's are left out");
+        let mut more = nodes;
+        more.push(node("sim-io.cell0", 5, "alive"));
+        assert!(cell_nodes(more, "cell0", 1).1);
+    }
+}

@@ -1,0 +1,348 @@
+//! `delta-monitor`: attaches to a running cell and shows it live.
+//!
+//! - default: a terminal UI (per joint q, q_d, error and torque with sparklines; controller cycle
+//!   timing, misses, mode and faults; planner verdict, epoch and setpoints; I/O watchdog and
+//!   faults; the cell's processes); `q` (or Esc, Ctrl-C) detaches;
+//! - `--json`: one JSON snapshot per `--interval` on stdout, one per line, until SIGINT/SIGTERM;
+//! - `--once`: one snapshot (JSON with `--json`, else text) once the cell's status has arrived or
+//!   `--wait` has passed, then exit;
+//! - `--foxglove [ADDR]`: also serve the cell's channels over the Foxglove WebSocket protocol
+//!   (with any of the above).
+//!
+//! A plain subscriber: no publisher or notifier anywhere, services opened only once the cell has
+//! created them, safe overflow (see `delta_monitor::attach`). When the cell's processes have all
+//! gone it drops its subscribers, says "cell absent" and waits; when they come back it attaches
+//! again. Not real-time: it polls every 10 ms, sleeping.
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+use delta_monitor::attach::Ports;
+use delta_monitor::fox::Bridge;
+use delta_monitor::model::{CellState, Model, Snapshot};
+use delta_monitor::{cell_nodes, tui};
+use delta_rt_support::shutdown;
+use delta_service::{Cell, CommonArgs, list_nodes};
+use std::io::IsTerminal;
+use std::net::SocketAddr;
+use std::time::{Duration, Instant};
+
+/// Default address of `--foxglove` (the Foxglove app's default).
+const FOXGLOVE_DEFAULT: &str = "127.0.0.1:8765";
+/// How often the subscribers are drained.
+const POLL: Duration = Duration::from_millis(10);
+/// How often the cell's nodes are listed (presence, processes) and missing services retried.
+const PRESENCE: Duration = Duration::from_millis(250);
+/// How often the sparklines take a point and the screen is redrawn.
+const TICK: Duration = Duration::from_millis(100);
+
+const INTERVAL_RANGE: (f64, f64) = (0.05, 3600.0);
+const WAIT_RANGE: (f64, f64) = (0.1, 60.0);
+const HISTORY_RANGE: (usize, usize) = (10, 10_000);
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "delta-monitor",
+    version,
+    about = "delta-rt live monitor: terminal UI, JSON snapshots, Foxglove WebSocket"
+)]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Print one snapshot and exit (JSON with --json, else text).
+    #[arg(long)]
+    once: bool,
+    /// JSON snapshots on stdout instead of the terminal UI: one per --interval, one per line.
+    #[arg(long)]
+    json: bool,
+    /// Seconds between two --json snapshots (0.05 to 3600).
+    #[arg(long, value_name = "S", default_value_t = 1.0)]
+    interval: f64,
+    /// With --once: seconds to wait for the cell's controller and I/O status (0.1 to 60).
+    #[arg(long, value_name = "S", default_value_t = 2.0)]
+    wait: f64,
+    /// Points per sparkline, one per 100 ms (10 to 10000).
+    #[arg(long, value_name = "N", default_value_t = 200)]
+    history: usize,
+    /// Also serve the cell's channels over the Foxglove WebSocket protocol on ADDR
+    /// (default 127.0.0.1:8765; port 0: any free port, printed at start).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = FOXGLOVE_DEFAULT)]
+    foxglove: Option<String>,
+}
+
+fn seconds(option: &str, value: f64, (lo, hi): (f64, f64)) -> Result<Duration> {
+    if value.is_finite() && (lo..=hi).contains(&value) {
+        Ok(Duration::from_secs_f64(value))
+    } else {
+        bail!("{option} {value}: allowed {lo} <= seconds <= {hi}")
+    }
+}
+
+/// The checked options.
+struct Options {
+    interval: Duration,
+    wait: Duration,
+    history: usize,
+    foxglove: Option<SocketAddr>,
+}
+
+fn check(args: &Args) -> Result<Options> {
+    let (lo, hi) = HISTORY_RANGE;
+    if !(lo..=hi).contains(&args.history) {
+        bail!("--history {}: allowed {lo} <= points <= {hi}", args.history);
+    }
+    let foxglove = match &args.foxglove {
+        None => None,
+        Some(text) => Some(text.parse::<SocketAddr>().map_err(|e| {
+            anyhow::anyhow!(
+                "--foxglove {text:?}: {e}; allowed: IP:PORT, e.g. {FOXGLOVE_DEFAULT} (port 0 to 65535)"
+            )
+        })?),
+    };
+    Ok(Options {
+        interval: seconds("--interval", args.interval, INTERVAL_RANGE)?,
+        wait: seconds("--wait", args.wait, WAIT_RANGE)?,
+        history: args.history,
+        foxglove,
+    })
+}
+
+fn main() -> std::process::ExitCode {
+    let args = Args::parse();
+    let tui_mode = !args.json && !args.once;
+    if !tui_mode {
+        // In the terminal UI the log would write over the screen; there it is off.
+        delta_service::init_tracing();
+    }
+    match run(args, tui_mode) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("delta-monitor: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+/// The monitor's state over the loop.
+struct Monitor {
+    cell: Cell,
+    node: delta_protocol::services::IpcNode,
+    ports: Ports,
+    model: Model,
+    bridge: Option<Bridge>,
+    alive: bool,
+    processes: Vec<delta_service::NodeEntry>,
+    errors: Vec<String>,
+    next_presence: Instant,
+    next_tick: Instant,
+}
+
+impl Monitor {
+    /// Lists the nodes, attaches or detaches, drains, ticks: one step of the loop.
+    fn step(&mut self, now: Instant) -> Result<()> {
+        if now >= self.next_presence {
+            self.next_presence = now + PRESENCE;
+            let own = std::process::id() as i32;
+            let (processes, alive) =
+                cell_nodes(list_nodes(&self.cell.ipc)?, self.cell.name.as_str(), own);
+            self.processes = processes;
+            if alive && !self.ports.complete() {
+                self.errors = self
+                    .ports
+                    .attach(&self.node, &self.cell.name)
+                    .iter()
+                    .map(ToString::to_string)
+                    .collect();
+            } else if !alive && self.alive {
+                tracing::info!(cell = %self.cell.name, "cell absent: detached, waiting for it");
+                self.ports.detach();
+                self.model.cell_gone();
+                self.errors.clear();
+            }
+            if alive && !self.alive {
+                tracing::info!(cell = %self.cell.name, "cell present: attaching");
+            }
+            self.alive = alive;
+        }
+        let (model, bridge) = (&mut self.model, &mut self.bridge);
+        let drained = self.ports.drain(&mut |s| {
+            model.ingest(&s, now);
+            if let Some(b) = bridge.as_mut() {
+                b.forward(&s);
+            }
+        });
+        if let Err(e) = drained {
+            tracing::warn!("{e}; detaching, attaching again when the services are back");
+            self.errors = vec![e.to_string()];
+            self.ports.detach();
+        }
+        if now >= self.next_tick {
+            self.next_tick = now + TICK;
+            self.model.tick();
+        }
+        Ok(())
+    }
+
+    fn snapshot(&self, now: Instant) -> Snapshot {
+        self.model.snapshot(
+            self.cell.name.as_str(),
+            self.alive,
+            self.processes.clone(),
+            self.ports.attached(),
+            self.errors.clone(),
+            now,
+        )
+    }
+
+    /// Whether a `--once` snapshot has what it waits for.
+    fn settled(&self, now: Instant) -> bool {
+        let s = self.snapshot(now);
+        s.state == CellState::Absent
+            || (self.ports.cell_complete() && s.controller.is_some() && s.io.is_some())
+    }
+}
+
+fn run(args: Args, tui_mode: bool) -> Result<()> {
+    let opts = check(&args)?;
+    if tui_mode && !std::io::stdout().is_terminal() {
+        bail!("the terminal UI needs a terminal on stdout; use --json (or --once) for scripts");
+    }
+    let cell = Cell::open(&args.common)?;
+    let node = cell.node("monitor")?;
+    let bridge = match opts.foxglove {
+        None => None,
+        Some(addr) => {
+            let b = Bridge::start(addr, &cell.name).context("--foxglove")?;
+            // For scripts (and the tests) on stderr, whatever the log level.
+            eprintln!("delta-monitor: Foxglove WebSocket on ws://{}", b.addr);
+            Some(b)
+        }
+    };
+    let now = Instant::now();
+    let mut m = Monitor {
+        cell,
+        node,
+        ports: Ports::default(),
+        model: Model::new(opts.history),
+        bridge,
+        alive: false,
+        processes: Vec::new(),
+        errors: Vec::new(),
+        next_presence: now,
+        next_tick: now,
+    };
+    if args.once {
+        let until = Instant::now() + opts.wait;
+        loop {
+            let now = Instant::now();
+            m.step(now)?;
+            if m.settled(now) || now >= until || shutdown::requested() {
+                break;
+            }
+            std::thread::sleep(POLL);
+        }
+        let snap = m.snapshot(Instant::now());
+        if args.json {
+            println!("{}", serde_json::to_string(&snap)?);
+        } else {
+            print_text(&snap);
+        }
+        return Ok(());
+    }
+    if args.json {
+        let mut next = Instant::now();
+        while !shutdown::requested() {
+            let now = Instant::now();
+            m.step(now)?;
+            if now >= next {
+                next = now + opts.interval;
+                println!("{}", serde_json::to_string(&m.snapshot(now))?);
+            }
+            std::thread::sleep(POLL);
+        }
+        return Ok(());
+    }
+    run_tui(&mut m)
+}
+
+fn run_tui(m: &mut Monitor) -> Result<()> {
+    use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers};
+    let mut terminal = ratatui::try_init().context("setting up the terminal")?;
+    let fox = m.bridge.as_ref().map(|b| format!("ws://{}", b.addr));
+    let result = (|| -> Result<()> {
+        let mut next_draw = Instant::now();
+        loop {
+            if shutdown::requested() {
+                return Ok(());
+            }
+            let now = Instant::now();
+            m.step(now)?;
+            if now >= next_draw {
+                next_draw = now + TICK;
+                let snap = m.snapshot(now);
+                let clients = m.bridge.as_ref().map(|b| b.clients());
+                let fox_text = fox
+                    .as_ref()
+                    .map(|f| format!("{f} ({} clients)", clients.unwrap_or(0)));
+                terminal
+                    .draw(|frame| tui::draw(frame, &snap, &m.model, fox_text.as_deref()))
+                    .context("drawing")?;
+            }
+            // Waiting for a key is the loop's sleep.
+            if event::poll(POLL).context("reading the terminal")?
+                && let Event::Key(k) = event::read().context("reading the terminal")?
+                && k.kind == KeyEventKind::Press
+            {
+                let ctrl_c =
+                    k.code == KeyCode::Char('c') && k.modifiers.contains(KeyModifiers::CONTROL);
+                if matches!(k.code, KeyCode::Char('q') | KeyCode::Esc) || ctrl_c {
+                    return Ok(());
+                }
+            }
+        }
+    })();
+    ratatui::try_restore().context("restoring the terminal")?;
+    result
+}
+
+fn print_text(s: &Snapshot) {
+    println!("cell {}: {}", s.cell, s.state.text());
+    for p in &s.processes {
+        println!("  {:<28} pid {:<8} {}", p.name, p.pid, p.state);
+    }
+    for j in &s.joints {
+        let f = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:+.6}"));
+        println!(
+            "joint {}: q {} q_d {} error {} torque {}",
+            j.joint,
+            f(j.q),
+            f(j.q_d),
+            f(j.error),
+            f(j.torque)
+        );
+    }
+    if let Some(c) = &s.controller {
+        println!(
+            "controller: cycle {} {} {}, deadline misses {}, fault {}",
+            c.cycle,
+            c.law,
+            c.mode,
+            c.deadline_misses,
+            c.fault.as_deref().unwrap_or("none")
+        );
+    }
+    if let Some(p) = &s.planner {
+        println!(
+            "planner: {} epoch {} setpoints to {}",
+            p.verdict, p.epoch, p.setpoints_end
+        );
+    }
+    if let Some(i) = &s.io {
+        println!(
+            "I/O: cycle {} {} watchdog {}, fault {}",
+            i.cycle,
+            i.clock,
+            i.watchdog,
+            i.fault.as_deref().unwrap_or("none")
+        );
+    }
+}
