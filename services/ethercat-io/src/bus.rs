@@ -292,9 +292,10 @@ impl<'md> Drives<'md> {
         self.expected_wkc
     }
 
-    /// One bus cycle. `tau`: joint torques to command [N·m], applied only by drives already in
-    /// operation enabled and only with `Goal::Enable`; `None` commands zero torque. With
-    /// `Goal::QuickStop` the drives get zero torque and a quick stop.
+    /// One bus cycle. `tau`: joint torques to command [N·m], sent only with `Goal::Enable` to
+    /// drives in operation enabled or about to enter it (switched on, enabled by this cycle's
+    /// controlword); `None` commands zero torque. `Goal::Ready` and `Goal::QuickStop` send zero
+    /// torque (and a quick stop).
     pub async fn cycle(
         &mut self,
         tau: Option<&[f64; ETHERCAT_DRIVES]>,
@@ -302,8 +303,12 @@ impl<'md> Drives<'md> {
     ) -> Result<Feedback, CycleError> {
         for (j, slot) in self.slots.iter_mut().enumerate() {
             let cw = slot.sequencer.controlword(slot.state, goal);
-            let enabled =
-                slot.state.is_some_and(State::is_enabled) && slot.mode == cia402::MODE_CST;
+            // The torque goes out with the controlword that enables operation too: the drive
+            // takes both in the same cycle, so the first torque is not a cycle late.
+            let enabled = matches!(
+                slot.state,
+                Some(State::OperationEnabled | State::SwitchedOn)
+            ) && slot.mode == cia402::MODE_CST;
             let target_torque = match (goal, tau, enabled) {
                 (Goal::Enable, Some(t), true) => slot
                     .scaling

@@ -107,6 +107,9 @@ impl State {
 pub enum Goal {
     /// Walk to operation enabled (resetting a fault on the way).
     Enable,
+    /// Walk to switched on and stay there: power on, no torque, brakes in, one controlword
+    /// from operation enabled (waiting for the first torque). A fault is not reset.
+    Ready,
     /// Stop: quick stop from operation enabled, then stay out of operation.
     QuickStop,
 }
@@ -134,6 +137,12 @@ impl Sequencer {
             (Goal::QuickStop, Some(State::OperationEnabled | State::QuickStopActive)) => QUICK_STOP,
             (Goal::QuickStop, Some(State::Fault)) => DISABLE_VOLTAGE,
             (Goal::QuickStop, Some(_)) => DISABLE_VOLTAGE,
+            (Goal::Ready, Some(State::Fault | State::QuickStopActive)) => DISABLE_VOLTAGE,
+            (Goal::Ready, Some(State::SwitchOnDisabled)) => SHUTDOWN,
+            (
+                Goal::Ready,
+                Some(State::ReadyToSwitchOn | State::SwitchedOn | State::OperationEnabled),
+            ) => SWITCH_ON,
             (Goal::Enable, Some(State::Fault)) => {
                 if self.last & FAULT_RESET != 0 {
                     DISABLE_VOLTAGE
@@ -319,6 +328,27 @@ mod tests {
             .update(cw),
             State::SwitchOnDisabled
         );
+    }
+
+    #[test]
+    fn ready_waits_in_switched_on_one_controlword_from_operation() {
+        let mut drive = DriveStateMachine::new();
+        let mut seq = Sequencer::new();
+        for _ in 0..6 {
+            let cw = seq.controlword(Some(drive.state()), Goal::Ready);
+            drive.update(cw);
+        }
+        assert_eq!(drive.state(), State::SwitchedOn);
+        let cw = seq.controlword(Some(drive.state()), Goal::Enable);
+        assert_eq!(drive.update(cw), State::OperationEnabled);
+        // Back to ready from operation; a fault stays a fault.
+        let cw = seq.controlword(Some(drive.state()), Goal::Ready);
+        assert_eq!(drive.update(cw), State::SwitchedOn);
+        drive.fault();
+        for _ in 0..4 {
+            let cw = seq.controlword(Some(drive.state()), Goal::Ready);
+            assert_eq!(drive.update(cw), State::Fault);
+        }
     }
 
     #[test]

@@ -141,9 +141,28 @@ impl<'md> Engine<'md> {
         self.held = [0.0; ETHERCAT_DRIVES];
     }
 
-    /// A cycle while no controller is there yet: the drives are kept out of operation and the
-    /// bus alive (a real ESC's watchdog would drop to SAFE-OP without cycles).
+    /// The drives' goal without torque: switched on and ready while nothing is latched (so the
+    /// first fresh torque enables them in one cycle), quick stop while a fault is.
+    fn resting_goal(&self) -> Goal {
+        if self.status.fault.is_fault() || self.watchdog() == WatchdogState::Tripped {
+            Goal::QuickStop
+        } else {
+            Goal::Ready
+        }
+    }
+
+    /// A cycle while no controller is there yet: the drives are kept out of operation (switched
+    /// on) and the bus alive (a real ESC's watchdog would drop to SAFE-OP without cycles).
     pub async fn idle(&mut self) -> Result<(), CycleError> {
+        let goal = self.resting_goal();
+        match self.drives.as_mut() {
+            Some(d) => d.cycle(None, goal).await.map(|_| ()),
+            None => Ok(()),
+        }
+    }
+
+    /// Leaves the drives in the safe state (zero torque, quick stop), for the end of a run.
+    pub async fn stop(&mut self) -> Result<(), CycleError> {
         match self.drives.as_mut() {
             Some(d) => d.cycle(None, Goal::QuickStop).await.map(|_| ()),
             None => Ok(()),
@@ -205,6 +224,7 @@ impl<'md> Engine<'md> {
         }
 
         let run = !self.status.fault.is_fault() && self.watchdog() == WatchdogState::Armed;
+        let resting = self.resting_goal();
         let Some(drives) = self.drives.as_mut() else {
             self.try_reinit(k).await;
             return Measured::Nothing;
@@ -215,7 +235,7 @@ impl<'md> Engine<'md> {
         let result = if run {
             drives.cycle(Some(&tau), Goal::Enable).await
         } else {
-            drives.cycle(None, Goal::QuickStop).await
+            drives.cycle(None, resting).await
         };
         match result {
             Ok(fb) => {

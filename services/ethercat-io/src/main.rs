@@ -17,7 +17,9 @@ use delta_protocol::{
     BackendKind, ClockKind, ControllerStatus, Epoch, Header, IoStatus, JointState, TorqueCommand,
 };
 use delta_rt_support::{Histogram, PeriodicTimer, monotonic_ns, shutdown};
-use delta_service::{Cell, CommonArgs, LatencyUs, publish, realtime_config, write_summary};
+use delta_service::{
+    Cell, CommonArgs, LatencyUs, connect_new_subscribers, publish, realtime_config, write_summary,
+};
 use ethercrab::MainDevice;
 use futures_lite::future::block_on;
 use serde::Serialize;
@@ -89,6 +91,8 @@ struct Summary {
     exchange_us: LatencyUs,
     steady_state_allocations: u64,
     counted_cycles: u64,
+    /// Connections to new subscribers that failed (the sample went to the others).
+    connection_failures: u64,
     realtime_degraded: bool,
     debug_build: bool,
     fault: Option<String>,
@@ -141,9 +145,19 @@ fn run(args: Args) -> Result<()> {
             ecat.interface
         )
     })?;
+    // The TX/RX thread gets the I/O thread's placement (same core, same priority): the I/O
+    // thread sleeps while a frame is out, so the two never compete.
+    let placement = cfg.runtime.io.placement;
     std::thread::Builder::new()
         .name("ecat-txrx".into())
         .spawn(move || {
+            match realtime_config(&placement, false).apply() {
+                Ok(r) if r.is_degraded() => {
+                    tracing::warn!("EtherCAT TX/RX thread runs without full real-time setup")
+                }
+                Ok(_) => {}
+                Err(e) => tracing::error!("EtherCAT TX/RX thread real-time setup: {e}"),
+            }
             if let Err(e) = block_on(task) {
                 tracing::error!("EtherCAT TX/RX task ended: {e}");
             }
@@ -293,6 +307,10 @@ fn run(args: Args) -> Result<()> {
         status.overruns = timer.overruns();
         status.wake_latency_ns = wake.latency_ns;
         publish(&status_pub, &status)?;
+        // New subscribers (a logger, a monitor) are connected here, in the slack, rather than in
+        // the next cycle's state send on which the controller waits.
+        connect_new_subscribers(&state_pub);
+        connect_new_subscribers(&status_pub);
         k += 1;
         if k == WARM_UP_CYCLES {
             counting_from = Some((delta_alloc_counter::allocations(), k));
@@ -308,7 +326,7 @@ fn run(args: Args) -> Result<()> {
     drop(state_ready);
     // Leave the drives out of operation.
     for _ in 0..10 {
-        let _ = block_on(engine.idle());
+        let _ = block_on(engine.stop());
         std::thread::sleep(Duration::from_millis(1));
     }
     let c = engine.counters;
@@ -336,6 +354,7 @@ fn run(args: Args) -> Result<()> {
         exchange_us: exchange_hist.summary().into(),
         steady_state_allocations,
         counted_cycles,
+        connection_failures: delta_service::connection_failures(),
         realtime_degraded: rt.is_degraded(),
         debug_build,
         fault: fault.is_fault().then(|| {

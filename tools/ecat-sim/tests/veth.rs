@@ -2,7 +2,11 @@
 //! `delta-ecat-sim` on one end, `deltactl run --io ethercat` (controller, planner,
 //! `delta-ethercat-io` with ethercrab's raw-socket TX/RX) on the other, ABF-NTSMC tracking the
 //! door path. Its RMS tracking error must be within 20 % of the same configuration on
-//! `delta-sim-io` in realtime.
+//! `delta-sim-io` in realtime: compared on the logged `ctrl/status` error after the start
+//! (`SETTLE_S`), where the two I/O processes differ by design (`delta-sim-io` lets the arms
+//! fall in the cycles before the first torque; `delta-ethercat-io` keeps the drives switched on
+//! with the brakes in until then), and over the whole run the EtherCAT cell must not be more
+//! than 20 % worse.
 //!
 //! Skips (with the reason printed) when not root, without `ip`, when network namespaces cannot
 //! be made, in a debug build, or when the workspace's binaries are not built (`cargo test
@@ -26,6 +30,8 @@ const BINARIES: [&str; 7] = [
 
 /// Run time of each cell [s].
 const DURATION_S: f64 = 6.0;
+/// Start transient left out of the comparison [s].
+const SETTLE_S: f64 = 0.25;
 
 fn skip(reason: &str) {
     println!("SKIPPED veth end-to-end test: {reason}");
@@ -195,7 +201,6 @@ fn deltactl_run(
             "door",
             "--scenario",
             "paper",
-            "--no-log",
             "--json",
             "--duration",
             &DURATION_S.to_string(),
@@ -233,6 +238,60 @@ fn deltactl_run(
 fn rms(report: &serde_json::Value) -> [f64; 3] {
     let a = report["rms_error_rad"].as_array().expect("rms_error_rad");
     [0, 1, 2].map(|j| a[j].as_f64().expect("finite rms"))
+}
+
+/// RMS of the tracking error `ctrl/status.error` from the run's MCAP log, over the cycles from
+/// `from_cycle` on (exported with `deltactl export`).
+fn logged_rms(bins: &Path, report: &serde_json::Value, from_cycle: u64, dir: &Path) -> [f64; 3] {
+    let files = report["log_files"].as_array().expect("log_files");
+    assert_eq!(files.len(), 1, "one MCAP file: {report}");
+    let mcap = files[0].as_str().unwrap();
+    let out = Command::new(bins.join("deltactl"))
+        .args(["export", mcap, "--csv"])
+        .arg(dir)
+        .output()
+        .expect("deltactl export");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| {
+            let n = p.file_name().unwrap().to_string_lossy();
+            n.contains("ctrl") && n.contains("status")
+        })
+        .expect("ctrl/status CSV");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| {
+        head.iter()
+            .position(|h| *h == name)
+            .unwrap_or_else(|| panic!("no column {name} in {head:?}"))
+    };
+    let (cycle, err) = (
+        col("header.cycle"),
+        [col("error[0]"), col("error[1]"), col("error[2]")],
+    );
+    let mut sum = [0.0; 3];
+    let mut n = 0usize;
+    for line in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        if f[cycle].parse::<u64>().unwrap() < from_cycle {
+            continue;
+        }
+        for j in 0..3 {
+            let e: f64 = f[err[j]].parse().unwrap();
+            sum[j] += e * e;
+        }
+        n += 1;
+    }
+    assert!(n > 1000, "{n} logged cycles after the start");
+    sum.map(|s| (s / n as f64).sqrt())
 }
 
 #[test]
@@ -329,13 +388,23 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
         ecat["steady_state_allocations"]["sim_io"], 0,
         "delta-ethercat-io's cycle allocates nothing: {ecat}"
     );
-    let (e, s) = (rms(&ecat), rms(&reference));
     let norm = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let (e, s) = (rms(&ecat), rms(&reference));
     let (ne, ns) = (norm(e), norm(s));
     assert!(
-        (ne - ns).abs() <= 0.2 * ns,
+        ne <= 1.2 * ns,
         "RMS tracking error over EtherCAT {e:?} (norm {ne:.3e}) vs sim-io {s:?} (norm {ns:.3e}): \
-         more than 20 % apart"
+         more than 20 % worse"
+    );
+    let settle = (SETTLE_S / 0.0005) as u64;
+    let e = logged_rms(&bins, &ecat, settle, &sandbox.out.join("csv"));
+    let s = logged_rms(&bins, &reference, settle, &sim_sandbox.out.join("csv"));
+    let (ne, ns) = (norm(e), norm(s));
+    println!("after {SETTLE_S} s: ethercat {e:?} (norm {ne:.3e}), sim-io {s:?} (norm {ns:.3e})");
+    assert!(
+        (ne - ns).abs() <= 0.2 * ns,
+        "RMS tracking error after {SETTLE_S} s over EtherCAT {e:?} (norm {ne:.3e}) vs sim-io \
+         {s:?} (norm {ns:.3e}): more than 20 % apart"
     );
     drop(sim);
     drop(netns);
