@@ -1,6 +1,6 @@
 //! `delta-monitor` on real (realtime) cells over real iceoryx2: `--once --json` shows the cell's processes
-//! and a plausible controller status; a `--json --interval` monitor survives its cell going away
-//! (it says "absent") and attaches to the next cell on the same prefix; `--foxglove` serves the
+//! and a plausible controller status; a `--json --interval` monitor survives its cell being
+//! killed (it says "absent") and attaches to the next cell on the same prefix; `--foxglove` serves the
 //! channels over the Foxglove WebSocket protocol and a client receives decoded samples; bad
 //! options are refused by name.
 
@@ -54,6 +54,13 @@ impl Guard {
 
     fn alive(&mut self) -> bool {
         matches!(self.child().try_wait(), Ok(None))
+    }
+
+    /// SIGKILL and reap.
+    fn kill(&mut self) {
+        let mut child = self.child.take().expect("running");
+        let _ = child.kill();
+        let _ = child.wait();
     }
 
     /// SIGINT, then waits up to `timeout` (SIGKILL after it).
@@ -295,12 +302,34 @@ fn the_monitor_survives_the_cell_going_away_and_coming_back() {
     let seen = wait_for(&rx, "the first cell tracking", tracking);
     let first_epoch = seen["controller"]["epoch"].as_str().unwrap().to_string();
     assert_plausible(&seen);
-    let status = first.stop(Duration::from_secs(30));
-    assert!(status.success(), "the first cell: {status}");
-    let gone = wait_for(&rx, "state absent after the cell", |v| {
+    // The first cell dies without cleaning up: SIGKILL for deltactl and for each process the
+    // monitor lists (their pids are the monitor's own report).
+    first.kill();
+    let pids: Vec<i32> = seen["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|p| p["state"] == "alive")
+        .map(|p| p["pid"].as_i64().unwrap() as i32)
+        .collect();
+    assert_eq!(pids.len(), 3, "{seen}");
+    for pid in &pids {
+        // SAFETY: plain kill(2) on a pid of the cell that was alive a moment ago (the grandchild
+        // of this test; the pid space is not recycled within a second).
+        unsafe { libc::kill(*pid, libc::SIGKILL) };
+    }
+    let gone = wait_for(&rx, "state absent after the kill", |v| {
         v["state"] == "absent"
     });
     assert_eq!(gone["attached"], serde_json::json!([]), "detached: {gone}");
+    assert!(
+        gone["processes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|p| p["state"] != "alive"),
+        "killed nodes are not alive: {gone}"
+    );
     assert!(mon.alive(), "the monitor outlives its cell");
 
     let mut second = start_cell(&sandbox, "second");
