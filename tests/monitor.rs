@@ -162,12 +162,17 @@ fn process_roles(snap: &Value) -> Vec<String> {
     roles
 }
 
-/// The cell is tracking and its status is plausible.
+/// The cell is tracking, and the monitor's node list (refreshed every 250 ms, so a little behind
+/// the samples) shows its three processes.
 fn tracking(snap: &Value) -> bool {
+    let roles = process_roles(snap);
     snap["state"] == "running"
         && snap["controller"]["mode"] == "Tracking"
         && snap["planner"]["verdict"] == "Accepted"
         && snap["io"]["watchdog"] == "Armed"
+        && ["controller.cell0", "planner.cell0", "sim-io.cell0"]
+            .iter()
+            .all(|r| roles.iter().any(|x| x == r))
 }
 
 fn assert_plausible(snap: &Value) {
@@ -517,4 +522,66 @@ fn bad_options_are_refused_by_name() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+#[test]
+fn a_monitor_attached_to_a_lockstep_cell_changes_no_torque() {
+    let _one = one_cell();
+    let sandbox = Sandbox::new("monitor-lockstep");
+    let mut mon = Guard::new(
+        monitor(&sandbox, &["--json", "--interval", "0.05"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("delta-monitor starts"),
+        "delta-monitor",
+    );
+    let rx = lines_of(&mut mon);
+    wait_for(&rx, "state absent before the cell", |v| {
+        v["state"] == "absent"
+    });
+    // Lockstep runs far faster than its simulated time: 60 s take a few seconds here, long
+    // enough for the monitor to attach mid-run.
+    let out = sandbox.deltactl_run(&[
+        "--clock",
+        "lockstep",
+        "--controller",
+        "abf-ntsmc",
+        "--profile",
+        "table1",
+        "--scenario",
+        "paper",
+        "--duration",
+        "60",
+        "--no-log",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    // Snapshots printed while the cell ran, read by now.
+    let attached = rx.try_iter().any(|v| {
+        v["controller"]["cycle"].as_u64().is_some_and(|k| k > 0)
+            && v["attached"].as_array().is_some_and(|a| a.len() >= 5)
+    });
+    assert!(attached, "the monitor never attached to the running cell");
+    let trace = delta_integration_tests::read_torque_trace(&sandbox.out.join("torque.csv"));
+    let (reference, _) = delta_integration_tests::offline(
+        delta_control::ControllerKind::AbfNtsmc,
+        "table1",
+        "paper",
+        60.0,
+    );
+    assert_eq!(report["cycles"], 120_000);
+    assert_eq!(trace.len(), reference.len(), "cycles");
+    for (k, ((cycle, tau), want)) in trace.iter().zip(&reference).enumerate() {
+        assert_eq!(*cycle, k as u64, "cycle order");
+        assert_eq!(
+            tau, want,
+            "torque differs at cycle {k} with a monitor attached"
+        );
+    }
 }
