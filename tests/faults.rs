@@ -3,11 +3,11 @@
 //! a fault needs: the limits of spec §2.6, bad samples in a row, and a peer of another build.
 //! What is asserted is the outcome: a controlled stop, the reason in the status, no torque after.
 
-use delta_integration_tests::{Probe, Sandbox, bin_dir, read_json, shipped_config};
+use delta_integration_tests::{FakePlanner, Probe, Sandbox, bin_dir, read_json, shipped_config};
 use delta_protocol::services::{self, IpcNode};
 use delta_protocol::{
     ControllerMode, ControllerStatus, Epoch, FaultCode, Header, JointSetpoint, JointState,
-    PlannerVerdict, SETPOINT_CHUNK_LEN, SetpointChunk, TorqueCommand,
+    PlannerVerdict, TorqueCommand,
 };
 use delta_rt_support::clock::monotonic_ns;
 use iceoryx2::port::notifier::Notifier;
@@ -363,45 +363,6 @@ fn bad_joint_states_are_counted_and_only_enough_in_a_row_stop_the_controller() {
     );
     let summary = controller.stop();
     assert_eq!(summary["rejected_states"], bad, "{summary}");
-}
-
-/// The planner side, played by the test.
-struct FakePlanner {
-    setpoints: Publisher<ipc::Service, SetpointChunk, ()>,
-    epoch: Epoch,
-    _node: IpcNode,
-}
-
-impl FakePlanner {
-    fn new(sandbox: &Sandbox) -> FakePlanner {
-        let cell = delta_protocol::CellName::new("cell0").unwrap();
-        let ipc = delta_protocol::ipc_config(&sandbox.root, &sandbox.prefix).unwrap();
-        let node = services::create_node(
-            &format!("fake-planner{}.cell0", std::process::id()),
-            &ipc,
-            SignalHandlingMode::Disabled,
-        )
-        .unwrap();
-        let setpoints = services::setpoints(&node, &cell)
-            .unwrap()
-            .publisher_builder()
-            .create()
-            .unwrap();
-        FakePlanner {
-            setpoints,
-            epoch: Epoch::generate(),
-            _node: node,
-        }
-    }
-
-    /// A full chunk of `point` from `first_cycle` on.
-    fn send(&mut self, seen: u64, first_cycle: u64, point: JointSetpoint) {
-        let mut chunk =
-            SetpointChunk::empty(Header::new(seen, monotonic_ns(), self.epoch), first_cycle);
-        chunk.count = SETPOINT_CHUNK_LEN as u32;
-        chunk.points = [point; SETPOINT_CHUNK_LEN];
-        self.setpoints.send_copy(chunk).unwrap();
-    }
 }
 
 #[test]

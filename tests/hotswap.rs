@@ -409,3 +409,55 @@ fn a_dead_io_process_stops_the_controller_with_the_reason_published() {
         "{c}"
     );
 }
+
+#[test]
+fn a_stream_that_does_not_continue_the_running_one_changes_nothing_and_a_third_planner_is_refused()
+{
+    let sandbox = Sandbox::new("rogue");
+    let cell = delta_protocol::CellName::new("cell0").unwrap();
+    let mut status = Probe::<ControllerStatus>::new(
+        &sandbox,
+        &cell.ctrl_status(),
+        &services::CONTROLLER_STATUS_QOS,
+    );
+    let LockstepCell {
+        mut controller,
+        mut planner,
+        mut io,
+        summary,
+        trace,
+    } = LockstepCell::start(&sandbox);
+    // A second publisher that starts its own stream (a foreign or broken planner): setpoints at
+    // rest somewhere else, a little ahead of the running cycle.
+    let mut rogue = delta_integration_tests::FakePlanner::new(&sandbox);
+    let elsewhere = delta_protocol::JointSetpoint::at_rest([0.1, 0.2, 0.3]);
+    for _ in 0..20 {
+        let s = status.wait_for("tracking", Duration::from_secs(10), |s| {
+            s.mode == ControllerMode::Tracking as u8
+        });
+        rogue.send(s.header.cycle, s.header.cycle + 8, elsewhere);
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // The two publisher slots are taken: a real planner is refused, and says why.
+    let third = Command::new(bin_dir().join("delta-planner"))
+        .arg("--config")
+        .arg(sandbox.config())
+        .args(sandbox.ipc_args())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&third.stderr);
+    assert!(!third.status.success(), "a third planner started: {err}");
+    assert!(err.contains("admits two planners"), "{err}");
+    assert!(io.wait().unwrap().success());
+    assert!(controller.wait().unwrap().success());
+    kill(&mut planner, "TERM");
+    let c = read_json(&summary);
+    assert_eq!(c["handovers"], 0, "{c}");
+    assert!(c["rejected_chunks"].as_u64().unwrap() >= 20, "{c}");
+    let (alone, _) = offline(ControllerKind::AbfNtsmc, "table1", "paper", 20.0);
+    let with_rogue: Vec<[f64; 3]> = read_torque_trace(&trace)
+        .into_iter()
+        .map(|(_, t)| t)
+        .collect();
+    assert_eq!(with_rogue, alone, "the foreign stream changed nothing");
+}

@@ -245,3 +245,48 @@ impl<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'static> Prob
         }
     }
 }
+
+/// A planner played by a test: publishes whatever chunks the test makes, with its own epoch.
+pub struct FakePlanner {
+    setpoints: iceoryx2::port::publisher::Publisher<
+        iceoryx2::prelude::ipc::Service,
+        delta_protocol::SetpointChunk,
+        (),
+    >,
+    epoch: delta_protocol::Epoch,
+    _node: delta_protocol::services::IpcNode,
+}
+
+impl FakePlanner {
+    pub fn new(sandbox: &Sandbox) -> FakePlanner {
+        let cell = delta_protocol::CellName::new("cell0").unwrap();
+        let ipc = delta_protocol::ipc_config(&sandbox.root, &sandbox.prefix).unwrap();
+        let node = delta_protocol::services::create_node(
+            &format!("fake-planner{}.cell0", std::process::id()),
+            &ipc,
+            iceoryx2::prelude::SignalHandlingMode::Disabled,
+        )
+        .unwrap();
+        let setpoints = delta_protocol::services::setpoints(&node, &cell)
+            .unwrap()
+            .publisher_builder()
+            .create()
+            .unwrap();
+        FakePlanner {
+            setpoints,
+            epoch: delta_protocol::Epoch::generate(),
+            _node: node,
+        }
+    }
+
+    /// A full chunk of `point` from `first_cycle` on.
+    pub fn send(&mut self, seen: u64, first_cycle: u64, point: delta_protocol::JointSetpoint) {
+        let mut chunk = delta_protocol::SetpointChunk::empty(
+            delta_protocol::Header::new(seen, delta_rt_support::monotonic_ns(), self.epoch),
+            first_cycle,
+        );
+        chunk.count = delta_protocol::SETPOINT_CHUNK_LEN as u32;
+        chunk.points = [point; delta_protocol::SETPOINT_CHUNK_LEN];
+        self.setpoints.send_copy(chunk).unwrap();
+    }
+}

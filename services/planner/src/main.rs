@@ -123,7 +123,15 @@ fn run(args: Args) -> Result<()> {
     let chunk_pub = services::setpoints(&node, &cell.name)?
         .publisher_builder()
         .create()
-        .map_err(|e| anyhow::anyhow!("cannot publish on {}: {e:?}", cell.name.plan_setpoints()))?;
+        .map_err(|e| {
+            anyhow::anyhow!(
+                "cannot publish on {}: {e:?}. It admits two planners, the running one and its \
+                 successor during a hand-over (`deltactl swap-planner`); two are running in cell \
+                 '{}' (see `deltactl status`)",
+                cell.name.plan_setpoints(),
+                cell.name
+            )
+        })?;
     let ready = services::setpoints_ready(&node, &cell.name)?
         .notifier_builder()
         .default_event_id(SETPOINTS_READY)
