@@ -296,6 +296,30 @@ mod tests {
         validate(s, 100.0, Path::new("cell.toml")).map_err(|e| e.to_string())
     }
 
+    fn load_with(from: &str, to: &str) -> String {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/delta-rt.toml");
+        let text = std::fs::read_to_string(path).unwrap();
+        assert!(text.contains(from), "{from}");
+        let text = text.replacen(from, to, 1);
+        crate::CellConfig::from_toml_str(&text, Path::new("cell.toml"))
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default()
+    }
+
+    #[test]
+    fn the_file_loader_names_the_ethercat_key() {
+        let e = load_with("direction = \"positive\"", "direction = \"up\"");
+        assert!(e.contains("ethercat.drives[0].direction"), "{e}");
+        let e = load_with("gear_ratio = 20.0 ", "gear_ratio = 0.0 ");
+        assert!(
+            e.starts_with("cell.toml: ethercat.drives[0].gear_ratio = 0 is out of range"),
+            "{e}"
+        );
+        let e = load_with("pdu_retries = 2 ", "pdu_retry = 2 ");
+        assert!(e.contains("pdu_retry"), "{e}");
+    }
+
     #[test]
     fn shipped_section_is_valid() {
         check(&EthercatSection::shipped()).unwrap();
