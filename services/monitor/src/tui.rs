@@ -316,3 +316,82 @@ fn draw_processes(frame: &mut Frame, area: Rect, snap: &Snapshot) {
         area,
     );
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Sample;
+    use delta_protocol::{
+        BackendKind, ClockKind, ControlLaw, ControllerMode, ControllerStatus, Epoch, Header,
+        IoStatus, TorqueCommand,
+    };
+    use delta_service::NodeEntry;
+    use ratatui::Terminal;
+    use ratatui::backend::TestBackend;
+    use std::time::Instant;
+
+    fn screen(snap: &Snapshot, model: &Model, size: (u16, u16)) -> String {
+        let mut terminal = Terminal::new(TestBackend::new(size.0, size.1)).unwrap();
+        terminal
+            .draw(|f| draw(f, snap, model, Some("ws://127.0.0.1:8765 (1 clients)")))
+            .unwrap();
+        let buffer = terminal.backend().buffer().clone();
+        let mut text = String::new();
+        for y in 0..buffer.area.height {
+            for x in 0..buffer.area.width {
+                text.push_str(buffer[(x, y)].symbol());
+            }
+            text.push('\n');
+        }
+        text
+    }
+
+    #[test]
+    fn the_screen_shows_the_cell() {
+        let now = Instant::now();
+        let mut model = Model::new(50);
+        let epoch = Epoch::from_raw(3).unwrap();
+        for k in 0..60u64 {
+            let h = Header::new(k, 1, epoch);
+            let mut c = ControllerStatus::new(h, ControlLaw::AbfNtsmc, ControllerMode::Tracking);
+            c.error = [1e-6 * (k as f64).sin(), 0.0, -1e-6];
+            c.compute_ns = 5000 + k;
+            model.ingest(&Sample::Controller(c), now);
+            let t = TorqueCommand::new(h, 1, [-20.0 + k as f64 * 0.1, 1.0, 2.0]);
+            model.ingest(&Sample::Torque(t), now);
+            model.tick();
+        }
+        let io = IoStatus::new(
+            Header::new(59, 1, epoch),
+            BackendKind::Simulation,
+            ClockKind::Realtime,
+            500_000,
+        );
+        model.ingest(&Sample::Io(io), now);
+        let processes = vec![NodeEntry {
+            name: "controller.cell0".into(),
+            pid: 42,
+            state: "alive",
+        }];
+        let snap = model.snapshot("cell0", true, processes, vec![], vec![], now);
+        let text = screen(&snap, &model, (150, 50));
+        for want in [
+            "RUNNING",
+            "joint 3",
+            "Tracking",
+            "AbfNtsmc",
+            "controller.cell0",
+            "Disarmed",
+            "ws://127.0.0.1:8765",
+            "q: quit",
+        ] {
+            assert!(text.contains(want), "{want} missing:\n{text}");
+        }
+        // Sparkline bars were drawn.
+        assert!(text.contains('█'), "{text}");
+        let gone = model.snapshot("cell0", false, vec![], vec![], vec![], now);
+        assert!(screen(&gone, &model, (150, 50)).contains("CELL ABSENT"));
+        // A tiny terminal is drawn without a panic.
+        screen(&gone, &model, (20, 5));
+    }
+}
