@@ -81,3 +81,62 @@ pub fn apply(segment: &mut Segment, line: &str) -> Result<String, KnobError> {
         Some(other) => Err(KnobError::Unknown(other.to_string())),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use delta_config::EthercatSection;
+    use delta_robot::plant::{Plant, PlantKnobs, PlantState};
+    use delta_robot::{DeltaKinematics, Geometry, MassParams, Vector3};
+
+    fn segment() -> Segment {
+        let q = DeltaKinematics::new(Geometry::RL5)
+            .ik(&Vector3::new(0.0, 0.0, -0.9))
+            .unwrap();
+        let plant = Plant::new(
+            Geometry::RL5,
+            &MassParams::RL5,
+            PlantKnobs::PAPER,
+            100.0,
+            0.0005,
+            PlantState {
+                q,
+                qdot: Vector3::zeros(),
+            },
+        )
+        .unwrap();
+        Segment::new(&EthercatSection::shipped().drives, plant, 0.0005).unwrap()
+    }
+
+    #[test]
+    fn commands_turn_the_knobs() {
+        let mut s = segment();
+        apply(&mut s, "drop 3").unwrap();
+        assert_eq!(s.knobs.drop_replies, 3);
+        apply(&mut s, "delay 25").unwrap();
+        assert_eq!(s.knobs.reply_delay, Duration::from_millis(25));
+        apply(&mut s, "fault 2 0x7500").unwrap();
+        assert!(s.esc(2).unwrap().app.state().is_fault());
+        assert_eq!(s.esc(2).unwrap().app.error_code(), 0x7500);
+        apply(&mut s, "unplug").unwrap();
+        assert!(!s.is_plugged());
+        apply(&mut s, "plug").unwrap();
+        assert!(s.is_plugged());
+        assert!(!s.esc(2).unwrap().app.state().is_fault(), "power-cycled");
+        assert!(apply(&mut s, "status").unwrap().contains("plugged=true"));
+        assert_eq!(apply(&mut s, "").unwrap(), "");
+    }
+
+    #[test]
+    fn bad_commands_say_what_is_allowed() {
+        let mut s = segment();
+        let e = apply(&mut s, "explode").unwrap_err().to_string();
+        assert!(e.contains("drop N, delay MS"), "{e}");
+        let e = apply(&mut s, "drop many").unwrap_err().to_string();
+        assert_eq!(e, "drop: \"many\" is not a number");
+        let e = apply(&mut s, "fault 7 1").unwrap_err().to_string();
+        assert_eq!(e, "drive 7: no such drive (the segment has 3)");
+        let e = apply(&mut s, "fault 0 70000").unwrap_err().to_string();
+        assert!(e.contains("70000"), "{e}");
+    }
+}
