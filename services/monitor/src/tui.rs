@@ -77,7 +77,7 @@ fn bad(s: impl Into<String>) -> Span<'static> {
 pub fn draw(frame: &mut Frame, snap: &Snapshot, model: &Model, foxglove: Option<&str>) {
     let [title, joints, middle, bottom] = Layout::vertical([
         Constraint::Length(1),
-        Constraint::Length(3 * 4 + 2),
+        Constraint::Length(3 * 3 + 2),
         Constraint::Length(9),
         Constraint::Min(4),
     ])
@@ -116,7 +116,7 @@ fn draw_joints(frame: &mut Frame, area: Rect, snap: &Snapshot, model: &Model) {
         .title(" joints: q, q_d, error, torque (sparklines: error | torque) ");
     let inner = block.inner(area);
     frame.render_widget(block, area);
-    let rows = Layout::vertical([Constraint::Length(4); 3]).split(inner);
+    let rows = Layout::vertical([Constraint::Length(3); 3]).split(inner);
     for (j, row) in rows.iter().enumerate() {
         let [text, spark_e, spark_t] = Layout::horizontal([
             Constraint::Length(44),
