@@ -174,13 +174,15 @@ fn config_text(interface: &str) -> String {
     t.replacen(shipped_if, &format!("interface = \"{interface}\" "), 1)
 }
 
-/// `deltactl run --json` in namespace `ns` (none: this one); the report.
+/// `deltactl run --json` in namespace `ns` (none: this one); the report. `faulted`: the run is
+/// expected to end with a fault (deltactl's exit code 2, the report still printed).
 fn deltactl_run(
     bins: &Path,
     ns: Option<&str>,
     config: &Path,
     sandbox: &Sandbox,
     extra: &[&str],
+    faulted: bool,
 ) -> Result<serde_json::Value, String> {
     let deltactl = bins.join("deltactl");
     let mut cmd = match ns {
@@ -215,7 +217,8 @@ fn deltactl_run(
         .env("DELTA_RT_BIN_DIR", bins);
     let out = cmd.output().map_err(|e| format!("deltactl: {e}"))?;
     let stdout = String::from_utf8_lossy(&out.stdout);
-    if !out.status.success() {
+    let expected = if faulted { Some(2) } else { Some(0) };
+    if out.status.code() != expected {
         let logs: String = [
             "delta-ethercat-io.log",
             "delta-controller.log",
@@ -294,6 +297,45 @@ fn logged_rms(bins: &Path, report: &serde_json::Value, from_cycle: u64, dir: &Pa
     sum.map(|s| (s / n as f64).sqrt())
 }
 
+/// Starts `delta-ecat-sim` in the namespace's far end and waits until it serves.
+fn start_emulator(bins: &Path, netns: &Netns, config: &Path, log_path: &Path) -> Guard {
+    let log = std::fs::File::create(log_path).unwrap();
+    let child = Command::new("ip")
+        .args(["netns", "exec", &netns.sim])
+        .arg(bins.join("delta-ecat-sim"))
+        .args([
+            "--interface",
+            &netns.sim_if,
+            "--trajectory",
+            "door",
+            "--scenario",
+            "paper",
+        ])
+        .arg("--config")
+        .arg(config)
+        .stdin(Stdio::piped())
+        .stdout(log.try_clone().unwrap())
+        .stderr(log)
+        .spawn()
+        .expect("delta-ecat-sim starts");
+    let mut sim = Guard(child);
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !std::fs::read_to_string(log_path)
+        .unwrap_or_default()
+        .contains("serving the emulated segment")
+    {
+        if let Ok(Some(s)) = sim.0.try_wait() {
+            panic!(
+                "delta-ecat-sim ended ({s}): {}",
+                std::fs::read_to_string(log_path).unwrap_or_default()
+            );
+        }
+        assert!(Instant::now() < deadline, "delta-ecat-sim did not start");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    sim
+}
+
 #[test]
 fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
     // SAFETY: geteuid has no preconditions.
@@ -321,40 +363,7 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
 
     // The emulator on the far end, its knobs on stdin (kept open, unused here).
     let sim_log = sandbox.out.join("delta-ecat-sim.log");
-    let log = std::fs::File::create(&sim_log).unwrap();
-    let child = Command::new("ip")
-        .args(["netns", "exec", &netns.sim])
-        .arg(bins.join("delta-ecat-sim"))
-        .args([
-            "--interface",
-            &netns.sim_if,
-            "--trajectory",
-            "door",
-            "--scenario",
-            "paper",
-        ])
-        .arg("--config")
-        .arg(&config)
-        .stdin(Stdio::piped())
-        .stdout(log.try_clone().unwrap())
-        .stderr(log)
-        .spawn()
-        .expect("delta-ecat-sim starts");
-    let mut sim = Guard(child);
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while !std::fs::read_to_string(&sim_log)
-        .unwrap_or_default()
-        .contains("serving the emulated segment")
-    {
-        if let Ok(Some(s)) = sim.0.try_wait() {
-            panic!(
-                "delta-ecat-sim ended ({s}): {}",
-                std::fs::read_to_string(&sim_log).unwrap_or_default()
-            );
-        }
-        assert!(Instant::now() < deadline, "delta-ecat-sim did not start");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let mut sim = start_emulator(&bins, &netns, &config, &sim_log);
 
     let ecat = deltactl_run(
         &bins,
@@ -362,6 +371,7 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
         &config,
         &sandbox,
         &["--io", "ethercat"],
+        false,
     )
     .unwrap_or_else(|e| {
         panic!(
@@ -373,7 +383,7 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
         let _ = writeln!(stdin, "status");
     }
     let sim_sandbox = Sandbox::new("s");
-    let reference = deltactl_run(&bins, None, &config, &sim_sandbox, &["--io", "sim"])
+    let reference = deltactl_run(&bins, None, &config, &sim_sandbox, &["--io", "sim"], false)
         .unwrap_or_else(|e| panic!("{e}"));
 
     println!("ethercat: {ecat}");
@@ -405,6 +415,47 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
         (ne - ns).abs() <= 0.2 * ns,
         "RMS tracking error after {SETTLE_S} s over EtherCAT {e:?} (norm {ne:.3e}) vs sim-io \
          {s:?} (norm {ns:.3e}): more than 20 % apart"
+    );
+    drop(sim);
+
+    // A drive fault injected mid-run over the emulator's knobs: the I/O process latches it with
+    // the drive's error code, and deltactl reports it (exit code 2).
+    let sim_log = sandbox.out.join("delta-ecat-sim-fault.log");
+    let mut sim = start_emulator(&bins, &netns, &config, &sim_log);
+    let mut knobs = sim.0.stdin.take().expect("emulator stdin");
+    let injector = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_secs(3));
+        writeln!(knobs, "fault 1 0x7500").expect("knob written");
+        knobs
+    });
+    let fault_sandbox = Sandbox::new("f");
+    let faulted = deltactl_run(
+        &bins,
+        Some(&netns.main),
+        &config,
+        &fault_sandbox,
+        &["--io", "ethercat", "--no-log"],
+        true,
+    )
+    .unwrap_or_else(|e| {
+        panic!(
+            "{e}\nemulator log:\n{}",
+            std::fs::read_to_string(&sim_log).unwrap_or_default()
+        )
+    });
+    let _knobs = injector.join().unwrap();
+    println!("faulted: {faulted}");
+    let faults: Vec<&str> = faulted["faults"]
+        .as_array()
+        .expect("faults")
+        .iter()
+        .filter_map(|f| f.as_str())
+        .collect();
+    assert!(
+        faults.iter().any(|f| f.contains("DriveFault")
+            && f.contains("joint 1")
+            && f.contains("drive error code 0x7500")),
+        "the I/O process reports the drive fault with its code: {faults:?}"
     );
     drop(sim);
     drop(netns);
