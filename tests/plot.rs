@@ -1,6 +1,6 @@
-//! `deltactl plot` on a real logged cell: a 2 s lockstep run logged to MCAP, plotted; every PNG
-//! exists, decodes, has the figure size and is not blank. Bad inputs are refused with the file's
-//! name.
+//! `deltactl plot` on real logged cells: a 2 s lockstep run logged to MCAP, plotted; every PNG
+//! exists, decodes, has the figure size and is not blank, and every logged cycle was read; a
+//! rotated log is plotted from all its files. Bad inputs are refused with the file's name.
 
 use delta_integration_tests::{Sandbox, bin_dir};
 use std::path::{Path, PathBuf};
@@ -9,6 +9,22 @@ use std::process::{Command, Output};
 /// The figures `deltactl plot` writes.
 const FIGURES: [&str; 4] = ["joints.png", "torque.png", "sliding.png", "timing.png"];
 const SIZE: (u32, u32) = (1600, 1200);
+
+/// The counts of `plotted S controller statuses, J joint states and T torque commands from N
+/// file(s)`.
+fn plotted(stdout: &str) -> [u64; 4] {
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("plotted "))
+        .unwrap_or_else(|| panic!("no summary line: {stdout}"));
+    let numbers: Vec<u64> = line
+        .split_whitespace()
+        .filter_map(|w| w.parse().ok())
+        .collect();
+    numbers
+        .try_into()
+        .unwrap_or_else(|_| panic!("four numbers: {line}"))
+}
 
 fn deltactl(args: &[&std::ffi::OsStr]) -> Output {
     Command::new(bin_dir().join("deltactl"))
@@ -79,6 +95,11 @@ fn a_logged_lockstep_run_is_plotted() {
         String::from_utf8_lossy(&plot.stderr)
     );
     let printed = String::from_utf8_lossy(&plot.stdout);
+    let cycles = report["cycles"].as_u64().unwrap();
+    let [statuses, states, torques, files] = plotted(&printed);
+    assert_eq!((states, torques, files), (cycles, cycles, 1), "{printed}");
+    // One status per cycle, and the controller's announcements before the first state.
+    assert!(statuses >= cycles, "{printed}");
     for name in FIGURES {
         let png = out.join(name);
         assert!(printed.contains(&png.display().to_string()), "{printed}");
@@ -93,6 +114,66 @@ fn a_logged_lockstep_run_is_plotted() {
             ink * 100.0
         );
     }
+}
+
+#[test]
+fn a_rotated_log_is_plotted_from_all_its_files() {
+    let sandbox = Sandbox::new("plot-rotated");
+    let text = std::fs::read_to_string(sandbox.config()).unwrap();
+    let rotating = text.replace("rotate_size_mib = 0 ", "rotate_size_mib = 1 ");
+    assert_ne!(rotating, text, "the shipped file has rotate_size_mib = 0");
+    let config = sandbox.out.join("rotating.toml");
+    std::fs::write(&config, rotating).unwrap();
+    let run = Command::new(bin_dir().join("deltactl"))
+        .arg("--config")
+        .arg(&config)
+        .args(["run", "--clock", "lockstep", "--duration", "5", "--json"])
+        .args(sandbox.ipc_args())
+        .arg("--out")
+        .arg(&sandbox.out)
+        .env("DELTA_RT_BIN_DIR", bin_dir())
+        .output()
+        .expect("deltactl runs");
+    assert!(
+        run.status.success(),
+        "deltactl run failed: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&run.stdout).expect("one JSON object");
+    let files: Vec<PathBuf> = report["log_files"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| PathBuf::from(f.as_str().unwrap()))
+        .collect();
+    assert!(files.len() >= 3, "1 MiB files: {files:?}");
+    let out = sandbox.out.join("plots");
+    let mut args: Vec<&std::ffi::OsStr> = vec!["plot".as_ref(), "--out".as_ref(), out.as_os_str()];
+    args.extend(files.iter().map(|f| f.as_os_str()));
+    let plot = deltactl(&args);
+    assert!(
+        plot.status.success(),
+        "deltactl plot failed: {}",
+        String::from_utf8_lossy(&plot.stderr)
+    );
+    let cycles = report["cycles"].as_u64().unwrap();
+    let [_, states, torques, n] = plotted(&String::from_utf8_lossy(&plot.stdout));
+    assert_eq!((states, torques, n), (cycles, cycles, files.len() as u64));
+    for name in FIGURES {
+        let (w, h, colours, _) = decode(&out.join(name));
+        assert_eq!((w, h), SIZE, "{name}");
+        assert!(colours > 20, "{name}: blank?");
+    }
+    // The first file alone holds only the start of the run.
+    let first = deltactl(&[
+        "plot".as_ref(),
+        files[0].as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]);
+    assert!(first.status.success());
+    let [_, states, _, _] = plotted(&String::from_utf8_lossy(&first.stdout));
+    assert!(states < cycles, "{states} of {cycles}");
 }
 
 #[test]

@@ -1,7 +1,7 @@
-//! `deltactl plot FILE.mcap [--out DIR]`: PNG figures of a `delta-logger` MCAP file.
+//! `deltactl plot FILE.mcap [FILE.mcap ...] [--out DIR]`: PNG figures of a `delta-logger` run.
 //!
-//! Reads the file linearly (like `deltactl export`, so a file whose logger was killed is read up to
-//! its last complete chunk) and draws:
+//! Reads the file, or all the files of a rotated log, linearly (like `deltactl export`, so a file
+//! whose logger was killed is read up to its last complete chunk) and draws:
 //!
 //! * `joints.png`: per joint the measured angle q (`io/state`) over the reference q_d
 //!   (`ctrl/status` `reference.q`), and the tracking error e = q_d − q (`ctrl/status` `error`);
@@ -42,9 +42,11 @@ const HISTOGRAM_BINS: usize = 60;
 
 #[derive(Args, Debug)]
 pub struct PlotArgs {
-    /// The MCAP file written by delta-logger (finalised, or cut short by a crash).
-    file: PathBuf,
-    /// Directory for the PNG files (created if missing; default: the file's directory).
+    /// The MCAP file written by delta-logger (finalised, or cut short by a crash); for a rotated
+    /// log, all its files.
+    #[arg(required = true, num_args = 1.., value_name = "FILE")]
+    files: Vec<PathBuf>,
+    /// Directory for the PNG files (created if missing; default: the first file's directory).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
 }
@@ -52,26 +54,32 @@ pub struct PlotArgs {
 pub fn run(args: &PlotArgs) -> Result<ExitCode> {
     let out = match &args.out {
         Some(d) => d.clone(),
-        None => args
-            .file
+        None => args.files[0]
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
             .map_or_else(|| PathBuf::from("."), Path::to_path_buf),
     };
-    let report = plot(&args.file, &out)?;
+    let report = plot(&args.files, &out)?;
     for f in &report.figures {
         println!("{}", f.display());
     }
+    println!(
+        "plotted {} controller statuses, {} joint states and {} torque commands from {} file(s)",
+        report.statuses,
+        report.states,
+        report.torques,
+        args.files.len()
+    );
     for (topic, n) in &report.other_epochs {
         eprintln!(
             "deltactl plot: {topic}: {n} messages of a later producer epoch (a restarted process) \
              not drawn"
         );
     }
-    if let Some(why) = &report.truncated {
+    for (file, why) in &report.truncated {
         eprintln!(
             "deltactl plot: {} is not finalised ({why}): plotted up to its last complete chunk",
-            args.file.display()
+            file.display()
         );
     }
     Ok(ExitCode::SUCCESS)
@@ -83,11 +91,15 @@ pub struct PlotReport {
     pub figures: Vec<PathBuf>,
     /// Per topic, messages of producer epochs other than the first (not drawn).
     pub other_epochs: BTreeMap<String, u64>,
-    /// Why the file ended early (no footer), if it did.
-    pub truncated: Option<String>,
+    /// The files that ended early (no footer), and why.
+    pub truncated: Vec<(PathBuf, String)>,
+    /// Messages drawn: `ctrl/status`, `io/state`, `ctrl/torque`.
+    pub statuses: usize,
+    pub states: usize,
+    pub torques: usize,
 }
 
-/// The signals the figures need, read from one file.
+/// The signals the figures need, read from the files of one run.
 #[derive(Debug, Default)]
 struct Log {
     /// `ctrl/status`: cycle, stamp, reference q, error, sliding, b0, b1, wake, compute, slack.
@@ -102,7 +114,7 @@ struct Log {
     cell: Option<String>,
     epochs: BTreeMap<String, String>,
     other_epochs: BTreeMap<String, u64>,
-    truncated: Option<String>,
+    truncated: Vec<(PathBuf, String)>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -151,8 +163,8 @@ fn field_f64(v: &Value, key: &str) -> f64 {
     v[key].as_f64().unwrap_or(f64::NAN)
 }
 
-/// Reads the channels the figures need.
-fn read(file: &Path) -> Result<Log> {
+/// Reads the channels the figures need from `file` into `log`.
+fn read(file: &Path, log: &mut Log) -> Result<()> {
     let mut input =
         std::fs::File::open(file).with_context(|| format!("opening {}", file.display()))?;
     {
@@ -173,12 +185,11 @@ fn read(file: &Path) -> Result<Log> {
         std::io::BufReader::new(input),
         LinearReaderOptions::default().with_skip_end_magic(true),
     );
-    let mut log = Log::default();
     for message in reader {
         let message = match message {
             Ok(m) => m,
             Err(e) => {
-                log.truncated = Some(e.to_string());
+                log.truncated.push((file.to_path_buf(), e.to_string()));
                 break;
             }
         };
@@ -259,12 +270,24 @@ fn read(file: &Path) -> Result<Log> {
         };
         decode().with_context(context)?;
     }
-    Ok(log)
+    Ok(())
 }
 
-/// Reads `file` and writes the figures into `out`.
-pub fn plot(file: &Path, out: &Path) -> Result<PlotReport> {
-    let log = read(file)?;
+/// Reads `files` (one run: one file, or the files of a rotated log) and writes the figures into
+/// `out`.
+pub fn plot(files: &[PathBuf], out: &Path) -> Result<PlotReport> {
+    let Some(first) = files.first() else {
+        bail!("no MCAP file given");
+    };
+    let mut log = Log::default();
+    for file in files {
+        read(file, &mut log)?;
+    }
+    let named = if files.len() == 1 {
+        first.display().to_string()
+    } else {
+        format!("{} (and {} more files)", first.display(), files.len() - 1)
+    };
     let mut missing = Vec::new();
     if log.status.is_empty() {
         missing.push("ctrl/status (reference, error, sliding variable, estimates, timing)");
@@ -277,17 +300,22 @@ pub fn plot(file: &Path, out: &Path) -> Result<PlotReport> {
     }
     if !missing.is_empty() {
         bail!(
-            "{} has no messages on {}: is it a delta-logger file of a cell that ran?",
-            file.display(),
+            "{named} has no messages on {}: is it a delta-logger file of a cell that ran?",
             missing.join(", ")
         );
     }
     register_font()?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let clock = Clock::of(&log);
+    let more = if files.len() > 1 {
+        format!(" + {} files", files.len() - 1)
+    } else {
+        String::new()
+    };
     let title = format!(
-        "{} — cell {}, {}",
-        file.file_name()
+        "{}{more} — cell {}, {}",
+        first
+            .file_name()
             .map_or_else(String::new, |n| n.to_string_lossy().into_owned()),
         log.cell.as_deref().unwrap_or("?"),
         log.law.as_deref().unwrap_or("unknown law"),
@@ -306,6 +334,9 @@ pub fn plot(file: &Path, out: &Path) -> Result<PlotReport> {
     }
     Ok(PlotReport {
         figures,
+        statuses: log.status.len(),
+        states: log.state.len(),
+        torques: log.torque.len(),
         other_epochs: log.other_epochs,
         truncated: log.truncated,
     })
@@ -817,11 +848,13 @@ mod tests {
     #[test]
     fn missing_and_foreign_files_are_named() {
         let d = tmp("bad");
-        let e = plot(&d.join("nope.mcap"), &d).unwrap_err();
+        let e = plot(&[d.join("nope.mcap")], &d).unwrap_err();
         assert!(format!("{e:#}").contains("nope.mcap"), "{e:#}");
         let text = d.join("x.mcap");
         std::fs::write(&text, "cycle,tau\n").unwrap();
-        let e = plot(&text, &d).unwrap_err().to_string();
+        let e = plot(std::slice::from_ref(&text), &d)
+            .unwrap_err()
+            .to_string();
         assert!(
             e.contains("x.mcap") && e.contains("not an MCAP file"),
             "{e}"
@@ -844,7 +877,9 @@ mod tests {
         w.write_to_known_channel(&header, b"{}").unwrap();
         w.finish().unwrap();
         drop(w);
-        let e = plot(&empty, &d).unwrap_err().to_string();
+        let e = plot(std::slice::from_ref(&empty), &d)
+            .unwrap_err()
+            .to_string();
         assert!(
             e.contains("empty.mcap") && e.contains("ctrl/status") && e.contains("io/state"),
             "{e}"
