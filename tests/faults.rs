@@ -477,3 +477,55 @@ fn every_process_refuses_a_cell_of_another_build_naming_both_versions() {
         }
     }
 }
+
+#[test]
+fn states_the_controller_never_computed_are_misses_and_a_long_run_of_them_stops_it() {
+    let sandbox = Sandbox::new("skipped");
+    let shipped = "max_consecutive_misses = 0 ";
+    let text = std::fs::read_to_string(sandbox.config()).unwrap();
+    assert!(
+        text.contains(shipped),
+        "the shipped config sets `{shipped}`"
+    );
+    let config = sandbox.out.join("misses.toml");
+    std::fs::write(
+        &config,
+        text.replacen(shipped, "max_consecutive_misses = 5 ", 1),
+    )
+    .unwrap();
+    let controller = ControllerProcess::start(&sandbox, &config);
+    let mut status = status_probe(&sandbox);
+    status.wait_for("controller announced", GENEROUS, |_| true);
+    let mut io = FakeIo::new(&sandbox);
+    let pose = safe_pose();
+    for _ in 0..30 {
+        io.send(pose, [0.0; 3]);
+    }
+    // Three states the controller never sees (as if overwritten while it was late): misses,
+    // but a run shorter than 5 when the next one is on time.
+    io.next_cycle += 3;
+    let k = io.send(pose, [0.0; 3]);
+    let after_short = status.wait_for("the short gap counted", GENEROUS, |s| s.header.cycle >= k);
+    assert!(after_short.deadline_misses >= 3, "{after_short:?}");
+    assert_eq!(after_short.fault.code, 0, "{after_short:?}");
+    // Seven in a row: a controlled stop.
+    io.next_cycle += 7;
+    for _ in 0..5 {
+        io.send(pose, [0.0; 3]);
+    }
+    let stopped = status.wait_for("controlled stop", GENEROUS, |s| {
+        s.mode == ControllerMode::Stopped as u8
+    });
+    assert_eq!(
+        stopped.fault.code,
+        FaultCode::DeadlineMiss as u16,
+        "{stopped:?}"
+    );
+    assert!(stopped.fault.value >= 7.0, "{stopped:?}");
+    let summary = controller.stop();
+    assert_eq!(summary["skipped_cycles"], 10, "{summary}");
+    assert!(
+        summary["deadline_misses"].as_u64().unwrap() >= 10,
+        "{summary}"
+    );
+}

@@ -145,6 +145,9 @@ struct Summary {
     counted_cycles: u64,
     /// Connections to new subscribers that failed (the sample went to the others).
     connection_failures: u64,
+    /// States never computed (overwritten while the controller was late, or rejected); part of
+    /// `deadline_misses`.
+    skipped_cycles: u64,
     realtime_degraded: bool,
     debug_build: bool,
     /// `deltactl doctor`'s verdict on this machine at start (fast checks, no latency probe).
@@ -334,6 +337,8 @@ fn run(args: Args) -> Result<()> {
     let kin = *model.kinematics();
     let limits_cfg = cfg.robot.limits;
     let mut consecutive_misses: u32 = 0;
+    let mut last_cycle: Option<u64> = None;
+    let mut skipped_cycles: u64 = 0;
     let mut fault = FaultRecord::NONE;
     let mut verdict = PlannerVerdict::NoPlanner;
     let mut planner_epoch: u64 = 0;
@@ -430,6 +435,14 @@ fn run(args: Args) -> Result<()> {
         }
         bad_in_a_row = 0;
         let k = state.header.cycle;
+        // States this controller never computed (overwritten while it was late, or rejected):
+        // their cycles got no torque, each one a deadline miss.
+        let skipped_now = match last_cycle {
+            Some(prev) if k > prev + 1 && !fault.is_fault() => k - prev - 1,
+            _ => 0,
+        };
+        skipped_cycles += skipped_now;
+        last_cycle = Some(k);
 
         // Setpoints: everything published so far; in lockstep, wait for the one of this cycle.
         if let Some(l) = &setpoints_ready {
@@ -580,9 +593,19 @@ fn run(args: Args) -> Result<()> {
         let wake_latency = wake_ns.saturating_sub(state.header.stamp_ns);
         let compute = done_ns.saturating_sub(wake_ns);
         let slack = (state.header.stamp_ns + period_ns) as i64 - done_ns as i64;
+        // The run of misses this cycle ends or extends: the states skipped before it (their
+        // torque never came), and this one if late.
+        let mut miss_run = 0;
         if !lockstep {
             stats.record(wake_latency, compute, slack);
-            consecutive_misses = if slack < 0 { consecutive_misses + 1 } else { 0 };
+            stats.misses += skipped_now;
+            consecutive_misses = consecutive_misses
+                .saturating_add(u32::try_from(skipped_now).unwrap_or(u32::MAX))
+                .saturating_add(u32::from(slack < 0));
+            miss_run = consecutive_misses;
+            if slack >= 0 {
+                consecutive_misses = 0;
+            }
         } else {
             stats.record(wake_latency, compute, 0);
         }
@@ -624,12 +647,12 @@ fn run(args: Args) -> Result<()> {
             refused_streams += 1;
             let _ = d;
         }
-        if max_misses > 0 && consecutive_misses >= max_misses {
+        if max_misses > 0 && miss_run >= max_misses {
             fault = FaultRecord::new(
                 FaultCode::DeadlineMiss,
                 k,
                 None,
-                f64::from(consecutive_misses),
+                f64::from(miss_run),
                 f64::from(max_misses),
             );
             status.fault = fault;
@@ -681,6 +704,7 @@ fn run(args: Args) -> Result<()> {
         steady_state_allocations,
         counted_cycles,
         connection_failures: delta_service::connection_failures(),
+        skipped_cycles,
         realtime_degraded: rt.is_degraded(),
         debug_build,
         machine_verdict: machine.verdict,

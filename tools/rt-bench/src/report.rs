@@ -595,7 +595,7 @@ impl Report {
             if let Some(f) = &c.figures {
                 let _ = writeln!(
                     s,
-                    "     cycles: clock {}, computed by the controller {}; deadline misses {} (of the computed ones); \
+                    "     cycles: clock {}, computed by the controller {}; deadline misses {} (late or never computed); \
                      cycles without fresh torque {}; timer overruns {}; watchdog {}",
                     f.io_cycles,
                     f.cycles,
@@ -887,7 +887,7 @@ impl Report {
         });
         row(
             &mut s,
-            "deadline misses (controller, of the computed cycles)",
+            "deadline misses (controller: late, or state never computed)",
             &|c| fig(c, &|f| f.deadline_misses.to_string()),
         );
         row(
@@ -1201,7 +1201,7 @@ pub fn markdown_spread(runs: &[Report]) -> String {
         );
         row(
             &mut s,
-            &format!("{w}: deadline misses (of the computed cycles)"),
+            &format!("{w}: deadline misses (late or never computed)"),
             &|r| f(r).map(|x| x.deadline_misses as f64),
         );
         row(&mut s, &format!("{w}: cycles without fresh torque"), &|r| {
@@ -1517,7 +1517,7 @@ mod tests {
         b.cells[0].figures.as_mut().unwrap().deadline_misses = 9;
         let md = markdown_spread(&[a.clone(), b]);
         assert!(
-            md.contains("| event: deadline misses (of the computed cycles) | 2 | 9 | 2 – 9 |"),
+            md.contains("| event: deadline misses (late or never computed) | 2 | 9 | 2 – 9 |"),
             "{md}"
         );
         assert!(md.contains("| run 1 | run 2 |"));
