@@ -66,6 +66,14 @@ enum Io {
     Ethercat,
 }
 
+/// How the report names the I/O process.
+fn io_label(io: Io) -> &'static str {
+    match io {
+        Io::Sim => "sim-io",
+        Io::Ethercat => "ethercat-io",
+    }
+}
+
 /// `--wake` of the controller.
 #[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
 enum Wake {
@@ -330,7 +338,7 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
         deadline_misses: c["deadline_misses"].as_u64().unwrap_or(0),
         late_torque_cycles: i["late_torque_cycles"].as_u64().unwrap_or(0),
         watchdog_tripped: i["watchdog_tripped"].as_bool().unwrap_or(false),
-        faults: [("controller", &c), ("sim-io", &i)]
+        faults: [("controller", &c), (io_label(args.io), &i)]
             .iter()
             .filter_map(|(who, s)| s["fault"].as_str().map(|f| format!("{who}: {f}")))
             .collect(),
