@@ -584,8 +584,8 @@ impl Esc {
         let (start, len, _) = self.sm(2);
         let s = usize::from(start).min(MEM_LEN);
         let e = (s + usize::from(len)).min(MEM_LEN);
-        let image = self.mem[s..e].to_vec();
-        self.app.take_outputs(&image, operational)
+        let (app, mem) = (&mut self.app, &self.mem);
+        app.take_outputs(&mem[s..e], operational)
     }
 
     pub(crate) fn latch_inputs(&mut self, q: f64, qdot: f64, applied: f64) {
