@@ -405,10 +405,11 @@ fn foxglove_clients_receive_decoded_samples() {
     if let tungstenite::stream::MaybeTlsStream::Plain(s) = ws.get_ref() {
         s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
     }
-    // The advertisement: the five channels with their JSON schemas.
+    // The advertisement: the five channels with their JSON schemas, and the monitor's own.
     let mut channel_id = None;
     let mut topics = Vec::new();
     let mut ops = Vec::new();
+    let mut monitor_id = None;
     while channel_id.is_none() {
         assert!(start.elapsed() < TIMEOUT, "no advertise message: {ops:?}");
         let message = ws
@@ -425,6 +426,9 @@ fn foxglove_clients_receive_decoded_samples() {
         }
         for ch in v["channels"].as_array().unwrap() {
             topics.push(ch["topic"].as_str().unwrap().to_string());
+            if ch["topic"] == "/delta/cell0/monitor" {
+                monitor_id = ch["id"].as_u64();
+            }
             assert_eq!(ch["encoding"], "json", "{ch}");
             assert_eq!(ch["schemaEncoding"], "jsonschema", "{ch}");
             if ch["topic"] == "/delta/cell0/ctrl/status" {
@@ -442,6 +446,7 @@ fn foxglove_clients_receive_decoded_samples() {
             "/delta/cell0/ctrl/torque",
             "/delta/cell0/io/state",
             "/delta/cell0/io/status",
+            "/delta/cell0/monitor",
             "/delta/cell0/plan/setpoints",
         ]
     );
@@ -478,6 +483,30 @@ fn foxglove_clients_receive_decoded_samples() {
         cycles.windows(2).all(|w| w[0] <= w[1]) && cycles[0] < cycles[cycles.len() - 1],
         "cycles in order: {cycles:?}"
     );
+    // The monitor's snapshot channel: the cell as the monitor sees it.
+    let subscribe = serde_json::json!({
+        "op": "subscribe",
+        "subscriptions": [{ "id": 8, "channelId": monitor_id.expect("a monitor channel") }],
+    });
+    ws.send(Message::Text(subscribe.to_string().into()))
+        .unwrap();
+    loop {
+        assert!(start.elapsed() < TIMEOUT, "no monitor snapshot");
+        let Message::Binary(frame) = ws.read().expect("a server message") else {
+            continue;
+        };
+        if u32::from_le_bytes(frame[1..5].try_into().unwrap()) != 8 {
+            continue;
+        }
+        let v: Value = serde_json::from_slice(&frame[13..]).expect("a JSON payload");
+        if v["state"] == "running" {
+            assert!(
+                process_roles(&v).iter().any(|r| r == "controller.cell0"),
+                "{v}"
+            );
+            break;
+        }
+    }
     let _ = ws.close(None);
     let status = cell.stop(Duration::from_secs(30));
     assert!(

@@ -2,11 +2,14 @@
 //! the same five channels, topics, JSON messages and JSON Schemas as the logger's MCAP files
 //! (`delta_logger::json`), so a Foxglove layout made for a log file works on the live cell.
 //!
+//! One more channel, `/delta/<cell>/monitor`, carries the monitor's own snapshot (cell present or
+//! absent, its processes, timing statistics) ten times a second, so the app shows "absent" too.
+//!
 //! A message is encoded only when a client subscribes to its channel. Its log time is the
 //! sample's `header.stamp_ns` (CLOCK_MONOTONIC) moved to wall time by the offset measured at
 //! start, so the app's clock shows today; the JSON keeps `stamp_ns` as it is.
 
-use crate::model::Sample;
+use crate::model::{Sample, Snapshot};
 use delta_logger::json::{self, Channel, MESSAGE_ENCODING, SCHEMA_ENCODING};
 use delta_protocol::CellName;
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
@@ -33,6 +36,7 @@ pub struct Bridge {
     /// Owns the channels and the server's sink (the channels only refer to it).
     _context: Arc<Context>,
     channels: Vec<(Channel, Arc<RawChannel>)>,
+    snapshots: Arc<RawChannel>,
     server: Option<foxglove::WebSocketServerHandle>,
     /// CLOCK_REALTIME − CLOCK_MONOTONIC [ns].
     offset_ns: i128,
@@ -66,6 +70,27 @@ impl Bridge {
                 .map_err(|source| BridgeError::Channel { topic, source })?;
             channels.push((channel, raw));
         }
+        let topic = format!("/delta/{cell}/monitor");
+        let schema = serde_json::json!({
+            "type": "object",
+            "title": "delta.MonitorSnapshot",
+            "description": "delta-monitor's picture of the cell: state (running, stale, absent), \
+                processes, per-joint values, controller timing statistics [us], planner, I/O",
+            "properties": {
+                "cell": { "type": "string", "description": "Cell name" },
+                "state": { "type": "string", "description": "running, stale or absent" },
+            },
+        });
+        let snapshots = ChannelBuilder::new(topic.clone())
+            .context(&ctx)
+            .message_encoding(MESSAGE_ENCODING)
+            .schema(Schema::new(
+                "delta.MonitorSnapshot",
+                SCHEMA_ENCODING,
+                serde_json::to_vec(&schema).unwrap_or_default(),
+            ))
+            .build_raw()
+            .map_err(|source| BridgeError::Channel { topic, source })?;
         let server = WebSocketServer::new()
             .name(format!("delta-monitor {cell}"))
             .bind(addr.ip().to_string(), addr.port())
@@ -77,6 +102,7 @@ impl Bridge {
         Ok(Bridge {
             _context: ctx,
             channels,
+            snapshots,
             server: Some(server),
             offset_ns: realtime_minus_monotonic_ns(),
             buf: Vec::with_capacity(4096),
@@ -87,6 +113,18 @@ impl Bridge {
     /// Connected clients.
     pub fn clients(&self) -> usize {
         self.server.as_ref().map_or(0, |s| s.client_count())
+    }
+
+    /// Sends the monitor's snapshot to the clients subscribed to `/delta/<cell>/monitor`.
+    pub fn snapshot(&mut self, snap: &Snapshot) {
+        if !self.snapshots.has_sinks() {
+            return;
+        }
+        self.buf.clear();
+        match serde_json::to_writer(&mut self.buf, snap) {
+            Ok(()) => self.snapshots.log(&self.buf),
+            Err(e) => tracing::warn!("cannot encode the snapshot: {e}"),
+        }
     }
 
     /// Sends `sample` to the clients subscribed to its channel.

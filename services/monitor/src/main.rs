@@ -178,6 +178,12 @@ impl Monitor {
         if now >= self.next_tick {
             self.next_tick = now + TICK;
             self.model.tick();
+            if self.bridge.is_some() {
+                let snap = self.snapshot(now);
+                if let Some(b) = self.bridge.as_mut() {
+                    b.snapshot(&snap);
+                }
+            }
         }
         Ok(())
     }
