@@ -5,7 +5,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use delta_robot::plant::{Plant, PlantKnobs, PlantState};
-use delta_robot::{DeltaKinematics, DeltaModel, Geometry, MassParams, Vector3};
+use delta_robot::{DeltaKinematics, DeltaModel, Geometry, MassParams, Vector3, WorkspaceLimits};
 use std::hint::black_box;
 
 /// Distinct poses cycled through so no call sees the same input twice in a row.
@@ -43,6 +43,14 @@ fn bench_model(c: &mut Criterion) {
         b.iter(|| {
             i = (i + 1) % POSES;
             black_box(kin.fk(black_box(&angles[i])).unwrap())
+        })
+    });
+    // What the controller checks on every measured state before the law runs (spec §2.6).
+    c.bench_function("limits_check", |b| {
+        b.iter(|| {
+            i = (i + 1) % POSES;
+            let terms = kin.terms(black_box(&angles[i])).unwrap();
+            black_box(WorkspaceLimits::SPEC.check(&terms, black_box(&rates[i]), kin.geometry()))
         })
     });
     c.bench_function("model_terms_m_cqdot_g", |b| {

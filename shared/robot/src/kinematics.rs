@@ -404,8 +404,8 @@ impl JacobianTerms {
         let mu_i = self.bq.abs().min() / (geometry.forearm_m * geometry.upper_arm_m);
         let mu_ii = self.ax.determinant().abs() / geometry.forearm_m.powi(3);
         let j = self.jacobian();
-        let eig = (j.transpose() * j).symmetric_eigenvalues();
-        let (lo, hi) = (eig.min().max(0.0), eig.max());
+        let (lo, hi) = symmetric_eigenvalue_range(&(j.transpose() * j));
+        let lo = lo.max(0.0);
         let cond_j = if lo > 0.0 {
             (hi / lo).sqrt()
         } else {
@@ -417,6 +417,28 @@ impl JacobianTerms {
             cond_j,
         }
     }
+}
+
+/// Smallest and largest eigenvalue of a symmetric 3 × 3 matrix, in closed form (the
+/// trigonometric solution of the characteristic cubic): about a tenth of the cost of an
+/// iterative eigen-decomposition, which made the singularity check the dearest part of the
+/// controller's per-cycle limit check.
+fn symmetric_eigenvalue_range(a: &Matrix3<f64>) -> (f64, f64) {
+    let off = a[(0, 1)].powi(2) + a[(0, 2)].powi(2) + a[(1, 2)].powi(2);
+    let q = (a[(0, 0)] + a[(1, 1)] + a[(2, 2)]) / 3.0;
+    let d = |i: usize| a[(i, i)] - q;
+    let p2 = d(0).powi(2) + d(1).powi(2) + d(2).powi(2) + 2.0 * off;
+    if p2 <= f64::EPSILON * f64::EPSILON * q.abs().max(f64::MIN_POSITIVE).powi(2) {
+        // A multiple of the identity (to rounding): one triple eigenvalue.
+        return (q, q);
+    }
+    let p = (p2 / 6.0).sqrt();
+    let b = (a - Matrix3::identity() * q) / p;
+    let r = (b.determinant() / 2.0).clamp(-1.0, 1.0);
+    let phi = r.acos() / 3.0;
+    let largest = q + 2.0 * p * phi.cos();
+    let smallest = q + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
+    (smallest, largest)
 }
 
 /// Software joint limits and safe-stop thresholds of spec §2.6.
@@ -526,6 +548,32 @@ impl WorkspaceLimits {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn closed_form_eigenvalue_range_matches_the_iterative_one() {
+        let mut state = 11;
+        for n in 0..20_000 {
+            let m = Matrix3::from_fn(|_, _| lcg(&mut state));
+            // Symmetric positive semi-definite like JᵀJ, some of them nearly singular.
+            let mut a = m.transpose() * m;
+            if n % 4 == 0 {
+                a[(2, 2)] *= 1e-6;
+            }
+            let a = (a + a.transpose()) * 0.5;
+            let eig = a.symmetric_eigenvalues();
+            let (lo, hi) = symmetric_eigenvalue_range(&a);
+            let scale = eig.max().abs().max(1e-300);
+            assert!((hi - eig.max()).abs() <= 1e-12 * scale, "{a} {eig} {hi}");
+            assert!((lo - eig.min()).abs() <= 1e-12 * scale, "{a} {eig} {lo}");
+        }
+        assert_eq!(
+            symmetric_eigenvalue_range(&(Matrix3::identity() * 2.0)),
+            (2.0, 2.0)
+        );
+        let d = Matrix3::from_diagonal(&Vector3::new(3.0, 1.0, 2.0));
+        let (lo, hi) = symmetric_eigenvalue_range(&d);
+        assert!((lo - 1.0).abs() < 1e-14 && (hi - 3.0).abs() < 1e-14);
+    }
 
     /// Deterministic numbers in [−1, 1).
     fn lcg(state: &mut u64) -> f64 {
