@@ -51,6 +51,9 @@ pub struct ChannelAccount {
     pub epochs: u64,
     /// Most samples taken in one drain.
     pub max_drain: u64,
+    /// Samples dropped because the writer's queue was full (a disk or compression stall of
+    /// seconds); their cycles are in `gaps` too.
+    pub writer_drops: u64,
     #[serde(skip)]
     tracks: Vec<Track>,
     #[serde(skip)]
@@ -104,6 +107,12 @@ impl ChannelAccount {
     }
 
     /// Ends one drain of the subscriber, whose buffer holds `capacity` samples per publisher.
+    /// A received sample covering `cycles` cycles could not be queued for writing: lost.
+    pub fn lost_to_backlog(&mut self, cycles: u64) {
+        self.writer_drops += 1;
+        self.gaps += cycles;
+    }
+
     pub fn finish_drain(&mut self, capacity: usize) {
         if self.drain_received >= capacity as u64 {
             self.saturated_drains += 1;
@@ -216,5 +225,19 @@ mod tests {
         assert_eq!(drained_cycle([&s, &t]), None, "torque not yet");
         drain(&mut t, 2, &[0, 1], 8);
         assert_eq!(drained_cycle([&s, &t]), Some(1));
+    }
+
+    #[test]
+    fn samples_lost_to_a_full_writer_queue_are_gaps() {
+        let mut a = ChannelAccount::default();
+        a.record(7, 10, 11, true);
+        a.lost_to_backlog(1);
+        a.record(7, 11, 43, true);
+        a.lost_to_backlog(32);
+        assert_eq!(a.writer_drops, 2);
+        assert_eq!(
+            a.gaps, 33,
+            "every cycle of a dropped sample counts as a gap"
+        );
     }
 }

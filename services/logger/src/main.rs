@@ -3,8 +3,8 @@
 //!
 //! Two threads. The drain thread (this one) owns the iceoryx2 subscribers: every
 //! `[logger].poll_interval_s` it takes everything buffered on each service, accounts for the
-//! cycles (holes, possible losses), hands the samples to the writer thread through an unbounded
-//! queue, and publishes a `LoggerStatus` on `log/status`. It never touches the disk, so a slow
+//! cycles (holes, possible losses), hands the samples to the writer thread through a bounded
+//! queue ([`WRITER_QUEUE_ITEMS`]; a sample that finds it full is counted lost, in `gaps`), and publishes a `LoggerStatus` on `log/status`. It never touches the disk, so a slow
 //! disk or a compression burst cannot make a subscriber buffer overflow. The writer thread encodes
 //! JSON, fills chunks, writes, rotates and finalises files.
 //!
@@ -159,7 +159,7 @@ impl<T: std::fmt::Debug + Copy + ZeroCopySend + 'static> Port<T> {
         account: &mut ChannelAccount,
         cycles: impl Fn(&T) -> (u64, u64, u64, bool),
         item: impl Fn(T) -> Item,
-        tx: &mpsc::Sender<Item>,
+        tx: &mpsc::SyncSender<Item>,
     ) -> Result<u64> {
         let mut n = 0;
         while let Some(sample) = self
@@ -171,8 +171,11 @@ impl<T: std::fmt::Debug + Copy + ZeroCopySend + 'static> Port<T> {
             drop(sample);
             let (epoch, first, end, valid) = cycles(&value);
             account.record(epoch, first, end, valid);
-            tx.send(item(value))
-                .map_err(|_| anyhow::anyhow!("the writer thread has stopped"))?;
+            match tx.try_send(item(value)) {
+                Ok(()) => {}
+                Err(mpsc::TrySendError::Full(_)) => account.lost_to_backlog(end - first),
+                Err(mpsc::TrySendError::Disconnected(_)) => bail!("the writer thread has stopped"),
+            }
             n += 1;
         }
         account.finish_drain(self.capacity);
@@ -306,7 +309,7 @@ fn run(args: Args) -> Result<()> {
     };
     let sink = Sink::new(opts, counters.clone(), closing).context("[logger] output")?;
     let first_file = sink.current_path().map(PathBuf::from).unwrap_or_default();
-    let (tx, rx) = mpsc::channel::<Item>();
+    let (tx, rx) = mpsc::sync_channel::<Item>(WRITER_QUEUE_ITEMS);
     let writer = std::thread::Builder::new()
         .name("mcap-writer".into())
         .spawn(move || write_loop(sink, rx))
@@ -493,6 +496,11 @@ fn run(args: Args) -> Result<()> {
     }
     Ok(())
 }
+
+/// Samples queued for the writer at most: about 8 s of a 2 kHz cell (four per cycle plus the
+/// setpoint chunks), 17 MiB. A longer disk stall loses samples, counted, instead of memory
+/// growing without bound.
+const WRITER_QUEUE_ITEMS: usize = 65_536;
 
 /// The writer thread: encodes and writes what the drain loop sends, closes chunks on time, and
 /// finalises the last file when the queue closes.
