@@ -24,13 +24,19 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// The binaries installed.
-pub const BINARIES: [&str; 4] = [
+pub const BINARIES: [&str; 6] = [
     "deltactl",
     "delta-sim-io",
+    "delta-ethercat-io",
     "delta-controller",
     "delta-planner",
+    "delta-logger",
 ];
+/// The I/O unit with simulated drives (`--io sim`).
 pub const IO_UNIT: &str = "delta-sim-io.service";
+/// The I/O unit on EtherCAT drives (`--io ethercat`).
+pub const ETHERCAT_IO_UNIT: &str = "delta-ethercat-io.service";
+pub const LOGGER_UNIT: &str = "delta-logger.service";
 pub const CONTROLLER_UNIT: &str = "delta-controller.service";
 pub const PLANNER_UNIT: &str = "delta-planner.service";
 pub const DOCTOR_UNIT: &str = "delta-doctor.service";
@@ -48,9 +54,13 @@ pub struct InstallArgs {
     /// Print the files that would be written, write nothing.
     #[arg(long)]
     dry_run: bool,
-    /// The EtherCAT NIC: the I/O unit gets CAP_NET_RAW and the doctor unit checks the NIC.
+    /// The EtherCAT NIC: the I/O unit gets CAP_NET_RAW and the doctor unit checks the NIC
+    /// (default with `--io ethercat`: `[ethercat].interface`).
     #[arg(long, value_name = "IF")]
     interface: Option<String>,
+    /// The I/O process the cell runs: simulated drives, or CiA 402 drives over EtherCAT.
+    #[arg(long, value_enum, default_value = "sim")]
+    io: IoBackend,
     /// Control law the controller unit runs.
     #[arg(long, value_enum, default_value = "abf-ntsmc")]
     controller: Law,
@@ -63,6 +73,12 @@ pub struct InstallArgs {
     /// Trajectory the planner unit runs.
     #[arg(long, default_value = "door")]
     trajectory: String,
+}
+
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IoBackend {
+    Sim,
+    Ethercat,
 }
 
 #[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
@@ -95,6 +111,7 @@ pub struct UnitPlan {
     pub io: RealtimePlacement,
     pub ipc_root: PathBuf,
     pub interface: Option<String>,
+    pub io_backend: IoBackend,
     pub law: &'static str,
     pub profile: String,
     pub scenario: String,
@@ -217,6 +234,16 @@ fn header(out: &mut String, plan: &UnitPlan) {
     let _ = writeln!(out, "# edits here are overwritten.");
 }
 
+impl UnitPlan {
+    /// The I/O unit's file name.
+    pub fn io_unit(&self) -> &'static str {
+        match self.io_backend {
+            IoBackend::Sim => IO_UNIT,
+            IoBackend::Ethercat => ETHERCAT_IO_UNIT,
+        }
+    }
+}
+
 /// The unit files, by file name, in install order.
 pub fn units(plan: &UnitPlan) -> Result<Vec<(&'static str, String)>> {
     let bin = unit_safe_path("binary directory", &plan.bin_dir)?;
@@ -240,14 +267,26 @@ pub fn units(plan: &UnitPlan) -> Result<Vec<(&'static str, String)>> {
         }
     }
     let cell = &plan.cell;
+    let io_unit = plan.io_unit();
+    let nic = match (plan.io_backend, &plan.interface) {
+        (IoBackend::Ethercat, None) => bail!(
+            "--io ethercat: the I/O unit needs the segment's NIC: give --interface IF or set \
+             [ethercat].interface in the config"
+        ),
+        (_, nic) => nic.clone(),
+    };
 
     // --- I/O ---
     let mut io = String::new();
     header(&mut io, plan);
     let _ = writeln!(io, "[Unit]");
+    let drives = match (&plan.io_backend, &nic) {
+        (IoBackend::Ethercat, Some(n)) => format!("EtherCAT drives on {n}"),
+        _ => "simulated drives".to_string(),
+    };
     let _ = writeln!(
         io,
-        "Description=delta-rt I/O of cell {cell} (simulated drives, SCHED_FIFO {} on core {})",
+        "Description=delta-rt I/O of cell {cell} ({drives}, SCHED_FIFO {} on core {})",
         plan.io.fifo_priority, plan.io.core
     );
     let _ = writeln!(io, "PartOf={TARGET_UNIT}");
@@ -255,14 +294,24 @@ pub fn units(plan: &UnitPlan) -> Result<Vec<(&'static str, String)>> {
     let _ = writeln!(io);
     let _ = writeln!(io, "[Service]");
     let _ = writeln!(io, "Type=exec");
-    let _ = writeln!(
-        io,
-        "ExecStart={bin}/delta-sim-io --config {cfg} --scenario {} --trajectory {} --clock realtime --duration 0",
-        plan.scenario, plan.trajectory
-    );
+    match (&plan.io_backend, &nic) {
+        (IoBackend::Ethercat, Some(n)) => {
+            let _ = writeln!(
+                io,
+                "ExecStart={bin}/delta-ethercat-io --config {cfg} --interface {n} --clock realtime --duration 0"
+            );
+        }
+        _ => {
+            let _ = writeln!(
+                io,
+                "ExecStart={bin}/delta-sim-io --config {cfg} --scenario {} --trajectory {} --clock realtime --duration 0",
+                plan.scenario, plan.trajectory
+            );
+        }
+    }
     common_lines(&mut io, plan, &root);
     realtime_lines(&mut io, &plan.io);
-    match &plan.interface {
+    match &nic {
         Some(nic) => {
             let _ = writeln!(io, "# Raw Ethernet frames on the EtherCAT NIC {nic}.");
             let _ = writeln!(io, "AmbientCapabilities=CAP_NET_RAW");
@@ -298,8 +347,8 @@ pub fn units(plan: &UnitPlan) -> Result<Vec<(&'static str, String)>> {
         ctrl,
         "# Needs the I/O process: started after it, stopped with it."
     );
-    let _ = writeln!(ctrl, "BindsTo={IO_UNIT}");
-    let _ = writeln!(ctrl, "After={IO_UNIT}");
+    let _ = writeln!(ctrl, "BindsTo={io_unit}");
+    let _ = writeln!(ctrl, "After={io_unit}");
     let _ = writeln!(ctrl, "Before={PLANNER_UNIT}");
     let _ = writeln!(ctrl);
     let _ = writeln!(ctrl, "[Service]");
@@ -339,7 +388,7 @@ pub fn units(plan: &UnitPlan) -> Result<Vec<(&'static str, String)>> {
         "# Plans ahead of the controller's cycle: started after it, stopped with it."
     );
     let _ = writeln!(plan_u, "BindsTo={CONTROLLER_UNIT}");
-    let _ = writeln!(plan_u, "After={CONTROLLER_UNIT} {IO_UNIT}");
+    let _ = writeln!(plan_u, "After={CONTROLLER_UNIT} {io_unit}");
     let _ = writeln!(plan_u, "StartLimitIntervalSec=60");
     let _ = writeln!(plan_u, "StartLimitBurst=5");
     let _ = writeln!(plan_u);
@@ -393,10 +442,16 @@ pub fn units(plan: &UnitPlan) -> Result<Vec<(&'static str, String)>> {
     let _ = writeln!(target, "[Unit]");
     let _ = writeln!(
         target,
-        "Description=delta-rt cell {cell}: I/O, controller, planner"
+        "Description=delta-rt cell {cell}: logger, I/O, controller, planner"
     );
-    let _ = writeln!(target, "Wants={IO_UNIT} {CONTROLLER_UNIT} {PLANNER_UNIT}");
-    let _ = writeln!(target, "After={IO_UNIT} {CONTROLLER_UNIT} {PLANNER_UNIT}");
+    let _ = writeln!(
+        target,
+        "Wants={LOGGER_UNIT} {io_unit} {CONTROLLER_UNIT} {PLANNER_UNIT}"
+    );
+    let _ = writeln!(
+        target,
+        "After={LOGGER_UNIT} {io_unit} {CONTROLLER_UNIT} {PLANNER_UNIT}"
+    );
     let _ = writeln!(target);
     let _ = writeln!(target, "[Install]");
     let _ = writeln!(
@@ -408,6 +463,48 @@ pub fn units(plan: &UnitPlan) -> Result<Vec<(&'static str, String)>> {
         "# concept allows a robot to start moving without an operator."
     );
     let _ = writeln!(target, "WantedBy=multi-user.target");
+
+    // --- logger ---
+    let mut logger = String::new();
+    header(&mut logger, plan);
+    let _ = writeln!(logger, "[Unit]");
+    let _ = writeln!(
+        logger,
+        "Description=delta-rt logger of cell {cell}: every service to MCAP in /var/log/delta-rt (not real-time)"
+    );
+    let _ = writeln!(logger, "PartOf={TARGET_UNIT}");
+    let _ = writeln!(
+        logger,
+        "# Subscribed before the cell starts, so the file holds it from its first cycle."
+    );
+    let _ = writeln!(logger, "Before={io_unit} {CONTROLLER_UNIT} {PLANNER_UNIT}");
+    let _ = writeln!(logger);
+    let _ = writeln!(logger, "[Service]");
+    let _ = writeln!(logger, "Type=exec");
+    let _ = writeln!(
+        logger,
+        "ExecStart={bin}/delta-logger --config {cfg} --out-dir /var/log/delta-rt --keep-running"
+    );
+    common_lines(&mut logger, plan, &root);
+    let _ = writeln!(logger, "LogsDirectory=delta-rt");
+    let _ = writeln!(logger, "LogsDirectoryMode=0750");
+    match &plan.housekeeping {
+        Some(h) if !h.is_empty() => {
+            let _ = writeln!(logger, "CPUAffinity={}", join(h));
+        }
+        _ => {}
+    }
+    let _ = writeln!(logger, "CPUSchedulingPolicy=other");
+    let _ = writeln!(logger, "LimitRTPRIO=0");
+    let _ = writeln!(logger, "CapabilityBoundingSet=");
+    let _ = writeln!(
+        logger,
+        "# May restart itself: an observer, it never disturbs the loop; SIGTERM finalises the file."
+    );
+    let _ = writeln!(logger, "Restart=on-failure");
+    let _ = writeln!(logger, "RestartSec=1");
+    let _ = writeln!(logger, "KillSignal=SIGTERM");
+    let _ = writeln!(logger, "TimeoutStopSec=30");
 
     // --- doctor ---
     let mut doctor = String::new();
@@ -421,7 +518,7 @@ pub fn units(plan: &UnitPlan) -> Result<Vec<(&'static str, String)>> {
     let _ = writeln!(doctor, "[Service]");
     let _ = writeln!(doctor, "Type=oneshot");
     let mut args = format!("--config {cfg} doctor --user {}", plan.user);
-    if let Some(nic) = &plan.interface {
+    if let Some(nic) = &nic {
         let _ = write!(args, " --interface {nic}");
     }
     let _ = writeln!(doctor, "ExecStart={bin}/deltactl {args}");
@@ -434,7 +531,7 @@ pub fn units(plan: &UnitPlan) -> Result<Vec<(&'static str, String)>> {
     let top = plan.controller.fifo_priority.max(plan.io.fifo_priority);
     let _ = writeln!(doctor, "LimitRTPRIO={top}");
     let _ = writeln!(doctor, "LimitMEMLOCK=infinity");
-    match &plan.interface {
+    match &nic {
         Some(_) => {
             let _ = writeln!(doctor, "AmbientCapabilities=CAP_NET_RAW");
             let _ = writeln!(doctor, "CapabilityBoundingSet=CAP_NET_RAW");
@@ -445,9 +542,10 @@ pub fn units(plan: &UnitPlan) -> Result<Vec<(&'static str, String)>> {
     }
 
     Ok(vec![
-        (IO_UNIT, io),
+        (io_unit, io),
         (CONTROLLER_UNIT, ctrl),
         (PLANNER_UNIT, plan_u),
+        (LOGGER_UNIT, logger),
         (TARGET_UNIT, target),
         (DOCTOR_UNIT, doctor),
     ])
@@ -543,7 +641,14 @@ pub fn run(config_path: &Path, args: &InstallArgs) -> Result<ExitCode> {
         controller: config.runtime.controller.placement,
         io: config.runtime.io.placement,
         ipc_root: config.runtime.ipc.root_path.clone(),
-        interface: args.interface.clone(),
+        interface: match args.io {
+            IoBackend::Ethercat => args
+                .interface
+                .clone()
+                .or_else(|| config.ethercat.as_ref().map(|e| e.interface.clone())),
+            IoBackend::Sim => args.interface.clone(),
+        },
+        io_backend: args.io,
         law: args.controller.arg(),
         profile: args.profile.clone(),
         scenario: args.scenario.clone(),
@@ -667,6 +772,7 @@ mod tests {
             },
             ipc_root: "/run/delta-rt/".into(),
             interface: None,
+            io_backend: IoBackend::Sim,
             law: "abf-ntsmc",
             profile: "recommended".into(),
             scenario: "paper".into(),
@@ -761,7 +867,7 @@ mod tests {
         let u = units(&plan()).unwrap();
         let t = lines(unit(&u, TARGET_UNIT));
         assert!(t.contains(
-            &"Wants=delta-sim-io.service delta-controller.service delta-planner.service"
+            &"Wants=delta-logger.service delta-sim-io.service delta-controller.service delta-planner.service"
         ));
         assert!(t.contains(&"WantedBy=multi-user.target"));
         let names: Vec<&str> = u.iter().map(|(n, _)| *n).collect();
@@ -771,10 +877,68 @@ mod tests {
                 IO_UNIT,
                 CONTROLLER_UNIT,
                 PLANNER_UNIT,
+                LOGGER_UNIT,
                 TARGET_UNIT,
                 DOCTOR_UNIT
             ]
         );
+    }
+
+    #[test]
+    fn ethercat_io_runs_the_ethercat_process_on_the_nic_and_the_cell_orders_after_it() {
+        let p = UnitPlan {
+            interface: Some("enp3s0".into()),
+            io_backend: IoBackend::Ethercat,
+            ..plan()
+        };
+        let u = units(&p).unwrap();
+        assert!(
+            !u.iter().any(|(n, _)| *n == IO_UNIT),
+            "no simulated I/O unit"
+        );
+        let io = lines(unit(&u, ETHERCAT_IO_UNIT));
+        for want in [
+            "ExecStart=/opt/delta/bin/delta-ethercat-io --config /opt/delta/etc/delta-rt/delta-rt.toml --interface enp3s0 --clock realtime --duration 0",
+            "AmbientCapabilities=CAP_NET_RAW",
+            "Restart=no",
+            "CPUSchedulingPriority=85",
+        ] {
+            assert!(io.contains(&want), "I/O lacks {want:?}:\n{io:#?}");
+        }
+        let ctrl = lines(unit(&u, CONTROLLER_UNIT));
+        assert!(ctrl.contains(&"BindsTo=delta-ethercat-io.service"));
+        let t = lines(unit(&u, TARGET_UNIT));
+        assert!(t.contains(
+            &"Wants=delta-logger.service delta-ethercat-io.service delta-controller.service delta-planner.service"
+        ));
+        let without_nic = UnitPlan {
+            interface: None,
+            ..p
+        };
+        let err = units(&without_nic).unwrap_err().to_string();
+        assert!(
+            err.contains("--interface") && err.contains("[ethercat].interface"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn the_logger_starts_before_the_cell_may_restart_and_writes_to_var_log() {
+        let u = units(&plan()).unwrap();
+        let l = lines(unit(&u, LOGGER_UNIT));
+        for want in [
+            "Before=delta-sim-io.service delta-controller.service delta-planner.service",
+            "PartOf=delta-cell.target",
+            "ExecStart=/opt/delta/bin/delta-logger --config /opt/delta/etc/delta-rt/delta-rt.toml --out-dir /var/log/delta-rt --keep-running",
+            "LogsDirectory=delta-rt",
+            "Restart=on-failure",
+            "CPUSchedulingPolicy=other",
+            "LimitRTPRIO=0",
+            "RemoveIPC=no",
+            "CPUAffinity=0 1",
+        ] {
+            assert!(l.contains(&want), "logger lacks {want:?}:\n{l:#?}");
+        }
     }
 
     #[test]

@@ -6,16 +6,19 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-const BINARIES: [&str; 4] = [
+const BINARIES: [&str; 6] = [
     "deltactl",
     "delta-sim-io",
+    "delta-ethercat-io",
     "delta-controller",
     "delta-planner",
+    "delta-logger",
 ];
-const UNITS: [&str; 5] = [
+const UNITS: [&str; 6] = [
     "delta-sim-io.service",
     "delta-controller.service",
     "delta-planner.service",
+    "delta-logger.service",
     "delta-cell.target",
     "delta-doctor.service",
 ];
@@ -179,7 +182,7 @@ fn installs_binaries_config_and_units() {
     let target = lines(&units.join("delta-cell.target"));
     has(
         &target,
-        "Wants=delta-sim-io.service delta-controller.service delta-planner.service",
+        "Wants=delta-logger.service delta-sim-io.service delta-controller.service delta-planner.service",
         "target",
     );
     has(&target, "WantedBy=multi-user.target", "target");
@@ -276,6 +279,47 @@ fn dry_run_prints_the_units_and_writes_nothing() {
 }
 
 #[test]
+fn io_ethercat_installs_the_ethercat_unit_on_the_configured_nic() {
+    let s = Scratch::new("ecat");
+    let bins = s.bin_dir();
+    let p = s.0.join("prefix").display().to_string();
+    let stdout = ok(&install(
+        &bins,
+        &["--prefix", &p, "--dry-run", "--io", "ethercat"],
+    ));
+    assert!(
+        stdout.contains("lib/systemd/system/delta-ethercat-io.service"),
+        "{stdout}"
+    );
+    assert!(
+        !stdout.contains("lib/systemd/system/delta-sim-io.service"),
+        "{stdout}"
+    );
+    // The shipped config's [ethercat].interface, unless --interface names another.
+    assert!(stdout.contains("delta-ethercat-io --config"), "{stdout}");
+    assert!(
+        stdout.contains("--interface eth1 --clock realtime --duration 0"),
+        "{stdout}"
+    );
+    let other = ok(&install(
+        &bins,
+        &[
+            "--prefix",
+            &p,
+            "--dry-run",
+            "--io",
+            "ethercat",
+            "--interface",
+            "enp2s0",
+        ],
+    ));
+    assert!(
+        other.contains("--interface enp2s0 --clock realtime"),
+        "{other}"
+    );
+}
+
+#[test]
 fn bad_arguments_name_the_value_and_what_is_allowed() {
     let s = Scratch::new("bad");
     let bins = s.bin_dir();
@@ -308,7 +352,10 @@ fn bad_arguments_name_the_value_and_what_is_allowed() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1));
     assert!(
-        err.contains("deltactl, delta-sim-io, delta-controller, delta-planner not found"),
+        err.contains(
+            "deltactl, delta-sim-io, delta-ethercat-io, delta-controller, delta-planner, \
+             delta-logger not found"
+        ),
         "{err}"
     );
     assert!(!Path::new(&prefix).exists());
