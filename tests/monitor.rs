@@ -290,8 +290,10 @@ fn wait_for(rx: &mpsc::Receiver<Value>, what: &str, want: impl Fn(&Value) -> boo
 fn the_monitor_survives_the_cell_going_away_and_coming_back() {
     let _one = one_cell();
     let sandbox = Sandbox::new("monitor-reattach");
+    let summary = sandbox.out.join("monitor.json");
     let mut mon = Guard::new(
-        monitor(&sandbox, &["--json", "--interval", "0.2"])
+        monitor(&sandbox, &["--json", "--interval", "0.2", "--summary"])
+            .arg(&summary)
             .stdout(Stdio::piped())
             .stderr(Stdio::null())
             .spawn()
@@ -344,10 +346,17 @@ fn the_monitor_survives_the_cell_going_away_and_coming_back() {
     assert_plausible(&back);
     let status = second.stop(Duration::from_secs(30));
     assert!(status.success(), "the second cell: {status}");
+    wait_for(&rx, "state absent after the second cell", |v| {
+        v["state"] == "absent"
+    });
     assert!(
         mon.stop(Duration::from_secs(10)).success(),
         "SIGINT ends the monitor cleanly"
     );
+    // Its summary is its last snapshot: the cell gone again.
+    let last = delta_integration_tests::read_json(&summary);
+    assert_eq!(last["cell"], "cell0", "{last}");
+    assert_eq!(last["state"], "absent", "{last}");
 }
 
 /// A free TCP port on the loopback (bound, then released for the monitor).

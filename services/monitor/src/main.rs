@@ -7,7 +7,8 @@
 //! - `--once`: one snapshot (JSON with `--json`, else text) once the cell's status has arrived or
 //!   `--wait` has passed, then exit;
 //! - `--foxglove [ADDR]`: also serve the cell's channels over the Foxglove WebSocket protocol
-//!   (with any of the above).
+//!   (with any of the above);
+//! - `--summary FILE`: the last snapshot, as JSON, when the monitor ends.
 //!
 //! A plain subscriber: no publisher or notifier anywhere, services opened only once the cell has
 //! created them, safe overflow (see `delta_monitor::attach`). When the cell's processes have all
@@ -236,38 +237,51 @@ fn run(args: Args, tui_mode: bool) -> Result<()> {
         next_presence: now,
         next_tick: now,
     };
-    if args.once {
-        let until = Instant::now() + opts.wait;
-        loop {
-            let now = Instant::now();
-            m.step(now)?;
-            if m.settled(now) || now >= until || shutdown::requested() {
-                break;
-            }
-            std::thread::sleep(POLL);
-        }
-        let snap = m.snapshot(Instant::now());
-        if args.json {
-            println!("{}", serde_json::to_string(&snap)?);
-        } else {
-            print_text(&snap);
-        }
-        return Ok(());
+    let result = if args.once {
+        run_once(&mut m, &opts, args.json)
+    } else if args.json {
+        run_json(&mut m, &opts)
+    } else {
+        run_tui(&mut m)
+    };
+    // The summary is the last snapshot, also after an error.
+    if let Some(path) = &args.common.summary {
+        delta_service::write_summary(path, &m.snapshot(Instant::now()))?;
     }
-    if args.json {
-        let mut next = Instant::now();
-        while !shutdown::requested() {
-            let now = Instant::now();
-            m.step(now)?;
-            if now >= next {
-                next = now + opts.interval;
-                println!("{}", serde_json::to_string(&m.snapshot(now))?);
-            }
-            std::thread::sleep(POLL);
+    result
+}
+
+fn run_once(m: &mut Monitor, opts: &Options, json: bool) -> Result<()> {
+    let until = Instant::now() + opts.wait;
+    loop {
+        let now = Instant::now();
+        m.step(now)?;
+        if m.settled(now) || now >= until || shutdown::requested() {
+            break;
         }
-        return Ok(());
+        std::thread::sleep(POLL);
     }
-    run_tui(&mut m)
+    let snap = m.snapshot(Instant::now());
+    if json {
+        println!("{}", serde_json::to_string(&snap)?);
+    } else {
+        print_text(&snap);
+    }
+    Ok(())
+}
+
+fn run_json(m: &mut Monitor, opts: &Options) -> Result<()> {
+    let mut next = Instant::now();
+    while !shutdown::requested() {
+        let now = Instant::now();
+        m.step(now)?;
+        if now >= next {
+            next = now + opts.interval;
+            println!("{}", serde_json::to_string(&m.snapshot(now))?);
+        }
+        std::thread::sleep(POLL);
+    }
+    Ok(())
 }
 
 fn run_tui(m: &mut Monitor) -> Result<()> {
