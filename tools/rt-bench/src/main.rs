@@ -363,6 +363,7 @@ fn bench(a: &Args) -> Result<()> {
             io_core: io.core,
             io_priority: io.fifo_priority,
             wake_modes: a.wake.iter().map(|w| w.arg().to_string()).collect(),
+            spin_lead_us: config.runtime.controller.spin_lead_us,
             floor_after: !a.no_floor_after,
         },
         memory_locked,

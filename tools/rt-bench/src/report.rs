@@ -31,6 +31,9 @@ pub struct Params {
     pub io_priority: i32,
     pub wake_modes: Vec<String>,
     pub floor_after: bool,
+    /// `[controller].spin_lead_us` of the config (0: a spinning controller polls all cycle).
+    #[serde(default)]
+    pub spin_lead_us: u32,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -334,7 +337,22 @@ impl Report {
     pub fn notes(&self) -> Vec<String> {
         let mut notes = Vec::new();
         let spin = self.cells.iter().any(|c| c.wake == "spin");
+        let period_us = 1e6 / self.params.rate_hz;
+        let lead = f64::from(self.params.spin_lead_us);
         if let Some(rt) = self.machine.sched_rt_runtime_us
+            && rt >= 0
+            && spin
+            && lead > 0.0
+            && lead < period_us
+        {
+            notes.push(format!(
+                "RT throttling is on (kernel.sched_rt_runtime_us = {rt} per 1 s period), but \
+                 `--wake spin` polls only the last {lead:.0} µs before each state is due \
+                 (`spin_lead_us`, {:.0} % of the {period_us:.0} µs period) and sleeps otherwise, \
+                 so throttling does not take the controller off its core",
+                100.0 * lead / period_us
+            ));
+        } else if let Some(rt) = self.machine.sched_rt_runtime_us
             && rt >= 0
             && spin
         {
@@ -1458,6 +1476,7 @@ mod tests {
                 io_priority: 85,
                 wake_modes: vec!["event".into(), "spin".into()],
                 floor_after: true,
+                spin_lead_us: 0,
             },
             memory_locked: "yes".into(),
             floor_before: fl.clone(),
@@ -1488,6 +1507,14 @@ mod tests {
         assert!(text.contains("--wake spin: completed"), "{text}");
         assert!(text.contains("RT throttling is on"), "{text}");
         assert!(text.contains("about 100 cycles per second"), "{text}");
+        let mut led = r.clone();
+        led.params.spin_lead_us = 200;
+        let text = led.text();
+        assert!(
+            text.contains("polls only the last 200 µs before each state is due")
+                && text.contains("40 %"),
+            "{text}"
+        );
         let md = r.markdown("Run 1");
         assert!(md.starts_with("### Run 1\n"));
         assert!(
