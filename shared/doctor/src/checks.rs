@@ -43,6 +43,8 @@ pub struct Target {
     pub interface: Option<String>,
     /// Bytes of `/dev/shm` the cell's services take ([`crate::shm::cell_demand_bytes`]).
     pub shm_demand_bytes: u64,
+    /// `[controller].wake = "spin"`: its `spin_lead_us`; `None` for `wake = "event"`.
+    pub spin_lead_us: Option<u32>,
 }
 
 impl Target {
@@ -57,6 +59,10 @@ impl Target {
             service_user: None,
             interface: None,
             shm_demand_bytes: crate::shm::cell_demand_bytes(),
+            spin_lead_us: match config.runtime.controller.wake {
+                delta_config::WakeMode::Event => None,
+                delta_config::WakeMode::Spin => Some(config.runtime.controller.spin_lead_us),
+            },
         }
     }
 
@@ -94,6 +100,7 @@ pub fn run_fast_checks(view: &SystemView, target: &Target) -> Report {
         cpu_governor(view, target),
         smt(view, target),
         irq_affinity(view, target),
+        rt_throttling(view, target),
         dev_shm(view, target),
         ipc_root(view, target),
         nic_link(view, target),
@@ -427,6 +434,73 @@ pub fn core_isolation(view: &SystemView, target: &Target) -> Check {
         format!("{params}; {}", gaps.join("; ")),
         expected,
         fix,
+    )
+}
+
+/// RT throttling against a spinning controller: the kernel takes SCHED_FIFO threads off their
+/// core for the rest of each `sched_rt_period_us` once they used `sched_rt_runtime_us` of it.
+pub fn rt_throttling(view: &SystemView, target: &Target) -> Check {
+    const NAME: &str = "rt-throttling";
+    const EXPECTED: &str = "a spinning controller polls less of each cycle than the RT budget \
+                            (kernel.sched_rt_runtime_us / sched_rt_period_us), or throttling off";
+    let Some(lead_us) = target.spin_lead_us else {
+        return Check::ok(
+            NAME,
+            "wake = \"event\": the controller sleeps between cycles",
+            EXPECTED,
+        );
+    };
+    let number = |path: &str| -> Result<i64, String> {
+        let text = view.read(path).map_err(|e| e.to_string())?;
+        text.trim()
+            .parse::<i64>()
+            .map_err(|e| format!("{path}: {e} ({:?})", text.trim()))
+    };
+    let (runtime, period) = match (
+        number("/proc/sys/kernel/sched_rt_runtime_us"),
+        number("/proc/sys/kernel/sched_rt_period_us"),
+    ) {
+        (Ok(r), Ok(p)) if p > 0 => (r, p),
+        (Err(e), _) | (_, Err(e)) => return unknown(NAME, e, EXPECTED),
+        (Ok(_), Ok(p)) => return unknown(NAME, format!("sched_rt_period_us = {p}"), EXPECTED),
+    };
+    let cycle_us = target.control_period_s * 1e6;
+    let polls = if lead_us == 0 {
+        1.0
+    } else {
+        (f64::from(lead_us) / cycle_us).min(1.0)
+    };
+    let how = if lead_us == 0 {
+        "spin_lead_us = 0: the controller polls its whole core".to_string()
+    } else {
+        format!(
+            "spin_lead_us = {lead_us}: the controller polls {:.0} % of each {cycle_us:.0} µs cycle",
+            100.0 * polls
+        )
+    };
+    if runtime < 0 {
+        return Check::ok(NAME, format!("{how}; RT throttling off (-1)"), EXPECTED);
+    }
+    let budget = runtime as f64 / period as f64;
+    let measured = format!(
+        "{how}; RT budget {runtime} of {period} µs ({:.0} %)",
+        100.0 * budget
+    );
+    if polls < budget {
+        return Check::ok(NAME, measured, EXPECTED);
+    }
+    Check::not_ok(
+        NAME,
+        Verdict::Degraded,
+        format!(
+            "{measured}: taken off its core for {} ms of every {} ms",
+            (period - runtime) / 1000,
+            period / 1000
+        ),
+        EXPECTED,
+        "set [controller].spin_lead_us so the controller sleeps until shortly before each state \
+         (e.g. 200 at 2 kHz), or `sysctl kernel.sched_rt_runtime_us=-1`, only where a \
+         housekeeping core runs everything else",
     )
 }
 

@@ -165,6 +165,7 @@ fn target() -> Target {
         service_user: Some("delta".into()),
         interface: Some("enp3s0".into()),
         shm_demand_bytes: shm::cell_demand_bytes(),
+        spin_lead_us: None,
     }
 }
 
@@ -204,7 +205,7 @@ fn has(check: &Check, text: &str) {
     );
 }
 
-const ALL: [&str; 13] = [
+const ALL: [&str; 14] = [
     "kernel",
     "sched-fifo",
     "memlock",
@@ -213,6 +214,7 @@ const ALL: [&str; 13] = [
     "cpu-governor",
     "smt",
     "irq-affinity",
+    "rt-throttling",
     "dev-shm",
     "ipc-root",
     "nic-link",
@@ -257,6 +259,7 @@ fn a_stock_desktop_is_unfit_and_says_why() {
         ("cpu-governor", Verdict::Degraded),
         ("smt", Verdict::Degraded),
         ("irq-affinity", Verdict::Degraded),
+        ("rt-throttling", Verdict::Ok),
         ("dev-shm", Verdict::Ok),
         ("ipc-root", Verdict::Ok),
         ("nic-link", Verdict::Unfit),
@@ -805,4 +808,32 @@ fn the_target_follows_the_config() {
     assert_eq!(t.service_user, None);
     assert_eq!(t.interface, None);
     assert_eq!(t.shm_demand_bytes, shm::cell_demand_bytes());
+}
+
+#[test]
+fn rt_throttling_verdicts() {
+    let v = view("vm", Fake::good("vm"));
+    // event wake: nothing spins.
+    expect(checks::rt_throttling(&v, &target()), Verdict::Ok);
+    let spin = |lead: u32| Target {
+        spin_lead_us: Some(lead),
+        ..target()
+    };
+    // The VM: throttling at 950000 of 1000000 µs.
+    let whole = expect(checks::rt_throttling(&v, &spin(0)), Verdict::Degraded);
+    has(&whole, "polls its whole core");
+    has(&whole, "taken off its core for 50 ms of every 1000 ms");
+    has(&whole, "spin_lead_us");
+    let led = expect(checks::rt_throttling(&v, &spin(200)), Verdict::Ok);
+    has(&led, "polls 40 % of each 500 µs cycle");
+    expect(checks::rt_throttling(&v, &spin(480)), Verdict::Degraded);
+    // Tuned: throttling off.
+    let t = view("tuned", Fake::good("tuned"));
+    has(
+        &expect(checks::rt_throttling(&t, &spin(0)), Verdict::Ok),
+        "RT throttling off (-1)",
+    );
+    // Unreadable: unknown, never ok.
+    let b = view("broken", Fake::good("broken"));
+    expect(checks::rt_throttling(&b, &spin(200)), Verdict::Degraded);
 }
