@@ -27,6 +27,8 @@ struct FakeIo {
     torque: Subscriber<ipc::Service, TorqueCommand, ()>,
     epoch: Epoch,
     next_cycle: u64,
+    /// Pause after each state.
+    gap: Duration,
     _node: IpcNode,
 }
 
@@ -63,6 +65,7 @@ impl FakeIo {
             torque,
             epoch: Epoch::generate(),
             next_cycle: 1,
+            gap: Duration::from_millis(2),
             _node: node,
         }
     }
@@ -80,7 +83,7 @@ impl FakeIo {
         self.ready.notify().unwrap();
         self.next_cycle += 1;
         // About the bus period of a slow cell; the controller answers well within it.
-        std::thread::sleep(Duration::from_millis(2));
+        std::thread::sleep(self.gap);
         k
     }
 
@@ -314,6 +317,9 @@ fn bad_joint_states_are_counted_and_only_enough_in_a_row_stop_the_controller() {
     let mut status = status_probe(&sandbox);
     status.wait_for("controller announced", GENEROUS, |_| true);
     let mut io = FakeIo::new(&sandbox);
+    // The controller validates every state it receives; its 16-state buffer then covers a stall
+    // of 160 ms, more than this machine's.
+    io.gap = Duration::from_millis(10);
     let pose = safe_pose();
     let nan = [f64::NAN, pose[1], pose[2]];
     let out_of_range = [pose[0], 50.0, pose[2]];

@@ -37,7 +37,7 @@ pub fn bin_dir() -> PathBuf {
     ] {
         assert!(
             dir.join(name).is_file(),
-            "{name} is not built in {}: run the tests with `cargo test --workspace`",
+            "{name} is not built in {}: build the workspace first (`cargo build --release --workspace && cargo test --workspace --release`)",
             dir.display()
         );
     }

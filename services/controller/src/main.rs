@@ -227,9 +227,10 @@ fn run(args: Args) -> Result<()> {
     };
 
     let node = cell.node("controller")?;
+    // Room for a stall of a few cycles: every state that arrives is validated and counted.
     let state_sub = services::joint_state(&node, &cell.name)?
         .subscriber_builder()
-        .buffer_size(4)
+        .buffer_size(16)
         .create()
         .map_err(|e| anyhow::anyhow!("io/state subscriber: {e:?}"))?;
     let state_ready = services::state_ready(&node, &cell.name)?
@@ -406,34 +407,44 @@ fn run(args: Args) -> Result<()> {
                 continue;
             }
         }
+        // Every state is checked as it arrived, also one a newer state superseded, so a run of
+        // bad samples counts in full, not only where the controller happened to look. The
+        // newest decides: if it is bad, this wake-up computes nothing.
         let mut newest: Option<JointState> = None;
+        let mut received = false;
         while let Some(s) = state_sub
             .receive()
             .map_err(|e| anyhow::anyhow!("io/state receive: {e:?}"))?
         {
-            newest = Some(*s.payload());
-        }
-        let Some(state) = newest else { continue };
-        let wake_ns = monotonic_ns();
-        spin_schedule.observe(state.header.stamp_ns, state_was_waiting);
-        last_state_stamp = Some(state.header.stamp_ns);
-        if state.validate().is_err() {
-            rejected_states += 1;
-            bad_in_a_row += 1;
-            if bad_in_a_row >= max_bad && !fault.is_fault() {
-                fault = FaultRecord::new(
-                    FaultCode::InvalidSample,
-                    status.header.cycle,
-                    None,
-                    f64::NAN,
-                    f64::from(max_bad),
-                );
-                stop(&mut status, fault, "invalid joint state samples in a row");
-                publish(&status_pub, &status)?;
+            received = true;
+            let sample = *s.payload();
+            if sample.validate().is_err() {
+                rejected_states += 1;
+                bad_in_a_row += 1;
+                newest = None;
+            } else {
+                bad_in_a_row = 0;
+                newest = Some(sample);
             }
+        }
+        if !received {
             continue;
         }
-        bad_in_a_row = 0;
+        let wake_ns = monotonic_ns();
+        if bad_in_a_row >= max_bad && !fault.is_fault() {
+            fault = FaultRecord::new(
+                FaultCode::InvalidSample,
+                status.header.cycle,
+                None,
+                f64::NAN,
+                f64::from(max_bad),
+            );
+            stop(&mut status, fault, "invalid joint state samples in a row");
+            publish(&status_pub, &status)?;
+        }
+        let Some(state) = newest else { continue };
+        spin_schedule.observe(state.header.stamp_ns, state_was_waiting);
+        last_state_stamp = Some(state.header.stamp_ns);
         let k = state.header.cycle;
         // States this controller never computed (overwritten while it was late, or rejected):
         // their cycles got no torque, each one a deadline miss.

@@ -74,6 +74,7 @@ fn json_has_one_entry_per_check_and_the_exit_code_is_the_verdict() {
             "cpu-governor",
             "smt",
             "irq-affinity",
+            "rt-throttling",
             "dev-shm",
             "ipc-root",
             "nic-link",
