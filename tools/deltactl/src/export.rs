@@ -90,27 +90,8 @@ struct ChannelCsv {
 
 /// Exports `file` into `dir`.
 pub fn export(file: &Path, dir: &Path) -> Result<ExportReport> {
-    let mut input =
-        std::fs::File::open(file).with_context(|| format!("opening {}", file.display()))?;
-    {
-        use std::io::{Read, Seek};
-        let mut magic = [0u8; 8];
-        let n = input.read(&mut magic).unwrap_or(0);
-        if n < magic.len() || magic[..] != *mcap::MAGIC {
-            bail!(
-                "{} is not an MCAP file (it does not start with the MCAP magic bytes)",
-                file.display()
-            );
-        }
-        input
-            .rewind()
-            .with_context(|| format!("reading {}", file.display()))?;
-    }
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let reader = mcap::io::MessageReader::new_with_options(
-        std::io::BufReader::new(input),
-        LinearReaderOptions::default().with_skip_end_magic(true),
-    );
+    let reader = read_messages(file)?;
     let mut channels: BTreeMap<u16, ChannelCsv> = BTreeMap::new();
     let mut skipped: BTreeMap<u16, (String, String)> = BTreeMap::new();
     let mut used_names: std::collections::BTreeSet<String> = Default::default();
@@ -367,6 +348,32 @@ fn rows(v: &Ordered) -> Vec<Vec<(String, String)>> {
             row
         })
         .collect()
+}
+
+/// The messages of a delta-logger MCAP file in file order, without needing its summary or end
+/// magic, so a file cut short by a crash reads up to its last complete chunk. A file that is
+/// not MCAP is an error naming it.
+pub(crate) fn read_messages(
+    file: &Path,
+) -> Result<mcap::io::MessageReader<std::io::BufReader<std::fs::File>>> {
+    use std::io::{Read, Seek};
+    let mut input =
+        std::fs::File::open(file).with_context(|| format!("opening {}", file.display()))?;
+    let mut magic = [0u8; 8];
+    let n = input.read(&mut magic).unwrap_or(0);
+    if n < magic.len() || magic[..] != *mcap::MAGIC {
+        bail!(
+            "{} is not an MCAP file (it does not start with the MCAP magic bytes)",
+            file.display()
+        );
+    }
+    input
+        .rewind()
+        .with_context(|| format!("reading {}", file.display()))?;
+    Ok(mcap::io::MessageReader::new_with_options(
+        std::io::BufReader::new(input),
+        LinearReaderOptions::default().with_skip_end_magic(true),
+    ))
 }
 
 #[cfg(test)]

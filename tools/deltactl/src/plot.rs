@@ -20,7 +20,6 @@
 
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
-use mcap::sans_io::LinearReaderOptions;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use serde_json::Value;
@@ -165,26 +164,7 @@ fn field_f64(v: &Value, key: &str) -> f64 {
 
 /// Reads the channels the figures need from `file` into `log`.
 fn read(file: &Path, log: &mut Log) -> Result<()> {
-    let mut input =
-        std::fs::File::open(file).with_context(|| format!("opening {}", file.display()))?;
-    {
-        use std::io::{Read, Seek};
-        let mut magic = [0u8; 8];
-        let n = input.read(&mut magic).unwrap_or(0);
-        if n < magic.len() || magic[..] != *mcap::MAGIC {
-            bail!(
-                "{} is not an MCAP file (it does not start with the MCAP magic bytes)",
-                file.display()
-            );
-        }
-        input
-            .rewind()
-            .with_context(|| format!("reading {}", file.display()))?;
-    }
-    let reader = mcap::io::MessageReader::new_with_options(
-        std::io::BufReader::new(input),
-        LinearReaderOptions::default().with_skip_end_magic(true),
-    );
+    let reader = crate::export::read_messages(file)?;
     for message in reader {
         let message = match message {
             Ok(m) => m,
