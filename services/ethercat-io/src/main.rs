@@ -358,10 +358,7 @@ fn run(args: Args) -> Result<()> {
         realtime_degraded: rt.is_degraded(),
         debug_build,
         fault: fault.is_fault().then(|| {
-            let mut text = format!("{:?} at cycle {}", fault.fault_code(), fault.cycle);
-            if fault.joint != delta_protocol::samples::NO_JOINT {
-                text.push_str(&format!(", joint {}", fault.joint));
-            }
+            let mut text = fault.to_string();
             if fault.fault_code() == Some(delta_protocol::FaultCode::DriveFault) {
                 text.push_str(&format!(", drive error code {:#06x}", fault.value as u16));
             }

@@ -454,7 +454,7 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
     assert!(
         faults.iter().any(|f| f.starts_with("ethercat-io: ")
             && f.contains("DriveFault")
-            && f.contains("joint 1")
+            && f.contains("on joint 2")
             && f.contains("drive error code 0x7500")),
         "the I/O process reports the drive fault with its code: {faults:?}"
     );
