@@ -137,11 +137,38 @@ impl Sandbox {
 
 impl Drop for Sandbox {
     fn drop(&mut self) {
+        // A failing test shows what its processes said before their logs go with the sandbox.
+        if std::thread::panicking() {
+            print_logs(&self.out);
+        }
         for name in self.shm_leftovers() {
             let _ = std::fs::remove_file(Path::new("/dev/shm").join(name));
         }
         let _ = std::fs::remove_dir_all(&self.root);
         let _ = std::fs::remove_dir_all(&self.out);
+    }
+}
+
+/// The last lines of every `*.log` under `dir`, on stderr.
+fn print_logs(dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let path = e.path();
+        if path.is_dir() {
+            print_logs(&path);
+        } else if path.extension().is_some_and(|x| x == "log") {
+            let text = std::fs::read_to_string(&path).unwrap_or_default();
+            let lines: Vec<&str> = text.lines().collect();
+            let tail = &lines[lines.len().saturating_sub(30)..];
+            eprintln!(
+                "--- {} (last {} lines)\n{}",
+                path.display(),
+                tail.len(),
+                tail.join("\n")
+            );
+        }
     }
 }
 
