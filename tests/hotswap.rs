@@ -9,7 +9,7 @@ use delta_integration_tests::{
 use delta_protocol::services;
 use delta_protocol::{ControllerMode, ControllerStatus, PlannerVerdict};
 use std::process::{Child, Command};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 fn spawn(sandbox: &Sandbox, name: &str, args: &[&str]) -> Child {
     let log = std::fs::File::create(sandbox.out.join(format!(
@@ -256,7 +256,16 @@ fn attaching_detaching_and_killing_subscribers_changes_nothing_the_controller_co
     let mut events = 0;
     for i in 0..10 {
         let mut short = status(&[]);
-        let _ = short.wait();
+        // A hang here is a bug (it was one: iceoryx2 waiting forever on a segment a killed
+        // watcher left half-created); fail instead of hanging CI.
+        let started = Instant::now();
+        while short.try_wait().unwrap().is_none() {
+            assert!(
+                started.elapsed() < Duration::from_secs(30),
+                "deltactl status did not finish within 30 s"
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        }
         let mut watcher = status(&["--watch", "0.05"]);
         std::thread::sleep(Duration::from_millis(20 + 10 * i));
         kill(&mut watcher, "KILL");

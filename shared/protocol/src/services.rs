@@ -308,13 +308,72 @@ fn version_mismatch(
     })
 }
 
+/// Where iceoryx2 0.9.3 keeps a cell's POSIX shared-memory segments.
+const SHM_DIR: &str = "/dev/shm";
+
+/// A half-created segment older than this has lost its creator (creating one takes
+/// microseconds; this is far above any stall of a live process).
+pub const HALF_CREATED_AGE: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// Removes the dynamic service segments under `dir` whose names start with `prefix` and that
+/// a process killed while creating a service left half-made (empty, or still write-only, the
+/// state iceoryx2 keeps a segment in until it is initialised), once older than `min_age`.
+/// Returns the names removed.
+///
+/// Why: iceoryx2 0.9.3 waits *forever* on an empty dynamic segment (`open_impl` retries on
+/// `MappingSizeIsZero` without its timeout), and every new node's dead-node cleanup opens the
+/// segments of the dead node's services. One observer SIGKILLed while creating a service thus
+/// hung every later process of the cell at start-up (seen in the live-attach test). Without the
+/// segment, the cleanup finds the service corrupted and removes its remains, as designed.
+pub fn remove_half_created_segments(
+    dir: &std::path::Path,
+    prefix: &str,
+    min_age: std::time::Duration,
+) -> Vec<String> {
+    use std::os::unix::fs::PermissionsExt;
+    let mut removed = Vec::new();
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return removed;
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if !name.starts_with(prefix) || !name.ends_with(".dynamic") {
+            continue;
+        }
+        let Ok(meta) = entry.metadata() else { continue };
+        let readable = meta.permissions().mode() & 0o400 != 0;
+        if meta.len() > 0 && readable {
+            continue;
+        }
+        let old_enough = meta
+            .modified()
+            .ok()
+            .and_then(|m| m.elapsed().ok())
+            .is_some_and(|age| age >= min_age);
+        if old_enough && std::fs::remove_file(entry.path()).is_ok() {
+            tracing::warn!(
+                segment = %name,
+                "removed a service segment a killed process left half-created"
+            );
+            removed.push(name);
+        }
+    }
+    removed
+}
+
 /// Creates the node of one process, with the cell's iceoryx2 configuration (see
-/// [`ipc_config`](crate::ipc_config())).
+/// [`ipc_config`](crate::ipc_config())). Half-created segments of the cell's prefix are
+/// removed first ([`remove_half_created_segments`]): the node's creation cleans up dead nodes.
 pub fn create_node(
     name: &str,
     config: &Config,
     signals: SignalHandlingMode,
 ) -> Result<IpcNode, NodeError> {
+    remove_half_created_segments(
+        std::path::Path::new(SHM_DIR),
+        &config.global.prefix.to_string(),
+        HALF_CREATED_AGE,
+    );
     let node_name = NodeName::new(name).map_err(|source| NodeError::InvalidName {
         name: name.to_owned(),
         source,

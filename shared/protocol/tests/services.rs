@@ -251,3 +251,39 @@ fn a_service_of_a_newer_protocol_is_refused_naming_both_versions() {
         "{text}"
     );
 }
+
+#[test]
+fn half_created_dynamic_segments_of_the_prefix_are_removed_and_nothing_else() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = std::env::temp_dir().join(format!("delta-half-created-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = |name: &str, bytes: usize, mode: u32| {
+        let p = dir.join(name);
+        std::fs::write(&p, vec![0u8; bytes]).unwrap();
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(mode)).unwrap();
+    };
+    file("cellA_1111.dynamic", 0, 0o200); // killed before sizing it
+    file("cellA_2222.dynamic", 64, 0o200); // killed before initialising it
+    file("cellA_3333.dynamic", 64, 0o600); // a live service
+    file("cellA_4444.data", 0, 0o200); // not a dynamic segment
+    file("cellB_5555.dynamic", 0, 0o200); // another cell's
+    let none_yet = services::remove_half_created_segments(
+        &dir,
+        "cellA_",
+        std::time::Duration::from_secs(3600),
+    );
+    assert!(none_yet.is_empty(), "too young to be orphans: {none_yet:?}");
+    let mut removed =
+        services::remove_half_created_segments(&dir, "cellA_", std::time::Duration::ZERO);
+    removed.sort();
+    assert_eq!(removed, ["cellA_1111.dynamic", "cellA_2222.dynamic"]);
+    for kept in [
+        "cellA_3333.dynamic",
+        "cellA_4444.data",
+        "cellB_5555.dynamic",
+    ] {
+        assert!(dir.join(kept).exists(), "{kept} was removed");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
