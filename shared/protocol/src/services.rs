@@ -311,14 +311,16 @@ fn version_mismatch(
 /// Where iceoryx2 0.9.3 keeps a cell's POSIX shared-memory segments.
 const SHM_DIR: &str = "/dev/shm";
 
-/// A half-created segment older than this has lost its creator (creating one takes
-/// microseconds; this is far above any stall of a live process).
-pub const HALF_CREATED_AGE: std::time::Duration = std::time::Duration::from_secs(2);
+/// A segment still half-created after this long, or this old, has lost its creator: a live
+/// one finishes in microseconds. A creator stalled exactly there for longer gets an error
+/// instead of a service; without the removal, every later process would hang.
+pub const HALF_CREATED_SETTLE: std::time::Duration = std::time::Duration::from_millis(250);
 
 /// Removes the dynamic service segments under `dir` whose names start with `prefix` and that
 /// a process killed while creating a service left half-made (empty, or still write-only, the
-/// state iceoryx2 keeps a segment in until it is initialised), once older than `min_age`.
-/// Returns the names removed.
+/// state iceoryx2 keeps a segment in until it is initialised). One that is younger than
+/// `settle` is watched until it is complete (kept) or `settle` has passed (removed). Returns
+/// the names removed.
 ///
 /// Why: iceoryx2 0.9.3 waits *forever* on an empty dynamic segment (`open_impl` retries on
 /// `MappingSizeIsZero` without its timeout), and every new node's dead-node cleanup opens the
@@ -328,37 +330,57 @@ pub const HALF_CREATED_AGE: std::time::Duration = std::time::Duration::from_secs
 pub fn remove_half_created_segments(
     dir: &std::path::Path,
     prefix: &str,
-    min_age: std::time::Duration,
+    settle: std::time::Duration,
 ) -> Vec<String> {
-    use std::os::unix::fs::PermissionsExt;
-    let mut removed = Vec::new();
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return removed;
-    };
-    for entry in entries.flatten() {
-        let name = entry.file_name().to_string_lossy().into_owned();
-        if !name.starts_with(prefix) || !name.ends_with(".dynamic") {
-            continue;
+    let watching = std::time::Instant::now();
+    loop {
+        let half = half_created_segments(dir, prefix);
+        let waited = watching.elapsed();
+        if half
+            .iter()
+            .all(|(_, age)| *age >= settle || waited >= settle)
+        {
+            let mut removed = Vec::new();
+            for (name, _) in half {
+                if std::fs::remove_file(dir.join(&name)).is_ok() {
+                    tracing::warn!(
+                        segment = %name,
+                        "removed a service segment a killed process left half-created"
+                    );
+                    removed.push(name);
+                }
+            }
+            return removed;
         }
-        let Ok(meta) = entry.metadata() else { continue };
-        let readable = meta.permissions().mode() & 0o400 != 0;
-        if meta.len() > 0 && readable {
-            continue;
-        }
-        let old_enough = meta
-            .modified()
-            .ok()
-            .and_then(|m| m.elapsed().ok())
-            .is_some_and(|age| age >= min_age);
-        if old_enough && std::fs::remove_file(entry.path()).is_ok() {
-            tracing::warn!(
-                segment = %name,
-                "removed a service segment a killed process left half-created"
-            );
-            removed.push(name);
-        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
     }
-    removed
+}
+
+/// The half-created `.dynamic` segments of `prefix` under `dir`, with their age.
+fn half_created_segments(
+    dir: &std::path::Path,
+    prefix: &str,
+) -> Vec<(String, std::time::Duration)> {
+    use std::os::unix::fs::PermissionsExt;
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .filter_map(|entry| {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            if !name.starts_with(prefix) || !name.ends_with(".dynamic") {
+                return None;
+            }
+            let meta = entry.metadata().ok()?;
+            let readable = meta.permissions().mode() & 0o400 != 0;
+            if meta.len() > 0 && readable {
+                return None;
+            }
+            let age = meta.modified().ok()?.elapsed().unwrap_or_default();
+            Some((name, age))
+        })
+        .collect()
 }
 
 /// Creates the node of one process, with the cell's iceoryx2 configuration (see
@@ -372,7 +394,7 @@ pub fn create_node(
     remove_half_created_segments(
         std::path::Path::new(SHM_DIR),
         &config.global.prefix.to_string(),
-        HALF_CREATED_AGE,
+        HALF_CREATED_SETTLE,
     );
     let node_name = NodeName::new(name).map_err(|source| NodeError::InvalidName {
         name: name.to_owned(),

@@ -268,14 +268,25 @@ fn half_created_dynamic_segments_of_the_prefix_are_removed_and_nothing_else() {
     file("cellA_3333.dynamic", 64, 0o600); // a live service
     file("cellA_4444.data", 0, 0o200); // not a dynamic segment
     file("cellB_5555.dynamic", 0, 0o200); // another cell's
-    let none_yet = services::remove_half_created_segments(
+    // One being created right now: sized and made readable 30 ms later, it is kept.
+    let live = dir.join("cellA_6666.dynamic");
+    std::fs::write(&live, b"").unwrap();
+    std::fs::set_permissions(&live, std::fs::Permissions::from_mode(0o200)).unwrap();
+    let creator = {
+        let live = live.clone();
+        std::thread::spawn(move || {
+            std::thread::sleep(std::time::Duration::from_millis(30));
+            std::fs::set_permissions(&live, std::fs::Permissions::from_mode(0o600)).unwrap();
+            std::fs::write(&live, vec![0u8; 64]).unwrap();
+        })
+    };
+    // The orphans are young too: they are removed once they stayed half-made for `settle`.
+    let mut removed = services::remove_half_created_segments(
         &dir,
         "cellA_",
-        std::time::Duration::from_secs(3600),
+        std::time::Duration::from_millis(300),
     );
-    assert!(none_yet.is_empty(), "too young to be orphans: {none_yet:?}");
-    let mut removed =
-        services::remove_half_created_segments(&dir, "cellA_", std::time::Duration::ZERO);
+    creator.join().unwrap();
     removed.sort();
     assert_eq!(removed, ["cellA_1111.dynamic", "cellA_2222.dynamic"]);
     for kept in [
