@@ -12,11 +12,10 @@ use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
 fn spawn(sandbox: &Sandbox, name: &str, args: &[&str]) -> Child {
-    let log = std::fs::File::create(sandbox.out.join(format!(
-        "{name}-{}.log",
-        std::time::Instant::now().elapsed().as_nanos()
-    )))
-    .unwrap();
+    // One log per process started (a restarted controller does not overwrite its predecessor's).
+    static STARTED: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+    let n = STARTED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let log = std::fs::File::create(sandbox.out.join(format!("{name}-{n}.log"))).unwrap();
     Command::new(bin_dir().join(name))
         .arg("--config")
         .arg(sandbox.config())

@@ -316,8 +316,9 @@ const SHM_DIR: &str = "/dev/shm";
 /// instead of a service; without the removal, every later process would hang.
 pub const HALF_CREATED_SETTLE: std::time::Duration = std::time::Duration::from_millis(250);
 
-/// Removes the dynamic service segments under `dir` whose names start with `prefix` and that
-/// a process killed while creating a service left half-made (empty, or still write-only, the
+/// Removes the dynamic-storage segments (a service's `.dynamic` config, a port-to-port
+/// `.connection`) under `dir` whose names start with `prefix` and that a process killed while
+/// creating one left half-made (empty, or still write-only, the
 /// state iceoryx2 keeps a segment in until it is initialised). One that is younger than
 /// `settle` is watched until it is complete (kept) or `settle` has passed (removed). Returns
 /// the names removed.
@@ -356,7 +357,8 @@ pub fn remove_half_created_segments(
     }
 }
 
-/// The half-created `.dynamic` segments of `prefix` under `dir`, with their age.
+/// The half-created `.dynamic` and `.connection` segments of `prefix` under `dir`, with their
+/// age.
 fn half_created_segments(
     dir: &std::path::Path,
     prefix: &str,
@@ -369,7 +371,10 @@ fn half_created_segments(
         .flatten()
         .filter_map(|entry| {
             let name = entry.file_name().to_string_lossy().into_owned();
-            if !name.starts_with(prefix) || !name.ends_with(".dynamic") {
+            // The two kinds iceoryx2 keeps in its dynamic storage: a service's dynamic config
+            // and a port-to-port connection.
+            let dynamic = name.ends_with(".dynamic") || name.ends_with(".connection");
+            if !name.starts_with(prefix) || !dynamic {
                 return None;
             }
             let meta = entry.metadata().ok()?;

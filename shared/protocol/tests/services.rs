@@ -265,6 +265,7 @@ fn half_created_dynamic_segments_of_the_prefix_are_removed_and_nothing_else() {
     };
     file("cellA_1111.dynamic", 0, 0o200); // killed before sizing it
     file("cellA_2222.dynamic", 64, 0o200); // killed before initialising it
+    file("cellA_7777.connection", 0, 0o200); // a connection killed half-way
     file("cellA_3333.dynamic", 64, 0o600); // a live service
     file("cellA_4444.data", 0, 0o200); // not a dynamic segment
     file("cellB_5555.dynamic", 0, 0o200); // another cell's
@@ -288,7 +289,14 @@ fn half_created_dynamic_segments_of_the_prefix_are_removed_and_nothing_else() {
     );
     creator.join().unwrap();
     removed.sort();
-    assert_eq!(removed, ["cellA_1111.dynamic", "cellA_2222.dynamic"]);
+    assert_eq!(
+        removed,
+        [
+            "cellA_1111.dynamic",
+            "cellA_2222.dynamic",
+            "cellA_7777.connection"
+        ]
+    );
     for kept in [
         "cellA_3333.dynamic",
         "cellA_4444.data",
