@@ -138,17 +138,27 @@ impl ControllerCore {
         if self.is_retired(epoch) {
             return Offer::Ignored;
         }
-        if epoch != self.stream_epoch && !self.ring.is_empty() {
+        // Between two chunks of the running stream (all buffered setpoints used, the stream not
+        // run out: a lockstep controller waiting for the next one) the ring is empty too; a
+        // chunk of another planner must then continue the stream like any hand-over, or a
+        // foreign stream would be taken mid-run.
+        let between_chunks = self.ring.is_empty()
+            && self.stream_epoch != 0
+            && self.last_source == ReferenceSource::Planner;
+        if epoch != self.stream_epoch && (!self.ring.is_empty() || between_chunks) {
             let first = chunk.first_cycle;
+            let extrapolated = |r: JointReference| JointReference {
+                q: r.q + r.qdot * self.period_s,
+                ..r
+            };
             let own = match self.ring.get(first) {
                 Some(p) => Some(reference_of(p)),
-                None if first == self.ring.end() => self.ring.get(first - 1).map(|p| {
-                    let r = reference_of(p);
-                    JointReference {
-                        q: r.q + r.qdot * self.period_s,
-                        ..r
-                    }
-                }),
+                None if first == self.ring.end() => self
+                    .ring
+                    .get(first - 1)
+                    .map(reference_of)
+                    .or(self.last_reference.filter(|_| between_chunks))
+                    .map(extrapolated),
                 None => None,
             };
             let Some(own) = own else {
@@ -353,6 +363,41 @@ mod tests {
             q: Vector3::repeat(q),
             qdot: Vector3::zeros(),
         }
+    }
+
+    #[test]
+    fn between_two_chunks_a_foreign_stream_must_continue_the_running_one() {
+        let mut c = core();
+        assert!(matches!(
+            c.offer(&moving(0, 0.3, 0.5)),
+            Offer::Accepted { handover: false }
+        ));
+        for k in 0..32 {
+            c.step(k, &state(0.3)).unwrap();
+        }
+        assert!(c.ring().is_empty(), "every buffered setpoint used");
+        let foreign = |first: u64, q0: f64| {
+            let mut f = moving(first, q0, 0.0);
+            f.header.epoch = 99;
+            f
+        };
+        // Elsewhere, a little ahead: a gap, refused.
+        assert!(matches!(c.offer(&foreign(40, 0.1)), Offer::Rejected(_)));
+        // At the right cycle but not where the stream is: refused.
+        assert!(matches!(
+            c.offer(&foreign(32, 0.1)),
+            Offer::Discontinuous(_)
+        ));
+        // The running stream's next chunk is taken.
+        let next = moving(32, 0.3 + 0.5 * 32.0 * TS, 0.5);
+        assert!(matches!(
+            c.offer(&next),
+            Offer::Accepted { handover: false }
+        ));
+        assert_eq!(
+            c.step(32, &state(0.3)).unwrap().source,
+            ReferenceSource::Planner
+        );
     }
 
     #[test]
