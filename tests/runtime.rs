@@ -90,6 +90,31 @@ fn cycles_allocate_nothing_in_steady_state() {
             "{name} allocated in its cycle: {s}"
         );
     }
+    // The steady-state histograms cover exactly the counted cycles, and read back (the bench
+    // pools them over short runs).
+    let histogram = |s: &serde_json::Value, key: &str| {
+        let record: delta_rt_support::HistogramRecord =
+            serde_json::from_value(s["steady_state_histograms"][key].clone())
+                .unwrap_or_else(|e| panic!("steady_state_histograms.{key}: {e}: {s}"));
+        delta_rt_support::Histogram::from_record(&record).expect("a valid histogram")
+    };
+    let c = read_json(&sandbox.out.join("delta-controller.json"));
+    for key in ["wake_latency", "compute", "state_to_torque"] {
+        assert_eq!(
+            histogram(&c, key).count(),
+            c["counted_cycles"].as_u64().unwrap(),
+            "controller {key}"
+        );
+    }
+    let io = read_json(&sandbox.out.join("delta-sim-io.json"));
+    // In lockstep the clock thread never sleeps on a timer: nothing to record, but the span is.
+    assert_eq!(histogram(&io, "wake_latency").count(), 0);
+    let span = &io["steady_state_histograms"];
+    assert!(
+        span["from_ns"].as_u64().unwrap() > 0
+            && span["until_ns"].as_u64().unwrap() > span["from_ns"].as_u64().unwrap(),
+        "{span}"
+    );
     assert_clean(&sandbox);
 }
 

@@ -18,7 +18,7 @@ use delta_protocol::{
     JointSetpoint, JointState, PlannerVerdict, TorqueCommand,
 };
 use delta_robot::{DeltaModel, PlantState, Vector3};
-use delta_rt_support::{CycleStats, Histogram, monotonic_ns, shutdown};
+use delta_rt_support::{CycleStats, Histogram, HistogramRecord, monotonic_ns, shutdown};
 use delta_service::{
     Cell, CommonArgs, LatencyUs, connect_new_subscribers, publish, realtime_config, wait_event,
     write_summary,
@@ -155,6 +155,19 @@ struct Summary {
     /// Names of the machine checks that were not ok.
     machine_issues: Vec<String>,
     fault: Option<String>,
+    /// The three latency distributions of the cycles after the warm-up, bucket by bucket, so
+    /// that short runs can be pooled afterwards (`delta-rt-bench --interleave`).
+    steady_state_histograms: SteadyStateHistograms,
+}
+
+/// Latency histograms recorded only once the warm-up is over (the allocation count's window).
+#[derive(Serialize)]
+struct SteadyStateHistograms {
+    /// Computed cycles before the first one recorded here.
+    warm_up_cycles: u64,
+    wake_latency: HistogramRecord,
+    compute: HistogramRecord,
+    state_to_torque: HistogramRecord,
 }
 
 /// Preallocated torque trace: the cycle loop writes into it, the file is written at the end.
@@ -323,6 +336,8 @@ fn run(args: Args) -> Result<()> {
 
     let mut stats = CycleStats::new();
     let mut state_to_torque = Histogram::new();
+    let (mut steady_wake, mut steady_compute, mut steady_state_to_torque) =
+        (Histogram::new(), Histogram::new(), Histogram::new());
     let mut cycles: u64 = 0;
     let mut hold_cycles: u64 = 0;
     let mut rejected_states: u64 = 0;
@@ -594,7 +609,8 @@ fn run(args: Args) -> Result<()> {
             out.tau.into(),
         );
         publish(&torque_pub, &torque)?;
-        state_to_torque.record(monotonic_ns().saturating_sub(state.header.stamp_ns));
+        let state_to_torque_ns = monotonic_ns().saturating_sub(state.header.stamp_ns);
+        state_to_torque.record(state_to_torque_ns);
         torque_ready
             .notify()
             .map_err(|e| anyhow::anyhow!("ctrl/torque_ready notify: {e:?}"))?;
@@ -619,6 +635,11 @@ fn run(args: Args) -> Result<()> {
             }
         } else {
             stats.record(wake_latency, compute, 0);
+        }
+        if counting_from.is_some() {
+            steady_wake.record(wake_latency);
+            steady_compute.record(compute);
+            steady_state_to_torque.record(state_to_torque_ns);
         }
         if out.source != ReferenceSource::Planner {
             hold_cycles += 1;
@@ -724,6 +745,12 @@ fn run(args: Args) -> Result<()> {
             .is_fault()
             .then(|| fault.to_string())
             .or(stop_reason.clone()),
+        steady_state_histograms: SteadyStateHistograms {
+            warm_up_cycles: WARM_UP_CYCLES,
+            wake_latency: steady_wake.to_record(),
+            compute: steady_compute.to_record(),
+            state_to_torque: steady_state_to_torque.to_record(),
+        },
     };
     if let Some(path) = &args.common.summary {
         write_summary(path, &summary)?;

@@ -170,6 +170,146 @@ impl Histogram {
     pub fn reset(&mut self) {
         *self = Self::new();
     }
+
+    /// The non-empty buckets as (smallest value, largest value, count), in order.
+    pub fn buckets(&self) -> impl Iterator<Item = (u64, u64, u64)> + '_ {
+        self.counts
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| **c > 0)
+            .map(|(i, &c)| {
+                let (lo, hi) = bounds_of(i);
+                (lo, hi, c)
+            })
+    }
+}
+
+/// The layout a [`HistogramRecord`]'s bucket indices refer to: 64 exact buckets, then
+/// 2^5 per power of two up to 2^40 ns.
+pub const RECORD_LAYOUT: &str = "log-linear/sub-bits=5/max-bits=40";
+
+/// A [`Histogram`] as it goes into a file (a process summary): the non-empty buckets as
+/// `(index, count)` in index order, plus the exact extremes and sum. Reading it back with
+/// [`Histogram::from_record`] gives the same histogram, so runs can be pooled after the fact.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct HistogramRecord {
+    /// Always [`RECORD_LAYOUT`]; a record of another layout is refused on reading.
+    pub layout: String,
+    pub count: u64,
+    pub saturated: u64,
+    /// Exact minimum and maximum (0 and 0 when empty).
+    pub min_ns: u64,
+    pub max_ns: u64,
+    pub sum_ns: u128,
+    pub buckets: Vec<(u32, u64)>,
+}
+
+/// Why a [`HistogramRecord`] does not describe a histogram.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum HistogramRecordError {
+    #[error("histogram layout {found:?}: allowed only {RECORD_LAYOUT:?}")]
+    Layout { found: String },
+    #[error("histogram bucket index {index}: allowed 0..={max}, strictly increasing")]
+    Index { index: u32, max: usize },
+    #[error("histogram bucket {index} has count 0: only non-empty buckets are listed")]
+    EmptyBucket { index: u32 },
+    #[error("histogram count {count}: the buckets hold {buckets}")]
+    Count { count: u64, buckets: u64 },
+    #[error("histogram saturated {saturated}: allowed at most the last bucket's {last}")]
+    Saturated { saturated: u64, last: u64 },
+    #[error(
+        "histogram min_ns {min_ns} / max_ns {max_ns}: must lie in the first ({first_lo}..={first_hi}) \
+         and last ({last_lo}..) non-empty bucket"
+    )]
+    Extremes {
+        min_ns: u64,
+        max_ns: u64,
+        first_lo: u64,
+        first_hi: u64,
+        last_lo: u64,
+    },
+}
+
+impl Histogram {
+    pub fn to_record(&self) -> HistogramRecord {
+        HistogramRecord {
+            layout: RECORD_LAYOUT.into(),
+            count: self.count,
+            saturated: self.saturated,
+            min_ns: self.min().unwrap_or(0),
+            max_ns: self.max().unwrap_or(0),
+            sum_ns: self.sum,
+            buckets: self
+                .counts
+                .iter()
+                .enumerate()
+                .filter(|(_, c)| **c > 0)
+                .map(|(i, &c)| (i as u32, c))
+                .collect(),
+        }
+    }
+
+    /// The histogram a record describes, after checking that it is one.
+    pub fn from_record(r: &HistogramRecord) -> Result<Histogram, HistogramRecordError> {
+        if r.layout != RECORD_LAYOUT {
+            return Err(HistogramRecordError::Layout {
+                found: r.layout.clone(),
+            });
+        }
+        let mut h = Histogram::new();
+        let mut previous: Option<u32> = None;
+        for &(index, count) in &r.buckets {
+            if index as usize >= BUCKETS || previous.is_some_and(|p| index <= p) {
+                return Err(HistogramRecordError::Index {
+                    index,
+                    max: BUCKETS - 1,
+                });
+            }
+            if count == 0 {
+                return Err(HistogramRecordError::EmptyBucket { index });
+            }
+            h.counts[index as usize] = count;
+            h.count = h.count.saturating_add(count);
+            previous = Some(index);
+        }
+        if h.count != r.count {
+            return Err(HistogramRecordError::Count {
+                count: r.count,
+                buckets: h.count,
+            });
+        }
+        let last = h.counts[BUCKETS - 1];
+        if r.saturated > last {
+            return Err(HistogramRecordError::Saturated {
+                saturated: r.saturated,
+                last,
+            });
+        }
+        if let (Some(&(first, _)), Some(&(final_index, _))) = (r.buckets.first(), r.buckets.last())
+        {
+            let (first_lo, first_hi) = bounds_of(first as usize);
+            let (last_lo, last_hi) = bounds_of(final_index as usize);
+            let max_fits = if final_index as usize == BUCKETS - 1 {
+                r.max_ns >= last_lo
+            } else {
+                r.max_ns >= last_lo && r.max_ns <= last_hi
+            };
+            if !(first_lo..=first_hi).contains(&r.min_ns) || !max_fits {
+                return Err(HistogramRecordError::Extremes {
+                    min_ns: r.min_ns,
+                    max_ns: r.max_ns,
+                    first_lo,
+                    first_hi,
+                    last_lo,
+                });
+            }
+            h.min = r.min_ns;
+            h.max = r.max_ns;
+        }
+        h.saturated = r.saturated;
+        h.sum = r.sum_ns;
+        Ok(h)
+    }
 }
 
 impl std::fmt::Debug for Histogram {
@@ -281,6 +421,52 @@ mod tests {
             v = v * 3 / 2 + 1;
         }
         assert_eq!(index_of(MAX_TRACKABLE), BUCKETS - 1);
+    }
+
+    #[test]
+    fn a_record_reads_back_as_the_same_histogram() {
+        let mut h = Histogram::new();
+        for v in [
+            3u64,
+            40,
+            64,
+            1000,
+            1001,
+            51_234,
+            9_000_000,
+            MAX_TRACKABLE + 5,
+        ] {
+            h.record(v);
+        }
+        let r = h.to_record();
+        let json = serde_json::to_string(&r).unwrap();
+        let back = Histogram::from_record(&serde_json::from_str(&json).unwrap()).unwrap();
+        assert_eq!(back.summary(), h.summary());
+        assert_eq!((back.saturated(), back.counts), (1, h.counts));
+        let empty = Histogram::from_record(&Histogram::new().to_record()).unwrap();
+        assert_eq!(empty.summary(), Summary::default());
+    }
+
+    #[test]
+    fn a_broken_record_is_refused_naming_what_is_wrong() {
+        let mut h = Histogram::new();
+        for v in [100u64, 2000, 3000] {
+            h.record(v);
+        }
+        let good = h.to_record();
+        let broken = |f: &dyn Fn(&mut HistogramRecord)| {
+            let mut r = good.clone();
+            f(&mut r);
+            Histogram::from_record(&r).unwrap_err().to_string()
+        };
+        assert!(broken(&|r| r.layout = "hdr".into()).contains("layout \"hdr\""));
+        assert!(broken(&|r| r.count = 4).contains("count 4: the buckets hold 3"));
+        assert!(broken(&|r| r.buckets.swap(0, 1)).contains("strictly increasing"));
+        assert!(broken(&|r| r.buckets[0].0 = BUCKETS as u32).contains("allowed 0..="));
+        assert!(broken(&|r| r.buckets[0].1 = 0).contains("count 0"));
+        assert!(broken(&|r| r.min_ns = 5000).contains("min_ns 5000"));
+        assert!(broken(&|r| r.max_ns = 99).contains("max_ns 99"));
+        assert!(broken(&|r| r.saturated = 1).contains("saturated 1"));
     }
 
     #[test]

@@ -27,7 +27,9 @@ pub mod timer;
 
 pub use affinity::{AffinityError, pin_current_thread};
 pub use clock::monotonic_ns;
-pub use histogram::{CycleStats, CycleSummary, Histogram, Summary};
+pub use histogram::{
+    CycleStats, CycleSummary, Histogram, HistogramRecord, HistogramRecordError, Summary,
+};
 pub use memory::{MemLockError, lock_all, prefault_stack, unlock_all};
 pub use sched::{SchedError, Scheduling, current_scheduling, set_fifo};
 pub use setup::{Outcome, RealtimeConfig, RealtimeError, RealtimeReport, Requirement};
