@@ -130,3 +130,98 @@ fn run_thread(
         rec,
     ))
 }
+
+/// One probe thread's record: every wake-up as (CLOCK_MONOTONIC at waking, latency) [ns], so a
+/// caller can keep only the wake-ups inside a span it learns afterwards (a cell's steady state).
+#[derive(Debug, Clone)]
+pub struct ProbeTrace {
+    pub rt: RtStatus,
+    pub wakes: Vec<(u64, u64)>,
+    /// Wake times of the wake-ups after which deadlines were skipped, and how many.
+    pub overruns: Vec<(u64, u64)>,
+    /// Wake-ups not recorded because the trace was full.
+    pub dropped: u64,
+}
+
+impl ProbeTrace {
+    /// The wake-ups with `from_ns <= woke < until_ns`: their histogram, count and skipped
+    /// deadlines.
+    pub fn window(&self, from_ns: u64, until_ns: u64) -> (Recorder, u64) {
+        let mut rec = Recorder::new();
+        for &(woke, latency) in &self.wakes {
+            if (from_ns..until_ns).contains(&woke) {
+                rec.record(latency);
+            }
+        }
+        let skipped = self
+            .overruns
+            .iter()
+            .filter(|(woke, _)| (from_ns..until_ns).contains(woke))
+            .map(|(_, n)| n)
+            .sum();
+        (rec, skipped)
+    }
+}
+
+/// Runs one timer thread per entry of `threads` with `period` until `stop` is set, recording
+/// every wake-up (at most `capacity` each, allocated before the first).
+pub fn probe(
+    threads: &[FloorThread],
+    period: Duration,
+    capacity: usize,
+    stop: &Arc<std::sync::atomic::AtomicBool>,
+) -> Result<Vec<std::thread::JoinHandle<Result<ProbeTrace>>>> {
+    let start = Arc::new(Barrier::new(threads.len()));
+    threads
+        .iter()
+        .map(|&t| {
+            let start = Arc::clone(&start);
+            let stop = Arc::clone(stop);
+            std::thread::Builder::new()
+                .name(format!("probe-cpu{}", t.core))
+                .spawn(move || run_probe(t, period, capacity, &start, &stop))
+                .context("spawning a probe thread")
+        })
+        .collect()
+}
+
+fn run_probe(
+    t: FloorThread,
+    period: Duration,
+    capacity: usize,
+    start: &Barrier,
+    stop: &std::sync::atomic::AtomicBool,
+) -> Result<ProbeTrace> {
+    let rt = RealtimeConfig {
+        core: Some(t.core),
+        fifo_priority: Some(t.fifo_priority),
+        reset_on_fork: true,
+        lock_memory: false,
+        prefault_stack_bytes: 64 * 1024,
+        requirement: Requirement::BestEffort,
+    }
+    .apply()
+    .with_context(|| format!("real-time setup of the probe thread on core {}", t.core))?;
+    let mut status = RtStatus::from_report(t.core, t.fifo_priority, &rt);
+    status.memory_locked = "process-wide, see the run".into();
+    let mut trace = ProbeTrace {
+        rt: status,
+        wakes: Vec::with_capacity(capacity),
+        overruns: Vec::with_capacity(capacity / 16),
+        dropped: 0,
+    };
+    start.wait();
+    let mut timer = PeriodicTimer::new(period, None).context("probe timer")?;
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+        let w = timer.wait();
+        if trace.wakes.len() < trace.wakes.capacity() {
+            trace.wakes.push((w.woke_ns, w.latency_ns));
+        } else {
+            trace.dropped += 1;
+        }
+        if w.missed > 0 && trace.overruns.len() < trace.overruns.capacity() {
+            trace.overruns.push((w.woke_ns, w.missed));
+        }
+    }
+    Ok(trace)
+}

@@ -14,6 +14,7 @@
 
 mod cell;
 mod floor;
+mod interleave;
 mod machine;
 mod pingpong;
 mod report;
@@ -71,6 +72,22 @@ struct Args {
     /// attaching, detaching and being killed throughout, and compare.
     #[arg(long)]
     attach: bool,
+    /// Instead of one floor before and after the cells: ROUNDS rounds of alternating windows
+    /// (floor, then each wake mode; the order reversed every other round), with probe threads
+    /// in every window, so that the machine's drift cancels out of the wake-up ratio. An even
+    /// number of at least 2.
+    #[arg(long, default_value_t = 0, value_name = "ROUNDS")]
+    interleave: usize,
+    /// `--interleave`: length of each window [s].
+    #[arg(long, default_value_t = 4.0, value_name = "S")]
+    window: f64,
+    /// `--interleave`: SCHED_FIFO priority of the probe threads (above every thread of the cell).
+    #[arg(long, default_value_t = 90, value_name = "PRIO")]
+    probe_priority: i32,
+    /// `--interleave`: probe period [µs] (default: the cell's period + 7 µs, so the probe's
+    /// phase sweeps the cell's cycle instead of sitting at one point of it).
+    #[arg(long, value_name = "US")]
+    probe_period_us: Option<f64>,
     /// Directory for the cell runs' logs and summaries (default: runs/rt-bench-<unix time>).
     #[arg(long, value_name = "DIR")]
     out_dir: Option<PathBuf>,
@@ -124,6 +141,8 @@ fn main() -> ExitCode {
         run_role(role, &args)
     } else if !args.summarize.is_empty() {
         summarize(&args)
+    } else if args.interleave > 0 {
+        interleaved(&args)
     } else {
         bench(&args)
     };
@@ -152,16 +171,49 @@ fn run_role(role: pingpong::Role, a: &Args) -> Result<()> {
 }
 
 fn summarize(a: &Args) -> Result<()> {
-    let runs: Vec<Report> = a
+    let texts: Vec<(PathBuf, serde_json::Value)> = a
         .summarize
         .iter()
         .map(|p| {
             let text =
                 std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))
+            let v =
+                serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))?;
+            Ok((p.clone(), v))
         })
         .collect::<Result<_>>()?;
+    let interleaved = texts
+        .iter()
+        .filter(|(_, v)| v.get("windows").is_some())
+        .count();
+    if interleaved > 0 && interleaved < texts.len() {
+        bail!(
+            "--summarize: give either interleaved reports (--interleave) or plain ones, not both"
+        );
+    }
     let mut md = String::new();
+    if interleaved > 0 {
+        let runs: Vec<interleave::InterleavedReport> = texts
+            .into_iter()
+            .map(|(p, v)| {
+                serde_json::from_value(v).with_context(|| format!("parsing {}", p.display()))
+            })
+            .collect::<Result<_>>()?;
+        md.push_str(&interleave::markdown_spread(&runs));
+        for (i, r) in runs.iter().enumerate() {
+            md.push('\n');
+            md.push_str(&r.markdown(&format!("Interleaved run {} in detail", i + 1)));
+        }
+        print!("{md}");
+        if let Some(p) = &a.md_out {
+            std::fs::write(p, &md).with_context(|| format!("writing {}", p.display()))?;
+        }
+        return Ok(());
+    }
+    let runs: Vec<Report> = texts
+        .into_iter()
+        .map(|(p, v)| serde_json::from_value(v).with_context(|| format!("parsing {}", p.display())))
+        .collect::<Result<_>>()?;
     md.push_str(&report::markdown_spread(&runs));
     for (i, r) in runs.iter().enumerate() {
         md.push('\n');
@@ -191,6 +243,204 @@ fn check_args(a: &Args) -> Result<()> {
             a.pingpong_timeout
         );
     }
+    if a.interleave > 0 {
+        if a.interleave < 2 || a.interleave % 2 == 1 || a.interleave > 1000 {
+            bail!(
+                "--interleave {}: allowed an even number from 2 to 1000 (the order reverses every \
+                 round, so a linear drift cancels over pairs of rounds)",
+                a.interleave
+            );
+        }
+        let warm_up_s = WARM_UP_CYCLES as f64 / a.rate;
+        if !(a.window.is_finite() && a.window >= warm_up_s + 1.0 && a.window <= 600.0) {
+            bail!(
+                "--window {}: allowed {:.2} (the warm-up of {WARM_UP_CYCLES} cycles + 1 s) to 600 s",
+                a.window,
+                warm_up_s + 1.0
+            );
+        }
+        if !(1..=99).contains(&a.probe_priority) {
+            bail!("--probe-priority {}: allowed 1 to 99", a.probe_priority);
+        }
+        if let Some(p) = a.probe_period_us
+            && !(p.is_finite() && (10.0..=100_000.0).contains(&p))
+        {
+            bail!("--probe-period-us {p}: allowed 10 to 100000 µs");
+        }
+        if a.wake.is_empty() {
+            bail!("--interleave needs at least one --wake mode");
+        }
+    }
+    Ok(())
+}
+
+/// Cycles the cell's processes leave out of their steady-state histograms.
+const WARM_UP_CYCLES: u64 = 1000;
+
+fn interleaved(a: &Args) -> Result<()> {
+    check_args(a)?;
+    let started = Instant::now();
+    let started_unix_s = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)?
+        .as_secs();
+    let config_path = a
+        .config
+        .clone()
+        .unwrap_or_else(delta_config::CellConfig::default_path);
+    let config = delta_config::CellConfig::load(&config_path)?;
+    let ctrl = config.runtime.controller.placement;
+    let io = config.runtime.io.placement;
+    if delta_rt_support::warn_if_debug_build("delta-rt-bench") {
+        eprintln!("delta-rt-bench: DEBUG BUILD: the figures mean nothing; use --release");
+    }
+    if a.probe_priority <= ctrl.fifo_priority.max(io.fifo_priority) {
+        eprintln!(
+            "delta-rt-bench: warning: probe priority {} is not above the cell's ({} / {}): the \
+             probes then wait for the cell and measure it, not the machine",
+            a.probe_priority, ctrl.fifo_priority, io.fifo_priority
+        );
+    }
+    let out_dir = a
+        .out_dir
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs").join(format!("rt-bench-{started_unix_s}")));
+    std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    let exe = std::env::current_exe().context("locating this executable")?;
+    let deltactl = cell::find_deltactl()?;
+    eprintln!("delta-rt-bench: probing the machine (1 s of load sampling)");
+    let machine = machine::Machine::probe();
+    eprintln!("delta-rt-bench: {}", machine.one_line());
+    let nproc = machine.nproc;
+    let mut load = Vec::new();
+
+    let (pingpong, pingpong_error) = if a.no_pingpong {
+        (None, None)
+    } else {
+        let placement = pingpong::Placement {
+            ping_core: io.core,
+            ping_priority: io.fifo_priority,
+            pong_core: ctrl.core,
+            pong_priority: ctrl.fifo_priority,
+        };
+        let meter = machine::CpuMeter::start("ping-pong");
+        let r = pingpong::run(
+            &exe,
+            &placement,
+            a.round_trips,
+            a.warm_up,
+            Duration::from_secs_f64(a.pingpong_timeout),
+            &out_dir,
+            "p",
+        );
+        load.push(meter.stop(nproc));
+        match r {
+            Ok(p) => (Some(p), None),
+            Err(e) => {
+                eprintln!("delta-rt-bench: ping-pong failed: {e:#}");
+                (None, Some(format!("{e:#}")))
+            }
+        }
+    };
+
+    let mut probes = vec![FloorThread {
+        core: ctrl.core,
+        fifo_priority: a.probe_priority,
+    }];
+    if io.core != ctrl.core {
+        probes.push(FloorThread {
+            core: io.core,
+            fifo_priority: a.probe_priority,
+        });
+    }
+    let probe_period_us = a.probe_period_us.unwrap_or(1e6 / a.rate + 7.0);
+    let warm_up_s = WARM_UP_CYCLES as f64 / a.rate;
+    let locked = delta_rt_support::lock_all();
+    let memory_locked = match &locked {
+        Ok(()) => "yes (mlockall MCL_CURRENT|MCL_FUTURE)".to_string(),
+        Err(e) => format!("no: {e}"),
+    };
+    let spec = interleave::Spec {
+        cell: cell::CellSpec {
+            deltactl: &deltactl,
+            config: &config_path,
+            controller: &a.controller,
+            rate_hz: a.rate,
+            duration_s: a.window,
+        },
+        rounds: a.interleave,
+        wake_modes: a.wake.iter().map(|w| w.arg()).collect(),
+        probes,
+        probe_period: Duration::from_secs_f64(probe_period_us / 1e6),
+        warm_up_s,
+        out_dir: &out_dir,
+        nproc,
+        started,
+    };
+    let result = interleave::run(&spec);
+    if locked.is_ok() {
+        let _ = delta_rt_support::unlock_all();
+    }
+    let (windows, material, window_load) = result?;
+    load.extend(window_load);
+    let params = interleave::Params {
+        config: config_path.clone(),
+        rate_hz: a.rate,
+        window_s: a.window,
+        rounds: a.interleave,
+        warm_up_s,
+        controller: a.controller.clone(),
+        controller_core: ctrl.core,
+        controller_priority: ctrl.fifo_priority,
+        io_core: io.core,
+        io_priority: io.fifo_priority,
+        probe_priority: a.probe_priority,
+        probe_period_us,
+        wake_modes: a.wake.iter().map(|w| w.arg().to_string()).collect(),
+        spin_lead_us: config.runtime.controller.spin_lead_us,
+        resamples: interleave::RESAMPLES,
+    };
+    let interleave::Pooled {
+        floor_us,
+        floor_drift_p99_us,
+        modes,
+    } = interleave::evaluate(&params, &windows, &material, pingpong.as_ref());
+    let report = interleave::InterleavedReport {
+        bench_version: env!("CARGO_PKG_VERSION").into(),
+        started_unix_s,
+        command: command_line(),
+        source_revision: machine::source_revision(),
+        out_dir: out_dir.clone(),
+        machine,
+        params,
+        memory_locked,
+        pingpong,
+        pingpong_error,
+        floor_us,
+        floor_drift_p99_us,
+        windows,
+        modes,
+        load,
+        loadavg_at_end: std::fs::read_to_string("/proc/loadavg")
+            .map(|s| s.trim().to_string())
+            .unwrap_or_default(),
+        wall_s: started.elapsed().as_secs_f64(),
+    };
+    print!("{}", report.text());
+    let json_path = a
+        .json_out
+        .clone()
+        .unwrap_or_else(|| out_dir.join("rt-bench.json"));
+    write(&json_path, &serde_json::to_string_pretty(&report)?)?;
+    let md_path = a
+        .md_out
+        .clone()
+        .unwrap_or_else(|| out_dir.join("rt-bench.md"));
+    write(&md_path, &report.markdown("One interleaved run"))?;
+    eprintln!(
+        "delta-rt-bench: report in {} and {}",
+        json_path.display(),
+        md_path.display()
+    );
     Ok(())
 }
 

@@ -122,7 +122,7 @@ fn wake_target(floor: &[FloorCore], core: usize, io_p99: f64) -> Option<WakeTarg
     })
 }
 
-fn s2t_target(reference: &str, reference_us: f64, compute: f64, s2t: f64) -> S2tTarget {
+pub fn s2t_target(reference: &str, reference_us: f64, compute: f64, s2t: f64) -> S2tTarget {
     let bound = reference_us + compute + S2T_SLACK_US;
     S2tTarget {
         reference: reference.into(),

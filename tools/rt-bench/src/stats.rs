@@ -46,6 +46,19 @@ impl Recorder {
         }
     }
 
+    /// A recorder holding what `hist` holds. The bands are filled bucket by bucket, each bucket
+    /// placed by its smallest value (a bucket straddling a band edge goes wholly below it).
+    pub fn from_histogram(hist: &Histogram) -> Self {
+        let mut bands = [0; BAND_EDGES_NS.len() + 1];
+        for (lo, _, count) in hist.buckets() {
+            bands[band_of(lo)] += count;
+        }
+        Self {
+            hist: hist.clone(),
+            bands,
+        }
+    }
+
     pub fn record(&mut self, ns: u64) {
         self.hist.record(ns);
         self.bands[band_of(ns)] += 1;
