@@ -398,6 +398,26 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
         ecat["steady_state_allocations"]["sim_io"], 0,
         "delta-ethercat-io's cycle allocates nothing: {ecat}"
     );
+    // Its steady-state histogram covers the counted cycles and a span of time (the bench
+    // pools these).
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(sandbox.out.join("delta-ethercat-io.json"))
+            .expect("delta-ethercat-io.json"),
+    )
+    .expect("a JSON summary");
+    let steady = &summary["steady_state_histograms"];
+    let record: delta_rt_support::HistogramRecord =
+        serde_json::from_value(steady["wake_latency"].clone()).expect("a histogram record");
+    let wake = delta_rt_support::Histogram::from_record(&record).expect("a valid histogram");
+    assert_eq!(
+        wake.count(),
+        summary["counted_cycles"].as_u64().unwrap(),
+        "{steady}"
+    );
+    assert!(
+        steady["until_ns"].as_u64().unwrap() > steady["from_ns"].as_u64().unwrap(),
+        "{steady}"
+    );
     let norm = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
     let (e, s) = (rms(&ecat), rms(&reference));
     let (ne, ns) = (norm(e), norm(s));
