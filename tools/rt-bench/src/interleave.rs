@@ -21,7 +21,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use crate::cell::{self, CellRun, CellSpec};
-use crate::floor::{self, FloorThread, ProbeTrace};
+use crate::floor::{self, FloorThread, ProbeTrace, RtStatus};
 use crate::machine::{self, Machine, PhaseLoad};
 use crate::pingpong::PingPong;
 use crate::report::{S2tTarget, WAKE_RATIO_LIMIT, num, s2t_target};
@@ -199,6 +199,9 @@ pub struct InterleavedReport {
     pub machine: Machine,
     pub params: Params,
     pub memory_locked: String,
+    /// What the probe threads' real-time setup achieved (first window).
+    #[serde(default)]
+    pub probe_rt: Vec<RtStatus>,
     pub pingpong: Option<PingPong>,
     pub pingpong_error: Option<String>,
     /// (core, probe wake latency without the cell), pooled over the floor windows.
@@ -236,8 +239,17 @@ pub fn round_order<'a>(round: usize, modes: &[&'a str]) -> Vec<&'a str> {
     order
 }
 
-/// Runs the schedule; returns the windows, their material and the load of every window.
-pub fn run(spec: &Spec) -> Result<(Vec<Window>, Vec<MaterialHandle>, Vec<PhaseLoad>)> {
+/// What [`run`] measured.
+pub struct Measured {
+    pub windows: Vec<Window>,
+    pub material: Vec<MaterialHandle>,
+    pub load: Vec<PhaseLoad>,
+    pub probe_rt: Vec<RtStatus>,
+}
+
+/// Runs the schedule.
+pub fn run(spec: &Spec) -> Result<Measured> {
+    let mut probe_rt = Vec::new();
     let mut windows = Vec::new();
     let mut material = Vec::new();
     let mut load = Vec::new();
@@ -274,6 +286,9 @@ pub fn run(spec: &Spec) -> Result<(Vec<Window>, Vec<MaterialHandle>, Vec<PhaseLo
                 })
                 .collect::<Result<_>>()?;
             load.push(meter.stop(spec.nproc));
+            if probe_rt.is_empty() {
+                probe_rt = traces.iter().map(|t| t.rt.clone()).collect();
+            }
             let (w, m) = match cell_run {
                 None => {
                     let from = t0 + (spec.warm_up_s * 1e9) as u64;
@@ -288,7 +303,12 @@ pub fn run(spec: &Spec) -> Result<(Vec<Window>, Vec<MaterialHandle>, Vec<PhaseLo
             material.push(MaterialHandle(m));
         }
     }
-    Ok((windows, material, load))
+    Ok(Measured {
+        windows,
+        material,
+        load,
+        probe_rt,
+    })
 }
 
 /// A window's histograms, opaque outside this module.
@@ -683,6 +703,38 @@ fn ci(r: &Ratio) -> String {
 }
 
 impl InterleavedReport {
+    /// Whether every measuring thread got what it asked for: the probes pinned and SCHED_FIFO,
+    /// and no cell process degraded.
+    pub fn realtime_line(&self) -> String {
+        let mut parts: Vec<String> = self
+            .probe_rt
+            .iter()
+            .map(|r| {
+                format!(
+                    "probe core {}: pinned {}, SCHED_FIFO {} {}",
+                    r.core, r.pinned, r.fifo_priority, r.sched_fifo
+                )
+            })
+            .collect();
+        let figures: Vec<&crate::cell::CellFigures> = self
+            .windows
+            .iter()
+            .filter_map(|w| w.cell.as_ref()?.figures.as_ref())
+            .collect();
+        let degraded =
+            |f: &dyn Fn(&crate::cell::CellFigures) -> bool| figures.iter().filter(|x| f(x)).count();
+        parts.push(format!(
+            "cell windows with a degraded controller: {} of {}, with a degraded sim-io: {}",
+            degraded(&|f| f.controller_realtime_degraded),
+            figures.len(),
+            degraded(&|f| f.io_realtime_degraded)
+        ));
+        if figures.iter().any(|f| f.debug_build) {
+            parts.push("DEBUG BUILD in a cell: the figures mean nothing".into());
+        }
+        parts.join("; ")
+    }
+
     pub fn text(&self) -> String {
         let mut s = String::new();
         let p = &self.params;
@@ -695,6 +747,8 @@ impl InterleavedReport {
             p.warm_up_s
         );
         let _ = writeln!(s, "machine: {}", self.machine.one_line());
+        let _ = writeln!(s, "real-time: {}", self.realtime_line());
+        let _ = writeln!(s, "memory locked (probes): {}", self.memory_locked);
         for (core, l) in &self.floor_us {
             let _ = writeln!(
                 s,
@@ -799,8 +853,10 @@ impl InterleavedReport {
             .fold(0.0, f64::max);
         let _ = writeln!(
             s,
-            "Other load, busiest window: {:.1} % of the machine. Floor drift (p99 of the floor \
+            "Real-time: {}; memory locked (probes): {}.\n\nOther load, busiest window: {:.1} % of the machine. Floor drift (p99 of the floor \
              windows, first half of the rounds → second half): {}.\n",
+            self.realtime_line(),
+            self.memory_locked,
             busiest * 100.0,
             self.floor_drift_p99_us
                 .iter()

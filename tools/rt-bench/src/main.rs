@@ -380,7 +380,12 @@ fn interleaved(a: &Args) -> Result<()> {
     if locked.is_ok() {
         let _ = delta_rt_support::unlock_all();
     }
-    let (windows, material, window_load) = result?;
+    let interleave::Measured {
+        windows,
+        material,
+        load: window_load,
+        probe_rt,
+    } = result?;
     load.extend(window_load);
     let params = interleave::Params {
         config: config_path.clone(),
@@ -413,6 +418,7 @@ fn interleaved(a: &Args) -> Result<()> {
         machine,
         params,
         memory_locked,
+        probe_rt,
         pingpong,
         pingpong_error,
         floor_us,
@@ -715,6 +721,41 @@ mod tests {
             assert!(check_args(&a).is_err(), "{bad:?} accepted");
         }
         assert!(Args::try_parse_from(["delta-rt-bench", "--wake", "nap"]).is_err());
+    }
+
+    #[test]
+    fn interleave_options_are_checked() {
+        let ok = Args::try_parse_from(["delta-rt-bench", "--interleave", "10", "--window", "4"])
+            .unwrap();
+        check_args(&ok).unwrap();
+        assert_eq!((ok.probe_priority, ok.probe_period_us), (90, None));
+        for (bad, says) in [
+            (
+                vec!["--interleave", "3"],
+                "--interleave 3: allowed an even number",
+            ),
+            (
+                vec!["--interleave", "1"],
+                "--interleave 1: allowed an even number",
+            ),
+            (
+                vec!["--interleave", "2", "--window", "1"],
+                "--window 1: allowed 1.50",
+            ),
+            (
+                vec!["--interleave", "2", "--probe-priority", "0"],
+                "--probe-priority 0",
+            ),
+            (
+                vec!["--interleave", "2", "--probe-period-us", "5"],
+                "--probe-period-us 5",
+            ),
+        ] {
+            let a =
+                Args::try_parse_from(std::iter::once("delta-rt-bench").chain(bad.clone())).unwrap();
+            let e = check_args(&a).unwrap_err().to_string();
+            assert!(e.contains(says), "{bad:?}: {e}");
+        }
     }
 
     #[test]
