@@ -274,48 +274,71 @@ fn check_args(a: &Args) -> Result<()> {
     Ok(())
 }
 
-/// Cycles the cell's processes leave out of their steady-state histograms.
-const WARM_UP_CYCLES: u64 = 1000;
+/// What both measurements set up first.
+struct Setup {
+    started: Instant,
+    started_unix_s: u64,
+    config_path: PathBuf,
+    config: delta_config::CellConfig,
+    out_dir: PathBuf,
+    exe: PathBuf,
+    machine: machine::Machine,
+}
 
-fn interleaved(a: &Args) -> Result<()> {
-    check_args(a)?;
-    let started = Instant::now();
-    let started_unix_s = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)?
-        .as_secs();
-    let config_path = a
-        .config
-        .clone()
-        .unwrap_or_else(delta_config::CellConfig::default_path);
-    let config = delta_config::CellConfig::load(&config_path)?;
-    let ctrl = config.runtime.controller.placement;
-    let io = config.runtime.io.placement;
-    if delta_rt_support::warn_if_debug_build("delta-rt-bench") {
-        eprintln!("delta-rt-bench: DEBUG BUILD: the figures mean nothing; use --release");
+impl Setup {
+    fn new(a: &Args) -> Result<Setup> {
+        check_args(a)?;
+        let started = Instant::now();
+        let started_unix_s = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)?
+            .as_secs();
+        let config_path = a
+            .config
+            .clone()
+            .unwrap_or_else(delta_config::CellConfig::default_path);
+        let config = delta_config::CellConfig::load(&config_path)?;
+        if delta_rt_support::warn_if_debug_build("delta-rt-bench") {
+            eprintln!("delta-rt-bench: DEBUG BUILD: the figures mean nothing; use --release");
+        }
+        let out_dir = a
+            .out_dir
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("runs").join(format!("rt-bench-{started_unix_s}")));
+        std::fs::create_dir_all(&out_dir)
+            .with_context(|| format!("creating {}", out_dir.display()))?;
+        let exe = std::env::current_exe().context("locating this executable")?;
+        eprintln!("delta-rt-bench: probing the machine (1 s of load sampling)");
+        let machine = machine::Machine::probe();
+        eprintln!("delta-rt-bench: {}", machine.one_line());
+        Ok(Setup {
+            started,
+            started_unix_s,
+            config_path,
+            config,
+            out_dir,
+            exe,
+            machine,
+        })
     }
-    if a.probe_priority <= ctrl.fifo_priority.max(io.fifo_priority) {
+
+    /// The raw iceoryx2 ping-pong (unless `--no-pingpong`), ping on the I/O core and pong on
+    /// the controller's, at their priorities; its load goes into `load`.
+    fn pingpong(
+        &self,
+        a: &Args,
+        load: &mut Vec<machine::PhaseLoad>,
+    ) -> (Option<pingpong::PingPong>, Option<String>) {
+        if a.no_pingpong {
+            return (None, None);
+        }
         eprintln!(
-            "delta-rt-bench: warning: probe priority {} is not above the cell's ({} / {}): the \
-             probes then wait for the cell and measure it, not the machine",
-            a.probe_priority, ctrl.fifo_priority, io.fifo_priority
+            "delta-rt-bench: raw iceoryx2 ping-pong, {} round trips after {} warm-up",
+            a.round_trips, a.warm_up
         );
-    }
-    let out_dir = a
-        .out_dir
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("runs").join(format!("rt-bench-{started_unix_s}")));
-    std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
-    let exe = std::env::current_exe().context("locating this executable")?;
-    let deltactl = cell::find_deltactl()?;
-    eprintln!("delta-rt-bench: probing the machine (1 s of load sampling)");
-    let machine = machine::Machine::probe();
-    eprintln!("delta-rt-bench: {}", machine.one_line());
-    let nproc = machine.nproc;
-    let mut load = Vec::new();
-
-    let (pingpong, pingpong_error) = if a.no_pingpong {
-        (None, None)
-    } else {
+        let (ctrl, io) = (
+            self.config.runtime.controller.placement,
+            self.config.runtime.io.placement,
+        );
         let placement = pingpong::Placement {
             ping_core: io.core,
             ping_priority: io.fifo_priority,
@@ -324,15 +347,15 @@ fn interleaved(a: &Args) -> Result<()> {
         };
         let meter = machine::CpuMeter::start("ping-pong");
         let r = pingpong::run(
-            &exe,
+            &self.exe,
             &placement,
             a.round_trips,
             a.warm_up,
             Duration::from_secs_f64(a.pingpong_timeout),
-            &out_dir,
+            &self.out_dir,
             "p",
         );
-        load.push(meter.stop(nproc));
+        load.push(meter.stop(self.machine.nproc));
         match r {
             Ok(p) => (Some(p), None),
             Err(e) => {
@@ -340,7 +363,47 @@ fn interleaved(a: &Args) -> Result<()> {
                 (None, Some(format!("{e:#}")))
             }
         }
-    };
+    }
+
+    /// Writes the JSON and Markdown reports (`--json-out`, `--md-out`, else into the out dir).
+    fn write_reports(&self, a: &Args, json: &impl serde::Serialize, markdown: &str) -> Result<()> {
+        let json_path = a
+            .json_out
+            .clone()
+            .unwrap_or_else(|| self.out_dir.join("rt-bench.json"));
+        write(&json_path, &serde_json::to_string_pretty(json)?)?;
+        let md_path = a
+            .md_out
+            .clone()
+            .unwrap_or_else(|| self.out_dir.join("rt-bench.md"));
+        write(&md_path, markdown)?;
+        eprintln!(
+            "delta-rt-bench: report in {} and {}",
+            json_path.display(),
+            md_path.display()
+        );
+        Ok(())
+    }
+}
+
+/// Cycles the cell's processes leave out of their steady-state histograms.
+const WARM_UP_CYCLES: u64 = 1000;
+
+fn interleaved(a: &Args) -> Result<()> {
+    let setup = Setup::new(a)?;
+    let (config_path, config) = (&setup.config_path, &setup.config);
+    let ctrl = config.runtime.controller.placement;
+    let io = config.runtime.io.placement;
+    if a.probe_priority <= ctrl.fifo_priority.max(io.fifo_priority) {
+        eprintln!(
+            "delta-rt-bench: warning: probe priority {} is not above the cell's ({} / {}): the \
+             probes then wait for the cell and measure it, not the machine",
+            a.probe_priority, ctrl.fifo_priority, io.fifo_priority
+        );
+    }
+    let deltactl = cell::find_deltactl()?;
+    let mut load = Vec::new();
+    let (pingpong, pingpong_error) = setup.pingpong(a, &mut load);
 
     let mut probes = vec![FloorThread {
         core: ctrl.core,
@@ -362,7 +425,7 @@ fn interleaved(a: &Args) -> Result<()> {
     let spec = interleave::Spec {
         cell: cell::CellSpec {
             deltactl: &deltactl,
-            config: &config_path,
+            config: config_path,
             controller: &a.controller,
             rate_hz: a.rate,
             duration_s: a.window,
@@ -372,9 +435,9 @@ fn interleaved(a: &Args) -> Result<()> {
         probes,
         probe_period: Duration::from_secs_f64(probe_period_us / 1e6),
         warm_up_s,
-        out_dir: &out_dir,
-        nproc,
-        started,
+        out_dir: &setup.out_dir,
+        nproc: setup.machine.nproc,
+        started: setup.started,
     };
     let result = interleave::run(&spec);
     if locked.is_ok() {
@@ -411,11 +474,11 @@ fn interleaved(a: &Args) -> Result<()> {
     } = interleave::evaluate(&params, &windows, &material, pingpong.as_ref());
     let report = interleave::InterleavedReport {
         bench_version: env!("CARGO_PKG_VERSION").into(),
-        started_unix_s,
+        started_unix_s: setup.started_unix_s,
         command: command_line(),
         source_revision: machine::source_revision(),
-        out_dir: out_dir.clone(),
-        machine,
+        out_dir: setup.out_dir.clone(),
+        machine: setup.machine.clone(),
         params,
         memory_locked,
         probe_rt,
@@ -429,59 +492,23 @@ fn interleaved(a: &Args) -> Result<()> {
         loadavg_at_end: std::fs::read_to_string("/proc/loadavg")
             .map(|s| s.trim().to_string())
             .unwrap_or_default(),
-        wall_s: started.elapsed().as_secs_f64(),
+        wall_s: setup.started.elapsed().as_secs_f64(),
     };
     print!("{}", report.text());
-    let json_path = a
-        .json_out
-        .clone()
-        .unwrap_or_else(|| out_dir.join("rt-bench.json"));
-    write(&json_path, &serde_json::to_string_pretty(&report)?)?;
-    let md_path = a
-        .md_out
-        .clone()
-        .unwrap_or_else(|| out_dir.join("rt-bench.md"));
-    write(&md_path, &report.markdown("One interleaved run"))?;
-    eprintln!(
-        "delta-rt-bench: report in {} and {}",
-        json_path.display(),
-        md_path.display()
-    );
-    Ok(())
+    setup.write_reports(a, &report, &report.markdown("One interleaved run"))
 }
 
 fn bench(a: &Args) -> Result<()> {
-    check_args(a)?;
-    let started = Instant::now();
-    let started_unix_s = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)?
-        .as_secs();
-    let config_path = a
-        .config
-        .clone()
-        .unwrap_or_else(delta_config::CellConfig::default_path);
-    let config = delta_config::CellConfig::load(&config_path)?;
+    let setup = Setup::new(a)?;
+    let (config_path, config) = (&setup.config_path, &setup.config);
     let ctrl = config.runtime.controller.placement;
     let io = config.runtime.io.placement;
-    let debug = delta_rt_support::warn_if_debug_build("delta-rt-bench");
-    if debug {
-        eprintln!("delta-rt-bench: DEBUG BUILD: the figures mean nothing; use --release");
-    }
-    let out_dir = a
-        .out_dir
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("runs").join(format!("rt-bench-{started_unix_s}")));
-    std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
-    let exe = std::env::current_exe().context("locating this executable")?;
+    let out_dir = &setup.out_dir;
     let deltactl = if a.wake.is_empty() {
         None
     } else {
         Some(cell::find_deltactl()?)
     };
-
-    eprintln!("delta-rt-bench: probing the machine (1 s of load sampling)");
-    let machine = machine::Machine::probe();
-    eprintln!("delta-rt-bench: {}", machine.one_line());
 
     let mut threads = vec![FloorThread {
         core: ctrl.core,
@@ -514,50 +541,19 @@ fn bench(a: &Args) -> Result<()> {
         };
         Ok((r?, status))
     };
-    let nproc = machine.nproc;
+    let nproc = setup.machine.nproc;
     let mut load = Vec::new();
     let meter = machine::CpuMeter::start("floor before");
     let (before, memory_locked) = floor_phase("before the cells")?;
     load.push(meter.stop(nproc));
 
-    let (pingpong, pingpong_error) = if a.no_pingpong {
-        (None, None)
-    } else {
-        eprintln!(
-            "delta-rt-bench: raw iceoryx2 ping-pong, {} round trips after {} warm-up",
-            a.round_trips, a.warm_up
-        );
-        let placement = pingpong::Placement {
-            ping_core: io.core,
-            ping_priority: io.fifo_priority,
-            pong_core: ctrl.core,
-            pong_priority: ctrl.fifo_priority,
-        };
-        let meter = machine::CpuMeter::start("ping-pong");
-        let r = pingpong::run(
-            &exe,
-            &placement,
-            a.round_trips,
-            a.warm_up,
-            Duration::from_secs_f64(a.pingpong_timeout),
-            &out_dir,
-            "p",
-        );
-        load.push(meter.stop(nproc));
-        match r {
-            Ok(p) => (Some(p), None),
-            Err(e) => {
-                eprintln!("delta-rt-bench: ping-pong failed: {e:#}");
-                (None, Some(format!("{e:#}")))
-            }
-        }
-    };
+    let (pingpong, pingpong_error) = setup.pingpong(a, &mut load);
 
     let mut cells = Vec::new();
     if let Some(deltactl) = &deltactl {
         let spec = cell::CellSpec {
             deltactl,
-            config: &config_path,
+            config: config_path,
             controller: &a.controller,
             rate_hz: a.rate,
             duration_s: a.duration,
@@ -602,11 +598,11 @@ fn bench(a: &Args) -> Result<()> {
     let targets = report::evaluate(&floor, pingpong.as_ref(), &cells, ctrl.core, io.core);
     let report = Report {
         bench_version: env!("CARGO_PKG_VERSION").into(),
-        started_unix_s,
+        started_unix_s: setup.started_unix_s,
         command: command_line(),
         source_revision: machine::source_revision(),
         out_dir: out_dir.clone(),
-        machine,
+        machine: setup.machine.clone(),
         params: Params {
             config: config_path.clone(),
             rate_hz: a.rate,
@@ -634,25 +630,10 @@ fn bench(a: &Args) -> Result<()> {
         loadavg_at_end: std::fs::read_to_string("/proc/loadavg")
             .map(|s| s.trim().to_string())
             .unwrap_or_default(),
-        wall_s: started.elapsed().as_secs_f64(),
+        wall_s: setup.started.elapsed().as_secs_f64(),
     };
     print!("{}", report.text());
-    let json_path = a
-        .json_out
-        .clone()
-        .unwrap_or_else(|| out_dir.join("rt-bench.json"));
-    write(&json_path, &serde_json::to_string_pretty(&report)?)?;
-    let md_path = a
-        .md_out
-        .clone()
-        .unwrap_or_else(|| out_dir.join("rt-bench.md"));
-    write(&md_path, &report.markdown("One run"))?;
-    eprintln!(
-        "delta-rt-bench: report in {} and {}",
-        json_path.display(),
-        md_path.display()
-    );
-    Ok(())
+    setup.write_reports(a, &report, &report.markdown("One run"))
 }
 
 fn write(path: &Path, text: &str) -> Result<()> {
