@@ -16,9 +16,10 @@ use delta_protocol::services::{self, STATE_READY};
 use delta_protocol::{
     BackendKind, ClockKind, ControllerStatus, Epoch, Header, IoStatus, JointState, TorqueCommand,
 };
-use delta_rt_support::{Histogram, HistogramRecord, PeriodicTimer, monotonic_ns, shutdown};
+use delta_rt_support::{Histogram, PeriodicTimer, monotonic_ns, shutdown};
 use delta_service::{
-    Cell, CommonArgs, LatencyUs, connect_new_subscribers, publish, realtime_config, write_summary,
+    Cell, ClockSteadyState, ClockSteadyStateSummary, CommonArgs, LatencyUs,
+    connect_new_subscribers, publish, realtime_config, write_summary,
 };
 use ethercrab::MainDevice;
 use futures_lite::future::block_on;
@@ -98,18 +99,7 @@ struct Summary {
     fault: Option<String>,
     /// The clock thread's wake latency after the warm-up, bucket by bucket, so that short runs
     /// can be pooled afterwards (`delta-rt-bench --interleave`).
-    steady_state_histograms: SteadyStateHistograms,
-}
-
-#[derive(Serialize)]
-struct SteadyStateHistograms {
-    /// Clock cycles before the first one recorded here.
-    warm_up_cycles: u64,
-    /// CLOCK_MONOTONIC [ns] when the recording began and when the clock stopped (0 when it never
-    /// got there), so a measurement beside the cell can cover the same span.
-    from_ns: u64,
-    until_ns: u64,
-    wake_latency: HistogramRecord,
+    steady_state_histograms: ClockSteadyStateSummary,
 }
 
 fn main() -> std::process::ExitCode {
@@ -265,8 +255,7 @@ fn run(args: Args) -> Result<()> {
         .context("real-time setup of the I/O thread ([io] in the config)")?;
     let mut timer = PeriodicTimer::new(Duration::from_secs_f64(period_s), None)?;
     let mut wake_hist = Histogram::new();
-    let mut steady_wake = Histogram::new();
-    let mut steady_from_ns: u64 = 0;
+    let mut steady = ClockSteadyState::new(WARM_UP_CYCLES);
     let mut exchange_hist = Histogram::new();
     let mut rejected_torques: u64 = 0;
     let mut cycles_without_state: u64 = 0;
@@ -279,9 +268,7 @@ fn run(args: Args) -> Result<()> {
         }
         let wake = timer.wait();
         wake_hist.record(wake.latency_ns);
-        if counting_from.is_some() {
-            steady_wake.record(wake.latency_ns);
-        }
+        steady.record(wake.latency_ns);
         // The newest valid torque of this process's epoch.
         let mut newest: Option<TorqueIn> = None;
         while let Some(s) = torque_sub
@@ -333,16 +320,12 @@ fn run(args: Args) -> Result<()> {
         k += 1;
         if k == WARM_UP_CYCLES {
             counting_from = Some((delta_alloc_counter::allocations(), k));
-            steady_from_ns = monotonic_ns();
+            steady.start();
             delta_alloc_counter::set_counting(true);
         }
     }
     delta_alloc_counter::set_counting(false);
-    let steady_until_ns = if counting_from.is_some() {
-        monotonic_ns()
-    } else {
-        0
-    };
+
     let (steady_state_allocations, counted_cycles) = match counting_from {
         Some((before, at)) => (delta_alloc_counter::allocations() - before, k - at),
         None => (0, 0),
@@ -392,12 +375,7 @@ fn run(args: Args) -> Result<()> {
             }
             text
         }),
-        steady_state_histograms: SteadyStateHistograms {
-            warm_up_cycles: WARM_UP_CYCLES,
-            from_ns: steady_from_ns,
-            until_ns: steady_until_ns,
-            wake_latency: steady_wake.to_record(),
-        },
+        steady_state_histograms: steady.finish(),
     };
     if let Some(path) = &args.common.summary {
         write_summary(path, &summary)?;

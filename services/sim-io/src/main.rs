@@ -20,10 +20,10 @@ use delta_protocol::{
     JointState, TorqueCommand, WatchdogState,
 };
 use delta_robot::{PlantState, Vector3, plant::Plant};
-use delta_rt_support::{Histogram, HistogramRecord, PeriodicTimer, monotonic_ns, shutdown};
+use delta_rt_support::{Histogram, PeriodicTimer, monotonic_ns, shutdown};
 use delta_service::{
-    Cell, CommonArgs, LatencyUs, connect_new_subscribers, publish, realtime_config, wait_event,
-    write_summary,
+    Cell, ClockSteadyState, ClockSteadyStateSummary, CommonArgs, LatencyUs,
+    connect_new_subscribers, publish, realtime_config, wait_event, write_summary,
 };
 use serde::Serialize;
 use std::time::{Duration, Instant};
@@ -98,18 +98,7 @@ struct Summary {
     fault: Option<String>,
     /// The clock thread's wake latency after the warm-up, bucket by bucket, so that short runs
     /// can be pooled afterwards (`delta-rt-bench --interleave`).
-    steady_state_histograms: SteadyStateHistograms,
-}
-
-#[derive(Serialize)]
-struct SteadyStateHistograms {
-    /// Clock cycles before the first one recorded here.
-    warm_up_cycles: u64,
-    /// CLOCK_MONOTONIC [ns] when the recording began and when the clock stopped (0 when it never
-    /// got there), so a measurement beside the cell can cover the same span.
-    from_ns: u64,
-    until_ns: u64,
-    wake_latency: HistogramRecord,
+    steady_state_histograms: ClockSteadyStateSummary,
 }
 
 fn main() -> std::process::ExitCode {
@@ -250,8 +239,7 @@ fn run(args: Args) -> Result<()> {
     let period = Duration::from_secs_f64(period_s);
     let mut timer = PeriodicTimer::new(period, None)?;
     let mut wake_hist = Histogram::new();
-    let mut steady_wake = Histogram::new();
-    let mut steady_from_ns: u64 = 0;
+    let mut steady = ClockSteadyState::new(WARM_UP_CYCLES);
     let mut status = IoStatus::new(
         Header::new(0, monotonic_ns(), epoch),
         BackendKind::Simulation,
@@ -279,9 +267,7 @@ fn run(args: Args) -> Result<()> {
         if !lockstep {
             let wake = timer.wait();
             wake_hist.record(wake.latency_ns);
-            if counting_from.is_some() {
-                steady_wake.record(wake.latency_ns);
-            }
+            steady.record(wake.latency_ns);
             status.wake_latency_ns = wake.latency_ns;
             // Periods this thread slept through are skipped, not stepped: the simulated drives
             // stall with the process (the plant's time is the cycle count), so a stall of the
@@ -409,16 +395,12 @@ fn run(args: Args) -> Result<()> {
         k += 1;
         if k == WARM_UP_CYCLES {
             counting_from = Some((delta_alloc_counter::allocations(), k));
-            steady_from_ns = monotonic_ns();
+            steady.start();
             delta_alloc_counter::set_counting(true);
         }
     }
     delta_alloc_counter::set_counting(false);
-    let steady_until_ns = if counting_from.is_some() {
-        monotonic_ns()
-    } else {
-        0
-    };
+
     let (steady_state_allocations, counted_cycles) = match counting_from {
         Some((before, at)) => (delta_alloc_counter::allocations() - before, k - at),
         None => (0, 0),
@@ -447,12 +429,7 @@ fn run(args: Args) -> Result<()> {
             .is_fault()
             .then(|| fault.to_string())
             .or(stop_reason.clone()),
-        steady_state_histograms: SteadyStateHistograms {
-            warm_up_cycles: WARM_UP_CYCLES,
-            from_ns: steady_from_ns,
-            until_ns: steady_until_ns,
-            wake_latency: steady_wake.to_record(),
-        },
+        steady_state_histograms: steady.finish(),
     };
     if let Some(path) = &args.common.summary {
         write_summary(path, &summary)?;

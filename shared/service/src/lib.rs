@@ -181,6 +181,60 @@ impl From<delta_rt_support::Summary> for LatencyUs {
     }
 }
 
+/// The steady-state wake-up of an I/O process's clock thread (sim-io, ethercat-io): the
+/// histogram of the cycles after the warm-up and the CLOCK_MONOTONIC span they cover. Recording
+/// is allocation-free; [`ClockSteadyState::finish`] makes the summary's `steady_state_histograms`,
+/// which a measurement beside the cell cuts its own samples to (`delta-rt-bench --interleave`).
+pub struct ClockSteadyState {
+    warm_up_cycles: u64,
+    from_ns: Option<u64>,
+    wake: delta_rt_support::Histogram,
+}
+
+/// [`ClockSteadyState`] as the summaries write it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ClockSteadyStateSummary {
+    /// Clock cycles before the first one recorded.
+    pub warm_up_cycles: u64,
+    /// When the recording began and when it ended [ns, CLOCK_MONOTONIC]; both 0 when the clock
+    /// never got past the warm-up.
+    pub from_ns: u64,
+    pub until_ns: u64,
+    pub wake_latency: delta_rt_support::HistogramRecord,
+}
+
+impl ClockSteadyState {
+    pub const fn new(warm_up_cycles: u64) -> Self {
+        Self {
+            warm_up_cycles,
+            from_ns: None,
+            wake: delta_rt_support::Histogram::new(),
+        }
+    }
+
+    /// The warm-up is over: wake-ups recorded from now on count.
+    pub fn start(&mut self) {
+        self.from_ns = Some(delta_rt_support::monotonic_ns());
+    }
+
+    /// Records a wake-up once [`ClockSteadyState::start`] was called.
+    pub fn record(&mut self, wake_latency_ns: u64) {
+        if self.from_ns.is_some() {
+            self.wake.record(wake_latency_ns);
+        }
+    }
+
+    /// Ends the span now.
+    pub fn finish(&self) -> ClockSteadyStateSummary {
+        ClockSteadyStateSummary {
+            warm_up_cycles: self.warm_up_cycles,
+            from_ns: self.from_ns.unwrap_or(0),
+            until_ns: self.from_ns.map_or(0, |_| delta_rt_support::monotonic_ns()),
+            wake_latency: self.wake.to_record(),
+        }
+    }
+}
+
 /// Loans a sample, writes `value` and sends it: the one way every process publishes (no heap
 /// allocation with the pinned iceoryx2).
 ///
@@ -332,4 +386,28 @@ pub fn list_nodes(ipc: &Config) -> Result<Vec<NodeEntry>, ServiceError> {
     })
     .map_err(|e| ServiceError::NodeList(format!("{e:?}")))?;
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_clock_steady_state_counts_only_after_its_start() {
+        let mut steady = ClockSteadyState::new(1000);
+        steady.record(5_000);
+        let before = steady.finish();
+        assert_eq!(
+            (before.from_ns, before.until_ns, before.wake_latency.count),
+            (0, 0, 0)
+        );
+        steady.start();
+        steady.record(7_000);
+        steady.record(9_000);
+        let s = steady.finish();
+        assert!(s.from_ns > 0 && s.until_ns >= s.from_ns, "{s:?}");
+        let h = delta_rt_support::Histogram::from_record(&s.wake_latency).unwrap();
+        assert_eq!((h.count(), h.min(), h.max()), (2, Some(7_000), Some(9_000)));
+        assert_eq!(s.warm_up_cycles, 1000);
+    }
 }
