@@ -89,12 +89,8 @@ pub fn measure(
         .collect()
 }
 
-fn run_thread(
-    t: FloorThread,
-    period: Duration,
-    deadlines: u64,
-    start: &Barrier,
-) -> Result<(FloorCore, Recorder)> {
+/// Pins the calling thread and gives it SCHED_FIFO, best effort; says what it got.
+fn setup_thread(t: FloorThread, what: &str) -> Result<RtStatus> {
     let rt = RealtimeConfig {
         core: Some(t.core),
         fifo_priority: Some(t.fifo_priority),
@@ -105,9 +101,19 @@ fn run_thread(
         requirement: Requirement::BestEffort,
     }
     .apply()
-    .with_context(|| format!("real-time setup of the floor thread on core {}", t.core))?;
+    .with_context(|| format!("real-time setup of the {what} thread on core {}", t.core))?;
     let mut status = RtStatus::from_report(t.core, t.fifo_priority, &rt);
     status.memory_locked = "process-wide, see the run".into();
+    Ok(status)
+}
+
+fn run_thread(
+    t: FloorThread,
+    period: Duration,
+    deadlines: u64,
+    start: &Barrier,
+) -> Result<(FloorCore, Recorder)> {
+    let status = setup_thread(t, "floor")?;
     let mut rec = Recorder::new();
     start.wait();
     let mut timer = PeriodicTimer::new(period, None).context("floor timer")?;
@@ -192,18 +198,7 @@ fn run_probe(
     start: &Barrier,
     stop: &std::sync::atomic::AtomicBool,
 ) -> Result<ProbeTrace> {
-    let rt = RealtimeConfig {
-        core: Some(t.core),
-        fifo_priority: Some(t.fifo_priority),
-        reset_on_fork: true,
-        lock_memory: false,
-        prefault_stack_bytes: 64 * 1024,
-        requirement: Requirement::BestEffort,
-    }
-    .apply()
-    .with_context(|| format!("real-time setup of the probe thread on core {}", t.core))?;
-    let mut status = RtStatus::from_report(t.core, t.fifo_priority, &rt);
-    status.memory_locked = "process-wide, see the run".into();
+    let status = setup_thread(t, "probe")?;
     let mut trace = ProbeTrace {
         rt: status,
         wakes: Vec::with_capacity(capacity),

@@ -165,6 +165,13 @@ impl CpuMeter {
     }
 }
 
+/// `/proc/loadavg`, trimmed ("" where there is none).
+pub fn loadavg() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.trim().to_string())
+        .unwrap_or_default()
+}
+
 /// Parses the `model name` line of /proc/cpuinfo.
 pub fn cpu_model_of(cpuinfo: &str) -> Option<String> {
     cpuinfo

@@ -489,9 +489,7 @@ fn interleaved(a: &Args) -> Result<()> {
         windows,
         modes,
         load,
-        loadavg_at_end: std::fs::read_to_string("/proc/loadavg")
-            .map(|s| s.trim().to_string())
-            .unwrap_or_default(),
+        loadavg_at_end: machine::loadavg(),
         wall_s: setup.started.elapsed().as_secs_f64(),
     };
     print!("{}", report.text());
@@ -627,9 +625,7 @@ fn bench(a: &Args) -> Result<()> {
         cells,
         targets,
         load,
-        loadavg_at_end: std::fs::read_to_string("/proc/loadavg")
-            .map(|s| s.trim().to_string())
-            .unwrap_or_default(),
+        loadavg_at_end: machine::loadavg(),
         wall_s: setup.started.elapsed().as_secs_f64(),
     };
     print!("{}", report.text());
