@@ -325,7 +325,6 @@ fn run(args: Args) -> Result<()> {
         }
     }
     delta_alloc_counter::set_counting(false);
-
     let (steady_state_allocations, counted_cycles) = match counting_from {
         Some((before, at)) => (delta_alloc_counter::allocations() - before, k - at),
         None => (0, 0),
