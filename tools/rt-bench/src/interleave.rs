@@ -102,9 +102,9 @@ pub struct Pooled {
     pub modes: Vec<ModeResult>,
 }
 
-/// The histograms of one window, pooled later (not in the report).
+/// The histograms of one window, pooled later (not in the report; opaque outside this module).
 #[derive(Clone, Default)]
-struct Material {
+pub struct Material {
     probes: Vec<(usize, Histogram)>,
     io_clock: Option<Histogram>,
     controller_wake: Option<Histogram>,
@@ -242,7 +242,7 @@ pub fn round_order<'a>(round: usize, modes: &[&'a str]) -> Vec<&'a str> {
 /// What [`run`] measured.
 pub struct Measured {
     pub windows: Vec<Window>,
-    pub material: Vec<MaterialHandle>,
+    pub material: Vec<Material>,
     pub load: Vec<PhaseLoad>,
     pub probe_rt: Vec<RtStatus>,
 }
@@ -300,7 +300,7 @@ pub fn run(spec: &Spec) -> Result<Measured> {
                 eprintln!("delta-rt-bench: round {} {kind}: {e}", round + 1);
             }
             windows.push(w);
-            material.push(MaterialHandle(m));
+            material.push(m);
         }
     }
     Ok(Measured {
@@ -310,10 +310,6 @@ pub fn run(spec: &Spec) -> Result<Measured> {
         probe_rt,
     })
 }
-
-/// A window's histograms, opaque outside this module.
-#[derive(Clone, Default)]
-pub struct MaterialHandle(Material);
 
 type ProbeHistograms = Vec<(usize, Histogram)>;
 
@@ -447,9 +443,8 @@ fn cell_window(
     }
     w.span_s = (s.until_ns - s.from_ns) as f64 / 1e9;
     w.probes = rows;
-    let p99 = |h: &Histogram| h.value_at_quantile(0.99).map(|v| v as f64 / 1000.0);
-    w.io_clock_p99_us = p99(&s.io_clock);
-    w.controller_wake_p99_us = p99(&s.controller_wake);
+    w.io_clock_p99_us = p99_us(&s.io_clock);
+    w.controller_wake_p99_us = p99_us(&s.controller_wake);
     (
         w,
         Material {
@@ -537,14 +532,14 @@ pub fn ratio_of(pairs: &[(&Histogram, &Histogram)], resamples: usize) -> Option<
 pub fn evaluate(
     params: &Params,
     windows: &[Window],
-    material: &[MaterialHandle],
+    material: &[Material],
     pingpong: Option<&PingPong>,
 ) -> Pooled {
     let used = |i: usize| windows[i].error.is_none();
     let floor_of = |round: usize| {
         (0..windows.len())
             .find(|&i| windows[i].round == round && windows[i].kind == "floor" && used(i))
-            .map(|i| &material[i].0)
+            .map(|i| &material[i])
     };
     let cores = [params.controller_core, params.io_core];
     let cores: Vec<usize> = cores
@@ -586,7 +581,7 @@ pub fn evaluate(
                 .flat_map(|c| c.deltactl_faults.iter().cloned())
                 .collect();
             faults.dedup();
-            let m = |i: usize| &material[i].0;
+            let m = |i: usize| &material[i];
             let pool = |f: &dyn Fn(&Material) -> Option<&Histogram>| {
                 let hs: Vec<&Histogram> = ok.iter().filter_map(|&i| f(m(i))).collect();
                 (!hs.is_empty()).then(|| pooled(hs.into_iter()))
