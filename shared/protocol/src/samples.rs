@@ -66,6 +66,10 @@ coded_enum! {
         Degraded = 5,
         /// Controlled stop: no torque commanded any more; see the fault record.
         Stopped = 6,
+        /// The I/O process holds the drives in a latched fault (its record is in `fault`): no
+        /// torque, the law's state frozen as at the trip; after the reset the controller resumes
+        /// at rest on the measured pose (published in `reference`).
+        Frozen = 7,
     }
 }
 
@@ -617,6 +621,24 @@ impl IoStatus {
             self.watchdog,
             WatchdogState::from_code,
         )
+    }
+
+    /// The fault that holds the drives in their safe state until an operator's reset: any
+    /// latched fault, or a tripped watchdog (an unknown watchdog code counts as tripped).
+    pub fn latched_fault(&self) -> Option<FaultRecord> {
+        let tripped = self.watchdog != WatchdogState::Armed as u8
+            && self.watchdog != WatchdogState::Disarmed as u8;
+        match (self.fault.is_fault(), tripped) {
+            (true, _) => Some(self.fault),
+            (false, true) => Some(FaultRecord::new(
+                FaultCode::TorqueTimeout,
+                self.header.cycle,
+                None,
+                0.0,
+                0.0,
+            )),
+            (false, false) => None,
+        }
     }
 
     pub fn backend(&self) -> Result<BackendKind, ValidationError> {
