@@ -205,6 +205,19 @@ impl ControlLaw for AbfNtsmc {
         self.surface_integral_and_derivative.reset();
         self.b0 = self.b0_initial;
         self.b1 = self.b1_initial;
+        self.forget_the_surface();
+    }
+
+    fn resume_at_rest(&mut self, _holding: &Vector3<f64>) {
+        // Model-based: Ĝ is in every torque. The surface's fractional memory restarts (s = 0 at
+        // rest on the reference, so the switching term is off); B̂0, B̂1 are kept.
+        self.surface_integral_and_derivative.reset();
+        self.forget_the_surface();
+    }
+}
+
+impl AbfNtsmc {
+    fn forget_the_surface(&mut self) {
         self.sliding = Vector3::zeros();
         self.joint_norm = 0.0;
         self.surface_sample = Vector3::zeros();

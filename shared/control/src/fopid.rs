@@ -24,6 +24,9 @@ pub struct Fopid {
     integral_and_derivative: DualOrderGl,
     /// e_k of the last compute, pushed into the GL history by `post_update`.
     pending_error: Option<Vector3<f64>>,
+    /// The share of the holding torque the fractional integral carried when a resume restarted
+    /// its history (zero with gravity feed-forward, and until the first resume).
+    resume_bias: Vector3<f64>,
 }
 
 impl Fopid {
@@ -59,6 +62,7 @@ impl Fopid {
             model,
             integral_and_derivative: operator,
             pending_error: None,
+            resume_bias: Vector3::zeros(),
         }
     }
 
@@ -81,6 +85,7 @@ impl Fopid {
         let tau = self.kp.component_mul(&error)
             + self.ki.component_mul(&integral)
             + self.kd.component_mul(&derivative)
+            + self.resume_bias
             + feed_forward;
         let tau = check_output(tau)?;
         self.pending_error = Some(error);
@@ -142,6 +147,19 @@ impl ControlLaw for Fopid {
     fn reset(&mut self) {
         self.integral_and_derivative.reset();
         self.pending_error = None;
+        self.resume_bias = Vector3::zeros();
+    }
+
+    fn resume_at_rest(&mut self, holding: &Vector3<f64>) {
+        // A GL history cannot be seeded with a torque; the integral restarts empty and a bias
+        // carries what it held.
+        self.integral_and_derivative.reset();
+        self.pending_error = None;
+        self.resume_bias = if self.gravity_ff {
+            Vector3::zeros()
+        } else {
+            *holding
+        };
     }
 }
 

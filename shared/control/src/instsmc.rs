@@ -161,6 +161,12 @@ impl ControlLaw for Instsmc {
         self.sigma = Vector3::zeros();
         self.denominator = Vector3::repeat(1.0);
     }
+
+    fn resume_at_rest(&mut self, _holding: &Vector3<f64>) {
+        // Model-based: Ĝ is in every torque; the integral of the surface restarts, so σ = 0 at
+        // rest on the reference.
+        self.reset();
+    }
 }
 
 #[cfg(test)]

@@ -124,6 +124,15 @@ pub trait ControlLaw {
     fn diagnostics(&self) -> Diagnostics;
     /// Back to the state at k = 0.
     fn reset(&mut self);
+    /// The bumpless transfer of a resume after the drives tripped: the law was frozen at the
+    /// trip, and its error memory (integrals, GL histories) belongs to the move the robot left.
+    /// At a trip at speed that memory holds the dynamic torque of the move, not what holds the
+    /// arms at the pose they stopped in, so resuming on it would step the torque. It restarts
+    /// instead so that, at rest on a reference at the measured pose, the law commands `holding`
+    /// (the nominal gravity torque there): a law with gravity feed-forward restarts its memory
+    /// empty, one without seeds its integrating term with `holding`. What the law learned that
+    /// is not a memory of that error, the adaptive gains B̂0 and B̂1, is kept.
+    fn resume_at_rest(&mut self, holding: &Vector3<f64>);
 }
 
 /// Any of the four laws, dispatched statically (the real-time loop calls it 2000 times a second
@@ -245,6 +254,10 @@ impl ControlLaw for Controller {
 
     fn reset(&mut self) {
         dispatch!(self, law => law.reset())
+    }
+
+    fn resume_at_rest(&mut self, holding: &Vector3<f64>) {
+        dispatch!(self, law => law.resume_at_rest(holding))
     }
 }
 

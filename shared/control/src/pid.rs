@@ -136,6 +136,17 @@ impl ControlLaw for Pid {
         self.integral = Vector3::zeros();
         self.pending = None;
     }
+
+    fn resume_at_rest(&mut self, holding: &Vector3<f64>) {
+        // At rest on the reference only Ki·I and the feed-forward act.
+        let carried = if self.gravity_ff {
+            Vector3::zeros()
+        } else {
+            *holding
+        };
+        self.integral = carried.zip_map(&self.ki, |t, ki| if ki > 0.0 { t / ki } else { 0.0 });
+        self.pending = None;
+    }
 }
 
 #[cfg(test)]
