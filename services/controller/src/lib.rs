@@ -78,6 +78,8 @@ pub struct ControllerCore {
     stats: TrackingStats,
     /// The step whose torque is computed but whose post_update and statistics are still due.
     unfinished: Option<UnfinishedStep>,
+    /// The I/O process holds the drives in a latched fault: no step runs until [`ControllerCore::resume`].
+    frozen: bool,
 }
 
 /// What became of one chunk offered by a planner.
@@ -123,6 +125,7 @@ impl ControllerCore {
             refused_epoch: 0,
             stats: TrackingStats::new(),
             unfinished: None,
+            frozen: false,
         }
     }
 
@@ -271,12 +274,57 @@ impl ControllerCore {
         None
     }
 
+    /// Freezes the law while the I/O process holds the drives in a latched fault (brakes in,
+    /// quick stop). No step runs then, so the law's state (integrals, GL memories, adaptive
+    /// gains) stays what it was at the trip: integrating the error against braked joints would
+    /// wind it up, and the first torque after a reset would jerk the arms. The step whose torque
+    /// was published is finished first.
+    pub fn freeze(&mut self) {
+        self.finish_step();
+        self.frozen = true;
+    }
+
+    /// Whether [`ControllerCore::freeze`] holds.
+    pub fn is_frozen(&self) -> bool {
+        self.frozen
+    }
+
+    /// The reference a frozen controller publishes and resumes on: the measured pose, at rest.
+    /// A new planner plans from it; the law's frozen state meets an error that starts from zero.
+    pub fn rest_at(measured: &PlantState) -> JointReference {
+        JointReference {
+            q: measured.q,
+            qdot: Vector3::zeros(),
+            qddot: Vector3::zeros(),
+        }
+    }
+
+    /// Ends a freeze before cycle `k` on the measured state, bumplessly: the reference becomes
+    /// the measured pose at rest ([`ControllerCore::rest_at`]) and the law restarts its error
+    /// memory so that it commands `holding` there, the nominal gravity torque of the pose
+    /// ([`ControlLaw::resume_at_rest`]), keeping its adaptive gains. The robot left the stream it followed when the drives stopped,
+    /// so the buffered setpoints are dropped, and a planner's stream is taken up again only if it
+    /// starts where the robot stands (the continuity check of every new stream).
+    pub fn resume(&mut self, k: u64, measured: &PlantState, holding: &Vector3<f64>) {
+        self.frozen = false;
+        self.law.resume_at_rest(holding);
+        self.ring.clear_from(k);
+        self.last_reference = Some(Self::rest_at(measured));
+        self.last_source = ReferenceSource::Hold;
+        self.tracked_a_stream = true;
+    }
+
     pub fn ring(&self) -> &SetpointRing {
         &self.ring
     }
 
     pub fn ring_mut(&mut self) -> &mut SetpointRing {
         &mut self.ring
+    }
+
+    /// The law's diagnostics now (the adaptive gains a frozen law keeps).
+    pub fn diagnostics(&self) -> Diagnostics {
+        self.law.diagnostics()
     }
 
     pub fn stats(&self) -> &TrackingStats {

@@ -17,7 +17,7 @@ use delta_controller::{
 use delta_protocol::services::{self, IO_DEAD, IO_STOPPED, STATE_READY, TORQUE_READY};
 use delta_protocol::{
     ControlLaw as WireLaw, ControllerMode, ControllerStatus, Epoch, FaultCode, FaultRecord, Header,
-    JointSetpoint, JointState, PlannerVerdict, TorqueCommand,
+    IoStatus, JointSetpoint, JointState, PlannerVerdict, TorqueCommand,
 };
 use delta_robot::{DeltaModel, PlantState};
 use delta_rt_support::{CycleStats, Histogram, HistogramRecord, monotonic_ns, shutdown};
@@ -138,6 +138,10 @@ struct Summary {
     refused_streams: u64,
     /// Planner hand-overs (a successor continuing the stream).
     handovers: u64,
+    /// Times the law was frozen because the I/O process latched a fault, and the cycles it
+    /// stayed frozen (no torque, no step).
+    freezes: u64,
+    frozen_cycles: u64,
     wake_latency_us: LatencyUs,
     compute_us: LatencyUs,
     /// From the I/O process publishing state k to this process publishing torque k.
@@ -274,6 +278,12 @@ fn run(args: Args) -> Result<()> {
         .listener_builder()
         .create()
         .map_err(|e| anyhow::anyhow!("io/state_ready listener: {e:?}"))?;
+    // The I/O process's latched faults: while one holds the drives, the law is frozen.
+    let io_status_sub = services::io_status(&node, &cell.name)?
+        .subscriber_builder()
+        .buffer_size(16)
+        .create()
+        .map_err(|e| anyhow::anyhow!("io/status subscriber: {e:?}"))?;
     let setpoint_sub = services::setpoints(&node, &cell.name)?
         .subscriber_builder()
         .buffer_size(64)
@@ -372,6 +382,9 @@ fn run(args: Args) -> Result<()> {
     let mut rejected_chunks: u64 = 0;
     let mut refused_streams: u64 = 0;
     let mut handovers: u64 = 0;
+    let mut freezes: u64 = 0;
+    let mut frozen_cycles: u64 = 0;
+    let mut io_latched: Option<FaultRecord> = None;
     let mut waited_for_setpoints = Duration::ZERO;
     let mut bad_in_a_row: u32 = 0;
     let mut bad_chunks_in_a_row: u32 = 0;
@@ -586,6 +599,42 @@ fn run(args: Args) -> Result<()> {
             q: state.q.into(),
             qdot: state.qdot.into(),
         };
+        // The I/O status of the last cycle (published before this state): while it holds the
+        // drives in a latched fault (brakes in, quick stop) the law is frozen and no torque goes
+        // out, so nothing winds up against braked joints; the operator's reset ends it.
+        while let Some(s) = io_status_sub
+            .receive()
+            .map_err(|e| anyhow::anyhow!("io/status receive: {e:?}"))?
+        {
+            let s: IoStatus = *s.payload();
+            if s.header.epoch == state.header.epoch && s.validate().is_ok() {
+                io_latched = s.latched_fault();
+            }
+        }
+        if let Some(why) = io_latched {
+            if !core.is_frozen() {
+                core.freeze();
+                freezes += 1;
+                tracing::warn!(cycle = k, code = ?why.fault_code(), "the I/O process latched a fault: law frozen, no torque until a reset");
+            }
+            frozen_cycles += 1;
+            consecutive_misses = 0;
+            status.header = Header::new(k, monotonic_ns(), epoch);
+            status.mode = ControllerMode::Frozen as u8;
+            status.fault = why;
+            let rest = ControllerCore::rest_at(&measured);
+            status.reference = JointSetpoint {
+                q: rest.q.into(),
+                qdot: rest.qdot.into(),
+                qddot: rest.qddot.into(),
+            };
+            status.error = [0.0; 3];
+            status.planner_verdict = verdict as u8;
+            publish(&status_pub, &status)?;
+            connect_new_subscribers(&torque_pub);
+            connect_new_subscribers(&status_pub);
+            continue;
+        }
         // Limits are a controlled stop with the reason published, never a silent clamp. The
         // model is evaluated once per cycle, for the limit check and the law.
         let terms = match checked_model(core.model(), &limits_cfg, &measured, k) {
@@ -601,6 +650,15 @@ fn run(args: Args) -> Result<()> {
                 continue;
             }
         };
+        if core.is_frozen() {
+            // Reset: on from the measured pose at rest, the law commanding its holding torque.
+            core.resume(k, &measured, &terms.gravity);
+            status.fault = FaultRecord::NONE;
+            tracing::warn!(
+                cycle = k,
+                "the I/O process reset its fault: resumed at rest on the measured pose"
+            );
+        }
         let out = match core.compute_torque(k, &measured, &terms) {
             Ok(o) => o,
             Err(e) => {
@@ -773,6 +831,8 @@ fn run(args: Args) -> Result<()> {
         rejected_chunks,
         refused_streams,
         handovers,
+        freezes,
+        frozen_cycles,
         wake_latency_us: s.wake_latency.into(),
         compute_us: s.compute.into(),
         state_to_torque_us: state_to_torque.summary().into(),
