@@ -768,19 +768,26 @@ fn run(args: Args) -> Result<()> {
         status.consecutive_misses = consecutive_misses;
         status.planner_epoch = planner_epoch;
         status.setpoints_end = core.ring().end();
+        if let Some(d) = core.refused().filter(|d| d.cycle == k) {
+            // A new stream did not start where the reference is: refused in this very cycle's
+            // status, the robot keeps coming to rest. Logged once, with the jump.
+            verdict = PlannerVerdict::RejectedDiscontinuous;
+            refused_streams += 1;
+            tracing::warn!(
+                cycle = k,
+                joint = d.joint,
+                jump = d.jump,
+                tolerance = d.tolerance,
+                velocity = d.is_velocity,
+                "planner stream refused: it does not start where the reference is"
+            );
+        }
         status.planner_verdict = verdict as u8;
         status.mode = match out.source {
             ReferenceSource::Planner => ControllerMode::Tracking,
             ReferenceSource::RunningOut => ControllerMode::RunningOut,
             ReferenceSource::Hold => ControllerMode::Holding,
         } as u8;
-        if let Some(d) = core.refused().filter(|d| d.cycle == k) {
-            // A new stream did not start where the reference is: refused, the robot keeps
-            // coming to rest. The status says by how much.
-            verdict = PlannerVerdict::RejectedDiscontinuous;
-            refused_streams += 1;
-            let _ = d;
-        }
         if max_misses > 0 && miss_run >= max_misses {
             fault = FaultRecord::new(
                 FaultCode::DeadlineMiss,
