@@ -10,7 +10,8 @@
 //! [`LOST_AFTER_ERRORS`] failed cycles in a row the segment counts as lost: the group is
 //! dropped and initialised anew every `reinit_interval_s` (identity check and PDO mapping
 //! redone: a re-plugged drive has forgotten both). The fault stays latched, and the drives
-//! stay out of operation, until a reset while a controller commands fresh torque.
+//! stay out of operation, until a reset (refused while the segment is lost), and after it until
+//! a controller's first fresh torque.
 //!
 //! A torque is applied only while it is fresh or held within the watchdog time, and only from
 //! this process's epoch (checked by the caller); the cycle allocates nothing.
@@ -80,6 +81,8 @@ pub struct Engine<'md> {
     /// Cycles since the last reset (saturating).
     since_reset: u32,
     last_emergency: Option<DriveEmergency>,
+    /// The fault latched last, kept after a reset cleared it (the run's summary reports it).
+    last_fault: FaultRecord,
 }
 
 /// What one cycle measured.
@@ -118,12 +121,18 @@ impl<'md> Engine<'md> {
             in_fault: [false; ETHERCAT_DRIVES],
             since_reset: u32::MAX,
             last_emergency: None,
+            last_fault: FaultRecord::NONE,
         })
     }
 
     /// The fault latched, if any.
     pub fn fault(&self) -> FaultRecord {
         self.status.fault
+    }
+
+    /// The fault latched last in the run, also one a reset has cleared since.
+    pub fn last_fault(&self) -> FaultRecord {
+        self.last_fault
     }
 
     pub fn is_lost(&self) -> bool {
@@ -152,6 +161,7 @@ impl<'md> Engine<'md> {
     fn latch(&mut self, record: FaultRecord) {
         if !self.status.fault.is_fault() {
             self.status.fault = record;
+            self.last_fault = record;
         }
         self.held = [0.0; ETHERCAT_DRIVES];
     }
@@ -221,20 +231,23 @@ impl<'md> Engine<'md> {
             ));
         }
         if reset {
-            let latched = self.status.fault.is_fault() || self.watchdog() == WatchdogState::Tripped;
-            if latched && fresh && self.drives.is_some() {
+            let latched = self.status.latched_fault().is_some();
+            if latched && self.drives.is_some() {
+                // Into Disarmed: the drives stay switched on, out of operation, until the first
+                // fresh torque (a frozen controller resumes once it sees the fault cleared).
                 self.status.fault = FaultRecord::NONE;
-                self.status.watchdog = WatchdogState::Armed as u8;
+                self.status.watchdog = WatchdogState::Disarmed as u8;
+                self.status.cycles_without_torque = 0;
+                self.held = [0.0; ETHERCAT_DRIVES];
                 self.counters.resets += 1;
                 self.since_reset = 0;
-                tracing::warn!(cycle = k, "reset: drives released");
-            } else if latched {
-                self.counters.resets_refused += 1;
                 tracing::warn!(
                     cycle = k,
-                    lost = self.drives.is_none(),
-                    "reset refused: needs a controller commanding fresh torque and a segment that answers"
+                    "reset: fault cleared, drives enabled with fresh torque"
                 );
+            } else if latched {
+                self.counters.resets_refused += 1;
+                tracing::warn!(cycle = k, "reset refused: the segment does not answer");
             }
         }
 

@@ -103,7 +103,10 @@ struct Summary {
     longest_connection_update_us: f64,
     realtime_degraded: bool,
     debug_build: bool,
+    /// The fault latched last in the run, also one a reset cleared since.
     fault: Option<String>,
+    /// Whether an operator's reset cleared that fault (the cell ran on after it).
+    fault_cleared: bool,
     /// The clock thread's wake latency after the warm-up, bucket by bucket, so that short runs
     /// can be pooled afterwards (`delta-rt-bench --interleave`).
     steady_state_histograms: ClockSteadyStateSummary,
@@ -350,7 +353,7 @@ fn run(args: Args) -> Result<()> {
         std::thread::sleep(Duration::from_millis(1));
     }
     let c = engine.counters;
-    let fault = engine.fault();
+    let fault = engine.last_fault();
     let summary = Summary {
         clock: "realtime",
         backend: "ethercat",
@@ -386,6 +389,7 @@ fn run(args: Args) -> Result<()> {
         longest_connection_update_us: delta_service::longest_connection_update_us(),
         realtime_degraded: rt.is_degraded(),
         debug_build,
+        fault_cleared: fault.is_fault() && !engine.fault().is_fault(),
         fault: fault.is_fault().then(|| {
             let mut text = fault.to_string();
             if fault.fault_code() == Some(delta_protocol::FaultCode::DriveFault) {

@@ -88,9 +88,9 @@ struct Summary {
     logger_wait_s: f64,
     loggers_dropped: u64,
     watchdog_tripped: bool,
-    /// Watchdog trips, and operator resets refused because no fresh torque came.
+    /// Watchdog trips, and the operator's resets that cleared one.
     watchdog_trips: u64,
-    resets_refused: u64,
+    resets: u64,
     wake_latency_us: LatencyUs,
     steady_state_allocations: u64,
     counted_cycles: u64,
@@ -101,7 +101,10 @@ struct Summary {
     longest_connection_update_us: f64,
     realtime_degraded: bool,
     debug_build: bool,
+    /// The fault latched last in the run, also one a reset cleared since.
     fault: Option<String>,
+    /// Whether an operator's reset cleared that fault (the cell ran on after it).
+    fault_cleared: bool,
     /// The clock thread's wake latency after the warm-up, bucket by bucket, so that short runs
     /// can be pooled afterwards (`delta-rt-bench --interleave`).
     steady_state_histograms: ClockSteadyStateSummary,
@@ -193,6 +196,9 @@ fn run(args: Args) -> Result<()> {
         .create()
         .map_err(|e| anyhow::anyhow!("ctrl/torque subscriber: {e:?}"))?;
     let lockstep = args.clock == ClockArg::Lockstep;
+    // Realtime drives start disarmed, their holding brakes in until the first fresh torque (the
+    // lockstep clock applies the torque of every cycle and has no watchdog).
+    plant.set_brakes(!lockstep);
     // Only lockstep waits for torque; an undrained listener would make every notify fail.
     let torque_ready = match lockstep {
         true => Some(
@@ -278,7 +284,7 @@ fn run(args: Args) -> Result<()> {
     let mut held = Vector3::zeros();
     let mut late_torque_cycles: u64 = 0;
     let mut trips: u64 = 0;
-    let mut resets_refused: u64 = 0;
+    let mut resets: u64 = 0;
     let mut rejected_torques: u64 = 0;
     let mut fault = FaultRecord::NONE;
     let mut stop_reason: Option<String> = None;
@@ -320,7 +326,9 @@ fn run(args: Args) -> Result<()> {
             if fresh {
                 status.cycles_without_torque = 0;
                 if status.watchdog == WatchdogState::Disarmed as u8 {
+                    // The first fresh torque (at start or after a reset) releases the brakes.
                     status.watchdog = WatchdogState::Armed as u8;
+                    plant.set_brakes(false);
                 }
             } else if k > 0 {
                 late_torque_cycles += 1;
@@ -345,30 +353,23 @@ fn run(args: Args) -> Result<()> {
                 held = Vector3::zeros();
                 trips += 1;
             }
-            if status.watchdog == WatchdogState::Tripped as u8 {
-                // Only an operator's reset (`deltactl reset`) releases the drives, and only while
-                // a controller is commanding fresh torque: released without one, the arms would
-                // fall.
-                while let Some(id) = reset_requests
-                    .try_wait_one()
-                    .map_err(|e| anyhow::anyhow!("io/reset: {e:?}"))?
+            // Only an operator's reset (`deltactl reset`) clears the latch, into Disarmed: the
+            // brakes stay in until a controller's first fresh torque (a frozen controller resumes
+            // once it sees the fault cleared), so the arms never hang on zero torque.
+            while let Some(id) = reset_requests
+                .try_wait_one()
+                .map_err(|e| anyhow::anyhow!("io/reset: {e:?}"))?
+            {
+                if id == services::RESET_REQUEST && status.watchdog == WatchdogState::Tripped as u8
                 {
-                    if id != services::RESET_REQUEST {
-                        continue;
-                    }
-                    if fresh {
-                        plant.set_brakes(false);
-                        fault = FaultRecord::NONE;
-                        status.fault = fault;
-                        status.watchdog = WatchdogState::Armed as u8;
-                        tracing::warn!(cycle = k, "reset: drives released");
-                    } else {
-                        resets_refused += 1;
-                        tracing::warn!(
-                            cycle = k,
-                            "reset refused: no controller commands fresh torque"
-                        );
-                    }
+                    status.fault = FaultRecord::NONE;
+                    status.watchdog = WatchdogState::Disarmed as u8;
+                    status.cycles_without_torque = 0;
+                    resets += 1;
+                    tracing::warn!(
+                        cycle = k,
+                        "reset: fault cleared, brakes in until fresh torque"
+                    );
                 }
             }
         }
@@ -442,7 +443,7 @@ fn run(args: Args) -> Result<()> {
         loggers_dropped: pacer.as_ref().map_or(0, |p| p.dropped),
         watchdog_tripped: trips > 0,
         watchdog_trips: trips,
-        resets_refused,
+        resets,
         wake_latency_us: wake_hist.summary().into(),
         steady_state_allocations,
         counted_cycles,
@@ -450,6 +451,7 @@ fn run(args: Args) -> Result<()> {
         longest_connection_update_us: delta_service::longest_connection_update_us(),
         realtime_degraded: rt.is_degraded(),
         debug_build,
+        fault_cleared: fault.is_fault() && !status.fault.is_fault(),
         fault: fault
             .is_fault()
             .then(|| fault.to_string())

@@ -1,10 +1,11 @@
-//! `deltactl reset`: after a fault, asks the I/O process to release the drives. It does so only
-//! while a controller commands fresh torque (released without one, the arms would fall).
+//! `deltactl reset`: after a fault, asks the I/O process to clear its latch. The drives stay in
+//! the safe state (brakes in, out of operation) until the controller, frozen while the fault was
+//! latched, sees it cleared and commands fresh torque from the pose where the robot stands.
 
 use anyhow::{Result, anyhow, bail};
 use clap::Args;
+use delta_protocol::IoStatus;
 use delta_protocol::services;
-use delta_protocol::{IoStatus, WatchdogState};
 use delta_service::Cell;
 use std::path::Path;
 use std::process::ExitCode;
@@ -50,9 +51,7 @@ pub fn run(config_path: &Path, args: &ResetArgs) -> Result<ExitCode> {
         }
         std::thread::sleep(Duration::from_millis(5));
     };
-    // The torque watchdog (delta-sim-io) or any other latched fault (delta-ethercat-io's bus
-    // and drive faults leave the watchdog armed).
-    let latched = |s: &IoStatus| s.watchdog == WatchdogState::Tripped as u8 || s.fault.is_fault();
+    let latched = |s: &IoStatus| s.latched_fault().is_some();
     if !latched(&before) {
         println!("cell '{}': no latched fault, nothing to reset", cell.name);
         return Ok(ExitCode::SUCCESS);
@@ -71,15 +70,16 @@ pub fn run(config_path: &Path, args: &ResetArgs) -> Result<ExitCode> {
             && !latched(&s)
         {
             println!(
-                "cell '{}': fault cleared at cycle {}, drives released",
+                "cell '{}': fault cleared at cycle {}; the drives are enabled with the \
+                 controller's first torque",
                 cell.name, s.header.cycle
             );
             return Ok(ExitCode::SUCCESS);
         }
         if start.elapsed() > RESET_TIMEOUT {
             bail!(
-                "the I/O process of cell '{}' kept its fault: it releases the drives only while a \
-                 controller commands fresh torque (is delta-controller running? see `deltactl status`)",
+                "the I/O process of cell '{}' kept its fault: an EtherCAT segment that does not \
+                 answer is reset only once it is back (see the I/O log and `deltactl status`)",
                 cell.name
             );
         }

@@ -1,7 +1,8 @@
 //! Fault handling of delta-ethercat-io's cycle policy (`Engine`) against the in-process
 //! emulator: a drive fault ends in the safe state with the drive's error code in the fault
 //! record; an unplugged segment gives a timeout, the safe state, and re-initialisation (mapping
-//! redone) once it is plugged in again; a reset with fresh torque releases the drives.
+//! redone) once it is plugged in again; a reset clears the latch and fresh torque then enables
+//! the drives.
 
 use delta_config::EthercatSection;
 use delta_ecat_sim::Segment;
@@ -135,7 +136,8 @@ fn drive_fault_ends_in_the_safe_state_with_the_drive_error_code() {
             "latched"
         );
 
-        // A reset while fresh torque comes resets the drive fault and re-enables.
+        // A reset clears the latch; the fresh torque that follows resets the drive fault and
+        // re-enables.
         lp.step(true).await;
         assert!(!lp.engine.fault().is_fault());
         lp.enable().await;
@@ -227,7 +229,7 @@ fn unplugged_segment_times_out_to_the_safe_state_and_is_reinitialised_when_plugg
         }
         assert_eq!(lp.engine.fault().fault_code(), Some(FaultCode::BusError));
         lp.step(true).await;
-        assert!(!lp.engine.fault().is_fault(), "reset with fresh torque");
+        assert!(!lp.engine.fault().is_fault(), "reset cleared the latch");
         lp.enable().await;
         assert!(lp.engine.counters.segment_lost == 1);
     });
@@ -274,10 +276,31 @@ fn torque_watchdog_trips_to_zero_torque_and_quick_stop() {
         assert_eq!(lp.engine.status.watchdog, WatchdogState::Tripped as u8);
         assert_eq!(lp.engine.status.drives_enabled, 0);
         assert!(seg.lock().unwrap().plant().brakes_engaged());
-        // A reset without fresh torque is refused.
+        // A reset clears the latch even while no torque comes (a frozen controller waits for
+        // that), but the drives stay out of operation and braked until fresh torque arrives.
         lp.engine.cycle(k, None, true).await;
-        assert_eq!(lp.engine.counters.resets_refused, 1);
-        assert!(lp.engine.fault().is_fault());
+        k += 1;
+        assert!(!lp.engine.fault().is_fault(), "reset cleared the latch");
+        assert_eq!(lp.engine.status.watchdog, WatchdogState::Disarmed as u8);
+        assert_eq!(lp.engine.counters.resets, 1);
+        for _ in 0..100 {
+            lp.engine.cycle(k, None, false).await;
+            k += 1;
+        }
+        assert_eq!(
+            lp.engine.status.watchdog,
+            WatchdogState::Disarmed as u8,
+            "a disarmed watchdog does not trip"
+        );
+        assert_eq!(lp.engine.status.drives_enabled, 0);
+        assert!(seg.lock().unwrap().plant().brakes_engaged());
+        // The controller's first fresh torque arms the watchdog and enables the drives.
+        lp.k = k;
+        lp.last = None;
+        lp.step(false).await;
+        lp.enable().await;
+        assert_eq!(lp.engine.status.watchdog, WatchdogState::Armed as u8);
+        assert!(!seg.lock().unwrap().plant().brakes_engaged());
     });
 }
 
@@ -445,7 +468,7 @@ fn a_frozen_maindevice_trips_the_sm_watchdog_and_the_fault_stays_latched_until_a
         assert_eq!(lp.engine.fault().fault_code(), Some(FaultCode::BusError));
         assert!(seg.lock().unwrap().plant().brakes_engaged());
         lp.step(true).await;
-        assert!(!lp.engine.fault().is_fault(), "reset with fresh torque");
+        assert!(!lp.engine.fault().is_fault(), "reset cleared the latch");
         lp.enable().await;
         assert!(!seg.lock().unwrap().plant().brakes_engaged());
     });
