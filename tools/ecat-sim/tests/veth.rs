@@ -470,16 +470,30 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
     drop(sim);
 
     // A drive fault injected mid-run over the emulator's knobs: the I/O process latches it with
-    // the drive's error code, and deltactl reports it (exit code 2).
+    // the drive's error code and the controller freezes its law. Two seconds later the operator
+    // resets: the controller resumes, its first torque resets the drive's fault and enables the
+    // drives again. deltactl reports the fault (exit code 2) and that a reset cleared it.
     let sim_log = sandbox.out.join("delta-ecat-sim-fault.log");
     let mut sim = start_emulator(&bins, &netns, &config, &sim_log);
     let mut knobs = sim.0.stdin.take().expect("emulator stdin");
+    let fault_sandbox = Sandbox::new("f");
+    let mut reset = Command::new(bins.join("deltactl"));
+    reset
+        .arg("--config")
+        .arg(&config)
+        .arg("reset")
+        .arg("--ipc-root")
+        .arg(&fault_sandbox.root)
+        .arg("--ipc-prefix")
+        .arg(&fault_sandbox.prefix)
+        .env("DELTA_RT_BIN_DIR", &bins);
     let injector = std::thread::spawn(move || {
         std::thread::sleep(Duration::from_secs(3));
         writeln!(knobs, "fault 1 0x7500").expect("knob written");
-        knobs
+        std::thread::sleep(Duration::from_secs(2));
+        let out = reset.output().expect("deltactl reset runs");
+        (knobs, out)
     });
-    let fault_sandbox = Sandbox::new("f");
     let faulted = deltactl_run(
         &bins,
         Some(&netns.main),
@@ -494,9 +508,28 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
             std::fs::read_to_string(&sim_log).unwrap_or_default()
         )
     });
-    let _knobs = injector.join().unwrap();
+    let (_knobs, reset) = injector.join().unwrap();
     println!("faulted: {faulted}");
+    assert!(
+        reset.status.success(),
+        "deltactl reset: {}{}",
+        String::from_utf8_lossy(&reset.stdout),
+        String::from_utf8_lossy(&reset.stderr)
+    );
     assert_drive_fault(&faulted, "on joint 2", "drive error code 0x7500");
+    let io = read_summary(&fault_sandbox, "delta-ethercat-io");
+    assert_eq!(io["fault_cleared"], true, "{io}");
+    assert_eq!(io["resets"], 1, "{io}");
+    let ctrl = read_summary(&fault_sandbox, "delta-controller");
+    assert_eq!(
+        ctrl["freezes"], 1,
+        "frozen once, at the drive fault: {ctrl}"
+    );
+    assert_eq!(
+        ctrl["fault"],
+        serde_json::Value::Null,
+        "no fault of its own (no TorqueLimit against the braked joints): {ctrl}"
+    );
     drop(sim);
 
     // A CoE emergency of drive 2 in OP, queued in its mailbox: polled, reported with its code
@@ -705,6 +738,13 @@ fn wait_for_line(path: &Path, needle: &str) -> String {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
+}
+
+/// The summary `process` wrote into the run's output directory.
+fn read_summary(sandbox: &Sandbox, process: &str) -> serde_json::Value {
+    let path = sandbox.out.join(format!("{process}.json"));
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
 /// The run's report has a `DriveFault` of the I/O process on `joint` with `code`.
