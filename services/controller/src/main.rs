@@ -22,8 +22,8 @@ use delta_protocol::{
 use delta_robot::{DeltaModel, PlantState};
 use delta_rt_support::{CycleStats, Histogram, HistogramRecord, monotonic_ns, shutdown};
 use delta_service::{
-    Cell, CommonArgs, LatencyUs, connect_new_subscribers, publish, realtime_config, wait_event,
-    write_summary,
+    AllocationWindow, Cell, CommonArgs, LatencyUs, connect_new_subscribers, publish,
+    realtime_config, wait_event, write_summary,
 };
 use serde::Serialize;
 use std::io::Write;
@@ -33,9 +33,6 @@ use std::time::Duration;
 #[global_allocator]
 static ALLOCATOR: CountingAllocator = CountingAllocator;
 
-/// Cycles after the first state before allocations are counted: the first sends and receives
-/// connect to their peers, which allocates inside iceoryx2.
-const WARM_UP_CYCLES: u64 = 1000;
 /// While a lockstep controller waits for setpoints it re-publishes its status this often.
 const STATUS_REPUBLISH: Duration = Duration::from_millis(50);
 
@@ -398,7 +395,7 @@ fn run(args: Args) -> Result<()> {
     let mut fault = FaultRecord::NONE;
     let mut verdict = PlannerVerdict::NoPlanner;
     let mut planner_epoch: u64 = 0;
-    let mut counting_from: Option<(u64, u64)> = None;
+    let mut allocations = AllocationWindow::new();
     let mut stop_reason: Option<String> = None;
 
     'cycles: loop {
@@ -732,7 +729,7 @@ fn run(args: Args) -> Result<()> {
         } else {
             stats.record(wake_latency, compute, 0);
         }
-        if counting_from.is_some() {
+        if allocations.is_open() {
             steady_wake.record(wake_latency);
             steady_compute.record(compute);
             steady_state_to_torque.record(state_to_torque_ns);
@@ -806,16 +803,9 @@ fn run(args: Args) -> Result<()> {
         connect_new_subscribers(&status_pub);
 
         // Count allocations on this thread once the peers are connected.
-        if cycles == WARM_UP_CYCLES {
-            counting_from = Some((delta_alloc_counter::allocations(), cycles));
-            delta_alloc_counter::set_counting(true);
-        }
+        allocations.after_cycle(cycles);
     }
-    delta_alloc_counter::set_counting(false);
-    let (steady_state_allocations, counted_cycles) = match counting_from {
-        Some((before, at)) => (delta_alloc_counter::allocations() - before, cycles - at),
-        None => (0, 0),
-    };
+    let (steady_state_allocations, counted_cycles) = allocations.close(cycles);
     if let Some(reason) = &stop_reason {
         tracing::warn!("{reason}");
     }
@@ -858,7 +848,7 @@ fn run(args: Args) -> Result<()> {
             .then(|| fault.to_string())
             .or(stop_reason.clone()),
         steady_state_histograms: SteadyStateHistograms {
-            warm_up_cycles: WARM_UP_CYCLES,
+            warm_up_cycles: delta_service::WARM_UP_CYCLES,
             wake_latency: steady_wake.to_record(),
             compute: steady_compute.to_record(),
             state_to_torque: steady_state_to_torque.to_record(),

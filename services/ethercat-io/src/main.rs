@@ -32,8 +32,6 @@ static ALLOCATOR: CountingAllocator = CountingAllocator;
 /// The PDU frames of the MainDevice (split once).
 static PDU_STORAGE: Storage = Storage::new();
 
-/// Cycles before allocations are counted (peers connect inside the first sends and receives).
-const WARM_UP_CYCLES: u64 = 1000;
 /// How long to wait for a controller before the first cycle.
 const STARTUP_TIMEOUT: Duration = Duration::from_secs(30);
 
@@ -269,11 +267,11 @@ fn run(args: Args) -> Result<()> {
         .context("real-time setup of the I/O thread ([io] in the config)")?;
     let mut timer = PeriodicTimer::new(Duration::from_secs_f64(period_s), None)?;
     let mut wake_hist = Histogram::new();
-    let mut steady = ClockSteadyState::new(WARM_UP_CYCLES);
+    let mut steady = ClockSteadyState::new(delta_service::WARM_UP_CYCLES);
     let mut exchange_hist = Histogram::new();
     let mut rejected_torques: u64 = 0;
     let mut cycles_without_state: u64 = 0;
-    let mut counting_from: Option<(u64, u64)> = None;
+    let mut allocations = delta_service::AllocationWindow::new();
     let mut k: u64 = 0;
 
     while total_cycles == 0 || k < total_cycles {
@@ -334,17 +332,11 @@ fn run(args: Args) -> Result<()> {
         // In the slack too: a drive's emergency latches a fault seen from the next cycle on.
         block_on(engine.poll_mailbox(k));
         k += 1;
-        if k == WARM_UP_CYCLES {
-            counting_from = Some((delta_alloc_counter::allocations(), k));
+        if allocations.after_cycle(k) {
             steady.start();
-            delta_alloc_counter::set_counting(true);
         }
     }
-    delta_alloc_counter::set_counting(false);
-    let (steady_state_allocations, counted_cycles) = match counting_from {
-        Some((before, at)) => (delta_alloc_counter::allocations() - before, k - at),
-        None => (0, 0),
-    };
+    let (steady_state_allocations, counted_cycles) = allocations.close(k);
     // Dropping the notifier tells the controller the clock stopped.
     drop(state_ready);
     // Leave the drives out of operation.

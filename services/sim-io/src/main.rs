@@ -31,8 +31,6 @@ use std::time::{Duration, Instant};
 #[global_allocator]
 static ALLOCATOR: CountingAllocator = CountingAllocator;
 
-/// Cycles before allocations are counted (peers connect inside the first sends and receives).
-const WARM_UP_CYCLES: u64 = 1000;
 /// How long to wait for a controller before the first cycle.
 const STARTUP_TIMEOUT: Duration = Duration::from_secs(30);
 
@@ -270,7 +268,7 @@ fn run(args: Args) -> Result<()> {
     let period = Duration::from_secs_f64(period_s);
     let mut timer = PeriodicTimer::new(period, None)?;
     let mut wake_hist = Histogram::new();
-    let mut steady = ClockSteadyState::new(WARM_UP_CYCLES);
+    let mut steady = ClockSteadyState::new(delta_service::WARM_UP_CYCLES);
     let mut status = IoStatus::new(
         Header::new(0, monotonic_ns(), epoch),
         BackendKind::Simulation,
@@ -288,7 +286,7 @@ fn run(args: Args) -> Result<()> {
     let mut rejected_torques: u64 = 0;
     let mut fault = FaultRecord::NONE;
     let mut stop_reason: Option<String> = None;
-    let mut counting_from: Option<(u64, u64)> = None;
+    let mut allocations = delta_service::AllocationWindow::new();
     let mut k: u64 = 0;
 
     while total_cycles == 0 || k < total_cycles {
@@ -419,17 +417,11 @@ fn run(args: Args) -> Result<()> {
         connect_new_subscribers(&state_pub);
         connect_new_subscribers(&status_pub);
         k += 1;
-        if k == WARM_UP_CYCLES {
-            counting_from = Some((delta_alloc_counter::allocations(), k));
+        if allocations.after_cycle(k) {
             steady.start();
-            delta_alloc_counter::set_counting(true);
         }
     }
-    delta_alloc_counter::set_counting(false);
-    let (steady_state_allocations, counted_cycles) = match counting_from {
-        Some((before, at)) => (delta_alloc_counter::allocations() - before, k - at),
-        None => (0, 0),
-    };
+    let (steady_state_allocations, counted_cycles) = allocations.close(k);
     // Dropping the notifier tells the controller the clock stopped (IO_STOPPED).
     drop(state_ready);
     let summary = Summary {

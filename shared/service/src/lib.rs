@@ -2,6 +2,9 @@
 //! with its overrides, the iceoryx2 configuration and node, orderly shutdown on SIGINT/SIGTERM,
 //! and the JSON summary a process writes when it ends.
 
+pub mod steady;
+pub use steady::{AllocationWindow, WARM_UP_CYCLES};
+
 use clap::Args;
 use delta_config::{CellConfig, ConfigError, RealtimePlacement, RealtimeRequirement};
 use delta_protocol::services::{IpcNode, NodeError, create_node};
