@@ -4,6 +4,7 @@ mod args;
 mod cell;
 mod doctor;
 mod export;
+mod figure;
 mod install;
 mod jobrun;
 mod model;

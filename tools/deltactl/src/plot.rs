@@ -18,19 +18,15 @@
 //! reported. Long signals are reduced to a min/max envelope per horizontal pixel bucket, which
 //! keeps every extreme.
 
+use crate::figure::{self, Area, FONT, JOINT_COLORS, Line, PanelStyle, register_font};
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
-use plotters::coord::Shift;
 use plotters::prelude::*;
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::OnceLock;
-
-const FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
-const FONT: &str = "sans-serif";
 
 /// Size of every figure [px].
 pub const FIGURE_SIZE: (u32, u32) = (1600, 1200);
@@ -369,80 +365,33 @@ impl Clock {
     }
 }
 
-fn register_font() -> Result<()> {
-    static REGISTERED: OnceLock<bool> = OnceLock::new();
-    let ok = *REGISTERED.get_or_init(|| {
-        plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES).is_ok()
-    });
-    if ok {
-        Ok(())
-    } else {
-        Err(anyhow!(
-            "the font compiled in from assets/DejaVuSans.ttf is not a valid TrueType font"
-        ))
-    }
-}
-
-const JOINT_COLORS: [RGBColor; 3] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(148, 103, 189),
-];
 const REFERENCE: RGBColor = RGBColor(120, 120, 120);
 const ESTIMATE: RGBColor = RGBColor(214, 39, 40);
-type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+/// The panels of every figure.
+const PANEL: PanelStyle = PanelStyle {
+    caption: 18,
+    margin: 8,
+    margin_right: 16,
+    x_label_area: 40,
+    y_label_area: 80,
+    tick_label: 13,
+    axis_desc: 14,
+    legend_label: 13,
+    legend_margin: 10,
+};
 
-/// One polyline of a panel.
-struct Line {
-    label: String,
-    color: RGBColor,
-    points: Vec<(f64, f64)>,
-    /// Stroke width [px].
-    width: u32,
-}
-
-/// The points (x, y) sorted by x, reduced to the first minimum and maximum of each of `buckets`
-/// equal slices when there are more than 2·`buckets` of them; non-finite values are dropped.
+/// The points (x, y) sorted by x, reduced to their [`figure::envelope`] over `buckets`;
+/// non-finite values are dropped.
 fn envelope(mut points: Vec<(f64, f64)>, buckets: usize) -> Vec<(f64, f64)> {
     points.retain(|(x, y)| x.is_finite() && y.is_finite());
     points.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let n = points.len();
-    if n <= 2 * buckets.max(1) {
-        return points;
-    }
-    let mut out = Vec::with_capacity(2 * buckets);
-    for b in 0..buckets {
-        let slice = &points[b * n / buckets..(b + 1) * n / buckets];
-        if slice.is_empty() {
-            continue;
-        }
-        let (mut lo, mut hi) = (0, 0);
-        for (i, p) in slice.iter().enumerate() {
-            if p.1 < slice[lo].1 {
-                lo = i;
-            }
-            if p.1 > slice[hi].1 {
-                hi = i;
-            }
-        }
-        let (a, b) = if lo <= hi { (lo, hi) } else { (hi, lo) };
-        out.push(slice[a]);
-        if b != a {
-            out.push(slice[b]);
-        }
-    }
-    out
+    figure::envelope(0..points.len(), buckets, |i| points[i])
 }
 
 fn range_of(values: impl Iterator<Item = f64>) -> Range<f64> {
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for v in values.filter(|v| v.is_finite()) {
-        lo = lo.min(v);
-        hi = hi.max(v);
-    }
-    if !lo.is_finite() {
+    let Some((lo, hi)) = figure::finite_bounds(values) else {
         return -1.0..1.0;
-    }
+    };
     let span = hi - lo;
     let pad = if span > 0.0 {
         0.05 * span
@@ -494,50 +443,31 @@ fn panel(area: &Area, caption: &str, x_desc: &str, y_desc: &str, lines: &[Line])
     let x = range_of(lines.iter().flat_map(|l| l.points.iter().map(|p| p.0)));
     let y = range_of(lines.iter().flat_map(|l| l.points.iter().map(|p| p.1)));
     let (x_fmt, y_fmt) = (ticker(&x), ticker(&y));
-    let mut chart = ChartBuilder::on(area)
-        .caption(caption, (FONT, 18))
-        .margin(8)
-        .margin_right(16)
-        .x_label_area_size(40)
-        .y_label_area_size(80)
-        .build_cartesian_2d(x, y)?;
-    chart
-        .configure_mesh()
+    let mut chart = PANEL.chart(area, caption).build_cartesian_2d(x, y)?;
+    PANEL
+        .mesh(&mut chart.configure_mesh())
         .x_desc(x_desc)
         .y_desc(y_desc)
         .x_label_formatter(&x_fmt)
         .y_label_formatter(&y_fmt)
         .x_labels(8)
         .y_labels(6)
-        .label_style((FONT, 13))
-        .axis_desc_style((FONT, 14))
-        .light_line_style(RGBColor(238, 238, 238))
-        .bold_line_style(RGBColor(215, 215, 215))
         .draw()?;
     for line in &lines {
         let color = line.color;
         let style = color.stroke_width(line.width);
-        chart
-            .draw_series(LineSeries::new(line.points.iter().copied(), style))?
-            .label(line.label.as_str())
-            .legend(move |(x, y)| {
+        let series = chart.draw_series(LineSeries::new(line.points.iter().copied(), style))?;
+        if let Some(label) = &line.label {
+            series.label(label.as_str()).legend(move |(x, y)| {
                 PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3))
             });
+        }
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(160, 160, 160))
-        .label_font((FONT, 13))
-        .draw()?;
-    Ok(())
+    PANEL.legend(&mut chart, SeriesLabelPosition::UpperRight)
 }
 
 fn root<'a>(file: &'a Path, title: &str, what: &str) -> Result<Area<'a>> {
-    let root = BitMapBackend::new(file, FIGURE_SIZE).into_drawing_area();
-    root.fill(&WHITE)?;
-    Ok(root
+    Ok(figure::blank(file, FIGURE_SIZE)?
         .margin(8, 4, 4, 4)
         .titled(&format!("{what} — {title}"), (FONT, 22))?)
 }
@@ -563,18 +493,8 @@ fn joints(file: &Path, title: &str, log: &Log, clock: &Clock) -> Result<()> {
             clock.x_desc,
             "angle [rad]",
             &[
-                Line {
-                    label: "q_d (reference)".into(),
-                    color: REFERENCE,
-                    width: 3,
-                    points: q_d,
-                },
-                Line {
-                    label: "q (measured)".into(),
-                    color: JOINT_COLORS[j],
-                    width: 1,
-                    points: q,
-                },
+                Line::new(REFERENCE, 3, q_d).labelled("q_d (reference)"),
+                Line::new(JOINT_COLORS[j], 1, q).labelled("q (measured)"),
             ],
         )?;
         let e: Vec<(f64, f64)> = log
@@ -588,12 +508,7 @@ fn joints(file: &Path, title: &str, log: &Log, clock: &Clock) -> Result<()> {
             &format!("joint {}: error e = q_d − q", j + 1),
             clock.x_desc,
             "error [rad]",
-            &[Line {
-                label: format!("e{}", j + 1),
-                color: JOINT_COLORS[j],
-                width: 1,
-                points: e,
-            }],
+            &[Line::new(JOINT_COLORS[j], 1, e).labelled(format!("e{}", j + 1))],
         )?;
     }
     root.present()?;
@@ -614,12 +529,7 @@ fn torque(file: &Path, title: &str, log: &Log, clock: &Clock) -> Result<()> {
             &format!("joint {}: torque τ", j + 1),
             clock.x_desc,
             "torque [N m]",
-            &[Line {
-                label: format!("τ{}", j + 1),
-                color: JOINT_COLORS[j],
-                width: 1,
-                points: tau,
-            }],
+            &[Line::new(JOINT_COLORS[j], 1, tau).labelled(format!("τ{}", j + 1))],
         )?;
     }
     root.present()?;
@@ -630,15 +540,16 @@ fn sliding(file: &Path, title: &str, log: &Log, clock: &Clock) -> Result<()> {
     let root = root(file, title, "Sliding variable and adaptive estimates")?;
     let (top, bottom) = root.split_vertically(FIGURE_SIZE.1 * 3 / 5);
     let s: Vec<Line> = (0..3)
-        .map(|j| Line {
-            label: format!("s{}", j + 1),
-            color: JOINT_COLORS[j],
-            width: 1,
-            points: log
-                .status
-                .iter()
-                .map(|r| (clock.t(r.cycle, r.stamp_ns), r.sliding[j]))
-                .collect(),
+        .map(|j| {
+            Line::new(
+                JOINT_COLORS[j],
+                1,
+                log.status
+                    .iter()
+                    .map(|r| (clock.t(r.cycle, r.stamp_ns), r.sliding[j]))
+                    .collect(),
+            )
+            .labelled(format!("s{}", j + 1))
         })
         .collect();
     panel(
@@ -662,16 +573,15 @@ fn sliding(file: &Path, title: &str, log: &Log, clock: &Clock) -> Result<()> {
             &format!("adaptive estimate {name} (ABF-NTSMC; zero otherwise)"),
             clock.x_desc,
             unit,
-            &[Line {
-                label: name.into(),
-                color: ESTIMATE,
-                width: 1,
-                points: log
-                    .status
+            &[Line::new(
+                ESTIMATE,
+                1,
+                log.status
                     .iter()
                     .map(|r| (clock.t(r.cycle, r.stamp_ns), get(r)))
                     .collect(),
-            }],
+            )
+            .labelled(name)],
         )?;
     }
     root.present()?;
@@ -727,24 +637,16 @@ fn histogram_panel(area: &Area, caption: &str, x_desc: &str, values: &[f64]) -> 
         tick(&quantile(values, 1.0)),
         values.len()
     );
-    let mut chart = ChartBuilder::on(area)
-        .caption(caption, (FONT, 18))
-        .margin(8)
-        .margin_right(16)
-        .x_label_area_size(40)
-        .y_label_area_size(80)
+    let mut chart = PANEL
+        .chart(area, &caption)
         .build_cartesian_2d(x, (0.5f64..(top as f64) * 2.0).log_scale())?;
-    chart
-        .configure_mesh()
+    PANEL
+        .mesh(&mut chart.configure_mesh())
         .x_desc(x_desc)
         .y_desc("cycles (log)")
         .x_label_formatter(&tick)
         .y_label_formatter(&|v| format!("{v:.0}"))
         .x_labels(10)
-        .label_style((FONT, 13))
-        .axis_desc_style((FONT, 14))
-        .light_line_style(RGBColor(238, 238, 238))
-        .bold_line_style(RGBColor(215, 215, 215))
         .draw()?;
     chart.draw_series(
         bins.iter()

@@ -1,6 +1,5 @@
-//! PNG figures in the spirit of the paper's, drawn with plotters' bitmap backend. Text uses the
-//! DejaVu Sans font compiled into the binary (`assets/DejaVuSans.ttf`), so a machine without any
-//! system font renders the same figures.
+//! PNG figures in the spirit of the paper's, drawn with plotters' bitmap backend and the font,
+//! colours and helpers of [`crate::figure`].
 //!
 //! Per (scenario, path, profile) combination:
 //!
@@ -19,20 +18,18 @@
 
 use super::table::sig;
 use super::{Run, Session};
-use anyhow::{Result, anyhow};
+use crate::figure::{
+    self, Area, FONT, JOINT_COLORS, Line, PanelStyle, envelope, finite_bounds, register_font,
+};
+use anyhow::Result;
 use delta_control::ControllerKind;
 use delta_robot::{DeltaKinematics, Vector3};
 use delta_sim::CycleRecord;
 use delta_sim::metrics::CARTESIAN_STRIDE;
 use delta_trajectory::Trajectory;
-use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::ops::Range;
 use std::path::PathBuf;
-use std::sync::OnceLock;
-
-const FONT_BYTES: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
-const FONT: &str = "sans-serif";
 
 /// What a figure needs of one run, kept in memory while the runs go on.
 #[derive(Debug, Default)]
@@ -134,20 +131,6 @@ pub fn tasks(ctx: &Session) -> Vec<FigureTask> {
     tasks
 }
 
-fn register_font() -> Result<()> {
-    static REGISTERED: OnceLock<bool> = OnceLock::new();
-    let ok = *REGISTERED.get_or_init(|| {
-        plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES).is_ok()
-    });
-    if ok {
-        Ok(())
-    } else {
-        Err(anyhow!(
-            "the font compiled in from assets/DejaVuSans.ttf is not a valid TrueType font"
-        ))
-    }
-}
-
 /// Renders one figure; returns its path relative to the output directory.
 pub fn render(ctx: &Session, runs: &[Run], task: &FigureTask) -> Result<PathBuf> {
     register_font()?;
@@ -174,41 +157,32 @@ pub fn controller_color(kind: ControllerKind) -> RGBColor {
     }
 }
 
-const JOINT_COLORS: [RGBColor; 3] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(148, 103, 189),
-];
 const REFERENCE: RGBColor = RGBColor(150, 150, 150);
 const INVERSE_DYNAMICS: RGBColor = RGBColor(40, 40, 40);
-const GRID_LIGHT: RGBColor = RGBColor(238, 238, 238);
-const GRID_BOLD: RGBColor = RGBColor(215, 215, 215);
-
-type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
-
-/// One polyline of a panel.
-struct Line {
-    label: Option<String>,
-    color: RGBColor,
-    width: u32,
-    points: Vec<(f64, f64)>,
-}
-
-impl Line {
-    fn new(color: RGBColor, width: u32, points: Vec<(f64, f64)>) -> Line {
-        Line {
-            label: None,
-            color,
-            width,
-            points,
-        }
-    }
-
-    fn labelled(mut self, label: impl Into<String>) -> Line {
-        self.label = Some(label.into());
-        self
-    }
-}
+/// The panels of the per-combination figures.
+const PANEL: PanelStyle = PanelStyle {
+    caption: 19,
+    margin: 8,
+    margin_right: 18,
+    x_label_area: 44,
+    y_label_area: 86,
+    tick_label: 14,
+    axis_desc: 16,
+    legend_label: 14,
+    legend_margin: 8,
+};
+/// The summary's one panel: no caption, and its legend beside the plot in image coordinates.
+const SUMMARY_PANEL: PanelStyle = PanelStyle {
+    caption: 0,
+    margin: 12,
+    margin_right: 220,
+    x_label_area: 70,
+    y_label_area: 96,
+    tick_label: 15,
+    axis_desc: 17,
+    legend_label: 17,
+    legend_margin: 0,
+};
 
 /// Axes of a panel; `y: None` fits the data.
 struct Axes {
@@ -232,27 +206,19 @@ fn panel(area: &Area, axes: &Axes, lines: &[Line]) -> Result<()> {
         let r = data_range(lines, &axes.x);
         (r.start)..(r.end + axes.headroom * (r.end - r.start))
     });
-    let mut chart = ChartBuilder::on(area)
-        .caption(&axes.caption, (FONT, 19))
-        .margin(8)
-        .margin_right(18)
-        .x_label_area_size(44)
-        .y_label_area_size(86)
+    let mut chart = PANEL
+        .chart(area, &axes.caption)
         .build_cartesian_2d(axes.x.clone(), y.clone())?;
     let x_fmt = tick_formatter(&axes.x);
     let y_fmt = tick_formatter(&y);
-    chart
-        .configure_mesh()
+    PANEL
+        .mesh(&mut chart.configure_mesh())
         .x_desc(axes.x_desc.as_str())
         .y_desc(axes.y_desc.as_str())
         .x_label_formatter(&x_fmt)
         .y_label_formatter(&y_fmt)
         .x_labels(8)
         .y_labels(7)
-        .label_style((FONT, 14))
-        .axis_desc_style((FONT, 16))
-        .light_line_style(GRID_LIGHT)
-        .bold_line_style(GRID_BOLD)
         .draw()?;
     let (xr, yr) = (axes.x.clone(), y);
     let (w_px, h_px) = chart.plotting_area().dim_in_pixel();
@@ -303,14 +269,7 @@ fn panel(area: &Area, axes: &Axes, lines: &[Line]) -> Result<()> {
         }
     }
     if let Some(position) = axes.legend.clone() {
-        chart
-            .configure_series_labels()
-            .position(position)
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(160, 160, 160))
-            .label_font((FONT, 14))
-            .margin(8)
-            .draw()?;
+        PANEL.legend(&mut chart, position)?;
     }
     Ok(())
 }
@@ -338,18 +297,14 @@ fn thin(points: Vec<(f64, f64)>, ux: f64, uy: f64) -> Vec<(f64, f64)> {
 
 /// The y range of the points whose x lies in `x`, padded by 6 %; never empty.
 fn data_range(lines: &[Line], x: &Range<f64>) -> Range<f64> {
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for line in lines {
-        for &(px, py) in &line.points {
-            if px >= x.start && px <= x.end && py.is_finite() {
-                lo = lo.min(py);
-                hi = hi.max(py);
-            }
-        }
-    }
-    if !lo.is_finite() {
+    let inside = lines
+        .iter()
+        .flat_map(|l| l.points.iter())
+        .filter(|p| p.0 >= x.start && p.0 <= x.end)
+        .map(|p| p.1);
+    let Some((lo, hi)) = finite_bounds(inside) else {
         return -1.0..1.0;
-    }
+    };
     let span = hi - lo;
     let pad = if span > 0.0 {
         0.06 * span
@@ -464,52 +419,6 @@ fn clip_segment(
     Some((at(t0), at(t1)))
 }
 
-/// The points (t_i, y(i)) for i in `range`, reduced to the first minimum and maximum of each of
-/// `buckets` equal slices (in time order) when there are more than 2·`buckets` of them.
-fn envelope(
-    t: &[f64],
-    range: Range<usize>,
-    buckets: usize,
-    y: impl Fn(usize) -> f64,
-) -> Vec<(f64, f64)> {
-    let n = range.len();
-    if n <= 2 * buckets.max(1) {
-        return range.map(|i| (t[i], y(i))).collect();
-    }
-    let mut out = Vec::with_capacity(2 * buckets);
-    for b in 0..buckets {
-        let lo = range.start + b * n / buckets;
-        let hi = range.start + (b + 1) * n / buckets;
-        let (mut imin, mut imax) = (lo, lo);
-        let (mut vmin, mut vmax) = (y(lo), y(lo));
-        for i in lo + 1..hi {
-            let v = y(i);
-            if v < vmin || vmin.is_nan() {
-                (imin, vmin) = (i, v);
-            }
-            if v > vmax || vmax.is_nan() {
-                (imax, vmax) = (i, v);
-            }
-        }
-        let (first, second) = if imin <= imax {
-            ((imin, vmin), (imax, vmax))
-        } else {
-            ((imax, vmax), (imin, vmin))
-        };
-        out.push((t[first.0], first.1));
-        if second.0 != first.0 {
-            out.push((t[second.0], second.1));
-        }
-    }
-    out
-}
-
-fn root_area(file: &std::path::Path, size: (u32, u32)) -> Result<Area<'_>> {
-    let root = BitMapBackend::new(file, size).into_drawing_area();
-    root.fill(&WHITE)?;
-    Ok(root)
-}
-
 fn time_axis(ctx: &Session) -> Range<f64> {
     0.0..ctx.duration_s
 }
@@ -518,7 +427,7 @@ fn time_axis(ctx: &Session) -> Range<f64> {
 
 fn joints(ctx: &Session, c: usize, runs: &[&Run], file: &std::path::Path) -> Result<()> {
     let combo = &ctx.combos[c];
-    let root = root_area(file, (1800, 1750))?;
+    let root = figure::blank(file, (1800, 1750))?;
     let root = root.margin(10, 4, 4, 4).titled(
         &format!(
             "Joint tracking and error, {} (cf. paper Figs. 3 and 7)",
@@ -535,7 +444,7 @@ fn joints(ctx: &Session, c: usize, runs: &[&Run], file: &std::path::Path) -> Res
                 Line::new(
                     REFERENCE,
                     6,
-                    envelope(&s.t, 0..s.t.len(), 900, |i| s.q_d[i][j]),
+                    envelope(0..s.t.len(), 900, |i| (s.t[i], s.q_d[i][j])),
                 )
                 .labelled("reference q_d"),
             );
@@ -546,7 +455,7 @@ fn joints(ctx: &Session, c: usize, runs: &[&Run], file: &std::path::Path) -> Res
                 Line::new(
                     controller_color(run.controller),
                     2,
-                    envelope(&s.t, 0..s.t.len(), 900, |i| s.q[i][j]),
+                    envelope(0..s.t.len(), 900, |i| (s.t[i], s.q[i][j])),
                 )
                 .labelled(run.controller.display_name()),
             );
@@ -574,7 +483,7 @@ fn joints(ctx: &Session, c: usize, runs: &[&Run], file: &std::path::Path) -> Res
             let line = Line::new(
                 controller_color(run.controller),
                 2,
-                envelope(&s.t, 0..s.t.len(), 900, |i| s.q[i][j] - s.q_d[i][j]),
+                envelope(0..s.t.len(), 900, |i| (s.t[i], s.q[i][j] - s.q_d[i][j])),
             );
             panel(
                 &rows[3 * (r + 1) + j],
@@ -617,7 +526,7 @@ pub fn torque_window(duration_s: f64) -> Range<f64> {
 
 fn torque(ctx: &Session, c: usize, runs: &[&Run], file: &std::path::Path) -> Result<()> {
     let combo = &ctx.combos[c];
-    let root = root_area(file, (1800, 1600))?;
+    let root = figure::blank(file, (1800, 1600))?;
     let root = root.margin(10, 4, 4, 4).titled(
         &format!(
             "Applied joint torque, {} (cf. paper Figs. 4 and 8)",
@@ -647,7 +556,7 @@ fn torque(ctx: &Session, c: usize, runs: &[&Run], file: &std::path::Path) -> Res
                 let l = Line::new(
                     INVERSE_DYNAMICS,
                     1,
-                    envelope(&s.t, range.clone(), buckets, |i| s.tau_id[i][j]),
+                    envelope(range.clone(), buckets, |i| (s.t[i], s.tau_id[i][j])),
                 );
                 lines.push(if labels && j == 0 {
                     l.labelled("τ_id (inverse dynamics)")
@@ -659,7 +568,7 @@ fn torque(ctx: &Session, c: usize, runs: &[&Run], file: &std::path::Path) -> Res
                 let l = Line::new(
                     *color,
                     2,
-                    envelope(&s.t, range.clone(), buckets, |i| s.tau[i][j]),
+                    envelope(range.clone(), buckets, |i| (s.t[i], s.tau[i][j])),
                 );
                 lines.push(if labels {
                     l.labelled(format!("τ{} joint {}", j + 1, j + 1))
@@ -793,7 +702,7 @@ fn cartesian(ctx: &Session, c: usize, runs: &[&Run], file: &std::path::Path) -> 
     let combo = &ctx.combos[c];
     let v = view(&combo.trajectory, ctx.duration_s);
     let (size_w, size_h) = (1950u32, 760u32);
-    let root = root_area(file, (size_w, size_h))?;
+    let root = figure::blank(file, (size_w, size_h))?;
     let root = root.margin(10, 4, 4, 4).titled(
         &format!(
             "Platform path, {} (cf. paper Fig. 6); positions in mm",
@@ -945,7 +854,7 @@ fn cartesian(ctx: &Session, c: usize, runs: &[&Run], file: &std::path::Path) -> 
 fn summary(ctx: &Session, runs: &[Run], file: &std::path::Path) -> Result<()> {
     let groups = ctx.combos.len().max(1);
     let width = (360 + 300 * groups as u32).min(4000);
-    let root0 = root_area(file, (width, 720))?;
+    let root0 = figure::blank(file, (width, 720))?;
     let root = root0.margin(10, 4, 4, 4).titled(
         &format!(
             "Mean RMS joint tracking error of every run ({} s per run)",
@@ -969,22 +878,15 @@ fn summary(ctx: &Session, runs: &[Run], file: &std::path::Path) -> Result<()> {
     } else {
         (1e-9, 1.0)
     };
-    let mut chart = ChartBuilder::on(&root)
-        .margin(12)
-        .margin_right(220)
-        .x_label_area_size(70)
-        .y_label_area_size(96)
+    let mut chart = SUMMARY_PANEL
+        .frame(&root)
         .build_cartesian_2d(0.0..groups as f64, (lo..hi).log_scale())?;
-    chart
-        .configure_mesh()
+    SUMMARY_PANEL
+        .mesh(&mut chart.configure_mesh())
         .disable_x_mesh()
         .x_labels(0)
         .y_desc("mean over joints of RMS e_i [rad] (log scale)")
         .y_label_formatter(&|v| format!("{v:.0e}"))
-        .label_style((FONT, 15))
-        .axis_desc_style((FONT, 17))
-        .light_line_style(GRID_LIGHT)
-        .bold_line_style(GRID_BOLD)
         .draw()?;
     let anchor = |h, v| plotters::style::text_anchor::Pos::new(h, v);
     use plotters::style::text_anchor::{HPos, VPos};
@@ -1049,19 +951,6 @@ mod tests {
     use super::*;
 
     #[test]
-    fn envelope_keeps_the_extremes_in_time_order() {
-        let t: Vec<f64> = (0..1000).map(f64::from).collect();
-        let y = |i: usize| if i.is_multiple_of(2) { 1.0 } else { -1.0 } * i as f64;
-        let e = envelope(&t, 0..1000, 10, y);
-        assert_eq!(e.len(), 20);
-        assert!(e.windows(2).all(|w| w[0].0 < w[1].0));
-        assert_eq!(e.iter().map(|p| p.1).fold(f64::MIN, f64::max), 998.0);
-        assert_eq!(e.iter().map(|p| p.1).fold(f64::MAX, f64::min), -999.0);
-        // Short input comes back as it is.
-        assert_eq!(envelope(&t, 5..9, 10, y).len(), 4);
-    }
-
-    #[test]
     fn clipping_cuts_at_the_border() {
         let pieces = clip_polyline(
             &[(-1.0, 0.5), (0.5, 0.5), (0.5, 2.0), (0.8, 0.2)],
@@ -1087,10 +976,5 @@ mod tests {
         assert!((w.start - 5.25).abs() < 1e-12 && (w.end - 5.3).abs() < 1e-12);
         let w = torque_window(0.02);
         assert!(w.start == 0.0 && w.end == 0.02);
-    }
-
-    #[test]
-    fn the_font_loads() {
-        register_font().unwrap();
     }
 }
