@@ -170,17 +170,9 @@ pub fn kernel(view: &SystemView) -> Check {
             EXPECTED,
         );
     };
-    let model = if rt_flag || version.contains("PREEMPT_RT") || version.contains("PREEMPT RT") {
-        "PREEMPT_RT"
-    } else if version.contains("PREEMPT_DYNAMIC") {
-        "PREEMPT_DYNAMIC"
-    } else if version.contains("PREEMPT") {
-        "PREEMPT (low-latency desktop)"
-    } else {
-        "no forced preemption (server)"
-    };
+    let model = preemption_model(rt_flag, &version);
     let measured = format!("{release}, {model}");
-    if model == "PREEMPT_RT" {
+    if model == PREEMPT_RT {
         return Check::ok(NAME, measured, EXPECTED);
     }
     let preempt = view
@@ -199,6 +191,23 @@ pub fn kernel(view: &SystemView) -> Check {
         "boot a PREEMPT_RT kernel (Debian: `apt install linux-image-rt-amd64`, or -rt-arm64) and \
          reboot into it; a stock kernel's worst-case wake-up latency is in the hundreds of µs to ms",
     )
+}
+
+/// The name [`preemption_model`] gives a PREEMPT_RT kernel.
+pub const PREEMPT_RT: &str = "PREEMPT_RT";
+
+/// The kernel's preemption model, from whether `/sys/kernel/realtime` is 1 and the version
+/// string (`/proc/sys/kernel/version`, `uname -v`).
+pub fn preemption_model(realtime_flag: bool, version: &str) -> &'static str {
+    if realtime_flag || version.contains("PREEMPT_RT") || version.contains("PREEMPT RT") {
+        PREEMPT_RT
+    } else if version.contains("PREEMPT_DYNAMIC") {
+        "PREEMPT_DYNAMIC"
+    } else if version.contains("PREEMPT") {
+        "PREEMPT (low-latency desktop)"
+    } else {
+        "no forced preemption (server)"
+    }
 }
 
 // --- real-time rights -----------------------------------------------------------------------
@@ -1072,4 +1081,28 @@ pub fn running_process(view: &SystemView, name: &str) -> Option<u32> {
             view.read(format!("/proc/{pid}/comm"))
                 .is_ok_and(|c| c.as_bytes() == comm)
         })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_preemption_model_comes_from_the_flag_or_the_version() {
+        assert_eq!(preemption_model(true, "#1 SMP PREEMPT_DYNAMIC"), PREEMPT_RT);
+        assert_eq!(preemption_model(false, "#1 SMP PREEMPT_RT Thu"), PREEMPT_RT);
+        assert_eq!(preemption_model(false, "#1 SMP PREEMPT RT"), PREEMPT_RT);
+        assert_eq!(
+            preemption_model(false, "#1 SMP PREEMPT_DYNAMIC @0"),
+            "PREEMPT_DYNAMIC"
+        );
+        assert_eq!(
+            preemption_model(false, "#1 SMP PREEMPT"),
+            "PREEMPT (low-latency desktop)"
+        );
+        assert_eq!(
+            preemption_model(false, "#1 SMP"),
+            "no forced preemption (server)"
+        );
+    }
 }

@@ -10,11 +10,12 @@
 //! period left): max ≤ Ts/10 ok, max ≤ Ts/2 degraded, more unfit. A probe that could not get
 //! SCHED_FIFO is at best degraded: its figures are those of an ordinary thread.
 
+use std::ops::ControlFlow;
 use std::time::Duration;
 
 use delta_rt_support::{
-    AffinityError, Histogram, PeriodicTimer, SchedError, Summary, TimerError, pin_current_thread,
-    prefault_stack, set_fifo,
+    AffinityError, Histogram, PeriodicTimer, SchedError, Summary, TimerError, Wake,
+    pin_current_thread, prefault_stack, set_fifo,
 };
 use serde::Serialize;
 use thiserror::Error;
@@ -173,29 +174,50 @@ fn probe_thread(opts: &LatencyOptions) -> Result<LatencyMeasurement, LatencyErro
     prefault_stack(64 * 1024);
     let mut hist = Histogram::new();
     let mut bins = empty_bins();
-    let mut timer = PeriodicTimer::new(opts.period, None)?;
-    let period_ns = timer.period_ns();
-    let deadline_ns = timer
-        .next_deadline_ns()
-        .saturating_add(u64::try_from(opts.duration.as_nanos()).unwrap_or(u64::MAX));
+    let duration_ns = u64::try_from(opts.duration.as_nanos()).unwrap_or(u64::MAX);
     let mut wakes = 0u64;
-    loop {
-        let w = timer.wait();
+    let timed = wake_up_loop(opts.period, |w, period_ns| {
         hist.record(w.latency_ns);
         bins[bin_of(w.latency_ns)].count += 1;
         wakes += 1;
-        if w.deadline_ns >= deadline_ns {
-            break;
+        if w.cycle.saturating_mul(period_ns) >= duration_ns {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
         }
-    }
+    })?;
     Ok(LatencyMeasurement {
         core: opts.core,
-        period_ns,
+        period_ns: timed.period_ns,
         fifo,
         wakes,
-        overruns: timer.overruns(),
+        overruns: timed.overruns,
         summary: hist.summary(),
         bins,
+    })
+}
+
+/// What [`wake_up_loop`] timed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WakeUpLoop {
+    pub period_ns: u64,
+    /// Deadlines skipped because a wake-up came later than a whole period.
+    pub overruns: u64,
+}
+
+/// The probe's loop, on the calling thread (pinned and prioritised by the caller): sleeps to
+/// absolute deadlines on CLOCK_MONOTONIC every `period`, the first one period from now, and hands
+/// every wake-up and the period [ns] to `on_wake` until it breaks.
+pub fn wake_up_loop(
+    period: Duration,
+    mut on_wake: impl FnMut(&Wake, u64) -> ControlFlow<()>,
+) -> Result<WakeUpLoop, TimerError> {
+    let mut timer = PeriodicTimer::new(period, None)?;
+    let period_ns = timer.period_ns();
+    while on_wake(&timer.wait(), period_ns).is_continue() {}
+    Ok(WakeUpLoop {
+        period_ns,
+        overruns: timer.overruns(),
     })
 }
 

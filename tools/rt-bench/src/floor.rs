@@ -1,10 +1,13 @@
 //! The machine's floor: cyclictest-like threads, one per measured core, each pinned, SCHED_FIFO
-//! (best effort), waking at absolute deadlines with the same [`PeriodicTimer`] the I/O process
-//! uses, at the cell's rate. Nothing else of the bench runs meanwhile; the threads start together.
+//! (best effort), waking at absolute deadlines in the doctor's wake-up latency loop
+//! ([`delta_doctor::latency::wake_up_loop`], the same `PeriodicTimer` the I/O process uses), at
+//! the cell's rate. Nothing else of the bench runs meanwhile; the threads start together.
 
 use anyhow::{Context, Result};
-use delta_rt_support::{Outcome, PeriodicTimer, RealtimeConfig, RealtimeReport, Requirement};
+use delta_doctor::latency::wake_up_loop;
+use delta_rt_support::{Outcome, RealtimeConfig, RealtimeReport, Requirement};
 use serde::{Deserialize, Serialize};
+use std::ops::ControlFlow;
 use std::sync::{Arc, Barrier};
 use std::time::Duration;
 
@@ -116,21 +119,24 @@ fn run_thread(
     let status = setup_thread(t, "floor")?;
     let mut rec = Recorder::new();
     start.wait();
-    let mut timer = PeriodicTimer::new(period, None).context("floor timer")?;
-    let mut done = 0;
     let mut wakes = 0;
-    while done < deadlines {
-        let w = timer.wait();
+    // The deadlines woken for or skipped so far reach `deadlines`.
+    let timed = wake_up_loop(period, |w, _| {
         rec.record(w.latency_ns);
         wakes += 1;
-        done = w.cycle + 1 + w.missed;
-    }
+        if w.cycle + 1 + w.missed >= deadlines {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    })
+    .context("floor timer")?;
     Ok((
         FloorCore {
             rt: status,
             deadlines,
             wakes,
-            overruns: timer.overruns(),
+            overruns: timed.overruns,
             wake_latency_us: rec.latency(),
         },
         rec,
@@ -206,9 +212,7 @@ fn run_probe(
         dropped: 0,
     };
     start.wait();
-    let mut timer = PeriodicTimer::new(period, None).context("probe timer")?;
-    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-        let w = timer.wait();
+    wake_up_loop(period, |w, _| {
         if trace.wakes.len() < trace.wakes.capacity() {
             trace.wakes.push((w.woke_ns, w.latency_ns));
         } else {
@@ -217,6 +221,12 @@ fn run_probe(
         if w.missed > 0 && trace.overruns.len() < trace.overruns.capacity() {
             trace.overruns.push((w.woke_ns, w.missed));
         }
-    }
+        if stop.load(std::sync::atomic::Ordering::Relaxed) {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    })
+    .context("probe timer")?;
     Ok(trace)
 }

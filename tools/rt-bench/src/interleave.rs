@@ -1,4 +1,4 @@
-//! `--interleave`: the wake-up target measured so that the machine's own drift cancels.
+//! `delta-rt-bench interleave`: the wake-up target measured so that the machine's own drift cancels.
 //!
 //! On a shared VM the wake-up p99 of an idle timer thread drifts by 2× within a minute, so a
 //! floor measured before (or after) the cell cannot tell a 10 % effect. Here one probe thread
@@ -735,7 +735,7 @@ impl InterleavedReport {
         let p = &self.params;
         let _ = writeln!(
             s,
-            "\ndelta-rt-bench --interleave: {} rounds of {} s windows (floor, {}), warm-up {} s left out",
+            "\ndelta-rt-bench interleave: {} rounds of {} s windows (floor, {}), warm-up {} s left out",
             p.rounds,
             p.window_s,
             p.wake_modes.join(", "),

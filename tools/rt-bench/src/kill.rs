@@ -1,4 +1,4 @@
-//! `--kill-campaign N`: N rounds per process of a realtime cell in which one process (planner,
+//! `delta-rt-bench kill-campaign --rounds N`: N rounds per process of a realtime cell in which one process (planner,
 //! controller, I/O, logger or monitor, in turn) is SIGKILLed at a random moment, each checked
 //! for what a plant needs after a crash:
 //!
@@ -132,7 +132,7 @@ impl Moments {
 
 pub fn run(spec: &CampaignSpec) -> Result<Vec<Round>> {
     if !(spec.duration_s.is_finite() && spec.duration_s >= 2.0) {
-        bail!("--kill-duration {}: allowed at least 2 s", spec.duration_s);
+        bail!("--duration {}: allowed at least 2 s", spec.duration_s);
     }
     let deltactl = find_deltactl()?;
     std::fs::create_dir_all(&spec.out_dir)

@@ -1,6 +1,10 @@
 //! What the machine is: CPU, kernel, preemption model, real-time rights and the load it carried
-//! when the bench started. Read from /proc and /sys; anything unreadable is reported as unknown.
+//! when the bench started. Read from /proc and /sys through the doctor's view of the machine
+//! ([`delta_doctor::SystemView`], its kernel probe and its preemption model); anything unreadable
+//! is reported as unknown.
 
+use delta_doctor::checks::{PREEMPT_RT, preemption_model};
+use delta_doctor::{Probe, Resource, SystemView};
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
 
@@ -32,10 +36,8 @@ pub struct Machine {
     pub cpu_busy_before: Option<f64>,
 }
 
-fn read(path: &str) -> Option<String> {
-    std::fs::read_to_string(path)
-        .ok()
-        .map(|s| s.trim().to_string())
+fn read(host: &SystemView, path: &str) -> Option<String> {
+    host.read(path).ok().map(|s| s.trim().to_string())
 }
 
 /// Jiffies of all CPUs together, from the first line of /proc/stat.
@@ -181,14 +183,11 @@ pub fn cpu_model_of(cpuinfo: &str) -> Option<String> {
         .map(|(_, v)| v.trim().to_string())
 }
 
-/// Whether the kernel is PREEMPT_RT, from `/sys/kernel/realtime` and the version string.
-pub fn is_preempt_rt(sys_realtime: Option<&str>, version: &str) -> bool {
-    sys_realtime == Some("1") || version.contains("PREEMPT_RT")
-}
-
 impl Machine {
     /// Probes the machine; takes one second to sample the CPU load.
     pub fn probe() -> Machine {
+        let host = SystemView::host();
+        let read = |path: &str| read(&host, path);
         let loadavg_at_start = read("/proc/loadavg").unwrap_or_default();
         let busy = cpu_jiffies().and_then(|j0| {
             std::thread::sleep(Duration::from_secs(1));
@@ -196,34 +195,26 @@ impl Machine {
             (j1.total > j0.total).then(|| (j1.busy - j0.busy) as f64 / (j1.total - j0.total) as f64)
         });
         let kernel_version = read("/proc/sys/kernel/version").unwrap_or_default();
-        let mut lim = libc::rlimit {
-            rlim_cur: 0,
-            rlim_max: 0,
-        };
-        // SAFETY: `lim` is a valid, writable rlimit; RLIMIT_RTPRIO is a valid resource.
-        let rc = unsafe { libc::getrlimit(libc::RLIMIT_RTPRIO, &mut lim) };
-        let rlimit_rtprio = match rc {
-            0 if lim.rlim_cur == libc::RLIM_INFINITY => None,
-            0 => Some(lim.rlim_cur),
-            _ => Some(0),
+        let realtime_flag = read("/sys/kernel/realtime").as_deref() == Some("1");
+        let rlimit_rtprio = match host.probe().rlimit(Resource::RtPrio) {
+            Ok(limit) => limit.soft,
+            Err(_) => Some(0),
         };
         Machine {
             hostname: read("/proc/sys/kernel/hostname").unwrap_or_default(),
             nproc: std::thread::available_parallelism().map_or(0, |n| n.get()),
-            cpu_model: std::fs::read_to_string("/proc/cpuinfo")
-                .ok()
+            cpu_model: read("/proc/cpuinfo")
                 .and_then(|c| cpu_model_of(&c))
                 .unwrap_or_else(|| "unknown".into()),
             kernel_release: read("/proc/sys/kernel/osrelease").unwrap_or_default(),
-            preempt_rt: is_preempt_rt(read("/sys/kernel/realtime").as_deref(), &kernel_version),
+            preempt_rt: preemption_model(realtime_flag, &kernel_version) == PREEMPT_RT,
             kernel_version,
             preempt_mode: read("/sys/kernel/debug/sched/preempt"),
             clocksource: read("/sys/devices/system/clocksource/clocksource0/current_clocksource"),
             isolated_cpus: read("/sys/devices/system/cpu/isolated"),
             sched_rt_runtime_us: read("/proc/sys/kernel/sched_rt_runtime_us")
                 .and_then(|s| s.parse().ok()),
-            // SAFETY: getuid has no preconditions and cannot fail.
-            uid: unsafe { libc::getuid() },
+            uid: host.probe().effective_uid(),
             rlimit_rtprio,
             loadavg_at_start,
             cpu_busy_before: busy,
@@ -232,23 +223,15 @@ impl Machine {
 
     /// One line: `2 × Intel Xeon, Linux 6.18 (PREEMPT_DYNAMIC, not PREEMPT_RT)`.
     pub fn one_line(&self) -> String {
-        let model = if self.kernel_version.contains("PREEMPT_DYNAMIC") {
-            "PREEMPT_DYNAMIC"
-        } else if self.kernel_version.contains("PREEMPT") {
-            "PREEMPT"
+        let model = preemption_model(self.preempt_rt, &self.kernel_version);
+        let not_rt = if model == PREEMPT_RT {
+            ""
         } else {
-            "no PREEMPT flag"
+            ", not PREEMPT_RT"
         };
         format!(
-            "{} × {}, Linux {} ({model}, {})",
-            self.nproc,
-            self.cpu_model,
-            self.kernel_release,
-            if self.preempt_rt {
-                "PREEMPT_RT"
-            } else {
-                "not PREEMPT_RT"
-            }
+            "{} × {}, Linux {} ({model}{not_rt})",
+            self.nproc, self.cpu_model, self.kernel_release,
         )
     }
 }
@@ -269,10 +252,28 @@ mod tests {
     }
 
     #[test]
-    fn recognises_preempt_rt() {
-        assert!(is_preempt_rt(Some("1"), "#1 SMP PREEMPT_DYNAMIC"));
-        assert!(is_preempt_rt(None, "#1 SMP PREEMPT_RT Thu"));
-        assert!(!is_preempt_rt(None, "#1 SMP PREEMPT_DYNAMIC @0"));
-        assert!(!is_preempt_rt(Some("0"), "#1 SMP"));
+    fn one_line_names_the_preemption_model() {
+        let mut m = Machine {
+            hostname: "h".into(),
+            nproc: 2,
+            cpu_model: "Xeon".into(),
+            kernel_release: "6.18".into(),
+            kernel_version: "#1 SMP PREEMPT_DYNAMIC".into(),
+            preempt_rt: false,
+            preempt_mode: None,
+            clocksource: None,
+            isolated_cpus: None,
+            sched_rt_runtime_us: None,
+            uid: 0,
+            rlimit_rtprio: None,
+            loadavg_at_start: String::new(),
+            cpu_busy_before: None,
+        };
+        assert_eq!(
+            m.one_line(),
+            "2 × Xeon, Linux 6.18 (PREEMPT_DYNAMIC, not PREEMPT_RT)"
+        );
+        m.preempt_rt = true;
+        assert_eq!(m.one_line(), "2 × Xeon, Linux 6.18 (PREEMPT_RT)");
     }
 }

@@ -1,5 +1,5 @@
 //! Raw iceoryx2 ping-pong: the transport floor of a cell. Two processes (this binary re-executed
-//! with a hidden role), each pinned to a core with SCHED_FIFO (best effort), busy-polling, send a
+//! with its hidden `role` subcommand), each pinned to a core with SCHED_FIFO (best effort), busy-polling, send a
 //! [`JointState`] back and forth over two publish-subscribe services opened with the cell's own
 //! QoS (`JOINT_STATE_QOS`) and published the way the cell publishes (`delta_service::publish`).
 //!
@@ -217,28 +217,30 @@ fn log_path(out_dir: &Path, role: Role) -> PathBuf {
     out_dir.join(format!("pingpong-{}.log", role_name(role)))
 }
 
+/// The arguments that re-execute this binary as the role `s` (its hidden `role` subcommand).
+pub fn role_arguments(s: &RoleSpec) -> Vec<std::ffi::OsString> {
+    let mut args: Vec<std::ffi::OsString> = vec!["role".into(), role_name(s.role).into()];
+    for (flag, value) in [
+        ("--core", s.core.to_string().into()),
+        ("--priority", s.fifo_priority.to_string().into()),
+        ("--root", s.root.clone().into_os_string()),
+        ("--prefix", s.prefix.clone().into()),
+        ("--round-trips", s.round_trips.to_string().into()),
+        ("--warm-up", s.warm_up.to_string().into()),
+        ("--budget-s", s.budget.as_secs_f64().to_string().into()),
+        ("--result", s.result.clone().into_os_string()),
+    ] {
+        args.push(flag.into());
+        args.push(value);
+    }
+    args
+}
+
 fn spawn_role(exe: &Path, s: &RoleSpec, out_dir: &Path) -> Result<Child> {
     let log = std::fs::File::create(log_path(out_dir, s.role))
         .with_context(|| format!("creating the {} log", role_name(s.role)))?;
     let mut cmd = Command::new(exe);
-    cmd.arg("--role")
-        .arg(role_name(s.role))
-        .arg("--role-core")
-        .arg(s.core.to_string())
-        .arg("--role-priority")
-        .arg(s.fifo_priority.to_string())
-        .arg("--role-root")
-        .arg(&s.root)
-        .arg("--role-prefix")
-        .arg(&s.prefix)
-        .arg("--round-trips")
-        .arg(s.round_trips.to_string())
-        .arg("--warm-up")
-        .arg(s.warm_up.to_string())
-        .arg("--role-budget-s")
-        .arg(s.budget.as_secs_f64().to_string())
-        .arg("--role-result")
-        .arg(&s.result)
+    cmd.args(role_arguments(s))
         .stdin(Stdio::null())
         .stdout(log.try_clone()?)
         .stderr(log);
