@@ -208,7 +208,7 @@ impl From<delta_rt_support::Summary> for LatencyUs {
 /// The steady-state wake-up of an I/O process's clock thread (sim-io, ethercat-io): the
 /// histogram of the cycles after the warm-up and the CLOCK_MONOTONIC span they cover. Recording
 /// is allocation-free; [`ClockSteadyState::finish`] makes the summary's `steady_state_histograms`,
-/// which a measurement beside the cell cuts its own samples to (`delta-rt-bench --interleave`).
+/// which a measurement beside the cell cuts its own samples to (`delta-rt-bench interleave`).
 pub struct ClockSteadyState {
     warm_up_cycles: u64,
     from_ns: Option<u64>,
