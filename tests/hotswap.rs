@@ -75,6 +75,12 @@ impl LockstepCell {
 #[test]
 fn swap_planner_hands_over_without_holding() {
     let sandbox = Sandbox::new("swap");
+    let cell = delta_protocol::CellName::new("cell0").unwrap();
+    let mut status = Probe::<ControllerStatus>::new(
+        &sandbox,
+        &cell.ctrl_status(),
+        &services::CONTROLLER_STATUS_QOS,
+    );
     let LockstepCell {
         mut controller,
         mut planner,
@@ -82,7 +88,10 @@ fn swap_planner_hands_over_without_holding() {
         summary,
         trace,
     } = LockstepCell::start(&sandbox);
-    std::thread::sleep(Duration::from_millis(600));
+    // The hand-over is of a running stream: swap once the controller tracks the first planner's.
+    status.wait_for("tracking", Duration::from_secs(20), |s| {
+        s.mode == ControllerMode::Tracking as u8
+    });
     let (swap, successor) = sandbox.swap_planner(&[]);
     let swapped = String::from_utf8_lossy(&swap.stdout).into_owned();
     assert!(
@@ -175,8 +184,10 @@ fn a_crashed_planner_ends_in_a_hold_and_only_a_continuous_replacement_is_accepte
             s.planner_verdict == PlannerVerdict::RejectedDiscontinuous as u8
         });
         assert_eq!(refused.mode, ControllerMode::Holding as u8);
-        std::thread::sleep(Duration::from_millis(300));
-        let still = probe.wait_for("still holding", generous, |_| true);
+        // 600 cycles (0.3 s) later it still holds.
+        let still = probe.wait_for("600 cycles later", generous, |s| {
+            s.header.cycle > refused.header.cycle + 600
+        });
         assert_eq!(still.mode, ControllerMode::Holding as u8, "{still:?}");
         assert_eq!(
             still.reference.q, held.reference.q,
@@ -275,10 +286,19 @@ fn a_dead_controller_ends_in_the_safe_state_and_nothing_moves_until_reset() {
         Probe::<IoStatus>::new(&sandbox, &cell.io_status(), &services::IO_STATUS_QOS);
     let mut state =
         Probe::<JointState>::new(&sandbox, &cell.io_state(), &services::JOINT_STATE_QOS);
+    let mut ctrl_status = Probe::<ControllerStatus>::new(
+        &sandbox,
+        &cell.ctrl_status(),
+        &services::CONTROLLER_STATUS_QOS,
+    );
     let generous = Duration::from_secs(10);
     io_status.wait_for("armed", generous, |s| {
         s.watchdog == WatchdogState::Armed as u8 && s.header.cycle > 2000
     });
+    let first_epoch = ctrl_status
+        .wait_for("the first controller's status", generous, |_| true)
+        .header
+        .epoch;
     kill(&mut controller, "KILL");
     let tripped = io_status.wait_for("watchdog trip", generous, |s| {
         s.watchdog == WatchdogState::Tripped as u8
@@ -290,9 +310,8 @@ fn a_dead_controller_ends_in_the_safe_state_and_nothing_moves_until_reset() {
     );
     // Brakes in: the joints stand still.
     let a = state.wait_for("state", generous, |_| true);
-    std::thread::sleep(Duration::from_millis(300));
-    let b = state.wait_for("later state", generous, |s| {
-        s.header.cycle > a.header.cycle + 100
+    let b = state.wait_for("600 cycles (0.3 s) later", generous, |s| {
+        s.header.cycle > a.header.cycle + 600
     });
     assert_eq!(a.q, b.q, "nothing moves in the safe state");
     assert_eq!(b.qdot, [0.0; 3]);
@@ -303,9 +322,12 @@ fn a_dead_controller_ends_in_the_safe_state_and_nothing_moves_until_reset() {
         "delta-controller",
         &["--summary", summary.to_str().unwrap()],
     );
-    std::thread::sleep(Duration::from_millis(500));
-    let c = state.wait_for("state with the new controller", generous, |s| {
-        s.header.cycle > b.header.cycle + 100
+    ctrl_status.wait_for("the restarted controller's status", generous, |s| {
+        s.header.epoch != first_epoch
+    });
+    let since = state.wait_for("state with the new controller", generous, |_| true);
+    let c = state.wait_for("1000 cycles (0.5 s) later", generous, |s| {
+        s.header.cycle > since.header.cycle + 1000
     });
     assert_eq!(c.q, a.q, "the restarted controller did not move the robot");
     let still = io_status.wait_for("still tripped", generous, |_| true);
@@ -324,12 +346,11 @@ fn a_dead_controller_ends_in_the_safe_state_and_nothing_moves_until_reset() {
         "reset: {}",
         String::from_utf8_lossy(&reset.stderr)
     );
-    io_status.wait_for("re-armed", generous, |s| {
+    let rearmed = io_status.wait_for("re-armed", generous, |s| {
         s.watchdog == WatchdogState::Armed as u8 && s.fault.code == 0
     });
-    std::thread::sleep(Duration::from_millis(500));
-    let d = state.wait_for("state after reset", generous, |s| {
-        s.header.cycle > c.header.cycle + 500
+    let d = state.wait_for("1000 cycles (0.5 s) after the re-arm", generous, |s| {
+        s.header.cycle > rearmed.header.cycle + 1000
     });
     for j in 0..3 {
         assert!(

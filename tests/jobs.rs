@@ -1,7 +1,10 @@
 //! Pick-and-place jobs in a running cell: the shipped 25/305/25 job tracked to its stations in
 //! lockstep, and a hand-over from one job to another while the robot moves.
 
-use delta_integration_tests::{Sandbox, bin_dir, read_json, read_torque_trace, workspace_root};
+use delta_integration_tests::{
+    Probe, Sandbox, bin_dir, read_json, read_torque_trace, workspace_root,
+};
+use delta_protocol::{ControllerMode, ControllerStatus, services};
 use std::process::Command;
 use std::time::Duration;
 
@@ -103,6 +106,12 @@ fn a_swap_to_another_job_while_the_robot_moves_holds_no_cycle_and_steps_the_torq
     let summary = sandbox.out.join("ctrl.json");
     let trace = sandbox.out.join("torque.csv");
     let a = job("adept-25-305-25.toml");
+    let cell = delta_protocol::CellName::new("cell0").unwrap();
+    let mut status = Probe::<ControllerStatus>::new(
+        &sandbox,
+        &cell.ctrl_status(),
+        &services::CONTROLLER_STATUS_QOS,
+    );
     let mut controller = sandbox.spawn(
         "delta-controller",
         &[
@@ -119,7 +128,10 @@ fn a_swap_to_another_job_while_the_robot_moves_holds_no_cycle_and_steps_the_torq
         "delta-sim-io",
         &["--clock", "lockstep", "--duration", "30", "--job", &a],
     );
-    std::thread::sleep(Duration::from_millis(600));
+    // The hand-over is of a running job: swap once the controller tracks the first planner's.
+    status.wait_for("tracking", Duration::from_secs(20), |s| {
+        s.mode == ControllerMode::Tracking as u8
+    });
     let (swap, successor) = sandbox.swap_planner(&["--job", &job("four-heights.toml")]);
     let swapped = String::from_utf8_lossy(&swap.stdout).into_owned();
     let io_status = io.wait().unwrap();

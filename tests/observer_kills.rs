@@ -6,8 +6,8 @@
 //! creation; where each lands depends on scheduling, so the test prints how many had attached
 //! instead of asserting it. `half_created_segments.rs` makes the leftovers deterministically.
 
-use delta_integration_tests::{Sandbox, bin_dir, read_json};
-use delta_protocol::services;
+use delta_integration_tests::{Probe, Sandbox, bin_dir, read_json};
+use delta_protocol::{ControllerMode, ControllerStatus, services};
 use iceoryx2::prelude::SignalHandlingMode;
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -110,8 +110,19 @@ fn observers_killed_while_attaching_never_stall_the_cell() {
         let _ = done_tx.send(run.wait_with_output());
     });
 
-    // Let the cell come up, then spread the observers over the rest of the run.
-    std::thread::sleep(Duration::from_millis(1500));
+    // Let the cell come up (the probe detaches before the observers start), then spread the
+    // observers over the rest of the run.
+    {
+        let cell = delta_protocol::CellName::new("cell0").unwrap();
+        let mut status = Probe::<ControllerStatus>::new(
+            &sandbox,
+            &cell.ctrl_status(),
+            &services::CONTROLLER_STATUS_QOS,
+        );
+        status.wait_for("tracking", Duration::from_secs(20), |s| {
+            s.mode == ControllerMode::Tracking as u8
+        });
+    }
     let spacing = Duration::from_millis(u64::from(RUN_S - 4) * 1000 / u64::from(OBSERVERS));
     let mut rng = Seeded(SEED);
     let spec = format!("{}|{}", sandbox.root.display(), sandbox.prefix);

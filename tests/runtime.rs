@@ -3,7 +3,8 @@
 //! publisher, and a realtime run that completes and reports its misses.
 
 use delta_control::ControllerKind;
-use delta_integration_tests::{Sandbox, bin_dir, offline, read_json, read_torque_trace};
+use delta_integration_tests::{Probe, Sandbox, bin_dir, offline, read_json, read_torque_trace};
+use delta_protocol::{ControllerStatus, services};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -134,8 +135,21 @@ fn a_second_controller_is_refused() {
             .expect("controller starts")
     };
     let mut first = spawn();
-    // Let the first one open its torque publisher.
-    std::thread::sleep(Duration::from_millis(500));
+    // The first one announces itself on ctrl/status only after it opened its torque publisher.
+    std::fs::create_dir_all(&sandbox.root).unwrap();
+    {
+        let cell = delta_protocol::CellName::new("cell0").unwrap();
+        let mut status = Probe::<ControllerStatus>::new(
+            &sandbox,
+            &cell.ctrl_status(),
+            &services::CONTROLLER_STATUS_QOS,
+        );
+        status.wait_for(
+            "the first controller's announcement",
+            Duration::from_secs(20),
+            |_| true,
+        );
+    }
     let second = spawn().wait_with_output().expect("second controller ends");
     // SAFETY-free cleanup of the first: SIGTERM lets it remove its resources.
     let _ = Command::new("kill")
@@ -285,14 +299,21 @@ fn after_kill_9_of_every_process_a_new_run_starts_cleanly() {
             .status();
     }
     // The dead nodes are visible as dead until the next process cleans them up.
-    std::thread::sleep(Duration::from_millis(200));
-    let s = status();
-    assert!(
-        s["processes"]
+    let killed_at = std::time::Instant::now();
+    loop {
+        let s = status();
+        if s["processes"]
             .as_array()
-            .is_some_and(|a| a.iter().all(|p| p["state"] != "alive")),
-        "all killed: {s}"
-    );
+            .is_some_and(|a| a.iter().all(|p| p["state"] != "alive"))
+        {
+            break;
+        }
+        assert!(
+            killed_at.elapsed() < Duration::from_secs(20),
+            "still alive 20 s after kill -9: {s}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
     let out = sandbox.deltactl_run(&[
         "--no-log",
         "--clock",

@@ -53,8 +53,67 @@ pub fn warn_if_debug_build(process: &str) -> bool {
 
 #[cfg(test)]
 mod tests {
+    use std::sync::{Arc, Mutex};
+    use tracing::field::{Field, Visit};
+    use tracing::span::{Attributes, Id, Record};
+    use tracing::{Event, Level, Metadata};
+
+    /// Every event logged while it is the default subscriber: its level and `process` field.
+    #[derive(Clone, Default)]
+    struct Events(Arc<Mutex<Vec<(Level, String)>>>);
+
+    struct ProcessField(String);
+
+    impl Visit for ProcessField {
+        fn record_str(&mut self, field: &Field, value: &str) {
+            if field.name() == "process" {
+                self.0 = value.to_string();
+            }
+        }
+
+        fn record_debug(&mut self, _: &Field, _: &dyn std::fmt::Debug) {}
+    }
+
+    impl tracing::Subscriber for Events {
+        fn enabled(&self, _: &Metadata<'_>) -> bool {
+            true
+        }
+
+        fn new_span(&self, _: &Attributes<'_>) -> Id {
+            Id::from_u64(1)
+        }
+
+        fn record(&self, _: &Id, _: &Record<'_>) {}
+
+        fn record_follows_from(&self, _: &Id, _: &Id) {}
+
+        fn event(&self, event: &Event<'_>) {
+            let mut process = ProcessField(String::new());
+            event.record(&mut process);
+            self.0
+                .lock()
+                .unwrap()
+                .push((*event.metadata().level(), process.0));
+        }
+
+        fn enter(&self, _: &Id) {}
+
+        fn exit(&self, _: &Id) {}
+    }
+
     #[test]
-    fn debug_warning_follows_the_build() {
-        assert_eq!(super::warn_if_debug_build("test"), cfg!(debug_assertions));
+    fn a_debug_build_warns_naming_the_process_and_a_release_build_logs_nothing() {
+        let events = Events::default();
+        let warned = tracing::subscriber::with_default(events.clone(), || {
+            super::warn_if_debug_build("delta-test")
+        });
+        let logged = events.0.lock().unwrap().clone();
+        if cfg!(debug_assertions) {
+            assert!(warned);
+            assert_eq!(logged, [(Level::WARN, "delta-test".to_string())]);
+        } else {
+            assert!(!warned);
+            assert!(logged.is_empty(), "{logged:?}");
+        }
     }
 }

@@ -1,4 +1,5 @@
-//! `delta-rt-bench interleave`: the wake-up target measured so that the machine's own drift cancels.
+//! `delta-rt-bench interleave`: the wake-up target measured so that the machine's own drift
+//! cancels.
 //!
 //! On a shared VM the wake-up p99 of an idle timer thread drifts by 2× within a minute, so a
 //! floor measured before (or after) the cell cannot tell a 10 % effect. Here one probe thread

@@ -1,6 +1,6 @@
-//! `delta-rt-bench kill-campaign --rounds N`: N rounds per process of a realtime cell in which one process (planner,
-//! controller, I/O, logger or monitor, in turn) is SIGKILLed at a random moment, each checked
-//! for what a plant needs after a crash:
+//! `delta-rt-bench kill-campaign --rounds N`: N rounds per process of a realtime cell in which
+//! one process (planner, controller, I/O, logger or monitor, in turn) is SIGKILLed at a random
+//! moment, each checked for what a plant needs after a crash:
 //!
 //! - the drives reached the safe state: the I/O watchdog tripped (controller killed), the
 //!   controller stopped commanding (I/O killed), or the controller held the robot until a new

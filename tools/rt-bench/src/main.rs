@@ -322,40 +322,46 @@ fn summarize(a: &SummarizeArgs) -> Result<()> {
         .count();
     if interleaved > 0 && interleaved < texts.len() {
         bail!(
-            "summarize: give either interleaved reports (interleave) or plain ones (before-after), not both"
+            "summarize: give either interleaved reports (interleave) or plain ones (before-after), \
+             not both"
         );
     }
-    let mut md = String::new();
-    if interleaved > 0 {
-        let runs: Vec<interleave::InterleavedReport> = texts
-            .into_iter()
-            .map(|(p, v)| {
-                serde_json::from_value(v).with_context(|| format!("parsing {}", p.display()))
-            })
-            .collect::<Result<_>>()?;
-        md.push_str(&interleave::markdown_spread(&runs));
-        for (i, r) in runs.iter().enumerate() {
-            md.push('\n');
-            md.push_str(&r.markdown(&format!("Interleaved run {} in detail", i + 1)));
-        }
+    let md = if interleaved > 0 {
+        spread_and_sections(
+            texts,
+            interleave::markdown_spread,
+            |r: &interleave::InterleavedReport, i| {
+                r.markdown(&format!("Interleaved run {i} in detail"))
+            },
+        )?
     } else {
-        let runs: Vec<Report> = texts
-            .into_iter()
-            .map(|(p, v)| {
-                serde_json::from_value(v).with_context(|| format!("parsing {}", p.display()))
-            })
-            .collect::<Result<_>>()?;
-        md.push_str(&report::markdown_spread(&runs));
-        for (i, r) in runs.iter().enumerate() {
-            md.push('\n');
-            md.push_str(&r.markdown(&format!("Run {} in detail", i + 1)));
-        }
-    }
+        spread_and_sections(texts, report::markdown_spread, |r: &Report, i| {
+            r.markdown(&format!("Run {i} in detail"))
+        })?
+    };
     print!("{md}");
     if let Some(p) = &a.md_out {
         std::fs::write(p, &md).with_context(|| format!("writing {}", p.display()))?;
     }
     Ok(())
+}
+
+/// The reports `texts` read as `R`: their spread table, then each run's section (numbered from 1).
+fn spread_and_sections<R: serde::de::DeserializeOwned>(
+    texts: Vec<(PathBuf, serde_json::Value)>,
+    spread: fn(&[R]) -> String,
+    section: impl Fn(&R, usize) -> String,
+) -> Result<String> {
+    let runs: Vec<R> = texts
+        .into_iter()
+        .map(|(p, v)| serde_json::from_value(v).with_context(|| format!("parsing {}", p.display())))
+        .collect::<Result<_>>()?;
+    let mut md = spread(&runs);
+    for (i, r) in runs.iter().enumerate() {
+        md.push('\n');
+        md.push_str(&section(r, i + 1));
+    }
+    Ok(md)
 }
 
 /// Validates the numbers both latency measurements share before anything runs.

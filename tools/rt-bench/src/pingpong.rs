@@ -1,7 +1,8 @@
 //! Raw iceoryx2 ping-pong: the transport floor of a cell. Two processes (this binary re-executed
-//! with its hidden `role` subcommand), each pinned to a core with SCHED_FIFO (best effort), busy-polling, send a
-//! [`JointState`] back and forth over two publish-subscribe services opened with the cell's own
-//! QoS (`JOINT_STATE_QOS`) and published the way the cell publishes (`delta_service::publish`).
+//! with its hidden `role` subcommand), each pinned to a core with SCHED_FIFO (best effort),
+//! busy-polling, send a [`JointState`] back and forth over two publish-subscribe services opened
+//! with the cell's own QoS (`JOINT_STATE_QOS`) and published the way the cell publishes
+//! (`delta_service::publish`).
 //!
 //! `ping` (on the I/O core, like delta-sim-io) stamps and sends, waits for the echo and records
 //! the round trip and the return hop; `pong` (on the controller's core) records the forward hop
