@@ -4,7 +4,7 @@
 //! is reported as unknown.
 
 use delta_doctor::checks::{PREEMPT_RT, preemption_model};
-use delta_doctor::{Probe, Resource, SystemView};
+use delta_doctor::{Resource, SystemView};
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
 
