@@ -30,6 +30,7 @@ mod stats;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
+use delta_service::WARM_UP_CYCLES;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -530,9 +531,6 @@ impl Setup {
         Ok(())
     }
 }
-
-/// Cycles the cell's processes leave out of their steady-state histograms.
-const WARM_UP_CYCLES: u64 = 1000;
 
 fn interleaved(a: &InterleaveArgs) -> Result<()> {
     check_interleave(a)?;
