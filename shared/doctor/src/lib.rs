@@ -67,6 +67,15 @@ impl Verdict {
         }
     }
 
+    /// The code `ControllerStatus::machine_verdict` carries for a controller that ran the check.
+    pub const fn machine_verdict(self) -> delta_protocol::MachineVerdict {
+        match self {
+            Verdict::Ok => delta_protocol::MachineVerdict::Fit,
+            Verdict::Degraded => delta_protocol::MachineVerdict::Degraded,
+            Verdict::Unfit => delta_protocol::MachineVerdict::Unfit,
+        }
+    }
+
     pub fn as_str(self) -> &'static str {
         match self {
             Verdict::Ok => "ok",
@@ -228,6 +237,15 @@ mod tests {
             [0, 1, 2]
         );
         assert_eq!(serde_json_string(Verdict::Degraded), "\"degraded\"");
+    }
+
+    #[test]
+    fn verdicts_map_to_the_wire_codes() {
+        // 0 is `NotRun`: a controller that ran the check never reports it.
+        assert_eq!(
+            [Verdict::Ok, Verdict::Degraded, Verdict::Unfit].map(|v| v.machine_verdict().code()),
+            [1, 2, 3]
+        );
     }
 
     fn serde_json_string(v: Verdict) -> String {

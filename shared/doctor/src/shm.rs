@@ -8,13 +8,8 @@
 //! port lists) and every subscriber a connection queue per publisher; both are small and covered
 //! by a fixed allowance per service. The figure is an upper estimate, not an exact count.
 
-use delta_protocol::services::{
-    CONTROLLER_STATUS_QOS, IO_STATUS_QOS, JOINT_STATE_QOS, LOGGER_STATUS_QOS, PubSubQos,
-    SETPOINTS_QOS, TORQUE_COMMAND_QOS,
-};
-use delta_protocol::{
-    ControllerStatus, IoStatus, JointState, LoggerStatus, SetpointChunk, TorqueCommand,
-};
+use delta_protocol::registry::{SERVICES, ServiceKind};
+use delta_protocol::services::PubSubQos;
 
 /// iceoryx2's default `publisher_max_loaned_samples`.
 pub const PUBLISHER_MAX_LOANED_SAMPLES: usize = 2;
@@ -22,8 +17,6 @@ pub const PUBLISHER_MAX_LOANED_SAMPLES: usize = 2;
 pub const SAMPLE_OVERHEAD_BYTES: usize = 64;
 /// Dynamic segment, connection queues and management files of one service (an upper estimate).
 pub const SERVICE_ALLOWANCE_BYTES: u64 = 256 * 1024;
-/// Event services of a cell (`io/state_ready`, `ctrl/torque_ready`, `plan/setpoints_ready`).
-pub const EVENT_SERVICES: u64 = 3;
 
 /// One publish-subscribe service of the cell.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -50,40 +43,24 @@ impl ServiceDemand {
     }
 }
 
-/// The publish-subscribe services of one cell.
-pub fn cell_services() -> [ServiceDemand; 6] {
-    [
-        ServiceDemand {
-            name: "io/state",
-            payload_bytes: size_of::<JointState>(),
-            qos: JOINT_STATE_QOS,
-        },
-        ServiceDemand {
-            name: "ctrl/torque",
-            payload_bytes: size_of::<TorqueCommand>(),
-            qos: TORQUE_COMMAND_QOS,
-        },
-        ServiceDemand {
-            name: "plan/setpoints",
-            payload_bytes: size_of::<SetpointChunk>(),
-            qos: SETPOINTS_QOS,
-        },
-        ServiceDemand {
-            name: "ctrl/status",
-            payload_bytes: size_of::<ControllerStatus>(),
-            qos: CONTROLLER_STATUS_QOS,
-        },
-        ServiceDemand {
-            name: "io/status",
-            payload_bytes: size_of::<IoStatus>(),
-            qos: IO_STATUS_QOS,
-        },
-        ServiceDemand {
-            name: "log/status",
-            payload_bytes: size_of::<LoggerStatus>(),
-            qos: LOGGER_STATUS_QOS,
-        },
-    ]
+/// The publish-subscribe services of one cell, as the protocol's registry lists them.
+pub fn cell_services() -> Vec<ServiceDemand> {
+    SERVICES
+        .iter()
+        .filter_map(|s| match s.kind {
+            ServiceKind::PubSub { payload, qos } => Some(ServiceDemand {
+                name: s.leaf,
+                payload_bytes: payload.size,
+                qos,
+            }),
+            ServiceKind::Event { .. } => None,
+        })
+        .collect()
+}
+
+/// The event services of one cell (no data segment: only the per-service allowance).
+pub fn event_services() -> u64 {
+    SERVICES.iter().filter(|s| s.is_event()).count() as u64
 }
 
 /// Bytes of `/dev/shm` one running cell takes (upper estimate).
@@ -92,7 +69,7 @@ pub fn cell_demand_bytes() -> u64 {
         .iter()
         .map(ServiceDemand::bytes)
         .sum::<u64>()
-        + EVENT_SERVICES * SERVICE_ALLOWANCE_BYTES
+        + event_services() * SERVICE_ALLOWANCE_BYTES
 }
 
 #[cfg(test)]
@@ -108,5 +85,14 @@ mod tests {
         assert_eq!(s[2].qos.max_publishers, 2);
         let total = cell_demand_bytes();
         assert!(total > 2 << 20 && total < 64 << 20, "{total}");
+    }
+
+    #[test]
+    fn every_service_the_protocol_opens_is_counted() {
+        assert_eq!(cell_services().len(), 6, "the publish-subscribe services");
+        // io/state_ready, ctrl/torque_ready, plan/setpoints_ready and io/reset: each has its
+        // dynamic segment and management files.
+        let pub_sub: u64 = cell_services().iter().map(ServiceDemand::bytes).sum();
+        assert_eq!(cell_demand_bytes() - pub_sub, 4 * SERVICE_ALLOWANCE_BYTES);
     }
 }

@@ -6,8 +6,11 @@
 //!   timestamp, producer epoch, protocol version) and has a `validate()` that a consumer calls on
 //!   receipt, so a NaN never reaches a drive.
 //! - [`names`]: the cell name and the service names under `delta/<cell>/...`.
+//! - [`registry`]: the table of a cell's services (leaf name, payload, QoS, event ids) that
+//!   every process and tool lists them from.
 //! - [`services`]: opens those services with the QoS that the runtime design asks for, in one
-//!   place, and checks the limits that must hold exactly (one torque publisher).
+//!   place, and checks the limits that must hold exactly (one torque publisher); observers open
+//!   existing ones only.
 //! - [`ipc_config`](mod@ipc_config): builds the iceoryx2 [`Config`](iceoryx2::config::Config) from the project's own
 //!   root path and prefix, never from iceoryx2's defaults in `/tmp`.
 //!
@@ -17,6 +20,7 @@
 pub mod header;
 pub mod ipc_config;
 pub mod names;
+pub mod registry;
 pub mod samples;
 pub mod services;
 pub mod validate;
@@ -27,8 +31,8 @@ pub use names::{CellName, CellNameError};
 pub use samples::{
     BackendKind, ClockKind, ControlLaw, ControllerMode, ControllerStatus, FaultCode, FaultRecord,
     IoStatus, JointSetpoint, JointState, LOGGED_CHANNELS, LOGGER_PACE_WINDOW, LoggerChannelStatus,
-    LoggerState, LoggerStatus, PlannerVerdict, SETPOINT_CHUNK_LEN, SetpointChunk, TorqueCommand,
-    WatchdogState,
+    LoggerState, LoggerStatus, MachineVerdict, PlannerVerdict, SETPOINT_CHUNK_LEN, SetpointChunk,
+    TorqueCommand, WatchdogState,
 };
 pub use services::{BuildVersions, ICEORYX2_VERSION};
 pub use validate::{Field, ValidationError};

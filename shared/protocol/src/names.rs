@@ -2,6 +2,8 @@
 
 use thiserror::Error;
 
+use crate::registry;
+
 /// Longest cell name accepted.
 pub const MAX_CELL_NAME_LEN: usize = 32;
 
@@ -57,62 +59,66 @@ impl CellName {
         &self.0
     }
 
-    /// `delta/<cell>/io/state`: [`JointState`](crate::JointState), I/O → controller.
+    /// [`IO_STATE`](registry::IO_STATE): [`JointState`](crate::JointState), I/O → controller.
     pub fn io_state(&self) -> String {
-        self.service("io/state")
+        registry::IO_STATE.name(self)
     }
 
-    /// `delta/<cell>/ctrl/torque`: [`TorqueCommand`](crate::TorqueCommand), controller → I/O.
+    /// [`CTRL_TORQUE`](registry::CTRL_TORQUE): [`TorqueCommand`](crate::TorqueCommand),
+    /// controller → I/O.
     pub fn ctrl_torque(&self) -> String {
-        self.service("ctrl/torque")
+        registry::CTRL_TORQUE.name(self)
     }
 
-    /// `delta/<cell>/plan/setpoints`: [`SetpointChunk`](crate::SetpointChunk), planner →
-    /// controller.
+    /// [`PLAN_SETPOINTS`](registry::PLAN_SETPOINTS): [`SetpointChunk`](crate::SetpointChunk),
+    /// planner → controller.
     pub fn plan_setpoints(&self) -> String {
-        self.service("plan/setpoints")
+        registry::PLAN_SETPOINTS.name(self)
     }
 
-    /// `delta/<cell>/ctrl/status`: [`ControllerStatus`](crate::ControllerStatus).
+    /// [`CTRL_STATUS`](registry::CTRL_STATUS): [`ControllerStatus`](crate::ControllerStatus).
     pub fn ctrl_status(&self) -> String {
-        self.service("ctrl/status")
+        registry::CTRL_STATUS.name(self)
     }
 
-    /// `delta/<cell>/io/status`: [`IoStatus`](crate::IoStatus).
+    /// [`IO_STATUS`](registry::IO_STATUS): [`IoStatus`](crate::IoStatus).
     pub fn io_status(&self) -> String {
-        self.service("io/status")
+        registry::IO_STATUS.name(self)
     }
 
-    /// `delta/<cell>/log/status`: [`LoggerStatus`](crate::LoggerStatus), each logger's report.
+    /// [`LOG_STATUS`](registry::LOG_STATUS): [`LoggerStatus`](crate::LoggerStatus), each
+    /// logger's report.
     pub fn log_status(&self) -> String {
-        self.service("log/status")
+        registry::LOG_STATUS.name(self)
     }
 
-    /// `delta/<cell>/io/state_ready`: event service, the I/O process wakes the controller when
-    /// state `k` is published.
+    /// [`IO_STATE_READY`](registry::IO_STATE_READY): event service, the I/O process wakes the
+    /// controller when state `k` is published.
     pub fn io_state_ready(&self) -> String {
-        self.service("io/state_ready")
+        registry::IO_STATE_READY.name(self)
     }
 
-    /// `delta/<cell>/ctrl/torque_ready`: event service, the controller wakes a lockstep I/O
-    /// process when torque `k` is published.
+    /// [`CTRL_TORQUE_READY`](registry::CTRL_TORQUE_READY): event service, the controller wakes a
+    /// lockstep I/O process when torque `k` is published.
     pub fn ctrl_torque_ready(&self) -> String {
-        self.service("ctrl/torque_ready")
+        registry::CTRL_TORQUE_READY.name(self)
     }
 
-    /// `delta/<cell>/plan/setpoints_ready`: event service, a planner wakes the controller when a
-    /// chunk is published.
+    /// [`PLAN_SETPOINTS_READY`](registry::PLAN_SETPOINTS_READY): event service, a planner wakes
+    /// the controller when a chunk is published.
     pub fn plan_setpoints_ready(&self) -> String {
-        self.service("plan/setpoints_ready")
+        registry::PLAN_SETPOINTS_READY.name(self)
     }
 
-    /// `delta/<cell>/io/reset`: event service, an operator asks the I/O process to clear its
-    /// latched fault.
+    /// [`IO_RESET`](registry::IO_RESET): event service, an operator asks the I/O process to
+    /// clear its latched fault.
     pub fn io_reset(&self) -> String {
-        self.service("io/reset")
+        registry::IO_RESET.name(self)
     }
 
-    fn service(&self, leaf: &str) -> String {
+    /// `delta/<cell>/<leaf>`: the iceoryx2 name of the cell's service `leaf` (one of the
+    /// [`registry`]'s leaf names).
+    pub fn service(&self, leaf: &str) -> String {
         format!("delta/{}/{leaf}", self.0)
     }
 }
@@ -138,13 +144,21 @@ mod tests {
     #[test]
     fn service_names() {
         let c = CellName::new("cell0").unwrap();
+        let by_method = [
+            c.io_state(),
+            c.ctrl_torque(),
+            c.plan_setpoints(),
+            c.ctrl_status(),
+            c.io_status(),
+            c.log_status(),
+            c.io_state_ready(),
+            c.ctrl_torque_ready(),
+            c.plan_setpoints_ready(),
+            c.io_reset(),
+        ];
+        let by_table: Vec<String> = registry::SERVICES.iter().map(|s| s.name(&c)).collect();
+        assert_eq!(by_method.as_slice(), by_table.as_slice());
         assert_eq!(c.io_state(), "delta/cell0/io/state");
-        assert_eq!(c.ctrl_torque(), "delta/cell0/ctrl/torque");
-        assert_eq!(c.plan_setpoints(), "delta/cell0/plan/setpoints");
-        assert_eq!(c.ctrl_status(), "delta/cell0/ctrl/status");
-        assert_eq!(c.io_status(), "delta/cell0/io/status");
-        assert_eq!(c.io_state_ready(), "delta/cell0/io/state_ready");
-        assert_eq!(c.log_status(), "delta/cell0/log/status");
     }
 
     #[test]

@@ -142,6 +142,33 @@ coded_enum! {
     }
 }
 
+coded_enum! {
+    /// The machine check at controller start (`ControllerStatus::machine_verdict`): `deltactl
+    /// doctor`'s fast checks.
+    MachineVerdict: u8 {
+        /// The controller did not run the check.
+        NotRun = 0,
+        /// Fit for real-time control.
+        Fit = 1,
+        /// Runs, with more jitter or less margin than it should have.
+        Degraded = 2,
+        /// The cell cannot run in real time as configured.
+        Unfit = 3,
+    }
+}
+
+impl MachineVerdict {
+    /// How a status display says it: `not run`, `fit`, `degraded`, `unfit`.
+    pub const fn text(self) -> &'static str {
+        match self {
+            MachineVerdict::NotRun => "not run",
+            MachineVerdict::Fit => "fit",
+            MachineVerdict::Degraded => "degraded",
+            MachineVerdict::Unfit => "unfit",
+        }
+    }
+}
+
 /// `FaultRecord::joint` when the fault concerns no particular joint.
 pub const NO_JOINT: u8 = u8::MAX;
 
@@ -488,8 +515,8 @@ pub struct ControllerStatus {
     pub mode: u8,
     /// A [`PlannerVerdict`] code.
     pub planner_verdict: u8,
-    /// The machine check at controller start (`deltactl doctor`'s fast checks): 0 not run,
-    /// 1 fit, 2 degraded, 3 unfit. A degraded machine is visible on the bus, not only in a log.
+    /// A [`MachineVerdict`] code: the machine check at controller start. A degraded machine is
+    /// visible on the bus, not only in a log.
     pub machine_verdict: u8,
 }
 
@@ -537,11 +564,21 @@ impl ControllerStatus {
         )
     }
 
+    pub fn machine_verdict(&self) -> Result<MachineVerdict, ValidationError> {
+        code_of(
+            Self::NAME,
+            "machine_verdict",
+            self.machine_verdict,
+            MachineVerdict::from_code,
+        )
+    }
+
     pub fn validate(&self) -> Result<(), ValidationError> {
         self.header.validate(Self::NAME)?;
         self.law()?;
         self.mode()?;
         self.planner_verdict()?;
+        self.machine_verdict()?;
         self.reference.validate(Self::NAME, Prefix::Reference)?;
         check_joints(Self::NAME, "error", None, &self.error, 2.0 * MAX_ABS_ANGLE)?;
         for (j, &s) in self.sliding.iter().enumerate() {

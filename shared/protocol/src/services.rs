@@ -1,16 +1,8 @@
 //! Opens the services of a cell with the quality of service the runtime design asks for, in one
 //! place: every process opens them through these functions, so the settings cannot drift apart
 //! (iceoryx2 refuses to open a service whose overflow behaviour differs, and treats the other
-//! limits as minimum requirements).
-//!
-//! | service | payload | publishers | history | why |
-//! |---|---|---|---|---|
-//! | `io/state` | [`JointState`] | exactly 1 | 0 | one I/O process owns the clock |
-//! | `ctrl/torque` | [`TorqueCommand`] | exactly 1 | 0 | a second controller or a stray process is refused |
-//! | `plan/setpoints` | [`SetpointChunk`] | 2 | 0 | predecessor and successor overlap in a hand-over |
-//! | `ctrl/status` | [`ControllerStatus`] | exactly 1 | 16 | late joiners get a short history |
-//! | `io/status` | [`IoStatus`] | exactly 1 | 16 | late joiners get a short history |
-//! | `log/status` | [`LoggerStatus`] | 4 | 1 | several loggers; a pacing lockstep clock reads it |
+//! limits as minimum requirements). Which services a cell has, and which QoS each one gets, is
+//! the [`registry`](crate::registry).
 //!
 //! Safe overflow is on everywhere: a slow or killed subscriber loses its oldest samples, it never
 //! blocks a real-time publisher (with it off, `send()` blocked 2 s on a SIGKILLed subscriber).
@@ -27,14 +19,20 @@ use iceoryx2::prelude::{
     SignalHandlingMode, ZeroCopySend, ipc,
 };
 use iceoryx2::service::attribute::{AttributeKey, AttributeValue};
-use iceoryx2::service::builder::event::EventOpenOrCreateError;
-use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
 use iceoryx2::service::messaging_pattern::MessagingPattern;
 use iceoryx2::service::service_name::ServiceNameError;
 use thiserror::Error;
 
 use crate::header::PROTOCOL_VERSION;
 use crate::names::CellName;
+use crate::registry::{
+    CTRL_STATUS, CTRL_TORQUE, CTRL_TORQUE_READY, IO_RESET, IO_STATE, IO_STATE_READY, IO_STATUS,
+    LOG_STATUS, PLAN_SETPOINTS, PLAN_SETPOINTS_READY,
+};
 use crate::samples::{
     ControllerStatus, IoStatus, JointState, LoggerStatus, SetpointChunk, TorqueCommand,
 };
@@ -205,6 +203,16 @@ pub enum ServiceOpenError {
     Event {
         service: String,
         source: EventOpenOrCreateError,
+    },
+    #[error("cannot open {service}: {source:?}")]
+    PubSubOpen {
+        service: String,
+        source: PublishSubscribeOpenError,
+    },
+    #[error("cannot open event {service}: {source:?}")]
+    EventOpen {
+        service: String,
+        source: EventOpenError,
     },
     #[error(
         "{service} was created by a process of {theirs}, this process is {ours}: every process of a cell must be built from the same delta-rt protocol and iceoryx2 versions; stop the other build's processes (or rebuild this one) and start again"
@@ -429,7 +437,7 @@ pub fn joint_state(
     node: &IpcNode,
     cell: &CellName,
 ) -> Result<PubSubService<JointState>, ServiceOpenError> {
-    open_pub_sub(node, &cell.io_state(), &JOINT_STATE_QOS)
+    IO_STATE.open(node, cell)
 }
 
 /// `delta/<cell>/ctrl/torque`: exactly one publisher.
@@ -437,7 +445,7 @@ pub fn torque_command(
     node: &IpcNode,
     cell: &CellName,
 ) -> Result<PubSubService<TorqueCommand>, ServiceOpenError> {
-    open_pub_sub(node, &cell.ctrl_torque(), &TORQUE_COMMAND_QOS)
+    CTRL_TORQUE.open(node, cell)
 }
 
 /// `delta/<cell>/plan/setpoints`.
@@ -445,7 +453,7 @@ pub fn setpoints(
     node: &IpcNode,
     cell: &CellName,
 ) -> Result<PubSubService<SetpointChunk>, ServiceOpenError> {
-    open_pub_sub(node, &cell.plan_setpoints(), &SETPOINTS_QOS)
+    PLAN_SETPOINTS.open(node, cell)
 }
 
 /// `delta/<cell>/ctrl/status`.
@@ -453,7 +461,7 @@ pub fn controller_status(
     node: &IpcNode,
     cell: &CellName,
 ) -> Result<PubSubService<ControllerStatus>, ServiceOpenError> {
-    open_pub_sub(node, &cell.ctrl_status(), &CONTROLLER_STATUS_QOS)
+    CTRL_STATUS.open(node, cell)
 }
 
 /// `delta/<cell>/io/status`.
@@ -461,7 +469,7 @@ pub fn io_status(
     node: &IpcNode,
     cell: &CellName,
 ) -> Result<PubSubService<IoStatus>, ServiceOpenError> {
-    open_pub_sub(node, &cell.io_status(), &IO_STATUS_QOS)
+    IO_STATUS.open(node, cell)
 }
 
 /// `delta/<cell>/log/status`: up to [`MAX_LOGGERS`] publishers.
@@ -469,30 +477,34 @@ pub fn logger_status(
     node: &IpcNode,
     cell: &CellName,
 ) -> Result<PubSubService<LoggerStatus>, ServiceOpenError> {
-    open_pub_sub(node, &cell.log_status(), &LOGGER_STATUS_QOS)
+    LOG_STATUS.open(node, cell)
 }
 
 /// `delta/<cell>/io/state_ready`: the I/O process notifies [`STATE_READY`] after publishing
 /// state `k`; listeners also get [`IO_STOPPED`] and [`IO_DEAD`].
 pub fn state_ready(node: &IpcNode, cell: &CellName) -> Result<EventService, ServiceOpenError> {
-    open_event(node, &cell.io_state_ready(), &STATE_READY_QOS)
+    IO_STATE_READY.open(node, cell)
 }
 
 /// `delta/<cell>/ctrl/torque_ready`: the controller notifies [`TORQUE_READY`] after publishing
 /// torque `k` (the lockstep I/O process waits on it); listeners also get [`CTRL_STOPPED`] and
 /// [`CTRL_DEAD`].
 pub fn torque_ready(node: &IpcNode, cell: &CellName) -> Result<EventService, ServiceOpenError> {
-    open_event(node, &cell.ctrl_torque_ready(), &TORQUE_READY_QOS)
+    CTRL_TORQUE_READY.open(node, cell)
 }
 
 /// `delta/<cell>/plan/setpoints_ready`: a planner notifies [`SETPOINTS_READY`] after publishing a
 /// chunk (a controller short of setpoints in lockstep waits on it).
 pub fn setpoints_ready(node: &IpcNode, cell: &CellName) -> Result<EventService, ServiceOpenError> {
-    open_event(node, &cell.plan_setpoints_ready(), &SETPOINTS_READY_QOS)
+    PLAN_SETPOINTS_READY.open(node, cell)
 }
 
 /// `io/reset`: an operator (`deltactl reset`) asks the I/O process to clear its latched fault.
 pub const RESET_REQUEST: EventId = EventId::new(1);
+/// `io/reset`: an operator tool closed its notifier.
+pub const RESET_NOTIFIER_STOPPED: EventId = EventId::new(2);
+/// `io/reset`: an operator tool was found dead.
+pub const RESET_NOTIFIER_DEAD: EventId = EventId::new(3);
 
 pub const IO_RESET_QOS: EventQos = EventQos {
     // Any operator tool may ask; the I/O process alone listens.
@@ -500,14 +512,67 @@ pub const IO_RESET_QOS: EventQos = EventQos {
     max_listeners: 2,
     max_nodes: MAX_NODES,
     event_id_max_value: 3,
-    notifier_dropped_event: EventId::new(2),
-    notifier_dead_event: EventId::new(3),
+    notifier_dropped_event: RESET_NOTIFIER_STOPPED,
+    notifier_dead_event: RESET_NOTIFIER_DEAD,
 };
 
 /// `delta/<cell>/io/reset`: [`RESET_REQUEST`] clears the I/O process's latched fault; the drives
 /// move again only after it.
 pub fn io_reset(node: &IpcNode, cell: &CellName) -> Result<EventService, ServiceOpenError> {
-    open_event(node, &cell.io_reset(), &IO_RESET_QOS)
+    IO_RESET.open(node, cell)
+}
+
+/// The builder of an event service with `qos`.
+fn event_builder(
+    node: &IpcNode,
+    name: &ServiceName,
+    qos: &EventQos,
+) -> iceoryx2::service::builder::event::Builder<ipc::Service> {
+    node.service_builder(name)
+        .event()
+        .max_notifiers(qos.max_notifiers)
+        .max_listeners(qos.max_listeners)
+        .max_nodes(qos.max_nodes)
+        .event_id_max_value(qos.event_id_max_value)
+        .disable_notifier_created_event()
+        .notifier_dropped_event(qos.notifier_dropped_event)
+        .notifier_dead_event(qos.notifier_dead_event)
+        .disable_deadline()
+}
+
+/// The builder of a publish-subscribe service carrying `T` with `qos`.
+fn pub_sub_builder<T: Debug + ZeroCopySend + 'static>(
+    node: &IpcNode,
+    name: &ServiceName,
+    qos: &PubSubQos,
+) -> iceoryx2::service::builder::publish_subscribe::Builder<T, (), ipc::Service> {
+    node.service_builder(name)
+        .publish_subscribe::<T>()
+        .max_publishers(qos.max_publishers)
+        .max_subscribers(qos.max_subscribers)
+        .max_nodes(qos.max_nodes)
+        .history_size(qos.history_size)
+        .subscriber_max_buffer_size(qos.subscriber_max_buffer_size)
+        .subscriber_max_borrowed_samples(qos.subscriber_max_borrowed_samples)
+        .enable_safe_overflow(qos.safe_overflow)
+}
+
+/// The limit that iceoryx2 checks only as a minimum but the protocol requires exactly.
+fn check_exact(
+    service: &str,
+    what: &'static str,
+    expected: usize,
+    found: usize,
+) -> Result<(), ServiceOpenError> {
+    if found == expected {
+        return Ok(());
+    }
+    Err(ServiceOpenError::QosMismatch {
+        service: service.to_owned(),
+        what,
+        expected,
+        found,
+    })
 }
 
 /// Opens (or creates) an event service with `qos`, and checks that an existing one admits exactly
@@ -519,19 +584,7 @@ pub fn open_event(
 ) -> Result<EventService, ServiceOpenError> {
     let name = service_name(service)?;
     let factory = while_in_creation(
-        || {
-            node.service_builder(&name)
-                .event()
-                .max_notifiers(qos.max_notifiers)
-                .max_listeners(qos.max_listeners)
-                .max_nodes(qos.max_nodes)
-                .event_id_max_value(qos.event_id_max_value)
-                .disable_notifier_created_event()
-                .notifier_dropped_event(qos.notifier_dropped_event)
-                .notifier_dead_event(qos.notifier_dead_event)
-                .disable_deadline()
-                .open_or_create_with_attributes(&version_attributes())
-        },
+        || event_builder(node, &name, qos).open_or_create_with_attributes(&version_attributes()),
         |e| {
             use iceoryx2::service::builder::event::{
                 EventCreateError as C, EventOpenError as O, EventOpenOrCreateError as E,
@@ -553,14 +606,7 @@ pub fn open_event(
         )
     })?;
     let found = factory.static_config().max_notifiers();
-    if found != qos.max_notifiers {
-        return Err(ServiceOpenError::QosMismatch {
-            service: service.to_owned(),
-            what: "max_notifiers",
-            expected: qos.max_notifiers,
-            found,
-        });
-    }
+    check_exact(service, "max_notifiers", qos.max_notifiers, found)?;
     tracing::debug!(service, "event service open");
     Ok(factory)
 }
@@ -575,15 +621,7 @@ pub fn open_pub_sub<T: Debug + ZeroCopySend + 'static>(
     let name = service_name(service)?;
     let factory = while_in_creation(
         || {
-            node.service_builder(&name)
-                .publish_subscribe::<T>()
-                .max_publishers(qos.max_publishers)
-                .max_subscribers(qos.max_subscribers)
-                .max_nodes(qos.max_nodes)
-                .history_size(qos.history_size)
-                .subscriber_max_buffer_size(qos.subscriber_max_buffer_size)
-                .subscriber_max_borrowed_samples(qos.subscriber_max_borrowed_samples)
-                .enable_safe_overflow(qos.safe_overflow)
+            pub_sub_builder::<T>(node, &name, qos)
                 .open_or_create_with_attributes(&version_attributes())
         },
         |e| {
@@ -610,16 +648,69 @@ pub fn open_pub_sub<T: Debug + ZeroCopySend + 'static>(
         )
     })?;
     let found = factory.static_config().max_publishers();
-    if found != qos.max_publishers {
-        return Err(ServiceOpenError::QosMismatch {
-            service: service.to_owned(),
-            what: "max_publishers",
-            expected: qos.max_publishers,
-            found,
-        });
-    }
+    check_exact(service, "max_publishers", qos.max_publishers, found)?;
     tracing::debug!(service, "publish-subscribe service open");
     Ok(factory)
+}
+
+/// Opens a publish-subscribe service that a process of the cell created, for an observer that
+/// must leave no trace while the cell is absent: `Ok(None)` if it does not exist, never creates
+/// it. The same QoS, exact publisher count and version attributes as [`open_pub_sub`]. It does
+/// not wait out a creation under way: an observer attaches again on its own schedule.
+pub fn open_existing_pub_sub<T: Debug + ZeroCopySend + 'static>(
+    node: &IpcNode,
+    service: &str,
+    qos: &PubSubQos,
+) -> Result<Option<PubSubService<T>>, ServiceOpenError> {
+    let name = service_name(service)?;
+    let factory = match pub_sub_builder::<T>(node, &name, qos)
+        .open_with_attributes(&version_attributes())
+    {
+        Ok(f) => f,
+        Err(PublishSubscribeOpenError::DoesNotExist) => return Ok(None),
+        Err(source) => {
+            return Err(
+                version_mismatch(node, &name, service, MessagingPattern::PublishSubscribe)
+                    .unwrap_or(ServiceOpenError::PubSubOpen {
+                        service: service.to_owned(),
+                        source,
+                    }),
+            );
+        }
+    };
+    let found = factory.static_config().max_publishers();
+    check_exact(service, "max_publishers", qos.max_publishers, found)?;
+    tracing::debug!(service, "existing publish-subscribe service open");
+    Ok(Some(factory))
+}
+
+/// Opens an event service that a process of the cell created: `Ok(None)` if it does not exist,
+/// never creates it. The counterpart of [`open_existing_pub_sub`].
+pub fn open_existing_event(
+    node: &IpcNode,
+    service: &str,
+    qos: &EventQos,
+) -> Result<Option<EventService>, ServiceOpenError> {
+    let name = service_name(service)?;
+    let factory = match event_builder(node, &name, qos).open_with_attributes(&version_attributes())
+    {
+        Ok(f) => f,
+        Err(EventOpenError::DoesNotExist) => return Ok(None),
+        Err(source) => {
+            return Err(
+                version_mismatch(node, &name, service, MessagingPattern::Event).unwrap_or(
+                    ServiceOpenError::EventOpen {
+                        service: service.to_owned(),
+                        source,
+                    },
+                ),
+            );
+        }
+    };
+    let found = factory.static_config().max_notifiers();
+    check_exact(service, "max_notifiers", qos.max_notifiers, found)?;
+    tracing::debug!(service, "existing event service open");
+    Ok(Some(factory))
 }
 
 /// How long a process that creates its node or opens its services at start-up keeps trying while

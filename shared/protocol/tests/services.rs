@@ -306,3 +306,138 @@ fn half_created_dynamic_segments_of_the_prefix_are_removed_and_nothing_else() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn every_opener_opens_a_service_of_the_registry_and_every_entry_has_an_opener() {
+    use delta_protocol::registry::SERVICES;
+    use iceoryx2::prelude::Service as _;
+    let sandbox = IpcSandbox::new("reg");
+    let cell = CellName::new("c1").unwrap();
+    let n = node(&sandbox, "n");
+    let mut opened = vec![
+        services::joint_state(&n, &cell).unwrap().name().to_string(),
+        services::torque_command(&n, &cell)
+            .unwrap()
+            .name()
+            .to_string(),
+        services::setpoints(&n, &cell).unwrap().name().to_string(),
+        services::controller_status(&n, &cell)
+            .unwrap()
+            .name()
+            .to_string(),
+        services::io_status(&n, &cell).unwrap().name().to_string(),
+        services::logger_status(&n, &cell)
+            .unwrap()
+            .name()
+            .to_string(),
+        services::state_ready(&n, &cell).unwrap().name().to_string(),
+        services::torque_ready(&n, &cell)
+            .unwrap()
+            .name()
+            .to_string(),
+        services::setpoints_ready(&n, &cell)
+            .unwrap()
+            .name()
+            .to_string(),
+        services::io_reset(&n, &cell).unwrap().name().to_string(),
+    ];
+    let mut listed: Vec<String> = SERVICES.iter().map(|s| s.name(&cell)).collect();
+    opened.sort();
+    listed.sort();
+    assert_eq!(opened, listed);
+}
+
+#[test]
+fn an_observer_opens_what_the_cell_created_and_never_creates() {
+    use delta_protocol::registry::{CTRL_STATUS, IO_RESET};
+    let sandbox = IpcSandbox::new("obs");
+    let cell = CellName::new("c1").unwrap();
+    let observer = node(&sandbox, "monitor");
+    assert!(
+        CTRL_STATUS
+            .open_existing(&observer, &cell)
+            .unwrap()
+            .is_none()
+    );
+    assert!(IO_RESET.open_existing(&observer, &cell).unwrap().is_none());
+    // Still absent: the failed opens created nothing.
+    assert!(
+        CTRL_STATUS
+            .open_existing(&observer, &cell)
+            .unwrap()
+            .is_none()
+    );
+
+    let controller = node(&sandbox, "controller");
+    let created = CTRL_STATUS.open(&controller, &cell).unwrap();
+    let _reset = IO_RESET.open(&controller, &cell).unwrap();
+    let seen = CTRL_STATUS
+        .open_existing(&observer, &cell)
+        .unwrap()
+        .expect("the controller created it");
+    assert_eq!(seen.unique_service_id(), created.unique_service_id());
+    assert!(IO_RESET.open_existing(&observer, &cell).unwrap().is_some());
+}
+
+#[test]
+fn an_observer_refuses_a_service_of_another_build_naming_both_versions() {
+    use delta_protocol::registry::IO_STATE;
+    let sandbox = IpcSandbox::new("obsv");
+    let cell = CellName::new("c1").unwrap();
+    let other = node(&sandbox, "other");
+    let q = IO_STATE.qos;
+    let _theirs = other
+        .service_builder(&ServiceName::new(&cell.io_state()).unwrap())
+        .publish_subscribe::<JointState>()
+        .max_publishers(q.max_publishers)
+        .max_subscribers(q.max_subscribers)
+        .max_nodes(q.max_nodes)
+        .history_size(q.history_size)
+        .subscriber_max_buffer_size(q.subscriber_max_buffer_size)
+        .subscriber_max_borrowed_samples(q.subscriber_max_borrowed_samples)
+        .enable_safe_overflow(q.safe_overflow)
+        .create_with_attributes(&other_build_attributes("1", "0.10.0"))
+        .unwrap();
+    let observer = node(&sandbox, "monitor");
+    let err = IO_STATE.open_existing(&observer, &cell).unwrap_err();
+    assert!(
+        matches!(err, ServiceOpenError::VersionMismatch { .. }),
+        "{err:?}"
+    );
+    assert!(
+        err.to_string()
+            .contains("delta-rt protocol 1 with iceoryx2 0.10.0"),
+        "{err}"
+    );
+}
+
+#[test]
+fn an_observer_refuses_a_torque_service_created_with_more_publishers() {
+    use delta_protocol::registry::CTRL_TORQUE;
+    let sandbox = IpcSandbox::new("obsq");
+    let cell = CellName::new("c1").unwrap();
+    let stray = node(&sandbox, "stray");
+    let q = CTRL_TORQUE.qos;
+    let _raw = stray
+        .service_builder(&ServiceName::new(&cell.ctrl_torque()).unwrap())
+        .publish_subscribe::<TorqueCommand>()
+        .max_publishers(3)
+        .max_subscribers(q.max_subscribers)
+        .max_nodes(q.max_nodes)
+        .history_size(q.history_size)
+        .subscriber_max_buffer_size(q.subscriber_max_buffer_size)
+        .subscriber_max_borrowed_samples(q.subscriber_max_borrowed_samples)
+        .enable_safe_overflow(q.safe_overflow)
+        .open_or_create_with_attributes(&services::version_attributes())
+        .unwrap();
+    let observer = node(&sandbox, "monitor");
+    match CTRL_TORQUE.open_existing(&observer, &cell) {
+        Err(ServiceOpenError::QosMismatch {
+            what: "max_publishers",
+            expected: 1,
+            found: 3,
+            ..
+        }) => {}
+        other => panic!("expected a QoS mismatch, got {other:?}"),
+    }
+}

@@ -341,3 +341,31 @@ fn logger_status_validation() {
     bad.pace = 2;
     assert!(bad.validate().unwrap_err().to_string().contains("pace"));
 }
+
+#[test]
+fn the_machine_verdict_is_a_coded_enum() {
+    use delta_protocol::MachineVerdict;
+    let mut s = status();
+    assert_eq!(s.machine_verdict(), Ok(MachineVerdict::NotRun));
+    for &v in MachineVerdict::ALL {
+        s.machine_verdict = v.code();
+        assert_eq!(s.machine_verdict(), Ok(v));
+        assert_eq!(s.validate(), Ok(()));
+    }
+    assert_eq!(
+        MachineVerdict::ALL
+            .iter()
+            .map(|v| v.text())
+            .collect::<Vec<_>>(),
+        ["not run", "fit", "degraded", "unfit"]
+    );
+    s.machine_verdict = 4;
+    assert_eq!(
+        s.validate(),
+        Err(ValidationError::UnknownCode {
+            sample: "ControllerStatus",
+            field: "machine_verdict",
+            code: 4
+        })
+    );
+}
