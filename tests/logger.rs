@@ -4,7 +4,8 @@
 //! several finalised files that lose nothing between them; `deltactl export` writes the torque
 //! CSV the controller's trace equals.
 
-use delta_integration_tests::{Sandbox, bin_dir, read_json, read_torque_trace};
+use delta_integration_tests::{Sandbox, bin_dir, read_json, read_torque_trace, topic};
+use delta_protocol::registry;
 use mcap::sans_io::LinearReaderOptions;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -19,13 +20,15 @@ fn one_cell() -> std::sync::MutexGuard<'static, ()> {
     ONE_CELL.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-const TOPICS: [&str; 5] = [
-    "/delta/cell0/io/state",
-    "/delta/cell0/ctrl/torque",
-    "/delta/cell0/plan/setpoints",
-    "/delta/cell0/ctrl/status",
-    "/delta/cell0/io/status",
-];
+/// The topics a logger writes: every publish-subscribe service of the cell but its own
+/// `log/status`.
+fn logged_topics() -> Vec<String> {
+    registry::SERVICES
+        .iter()
+        .filter(|s| !s.is_event() && s.leaf != registry::LOG_STATUS.leaf)
+        .map(|s| topic(s.leaf))
+        .collect()
+}
 
 /// `deltactl --config CONFIG run ARGS` in the sandbox.
 fn deltactl_run(sandbox: &Sandbox, config: &Path, args: &[&str]) -> Output {
@@ -121,7 +124,7 @@ fn read_finalised(files: &[PathBuf]) -> Logged {
             t.sort();
             t
         };
-        let mut want = TOPICS.to_vec();
+        let mut want = logged_topics();
         want.sort();
         assert_eq!(topics, want, "one channel per service");
         for c in summary.channels.values() {
@@ -152,10 +155,10 @@ fn collect(logged: &mut Logged, m: &mcap::Message) {
     assert_eq!(m.publish_time, m.log_time);
     *logged.messages.entry(m.channel.topic.clone()).or_default() += 1;
     let cycle = v["header"]["cycle"].as_u64().unwrap();
-    if m.channel.topic.ends_with("/ctrl/torque") {
+    if m.channel.topic == topic(registry::CTRL_TORQUE.leaf) {
         let tau = |j: usize| v["tau"][j].as_f64().unwrap();
         logged.torque.push((cycle, [tau(0), tau(1), tau(2)]));
-    } else if m.channel.topic.ends_with("/io/state") {
+    } else if m.channel.topic == topic(registry::IO_STATE.leaf) {
         logged.state_cycles.push(cycle);
     }
 }
@@ -329,7 +332,7 @@ fn sigint_finalises_the_file() {
     let logged = read_finalised(&[file]);
     let total: u64 = logged.messages.values().sum();
     assert_eq!(total, summary["messages"].as_u64().unwrap());
-    assert!(logged.messages["/delta/cell0/io/state"] > 0);
+    assert!(logged.messages[&topic(registry::IO_STATE.leaf)] > 0);
 }
 
 /// `messages_flushed=N` of the logger's last "chunk flushed" line (ANSI colours removed).
@@ -421,7 +424,7 @@ fn sigkill_leaves_a_file_readable_up_to_its_last_chunk() {
         read >= flushed,
         "{read} messages read back, {flushed} were flushed before the kill"
     );
-    assert!(logged.messages["/delta/cell0/ctrl/torque"] > 0);
+    assert!(logged.messages[&topic(registry::CTRL_TORQUE.leaf)] > 0);
     // What was read is in order: the chunks are whole.
     assert!(logged.state_cycles.windows(2).all(|p| p[0] < p[1]));
 }

@@ -5,7 +5,8 @@
 //! second logger started while the first is alive leaves the first one's file alone, and
 //! `deltactl export --repair` repairs a copy of the file the same way on demand.
 
-use delta_integration_tests::{Sandbox, bin_dir, read_json};
+use delta_integration_tests::{Sandbox, bin_dir, read_json, topic};
+use delta_protocol::registry;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -242,7 +243,7 @@ fn a_killed_loggers_file_opens_with_the_standard_reader_once_a_new_logger_starte
     let total: u64 = in_chunks.values().sum();
     assert!(
         in_chunks
-            .get("/delta/cell0/ctrl/torque")
+            .get(&topic(registry::CTRL_TORQUE.leaf))
             .is_some_and(|n| *n > 0),
         "{in_chunks:?}"
     );

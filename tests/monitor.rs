@@ -4,7 +4,8 @@
 //! channels over the Foxglove WebSocket protocol and a client receives decoded samples; bad
 //! options are refused by name.
 
-use delta_integration_tests::{Sandbox, bin_dir};
+use delta_integration_tests::{Sandbox, bin_dir, topic};
+use delta_protocol::registry;
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
@@ -435,12 +436,12 @@ fn foxglove_clients_receive_decoded_samples() {
         }
         for ch in v["channels"].as_array().unwrap() {
             topics.push(ch["topic"].as_str().unwrap().to_string());
-            if ch["topic"] == "/delta/cell0/monitor" {
+            if ch["topic"] == topic("monitor") {
                 monitor_id = ch["id"].as_u64();
             }
             assert_eq!(ch["encoding"], "json", "{ch}");
             assert_eq!(ch["schemaEncoding"], "jsonschema", "{ch}");
-            if ch["topic"] == "/delta/cell0/ctrl/status" {
+            if ch["topic"] == topic(registry::CTRL_STATUS.leaf) {
                 let schema: Value = serde_json::from_str(ch["schema"].as_str().unwrap()).unwrap();
                 assert_eq!(schema["title"], "delta.ControllerStatus");
                 channel_id = ch["id"].as_u64();
@@ -448,17 +449,15 @@ fn foxglove_clients_receive_decoded_samples() {
         }
     }
     topics.sort();
-    assert_eq!(
-        topics,
-        [
-            "/delta/cell0/ctrl/status",
-            "/delta/cell0/ctrl/torque",
-            "/delta/cell0/io/state",
-            "/delta/cell0/io/status",
-            "/delta/cell0/monitor",
-            "/delta/cell0/plan/setpoints",
-        ]
-    );
+    // The logger's channels (every data service but `log/status`) and the monitor's own.
+    let mut want: Vec<String> = registry::SERVICES
+        .iter()
+        .filter(|s| !s.is_event() && s.leaf != registry::LOG_STATUS.leaf)
+        .map(|s| topic(s.leaf))
+        .chain([topic("monitor")])
+        .collect();
+    want.sort();
+    assert_eq!(topics, want);
     let subscribe = serde_json::json!({
         "op": "subscribe",
         "subscriptions": [{ "id": 7, "channelId": channel_id.unwrap() }],

@@ -3,6 +3,7 @@
 //! rotated log is plotted from all its files. Bad inputs are refused with the file's name.
 
 use delta_integration_tests::{Sandbox, bin_dir};
+use delta_protocol::registry;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -218,7 +219,7 @@ fn bad_files_are_refused_by_name() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("foreign.mcap") && err.contains("ctrl/status"),
+        err.contains("foreign.mcap") && err.contains(registry::CTRL_STATUS.leaf),
         "{err}"
     );
 }

@@ -87,14 +87,14 @@ fn a_planner_killed_under_deltactl_run_is_started_again_and_tracking_resumes() {
     let run = start_run(&sandbox, 6.0);
     let mut status = status_probe(&sandbox);
     let tracking = status.wait_for("tracking", GENEROUS, |s| {
-        s.mode == ControllerMode::Tracking as u8 && s.header.cycle > 1000
+        s.mode() == Ok(ControllerMode::Tracking) && s.header.cycle > 1000
     });
     kill9(pid_of(&sandbox, "delta-planner").expect("the planner runs"));
     status.wait_for("holding after the planner's death", GENEROUS, |s| {
-        s.mode == ControllerMode::Holding as u8
+        s.mode() == Ok(ControllerMode::Holding)
     });
     let resumed = status.wait_for("tracking a new planner's stream", GENEROUS, |s| {
-        s.mode == ControllerMode::Tracking as u8 && s.planner_epoch != tracking.planner_epoch
+        s.mode() == Ok(ControllerMode::Tracking) && s.planner_epoch != tracking.planner_epoch
     });
     assert_ne!(resumed.planner_epoch, 0);
     let (code, r) = finish(run);
@@ -122,7 +122,7 @@ fn a_logger_killed_under_deltactl_run_is_reported_and_the_cell_runs_to_the_end()
     let run = start_run(&sandbox, 3.0);
     let mut status = status_probe(&sandbox);
     status.wait_for("tracking", GENEROUS, |s| {
-        s.mode == ControllerMode::Tracking as u8 && s.header.cycle > 500
+        s.mode() == Ok(ControllerMode::Tracking) && s.header.cycle > 500
     });
     kill9(pid_of(&sandbox, "delta-logger").expect("the logger runs"));
     let (code, r) = finish(run);
@@ -143,7 +143,7 @@ fn a_controller_killed_under_deltactl_run_trips_the_watchdog_and_the_report_says
     let run = start_run(&sandbox, 6.0);
     let mut status = status_probe(&sandbox);
     status.wait_for("tracking", GENEROUS, |s| {
-        s.mode == ControllerMode::Tracking as u8 && s.header.cycle > 500
+        s.mode() == Ok(ControllerMode::Tracking) && s.header.cycle > 500
     });
     kill9(pid_of(&sandbox, "delta-controller").expect("the controller runs"));
     let (code, r) = finish(run);

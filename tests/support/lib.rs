@@ -358,3 +358,14 @@ impl FakePlanner {
         self.setpoints.send_copy(chunk).unwrap();
     }
 }
+
+/// The cell of the shipped configuration.
+pub fn cell0() -> delta_protocol::CellName {
+    delta_protocol::CellName::new("cell0").unwrap()
+}
+
+/// The MCAP topic and Foxglove channel of a service of `cell0`, as the logger and the monitor
+/// name them: the service name with a leading `/` (`/delta/cell0/io/state`).
+pub fn topic(leaf: &str) -> String {
+    format!("/{}", cell0().service(leaf))
+}

@@ -257,11 +257,7 @@ fn run(args: Args) -> Result<()> {
         &delta_doctor::Target::for_controller(cfg),
     );
     machine.log("delta-controller", args.clock != ClockArg::Lockstep);
-    let machine_code = match machine.verdict {
-        delta_doctor::Verdict::Ok => 1,
-        delta_doctor::Verdict::Degraded => 2,
-        delta_doctor::Verdict::Unfit => 3,
-    };
+    let machine_code = machine.verdict.machine_verdict().code();
 
     let node = cell.node("controller")?;
     // Room for a stall of a few cycles: every state that arrives is validated and counted.

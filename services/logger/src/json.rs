@@ -16,6 +16,7 @@
 //! Every per-joint array has three numbers, joint 1 first. Units are in the schemas'
 //! descriptions.
 
+use delta_protocol::registry::{self, PayloadInfo, ServiceEntry};
 use delta_protocol::samples::{FaultRecord, LOG_CTRL_STATUS, LOG_CTRL_TORQUE, LOG_IO_STATE};
 use delta_protocol::samples::{LOG_IO_STATUS, LOG_PLAN_SETPOINTS, NO_JOINT};
 use delta_protocol::{
@@ -62,20 +63,25 @@ impl Channel {
         }
     }
 
+    /// The service in the protocol's registry.
+    pub const fn entry(self) -> ServiceEntry {
+        match self {
+            Channel::IoState => registry::IO_STATE.entry(),
+            Channel::CtrlTorque => registry::CTRL_TORQUE.entry(),
+            Channel::PlanSetpoints => registry::PLAN_SETPOINTS.entry(),
+            Channel::CtrlStatus => registry::CTRL_STATUS.entry(),
+            Channel::IoStatus => registry::IO_STATUS.entry(),
+        }
+    }
+
     /// The service name under `delta/<cell>/`.
     pub const fn leaf(self) -> &'static str {
-        match self {
-            Channel::IoState => "io/state",
-            Channel::CtrlTorque => "ctrl/torque",
-            Channel::PlanSetpoints => "plan/setpoints",
-            Channel::CtrlStatus => "ctrl/status",
-            Channel::IoStatus => "io/status",
-        }
+        self.entry().leaf
     }
 
     /// The iceoryx2 service name, `delta/<cell>/<leaf>`.
     pub fn service(self, cell: &CellName) -> String {
-        format!("delta/{cell}/{}", self.leaf())
+        self.entry().name(cell)
     }
 
     /// The MCAP topic: the service name with a leading `/`, as Foxglove's message paths expect
@@ -89,26 +95,20 @@ impl Channel {
         !matches!(self, Channel::PlanSetpoints)
     }
 
-    /// The iceoryx2 type name of the payload.
-    pub const fn type_name(self) -> &'static str {
-        match self {
-            Channel::IoState => "delta::JointState/v1",
-            Channel::CtrlTorque => "delta::TorqueCommand/v1",
-            Channel::PlanSetpoints => "delta::SetpointChunk/v1",
-            Channel::CtrlStatus => "delta::ControllerStatus/v1",
-            Channel::IoStatus => "delta::IoStatus/v1",
-        }
+    fn payload(self) -> PayloadInfo {
+        self.entry()
+            .payload()
+            .expect("every logged service is a publish-subscribe service")
     }
 
-    /// The MCAP schema name.
-    pub const fn schema_name(self) -> &'static str {
-        match self {
-            Channel::IoState => "delta.JointState",
-            Channel::CtrlTorque => "delta.TorqueCommand",
-            Channel::PlanSetpoints => "delta.SetpointChunk",
-            Channel::CtrlStatus => "delta.ControllerStatus",
-            Channel::IoStatus => "delta.IoStatus",
-        }
+    /// The iceoryx2 type name of the payload.
+    pub fn type_name(self) -> &'static str {
+        self.payload().type_name()
+    }
+
+    /// The MCAP schema name, `delta.<sample>`.
+    pub fn schema_name(self) -> String {
+        format!("delta.{}", self.payload().name)
     }
 
     /// What the header's cycle means on this service (written into the channel metadata).
@@ -763,7 +763,7 @@ mod tests {
             (Channel::IoStatus, encode(|o| io_status(&io, o))),
         ];
         for (channel, value) in &cases {
-            conforms(value, &channel.schema(), channel.schema_name());
+            conforms(value, &channel.schema(), &channel.schema_name());
             assert_eq!(value["header"]["cycle"], channel_cycle(*channel));
             assert_eq!(value["header"]["epoch"], "deadbeef00000001");
         }
@@ -821,5 +821,18 @@ mod tests {
         assert_eq!(Channel::PlanSetpoints.service(&cell), cell.plan_setpoints());
         assert_eq!(Channel::CtrlStatus.service(&cell), cell.ctrl_status());
         assert_eq!(Channel::IoStatus.service(&cell), cell.io_status());
+        assert_eq!(Channel::IoState.type_name(), "delta::JointState/v1");
+        assert_eq!(Channel::CtrlStatus.schema_name(), "delta.ControllerStatus");
+    }
+
+    #[test]
+    fn the_logger_records_every_data_service_of_the_registry_but_its_own() {
+        let recorded: Vec<&str> = Channel::ALL.iter().map(|c| c.leaf()).collect();
+        let data: Vec<&str> = registry::SERVICES
+            .iter()
+            .filter(|s| !s.is_event() && s.leaf != registry::LOG_STATUS.leaf)
+            .map(|s| s.leaf)
+            .collect();
+        assert_eq!(recorded, data);
     }
 }

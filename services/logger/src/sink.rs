@@ -101,7 +101,7 @@ pub enum SinkError {
     },
     #[error("encoding a {channel} message as JSON failed: {source}")]
     Encode {
-        channel: &'static str,
+        channel: String,
         source: serde_json::Error,
     },
 }
@@ -306,7 +306,7 @@ impl Sink {
                     source,
                 })?;
             let schema_id = writer
-                .add_schema(channel.schema_name(), SCHEMA_ENCODING, &schema)
+                .add_schema(&channel.schema_name(), SCHEMA_ENCODING, &schema)
                 .map_err(mcap_err)?;
             let metadata = BTreeMap::from([
                 ("service".to_string(), channel.service(&self.opts.cell)),
@@ -650,7 +650,10 @@ mod tests {
         let mut k = 0;
         for m in mcap::MessageStream::new(&bytes).unwrap() {
             let m = m.unwrap();
-            assert_eq!(m.channel.topic, "/delta/cell0/ctrl/torque");
+            assert_eq!(
+                m.channel.topic,
+                Channel::CtrlTorque.topic(&options(&dir).cell)
+            );
             assert_eq!(m.log_time, 1_000 + k);
             assert_eq!(m.publish_time, m.log_time);
             let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();

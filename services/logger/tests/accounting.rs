@@ -130,10 +130,11 @@ fn logged_state_cycles(file: &Path) -> Vec<u64> {
         mcap::Summary::read(&bytes).unwrap().is_some(),
         "the file is finalised"
     );
+    let topic = format!("/{}", CellName::new("cell0").unwrap().io_state());
     mcap::MessageStream::new(&bytes)
         .unwrap()
         .map(|m| m.unwrap())
-        .filter(|m| m.channel.topic.ends_with("/io/state"))
+        .filter(|m| m.channel.topic == topic)
         .map(|m| {
             let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
             assert_eq!(v["header"]["stamp_ns"].as_u64(), Some(m.log_time));
@@ -210,7 +211,7 @@ fn producer_skips_are_not_gaps_and_an_overflow_is() {
         String::from_utf8_lossy(&out.stderr)
     );
     let summary = w.summary();
-    let a = &summary["channels"]["delta/cell0/io/state"];
+    let a = &summary["channels"][cell.io_state()];
     let received = a["received"].as_u64().unwrap();
     let missing = a["missing_cycles"].as_u64().unwrap();
     let gaps = a["gaps"].as_u64().unwrap();
@@ -284,10 +285,7 @@ fn the_logger_stops_by_itself_when_the_io_process_goes() {
     assert_eq!(summary["stopped_by"], "the I/O process stopped");
     assert_eq!(summary["gaps"], 0);
     assert_eq!(logged_state_cycles(&file), (0..50).collect::<Vec<_>>());
-    assert_eq!(
-        summary["channels"]["delta/cell0/ctrl/torque"]["received"],
-        50
-    );
+    assert_eq!(summary["channels"][cell.ctrl_torque()]["received"], 50);
 }
 
 #[test]

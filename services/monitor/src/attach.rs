@@ -1,9 +1,9 @@
 //! The monitor's side of the cell's shared memory: subscribers only.
 //!
-//! - It opens services, it never creates one (`open()`, not `open_or_create()`): while the cell
+//! - It opens services, it never creates one (the registry's `open_existing`): while the cell
 //!   is absent the monitor leaves no trace in its iceoryx2 world, and a service it opens has been
-//!   created by a process of the cell with the protocol's QoS. It checks the exact
-//!   `max_publishers` like every process does.
+//!   created by a process of the cell with the protocol's QoS and this build's versions. It
+//!   checks the exact `max_publishers` like every process does.
 //! - It has no publisher and no notifier on any service, so the exact publisher counts the
 //!   real-time processes rely on (one I/O process, one controller) are never touched.
 //! - Its subscribers use safe overflow like every port of the cell: a monitor that stalls loses
@@ -11,36 +11,24 @@
 //! - [`Ports::detach`] drops every port; a service the cell has left goes away with it.
 
 use crate::model::Sample;
-use delta_protocol::services::{
-    CONTROLLER_STATUS_QOS, IO_STATUS_QOS, IpcNode, JOINT_STATE_QOS, LOGGER_STATUS_QOS,
-    MAX_SUBSCRIBER_BUFFER, PubSubQos, PubSubService, SETPOINTS_QOS, TORQUE_COMMAND_QOS,
+use delta_protocol::registry::{
+    CTRL_STATUS, CTRL_TORQUE, IO_STATE, IO_STATUS, LOG_STATUS, PLAN_SETPOINTS, Payload, PubSub,
 };
+use delta_protocol::services::{IpcNode, MAX_SUBSCRIBER_BUFFER, PubSubService, ServiceOpenError};
 use delta_protocol::{
     CellName, ControllerStatus, IoStatus, JointState, LoggerStatus, SetpointChunk, TorqueCommand,
 };
 use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::{PortFactory as _, ServiceName, ZeroCopySend, ipc};
-use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
+use iceoryx2::prelude::{ZeroCopySend, ipc};
 use thiserror::Error;
 
 /// Why a service could not be subscribed to (the monitor retries later).
 #[derive(Debug, Error)]
 pub enum AttachError {
-    #[error("invalid service name {service:?}: {reason}")]
-    InvalidName { service: String, reason: String },
-    #[error("cannot open {service}: {source:?}")]
-    Open {
-        service: String,
-        source: PublishSubscribeOpenError,
-    },
-    #[error(
-        "{service} exists with max_publishers = {found}, the protocol requires exactly {expected}: a stray process created it"
-    )]
-    QosMismatch {
-        service: String,
-        expected: usize,
-        found: usize,
-    },
+    /// Opened through [`PubSub::open_existing`]: the protocol's QoS, exact publisher count and
+    /// version attributes, as every process of the cell opens it.
+    #[error(transparent)]
+    Open(#[from] ServiceOpenError),
     #[error("cannot subscribe to {service}: {reason}")]
     Subscribe { service: String, reason: String },
     #[error("receiving on {service}: {reason}")]
@@ -55,57 +43,28 @@ struct Port<T: std::fmt::Debug + ZeroCopySend + 'static> {
     sub: Subscriber<ipc::Service, T, ()>,
 }
 
-/// Opens `service` if it exists (`Ok(None)` if not) and subscribes with `buffer` samples.
-fn open<T: std::fmt::Debug + ZeroCopySend + 'static>(
+/// Opens `spec` of `cell` if it exists (`Ok(None)` if not) and subscribes with `buffer` samples.
+fn open<T: Payload>(
     node: &IpcNode,
-    service: &str,
-    qos: &PubSubQos,
+    cell: &CellName,
+    spec: &PubSub<T>,
     buffer: usize,
 ) -> Result<Option<Port<T>>, AttachError> {
-    let name = ServiceName::new(service).map_err(|e| AttachError::InvalidName {
-        service: service.to_owned(),
-        reason: format!("{e:?}"),
-    })?;
-    let factory = match node
-        .service_builder(&name)
-        .publish_subscribe::<T>()
-        .max_publishers(qos.max_publishers)
-        .max_subscribers(qos.max_subscribers)
-        .max_nodes(qos.max_nodes)
-        .history_size(qos.history_size)
-        .subscriber_max_buffer_size(qos.subscriber_max_buffer_size)
-        .subscriber_max_borrowed_samples(qos.subscriber_max_borrowed_samples)
-        .enable_safe_overflow(qos.safe_overflow)
-        .open()
-    {
-        Ok(f) => f,
-        Err(PublishSubscribeOpenError::DoesNotExist) => return Ok(None),
-        Err(source) => {
-            return Err(AttachError::Open {
-                service: service.to_owned(),
-                source,
-            });
-        }
+    let Some(factory) = spec.open_existing(node, cell)? else {
+        return Ok(None);
     };
-    let found = factory.static_config().max_publishers();
-    if found != qos.max_publishers {
-        return Err(AttachError::QosMismatch {
-            service: service.to_owned(),
-            expected: qos.max_publishers,
-            found,
-        });
-    }
+    let service = spec.name(cell);
     let sub = factory
         .subscriber_builder()
-        .buffer_size(buffer.min(qos.subscriber_max_buffer_size))
+        .buffer_size(buffer.min(spec.qos.subscriber_max_buffer_size))
         .create()
         .map_err(|e| AttachError::Subscribe {
-            service: service.to_owned(),
+            service: service.clone(),
             reason: format!("{e:?}"),
         })?;
     tracing::debug!(service, "subscribed");
     Ok(Some(Port {
-        service: service.to_owned(),
+        service,
         _factory: factory,
         sub,
     }))
@@ -144,16 +103,16 @@ pub struct Ports {
     logger: Option<Port<LoggerStatus>>,
 }
 
-fn try_open<T: std::fmt::Debug + ZeroCopySend + 'static>(
+fn try_open<T: Payload>(
     slot: &mut Option<Port<T>>,
     node: &IpcNode,
-    service: String,
-    qos: &PubSubQos,
+    cell: &CellName,
+    spec: &PubSub<T>,
     buffer: usize,
     errors: &mut Vec<AttachError>,
 ) {
     if slot.is_none() {
-        match open(node, &service, qos, buffer) {
+        match open(node, cell, spec, buffer) {
             Ok(p) => *slot = p,
             Err(e) => errors.push(e),
         }
@@ -167,49 +126,14 @@ impl Ports {
         let hot = MAX_SUBSCRIBER_BUFFER;
         let mut errors = Vec::new();
         let e = &mut errors;
-        try_open(
-            &mut self.state,
-            node,
-            cell.io_state(),
-            &JOINT_STATE_QOS,
-            hot,
-            e,
-        );
-        try_open(
-            &mut self.torque,
-            node,
-            cell.ctrl_torque(),
-            &TORQUE_COMMAND_QOS,
-            hot,
-            e,
-        );
-        let sp = SETPOINTS_QOS.subscriber_max_buffer_size;
-        try_open(
-            &mut self.setpoints,
-            node,
-            cell.plan_setpoints(),
-            &SETPOINTS_QOS,
-            sp,
-            e,
-        );
-        try_open(
-            &mut self.controller,
-            node,
-            cell.ctrl_status(),
-            &CONTROLLER_STATUS_QOS,
-            hot,
-            e,
-        );
-        try_open(&mut self.io, node, cell.io_status(), &IO_STATUS_QOS, hot, e);
-        let lg = LOGGER_STATUS_QOS.subscriber_max_buffer_size;
-        try_open(
-            &mut self.logger,
-            node,
-            cell.log_status(),
-            &LOGGER_STATUS_QOS,
-            lg,
-            e,
-        );
+        try_open(&mut self.state, node, cell, &IO_STATE, hot, e);
+        try_open(&mut self.torque, node, cell, &CTRL_TORQUE, hot, e);
+        let sp = PLAN_SETPOINTS.qos.subscriber_max_buffer_size;
+        try_open(&mut self.setpoints, node, cell, &PLAN_SETPOINTS, sp, e);
+        try_open(&mut self.controller, node, cell, &CTRL_STATUS, hot, e);
+        try_open(&mut self.io, node, cell, &IO_STATUS, hot, e);
+        let lg = LOG_STATUS.qos.subscriber_max_buffer_size;
+        try_open(&mut self.logger, node, cell, &LOG_STATUS, lg, e);
         errors
     }
 

@@ -3,8 +3,10 @@
 //! a window of recent cycles. Pure data, no IPC: [`Model::snapshot`] turns it into the
 //! [`Snapshot`] that the terminal UI draws and `--json` prints.
 
+use delta_protocol::registry;
 use delta_protocol::{
-    ControllerStatus, FaultRecord, IoStatus, JointState, LoggerStatus, SetpointChunk, TorqueCommand,
+    ControllerStatus, FaultRecord, IoStatus, JointState, LoggerStatus, MachineVerdict,
+    SetpointChunk, TorqueCommand,
 };
 use delta_service::NodeEntry;
 use serde::Serialize;
@@ -31,12 +33,12 @@ impl Sample {
     /// The service leaf under `delta/<cell>/`.
     pub fn leaf(&self) -> &'static str {
         match self {
-            Sample::State(_) => "io/state",
-            Sample::Torque(_) => "ctrl/torque",
-            Sample::Setpoints(_) => "plan/setpoints",
-            Sample::Controller(_) => "ctrl/status",
-            Sample::Io(_) => "io/status",
-            Sample::Logger(_) => "log/status",
+            Sample::State(_) => registry::IO_STATE.leaf,
+            Sample::Torque(_) => registry::CTRL_TORQUE.leaf,
+            Sample::Setpoints(_) => registry::PLAN_SETPOINTS.leaf,
+            Sample::Controller(_) => registry::CTRL_STATUS.leaf,
+            Sample::Io(_) => registry::IO_STATUS.leaf,
+            Sample::Logger(_) => registry::LOG_STATUS.leaf,
         }
     }
 
@@ -236,20 +238,7 @@ pub struct Snapshot {
 
 /// The fault as one line, `None` for no fault.
 pub fn fault_text(f: &FaultRecord) -> Option<String> {
-    f.is_fault().then(|| {
-        let joint = if usize::from(f.joint) < 3 {
-            format!(" joint {}", f.joint + 1)
-        } else {
-            String::new()
-        };
-        let code = f
-            .fault_code()
-            .map_or(format!("unknown({})", f.code), |c| format!("{c:?}"));
-        format!(
-            "{code} at cycle {}{joint}: value {} (limit {})",
-            f.cycle, f.value, f.limit
-        )
-    })
+    f.is_fault().then(|| f.to_string())
 }
 
 fn name<T: std::fmt::Debug, E>(r: Result<T, E>) -> String {
@@ -367,7 +356,9 @@ impl Model {
     ) -> Snapshot {
         let state = if !alive {
             CellState::Absent
-        } else if self.fresh("ctrl/status", now) || self.fresh("io/status", now) {
+        } else if self.fresh(registry::CTRL_STATUS.leaf, now)
+            || self.fresh(registry::IO_STATUS.leaf, now)
+        {
             CellState::Running
         } else {
             CellState::Stale
@@ -400,12 +391,7 @@ impl Model {
                 compute_us: Stats::of(compute, us(c.compute_ns as f64)),
                 slack_us: Stats::of(slack, us(c.slack_ns as f64)),
                 timing_cycles: self.timing.len(),
-                machine: match c.machine_verdict {
-                    1 => "fit",
-                    2 => "degraded",
-                    3 => "unfit",
-                    _ => "not run",
-                },
+                machine: c.machine_verdict().map_or("unknown", MachineVerdict::text),
                 fault: fault_text(&c.fault),
             }
         });
@@ -535,12 +521,12 @@ mod tests {
         let p = s.planner.unwrap();
         assert_eq!((p.verdict.as_str(), p.lead_cycles), ("Accepted", 32));
         assert_eq!(s.joints[0].torque, Some(1.0), "the NaN torque was dropped");
-        assert_eq!(s.channels["ctrl/torque"].invalid, 1);
+        assert_eq!(s.channels[registry::CTRL_TORQUE.leaf].invalid, 1);
         assert!(
             s.io.unwrap()
                 .fault
                 .unwrap()
-                .starts_with("TorqueTimeout at cycle 9")
+                .starts_with("TorqueTimeout at cycle 9: value 0.6, limit 0.5")
         );
         let (errors, _) = m.histories(0);
         assert_eq!(errors.len(), 4, "history capped");

@@ -7,6 +7,7 @@ mod plan;
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
+use delta_protocol::registry::{CTRL_STATUS, PLAN_SETPOINTS, PLAN_SETPOINTS_READY};
 use delta_protocol::services::{self, SETPOINTS_READY};
 use delta_protocol::{
     ControllerMode, ControllerStatus, Epoch, Header, SETPOINT_CHUNK_LEN, SetpointChunk,
@@ -146,16 +147,16 @@ fn run(args: Args) -> Result<()> {
         .notifier_builder()
         .default_event_id(SETPOINTS_READY)
         .create()
-        .map_err(|e| anyhow::anyhow!("plan/setpoints_ready notifier: {e:?}"))?;
+        .map_err(|e| anyhow::anyhow!("{} notifier: {e:?}", PLAN_SETPOINTS_READY.leaf))?;
     let status_sub = services::controller_status(&node, &cell.name)?
         .subscriber_builder()
         .buffer_size(256)
         .create()
-        .map_err(|e| anyhow::anyhow!("ctrl/status subscriber: {e:?}"))?;
+        .map_err(|e| anyhow::anyhow!("{} subscriber: {e:?}", CTRL_STATUS.leaf))?;
     let newest = |status: &mut Option<ControllerStatus>| -> Result<()> {
         while let Some(s) = status_sub
             .receive()
-            .map_err(|e| anyhow::anyhow!("ctrl/status: {e:?}"))?
+            .map_err(|e| anyhow::anyhow!("{}: {e:?}", CTRL_STATUS.leaf))?
         {
             *status = Some(*s.payload());
         }
@@ -184,7 +185,7 @@ fn run(args: Args) -> Result<()> {
         Start::Continue
     } else if args.take_over {
         Start::TakeOver
-    } else if status.mode == ControllerMode::Starting as u8 {
+    } else if status.mode() == Ok(ControllerMode::Starting) {
         Start::Fresh
     } else {
         Start::FromHold
@@ -256,9 +257,9 @@ fn run(args: Args) -> Result<()> {
                     // The first chunk alone, then wait for the controller's word.
                     let chunk = chunk_of(&plan, &kin, next, epoch, period_s)?;
                     publish(&chunk_pub, &chunk)?;
-                    ready
-                        .notify()
-                        .map_err(|e| anyhow::anyhow!("plan/setpoints_ready notify: {e:?}"))?;
+                    ready.notify().map_err(|e| {
+                        anyhow::anyhow!("{} notify: {e:?}", PLAN_SETPOINTS_READY.leaf)
+                    })?;
                     let waited = Instant::now();
                     let taken = loop {
                         let mut now = Some(status);
@@ -365,7 +366,7 @@ fn run(args: Args) -> Result<()> {
         if published {
             ready
                 .notify()
-                .map_err(|e| anyhow::anyhow!("plan/setpoints_ready notify: {e:?}"))?;
+                .map_err(|e| anyhow::anyhow!("{} notify: {e:?}", PLAN_SETPOINTS_READY.leaf))?;
         }
         std::thread::sleep(TOP_UP_INTERVAL);
     }
@@ -500,13 +501,13 @@ fn newest_chunk(node: &delta_protocol::services::IpcNode, cell: &Cell) -> Result
         .subscriber_builder()
         .buffer_size(16)
         .create()
-        .map_err(|e| anyhow::anyhow!("plan/setpoints subscriber: {e:?}"))?;
+        .map_err(|e| anyhow::anyhow!("{} subscriber: {e:?}", PLAN_SETPOINTS.leaf))?;
     let waited = Instant::now();
     loop {
         let mut last = None;
         while let Some(c) = chunk_sub
             .receive()
-            .map_err(|e| anyhow::anyhow!("plan/setpoints: {e:?}"))?
+            .map_err(|e| anyhow::anyhow!("{}: {e:?}", PLAN_SETPOINTS.leaf))?
         {
             last = Some(*c.payload());
         }

@@ -30,10 +30,10 @@ fn steady_state_cycle_does_not_allocate() {
     let node = services::create_node("alloc-test", &sandbox.config, SignalHandlingMode::Disabled)
         .expect("node");
 
-    let state = services::joint_state(&node, &cell).expect("io/state");
-    let torque = services::torque_command(&node, &cell).expect("ctrl/torque");
-    let setpoints = services::setpoints(&node, &cell).expect("plan/setpoints");
-    let ready = services::state_ready(&node, &cell).expect("io/state_ready");
+    let state = services::joint_state(&node, &cell).unwrap();
+    let torque = services::torque_command(&node, &cell).unwrap();
+    let setpoints = services::setpoints(&node, &cell).unwrap();
+    let ready = services::state_ready(&node, &cell).unwrap();
 
     let state_pub = state.publisher_builder().create().unwrap();
     let state_sub = state.subscriber_builder().buffer_size(4).create().unwrap();

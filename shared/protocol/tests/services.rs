@@ -202,7 +202,7 @@ fn a_service_of_another_build_is_refused_naming_both_versions() {
         "{err:?}"
     );
     for part in [
-        "delta/c1/io/state",
+        &cell.io_state(),
         "delta-rt protocol 1 with iceoryx2 0.10.0",
         &format!(
             "delta-rt protocol 1 with iceoryx2 {}",
@@ -310,7 +310,6 @@ fn half_created_dynamic_segments_of_the_prefix_are_removed_and_nothing_else() {
 #[test]
 fn every_opener_opens_a_service_of_the_registry_and_every_entry_has_an_opener() {
     use delta_protocol::registry::SERVICES;
-    use iceoryx2::prelude::Service as _;
     let sandbox = IpcSandbox::new("reg");
     let cell = CellName::new("c1").unwrap();
     let n = node(&sandbox, "n");

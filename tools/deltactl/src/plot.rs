@@ -20,6 +20,7 @@
 
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
+use delta_protocol::registry::{CTRL_STATUS, CTRL_TORQUE, IO_STATE, IO_STATUS};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use serde_json::Value;
@@ -177,11 +178,13 @@ fn read(file: &Path, log: &mut Log) -> Result<()> {
         let Some((cell, leaf)) = leaf_of(&ch.topic) else {
             continue;
         };
-        if !matches!(
-            leaf,
-            "ctrl/status" | "io/state" | "ctrl/torque" | "io/status"
-        ) || ch.message_encoding != "json"
-        {
+        let drawn = [
+            CTRL_STATUS.leaf,
+            IO_STATE.leaf,
+            CTRL_TORQUE.leaf,
+            IO_STATUS.leaf,
+        ];
+        if !drawn.contains(&leaf) || ch.message_encoding != "json" {
             continue;
         }
         if log.cell.as_deref().is_some_and(|c| c != cell) {
@@ -216,7 +219,7 @@ fn read(file: &Path, log: &mut Log) -> Result<()> {
             let cycle = field_u64(header, "cycle")?;
             let stamp = field_u64(header, "stamp_ns")?;
             match leaf {
-                "ctrl/status" => {
+                l if l == CTRL_STATUS.leaf => {
                     log.status.push(StatusRow {
                         cycle,
                         stamp_ns: stamp,
@@ -238,8 +241,10 @@ fn read(file: &Path, log: &mut Log) -> Result<()> {
                         log.law = v["law"].as_str().map(str::to_string);
                     }
                 }
-                "io/state" => log.state.push((cycle, stamp, joints3(&v["q"], "q")?)),
-                "ctrl/torque" => log.torque.push((cycle, stamp, joints3(&v["tau"], "tau")?)),
+                l if l == IO_STATE.leaf => log.state.push((cycle, stamp, joints3(&v["q"], "q")?)),
+                l if l == CTRL_TORQUE.leaf => {
+                    log.torque.push((cycle, stamp, joints3(&v["tau"], "tau")?))
+                }
                 _ => {
                     if log.bus_period_ns.is_none() {
                         log.bus_period_ns = v["bus_period_ns"].as_u64().filter(|&p| p > 0);
@@ -270,13 +275,16 @@ pub fn plot(files: &[PathBuf], out: &Path) -> Result<PlotReport> {
     };
     let mut missing = Vec::new();
     if log.status.is_empty() {
-        missing.push("ctrl/status (reference, error, sliding variable, estimates, timing)");
+        missing.push(format!(
+            "{} (reference, error, sliding variable, estimates, timing)",
+            CTRL_STATUS.leaf
+        ));
     }
     if log.state.is_empty() {
-        missing.push("io/state (measured joint angles)");
+        missing.push(format!("{} (measured joint angles)", IO_STATE.leaf));
     }
     if log.torque.is_empty() {
-        missing.push("ctrl/torque (commanded torque)");
+        missing.push(format!("{} (commanded torque)", CTRL_TORQUE.leaf));
     }
     if !missing.is_empty() {
         bail!(
@@ -861,7 +869,7 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            e.contains("empty.mcap") && e.contains("ctrl/status") && e.contains("io/state"),
+            e.contains("empty.mcap") && e.contains(CTRL_STATUS.leaf) && e.contains(IO_STATE.leaf),
             "{e}"
         );
         let _ = std::fs::remove_dir_all(&d);

@@ -3,6 +3,7 @@
 
 use anyhow::{Result, anyhow, bail};
 use clap::Args;
+use delta_protocol::registry::{IO_RESET, IO_STATUS};
 use delta_protocol::services;
 use delta_protocol::{IoStatus, WatchdogState};
 use delta_service::Cell;
@@ -26,12 +27,12 @@ pub fn run(config_path: &Path, args: &ResetArgs) -> Result<ExitCode> {
         .subscriber_builder()
         .buffer_size(16)
         .create()
-        .map_err(|e| anyhow!("io/status subscriber: {e:?}"))?;
+        .map_err(|e| anyhow!("{} subscriber: {e:?}", IO_STATUS.leaf))?;
     let newest = || -> Result<Option<IoStatus>> {
         let mut last = None;
         while let Some(s) = status_sub
             .receive()
-            .map_err(|e| anyhow!("io/status: {e:?}"))?
+            .map_err(|e| anyhow!("{}: {e:?}", IO_STATUS.leaf))?
         {
             last = Some(*s.payload());
         }
@@ -52,7 +53,7 @@ pub fn run(config_path: &Path, args: &ResetArgs) -> Result<ExitCode> {
     };
     // The torque watchdog (delta-sim-io) or any other latched fault (delta-ethercat-io's bus
     // and drive faults leave the watchdog armed).
-    let latched = |s: &IoStatus| s.watchdog == WatchdogState::Tripped as u8 || s.fault.is_fault();
+    let latched = |s: &IoStatus| s.watchdog() == Ok(WatchdogState::Tripped) || s.fault.is_fault();
     if !latched(&before) {
         println!("cell '{}': no latched fault, nothing to reset", cell.name);
         return Ok(ExitCode::SUCCESS);
@@ -61,10 +62,10 @@ pub fn run(config_path: &Path, args: &ResetArgs) -> Result<ExitCode> {
         .notifier_builder()
         .default_event_id(services::RESET_REQUEST)
         .create()
-        .map_err(|e| anyhow!("io/reset notifier: {e:?}"))?;
+        .map_err(|e| anyhow!("{} notifier: {e:?}", IO_RESET.leaf))?;
     notifier
         .notify()
-        .map_err(|e| anyhow!("io/reset notify: {e:?}"))?;
+        .map_err(|e| anyhow!("{} notify: {e:?}", IO_RESET.leaf))?;
     let start = Instant::now();
     loop {
         if let Some(s) = newest()?

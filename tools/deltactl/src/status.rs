@@ -3,10 +3,9 @@
 
 use anyhow::{Result, anyhow};
 use clap::Args;
+use delta_protocol::registry::{CTRL_STATUS, IO_STATUS, Payload, PubSub};
 use delta_protocol::services::{self, IpcNode};
-use delta_protocol::{
-    ControllerMode, ControllerStatus, FaultRecord, IoStatus, PlannerVerdict, WatchdogState,
-};
+use delta_protocol::{FaultRecord, MachineVerdict, WatchdogState};
 use delta_service::{Cell, NodeEntry, list_nodes};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -45,7 +44,7 @@ struct ControllerReport {
     planner_epoch: String,
     planner_verdict: String,
     setpoints_end: u64,
-    /// The controller's machine check at start: `fit`, `degraded`, `unfit` or `not run`.
+    /// The controller's machine check at start: a [`MachineVerdict::text`].
     machine: &'static str,
     fault: Option<String>,
 }
@@ -73,10 +72,6 @@ struct StatusReport {
 
 fn fault_text(f: &FaultRecord) -> Option<String> {
     f.is_fault().then(|| f.to_string())
-}
-
-fn mode_name(code: u8) -> String {
-    ControllerMode::from_code(code).map_or(format!("unknown ({code})"), |m| format!("{m:?}"))
 }
 
 pub fn run(config_path: &Path, args: &StatusArgs) -> Result<ExitCode> {
@@ -121,26 +116,23 @@ fn report(cell: &Cell, node: &IpcNode) -> Result<StatusReport> {
         .filter(|n| (n.name.ends_with(&suffix) || n.name.is_empty()) && n.name != own)
         .collect();
     let services = service_counts(node, cell)?;
-    let controller =
-        newest::<ControllerStatus>(node, cell, Which::Controller)?.map(|s| ControllerReport {
-            cycle: s.header.cycle,
-            law: s.law().map_or("unknown".into(), |l| format!("{l:?}")),
-            mode: mode_name(s.mode),
-            deadline_misses: s.deadline_misses,
-            consecutive_misses: s.consecutive_misses,
-            planner_epoch: format!("{:#x}", s.planner_epoch),
-            planner_verdict: PlannerVerdict::from_code(s.planner_verdict)
-                .map_or("unknown".into(), |v| format!("{v:?}")),
-            setpoints_end: s.setpoints_end,
-            machine: match s.machine_verdict {
-                1 => "fit",
-                2 => "degraded",
-                3 => "unfit",
-                _ => "not run",
-            },
-            fault: fault_text(&s.fault),
-        });
-    let io = newest::<IoStatus>(node, cell, Which::Io)?.map(|s| IoReport {
+    let controller = newest(node, cell, &CTRL_STATUS)?.map(|s| ControllerReport {
+        cycle: s.header.cycle,
+        law: s.law().map_or("unknown".into(), |l| format!("{l:?}")),
+        mode: s
+            .mode()
+            .map_or(format!("unknown ({})", s.mode), |m| format!("{m:?}")),
+        deadline_misses: s.deadline_misses,
+        consecutive_misses: s.consecutive_misses,
+        planner_epoch: format!("{:#x}", s.planner_epoch),
+        planner_verdict: s
+            .planner_verdict()
+            .map_or("unknown".into(), |v| format!("{v:?}")),
+        setpoints_end: s.setpoints_end,
+        machine: s.machine_verdict().map_or("unknown", MachineVerdict::text),
+        fault: fault_text(&s.fault),
+    });
+    let io = newest(node, cell, &IO_STATUS)?.map(|s| IoReport {
         cycle: s.header.cycle,
         clock: s.clock().map_or("unknown".into(), |c| format!("{c:?}")),
         watchdog: s
@@ -161,26 +153,11 @@ fn report(cell: &Cell, node: &IpcNode) -> Result<StatusReport> {
     })
 }
 
-enum Which {
-    Controller,
-    Io,
-}
-
 /// The newest sample of a status service, waiting briefly for its history.
-fn newest<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'static>(
-    node: &IpcNode,
-    cell: &Cell,
-    which: Which,
-) -> Result<Option<T>> {
-    let name = match which {
-        Which::Controller => cell.name.ctrl_status(),
-        Which::Io => cell.name.io_status(),
-    };
-    let qos = match which {
-        Which::Controller => services::CONTROLLER_STATUS_QOS,
-        Which::Io => services::IO_STATUS_QOS,
-    };
-    let sub = services::open_pub_sub::<T>(node, &name, &qos)?
+fn newest<T: Payload>(node: &IpcNode, cell: &Cell, spec: &PubSub<T>) -> Result<Option<T>> {
+    let name = spec.name(&cell.name);
+    let sub = spec
+        .open(node, &cell.name)?
         .subscriber_builder()
         .buffer_size(16)
         .create()

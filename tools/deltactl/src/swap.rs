@@ -6,6 +6,7 @@
 use crate::cell::{CellOptions, PLANNER, binary};
 use anyhow::{Context, Result, bail};
 use clap::Args;
+use delta_protocol::registry::CTRL_STATUS;
 use delta_protocol::services;
 use delta_service::{Cell, list_nodes};
 use std::os::unix::process::CommandExt;
@@ -67,7 +68,7 @@ pub fn run(config_path: &Path, args: &SwapArgs) -> Result<ExitCode> {
         .subscriber_builder()
         .buffer_size(256)
         .create()
-        .map_err(|e| anyhow::anyhow!("ctrl/status subscriber: {e:?}"))?;
+        .map_err(|e| anyhow::anyhow!("{} subscriber: {e:?}", CTRL_STATUS.leaf))?;
     // The stream epoch before the swap: a status must be there to compare against.
     let waited = Instant::now();
     let before = loop {
@@ -178,7 +179,7 @@ fn newest_planner_epoch(sub: &StatusSubscriber) -> Result<Option<u64>> {
     let mut epoch = None;
     while let Some(s) = sub
         .receive()
-        .map_err(|e| anyhow::anyhow!("ctrl/status: {e:?}"))?
+        .map_err(|e| anyhow::anyhow!("{}: {e:?}", CTRL_STATUS.leaf))?
     {
         epoch = Some(s.payload().planner_epoch);
     }
