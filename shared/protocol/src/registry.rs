@@ -20,10 +20,10 @@ use crate::services::{
     self, CONTROLLER_STATUS_QOS, CTRL_DEAD, CTRL_STOPPED, EventQos, EventService, IO_DEAD,
     IO_RESET_QOS, IO_STATUS_QOS, IO_STOPPED, IpcNode, JOINT_STATE_QOS, LOGGER_STATUS_QOS,
     PLANNER_DEAD, PLANNER_STOPPED, PubSubQos, PubSubService, RESET_NOTIFIER_DEAD,
-    RESET_NOTIFIER_STOPPED, RESET_REQUEST, SETPOINTS_QOS, SETPOINTS_READY, STATE_READY,
-    ServiceOpenError, TORQUE_COMMAND_QOS, TORQUE_READY, TORQUE_READY_QOS,
+    RESET_NOTIFIER_STOPPED, RESET_REQUEST, SETPOINTS_QOS, SETPOINTS_READY, SETPOINTS_READY_QOS,
+    STATE_READY, STATE_READY_QOS, ServiceOpenError, TORQUE_COMMAND_QOS, TORQUE_READY,
+    TORQUE_READY_QOS,
 };
-use crate::services::{SETPOINTS_READY_QOS, STATE_READY_QOS};
 
 /// A sample that is the payload of a publish-subscribe service.
 pub trait Payload: Debug + Copy + ZeroCopySend + 'static {
@@ -336,11 +336,6 @@ pub static SERVICES: [ServiceEntry; 10] = [
     IO_RESET.entry(),
 ];
 
-/// The entry of the service named `leaf` under `delta/<cell>/`.
-pub fn by_leaf(leaf: &str) -> Option<&'static ServiceEntry> {
-    SERVICES.iter().find(|s| s.leaf == leaf)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -357,9 +352,7 @@ mod tests {
             let name = s.name(&cell);
             assert_eq!(name, format!("delta/cell0/{}", s.leaf));
             iceoryx2::prelude::ServiceName::new(&name).expect("a valid iceoryx2 service name");
-            assert!(std::ptr::eq(by_leaf(s.leaf).unwrap(), s));
         }
-        assert!(by_leaf("io/nothing").is_none());
     }
 
     #[test]

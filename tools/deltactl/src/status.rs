@@ -3,7 +3,10 @@
 
 use anyhow::{Result, anyhow};
 use clap::Args;
-use delta_protocol::registry::{CTRL_STATUS, IO_STATUS, Payload, PubSub};
+use delta_protocol::registry::{
+    CTRL_STATUS, CTRL_TORQUE, IO_STATE, IO_STATUS, PLAN_SETPOINTS, Payload, PubSub, SERVICES,
+    ServiceKind,
+};
 use delta_protocol::services::{self, IpcNode};
 use delta_protocol::{FaultRecord, MachineVerdict, WatchdogState};
 use delta_service::{Cell, NodeEntry, list_nodes};
@@ -176,58 +179,38 @@ fn newest<T: Payload>(node: &IpcNode, cell: &Cell, spec: &PubSub<T>) -> Result<O
     Ok(last)
 }
 
+/// The publishers and subscribers of a data service (opened, created if absent).
+fn data_ports<T: Payload>(node: &IpcNode, cell: &Cell, spec: &PubSub<T>) -> Result<ServiceReport> {
+    use iceoryx2::prelude::PortFactory;
+    let s = spec.open(node, &cell.name)?;
+    Ok(ServiceReport {
+        name: spec.name(&cell.name),
+        publishers: s.dynamic_config().number_of_publishers(),
+        subscribers: s.dynamic_config().number_of_subscribers(),
+    })
+}
+
 fn service_counts(node: &IpcNode, cell: &Cell) -> Result<Vec<ServiceReport>> {
     use iceoryx2::prelude::PortFactory;
-    let n = &cell.name;
-    let mut out = Vec::new();
-    let pubsub = |name: String, publishers: usize, subscribers: usize| ServiceReport {
-        name,
-        publishers,
-        subscribers,
-    };
-    let s = services::joint_state(node, n)?;
-    out.push(pubsub(
-        n.io_state(),
-        s.dynamic_config().number_of_publishers(),
-        s.dynamic_config().number_of_subscribers(),
-    ));
-    let s = services::torque_command(node, n)?;
-    out.push(pubsub(
-        n.ctrl_torque(),
-        s.dynamic_config().number_of_publishers(),
-        s.dynamic_config().number_of_subscribers(),
-    ));
-    let s = services::setpoints(node, n)?;
-    out.push(pubsub(
-        n.plan_setpoints(),
-        s.dynamic_config().number_of_publishers(),
-        s.dynamic_config().number_of_subscribers(),
-    ));
-    let s = services::controller_status(node, n)?;
-    out.push(pubsub(
-        n.ctrl_status(),
-        s.dynamic_config().number_of_publishers(),
-        s.dynamic_config().number_of_subscribers(),
-    ));
-    let s = services::io_status(node, n)?;
-    out.push(pubsub(
-        n.io_status(),
-        s.dynamic_config().number_of_publishers(),
-        s.dynamic_config().number_of_subscribers(),
-    ));
-    for (name, e) in [
-        (n.io_state_ready(), services::state_ready(node, n)?),
-        (n.ctrl_torque_ready(), services::torque_ready(node, n)?),
-        (
-            n.plan_setpoints_ready(),
-            services::setpoints_ready(node, n)?,
-        ),
-    ] {
-        out.push(pubsub(
+    let mut out = vec![
+        data_ports(node, cell, &IO_STATE)?,
+        data_ports(node, cell, &CTRL_TORQUE)?,
+        data_ports(node, cell, &PLAN_SETPOINTS)?,
+        data_ports(node, cell, &CTRL_STATUS)?,
+        data_ports(node, cell, &IO_STATUS)?,
+    ];
+    // Every event service of the registry, as notifiers and listeners.
+    for entry in &SERVICES {
+        let ServiceKind::Event { qos, .. } = entry.kind else {
+            continue;
+        };
+        let name = entry.name(&cell.name);
+        let e = services::open_event(node, &name, &qos)?;
+        out.push(ServiceReport {
             name,
-            e.dynamic_config().number_of_notifiers(),
-            e.dynamic_config().number_of_listeners(),
-        ));
+            publishers: e.dynamic_config().number_of_notifiers(),
+            subscribers: e.dynamic_config().number_of_listeners(),
+        });
     }
     Ok(out)
 }
