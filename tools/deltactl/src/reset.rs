@@ -5,6 +5,7 @@
 use anyhow::{Result, anyhow, bail};
 use clap::Args;
 use delta_protocol::IoStatus;
+use delta_protocol::registry::{IO_RESET, IO_STATUS};
 use delta_protocol::services;
 use delta_service::Cell;
 use std::path::Path;
@@ -27,12 +28,12 @@ pub fn run(config_path: &Path, args: &ResetArgs) -> Result<ExitCode> {
         .subscriber_builder()
         .buffer_size(16)
         .create()
-        .map_err(|e| anyhow!("io/status subscriber: {e:?}"))?;
+        .map_err(|e| anyhow!("{} subscriber: {e:?}", IO_STATUS.leaf))?;
     let newest = || -> Result<Option<IoStatus>> {
         let mut last = None;
         while let Some(s) = status_sub
             .receive()
-            .map_err(|e| anyhow!("io/status: {e:?}"))?
+            .map_err(|e| anyhow!("{}: {e:?}", IO_STATUS.leaf))?
         {
             last = Some(*s.payload());
         }
@@ -60,10 +61,10 @@ pub fn run(config_path: &Path, args: &ResetArgs) -> Result<ExitCode> {
         .notifier_builder()
         .default_event_id(services::RESET_REQUEST)
         .create()
-        .map_err(|e| anyhow!("io/reset notifier: {e:?}"))?;
+        .map_err(|e| anyhow!("{} notifier: {e:?}", IO_RESET.leaf))?;
     notifier
         .notify()
-        .map_err(|e| anyhow!("io/reset notify: {e:?}"))?;
+        .map_err(|e| anyhow!("{} notify: {e:?}", IO_RESET.leaf))?;
     let start = Instant::now();
     loop {
         if let Some(s) = newest()?
