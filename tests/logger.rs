@@ -192,15 +192,28 @@ fn assert_lossless(sandbox: &Sandbox, report: &serde_json::Value) -> Vec<PathBuf
     assert!(!files.is_empty());
     let summary = read_json(&sandbox.out.join("delta-logger.json"));
     assert_eq!(summary["gaps"], 0, "{summary}");
+    // What a realtime cell publishes first depends on scheduling: a planner whose first look at
+    // the controller comes after the clock started plans from the held reference a few cycles
+    // in, and a controller that wakes late computes only the newest state. Each stream is
+    // logged from the first cycle its producer published (the planner's summary, the
+    // controller's trace); the states and statuses of the clock from cycle 0.
+    let planner = read_json(&sandbox.out.join("delta-planner.json"));
+    let trace = read_torque_trace(&sandbox.out.join("torque.csv"));
     for (service, a) in summary["channels"].as_object().unwrap() {
         assert_eq!(a["gaps"], 0, "{service}: {a}");
         assert_eq!(a["saturated_drains"], 0, "{service}: {a}");
+        let first = if service.ends_with(registry::PLAN_SETPOINTS.leaf) {
+            planner["first_cycle"].clone()
+        } else if service.ends_with(registry::CTRL_TORQUE.leaf) {
+            serde_json::json!(trace.first().map_or(0, |r| r.0))
+        } else {
+            serde_json::json!(0)
+        };
         assert_eq!(
-            a["first_cycle"], 0,
-            "{service}: logged from the first cycle"
+            a["first_cycle"], first,
+            "{service}: logged from the first cycle published"
         );
     }
-    let trace = read_torque_trace(&sandbox.out.join("torque.csv"));
     let logged = read_finalised(&files);
     assert_eq!(
         logged.state_cycles,
