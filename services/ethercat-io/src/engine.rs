@@ -19,7 +19,9 @@
 use crate::bus::{BringUpError, CycleError, DriveEmergency, Drives, Feedback};
 use crate::cia402::Goal;
 use delta_config::{ETHERCAT_DRIVES, EthercatSection};
-use delta_protocol::{FaultCode, FaultRecord, IoStatus, WatchdogState};
+pub use delta_io::TorqueIn;
+use delta_io::{DriveCommand, DrivePolicy};
+use delta_protocol::{FaultCode, FaultRecord, IoStatus};
 use ethercrab::MainDevice;
 use std::time::{Duration, Instant};
 
@@ -34,21 +36,9 @@ pub const FAULT_RESET_GRACE_CYCLES: u32 = 200;
 /// drives in turn: at 2 kHz each drive's every 15 ms).
 pub const MAILBOX_POLL_CYCLES: u64 = 10;
 
-/// The newest torque command the caller received in this cycle.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TorqueIn {
-    /// Header cycle of the command (the state it answers).
-    pub cycle: u64,
-    pub tau: [f64; ETHERCAT_DRIVES],
-}
-
-/// Counters for the summary.
+/// The bus's counters for the summary (the drive policy counts torque, watchdog and resets).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Counters {
-    pub late_torque_cycles: u64,
-    pub watchdog_trips: u64,
-    pub resets_refused: u64,
-    pub resets: u64,
     pub bus_error_cycles: u64,
     pub drive_faults: u64,
     pub segment_lost: u64,
@@ -65,15 +55,12 @@ pub struct Engine<'md> {
     md: &'md MainDevice<'md>,
     cfg: EthercatSection,
     drives: Option<Drives<'md>>,
-    period_s: f64,
-    watchdog_s: f64,
     torque_limit_nm: f64,
-    held: [f64; ETHERCAT_DRIVES],
     errors_in_row: u32,
     next_reinit: Instant,
-    /// The fields of `IoStatus` this policy owns: applied torque cycle, watchdog, fault, cycles
-    /// without torque, bus errors, drives enabled.
-    pub status: IoStatus,
+    /// Torque intake, watchdog, reset gate and the latched fault, as in delta-sim-io; the engine
+    /// adds the bus's own status fields (bus errors, drives enabled) and its faults.
+    policy: DrivePolicy,
     pub counters: Counters,
     last_error: Option<CycleError>,
     /// Per joint: the drive was in fault in the last cycle.
@@ -81,8 +68,6 @@ pub struct Engine<'md> {
     /// Cycles since the last reset (saturating).
     since_reset: u32,
     last_emergency: Option<DriveEmergency>,
-    /// The fault latched last, kept after a reset cleared it (the run's summary reports it).
-    last_fault: FaultRecord,
 }
 
 /// What one cycle measured.
@@ -109,30 +94,31 @@ impl<'md> Engine<'md> {
             md,
             cfg: cfg.clone(),
             drives: Some(drives),
-            period_s,
-            watchdog_s,
             torque_limit_nm,
-            held: [0.0; ETHERCAT_DRIVES],
             errors_in_row: 0,
             next_reinit: Instant::now(),
-            status,
+            policy: DrivePolicy::new(status, period_s, watchdog_s),
             counters: Counters::default(),
             last_error: None,
             in_fault: [false; ETHERCAT_DRIVES],
             since_reset: u32::MAX,
             last_emergency: None,
-            last_fault: FaultRecord::NONE,
         })
     }
 
     /// The fault latched, if any.
     pub fn fault(&self) -> FaultRecord {
-        self.status.fault
+        self.policy.fault()
     }
 
-    /// The fault latched last in the run, also one a reset has cleared since.
-    pub fn last_fault(&self) -> FaultRecord {
-        self.last_fault
+    /// The drive policy: its status (with the bus's fields), counters and last fault.
+    pub fn policy(&self) -> &DrivePolicy {
+        &self.policy
+    }
+
+    /// The status this cycle leaves for `io/status` (header and timing are the caller's).
+    pub fn status(&self) -> &IoStatus {
+        self.policy.status()
     }
 
     pub fn is_lost(&self) -> bool {
@@ -154,25 +140,12 @@ impl<'md> Engine<'md> {
         self.last_error
     }
 
-    fn watchdog(&self) -> WatchdogState {
-        WatchdogState::from_code(self.status.watchdog).unwrap_or(WatchdogState::Tripped)
-    }
-
-    fn latch(&mut self, record: FaultRecord) {
-        if !self.status.fault.is_fault() {
-            self.status.fault = record;
-            self.last_fault = record;
-        }
-        self.held = [0.0; ETHERCAT_DRIVES];
-    }
-
     /// The drives' goal without torque: switched on and ready while nothing is latched (so the
     /// first fresh torque enables them in one cycle), quick stop while a fault is.
     fn resting_goal(&self) -> Goal {
-        if self.status.fault.is_fault() || self.watchdog() == WatchdogState::Tripped {
-            Goal::QuickStop
-        } else {
-            Goal::Ready
+        match self.policy.status().latched_fault() {
+            Some(_) => Goal::QuickStop,
+            None => Goal::Ready,
         }
     }
 
@@ -197,78 +170,29 @@ impl<'md> Engine<'md> {
     /// One I/O cycle k. `newest`: the newest valid torque received since the last cycle (of
     /// this process's epoch), if any; `reset`: an operator's reset request arrived.
     pub async fn cycle(&mut self, k: u64, newest: Option<TorqueIn>, reset: bool) -> Measured {
-        // Torque intake, as delta-sim-io: never back to an older command; fresh when computed
-        // from the previous cycle's state.
-        let mut fresh = false;
-        if let Some(t) = newest {
-            let newer = self.status.applied_torque_cycle == u64::MAX
-                || t.cycle > self.status.applied_torque_cycle;
-            if newer && t.cycle < k {
-                self.held = t.tau;
-                self.status.applied_torque_cycle = t.cycle;
-                fresh = t.cycle + 1 == k;
-            }
+        let decision = self.policy.cycle(k, newest, reset, self.drives.is_some());
+        if decision.reset {
+            self.since_reset = 0;
         }
-        if fresh {
-            self.status.cycles_without_torque = 0;
-            if self.watchdog() == WatchdogState::Disarmed {
-                self.status.watchdog = WatchdogState::Armed as u8;
-            }
-        } else if k > 0 {
-            self.counters.late_torque_cycles += 1;
-            self.status.cycles_without_torque = self.status.cycles_without_torque.saturating_add(1);
-        }
-        let stale_s = f64::from(self.status.cycles_without_torque) * self.period_s;
-        if self.watchdog() == WatchdogState::Armed && stale_s > self.watchdog_s {
-            self.status.watchdog = WatchdogState::Tripped as u8;
-            self.counters.watchdog_trips += 1;
-            self.latch(FaultRecord::new(
-                FaultCode::TorqueTimeout,
-                k,
-                None,
-                stale_s,
-                self.watchdog_s,
-            ));
-        }
-        if reset {
-            let latched = self.status.latched_fault().is_some();
-            if latched && self.drives.is_some() {
-                // Into Disarmed: the drives stay switched on, out of operation, until the first
-                // fresh torque (a frozen controller resumes once it sees the fault cleared).
-                self.status.fault = FaultRecord::NONE;
-                self.status.watchdog = WatchdogState::Disarmed as u8;
-                self.status.cycles_without_torque = 0;
-                self.held = [0.0; ETHERCAT_DRIVES];
-                self.counters.resets += 1;
-                self.since_reset = 0;
-                tracing::warn!(
-                    cycle = k,
-                    "reset: fault cleared, drives enabled with fresh torque"
-                );
-            } else if latched {
-                self.counters.resets_refused += 1;
-                tracing::warn!(cycle = k, "reset refused: the segment does not answer");
-            }
-        }
-
-        let run = !self.status.fault.is_fault() && self.watchdog() == WatchdogState::Armed;
-        let resting = self.resting_goal();
         let Some(drives) = self.drives.as_mut() else {
             self.try_reinit(k).await;
             return Measured::Nothing;
         };
-        // Saturate at the cell's limit (the drives' own), as the plant of delta-sim-io does.
-        let limit = self.torque_limit_nm;
-        let tau = self.held.map(|t| t.clamp(-limit, limit));
-        let result = if run {
-            drives.cycle(Some(&tau), Goal::Enable).await
-        } else {
-            drives.cycle(None, resting).await
+        let result = match decision.command {
+            DriveCommand::Torque(held) => {
+                // Saturate at the cell's limit (the drives' own), as the plant of delta-sim-io
+                // does.
+                let limit = self.torque_limit_nm;
+                let tau = held.map(|t| t.clamp(-limit, limit));
+                drives.cycle(Some(&tau), Goal::Enable).await
+            }
+            DriveCommand::Ready => drives.cycle(None, Goal::Ready).await,
+            DriveCommand::SafeState => drives.cycle(None, Goal::QuickStop).await,
         };
         match result {
             Ok(fb) => {
                 self.errors_in_row = 0;
-                self.status.drives_enabled = fb.enabled;
+                self.policy.status_mut().drives_enabled = fb.enabled;
                 self.since_reset = self.since_reset.saturating_add(1);
                 let mut new_fault = None;
                 for j in 0..ETHERCAT_DRIVES {
@@ -281,7 +205,7 @@ impl<'md> Engine<'md> {
                     self.in_fault[j] = faulted;
                 }
                 if let Some((joint, code)) = new_fault
-                    && !self.status.fault.is_fault()
+                    && !self.policy.fault().is_fault()
                 {
                     self.counters.drive_faults += 1;
                     tracing::error!(
@@ -290,7 +214,7 @@ impl<'md> Engine<'md> {
                         cycle = k,
                         "drive fault: safe state"
                     );
-                    self.latch(FaultRecord::new(
+                    self.policy.latch(FaultRecord::new(
                         FaultCode::DriveFault,
                         k,
                         Some(joint as u8),
@@ -301,15 +225,15 @@ impl<'md> Engine<'md> {
                 Measured::State(fb)
             }
             Err(e) => {
-                self.status.bus_errors += 1;
-                self.status.drives_enabled = 0;
+                self.policy.status_mut().bus_errors += 1;
+                self.policy.status_mut().drives_enabled = 0;
                 self.counters.bus_error_cycles += 1;
                 self.errors_in_row += 1;
-                if !self.status.fault.is_fault() {
+                if !self.policy.fault().is_fault() {
                     tracing::error!(cycle = k, "bus error: {e}; safe state");
                 }
                 self.last_error = Some(e);
-                self.latch(FaultRecord::new(
+                self.policy.latch(FaultRecord::new(
                     FaultCode::BusError,
                     k,
                     None,
@@ -356,9 +280,9 @@ impl<'md> Engine<'md> {
                     cycle = k,
                     "CoE emergency"
                 );
-                if code != 0 && !self.status.fault.is_fault() {
+                if code != 0 && !self.policy.fault().is_fault() {
                     self.counters.drive_faults += 1;
-                    self.latch(FaultRecord::new(
+                    self.policy.latch(FaultRecord::new(
                         FaultCode::DriveFault,
                         k,
                         Some(e.joint as u8),

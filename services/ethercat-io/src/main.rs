@@ -11,29 +11,24 @@ use anyhow::{Context, Result, anyhow, bail};
 use clap::Parser;
 use delta_alloc_counter::CountingAllocator;
 use delta_ethercat_io::bus::{self, Storage};
-use delta_ethercat_io::engine::{Engine, Measured, TorqueIn};
-use delta_protocol::services::{self, STATE_READY};
-use delta_protocol::{
-    BackendKind, ClockKind, ControllerStatus, Epoch, Header, IoStatus, JointState, TorqueCommand,
-};
+use delta_ethercat_io::engine::{Engine, Measured};
+use delta_io::{ClockFigures, IoPorts, IoSummary};
+use delta_protocol::{BackendKind, ClockKind, Epoch, Header, IoStatus, JointState};
 use delta_rt_support::{Histogram, PeriodicTimer, monotonic_ns, shutdown};
 use delta_service::{
-    Cell, ClockSteadyState, ClockSteadyStateSummary, CommonArgs, LatencyUs,
-    connect_new_subscribers, publish, realtime_config, write_summary,
+    AllocationWindow, Cell, ClockSteadyState, CommonArgs, LatencyUs, WARM_UP_CYCLES,
+    realtime_config, write_summary,
 };
 use ethercrab::MainDevice;
 use futures_lite::future::block_on;
 use serde::Serialize;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 #[global_allocator]
 static ALLOCATOR: CountingAllocator = CountingAllocator;
 
 /// The PDU frames of the MainDevice (split once).
 static PDU_STORAGE: Storage = Storage::new();
-
-/// How long to wait for a controller before the first cycle.
-const STARTUP_TIMEOUT: Duration = Duration::from_secs(30);
 
 #[derive(Parser, Debug)]
 #[command(
@@ -66,17 +61,10 @@ enum ClockArg {
 
 #[derive(Serialize)]
 struct Summary {
-    clock: &'static str,
     backend: &'static str,
     interface: String,
-    cycles: u64,
-    overruns: u64,
-    late_torque_cycles: u64,
-    rejected_torques: u64,
-    watchdog_tripped: bool,
-    watchdog_trips: u64,
-    resets: u64,
-    resets_refused: u64,
+    #[serde(flatten)]
+    io: IoSummary,
     bus_errors: u64,
     drive_faults: u64,
     segment_lost: u64,
@@ -89,25 +77,8 @@ struct Summary {
     /// Cycles without a measurement (bus error, lost segment).
     cycles_without_state: u64,
     expected_working_counter: Option<u16>,
-    wake_latency_us: LatencyUs,
     /// Time of the EtherCAT exchange (outputs sent to inputs back) [µs].
     exchange_us: LatencyUs,
-    steady_state_allocations: u64,
-    counted_cycles: u64,
-    /// Connections to new subscribers that failed (the sample went to the others).
-    connection_failures: u64,
-    /// The longest `connect_new_subscribers` call (bounded by `[ipc].cycle_creation_timeout_ms`
-    /// per broken subscriber) [µs].
-    longest_connection_update_us: f64,
-    realtime_degraded: bool,
-    debug_build: bool,
-    /// The fault latched last in the run, also one a reset cleared since.
-    fault: Option<String>,
-    /// Whether an operator's reset cleared that fault (the cell ran on after it).
-    fault_cleared: bool,
-    /// The clock thread's wake latency after the warm-up, bucket by bucket, so that short runs
-    /// can be pooled afterwards (`delta-rt-bench --interleave`).
-    steady_state_histograms: ClockSteadyStateSummary,
 }
 
 fn main() -> std::process::ExitCode {
@@ -199,66 +170,16 @@ fn run(args: Args) -> Result<()> {
     let expected_wkc = engine.expected_working_counter();
 
     let node = cell.node("ethercat-io")?;
-    let state_service = services::joint_state(&node, &cell.name)?;
-    let state_publisher = state_service
-        .publisher_builder()
-        .set_degradation_handler(delta_service::count_failed_connections);
-    let state_pub = state_publisher.create().map_err(|e| {
-        anyhow!(
-            "cannot publish on {}: {e:?}; another I/O process of cell '{}' owns the clock",
-            cell.name.io_state(),
-            cell.name
-        )
-    })?;
-    let state_ready = services::state_ready(&node, &cell.name)?
-        .notifier_builder()
-        .default_event_id(STATE_READY)
-        .create()
-        .map_err(|e| anyhow!("io/state_ready notifier: {e:?}"))?;
-    let torque_sub = services::torque_command(&node, &cell.name)?
-        .subscriber_builder()
-        .buffer_size(4)
-        .create()
-        .map_err(|e| anyhow!("ctrl/torque subscriber: {e:?}"))?;
-    let ctrl_status_sub = services::controller_status(&node, &cell.name)?
-        .subscriber_builder()
-        .buffer_size(16)
-        .create()
-        .map_err(|e| anyhow!("ctrl/status subscriber: {e:?}"))?;
-    let status_pub = services::io_status(&node, &cell.name)?
-        .publisher_builder()
-        .set_degradation_handler(delta_service::count_failed_connections)
-        .create()
-        .map_err(|e| anyhow!("io/status publisher: {e:?}"))?;
-    let reset_requests = services::io_reset(&node, &cell.name)?
-        .listener_builder()
-        .create()
-        .map_err(|e| anyhow!("io/reset listener: {e:?}"))?;
-
+    let ports = IoPorts::open(&node, &cell.name)?;
     // The clock starts once a controller has announced itself; the bus keeps cycling meanwhile
     // (drives out of operation).
-    let waited = Instant::now();
-    loop {
-        let announced: Option<ControllerStatus> = ctrl_status_sub
-            .receive()
-            .map_err(|e| anyhow!("ctrl/status: {e:?}"))?
-            .map(|s| *s.payload());
-        if announced.is_some() {
-            break;
-        }
-        if shutdown::requested() {
-            return Ok(());
-        }
-        if waited.elapsed() > STARTUP_TIMEOUT {
-            bail!(
-                "no controller of cell '{}' announced itself within {STARTUP_TIMEOUT:?}",
-                cell.name
-            );
-        }
+    let started = ports.wait_for_controller(&cell.name, || {
         if let Err(e) = block_on(engine.idle()) {
             tracing::warn!("bus while waiting for the controller: {e}");
         }
-        std::thread::sleep(Duration::from_millis(1));
+    })?;
+    if !started {
+        return Ok(());
     }
     tracing::info!(cycles = total_cycles, interface = %ecat.interface, "controller present: starting the clock");
 
@@ -267,11 +188,11 @@ fn run(args: Args) -> Result<()> {
         .context("real-time setup of the I/O thread ([io] in the config)")?;
     let mut timer = PeriodicTimer::new(Duration::from_secs_f64(period_s), None)?;
     let mut wake_hist = Histogram::new();
-    let mut steady = ClockSteadyState::new(delta_service::WARM_UP_CYCLES);
+    let mut steady = ClockSteadyState::new(WARM_UP_CYCLES);
     let mut exchange_hist = Histogram::new();
     let mut rejected_torques: u64 = 0;
     let mut cycles_without_state: u64 = 0;
-    let mut allocations = delta_service::AllocationWindow::new();
+    let mut allocations = AllocationWindow::new();
     let mut k: u64 = 0;
 
     while total_cycles == 0 || k < total_cycles {
@@ -281,54 +202,26 @@ fn run(args: Args) -> Result<()> {
         let wake = timer.wait();
         wake_hist.record(wake.latency_ns);
         steady.record(wake.latency_ns);
-        // The newest valid torque of this process's epoch.
-        let mut newest: Option<TorqueIn> = None;
-        while let Some(s) = torque_sub
-            .receive()
-            .map_err(|e| anyhow!("ctrl/torque: {e:?}"))?
-        {
-            let t: TorqueCommand = *s.payload();
-            if t.validate().is_err() || t.state_epoch != epoch.raw() {
-                rejected_torques += 1;
-                continue;
-            }
-            if newest.is_none_or(|n| t.header.cycle > n.cycle) {
-                newest = Some(TorqueIn {
-                    cycle: t.header.cycle,
-                    tau: t.tau,
-                });
-            }
-        }
-        let mut reset = false;
-        while let Some(id) = reset_requests
-            .try_wait_one()
-            .map_err(|e| anyhow!("io/reset: {e:?}"))?
-        {
-            reset |= id == services::RESET_REQUEST;
-        }
+        let newest = ports.newest_torque(epoch, &mut rejected_torques)?;
+        let reset = ports.reset_requested()?;
         let before = monotonic_ns();
         let measured = block_on(engine.cycle(k, newest, reset));
         exchange_hist.record(monotonic_ns().saturating_sub(before));
         match measured {
-            Measured::State(fb) => {
-                let state =
-                    JointState::new(Header::new(k, monotonic_ns(), epoch), fb.q, fb.qdot, fb.tau);
-                publish(&state_pub, &state)?;
-                state_ready
-                    .notify()
-                    .map_err(|e| anyhow!("io/state_ready notify: {e:?}"))?;
-            }
+            Measured::State(fb) => ports.publish_state(&JointState::new(
+                Header::new(k, monotonic_ns(), epoch),
+                fb.q,
+                fb.qdot,
+                fb.tau,
+            ))?,
             Measured::Nothing => cycles_without_state += 1,
         }
-        let mut status = engine.status;
+        let mut status = *engine.status();
         status.header = Header::new(k, monotonic_ns(), epoch);
         status.overruns = timer.overruns();
         status.wake_latency_ns = wake.latency_ns;
-        publish(&status_pub, &status)?;
-        // New subscribers (a logger, a monitor) are connected here, in the slack, rather than in
-        // the next cycle's state send on which the controller waits.
-        connect_new_subscribers(&state_pub);
-        connect_new_subscribers(&status_pub);
+        ports.publish_status(&status)?;
+        ports.connect_new_subscribers();
         // In the slack too: a drive's emergency latches a fault seen from the next cycle on.
         block_on(engine.poll_mailbox(k));
         k += 1;
@@ -336,29 +229,46 @@ fn run(args: Args) -> Result<()> {
             steady.start();
         }
     }
-    let (steady_state_allocations, counted_cycles) = allocations.close(k);
-    // Dropping the notifier tells the controller the clock stopped.
-    drop(state_ready);
+    let allocations = allocations.close(k);
+    // Dropping the ports' state notifier tells the controller the clock stopped.
+    drop(ports);
     // Leave the drives out of operation.
     for _ in 0..10 {
         let _ = block_on(engine.stop());
         std::thread::sleep(Duration::from_millis(1));
     }
     let c = engine.counters;
-    let fault = engine.last_fault();
+    let fault = engine.policy().last_fault();
+    let fault_text = fault.is_fault().then(|| {
+        let mut text = fault.to_string();
+        if fault.fault_code() == Some(delta_protocol::FaultCode::DriveFault) {
+            text.push_str(&format!(", drive error code {:#06x}", fault.value as u16));
+        }
+        if let Some(e) = engine.last_error() {
+            text.push_str(&format!(" (last bus error: {e})"));
+        }
+        text
+    });
+    let io = IoSummary::new(
+        ClockFigures {
+            clock: "realtime",
+            cycles: k,
+            overruns: timer.overruns(),
+            rejected_torques,
+            wake: &wake_hist,
+            allocations,
+            realtime_degraded: rt.is_degraded(),
+            debug_build,
+            steady_state_histograms: steady.finish(),
+        },
+        engine.policy(),
+        fault_text,
+    );
     let summary = Summary {
-        clock: "realtime",
         backend: "ethercat",
         interface: ecat.interface.clone(),
-        cycles: k,
-        overruns: timer.overruns(),
-        late_torque_cycles: c.late_torque_cycles,
-        rejected_torques,
-        watchdog_tripped: c.watchdog_trips > 0,
-        watchdog_trips: c.watchdog_trips,
-        resets: c.resets,
-        resets_refused: c.resets_refused,
-        bus_errors: engine.status.bus_errors,
+        io,
+        bus_errors: engine.status().bus_errors,
         drive_faults: c.drive_faults,
         segment_lost: c.segment_lost,
         reinit_attempts: c.reinit_attempts,
@@ -373,26 +283,7 @@ fn run(args: Args) -> Result<()> {
         mailbox_poll_errors: c.mailbox_poll_errors,
         cycles_without_state,
         expected_working_counter: expected_wkc,
-        wake_latency_us: wake_hist.summary().into(),
         exchange_us: exchange_hist.summary().into(),
-        steady_state_allocations,
-        counted_cycles,
-        connection_failures: delta_service::connection_failures(),
-        longest_connection_update_us: delta_service::longest_connection_update_us(),
-        realtime_degraded: rt.is_degraded(),
-        debug_build,
-        fault_cleared: fault.is_fault() && !engine.fault().is_fault(),
-        fault: fault.is_fault().then(|| {
-            let mut text = fault.to_string();
-            if fault.fault_code() == Some(delta_protocol::FaultCode::DriveFault) {
-                text.push_str(&format!(", drive error code {:#06x}", fault.value as u16));
-            }
-            if let Some(e) = engine.last_error() {
-                text.push_str(&format!(" (last bus error: {e})"));
-            }
-            text
-        }),
-        steady_state_histograms: steady.finish(),
     };
     if let Some(path) = &args.common.summary {
         write_summary(path, &summary)?;

@@ -150,7 +150,7 @@ fn an_emergency_in_op_latches_a_drive_fault_with_its_code_and_the_safe_state() {
         for _ in 0..5 {
             step(&mut engine, &mut k);
         }
-        assert_eq!(engine.status.drives_enabled, 0);
+        assert_eq!(engine.status().drives_enabled, 0);
         assert!(seg.lock().unwrap().plant().brakes_engaged());
         let held = seg.lock().unwrap().plant().state().q;
         for _ in 0..10 {

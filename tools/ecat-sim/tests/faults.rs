@@ -104,7 +104,7 @@ fn drive_fault_ends_in_the_safe_state_with_the_drive_error_code() {
             last: None,
         };
         lp.enable().await;
-        assert_eq!(lp.engine.status.watchdog, WatchdogState::Armed as u8);
+        assert_eq!(lp.engine.status().watchdog, WatchdogState::Armed as u8);
         assert!(!seg.lock().unwrap().plant().brakes_engaged());
 
         seg.lock().unwrap().fault_drive(1, 0x7500).unwrap();
@@ -122,7 +122,7 @@ fn drive_fault_ends_in_the_safe_state_with_the_drive_error_code() {
         assert_eq!(fb.enabled, 0, "all drives out of operation");
         assert_eq!(fb.states[1], Some(State::Fault));
         assert_eq!(fb.states[0], Some(State::QuickStopActive));
-        assert_eq!(lp.engine.status.drives_enabled, 0);
+        assert_eq!(lp.engine.status().drives_enabled, 0);
         // The safe state: the arms are held, the controller's torque is not applied.
         let held = seg.lock().unwrap().plant().state().q;
         for _ in 0..20 {
@@ -185,7 +185,7 @@ fn unplugged_segment_times_out_to_the_safe_state_and_is_reinitialised_when_plugg
         let fault = lp.engine.fault();
         assert_eq!(fault.fault_code(), Some(FaultCode::BusError));
         assert_eq!(fault.joint, delta_protocol::samples::NO_JOINT);
-        assert_eq!(lp.engine.status.drives_enabled, 0);
+        assert_eq!(lp.engine.status().drives_enabled, 0);
         for _ in 0..2 {
             lp.step(false).await;
         }
@@ -264,7 +264,7 @@ fn torque_watchdog_trips_to_zero_torque_and_quick_stop() {
             !lp.engine.fault().is_fault(),
             "held within the watchdog time"
         );
-        assert_eq!(lp.engine.status.drives_enabled, 0b111);
+        assert_eq!(lp.engine.status().drives_enabled, 0b111);
         for _ in 0..5 {
             lp.engine.cycle(k, None, false).await;
             k += 1;
@@ -273,33 +273,33 @@ fn torque_watchdog_trips_to_zero_torque_and_quick_stop() {
             lp.engine.fault().fault_code(),
             Some(FaultCode::TorqueTimeout)
         );
-        assert_eq!(lp.engine.status.watchdog, WatchdogState::Tripped as u8);
-        assert_eq!(lp.engine.status.drives_enabled, 0);
+        assert_eq!(lp.engine.status().watchdog, WatchdogState::Tripped as u8);
+        assert_eq!(lp.engine.status().drives_enabled, 0);
         assert!(seg.lock().unwrap().plant().brakes_engaged());
         // A reset clears the latch even while no torque comes (a frozen controller waits for
         // that), but the drives stay out of operation and braked until fresh torque arrives.
         lp.engine.cycle(k, None, true).await;
         k += 1;
         assert!(!lp.engine.fault().is_fault(), "reset cleared the latch");
-        assert_eq!(lp.engine.status.watchdog, WatchdogState::Disarmed as u8);
-        assert_eq!(lp.engine.counters.resets, 1);
+        assert_eq!(lp.engine.status().watchdog, WatchdogState::Disarmed as u8);
+        assert_eq!(lp.engine.policy().counters().resets, 1);
         for _ in 0..100 {
             lp.engine.cycle(k, None, false).await;
             k += 1;
         }
         assert_eq!(
-            lp.engine.status.watchdog,
+            lp.engine.status().watchdog,
             WatchdogState::Disarmed as u8,
             "a disarmed watchdog does not trip"
         );
-        assert_eq!(lp.engine.status.drives_enabled, 0);
+        assert_eq!(lp.engine.status().drives_enabled, 0);
         assert!(seg.lock().unwrap().plant().brakes_engaged());
         // The controller's first fresh torque arms the watchdog and enables the drives.
         lp.k = k;
         lp.last = None;
         lp.step(false).await;
         lp.enable().await;
-        assert_eq!(lp.engine.status.watchdog, WatchdogState::Armed as u8);
+        assert_eq!(lp.engine.status().watchdog, WatchdogState::Armed as u8);
         assert!(!seg.lock().unwrap().plant().brakes_engaged());
     });
 }
@@ -343,7 +343,7 @@ fn dropped_replies_are_retried_and_too_many_or_too_late_are_a_bus_error() {
         std::thread::sleep(Duration::from_millis(500));
         seg.lock().unwrap().knobs.drop_replies = 2;
         assert_eq!(lp.step(false).await, Measured::Nothing);
-        assert_eq!(lp.engine.status.bus_errors, 2);
+        assert_eq!(lp.engine.status().bus_errors, 2);
         // The bus answers again: the drives report, out of operation (latched).
         let mut answered = false;
         for _ in 0..10 {

@@ -1,0 +1,13 @@
+//! What every I/O process does the same way, whichever drives it serves (the simulated plant of
+//! `delta-sim-io`, the EtherCAT segment of `delta-ethercat-io`): the drive policy of each cycle
+//! (torque intake, the torque watchdog, the operator's reset gate, the latched fault, what the
+//! drives get), the ports with the start-up wait for a controller, and the summary's common part.
+
+pub mod policy;
+pub mod ports;
+pub mod summary;
+
+pub use policy::{Decision, DriveCommand, DrivePolicy, PolicyCounters, TorqueIn};
+pub use ports::IoPortError;
+pub use ports::{IoPorts, STARTUP_TIMEOUT};
+pub use summary::{ClockFigures, IoSummary};

@@ -1,0 +1,85 @@
+//! The part of an I/O process's summary that every backend reports the same way.
+
+use crate::DrivePolicy;
+use delta_rt_support::Histogram;
+use delta_service::{ClockSteadyStateSummary, LatencyUs};
+use serde::Serialize;
+
+/// Flattened into each I/O process's summary (`#[serde(flatten)]`).
+#[derive(Debug, Serialize)]
+pub struct IoSummary {
+    pub clock: &'static str,
+    pub cycles: u64,
+    /// Timer periods the clock thread slept through (skipped, not stepped).
+    pub overruns: u64,
+    pub late_torque_cycles: u64,
+    /// Torque samples refused: invalid, or answering another I/O process's states.
+    pub rejected_torques: u64,
+    pub watchdog_tripped: bool,
+    pub watchdog_trips: u64,
+    /// The operator's resets that cleared a latch, and those refused (the drives did not answer).
+    pub resets: u64,
+    pub resets_refused: u64,
+    pub wake_latency_us: LatencyUs,
+    pub steady_state_allocations: u64,
+    pub counted_cycles: u64,
+    /// Connections to new subscribers that failed (the sample went to the others).
+    pub connection_failures: u64,
+    /// The longest `connect_new_subscribers` call (bounded by `[ipc].cycle_creation_timeout_ms`
+    /// per broken subscriber) [µs].
+    pub longest_connection_update_us: f64,
+    pub realtime_degraded: bool,
+    pub debug_build: bool,
+    /// The fault latched last in the run, also one a reset cleared since (or why the clock
+    /// stopped).
+    pub fault: Option<String>,
+    /// Whether an operator's reset cleared that fault (the cell ran on after it).
+    pub fault_cleared: bool,
+    /// The clock thread's wake latency after the warm-up, bucket by bucket, so that short runs
+    /// can be pooled afterwards (`delta-rt-bench interleave`).
+    pub steady_state_histograms: ClockSteadyStateSummary,
+}
+
+/// What the clock loop measured, for [`IoSummary::new`].
+pub struct ClockFigures<'a> {
+    pub clock: &'static str,
+    pub cycles: u64,
+    pub overruns: u64,
+    pub rejected_torques: u64,
+    pub wake: &'a Histogram,
+    /// `AllocationWindow::close`: allocations and the cycles counted.
+    pub allocations: (u64, u64),
+    pub realtime_degraded: bool,
+    pub debug_build: bool,
+    pub steady_state_histograms: ClockSteadyStateSummary,
+}
+
+impl IoSummary {
+    /// `fault`: the text of the policy's last fault as the backend words it (EtherCAT adds the
+    /// drive's error code), or None to use its `Display`.
+    pub fn new(figures: ClockFigures<'_>, policy: &DrivePolicy, fault: Option<String>) -> Self {
+        let c = policy.counters();
+        let last = policy.last_fault();
+        IoSummary {
+            clock: figures.clock,
+            cycles: figures.cycles,
+            overruns: figures.overruns,
+            late_torque_cycles: c.late_torque_cycles,
+            rejected_torques: figures.rejected_torques,
+            watchdog_tripped: c.watchdog_trips > 0,
+            watchdog_trips: c.watchdog_trips,
+            resets: c.resets,
+            resets_refused: c.resets_refused,
+            wake_latency_us: figures.wake.summary().into(),
+            steady_state_allocations: figures.allocations.0,
+            counted_cycles: figures.allocations.1,
+            connection_failures: delta_service::connection_failures(),
+            longest_connection_update_us: delta_service::longest_connection_update_us(),
+            realtime_degraded: figures.realtime_degraded,
+            debug_build: figures.debug_build,
+            fault: fault.or_else(|| last.is_fault().then(|| last.to_string())),
+            fault_cleared: policy.fault_cleared(),
+            steady_state_histograms: figures.steady_state_histograms,
+        }
+    }
+}
