@@ -334,18 +334,7 @@ fn a_dead_controller_ends_in_the_safe_state_and_nothing_moves_until_reset() {
     assert_eq!(still.watchdog, WatchdogState::Tripped as u8);
     // The operator resets: the drives are released, the new controller holds the robot where it
     // stands (it refuses the old planner's moving stream) and nothing jumps.
-    let reset = Command::new(bin_dir().join("deltactl"))
-        .arg("--config")
-        .arg(sandbox.config())
-        .arg("reset")
-        .args(sandbox.ipc_args())
-        .output()
-        .unwrap();
-    assert!(
-        reset.status.success(),
-        "reset: {}",
-        String::from_utf8_lossy(&reset.stderr)
-    );
+    sandbox.deltactl_reset();
     let rearmed = io_status.wait_for("re-armed", generous, |s| {
         s.watchdog == WatchdogState::Armed as u8 && s.fault.code == 0
     });

@@ -4,7 +4,7 @@
 //! holding torque of that pose. The trip is the torque watchdog's: the controller is stopped
 //! (SIGSTOP) until the I/O process has latched it, then continued.
 
-use delta_integration_tests::{Probe, Sandbox, bin_dir, read_json, shipped_config};
+use delta_integration_tests::{Probe, Sandbox, read_json, shipped_config};
 use delta_protocol::services;
 use delta_protocol::{ControllerMode, ControllerStatus, FaultCode, IoStatus, WatchdogState};
 use delta_robot::{DeltaModel, Vector3};
@@ -102,18 +102,7 @@ fn a_trip_freezes_the_law_and_the_reset_resumes_at_the_holding_torque() {
         "no torque from the frozen controller: {io_frozen:?}"
     );
 
-    let reset = Command::new(bin_dir().join("deltactl"))
-        .arg("--config")
-        .arg(sandbox.config())
-        .arg("reset")
-        .args(sandbox.ipc_args())
-        .output()
-        .unwrap();
-    assert!(
-        reset.status.success(),
-        "reset: {}",
-        String::from_utf8_lossy(&reset.stderr)
-    );
+    sandbox.deltactl_reset();
     io_status.wait_for("armed by the resumed controller", GENEROUS, |s| {
         s.watchdog == WatchdogState::Armed as u8 && s.fault.code == 0
     });

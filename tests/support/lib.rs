@@ -122,6 +122,24 @@ impl Sandbox {
         cmd.output().expect("deltactl runs")
     }
 
+    /// Runs `deltactl reset` on this sandbox's running cell and asserts that it succeeded.
+    pub fn deltactl_reset(&self) -> Output {
+        let out = Command::new(bin_dir().join("deltactl"))
+            .arg("--config")
+            .arg(self.config())
+            .arg("reset")
+            .args(self.ipc_args())
+            .output()
+            .expect("deltactl runs");
+        assert!(
+            out.status.success(),
+            "deltactl reset: {}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        out
+    }
+
     /// Starts the workspace binary `name` of this sandbox's cell with `args`, its output in
     /// `out/<name>-<n>.log` (one log per process started: a restarted one does not overwrite its
     /// predecessor's).
