@@ -1,11 +1,18 @@
-//! The controller's cycle logic, free of IPC so it can be tested without processes: the setpoint
-//! ring fed by planner chunks, one control step, and the statistics the summary reports.
+//! The controller's cycle logic, free of IPC so it can be tested without processes: the cycle
+//! with its fault policy ([`ControllerCycle`]), the setpoint ring fed by planner chunks, one
+//! control step ([`ControllerCore`]), and the summary.
 
+pub mod cycle;
 pub mod ring;
 pub mod spin;
+pub mod summary;
+pub mod trace;
 
+pub use cycle::{ControllerCycle, CycleCounts, CycleSetup, FaultPolicy, Intake, Torque};
 pub use ring::{ChunkVerdict, SetpointRing};
 pub use spin::SpinSchedule;
+pub use summary::{RunFacts, SteadyStateHistograms, Summary};
+pub use trace::{Trace, TraceRow};
 
 use delta_control::{ControlError, ControlLaw, Controller, Diagnostics};
 use delta_protocol::{FaultCode, FaultRecord, JointSetpoint, SetpointChunk};
@@ -32,6 +39,17 @@ pub struct HandoverLimits {
     pub position_tolerance_rad: f64,
     /// Largest velocity jump accepted when a new stream starts [rad/s].
     pub velocity_tolerance_radps: f64,
+}
+
+impl HandoverLimits {
+    /// `[controller]`'s hold deceleration and continuity tolerances.
+    pub fn from_config(c: &delta_config::ControllerSection) -> Self {
+        Self {
+            deceleration_radps2: c.hold_deceleration_radps2,
+            position_tolerance_rad: c.continuity_position_rad,
+            velocity_tolerance_radps: c.continuity_velocity_radps,
+        }
+    }
 }
 
 /// Why the last stream switch was refused, for the status.
@@ -312,6 +330,11 @@ impl ControllerCore {
         self.last_reference = Some(Self::rest_at(measured));
         self.last_source = ReferenceSource::Hold;
         self.tracked_a_stream = true;
+    }
+
+    /// The torque every command is saturated to [N·m].
+    pub fn torque_limit_nm(&self) -> f64 {
+        self.torque_limit_nm
     }
 
     pub fn ring(&self) -> &SetpointRing {

@@ -1,0 +1,661 @@
+//! The controller's cycle without the IPC: what it does with the states, setpoint chunks and I/O
+//! statuses it receives, the torque it publishes, the status of every cycle, and the whole fault
+//! policy (limits, saturation, bad samples, misses, stale state, the freeze while the I/O process
+//! holds a latched fault). The process's loop only moves samples between the ports and this type:
+//!
+//! 1. [`ControllerCycle::receive_state`] for every state received, then
+//!    [`ControllerCycle::take_state`] with the wake-up time;
+//! 2. [`ControllerCycle::receive_chunk`] for every setpoint chunk (a lockstep loop waits while
+//!    [`ControllerCycle::awaits_setpoint`]), [`ControllerCycle::receive_io_status`] for every I/O
+//!    status;
+//! 3. [`ControllerCycle::compute_torque`]: the torque to publish at once, or the status of a cycle
+//!    that commands none;
+//! 4. after the publish, [`ControllerCycle::finish_cycle`]: the slack work, and the status.
+//!
+//! Without a state for [`ControllerCycle::state_timeout`], [`ControllerCycle::state_timed_out`].
+//! A healthy cycle allocates, locks and formats nothing; only the transitions into a stop, a
+//! freeze or a resume and a refused stream log.
+
+use crate::summary::{RunFacts, SteadyStateHistograms, Summary};
+use crate::trace::{Trace, TraceRow};
+use crate::{ChunkVerdict, ControllerCore, Offer, ReferenceSource, StepOutput, checked_model};
+use delta_config::CellConfig;
+use delta_protocol::{
+    ControlLaw, ControllerMode, ControllerStatus, Epoch, FaultCode, FaultRecord, Header, IoStatus,
+    JointSetpoint, JointState, PlannerVerdict, SetpointChunk, TorqueCommand,
+};
+use delta_robot::{JointReference, PlantState, WorkspaceLimits};
+use delta_rt_support::{CycleStats, Histogram};
+use std::fmt::Display;
+use std::time::Duration;
+
+/// The limits and timeouts of the controller's fault policy.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FaultPolicy {
+    /// Joint, rate and singularity limits checked on every measured state (spec §2.6).
+    pub workspace: WorkspaceLimits,
+    /// No fresh state for this long stops the controller (`StaleState`).
+    pub stale_state_timeout: Duration,
+    /// A running lockstep clock may pause this long between two states.
+    pub lockstep_timeout: Duration,
+    /// Invalid states, or invalid setpoint chunks, in a row that stop the controller.
+    pub max_consecutive_bad_samples: u32,
+    /// Cycles in a row with a saturated torque command that stop the controller.
+    pub max_saturated_cycles: u32,
+    /// Deadline misses in a row that stop the controller; 0 counts them and never stops.
+    pub max_consecutive_misses: u32,
+}
+
+impl FaultPolicy {
+    /// `[robot].limits`, `[controller]` and `[io].lockstep_timeout_s` of the cell.
+    pub fn from_config(cfg: &CellConfig) -> Self {
+        let c = &cfg.runtime.controller;
+        Self {
+            workspace: cfg.robot.limits,
+            stale_state_timeout: Duration::from_secs_f64(c.stale_state_timeout_s),
+            lockstep_timeout: Duration::from_secs_f64(cfg.runtime.io.lockstep_timeout_s),
+            max_consecutive_bad_samples: c.max_consecutive_bad_samples,
+            max_saturated_cycles: c.max_saturated_cycles,
+            max_consecutive_misses: c.max_consecutive_misses,
+        }
+    }
+}
+
+/// What the cycle is, besides its law and policy.
+#[derive(Debug, Clone, Copy)]
+pub struct CycleSetup {
+    /// The law's code in the status.
+    pub law: ControlLaw,
+    /// This controller's epoch, in the header of everything it publishes.
+    pub epoch: Epoch,
+    /// `ControllerStatus::machine_verdict`: the machine check at start.
+    pub machine_verdict: u8,
+    /// Under the lockstep clock nothing is timed: no deadline misses, every setpoint awaited.
+    pub lockstep: bool,
+    /// The cycle period: the torque of state k is due one period after the state's stamp [ns].
+    pub period_ns: u64,
+    /// Rows of the per-cycle trace (`None`: no trace).
+    pub trace_cycles: Option<usize>,
+    /// The clock that stamps the headers ([`delta_rt_support::monotonic_ns`] in the process).
+    pub clock: fn() -> u64,
+}
+
+/// The cycle's counters, as the summary reports them.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CycleCounts {
+    /// Cycles whose torque was published.
+    pub cycles: u64,
+    /// Of those, cycles on a reference that did not come from a planner.
+    pub hold_cycles: u64,
+    pub rejected_states: u64,
+    pub rejected_chunks: u64,
+    /// New planner streams refused because they did not start where the reference was.
+    pub refused_streams: u64,
+    /// Planner hand-overs (a successor continuing the stream).
+    pub handovers: u64,
+    /// Freezes entered, and the cycles spent frozen.
+    pub freezes: u64,
+    pub frozen_cycles: u64,
+    /// States never computed (overwritten while the controller was late, or rejected).
+    pub skipped_cycles: u64,
+}
+
+/// What [`ControllerCycle::take_state`] found.
+#[derive(Debug, PartialEq)]
+pub enum Intake<'a> {
+    /// No state arrived, or the newest one was invalid: nothing to compute in this wake-up.
+    Nothing,
+    /// Invalid states in a row stopped the controller: publish this status, nothing else.
+    Stopped(&'a ControllerStatus),
+    /// The state of a cycle to compute, taken up; its header.
+    State(Header),
+}
+
+/// What [`ControllerCycle::compute_torque`] decided.
+#[derive(Debug, PartialEq)]
+pub enum Torque<'a> {
+    /// Publish this torque now, then call [`ControllerCycle::finish_cycle`].
+    Publish(TorqueCommand),
+    /// No torque in this cycle (stopped, or frozen: see the mode): publish this status; the
+    /// cycle is over.
+    Withheld(&'a ControllerStatus),
+}
+
+/// The state taken up for the cycle being computed.
+#[derive(Debug, Clone, Copy)]
+struct InHand {
+    state: JointState,
+    measured: PlantState,
+    wake_ns: u64,
+    /// States skipped before this one (their torque never came).
+    skipped: u64,
+}
+
+/// The torque-published step whose slack work is due.
+#[derive(Debug, Clone, Copy)]
+struct Published {
+    hand: InHand,
+    out: StepOutput,
+}
+
+/// Latency histograms of the cycles after the warm-up.
+struct Steady {
+    wake_latency: Histogram,
+    compute: Histogram,
+    state_to_torque: Histogram,
+}
+
+/// The controller's cycle: the law and its reference bookkeeping ([`ControllerCore`]), the fault
+/// policy, the counters, the miss accounting, the freeze and the status being built.
+pub struct ControllerCycle {
+    core: ControllerCore,
+    policy: FaultPolicy,
+    setup: CycleSetup,
+    status: ControllerStatus,
+    /// The controlled stop, once entered (latched: no torque from then on).
+    fault: FaultRecord,
+    verdict: PlannerVerdict,
+    planner_epoch: u64,
+    /// The I/O process's latched fault as of its newest status of the current I/O epoch.
+    io_latched: Option<FaultRecord>,
+    counts: CycleCounts,
+    bad_states_in_a_row: u32,
+    bad_chunks_in_a_row: u32,
+    saturated_in_a_row: u32,
+    consecutive_misses: u32,
+    last_cycle: Option<u64>,
+    /// Since the last [`ControllerCycle::take_state`]: whether any state arrived, and the newest
+    /// if it was valid.
+    received: bool,
+    newest: Option<JointState>,
+    in_hand: Option<InHand>,
+    published: Option<Published>,
+    timing: CycleStats,
+    state_to_torque: Histogram,
+    steady: Steady,
+    trace: Option<Trace>,
+}
+
+impl ControllerCycle {
+    /// A cycle that has computed nothing yet; its status (mode `Starting`) is the announcement.
+    pub fn new(core: ControllerCore, policy: FaultPolicy, setup: CycleSetup) -> Self {
+        let mut status = ControllerStatus::new(
+            Header::new(0, (setup.clock)(), setup.epoch),
+            setup.law,
+            ControllerMode::Starting,
+        );
+        status.machine_verdict = setup.machine_verdict;
+        Self {
+            core,
+            policy,
+            setup,
+            status,
+            fault: FaultRecord::NONE,
+            verdict: PlannerVerdict::NoPlanner,
+            planner_epoch: 0,
+            io_latched: None,
+            counts: CycleCounts::default(),
+            bad_states_in_a_row: 0,
+            bad_chunks_in_a_row: 0,
+            saturated_in_a_row: 0,
+            consecutive_misses: 0,
+            last_cycle: None,
+            received: false,
+            newest: None,
+            in_hand: None,
+            published: None,
+            timing: CycleStats::new(),
+            state_to_torque: Histogram::new(),
+            steady: Steady {
+                wake_latency: Histogram::new(),
+                compute: Histogram::new(),
+                state_to_torque: Histogram::new(),
+            },
+            trace: setup.trace_cycles.map(Trace::with_capacity),
+        }
+    }
+
+    /// The status as last built.
+    pub fn status(&self) -> &ControllerStatus {
+        &self.status
+    }
+
+    pub fn policy(&self) -> &FaultPolicy {
+        &self.policy
+    }
+
+    pub fn counts(&self) -> CycleCounts {
+        self.counts
+    }
+
+    /// The controlled stop's record, once one was entered.
+    pub fn fault(&self) -> Option<FaultRecord> {
+        self.fault.is_fault().then_some(self.fault)
+    }
+
+    pub fn core(&self) -> &ControllerCore {
+        &self.core
+    }
+
+    pub fn trace(&self) -> Option<&Trace> {
+        self.trace.as_ref()
+    }
+
+    /// How long to wait for the next state. A running lockstep clock may pause (waiting for a
+    /// pacing logger): wall time between its cycles means nothing, so only its own timeout
+    /// counts there; before the first cycle the short wait paces the re-announcements.
+    pub fn state_timeout(&self) -> Duration {
+        match self.setup.lockstep && self.counts.cycles > 0 {
+            true => self.policy.lockstep_timeout,
+            false => self.policy.stale_state_timeout,
+        }
+    }
+
+    /// No state came within [`ControllerCycle::state_timeout`]. Before the first cycle: the
+    /// announcement again (status history reaches a subscriber that attached since only with the
+    /// next send). Later: a controlled stop for stale state. The status to publish, if any.
+    pub fn state_timed_out(&mut self) -> Option<&ControllerStatus> {
+        if self.counts.cycles == 0 {
+            self.status.header = Header::new(0, (self.setup.clock)(), self.setup.epoch);
+            return Some(&self.status);
+        }
+        let timeout = self.state_timeout().as_secs_f64();
+        let fault = FaultRecord::new(
+            FaultCode::StaleState,
+            self.status.header.cycle,
+            None,
+            timeout,
+            timeout,
+        );
+        self.stop(fault, "no fresh joint state within the timeout")
+            .then_some(&self.status)
+    }
+
+    /// One state as received. Every state is validated and counted, also one a newer state
+    /// supersedes, so that a run of bad samples counts in full, not only where the controller
+    /// happened to look.
+    pub fn receive_state(&mut self, sample: JointState) {
+        self.received = true;
+        if sample.validate().is_err() {
+            self.counts.rejected_states += 1;
+            self.bad_states_in_a_row += 1;
+            self.newest = None;
+        } else {
+            self.bad_states_in_a_row = 0;
+            self.newest = Some(sample);
+        }
+    }
+
+    /// Takes up the newest of the states received since the last call, woken at `wake_ns`: the
+    /// state of the cycle to compute, unless it was invalid. States this controller never
+    /// computed (overwritten while it was late, or rejected) got no torque: each one is a miss.
+    pub fn take_state(&mut self, wake_ns: u64) -> Intake<'_> {
+        self.in_hand = None;
+        if !std::mem::take(&mut self.received) {
+            return Intake::Nothing;
+        }
+        let max_bad = self.policy.max_consecutive_bad_samples;
+        if self.bad_states_in_a_row >= max_bad {
+            let fault = FaultRecord::new(
+                FaultCode::InvalidSample,
+                self.status.header.cycle,
+                None,
+                f64::NAN,
+                f64::from(max_bad),
+            );
+            if self.stop(fault, "invalid joint state samples in a row") {
+                return Intake::Stopped(&self.status);
+            }
+        }
+        let Some(state) = self.newest.take() else {
+            return Intake::Nothing;
+        };
+        let k = state.header.cycle;
+        let skipped = match self.last_cycle {
+            Some(prev) if k > prev + 1 && !self.fault.is_fault() => k - prev - 1,
+            _ => 0,
+        };
+        self.counts.skipped_cycles += skipped;
+        self.last_cycle = Some(k);
+        self.in_hand = Some(InHand {
+            state,
+            measured: PlantState {
+                q: state.q.into(),
+                qdot: state.qdot.into(),
+            },
+            wake_ns,
+            skipped,
+        });
+        Intake::State(state.header)
+    }
+
+    /// The cycle of the state in hand (else of the last status).
+    fn current_cycle(&self) -> u64 {
+        self.in_hand
+            .map_or(self.status.header.cycle, |h| h.state.header.cycle)
+    }
+
+    /// One setpoint chunk as received: validated, then offered to the reference bookkeeping;
+    /// the verdict on it goes into the status.
+    pub fn receive_chunk(&mut self, chunk: &SetpointChunk) {
+        if chunk.validate().is_err() {
+            self.counts.rejected_chunks += 1;
+            self.verdict = PlannerVerdict::RejectedInvalid;
+            self.bad_chunks_in_a_row += 1;
+            let max_bad = self.policy.max_consecutive_bad_samples;
+            if self.bad_chunks_in_a_row >= max_bad {
+                let fault = FaultRecord::new(
+                    FaultCode::InvalidSample,
+                    self.current_cycle(),
+                    None,
+                    f64::NAN,
+                    f64::from(max_bad),
+                );
+                self.stop(fault, "invalid setpoint chunks in a row");
+            }
+            return;
+        }
+        self.bad_chunks_in_a_row = 0;
+        match self.core.offer(chunk) {
+            Offer::Accepted { handover } => {
+                self.verdict = PlannerVerdict::Accepted;
+                self.planner_epoch = chunk.header.epoch;
+                self.counts.handovers += u64::from(handover);
+            }
+            Offer::Ignored => {}
+            Offer::Discontinuous(_) => {
+                self.counts.rejected_chunks += 1;
+                self.verdict = PlannerVerdict::RejectedDiscontinuous;
+            }
+            Offer::Rejected(ChunkVerdict::Gap { .. }) => {
+                self.counts.rejected_chunks += 1;
+                self.verdict = PlannerVerdict::RejectedGap;
+            }
+            Offer::Rejected(_) => {
+                self.counts.rejected_chunks += 1;
+                self.verdict = PlannerVerdict::RejectedLate;
+            }
+        }
+    }
+
+    /// Whether a lockstep cycle still waits for the setpoint of the state in hand.
+    pub fn awaits_setpoint(&self) -> bool {
+        self.setup.lockstep
+            && self
+                .in_hand
+                .is_some_and(|h| self.core.ring().get(h.state.header.cycle).is_none())
+    }
+
+    /// One I/O status as received (published before the state in hand): whether the I/O process
+    /// holds the drives in a latched fault. Statuses of another I/O epoch or that fail
+    /// validation are ignored.
+    pub fn receive_io_status(&mut self, status: &IoStatus) {
+        let Some(hand) = self.in_hand else { return };
+        if status.header.epoch == hand.state.header.epoch && status.validate().is_ok() {
+            self.io_latched = status.latched_fault();
+        }
+    }
+
+    /// Everything between the state in hand and its torque: the limit check on the model
+    /// evaluated once, the reference, the law's torque, the saturation check. Stopped, frozen,
+    /// or a stop entered here: no torque, the status to publish instead.
+    pub fn compute_torque(&mut self) -> Torque<'_> {
+        let Some(hand) = self.in_hand.take() else {
+            return Torque::Withheld(&self.status);
+        };
+        if self.fault.is_fault() {
+            // Stopped: no torque any more; the I/O watchdog drives the robot to its safe state.
+            return Torque::Withheld(&self.status);
+        }
+        let k = hand.state.header.cycle;
+        let measured = hand.measured;
+        if let Some(why) = self.io_latched {
+            self.frozen(k, &measured, why);
+            return Torque::Withheld(&self.status);
+        }
+        // Limits are a controlled stop with the reason published, never a silent clamp.
+        let terms = match checked_model(self.core.model(), &self.policy.workspace, &measured, k) {
+            Ok(terms) => terms,
+            Err(fault) => {
+                self.stop(fault, "a joint or singularity limit was breached");
+                return Torque::Withheld(&self.status);
+            }
+        };
+        if self.core.is_frozen() {
+            // Reset: on from the measured pose at rest, the law commanding its holding torque.
+            self.core.resume(k, &measured, &terms.gravity);
+            self.status.fault = FaultRecord::NONE;
+            tracing::warn!(
+                cycle = k,
+                "the I/O process reset its fault: resumed at rest on the measured pose"
+            );
+        }
+        let out = match self.core.compute_torque(k, &measured, &terms) {
+            Ok(out) => out,
+            Err(e) => {
+                let fault = FaultRecord::new(FaultCode::NonFiniteInput, k, None, f64::NAN, 0.0);
+                self.stop(fault, format_args!("the control step failed: {e}"));
+                return Torque::Withheld(&self.status);
+            }
+        };
+        self.saturated_in_a_row = match out.saturated {
+            true => self.saturated_in_a_row + 1,
+            false => 0,
+        };
+        if self.saturated_in_a_row >= self.policy.max_saturated_cycles {
+            let peak = out.tau.iter().fold(0.0, |m: f64, t| m.max(t.abs()));
+            let limit = self.core.torque_limit_nm();
+            let fault = FaultRecord::new(FaultCode::TorqueLimit, k, None, peak, limit);
+            self.stop(fault, "the torque command stayed at the torque limit");
+            return Torque::Withheld(&self.status);
+        }
+        self.published = Some(Published { hand, out });
+        Torque::Publish(TorqueCommand::new(
+            Header::new(k, (self.setup.clock)(), self.setup.epoch),
+            hand.state.header.epoch,
+            out.tau.into(),
+        ))
+    }
+
+    /// While the I/O process holds the drives in a latched fault (brakes in, quick stop) the law
+    /// is frozen and no torque goes out, so nothing winds up against braked joints; the
+    /// operator's reset ends it. The status carries the I/O's record and the measured pose at
+    /// rest as the reference.
+    fn frozen(&mut self, k: u64, measured: &PlantState, why: FaultRecord) {
+        if !self.core.is_frozen() {
+            self.core.freeze();
+            self.counts.freezes += 1;
+            tracing::warn!(cycle = k, code = ?why.fault_code(), "the I/O process latched a fault: law frozen, no torque until a reset");
+        }
+        self.counts.frozen_cycles += 1;
+        self.consecutive_misses = 0;
+        let s = &mut self.status;
+        s.header = Header::new(k, (self.setup.clock)(), self.setup.epoch);
+        s.mode = ControllerMode::Frozen as u8;
+        s.fault = why;
+        s.reference = setpoint_of(&ControllerCore::rest_at(measured));
+        s.error = [0.0; 3];
+        s.planner_verdict = self.verdict as u8;
+    }
+
+    /// The slack of the cycle whose torque was published at `done_ns`: the law's post_update
+    /// (adaptation, the GL push with the tails of cycle k + 1), the statistics, the miss
+    /// accounting and the status of the cycle, which it returns. `steady_state`: the warm-up is
+    /// over (the latencies also go into the steady-state histograms).
+    pub fn finish_cycle(&mut self, done_ns: u64, steady_state: bool) -> &ControllerStatus {
+        let Some(Published { hand, out }) = self.published.take() else {
+            return &self.status;
+        };
+        let k = hand.state.header.cycle;
+        let stamp_ns = hand.state.header.stamp_ns;
+        let state_to_torque_ns = done_ns.saturating_sub(stamp_ns);
+        self.state_to_torque.record(state_to_torque_ns);
+        let diagnostics = self.core.finish_step();
+
+        // The torque must reach the I/O process before its next cycle.
+        let wake_latency = hand.wake_ns.saturating_sub(stamp_ns);
+        let compute = done_ns.saturating_sub(hand.wake_ns);
+        let slack = (stamp_ns + self.setup.period_ns) as i64 - done_ns as i64;
+        // The run of misses this cycle ends or extends: the states skipped before it (their
+        // torque never came), and this one if late.
+        let mut miss_run = 0;
+        if self.setup.lockstep {
+            self.timing.record(wake_latency, compute, 0);
+        } else {
+            self.timing.record(wake_latency, compute, slack);
+            self.timing.misses += hand.skipped;
+            self.consecutive_misses = self
+                .consecutive_misses
+                .saturating_add(u32::try_from(hand.skipped).unwrap_or(u32::MAX))
+                .saturating_add(u32::from(slack < 0));
+            miss_run = self.consecutive_misses;
+            if slack >= 0 {
+                self.consecutive_misses = 0;
+            }
+        }
+        if steady_state {
+            self.steady.wake_latency.record(wake_latency);
+            self.steady.compute.record(compute);
+            self.steady.state_to_torque.record(state_to_torque_ns);
+        }
+        if out.source != ReferenceSource::Planner {
+            self.counts.hold_cycles += 1;
+        }
+        if let Some(t) = self.trace.as_mut() {
+            t.record(TraceRow {
+                cycle: k,
+                tau: out.tau.into(),
+                q: hand.measured.q.into(),
+                q_ref: out.reference.q.into(),
+                qdot_ref: out.reference.qdot.into(),
+            });
+        }
+        self.counts.cycles += 1;
+
+        if let Some(d) = self.core.refused().filter(|d| d.cycle == k) {
+            // A new stream did not start where the reference is: refused in this very cycle's
+            // status, the robot keeps coming to rest. Logged once, with the jump.
+            self.verdict = PlannerVerdict::RejectedDiscontinuous;
+            self.counts.refused_streams += 1;
+            tracing::warn!(
+                cycle = k,
+                joint = d.joint,
+                jump = d.jump,
+                tolerance = d.tolerance,
+                velocity = d.is_velocity,
+                "planner stream refused: it does not start where the reference is"
+            );
+        }
+        let s = &mut self.status;
+        s.header = Header::new(k, done_ns, self.setup.epoch);
+        s.reference = setpoint_of(&out.reference);
+        s.error = (hand.measured.q - out.reference.q).into();
+        s.sliding = diagnostics.sliding.into();
+        s.b0 = diagnostics.b0;
+        s.b1 = diagnostics.b1;
+        s.wake_latency_ns = wake_latency;
+        s.compute_ns = compute;
+        s.slack_ns = slack;
+        s.deadline_misses = self.timing.misses;
+        s.consecutive_misses = self.consecutive_misses;
+        s.planner_epoch = self.planner_epoch;
+        s.setpoints_end = self.core.ring().end();
+        s.planner_verdict = self.verdict as u8;
+        s.mode = match out.source {
+            ReferenceSource::Planner => ControllerMode::Tracking,
+            ReferenceSource::RunningOut => ControllerMode::RunningOut,
+            ReferenceSource::Hold => ControllerMode::Holding,
+        } as u8;
+        let max_misses = self.policy.max_consecutive_misses;
+        if max_misses > 0 && miss_run >= max_misses {
+            let fault = FaultRecord::new(
+                FaultCode::DeadlineMiss,
+                k,
+                None,
+                f64::from(miss_run),
+                f64::from(max_misses),
+            );
+            self.stop(fault, "deadline misses in a row");
+        }
+        &self.status
+    }
+
+    /// The one way into a controlled stop: no torque from now on (the I/O watchdog then brings
+    /// the drives to their safe state), the record in the status, logged once. The first stop
+    /// holds; whether this call entered it.
+    fn stop(&mut self, fault: FaultRecord, why: impl Display) -> bool {
+        if self.fault.is_fault() {
+            return false;
+        }
+        self.fault = fault;
+        self.status.fault = fault;
+        self.status.mode = ControllerMode::Stopped as u8;
+        tracing::error!(
+            cycle = fault.cycle,
+            code = ?fault.fault_code(),
+            joint = fault.joint,
+            value = fault.value,
+            limit = fault.limit,
+            "controlled stop: {why}"
+        );
+        true
+    }
+
+    /// The summary: this cycle's counters, tracking and timing figures, with the process's
+    /// `run` facts.
+    pub fn summary(&self, run: RunFacts) -> Summary {
+        let timing = self.timing.summary();
+        let tracking = self.core.stats();
+        let c = self.counts;
+        Summary {
+            controller: run.controller,
+            profile: run.profile,
+            clock: if self.setup.lockstep {
+                "lockstep"
+            } else {
+                "realtime"
+            },
+            cycles: c.cycles,
+            rms_error_rad: tracking.rms_error_rad(),
+            max_error_rad: tracking.max_error_rad(),
+            rms_torque_nm: tracking.rms_torque_nm(),
+            deadline_misses: timing.misses,
+            hold_cycles: c.hold_cycles,
+            rejected_states: c.rejected_states,
+            rejected_chunks: c.rejected_chunks,
+            refused_streams: c.refused_streams,
+            handovers: c.handovers,
+            freezes: c.freezes,
+            frozen_cycles: c.frozen_cycles,
+            wake_latency_us: timing.wake_latency.into(),
+            compute_us: timing.compute.into(),
+            state_to_torque_us: self.state_to_torque.summary().into(),
+            slack_min_us: timing.min_slack_ns as f64 / 1000.0,
+            steady_state_allocations: run.steady_state_allocations,
+            counted_cycles: run.counted_cycles,
+            connection_failures: run.connection_failures,
+            longest_connection_update_us: run.longest_connection_update_us,
+            skipped_cycles: c.skipped_cycles,
+            realtime_degraded: run.realtime_degraded,
+            debug_build: run.debug_build,
+            machine_verdict: run.machine_verdict,
+            machine_issues: run.machine_issues,
+            fault: self.fault().map(|f| f.to_string()).or(run.stop_reason),
+            steady_state_histograms: SteadyStateHistograms {
+                warm_up_cycles: delta_service::WARM_UP_CYCLES,
+                wake_latency: self.steady.wake_latency.to_record(),
+                compute: self.steady.compute.to_record(),
+                state_to_torque: self.steady.state_to_torque.to_record(),
+            },
+        }
+    }
+}
+
+fn setpoint_of(r: &JointReference) -> JointSetpoint {
+    JointSetpoint {
+        q: r.q.into(),
+        qdot: r.qdot.into(),
+        qddot: r.qddot.into(),
+    }
+}
+
