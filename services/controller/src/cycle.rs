@@ -659,3 +659,460 @@ fn setpoint_of(r: &JointReference) -> JointSetpoint {
     }
 }
 
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::HandoverLimits;
+    use delta_control::{Controller, ControllerKind, GainProfile};
+    use delta_protocol::{BackendKind, ClockKind, WatchdogState};
+    use delta_robot::{DeltaModel, Geometry, MassParams};
+
+    const TS: f64 = 0.0005;
+    const PERIOD_NS: u64 = 500_000;
+    /// Every test state is published at `k · PERIOD_NS + T0` by this I/O epoch.
+    const T0: u64 = 1_000_000_000;
+    const IO_EPOCH: u64 = 0x10;
+    /// Where the robot stands: inside every limit.
+    const POSE: [f64; 3] = [0.3; 3];
+
+    fn policy(max_consecutive_misses: u32) -> FaultPolicy {
+        let mut p = FaultPolicy::from_config(&CellConfig::spec());
+        p.max_consecutive_misses = max_consecutive_misses;
+        p
+    }
+
+    fn cycle_with(policy: FaultPolicy, lockstep: bool) -> ControllerCycle {
+        let model = DeltaModel::new(Geometry::RL5, &MassParams::RL5, 0.0);
+        let law = Controller::new(ControllerKind::Pid, &GainProfile::RECOMMENDED, model, TS);
+        let limits = HandoverLimits {
+            deceleration_radps2: 20.0,
+            position_tolerance_rad: 1e-3,
+            velocity_tolerance_radps: 1e-2,
+        };
+        let core = ControllerCore::new(law, TS, 100.0, limits);
+        let setup = CycleSetup {
+            law: ControlLaw::Pid,
+            epoch: Epoch::from_raw(0x20).unwrap(),
+            machine_verdict: 1,
+            lockstep,
+            period_ns: PERIOD_NS,
+            trace_cycles: None,
+            clock: || 7,
+        };
+        ControllerCycle::new(core, policy, setup)
+    }
+
+    fn cycle() -> ControllerCycle {
+        cycle_with(policy(0), false)
+    }
+
+    fn state(k: u64, q: [f64; 3]) -> JointState {
+        let header = Header::new(k, T0 + k * PERIOD_NS, Epoch::from_raw(IO_EPOCH).unwrap());
+        JointState::new(header, q, [0.0; 3], [0.0; 3])
+    }
+
+    fn bad_state(k: u64) -> JointState {
+        state(k, [f64::NAN; 3])
+    }
+
+    /// A chunk of planner `epoch` at rest at `q` from cycle `first`.
+    fn at_rest(epoch: u64, first: u64, q: f64) -> SetpointChunk {
+        let mut c = SetpointChunk::empty(Header::new(0, 1, Epoch::from_raw(epoch).unwrap()), first);
+        c.count = 32;
+        for p in c.points.iter_mut() {
+            *p = JointSetpoint::at_rest([q; 3]);
+        }
+        c
+    }
+
+    fn io_status(k: u64, fault: FaultRecord, watchdog: WatchdogState) -> IoStatus {
+        let header = Header::new(k, T0 + k * PERIOD_NS, Epoch::from_raw(IO_EPOCH).unwrap());
+        let mut s = IoStatus::new(
+            header,
+            BackendKind::Simulation,
+            ClockKind::Realtime,
+            PERIOD_NS,
+        );
+        s.fault = fault;
+        s.watchdog = watchdog as u8;
+        s
+    }
+
+    /// What one wake-up published.
+    #[derive(Debug)]
+    struct Outcome {
+        torque: Option<TorqueCommand>,
+        status: Option<ControllerStatus>,
+    }
+
+    /// One wake-up as the process runs it: the states, then the chunks and I/O statuses, the
+    /// torque, and the slack with the torque published `late_ns` after its deadline (negative:
+    /// in time).
+    fn wake(
+        c: &mut ControllerCycle,
+        states: &[JointState],
+        chunks: &[SetpointChunk],
+        io: &[IoStatus],
+        late_ns: i64,
+    ) -> Outcome {
+        for s in states {
+            c.receive_state(*s);
+        }
+        let newest = states.last().map_or(T0, |s| s.header.stamp_ns);
+        let header = match c.take_state(newest + 20_000) {
+            Intake::Nothing => {
+                return Outcome {
+                    torque: None,
+                    status: None,
+                };
+            }
+            Intake::Stopped(status) => {
+                return Outcome {
+                    torque: None,
+                    status: Some(*status),
+                };
+            }
+            Intake::State(header) => header,
+        };
+        for chunk in chunks {
+            c.receive_chunk(chunk);
+        }
+        for s in io {
+            c.receive_io_status(s);
+        }
+        let torque = match c.compute_torque() {
+            Torque::Withheld(status) => {
+                return Outcome {
+                    torque: None,
+                    status: Some(*status),
+                };
+            }
+            Torque::Publish(torque) => torque,
+        };
+        let done = (header.stamp_ns + PERIOD_NS) as i64 + late_ns;
+        let status = *c.finish_cycle(done as u64, false);
+        Outcome {
+            torque: Some(torque),
+            status: Some(status),
+        }
+    }
+
+    /// A healthy wake-up at cycle `k` on [`POSE`], in time.
+    fn healthy(c: &mut ControllerCycle, k: u64) -> Outcome {
+        wake(c, &[state(k, POSE)], &[], &[], -100_000)
+    }
+
+    fn mode(o: &Outcome) -> u8 {
+        o.status.expect("a status").mode
+    }
+
+    #[test]
+    fn a_healthy_cycle_publishes_its_torque_and_a_status_of_that_cycle() {
+        let mut c = cycle();
+        let o = healthy(&mut c, 0);
+        let torque = o.torque.expect("a torque");
+        assert_eq!(torque.header.cycle, 0);
+        assert_eq!(
+            torque.state_epoch, IO_EPOCH,
+            "answers the I/O epoch it computed from"
+        );
+        let s = o.status.unwrap();
+        assert_eq!((s.header.cycle, s.mode), (0, ControllerMode::Holding as u8));
+        assert_eq!(s.slack_ns, 100_000);
+        assert_eq!(s.wake_latency_ns, 20_000);
+        assert!(!s.fault.is_fault());
+        assert_eq!(c.counts().cycles, 1);
+    }
+
+    #[test]
+    fn a_limit_breach_stops_with_the_record_naming_joint_value_and_limit() {
+        let mut c = cycle();
+        healthy(&mut c, 0);
+        let limit = CellConfig::spec().robot.limits.joint_max_rad;
+        let o = wake(&mut c, &[state(1, [0.3, 1.4, 0.3])], &[], &[], -100_000);
+        assert!(o.torque.is_none(), "no torque in the cycle of the breach");
+        let s = o.status.unwrap();
+        assert_eq!(s.mode, ControllerMode::Stopped as u8);
+        assert_eq!(s.fault.fault_code(), Some(FaultCode::PositionLimit));
+        assert_eq!(
+            (s.fault.cycle, s.fault.joint, s.fault.value, s.fault.limit),
+            (1, 1, 1.4, limit)
+        );
+        assert_eq!(c.fault(), Some(s.fault));
+        // Stopped for good: a healthy state later gets no torque, the record stays.
+        let later = healthy(&mut c, 2);
+        assert!(later.torque.is_none());
+        assert_eq!(later.status.unwrap().fault, s.fault);
+    }
+
+    #[test]
+    fn bad_states_stop_only_when_enough_come_in_a_row() {
+        let max = CellConfig::spec()
+            .runtime
+            .controller
+            .max_consecutive_bad_samples;
+        assert!(max >= 2, "the spec allows a run shorter than the limit");
+        let mut c = cycle();
+        healthy(&mut c, 0);
+        // One short of the limit, over several wake-ups, then a good one: counted, no stop.
+        let mut k = 1;
+        for _ in 0..max - 1 {
+            let o = wake(&mut c, &[bad_state(k)], &[], &[], -100_000);
+            assert!(o.torque.is_none() && o.status.is_none(), "{o:?}");
+            k += 1;
+        }
+        assert!(healthy(&mut c, k).torque.is_some());
+        assert!(c.fault().is_none());
+        assert_eq!(c.counts().rejected_states, u64::from(max - 1));
+        // The limit in a row, within one wake-up: a controlled stop.
+        let run: Vec<JointState> = (k + 1..=k + u64::from(max)).map(bad_state).collect();
+        let o = wake(&mut c, &run, &[], &[], -100_000);
+        assert!(o.torque.is_none());
+        let s = o.status.expect("the stop is published");
+        assert_eq!(s.mode, ControllerMode::Stopped as u8);
+        assert_eq!(s.fault.fault_code(), Some(FaultCode::InvalidSample));
+        assert_eq!((s.fault.cycle, s.fault.limit), (k, f64::from(max)));
+        assert_eq!(c.counts().rejected_states, u64::from(2 * max - 1));
+    }
+
+    #[test]
+    fn bad_chunks_in_a_row_stop_with_the_verdict_published() {
+        let max = CellConfig::spec()
+            .runtime
+            .controller
+            .max_consecutive_bad_samples;
+        let mut bad = at_rest(3, 0, 0.3);
+        bad.count = 0;
+        assert!(bad.validate().is_err());
+        let mut c = cycle();
+        let few = vec![bad; max as usize - 1];
+        let o = wake(&mut c, &[state(0, POSE)], &few, &[], -100_000);
+        assert!(o.torque.is_some());
+        let s = o.status.unwrap();
+        assert_eq!(s.planner_verdict, PlannerVerdict::RejectedInvalid as u8);
+        assert_ne!(s.mode, ControllerMode::Stopped as u8);
+        let o = wake(&mut c, &[state(1, POSE)], &[bad], &[], -100_000);
+        assert!(o.torque.is_none());
+        let s = o.status.unwrap();
+        assert_eq!(s.fault.fault_code(), Some(FaultCode::InvalidSample));
+        assert_eq!(s.fault.cycle, 1);
+        assert_eq!(s.planner_verdict, PlannerVerdict::RejectedInvalid as u8);
+        assert_eq!(c.counts().rejected_chunks, u64::from(max));
+    }
+
+    #[test]
+    fn skipped_cycles_are_misses_and_never_stop_with_the_limit_off() {
+        let mut c = cycle_with(policy(0), false);
+        for k in 0..3 {
+            healthy(&mut c, k);
+        }
+        // States 3..=9 never computed (overwritten while late), 10 late as well.
+        let o = wake(&mut c, &[state(10, POSE)], &[], &[], 1_000);
+        assert!(o.torque.is_some());
+        let s = o.status.unwrap();
+        assert_eq!((s.deadline_misses, s.consecutive_misses), (8, 8));
+        assert_ne!(s.mode, ControllerMode::Stopped as u8);
+        assert_eq!(c.counts().skipped_cycles, 7);
+        // One in time ends the run.
+        let s = healthy(&mut c, 11).status.unwrap();
+        assert_eq!((s.deadline_misses, s.consecutive_misses), (8, 0));
+        assert!(c.fault().is_none());
+    }
+
+    #[test]
+    fn a_run_of_misses_stops_once_it_reaches_the_limit() {
+        let mut c = cycle_with(policy(4), false);
+        healthy(&mut c, 0);
+        // Two skipped and this one late: a run of 3, below the limit.
+        let o = wake(&mut c, &[state(3, POSE)], &[], &[], 1_000);
+        assert_eq!(o.status.unwrap().consecutive_misses, 3);
+        assert!(c.fault().is_none());
+        // One more late: 4 in a row, the torque of this cycle went out, then the stop.
+        let o = wake(&mut c, &[state(4, POSE)], &[], &[], 1_000);
+        assert!(
+            o.torque.is_some(),
+            "the miss is known only after the publish"
+        );
+        let s = o.status.unwrap();
+        assert_eq!(s.mode, ControllerMode::Stopped as u8);
+        assert_eq!(s.fault.fault_code(), Some(FaultCode::DeadlineMiss));
+        assert_eq!((s.fault.cycle, s.fault.value, s.fault.limit), (4, 4.0, 4.0));
+        assert!(healthy(&mut c, 5).torque.is_none());
+    }
+
+    #[test]
+    fn lockstep_counts_no_misses() {
+        let mut c = cycle_with(policy(1), true);
+        healthy(&mut c, 0);
+        let s = wake(&mut c, &[state(5, POSE)], &[], &[], 1_000_000)
+            .status
+            .unwrap();
+        assert_eq!((s.deadline_misses, s.consecutive_misses), (0, 0));
+        assert!(c.fault().is_none());
+    }
+
+    #[test]
+    fn a_latched_io_fault_freezes_the_law_and_its_reset_resumes_at_rest() {
+        let mut c = cycle();
+        // Tracking a stream that moves away from the pose.
+        let mut moving = at_rest(3, 0, 0.3);
+        for (i, p) in moving.points.iter_mut().enumerate() {
+            let q = 0.3 + 0.2 * i as f64 * TS;
+            *p = JointSetpoint {
+                q: [q; 3],
+                qdot: [0.2; 3],
+                qddot: [0.0; 3],
+            };
+        }
+        wake(&mut c, &[state(0, POSE)], &[moving], &[], -100_000);
+        for k in 1..10 {
+            assert_eq!(mode(&healthy(&mut c, k)), ControllerMode::Tracking as u8);
+        }
+        let trip = FaultRecord::new(FaultCode::DriveFault, 9, Some(2), 1.0, 0.0);
+        let latched = io_status(9, trip, WatchdogState::Armed);
+        let measured = [0.31, 0.32, 0.33];
+        let o = wake(&mut c, &[state(10, measured)], &[], &[latched], -100_000);
+        assert!(o.torque.is_none(), "no torque while the drives are held");
+        let s = o.status.unwrap();
+        assert_eq!(s.mode, ControllerMode::Frozen as u8);
+        assert_eq!(s.fault, trip, "the I/O's own record");
+        assert_eq!(s.header.cycle, 10);
+        assert_eq!(s.reference, JointSetpoint::at_rest(measured));
+        assert!(c.core().is_frozen());
+        // The latch holds across cycles without a new I/O status.
+        assert_eq!(
+            mode(&wake(&mut c, &[state(11, measured)], &[], &[], -100_000)),
+            ControllerMode::Frozen as u8
+        );
+        assert_eq!((c.counts().freezes, c.counts().frozen_cycles), (1, 2));
+        // A status of another I/O epoch says nothing about these drives.
+        let mut foreign = io_status(11, FaultRecord::NONE, WatchdogState::Armed);
+        foreign.header.epoch = IO_EPOCH + 1;
+        let o = wake(&mut c, &[state(12, measured)], &[], &[foreign], -100_000);
+        assert_eq!(mode(&o), ControllerMode::Frozen as u8);
+        // The reset: on at rest from the measured pose, no fault, holding.
+        let cleared = io_status(12, FaultRecord::NONE, WatchdogState::Disarmed);
+        let o = wake(&mut c, &[state(13, measured)], &[], &[cleared], -100_000);
+        assert!(o.torque.is_some());
+        let s = o.status.unwrap();
+        assert_eq!(s.mode, ControllerMode::Holding as u8);
+        assert!(!s.fault.is_fault());
+        assert_eq!(s.reference, JointSetpoint::at_rest(measured));
+        assert!(!c.core().is_frozen());
+        assert!(c.fault().is_none(), "a freeze is not a controlled stop");
+        assert_eq!(c.counts().freezes, 1);
+    }
+
+    #[test]
+    fn a_tripped_watchdog_freezes_like_a_latched_fault() {
+        let mut c = cycle();
+        healthy(&mut c, 0);
+        let tripped = io_status(0, FaultRecord::NONE, WatchdogState::Tripped);
+        let s = wake(&mut c, &[state(1, POSE)], &[], &[tripped], -100_000)
+            .status
+            .unwrap();
+        assert_eq!(s.mode, ControllerMode::Frozen as u8);
+        assert_eq!(s.fault.fault_code(), Some(FaultCode::TorqueTimeout));
+    }
+
+    /// The verdict on a refused stream is in the status of the very cycle that refused it, not
+    /// one cycle late: the chunk was taken into the ring (verdict Accepted, its planner's epoch)
+    /// in the same cycle whose step then found it discontinuous.
+    #[test]
+    fn a_refused_stream_is_in_the_status_of_the_cycle_that_refused_it() {
+        let mut c = cycle();
+        // A stream at the pose, run out, then held there.
+        wake(
+            &mut c,
+            &[state(0, POSE)],
+            &[at_rest(3, 0, 0.3)],
+            &[],
+            -100_000,
+        );
+        for k in 1..40 {
+            healthy(&mut c, k);
+        }
+        let s = healthy(&mut c, 40).status.unwrap();
+        assert_eq!(s.mode, ControllerMode::Holding as u8);
+        assert_eq!(s.planner_verdict, PlannerVerdict::Accepted as u8);
+        // Another planner's stream 0.05 rad away, arriving for the very next cycle.
+        let jumpy = at_rest(5, 41, 0.35);
+        let o = wake(&mut c, &[state(41, POSE)], &[jumpy], &[], -100_000);
+        assert!(o.torque.is_some(), "the robot keeps holding");
+        let s = o.status.unwrap();
+        assert_eq!(s.header.cycle, 41);
+        assert_eq!(
+            s.planner_verdict,
+            PlannerVerdict::RejectedDiscontinuous as u8,
+            "refused in the status of cycle 41: {s:?}"
+        );
+        assert_eq!(s.mode, ControllerMode::Holding as u8);
+        assert_eq!(s.reference.q, POSE);
+        assert_eq!(c.counts().refused_streams, 1);
+        // It stays refused in the next status, and is counted once.
+        let s = healthy(&mut c, 42).status.unwrap();
+        assert_eq!(
+            s.planner_verdict,
+            PlannerVerdict::RejectedDiscontinuous as u8
+        );
+        assert_eq!(c.counts().refused_streams, 1);
+    }
+
+    #[test]
+    fn no_state_is_an_announcement_before_the_first_cycle_and_a_stop_after_it() {
+        let mut c = cycle();
+        let announced = *c.state_timed_out().expect("re-announced");
+        assert_eq!(announced.mode, ControllerMode::Starting as u8);
+        assert!(c.fault().is_none());
+        healthy(&mut c, 0);
+        let timeout = CellConfig::spec().runtime.controller.stale_state_timeout_s;
+        let s = *c.state_timed_out().expect("the stop is published");
+        assert_eq!(s.mode, ControllerMode::Stopped as u8);
+        assert_eq!(s.fault.fault_code(), Some(FaultCode::StaleState));
+        assert_eq!((s.fault.cycle, s.fault.value), (0, timeout));
+        assert!(c.state_timed_out().is_none(), "entered once");
+    }
+
+    #[test]
+    fn a_torque_held_at_the_limit_stops_the_controller() {
+        let mut p = policy(0);
+        p.max_saturated_cycles = 3;
+        let mut c = cycle_with(p, false);
+        // Held at the pose by the first stream, while the robot is measured far from it: the
+        // PID's command exceeds the limit every cycle.
+        wake(
+            &mut c,
+            &[state(0, POSE)],
+            &[at_rest(3, 0, 0.3)],
+            &[],
+            -100_000,
+        );
+        let far = [0.6; 3];
+        for k in 1..3 {
+            assert!(
+                wake(&mut c, &[state(k, far)], &[], &[], -100_000)
+                    .torque
+                    .is_some()
+            );
+        }
+        let o = wake(&mut c, &[state(3, far)], &[], &[], -100_000);
+        assert!(o.torque.is_none());
+        let s = o.status.unwrap();
+        assert_eq!(s.fault.fault_code(), Some(FaultCode::TorqueLimit));
+        assert_eq!((s.fault.cycle, s.fault.limit), (3, 100.0));
+        assert!(s.fault.value >= 100.0);
+    }
+
+    #[test]
+    fn the_first_stop_holds() {
+        let mut c = cycle();
+        healthy(&mut c, 0);
+        wake(&mut c, &[state(1, [0.3, 1.4, 0.3])], &[], &[], -100_000);
+        let first = c.fault().unwrap();
+        assert!(c.state_timed_out().is_none());
+        let run: Vec<JointState> = (2..10).map(bad_state).collect();
+        wake(&mut c, &run, &[], &[], -100_000);
+        assert_eq!(c.fault(), Some(first));
+        assert_eq!(c.status().fault, first);
+    }
+}
