@@ -2,13 +2,15 @@
 //! Nm = 4000, a planner stream in the ring):
 //!
 //! * `critical_path/<law>`: what lies between the state in hand and the torque ready to publish,
-//!   as the controller's loop runs it: the state copied out of its sample and validated, the
-//!   model evaluated and the limits checked on it (`checked_model`), the reference looked up and
-//!   the law's torque (`ControllerCore::compute_torque`), the torque sample filled in. Hot: the
-//!   rest of the cycle ran just before. Flushed (`<law>/flushed`): a 4 MiB buffer, larger than
-//!   the L2 cache, is swept before every iteration, as if the controller had slept.
-//! * `slack/<law>`: what the loop does after the publish, `ControllerCore::finish_step` (the
-//!   law's post_update with the GL push and the tails of the next cycle, the statistics).
+//!   as the controller's loop runs it through `ControllerCycle`: the state copied out of its
+//!   sample and validated (`receive_state`), taken up at the wake-up time (`take_state`), the
+//!   model evaluated and the limits checked on it, the reference looked up, the law's torque and
+//!   the torque sample filled in (`compute_torque`). Hot: the rest of the cycle ran just before.
+//!   Flushed (`<law>/flushed`): a 4 MiB buffer, larger than the L2 cache, is swept before every
+//!   iteration, as if the controller had slept.
+//! * `slack/<law>`: what the loop does after the publish, `ControllerCycle::finish_cycle` (the
+//!   law's post_update with the GL push and the tails of the next cycle, the statistics, the
+//!   miss accounting, the status).
 //! * `critical_path/clock-only`: two `Instant::now()` around nothing, the timer's own share of
 //!   every timed iteration above (each is timed on its own, because the untimed rest of the
 //!   cycle runs between them).
@@ -17,11 +19,15 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use delta_control::{Controller, ControllerKind, GainProfile};
-use delta_controller::{ControllerCore, HandoverLimits, checked_model};
-use delta_protocol::{
-    Epoch, Header, JointSetpoint, JointState, SETPOINT_CHUNK_LEN, SetpointChunk, TorqueCommand,
+use delta_controller::{
+    ControllerCore, ControllerCycle, CycleSetup, FaultPolicy, HandoverLimits, Intake, Torque,
 };
-use delta_robot::{DeltaModel, Geometry, MassParams, PlantState, WorkspaceLimits};
+use delta_protocol::{
+    ControlLaw, Epoch, Header, JointSetpoint, JointState, SETPOINT_CHUNK_LEN, SetpointChunk,
+    TorqueCommand,
+};
+use delta_robot::{DeltaModel, Geometry, MassParams, WorkspaceLimits};
+use delta_rt_support::monotonic_ns;
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
@@ -51,35 +57,53 @@ fn sample(k: u64) -> (JointSetpoint, [f64; 3], [f64; 3]) {
     (setpoint, q, qdot)
 }
 
-/// A controller cell without the IPC: the core, the states the I/O process would send, and a
+/// A controller cell without the IPC: the cycle, the states the I/O process would send, and a
 /// planner keeping the ring a chunk ahead.
-struct Cycle {
-    core: ControllerCore,
-    limits: WorkspaceLimits,
+struct Cell {
+    cycle: ControllerCycle,
     epoch: Epoch,
     k: u64,
     planned_until: u64,
 }
 
-impl Cycle {
-    fn new(kind: ControllerKind) -> Cycle {
+impl Cell {
+    fn new(kind: ControllerKind) -> Cell {
         let model = DeltaModel::new(Geometry::RL5, &MassParams::RL5, 0.0);
         let law = Controller::new(kind, &GainProfile::RECOMMENDED, model, TS);
-        let mut cycle = Cycle {
-            core: ControllerCore::new(law, TS, TAU_MAX, LIMITS),
-            limits: WorkspaceLimits::SPEC,
-            epoch: Epoch::from_raw(7).expect("non-zero"),
+        let policy = FaultPolicy {
+            workspace: WorkspaceLimits::SPEC,
+            stale_state_timeout: Duration::from_millis(50),
+            lockstep_timeout: Duration::from_secs(5),
+            max_consecutive_bad_samples: 3,
+            max_saturated_cycles: u32::MAX,
+            max_consecutive_misses: 0,
+        };
+        let epoch = Epoch::from_raw(7).expect("non-zero");
+        let setup = CycleSetup {
+            // The status's law code: not looked at here.
+            law: ControlLaw::Pid,
+            epoch,
+            machine_verdict: 0,
+            lockstep: false,
+            period_ns: (TS * 1e9) as u64,
+            trace_cycles: None,
+            clock: monotonic_ns,
+        };
+        let core = ControllerCore::new(law, TS, TAU_MAX, LIMITS);
+        let mut cell = Cell {
+            cycle: ControllerCycle::new(core, policy, setup),
+            epoch,
             k: 0,
             planned_until: 0,
         };
         // Fill the GL history (Nm = 4000) so that every push sums all the lags.
         for _ in 0..5000 {
-            cycle.plan_ahead();
-            let state = cycle.state();
-            black_box(cycle.critical(&state));
-            cycle.core.finish_step();
+            cell.plan_ahead();
+            let state = cell.state();
+            black_box(cell.critical(&state));
+            cell.slack();
         }
-        cycle
+        cell
     }
 
     /// The planner's side: chunks up to two ahead of the next cycle (not part of either figure).
@@ -91,7 +115,7 @@ impl Cycle {
             for (i, point) in chunk.points.iter_mut().enumerate() {
                 *point = sample(first + i as u64).0;
             }
-            self.core.offer(&chunk);
+            self.cycle.receive_chunk(&chunk);
             self.planned_until += SETPOINT_CHUNK_LEN as u64;
         }
     }
@@ -99,31 +123,33 @@ impl Cycle {
     /// The state of the next cycle, as the I/O process publishes it.
     fn state(&self) -> JointState {
         let (_, q, qdot) = sample(self.k);
-        JointState::new(Header::new(self.k, 1, self.epoch), q, qdot, [0.0; 3])
+        JointState::new(
+            Header::new(self.k, monotonic_ns(), self.epoch),
+            q,
+            qdot,
+            [0.0; 3],
+        )
     }
 
     /// State in hand → torque ready to publish.
     #[inline(never)]
     fn critical(&mut self, sample: &JointState) -> TorqueCommand {
-        let state = *black_box(sample);
-        state.validate().expect("valid state");
-        let measured = PlantState {
-            q: state.q.into(),
-            qdot: state.qdot.into(),
+        self.cycle.receive_state(*black_box(sample));
+        let Intake::State(_) = self.cycle.take_state(monotonic_ns()) else {
+            panic!("a valid state is taken up");
         };
-        let k = state.header.cycle;
-        let terms =
-            checked_model(self.core.model(), &self.limits, &measured, k).expect("within limits");
-        let out = self
-            .core
-            .compute_torque(k, &measured, &terms)
-            .expect("finite torque");
+        let torque = match self.cycle.compute_torque() {
+            Torque::Publish(torque) => torque,
+            Torque::Withheld(status) => panic!("no torque: {status:?}"),
+        };
         self.k += 1;
-        TorqueCommand::new(
-            Header::new(k, 2, self.epoch),
-            state.header.epoch,
-            out.tau.into(),
-        )
+        torque
+    }
+
+    /// After the publish: the rest of the cycle.
+    #[inline(never)]
+    fn slack(&mut self) {
+        black_box(self.cycle.finish_cycle(monotonic_ns(), true));
     }
 }
 
@@ -151,7 +177,7 @@ fn bench_critical_path(c: &mut Criterion) {
     });
     for kind in ControllerKind::ALL {
         for flushed in [false, true] {
-            let mut cycle = Cycle::new(kind);
+            let mut cell = Cell::new(kind);
             let name = match flushed {
                 false => kind.cli_name().to_string(),
                 true => format!("{}/flushed", kind.cli_name()),
@@ -160,16 +186,16 @@ fn bench_critical_path(c: &mut Criterion) {
                 b.iter_custom(|iters| {
                     let mut total = Duration::ZERO;
                     for _ in 0..iters {
-                        cycle.plan_ahead();
-                        let state = cycle.state();
+                        cell.plan_ahead();
+                        let state = cell.state();
                         if flushed {
                             flush(&mut buffer);
                         }
                         let start = Instant::now();
-                        let torque = cycle.critical(&state);
+                        let torque = cell.critical(&state);
                         total += start.elapsed();
                         black_box(torque);
-                        black_box(cycle.core.finish_step());
+                        cell.slack();
                     }
                     total
                 })
@@ -180,16 +206,16 @@ fn bench_critical_path(c: &mut Criterion) {
 
     let mut group = c.benchmark_group("slack");
     for kind in ControllerKind::ALL {
-        let mut cycle = Cycle::new(kind);
+        let mut cell = Cell::new(kind);
         group.bench_function(kind.cli_name(), |b| {
             b.iter_custom(|iters| {
                 let mut total = Duration::ZERO;
                 for _ in 0..iters {
-                    cycle.plan_ahead();
-                    let state = cycle.state();
-                    black_box(cycle.critical(&state));
+                    cell.plan_ahead();
+                    let state = cell.state();
+                    black_box(cell.critical(&state));
                     let start = Instant::now();
-                    black_box(cycle.core.finish_step());
+                    cell.slack();
                     total += start.elapsed();
                 }
                 total
