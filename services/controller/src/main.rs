@@ -159,9 +159,6 @@ fn run(args: Args) -> Result<()> {
     };
 
     let ports = Ports::open(&cell, lockstep)?;
-    let rt = realtime_config(&cfg.runtime.controller.placement, lockstep)
-        .apply()
-        .context("real-time setup of the controller thread ([controller] in the config)")?;
     let setup = CycleSetup {
         law: args.controller.wire(),
         epoch: Epoch::generate(),
@@ -172,6 +169,9 @@ fn run(args: Args) -> Result<()> {
         clock: monotonic_ns,
     };
     let mut cycle = ControllerCycle::new(core, FaultPolicy::from_config(cfg), setup);
+    let rt = realtime_config(&cfg.runtime.controller.placement, lockstep)
+        .apply()
+        .context("real-time setup of the controller thread ([controller] in the config)")?;
     // Announce readiness: the I/O process starts cycling once it sees a controller status.
     publish(&ports.status, cycle.status())?;
     tracing::info!(law = args.controller.kind().display_name(), profile = %args.profile, clock = ?args.clock, "controller ready");
