@@ -9,17 +9,14 @@
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use delta_alloc_counter::CountingAllocator;
-use delta_config::WakeMode;
+use delta_config::{ClockMode, WakeMode};
 use delta_control::{Controller, ControllerKind};
 use delta_controller::{
     ControllerCore, ControllerCycle, CycleSetup, FaultPolicy, HandoverLimits, Intake, RunFacts,
     SpinSchedule, Torque,
 };
 use delta_protocol::services::{self, IO_DEAD, IO_STOPPED, STATE_READY, TORQUE_READY};
-use delta_protocol::{
-    ControlLaw as WireLaw, ControllerStatus, Epoch, IoStatus, JointState, SetpointChunk,
-    TorqueCommand,
-};
+use delta_protocol::{ControllerStatus, Epoch, IoStatus, JointState, SetpointChunk, TorqueCommand};
 use delta_robot::DeltaModel;
 use delta_rt_support::{monotonic_ns, shutdown};
 use delta_service::{
@@ -51,13 +48,13 @@ struct Args {
     common: CommonArgs,
     /// Control law.
     #[arg(long, value_enum, default_value = "abf-ntsmc")]
-    controller: LawArg,
+    controller: ControllerKind,
     /// Gain profile from the configuration.
     #[arg(long, default_value = "recommended")]
     profile: String,
     /// `lockstep` waits for the setpoint of every cycle instead of holding; no real-time setup.
     #[arg(long, value_enum, default_value = "realtime")]
-    clock: ClockArg,
+    clock: ClockMode,
     /// Control rate [Hz]; overrides [cell].control_period_s.
     #[arg(long, value_name = "HZ")]
     rate: Option<f64>,
@@ -67,58 +64,10 @@ struct Args {
     trace: Option<PathBuf>,
     /// Override [controller].wake: `event` or `spin`.
     #[arg(long, value_enum)]
-    wake: Option<WakeArg>,
+    wake: Option<WakeMode>,
     /// Cycles the torque trace holds (preallocated).
     #[arg(long, default_value_t = 200_000)]
     trace_cycles: usize,
-}
-
-#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
-enum LawArg {
-    Pid,
-    Fopid,
-    Instsmc,
-    AbfNtsmc,
-}
-
-#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
-enum WakeArg {
-    Event,
-    Spin,
-}
-
-impl From<WakeArg> for WakeMode {
-    fn from(w: WakeArg) -> Self {
-        match w {
-            WakeArg::Event => WakeMode::Event,
-            WakeArg::Spin => WakeMode::Spin,
-        }
-    }
-}
-
-#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
-enum ClockArg {
-    Realtime,
-    Lockstep,
-}
-
-impl LawArg {
-    fn kind(self) -> ControllerKind {
-        match self {
-            LawArg::Pid => ControllerKind::Pid,
-            LawArg::Fopid => ControllerKind::Fopid,
-            LawArg::Instsmc => ControllerKind::Instsmc,
-            LawArg::AbfNtsmc => ControllerKind::AbfNtsmc,
-        }
-    }
-    fn wire(self) -> WireLaw {
-        match self {
-            LawArg::Pid => WireLaw::Pid,
-            LawArg::Fopid => WireLaw::Fopid,
-            LawArg::Instsmc => WireLaw::Instsmc,
-            LawArg::AbfNtsmc => WireLaw::AbfNtsmc,
-        }
-    }
 }
 
 fn main() -> std::process::ExitCode {
@@ -137,11 +86,11 @@ fn run(args: Args) -> Result<()> {
     let cfg = &cell.config;
     let period_s = cell.period_s(args.rate)?;
     let period_ns = (period_s * 1e9).round() as u64;
-    let lockstep = args.clock == ClockArg::Lockstep;
+    let lockstep = args.clock == ClockMode::Lockstep;
     let wake = wake_mode(&args, &cell, period_ns)?;
     let gains = cfg.profile(&args.profile).context("--profile")?;
     let model = DeltaModel::new(cfg.robot.geometry, &cfg.robot.mass, 0.0);
-    let law = Controller::new(args.controller.kind(), gains, model, period_s);
+    let law = Controller::new(args.controller, gains, model, period_s);
     let limits = HandoverLimits::from_config(&cfg.runtime.controller);
     let core = ControllerCore::new(law, period_s, cfg.cell.torque_limit_nm, limits);
     let debug_build = delta_rt_support::warn_if_debug_build("delta-controller");
@@ -156,7 +105,7 @@ fn run(args: Args) -> Result<()> {
 
     let ports = Ports::open(&cell, lockstep)?;
     let setup = CycleSetup {
-        law: args.controller.wire(),
+        law: delta_config::wire_law(args.controller),
         epoch: Epoch::generate(),
         machine_verdict,
         lockstep,
@@ -170,7 +119,7 @@ fn run(args: Args) -> Result<()> {
         .context("real-time setup of the controller thread ([controller] in the config)")?;
     // Announce readiness: the I/O process starts cycling once it sees a controller status.
     publish(&ports.status, cycle.status())?;
-    tracing::info!(law = args.controller.kind().display_name(), profile = %args.profile, clock = ?args.clock, "controller ready");
+    tracing::info!(law = args.controller.display_name(), profile = %args.profile, clock = ?args.clock, "controller ready");
 
     let spin = SpinSchedule::new(
         period_ns,
@@ -188,7 +137,7 @@ fn run(args: Args) -> Result<()> {
             .with_context(|| format!("writing the torque trace {}", path.display()))?;
     }
     let summary = cycle.summary(RunFacts {
-        controller: args.controller.kind().display_name(),
+        controller: args.controller.display_name(),
         profile: args.profile.clone(),
         steady_state_allocations,
         counted_cycles,
@@ -219,8 +168,8 @@ fn run(args: Args) -> Result<()> {
 fn wake_mode(args: &Args, cell: &Cell, period_ns: u64) -> Result<WakeMode> {
     let c = &cell.config.runtime.controller;
     let wake = match args.clock {
-        ClockArg::Lockstep => WakeMode::Event,
-        ClockArg::Realtime => args.wake.map(WakeMode::from).unwrap_or(c.wake),
+        ClockMode::Lockstep => WakeMode::Event,
+        ClockMode::Realtime => args.wake.unwrap_or(c.wake),
     };
     let spin_lead_ns = u64::from(c.spin_lead_us) * 1000;
     if wake == WakeMode::Spin && spin_lead_ns >= period_ns {

@@ -10,10 +10,11 @@
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Parser;
 use delta_alloc_counter::CountingAllocator;
+use delta_config::ClockMode;
 use delta_ethercat_io::bus::{self, Storage};
 use delta_ethercat_io::engine::{Engine, Measured};
 use delta_io::{ClockFigures, IoPorts, IoSummary};
-use delta_protocol::{BackendKind, ClockKind, Epoch, Header, IoStatus, JointState};
+use delta_protocol::{BackendKind, Epoch, Header, IoStatus, JointState};
 use delta_rt_support::{Histogram, PeriodicTimer, monotonic_ns, shutdown};
 use delta_service::{
     AllocationWindow, Cell, ClockSteadyState, CommonArgs, LatencyUs, WARM_UP_CYCLES,
@@ -45,18 +46,13 @@ struct Args {
     /// Only `realtime`: a bus cycle runs on wall time (accepted for the same command line as
     /// delta-sim-io).
     #[arg(long, value_enum, default_value = "realtime")]
-    clock: ClockArg,
+    clock: ClockMode,
     /// Cycle rate [Hz]; overrides [cell].control_period_s.
     #[arg(long, value_name = "HZ")]
     rate: Option<f64>,
     /// Run this long [s], then stop; 0 runs until SIGINT/SIGTERM.
     #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     duration: f64,
-}
-
-#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
-enum ClockArg {
-    Realtime,
 }
 
 #[derive(Serialize)]
@@ -102,6 +98,13 @@ fn run(args: Args) -> Result<()> {
             args.duration
         );
     }
+    if args.clock != ClockMode::Realtime {
+        bail!(
+            "--clock {}: allowed only realtime (a bus cycles on wall time; lockstep is \
+             delta-sim-io's)",
+            args.clock.cli_name()
+        );
+    }
     let total_cycles = (args.duration / period_s).round() as u64;
     let mut ecat = cfg.ethercat.clone().with_context(|| {
         format!(
@@ -110,8 +113,8 @@ fn run(args: Args) -> Result<()> {
         )
     })?;
     if let Some(i) = &args.interface {
-        if i.is_empty() || i.len() > 15 || i.contains('/') {
-            bail!("--interface {i:?}: allowed a network interface name (1..15 characters, no '/')");
+        if let Err(rule) = delta_config::InterfaceName::new(i) {
+            bail!("--interface {i:?}: allowed {rule}");
         }
         ecat.interface = i.clone();
     }
@@ -155,7 +158,7 @@ fn run(args: Args) -> Result<()> {
     let template = IoStatus::new(
         Header::new(0, monotonic_ns(), epoch),
         BackendKind::EtherCat,
-        ClockKind::Realtime,
+        args.clock.wire(),
         (period_s * 1e9).round() as u64,
     );
     let mut engine = block_on(Engine::start(
@@ -251,7 +254,7 @@ fn run(args: Args) -> Result<()> {
     });
     let io = IoSummary::new(
         ClockFigures {
-            clock: "realtime",
+            clock: args.clock.cli_name(),
             cycles: k,
             overruns: timer.overruns(),
             rejected_torques,

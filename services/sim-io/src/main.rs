@@ -14,10 +14,11 @@ mod pace;
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use delta_alloc_counter::CountingAllocator;
+use delta_config::ClockMode;
 use delta_io::{ClockFigures, DriveCommand, DrivePolicy, IoPorts, IoSummary};
 use delta_protocol::registry::{CTRL_TORQUE, CTRL_TORQUE_READY};
 use delta_protocol::services::{self, CTRL_DEAD, CTRL_STOPPED, TORQUE_READY};
-use delta_protocol::{BackendKind, ClockKind, Epoch, Header, IoStatus, JointState, TorqueCommand};
+use delta_protocol::{BackendKind, Epoch, Header, IoStatus, JointState, TorqueCommand};
 use delta_robot::{PlantState, Vector3, plant::Plant};
 use delta_rt_support::{Histogram, PeriodicTimer, monotonic_ns, shutdown};
 use delta_service::{
@@ -49,7 +50,7 @@ struct Args {
     #[arg(long, value_name = "FILE")]
     job: Option<std::path::PathBuf>,
     #[arg(long, value_enum, default_value = "realtime")]
-    clock: ClockArg,
+    clock: ClockMode,
     /// Cycle rate [Hz]; overrides [cell].control_period_s.
     #[arg(long, value_name = "HZ")]
     rate: Option<f64>,
@@ -60,12 +61,6 @@ struct Args {
     /// than 128 cycles ahead of the slowest such logger (lossless logging at any speed).
     #[arg(long)]
     pace_logger: bool,
-}
-
-#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
-enum ClockArg {
-    Realtime,
-    Lockstep,
 }
 
 #[derive(Serialize)]
@@ -99,7 +94,7 @@ fn run(args: Args) -> Result<()> {
             args.duration
         );
     }
-    if args.pace_logger && args.clock != ClockArg::Lockstep {
+    if args.pace_logger && args.clock != ClockMode::Lockstep {
         bail!(
             "--pace-logger: allowed only with --clock lockstep (a realtime clock never waits for \
              a logger)"
@@ -143,7 +138,7 @@ fn run(args: Args) -> Result<()> {
 
     let node = cell.node("sim-io")?;
     let ports = IoPorts::open(&node, &cell.name)?;
-    let lockstep = args.clock == ClockArg::Lockstep;
+    let lockstep = args.clock == ClockMode::Lockstep;
     // Only lockstep waits for torque; an undrained listener would make every notify fail.
     let torque_ready = match lockstep {
         true => Some(
@@ -189,11 +184,7 @@ fn run(args: Args) -> Result<()> {
         IoStatus::new(
             Header::new(0, monotonic_ns(), epoch),
             BackendKind::Simulation,
-            if lockstep {
-                ClockKind::Lockstep
-            } else {
-                ClockKind::Realtime
-            },
+            args.clock.wire(),
             (period_s * 1e9).round() as u64,
         ),
         period_s,
@@ -281,7 +272,7 @@ fn run(args: Args) -> Result<()> {
     drop(ports);
     let io = IoSummary::new(
         ClockFigures {
-            clock: if lockstep { "lockstep" } else { "realtime" },
+            clock: args.clock.cli_name(),
             cycles: k,
             overruns: timer.overruns(),
             rejected_torques,

@@ -15,6 +15,34 @@ use std::path::Path;
 pub const ETHERCAT_DRIVES: usize = 3;
 /// Longest interface name (Linux IFNAMSIZ − 1).
 pub const INTERFACE_MAX_LEN: usize = 15;
+
+/// A network interface name as the kernel takes one (the one rule every command line, the
+/// configuration and the machine checks apply).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct InterfaceName(String);
+
+impl InterfaceName {
+    /// What a name may be, for error messages.
+    pub const RULE: &'static str = "1 to 15 printable ASCII characters without '/' or ':' (a \
+                                    network interface name)";
+
+    /// The name if it follows [`InterfaceName::RULE`]; otherwise the rule, to name in an error.
+    pub fn new(name: &str) -> Result<InterfaceName, &'static str> {
+        let ok = !name.is_empty()
+            && name.len() <= INTERFACE_MAX_LEN
+            && name
+                .chars()
+                .all(|c| c.is_ascii_graphic() && c != '/' && c != ':');
+        match ok {
+            true => Ok(InterfaceName(name.to_owned())),
+            false => Err(Self::RULE),
+        }
+    }
+
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
 /// PDU timeout range [s].
 pub const PDU_TIMEOUT_RANGE_S: (f64, f64) = (0.000_1, 10.0);
 /// Most retries of a PDU.
@@ -173,20 +201,12 @@ pub(crate) fn validate(
     control_period_s: f64,
     file: &Path,
 ) -> Result<(), ConfigError> {
-    let name_ok = !s.interface.is_empty()
-        && s.interface.len() <= INTERFACE_MAX_LEN
-        && s.interface
-            .chars()
-            .all(|c| c.is_ascii_graphic() && c != '/' && c != ':');
-    if !name_ok {
+    if let Err(rule) = InterfaceName::new(&s.interface) {
         return Err(invalid(
             file,
             "ethercat.interface".into(),
             format!("{:?}", s.interface),
-            format!(
-                "1 to {INTERFACE_MAX_LEN} printable ASCII characters without '/' or ':' (a \
-                 network interface name)"
-            ),
+            rule.into(),
         ));
     }
     float_in(
@@ -329,6 +349,16 @@ pub(crate) fn validate(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_interface_name_is_what_the_kernel_takes() {
+        for ok in ["eth1", "enp3s0", "veth-sim.7", "a23456789012345"] {
+            assert_eq!(InterfaceName::new(ok).unwrap().as_str(), ok);
+        }
+        for bad in ["", "a234567890123456", "a/b", "eth:1", "eth 1", "ethé"] {
+            assert_eq!(InterfaceName::new(bad), Err(InterfaceName::RULE), "{bad:?}");
+        }
+    }
 
     fn check(s: &EthercatSection) -> Result<(), String> {
         validate(s, 100.0, 0.0005, Path::new("cell.toml")).map_err(|e| e.to_string())

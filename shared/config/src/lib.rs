@@ -30,11 +30,12 @@ mod runtime;
 mod validate;
 
 pub use error::{ConfigError, Location};
-pub use ethercat::{DriveDirection, DriveEntry, ETHERCAT_DRIVES, EthercatSection};
+pub use ethercat::{DriveDirection, DriveEntry, ETHERCAT_DRIVES, EthercatSection, InterfaceName};
 pub use parse::{parse_document, trajectory_kind};
 pub use runtime::{
-    ControllerSection, IoSection, IpcSection, LogCompression, LoggerSection, PlannerLimits,
-    PlannerSection, RealtimePlacement, RealtimeRequirement, RuntimeSections, WakeMode,
+    ClockMode, ControllerSection, IoSection, IpcSection, LogCompression, LoggerSection,
+    PlannerLimits, PlannerSection, RealtimePlacement, RealtimeRequirement, RuntimeSections,
+    WakeMode, wire_law,
 };
 pub use validate::{
     CELL_NAME_MAX_LEN, CIRCLE_RATE_RANGE_RADPS, CONTROL_PERIOD_MAX_S, CONTROL_PERIOD_MIN_S,

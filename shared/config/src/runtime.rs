@@ -43,13 +43,64 @@ pub struct RealtimePlacement {
 }
 
 /// How the controller learns that fresh state is there.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum WakeMode {
     /// Sleep on the I/O process's event (a Unix datagram wake-up, tens of µs on a stock kernel).
     Event,
     /// Busy-poll the state subscriber on the pinned core: lowest latency, one core fully used.
     Spin,
+}
+
+impl WakeMode {
+    /// The name on command lines and in the config (`event`, `spin`).
+    pub fn cli_name(self) -> &'static str {
+        match self {
+            WakeMode::Event => "event",
+            WakeMode::Spin => "spin",
+        }
+    }
+}
+
+/// How a cell keeps time: the one enum every command line names the clock with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum ClockMode {
+    /// Absolute-deadline cycles on CLOCK_MONOTONIC.
+    Realtime,
+    /// Each cycle steps only once its torque has arrived: reproduces the offline simulation bit
+    /// for bit (simulated drives only).
+    Lockstep,
+}
+
+impl ClockMode {
+    /// The name on command lines and in summaries (`realtime`, `lockstep`).
+    pub fn cli_name(self) -> &'static str {
+        match self {
+            ClockMode::Realtime => "realtime",
+            ClockMode::Lockstep => "lockstep",
+        }
+    }
+
+    /// Its code on the wire (`IoStatus::clock`).
+    pub fn wire(self) -> delta_protocol::ClockKind {
+        match self {
+            ClockMode::Realtime => delta_protocol::ClockKind::Realtime,
+            ClockMode::Lockstep => delta_protocol::ClockKind::Lockstep,
+        }
+    }
+}
+
+/// The wire's code for a law (`ControllerStatus::law`).
+pub fn wire_law(kind: delta_control::ControllerKind) -> delta_protocol::ControlLaw {
+    use delta_control::ControllerKind as K;
+    use delta_protocol::ControlLaw as W;
+    match kind {
+        K::Pid => W::Pid,
+        K::Fopid => W::Fopid,
+        K::Instsmc => W::Instsmc,
+        K::AbfNtsmc => W::AbfNtsmc,
+    }
 }
 
 /// `[controller]`.

@@ -23,8 +23,8 @@ use delta_robot::{DeltaModel, JointReference, KinematicsError, ModelTerms, Plant
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-/// Which law.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+/// Which law: the one enum every command line (`clap`) and file (`serde`) names a law with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum ControllerKind {
     Pid,

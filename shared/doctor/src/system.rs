@@ -319,13 +319,10 @@ const ETHTOOL_GCOALESCE: u32 = 0x0000_000e;
 /// `ethtool -c IF` through the SIOCETHTOOL ioctl (no privilege needed).
 fn ethtool_coalescing(interface: &str) -> io::Result<Option<Coalescing>> {
     let name = interface.as_bytes();
-    if name.is_empty() || name.len() >= libc::IFNAMSIZ || name.contains(&0) {
+    if let Err(rule) = delta_config::InterfaceName::new(interface) {
         return Err(io::Error::new(
             io::ErrorKind::InvalidInput,
-            format!(
-                "interface name {interface:?}: 1 to {} bytes, no NUL",
-                libc::IFNAMSIZ - 1
-            ),
+            format!("interface name {interface:?}: allowed {rule}"),
         ));
     }
     // SAFETY: plain socket(2) call with constant arguments.

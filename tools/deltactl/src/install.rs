@@ -63,7 +63,7 @@ pub struct InstallArgs {
     io: IoBackend,
     /// Control law the controller unit runs.
     #[arg(long, value_enum, default_value = "abf-ntsmc")]
-    controller: Law,
+    controller: delta_control::ControllerKind,
     /// Gain profile the controller unit runs.
     #[arg(long, default_value = "recommended")]
     profile: String,
@@ -79,25 +79,6 @@ pub struct InstallArgs {
 pub enum IoBackend {
     Sim,
     Ethercat,
-}
-
-#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Law {
-    Pid,
-    Fopid,
-    Instsmc,
-    AbfNtsmc,
-}
-
-impl Law {
-    fn arg(self) -> &'static str {
-        match self {
-            Law::Pid => "pid",
-            Law::Fopid => "fopid",
-            Law::Instsmc => "instsmc",
-            Law::AbfNtsmc => "abf-ntsmc",
-        }
-    }
 }
 
 /// Everything the units are generated from.
@@ -649,7 +630,7 @@ pub fn run(config_path: &Path, args: &InstallArgs) -> Result<ExitCode> {
             IoBackend::Sim => args.interface.clone(),
         },
         io_backend: args.io,
-        law: args.controller.arg(),
+        law: args.controller.cli_name(),
         profile: args.profile.clone(),
         scenario: args.scenario.clone(),
         trajectory: args.trajectory.clone(),

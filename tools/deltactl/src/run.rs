@@ -5,6 +5,8 @@
 use crate::cell::{CONTROLLER, CellOptions, ETHERCAT_IO, LOGGER, PLANNER, Process, SIM_IO};
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
+use delta_config::{ClockMode, WakeMode};
+use delta_control::ControllerKind;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -13,7 +15,7 @@ use std::time::{Duration, Instant};
 #[derive(Args, Debug)]
 pub struct RunArgs {
     #[arg(long, value_enum, default_value = "abf-ntsmc")]
-    controller: Law,
+    controller: ControllerKind,
     #[arg(long, default_value = "recommended")]
     profile: String,
     #[arg(long, default_value = "paper")]
@@ -26,7 +28,7 @@ pub struct RunArgs {
     job: Option<PathBuf>,
     /// `realtime`: absolute-deadline cycles; `lockstep`: deterministic, as fast as the processes go.
     #[arg(long, value_enum, default_value = "realtime")]
-    clock: Clock,
+    clock: ClockMode,
     /// Cycle rate [Hz] (default: 1 / [cell].control_period_s).
     #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
     rate: Option<f64>,
@@ -50,7 +52,7 @@ pub struct RunArgs {
     cell: Option<String>,
     /// Controller wake-up, passed on as its `--wake`: `event` or `spin` (default: [controller].wake).
     #[arg(long, value_enum)]
-    wake: Option<Wake>,
+    wake: Option<WakeMode>,
     /// Do not start the logger (by default `delta-logger` writes MCAP files into the run directory).
     #[arg(long)]
     no_log: bool,
@@ -75,56 +77,6 @@ fn io_label(io: Io) -> &'static str {
     match io {
         Io::Sim => "sim-io",
         Io::Ethercat => "ethercat-io",
-    }
-}
-
-/// `--wake` of the controller.
-#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
-enum Wake {
-    Event,
-    Spin,
-}
-
-impl Wake {
-    fn arg(self) -> &'static str {
-        match self {
-            Wake::Event => "event",
-            Wake::Spin => "spin",
-        }
-    }
-}
-
-#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
-enum Law {
-    Pid,
-    Fopid,
-    Instsmc,
-    AbfNtsmc,
-}
-
-#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
-enum Clock {
-    Realtime,
-    Lockstep,
-}
-
-impl Law {
-    fn arg(self) -> &'static str {
-        match self {
-            Law::Pid => "pid",
-            Law::Fopid => "fopid",
-            Law::Instsmc => "instsmc",
-            Law::AbfNtsmc => "abf-ntsmc",
-        }
-    }
-}
-
-impl Clock {
-    fn arg(self) -> &'static str {
-        match self {
-            Clock::Realtime => "realtime",
-            Clock::Lockstep => "lockstep",
-        }
     }
 }
 
@@ -259,11 +211,11 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
         + 16;
     let mut controller_args: Vec<String> = vec![
         "--controller".into(),
-        args.controller.arg().into(),
+        args.controller.cli_name().into(),
         "--profile".into(),
         args.profile.clone(),
         "--clock".into(),
-        args.clock.arg().into(),
+        args.clock.cli_name().into(),
         "--trace".into(),
         trace.display().to_string(),
         "--trace-cycles".into(),
@@ -271,7 +223,7 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     ];
     controller_args.extend(rate.iter().cloned());
     if let Some(w) = args.wake {
-        controller_args.extend(["--wake".into(), w.arg().into()]);
+        controller_args.extend(["--wake".into(), w.cli_name().into()]);
     }
     let motion_args: Vec<String> = match &args.job {
         Some(path) => vec!["--job".into(), path.display().to_string()],
@@ -282,6 +234,11 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     if args.interface.is_some() && args.io != Io::Ethercat {
         bail!("--interface: only with --io ethercat");
     }
+    if let Some(i) = &args.interface
+        && let Err(rule) = delta_config::InterfaceName::new(i)
+    {
+        bail!("--interface {i:?}: allowed {rule}");
+    }
     let mut io_args: Vec<String> = match args.io {
         Io::Sim => [
             vec!["--scenario".into(), args.scenario.clone()],
@@ -289,7 +246,7 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
         ]
         .concat(),
         Io::Ethercat => {
-            if args.clock != Clock::Realtime {
+            if args.clock != ClockMode::Realtime {
                 bail!("--io ethercat: only --clock realtime (a bus has no lockstep)");
             }
             if config.ethercat.is_none() {
@@ -307,7 +264,7 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     };
     io_args.extend([
         "--clock".into(),
-        args.clock.arg().into(),
+        args.clock.cli_name().into(),
         "--duration".into(),
         args.duration.to_string(),
     ]);
@@ -315,7 +272,7 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
 
     // The logger before everything (subscribed before the first sample; in lockstep it paces the
     // clock), then the controller (the others wait for its announcement), planner, the clock.
-    let lockstep = args.clock == Clock::Lockstep;
+    let lockstep = args.clock == ClockMode::Lockstep;
     let logger = match args.no_log {
         true => None,
         false => Some(crate::runlog::start(&cell, &out, lockstep)?),
@@ -349,12 +306,12 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     if !args.json {
         eprintln!(
             "deltactl run: {} / {} / {} / {} on {io_text}, {} clock, {} s (logs in {})",
-            args.controller.arg(),
+            args.controller.cli_name(),
             args.profile,
             args.scenario,
             job.as_ref()
                 .map_or(args.trajectory.clone(), |j| format!("job {}", j.name)),
-            args.clock.arg(),
+            args.clock.cli_name(),
             args.duration,
             out.display()
         );
@@ -366,8 +323,10 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     // A controller that dies leaves the drives to the I/O watchdog, as on a real cell: the
     // clock is stopped only once the watchdog has had the time to trip and latch its fault.
     let watchdog_grace = match args.clock {
-        Clock::Realtime => Duration::from_secs_f64(config.runtime.io.watchdog_s) + WATCHDOG_MARGIN,
-        Clock::Lockstep => Duration::ZERO,
+        ClockMode::Realtime => {
+            Duration::from_secs_f64(config.runtime.io.watchdog_s) + WATCHDOG_MARGIN
+        }
+        ClockMode::Lockstep => Duration::ZERO,
     };
     let outcome = supervise(&mut running, watchdog_grace, args.json)?;
     let log = running.logger.as_mut().map(|l| l.stop()).transpose()?;
@@ -409,12 +368,12 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     let report = RunReport {
         controller: cv["controller"]
             .as_str()
-            .unwrap_or(args.controller.arg())
+            .unwrap_or(args.controller.cli_name())
             .to_string(),
         profile: args.profile.clone(),
         scenario: args.scenario.clone(),
         trajectory: job.is_none().then(|| args.trajectory.clone()),
-        clock: args.clock.arg(),
+        clock: args.clock.cli_name(),
         cycles: iv["cycles"].as_u64(),
         rms_error_rad: cv["rms_error_rad"].clone(),
         max_error_rad: cv["max_error_rad"].clone(),

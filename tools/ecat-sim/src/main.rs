@@ -124,6 +124,9 @@ fn run(args: Args) -> Result<()> {
         },
     )?;
     let segment = Arc::new(Mutex::new(Segment::new(&drives, plant, period_s)?));
+    if let Err(rule) = delta_config::InterfaceName::new(&args.interface) {
+        anyhow::bail!("--interface {:?}: allowed {rule}", args.interface);
+    }
     let socket = RawSocket::open(&args.interface)?;
     delta_rt_support::shutdown::install().context("signal handler")?;
     let stop = Arc::new(AtomicBool::new(false));

@@ -30,6 +30,7 @@ mod stats;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
+use delta_config::WakeMode;
 use delta_service::WARM_UP_CYCLES;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -225,21 +226,6 @@ struct RoleArgs {
     round_trips: u64,
     #[arg(long)]
     warm_up: u64,
-}
-
-#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
-enum WakeMode {
-    Event,
-    Spin,
-}
-
-impl WakeMode {
-    fn arg(self) -> &'static str {
-        match self {
-            WakeMode::Event => "event",
-            WakeMode::Spin => "spin",
-        }
-    }
 }
 
 fn main() -> ExitCode {
@@ -575,7 +561,7 @@ fn interleaved(a: &InterleaveArgs) -> Result<()> {
             duration_s: a.window,
         },
         rounds: a.rounds,
-        wake_modes: a.cell.wake.iter().map(|w| w.arg()).collect(),
+        wake_modes: a.cell.wake.iter().map(|w| w.cli_name()).collect(),
         probes,
         probe_period: Duration::from_secs_f64(probe_period_us / 1e6),
         warm_up_s,
@@ -607,7 +593,12 @@ fn interleaved(a: &InterleaveArgs) -> Result<()> {
         io_priority: io.fifo_priority,
         probe_priority: a.probe_priority,
         probe_period_us,
-        wake_modes: a.cell.wake.iter().map(|w| w.arg().to_string()).collect(),
+        wake_modes: a
+            .cell
+            .wake
+            .iter()
+            .map(|w| w.cli_name().to_string())
+            .collect(),
         spin_lead_us: config.runtime.controller.spin_lead_us,
         resamples: interleave::RESAMPLES,
     };
@@ -704,25 +695,25 @@ fn before_after(a: &BeforeAfterArgs) -> Result<()> {
         for w in &a.cell.wake {
             eprintln!(
                 "delta-rt-bench: the cell, --wake {}, {} s at {} Hz",
-                w.arg(),
+                w.cli_name(),
                 a.duration,
                 a.cell.rate
             );
             for attach in [false, true].into_iter().filter(|&x| !x || a.attach) {
                 let name = match attach {
-                    false => format!("cell-{}", w.arg()),
-                    true => format!("cell-{}-attach", w.arg()),
+                    false => format!("cell-{}", w.cli_name()),
+                    true => format!("cell-{}-attach", w.cli_name()),
                 };
-                let tag = format!("{}{}", &w.arg()[..1], if attach { "a" } else { "" });
+                let tag = format!("{}{}", &w.cli_name()[..1], if attach { "a" } else { "" });
                 let meter = machine::CpuMeter::start(&format!(
                     "cell --wake {}{}",
-                    w.arg(),
+                    w.cli_name(),
                     if attach { " with observers" } else { "" }
                 ));
-                let run = cell::run(&spec, w.arg(), &out_dir.join(name), &tag, attach)?;
+                let run = cell::run(&spec, w.cli_name(), &out_dir.join(name), &tag, attach)?;
                 load.push(meter.stop(nproc));
                 if let Some(e) = &run.error {
-                    eprintln!("delta-rt-bench: cell --wake {}: {e}", w.arg());
+                    eprintln!("delta-rt-bench: cell --wake {}: {e}", w.cli_name());
                 }
                 cells.push(run);
             }
@@ -757,7 +748,12 @@ fn before_after(a: &BeforeAfterArgs) -> Result<()> {
             controller_priority: ctrl.fifo_priority,
             io_core: io.core,
             io_priority: io.fifo_priority,
-            wake_modes: a.cell.wake.iter().map(|w| w.arg().to_string()).collect(),
+            wake_modes: a
+                .cell
+                .wake
+                .iter()
+                .map(|w| w.cli_name().to_string())
+                .collect(),
             spin_lead_us: config.runtime.controller.spin_lead_us,
             floor_after: !a.no_floor_after,
         },
