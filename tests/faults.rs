@@ -4,6 +4,7 @@
 //! What is asserted is the outcome: a controlled stop, the reason in the status, no torque after.
 
 use delta_integration_tests::{FakePlanner, Probe, Sandbox, bin_dir, read_json, shipped_config};
+use delta_protocol::registry::{CTRL_STATUS, CTRL_TORQUE, IO_STATE, IO_STATE_READY};
 use delta_protocol::services::{self, IpcNode};
 use delta_protocol::{
     ControllerMode, ControllerStatus, Epoch, FaultCode, Header, JointSetpoint, JointState,
@@ -42,18 +43,21 @@ impl FakeIo {
             SignalHandlingMode::Disabled,
         )
         .unwrap();
-        let state = services::joint_state(&node, &cell)
+        let state = IO_STATE
+            .open(&node, &cell)
             .unwrap()
             .publisher_builder()
             .create()
             .unwrap();
-        let ready = services::state_ready(&node, &cell)
+        let ready = IO_STATE_READY
+            .open(&node, &cell)
             .unwrap()
             .notifier_builder()
             .default_event_id(services::STATE_READY)
             .create()
             .unwrap();
-        let torque = services::torque_command(&node, &cell)
+        let torque = CTRL_TORQUE
+            .open(&node, &cell)
             .unwrap()
             .subscriber_builder()
             .buffer_size(64)
@@ -157,7 +161,7 @@ fn status_probe(sandbox: &Sandbox) -> Probe<ControllerStatus> {
     let cell = delta_protocol::CellName::new("cell0").unwrap();
     Probe::new(
         sandbox,
-        &cell.ctrl_status(),
+        &CTRL_STATUS.name(&cell),
         &services::CONTROLLER_STATUS_QOS,
     )
 }
@@ -463,12 +467,12 @@ fn every_process_refuses_a_cell_of_another_build_naming_both_versions() {
         .unwrap();
     // The status services of a cell run by a build on another iceoryx2: every process opens them.
     let _controller_status = node
-        .service_builder(&ServiceName::new(&cell.ctrl_status()).unwrap())
+        .service_builder(&ServiceName::new(&CTRL_STATUS.name(&cell)).unwrap())
         .publish_subscribe::<ControllerStatus>()
         .create_with_attributes(&theirs)
         .unwrap();
     let _state = node
-        .service_builder(&ServiceName::new(&cell.io_state()).unwrap())
+        .service_builder(&ServiceName::new(&IO_STATE.name(&cell)).unwrap())
         .publish_subscribe::<JointState>()
         .create_with_attributes(&theirs)
         .unwrap();

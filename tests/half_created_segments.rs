@@ -9,6 +9,7 @@
 //! the unpatched crate the `Empty` cases hang, and the watchdog fails them.
 
 use delta_integration_tests::Sandbox;
+use delta_protocol::registry::IO_STATE;
 use delta_protocol::services;
 use delta_service::{Cell, CommonArgs};
 use iceoryx2::prelude::{NodeBuilder, SignalHandlingMode, ipc};
@@ -122,14 +123,16 @@ fn a_publishers_connection_update_gives_up_on_a_half_created_connection() {
                 node.config().global.creation_timeout,
                 Duration::from_millis(u64::from(CYCLE_TIMEOUT_MS))
             );
-            let publisher = services::joint_state(&node, &cell.name)
+            let publisher = IO_STATE
+                .open(&node, &cell.name)
                 .unwrap()
                 .publisher_builder()
                 .set_degradation_handler(delta_service::count_failed_connections)
                 .create()
                 .unwrap();
             let observer = cell.node("observer").unwrap();
-            let _subscriber = services::joint_state(&observer, &cell.name)
+            let _subscriber = IO_STATE
+                .open(&observer, &cell.name)
                 .unwrap()
                 .subscriber_builder()
                 .create()
@@ -175,12 +178,13 @@ fn opening_a_service_gives_up_on_a_half_created_dynamic_config() {
         let worker = std::thread::spawn(move || {
             let cell = Cell::open(&args).unwrap();
             let creator = cell.node("planner").unwrap();
-            let _service = services::joint_state(&creator, &cell.name).unwrap();
+            let _service = IO_STATE.open(&creator, &cell.name).unwrap();
             let opener = cell.node("controller").unwrap();
             tx.send(()).unwrap();
             broken_rx.recv().unwrap();
             let start = Instant::now();
-            let opened = services::joint_state(&opener, &cell.name)
+            let opened = IO_STATE
+                .open(&opener, &cell.name)
                 .map(|s| s.subscriber_builder().create().is_ok());
             (start.elapsed(), opened.map_err(|e| e.to_string()))
         });
@@ -212,7 +216,8 @@ fn dead_node_process() {
     let ipc = delta_protocol::ipc_config(Path::new(root), prefix).unwrap();
     let cell = delta_protocol::CellName::new("cell0").unwrap();
     let node = services::create_node("doomed.cell0", &ipc, SignalHandlingMode::Disabled).unwrap();
-    let _publisher = services::joint_state(&node, &cell)
+    let _publisher = IO_STATE
+        .open(&node, &cell)
         .unwrap()
         .publisher_builder()
         .create()

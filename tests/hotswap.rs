@@ -6,6 +6,7 @@ use delta_control::ControllerKind;
 use delta_integration_tests::{
     Probe, Sandbox, bin_dir, offline, read_json, read_torque_trace, shipped_config,
 };
+use delta_protocol::registry::{CTRL_STATUS, IO_STATE, IO_STATUS};
 use delta_protocol::services;
 use delta_protocol::{ControllerMode, ControllerStatus, PlannerVerdict};
 use std::process::{Child, Command};
@@ -78,7 +79,7 @@ fn swap_planner_hands_over_without_holding() {
     let cell = delta_protocol::CellName::new("cell0").unwrap();
     let mut status = Probe::<ControllerStatus>::new(
         &sandbox,
-        &cell.ctrl_status(),
+        &CTRL_STATUS.name(&cell),
         &services::CONTROLLER_STATUS_QOS,
     );
     let LockstepCell {
@@ -141,7 +142,7 @@ fn a_crashed_planner_ends_in_a_hold_and_only_a_continuous_replacement_is_accepte
     let cell = delta_protocol::CellName::new("cell0").unwrap();
     let mut probe = Probe::<ControllerStatus>::new(
         &sandbox,
-        &cell.ctrl_status(),
+        &CTRL_STATUS.name(&cell),
         &services::CONTROLLER_STATUS_QOS,
     );
     let mut planner = spawn(&sandbox, "delta-planner", &[]);
@@ -283,12 +284,12 @@ fn a_dead_controller_ends_in_the_safe_state_and_nothing_moves_until_reset() {
     let mut planner = spawn(&sandbox, "delta-planner", &[]);
     let mut io = spawn(&sandbox, "delta-sim-io", &["--duration", "60"]);
     let mut io_status =
-        Probe::<IoStatus>::new(&sandbox, &cell.io_status(), &services::IO_STATUS_QOS);
+        Probe::<IoStatus>::new(&sandbox, &IO_STATUS.name(&cell), &services::IO_STATUS_QOS);
     let mut state =
-        Probe::<JointState>::new(&sandbox, &cell.io_state(), &services::JOINT_STATE_QOS);
+        Probe::<JointState>::new(&sandbox, &IO_STATE.name(&cell), &services::JOINT_STATE_QOS);
     let mut ctrl_status = Probe::<ControllerStatus>::new(
         &sandbox,
-        &cell.ctrl_status(),
+        &CTRL_STATUS.name(&cell),
         &services::CONTROLLER_STATUS_QOS,
     );
     let generous = Duration::from_secs(10);
@@ -373,7 +374,7 @@ fn a_dead_io_process_stops_the_controller_with_the_reason_published() {
     );
     let mut status = Probe::<ControllerStatus>::new(
         &sandbox,
-        &cell.ctrl_status(),
+        &CTRL_STATUS.name(&cell),
         &services::CONTROLLER_STATUS_QOS,
     );
     let mut planner = spawn(&sandbox, "delta-planner", &[]);
@@ -410,7 +411,7 @@ fn a_stream_that_does_not_continue_the_running_one_changes_nothing_and_a_third_p
     let cell = delta_protocol::CellName::new("cell0").unwrap();
     let mut status = Probe::<ControllerStatus>::new(
         &sandbox,
-        &cell.ctrl_status(),
+        &CTRL_STATUS.name(&cell),
         &services::CONTROLLER_STATUS_QOS,
     );
     let LockstepCell {

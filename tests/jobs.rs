@@ -4,6 +4,7 @@
 use delta_integration_tests::{
     Probe, Sandbox, bin_dir, read_json, read_torque_trace, workspace_root,
 };
+use delta_protocol::registry::CTRL_STATUS;
 use delta_protocol::{ControllerMode, ControllerStatus, services};
 use std::process::Command;
 use std::time::Duration;
@@ -109,7 +110,7 @@ fn a_swap_to_another_job_while_the_robot_moves_holds_no_cycle_and_steps_the_torq
     let cell = delta_protocol::CellName::new("cell0").unwrap();
     let mut status = Probe::<ControllerStatus>::new(
         &sandbox,
-        &cell.ctrl_status(),
+        &CTRL_STATUS.name(&cell),
         &services::CONTROLLER_STATUS_QOS,
     );
     let mut controller = sandbox.spawn(

@@ -7,6 +7,7 @@
 //! instead of asserting it. `half_created_segments.rs` makes the leftovers deterministically.
 
 use delta_integration_tests::{Probe, Sandbox, bin_dir, read_json};
+use delta_protocol::registry::{CTRL_STATUS, CTRL_TORQUE, IO_STATE, IO_STATUS};
 use delta_protocol::{ControllerMode, ControllerStatus, services};
 use iceoryx2::prelude::SignalHandlingMode;
 use std::path::Path;
@@ -45,22 +46,26 @@ fn observer_process() {
     let cell = delta_protocol::CellName::new("cell0").unwrap();
     let name = format!("observer{}.cell0", std::process::id());
     let node = services::create_node(&name, &ipc, SignalHandlingMode::Disabled).unwrap();
-    let _state = services::joint_state(&node, &cell)
+    let _state = IO_STATE
+        .open(&node, &cell)
         .unwrap()
         .subscriber_builder()
         .create()
         .unwrap();
-    let _torque = services::torque_command(&node, &cell)
+    let _torque = CTRL_TORQUE
+        .open(&node, &cell)
         .unwrap()
         .subscriber_builder()
         .create()
         .unwrap();
-    let _ctrl = services::controller_status(&node, &cell)
+    let _ctrl = CTRL_STATUS
+        .open(&node, &cell)
         .unwrap()
         .subscriber_builder()
         .create()
         .unwrap();
-    let _io = services::io_status(&node, &cell)
+    let _io = IO_STATUS
+        .open(&node, &cell)
         .unwrap()
         .subscriber_builder()
         .create()
@@ -116,7 +121,7 @@ fn observers_killed_while_attaching_never_stall_the_cell() {
         let cell = delta_protocol::CellName::new("cell0").unwrap();
         let mut status = Probe::<ControllerStatus>::new(
             &sandbox,
-            &cell.ctrl_status(),
+            &CTRL_STATUS.name(&cell),
             &services::CONTROLLER_STATUS_QOS,
         );
         status.wait_for("tracking", Duration::from_secs(20), |s| {

@@ -4,6 +4,7 @@
 
 use delta_control::ControllerKind;
 use delta_integration_tests::{Probe, Sandbox, bin_dir, offline, read_json, read_torque_trace};
+use delta_protocol::registry::CTRL_STATUS;
 use delta_protocol::{ControllerStatus, services};
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -141,7 +142,7 @@ fn a_second_controller_is_refused() {
         let cell = delta_protocol::CellName::new("cell0").unwrap();
         let mut status = Probe::<ControllerStatus>::new(
             &sandbox,
-            &cell.ctrl_status(),
+            &CTRL_STATUS.name(&cell),
             &services::CONTROLLER_STATUS_QOS,
         );
         status.wait_for(

@@ -4,6 +4,7 @@
 //! run prints its report, with the process that died and how.
 
 use delta_integration_tests::{Probe, Sandbox, bin_dir};
+use delta_protocol::registry::CTRL_STATUS;
 use delta_protocol::services;
 use delta_protocol::{ControllerMode, ControllerStatus};
 use std::process::{Child, Command, Stdio};
@@ -53,7 +54,7 @@ fn status_probe(sandbox: &Sandbox) -> Probe<ControllerStatus> {
     let cell = delta_protocol::CellName::new("cell0").unwrap();
     Probe::new(
         sandbox,
-        &cell.ctrl_status(),
+        &CTRL_STATUS.name(&cell),
         &services::CONTROLLER_STATUS_QOS,
     )
 }

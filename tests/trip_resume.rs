@@ -5,6 +5,7 @@
 //! (SIGSTOP) until the I/O process has latched it, then continued.
 
 use delta_integration_tests::{Probe, Sandbox, read_json, shipped_config};
+use delta_protocol::registry::{CTRL_STATUS, IO_STATUS};
 use delta_protocol::services;
 use delta_protocol::{ControllerMode, ControllerStatus, FaultCode, IoStatus, WatchdogState};
 use delta_robot::{DeltaModel, Vector3};
@@ -43,10 +44,10 @@ fn a_trip_freezes_the_law_and_the_reset_resumes_at_the_holding_torque() {
     let trace = sandbox.out.join("trace.csv");
     let summary = sandbox.out.join("ctrl.json");
     let mut io_status =
-        Probe::<IoStatus>::new(&sandbox, &cell.io_status(), &services::IO_STATUS_QOS);
+        Probe::<IoStatus>::new(&sandbox, &IO_STATUS.name(&cell), &services::IO_STATUS_QOS);
     let mut ctrl_status = Probe::<ControllerStatus>::new(
         &sandbox,
-        &cell.ctrl_status(),
+        &CTRL_STATUS.name(&cell),
         &services::CONTROLLER_STATUS_QOS,
     );
     let controller = sandbox.spawn(

@@ -353,7 +353,8 @@ impl FakePlanner {
             iceoryx2::prelude::SignalHandlingMode::Disabled,
         )
         .unwrap();
-        let setpoints = delta_protocol::services::setpoints(&node, &cell)
+        let setpoints = delta_protocol::registry::PLAN_SETPOINTS
+            .open(&node, &cell)
             .unwrap()
             .publisher_builder()
             .create()

@@ -15,10 +15,15 @@ use delta_controller::{
     ControllerCore, ControllerCycle, CycleSetup, FaultPolicy, HandoverLimits, Intake, RunFacts,
     SpinSchedule, Torque,
 };
+use delta_protocol::registry::{
+    CTRL_STATUS, CTRL_TORQUE, CTRL_TORQUE_READY, IO_STATE, IO_STATE_READY, IO_STATUS,
+    PLAN_SETPOINTS, PLAN_SETPOINTS_READY,
+};
 use delta_protocol::services::{self, IO_DEAD, IO_STOPPED, STATE_READY, TORQUE_READY};
 use delta_protocol::{ControllerStatus, Epoch, IoStatus, JointState, SetpointChunk, TorqueCommand};
 use delta_robot::DeltaModel;
 use delta_rt_support::{monotonic_ns, shutdown};
+use delta_service::AtService;
 use delta_service::{
     AllocationWindow, Cell, CommonArgs, connect_new_subscribers, publish, realtime_config,
     wait_event, write_summary,
@@ -118,7 +123,7 @@ fn run(args: Args) -> Result<()> {
         .apply()
         .context("real-time setup of the controller thread ([controller] in the config)")?;
     // Announce readiness: the I/O process starts cycling once it sees a controller status.
-    publish(&ports.status, cycle.status())?;
+    publish(&ports.status, cycle.status()).at(CTRL_STATUS.leaf)?;
     tracing::info!(law = args.controller.display_name(), profile = %args.profile, clock = ?args.clock, "controller ready");
 
     let spin = SpinSchedule::new(
@@ -206,57 +211,65 @@ impl Ports {
     fn open(cell: &Cell, lockstep: bool) -> Result<Ports> {
         let node = cell.node("controller")?;
         // Room for a stall of a few cycles: every state that arrives is validated and counted.
-        let state = services::joint_state(&node, &cell.name)?
+        let state = IO_STATE
+            .open(&node, &cell.name)?
             .subscriber_builder()
             .buffer_size(16)
             .create()
-            .map_err(|e| anyhow::anyhow!("io/state subscriber: {e:?}"))?;
-        let state_ready = services::state_ready(&node, &cell.name)?
+            .at(IO_STATE.leaf)?;
+        let state_ready = IO_STATE_READY
+            .open(&node, &cell.name)?
             .listener_builder()
             .create()
-            .map_err(|e| anyhow::anyhow!("io/state_ready listener: {e:?}"))?;
-        let io_status = services::io_status(&node, &cell.name)?
+            .at(IO_STATE_READY.leaf)?;
+        let io_status = IO_STATUS
+            .open(&node, &cell.name)?
             .subscriber_builder()
             .buffer_size(16)
             .create()
-            .map_err(|e| anyhow::anyhow!("io/status subscriber: {e:?}"))?;
-        let setpoints = services::setpoints(&node, &cell.name)?
+            .at(IO_STATUS.leaf)?;
+        let setpoints = PLAN_SETPOINTS
+            .open(&node, &cell.name)?
             .subscriber_builder()
             .buffer_size(64)
             .create()
-            .map_err(|e| anyhow::anyhow!("plan/setpoints subscriber: {e:?}"))?;
+            .at(PLAN_SETPOINTS.leaf)?;
         let setpoints_ready = match lockstep {
             true => Some(
-                services::setpoints_ready(&node, &cell.name)?
+                PLAN_SETPOINTS_READY
+                    .open(&node, &cell.name)?
                     .listener_builder()
                     .create()
-                    .map_err(|e| anyhow::anyhow!("plan/setpoints_ready listener: {e:?}"))?,
+                    .at(PLAN_SETPOINTS_READY.leaf)?,
             ),
             false => None,
         };
-        let torque = services::torque_command(&node, &cell.name)?
+        let torque = CTRL_TORQUE
+            .open(&node, &cell.name)?
             .publisher_builder()
             .set_degradation_handler(delta_service::count_failed_connections)
             .create()
-            .map_err(|e| {
-                anyhow::anyhow!(
-                    "cannot publish on {}: {e:?}. The torque service admits exactly one \
-                     publisher: another controller of cell '{}' is running (see `deltactl \
-                     status`); stop it first",
-                    cell.name.ctrl_torque(),
+            .with_context(|| {
+                format!(
+                    "cannot publish on {}. The torque service admits exactly one publisher: \
+                     another controller of cell '{}' is running (see `deltactl status`); stop it \
+                     first",
+                    CTRL_TORQUE.name(&cell.name),
                     cell.name
                 )
             })?;
-        let torque_ready = services::torque_ready(&node, &cell.name)?
+        let torque_ready = CTRL_TORQUE_READY
+            .open(&node, &cell.name)?
             .notifier_builder()
             .default_event_id(TORQUE_READY)
             .create()
-            .map_err(|e| anyhow::anyhow!("ctrl/torque_ready notifier: {e:?}"))?;
-        let status = services::controller_status(&node, &cell.name)?
+            .at(CTRL_TORQUE_READY.leaf)?;
+        let status = CTRL_STATUS
+            .open(&node, &cell.name)?
             .publisher_builder()
             .set_degradation_handler(delta_service::count_failed_connections)
             .create()
-            .map_err(|e| anyhow::anyhow!("ctrl/status publisher: {e:?}"))?;
+            .at(CTRL_STATUS.leaf)?;
         Ok(Ports {
             state,
             state_ready,
@@ -296,9 +309,7 @@ impl Ports {
             let timeout = cycle.state_timeout();
             let mut state_was_waiting = false;
             let event = match wake {
-                WakeMode::Event => {
-                    wait_event(&self.state_ready, timeout).context("waiting on io/state_ready")?
-                }
+                WakeMode::Event => wait_event(&self.state_ready, timeout).at(IO_STATE_READY.leaf)?,
                 WakeMode::Spin => {
                     let poll_from = last_state_stamp.and_then(|t| spin.poll_from(t));
                     let (event, waiting) =
@@ -316,22 +327,18 @@ impl Ports {
                 Some(_) => continue,
                 None => {
                     if let Some(status) = cycle.state_timed_out() {
-                        publish(&self.status, status)?;
+                        publish(&self.status, status).at(CTRL_STATUS.leaf)?;
                     }
                     continue;
                 }
             }
-            while let Some(s) = self
-                .state
-                .receive()
-                .map_err(|e| anyhow::anyhow!("io/state receive: {e:?}"))?
-            {
+            while let Some(s) = self.state.receive().at(IO_STATE.leaf)? {
                 cycle.receive_state(*s.payload());
             }
             let header = match cycle.take_state(monotonic_ns()) {
                 Intake::Nothing => continue,
                 Intake::Stopped(status) => {
-                    publish(&self.status, status)?;
+                    publish(&self.status, status).at(CTRL_STATUS.leaf)?;
                     continue;
                 }
                 Intake::State(header) => header,
@@ -341,18 +348,10 @@ impl Ports {
 
             // Setpoints: everything published so far; in lockstep, wait for the one of this cycle.
             if let Some(l) = &self.setpoints_ready {
-                while l
-                    .try_wait_one()
-                    .map_err(|e| anyhow::anyhow!("plan/setpoints_ready: {e:?}"))?
-                    .is_some()
-                {}
+                while l.try_wait_one().at(PLAN_SETPOINTS_READY.leaf)?.is_some() {}
             }
             loop {
-                while let Some(chunk) = self
-                    .setpoints
-                    .receive()
-                    .map_err(|e| anyhow::anyhow!("plan/setpoints receive: {e:?}"))?
-                {
+                while let Some(chunk) = self.setpoints.receive().at(PLAN_SETPOINTS.leaf)? {
                     cycle.receive_chunk(chunk.payload());
                 }
                 let Some(listener) = self
@@ -364,13 +363,11 @@ impl Ports {
                 };
                 // Wait in short slices and re-publish the status meanwhile, so that a planner
                 // started now (a successor or a replacement) sees where the controller is.
-                match wait_event(listener, STATUS_REPUBLISH)
-                    .context("waiting on plan/setpoints_ready")?
-                {
+                match wait_event(listener, STATUS_REPUBLISH).at(PLAN_SETPOINTS_READY.leaf)? {
                     Some(_) => waited_for_setpoints = Duration::ZERO,
                     None => {
                         waited_for_setpoints += STATUS_REPUBLISH;
-                        publish(&self.status, cycle.status())?;
+                        publish(&self.status, cycle.status()).at(CTRL_STATUS.leaf)?;
                         let limit = cycle.policy().lockstep_timeout;
                         if waited_for_setpoints >= limit {
                             return Ok(Some(format!(
@@ -385,18 +382,14 @@ impl Ports {
                 }
             }
             // The I/O status of the last cycle, published before this state.
-            while let Some(s) = self
-                .io_status
-                .receive()
-                .map_err(|e| anyhow::anyhow!("io/status receive: {e:?}"))?
-            {
+            while let Some(s) = self.io_status.receive().at(IO_STATUS.leaf)? {
                 cycle.receive_io_status(s.payload());
             }
 
             match cycle.compute_torque() {
-                Torque::Publish(torque) => publish(&self.torque, &torque)?,
+                Torque::Publish(torque) => publish(&self.torque, &torque).at(CTRL_TORQUE.leaf)?,
                 Torque::Withheld(status) => {
-                    publish(&self.status, status)?;
+                    publish(&self.status, status).at(CTRL_STATUS.leaf)?;
                     self.connect_new_subscribers();
                     continue;
                 }
@@ -405,12 +398,10 @@ impl Ports {
             // Only the lockstep clock waits for this notification (a socket send); a real-time
             // I/O process reads the torque at its own cycle.
             if lockstep {
-                self.torque_ready
-                    .notify()
-                    .map_err(|e| anyhow::anyhow!("ctrl/torque_ready notify: {e:?}"))?;
+                self.torque_ready.notify().at(CTRL_TORQUE_READY.leaf)?;
             }
             let status = cycle.finish_cycle(done_ns, allocations.is_open());
-            publish(&self.status, status)?;
+            publish(&self.status, status).at(CTRL_STATUS.leaf)?;
             self.connect_new_subscribers();
             // Count allocations on this thread once the peers are connected.
             allocations.after_cycle(cycle.counts().cycles);
@@ -436,11 +427,7 @@ fn spin_for_state(
     idle: impl Fn(),
 ) -> Result<(Option<iceoryx2::prelude::EventId>, bool)> {
     let give_up = monotonic_ns() + timeout.as_nanos() as u64;
-    let has_samples = || {
-        state_sub
-            .has_samples()
-            .map_err(|e| anyhow::anyhow!("io/state: {e:?}"))
-    };
+    let has_samples = || state_sub.has_samples().at(IO_STATE.leaf);
     if has_samples()? {
         return Ok((Some(STATE_READY), true));
     }
@@ -457,10 +444,7 @@ fn spin_for_state(
         }
         polls = polls.wrapping_add(1);
         if polls.is_multiple_of(SPIN_IDLE_EVERY) {
-            while let Some(id) = state_ready
-                .try_wait_one()
-                .map_err(|e| anyhow::anyhow!("io/state_ready: {e:?}"))?
-            {
+            while let Some(id) = state_ready.try_wait_one().at(IO_STATE_READY.leaf)? {
                 if id != STATE_READY {
                     return Ok((Some(id), false));
                 }

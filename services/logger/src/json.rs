@@ -817,10 +817,19 @@ mod tests {
         }
         let cell = CellName::new("cell0").unwrap();
         assert_eq!(Channel::IoState.topic(&cell), "/delta/cell0/io/state");
-        assert_eq!(Channel::CtrlTorque.service(&cell), cell.ctrl_torque());
-        assert_eq!(Channel::PlanSetpoints.service(&cell), cell.plan_setpoints());
-        assert_eq!(Channel::CtrlStatus.service(&cell), cell.ctrl_status());
-        assert_eq!(Channel::IoStatus.service(&cell), cell.io_status());
+        assert_eq!(
+            Channel::CtrlTorque.service(&cell),
+            "delta/cell0/ctrl/torque"
+        );
+        assert_eq!(
+            Channel::PlanSetpoints.service(&cell),
+            "delta/cell0/plan/setpoints"
+        );
+        assert_eq!(
+            Channel::CtrlStatus.service(&cell),
+            "delta/cell0/ctrl/status"
+        );
+        assert_eq!(Channel::IoStatus.service(&cell), "delta/cell0/io/status");
         assert_eq!(Channel::IoState.type_name(), "delta::JointState/v1");
         assert_eq!(Channel::CtrlStatus.schema_name(), "delta.ControllerStatus");
     }

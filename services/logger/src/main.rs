@@ -22,12 +22,15 @@ use delta_logger::account::{ChannelAccount, drained_cycle};
 use delta_logger::json::Channel;
 use delta_logger::repair::{self, Outcome};
 use delta_logger::sink::{Counters, Item, Sink, SinkOptions, SinkSummary, utc_string};
+use delta_protocol::registry::LOG_STATUS;
+use delta_protocol::registry::{CTRL_STATUS, CTRL_TORQUE, IO_STATE, IO_STATUS, PLAN_SETPOINTS};
 use delta_protocol::services::{self, MAX_LOGGERS, MAX_SUBSCRIBER_BUFFER, PubSubService};
 use delta_protocol::{
     CellName, ControllerStatus, Epoch, Header, IoStatus, JointState, LoggerState, LoggerStatus,
     SetpointChunk, TorqueCommand,
 };
 use delta_rt_support::{monotonic_ns, shutdown};
+use delta_service::AtService;
 use delta_service::{Cell, CommonArgs, publish, write_summary};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{PortFactory as _, ZeroCopySend, ipc};
@@ -217,9 +220,9 @@ impl<T: std::fmt::Debug + Copy + ZeroCopySend + 'static> Port<T> {
             .subscriber_builder()
             .buffer_size(buffer)
             .create()
-            .map_err(|e| {
-                anyhow::anyhow!(
-                    "cannot subscribe to {}: {e:?} (a service admits {} subscribers)",
+            .with_context(|| {
+                format!(
+                    "cannot subscribe to {} (a service admits {} subscribers)",
                     channel.service(cell),
                     services::MAX_SUBSCRIBERS
                 )
@@ -242,11 +245,7 @@ impl<T: std::fmt::Debug + Copy + ZeroCopySend + 'static> Port<T> {
         tx: &mpsc::SyncSender<Item>,
     ) -> Result<u64> {
         let mut n = 0;
-        while let Some(sample) = self
-            .sub
-            .receive()
-            .map_err(|e| anyhow::anyhow!("{}: receive: {e:?}", self.channel.leaf()))?
-        {
+        while let Some(sample) = self.sub.receive().at(self.channel.leaf())? {
             let value = *sample.payload();
             drop(sample);
             let (epoch, first, end, valid) = cycles(&value);
@@ -314,43 +313,34 @@ fn run(args: Args) -> Result<()> {
     let name = &cell.name;
     let hot = MAX_SUBSCRIBER_BUFFER;
     let setpoints_buffer = services::SETPOINTS_QOS.subscriber_max_buffer_size;
-    let state = Port::open(
-        name,
-        Channel::IoState,
-        services::joint_state(&node, name)?,
-        hot,
-    )?;
+    let state = Port::open(name, Channel::IoState, IO_STATE.open(&node, name)?, hot)?;
     let torque = Port::open(
         name,
         Channel::CtrlTorque,
-        services::torque_command(&node, name)?,
+        CTRL_TORQUE.open(&node, name)?,
         hot,
     )?;
     let setpoints = Port::open(
         name,
         Channel::PlanSetpoints,
-        services::setpoints(&node, name)?,
+        PLAN_SETPOINTS.open(&node, name)?,
         setpoints_buffer,
     )?;
     let ctrl_status = Port::open(
         name,
         Channel::CtrlStatus,
-        services::controller_status(&node, name)?,
+        CTRL_STATUS.open(&node, name)?,
         hot,
     )?;
-    let io_status = Port::open(
-        name,
-        Channel::IoStatus,
-        services::io_status(&node, name)?,
-        hot,
-    )?;
-    let status_pub = services::logger_status(&node, name)?
+    let io_status = Port::open(name, Channel::IoStatus, IO_STATUS.open(&node, name)?, hot)?;
+    let status_pub = LOG_STATUS
+        .open(&node, name)?
         .publisher_builder()
         .create()
-        .map_err(|e| {
-            anyhow::anyhow!(
-                "cannot publish on {}: {e:?}; at most {MAX_LOGGERS} loggers per cell",
-                name.log_status()
+        .with_context(|| {
+            format!(
+                "cannot publish on {}: at most {MAX_LOGGERS} loggers per cell",
+                LOG_STATUS.name(name)
             )
         })?;
 
@@ -404,7 +394,7 @@ fn run(args: Args) -> Result<()> {
     // Announce: subscribed everywhere, so a pacing lockstep clock may start.
     let epoch = Epoch::generate();
     let mut status = LoggerStatus::new(Header::new(0, monotonic_ns(), epoch), args.pace);
-    publish(&status_pub, &status)?;
+    publish(&status_pub, &status).at(LOG_STATUS.leaf)?;
     if let Some(ready) = &args.ready_file {
         let tmp = ready.with_extension("tmp");
         std::fs::write(&tmp, format!("{}\n", first_file.display()))
@@ -489,10 +479,10 @@ fn run(args: Args) -> Result<()> {
         status.files = counters.files.load(Ordering::Relaxed) as u32;
         if final_round {
             status.state = LoggerState::Closing as u8;
-            publish(&status_pub, &status)?;
+            publish(&status_pub, &status).at(LOG_STATUS.leaf)?;
             break;
         }
-        publish(&status_pub, &status)?;
+        publish(&status_pub, &status).at(LOG_STATUS.leaf)?;
 
         if shutdown::requested() {
             stopped_by = match shutdown::signal() {

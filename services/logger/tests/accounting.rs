@@ -3,6 +3,7 @@
 //! `log/status` says the same, the file is finalised on SIGTERM, and the logger stops by itself
 //! when the I/O process goes. Bad options are refused naming the key, the value and the range.
 
+use delta_protocol::registry::{CTRL_TORQUE, IO_STATE, LOG_STATUS};
 use delta_protocol::services::{self, IpcNode};
 use delta_protocol::{
     CellName, Epoch, Header, JointState, LoggerState, LoggerStatus, TorqueCommand,
@@ -130,7 +131,7 @@ fn logged_state_cycles(file: &Path) -> Vec<u64> {
         mcap::Summary::read(&bytes).unwrap().is_some(),
         "the file is finalised"
     );
-    let topic = format!("/{}", CellName::new("cell0").unwrap().io_state());
+    let topic = format!("/{}", IO_STATE.name(&CellName::new("cell0").unwrap()));
     mcap::MessageStream::new(&bytes)
         .unwrap()
         .map(|m| m.unwrap())
@@ -150,12 +151,14 @@ fn producer_skips_are_not_gaps_and_an_overflow_is() {
     let file = w.wait_ready(&mut logger);
     let cell = CellName::new("cell0").unwrap();
     let node = w.node("test-io");
-    let publisher = services::joint_state(&node, &cell)
+    let publisher = IO_STATE
+        .open(&node, &cell)
         .unwrap()
         .publisher_builder()
         .create()
         .unwrap();
-    let status_sub = services::logger_status(&node, &cell)
+    let status_sub = LOG_STATUS
+        .open(&node, &cell)
         .unwrap()
         .subscriber_builder()
         .create()
@@ -211,7 +214,7 @@ fn producer_skips_are_not_gaps_and_an_overflow_is() {
         String::from_utf8_lossy(&out.stderr)
     );
     let summary = w.summary();
-    let a = &summary["channels"][cell.io_state()];
+    let a = &summary["channels"][IO_STATE.name(&cell)];
     let received = a["received"].as_u64().unwrap();
     let missing = a["missing_cycles"].as_u64().unwrap();
     let gaps = a["gaps"].as_u64().unwrap();
@@ -241,12 +244,14 @@ fn the_logger_stops_by_itself_when_the_io_process_goes() {
     let cell = CellName::new("cell0").unwrap();
     {
         let node = w.node("test-io");
-        let state_pub = services::joint_state(&node, &cell)
+        let state_pub = IO_STATE
+            .open(&node, &cell)
             .unwrap()
             .publisher_builder()
             .create()
             .unwrap();
-        let torque_pub = services::torque_command(&node, &cell)
+        let torque_pub = CTRL_TORQUE
+            .open(&node, &cell)
             .unwrap()
             .publisher_builder()
             .create()
@@ -285,7 +290,7 @@ fn the_logger_stops_by_itself_when_the_io_process_goes() {
     assert_eq!(summary["stopped_by"], "the I/O process stopped");
     assert_eq!(summary["gaps"], 0);
     assert_eq!(logged_state_cycles(&file), (0..50).collect::<Vec<_>>());
-    assert_eq!(summary["channels"][cell.ctrl_torque()]["received"], 50);
+    assert_eq!(summary["channels"][CTRL_TORQUE.name(&cell)]["received"], 50);
 }
 
 #[test]

@@ -18,6 +18,7 @@ use delta_protocol::services::{IpcNode, MAX_SUBSCRIBER_BUFFER, PubSubService, Se
 use delta_protocol::{
     CellName, ControllerStatus, IoStatus, JointState, LoggerStatus, SetpointChunk, TorqueCommand,
 };
+use delta_service::{AtService, PortError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{ZeroCopySend, ipc};
 use thiserror::Error;
@@ -29,15 +30,14 @@ pub enum AttachError {
     /// version attributes, as every process of the cell opens it.
     #[error(transparent)]
     Open(#[from] ServiceOpenError),
-    #[error("cannot subscribe to {service}: {reason}")]
-    Subscribe { service: String, reason: String },
-    #[error("receiving on {service}: {reason}")]
-    Receive { service: String, reason: String },
+    #[error(transparent)]
+    Port(#[from] PortError),
 }
 
 /// One subscribed service.
 struct Port<T: std::fmt::Debug + ZeroCopySend + 'static> {
     service: String,
+    leaf: &'static str,
     // Keeps the service open while the subscriber lives.
     _factory: PubSubService<T>,
     sub: Subscriber<ipc::Service, T, ()>,
@@ -58,13 +58,11 @@ fn open<T: Payload>(
         .subscriber_builder()
         .buffer_size(buffer.min(spec.qos.subscriber_max_buffer_size))
         .create()
-        .map_err(|e| AttachError::Subscribe {
-            service: service.clone(),
-            reason: format!("{e:?}"),
-        })?;
+        .at(spec.leaf)?;
     tracing::debug!(service, "subscribed");
     Ok(Some(Port {
         service,
+        leaf: spec.leaf,
         _factory: factory,
         sub,
     }))
@@ -78,10 +76,7 @@ impl<T: std::fmt::Debug + Copy + ZeroCopySend + 'static> Port<T> {
         out: &mut impl FnMut(Sample),
     ) -> Result<(), AttachError> {
         loop {
-            let received = self.sub.receive().map_err(|e| AttachError::Receive {
-                service: self.service.clone(),
-                reason: format!("{e:?}"),
-            })?;
+            let received = self.sub.receive().at(self.leaf)?;
             let Some(sample) = received else {
                 return Ok(());
             };

@@ -8,12 +8,13 @@ mod plan;
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use delta_protocol::registry::{CTRL_STATUS, PLAN_SETPOINTS, PLAN_SETPOINTS_READY};
-use delta_protocol::services::{self, SETPOINTS_READY};
+use delta_protocol::services::SETPOINTS_READY;
 use delta_protocol::{
     ControllerMode, ControllerStatus, Epoch, Header, SETPOINT_CHUNK_LEN, SetpointChunk,
 };
 use delta_robot::{DeltaKinematics, DeltaModel};
 use delta_rt_support::{monotonic_ns, shutdown};
+use delta_service::AtService;
 use delta_service::{Cell, CommonArgs, publish};
 use delta_trajectory::{CartesianReference, MotionLimits};
 use plan::{Plan, Transfer, TransferBounds, plan_transfer, reference_of};
@@ -131,33 +132,33 @@ fn run(args: Args) -> Result<()> {
     let lookahead = cfg.runtime.planner.lookahead_cycles;
 
     let node = cell.node("planner")?;
-    let chunk_pub = services::setpoints(&node, &cell.name)?
+    let chunk_pub = PLAN_SETPOINTS
+        .open(&node, &cell.name)?
         .publisher_builder()
         .create()
-        .map_err(|e| {
-            anyhow::anyhow!(
-                "cannot publish on {}: {e:?}. It admits two planners, the running one and its \
-                 successor during a hand-over (`deltactl swap-planner`); two are running in cell \
-                 '{}' (see `deltactl status`)",
-                cell.name.plan_setpoints(),
+        .with_context(|| {
+            format!(
+                "cannot publish on {}. It admits two planners, the running one and its successor \
+                 during a hand-over (`deltactl swap-planner`); two are running in cell '{}' (see \
+                 `deltactl status`)",
+                PLAN_SETPOINTS.name(&cell.name),
                 cell.name
             )
         })?;
-    let ready = services::setpoints_ready(&node, &cell.name)?
+    let ready = PLAN_SETPOINTS_READY
+        .open(&node, &cell.name)?
         .notifier_builder()
         .default_event_id(SETPOINTS_READY)
         .create()
-        .map_err(|e| anyhow::anyhow!("{} notifier: {e:?}", PLAN_SETPOINTS_READY.leaf))?;
-    let status_sub = services::controller_status(&node, &cell.name)?
+        .at(PLAN_SETPOINTS_READY.leaf)?;
+    let status_sub = CTRL_STATUS
+        .open(&node, &cell.name)?
         .subscriber_builder()
         .buffer_size(256)
         .create()
-        .map_err(|e| anyhow::anyhow!("{} subscriber: {e:?}", CTRL_STATUS.leaf))?;
+        .at(CTRL_STATUS.leaf)?;
     let newest = |status: &mut Option<ControllerStatus>| -> Result<()> {
-        while let Some(s) = status_sub
-            .receive()
-            .map_err(|e| anyhow::anyhow!("{}: {e:?}", CTRL_STATUS.leaf))?
-        {
+        while let Some(s) = status_sub.receive().at(CTRL_STATUS.leaf)? {
             *status = Some(*s.payload());
         }
         Ok(())
@@ -256,10 +257,8 @@ fn run(args: Args) -> Result<()> {
                         };
                     // The first chunk alone, then wait for the controller's word.
                     let chunk = chunk_of(&plan, &kin, next, epoch, period_s)?;
-                    publish(&chunk_pub, &chunk)?;
-                    ready.notify().map_err(|e| {
-                        anyhow::anyhow!("{} notify: {e:?}", PLAN_SETPOINTS_READY.leaf)
-                    })?;
+                    publish(&chunk_pub, &chunk).at(PLAN_SETPOINTS.leaf)?;
+                    ready.notify().at(PLAN_SETPOINTS_READY.leaf)?;
                     let waited = Instant::now();
                     let taken = loop {
                         let mut now = Some(status);
@@ -359,14 +358,13 @@ fn run(args: Args) -> Result<()> {
         current = current.max(status.header.cycle);
         let mut published = false;
         while next < current + lookahead {
-            publish(&chunk_pub, &chunk_of(&plan, &kin, next, epoch, period_s)?)?;
+            publish(&chunk_pub, &chunk_of(&plan, &kin, next, epoch, period_s)?)
+                .at(PLAN_SETPOINTS.leaf)?;
             next += SETPOINT_CHUNK_LEN as u64;
             published = true;
         }
         if published {
-            ready
-                .notify()
-                .map_err(|e| anyhow::anyhow!("{} notify: {e:?}", PLAN_SETPOINTS_READY.leaf))?;
+            ready.notify().at(PLAN_SETPOINTS_READY.leaf)?;
         }
         std::thread::sleep(TOP_UP_INTERVAL);
     }
@@ -497,18 +495,16 @@ fn newer_chunk(
 /// The newest chunk of the running stream (the predecessor's), waited for up to
 /// `HANDOVER_TIMEOUT`.
 fn newest_chunk(node: &delta_protocol::services::IpcNode, cell: &Cell) -> Result<SetpointChunk> {
-    let chunk_sub = services::setpoints(node, &cell.name)?
+    let chunk_sub = PLAN_SETPOINTS
+        .open(node, &cell.name)?
         .subscriber_builder()
         .buffer_size(16)
         .create()
-        .map_err(|e| anyhow::anyhow!("{} subscriber: {e:?}", PLAN_SETPOINTS.leaf))?;
+        .at(PLAN_SETPOINTS.leaf)?;
     let waited = Instant::now();
     loop {
         let mut last = None;
-        while let Some(c) = chunk_sub
-            .receive()
-            .map_err(|e| anyhow::anyhow!("{}: {e:?}", PLAN_SETPOINTS.leaf))?
-        {
+        while let Some(c) = chunk_sub.receive().at(PLAN_SETPOINTS.leaf)? {
             last = Some(*c.payload());
         }
         if let Some(c) = last {

@@ -17,10 +17,11 @@ use delta_alloc_counter::CountingAllocator;
 use delta_config::ClockMode;
 use delta_io::{ClockFigures, DriveCommand, DrivePolicy, IoPorts, IoSummary};
 use delta_protocol::registry::{CTRL_TORQUE, CTRL_TORQUE_READY};
-use delta_protocol::services::{self, CTRL_DEAD, CTRL_STOPPED, TORQUE_READY};
+use delta_protocol::services::{CTRL_DEAD, CTRL_STOPPED, TORQUE_READY};
 use delta_protocol::{BackendKind, Epoch, Header, IoStatus, JointState, TorqueCommand};
 use delta_robot::{PlantState, Vector3, plant::Plant};
 use delta_rt_support::{Histogram, PeriodicTimer, monotonic_ns, shutdown};
+use delta_service::AtService;
 use delta_service::{
     AllocationWindow, Cell, ClockSteadyState, CommonArgs, WARM_UP_CYCLES, realtime_config,
     wait_event, write_summary,
@@ -142,10 +143,11 @@ fn run(args: Args) -> Result<()> {
     // Only lockstep waits for torque; an undrained listener would make every notify fail.
     let torque_ready = match lockstep {
         true => Some(
-            services::torque_ready(&node, &cell.name)?
+            CTRL_TORQUE_READY
+                .open(&node, &cell.name)?
                 .listener_builder()
                 .create()
-                .map_err(|e| anyhow::anyhow!("{} listener: {e:?}", CTRL_TORQUE_READY.leaf))?,
+                .at(CTRL_TORQUE_READY.leaf)?,
         ),
         false => None,
     };
@@ -319,10 +321,7 @@ fn wait_for_torque(
 ) -> Result<Option<Vector3<f64>>> {
     let deadline = Instant::now() + timeout;
     loop {
-        while let Some(s) = torque_sub
-            .receive()
-            .map_err(|e| anyhow::anyhow!("{}: {e:?}", CTRL_TORQUE.leaf))?
-        {
+        while let Some(s) = torque_sub.receive().at(CTRL_TORQUE.leaf)? {
             let t: TorqueCommand = *s.payload();
             if t.validate().is_err() || t.state_epoch != epoch.raw() {
                 *rejected += 1;
@@ -336,9 +335,7 @@ fn wait_for_torque(
         if left.is_zero() || shutdown::requested() {
             return Ok(None);
         }
-        match wait_event(torque_ready, left)
-            .with_context(|| format!("waiting on {}", CTRL_TORQUE_READY.leaf))?
-        {
+        match wait_event(torque_ready, left).at(CTRL_TORQUE_READY.leaf)? {
             Some(id) if id == CTRL_STOPPED || id == CTRL_DEAD => return Ok(None),
             Some(id) if id == TORQUE_READY => {}
             _ => {}

@@ -13,9 +13,11 @@
 //! runs. The realtime clock never creates a pacer.
 
 use anyhow::{Result, bail};
+use delta_protocol::registry::LOG_STATUS;
 use delta_protocol::services::{self, IpcNode, MAX_LOGGERS};
 use delta_protocol::{CellName, LOGGER_PACE_WINDOW, LoggerState, LoggerStatus};
 use delta_rt_support::shutdown;
+use delta_service::AtService;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::ipc;
 use std::time::{Duration, Instant};
@@ -52,11 +54,12 @@ pub struct LoggerPacer {
 
 impl LoggerPacer {
     pub fn new(node: &IpcNode, cell: &CellName, patience: Duration) -> Result<LoggerPacer> {
-        let sub = services::logger_status(node, cell)?
+        let sub = LOG_STATUS
+            .open(node, cell)?
             .subscriber_builder()
             .buffer_size(services::LOGGER_STATUS_QOS.subscriber_max_buffer_size)
             .create()
-            .map_err(|e| anyhow::anyhow!("log/status subscriber: {e:?}"))?;
+            .at(LOG_STATUS.leaf)?;
         Ok(LoggerPacer {
             sub,
             loggers: [None; MAX_LOGGERS],
@@ -69,11 +72,7 @@ impl LoggerPacer {
 
     /// Takes the loggers' newest status (allocation-free: it runs inside the cycle).
     fn update(&mut self) -> Result<()> {
-        while let Some(sample) = self
-            .sub
-            .receive()
-            .map_err(|e| anyhow::anyhow!("log/status: {e:?}"))?
-        {
+        while let Some(sample) = self.sub.receive().at(LOG_STATUS.leaf)? {
             let s = *sample.payload();
             drop(sample);
             if s.validate().is_err() || !s.paces() {

@@ -8,10 +8,10 @@ use delta_protocol::registry::{
 use delta_protocol::services::{IpcNode, RESET_REQUEST, STATE_READY, ServiceOpenError};
 use delta_protocol::{CellName, Epoch, IoStatus, JointState, TorqueCommand};
 use delta_rt_support::shutdown;
-use delta_service::{PublishError, connect_new_subscribers, publish};
+use delta_service::{AtService, PortError, connect_new_subscribers, publish};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::ipc;
 use std::time::{Duration, Instant};
@@ -26,36 +26,17 @@ pub enum IoPortError {
     #[error(transparent)]
     Open(#[from] ServiceOpenError),
     #[error(
-        "cannot publish on {service}: {reason}; another I/O process of cell '{cell}' owns the clock"
+        "cannot publish on {service}: {source}; another I/O process of cell '{cell}' owns the clock"
     )]
     ClockOwned {
         service: String,
         cell: String,
-        reason: String,
-    },
-    #[error("{service} {port}: {reason}")]
-    Port {
-        /// The service's leaf name (the registry's).
-        service: &'static str,
-        /// Which port, or what it was doing.
-        port: &'static str,
-        reason: String,
+        source: PublisherCreateError,
     },
     #[error(transparent)]
-    Publish(#[from] PublishError),
+    Port(#[from] PortError),
     #[error("no controller of cell '{cell}' announced itself within {timeout:?}")]
     NoController { cell: String, timeout: Duration },
-}
-
-fn port<E: std::fmt::Debug>(
-    service: &'static str,
-    port: &'static str,
-) -> impl FnOnce(E) -> IoPortError {
-    move |e| IoPortError::Port {
-        service,
-        port,
-        reason: format!("{e:?}"),
-    }
 }
 
 /// The state and status an I/O process publishes, the torque it takes, the announcement it waits
@@ -81,37 +62,37 @@ impl IoPorts {
             .map_err(|e| IoPortError::ClockOwned {
                 service: IO_STATE.name(cell),
                 cell: cell.to_string(),
-                reason: format!("{e:?}"),
+                source: e,
             })?;
         let state_ready = IO_STATE_READY
             .open(node, cell)?
             .notifier_builder()
             .default_event_id(STATE_READY)
             .create()
-            .map_err(port(IO_STATE_READY.leaf, "notifier"))?;
+            .at(IO_STATE_READY.leaf)?;
         let torque = CTRL_TORQUE
             .open(node, cell)?
             .subscriber_builder()
             .buffer_size(4)
             .create()
-            .map_err(port(CTRL_TORQUE.leaf, "subscriber"))?;
+            .at(CTRL_TORQUE.leaf)?;
         let controller_status = CTRL_STATUS
             .open(node, cell)?
             .subscriber_builder()
             .buffer_size(16)
             .create()
-            .map_err(port(CTRL_STATUS.leaf, "subscriber"))?;
+            .at(CTRL_STATUS.leaf)?;
         let status = IO_STATUS
             .open(node, cell)?
             .publisher_builder()
             .set_degradation_handler(delta_service::count_failed_connections)
             .create()
-            .map_err(port(IO_STATUS.leaf, "publisher"))?;
+            .at(IO_STATUS.leaf)?;
         let resets = IO_RESET
             .open(node, cell)?
             .listener_builder()
             .create()
-            .map_err(port(IO_RESET.leaf, "listener"))?;
+            .at(IO_RESET.leaf)?;
         Ok(IoPorts {
             state,
             state_ready,
@@ -134,7 +115,7 @@ impl IoPorts {
             let announced = self
                 .controller_status
                 .receive()
-                .map_err(port(CTRL_STATUS.leaf, "receive"))?
+                .at(CTRL_STATUS.leaf)?
                 .is_some();
             if announced {
                 return Ok(true);
@@ -161,11 +142,7 @@ impl IoPorts {
         rejected: &mut u64,
     ) -> Result<Option<TorqueIn>, IoPortError> {
         let mut newest: Option<TorqueIn> = None;
-        while let Some(s) = self
-            .torque
-            .receive()
-            .map_err(port(CTRL_TORQUE.leaf, "receive"))?
-        {
+        while let Some(s) = self.torque.receive().at(CTRL_TORQUE.leaf)? {
             let t: TorqueCommand = *s.payload();
             if t.validate().is_err() || t.state_epoch != epoch.raw() {
                 *rejected += 1;
@@ -189,11 +166,7 @@ impl IoPorts {
     /// Whether the operator asked for a reset since the last call.
     pub fn reset_requested(&self) -> Result<bool, IoPortError> {
         let mut requested = false;
-        while let Some(id) = self
-            .resets
-            .try_wait_one()
-            .map_err(port(IO_RESET.leaf, "wait"))?
-        {
+        while let Some(id) = self.resets.try_wait_one().at(IO_RESET.leaf)? {
             requested |= id == RESET_REQUEST;
         }
         Ok(requested)
@@ -201,15 +174,13 @@ impl IoPorts {
 
     /// Publishes the state of a cycle and wakes the controller.
     pub fn publish_state(&self, state: &JointState) -> Result<(), IoPortError> {
-        publish(&self.state, state)?;
-        self.state_ready
-            .notify()
-            .map_err(port(IO_STATE_READY.leaf, "notify"))?;
+        publish(&self.state, state).at(IO_STATE.leaf)?;
+        self.state_ready.notify().at(IO_STATE_READY.leaf)?;
         Ok(())
     }
 
     pub fn publish_status(&self, status: &IoStatus) -> Result<(), IoPortError> {
-        Ok(publish(&self.status, status)?)
+        Ok(publish(&self.status, status).at(IO_STATUS.leaf)?)
     }
 
     /// Connects subscribers that attached during the cycle (a logger, a monitor), in the slack

@@ -2,8 +2,6 @@
 
 use thiserror::Error;
 
-use crate::registry;
-
 /// Longest cell name accepted.
 pub const MAX_CELL_NAME_LEN: usize = 32;
 
@@ -59,63 +57,6 @@ impl CellName {
         &self.0
     }
 
-    /// [`IO_STATE`](registry::IO_STATE): [`JointState`](crate::JointState), I/O → controller.
-    pub fn io_state(&self) -> String {
-        registry::IO_STATE.name(self)
-    }
-
-    /// [`CTRL_TORQUE`](registry::CTRL_TORQUE): [`TorqueCommand`](crate::TorqueCommand),
-    /// controller → I/O.
-    pub fn ctrl_torque(&self) -> String {
-        registry::CTRL_TORQUE.name(self)
-    }
-
-    /// [`PLAN_SETPOINTS`](registry::PLAN_SETPOINTS): [`SetpointChunk`](crate::SetpointChunk),
-    /// planner → controller.
-    pub fn plan_setpoints(&self) -> String {
-        registry::PLAN_SETPOINTS.name(self)
-    }
-
-    /// [`CTRL_STATUS`](registry::CTRL_STATUS): [`ControllerStatus`](crate::ControllerStatus).
-    pub fn ctrl_status(&self) -> String {
-        registry::CTRL_STATUS.name(self)
-    }
-
-    /// [`IO_STATUS`](registry::IO_STATUS): [`IoStatus`](crate::IoStatus).
-    pub fn io_status(&self) -> String {
-        registry::IO_STATUS.name(self)
-    }
-
-    /// [`LOG_STATUS`](registry::LOG_STATUS): [`LoggerStatus`](crate::LoggerStatus), each
-    /// logger's report.
-    pub fn log_status(&self) -> String {
-        registry::LOG_STATUS.name(self)
-    }
-
-    /// [`IO_STATE_READY`](registry::IO_STATE_READY): event service, the I/O process wakes the
-    /// controller when state `k` is published.
-    pub fn io_state_ready(&self) -> String {
-        registry::IO_STATE_READY.name(self)
-    }
-
-    /// [`CTRL_TORQUE_READY`](registry::CTRL_TORQUE_READY): event service, the controller wakes a
-    /// lockstep I/O process when torque `k` is published.
-    pub fn ctrl_torque_ready(&self) -> String {
-        registry::CTRL_TORQUE_READY.name(self)
-    }
-
-    /// [`PLAN_SETPOINTS_READY`](registry::PLAN_SETPOINTS_READY): event service, a planner wakes
-    /// the controller when a chunk is published.
-    pub fn plan_setpoints_ready(&self) -> String {
-        registry::PLAN_SETPOINTS_READY.name(self)
-    }
-
-    /// [`IO_RESET`](registry::IO_RESET): event service, an operator asks the I/O process to
-    /// clear its latched fault.
-    pub fn io_reset(&self) -> String {
-        registry::IO_RESET.name(self)
-    }
-
     /// `delta/<cell>/<leaf>`: the iceoryx2 name of the cell's service `leaf` (one of the
     /// [`registry`]'s leaf names).
     pub fn service(&self, leaf: &str) -> String {
@@ -140,25 +81,27 @@ impl std::str::FromStr for CellName {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::registry;
 
     #[test]
     fn service_names() {
         let c = CellName::new("cell0").unwrap();
-        let by_method = [
-            c.io_state(),
-            c.ctrl_torque(),
-            c.plan_setpoints(),
-            c.ctrl_status(),
-            c.io_status(),
-            c.log_status(),
-            c.io_state_ready(),
-            c.ctrl_torque_ready(),
-            c.plan_setpoints_ready(),
-            c.io_reset(),
-        ];
-        let by_table: Vec<String> = registry::SERVICES.iter().map(|s| s.name(&c)).collect();
-        assert_eq!(by_method.as_slice(), by_table.as_slice());
-        assert_eq!(c.io_state(), "delta/cell0/io/state");
+        let names: Vec<String> = registry::SERVICES.iter().map(|s| s.name(&c)).collect();
+        assert_eq!(
+            names,
+            [
+                "delta/cell0/io/state",
+                "delta/cell0/ctrl/torque",
+                "delta/cell0/plan/setpoints",
+                "delta/cell0/ctrl/status",
+                "delta/cell0/io/status",
+                "delta/cell0/log/status",
+                "delta/cell0/io/state_ready",
+                "delta/cell0/ctrl/torque_ready",
+                "delta/cell0/plan/setpoints_ready",
+                "delta/cell0/io/reset",
+            ]
+        );
     }
 
     #[test]

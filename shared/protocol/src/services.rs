@@ -28,14 +28,6 @@ use iceoryx2::service::service_name::ServiceNameError;
 use thiserror::Error;
 
 use crate::header::PROTOCOL_VERSION;
-use crate::names::CellName;
-use crate::registry::{
-    CTRL_STATUS, CTRL_TORQUE, CTRL_TORQUE_READY, IO_RESET, IO_STATE, IO_STATE_READY, IO_STATUS,
-    LOG_STATUS, PLAN_SETPOINTS, PLAN_SETPOINTS_READY,
-};
-use crate::samples::{
-    ControllerStatus, IoStatus, JointState, LoggerStatus, SetpointChunk, TorqueCommand,
-};
 
 /// The node type every delta-rt process uses (inter-process, ports are `!Send`).
 pub type IpcNode = Node<ipc::Service>;
@@ -432,73 +424,6 @@ pub fn create_node(
     })
 }
 
-/// `delta/<cell>/io/state`.
-pub fn joint_state(
-    node: &IpcNode,
-    cell: &CellName,
-) -> Result<PubSubService<JointState>, ServiceOpenError> {
-    IO_STATE.open(node, cell)
-}
-
-/// `delta/<cell>/ctrl/torque`: exactly one publisher.
-pub fn torque_command(
-    node: &IpcNode,
-    cell: &CellName,
-) -> Result<PubSubService<TorqueCommand>, ServiceOpenError> {
-    CTRL_TORQUE.open(node, cell)
-}
-
-/// `delta/<cell>/plan/setpoints`.
-pub fn setpoints(
-    node: &IpcNode,
-    cell: &CellName,
-) -> Result<PubSubService<SetpointChunk>, ServiceOpenError> {
-    PLAN_SETPOINTS.open(node, cell)
-}
-
-/// `delta/<cell>/ctrl/status`.
-pub fn controller_status(
-    node: &IpcNode,
-    cell: &CellName,
-) -> Result<PubSubService<ControllerStatus>, ServiceOpenError> {
-    CTRL_STATUS.open(node, cell)
-}
-
-/// `delta/<cell>/io/status`.
-pub fn io_status(
-    node: &IpcNode,
-    cell: &CellName,
-) -> Result<PubSubService<IoStatus>, ServiceOpenError> {
-    IO_STATUS.open(node, cell)
-}
-
-/// `delta/<cell>/log/status`: up to [`MAX_LOGGERS`] publishers.
-pub fn logger_status(
-    node: &IpcNode,
-    cell: &CellName,
-) -> Result<PubSubService<LoggerStatus>, ServiceOpenError> {
-    LOG_STATUS.open(node, cell)
-}
-
-/// `delta/<cell>/io/state_ready`: the I/O process notifies [`STATE_READY`] after publishing
-/// state `k`; listeners also get [`IO_STOPPED`] and [`IO_DEAD`].
-pub fn state_ready(node: &IpcNode, cell: &CellName) -> Result<EventService, ServiceOpenError> {
-    IO_STATE_READY.open(node, cell)
-}
-
-/// `delta/<cell>/ctrl/torque_ready`: the controller notifies [`TORQUE_READY`] after publishing
-/// torque `k` (the lockstep I/O process waits on it); listeners also get [`CTRL_STOPPED`] and
-/// [`CTRL_DEAD`].
-pub fn torque_ready(node: &IpcNode, cell: &CellName) -> Result<EventService, ServiceOpenError> {
-    CTRL_TORQUE_READY.open(node, cell)
-}
-
-/// `delta/<cell>/plan/setpoints_ready`: a planner notifies [`SETPOINTS_READY`] after publishing a
-/// chunk (a controller short of setpoints in lockstep waits on it).
-pub fn setpoints_ready(node: &IpcNode, cell: &CellName) -> Result<EventService, ServiceOpenError> {
-    PLAN_SETPOINTS_READY.open(node, cell)
-}
-
 /// `io/reset`: an operator (`deltactl reset`) asks the I/O process to clear its latched fault.
 pub const RESET_REQUEST: EventId = EventId::new(1);
 /// `io/reset`: an operator tool closed its notifier.
@@ -515,12 +440,6 @@ pub const IO_RESET_QOS: EventQos = EventQos {
     notifier_dropped_event: RESET_NOTIFIER_STOPPED,
     notifier_dead_event: RESET_NOTIFIER_DEAD,
 };
-
-/// `delta/<cell>/io/reset`: [`RESET_REQUEST`] clears the I/O process's latched fault; the drives
-/// move again only after it.
-pub fn io_reset(node: &IpcNode, cell: &CellName) -> Result<EventService, ServiceOpenError> {
-    IO_RESET.open(node, cell)
-}
 
 /// The builder of an event service with `qos`.
 fn event_builder(

@@ -10,6 +10,7 @@ mod common;
 
 use common::IpcSandbox;
 use delta_alloc_counter::{CountingAllocator, count_allocations};
+use delta_protocol::registry::{CTRL_TORQUE, IO_STATE, IO_STATE_READY, PLAN_SETPOINTS};
 use delta_protocol::services::{self, STATE_READY};
 use delta_protocol::{
     CellName, Epoch, Header, JointSetpoint, JointState, SETPOINT_CHUNK_LEN, SetpointChunk,
@@ -30,10 +31,10 @@ fn steady_state_cycle_does_not_allocate() {
     let node = services::create_node("alloc-test", &sandbox.config, SignalHandlingMode::Disabled)
         .expect("node");
 
-    let state = services::joint_state(&node, &cell).unwrap();
-    let torque = services::torque_command(&node, &cell).unwrap();
-    let setpoints = services::setpoints(&node, &cell).unwrap();
-    let ready = services::state_ready(&node, &cell).unwrap();
+    let state = IO_STATE.open(&node, &cell).unwrap();
+    let torque = CTRL_TORQUE.open(&node, &cell).unwrap();
+    let setpoints = PLAN_SETPOINTS.open(&node, &cell).unwrap();
+    let ready = IO_STATE_READY.open(&node, &cell).unwrap();
 
     let state_pub = state.publisher_builder().create().unwrap();
     let state_sub = state.subscriber_builder().buffer_size(4).create().unwrap();

@@ -3,6 +3,10 @@
 mod common;
 
 use common::IpcSandbox;
+use delta_protocol::registry::{
+    CTRL_STATUS, CTRL_TORQUE, CTRL_TORQUE_READY, IO_RESET, IO_STATE, IO_STATE_READY, IO_STATUS,
+    LOG_STATUS, PLAN_SETPOINTS, PLAN_SETPOINTS_READY,
+};
 use delta_protocol::services::{self, ServiceOpenError, TORQUE_COMMAND_QOS};
 use delta_protocol::{CellName, JointState, TorqueCommand};
 use iceoryx2::node::NodeState;
@@ -28,12 +32,12 @@ fn opens_every_service_twice() {
     let mut open = Vec::new();
     for n in [&a, &b] {
         open.push((
-            services::joint_state(n, &cell).unwrap(),
-            services::torque_command(n, &cell).unwrap(),
-            services::setpoints(n, &cell).unwrap(),
-            services::controller_status(n, &cell).unwrap(),
-            services::io_status(n, &cell).unwrap(),
-            services::state_ready(n, &cell).unwrap(),
+            IO_STATE.open(n, &cell).unwrap(),
+            CTRL_TORQUE.open(n, &cell).unwrap(),
+            PLAN_SETPOINTS.open(n, &cell).unwrap(),
+            CTRL_STATUS.open(n, &cell).unwrap(),
+            IO_STATUS.open(n, &cell).unwrap(),
+            IO_STATE_READY.open(n, &cell).unwrap(),
         ));
     }
     assert_eq!(open[0].0.unique_service_id(), open[1].0.unique_service_id());
@@ -55,8 +59,8 @@ fn torque_admits_exactly_one_publisher() {
     let cell = CellName::new("c1").unwrap();
     let a = node(&sandbox, "controller");
     let b = node(&sandbox, "stray");
-    let torque_a = services::torque_command(&a, &cell).unwrap();
-    let torque_b = services::torque_command(&b, &cell).unwrap();
+    let torque_a = CTRL_TORQUE.open(&a, &cell).unwrap();
+    let torque_b = CTRL_TORQUE.open(&b, &cell).unwrap();
     let _first = torque_a
         .publisher_builder()
         .create()
@@ -75,7 +79,7 @@ fn refuses_a_torque_service_created_with_more_publishers() {
     let sandbox = IpcSandbox::new("qm");
     let cell = CellName::new("c1").unwrap();
     let stray = node(&sandbox, "stray");
-    let name = ServiceName::new(&cell.ctrl_torque()).unwrap();
+    let name = ServiceName::new(&CTRL_TORQUE.name(&cell)).unwrap();
     let _raw = stray
         .service_builder(&name)
         .publish_subscribe::<TorqueCommand>()
@@ -89,7 +93,7 @@ fn refuses_a_torque_service_created_with_more_publishers() {
         .open_or_create_with_attributes(&services::version_attributes())
         .unwrap();
     let controller = node(&sandbox, "controller");
-    match services::torque_command(&controller, &cell) {
+    match CTRL_TORQUE.open(&controller, &cell) {
         Err(ServiceOpenError::QosMismatch {
             what: "max_publishers",
             expected: 1,
@@ -106,10 +110,13 @@ fn refuses_the_wrong_payload_type() {
     let cell = CellName::new("c1").unwrap();
     let n = node(&sandbox, "n");
     // Keep the service open: dropping the last handle removes it.
-    let _state = services::joint_state(&n, &cell).unwrap();
-    let err =
-        services::open_pub_sub::<TorqueCommand>(&n, &cell.io_state(), &services::JOINT_STATE_QOS)
-            .unwrap_err();
+    let _state = IO_STATE.open(&n, &cell).unwrap();
+    let err = services::open_pub_sub::<TorqueCommand>(
+        &n,
+        &IO_STATE.name(&cell),
+        &services::JOINT_STATE_QOS,
+    )
+    .unwrap_err();
     assert!(
         matches!(
             err,
@@ -123,7 +130,8 @@ fn refuses_the_wrong_payload_type() {
         "{err:?}"
     );
     // The right type still opens.
-    services::open_pub_sub::<JointState>(&n, &cell.io_state(), &services::JOINT_STATE_QOS).unwrap();
+    services::open_pub_sub::<JointState>(&n, &IO_STATE.name(&cell), &services::JOINT_STATE_QOS)
+        .unwrap();
 }
 
 #[test]
@@ -133,7 +141,7 @@ fn sandbox_cleanup_leaves_nothing() {
     let root = sandbox.config.global.root_path().to_string();
     {
         let n = node(&sandbox, "n");
-        let s = services::joint_state(&n, &CellName::new("c1").unwrap()).unwrap();
+        let s = IO_STATE.open(&n, &CellName::new("c1").unwrap()).unwrap();
         let p = s.publisher_builder().create().unwrap();
         p.send_copy(JointState::new(
             delta_protocol::Header::new(0, 0, delta_protocol::Epoch::generate()),
@@ -180,7 +188,7 @@ fn a_service_of_another_build_is_refused_naming_both_versions() {
     let sandbox = IpcSandbox::new("ver");
     let cell = CellName::new("c1").unwrap();
     let other = node(&sandbox, "other");
-    let name = ServiceName::new(&cell.io_state()).unwrap();
+    let name = ServiceName::new(&IO_STATE.name(&cell)).unwrap();
     let q = services::JOINT_STATE_QOS;
     let _theirs = other
         .service_builder(&name)
@@ -195,14 +203,14 @@ fn a_service_of_another_build_is_refused_naming_both_versions() {
         .create_with_attributes(&other_build_attributes("1", "0.10.0"))
         .unwrap();
     let ours = node(&sandbox, "ours");
-    let err = services::joint_state(&ours, &cell).unwrap_err();
+    let err = IO_STATE.open(&ours, &cell).unwrap_err();
     let text = err.to_string();
     assert!(
         matches!(err, ServiceOpenError::VersionMismatch { .. }),
         "{err:?}"
     );
     for part in [
-        &cell.io_state(),
+        &IO_STATE.name(&cell),
         "delta-rt protocol 1 with iceoryx2 0.10.0",
         &format!(
             "delta-rt protocol 1 with iceoryx2 {}",
@@ -230,7 +238,7 @@ fn a_service_of_a_newer_protocol_is_refused_naming_both_versions() {
     let sandbox = IpcSandbox::new("ver2");
     let cell = CellName::new("c1").unwrap();
     let other = node(&sandbox, "other");
-    let name = ServiceName::new(&cell.io_state()).unwrap();
+    let name = ServiceName::new(&IO_STATE.name(&cell)).unwrap();
     let _theirs = other
         .service_builder(&name)
         .publish_subscribe::<JointStateV2>()
@@ -240,7 +248,7 @@ fn a_service_of_a_newer_protocol_is_refused_naming_both_versions() {
         ))
         .unwrap();
     let ours = node(&sandbox, "ours");
-    let err = services::joint_state(&ours, &cell).unwrap_err();
+    let err = IO_STATE.open(&ours, &cell).unwrap_err();
     let text = err.to_string();
     assert!(
         text.contains("created by a process of delta-rt protocol 2 with"),
@@ -308,37 +316,30 @@ fn half_created_dynamic_segments_of_the_prefix_are_removed_and_nothing_else() {
 }
 
 #[test]
-fn every_opener_opens_a_service_of_the_registry_and_every_entry_has_an_opener() {
+fn every_service_of_the_registry_opens_under_its_name() {
     use delta_protocol::registry::SERVICES;
     let sandbox = IpcSandbox::new("reg");
     let cell = CellName::new("c1").unwrap();
     let n = node(&sandbox, "n");
     let mut opened = vec![
-        services::joint_state(&n, &cell).unwrap().name().to_string(),
-        services::torque_command(&n, &cell)
+        IO_STATE.open(&n, &cell).unwrap().name().to_string(),
+        CTRL_TORQUE.open(&n, &cell).unwrap().name().to_string(),
+        PLAN_SETPOINTS.open(&n, &cell).unwrap().name().to_string(),
+        CTRL_STATUS.open(&n, &cell).unwrap().name().to_string(),
+        IO_STATUS.open(&n, &cell).unwrap().name().to_string(),
+        LOG_STATUS.open(&n, &cell).unwrap().name().to_string(),
+        IO_STATE_READY.open(&n, &cell).unwrap().name().to_string(),
+        CTRL_TORQUE_READY
+            .open(&n, &cell)
             .unwrap()
             .name()
             .to_string(),
-        services::setpoints(&n, &cell).unwrap().name().to_string(),
-        services::controller_status(&n, &cell)
+        PLAN_SETPOINTS_READY
+            .open(&n, &cell)
             .unwrap()
             .name()
             .to_string(),
-        services::io_status(&n, &cell).unwrap().name().to_string(),
-        services::logger_status(&n, &cell)
-            .unwrap()
-            .name()
-            .to_string(),
-        services::state_ready(&n, &cell).unwrap().name().to_string(),
-        services::torque_ready(&n, &cell)
-            .unwrap()
-            .name()
-            .to_string(),
-        services::setpoints_ready(&n, &cell)
-            .unwrap()
-            .name()
-            .to_string(),
-        services::io_reset(&n, &cell).unwrap().name().to_string(),
+        IO_RESET.open(&n, &cell).unwrap().name().to_string(),
     ];
     let mut listed: Vec<String> = SERVICES.iter().map(|s| s.name(&cell)).collect();
     opened.sort();
@@ -348,7 +349,6 @@ fn every_opener_opens_a_service_of_the_registry_and_every_entry_has_an_opener() 
 
 #[test]
 fn an_observer_opens_what_the_cell_created_and_never_creates() {
-    use delta_protocol::registry::{CTRL_STATUS, IO_RESET};
     let sandbox = IpcSandbox::new("obs");
     let cell = CellName::new("c1").unwrap();
     let observer = node(&sandbox, "monitor");
@@ -386,7 +386,7 @@ fn an_observer_refuses_a_service_of_another_build_naming_both_versions() {
     let other = node(&sandbox, "other");
     let q = IO_STATE.qos;
     let _theirs = other
-        .service_builder(&ServiceName::new(&cell.io_state()).unwrap())
+        .service_builder(&ServiceName::new(&IO_STATE.name(&cell)).unwrap())
         .publish_subscribe::<JointState>()
         .max_publishers(q.max_publishers)
         .max_subscribers(q.max_subscribers)
@@ -418,7 +418,7 @@ fn an_observer_refuses_a_torque_service_created_with_more_publishers() {
     let stray = node(&sandbox, "stray");
     let q = CTRL_TORQUE.qos;
     let _raw = stray
-        .service_builder(&ServiceName::new(&cell.ctrl_torque()).unwrap())
+        .service_builder(&ServiceName::new(&CTRL_TORQUE.name(&cell)).unwrap())
         .publish_subscribe::<TorqueCommand>()
         .max_publishers(3)
         .max_subscribers(q.max_subscribers)

@@ -2,7 +2,9 @@
 //! with its overrides, the iceoryx2 configuration and node, orderly shutdown on SIGINT/SIGTERM,
 //! and the JSON summary a process writes when it ends.
 
+pub mod port;
 pub mod steady;
+pub use port::{AtService, PortError, PortFailure};
 pub use steady::{AllocationWindow, WARM_UP_CYCLES};
 
 use clap::Args;
@@ -51,7 +53,7 @@ pub enum ServiceError {
     #[error("--rate {0}: allowed 100 <= rate <= 100000 Hz")]
     Rate(f64),
     #[error("cannot list the cell's iceoryx2 nodes: {0}")]
-    NodeList(String),
+    NodeList(#[from] iceoryx2::node::NodeListFailure),
     #[error("cannot write the summary {path}: {source}")]
     Summary {
         path: PathBuf,
@@ -273,13 +275,10 @@ impl ClockSteadyState {
 pub fn publish<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend>(
     publisher: &iceoryx2::port::publisher::Publisher<iceoryx2::prelude::ipc::Service, T, ()>,
     value: &T,
-) -> Result<(), PublishError> {
-    publisher
-        .loan_uninit()
-        .map_err(iceoryx2::port::SendError::from)
-        .and_then(|sample| sample.write_payload(*value).send())
-        .map(|_| ())
-        .map_err(|e| PublishError(format!("send: {e:?}")))
+) -> Result<(), PortFailure> {
+    let sample = publisher.loan_uninit()?;
+    sample.write_payload(*value).send()?;
+    Ok(())
 }
 
 /// The degradation handler of every publisher of a cycle process
@@ -341,11 +340,6 @@ pub fn longest_connection_update_us() -> f64 {
     LONGEST_CONNECTION_UPDATE_NS.load(std::sync::atomic::Ordering::Relaxed) as f64 / 1000.0
 }
 
-/// A failed publish (iceoryx2's loan or send error, as text: it is fatal for the process).
-#[derive(Debug, Error)]
-#[error("publishing failed: {0}")]
-pub struct PublishError(String);
-
 /// Waits up to `timeout` for the next event on `listener`, without allocating.
 ///
 /// iceoryx2 0.9.3's own `Listener::timed_wait_one` formats an error-context string on every call
@@ -355,13 +349,9 @@ pub struct PublishError(String);
 pub fn wait_event(
     listener: &iceoryx2::port::listener::Listener<iceoryx2::prelude::ipc::Service>,
     timeout: std::time::Duration,
-) -> Result<Option<iceoryx2::prelude::EventId>, WaitError> {
+) -> Result<Option<iceoryx2::prelude::EventId>, PortFailure> {
     use iceoryx2::prelude::FileDescriptorBased;
-    let take = || {
-        listener
-            .try_wait_one()
-            .map_err(|e| WaitError(format!("{e:?}")))
-    };
+    let take = || listener.try_wait_one().map_err(PortFailure::from);
     if let Some(id) = take()? {
         return Ok(Some(id));
     }
@@ -385,18 +375,13 @@ pub fn wait_event(
         if err.kind() == std::io::ErrorKind::Interrupted {
             return Ok(None);
         }
-        return Err(WaitError(format!("ppoll: {err}")));
+        return Err(PortFailure::Poll(err.raw_os_error().unwrap_or(0)));
     }
     if rc == 0 {
         return Ok(None);
     }
     take()
 }
-
-/// A failed event wait.
-#[derive(Debug, Error)]
-#[error("waiting for an event failed: {0}")]
-pub struct WaitError(String);
 
 /// One iceoryx2 node of the cell's iceoryx2 world, as `Node::list` sees it.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
@@ -438,8 +423,7 @@ pub fn list_nodes(ipc: &Config) -> Result<Vec<NodeEntry>, ServiceError> {
             }),
         }
         CallbackProgression::Continue
-    })
-    .map_err(|e| ServiceError::NodeList(format!("{e:?}")))?;
+    })?;
     Ok(out)
 }
 

@@ -2,11 +2,12 @@
 //! the safe state (brakes in, out of operation) until the controller, frozen while the fault was
 //! latched, sees it cleared and commands fresh torque from the pose where the robot stands.
 
-use anyhow::{Result, anyhow, bail};
+use anyhow::{Result, bail};
 use clap::Args;
 use delta_protocol::IoStatus;
 use delta_protocol::registry::{IO_RESET, IO_STATUS};
 use delta_protocol::services;
+use delta_service::AtService;
 use delta_service::Cell;
 use std::path::Path;
 use std::process::ExitCode;
@@ -24,17 +25,15 @@ pub fn run(config_path: &Path, args: &ResetArgs) -> Result<ExitCode> {
     let common = args.target.common(config_path);
     let cell = Cell::open(&common)?;
     let node = cell.node("reset")?;
-    let status_sub = services::io_status(&node, &cell.name)?
+    let status_sub = IO_STATUS
+        .open(&node, &cell.name)?
         .subscriber_builder()
         .buffer_size(16)
         .create()
-        .map_err(|e| anyhow!("{} subscriber: {e:?}", IO_STATUS.leaf))?;
+        .at(IO_STATUS.leaf)?;
     let newest = || -> Result<Option<IoStatus>> {
         let mut last = None;
-        while let Some(s) = status_sub
-            .receive()
-            .map_err(|e| anyhow!("{}: {e:?}", IO_STATUS.leaf))?
-        {
+        while let Some(s) = status_sub.receive().at(IO_STATUS.leaf)? {
             last = Some(*s.payload());
         }
         Ok(last)
@@ -57,14 +56,13 @@ pub fn run(config_path: &Path, args: &ResetArgs) -> Result<ExitCode> {
         println!("cell '{}': no latched fault, nothing to reset", cell.name);
         return Ok(ExitCode::SUCCESS);
     }
-    let notifier = services::io_reset(&node, &cell.name)?
+    let notifier = IO_RESET
+        .open(&node, &cell.name)?
         .notifier_builder()
         .default_event_id(services::RESET_REQUEST)
         .create()
-        .map_err(|e| anyhow!("{} notifier: {e:?}", IO_RESET.leaf))?;
-    notifier
-        .notify()
-        .map_err(|e| anyhow!("{} notify: {e:?}", IO_RESET.leaf))?;
+        .at(IO_RESET.leaf)?;
+    notifier.notify().at(IO_RESET.leaf)?;
     let start = Instant::now();
     loop {
         if let Some(s) = newest()?

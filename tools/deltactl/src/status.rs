@@ -1,7 +1,7 @@
 //! `deltactl status`: the cell as it is now. Its processes (alive or dead), its services with
 //! their publishers and subscribers, and the controller's and I/O process's newest status.
 
-use anyhow::{Result, anyhow};
+use anyhow::Result;
 use clap::Args;
 use delta_protocol::registry::{
     CTRL_STATUS, CTRL_TORQUE, IO_STATE, IO_STATUS, PLAN_SETPOINTS, Payload, PubSub, SERVICES,
@@ -9,6 +9,7 @@ use delta_protocol::registry::{
 };
 use delta_protocol::services::{self, IpcNode};
 use delta_protocol::{FaultRecord, MachineVerdict, WatchdogState};
+use delta_service::AtService;
 use delta_service::{Cell, NodeEntry, list_nodes};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -158,17 +159,16 @@ fn report(cell: &Cell, node: &IpcNode) -> Result<StatusReport> {
 
 /// The newest sample of a status service, waiting briefly for its history.
 fn newest<T: Payload>(node: &IpcNode, cell: &Cell, spec: &PubSub<T>) -> Result<Option<T>> {
-    let name = spec.name(&cell.name);
     let sub = spec
         .open(node, &cell.name)?
         .subscriber_builder()
         .buffer_size(16)
         .create()
-        .map_err(|e| anyhow!("{name} subscriber: {e:?}"))?;
+        .at(spec.leaf)?;
     let start = Instant::now();
     let mut last = None;
     while start.elapsed() < SAMPLE_WAIT {
-        while let Some(s) = sub.receive().map_err(|e| anyhow!("{name}: {e:?}"))? {
+        while let Some(s) = sub.receive().at(spec.leaf)? {
             last = Some(*s.payload());
         }
         if last.is_some() {

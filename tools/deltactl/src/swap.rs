@@ -7,7 +7,8 @@ use crate::cell::{CellOptions, PLANNER, binary};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use delta_protocol::registry::CTRL_STATUS;
-use delta_protocol::services;
+use delta_service::AtService;
+
 use delta_service::{Cell, list_nodes};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -64,11 +65,12 @@ pub fn run(config_path: &Path, args: &SwapArgs) -> Result<ExitCode> {
     }
 
     let node = cell.node("deltactl")?;
-    let status_sub = services::controller_status(&node, &cell.name)?
+    let status_sub = CTRL_STATUS
+        .open(&node, &cell.name)?
         .subscriber_builder()
         .buffer_size(256)
         .create()
-        .map_err(|e| anyhow::anyhow!("{} subscriber: {e:?}", CTRL_STATUS.leaf))?;
+        .at(CTRL_STATUS.leaf)?;
     // The stream epoch before the swap: a status must be there to compare against.
     let waited = Instant::now();
     let before = loop {
@@ -177,10 +179,7 @@ type StatusSubscriber = iceoryx2::port::subscriber::Subscriber<
 /// The planner epoch in the controller's newest status, if a status arrived.
 fn newest_planner_epoch(sub: &StatusSubscriber) -> Result<Option<u64>> {
     let mut epoch = None;
-    while let Some(s) = sub
-        .receive()
-        .map_err(|e| anyhow::anyhow!("{}: {e:?}", CTRL_STATUS.leaf))?
-    {
+    while let Some(s) = sub.receive().at(CTRL_STATUS.leaf)? {
         epoch = Some(s.payload().planner_epoch);
     }
     Ok(epoch)

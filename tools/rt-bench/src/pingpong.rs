@@ -288,12 +288,12 @@ pub fn run_role(s: &RoleSpec) -> Result<()> {
     let publisher = tx
         .publisher_builder()
         .create()
-        .map_err(|e| anyhow::anyhow!("publisher: {e:?}"))?;
+        .context("ping-pong publisher")?;
     let subscriber = rx
         .subscriber_builder()
         .buffer_size(4)
         .create()
-        .map_err(|e| anyhow::anyhow!("subscriber: {e:?}"))?;
+        .context("ping-pong subscriber")?;
     let rt = RealtimeConfig {
         core: Some(s.core),
         fifo_priority: Some(s.fifo_priority),
@@ -353,7 +353,7 @@ fn ping(publisher: &Pub, subscriber: &Sub, s: &RoleSpec) -> Result<RoleResult> {
     let recv = |sub: &Sub| -> Result<Option<Header>> {
         Ok(sub
             .receive()
-            .map_err(|e| anyhow::anyhow!("receive: {e:?}"))?
+            .context("ping-pong receive")?
             .map(|x| x.payload().header))
     };
     // Handshake: offer HELLO every millisecond until the pong echoes one (a sample sent before
@@ -430,7 +430,7 @@ fn pong(publisher: &Pub, subscriber: &Sub, s: &RoleSpec) -> Result<RoleResult> {
     loop {
         let got = subscriber
             .receive()
-            .map_err(|e| anyhow::anyhow!("receive: {e:?}"))?
+            .context("ping-pong receive")?
             .map(|x| x.payload().header);
         match got {
             Some(h) => {
