@@ -37,7 +37,7 @@ impl FakeIo {
     fn new(sandbox: &Sandbox) -> FakeIo {
         let cell = delta_protocol::CellName::new("cell0").unwrap();
         let ipc = delta_protocol::ipc_config(&sandbox.root, &sandbox.prefix).unwrap();
-        let node = services::create_node(
+        let node = delta_service::node::create_node(
             &format!("fake-io{}.cell0", std::process::id()),
             &ipc,
             SignalHandlingMode::Disabled,
@@ -457,7 +457,8 @@ fn every_process_refuses_a_cell_of_another_build_naming_both_versions() {
     let cell = delta_protocol::CellName::new("cell0").unwrap();
     let ipc = delta_protocol::ipc_config(&sandbox.root, &sandbox.prefix).unwrap();
     let node =
-        services::create_node("other-build.cell0", &ipc, SignalHandlingMode::Disabled).unwrap();
+        delta_service::node::create_node("other-build.cell0", &ipc, SignalHandlingMode::Disabled)
+            .unwrap();
     let key = |k: &str| AttributeKey::new(k.as_bytes()).unwrap();
     let value = |v: &str| AttributeValue::new(v.as_bytes()).unwrap();
     let theirs = AttributeSpecifier::new()

@@ -10,7 +10,6 @@
 
 use delta_integration_tests::Sandbox;
 use delta_protocol::registry::IO_STATE;
-use delta_protocol::services;
 use delta_service::{Cell, CommonArgs};
 use iceoryx2::prelude::{NodeBuilder, SignalHandlingMode, ipc};
 use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
@@ -215,7 +214,8 @@ fn dead_node_process() {
     let (root, prefix) = spec.split_once('|').unwrap();
     let ipc = delta_protocol::ipc_config(Path::new(root), prefix).unwrap();
     let cell = delta_protocol::CellName::new("cell0").unwrap();
-    let node = services::create_node("doomed.cell0", &ipc, SignalHandlingMode::Disabled).unwrap();
+    let node = delta_service::node::create_node("doomed.cell0", &ipc, SignalHandlingMode::Disabled)
+        .unwrap();
     let _publisher = IO_STATE
         .open(&node, &cell)
         .unwrap()

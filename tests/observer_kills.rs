@@ -45,7 +45,7 @@ fn observer_process() {
     let ipc = delta_protocol::ipc_config(Path::new(root), prefix).unwrap();
     let cell = delta_protocol::CellName::new("cell0").unwrap();
     let name = format!("observer{}.cell0", std::process::id());
-    let node = services::create_node(&name, &ipc, SignalHandlingMode::Disabled).unwrap();
+    let node = delta_service::node::create_node(&name, &ipc, SignalHandlingMode::Disabled).unwrap();
     let _state = IO_STATE
         .open(&node, &cell)
         .unwrap()

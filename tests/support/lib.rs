@@ -289,7 +289,7 @@ impl<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'static> Prob
         qos: &delta_protocol::services::PubSubQos,
     ) -> Self {
         let ipc = delta_protocol::ipc_config(&sandbox.root, &sandbox.prefix).unwrap();
-        let node = delta_protocol::services::create_node(
+        let node = delta_service::node::create_node(
             &format!("probe{}.cell0", std::process::id()),
             &ipc,
             iceoryx2::prelude::SignalHandlingMode::Disabled,
@@ -347,7 +347,7 @@ impl FakePlanner {
     pub fn new(sandbox: &Sandbox) -> FakePlanner {
         let cell = delta_protocol::CellName::new("cell0").unwrap();
         let ipc = delta_protocol::ipc_config(&sandbox.root, &sandbox.prefix).unwrap();
-        let node = delta_protocol::services::create_node(
+        let node = delta_service::node::create_node(
             &format!("fake-planner{}.cell0", std::process::id()),
             &ipc,
             iceoryx2::prelude::SignalHandlingMode::Disabled,

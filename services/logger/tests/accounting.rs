@@ -4,7 +4,7 @@
 //! when the I/O process goes. Bad options are refused naming the key, the value and the range.
 
 use delta_protocol::registry::{CTRL_TORQUE, IO_STATE, LOG_STATUS};
-use delta_protocol::services::{self, IpcNode};
+use delta_protocol::services::IpcNode;
 use delta_protocol::{
     CellName, Epoch, Header, JointState, LoggerState, LoggerStatus, TorqueCommand,
 };
@@ -46,7 +46,7 @@ impl World {
     }
 
     fn node(&self, name: &str) -> IpcNode {
-        services::create_node(name, &self.ipc, SignalHandlingMode::Disabled).unwrap()
+        delta_service::node::create_node(name, &self.ipc, SignalHandlingMode::Disabled).unwrap()
     }
 
     fn logger(&self, extra: &[&str]) -> Child {

@@ -11,13 +11,8 @@
 
 use std::fmt::Debug;
 
-use iceoryx2::config::Config;
-use iceoryx2::node::NodeCreationFailure;
 use iceoryx2::prelude::{AttributeVerifier, SemanticString as _, Service as _};
-use iceoryx2::prelude::{
-    EventId, Node, NodeBuilder, NodeName, PortFactory as _, SemanticStringError, ServiceName,
-    SignalHandlingMode, ZeroCopySend, ipc,
-};
+use iceoryx2::prelude::{EventId, Node, PortFactory as _, ServiceName, ZeroCopySend, ipc};
 use iceoryx2::service::attribute::{AttributeKey, AttributeValue};
 use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
 use iceoryx2::service::builder::publish_subscribe::{
@@ -162,22 +157,6 @@ pub const SETPOINTS_READY_QOS: EventQos = EventQos {
 };
 
 #[derive(Debug, Error)]
-pub enum NodeError {
-    #[error("invalid iceoryx2 node name {name:?}: {source}")]
-    InvalidName {
-        name: String,
-        source: SemanticStringError,
-    },
-    #[error(
-        "cannot create iceoryx2 node {name:?}: {source:?}; check the root path's permissions and that every process of the cell runs the same iceoryx2 version"
-    )]
-    Create {
-        name: String,
-        source: NodeCreationFailure,
-    },
-}
-
-#[derive(Debug, Error)]
 pub enum ServiceOpenError {
     #[error("invalid service name {service:?}: {source:?}")]
     InvalidName {
@@ -305,122 +284,6 @@ fn version_mismatch(
         service: service.to_owned(),
         ours,
         theirs,
-    })
-}
-
-/// Where iceoryx2 0.9.3 keeps a cell's POSIX shared-memory segments.
-const SHM_DIR: &str = "/dev/shm";
-
-/// A segment still half-created after this long, or this old, has lost its creator: a live
-/// one finishes in microseconds. A creator stalled exactly there for longer gets an error
-/// instead of a service; without the removal, every later process would hang.
-pub const HALF_CREATED_SETTLE: std::time::Duration = std::time::Duration::from_millis(250);
-
-/// Removes the dynamic-storage segments (a service's `.dynamic` config, a port-to-port
-/// `.connection`) under `dir` whose names start with `prefix` and that a process killed while
-/// creating one left half-made (empty, or still write-only, the
-/// state iceoryx2 keeps a segment in until it is initialised). One that is younger than
-/// `settle` is watched until it is complete (kept) or `settle` has passed (removed). Returns
-/// the names removed.
-///
-/// Why: iceoryx2 0.9.3 waits *forever* on an empty dynamic segment (`open_impl` retries on
-/// `MappingSizeIsZero` without its timeout), and every new node's dead-node cleanup opens the
-/// segments of the dead node's services. One observer SIGKILLed while creating a service thus
-/// hung every later process of the cell at start-up (seen in the live-attach test). Without the
-/// segment, the cleanup finds the service corrupted and removes its remains, as designed.
-pub fn remove_half_created_segments(
-    dir: &std::path::Path,
-    prefix: &str,
-    settle: std::time::Duration,
-) -> Vec<String> {
-    let watching = std::time::Instant::now();
-    loop {
-        let half = half_created_segments(dir, prefix);
-        let waited = watching.elapsed();
-        if half
-            .iter()
-            .all(|(_, age)| *age >= settle || waited >= settle)
-        {
-            let mut removed = Vec::new();
-            for (name, _) in half {
-                if std::fs::remove_file(dir.join(&name)).is_ok() {
-                    tracing::warn!(
-                        segment = %name,
-                        "removed a service segment a killed process left half-created"
-                    );
-                    removed.push(name);
-                }
-            }
-            return removed;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(10));
-    }
-}
-
-/// The half-created `.dynamic` and `.connection` segments of `prefix` under `dir`, with their
-/// age.
-fn half_created_segments(
-    dir: &std::path::Path,
-    prefix: &str,
-) -> Vec<(String, std::time::Duration)> {
-    use std::os::unix::fs::PermissionsExt;
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return Vec::new();
-    };
-    entries
-        .flatten()
-        .filter_map(|entry| {
-            let name = entry.file_name().to_string_lossy().into_owned();
-            // The two kinds iceoryx2 keeps in its dynamic storage: a service's dynamic config
-            // and a port-to-port connection.
-            let dynamic = name.ends_with(".dynamic") || name.ends_with(".connection");
-            if !name.starts_with(prefix) || !dynamic {
-                return None;
-            }
-            let meta = entry.metadata().ok()?;
-            let readable = meta.permissions().mode() & 0o400 != 0;
-            if meta.len() > 0 && readable {
-                return None;
-            }
-            let age = meta.modified().ok()?.elapsed().unwrap_or_default();
-            Some((name, age))
-        })
-        .collect()
-}
-
-/// Creates the node of one process, with the cell's iceoryx2 configuration (see
-/// [`ipc_config`](crate::ipc_config())). Half-created segments of the cell's prefix are
-/// removed first ([`remove_half_created_segments`]): the node's creation cleans up dead nodes.
-pub fn create_node(
-    name: &str,
-    config: &Config,
-    signals: SignalHandlingMode,
-) -> Result<IpcNode, NodeError> {
-    remove_half_created_segments(
-        std::path::Path::new(SHM_DIR),
-        &config.global.prefix.to_string(),
-        HALF_CREATED_SETTLE,
-    );
-    let node_name = NodeName::new(name).map_err(|source| NodeError::InvalidName {
-        name: name.to_owned(),
-        source,
-    })?;
-    // A cycle process's short creation timeout also bounds its wait for the prefix's management
-    // segment that the cell's first processes race to create: a creator descheduled for a few
-    // milliseconds fails the node with `InternalError`, which the creation then no longer is.
-    while_in_creation(
-        || {
-            NodeBuilder::new()
-                .name(&node_name)
-                .config(config)
-                .signal_handling_mode(signals)
-                .create::<ipc::Service>()
-        },
-        |e| matches!(e, NodeCreationFailure::InternalError),
-    )
-    .map_err(|source| NodeError::Create {
-        name: name.to_owned(),
-        source,
     })
 }
 
@@ -641,7 +504,7 @@ pub const OPEN_IN_CREATION_BUDGET: std::time::Duration = std::time::Duration::fr
 
 /// Calls `open` again, for up to [`OPEN_IN_CREATION_BUDGET`], while it fails with an error
 /// `in_creation` says is another process's creation still under way.
-fn while_in_creation<T, E>(
+pub fn while_in_creation<T, E>(
     mut open: impl FnMut() -> Result<T, E>,
     in_creation: impl Fn(&E) -> bool,
 ) -> Result<T, E> {

@@ -11,7 +11,7 @@ mod common;
 use common::IpcSandbox;
 use delta_alloc_counter::{CountingAllocator, count_allocations};
 use delta_protocol::registry::{CTRL_TORQUE, IO_STATE, IO_STATE_READY, PLAN_SETPOINTS};
-use delta_protocol::services::{self, STATE_READY};
+use delta_protocol::services::STATE_READY;
 use delta_protocol::{
     CellName, Epoch, Header, JointSetpoint, JointState, SETPOINT_CHUNK_LEN, SetpointChunk,
     TorqueCommand,
@@ -28,8 +28,12 @@ const CYCLES: u64 = 10_000;
 fn steady_state_cycle_does_not_allocate() {
     let sandbox = IpcSandbox::new("al");
     let cell = CellName::new("alloc").unwrap();
-    let node = services::create_node("alloc-test", &sandbox.config, SignalHandlingMode::Disabled)
-        .expect("node");
+    let node = delta_service::node::create_node(
+        "alloc-test",
+        &sandbox.config,
+        SignalHandlingMode::Disabled,
+    )
+    .expect("node");
 
     let state = IO_STATE.open(&node, &cell).unwrap();
     let torque = CTRL_TORQUE.open(&node, &cell).unwrap();

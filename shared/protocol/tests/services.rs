@@ -19,7 +19,8 @@ use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 
 fn node(sandbox: &IpcSandbox, name: &str) -> services::IpcNode {
-    services::create_node(name, &sandbox.config, SignalHandlingMode::Disabled).expect("node")
+    delta_service::node::create_node(name, &sandbox.config, SignalHandlingMode::Disabled)
+        .expect("node")
 }
 
 #[test]
@@ -258,61 +259,6 @@ fn a_service_of_a_newer_protocol_is_refused_naming_both_versions() {
         text.contains("this process is delta-rt protocol 1 with"),
         "{text}"
     );
-}
-
-#[test]
-fn half_created_dynamic_segments_of_the_prefix_are_removed_and_nothing_else() {
-    use std::os::unix::fs::PermissionsExt;
-    let dir = std::env::temp_dir().join(format!("delta-half-created-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    let file = |name: &str, bytes: usize, mode: u32| {
-        let p = dir.join(name);
-        std::fs::write(&p, vec![0u8; bytes]).unwrap();
-        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(mode)).unwrap();
-    };
-    file("cellA_1111.dynamic", 0, 0o200); // killed before sizing it
-    file("cellA_2222.dynamic", 64, 0o200); // killed before initialising it
-    file("cellA_7777.connection", 0, 0o200); // a connection killed half-way
-    file("cellA_3333.dynamic", 64, 0o600); // a live service
-    file("cellA_4444.data", 0, 0o200); // not a dynamic segment
-    file("cellB_5555.dynamic", 0, 0o200); // another cell's
-    // One being created right now: sized and made readable 30 ms later, it is kept.
-    let live = dir.join("cellA_6666.dynamic");
-    std::fs::write(&live, b"").unwrap();
-    std::fs::set_permissions(&live, std::fs::Permissions::from_mode(0o200)).unwrap();
-    let creator = {
-        let live = live.clone();
-        std::thread::spawn(move || {
-            std::thread::sleep(std::time::Duration::from_millis(30));
-            std::fs::set_permissions(&live, std::fs::Permissions::from_mode(0o600)).unwrap();
-            std::fs::write(&live, vec![0u8; 64]).unwrap();
-        })
-    };
-    // The orphans are young too: they are removed once they stayed half-made for `settle`.
-    let mut removed = services::remove_half_created_segments(
-        &dir,
-        "cellA_",
-        std::time::Duration::from_millis(300),
-    );
-    creator.join().unwrap();
-    removed.sort();
-    assert_eq!(
-        removed,
-        [
-            "cellA_1111.dynamic",
-            "cellA_2222.dynamic",
-            "cellA_7777.connection"
-        ]
-    );
-    for kept in [
-        "cellA_3333.dynamic",
-        "cellA_4444.data",
-        "cellB_5555.dynamic",
-    ] {
-        assert!(dir.join(kept).exists(), "{kept} was removed");
-    }
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

@@ -2,14 +2,16 @@
 //! with its overrides, the iceoryx2 configuration and node, orderly shutdown on SIGINT/SIGTERM,
 //! and the JSON summary a process writes when it ends.
 
+pub mod node;
 pub mod port;
 pub mod steady;
+pub use node::{NodeError, create_node};
 pub use port::{AtService, PortError, PortFailure};
 pub use steady::{AllocationWindow, WARM_UP_CYCLES};
 
 use clap::Args;
 use delta_config::{CellConfig, ConfigError, RealtimePlacement, RealtimeRequirement};
-use delta_protocol::services::{IpcNode, NodeError, create_node};
+use delta_protocol::services::IpcNode;
 use delta_protocol::{CellName, CellNameError, IpcConfigError};
 use delta_rt_support::{RealtimeConfig, Requirement};
 use iceoryx2::config::Config;

@@ -274,7 +274,7 @@ fn open(node: &IpcNode, name: &str) -> Result<PubSubService<JointState>> {
 pub fn run_role(s: &RoleSpec) -> Result<()> {
     let config =
         delta_protocol::ipc_config(&s.root, &s.prefix).context("iceoryx2 config of the role")?;
-    let node = services::create_node(
+    let node = delta_service::node::create_node(
         &format!("rtbench-{}", role_name(s.role)),
         &config,
         SignalHandlingMode::Disabled,
