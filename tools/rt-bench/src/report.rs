@@ -950,7 +950,7 @@ impl Report {
         );
         row(
             &mut s,
-            "controller compute (sample → torque sent, notified)",
+            "controller compute (sample → torque sent)",
             &|c| fig(c, &|f| trio(&f.compute_us)),
         );
         row(
