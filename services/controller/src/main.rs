@@ -110,7 +110,7 @@ fn run(args: Args) -> Result<()> {
 
     let ports = Ports::open(&cell, lockstep)?;
     let setup = CycleSetup {
-        law: delta_config::wire_law(args.controller),
+        law: delta_service::wire::control_law(args.controller),
         epoch: Epoch::generate(),
         machine_verdict,
         lockstep,

@@ -158,7 +158,7 @@ fn run(args: Args) -> Result<()> {
     let template = IoStatus::new(
         Header::new(0, monotonic_ns(), epoch),
         BackendKind::EtherCat,
-        args.clock.wire(),
+        delta_service::wire::clock_kind(args.clock),
         (period_s * 1e9).round() as u64,
     );
     let mut engine = block_on(Engine::start(

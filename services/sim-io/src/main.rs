@@ -186,7 +186,7 @@ fn run(args: Args) -> Result<()> {
         IoStatus::new(
             Header::new(0, monotonic_ns(), epoch),
             BackendKind::Simulation,
-            args.clock.wire(),
+            delta_service::wire::clock_kind(args.clock),
             (period_s * 1e9).round() as u64,
         ),
         period_s,

@@ -35,7 +35,7 @@ pub use parse::{parse_document, trajectory_kind};
 pub use runtime::{
     ClockMode, ControllerSection, IoSection, IpcSection, LogCompression, LoggerSection,
     PlannerLimits, PlannerSection, RealtimePlacement, RealtimeRequirement, RuntimeSections,
-    WakeMode, wire_law,
+    WakeMode,
 };
 pub use validate::{
     CELL_NAME_MAX_LEN, CIRCLE_RATE_RANGE_RADPS, CONTROL_PERIOD_MAX_S, CONTROL_PERIOD_MIN_S,

@@ -81,26 +81,6 @@ impl ClockMode {
             ClockMode::Lockstep => "lockstep",
         }
     }
-
-    /// Its code on the wire (`IoStatus::clock`).
-    pub fn wire(self) -> delta_protocol::ClockKind {
-        match self {
-            ClockMode::Realtime => delta_protocol::ClockKind::Realtime,
-            ClockMode::Lockstep => delta_protocol::ClockKind::Lockstep,
-        }
-    }
-}
-
-/// The wire's code for a law (`ControllerStatus::law`).
-pub fn wire_law(kind: delta_control::ControllerKind) -> delta_protocol::ControlLaw {
-    use delta_control::ControllerKind as K;
-    use delta_protocol::ControlLaw as W;
-    match kind {
-        K::Pid => W::Pid,
-        K::Fopid => W::Fopid,
-        K::Instsmc => W::Instsmc,
-        K::AbfNtsmc => W::AbfNtsmc,
-    }
 }
 
 /// `[controller]`.

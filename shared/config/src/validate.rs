@@ -15,7 +15,7 @@ use std::f64::consts::PI;
 use std::path::Path;
 
 /// Longest cell name [characters].
-pub const CELL_NAME_MAX_LEN: usize = delta_protocol::names::MAX_CELL_NAME_LEN;
+pub const CELL_NAME_MAX_LEN: usize = delta_names::MAX_CELL_NAME_LEN;
 /// Shortest control period accepted [s] (100 kHz; bounds the cost of the workspace check).
 pub const CONTROL_PERIOD_MIN_S: f64 = 1e-5;
 /// Longest control period accepted [s].
@@ -214,8 +214,8 @@ impl Checker<'_> {
     }
 
     fn cell(&self, cell: &CellSection) -> Result<(), ConfigError> {
-        // The protocol crate owns the rule: the name becomes a segment of every service name.
-        if delta_protocol::CellName::new(&cell.name).is_err() {
+        // delta-names owns the rule: the name becomes a segment of every service name.
+        if delta_names::CellName::new(&cell.name).is_err() {
             return Err(self.invalid(
                 "cell.name",
                 format!("{:?}", cell.name),
@@ -585,31 +585,25 @@ impl Checker<'_> {
                 "an absolute directory path ending in '/'",
             ));
         }
-        let prefix_ok = (1..=delta_protocol::ipc_config::MAX_PREFIX_LEN)
-            .contains(&r.ipc.prefix.len())
-            && r.ipc
-                .prefix
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
-        if !prefix_ok {
+        if delta_names::check_ipc_prefix(&r.ipc.prefix).is_err() {
             return Err(self.invalid(
                 "ipc.prefix",
                 format!("{:?}", r.ipc.prefix),
                 format!(
                     "1 to {} characters from A-Z a-z 0-9 _ -",
-                    delta_protocol::ipc_config::MAX_PREFIX_LEN
+                    delta_names::MAX_PREFIX_LEN
                 ),
             ));
         }
-        let both = root.len() + r.ipc.prefix.len();
-        if both > delta_protocol::ipc_config::MAX_ROOT_AND_PREFIX_LEN {
+        if delta_names::check_root_and_prefix_len(&root, &r.ipc.prefix).is_err() {
             return Err(self.invalid(
                 "ipc.root_path",
                 format!("{root:?}"),
                 format!(
                     "root_path and prefix together at most {} bytes (a Unix socket path limit); \
-                     they are {both}",
-                    delta_protocol::ipc_config::MAX_ROOT_AND_PREFIX_LEN
+                     they are {}",
+                    delta_names::MAX_ROOT_AND_PREFIX_LEN,
+                    root.len() + r.ipc.prefix.len()
                 ),
             ));
         }

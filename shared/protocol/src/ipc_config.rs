@@ -8,12 +8,12 @@
 use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
 use std::path::{Path, PathBuf};
 
+use delta_names::IpcNameError;
 use iceoryx2::config::Config;
 use iceoryx2::prelude::{FileName, SemanticString};
 use thiserror::Error;
 
-/// Longest prefix accepted (iceoryx2 prepends it to every file name it creates).
-pub const MAX_PREFIX_LEN: usize = 32;
+pub use delta_names::{MAX_PREFIX_LEN, MAX_ROOT_AND_PREFIX_LEN};
 
 #[derive(Debug, Error)]
 pub enum IpcConfigError {
@@ -28,19 +28,8 @@ pub enum IpcConfigError {
         path: PathBuf,
         source: iceoryx2::prelude::SemanticStringError,
     },
-    #[error(
-        "iceoryx2 root path {path:?} ({root_len} bytes with its trailing '/') and prefix {prefix:?} ({prefix_len} bytes) are too long together: at most {MAX_ROOT_AND_PREFIX_LEN} bytes, or the event sockets' paths exceed the 108 bytes of a Unix socket address and creating a listener fails"
-    )]
-    TooLong {
-        path: PathBuf,
-        root_len: usize,
-        prefix: String,
-        prefix_len: usize,
-    },
-    #[error(
-        "iceoryx2 prefix {prefix:?} is invalid: 1 to {MAX_PREFIX_LEN} characters of A-Z, a-z, 0-9, '_', '-', '.'"
-    )]
-    InvalidPrefix { prefix: String },
+    #[error(transparent)]
+    Name(#[from] IpcNameError),
     #[error("cannot create iceoryx2 root directory {path:?}: {source}")]
     CreateRoot {
         path: PathBuf,
@@ -51,13 +40,6 @@ pub enum IpcConfigError {
     )]
     RootNotPrivate { path: PathBuf, mode: u32 },
 }
-
-/// Longest root path (with its trailing `/`) plus prefix accepted. An event listener of iceoryx2
-/// 0.9.3 is a Unix datagram socket at `<root><prefix><listener id><.event>`: the listener id is a
-/// `u128` in decimal (up to 39 digits), and a socket address holds 107 bytes plus a NUL, so
-/// 107 - 39 - 6 = 62. A longer path fails only when the first listener is created, with a bare
-/// `ResourceCreationFailed`; this check says why, up front.
-pub const MAX_ROOT_AND_PREFIX_LEN: usize = 62;
 
 /// Builds the iceoryx2 configuration for a cell: iceoryx2's built-in defaults with the root path
 /// (where static service and node files live) and the prefix (of every file and shared-memory
@@ -85,28 +67,14 @@ pub fn ipc_config(root: &Path, prefix: &str) -> Result<Config, IpcConfigError> {
     }
     let root_path = iceoryx2::prelude::Path::new(&root_bytes).map_err(invalid_root)?;
 
-    let prefix_ok = !prefix.is_empty()
-        && prefix.len() <= MAX_PREFIX_LEN
-        && prefix
-            .bytes()
-            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.'))
-        && prefix != "."
-        && prefix != "..";
-    let invalid_prefix = || IpcConfigError::InvalidPrefix {
-        prefix: prefix.to_owned(),
-    };
-    if !prefix_ok {
-        return Err(invalid_prefix());
-    }
-    let prefix_name = FileName::new(prefix.as_bytes()).map_err(|_| invalid_prefix())?;
-    if root_bytes.len() + prefix.len() > MAX_ROOT_AND_PREFIX_LEN {
-        return Err(IpcConfigError::TooLong {
-            path: root.to_owned(),
-            root_len: root_bytes.len(),
+    delta_names::check_ipc_prefix(prefix)?;
+    let root_with_slash = std::str::from_utf8(&root_bytes).unwrap_or(root_str);
+    delta_names::check_root_and_prefix_len(root_with_slash, prefix)?;
+    // Checked above: a file-name part.
+    let prefix_name =
+        FileName::new(prefix.as_bytes()).map_err(|_| IpcNameError::InvalidPrefix {
             prefix: prefix.to_owned(),
-            prefix_len: prefix.len(),
-        });
-    }
+        })?;
 
     let mut config = Config::default();
     config.global.set_root_path(&root_path);
@@ -171,7 +139,7 @@ mod tests {
             assert!(
                 matches!(
                     ipc_config(Path::new("/r"), bad),
-                    Err(IpcConfigError::InvalidPrefix { .. })
+                    Err(IpcConfigError::Name(IpcNameError::InvalidPrefix { .. }))
                 ),
                 "{bad:?} accepted"
             );
@@ -181,11 +149,11 @@ mod tests {
         assert!(ipc_config(Path::new(&root), "p").is_ok());
         assert!(matches!(
             ipc_config(Path::new(&root), "pp"),
-            Err(IpcConfigError::TooLong {
+            Err(IpcConfigError::Name(IpcNameError::TooLong {
                 root_len: 61,
                 prefix_len: 2,
                 ..
-            })
+            }))
         ));
     }
 

@@ -19,15 +19,14 @@
 
 pub mod header;
 pub mod ipc_config;
-pub mod names;
 pub mod registry;
 pub mod samples;
 pub mod services;
 pub mod validate;
 
+pub use delta_names::{CellName, CellNameError};
 pub use header::{Epoch, Header, PROTOCOL_VERSION};
 pub use ipc_config::{IpcConfigError, ipc_config};
-pub use names::{CellName, CellNameError};
 pub use samples::{
     BackendKind, ClockKind, ControlLaw, ControllerMode, ControllerStatus, FaultCode, FaultRecord,
     IoStatus, JointSetpoint, JointState, LOGGED_CHANNELS, LOGGER_PACE_WINDOW, LoggerChannelStatus,

@@ -12,7 +12,6 @@ use std::marker::PhantomData;
 
 use iceoryx2::prelude::{EventId, ZeroCopySend};
 
-use crate::names::CellName;
 use crate::samples::{
     ControllerStatus, IoStatus, JointState, LoggerStatus, SetpointChunk, TorqueCommand,
 };
@@ -24,6 +23,7 @@ use crate::services::{
     STATE_READY, STATE_READY_QOS, ServiceOpenError, TORQUE_COMMAND_QOS, TORQUE_READY,
     TORQUE_READY_QOS,
 };
+use delta_names::CellName;
 
 /// A sample that is the payload of a publish-subscribe service.
 pub trait Payload: Debug + Copy + ZeroCopySend + 'static {

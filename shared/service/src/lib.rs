@@ -5,6 +5,7 @@
 pub mod node;
 pub mod port;
 pub mod steady;
+pub mod wire;
 pub use node::{NodeError, create_node};
 pub use port::{AtService, PortError, PortFailure};
 pub use steady::{AllocationWindow, WARM_UP_CYCLES};

@@ -1,0 +1,202 @@
+//! The names of a cell and the rules on them, in one place for the configuration (which refuses a
+//! bad name with its field) and the protocol (which builds the service names and the iceoryx2
+//! configuration from them): the cell name, and the iceoryx2 prefix and root path.
+
+use thiserror::Error;
+
+/// Longest cell name accepted.
+pub const MAX_CELL_NAME_LEN: usize = 32;
+
+/// The name of one robot cell: 1 to 32 characters of `a-z`, `0-9`, `-`, `_`, starting with a
+/// letter or digit. Every service of the cell lives under `delta/<cell>/`.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct CellName(String);
+
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum CellNameError {
+    #[error("cell name is empty; use e.g. \"cell0\"")]
+    Empty,
+    #[error("cell name {name:?} is {len} characters long, at most {MAX_CELL_NAME_LEN} allowed")]
+    TooLong { name: String, len: usize },
+    #[error(
+        "cell name {name:?} has {bad:?} at position {position}; allowed are a-z, 0-9, '-', '_' (not first)"
+    )]
+    InvalidCharacter {
+        name: String,
+        bad: char,
+        position: usize,
+    },
+}
+
+impl CellName {
+    pub fn new(name: &str) -> Result<Self, CellNameError> {
+        if name.is_empty() {
+            return Err(CellNameError::Empty);
+        }
+        let len = name.chars().count();
+        if len > MAX_CELL_NAME_LEN {
+            return Err(CellNameError::TooLong {
+                name: name.to_owned(),
+                len,
+            });
+        }
+        for (position, c) in name.chars().enumerate() {
+            let ok = c.is_ascii_lowercase()
+                || c.is_ascii_digit()
+                || (position > 0 && (c == '-' || c == '_'));
+            if !ok {
+                return Err(CellNameError::InvalidCharacter {
+                    name: name.to_owned(),
+                    bad: c,
+                    position,
+                });
+            }
+        }
+        Ok(Self(name.to_owned()))
+    }
+
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+
+    /// `delta/<cell>/<leaf>`: the iceoryx2 name of the cell's service `leaf` (one of the
+    /// [`registry`]'s leaf names).
+    pub fn service(&self, leaf: &str) -> String {
+        format!("delta/{}/{leaf}", self.0)
+    }
+}
+
+impl std::fmt::Display for CellName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::str::FromStr for CellName {
+    type Err = CellNameError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::new(s)
+    }
+}
+
+/// Longest iceoryx2 prefix accepted (iceoryx2 prepends it to every file name it creates).
+pub const MAX_PREFIX_LEN: usize = 32;
+
+/// Longest root path (with its trailing `/`) plus prefix accepted. An event listener of iceoryx2
+/// 0.9.3 is a Unix datagram socket at `<root><prefix><listener id><.event>`: the listener id is a
+/// `u128` in decimal (up to 39 digits), and a socket address holds 107 bytes plus a NUL, so
+/// 107 - 39 - 6 = 62. A longer path fails only when the first listener is created, with a bare
+/// `ResourceCreationFailed`; this check says why, up front.
+pub const MAX_ROOT_AND_PREFIX_LEN: usize = 62;
+
+/// An iceoryx2 prefix or root path the cell cannot use.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum IpcNameError {
+    #[error(
+        "iceoryx2 prefix {prefix:?} is invalid: 1 to {MAX_PREFIX_LEN} characters of A-Z, a-z, 0-9, '_', '-'"
+    )]
+    InvalidPrefix { prefix: String },
+    #[error(
+        "iceoryx2 root path {root:?} ({root_len} bytes with its trailing '/') and prefix {prefix:?} ({prefix_len} bytes) are too long together: at most {MAX_ROOT_AND_PREFIX_LEN} bytes, or the event sockets' paths exceed the 108 bytes of a Unix socket address and creating a listener fails"
+    )]
+    TooLong {
+        root: String,
+        root_len: usize,
+        prefix: String,
+        prefix_len: usize,
+    },
+}
+
+/// The prefix of every file and shared-memory segment of the cell's iceoryx2 world: 1 to
+/// [`MAX_PREFIX_LEN`] characters of `A-Z a-z 0-9 _ -` (a file-name part, never `.` or `..`).
+pub fn check_ipc_prefix(prefix: &str) -> Result<(), IpcNameError> {
+    let ok = (1..=MAX_PREFIX_LEN).contains(&prefix.len())
+        && prefix
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-'));
+    match ok {
+        true => Ok(()),
+        false => Err(IpcNameError::InvalidPrefix {
+            prefix: prefix.to_owned(),
+        }),
+    }
+}
+
+/// The root path `root` (ending in `/`) and `prefix` together fit an event socket's address.
+pub fn check_root_and_prefix_len(root: &str, prefix: &str) -> Result<(), IpcNameError> {
+    if root.len() + prefix.len() > MAX_ROOT_AND_PREFIX_LEN {
+        return Err(IpcNameError::TooLong {
+            root: root.to_owned(),
+            root_len: root.len(),
+            prefix: prefix.to_owned(),
+            prefix_len: prefix.len(),
+        });
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_service_name_is_the_cell_and_the_leaf() {
+        let c = CellName::new("cell0").unwrap();
+        assert_eq!(c.service("io/state"), "delta/cell0/io/state");
+    }
+
+    #[test]
+    fn ipc_prefix_rules() {
+        assert!(check_ipc_prefix("dt_run-1").is_ok());
+        for bad in ["", "a/b", "sp ace", ".", "..", "a.b", &"x".repeat(33)] {
+            assert!(
+                matches!(
+                    check_ipc_prefix(bad),
+                    Err(IpcNameError::InvalidPrefix { .. })
+                ),
+                "{bad:?} accepted"
+            );
+        }
+        // 61 bytes of root (with the slash) + 1 of prefix is the longest accepted.
+        let root = format!("/{}/", "d".repeat(59));
+        assert_eq!(root.len(), 61);
+        assert!(check_root_and_prefix_len(&root, "p").is_ok());
+        assert!(matches!(
+            check_root_and_prefix_len(&root, "pp"),
+            Err(IpcNameError::TooLong {
+                root_len: 61,
+                prefix_len: 2,
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn cell_name_rules() {
+        assert!(CellName::new("a").is_ok());
+        assert!(CellName::new("line-2_b").is_ok());
+        assert_eq!(CellName::new(""), Err(CellNameError::Empty));
+        assert!(matches!(
+            CellName::new("-a"),
+            Err(CellNameError::InvalidCharacter { position: 0, .. })
+        ));
+        assert!(matches!(
+            CellName::new("a/b"),
+            Err(CellNameError::InvalidCharacter {
+                bad: '/',
+                position: 1,
+                ..
+            })
+        ));
+        assert!(matches!(
+            CellName::new("Cell"),
+            Err(CellNameError::InvalidCharacter { .. })
+        ));
+        assert!(matches!(
+            CellName::new(&"x".repeat(33)),
+            Err(CellNameError::TooLong { len: 33, .. })
+        ));
+        assert_eq!("cell0".parse::<CellName>().unwrap().as_str(), "cell0");
+    }
+}

@@ -1,0 +1,24 @@
+//! The wire's codes for the configuration's choices: the protocol and the parameter crate do not
+//! know each other, the processes (through this crate) know both.
+
+use delta_config::ClockMode;
+use delta_control::ControllerKind;
+use delta_protocol::{ClockKind, ControlLaw};
+
+/// The code of a clock mode on the wire (`IoStatus::clock`).
+pub fn clock_kind(mode: ClockMode) -> ClockKind {
+    match mode {
+        ClockMode::Realtime => ClockKind::Realtime,
+        ClockMode::Lockstep => ClockKind::Lockstep,
+    }
+}
+
+/// The code of a law on the wire (`ControllerStatus::law`).
+pub fn control_law(kind: ControllerKind) -> ControlLaw {
+    match kind {
+        ControllerKind::Pid => ControlLaw::Pid,
+        ControllerKind::Fopid => ControlLaw::Fopid,
+        ControllerKind::Instsmc => ControlLaw::Instsmc,
+        ControllerKind::AbfNtsmc => ControlLaw::AbfNtsmc,
+    }
+}
