@@ -15,6 +15,8 @@
 //! At start it finalises, on a thread of its own, the files in its directory that a killed logger
 //! left unfinished (`delta_logger::repair`); files another live logger is writing are left alone.
 
+mod remote;
+
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use delta_config::{LogCompression, LoggerSection};
@@ -81,6 +83,13 @@ struct Args {
     /// gone).
     #[arg(long)]
     keep_running: bool,
+    /// Record over Zenoh from the bridge (or router) at ENDPOINT (tcp/HOST:PORT) instead of this
+    /// machine's shared memory; --cell NAME or --cell '*' chooses the cells.
+    #[arg(long, value_name = "ENDPOINT")]
+    zenoh: Option<delta_fleet::Endpoint>,
+    /// With --zenoh: stop once samples have come and none has for S seconds.
+    #[arg(long, value_name = "S", requires = "zenoh")]
+    idle_stop: Option<f64>,
 }
 
 #[derive(clap::ValueEnum, Debug, Clone, Copy)]
@@ -296,6 +305,9 @@ fn apply_overrides(args: &Args, l: &mut LoggerSection) {
 }
 
 fn run(args: Args) -> Result<()> {
+    if let Some(endpoint) = args.zenoh.clone() {
+        return run_remote(&args, endpoint);
+    }
     let mut cell = Cell::open(&args.common)?;
     apply_overrides(&args, &mut cell.config.runtime.logger);
     // The overrides go through the checks of the file (the error names the [logger] key).
@@ -583,6 +595,39 @@ fn run(args: Args) -> Result<()> {
         bail!("nothing was written");
     }
     Ok(())
+}
+
+/// `--zenoh`: the configuration's `[logger]` with the command line's overrides, then
+/// `remote::run`.
+fn run_remote(args: &Args, endpoint: delta_fleet::Endpoint) -> Result<()> {
+    let config_path = args
+        .common
+        .config
+        .clone()
+        .unwrap_or_else(delta_config::CellConfig::default_path);
+    let mut config = delta_config::CellConfig::load(&config_path)?;
+    apply_overrides(args, &mut config.runtime.logger);
+    config
+        .validate(&config_path)
+        .context("the [logger] options given on the command line")?;
+    let cells = match &args.common.cell {
+        Some(c) => c.parse()?,
+        None => delta_fleet::CellSelector::One(CellName::new(&config.cell.name)?),
+    };
+    let idle_stop = match args.idle_stop {
+        Some(s) if s.is_finite() && s > 0.0 && s <= 3600.0 => Some(Duration::from_secs_f64(s)),
+        Some(s) => bail!("--idle-stop {s}: allowed 0 < S <= 3600"),
+        None => None,
+    };
+    remote::run(remote::Options {
+        endpoint,
+        cells,
+        logger: config.runtime.logger,
+        config_path,
+        summary: args.common.summary.clone(),
+        ready_file: args.ready_file.clone(),
+        idle_stop,
+    })
 }
 
 /// Samples queued for the writer at most: about 8 s of a 2 kHz cell (four per cycle plus the

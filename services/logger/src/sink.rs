@@ -41,6 +41,13 @@ pub enum Item {
     Setpoints(Box<SetpointChunk>),
     CtrlStatus(ControllerStatus),
     IoStatus(IoStatus),
+    /// A message already in its channel's JSON, with its `header.stamp_ns` (a remote logger's,
+    /// as the bridge sent it: the same bytes a local logger writes).
+    Encoded {
+        channel: Channel,
+        stamp_ns: u64,
+        json: Vec<u8>,
+    },
 }
 
 impl Item {
@@ -51,6 +58,7 @@ impl Item {
             Item::Setpoints(_) => Channel::PlanSetpoints,
             Item::CtrlStatus(_) => Channel::CtrlStatus,
             Item::IoStatus(_) => Channel::IoStatus,
+            Item::Encoded { channel, .. } => *channel,
         }
     }
 
@@ -62,6 +70,7 @@ impl Item {
             Item::Setpoints(c) => c.header.stamp_ns,
             Item::CtrlStatus(s) => s.header.stamp_ns,
             Item::IoStatus(s) => s.header.stamp_ns,
+            Item::Encoded { stamp_ns, .. } => *stamp_ns,
         }
     }
 
@@ -73,6 +82,10 @@ impl Item {
             Item::Setpoints(c) => json::setpoints(c, out),
             Item::CtrlStatus(s) => json::controller_status(s, out),
             Item::IoStatus(s) => json::io_status(s, out),
+            Item::Encoded { json, .. } => {
+                out.extend_from_slice(json);
+                Ok(())
+            }
         }
     }
 }

@@ -15,6 +15,8 @@
 //! gone it drops its subscribers, says "cell absent" and waits; when they come back it attaches
 //! again. Not real-time: it polls every 10 ms, sleeping.
 
+mod remote;
+
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use delta_monitor::attach::Ports;
@@ -68,6 +70,10 @@ struct Args {
     /// (default 127.0.0.1:8765; port 0: any free port, printed at start).
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = FOXGLOVE_DEFAULT)]
     foxglove: Option<String>,
+    /// Watch over Zenoh through the bridge (or router) at ENDPOINT (tcp/HOST:PORT) instead of
+    /// this machine's shared memory; --cell NAME or every cell seen. --once and --json only.
+    #[arg(long, value_name = "ENDPOINT")]
+    zenoh: Option<delta_fleet::Endpoint>,
 }
 
 fn seconds(option: &str, value: f64, (lo, hi): (f64, f64)) -> Result<Duration> {
@@ -210,6 +216,24 @@ impl Monitor {
 
 fn run(args: Args, tui_mode: bool) -> Result<()> {
     let opts = check(&args)?;
+    if let Some(endpoint) = args.zenoh.clone() {
+        if tui_mode || opts.foxglove.is_some() {
+            bail!(
+                "--zenoh: only --once and --json (the terminal UI and --foxglove read the local cell)"
+            );
+        }
+        return remote::run(remote::Options {
+            endpoint,
+            cells: match &args.common.cell {
+                Some(c) => c.parse()?,
+                None => delta_fleet::CellSelector::All,
+            },
+            once: args.once,
+            json: args.json,
+            interval: opts.interval,
+            wait: opts.wait,
+        });
+    }
     if tui_mode && !std::io::stdout().is_terminal() {
         bail!("the terminal UI needs a terminal on stdout; use --json (or --once) for scripts");
     }

@@ -23,12 +23,17 @@
 //! [`Trajectory::check_workspace`] (reach, joint position and rate limits, singularity thresholds),
 //! which covers its start pose.
 
+mod bridge;
 mod error;
 mod ethercat;
 mod parse;
 mod runtime;
 mod validate;
 
+pub use bridge::{
+    BRIDGE_DECIMATION_MAX, BRIDGE_ENDPOINTS_MAX, BridgeMode, BridgeSection, Endpoint,
+    validate_endpoints,
+};
 pub use error::{ConfigError, Location};
 pub use ethercat::{DriveDirection, DriveEntry, ETHERCAT_DRIVES, EthercatSection, InterfaceName};
 pub use parse::{parse_document, trajectory_kind};
@@ -104,6 +109,8 @@ pub struct CellConfig {
     pub runtime: RuntimeSections,
     /// `[ethercat]`: the drives of `delta-ethercat-io` (optional).
     pub ethercat: Option<EthercatSection>,
+    /// `[bridge]`: the cell over Zenoh, for `delta-bridge` (optional).
+    pub bridge: Option<BridgeSection>,
 }
 
 /// `section.name`, quoting a name that is not a bare TOML key.
@@ -146,6 +153,7 @@ impl CellConfig {
                 logger: parsed.raw.logger,
             },
             ethercat: parsed.raw.ethercat,
+            bridge: parsed.raw.bridge,
         };
         config.validate(origin)?;
         Ok(config)
@@ -184,6 +192,7 @@ impl CellConfig {
             ]),
             runtime: RuntimeSections::shipped(),
             ethercat: Some(EthercatSection::shipped()),
+            bridge: Some(BridgeSection::shipped()),
         }
     }
 

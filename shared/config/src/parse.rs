@@ -50,6 +50,8 @@ pub(crate) struct RawConfig {
     pub logger: crate::LoggerSection,
     #[serde(default)]
     pub ethercat: Option<crate::EthercatSection>,
+    #[serde(default)]
+    pub bridge: Option<crate::BridgeSection>,
 }
 
 /// The parsed document: serde sections plus the hand-decoded trajectories.

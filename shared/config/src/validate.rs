@@ -735,28 +735,46 @@ impl Checker<'_> {
             l.flush_interval_s,
             Allowed::closed(0.05, 60.0),
         )?;
-        // A subscriber holds MAX_SUBSCRIBER_BUFFER samples of a per-cycle service: draining at
-        // least four times per buffer's worth of cycles leaves room for a stalled drain.
-        let buffer = delta_protocol::services::MAX_SUBSCRIBER_BUFFER as f64;
-        let hi = LOG_POLL_MAX_S.min(buffer / 4.0 * control_period_s);
-        let v = l.poll_interval_s;
-        if !(v.is_finite() && (LOG_POLL_MIN_S..=hi).contains(&v)) {
-            return Err(self.invalid(
-                "logger.poll_interval_s",
-                toml_float(v),
-                format!(
-                    "{} <= poll_interval_s <= {} (the smaller of {} s and {} control periods of \
-                     cell.control_period_s = {}: a subscriber buffers {buffer} samples)",
-                    toml_float(LOG_POLL_MIN_S),
-                    derived_float(hi),
-                    toml_float(LOG_POLL_MAX_S),
-                    buffer / 4.0,
-                    toml_float(control_period_s)
-                ),
-            ));
-        }
+        poll_interval(
+            self.file,
+            "logger.poll_interval_s",
+            l.poll_interval_s,
+            control_period_s,
+        )?;
         Ok(())
     }
+}
+
+/// The rule of an observer's drain interval (`logger.poll_interval_s`,
+/// `bridge.poll_interval_s`): a subscriber holds MAX_SUBSCRIBER_BUFFER samples of a per-cycle
+/// service, and draining at least four times per buffer's worth of cycles leaves room for a
+/// stalled drain.
+pub(crate) fn poll_interval(
+    file: &Path,
+    key: &str,
+    v: f64,
+    control_period_s: f64,
+) -> Result<(), ConfigError> {
+    let buffer = delta_protocol::services::MAX_SUBSCRIBER_BUFFER as f64;
+    let hi = LOG_POLL_MAX_S.min(buffer / 4.0 * control_period_s);
+    if !(v.is_finite() && (LOG_POLL_MIN_S..=hi).contains(&v)) {
+        return Err(ConfigError::Invalid {
+            file: file.to_path_buf(),
+            key: key.to_string(),
+            value: toml_float(v),
+            allowed: format!(
+                "{} <= {} <= {} (the smaller of {} s and {} control periods of \
+                 cell.control_period_s = {}: a subscriber buffers {buffer} samples)",
+                toml_float(LOG_POLL_MIN_S),
+                leaf(key),
+                derived_float(hi),
+                toml_float(LOG_POLL_MAX_S),
+                buffer / 4.0,
+                toml_float(control_period_s)
+            ),
+        });
+    }
+    Ok(())
 }
 
 /// Largest `logger.rotate_size_mib` (1 TiB).
@@ -815,6 +833,9 @@ pub(crate) fn validate(config: &CellConfig, file: &Path) -> Result<(), ConfigErr
             config.cell.control_period_s,
             file,
         )?;
+    }
+    if let Some(bridge) = &config.bridge {
+        crate::bridge::validate(bridge, config.cell.control_period_s, file)?;
     }
     Ok(())
 }

@@ -1,7 +1,7 @@
 //! Starting and stopping the processes of a cell: where the binaries are, how they are spawned,
 //! and how a whole cell is shut down in order.
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
@@ -10,71 +10,15 @@ use std::time::{Duration, Instant};
 pub const CONTROLLER: &str = "delta-controller";
 pub const SIM_IO: &str = "delta-sim-io";
 pub const ETHERCAT_IO: &str = "delta-ethercat-io";
-pub const PLANNER: &str = "delta-planner";
+pub const PLANNER: &str = delta_handover::PLANNER;
 pub const LOGGER: &str = "delta-logger";
 
-/// Where a service binary is: `$DELTA_RT_BIN_DIR`, else next to this `deltactl` (a cargo target
-/// directory or an install prefix), else the `PATH`.
+/// Where a service binary is (see `delta_handover::binary`).
 pub fn binary(name: &str) -> Result<PathBuf> {
-    if let Some(dir) = std::env::var_os("DELTA_RT_BIN_DIR") {
-        let p = Path::new(&dir).join(name);
-        if p.is_file() {
-            return Ok(p);
-        }
-        bail!(
-            "{name} is not in DELTA_RT_BIN_DIR={}",
-            p.parent().unwrap_or(Path::new("")).display()
-        );
-    }
-    if let Some(dir) = std::env::current_exe()
-        .ok()
-        .and_then(|p| p.parent().map(Path::to_path_buf))
-    {
-        // Integration tests run from target/<profile>/deps; the binaries sit one level up.
-        for d in [dir.clone(), dir.join("..")] {
-            let p = d.join(name);
-            if p.is_file() {
-                return Ok(p);
-            }
-        }
-    }
-    if let Some(path) = std::env::var_os("PATH") {
-        for d in std::env::split_paths(&path) {
-            let p = d.join(name);
-            if p.is_file() {
-                return Ok(p);
-            }
-        }
-    }
-    bail!(
-        "cannot find {name}: build the workspace (`cargo build --release`), install the cell \
-         (`deltactl install`), or point DELTA_RT_BIN_DIR at the binaries"
-    )
+    Ok(delta_handover::binary(name)?)
 }
 
-/// The options every process of one cell gets.
-#[derive(Debug, Clone)]
-pub struct CellOptions {
-    pub config: PathBuf,
-    pub ipc_root: Option<PathBuf>,
-    pub ipc_prefix: Option<String>,
-    pub cell: Option<String>,
-}
-
-impl CellOptions {
-    pub fn apply(&self, cmd: &mut Command) {
-        cmd.arg("--config").arg(&self.config);
-        if let Some(r) = &self.ipc_root {
-            cmd.arg("--ipc-root").arg(r);
-        }
-        if let Some(p) = &self.ipc_prefix {
-            cmd.arg("--ipc-prefix").arg(p);
-        }
-        if let Some(c) = &self.cell {
-            cmd.arg("--cell").arg(c);
-        }
-    }
-}
+pub use delta_handover::CellOptions;
 
 /// One spawned process, its log file and its summary file.
 pub struct Process {

@@ -25,6 +25,10 @@ pub struct StatusArgs {
     /// Keep attached and report every SECONDS until Ctrl-C (a live subscriber of the cell).
     #[arg(long, value_name = "SECONDS")]
     watch: Option<f64>,
+    /// The cells behind the bridge (or router) at this Zenoh endpoint (tcp/HOST:PORT) instead of
+    /// this machine's: --cell NAME, or every cell seen.
+    #[arg(long, value_name = "ENDPOINT")]
+    zenoh: Option<delta_fleet::Endpoint>,
 }
 
 /// How long to wait for the newest status samples (they come every cycle while the cell runs).
@@ -78,6 +82,9 @@ fn fault_text(f: &FaultRecord) -> Option<String> {
 }
 
 pub fn run(config_path: &Path, args: &StatusArgs) -> Result<ExitCode> {
+    if let Some(endpoint) = &args.zenoh {
+        return remote(endpoint, args);
+    }
     let common = args.target.common(config_path);
     let cell = Cell::open(&common)?;
     let node = cell.node("status")?;
@@ -271,4 +278,102 @@ fn print(r: &StatusReport) {
         ),
         None => println!("I/O: no status (not running)"),
     }
+}
+
+/// How long `--zenoh` waits for the cells' controller and I/O status.
+const REMOTE_WAIT: Duration = Duration::from_secs(3);
+
+#[derive(Serialize)]
+struct RemoteCell {
+    cell: String,
+    /// Whether the cell's bridge holds its liveliness token.
+    alive: bool,
+    /// The newest `ctrl/status` and `io/status`, in the logger's JSON.
+    controller: Option<serde_json::Value>,
+    io: Option<serde_json::Value>,
+}
+
+/// `--zenoh`: the cells a bridge or router knows of, with their newest status.
+fn remote(endpoint: &delta_fleet::Endpoint, args: &StatusArgs) -> Result<ExitCode> {
+    if args.watch.is_some() {
+        anyhow::bail!("--watch: not with --zenoh (use delta-monitor --zenoh --json)");
+    }
+    let cells = match &args.target.cell {
+        Some(c) => c.parse()?,
+        None => delta_fleet::CellSelector::All,
+    };
+    let session = delta_fleet::open_observer(endpoint)?;
+    let watcher = delta_fleet::watch::Watcher::start(&session, &cells)?;
+    let until = Instant::now() + REMOTE_WAIT;
+    let settled = |v: &[delta_fleet::watch::CellView]| {
+        !v.is_empty()
+            && v.iter().all(|c| {
+                !c.alive
+                    || (c.latest(CTRL_STATUS.leaf).is_some() && c.latest(IO_STATUS.leaf).is_some())
+            })
+    };
+    while !settled(&watcher.cells()) && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let report: Vec<RemoteCell> = watcher
+        .cells()
+        .into_iter()
+        .map(|c| RemoteCell {
+            controller: c.latest(CTRL_STATUS.leaf).cloned(),
+            io: c.latest(IO_STATUS.leaf).cloned(),
+            alive: c.alive,
+            cell: c.cell,
+        })
+        .collect();
+    drop(watcher);
+    use delta_fleet::zenoh::Wait;
+    let _ = session.close().wait();
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    if report.is_empty() {
+        println!("no cell seen at {endpoint} within {REMOTE_WAIT:?}");
+    }
+    for c in &report {
+        let text = |v: &Option<serde_json::Value>, key: &str| {
+            v.as_ref()
+                .map(|v| v[key].to_string().trim_matches('"').to_string())
+                .unwrap_or_else(|| "-".into())
+        };
+        let cycle = |v: &Option<serde_json::Value>| {
+            v.as_ref()
+                .map(|v| v["header"]["cycle"].to_string())
+                .unwrap_or_else(|| "-".into())
+        };
+        println!(
+            "cell {}: bridge {}",
+            c.cell,
+            if c.alive { "alive" } else { "gone" }
+        );
+        println!(
+            "  controller: cycle {} {} {}, deadline misses {}, fault {}",
+            cycle(&c.controller),
+            text(&c.controller, "law"),
+            text(&c.controller, "mode"),
+            text(&c.controller, "deadline_misses"),
+            c.controller
+                .as_ref()
+                .map_or("-".into(), |v| v["fault"]["code"]
+                    .to_string()
+                    .trim_matches('"')
+                    .to_string())
+        );
+        println!(
+            "  I/O: cycle {} {} watchdog {}, fault {}",
+            cycle(&c.io),
+            text(&c.io, "clock"),
+            text(&c.io, "watchdog"),
+            c.io.as_ref().map_or("-".into(), |v| v["fault"]["code"]
+                .to_string()
+                .trim_matches('"')
+                .to_string())
+        );
+    }
+    Ok(ExitCode::SUCCESS)
 }

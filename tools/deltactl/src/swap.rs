@@ -1,18 +1,21 @@
 //! `deltactl swap-planner`: replaces the running planner without a single hold cycle. A successor
 //! starts with `--continue` (same trajectory and time base, from the last cycle its predecessor
 //! published) or, with `--take-over`, with a jerk-limited move from the running stream into its
-//! own motion; once the controller has taken its stream the predecessor is retired.
+//! own motion; once the controller has taken its stream the predecessor is retired
+//! (`delta_handover`, the code path the bridge's job queryable shares).
+//!
+//! With `--zenoh ENDPOINT` the job goes over the network to the cell's bridge
+//! (`delta/<cell>/job`), which validates it and makes the same swap, and the reply says whether
+//! it was accepted and why not.
 
-use crate::cell::{CellOptions, PLANNER, binary};
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use delta_protocol::registry::CTRL_STATUS;
-use delta_protocol::services;
-use delta_service::{Cell, list_nodes};
-use std::os::unix::process::CommandExt;
+use delta_fleet::{Endpoint, JobReply};
+use delta_handover::{CellOptions, Successor, SwapPlan};
+use delta_service::Cell;
 use std::path::{Path, PathBuf};
-use std::process::{Command, ExitCode, Stdio};
-use std::time::{Duration, Instant};
+use std::process::ExitCode;
+use std::time::Duration;
 
 #[derive(Args, Debug)]
 pub struct SwapArgs {
@@ -37,151 +40,95 @@ pub struct SwapArgs {
     /// over, its transfer) goes beside it with the extension `.json` when it ends.
     #[arg(long, value_name = "FILE")]
     log: Option<PathBuf>,
+    /// Send the job (--job) to the cell's bridge at this Zenoh endpoint instead of swapping on
+    /// this machine (tcp/HOST:PORT); the cell is --cell or [cell].name.
+    #[arg(long, value_name = "ENDPOINT", requires = "job")]
+    zenoh: Option<Endpoint>,
 }
 
-const TAKEOVER_TIMEOUT: Duration = Duration::from_secs(10);
+/// How long a remote cell has to answer a job (its hand-over included).
+const REMOTE_JOB_TIMEOUT: Duration = Duration::from_secs(30);
 
 pub fn run(config_path: &Path, args: &SwapArgs) -> Result<ExitCode> {
+    if let (Some(endpoint), Some(job)) = (&args.zenoh, &args.job) {
+        return remote(config_path, args, endpoint, job);
+    }
     let common = args.target.common(config_path);
     let cell = Cell::open(&common)?;
-    if let Some(path) = &args.job {
-        // Refused here, before anything changes in the cell, with the job's own message.
-        let period_s = cell.period_s(args.rate)?;
-        delta_job::Job::load(path, &cell.config)?.plan(&cell.config, period_s)?;
-    }
-    let planner_node = format!("planner.{}", cell.name);
-    let predecessors: Vec<i32> = list_nodes(&cell.ipc)?
-        .into_iter()
-        .filter(|n| n.state == "alive" && n.name == planner_node)
-        .map(|n| n.pid)
-        .collect();
-    if predecessors.is_empty() {
-        bail!(
-            "no planner is running in cell '{}' (no live node {planner_node}); start one with \
-             `delta-planner` or `deltactl run`",
-            cell.name
-        );
-    }
-
-    let node = cell.node("deltactl")?;
-    let status_sub = services::controller_status(&node, &cell.name)?
-        .subscriber_builder()
-        .buffer_size(256)
-        .create()
-        .map_err(|e| anyhow::anyhow!("{} subscriber: {e:?}", CTRL_STATUS.leaf))?;
-    // The stream epoch before the swap: a status must be there to compare against.
-    let waited = Instant::now();
-    let before = loop {
-        if let Some(e) = newest_planner_epoch(&status_sub)? {
-            break e;
-        }
-        if waited.elapsed() > Duration::from_secs(2) {
-            bail!(
-                "the controller of cell '{}' publishes no status; nothing to swap into",
-                cell.name
-            );
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    };
-
     let log = match &args.log {
         Some(p) => p.clone(),
-        None => {
-            std::fs::create_dir_all("runs").context("creating runs/")?;
-            PathBuf::from("runs").join(format!(
-                "planner-{}.log",
-                std::time::SystemTime::now()
-                    .duration_since(std::time::UNIX_EPOCH)?
-                    .as_secs()
-            ))
-        }
+        None => PathBuf::from("runs").join(format!(
+            "planner-{}.log",
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)?
+                .as_secs()
+        )),
     };
-    let out = std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
-    let summary = log.with_extension("json");
-    let mut cmd = Command::new(binary(PLANNER)?);
-    CellOptions {
+    let plan = SwapPlan {
+        successor: match &args.job {
+            Some(job) => Successor::Job(job.clone()),
+            None => Successor::Trajectory {
+                name: args.trajectory.clone(),
+                take_over: args.take_over,
+            },
+        },
+        rate: args.rate,
+        log,
+    };
+    let options = CellOptions {
         config: config_path.to_path_buf(),
         ipc_root: args.target.ipc_root.clone(),
         ipc_prefix: args.target.ipc_prefix.clone(),
         cell: args.target.cell.clone(),
-    }
-    .apply(&mut cmd);
-    cmd.arg("--summary").arg(&summary);
-    if let Some(hz) = args.rate {
-        cmd.arg("--rate").arg(hz.to_string());
-    }
-    match &args.job {
-        Some(job) => cmd.arg("--job").arg(job),
-        None => cmd.args(["--trajectory", &args.trajectory]),
     };
-    cmd.arg(match args.take_over || args.job.is_some() {
-        true => "--take-over",
-        false => "--continue",
-    });
-    // Its own process group: the successor outlives this command and a Ctrl-C in its terminal.
-    cmd.process_group(0)
-        .stdin(Stdio::null())
-        .stdout(out.try_clone()?)
-        .stderr(out);
-    let mut successor = cmd.spawn().context("starting the successor planner")?;
-
-    let start = Instant::now();
-    let taken = loop {
-        if let Some(status) = successor.try_wait()? {
-            let text = std::fs::read_to_string(&log).unwrap_or_default();
-            bail!(
-                "the successor planner ended ({status}) before taking over:\n{}",
-                text.trim_end()
-            );
-        }
-        let now = newest_planner_epoch(&status_sub)?;
-        if let Some(e) = now.filter(|e| *e != before && *e != 0) {
-            break e;
-        }
-        if start.elapsed() > TAKEOVER_TIMEOUT {
-            // Leave the cell as it was: the predecessor keeps planning.
-            // SAFETY: signalling the child this command spawned and has not reaped.
-            unsafe { libc::kill(successor.id() as libc::pid_t, libc::SIGTERM) };
-            let _ = successor.wait();
-            bail!(
-                "the controller did not take the successor's stream within {TAKEOVER_TIMEOUT:?}; the running planner was left in place (successor log: {})",
-                log.display()
-            );
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    };
-    for pid in &predecessors {
-        // SAFETY: `kill` on a pid that iceoryx2 reports as a live planner node of this cell.
-        unsafe { libc::kill(*pid as libc::pid_t, libc::SIGTERM) };
-    }
-    println!(
-        "planner swapped in cell '{}': pid {} → pid {} (stream epoch {taken:#x}); successor log: {}",
-        cell.name,
-        predecessors
-            .iter()
-            .map(|p| p.to_string())
-            .collect::<Vec<_>>()
-            .join(","),
-        successor.id(),
-        log.display()
-    );
+    let swapped = delta_handover::swap_planner(&cell, &options, &plan, "deltactl")?;
+    println!("{swapped}");
     Ok(ExitCode::SUCCESS)
 }
 
-type StatusSubscriber = iceoryx2::port::subscriber::Subscriber<
-    iceoryx2::prelude::ipc::Service,
-    delta_protocol::ControllerStatus,
-    (),
->;
-
-/// The planner epoch in the controller's newest status, if a status arrived.
-fn newest_planner_epoch(sub: &StatusSubscriber) -> Result<Option<u64>> {
-    let mut epoch = None;
-    while let Some(s) = sub
-        .receive()
-        .map_err(|e| anyhow::anyhow!("{}: {e:?}", CTRL_STATUS.leaf))?
-    {
-        epoch = Some(s.payload().planner_epoch);
+/// The job over Zenoh: the reply is printed; a refusal is an error with the cell's reason.
+fn remote(
+    config_path: &Path,
+    args: &SwapArgs,
+    endpoint: &Endpoint,
+    job: &Path,
+) -> Result<ExitCode> {
+    use delta_fleet::zenoh::Wait;
+    let cell = match &args.target.cell {
+        Some(c) => c.clone(),
+        None => delta_config::CellConfig::load(config_path)?.cell.name,
+    };
+    let cell = delta_protocol::CellName::new(&cell).context("--cell")?;
+    let text =
+        std::fs::read_to_string(job).with_context(|| format!("reading {}", job.display()))?;
+    let session = delta_fleet::open_observer(endpoint)?;
+    let key = delta_fleet::job_key(&cell);
+    let replies = session
+        .get(key.clone())
+        .payload(text)
+        .timeout(REMOTE_JOB_TIMEOUT)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("{key}: {e}"))?;
+    let reply = match replies.recv() {
+        Ok(r) => r,
+        Err(_) => bail!(
+            "no bridge of cell '{cell}' answered on {key} at {endpoint} within {REMOTE_JOB_TIMEOUT:?}"
+        ),
+    };
+    let sample = reply.result().map_err(|e| {
+        anyhow::anyhow!(
+            "{key}: {}",
+            String::from_utf8_lossy(&e.payload().to_bytes())
+        )
+    })?;
+    let answer: JobReply = serde_json::from_slice(&sample.payload().to_bytes())
+        .with_context(|| format!("{key}: the reply is not a job reply"))?;
+    let _ = session.close().wait();
+    match answer.accepted {
+        true => {
+            println!("job accepted by cell '{cell}': {}", answer.detail);
+            Ok(ExitCode::SUCCESS)
+        }
+        false => bail!("job refused by cell '{cell}': {}", answer.reason),
     }
-    Ok(epoch)
 }

@@ -1,0 +1,225 @@
+//! `delta-bridge`: takes a cell onto a Zenoh network, as one more observer of its shared memory.
+//!
+//! - It subscribes like the logger: every `[bridge].poll_interval_s` it drains the services of
+//!   `[bridge.publish]` (safe overflow: a bridge that stalls loses its oldest samples, counted in
+//!   `gaps`, and never slows a publisher), and publishes every Nth cycle of each (every Nth chunk
+//!   of the setpoints) on `delta/<cell>/<service>`, in the logger's JSON (`delta_fleet` documents
+//!   the keys and the encoding). A slow network blocks the bridge's own drain only.
+//! - It declares the liveliness token `delta/<cell>/alive` while it runs, and a queryable per
+//!   published service answering its JSON Schema (`delta/<cell>/schema/<service>`).
+//! - It answers `delta/<cell>/job` (see `job`): with `[bridge].accept_jobs = true` a job is
+//!   validated and handed to the planner exactly as `deltactl swap-planner --job` does it;
+//!   otherwise every job is refused, with that reason.
+//! - With `--pace` it asks a lockstep clock started with `--pace-logger` to wait for it, like
+//!   `delta-logger --pace` (it reports on `log/status`), so a lockstep run is published whole.
+//!
+//! Not real-time: no pinning, no SCHED_FIFO, it sleeps between drains. It stops on SIGINT or
+//! SIGTERM, and writes its summary (`--summary`).
+
+mod job;
+mod port;
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+use delta_fleet::zenoh::Wait;
+use delta_fleet::{Endpoint, SessionOptions};
+use delta_logger::account::drained_cycle;
+use delta_logger::json::Channel;
+use delta_protocol::services::MAX_LOGGERS;
+use delta_protocol::{Epoch, Header, LoggerState, LoggerStatus};
+use delta_rt_support::{monotonic_ns, shutdown};
+use delta_service::{Cell, CommonArgs, publish, write_summary};
+use port::PortSummary;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "delta-bridge",
+    version,
+    about = "delta-rt bridge: a cell's services, liveliness and jobs over Zenoh"
+)]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Listen on this Zenoh endpoint (tcp/HOST:PORT); repeatable; replaces [bridge].listen.
+    #[arg(long, value_name = "ENDPOINT")]
+    listen: Vec<Endpoint>,
+    /// Connect to this Zenoh endpoint (a router, another peer); repeatable; replaces
+    /// [bridge].connect.
+    #[arg(long, value_name = "ENDPOINT")]
+    connect: Vec<Endpoint>,
+    /// Ask a lockstep clock started with `--pace-logger` to stay within 128 cycles of this
+    /// bridge, so that nothing overflows however slow the network is.
+    #[arg(long)]
+    pace: bool,
+    /// Where jobs received over the network and their planners' logs are kept.
+    #[arg(long, value_name = "DIR", default_value = "runs/jobs")]
+    jobs_dir: PathBuf,
+    /// Once subscribed and on the network, write "ready" to FILE.
+    #[arg(long, value_name = "FILE")]
+    ready_file: Option<PathBuf>,
+}
+
+#[derive(Serialize)]
+struct Summary {
+    cell: String,
+    listen: Vec<String>,
+    connect: Vec<String>,
+    /// Per service: received from the cell, published, decimation, cycles possibly lost.
+    services: BTreeMap<String, PortSummary>,
+    /// Cycles possibly lost between the cell and the bridge, all services.
+    gaps: u64,
+    rounds: u64,
+    jobs: job::JobCounts,
+    stopped_by: String,
+}
+
+fn main() -> std::process::ExitCode {
+    delta_service::init_tracing();
+    match run(Args::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("delta-bridge: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: Args) -> Result<()> {
+    let cell = Cell::open(&args.common)?;
+    let Some(section) = cell.config.bridge.clone() else {
+        bail!(
+            "{}: no [bridge] section: delta-bridge needs one (see config/delta-rt.toml)",
+            cell.config_path.display()
+        );
+    };
+    let options = SessionOptions::from_config(&section, &args.listen, &args.connect)?;
+    let node = cell.node("bridge")?;
+    let name = cell.name.clone();
+
+    let session = delta_fleet::open_session(&options)?;
+    let mut ports: Vec<Box<dyn port::Bridged>> = Vec::new();
+    for channel in Channel::ALL {
+        if let Some(&decimation) = section.publish.get(channel.leaf()) {
+            ports.push(port::open(&node, &name, &session, channel, decimation)?);
+        }
+    }
+    if ports.is_empty() {
+        tracing::warn!("[bridge.publish] lists no service: only liveliness and jobs");
+    }
+    let _alive = session
+        .liveliness()
+        .declare_token(delta_fleet::alive_key(&name))
+        .wait()
+        .map_err(|e| anyhow::anyhow!("liveliness token {}: {e}", delta_fleet::alive_key(&name)))?;
+    let jobs = job::JobDesk::declare(
+        &session,
+        &cell,
+        &args.common,
+        args.jobs_dir.clone(),
+        section.accept_jobs,
+    )?;
+
+    let pacing = match args.pace {
+        true => Some(
+            delta_protocol::services::logger_status(&node, &name)?
+                .publisher_builder()
+                .create()
+                .map_err(|e| {
+                    anyhow::anyhow!(
+                        "cannot publish on {}: {e:?}; at most {MAX_LOGGERS} pacing observers per cell",
+                        name.log_status()
+                    )
+                })?,
+        ),
+        false => None,
+    };
+    let epoch = Epoch::generate();
+    let mut status = LoggerStatus::new(Header::new(0, monotonic_ns(), epoch), args.pace);
+    if let Some(p) = &pacing {
+        publish(p, &status)?;
+    }
+    if let Some(ready) = &args.ready_file {
+        let tmp = ready.with_extension("tmp");
+        std::fs::write(&tmp, "ready\n")
+            .and_then(|()| std::fs::rename(&tmp, ready))
+            .with_context(|| format!("--ready-file {}", ready.display()))?;
+    }
+    tracing::info!(
+        cell = %name,
+        zid = %session.zid(),
+        listen = ?options.listen.iter().map(Endpoint::as_str).collect::<Vec<_>>(),
+        connect = ?options.connect.iter().map(Endpoint::as_str).collect::<Vec<_>>(),
+        services = ?ports.iter().map(|p| p.leaf()).collect::<Vec<_>>(),
+        accept_jobs = section.accept_jobs,
+        "bridge up"
+    );
+
+    let poll = Duration::from_secs_f64(section.poll_interval_s);
+    let mut rounds: u64 = 0;
+    let mut closing = false;
+    let mut stopped_by = String::new();
+    loop {
+        rounds += 1;
+        for p in &mut ports {
+            p.drain()?;
+        }
+        if let Some(publisher) = &pacing {
+            let per_cycle = ports
+                .iter()
+                .filter(|p| p.channel().per_cycle())
+                .map(|p| p.account());
+            status.drained_cycle = drained_cycle(per_cycle).unwrap_or(u64::MAX);
+            for p in &ports {
+                status.channels[p.channel().index()] = p.account().status();
+            }
+            status.header = Header::new(rounds, monotonic_ns(), epoch);
+            if closing {
+                status.state = LoggerState::Closing as u8;
+            }
+            publish(publisher, &status)?;
+        }
+        if closing {
+            break;
+        }
+        if shutdown::requested() {
+            stopped_by = match shutdown::signal() {
+                Some(libc::SIGINT) => "SIGINT".to_string(),
+                Some(libc::SIGTERM) => "SIGTERM".to_string(),
+                Some(s) => format!("signal {s}"),
+                None => "request".to_string(),
+            };
+            closing = true;
+            continue;
+        }
+        std::thread::sleep(poll);
+    }
+
+    let services: BTreeMap<String, PortSummary> = ports
+        .iter()
+        .map(|p| (p.channel().service(&name), p.summary()))
+        .collect();
+    let gaps = services.values().map(|s| s.account.gaps).sum();
+    tracing::info!(gaps, stopped_by, "bridge stopped");
+    let summary = Summary {
+        cell: name.to_string(),
+        listen: options.listen.iter().map(ToString::to_string).collect(),
+        connect: options.connect.iter().map(ToString::to_string).collect(),
+        services,
+        gaps,
+        rounds,
+        jobs: jobs.counts(),
+        stopped_by,
+    };
+    drop(ports);
+    if let Err(e) = session.close().wait() {
+        tracing::warn!("closing the Zenoh session: {e}");
+    }
+    if let Some(path) = &args.common.summary {
+        write_summary(path, &summary)?;
+    }
+    Ok(())
+}

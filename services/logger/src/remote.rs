@@ -1,0 +1,342 @@
+//! `delta-logger --zenoh ENDPOINT`: records cells from another machine, through their bridges
+//! (`delta-bridge`), into MCAP files with the same channels, schemas and messages as a local log.
+//!
+//! The bridge sends each sample in the logger's own JSON (`delta_fleet` documents the encoding);
+//! those bytes go into the file as they came (`Item::Encoded`), with the sample's `stamp_ns` as
+//! log and publish time, so a remote log holds what a local one does, message for message, for
+//! every sample the bridge published (its `[bridge.publish]` decimation decides which).
+//!
+//! `--cell NAME` records one cell, `--cell '*'` every cell heard of; each cell gets its own files
+//! (`delta-<cell>-<time>Z-zenoh-NNN.mcap`). Zenoh delivers on its own threads into a bounded
+//! queue ([`QUEUE_ITEMS`]); a sample that finds it full is counted `dropped`, never waited for.
+//! The bridge's sequence numbers show samples lost between bridge and logger (`lost`).
+
+use anyhow::{Context, Result, anyhow, bail};
+use delta_config::LoggerSection;
+use delta_fleet::zenoh::{self, Wait};
+use delta_fleet::{CellSelector, Endpoint};
+use delta_logger::json::Channel;
+use delta_logger::sink::{Counters, Item, Sink, SinkOptions, utc_string};
+use delta_protocol::CellName;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, mpsc};
+use std::time::{Duration, Instant};
+
+/// Samples queued between Zenoh's threads and the writer at most.
+pub const QUEUE_ITEMS: usize = 65_536;
+
+/// What `delta-logger --zenoh` was asked to do.
+pub struct Options {
+    pub endpoint: Endpoint,
+    pub cells: CellSelector,
+    pub logger: LoggerSection,
+    pub config_path: PathBuf,
+    pub summary: Option<PathBuf>,
+    pub ready_file: Option<PathBuf>,
+    /// Stop once samples have come and none has for this long.
+    pub idle_stop: Option<Duration>,
+}
+
+/// The accounting of one service of one cell.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct RemoteAccount {
+    pub received: u64,
+    /// Samples the bridge sent that never arrived (gaps in its sequence numbers).
+    pub lost: u64,
+    /// Samples whose cycle is not after the previous one's (same producer epoch).
+    pub out_of_order: u64,
+    pub first_cycle: Option<u64>,
+    pub last_cycle: Option<u64>,
+    #[serde(skip)]
+    next_seq: Option<u64>,
+    #[serde(skip)]
+    epoch: String,
+}
+
+impl RemoteAccount {
+    fn record(&mut self, seq: Option<u64>, epoch: &str, cycle: u64) {
+        self.received += 1;
+        if let Some(seq) = seq {
+            if let Some(next) = self.next_seq
+                && seq > next
+            {
+                self.lost += seq - next;
+            }
+            self.next_seq = Some(seq + 1);
+        }
+        if self.epoch == epoch && self.last_cycle.is_some_and(|last| cycle <= last) {
+            self.out_of_order += 1;
+        }
+        self.epoch = epoch.to_string();
+        self.first_cycle.get_or_insert(cycle);
+        self.last_cycle = Some(cycle);
+    }
+}
+
+/// One sample off the network.
+struct Received {
+    cell: CellName,
+    channel: Channel,
+    seq: Option<u64>,
+    stamp_ns: u64,
+    cycle: u64,
+    epoch: String,
+    json: Vec<u8>,
+}
+
+#[derive(Deserialize)]
+struct HeaderOnly {
+    header: HeaderFields,
+}
+
+#[derive(Deserialize)]
+struct HeaderFields {
+    cycle: u64,
+    stamp_ns: u64,
+    epoch: String,
+}
+
+#[derive(Default)]
+struct Refused {
+    dropped: AtomicU64,
+    bad_encoding: AtomicU64,
+    bad_key: AtomicU64,
+    bad_json: AtomicU64,
+}
+
+type Accounts = Arc<Mutex<BTreeMap<String, RemoteAccount>>>;
+
+#[derive(Serialize)]
+struct Summary {
+    source: String,
+    files: Vec<PathBuf>,
+    messages: u64,
+    bytes_written: u64,
+    /// Per `delta/<cell>/<service>`.
+    channels: BTreeMap<String, RemoteAccount>,
+    /// Samples lost between the bridges and this logger, all services.
+    lost: u64,
+    /// Samples dropped because the writer's queue was full.
+    dropped: u64,
+    /// Samples refused: another encoding version, a key that is no service, JSON without a header.
+    bad_encoding: u64,
+    bad_key: u64,
+    bad_json: u64,
+    stopped_by: String,
+}
+
+fn decode(sample: &zenoh::sample::Sample, channel: Channel, refused: &Refused) -> Option<Received> {
+    let Some((cell, entry)) = delta_fleet::parse_sample_key(sample.key_expr().as_str())
+        .filter(|(_, e)| e.leaf == channel.leaf())
+    else {
+        refused.bad_key.fetch_add(1, Ordering::Relaxed);
+        return None;
+    };
+    let _ = entry;
+    if delta_fleet::check_encoding(sample.encoding(), &channel.schema_name()).is_err() {
+        refused.bad_encoding.fetch_add(1, Ordering::Relaxed);
+        return None;
+    }
+    let json = sample.payload().to_bytes().into_owned();
+    let Ok(head) = serde_json::from_slice::<HeaderOnly>(&json) else {
+        refused.bad_json.fetch_add(1, Ordering::Relaxed);
+        return None;
+    };
+    Some(Received {
+        cell,
+        channel,
+        seq: delta_fleet::sequence_of(sample),
+        stamp_ns: head.header.stamp_ns,
+        cycle: head.header.cycle,
+        epoch: head.header.epoch,
+        json,
+    })
+}
+
+fn sink_for(
+    opts: &Options,
+    cell: &CellName,
+    counters: &Arc<Counters>,
+    accounts: &Accounts,
+) -> Result<Sink> {
+    let l = &opts.logger;
+    let started_unix = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs() as i64)
+        .unwrap_or(0);
+    let so = SinkOptions {
+        directory: l.directory.clone(),
+        base_name: format!(
+            "delta-{cell}-{}Z-zenoh",
+            utc_string(started_unix, "", "", "T")
+        ),
+        rotate_size_bytes: (l.rotate_size_mib > 0).then_some(l.rotate_size_mib << 20),
+        rotate_interval: (l.rotate_interval_s > 0.0)
+            .then(|| Duration::from_secs_f64(l.rotate_interval_s)),
+        chunk_size_bytes: l.chunk_size_kib << 10,
+        flush_interval: Duration::from_secs_f64(l.flush_interval_s),
+        compression: l.compression,
+        cell: cell.clone(),
+        metadata: BTreeMap::from([
+            ("config".to_string(), opts.config_path.display().to_string()),
+            (
+                "protocol_version".to_string(),
+                delta_protocol::PROTOCOL_VERSION.to_string(),
+            ),
+            (
+                "logger".to_string(),
+                format!("delta-logger {} (remote)", env!("CARGO_PKG_VERSION")),
+            ),
+            ("logger_pid".to_string(), std::process::id().to_string()),
+            ("source".to_string(), format!("zenoh {}", opts.endpoint)),
+            (
+                "fleet_encoding_version".to_string(),
+                delta_fleet::ENCODING_VERSION.to_string(),
+            ),
+        ]),
+    };
+    let (accounts, prefix) = (accounts.clone(), format!("delta/{cell}/"));
+    let closing = Box::new(move || {
+        let Ok(a) = accounts.lock() else {
+            return BTreeMap::new();
+        };
+        a.iter()
+            .filter(|(k, _)| k.starts_with(&prefix))
+            .map(|(k, v)| (k.clone(), serde_json::to_string(v).unwrap_or_default()))
+            .collect()
+    });
+    Ok(Sink::new(so, counters.clone(), closing).context("[logger] output")?)
+}
+
+pub fn run(opts: Options) -> Result<()> {
+    delta_rt_support::shutdown::install().context("installing the SIGINT/SIGTERM handler")?;
+    let session = delta_fleet::open_observer(&opts.endpoint)?;
+    let refused = Arc::new(Refused::default());
+    let (tx, rx) = mpsc::sync_channel::<Received>(QUEUE_ITEMS);
+    let mut subscribers = Vec::new();
+    for channel in Channel::ALL {
+        let selector = delta_fleet::sample_selector(&opts.cells, channel.leaf());
+        let (tx, refused) = (tx.clone(), refused.clone());
+        let sub = session
+            .declare_subscriber(selector.clone())
+            .callback(move |sample| {
+                if let Some(r) = decode(&sample, channel, &refused)
+                    && tx.try_send(r).is_err()
+                {
+                    refused.dropped.fetch_add(1, Ordering::Relaxed);
+                }
+            })
+            .wait()
+            .map_err(|e| anyhow!("Zenoh subscriber {selector}: {e}"))?;
+        subscribers.push(sub);
+    }
+    drop(tx);
+    if let Some(ready) = &opts.ready_file {
+        let tmp = ready.with_extension("tmp");
+        std::fs::write(&tmp, "ready\n")
+            .and_then(|()| std::fs::rename(&tmp, ready))
+            .with_context(|| format!("--ready-file {}", ready.display()))?;
+    }
+    tracing::info!(endpoint = %opts.endpoint, cells = ?opts.cells, "subscribed over Zenoh");
+
+    let counters = Arc::new(Counters::default());
+    let accounts: Accounts = Arc::default();
+    let mut sinks: BTreeMap<String, Sink> = BTreeMap::new();
+    let mut last_sample: Option<Instant> = None;
+    let stopped_by = loop {
+        if delta_rt_support::shutdown::requested() {
+            break match delta_rt_support::shutdown::signal() {
+                Some(libc::SIGINT) => "SIGINT".to_string(),
+                Some(libc::SIGTERM) => "SIGTERM".to_string(),
+                Some(s) => format!("signal {s}"),
+                None => "request".to_string(),
+            };
+        }
+        if let (Some(idle), Some(t)) = (opts.idle_stop, last_sample)
+            && t.elapsed() > idle
+        {
+            break format!("no sample for {idle:?}");
+        }
+        let deadline = sinks.values().filter_map(Sink::next_deadline).min();
+        let wait = deadline
+            .map(|d| d.saturating_duration_since(Instant::now()))
+            .unwrap_or(Duration::from_millis(100))
+            .min(Duration::from_millis(100));
+        match rx.recv_timeout(wait) {
+            Ok(r) => {
+                last_sample = Some(Instant::now());
+                let key = r.channel.service(&r.cell);
+                accounts
+                    .lock()
+                    .map_err(|_| anyhow!("accounting poisoned"))?
+                    .entry(key)
+                    .or_default()
+                    .record(r.seq, &r.epoch, r.cycle);
+                let sink = match sinks.entry(r.cell.to_string()) {
+                    std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
+                    std::collections::btree_map::Entry::Vacant(e) => {
+                        let sink = sink_for(&opts, &r.cell, &counters, &accounts)?;
+                        tracing::info!(cell = %r.cell, file = ?sink.current_path(), "recording");
+                        e.insert(sink)
+                    }
+                };
+                sink.write(&Item::Encoded {
+                    channel: r.channel,
+                    stamp_ns: r.stamp_ns,
+                    json: r.json,
+                })?;
+            }
+            Err(mpsc::RecvTimeoutError::Timeout) => {}
+            Err(mpsc::RecvTimeoutError::Disconnected) => bail!("the Zenoh subscribers closed"),
+        }
+        let now = Instant::now();
+        for sink in sinks.values_mut() {
+            sink.tick(now)?;
+        }
+    };
+    drop(subscribers);
+    let mut files = Vec::new();
+    let (mut messages, mut bytes) = (0, 0);
+    for (_, sink) in std::mem::take(&mut sinks) {
+        let s = sink.finish()?;
+        files.extend(s.files);
+        messages += s.messages;
+        bytes += s.bytes_written;
+    }
+    let _ = session.close().wait();
+    let channels = accounts
+        .lock()
+        .map_err(|_| anyhow!("accounting poisoned"))?
+        .clone();
+    let summary = Summary {
+        source: format!("zenoh {}", opts.endpoint),
+        files,
+        messages,
+        bytes_written: bytes,
+        lost: channels.values().map(|a| a.lost).sum(),
+        channels,
+        dropped: refused.dropped.load(Ordering::Relaxed),
+        bad_encoding: refused.bad_encoding.load(Ordering::Relaxed),
+        bad_key: refused.bad_key.load(Ordering::Relaxed),
+        bad_json: refused.bad_json.load(Ordering::Relaxed),
+        stopped_by,
+    };
+    tracing::info!(
+        messages = summary.messages,
+        files = summary.files.len(),
+        lost = summary.lost,
+        dropped = summary.dropped,
+        stopped_by = summary.stopped_by,
+        "remote logger stopped"
+    );
+    if let Some(path) = &opts.summary {
+        delta_service::write_summary(path, &summary)?;
+    }
+    if summary.files.is_empty() {
+        bail!("nothing was received from {}", opts.endpoint);
+    }
+    Ok(())
+}
