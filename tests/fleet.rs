@@ -26,7 +26,7 @@ use std::time::{Duration, Instant};
 const CELL_ADDR: &str = "198.18.7.1";
 const REMOTE_ADDR: &str = "198.18.7.2";
 /// Cell time of the run [s]: long enough for the remote side to see it and hand it a job.
-const DURATION_S: &str = "12";
+const DURATION_S: &str = "30";
 
 fn skip(reason: &str) {
     println!("SKIPPED fleet veth test: {reason}");
@@ -593,10 +593,18 @@ fn a_cell_is_watched_logged_and_given_jobs_across_a_veth_link() {
         io_cycles.windows(2).all(|w| w[1] == w[0] + 1),
         "io/status: a cycle missing or out of order"
     );
+    // The controller repeats its status while it waits for the clock.
     let ctrl_cycles = cycles("/delta/cell0/ctrl/status");
     assert!(
-        ctrl_cycles.windows(2).all(|w| w[1] == w[0] + 1),
+        ctrl_cycles
+            .windows(2)
+            .all(|w| w[1] == w[0] || w[1] == w[0] + 1),
         "ctrl/status: a cycle missing or out of order"
+    );
+    assert!(
+        ctrl_cycles.len() > 1000,
+        "{} ctrl/status samples",
+        ctrl_cycles.len()
     );
     drop(netns);
 }

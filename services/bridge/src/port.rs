@@ -89,8 +89,9 @@ struct Port<T: Bridgeable> {
     _service: PubSubService<T>,
     sub: Subscriber<ipc::Service, T, ()>,
     capacity: usize,
-    publisher: zenoh::pubsub::Publisher<'static>,
+    // Undeclared before its publisher (fields drop in order).
     _matching: zenoh::matching::MatchingListener<()>,
+    publisher: zenoh::pubsub::Publisher<'static>,
     decimation: u32,
     /// Samples received, for the decimation of the setpoint chunks.
     chunks: u64,
@@ -237,8 +238,8 @@ fn subscribe<T: Bridgeable>(
         _service: service,
         sub,
         capacity,
-        publisher,
         _matching: matching,
+        publisher,
         decimation,
         chunks: 0,
         seq: 0,

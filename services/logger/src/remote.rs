@@ -46,8 +46,10 @@ pub struct RemoteAccount {
     pub received: u64,
     /// Samples the bridge sent that never arrived (gaps in its sequence numbers).
     pub lost: u64,
-    /// Samples whose cycle is not after the previous one's (same producer epoch).
+    /// Samples whose cycle is before the previous one's (same producer epoch).
     pub out_of_order: u64,
+    /// Samples of the previous one's cycle again (a status repeated while the cell waits).
+    pub repeats: u64,
     pub first_cycle: Option<u64>,
     pub last_cycle: Option<u64>,
     #[serde(skip)]
@@ -67,8 +69,14 @@ impl RemoteAccount {
             }
             self.next_seq = Some(seq + 1);
         }
-        if self.epoch == epoch && self.last_cycle.is_some_and(|last| cycle <= last) {
-            self.out_of_order += 1;
+        if self.epoch == epoch
+            && let Some(last) = self.last_cycle
+        {
+            match cycle.cmp(&last) {
+                std::cmp::Ordering::Less => self.out_of_order += 1,
+                std::cmp::Ordering::Equal => self.repeats += 1,
+                std::cmp::Ordering::Greater => {}
+            }
         }
         self.epoch = epoch.to_string();
         self.first_cycle.get_or_insert(cycle);

@@ -14,7 +14,8 @@ use delta_service::NodeEntry;
 
 /// Node roles (`<role>.<cell>`) that watch a cell but are not part of it: their presence alone
 /// does not make a cell present.
-pub const OBSERVER_ROLES: [&str; 5] = ["monitor", "status", "logger", "reset", "deltactl"];
+pub const OBSERVER_ROLES: [&str; 6] =
+    ["monitor", "status", "logger", "reset", "deltactl", "bridge"];
 
 /// The nodes of `cell` among `nodes`, without this process's own; and whether a process of the
 /// cell proper (controller, I/O, planner, ...) is alive.

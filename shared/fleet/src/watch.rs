@@ -4,7 +4,7 @@
 //! liveliness tokens (with history, so cells already up are seen at once). Per cell it keeps
 //! whether the bridge is alive and, per service, how many samples came, the first and newest
 //! cycle, the smallest and largest step between two cycles (1 and 1: every cycle, in order),
-//! samples out of order, samples lost between bridge and watcher (the bridge's sequence numbers)
+//! samples out of order or repeated, samples lost between bridge and watcher (the bridge's sequence numbers)
 //! and the newest message as JSON (the logger's encoding, decoded).
 
 use crate::{CellSelector, FleetError, check_encoding, parse_alive_key, parse_sample_key};
@@ -25,7 +25,10 @@ pub struct ServiceView {
     /// Smallest and largest step between the cycles of two samples in a row (same producer).
     pub cycle_step_min: Option<u64>,
     pub cycle_step_max: Option<u64>,
+    /// Samples whose cycle is before the previous one's.
     pub out_of_order: u64,
+    /// Samples of the previous one's cycle again (a status repeated while the cell waits).
+    pub repeats: u64,
     /// Samples the bridge sent that did not arrive.
     pub lost: u64,
     /// Samples refused: another encoding version, or not the service's JSON.
@@ -58,7 +61,8 @@ impl ServiceView {
         if self.epoch.as_deref() == Some(epoch)
             && let Some(last) = self.last_cycle
         {
-            match cycle.checked_sub(last).filter(|s| *s > 0) {
+            match cycle.checked_sub(last) {
+                Some(0) => self.repeats += 1,
                 Some(step) => {
                     self.cycle_step_min = Some(self.cycle_step_min.map_or(step, |m| m.min(step)));
                     self.cycle_step_max = Some(self.cycle_step_max.map_or(step, |m| m.max(step)));
@@ -186,18 +190,19 @@ mod tests {
     #[test]
     fn a_view_counts_steps_order_and_losses() {
         let mut v = ServiceView::default();
-        for (seq, cycle) in [(0, 10), (1, 11), (2, 12), (4, 14), (5, 13)] {
+        for (seq, cycle) in [(0, 10), (1, 11), (2, 12), (4, 14), (5, 13), (6, 13)] {
             v.record(Some(seq), message(cycle, "a"));
         }
-        assert_eq!(v.received, 5);
+        assert_eq!(v.received, 6);
+        assert_eq!(v.repeats, 1);
         assert_eq!(v.lost, 1);
         assert_eq!((v.cycle_step_min, v.cycle_step_max), (Some(1), Some(2)));
         assert_eq!(v.out_of_order, 1);
         assert_eq!((v.first_cycle, v.last_cycle), (Some(10), Some(13)));
         // A new producer epoch starts its own sequence of cycles.
-        v.record(Some(6), message(0, "b"));
+        v.record(Some(7), message(0, "b"));
         assert_eq!(v.out_of_order, 1);
-        v.record(Some(7), json!({"no": "header"}));
+        v.record(Some(8), json!({"no": "header"}));
         assert_eq!(v.refused, 1);
     }
 }

@@ -203,7 +203,7 @@ fn newest_planner_epoch(sub: &StatusSubscriber) -> Result<Option<u64>, HandoverE
 }
 
 /// Makes the swap on the running `cell`, whose processes were started with `options`; `node_role`
-/// names this process's iceoryx2 node (`deltactl`, `bridge-job`).
+/// names this process's iceoryx2 node (`deltactl`, `bridge`).
 pub fn swap_planner(
     cell: &Cell,
     options: &CellOptions,
