@@ -12,8 +12,9 @@
 //!
 //! Skips (with the reason printed) when not root, without `ip`, or when network namespaces cannot
 //! be made, as the EtherCAT veth test does. The namespaces and every process are removed even when
-//! the test fails. A second test, on loopback and without root, checks that a read-only bridge
-//! refuses jobs with its reason and that bad endpoints are refused on the command line.
+//! the test fails. Two more tests, on loopback and without root: a read-only bridge refuses jobs
+//! with its reason and bad endpoints are refused on the command line; `deltactl run --bridge`
+//! starts the bridge before the cell and stops it after, nothing lost.
 
 use delta_integration_tests::{
     Sandbox, bin_dir, read_json, stall_tolerant_config_text, workspace_root,
@@ -679,4 +680,48 @@ fn a_read_only_bridge_refuses_jobs_over_the_network_and_bad_endpoints_are_refuse
     let err = String::from_utf8_lossy(&nowhere.stderr);
     assert!(!nowhere.status.success(), "nothing listens on port 9");
     assert!(err.contains("tcp/127.0.0.1:9"), "{err}");
+}
+
+#[test]
+fn deltactl_run_with_bridge_starts_the_bridge_before_the_cell_and_stops_it_after() {
+    let bins = bin_dir();
+    let sandbox = Sandbox::new("fleet-run");
+    let out = sandbox.out.clone();
+    let endpoint = format!(
+        "tcp/127.0.0.1:{}",
+        20_000 + (std::process::id() + 7) % 20_000
+    );
+    let config = out.join("run.toml");
+    std::fs::write(&config, fleet_config(&endpoint, false)).unwrap();
+    let run = Command::new(bins.join("deltactl"))
+        .arg("--config")
+        .arg(&config)
+        .args([
+            "run",
+            "--clock",
+            "lockstep",
+            "--duration",
+            "1",
+            "--bridge",
+            "--json",
+        ])
+        .args(sandbox.ipc_args())
+        .arg("--out")
+        .arg(&out)
+        .env("DELTA_RT_BIN_DIR", &bins)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "deltactl run --bridge: {}{}",
+        String::from_utf8_lossy(&run.stdout),
+        String::from_utf8_lossy(&run.stderr)
+    );
+    // Subscribed before the first cycle and paced by the clock: every sample published.
+    let b = read_json(&out.join("delta-bridge.json"));
+    assert_eq!(b["stopped_by"], "SIGTERM", "{b}");
+    assert_eq!(b["gaps"], 0, "{b}");
+    let io = &b["services"]["delta/cell0/io/status"];
+    assert!(io["account"]["received"].as_u64().unwrap() >= 2000, "{b}");
+    assert_eq!(io["published"], io["account"]["received"], "{b}");
 }

@@ -113,8 +113,8 @@ impl<T: Bridgeable> Port<T> {
             let (epoch, first, end, valid) = value.cycles();
             self.account.record(epoch, first, end, valid);
             let due = match self.channel.per_cycle() {
-                true => first % u64::from(self.decimation) == 0,
-                false => self.chunks % u64::from(self.decimation) == 0,
+                true => first.is_multiple_of(u64::from(self.decimation)),
+                false => self.chunks.is_multiple_of(u64::from(self.decimation)),
             };
             self.chunks += 1;
             if due {

@@ -216,7 +216,7 @@ fn sink_for(
             .map(|(k, v)| (k.clone(), serde_json::to_string(v).unwrap_or_default()))
             .collect()
     });
-    Ok(Sink::new(so, counters.clone(), closing).context("[logger] output")?)
+    Sink::new(so, counters.clone(), closing).context("[logger] output")
 }
 
 pub fn run(opts: Options) -> Result<()> {

@@ -124,7 +124,7 @@ mod tests {
         let cli: Endpoint = "tcp/127.0.0.1:17447".parse().unwrap();
         let o = SessionOptions::from_config(&section, &[], &[]).unwrap();
         assert_eq!(o.listen[0].as_str(), "tcp/0.0.0.0:7447");
-        let o = SessionOptions::from_config(&section, &[cli.clone()], &[]).unwrap();
+        let o = SessionOptions::from_config(&section, std::slice::from_ref(&cli), &[]).unwrap();
         assert_eq!(o.listen, [cli]);
         o.zenoh_config().unwrap();
         let mut bad = section.clone();
@@ -149,7 +149,9 @@ mod tests {
         // A port of the loopback range nothing listens on: refused at once.
         let nowhere: Endpoint = "tcp/127.0.0.1:9".parse().unwrap();
         let t = std::time::Instant::now();
-        let e = open_observer(&nowhere).err().expect("no bridge there");
+        let Err(e) = open_observer(&nowhere) else {
+            panic!("no bridge there");
+        };
         assert!(e.to_string().contains("tcp/127.0.0.1:9"), "{e}");
         assert!(t.elapsed() < std::time::Duration::from_secs(30));
     }

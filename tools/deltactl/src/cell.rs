@@ -12,6 +12,7 @@ pub const SIM_IO: &str = "delta-sim-io";
 pub const ETHERCAT_IO: &str = "delta-ethercat-io";
 pub const PLANNER: &str = delta_handover::PLANNER;
 pub const LOGGER: &str = "delta-logger";
+pub const BRIDGE: &str = "delta-bridge";
 
 /// Where a service binary is (see `delta_handover::binary`).
 pub fn binary(name: &str) -> Result<PathBuf> {

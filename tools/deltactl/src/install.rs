@@ -24,19 +24,22 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// The binaries installed.
-pub const BINARIES: [&str; 6] = [
+pub const BINARIES: [&str; 7] = [
     "deltactl",
     "delta-sim-io",
     "delta-ethercat-io",
     "delta-controller",
     "delta-planner",
     "delta-logger",
+    "delta-bridge",
 ];
 /// The I/O unit with simulated drives (`--io sim`).
 pub const IO_UNIT: &str = "delta-sim-io.service";
 /// The I/O unit on EtherCAT drives (`--io ethercat`).
 pub const ETHERCAT_IO_UNIT: &str = "delta-ethercat-io.service";
 pub const LOGGER_UNIT: &str = "delta-logger.service";
+/// The cell on Zenoh; installed, started only once enabled (`systemctl enable delta-bridge`).
+pub const BRIDGE_UNIT: &str = "delta-bridge.service";
 pub const CONTROLLER_UNIT: &str = "delta-controller.service";
 pub const PLANNER_UNIT: &str = "delta-planner.service";
 pub const DOCTOR_UNIT: &str = "delta-doctor.service";
@@ -487,6 +490,59 @@ pub fn units(plan: &UnitPlan) -> Result<Vec<(&'static str, String)>> {
     let _ = writeln!(logger, "KillSignal=SIGTERM");
     let _ = writeln!(logger, "TimeoutStopSec=30");
 
+    // --- bridge ---
+    let mut bridge = String::new();
+    header(&mut bridge, plan);
+    let _ = writeln!(bridge, "[Unit]");
+    let _ = writeln!(
+        bridge,
+        "Description=delta-rt bridge of cell {cell}: its services, liveliness and jobs over Zenoh ([bridge]; not real-time)"
+    );
+    let _ = writeln!(bridge, "PartOf={TARGET_UNIT}");
+    let _ = writeln!(bridge, "After=network-online.target");
+    let _ = writeln!(bridge, "Wants=network-online.target");
+    let _ = writeln!(
+        bridge,
+        "# Subscribed before the cell starts, so remote logs hold it from its first cycle."
+    );
+    let _ = writeln!(bridge, "Before={io_unit} {CONTROLLER_UNIT} {PLANNER_UNIT}");
+    let _ = writeln!(bridge);
+    let _ = writeln!(bridge, "[Service]");
+    let _ = writeln!(bridge, "Type=exec");
+    let _ = writeln!(
+        bridge,
+        "ExecStart={bin}/delta-bridge --config {cfg} --jobs-dir /var/lib/delta-rt/jobs"
+    );
+    common_lines(&mut bridge, plan, &root);
+    let _ = writeln!(bridge, "StateDirectory=delta-rt");
+    let _ = writeln!(bridge, "StateDirectoryMode=0750");
+    match &plan.housekeeping {
+        Some(h) if !h.is_empty() => {
+            let _ = writeln!(bridge, "CPUAffinity={}", join(h));
+        }
+        _ => {}
+    }
+    let _ = writeln!(bridge, "CPUSchedulingPolicy=other");
+    let _ = writeln!(bridge, "LimitRTPRIO=0");
+    let _ = writeln!(bridge, "CapabilityBoundingSet=");
+    let _ = writeln!(
+        bridge,
+        "# A planner handed a job over the network is the bridge's child: it keeps running when"
+    );
+    let _ = writeln!(bridge, "# the bridge restarts.");
+    let _ = writeln!(bridge, "KillMode=process");
+    let _ = writeln!(bridge, "Restart=on-failure");
+    let _ = writeln!(bridge, "RestartSec=1");
+    let _ = writeln!(bridge, "KillSignal=SIGTERM");
+    let _ = writeln!(bridge, "TimeoutStopSec=30");
+    let _ = writeln!(bridge);
+    let _ = writeln!(bridge, "[Install]");
+    let _ = writeln!(
+        bridge,
+        "# `systemctl enable {BRIDGE_UNIT}` adds it to the cell: it starts with {TARGET_UNIT}."
+    );
+    let _ = writeln!(bridge, "WantedBy={TARGET_UNIT}");
+
     // --- doctor ---
     let mut doctor = String::new();
     header(&mut doctor, plan);
@@ -527,6 +583,7 @@ pub fn units(plan: &UnitPlan) -> Result<Vec<(&'static str, String)>> {
         (CONTROLLER_UNIT, ctrl),
         (PLANNER_UNIT, plan_u),
         (LOGGER_UNIT, logger),
+        (BRIDGE_UNIT, bridge),
         (TARGET_UNIT, target),
         (DOCTOR_UNIT, doctor),
     ])
@@ -920,6 +977,29 @@ mod tests {
         ] {
             assert!(l.contains(&want), "logger lacks {want:?}:\n{l:#?}");
         }
+    }
+
+    #[test]
+    fn the_bridge_is_an_observer_of_the_cell_enabled_on_request() {
+        let u = units(&plan()).unwrap();
+        let l = lines(unit(&u, BRIDGE_UNIT));
+        for want in [
+            "Before=delta-sim-io.service delta-controller.service delta-planner.service",
+            "PartOf=delta-cell.target",
+            "ExecStart=/opt/delta/bin/delta-bridge --config /opt/delta/etc/delta-rt/delta-rt.toml --jobs-dir /var/lib/delta-rt/jobs",
+            "StateDirectory=delta-rt",
+            "KillMode=process",
+            "Restart=on-failure",
+            "CPUSchedulingPolicy=other",
+            "LimitRTPRIO=0",
+            "RemoveIPC=no",
+            "WantedBy=delta-cell.target",
+        ] {
+            assert!(l.contains(&want), "bridge lacks {want:?}:\n{l:#?}");
+        }
+        // Not started by the target unless enabled.
+        let t = lines(unit(&u, TARGET_UNIT));
+        assert!(t.iter().all(|l| !l.contains(BRIDGE_UNIT)), "{t:#?}");
     }
 
     #[test]

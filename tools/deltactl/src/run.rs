@@ -2,7 +2,7 @@
 //! planner, simulated I/O), runs for the duration, stops them in order (also on Ctrl-C) and prints
 //! the summary.
 
-use crate::cell::{CONTROLLER, CellOptions, ETHERCAT_IO, LOGGER, PLANNER, Process, SIM_IO};
+use crate::cell::{BRIDGE, CONTROLLER, CellOptions, ETHERCAT_IO, LOGGER, PLANNER, Process, SIM_IO};
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use delta_config::{ClockMode, WakeMode};
@@ -56,6 +56,11 @@ pub struct RunArgs {
     /// Do not start the logger (by default `delta-logger` writes MCAP files into the run directory).
     #[arg(long)]
     no_log: bool,
+    /// Also start `delta-bridge` (the cell over Zenoh as `[bridge]` says) before the cell, and
+    /// stop it after; in lockstep the clock waits for it too. Jobs it is handed go to
+    /// `<out>/jobs`.
+    #[arg(long)]
+    bridge: bool,
     /// The I/O process: `sim` (delta-sim-io, the plant) or `ethercat` (delta-ethercat-io, CiA 402
     /// drives on the EtherCAT segment of [ethercat]; realtime clock only).
     #[arg(long, value_enum, default_value = "sim")]
@@ -273,11 +278,15 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     // The logger before everything (subscribed before the first sample; in lockstep it paces the
     // clock), then the controller (the others wait for its announcement), planner, the clock.
     let lockstep = args.clock == ClockMode::Lockstep;
+    let mut bridge = match args.bridge {
+        true => Some(start_bridge(&cell, &out, lockstep)?),
+        false => None,
+    };
     let logger = match args.no_log {
         true => None,
         false => Some(crate::runlog::start(&cell, &out, lockstep)?),
     };
-    if logger.is_some() {
+    if logger.is_some() || bridge.is_some() {
         io_args.extend(crate::runlog::clock_args(lockstep));
     }
     let (io_name, io_text) = match args.io {
@@ -331,6 +340,22 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     let outcome = supervise(&mut running, watchdog_grace, args.json)?;
     let log = running.logger.as_mut().map(|l| l.stop()).transpose()?;
     let mut observer_failures = outcome.observer_failures.clone();
+    if let Some(b) = bridge.as_mut() {
+        b.signal(libc::SIGTERM);
+        let status = b.wait_or_kill(STOP_GRACE)?;
+        if !status.success() {
+            if !args.json {
+                eprintln!(
+                    "deltactl run: {BRIDGE} ended ({status}):\n{}",
+                    b.log_tail(10)
+                );
+            }
+            observer_failures.push(ProcessEnd {
+                process: BRIDGE.into(),
+                ended: ended(Some(status)),
+            });
+        }
+    }
     if let Some(reason) = log.as_ref().and_then(|l| l.failure.as_ref()) {
         if !args.json {
             eprintln!("deltactl run: {LOGGER} failed: {reason}");
@@ -514,6 +539,42 @@ impl RunningCell {
         Ok(())
     }
 }
+
+/// Starts `delta-bridge` and waits until it is subscribed and on the network.
+fn start_bridge(cell: &CellOptions, out: &Path, lockstep: bool) -> Result<Process> {
+    let ready = out.join("delta-bridge.ready");
+    let mut args = vec![
+        "--ready-file".to_string(),
+        ready.display().to_string(),
+        "--jobs-dir".to_string(),
+        out.join("jobs").display().to_string(),
+    ];
+    if lockstep {
+        args.push("--pace".into());
+    }
+    let mut bridge = Process::spawn(BRIDGE, cell, &args, out)?;
+    let start = Instant::now();
+    while !ready.is_file() {
+        if let Some(status) = bridge.poll()? {
+            bail!(
+                "{BRIDGE} ended ({status}) before it was up:\n{}",
+                bridge.log_tail(10)
+            );
+        }
+        if start.elapsed() > BRIDGE_START_TIMEOUT {
+            bridge.signal(libc::SIGKILL);
+            bail!(
+                "{BRIDGE} was not up within {BRIDGE_START_TIMEOUT:?}:\n{}",
+                bridge.log_tail(10)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    Ok(bridge)
+}
+
+/// How long `--bridge` waits for the bridge to be up.
+const BRIDGE_START_TIMEOUT: Duration = Duration::from_secs(20);
 
 /// How supervision ended.
 struct Outcome {

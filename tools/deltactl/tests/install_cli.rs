@@ -6,19 +6,21 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-const BINARIES: [&str; 6] = [
+const BINARIES: [&str; 7] = [
     "deltactl",
     "delta-sim-io",
     "delta-ethercat-io",
     "delta-controller",
     "delta-planner",
     "delta-logger",
+    "delta-bridge",
 ];
-const UNITS: [&str; 6] = [
+const UNITS: [&str; 7] = [
     "delta-sim-io.service",
     "delta-controller.service",
     "delta-planner.service",
     "delta-logger.service",
+    "delta-bridge.service",
     "delta-cell.target",
     "delta-doctor.service",
 ];
