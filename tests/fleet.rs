@@ -560,20 +560,42 @@ fn a_cell_is_watched_logged_and_given_jobs_across_a_veth_link() {
         );
     }
 
-    // The remote log is the local one, message for message.
+    // The remote log is the local one, message for message. Each service has one publisher but
+    // the setpoints, where predecessor and successor planner overlap in the hand-over: two
+    // subscribers may take their chunks interleaved differently, so those are compared per
+    // planner (producer epoch), in order, without the file's arrival sequence number.
     let local = read_log(&local_dir);
     let remote = read_log(&remote_dir);
     assert_eq!(
         local.keys().collect::<Vec<_>>(),
         remote.keys().collect::<Vec<_>>()
     );
+    let setpoints = "/delta/cell0/plan/setpoints";
     for (topic, want) in &local {
         let got = &remote[topic];
         assert_eq!(got.len(), want.len(), "{topic}: message count");
+        if topic == setpoints {
+            continue;
+        }
         for (i, (g, w)) in got.iter().zip(want).enumerate() {
             assert!(g == w, "{topic}: message {i} differs");
         }
     }
+    let per_planner = |log: &Messages| {
+        let mut by_epoch: BTreeMap<String, Vec<(u64, u64, Vec<u8>)>> = BTreeMap::new();
+        for (log_time, publish_time, _, data) in &log[setpoints] {
+            let v: serde_json::Value = serde_json::from_slice(data).unwrap();
+            let epoch = v["header"]["epoch"].as_str().unwrap().to_string();
+            by_epoch
+                .entry(epoch)
+                .or_default()
+                .push((*log_time, *publish_time, data.clone()));
+        }
+        by_epoch
+    };
+    let (want, got) = (per_planner(&local), per_planner(&remote));
+    assert_eq!(want.len(), 2, "the first planner and the job's successor");
+    assert!(want == got, "{setpoints}: a planner's chunks differ");
     // The status services have every cycle of the run, in order.
     let cycles = |topic: &str| -> Vec<u64> {
         remote[topic]
