@@ -110,7 +110,7 @@ fn run(args: Args) -> Result<()> {
     if ports.is_empty() {
         tracing::warn!("[bridge.publish] lists no service: only liveliness and jobs");
     }
-    let _alive = session
+    let alive = session
         .liveliness()
         .declare_token(delta_fleet::alive_key(&name))
         .wait()
@@ -214,7 +214,8 @@ fn run(args: Args) -> Result<()> {
         jobs: jobs.counts(),
         stopped_by,
     };
-    drop(ports);
+    // Every declaration goes before the session closes.
+    drop((ports, jobs, alive));
     if let Err(e) = session.close().wait() {
         tracing::warn!("closing the Zenoh session: {e}");
     }

@@ -85,7 +85,7 @@ struct Args {
     keep_running: bool,
     /// Record over Zenoh from the bridge (or router) at ENDPOINT (tcp/HOST:PORT) instead of this
     /// machine's shared memory; --cell NAME or --cell '*' chooses the cells.
-    #[arg(long, value_name = "ENDPOINT")]
+    #[arg(long, value_name = "ENDPOINT", conflicts_with_all = ["pace", "keep_running"])]
     zenoh: Option<delta_fleet::Endpoint>,
     /// With --zenoh: stop once samples have come and none has for S seconds.
     #[arg(long, value_name = "S", requires = "zenoh")]

@@ -137,13 +137,12 @@ struct Summary {
 }
 
 fn decode(sample: &zenoh::sample::Sample, channel: Channel, refused: &Refused) -> Option<Received> {
-    let Some((cell, entry)) = delta_fleet::parse_sample_key(sample.key_expr().as_str())
+    let Some((cell, _)) = delta_fleet::parse_sample_key(sample.key_expr().as_str())
         .filter(|(_, e)| e.leaf == channel.leaf())
     else {
         refused.bad_key.fetch_add(1, Ordering::Relaxed);
         return None;
     };
-    let _ = entry;
     if delta_fleet::check_encoding(sample.encoding(), &channel.schema_name()).is_err() {
         refused.bad_encoding.fetch_add(1, Ordering::Relaxed);
         return None;

@@ -916,6 +916,7 @@ mod tests {
                 CONTROLLER_UNIT,
                 PLANNER_UNIT,
                 LOGGER_UNIT,
+                BRIDGE_UNIT,
                 TARGET_UNIT,
                 DOCTOR_UNIT
             ]
