@@ -356,7 +356,7 @@ fn bad_arguments_name_the_value_and_what_is_allowed() {
     assert!(
         err.contains(
             "deltactl, delta-sim-io, delta-ethercat-io, delta-controller, delta-planner, \
-             delta-logger not found"
+             delta-logger, delta-bridge not found"
         ),
         "{err}"
     );
