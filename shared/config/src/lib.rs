@@ -40,7 +40,7 @@ pub use runtime::{
 pub use validate::{
     CELL_NAME_MAX_LEN, CIRCLE_RATE_RANGE_RADPS, CONTROL_PERIOD_MAX_S, CONTROL_PERIOD_MIN_S,
     CYCLE_CREATION_TIMEOUT_RANGE_MS, GL_MEMORY_MAX_SAMPLES, INITIAL_OFFSET_MAX_RAD,
-    TRAJECTORY_DURATION_MAX_S, derived_float, toml_float,
+    TRAJECTORY_DURATION_MAX_S, derived_float, toml_float, validate_profile,
 };
 
 use delta_control::GainProfile;

@@ -775,6 +775,12 @@ pub const MAX_CORE_INDEX: usize = 1023;
 /// Most cycles a planner may publish ahead (the controller's setpoint ring holds this many).
 pub const PLANNER_LOOKAHEAD_MAX: u64 = 4096;
 
+/// Checks the gains of one profile as loading `[profiles.<name>]` of `file` does; the first
+/// breach names `profiles.<name>.<law>.<key>`, the value and the allowed range.
+pub fn validate_profile(name: &str, profile: &GainProfile, file: &Path) -> Result<(), ConfigError> {
+    Checker { file }.profile(&crate::entry_key("profiles", name), profile)
+}
+
 /// Runs every check in file order; returns the first breach.
 pub(crate) fn validate(config: &CellConfig, file: &Path) -> Result<(), ConfigError> {
     let check = Checker { file };

@@ -16,7 +16,7 @@ use delta_robot::{
     DeltaModel, Geometry, JointReference, KinematicsError, MassParams, PlantError, PlantKnobs,
     PlantState, Vector3, plant::Plant,
 };
-use delta_trajectory::Trajectory;
+use delta_trajectory::{CartesianReference, Trajectory};
 use thiserror::Error;
 
 /// Everything one closed-loop run needs.
@@ -55,10 +55,18 @@ impl SimSetup {
 
     /// The plant at t = 0: q(0) = q_d(0) + offset, q̇(0) = 0.
     pub fn build_plant(&self) -> Result<Plant, SimError> {
+        self.build_plant_for(&self.mass, &self.trajectory)
+    }
+
+    /// [`SimSetup::build_plant`] for a plant whose masses are `plant_mass` (the controllers keep
+    /// `self.mass`: a model mass error) starting on `reference` at t = 0.
+    pub fn build_plant_for(
+        &self,
+        plant_mass: &MassParams,
+        reference: &dyn CartesianReference,
+    ) -> Result<Plant, SimError> {
         let kin = *self.nominal_model().kinematics();
-        let start = self
-            .trajectory
-            .joint_reference(&kin, 0.0)
+        let start = delta_trajectory::joint_reference(&kin, &reference.sample(0.0))
             .map_err(SimError::Reference0)?;
         let offset = Vector3::from(self.knobs.initial_offset_rad);
         let initial = PlantState {
@@ -67,7 +75,7 @@ impl SimSetup {
         };
         Ok(Plant::new(
             self.geometry,
-            &self.mass,
+            plant_mass,
             self.knobs,
             self.torque_limit_nm,
             self.period_s,
@@ -123,15 +131,27 @@ pub fn inverse_dynamics_along(
 
 /// Runs the closed loop for `setup.cycles()` samples, calling `record` once per cycle, and
 /// returns the metrics.
-pub fn run(setup: &SimSetup, mut record: impl FnMut(&CycleRecord)) -> Result<Metrics, SimError> {
+pub fn run(setup: &SimSetup, record: impl FnMut(&CycleRecord)) -> Result<Metrics, SimError> {
+    run_with(setup, &setup.mass, &setup.trajectory, record)
+}
+
+/// [`run`] on a plant whose masses are `plant_mass` while the controllers' nominal model keeps
+/// `setup.mass` (a model mass error; `&setup.mass` for none), tracking `reference` instead of
+/// `setup.trajectory` (a planned pick-and-place job, for instance).
+pub fn run_with(
+    setup: &SimSetup,
+    plant_mass: &MassParams,
+    reference: &dyn CartesianReference,
+    mut record: impl FnMut(&CycleRecord),
+) -> Result<Metrics, SimError> {
     let model = setup.nominal_model();
     let kin = *model.kinematics();
-    let mut plant = setup.build_plant()?;
+    let mut plant = setup.build_plant_for(plant_mass, reference)?;
     let mut controller = setup.build_controller();
     let mut metrics = MetricsAccumulator::new(kin);
     for cycle in 0..setup.cycles() {
         let t = cycle as f64 * setup.period_s;
-        let sample = setup.trajectory.sample(t);
+        let sample = reference.sample(t);
         let reference = delta_trajectory::joint_reference(&kin, &sample)
             .map_err(|source| SimError::Reference { cycle, source })?;
         let measured = plant.measure();

@@ -16,6 +16,7 @@ mod run;
 mod runlog;
 mod status;
 mod swap;
+mod tune;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -42,6 +43,9 @@ enum Command {
     /// Re-run the four-law comparison of Zhu, He & Li (2024) offline (spec §7): tables,
     /// results.json, CSV files, figures and REPORT.md.
     Reproduce(reproduce::ReproduceArgs),
+    /// Search one law's gains offline for the worst case over a set of plants (payload, mass
+    /// error, friction, disturbance) and write them as a gain profile (profile.toml, REPORT.md).
+    Tune(tune::TuneArgs),
     /// Check and time a pick-and-place job without a cell (exit 2: it cannot be done).
     Plan(plan::PlanArgs),
     /// Run the cell: controller, planner and simulated I/O as separate processes over iceoryx2.
@@ -83,6 +87,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Model(a) => model::run(&config_path, &a),
         Command::Reproduce(a) => reproduce::run(&config_path, &a),
+        Command::Tune(a) => tune::run(&config_path, &a),
         Command::Plan(a) => plan::run(&config_path, &a),
         Command::Run(a) => run::run(&config_path, &a),
         Command::Export(a) => export::run(&a),

@@ -1,0 +1,714 @@
+//! `deltactl tune`: the gains of one law searched offline, in the simulation of this robot, for
+//! the worst case over a set of plants, and written as a gain profile the cell accepts.
+//!
+//! * [`space`]: the coordinates per law, their bounds and scales, a bounds file;
+//! * [`objective`]: the scenario set and the robust score of a profile ([`delta_sim::run_with`],
+//!   the real-time services' loop and law code);
+//! * [`optimise`]: CMA-ES over the unit cube, a generation evaluated in parallel, deterministic
+//!   for a seed;
+//! * [`output`]: `DIR/profile.toml`, the convergence figure and the report's pieces.
+//!
+//! After the search, the starting and the tuned profile are compared on every scenario over the
+//! spec's 10 s horizon, and on hold-out paths the search never saw (the circle and a
+//! pick-and-place job) against the `recommended` profile.
+
+mod objective;
+mod optimise;
+mod output;
+mod space;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use delta_config::CellConfig;
+use delta_control::ControllerKind;
+use delta_trajectory::{CartesianReference, Trajectory};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use objective::{Bench, Evaluation, RunScore};
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+/// Largest `--budget` [objective evaluations].
+pub const BUDGET_MAX: usize = 100_000;
+/// Largest `--threads`.
+pub const THREADS_MAX: usize = 256;
+/// The horizon of the before/after comparison and of the hold-out check [s] (the spec's).
+pub const COMPARISON_DURATION_S: f64 = 10.0;
+/// The goal of the issue for ABF-NTSMC in the robust scenario [rad RMS per joint].
+pub const GOAL_RMS_RAD: f64 = 1.0e-4;
+/// The job of the hold-out check, relative to the configuration file's directory.
+pub const HOLDOUT_JOB: &str = "jobs/adept-25-305-25.toml";
+/// The training path (a trajectory of the configuration).
+pub const TRAINING_PATH: &str = "door";
+/// The hold-out trajectory.
+pub const HOLDOUT_PATH: &str = "circle";
+
+#[derive(Args, Debug)]
+pub struct TuneArgs {
+    /// The law whose gains are searched.
+    #[arg(long, value_enum)]
+    controller: ControllerKind,
+    /// Objective evaluations the search may spend (each one simulation per scenario), at least
+    /// one generation (CMA-ES's population: 7 for PID, 8 for FOPID, 9 for INSTSMC, 11 for
+    /// ABF-NTSMC), at most 100000.
+    #[arg(long, value_name = "N", default_value_t = 300, value_parser = parse_budget)]
+    budget: usize,
+    /// Seed of the search: the same seed gives the same profile, bit for bit.
+    #[arg(long, value_name = "S", default_value_t = 1, value_parser = parse_seed)]
+    seed: u64,
+    /// Output directory: profile.toml, REPORT.md, convergence.png, result.json (created if
+    /// missing; files of the same name are overwritten). Default: runs/tune-<law>.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// The profile the search starts from; the other three laws are copied from it.
+    #[arg(long, value_name = "PROFILE", default_value = "recommended")]
+    from: String,
+    /// The name of the emitted profile (default: tuned-<law>); a name the configuration does
+    /// not define yet.
+    #[arg(long, value_name = "NAME")]
+    name: Option<String>,
+    /// A TOML file of search bounds, `[<law>] key = [lo, hi]`, replacing the defaults
+    /// (docs/TUNING.md lists the keys).
+    #[arg(long, value_name = "FILE")]
+    bounds: Option<PathBuf>,
+    /// Simulated horizon of each training run [s] on the door path, 0 < S <= 60 (two door
+    /// cycles: 5).
+    #[arg(long, value_name = "S", default_value_t = 5.0, value_parser = parse_duration, allow_hyphen_values = true)]
+    duration: f64,
+    /// Pick-and-place job of the hold-out check (default: config/jobs/adept-25-305-25.toml
+    /// next to the configuration file).
+    #[arg(long, value_name = "FILE")]
+    job: Option<PathBuf>,
+    /// Evaluation threads, 1..=256 (default: the CPUs this process may use). The result does
+    /// not depend on it.
+    #[arg(long, value_name = "N", value_parser = parse_threads)]
+    threads: Option<usize>,
+    /// Print one JSON object (no progress bar).
+    #[arg(long)]
+    json: bool,
+}
+
+fn parse_budget(text: &str) -> Result<usize, String> {
+    let allowed = format!(
+        "allowed: an integer N with 1 <= N <= {BUDGET_MAX}, and at least one generation of the law"
+    );
+    match text.trim().parse::<i128>() {
+        Ok(n) if (1..=BUDGET_MAX as i128).contains(&n) => Ok(n as usize),
+        Ok(n) => Err(format!("{n} is out of range ({allowed})")),
+        Err(_) => Err(format!("'{text}' is not an integer ({allowed})")),
+    }
+}
+
+fn parse_seed(text: &str) -> Result<u64, String> {
+    text.trim().parse::<u64>().map_err(|_| {
+        format!(
+            "'{text}' is not a seed (allowed: an integer S with 0 <= S <= {})",
+            u64::MAX
+        )
+    })
+}
+
+fn parse_threads(text: &str) -> Result<usize, String> {
+    let allowed = format!("allowed: an integer N with 1 <= N <= {THREADS_MAX}");
+    match text.trim().parse::<i128>() {
+        Ok(n) if (1..=THREADS_MAX as i128).contains(&n) => Ok(n as usize),
+        Ok(n) => Err(format!("{n} is out of range ({allowed})")),
+        Err(_) => Err(format!("'{text}' is not an integer ({allowed})")),
+    }
+}
+
+fn parse_duration(text: &str) -> Result<f64, String> {
+    let max = delta_config::TRAJECTORY_DURATION_MAX_S;
+    let allowed = format!("allowed: a number of seconds S with 0 < S <= {max}");
+    let v: f64 = text
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{text}' is not a number ({allowed})"))?;
+    if !(v.is_finite() && v > 0.0 && v <= max) {
+        return Err(format!("{v} s is out of range ({allowed})"));
+    }
+    Ok(v)
+}
+
+/// A profile name the emitted block can carry: 1 to 64 of `A-Z a-z 0-9 _ -` (a bare TOML key).
+fn check_name(name: &str, config: &CellConfig, config_path: &Path) -> Result<()> {
+    let ok = (1..=64).contains(&name.len())
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+    if !ok {
+        bail!("--name {name:?}: allowed: 1 to 64 characters from A-Z a-z 0-9 _ -");
+    }
+    if config.profiles.contains_key(name) {
+        bail!(
+            "--name {name:?}: {} already defines [profiles.{name}]; allowed: a new name (defined: {})",
+            config_path.display(),
+            config.profiles.keys().cloned().collect::<Vec<_>>().join(", ")
+        );
+    }
+    Ok(())
+}
+
+/// Per scenario, the figures of the issue's JSON.
+#[derive(Serialize)]
+struct ScenarioJson {
+    name: String,
+    rms_error_rad_before: Option<[f64; 3]>,
+    rms_error_rad_after: Option<[f64; 3]>,
+    ci_before: Option<[f64; 3]>,
+    ci_after: Option<[f64; 3]>,
+}
+
+#[derive(Serialize)]
+struct TuneJson {
+    profile: String,
+    profile_file: PathBuf,
+    evaluations: usize,
+    wall_s: f64,
+    objective_before: f64,
+    objective_after: f64,
+    scenarios: Vec<ScenarioJson>,
+}
+
+/// One hold-out path: recommended against tuned, every scenario.
+struct Holdout {
+    path: String,
+    recommended: Evaluation,
+    tuned: Evaluation,
+}
+
+impl Holdout {
+    fn no_worse(&self) -> bool {
+        self.tuned.objective <= self.recommended.objective
+    }
+}
+
+/// Smallest eigenvalue of the nominal mass matrix along `trajectory`, every 10 ms of one door
+/// cycle and more (the boundary-layer condition of spec §5.5 needs it).
+fn lambda_min_mass(config: &CellConfig, trajectory: &Trajectory, duration_s: f64) -> Result<f64> {
+    let model = delta_robot::DeltaModel::new(config.robot.geometry, &config.robot.mass, 0.0);
+    let kin = *model.kinematics();
+    let mut lambda = f64::INFINITY;
+    let steps = (duration_s / 0.01).ceil() as usize;
+    for i in 0..=steps {
+        let t = i as f64 * 0.01;
+        let sample = trajectory.sample(t);
+        let r = delta_trajectory::joint_reference(&kin, &sample)
+            .with_context(|| format!("the training path is not reachable at t = {t} s"))?;
+        let terms = model
+            .terms(&r.q, &r.qdot)
+            .with_context(|| format!("the training path cannot be assembled at t = {t} s"))?;
+        let eig = terms.mass.symmetric_eigenvalues();
+        lambda = lambda.min(eig.min());
+    }
+    Ok(lambda)
+}
+
+pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
+    let started = Instant::now();
+    let config = CellConfig::load(config_path)?;
+    let law = args.controller;
+    let start = *config.profile(&args.from).map_err(|e| {
+        anyhow::anyhow!("--from {:?}: {e}", args.from)
+    })?;
+    let recommended = *config.profile("recommended")?;
+    let name = args
+        .name
+        .clone()
+        .unwrap_or_else(|| format!("tuned-{}", law.cli_name()));
+    check_name(&name, &config, config_path)?;
+    let period = config.cell.control_period_s;
+    if args.duration < period {
+        bail!(
+            "--duration {}: shorter than one control period; allowed: {period} <= S <= {}",
+            args.duration,
+            delta_config::TRAJECTORY_DURATION_MAX_S
+        );
+    }
+    let trajectory = *config.trajectory(TRAINING_PATH)?;
+    let holdout_trajectory = *config.trajectory(HOLDOUT_PATH)?;
+    let job_path = args.job.clone().unwrap_or_else(|| {
+        config_path
+            .parent()
+            .unwrap_or(Path::new("."))
+            .join(HOLDOUT_JOB)
+    });
+    let job_plan = delta_job::Job::load(&job_path, &config)
+        .and_then(|job| job.plan(&config, period))
+        .with_context(|| format!("hold-out job {}", job_path.display()))?;
+    let params = space::params_with_bounds(law, args.bounds.as_deref(), &start)?;
+    let space = space::Space {
+        law,
+        params,
+        base: start,
+        period_s: period,
+        lambda_min_m: lambda_min_mass(&config, &trajectory, args.duration.max(2.5))?,
+    };
+    let lambda = optimise::population(space.dim());
+    if args.budget < lambda {
+        bail!(
+            "--budget {}: less than one generation of {} ({lambda} evaluations for its {} coordinates); allowed: {lambda} <= N <= {BUDGET_MAX}",
+            args.budget,
+            law.display_name(),
+            space.dim()
+        );
+    }
+    let threads = args.threads.unwrap_or_else(|| {
+        std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+    });
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("runs/tune-{}", law.cli_name())));
+    std::fs::create_dir_all(&out)
+        .with_context(|| format!("--out {}: cannot create the directory", out.display()))?;
+    let mut bench = Bench {
+        scenarios: objective::scenario_set(&config)?,
+        config,
+        law,
+        trajectory,
+        duration_s: args.duration,
+        training_thresholds: Vec::new(),
+    };
+    bench.training_thresholds = bench.ci_thresholds(&trajectory, args.duration);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .context("cannot start the evaluation threads")?;
+
+    // --- Search -------------------------------------------------------------------------------
+    let start_point = space.unit_point(&start);
+    let before = pool.install(|| bench.evaluate(&start));
+    let generations = args.budget / lambda;
+    if !args.json {
+        println!(
+            "deltactl tune: {} from profile {:?}, {} coordinates, {generations} generation(s) of {lambda} ({} evaluations), {} scenarios x {} s on the {TRAINING_PATH} path, {threads} thread(s), seed {}",
+            law.display_name(),
+            args.from,
+            space.dim(),
+            generations * lambda,
+            bench.scenarios.len(),
+            args.duration,
+            args.seed
+        );
+        println!("objective of the starting profile: {:.4e}", before.objective);
+    }
+    let bar = if args.json || !std::io::stderr().is_terminal() {
+        ProgressBar::hidden()
+    } else {
+        let bar = ProgressBar::with_draw_target(
+            Some((generations * lambda) as u64),
+            ProgressDrawTarget::stderr(),
+        );
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:40}] {pos}/{len} evaluations  best {msg}  (eta {eta})",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+        bar.set_message(format!("{:.4e}", before.objective));
+        bar
+    };
+    let search_started = Instant::now();
+    let found = optimise::search(
+        &bench,
+        &space,
+        &start_point,
+        before.objective,
+        args.budget,
+        args.seed,
+        threads,
+        &|g| {
+            bar.set_position(g.evaluations as u64);
+            bar.set_message(format!("{:.4e}", g.best_so_far));
+        },
+    )?;
+    bar.finish_and_clear();
+    let search_s = search_started.elapsed().as_secs_f64();
+    let improved = found.objective < before.objective;
+    let tuned_law = if improved {
+        space.profile(&found.point)
+    } else {
+        start
+    };
+    let mut tuned = start;
+    match law {
+        ControllerKind::Pid => tuned.pid = tuned_law.pid,
+        ControllerKind::Fopid => tuned.fopid = tuned_law.fopid,
+        ControllerKind::Instsmc => tuned.instsmc = tuned_law.instsmc,
+        ControllerKind::AbfNtsmc => tuned.abf_ntsmc = tuned_law.abf_ntsmc,
+    }
+    delta_config::validate_profile(&name, &tuned, &out.join("profile.toml"))
+        .context("the tuned profile breaks a rule of the configuration (a defect of the search space)")?;
+    let after_objective = if improved {
+        found.objective
+    } else {
+        before.objective
+    };
+
+    // --- Comparison and hold-out --------------------------------------------------------------
+    let (before_full, after_full, holdouts, floors) = pool.install(|| {
+        let limits = bench.ci_thresholds(&trajectory, COMPARISON_DURATION_S);
+        let b = bench.evaluate_on(&start, &trajectory, COMPARISON_DURATION_S, &limits);
+        let a = bench.evaluate_on(&tuned, &trajectory, COMPARISON_DURATION_S, &limits);
+        let paths: [(&str, &(dyn CartesianReference + Sync)); 2] = [
+            (HOLDOUT_PATH, &holdout_trajectory),
+            ("job", &job_plan),
+        ];
+        let holdouts: Vec<Holdout> = paths
+            .iter()
+            .map(|(path, reference)| {
+                let limits = bench.ci_thresholds(*reference, COMPARISON_DURATION_S);
+                Holdout {
+                    path: path.to_string(),
+                    recommended: bench.evaluate_on(
+                        &recommended,
+                        *reference,
+                        COMPARISON_DURATION_S,
+                        &limits,
+                    ),
+                    tuned: bench.evaluate_on(&tuned, *reference, COMPARISON_DURATION_S, &limits),
+                }
+            })
+            .collect();
+        let floors: Vec<Option<[f64; 3]>> = bench
+            .scenarios
+            .iter()
+            .map(|s| bench.ci_floor(s, &trajectory, COMPARISON_DURATION_S))
+            .collect();
+        (b, a, holdouts, floors)
+    });
+    let wall_s = started.elapsed().as_secs_f64();
+
+    // --- Files --------------------------------------------------------------------------------
+    let profile_file = out.join("profile.toml");
+    let header = format!(
+        "deltactl tune --controller {} --budget {} --seed {} --from {} --duration {}\n\
+         {} gains searched ({} evaluations, {search_s:.1} s); the other laws are profile {:?}'s.\n\
+         Objective (worst scenario, {} s door path): {:.4e} -> {:.4e}.\n\
+         Append this block to a copy of config/delta-rt.toml and run it with --profile {name}.",
+        law.cli_name(),
+        args.budget,
+        args.seed,
+        args.from,
+        args.duration,
+        law.display_name(),
+        found.evaluations,
+        args.from,
+        args.duration,
+        before.objective,
+        after_objective
+    );
+    std::fs::write(&profile_file, output::profile_toml(&name, &tuned, &header)?)
+        .with_context(|| format!("cannot write {}", profile_file.display()))?;
+    let png = out.join("convergence.png");
+    output::convergence_png(
+        &png,
+        &format!(
+            "deltactl tune --controller {} --budget {} --seed {}",
+            law.cli_name(),
+            args.budget,
+            args.seed
+        ),
+        before.objective,
+        &found.history,
+    )
+    .with_context(|| format!("cannot render {}", png.display()))?;
+    let json = TuneJson {
+        profile: name.clone(),
+        profile_file: profile_file.clone(),
+        evaluations: found.evaluations,
+        wall_s,
+        objective_before: before.objective,
+        objective_after: after_objective,
+        scenarios: bench
+            .scenarios
+            .iter()
+            .zip(before_full.runs.iter().zip(&after_full.runs))
+            .map(|(s, (b, a))| ScenarioJson {
+                name: s.name.clone(),
+                rms_error_rad_before: b.metrics().map(|m| m.rms_error_rad),
+                rms_error_rad_after: a.metrics().map(|m| m.rms_error_rad),
+                ci_before: b.metrics().map(|m| m.ci),
+                ci_after: a.metrics().map(|m| m.ci),
+            })
+            .collect(),
+    };
+    let json_text = serde_json::to_string_pretty(&json)?;
+    let json_file = out.join("result.json");
+    std::fs::write(&json_file, &json_text)
+        .with_context(|| format!("cannot write {}", json_file.display()))?;
+    let report = Report {
+        args,
+        name: &name,
+        law,
+        bench: &bench,
+        space: &space,
+        found: &found,
+        improved,
+        before_objective: before.objective,
+        after_objective,
+        before: &before_full,
+        after: &after_full,
+        holdouts: &holdouts,
+        floors: &floors,
+        search_s,
+        wall_s,
+        threads,
+        job_path: &job_path,
+    };
+    let report_file = out.join("REPORT.md");
+    std::fs::write(&report_file, report.markdown())
+        .with_context(|| format!("cannot write {}", report_file.display()))?;
+
+    if args.json {
+        println!("{json_text}");
+    } else {
+        println!(
+            "search: {} evaluations in {search_s:.1} s ({}); objective {:.4e} -> {:.4e}{}",
+            found.evaluations,
+            found.stopped_because,
+            before.objective,
+            after_objective,
+            if improved {
+                ""
+            } else {
+                " (nothing beat the starting profile: it is emitted unchanged)"
+            }
+        );
+        print!("{}", report.scenario_table());
+        for h in &holdouts {
+            println!(
+                "hold-out {}: worst scenario recommended {:.4e}, tuned {:.4e}: {}",
+                h.path,
+                h.recommended.objective,
+                h.tuned.objective,
+                if h.no_worse() { "no worse" } else { "WORSE" }
+            );
+        }
+        println!(
+            "wrote {}, {}, {} and {}; total {wall_s:.1} s wall",
+            profile_file.display(),
+            report_file.display(),
+            png.display(),
+            json_file.display()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Everything the report is written from.
+struct Report<'a> {
+    args: &'a TuneArgs,
+    name: &'a str,
+    law: ControllerKind,
+    bench: &'a Bench,
+    space: &'a space::Space,
+    found: &'a optimise::Found,
+    improved: bool,
+    before_objective: f64,
+    after_objective: f64,
+    before: &'a Evaluation,
+    after: &'a Evaluation,
+    holdouts: &'a [Holdout],
+    floors: &'a [Option<[f64; 3]>],
+    search_s: f64,
+    wall_s: f64,
+    threads: usize,
+    job_path: &'a Path,
+}
+
+impl Report<'_> {
+    fn scenario_table(&self) -> String {
+        let mut t = String::new();
+        let _ = writeln!(
+            t,
+            "| scenario | RMS e before [rad] | RMS e after [rad] | CI before | CI after | saturated cycles before / after | CI of perfect tracking |"
+        );
+        let _ = writeln!(t, "|---|---|---|---|---|---|---|");
+        for (i, s) in self.bench.scenarios.iter().enumerate() {
+            let (b, a) = (&self.before.runs[i], &self.after.runs[i]);
+            let floor = self.floors[i]
+                .map(|f| f.iter().map(|v| format!("{v:.2}")).collect::<Vec<_>>().join(", "))
+                .unwrap_or_else(|| "–".into());
+            let _ = writeln!(
+                t,
+                "| {} | {} | {} | {} | {} | {} / {} | {floor} |",
+                s.name,
+                output::errors_cell(b),
+                output::errors_cell(a),
+                output::ci_cell(b),
+                output::ci_cell(a),
+                b.saturated_cycles,
+                a.saturated_cycles
+            );
+        }
+        t
+    }
+
+    fn holdout_table(&self) -> String {
+        let mut t = String::new();
+        let _ = writeln!(
+            t,
+            "| path | scenario | RMS e recommended [rad] | RMS e tuned [rad] | CI recommended | CI tuned | saturated cycles recommended / tuned | score recommended | score tuned |"
+        );
+        let _ = writeln!(t, "|---|---|---|---|---|---|---|---|---|");
+        for h in self.holdouts {
+            for (i, s) in self.bench.scenarios.iter().enumerate() {
+                let (r, n): (&RunScore, &RunScore) = (&h.recommended.runs[i], &h.tuned.runs[i]);
+                let _ = writeln!(
+                    t,
+                    "| {} | {} | {} | {} | {} | {} | {} / {} | {:.3e} | {:.3e} |",
+                    h.path,
+                    s.name,
+                    output::errors_cell(r),
+                    output::errors_cell(n),
+                    output::ci_cell(r),
+                    output::ci_cell(n),
+                    r.saturated_cycles,
+                    n.saturated_cycles,
+                    r.score,
+                    n.score
+                );
+            }
+        }
+        t
+    }
+
+    fn markdown(&self) -> String {
+        let a = self.args;
+        let mut m = String::new();
+        let _ = writeln!(
+            m,
+            "# deltactl tune: {} → profile `{}`\n",
+            self.law.display_name(),
+            self.name
+        );
+        let _ = writeln!(
+            m,
+            "`deltactl tune --controller {} --budget {} --seed {} --from {} --duration {}` \
+             ({} thread(s)): {} evaluations in {:.1} s, {:.1} s wall in all; the search stopped \
+             because {}.\n",
+            self.law.cli_name(),
+            a.budget,
+            a.seed,
+            a.from,
+            a.duration,
+            self.threads,
+            self.found.evaluations,
+            self.search_s,
+            self.wall_s,
+            self.found.stopped_because
+        );
+        let _ = writeln!(
+            m,
+            "Objective (worst scenario of the set, {} s of the `{TRAINING_PATH}` path; per run the \
+             worst joint's RMS error × (1 + {} · CI excess over {}, or over the plant's \
+             perfect-tracking CI where that is higher) × (1 + {} · saturated share of the \
+             cycles)): **{:.4e} → {:.4e}**{}.\n",
+            a.duration,
+            objective::CI_WEIGHT,
+            objective::CI_LIMIT,
+            objective::SATURATION_WEIGHT,
+            self.before_objective,
+            self.after_objective,
+            if self.improved {
+                ""
+            } else {
+                " (nothing beat the starting profile, which is emitted unchanged)"
+            }
+        );
+        let _ = writeln!(m, "![convergence](convergence.png)\n");
+        let _ = writeln!(m, "## Scenario set\n");
+        for s in &self.bench.scenarios {
+            let _ = writeln!(m, "- `{}`: {}", s.name, s.description);
+        }
+        let _ = writeln!(m, "\n## Gains\n");
+        let _ = writeln!(m, "| coordinate | bounds | scale | start | tuned |");
+        let _ = writeln!(m, "|---|---|---|---|---|");
+        let start_u = self.space.unit_point(&self.space.base);
+        for (i, p) in self.space.params.iter().enumerate() {
+            let tuned = if self.improved {
+                p.value(self.found.point[i])
+            } else {
+                p.value(start_u[i])
+            };
+            let _ = writeln!(
+                m,
+                "| `{}` | {:.4e} … {:.4e} | {:?} | {:.4e} | {:.4e} |",
+                p.name,
+                p.lo,
+                p.hi,
+                p.scale,
+                p.value(start_u[i]),
+                tuned
+            );
+        }
+        let _ = writeln!(
+            m,
+            "\n## Before and after, {COMPARISON_DURATION_S} s of the `{TRAINING_PATH}` path\n"
+        );
+        let _ = writeln!(
+            m,
+            "Before: profile `{}`; after: `{}`. The last column is the chattering index the plant's \
+             own inverse dynamics would give (perfect tracking): no controller that tracks goes below it.\n",
+            a.from, self.name
+        );
+        m.push_str(&self.scenario_table());
+        let robust = self.bench.scenarios.iter().position(|s| s.name == "robust");
+        if let Some(i) = robust {
+            let run = &self.after.runs[i];
+            let _ = writeln!(
+                m,
+                "\nGoal (robust scenario: ≤ {GOAL_RMS_RAD:e} rad RMS on every joint, CI ≤ {}, no \
+                 saturation): **{}** ({}; CI {}; {} saturated cycles).",
+                objective::CI_LIMIT,
+                if output::meets_goal(run, GOAL_RMS_RAD) {
+                    "met"
+                } else {
+                    "not met"
+                },
+                output::errors_cell(run),
+                output::ci_cell(run),
+                run.saturated_cycles
+            );
+        }
+        let _ = writeln!(
+            m,
+            "\n## Hold-out: paths the search never saw, {COMPARISON_DURATION_S} s\n"
+        );
+        let _ = writeln!(
+            m,
+            "`{HOLDOUT_PATH}` and the job `{}`, on every scenario, the `recommended` profile against `{}`.\n",
+            self.job_path.display(),
+            self.name
+        );
+        m.push_str(&self.holdout_table());
+        m.push('\n');
+        for h in self.holdouts {
+            let _ = writeln!(
+                m,
+                "- `{}`: worst scenario recommended {:.4e}, tuned {:.4e}: **{}**",
+                h.path,
+                h.recommended.objective,
+                h.tuned.objective,
+                if h.no_worse() {
+                    "no worse"
+                } else {
+                    "worse"
+                }
+            );
+        }
+        let _ = writeln!(
+            m,
+            "\nThe profile is `profile.toml`: append it to a copy of the configuration and use \
+             `--profile {}` with `deltactl run` or `deltactl reproduce`.",
+            self.name
+        );
+        m
+    }
+}

@@ -1,0 +1,308 @@
+//! The robust objective of `deltactl tune`: one candidate profile simulated on every scenario of
+//! the set with [`delta_sim::run_with`] (the loop and law code of the real-time services), each
+//! run scored by its worst joint's RMS error weighted with a chattering and a saturation
+//! penalty, the candidate by its worst scenario.
+//!
+//! The scenarios of a set run in parallel on the rayon pool the caller installs; their results
+//! are collected in the set's order and reduced in that order, so a score does not depend on the
+//! number of threads.
+
+use anyhow::Result;
+use delta_config::CellConfig;
+use delta_control::{ControllerKind, GainProfile};
+use delta_robot::{DeltaModel, MassParams, PlantKnobs, Vector3};
+use delta_sim::{Metrics, SimSetup};
+use delta_trajectory::{CartesianReference, Trajectory};
+use rayon::prelude::*;
+
+/// Chattering index above which a run is penalised (the bound), unless the plant's own
+/// perfect-tracking index ([`Bench::ci_floor`]) is higher: then above that.
+pub const CI_LIMIT: f64 = 1.2;
+/// Penalty factor per unit of chattering index above the limit: CI 1.3 doubles the score.
+pub const CI_WEIGHT: f64 = 10.0;
+/// Penalty factor per saturated share of the cycles: saturating 1 % of the cycles doubles it.
+pub const SATURATION_WEIGHT: f64 = 100.0;
+/// The score of a run that failed (the plant left the workspace, a law returned an error): worse
+/// than any run that finished, and finite so that the optimiser can rank it.
+pub const FAILED_SCORE: f64 = 1.0e6;
+/// Model mass errors of the set: the plant's link masses and inertias scaled by these.
+pub const MASS_ERRORS: [f64; 2] = [1.1, 0.9];
+/// Payloads of the set besides the robust scenario's own [kg].
+pub const EXTRA_PAYLOADS_KG: [f64; 2] = [0.0, 1.0];
+
+/// One plant of the scenario set.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    pub name: String,
+    /// What it is, in words (for the report).
+    pub description: String,
+    pub knobs: PlantKnobs,
+    /// The plant's masses (the controllers always use the configured, nominal ones).
+    pub plant_mass: MassParams,
+}
+
+/// The link masses and inertias of `mass` times `factor` (gear ratio, gearbox and rotor inertia
+/// and the geometry of the masses unchanged: the drive train is known from its data sheet).
+pub fn scaled_links(mass: &MassParams, factor: f64) -> MassParams {
+    MassParams {
+        upper_arm_mass_kg: mass.upper_arm_mass_kg * factor,
+        upper_arm_inertia_kgm2: mass.upper_arm_inertia_kgm2 * factor,
+        elbow_mass_kg: mass.elbow_mass_kg * factor,
+        forearm_pair_mass_kg: mass.forearm_pair_mass_kg * factor,
+        plate_mass_kg: mass.plate_mass_kg * factor,
+        ..*mass
+    }
+}
+
+/// The scenario set, built from the configuration's `paper` and `robust` scenarios: paper,
+/// robust, robust with the other payloads (0 and 1 kg besides robust's own), robust with the
+/// plant's link masses ±10 % off the model, and the nominal plant with robust's disturbance.
+pub fn scenario_set(config: &CellConfig) -> Result<Vec<Scenario>> {
+    let paper = *config.scenario("paper")?;
+    let robust = *config.scenario("robust")?;
+    let nominal = config.robot.mass;
+    let mut set = vec![
+        Scenario {
+            name: "paper".into(),
+            description: "`[scenarios.paper]`: the nominal plant with the paper's disturbance".into(),
+            knobs: paper,
+            plant_mass: nominal,
+        },
+        Scenario {
+            name: "robust".into(),
+            description: format!(
+                "`[scenarios.robust]`: +{} kg payload, friction, disturbance gain {}",
+                robust.extra_payload_kg, robust.disturbance_gain
+            ),
+            knobs: robust,
+            plant_mass: nominal,
+        },
+    ];
+    for payload in EXTRA_PAYLOADS_KG {
+        if payload != robust.extra_payload_kg {
+            set.push(Scenario {
+                name: format!("payload-{payload}kg"),
+                description: format!("robust with a {payload} kg payload instead"),
+                knobs: PlantKnobs {
+                    extra_payload_kg: payload,
+                    ..robust
+                },
+                plant_mass: nominal,
+            });
+        }
+    }
+    for factor in MASS_ERRORS {
+        let percent = ((factor - 1.0) * 100.0).round();
+        set.push(Scenario {
+            name: format!("mass{percent:+}%"),
+            description: format!(
+                "robust with the plant's link masses and inertias {percent:+} % off the model"
+            ),
+            knobs: robust,
+            plant_mass: scaled_links(&nominal, factor),
+        });
+    }
+    set.push(Scenario {
+        name: "disturbance".into(),
+        description: format!(
+            "the nominal plant with robust's disturbance (gain {})",
+            robust.disturbance_gain
+        ),
+        knobs: PlantKnobs {
+            disturbance_gain: robust.disturbance_gain,
+            ..paper
+        },
+        plant_mass: nominal,
+    });
+    Ok(set)
+}
+
+/// What every simulation of a tune shares.
+#[derive(Debug, Clone)]
+pub struct Bench {
+    pub config: CellConfig,
+    pub law: ControllerKind,
+    pub scenarios: Vec<Scenario>,
+    /// The training path.
+    pub trajectory: Trajectory,
+    pub duration_s: f64,
+    /// Per scenario and joint, the chattering index above which the training runs are
+    /// penalised ([`Bench::ci_thresholds`] of the training path).
+    pub training_thresholds: Vec<[f64; 3]>,
+}
+
+/// One simulated run, scored.
+#[derive(Debug, Clone)]
+pub struct RunScore {
+    /// The metrics, or why the run stopped.
+    pub outcome: Result<Metrics, String>,
+    /// Cycles in which the command of any joint exceeded the torque limit.
+    pub saturated_cycles: u64,
+    pub score: f64,
+}
+
+impl RunScore {
+    pub fn metrics(&self) -> Option<&Metrics> {
+        self.outcome.as_ref().ok()
+    }
+}
+
+/// A candidate's runs, in the order of the scenario set, and its objective (the worst score).
+#[derive(Debug, Clone)]
+pub struct Evaluation {
+    pub runs: Vec<RunScore>,
+    pub objective: f64,
+}
+
+/// The score of one run: worst joint's RMS error [rad] × (1 + CI_WEIGHT · the largest excess of
+/// a joint's CI over its threshold) × (1 + SATURATION_WEIGHT · saturated share of the cycles).
+pub fn score(metrics: &Metrics, saturated_cycles: u64, ci_threshold: &[f64; 3]) -> f64 {
+    if !metrics.all_finite || metrics.cycles == 0 {
+        return FAILED_SCORE;
+    }
+    let error = metrics.rms_error_rad.iter().copied().fold(0.0, f64::max);
+    let ci_excess = metrics
+        .ci
+        .iter()
+        .zip(ci_threshold)
+        .map(|(ci, limit)| {
+            if ci.is_finite() {
+                (ci - limit).max(0.0)
+            } else {
+                f64::INFINITY
+            }
+        })
+        .fold(0.0, f64::max);
+    let saturated = saturated_cycles as f64 / metrics.cycles as f64;
+    let s = error * (1.0 + CI_WEIGHT * ci_excess) * (1.0 + SATURATION_WEIGHT * saturated);
+    if s.is_finite() { s.min(FAILED_SCORE) } else { FAILED_SCORE }
+}
+
+impl Bench {
+    /// The simulation setup of `gains` for this bench's law and `scenario`, over `duration_s`.
+    pub fn setup(&self, gains: &GainProfile, scenario: &Scenario, duration_s: f64) -> SimSetup {
+        SimSetup {
+            geometry: self.config.robot.geometry,
+            mass: self.config.robot.mass,
+            knobs: scenario.knobs,
+            gains: *gains,
+            controller: self.law,
+            trajectory: self.trajectory,
+            period_s: self.config.cell.control_period_s,
+            torque_limit_nm: self.config.cell.torque_limit_nm,
+            duration_s,
+        }
+    }
+
+    /// One run of `gains` on `scenario` along `reference`, its CI penalised above `ci_threshold`.
+    pub fn run(
+        &self,
+        gains: &GainProfile,
+        scenario: &Scenario,
+        reference: &dyn CartesianReference,
+        duration_s: f64,
+        ci_threshold: &[f64; 3],
+    ) -> RunScore {
+        let setup = self.setup(gains, scenario, duration_s);
+        let mut saturated_cycles = 0u64;
+        let outcome = delta_sim::run_with(&setup, &scenario.plant_mass, reference, |rec| {
+            if rec.tau_cmd != rec.tau {
+                saturated_cycles += 1;
+            }
+        })
+        .map_err(|e| e.to_string());
+        let score = match &outcome {
+            Ok(m) => score(m, saturated_cycles, ci_threshold),
+            Err(_) => FAILED_SCORE,
+        };
+        RunScore {
+            outcome,
+            saturated_cycles,
+            score,
+        }
+    }
+
+    /// `gains` on every scenario along `reference`, in parallel, reduced in the set's order;
+    /// `thresholds` as [`Bench::ci_thresholds`] gives them for that path and horizon.
+    pub fn evaluate_on(
+        &self,
+        gains: &GainProfile,
+        reference: &(dyn CartesianReference + Sync),
+        duration_s: f64,
+        thresholds: &[[f64; 3]],
+    ) -> Evaluation {
+        let runs: Vec<RunScore> = self
+            .scenarios
+            .par_iter()
+            .zip(thresholds)
+            .map(|(s, limit)| self.run(gains, s, reference, duration_s, limit))
+            .collect();
+        let objective = runs.iter().map(|r| r.score).fold(0.0, f64::max);
+        Evaluation { runs, objective }
+    }
+
+    /// `gains` on the training path over the tuning horizon: the objective the optimiser sees.
+    pub fn evaluate(&self, gains: &GainProfile) -> Evaluation {
+        self.evaluate_on(
+            gains,
+            &self.trajectory,
+            self.duration_s,
+            &self.training_thresholds,
+        )
+    }
+
+    /// Per scenario, the CI above which a run along `reference` is penalised: [`CI_LIMIT`], or
+    /// the plant's perfect-tracking index where that is higher (the part of the torque activity
+    /// that tracking itself needs is not chattering).
+    pub fn ci_thresholds(
+        &self,
+        reference: &dyn CartesianReference,
+        duration_s: f64,
+    ) -> Vec<[f64; 3]> {
+        self.scenarios
+            .iter()
+            .map(|s| {
+                let floor = self.ci_floor(s, reference, duration_s).unwrap_or([CI_LIMIT; 3]);
+                floor.map(|f| if f.is_finite() { f.max(CI_LIMIT) } else { CI_LIMIT })
+            })
+            .collect()
+    }
+
+    /// The chattering index of perfect tracking on `scenario` along `reference`, per joint: the
+    /// total variation of the torque the plant needs to follow the reference exactly (its own
+    /// masses and payload, friction, minus the disturbance) over that of the nominal inverse
+    /// dynamics. No controller that tracks can chatter less; where this exceeds [`CI_LIMIT`],
+    /// the limit cannot be met on that plant. `None` if the reference leaves the workspace.
+    pub fn ci_floor(
+        &self,
+        scenario: &Scenario,
+        reference: &dyn CartesianReference,
+        duration_s: f64,
+    ) -> Option<[f64; 3]> {
+        let setup = self.setup(&self.config.profiles["recommended"], scenario, duration_s);
+        let nominal = setup.nominal_model();
+        let plant = DeltaModel::new(
+            setup.geometry,
+            &scenario.plant_mass,
+            scenario.knobs.extra_payload_kg,
+        );
+        let kin = *nominal.kinematics();
+        let mut previous: Option<(Vector3<f64>, Vector3<f64>)> = None;
+        let (mut tv_needed, mut tv_nominal) = (Vector3::zeros(), Vector3::zeros());
+        for cycle in 0..setup.cycles() {
+            let t = cycle as f64 * setup.period_s;
+            let sample = reference.sample(t);
+            let r = delta_trajectory::joint_reference(&kin, &sample).ok()?;
+            let nominal_tau = delta_sim::inverse_dynamics_along(&nominal, &r, &sample.p).ok()?;
+            let needed = delta_sim::inverse_dynamics_along(&plant, &r, &sample.p).ok()?
+                + scenario.knobs.friction(&r.qdot)
+                - scenario.knobs.disturbance(t);
+            if let Some((n0, p0)) = previous {
+                tv_needed += (needed - n0).abs();
+                tv_nominal += (nominal_tau - p0).abs();
+            }
+            previous = Some((needed, nominal_tau));
+        }
+        Some(tv_needed.component_div(&tv_nominal).into())
+    }
+}

@@ -1,0 +1,137 @@
+//! What `deltactl tune` writes: the profile block, the convergence figure and the report.
+
+use super::objective::{CI_LIMIT, RunScore};
+use super::optimise::Generation;
+use crate::figure::{self, FONT, JOINT_COLORS, PanelStyle};
+use anyhow::{Context, Result};
+use delta_control::GainProfile;
+use plotters::prelude::*;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// `[profiles.<name>]` with its four laws, as the cell configuration reads it, after `header`
+/// (each line written as a TOML comment).
+pub fn profile_toml(name: &str, profile: &GainProfile, header: &str) -> Result<String> {
+    #[derive(Serialize)]
+    struct Wrapper<'a> {
+        profiles: BTreeMap<&'a str, &'a GainProfile>,
+    }
+    let body = toml::to_string(&Wrapper {
+        profiles: BTreeMap::from([(name, profile)]),
+    })
+    .context("cannot write the profile as TOML")?;
+    let mut text = String::new();
+    for line in header.lines() {
+        let _ = writeln!(text, "# {line}");
+    }
+    text.push('\n');
+    text.push_str(&body);
+    Ok(text)
+}
+
+const PANEL: PanelStyle = PanelStyle {
+    caption: 20,
+    margin: 10,
+    margin_right: 24,
+    x_label_area: 44,
+    y_label_area: 90,
+    tick_label: 14,
+    axis_desc: 15,
+    legend_label: 14,
+    legend_margin: 12,
+};
+
+/// The convergence figure: each generation's best and the best so far against the evaluations
+/// spent, the starting profile's objective as a level line (log scale).
+pub fn convergence_png(
+    file: &Path,
+    title: &str,
+    start_objective: f64,
+    history: &[Generation],
+) -> Result<()> {
+    figure::register_font()?;
+    let root = figure::blank(file, (1200, 700))?;
+    let values = history
+        .iter()
+        .flat_map(|g| [g.best, g.best_so_far])
+        .chain([start_objective])
+        .filter(|v| *v > 0.0);
+    let (lo, hi) = figure::finite_bounds(values).unwrap_or((1e-6, 1.0));
+    let (lo, hi) = (
+        10f64.powf(lo.log10().floor()),
+        10f64.powf(hi.log10().ceil().max(lo.log10().floor() + 1.0)),
+    );
+    let x_max = history.last().map_or(1, |g| g.evaluations).max(1) as f64;
+    let mut chart = PANEL
+        .chart(&root, title)
+        .build_cartesian_2d(0.0..x_max, (lo..hi).log_scale())?;
+    PANEL
+        .mesh(&mut chart.configure_mesh())
+        .x_desc("objective evaluations")
+        .y_desc("objective (worst scenario) [rad]")
+        .y_label_formatter(&|v| format!("{v:.0e}"))
+        .draw()?;
+    let start_color = RGBColor(120, 120, 120);
+    chart
+        .draw_series(LineSeries::new(
+            [(0.0, start_objective), (x_max, start_objective)],
+            start_color.stroke_width(2),
+        ))?
+        .label("starting profile")
+        .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], start_color.stroke_width(2)));
+    let generation_color = JOINT_COLORS[1];
+    chart
+        .draw_series(history.iter().map(|g| {
+            Circle::new(
+                (g.evaluations as f64, g.best.clamp(lo, hi)),
+                3,
+                generation_color.filled(),
+            )
+        }))?
+        .label("best of the generation")
+        .legend(move |(x, y)| Circle::new((x + 10, y), 3, generation_color.filled()));
+    let best_color = JOINT_COLORS[0];
+    chart
+        .draw_series(LineSeries::new(
+            std::iter::once((0.0, start_objective))
+                .chain(history.iter().map(|g| (g.evaluations as f64, g.best_so_far))),
+            best_color.stroke_width(3),
+        ))?
+        .label("best so far")
+        .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], best_color.stroke_width(3)));
+    PANEL.legend(&mut chart, SeriesLabelPosition::UpperRight)?;
+    let _ = FONT;
+    root.present()?;
+    Ok(())
+}
+
+/// `2.50e-4, 2.38e-4, 1.18e-4` or the reason the run failed.
+pub fn errors_cell(run: &RunScore) -> String {
+    match run.metrics() {
+        Some(m) => join(&m.rms_error_rad, |v| format!("{v:.2e}")),
+        None => "failed".into(),
+    }
+}
+
+pub fn ci_cell(run: &RunScore) -> String {
+    match run.metrics() {
+        Some(m) => join(&m.ci, |v| format!("{v:.2}")),
+        None => "–".into(),
+    }
+}
+
+fn join(values: &[f64; 3], f: impl Fn(f64) -> String) -> String {
+    values.iter().map(|v| f(*v)).collect::<Vec<_>>().join(", ")
+}
+
+/// Whether a run meets the goal: every joint's RMS error at most `limit`, CI at most
+/// [`CI_LIMIT`] on every joint, no saturated cycle.
+pub fn meets_goal(run: &RunScore, limit_rad: f64) -> bool {
+    run.metrics().is_some_and(|m| {
+        m.rms_error_rad.iter().all(|e| *e <= limit_rad)
+            && m.ci.iter().all(|c| *c <= CI_LIMIT)
+            && run.saturated_cycles == 0
+    })
+}
