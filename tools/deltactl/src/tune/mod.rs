@@ -35,8 +35,6 @@ use std::time::Instant;
 pub const BUDGET_MAX: usize = 100_000;
 /// Largest `--threads`.
 pub const THREADS_MAX: usize = 256;
-/// The horizon of the before/after comparison and of the hold-out check [s] (the spec's).
-pub const COMPARISON_DURATION_S: f64 = 10.0;
 /// The goal of the issue for ABF-NTSMC in the robust scenario [rad RMS per joint].
 pub const GOAL_RMS_RAD: f64 = 1.0e-4;
 /// The job of the hold-out check, relative to the configuration file's directory.
@@ -54,10 +52,10 @@ pub struct TuneArgs {
     /// Objective evaluations the search may spend (each one simulation per scenario), at least
     /// one generation (CMA-ES's population: 7 for PID, 8 for FOPID, 9 for INSTSMC, 11 for
     /// ABF-NTSMC), at most 100000.
-    #[arg(long, value_name = "N", default_value_t = 300, value_parser = parse_budget)]
+    #[arg(long, value_name = "N", default_value_t = 300, value_parser = parse_budget, allow_hyphen_values = true)]
     budget: usize,
     /// Seed of the search: the same seed gives the same profile, bit for bit.
-    #[arg(long, value_name = "S", default_value_t = 1, value_parser = parse_seed)]
+    #[arg(long, value_name = "S", default_value_t = 1, value_parser = parse_seed, allow_hyphen_values = true)]
     seed: u64,
     /// Output directory: profile.toml, REPORT.md, convergence.png, result.json (created if
     /// missing; files of the same name are overwritten). Default: runs/tune-<law>.
@@ -78,13 +76,17 @@ pub struct TuneArgs {
     /// cycles: 5).
     #[arg(long, value_name = "S", default_value_t = 5.0, value_parser = parse_duration, allow_hyphen_values = true)]
     duration: f64,
+    /// Simulated horizon of the before/after comparison and of the hold-out check [s],
+    /// 0 < S <= 60 (the spec's: 10).
+    #[arg(long, value_name = "S", default_value_t = 10.0, value_parser = parse_duration, allow_hyphen_values = true)]
+    check_duration: f64,
     /// Pick-and-place job of the hold-out check (default: config/jobs/adept-25-305-25.toml
     /// next to the configuration file).
     #[arg(long, value_name = "FILE")]
     job: Option<PathBuf>,
     /// Evaluation threads, 1..=256 (default: the CPUs this process may use). The result does
     /// not depend on it.
-    #[arg(long, value_name = "N", value_parser = parse_threads)]
+    #[arg(long, value_name = "N", value_parser = parse_threads, allow_hyphen_values = true)]
     threads: Option<usize>,
     /// Print one JSON object (no progress bar).
     #[arg(long)]
@@ -146,7 +148,12 @@ fn check_name(name: &str, config: &CellConfig, config_path: &Path) -> Result<()>
         bail!(
             "--name {name:?}: {} already defines [profiles.{name}]; allowed: a new name (defined: {})",
             config_path.display(),
-            config.profiles.keys().cloned().collect::<Vec<_>>().join(", ")
+            config
+                .profiles
+                .keys()
+                .cloned()
+                .collect::<Vec<_>>()
+                .join(", ")
         );
     }
     Ok(())
@@ -211,9 +218,9 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
     let started = Instant::now();
     let config = CellConfig::load(config_path)?;
     let law = args.controller;
-    let start = *config.profile(&args.from).map_err(|e| {
-        anyhow::anyhow!("--from {:?}: {e}", args.from)
-    })?;
+    let start = *config
+        .profile(&args.from)
+        .map_err(|e| anyhow::anyhow!("--from {:?}: {e}", args.from))?;
     let recommended = *config.profile("recommended")?;
     let name = args
         .name
@@ -221,13 +228,18 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
         .unwrap_or_else(|| format!("tuned-{}", law.cli_name()));
     check_name(&name, &config, config_path)?;
     let period = config.cell.control_period_s;
-    if args.duration < period {
-        bail!(
-            "--duration {}: shorter than one control period; allowed: {period} <= S <= {}",
-            args.duration,
-            delta_config::TRAJECTORY_DURATION_MAX_S
-        );
+    for (flag, value) in [
+        ("--duration", args.duration),
+        ("--check-duration", args.check_duration),
+    ] {
+        if value < period {
+            bail!(
+                "{flag} {value}: shorter than one control period; allowed: {period} <= S <= {}",
+                delta_config::TRAJECTORY_DURATION_MAX_S
+            );
+        }
     }
+    let check_s = args.check_duration;
     let trajectory = *config.trajectory(TRAINING_PATH)?;
     let holdout_trajectory = *config.trajectory(HOLDOUT_PATH)?;
     let job_path = args.job.clone().unwrap_or_else(|| {
@@ -294,7 +306,10 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
             args.duration,
             args.seed
         );
-        println!("objective of the starting profile: {:.4e}", before.objective);
+        println!(
+            "objective of the starting profile: {:.4e}",
+            before.objective
+        );
     }
     let bar = if args.json || !std::io::stderr().is_terminal() {
         ProgressBar::hidden()
@@ -342,8 +357,9 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
         ControllerKind::Instsmc => tuned.instsmc = tuned_law.instsmc,
         ControllerKind::AbfNtsmc => tuned.abf_ntsmc = tuned_law.abf_ntsmc,
     }
-    delta_config::validate_profile(&name, &tuned, &out.join("profile.toml"))
-        .context("the tuned profile breaks a rule of the configuration (a defect of the search space)")?;
+    delta_config::validate_profile(&name, &tuned, &out.join("profile.toml")).context(
+        "the tuned profile breaks a rule of the configuration (a defect of the search space)",
+    )?;
     let after_objective = if improved {
         found.objective
     } else {
@@ -352,33 +368,26 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
 
     // --- Comparison and hold-out --------------------------------------------------------------
     let (before_full, after_full, holdouts, floors) = pool.install(|| {
-        let limits = bench.ci_thresholds(&trajectory, COMPARISON_DURATION_S);
-        let b = bench.evaluate_on(&start, &trajectory, COMPARISON_DURATION_S, &limits);
-        let a = bench.evaluate_on(&tuned, &trajectory, COMPARISON_DURATION_S, &limits);
-        let paths: [(&str, &(dyn CartesianReference + Sync)); 2] = [
-            (HOLDOUT_PATH, &holdout_trajectory),
-            ("job", &job_plan),
-        ];
+        let limits = bench.ci_thresholds(&trajectory, check_s);
+        let b = bench.evaluate_on(&start, &trajectory, check_s, &limits);
+        let a = bench.evaluate_on(&tuned, &trajectory, check_s, &limits);
+        let paths: [(&str, &(dyn CartesianReference + Sync)); 2] =
+            [(HOLDOUT_PATH, &holdout_trajectory), ("job", &job_plan)];
         let holdouts: Vec<Holdout> = paths
             .iter()
             .map(|(path, reference)| {
-                let limits = bench.ci_thresholds(*reference, COMPARISON_DURATION_S);
+                let limits = bench.ci_thresholds(*reference, check_s);
                 Holdout {
                     path: path.to_string(),
-                    recommended: bench.evaluate_on(
-                        &recommended,
-                        *reference,
-                        COMPARISON_DURATION_S,
-                        &limits,
-                    ),
-                    tuned: bench.evaluate_on(&tuned, *reference, COMPARISON_DURATION_S, &limits),
+                    recommended: bench.evaluate_on(&recommended, *reference, check_s, &limits),
+                    tuned: bench.evaluate_on(&tuned, *reference, check_s, &limits),
                 }
             })
             .collect();
         let floors: Vec<Option<[f64; 3]>> = bench
             .scenarios
             .iter()
-            .map(|s| bench.ci_floor(s, &trajectory, COMPARISON_DURATION_S))
+            .map(|s| bench.ci_floor(s, &trajectory, check_s))
             .collect();
         (b, a, holdouts, floors)
     });
@@ -388,7 +397,7 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
     let profile_file = out.join("profile.toml");
     let header = format!(
         "deltactl tune --controller {} --budget {} --seed {} --from {} --duration {}\n\
-         {} gains searched ({} evaluations, {search_s:.1} s); the other laws are profile {:?}'s.\n\
+         {} gains searched ({} evaluations); the other laws are profile {:?}'s.\n\
          Objective (worst scenario, {} s door path): {:.4e} -> {:.4e}.\n\
          Append this block to a copy of config/delta-rt.toml and run it with --profile {name}.",
         law.cli_name(),
@@ -533,7 +542,12 @@ impl Report<'_> {
         for (i, s) in self.bench.scenarios.iter().enumerate() {
             let (b, a) = (&self.before.runs[i], &self.after.runs[i]);
             let floor = self.floors[i]
-                .map(|f| f.iter().map(|v| format!("{v:.2}")).collect::<Vec<_>>().join(", "))
+                .map(|f| {
+                    f.iter()
+                        .map(|v| format!("{v:.2}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                })
                 .unwrap_or_else(|| "–".into());
             let _ = writeln!(
                 t,
@@ -650,7 +664,8 @@ impl Report<'_> {
         }
         let _ = writeln!(
             m,
-            "\n## Before and after, {COMPARISON_DURATION_S} s of the `{TRAINING_PATH}` path\n"
+            "\n## Before and after, {} s of the `{TRAINING_PATH}` path\n",
+            a.check_duration
         );
         let _ = writeln!(
             m,
@@ -679,7 +694,8 @@ impl Report<'_> {
         }
         let _ = writeln!(
             m,
-            "\n## Hold-out: paths the search never saw, {COMPARISON_DURATION_S} s\n"
+            "\n## Hold-out: paths the search never saw, {} s\n",
+            a.check_duration
         );
         let _ = writeln!(
             m,
@@ -696,11 +712,7 @@ impl Report<'_> {
                 h.path,
                 h.recommended.objective,
                 h.tuned.objective,
-                if h.no_worse() {
-                    "no worse"
-                } else {
-                    "worse"
-                }
+                if h.no_worse() { "no worse" } else { "worse" }
             );
         }
         let _ = writeln!(

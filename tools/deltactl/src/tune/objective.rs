@@ -64,7 +64,8 @@ pub fn scenario_set(config: &CellConfig) -> Result<Vec<Scenario>> {
     let mut set = vec![
         Scenario {
             name: "paper".into(),
-            description: "`[scenarios.paper]`: the nominal plant with the paper's disturbance".into(),
+            description: "`[scenarios.paper]`: the nominal plant with the paper's disturbance"
+                .into(),
             knobs: paper,
             plant_mass: nominal,
         },
@@ -175,7 +176,11 @@ pub fn score(metrics: &Metrics, saturated_cycles: u64, ci_threshold: &[f64; 3]) 
         .fold(0.0, f64::max);
     let saturated = saturated_cycles as f64 / metrics.cycles as f64;
     let s = error * (1.0 + CI_WEIGHT * ci_excess) * (1.0 + SATURATION_WEIGHT * saturated);
-    if s.is_finite() { s.min(FAILED_SCORE) } else { FAILED_SCORE }
+    if s.is_finite() {
+        s.min(FAILED_SCORE)
+    } else {
+        FAILED_SCORE
+    }
 }
 
 impl Bench {
@@ -262,8 +267,16 @@ impl Bench {
         self.scenarios
             .iter()
             .map(|s| {
-                let floor = self.ci_floor(s, reference, duration_s).unwrap_or([CI_LIMIT; 3]);
-                floor.map(|f| if f.is_finite() { f.max(CI_LIMIT) } else { CI_LIMIT })
+                let floor = self
+                    .ci_floor(s, reference, duration_s)
+                    .unwrap_or([CI_LIMIT; 3]);
+                floor.map(|f| {
+                    if f.is_finite() {
+                        f.max(CI_LIMIT)
+                    } else {
+                        CI_LIMIT
+                    }
+                })
             })
             .collect()
     }

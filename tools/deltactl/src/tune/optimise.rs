@@ -67,11 +67,7 @@ pub fn search(
     let evaluated: Mutex<Vec<(f64, Vec<f64>)>> = Mutex::new(Vec::with_capacity(lambda));
     let objective = |x: &DVector<f64>| -> f64 {
         let inside: Vec<f64> = x.iter().map(|u| u.clamp(0.0, 1.0)).collect();
-        let outside: f64 = x
-            .iter()
-            .zip(&inside)
-            .map(|(u, c)| (u - c) * (u - c))
-            .sum();
+        let outside: f64 = x.iter().zip(&inside).map(|(u, c)| (u - c) * (u - c)).sum();
         let value = bench.evaluate(&space.profile(&inside)).objective;
         evaluated
             .lock()
@@ -95,9 +91,8 @@ pub fn search(
     let reasons = pool.install(|| {
         loop {
             let stop = cmaes.next_parallel();
-            let mut generation = std::mem::take(
-                &mut *evaluated.lock().unwrap_or_else(PoisonError::into_inner),
-            );
+            let mut generation =
+                std::mem::take(&mut *evaluated.lock().unwrap_or_else(PoisonError::into_inner));
             evaluations += generation.len();
             generation.sort_by(|a, b| a.0.total_cmp(&b.0).then_with(|| cmp_points(&a.1, &b.1)));
             if let Some((value, point)) = generation.into_iter().next() {

@@ -95,8 +95,11 @@ pub fn convergence_png(
     let best_color = JOINT_COLORS[0];
     chart
         .draw_series(LineSeries::new(
-            std::iter::once((0.0, start_objective))
-                .chain(history.iter().map(|g| (g.evaluations as f64, g.best_so_far))),
+            std::iter::once((0.0, start_objective)).chain(
+                history
+                    .iter()
+                    .map(|g| (g.evaluations as f64, g.best_so_far)),
+            ),
             best_color.stroke_width(3),
         ))?
         .label("best so far")
