@@ -182,3 +182,63 @@ pub fn run_with(
     }
     Ok(metrics.finish())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use delta_trajectory::{CartesianSample, DoorPath};
+
+    fn setup() -> SimSetup {
+        SimSetup {
+            geometry: Geometry::RL5,
+            mass: MassParams::RL5,
+            knobs: PlantKnobs::ROBUST,
+            gains: GainProfile::RECOMMENDED,
+            controller: ControllerKind::AbfNtsmc,
+            trajectory: Trajectory::Door(DoorPath::SPEC),
+            period_s: 0.0005,
+            torque_limit_nm: 100.0,
+            duration_s: 0.3,
+        }
+    }
+
+    /// A reference given as a closure, to show `run_with` follows it rather than the setup's.
+    struct Sampled<F: Fn(f64) -> CartesianSample>(F);
+
+    impl<F: Fn(f64) -> CartesianSample> CartesianReference for Sampled<F> {
+        fn sample(&self, t: f64) -> CartesianSample {
+            (self.0)(t)
+        }
+    }
+
+    #[test]
+    fn run_with_the_setup_s_own_plant_and_path_is_run() {
+        let s = setup();
+        let door = Sampled(|t| s.trajectory.sample(t));
+        assert_eq!(
+            run(&s, |_| {}).unwrap(),
+            run_with(&s, &s.mass, &door, |_| {}).unwrap()
+        );
+    }
+
+    #[test]
+    fn a_heavier_plant_than_the_model_tracks_worse_and_the_reference_is_the_given_one() {
+        let s = setup();
+        let nominal = run(&s, |_| {}).unwrap();
+        let heavy = MassParams {
+            plate_mass_kg: s.mass.plate_mass_kg * 1.5,
+            ..s.mass
+        };
+        let mismatched = run_with(&s, &heavy, &s.trajectory, |_| {}).unwrap();
+        assert!(mismatched.rms_error_rad[0] > nominal.rms_error_rad[0]);
+        let start = s.trajectory.sample(0.0);
+        let still = Sampled(move |_| CartesianSample {
+            p: start.p,
+            v: Vector3::zeros(),
+            a: Vector3::zeros(),
+        });
+        let mut references = Vec::new();
+        run_with(&s, &s.mass, &still, |r| references.push(r.p_d)).unwrap();
+        assert!(references.iter().all(|p| *p == start.p));
+    }
+}

@@ -319,3 +319,72 @@ impl Bench {
         Some(tv_needed.component_div(&tv_nominal).into())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn metrics(error: f64, ci: f64) -> Metrics {
+        Metrics {
+            cycles: 1000,
+            rms_error_rad: [error / 2.0, error, error / 3.0],
+            max_error_rad: [0.0; 3],
+            rms_torque_nm: [0.0; 3],
+            rms_correction_nm: [0.0; 3],
+            tv_nm: [0.0; 3],
+            tv_id_nm: [0.0; 3],
+            ci: [1.0, ci, 1.0],
+            cart_rms_mm: 0.0,
+            cart_failures: 0,
+            all_finite: true,
+        }
+    }
+
+    #[test]
+    fn the_score_weighs_the_worst_joint_with_chattering_and_saturation() {
+        let limit = [CI_LIMIT; 3];
+        assert_eq!(score(&metrics(1e-4, 1.1), 0, &limit), 1e-4);
+        let chattering = score(&metrics(1e-4, 1.3), 0, &limit);
+        assert!((chattering - 2e-4).abs() < 1e-15, "{chattering}");
+        // Above the plant's own floor only.
+        assert_eq!(score(&metrics(1e-4, 1.3), 0, &[1.0, 1.3, 1.0]), 1e-4);
+        let saturated = score(&metrics(1e-4, 1.0), 10, &limit);
+        assert!((saturated - 2e-4).abs() < 1e-15, "{saturated}");
+        let mut broken = metrics(1e-4, 1.0);
+        broken.all_finite = false;
+        assert_eq!(score(&broken, 0, &limit), FAILED_SCORE);
+        assert_eq!(score(&metrics(1e-4, f64::NAN), 0, &limit), FAILED_SCORE);
+    }
+
+    #[test]
+    fn the_set_holds_the_issue_s_plants() {
+        let config = CellConfig::spec();
+        let set = scenario_set(&config).unwrap();
+        let names: Vec<&str> = set.iter().map(|s| s.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "paper",
+                "robust",
+                "payload-0kg",
+                "payload-1kg",
+                "mass+10%",
+                "mass-10%",
+                "disturbance"
+            ]
+        );
+        assert_eq!(set[3].knobs.extra_payload_kg, 1.0);
+        assert_eq!(
+            set[3].knobs.coulomb_friction_nm,
+            config.scenarios["robust"].coulomb_friction_nm
+        );
+        let heavy = &set[4].plant_mass;
+        assert!((heavy.plate_mass_kg / config.robot.mass.plate_mass_kg - 1.1).abs() < 1e-12);
+        assert_eq!(heavy.gear_ratio, config.robot.mass.gear_ratio);
+        assert_eq!(set[6].knobs.extra_payload_kg, 0.0);
+        assert_eq!(
+            set[6].knobs.disturbance_gain,
+            config.scenarios["robust"].disturbance_gain
+        );
+    }
+}

@@ -571,3 +571,65 @@ fn set_direct(g: &mut GainProfile, law: ControllerKind, name: &str, v: f64) {
         _ => {}
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn space(law: ControllerKind) -> Space {
+        Space {
+            law,
+            params: default_params(law),
+            base: GainProfile::RECOMMENDED,
+            period_s: 0.0005,
+            lambda_min_m: 1.2,
+        }
+    }
+
+    #[test]
+    fn every_corner_and_the_centre_of_the_box_is_a_profile_the_configuration_accepts() {
+        for law in ControllerKind::ALL {
+            let s = space(law);
+            for u in [0.0, 0.5, 1.0] {
+                let g = s.profile(&vec![u; s.dim()]);
+                delta_config::validate_profile("t", &g, Path::new("t.toml"))
+                    .unwrap_or_else(|e| panic!("{law:?} at u = {u}: {e}"));
+            }
+        }
+    }
+
+    #[test]
+    fn unit_points_and_profiles_are_inverse() {
+        for law in ControllerKind::ALL {
+            let s = space(law);
+            let u: Vec<f64> = (0..s.dim())
+                .map(|i| 0.1 + 0.8 * i as f64 / s.dim() as f64)
+                .collect();
+            let back = s.unit_point(&s.profile(&u));
+            for (a, b) in u.iter().zip(&back) {
+                assert!((a - b).abs() < 1e-9, "{law:?}: {u:?} -> {back:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_boundary_layers_keep_their_stability_condition() {
+        let s = space(ControllerKind::AbfNtsmc);
+        let g = s.profile(&vec![1.0; s.dim()]).abf_ntsmc;
+        let loop_gain = g.b_max * s.period_s / (g.boundary_layer * s.lambda_min_m);
+        assert!((loop_gain - 1.6).abs() < 1e-12 && g.adaptation_dead_zone == g.boundary_layer);
+        assert!(g.b0_initial <= g.b_max && g.b1_initial <= g.b_max);
+        let s = space(ControllerKind::Instsmc);
+        let g = s.profile(&vec![1.0; s.dim()]).instsmc;
+        assert!((s.period_s * g.epsilon[0] / g.boundary_layer - 1.6).abs() < 1e-12);
+    }
+
+    #[test]
+    fn log_coordinates_step_by_decades() {
+        let p = Param::new("k", 1.0, 1000.0, Scale::Log, "");
+        assert!((p.value(1.0 / 3.0) - 10.0).abs() < 1e-9);
+        assert_eq!(p.unit(1e6), 1.0);
+        assert_eq!(p.unit(0.5), 0.0);
+        assert_eq!(p.value(-3.0), 1.0);
+    }
+}
