@@ -398,7 +398,7 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
     let header = format!(
         "deltactl tune --controller {} --budget {} --seed {} --from {} --duration {}\n\
          {} gains searched ({} evaluations); the other laws are profile {:?}'s.\n\
-         Objective (worst scenario, {} s door path): {:.4e} -> {:.4e}.\n\
+         Objective (worst case over the scenarios, {} s door path): {:.4e} -> {:.4e}.\n\
          Append this block to a copy of config/delta-rt.toml and run it with --profile {name}.",
         law.cli_name(),
         args.budget,
@@ -492,7 +492,7 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
         print!("{}", report.scenario_table());
         for h in &holdouts {
             println!(
-                "hold-out {}: worst scenario recommended {:.4e}, tuned {:.4e}: {}",
+                "hold-out {}: objective recommended {:.4e}, tuned {:.4e}: {}",
                 h.path,
                 h.recommended.objective,
                 h.tuned.objective,
@@ -620,10 +620,10 @@ impl Report<'_> {
         );
         let _ = writeln!(
             m,
-            "Objective (worst scenario of the set, {} s of the `{TRAINING_PATH}` path; per run the \
-             worst joint's RMS error × (1 + {} · CI excess over {}, or over the plant's \
-             perfect-tracking CI where that is higher) × (1 + {} · saturated share of the \
-             cycles)): **{:.4e} → {:.4e}**{}.\n",
+            "Objective ({} s of the `{TRAINING_PATH}` path: the largest worst-joint RMS error of \
+             any scenario × (1 + {} · the largest CI excess of any scenario and joint over {}, or \
+             over the plant's perfect-tracking CI where that is higher) × (1 + {} · the largest \
+             saturated share of the cycles)): **{:.4e} → {:.4e}**{}.\n",
             a.duration,
             objective::CI_WEIGHT,
             objective::CI_LIMIT,
@@ -708,7 +708,7 @@ impl Report<'_> {
         for h in self.holdouts {
             let _ = writeln!(
                 m,
-                "- `{}`: worst scenario recommended {:.4e}, tuned {:.4e}: **{}**",
+                "- `{}`: objective recommended {:.4e}, tuned {:.4e}: **{}**",
                 h.path,
                 h.recommended.objective,
                 h.tuned.objective,

@@ -1,7 +1,7 @@
 //! The robust objective of `deltactl tune`: one candidate profile simulated on every scenario of
 //! the set with [`delta_sim::run_with`] (the loop and law code of the real-time services), each
-//! run scored by its worst joint's RMS error weighted with a chattering and a saturation
-//! penalty, the candidate by its worst scenario.
+//! run's worst-joint RMS error, chattering and saturation measured, and the candidate scored by
+//! the worst of each over the scenarios.
 //!
 //! The scenarios of a set run in parallel on the rayon pool the caller installs; their results
 //! are collected in the set's order and reduced in that order, so a score does not depend on the
@@ -132,6 +132,32 @@ pub struct Bench {
     pub training_thresholds: Vec<[f64; 3]>,
 }
 
+/// The three factors of a run's score.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Terms {
+    /// The worst joint's RMS error [rad].
+    pub error_rad: f64,
+    /// The largest excess of a joint's CI over its threshold (0: none).
+    pub ci_excess: f64,
+    /// The share of the cycles with a saturated command.
+    pub saturated_share: f64,
+}
+
+impl Terms {
+    /// error × (1 + CI_WEIGHT · CI excess) × (1 + SATURATION_WEIGHT · saturated share), at most
+    /// [`FAILED_SCORE`].
+    pub fn score(&self) -> f64 {
+        let s = self.error_rad
+            * (1.0 + CI_WEIGHT * self.ci_excess)
+            * (1.0 + SATURATION_WEIGHT * self.saturated_share);
+        if s.is_finite() {
+            s.min(FAILED_SCORE)
+        } else {
+            FAILED_SCORE
+        }
+    }
+}
+
 /// One simulated run, scored.
 #[derive(Debug, Clone)]
 pub struct RunScore {
@@ -139,6 +165,9 @@ pub struct RunScore {
     pub outcome: Result<Metrics, String>,
     /// Cycles in which the command of any joint exceeded the torque limit.
     pub saturated_cycles: u64,
+    /// The factors of its score; `None` for a run that failed or was not finite.
+    pub terms: Option<Terms>,
+    /// [`Terms::score`], [`FAILED_SCORE`] without terms.
     pub score: f64,
 }
 
@@ -148,39 +177,53 @@ impl RunScore {
     }
 }
 
-/// A candidate's runs, in the order of the scenario set, and its objective (the worst score).
+/// A candidate's runs, in the order of the scenario set, and its objective.
 #[derive(Debug, Clone)]
 pub struct Evaluation {
     pub runs: Vec<RunScore>,
     pub objective: f64,
 }
 
-/// The score of one run: worst joint's RMS error [rad] × (1 + CI_WEIGHT · the largest excess of
-/// a joint's CI over its threshold) × (1 + SATURATION_WEIGHT · saturated share of the cycles).
-pub fn score(metrics: &Metrics, saturated_cycles: u64, ci_threshold: &[f64; 3]) -> f64 {
+/// The factors of one run's score: the worst joint's RMS error, the largest excess of a joint's
+/// CI over its threshold, the saturated share of the cycles; `None` if a value was not finite.
+pub fn terms(metrics: &Metrics, saturated_cycles: u64, ci_threshold: &[f64; 3]) -> Option<Terms> {
     if !metrics.all_finite || metrics.cycles == 0 {
-        return FAILED_SCORE;
+        return None;
     }
-    let error = metrics.rms_error_rad.iter().copied().fold(0.0, f64::max);
+    let error_rad = metrics.rms_error_rad.iter().copied().fold(0.0, f64::max);
     let ci_excess = metrics
         .ci
         .iter()
         .zip(ci_threshold)
-        .map(|(ci, limit)| {
-            if ci.is_finite() {
-                (ci - limit).max(0.0)
-            } else {
-                f64::INFINITY
-            }
-        })
+        .map(|(ci, limit)| (ci - limit).max(0.0))
         .fold(0.0, f64::max);
-    let saturated = saturated_cycles as f64 / metrics.cycles as f64;
-    let s = error * (1.0 + CI_WEIGHT * ci_excess) * (1.0 + SATURATION_WEIGHT * saturated);
-    if s.is_finite() {
-        s.min(FAILED_SCORE)
-    } else {
-        FAILED_SCORE
+    let t = Terms {
+        error_rad,
+        ci_excess,
+        saturated_share: saturated_cycles as f64 / metrics.cycles as f64,
+    };
+    (t.error_rad.is_finite() && metrics.ci.iter().all(|c| c.is_finite())).then_some(t)
+}
+
+/// The objective of a candidate: each factor at its worst over the scenarios, multiplied as in
+/// [`Terms::score`] (the worst scenario's error, weighted with the worst chattering and the worst
+/// saturation of any scenario, so that chattering on a plant with a small error is not free);
+/// [`FAILED_SCORE`] if any run failed.
+pub fn objective(runs: &[RunScore]) -> f64 {
+    let mut worst = Terms {
+        error_rad: 0.0,
+        ci_excess: 0.0,
+        saturated_share: 0.0,
+    };
+    for run in runs {
+        let Some(t) = run.terms else {
+            return FAILED_SCORE;
+        };
+        worst.error_rad = worst.error_rad.max(t.error_rad);
+        worst.ci_excess = worst.ci_excess.max(t.ci_excess);
+        worst.saturated_share = worst.saturated_share.max(t.saturated_share);
     }
+    worst.score()
 }
 
 impl Bench {
@@ -216,14 +259,15 @@ impl Bench {
             }
         })
         .map_err(|e| e.to_string());
-        let score = match &outcome {
-            Ok(m) => score(m, saturated_cycles, ci_threshold),
-            Err(_) => FAILED_SCORE,
-        };
+        let terms = outcome
+            .as_ref()
+            .ok()
+            .and_then(|m| terms(m, saturated_cycles, ci_threshold));
         RunScore {
             outcome,
             saturated_cycles,
-            score,
+            score: terms.map_or(FAILED_SCORE, |t| t.score()),
+            terms,
         }
     }
 
@@ -242,7 +286,7 @@ impl Bench {
             .zip(thresholds)
             .map(|(s, limit)| self.run(gains, s, reference, duration_s, limit))
             .collect();
-        let objective = runs.iter().map(|r| r.score).fold(0.0, f64::max);
+        let objective = objective(&runs);
         Evaluation { runs, objective }
     }
 
@@ -340,20 +384,48 @@ mod tests {
         }
     }
 
+    fn run(m: Metrics, saturated_cycles: u64, limit: &[f64; 3]) -> RunScore {
+        let terms = terms(&m, saturated_cycles, limit);
+        RunScore {
+            outcome: Ok(m),
+            saturated_cycles,
+            score: terms.map_or(FAILED_SCORE, |t| t.score()),
+            terms,
+        }
+    }
+
     #[test]
     fn the_score_weighs_the_worst_joint_with_chattering_and_saturation() {
         let limit = [CI_LIMIT; 3];
-        assert_eq!(score(&metrics(1e-4, 1.1), 0, &limit), 1e-4);
-        let chattering = score(&metrics(1e-4, 1.3), 0, &limit);
+        assert_eq!(run(metrics(1e-4, 1.1), 0, &limit).score, 1e-4);
+        let chattering = run(metrics(1e-4, 1.3), 0, &limit).score;
         assert!((chattering - 2e-4).abs() < 1e-15, "{chattering}");
         // Above the plant's own floor only.
-        assert_eq!(score(&metrics(1e-4, 1.3), 0, &[1.0, 1.3, 1.0]), 1e-4);
-        let saturated = score(&metrics(1e-4, 1.0), 10, &limit);
+        assert_eq!(run(metrics(1e-4, 1.3), 0, &[1.0, 1.3, 1.0]).score, 1e-4);
+        let saturated = run(metrics(1e-4, 1.0), 10, &limit).score;
         assert!((saturated - 2e-4).abs() < 1e-15, "{saturated}");
         let mut broken = metrics(1e-4, 1.0);
         broken.all_finite = false;
-        assert_eq!(score(&broken, 0, &limit), FAILED_SCORE);
-        assert_eq!(score(&metrics(1e-4, f64::NAN), 0, &limit), FAILED_SCORE);
+        assert_eq!(run(broken, 0, &limit).score, FAILED_SCORE);
+        assert_eq!(run(metrics(1e-4, f64::NAN), 0, &limit).score, FAILED_SCORE);
+    }
+
+    #[test]
+    fn the_objective_takes_each_factor_at_its_worst_scenario() {
+        let limit = [CI_LIMIT; 3];
+        // A large error without chattering and chattering at a tiny error: both count.
+        let runs = [
+            run(metrics(1e-4, 1.0), 0, &limit),
+            run(metrics(1e-8, 2.2), 0, &limit),
+        ];
+        assert!((objective(&runs) - 1e-4 * 11.0).abs() < 1e-15);
+        let failed = RunScore {
+            outcome: Err("left the workspace".into()),
+            saturated_cycles: 0,
+            terms: None,
+            score: FAILED_SCORE,
+        };
+        assert_eq!(objective(&[runs[0].clone(), failed]), FAILED_SCORE);
     }
 
     #[test]
