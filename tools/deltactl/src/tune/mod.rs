@@ -23,7 +23,7 @@ use delta_config::CellConfig;
 use delta_control::ControllerKind;
 use delta_trajectory::{CartesianReference, Trajectory};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use objective::{Bench, Evaluation, RunScore};
+use objective::{Bench, Evaluation, PerfectTracking, RunScore};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::io::IsTerminal;
@@ -185,11 +185,76 @@ struct Holdout {
     path: String,
     recommended: Evaluation,
     tuned: Evaluation,
+    /// Per scenario, what perfect tracking of the path takes.
+    needs: Vec<Option<PerfectTracking>>,
+    /// The objectives over the scenarios whose plant can follow the path within the torque
+    /// limit (recommended, tuned), `None` if there is none.
+    feasible: Option<(f64, f64)>,
+    limit_nm: f64,
 }
 
 impl Holdout {
+    fn new(
+        bench: &Bench,
+        path: &str,
+        recommended: Evaluation,
+        tuned: Evaluation,
+        needs: Vec<Option<PerfectTracking>>,
+    ) -> Holdout {
+        let limit = bench.config.cell.torque_limit_nm;
+        let within = |e: &Evaluation| -> Vec<RunScore> {
+            e.runs
+                .iter()
+                .zip(&needs)
+                .filter(|(_, n)| n.is_some_and(|n| n.peak_torque_nm <= limit))
+                .map(|(r, _)| r.clone())
+                .collect()
+        };
+        let (r, t) = (within(&recommended), within(&tuned));
+        let feasible =
+            (!r.is_empty()).then(|| (objective::objective(&r), objective::objective(&t)));
+        Holdout {
+            path: path.to_string(),
+            recommended,
+            tuned,
+            needs,
+            feasible,
+            limit_nm: limit,
+        }
+    }
+
     fn no_worse(&self) -> bool {
         self.tuned.objective <= self.recommended.objective
+    }
+
+    /// The scenarios whose plant can follow the path within the torque limit.
+    fn feasible_count(&self) -> usize {
+        self.needs
+            .iter()
+            .filter(|n| n.is_some_and(|n| n.peak_torque_nm <= self.limit_nm))
+            .count()
+    }
+
+    fn verdict(&self) -> String {
+        let word = |worse: bool| if worse { "WORSE" } else { "no worse" };
+        let mut v = format!(
+            "objective recommended {:.4e}, tuned {:.4e}: {}",
+            self.recommended.objective,
+            self.tuned.objective,
+            word(!self.no_worse())
+        );
+        let within = self.feasible_count();
+        if let Some((r, t)) = self.feasible
+            && within < self.needs.len()
+        {
+            let _ = write!(
+                v,
+                "; on the {within} of {} plants that can follow it within the torque limit: recommended {r:.4e}, tuned {t:.4e}: {}",
+                self.needs.len(),
+                word(t > r)
+            );
+        }
+        v
     }
 }
 
@@ -377,17 +442,24 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
             .iter()
             .map(|(path, reference)| {
                 let limits = bench.ci_thresholds(*reference, check_s);
-                Holdout {
-                    path: path.to_string(),
-                    recommended: bench.evaluate_on(&recommended, *reference, check_s, &limits),
-                    tuned: bench.evaluate_on(&tuned, *reference, check_s, &limits),
-                }
+                let needs = bench
+                    .scenarios
+                    .iter()
+                    .map(|s| bench.perfect_tracking(s, *reference, check_s))
+                    .collect();
+                Holdout::new(
+                    &bench,
+                    path,
+                    bench.evaluate_on(&recommended, *reference, check_s, &limits),
+                    bench.evaluate_on(&tuned, *reference, check_s, &limits),
+                    needs,
+                )
             })
             .collect();
-        let floors: Vec<Option<[f64; 3]>> = bench
+        let floors: Vec<Option<PerfectTracking>> = bench
             .scenarios
             .iter()
-            .map(|s| bench.ci_floor(s, &trajectory, check_s))
+            .map(|s| bench.perfect_tracking(s, &trajectory, check_s))
             .collect();
         (b, a, holdouts, floors)
     });
@@ -491,13 +563,7 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
         );
         print!("{}", report.scenario_table());
         for h in &holdouts {
-            println!(
-                "hold-out {}: objective recommended {:.4e}, tuned {:.4e}: {}",
-                h.path,
-                h.recommended.objective,
-                h.tuned.objective,
-                if h.no_worse() { "no worse" } else { "WORSE" }
-            );
+            println!("hold-out {}: {}", h.path, h.verdict());
         }
         println!(
             "wrote {}, {}, {} and {}; total {wall_s:.1} s wall",
@@ -524,7 +590,7 @@ struct Report<'a> {
     before: &'a Evaluation,
     after: &'a Evaluation,
     holdouts: &'a [Holdout],
-    floors: &'a [Option<[f64; 3]>],
+    floors: &'a [Option<PerfectTracking>],
     search_s: f64,
     wall_s: f64,
     threads: usize,
@@ -543,7 +609,7 @@ impl Report<'_> {
             let (b, a) = (&self.before.runs[i], &self.after.runs[i]);
             let floor = self.floors[i]
                 .map(|f| {
-                    f.iter()
+                    f.ci.iter()
                         .map(|v| format!("{v:.2}"))
                         .collect::<Vec<_>>()
                         .join(", ")
@@ -568,15 +634,16 @@ impl Report<'_> {
         let mut t = String::new();
         let _ = writeln!(
             t,
-            "| path | scenario | RMS e recommended [rad] | RMS e tuned [rad] | CI recommended | CI tuned | saturated cycles recommended / tuned | score recommended | score tuned |"
+            "| path | scenario | peak torque of perfect tracking [N·m] | RMS e recommended [rad] | RMS e tuned [rad] | CI recommended | CI tuned | saturated cycles recommended / tuned | score recommended | score tuned |"
         );
-        let _ = writeln!(t, "|---|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(t, "|---|---|---|---|---|---|---|---|---|---|");
         for h in self.holdouts {
             for (i, s) in self.bench.scenarios.iter().enumerate() {
                 let (r, n): (&RunScore, &RunScore) = (&h.recommended.runs[i], &h.tuned.runs[i]);
+                let peak = h.needs[i].map_or("–".into(), |p| format!("{:.1}", p.peak_torque_nm));
                 let _ = writeln!(
                     t,
-                    "| {} | {} | {} | {} | {} | {} | {} / {} | {:.3e} | {:.3e} |",
+                    "| {} | {} | {peak} | {} | {} | {} | {} | {} / {} | {:.3e} | {:.3e} |",
                     h.path,
                     s.name,
                     output::errors_cell(r),
@@ -699,9 +766,13 @@ impl Report<'_> {
         );
         let _ = writeln!(
             m,
-            "`{HOLDOUT_PATH}` and the job `{}`, on every scenario, the `recommended` profile against `{}`.\n",
+            "`{HOLDOUT_PATH}` and the job `{}`, on every scenario, the `recommended` profile against `{}`. \
+             Where the peak torque perfect tracking needs exceeds the torque limit ({} N·m), no \
+             controller can follow the path on that plant: those rows measure how a law behaves in \
+             saturation, which the training path never reaches.\n",
             self.job_path.display(),
-            self.name
+            self.name,
+            self.bench.config.cell.torque_limit_nm
         );
         m.push_str(&self.holdout_table());
         m.push('\n');

@@ -16,7 +16,7 @@ use delta_trajectory::{CartesianReference, Trajectory};
 use rayon::prelude::*;
 
 /// Chattering index above which a run is penalised (the bound), unless the plant's own
-/// perfect-tracking index ([`Bench::ci_floor`]) is higher: then above that.
+/// perfect-tracking index ([`Bench::perfect_tracking`]) is higher: then above that.
 pub const CI_LIMIT: f64 = 1.2;
 /// Penalty factor per unit of chattering index above the limit: CI 1.3 doubles the score.
 pub const CI_WEIGHT: f64 = 10.0;
@@ -177,6 +177,15 @@ impl RunScore {
     }
 }
 
+/// What perfect tracking of a reference takes on one plant ([`Bench::perfect_tracking`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PerfectTracking {
+    /// Its chattering index per joint.
+    pub ci: [f64; 3],
+    /// The largest torque of any joint [N·m].
+    pub peak_torque_nm: f64,
+}
+
 /// A candidate's runs, in the order of the scenario set, and its objective.
 #[derive(Debug, Clone)]
 pub struct Evaluation {
@@ -312,8 +321,8 @@ impl Bench {
             .iter()
             .map(|s| {
                 let floor = self
-                    .ci_floor(s, reference, duration_s)
-                    .unwrap_or([CI_LIMIT; 3]);
+                    .perfect_tracking(s, reference, duration_s)
+                    .map_or([CI_LIMIT; 3], |p| p.ci);
                 floor.map(|f| {
                     if f.is_finite() {
                         f.max(CI_LIMIT)
@@ -325,17 +334,18 @@ impl Bench {
             .collect()
     }
 
-    /// The chattering index of perfect tracking on `scenario` along `reference`, per joint: the
-    /// total variation of the torque the plant needs to follow the reference exactly (its own
-    /// masses and payload, friction, minus the disturbance) over that of the nominal inverse
-    /// dynamics. No controller that tracks can chatter less; where this exceeds [`CI_LIMIT`],
-    /// the limit cannot be met on that plant. `None` if the reference leaves the workspace.
-    pub fn ci_floor(
+    /// What following `reference` exactly on `scenario` takes: the torque the plant needs (its
+    /// own masses and payload, friction, minus the disturbance). Its chattering index (total
+    /// variation over that of the nominal inverse dynamics) is the floor no controller that
+    /// tracks goes below; where it exceeds [`CI_LIMIT`], the limit cannot be met on that plant.
+    /// Its peak above the torque limit means no controller can follow the reference there.
+    /// `None` if the reference leaves the workspace.
+    pub fn perfect_tracking(
         &self,
         scenario: &Scenario,
         reference: &dyn CartesianReference,
         duration_s: f64,
-    ) -> Option<[f64; 3]> {
+    ) -> Option<PerfectTracking> {
         let setup = self.setup(&self.config.profiles["recommended"], scenario, duration_s);
         let nominal = setup.nominal_model();
         let plant = DeltaModel::new(
@@ -346,6 +356,7 @@ impl Bench {
         let kin = *nominal.kinematics();
         let mut previous: Option<(Vector3<f64>, Vector3<f64>)> = None;
         let (mut tv_needed, mut tv_nominal) = (Vector3::zeros(), Vector3::zeros());
+        let mut peak_torque_nm: f64 = 0.0;
         for cycle in 0..setup.cycles() {
             let t = cycle as f64 * setup.period_s;
             let sample = reference.sample(t);
@@ -354,13 +365,17 @@ impl Bench {
             let needed = delta_sim::inverse_dynamics_along(&plant, &r, &sample.p).ok()?
                 + scenario.knobs.friction(&r.qdot)
                 - scenario.knobs.disturbance(t);
+            peak_torque_nm = peak_torque_nm.max(needed.amax());
             if let Some((n0, p0)) = previous {
                 tv_needed += (needed - n0).abs();
                 tv_nominal += (nominal_tau - p0).abs();
             }
             previous = Some((needed, nominal_tau));
         }
-        Some(tv_needed.component_div(&tv_nominal).into())
+        Some(PerfectTracking {
+            ci: tv_needed.component_div(&tv_nominal).into(),
+            peak_torque_nm,
+        })
     }
 }
 
