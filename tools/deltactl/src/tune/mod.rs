@@ -394,19 +394,20 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
         bar
     };
     let search_started = Instant::now();
-    let found = optimise::search(
-        &bench,
-        &space,
-        &start_point,
-        before.objective,
-        args.budget,
-        args.seed,
-        threads,
-        &|g| {
-            bar.set_position(g.evaluations as u64);
-            bar.set_message(format!("{:.4e}", g.best_so_far));
-        },
-    )?;
+    let found = pool.install(|| {
+        optimise::search(
+            &bench,
+            &space,
+            &start_point,
+            before.objective,
+            args.budget,
+            args.seed,
+            &|g| {
+                bar.set_position(g.evaluations as u64);
+                bar.set_message(format!("{:.4e}", g.best_so_far));
+            },
+        )
+    })?;
     bar.finish_and_clear();
     let search_s = search_started.elapsed().as_secs_f64();
     let improved = found.objective < before.objective;

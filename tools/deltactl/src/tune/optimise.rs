@@ -13,7 +13,7 @@
 
 use super::objective::Bench;
 use super::space::Space;
-use anyhow::{Context, Result, anyhow};
+use anyhow::{Result, anyhow};
 use cmaes::{CMAESOptions, DVector, TerminationReason};
 use std::sync::{Mutex, PoisonError};
 
@@ -51,7 +51,8 @@ pub struct Found {
 }
 
 /// Runs CMA-ES from `start` (whose objective is `start_objective`) for at most `budget`
-/// evaluations, whole generations only, on `threads` threads; `progress` sees every generation.
+/// evaluations, whole generations only, on the rayon pool it is called in (`install`);
+/// `progress` sees every generation.
 pub fn search(
     bench: &Bench,
     space: &Space,
@@ -59,7 +60,6 @@ pub fn search(
     start_objective: f64,
     budget: usize,
     seed: u64,
-    threads: usize,
     progress: &(dyn Fn(&Generation) + Sync),
 ) -> Result<Found> {
     let lambda = population(space.dim());
@@ -81,37 +81,31 @@ pub fn search(
         .seed(seed)
         .build(objective)
         .map_err(|e| anyhow!("CMA-ES refused its options: {e:?}"))?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .context("cannot start the evaluation threads")?;
     let mut best = (start_objective, start.to_vec());
     let mut history = Vec::with_capacity(generations);
     let mut evaluations = 0;
-    let reasons = pool.install(|| {
-        loop {
-            let stop = cmaes.next_parallel();
-            let mut generation =
-                std::mem::take(&mut *evaluated.lock().unwrap_or_else(PoisonError::into_inner));
-            evaluations += generation.len();
-            generation.sort_by(|a, b| a.0.total_cmp(&b.0).then_with(|| cmp_points(&a.1, &b.1)));
-            if let Some((value, point)) = generation.into_iter().next() {
-                if value < best.0 {
-                    best = (value, point);
-                }
-                let g = Generation {
-                    evaluations,
-                    best: value,
-                    best_so_far: best.0,
-                };
-                progress(&g);
-                history.push(g);
+    let reasons = loop {
+        let stop = cmaes.next_parallel();
+        let mut generation =
+            std::mem::take(&mut *evaluated.lock().unwrap_or_else(PoisonError::into_inner));
+        evaluations += generation.len();
+        generation.sort_by(|a, b| a.0.total_cmp(&b.0).then_with(|| cmp_points(&a.1, &b.1)));
+        if let Some((value, point)) = generation.into_iter().next() {
+            if value < best.0 {
+                best = (value, point);
             }
-            if let Some(data) = stop {
-                break data.reasons;
-            }
+            let g = Generation {
+                evaluations,
+                best: value,
+                best_so_far: best.0,
+            };
+            progress(&g);
+            history.push(g);
         }
-    });
+        if let Some(data) = stop {
+            break data.reasons;
+        }
+    };
     Ok(Found {
         point: best.1,
         objective: best.0,
