@@ -2,7 +2,7 @@
 
 use super::objective::{CI_LIMIT, RunScore};
 use super::optimise::Generation;
-use crate::figure::{self, FONT, JOINT_COLORS, PanelStyle};
+use crate::figure::{self, JOINT_COLORS, PanelStyle};
 use anyhow::{Context, Result};
 use delta_control::GainProfile;
 use plotters::prelude::*;
@@ -70,7 +70,8 @@ pub fn convergence_png(
     PANEL
         .mesh(&mut chart.configure_mesh())
         .x_desc("objective evaluations")
-        .y_desc("objective (worst scenario) [rad]")
+        .y_desc("objective [rad]")
+        .x_label_formatter(&|v| format!("{v:.0}"))
         .y_label_formatter(&|v| format!("{v:.0e}"))
         .draw()?;
     let start_color = RGBColor(120, 120, 120);
@@ -105,7 +106,6 @@ pub fn convergence_png(
         .label("best so far")
         .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], best_color.stroke_width(3)));
     PANEL.legend(&mut chart, SeriesLabelPosition::UpperRight)?;
-    let _ = FONT;
     root.present()?;
     Ok(())
 }
