@@ -172,6 +172,12 @@ fn a_tiny_budget_improves_on_its_start_and_is_deterministic_across_thread_counts
         report.contains("## Hold-out") && report.contains("| job |"),
         "{report}"
     );
+    assert!(
+        report.contains("## Overload training runs")
+            && report.contains("four-heights.toml on robust")
+            && report.contains("four-heights.toml on mass+10%"),
+        "{report}"
+    );
     assert!(report.contains("![convergence](convergence.png)"));
 }
 
@@ -309,6 +315,14 @@ fn bad_budgets_seeds_and_threads_are_refused_with_the_range() {
     let e = refused(&tune(out.path(), "pid", "7", &["--name", "table1"]));
     assert!(
         e.contains("--name \"table1\"") && e.contains("allowed: a new name"),
+        "{e}"
+    );
+    // The job the search trains on cannot be the hold-out job.
+    let training_job = workspace_root().join("config/jobs/four-heights.toml");
+    let training_job = training_job.to_string_lossy().into_owned();
+    let e = refused(&tune(out.path(), "pid", "7", &["--job", &training_job]));
+    assert!(
+        e.contains("the job the search trains on") && e.contains("allowed: any other job file"),
         "{e}"
     );
 }

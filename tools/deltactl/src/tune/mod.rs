@@ -8,6 +8,9 @@
 //!   for a seed;
 //! * [`output`]: `DIR/profile.toml`, the convergence figure and the report's pieces.
 //!
+//! The objective also runs the job [`TRAINING_JOB`] on the heaviest plants, where it overloads
+//! the drives, so that the search sees saturation (the door path never reaches the limit).
+//!
 //! After the search, the starting and the tuned profile are compared on every scenario over the
 //! spec's 10 s horizon, and on hold-out paths the search never saw (the circle and a
 //! pick-and-place job) against the `recommended` profile.
@@ -39,6 +42,9 @@ pub const THREADS_MAX: usize = 256;
 pub const GOAL_RMS_RAD: f64 = 1.0e-4;
 /// The job of the hold-out check, relative to the configuration file's directory.
 pub const HOLDOUT_JOB: &str = "jobs/adept-25-305-25.toml";
+/// The job of the overload training runs, relative to the configuration file's directory: a
+/// different job than the hold-out's, so that the hold-out stays unseen.
+pub const TRAINING_JOB: &str = "jobs/four-heights.toml";
 /// The training path (a trajectory of the configuration).
 pub const TRAINING_PATH: &str = "door";
 /// The hold-out trajectory.
@@ -258,6 +264,14 @@ impl Holdout {
     }
 }
 
+/// Whether two paths name the same file (compared as given where either cannot be resolved).
+fn same_file(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => a == b,
+    }
+}
+
 /// Smallest eigenvalue of the nominal mass matrix along `trajectory`, every 10 ms of one door
 /// cycle and more (the boundary-layer condition of spec §5.5 needs it).
 fn lambda_min_mass(config: &CellConfig, trajectory: &Trajectory, duration_s: f64) -> Result<f64> {
@@ -313,9 +327,23 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
             .unwrap_or(Path::new("."))
             .join(HOLDOUT_JOB)
     });
-    let job_plan = delta_job::Job::load(&job_path, &config)
-        .and_then(|job| job.plan(&config, period))
-        .with_context(|| format!("hold-out job {}", job_path.display()))?;
+    let training_job_path = config_path
+        .parent()
+        .unwrap_or(Path::new("."))
+        .join(TRAINING_JOB);
+    if same_file(&job_path, &training_job_path) {
+        bail!(
+            "--job {}: that is the job the search trains on; allowed: any other job file",
+            job_path.display()
+        );
+    }
+    let plan = |path: &Path, what: &str| {
+        delta_job::Job::load(path, &config)
+            .and_then(|job| job.plan(&config, period))
+            .with_context(|| format!("{what} {}", path.display()))
+    };
+    let job_plan = plan(&job_path, "hold-out job")?;
+    let training_job = plan(&training_job_path, "overload training job")?;
     let params = space::params_with_bounds(law, args.bounds.as_deref(), &start)?;
     let space = space::Space {
         law,
@@ -349,12 +377,17 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
         trajectory,
         duration_s: args.duration,
         training_thresholds: Vec::new(),
+        overload_path: None,
+        overload_duration_s: check_s,
+        overload: Vec::new(),
     };
     bench.training_thresholds = bench.ci_thresholds(&trajectory, args.duration);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .context("cannot start the evaluation threads")?;
+    pool.install(|| bench.with_overload_path(training_job, &recommended))
+        .with_context(|| format!("overload training job {}", training_job_path.display()))?;
 
     // --- Search -------------------------------------------------------------------------------
     let start_point = space.unit_point(&start);
@@ -433,7 +466,7 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
     };
 
     // --- Comparison and hold-out --------------------------------------------------------------
-    let (before_full, after_full, holdouts, floors) = pool.install(|| {
+    let (before_full, after_full, holdouts, floors, tuned_overload) = pool.install(|| {
         let limits = bench.ci_thresholds(&trajectory, check_s);
         let b = bench.evaluate_on(&start, &trajectory, check_s, &limits);
         let a = bench.evaluate_on(&tuned, &trajectory, check_s, &limits);
@@ -462,7 +495,7 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
             .iter()
             .map(|s| bench.perfect_tracking(s, &trajectory, check_s))
             .collect();
-        (b, a, holdouts, floors)
+        (b, a, holdouts, floors, bench.evaluate(&tuned).overload)
     });
     let wall_s = started.elapsed().as_secs_f64();
 
@@ -471,7 +504,7 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
     let header = format!(
         "deltactl tune --controller {} --budget {} --seed {} --from {} --duration {}\n\
          {} gains searched ({} evaluations); the other laws are profile {:?}'s.\n\
-         Objective (worst case over the scenarios, {} s door path): {:.4e} -> {:.4e}.\n\
+         Objective (worst case over the scenarios, {} s door path, times the overload factor of {TRAINING_JOB}): {:.4e} -> {:.4e}.\n\
          Append this block to a copy of config/delta-rt.toml and run it with --profile {name}.",
         law.cli_name(),
         args.budget,
@@ -538,6 +571,7 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
         after: &after_full,
         holdouts: &holdouts,
         floors: &floors,
+        tuned_overload: &tuned_overload,
         search_s,
         wall_s,
         threads,
@@ -563,6 +597,7 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
             }
         );
         print!("{}", report.scenario_table());
+        print!("{}", report.overload_table());
         for h in &holdouts {
             println!("hold-out {}: {}", h.path, h.verdict());
         }
@@ -592,6 +627,8 @@ struct Report<'a> {
     after: &'a Evaluation,
     holdouts: &'a [Holdout],
     floors: &'a [Option<PerfectTracking>],
+    /// The tuned profile's overload runs, in the order of [`Bench::overload`].
+    tuned_overload: &'a [RunScore],
     search_s: f64,
     wall_s: f64,
     threads: usize,
@@ -626,6 +663,28 @@ impl Report<'_> {
                 output::ci_cell(a),
                 b.saturated_cycles,
                 a.saturated_cycles
+            );
+        }
+        t
+    }
+
+    fn overload_table(&self) -> String {
+        let mut t = String::new();
+        let _ = writeln!(
+            t,
+            "| overload run | peak torque of perfect tracking [N·m] | RMS e tuned [rad] | saturated cycles tuned | score recommended | score tuned |"
+        );
+        let _ = writeln!(t, "|---|---|---|---|---|---|");
+        for (o, run) in self.bench.overload.iter().zip(self.tuned_overload) {
+            let _ = writeln!(
+                t,
+                "| {TRAINING_JOB} on {} | {:.1} | {} | {} | {:.3e} | {:.3e} |",
+                self.bench.scenarios[o.scenario].name,
+                o.peak_torque_nm,
+                output::errors_cell(run),
+                run.saturated_cycles,
+                o.reference_score,
+                run.score
             );
         }
         t
@@ -691,7 +750,8 @@ impl Report<'_> {
             "Objective ({} s of the `{TRAINING_PATH}` path: the largest worst-joint RMS error of \
              any scenario × (1 + {} · the largest CI excess of any scenario and joint over {}, or \
              over the plant's perfect-tracking CI where that is higher) × (1 + {} · the largest \
-             saturated share of the cycles)): **{:.4e} → {:.4e}**{}.\n",
+             saturated share of the cycles), times the overload factor of the overload training \
+             runs (below)): **{:.4e} → {:.4e}**{}.\n",
             a.duration,
             objective::CI_WEIGHT,
             objective::CI_LIMIT,
@@ -730,6 +790,17 @@ impl Report<'_> {
                 tuned
             );
         }
+        let _ = writeln!(
+            m,
+            "\n## Overload training runs, {} s (`--check-duration`)\n\nThe job `{TRAINING_JOB}` on the heaviest plants, \
+             where following it takes more than the torque limit ({} N·m). The objective above is \
+             the door path's times 1 + {} · the relative excess of each run's score over the \
+             `recommended` profile's.\n",
+            a.check_duration,
+            self.bench.config.cell.torque_limit_nm,
+            objective::OVERLOAD_WEIGHT
+        );
+        m.push_str(&self.overload_table());
         let _ = writeln!(
             m,
             "\n## Before and after, {} s of the `{TRAINING_PATH}` path\n",

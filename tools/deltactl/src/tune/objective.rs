@@ -6,10 +6,16 @@
 //! The scenarios of a set run in parallel on the rayon pool the caller installs; their results
 //! are collected in the set's order and reduced in that order, so a score does not depend on the
 //! number of threads.
+//!
+//! The training path never comes near the torque limit, so besides it the objective runs a
+//! pick-and-place job on the heaviest plants of the set, where following it takes more torque
+//! than the drives have ([`OverloadRun`]). No controller follows the job there; a candidate is
+//! penalised where it handles that overload worse than the `recommended` profile does.
 
 use anyhow::Result;
 use delta_config::CellConfig;
 use delta_control::{ControllerKind, GainProfile};
+use delta_job::JobPlan;
 use delta_robot::{DeltaModel, MassParams, PlantKnobs, Vector3};
 use delta_sim::{Metrics, SimSetup};
 use delta_trajectory::{CartesianReference, Trajectory};
@@ -27,6 +33,11 @@ pub const SATURATION_WEIGHT: f64 = 100.0;
 pub const FAILED_SCORE: f64 = 1.0e6;
 /// Model mass errors of the set: the plant's link masses and inertias scaled by these.
 pub const MASS_ERRORS: [f64; 2] = [1.1, 0.9];
+/// Penalty factor per relative excess of an overload run's score over that of the `recommended`
+/// profile: 10 % worse doubles the objective.
+pub const OVERLOAD_WEIGHT: f64 = 10.0;
+/// The scenarios the overload path runs on: the heaviest plants of the set.
+pub const OVERLOAD_SCENARIOS: [&str; 2] = ["robust", "mass+10%"];
 /// Payloads of the set besides the robust scenario's own [kg].
 pub const EXTRA_PAYLOADS_KG: [f64; 2] = [0.0, 1.0];
 
@@ -130,6 +141,41 @@ pub struct Bench {
     /// Per scenario and joint, the chattering index above which the training runs are
     /// penalised ([`Bench::ci_thresholds`] of the training path).
     pub training_thresholds: Vec<[f64; 3]>,
+    /// The path of the overload runs (a planned job) and the runs; none without a path.
+    pub overload_path: Option<JobPlan>,
+    /// The horizon of the overload runs [s]: longer than the training path's, because the
+    /// adaptive laws' estimates wind up in saturation over time.
+    pub overload_duration_s: f64,
+    pub overload: Vec<OverloadRun>,
+}
+
+/// One training run along the overload path, on a plant that cannot follow it within the torque
+/// limit. Its score is compared with that of the `recommended` profile on the same run.
+#[derive(Debug, Clone)]
+pub struct OverloadRun {
+    /// Index into [`Bench::scenarios`].
+    pub scenario: usize,
+    pub ci_threshold: [f64; 3],
+    /// The peak torque perfect tracking of the path needs on this plant [N·m].
+    pub peak_torque_nm: f64,
+    /// The `recommended` profile's score on this run.
+    pub reference_score: f64,
+}
+
+/// The factor the overload runs put on the objective: per run, 1 + [`OVERLOAD_WEIGHT`] · the
+/// relative excess of its score over the reference's (1 where it is no worse).
+pub fn overload_factor(runs: &[RunScore], overload: &[OverloadRun]) -> f64 {
+    runs.iter()
+        .zip(overload)
+        .map(|(run, o)| {
+            let excess = (run.score / o.reference_score - 1.0).max(0.0);
+            if excess.is_finite() {
+                1.0 + OVERLOAD_WEIGHT * excess
+            } else {
+                FAILED_SCORE
+            }
+        })
+        .product()
 }
 
 /// The three factors of a run's score.
@@ -190,6 +236,8 @@ pub struct PerfectTracking {
 #[derive(Debug, Clone)]
 pub struct Evaluation {
     pub runs: Vec<RunScore>,
+    /// The overload runs, in the order of [`Bench::overload`] (empty off the training path).
+    pub overload: Vec<RunScore>,
     pub objective: f64,
 }
 
@@ -296,17 +344,98 @@ impl Bench {
             .map(|(s, limit)| self.run(gains, s, reference, duration_s, limit))
             .collect();
         let objective = objective(&runs);
-        Evaluation { runs, objective }
+        Evaluation {
+            runs,
+            overload: Vec::new(),
+            objective,
+        }
     }
 
-    /// `gains` on the training path over the tuning horizon: the objective the optimiser sees.
+    /// `gains` on the training path and on the overload runs over the tuning horizon: the
+    /// objective the optimiser sees, the training path's multiplied by [`overload_factor`].
     pub fn evaluate(&self, gains: &GainProfile) -> Evaluation {
-        self.evaluate_on(
-            gains,
-            &self.trajectory,
-            self.duration_s,
-            &self.training_thresholds,
-        )
+        let (mut evaluation, overload) = rayon::join(
+            || {
+                self.evaluate_on(
+                    gains,
+                    &self.trajectory,
+                    self.duration_s,
+                    &self.training_thresholds,
+                )
+            },
+            || self.overload_runs(gains),
+        );
+        let factor = overload_factor(&overload, &self.overload);
+        evaluation.objective = (evaluation.objective * factor).min(FAILED_SCORE);
+        evaluation.overload = overload;
+        evaluation
+    }
+
+    /// `gains` on each overload run, in parallel, in the order of [`Bench::overload`].
+    fn overload_runs(&self, gains: &GainProfile) -> Vec<RunScore> {
+        let Some(path) = &self.overload_path else {
+            return Vec::new();
+        };
+        self.overload
+            .par_iter()
+            .map(|o| {
+                self.run(
+                    gains,
+                    &self.scenarios[o.scenario],
+                    path,
+                    self.overload_duration_s,
+                    &o.ci_threshold,
+                )
+            })
+            .collect()
+    }
+
+    /// The overload runs of `path` on the [`OVERLOAD_SCENARIOS`], each with the score of
+    /// `reference` there; an error if a scenario is missing or its plant can follow the path
+    /// within the torque limit (the run would not train saturation).
+    pub fn with_overload_path(
+        &mut self,
+        path: JobPlan,
+        reference: &GainProfile,
+    ) -> Result<()> {
+        let limit = self.config.cell.torque_limit_nm;
+        let mut runs = Vec::new();
+        for name in OVERLOAD_SCENARIOS {
+            let scenario = self
+                .scenarios
+                .iter()
+                .position(|s| s.name == name)
+                .ok_or_else(|| anyhow::anyhow!("the scenario set has no {name:?}"))?;
+            let s = &self.scenarios[scenario];
+            let need = self
+                .perfect_tracking(s, &path, self.overload_duration_s)
+                .ok_or_else(|| anyhow::anyhow!("the overload path leaves the workspace"))?;
+            if need.peak_torque_nm <= limit {
+                anyhow::bail!(
+                    "the overload path needs at most {:.1} N·m on {name:?}, within the torque limit {limit} N·m: it would not train saturation",
+                    need.peak_torque_nm
+                );
+            }
+            let ci_threshold = need.ci.map(|f| {
+                if f.is_finite() {
+                    f.max(CI_LIMIT)
+                } else {
+                    CI_LIMIT
+                }
+            });
+            let reference_score = self
+                .run(reference, s, &path, self.overload_duration_s, &ci_threshold)
+                .score;
+            runs.push(OverloadRun {
+                scenario,
+                ci_threshold,
+                peak_torque_nm: need.peak_torque_nm,
+                reference_score,
+            });
+        }
+        self.overload_path = Some(path);
+        self.overload = runs;
+        Ok(())
     }
 
     /// Per scenario, the CI above which a run along `reference` is penalised: [`CI_LIMIT`], or
@@ -441,6 +570,34 @@ mod tests {
             score: FAILED_SCORE,
         };
         assert_eq!(objective(&[runs[0].clone(), failed]), FAILED_SCORE);
+    }
+
+    #[test]
+    fn an_overload_run_worse_than_the_reference_scales_the_objective() {
+        let limit = [CI_LIMIT; 3];
+        let reference = |score| OverloadRun {
+            scenario: 0,
+            ci_threshold: limit,
+            peak_torque_nm: 110.0,
+            reference_score: score,
+        };
+        let runs = [
+            run(metrics(1e-2, 1.0), 0, &limit),
+            run(metrics(1e-2, 1.0), 0, &limit),
+        ];
+        // No worse than the reference: no penalty; 10 % worse: doubled; both: quadrupled.
+        assert_eq!(overload_factor(&runs, &[reference(1e-2), reference(2e-2)]), 1.0);
+        let once = overload_factor(&runs, &[reference(1e-2 / 1.1), reference(1e-2)]);
+        assert!((once - 2.0).abs() < 1e-9, "{once}");
+        let twice = overload_factor(&runs, &[reference(1e-2 / 1.1), reference(1e-2 / 1.1)]);
+        assert!((twice - 4.0).abs() < 1e-9, "{twice}");
+        let failed = RunScore {
+            outcome: Err("left the workspace".into()),
+            saturated_cycles: 0,
+            terms: None,
+            score: FAILED_SCORE,
+        };
+        assert!(overload_factor(&[failed], &[reference(1e-2)]) >= 1e6);
     }
 
     #[test]
