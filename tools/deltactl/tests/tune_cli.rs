@@ -93,17 +93,18 @@ fn refused(output: &Output) -> String {
 fn a_tiny_budget_improves_on_its_start_and_is_deterministic_across_thread_counts() {
     let one = TempDir::new("det1");
     let two = TempDir::new("det2");
+    // Two generations: the overload runs refuse most first steps away from `recommended`.
     let a = succeed(tune(
         one.path(),
-        "instsmc",
-        "9",
-        &["--seed", "7", "--threads", "1"],
+        "abf-ntsmc",
+        "22",
+        &["--seed", "3", "--threads", "1"],
     ));
     let b = succeed(tune(
         two.path(),
-        "instsmc",
-        "9",
-        &["--seed", "7", "--threads", "2"],
+        "abf-ntsmc",
+        "22",
+        &["--seed", "3", "--threads", "2"],
     ));
     let keys: Vec<&String> = a.as_object().unwrap().keys().collect();
     assert_eq!(
@@ -118,8 +119,8 @@ fn a_tiny_budget_improves_on_its_start_and_is_deterministic_across_thread_counts
             "wall_s"
         ]
     );
-    assert_eq!(a["profile"], "tuned-instsmc");
-    assert_eq!(a["evaluations"], 9);
+    assert_eq!(a["profile"], "tuned-abf-ntsmc");
+    assert_eq!(a["evaluations"], 22);
     let before = a["objective_before"].as_f64().unwrap();
     let after = a["objective_after"].as_f64().unwrap();
     assert!(after < before, "no improvement: {before:e} -> {after:e}");
@@ -187,7 +188,7 @@ fn a_tiny_budget_improves_on_its_start_and_is_deterministic_across_thread_counts
 #[test]
 fn the_emitted_profile_loads_and_runs_in_a_lockstep_cell() {
     let out = TempDir::new("cell");
-    let json = succeed(tune(out.path(), "abf-ntsmc", "11", &["--seed", "3"]));
+    let json = succeed(tune(out.path(), "abf-ntsmc", "22", &["--seed", "3"]));
     let name = json["profile"].as_str().unwrap().to_string();
     let block = std::fs::read_to_string(out.path().join("profile.toml")).unwrap();
 

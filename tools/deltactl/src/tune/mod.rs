@@ -378,7 +378,7 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
         duration_s: args.duration,
         training_thresholds: Vec::new(),
         overload_path: None,
-        overload_duration_s: check_s,
+        overload_duration_s: args.duration,
         overload: Vec::new(),
     };
     bench.training_thresholds = bench.ci_thresholds(&trajectory, args.duration);
@@ -792,11 +792,11 @@ impl Report<'_> {
         }
         let _ = writeln!(
             m,
-            "\n## Overload training runs, {} s (`--check-duration`)\n\nThe job `{TRAINING_JOB}` on the heaviest plants, \
+            "\n## Overload training runs, {} s\n\nThe job `{TRAINING_JOB}` on the heaviest plants, \
              where following it takes more than the torque limit ({} N·m). The objective above is \
              the door path's times 1 + {} · the relative excess of each run's score over the \
              `recommended` profile's.\n",
-            a.check_duration,
+            a.duration,
             self.bench.config.cell.torque_limit_nm,
             objective::OVERLOAD_WEIGHT
         );

@@ -143,8 +143,7 @@ pub struct Bench {
     pub training_thresholds: Vec<[f64; 3]>,
     /// The path of the overload runs (a planned job) and the runs; none without a path.
     pub overload_path: Option<JobPlan>,
-    /// The horizon of the overload runs [s]: longer than the training path's, because the
-    /// adaptive laws' estimates wind up in saturation over time.
+    /// The horizon of the overload runs [s].
     pub overload_duration_s: f64,
     pub overload: Vec<OverloadRun>,
 }
@@ -393,11 +392,7 @@ impl Bench {
     /// The overload runs of `path` on the [`OVERLOAD_SCENARIOS`], each with the score of
     /// `reference` there; an error if a scenario is missing or its plant can follow the path
     /// within the torque limit (the run would not train saturation).
-    pub fn with_overload_path(
-        &mut self,
-        path: JobPlan,
-        reference: &GainProfile,
-    ) -> Result<()> {
+    pub fn with_overload_path(&mut self, path: JobPlan, reference: &GainProfile) -> Result<()> {
         let limit = self.config.cell.torque_limit_nm;
         let mut runs = Vec::new();
         for name in OVERLOAD_SCENARIOS {
@@ -586,7 +581,10 @@ mod tests {
             run(metrics(1e-2, 1.0), 0, &limit),
         ];
         // No worse than the reference: no penalty; 10 % worse: doubled; both: quadrupled.
-        assert_eq!(overload_factor(&runs, &[reference(1e-2), reference(2e-2)]), 1.0);
+        assert_eq!(
+            overload_factor(&runs, &[reference(1e-2), reference(2e-2)]),
+            1.0
+        );
         let once = overload_factor(&runs, &[reference(1e-2 / 1.1), reference(1e-2)]);
         assert!((once - 2.0).abs() < 1e-9, "{once}");
         let twice = overload_factor(&runs, &[reference(1e-2 / 1.1), reference(1e-2 / 1.1)]);
