@@ -187,12 +187,7 @@ fn run(args: Args) -> Result<()> {
             break;
         }
         if shutdown::requested() {
-            stopped_by = match shutdown::signal() {
-                Some(libc::SIGINT) => "SIGINT".to_string(),
-                Some(libc::SIGTERM) => "SIGTERM".to_string(),
-                Some(s) => format!("signal {s}"),
-                None => "request".to_string(),
-            };
+            stopped_by = shutdown::cause();
             closing = true;
             continue;
         }

@@ -497,12 +497,7 @@ fn run(args: Args) -> Result<()> {
         publish(&status_pub, &status).at(LOG_STATUS.leaf)?;
 
         if shutdown::requested() {
-            stopped_by = match shutdown::signal() {
-                Some(libc::SIGINT) => "SIGINT".to_string(),
-                Some(libc::SIGTERM) => "SIGTERM".to_string(),
-                Some(s) => format!("signal {s}"),
-                None => "request".to_string(),
-            };
+            stopped_by = shutdown::cause();
             final_round = true;
             continue;
         }

@@ -255,12 +255,7 @@ pub fn run(opts: Options) -> Result<()> {
     let mut last_sample: Option<Instant> = None;
     let stopped_by = loop {
         if delta_rt_support::shutdown::requested() {
-            break match delta_rt_support::shutdown::signal() {
-                Some(libc::SIGINT) => "SIGINT".to_string(),
-                Some(libc::SIGTERM) => "SIGTERM".to_string(),
-                Some(s) => format!("signal {s}"),
-                None => "request".to_string(),
-            };
+            break delta_rt_support::shutdown::cause();
         }
         if let (Some(idle), Some(t)) = (opts.idle_stop, last_sample)
             && t.elapsed() > idle

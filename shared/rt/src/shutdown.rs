@@ -46,6 +46,17 @@ pub fn signal() -> Option<i32> {
     }
 }
 
+/// What asked for the stop, as a summary's `stopped_by` says it: `SIGINT`, `SIGTERM`,
+/// `signal N`, or `request` (from inside the process).
+pub fn cause() -> String {
+    match signal() {
+        Some(libc::SIGINT) => "SIGINT".to_string(),
+        Some(libc::SIGTERM) => "SIGTERM".to_string(),
+        Some(s) => format!("signal {s}"),
+        None => "request".to_string(),
+    }
+}
+
 /// Asks for a stop from inside the process.
 pub fn request() {
     REQUESTED.store(true, Ordering::Relaxed);
