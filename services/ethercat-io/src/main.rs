@@ -1,7 +1,9 @@
 //! `delta-ethercat-io`: the cell's I/O process on real CiA 402 drives, in place of
 //! `delta-sim-io` (same samples, same clock role). It owns the cycle: in cycle k it takes the
 //! newest torque (computed from state k−1), sends it to the drives in one EtherCAT exchange
-//! that also brings back state k, publishes state k with `io/state_ready`, and `io/status`.
+//! that also brings back state k, publishes state k with `io/state_ready`, and `io/status`: the
+//! I/O processes' one clock loop (`delta_io::run_realtime`) over the segment
+//! (`delta_ethercat_io::drives`).
 //!
 //! Realtime clock only (a bus has no lockstep). Bring-up (identity check against `[ethercat]`,
 //! PDO mapping by SDO, CST, OP) happens before the controller is awaited, so a mismatch with the
@@ -10,16 +12,14 @@
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Parser;
 use delta_alloc_counter::CountingAllocator;
-use delta_config::ClockMode;
+use delta_config::{ClockMode, IoBackend};
 use delta_ethercat_io::bus::{self, Storage};
-use delta_ethercat_io::engine::{Engine, Measured};
-use delta_io::{ClockFigures, IoPorts, IoSummary};
-use delta_protocol::{BackendKind, Epoch, Header, IoStatus, JointState};
-use delta_rt_support::{Histogram, PeriodicTimer, monotonic_ns, shutdown};
-use delta_service::{
-    AllocationWindow, Cell, ClockSteadyState, CommonArgs, LatencyUs, WARM_UP_CYCLES,
-    realtime_config, write_summary,
-};
+use delta_ethercat_io::drives::BusDrives;
+use delta_ethercat_io::engine::Engine;
+use delta_io::{ClockArgs, ClockFigures, IoPorts, IoSummary};
+use delta_protocol::{Epoch, Header, IoStatus};
+use delta_rt_support::{PeriodicTimer, monotonic_ns};
+use delta_service::{Cell, CommonArgs, LatencyUs, realtime_config, write_summary};
 use ethercrab::MainDevice;
 use futures_lite::future::block_on;
 use serde::Serialize;
@@ -43,21 +43,13 @@ struct Args {
     /// Network interface of the EtherCAT segment; overrides [ethercat].interface.
     #[arg(long, value_name = "IF")]
     interface: Option<String>,
-    /// Only `realtime`: a bus cycle runs on wall time (accepted for the same command line as
-    /// delta-sim-io).
-    #[arg(long, value_enum, default_value = "realtime")]
-    clock: ClockMode,
-    /// Cycle rate [Hz]; overrides [cell].control_period_s.
-    #[arg(long, value_name = "HZ")]
-    rate: Option<f64>,
-    /// Run this long [s], then stop; 0 runs until SIGINT/SIGTERM.
-    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
-    duration: f64,
+    #[command(flatten)]
+    timing: ClockArgs,
 }
 
 #[derive(Serialize)]
 struct Summary {
-    backend: &'static str,
+    backend: IoBackend,
     interface: String,
     #[serde(flatten)]
     io: IoSummary,
@@ -91,21 +83,15 @@ fn main() -> std::process::ExitCode {
 fn run(args: Args) -> Result<()> {
     let cell = Cell::open(&args.common)?;
     let cfg = &cell.config;
-    let period_s = cell.period_s(args.rate)?;
-    if !(args.duration.is_finite() && args.duration >= 0.0) {
-        bail!(
-            "--duration {}: allowed a finite number of seconds >= 0",
-            args.duration
-        );
-    }
-    if args.clock != ClockMode::Realtime {
+    let period_s = cell.period_s(args.timing.rate)?;
+    if args.timing.clock != ClockMode::Realtime {
         bail!(
             "--clock {}: allowed only realtime (a bus cycles on wall time; lockstep is \
              delta-sim-io's)",
-            args.clock.cli_name()
+            args.timing.clock.cli_name()
         );
     }
-    let total_cycles = (args.duration / period_s).round() as u64;
+    let total_cycles = args.timing.cycles(period_s)?;
     let mut ecat = cfg.ethercat.clone().with_context(|| {
         format!(
             "{}: delta-ethercat-io needs an [ethercat] section (interface and drives)",
@@ -157,11 +143,11 @@ fn run(args: Args) -> Result<()> {
     let epoch = Epoch::generate();
     let template = IoStatus::new(
         Header::new(0, monotonic_ns(), epoch),
-        BackendKind::EtherCat,
-        delta_service::wire::clock_kind(args.clock),
+        delta_service::wire::backend_kind(IoBackend::Ethercat),
+        delta_service::wire::clock_kind(args.timing.clock),
         (period_s * 1e9).round() as u64,
     );
-    let mut engine = block_on(Engine::start(
+    let engine = block_on(Engine::start(
         &md,
         &ecat,
         period_s,
@@ -171,13 +157,14 @@ fn run(args: Args) -> Result<()> {
     ))
     .with_context(|| format!("EtherCAT bring-up on {}", ecat.interface))?;
     let expected_wkc = engine.expected_working_counter();
+    let mut drives = BusDrives::new(engine);
 
     let node = cell.node("ethercat-io")?;
     let ports = IoPorts::open(&node, &cell.name)?;
     // The clock starts once a controller has announced itself; the bus keeps cycling meanwhile
     // (drives out of operation).
     let started = ports.wait_for_controller(&cell.name, || {
-        if let Err(e) = block_on(engine.idle()) {
+        if let Err(e) = block_on(drives.engine.idle()) {
             tracing::warn!("bus while waiting for the controller: {e}");
         }
     })?;
@@ -190,51 +177,10 @@ fn run(args: Args) -> Result<()> {
         .apply()
         .context("real-time setup of the I/O thread ([io] in the config)")?;
     let mut timer = PeriodicTimer::new(Duration::from_secs_f64(period_s), None)?;
-    let mut wake_hist = Histogram::new();
-    let mut steady = ClockSteadyState::new(WARM_UP_CYCLES);
-    let mut exchange_hist = Histogram::new();
-    let mut rejected_torques: u64 = 0;
-    let mut cycles_without_state: u64 = 0;
-    let mut allocations = AllocationWindow::new();
-    let mut k: u64 = 0;
-
-    while total_cycles == 0 || k < total_cycles {
-        if shutdown::requested() {
-            break;
-        }
-        let wake = timer.wait();
-        wake_hist.record(wake.latency_ns);
-        steady.record(wake.latency_ns);
-        let newest = ports.newest_torque(epoch, &mut rejected_torques)?;
-        let reset = ports.reset_requested()?;
-        let before = monotonic_ns();
-        let measured = block_on(engine.cycle(k, newest, reset));
-        exchange_hist.record(monotonic_ns().saturating_sub(before));
-        match measured {
-            Measured::State(fb) => ports.publish_state(&JointState::new(
-                Header::new(k, monotonic_ns(), epoch),
-                fb.q,
-                fb.qdot,
-                fb.tau,
-            ))?,
-            Measured::Nothing => cycles_without_state += 1,
-        }
-        let mut status = *engine.status();
-        status.header = Header::new(k, monotonic_ns(), epoch);
-        status.overruns = timer.overruns();
-        status.wake_latency_ns = wake.latency_ns;
-        ports.publish_status(&status)?;
-        ports.connect_new_subscribers();
-        // In the slack too: a drive's emergency latches a fault seen from the next cycle on.
-        block_on(engine.poll_mailbox(k));
-        k += 1;
-        if allocations.after_cycle(k) {
-            steady.start();
-        }
-    }
-    let allocations = allocations.close(k);
+    let run = delta_io::run_realtime(&ports, &mut drives, epoch, &mut timer, total_cycles)?;
     // Dropping the ports' state notifier tells the controller the clock stopped.
     drop(ports);
+    let engine = &mut drives.engine;
     // Leave the drives out of operation.
     for _ in 0..10 {
         let _ = block_on(engine.stop());
@@ -254,21 +200,16 @@ fn run(args: Args) -> Result<()> {
     });
     let io = IoSummary::new(
         ClockFigures {
-            clock: args.clock.cli_name(),
-            cycles: k,
-            overruns: timer.overruns(),
-            rejected_torques,
-            wake: &wake_hist,
-            allocations,
+            clock: args.timing.clock.cli_name(),
+            run: &run,
             realtime_degraded: rt.is_degraded(),
             debug_build,
-            steady_state_histograms: steady.finish(),
         },
         engine.policy(),
         fault_text,
     );
     let summary = Summary {
-        backend: "ethercat",
+        backend: IoBackend::Ethercat,
         interface: ecat.interface.clone(),
         io,
         bus_errors: engine.status().bus_errors,
@@ -284,13 +225,13 @@ fn run(args: Args) -> Result<()> {
             )
         }),
         mailbox_poll_errors: c.mailbox_poll_errors,
-        cycles_without_state,
+        cycles_without_state: run.cycles_without_state,
         expected_working_counter: expected_wkc,
-        exchange_us: exchange_hist.summary().into(),
+        exchange_us: drives.exchange.summary().into(),
     };
     if let Some(path) = &args.common.summary {
         write_summary(path, &summary)?;
     }
-    tracing::info!(cycles = k, "clock stopped");
+    tracing::info!(cycles = run.cycles, "clock stopped");
     Ok(())
 }

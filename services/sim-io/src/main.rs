@@ -2,32 +2,32 @@
 //! EtherCAT bus cycle does: in cycle k it takes the newest torque, publishes state k, and steps
 //! the plant over [t_k, t_{k+1}).
 //!
-//! - `realtime`: absolute-deadline ticks; the torque computed from state k−1 is applied in cycle
-//!   k (one-cycle transport delay, as on a real bus). Late torque is counted; the last one is held
-//!   up to the watchdog time, then zero torque and a latched fault.
-//! - `lockstep`: state k is published, then the process waits for torque k and applies it, so a
-//!   run reproduces the offline simulation bit for bit. With `--pace-logger` it also stays within
-//!   128 cycles of the slowest pacing logger (see `pace`), which only delays cycles.
+//! - `realtime`: the I/O processes' one clock loop (`delta_io::run_realtime`) over the plant
+//!   (`drives`): the torque computed from state k−1 is applied in cycle k (one-cycle transport
+//!   delay, as on a real bus). Late torque is counted; the last one is held up to the watchdog
+//!   time, then zero torque and a latched fault.
+//! - `lockstep` (`lockstep`): state k is published, then the process waits for torque k and
+//!   applies it, so a run reproduces the offline simulation bit for bit. With `--pace-logger` it
+//!   also stays within 128 cycles of the slowest pacing logger (see `pace`), which only delays
+//!   cycles.
 
+mod drives;
+mod lockstep;
 mod pace;
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use delta_alloc_counter::CountingAllocator;
-use delta_config::ClockMode;
-use delta_io::{ClockFigures, DriveCommand, DrivePolicy, IoPorts, IoSummary};
-use delta_protocol::registry::{CTRL_TORQUE, CTRL_TORQUE_READY};
-use delta_protocol::services::{CTRL_DEAD, CTRL_STOPPED, TORQUE_READY};
-use delta_protocol::{BackendKind, Epoch, Header, IoStatus, JointState, TorqueCommand};
+use delta_config::{ClockMode, IoBackend};
+use delta_io::{ClockArgs, ClockFigures, DrivePolicy, Drives, IoPorts, IoSummary};
+use delta_protocol::registry::CTRL_TORQUE_READY;
+use delta_protocol::{Epoch, Header, IoStatus};
 use delta_robot::{PlantState, Vector3, plant::Plant};
-use delta_rt_support::{Histogram, PeriodicTimer, monotonic_ns, shutdown};
-use delta_service::AtService;
-use delta_service::{
-    AllocationWindow, Cell, ClockSteadyState, CommonArgs, WARM_UP_CYCLES, realtime_config,
-    wait_event, write_summary,
-};
+use delta_rt_support::{PeriodicTimer, monotonic_ns, shutdown};
+use delta_service::{AtService, Cell, CommonArgs, realtime_config, write_summary};
+use drives::SimDrives;
 use serde::Serialize;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 #[global_allocator]
 static ALLOCATOR: CountingAllocator = CountingAllocator;
@@ -50,14 +50,8 @@ struct Args {
     /// A pick-and-place job file instead: the robot is placed on its first station.
     #[arg(long, value_name = "FILE")]
     job: Option<std::path::PathBuf>,
-    #[arg(long, value_enum, default_value = "realtime")]
-    clock: ClockMode,
-    /// Cycle rate [Hz]; overrides [cell].control_period_s.
-    #[arg(long, value_name = "HZ")]
-    rate: Option<f64>,
-    /// Run this long [s], then stop; 0 runs until SIGINT/SIGTERM.
-    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
-    duration: f64,
+    #[command(flatten)]
+    timing: ClockArgs,
     /// Lockstep only: wait for a logger started with `delta-logger --pace`, and never run more
     /// than 128 cycles ahead of the slowest such logger (lossless logging at any speed).
     #[arg(long)]
@@ -88,20 +82,14 @@ fn main() -> std::process::ExitCode {
 fn run(args: Args) -> Result<()> {
     let cell = Cell::open(&args.common)?;
     let cfg = &cell.config;
-    let period_s = cell.period_s(args.rate)?;
-    if !(args.duration.is_finite() && args.duration >= 0.0) {
-        bail!(
-            "--duration {}: allowed a finite number of seconds >= 0",
-            args.duration
-        );
-    }
-    if args.pace_logger && args.clock != ClockMode::Lockstep {
+    let period_s = cell.period_s(args.timing.rate)?;
+    if args.pace_logger && args.timing.clock != ClockMode::Lockstep {
         bail!(
             "--pace-logger: allowed only with --clock lockstep (a realtime clock never waits for \
              a logger)"
         );
     }
-    let total_cycles = (args.duration / period_s).round() as u64;
+    let total_cycles = args.timing.cycles(period_s)?;
     let knobs = *cfg.scenario(&args.scenario).context("--scenario")?;
     let kin = delta_robot::DeltaKinematics::new(cfg.robot.geometry);
     let start = match &args.job {
@@ -127,7 +115,7 @@ fn run(args: Args) -> Result<()> {
         q: start.q + Vector3::from(knobs.initial_offset_rad),
         qdot: Vector3::zeros(),
     };
-    let mut plant = Plant::new(
+    let plant = Plant::new(
         cfg.robot.geometry,
         &cfg.robot.mass,
         knobs,
@@ -139,7 +127,7 @@ fn run(args: Args) -> Result<()> {
 
     let node = cell.node("sim-io")?;
     let ports = IoPorts::open(&node, &cell.name)?;
-    let lockstep = args.clock == ClockMode::Lockstep;
+    let lockstep = args.timing.clock == ClockMode::Lockstep;
     // Only lockstep waits for torque; an undrained listener would make every notify fail.
     let torque_ready = match lockstep {
         true => Some(
@@ -151,7 +139,6 @@ fn run(args: Args) -> Result<()> {
         ),
         false => None,
     };
-
     let lockstep_timeout = Duration::from_secs_f64(cfg.runtime.io.lockstep_timeout_s);
     let mut pacer = match args.pace_logger {
         true => Some(pace::LoggerPacer::new(
@@ -172,124 +159,57 @@ fn run(args: Args) -> Result<()> {
             return Ok(());
         }
     }
-    tracing::info!(clock = ?args.clock, cycles = total_cycles, pace_logger = args.pace_logger, "controller present: starting the clock");
+    tracing::info!(clock = ?args.timing.clock, cycles = total_cycles, pace_logger = args.pace_logger, "controller present: starting the clock");
 
     let epoch = Epoch::generate();
     let rt = realtime_config(&cfg.runtime.io.placement, lockstep)
         .apply()
         .context("real-time setup of the I/O thread ([io] in the config)")?;
-    let period = Duration::from_secs_f64(period_s);
-    let mut timer = PeriodicTimer::new(period, None)?;
-    let mut wake_hist = Histogram::new();
-    let mut steady = ClockSteadyState::new(WARM_UP_CYCLES);
-    let mut policy = DrivePolicy::new(
+    let policy = DrivePolicy::new(
         IoStatus::new(
             Header::new(0, monotonic_ns(), epoch),
-            BackendKind::Simulation,
-            delta_service::wire::clock_kind(args.clock),
+            delta_service::wire::backend_kind(IoBackend::Sim),
+            delta_service::wire::clock_kind(args.timing.clock),
             (period_s * 1e9).round() as u64,
         ),
         period_s,
         cfg.runtime.io.watchdog_s,
     );
-    let mut rejected_torques: u64 = 0;
-    let mut stop_reason: Option<String> = None;
-    let mut allocations = AllocationWindow::new();
-    let mut wake_latency_ns = 0;
-    let mut k: u64 = 0;
-
-    while total_cycles == 0 || k < total_cycles {
-        if shutdown::requested() {
-            break;
-        }
-        // Realtime: the newest torque, the watchdog and the reset gate decide what the drives
-        // get. Periods this thread slept through are skipped, not stepped: the simulated drives
-        // stall with the process (the plant's time is the cycle count), so a stall of the host
-        // never runs the robot open-loop on a stale torque. They are counted as overruns.
-        let mut command = DriveCommand::Ready;
-        if !lockstep {
-            let wake = timer.wait();
-            wake_hist.record(wake.latency_ns);
-            steady.record(wake.latency_ns);
-            wake_latency_ns = wake.latency_ns;
-            let newest = ports.newest_torque(epoch, &mut rejected_torques)?;
-            let reset = ports.reset_requested()?;
-            command = policy.cycle(k, newest, reset, true).command;
-        }
-        if let Some(p) = pacer.as_mut() {
-            p.before_cycle(k)?;
-        }
-        let measured = plant.measure();
-        ports.publish_state(&JointState::new(
-            Header::new(k, monotonic_ns(), epoch),
-            measured.q.into(),
-            measured.qdot.into(),
-            (*plant.last_applied()).into(),
-        ))?;
-        if let Some(torque_ready) = &torque_ready {
-            match wait_for_torque(
-                ports.torque_subscriber(),
+    let mut drives = SimDrives::new(plant, policy);
+    let (run, stopped) = match &torque_ready {
+        Some(torque_ready) => {
+            let r = lockstep::run(
+                &ports,
                 torque_ready,
-                k,
+                &mut drives,
                 epoch,
                 lockstep_timeout,
-                &mut rejected_torques,
-            )? {
-                Some(tau) => {
-                    command = DriveCommand::Torque(tau.into());
-                    policy.applied_in_lockstep(k);
-                }
-                None => {
-                    stop_reason = Some(format!(
-                        "lockstep: no torque for cycle {k} within {lockstep_timeout:?}"
-                    ));
-                    break;
-                }
-            }
+                pacer.as_mut(),
+                total_cycles,
+            )?;
+            (r.clock, r.stopped)
         }
-        // The simulated drives: in operation with the torque, or braked (quick stop) at zero.
-        match command {
-            DriveCommand::Torque(tau) => {
-                plant.set_brakes(false);
-                plant.step(&tau.into())?;
-            }
-            DriveCommand::Ready | DriveCommand::SafeState => {
-                plant.set_brakes(true);
-                plant.step(&Vector3::zeros())?;
-            }
+        None => {
+            let mut timer = PeriodicTimer::new(Duration::from_secs_f64(period_s), None)?;
+            let run = delta_io::run_realtime(&ports, &mut drives, epoch, &mut timer, total_cycles)?;
+            (run, None)
         }
-        let mut status = *policy.status();
-        status.header = Header::new(k, monotonic_ns(), epoch);
-        status.overruns = timer.overruns();
-        status.wake_latency_ns = wake_latency_ns;
-        ports.publish_status(&status)?;
-        ports.connect_new_subscribers();
-        k += 1;
-        if allocations.after_cycle(k) {
-            steady.start();
-        }
-    }
-    let allocations = allocations.close(k);
+    };
     // Dropping the ports' state notifier tells the controller the clock stopped (IO_STOPPED).
     drop(ports);
     let io = IoSummary::new(
         ClockFigures {
-            clock: args.clock.cli_name(),
-            cycles: k,
-            overruns: timer.overruns(),
-            rejected_torques,
-            wake: &wake_hist,
-            allocations,
+            clock: args.timing.clock.cli_name(),
+            run: &run,
             realtime_degraded: rt.is_degraded(),
             debug_build,
-            steady_state_histograms: steady.finish(),
         },
-        &policy,
+        drives.policy(),
         None,
     );
     let summary = Summary {
         io: IoSummary {
-            fault: io.fault.clone().or(stop_reason.clone()),
+            fault: io.fault.clone().or(stopped.clone()),
             ..io
         },
         logger_waits: pacer.as_ref().map_or(0, |p| p.waits),
@@ -299,46 +219,9 @@ fn run(args: Args) -> Result<()> {
     if let Some(path) = &args.common.summary {
         write_summary(path, &summary)?;
     }
-    tracing::info!(cycles = k, "clock stopped");
-    if let Some(reason) = stop_reason {
+    tracing::info!(cycles = run.cycles, "clock stopped");
+    if let Some(reason) = stopped {
         bail!(reason);
     }
     Ok(())
-}
-
-/// Lockstep: waits until torque `k` (computed from this process's state) arrives.
-fn wait_for_torque(
-    torque_sub: &iceoryx2::port::subscriber::Subscriber<
-        iceoryx2::prelude::ipc::Service,
-        TorqueCommand,
-        (),
-    >,
-    torque_ready: &iceoryx2::port::listener::Listener<iceoryx2::prelude::ipc::Service>,
-    k: u64,
-    epoch: Epoch,
-    timeout: Duration,
-    rejected: &mut u64,
-) -> Result<Option<Vector3<f64>>> {
-    let deadline = Instant::now() + timeout;
-    loop {
-        while let Some(s) = torque_sub.receive().at(CTRL_TORQUE.leaf)? {
-            let t: TorqueCommand = *s.payload();
-            if t.validate().is_err() || t.state_epoch != epoch.raw() {
-                *rejected += 1;
-                continue;
-            }
-            if t.header.cycle == k {
-                return Ok(Some(t.tau.into()));
-            }
-        }
-        let left = deadline.saturating_duration_since(Instant::now());
-        if left.is_zero() || shutdown::requested() {
-            return Ok(None);
-        }
-        match wait_event(torque_ready, left).at(CTRL_TORQUE_READY.leaf)? {
-            Some(id) if id == CTRL_STOPPED || id == CTRL_DEAD => return Ok(None),
-            Some(id) if id == TORQUE_READY => {}
-            _ => {}
-        }
-    }
 }

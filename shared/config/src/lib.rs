@@ -38,7 +38,7 @@ pub use error::{ConfigError, Location};
 pub use ethercat::{DriveDirection, DriveEntry, ETHERCAT_DRIVES, EthercatSection, InterfaceName};
 pub use parse::{parse_document, trajectory_kind};
 pub use runtime::{
-    ClockMode, ControllerSection, IoSection, IpcSection, LogCompression, LoggerSection,
+    ClockMode, ControllerSection, IoBackend, IoSection, IpcSection, LogCompression, LoggerSection,
     PlannerLimits, PlannerSection, RealtimePlacement, RealtimeRequirement, RuntimeSections,
     WakeMode,
 };

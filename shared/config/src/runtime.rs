@@ -83,6 +83,26 @@ impl ClockMode {
     }
 }
 
+/// Which drives a cell's I/O process serves: the one enum every command line names them with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum IoBackend {
+    /// `delta-sim-io`: the plant of spec §3.2 in place of the drives.
+    Sim,
+    /// `delta-ethercat-io`: CiA 402 drives on an EtherCAT segment.
+    Ethercat,
+}
+
+impl IoBackend {
+    /// The I/O process's short name in reports and faults (`sim-io`, `ethercat-io`).
+    pub fn process_name(self) -> &'static str {
+        match self {
+            IoBackend::Sim => "sim-io",
+            IoBackend::Ethercat => "ethercat-io",
+        }
+    }
+}
+
 /// `[controller]`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -1,7 +1,6 @@
 //! The part of an I/O process's summary that every backend reports the same way.
 
-use crate::DrivePolicy;
-use delta_rt_support::Histogram;
+use crate::{ClockRun, DrivePolicy};
 use delta_service::{ClockSteadyStateSummary, LatencyUs};
 use serde::Serialize;
 
@@ -40,46 +39,42 @@ pub struct IoSummary {
     pub steady_state_histograms: ClockSteadyStateSummary,
 }
 
-/// What the clock loop measured, for [`IoSummary::new`].
+/// The clock loop's figures and how the process ran, for [`IoSummary::new`].
 pub struct ClockFigures<'a> {
+    /// The clock's name on the command line (`realtime`, `lockstep`).
     pub clock: &'static str,
-    pub cycles: u64,
-    pub overruns: u64,
-    pub rejected_torques: u64,
-    pub wake: &'a Histogram,
-    /// `AllocationWindow::close`: allocations and the cycles counted.
-    pub allocations: (u64, u64),
+    pub run: &'a ClockRun,
     pub realtime_degraded: bool,
     pub debug_build: bool,
-    pub steady_state_histograms: ClockSteadyStateSummary,
 }
 
 impl IoSummary {
     /// `fault`: the text of the policy's last fault as the backend words it (EtherCAT adds the
     /// drive's error code), or None to use its `Display`.
     pub fn new(figures: ClockFigures<'_>, policy: &DrivePolicy, fault: Option<String>) -> Self {
+        let run = figures.run;
         let c = policy.counters();
         let last = policy.last_fault();
         IoSummary {
             clock: figures.clock,
-            cycles: figures.cycles,
-            overruns: figures.overruns,
+            cycles: run.cycles,
+            overruns: run.overruns,
             late_torque_cycles: c.late_torque_cycles,
-            rejected_torques: figures.rejected_torques,
+            rejected_torques: run.rejected_torques,
             watchdog_tripped: c.watchdog_trips > 0,
             watchdog_trips: c.watchdog_trips,
             resets: c.resets,
             resets_refused: c.resets_refused,
-            wake_latency_us: figures.wake.summary().into(),
-            steady_state_allocations: figures.allocations.0,
-            counted_cycles: figures.allocations.1,
+            wake_latency_us: run.wake.summary().into(),
+            steady_state_allocations: run.allocations.0,
+            counted_cycles: run.allocations.1,
             connection_failures: delta_service::connection_failures(),
             longest_connection_update_us: delta_service::longest_connection_update_us(),
             realtime_degraded: figures.realtime_degraded,
             debug_build: figures.debug_build,
             fault: fault.or_else(|| last.is_fault().then(|| last.to_string())),
             fault_cleared: policy.fault_cleared(),
-            steady_state_histograms: figures.steady_state_histograms,
+            steady_state_histograms: run.steady_state.clone(),
         }
     }
 }

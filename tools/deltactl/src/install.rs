@@ -16,8 +16,8 @@
 //! the target stops them in reverse.
 
 use anyhow::{Context, Result, bail};
-use clap::{Args, ValueEnum};
-use delta_config::{CellConfig, RealtimePlacement};
+use clap::Args;
+use delta_config::{CellConfig, IoBackend, RealtimePlacement};
 use std::collections::BTreeSet;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -76,12 +76,6 @@ pub struct InstallArgs {
     /// Trajectory the planner unit runs.
     #[arg(long, default_value = "door")]
     trajectory: String,
-}
-
-#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
-pub enum IoBackend {
-    Sim,
-    Ethercat,
 }
 
 /// Everything the units are generated from.

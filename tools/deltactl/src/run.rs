@@ -4,8 +4,8 @@
 
 use crate::cell::{BRIDGE, CONTROLLER, CellOptions, ETHERCAT_IO, LOGGER, PLANNER, Process, SIM_IO};
 use anyhow::{Context, Result, bail};
-use clap::{Args, ValueEnum};
-use delta_config::{ClockMode, WakeMode};
+use clap::Args;
+use delta_config::{ClockMode, IoBackend, WakeMode};
 use delta_control::ControllerKind;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -64,25 +64,10 @@ pub struct RunArgs {
     /// The I/O process: `sim` (delta-sim-io, the plant) or `ethercat` (delta-ethercat-io, CiA 402
     /// drives on the EtherCAT segment of [ethercat]; realtime clock only).
     #[arg(long, value_enum, default_value = "sim")]
-    io: Io,
+    io: IoBackend,
     /// `--io ethercat`: the segment's network interface (overrides [ethercat].interface).
     #[arg(long, value_name = "IF")]
     interface: Option<String>,
-}
-
-/// `--io`.
-#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
-enum Io {
-    Sim,
-    Ethercat,
-}
-
-/// How the report names the I/O process.
-fn io_label(io: Io) -> &'static str {
-    match io {
-        Io::Sim => "sim-io",
-        Io::Ethercat => "ethercat-io",
-    }
 }
 
 /// `deltactl run --json`. Printed for every run that started, whichever process died: what a
@@ -236,7 +221,7 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     };
     let mut planner_args = motion_args.clone();
     planner_args.extend(rate.iter().cloned());
-    if args.interface.is_some() && args.io != Io::Ethercat {
+    if args.interface.is_some() && args.io != IoBackend::Ethercat {
         bail!("--interface: only with --io ethercat");
     }
     if let Some(i) = &args.interface
@@ -245,12 +230,12 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
         bail!("--interface {i:?}: allowed {rule}");
     }
     let mut io_args: Vec<String> = match args.io {
-        Io::Sim => [
+        IoBackend::Sim => [
             vec!["--scenario".into(), args.scenario.clone()],
             motion_args,
         ]
         .concat(),
-        Io::Ethercat => {
+        IoBackend::Ethercat => {
             if args.clock != ClockMode::Realtime {
                 bail!("--io ethercat: only --clock realtime (a bus has no lockstep)");
             }
@@ -290,8 +275,8 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
         io_args.extend(crate::runlog::clock_args(lockstep));
     }
     let (io_name, io_text) = match args.io {
-        Io::Sim => (SIM_IO, "simulated I/O".to_string()),
-        Io::Ethercat => (
+        IoBackend::Sim => (SIM_IO, "simulated I/O".to_string()),
+        IoBackend::Ethercat => (
             ETHERCAT_IO,
             format!(
                 "EtherCAT on {}",
@@ -406,7 +391,7 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
         deadline_misses: cv["deadline_misses"].as_u64(),
         late_torque_cycles: iv["late_torque_cycles"].as_u64(),
         watchdog_tripped: iv["watchdog_tripped"].as_bool().unwrap_or(false),
-        faults: [("controller", cv), (io_label(args.io), iv)]
+        faults: [("controller", cv), (args.io.process_name(), iv)]
             .iter()
             .filter_map(|(who, s)| s["fault"].as_str().map(|f| format!("{who}: {f}")))
             .collect(),
