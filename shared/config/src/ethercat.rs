@@ -56,6 +56,12 @@ pub const SM_WATCHDOG_RANGE_MS: (f64, f64) = (1.0, 6553.5);
 /// The sync-manager watchdog must span at least this many bus cycles (one late frame must not
 /// stop the drives).
 pub const SM_WATCHDOG_MIN_CYCLES: f64 = 3.0;
+/// How far into the SYNC0 cycle the MainDevice sends its frame, as a fraction of the bus cycle at
+/// most: the rest is the margin for a late wake-up before the drives' next SYNC0.
+pub const SYNC0_SHIFT_MAX_CYCLE_FRACTION: f64 = 0.5;
+/// Most FRMW datagrams of the static drift compensation during the bring-up (ETG.1020 recommends
+/// 15000).
+pub const DC_STATIC_SYNC_ITERATIONS_MAX: u32 = 100_000;
 /// Highest bus position (a segment has at most this many SubDevices before the drives).
 pub const MAX_BUS_POSITION: u16 = 255;
 /// Encoder counts per motor revolution accepted.
@@ -86,8 +92,42 @@ pub struct EthercatSection {
     /// frozen MainDevice).
     #[serde(default = "EthercatSection::default_sm_watchdog_ms")]
     pub sm_watchdog_ms: f64,
+    /// How the drives take the process data: `dc`, on their SYNC0 event of the distributed
+    /// clocks, or `free-run`, on the frame's arrival.
+    #[serde(default)]
+    pub sync: SyncMode,
+    /// With `sync = "dc"`: the MainDevice's frame passes the drives this long after their SYNC0
+    /// event [µs]; the outputs it brings are taken at the next SYNC0.
+    #[serde(default = "EthercatSection::default_sync0_shift_us")]
+    pub sync0_shift_us: f64,
+    /// With `sync = "dc"`: FRMW datagrams of the static drift compensation during the bring-up
+    /// (the drives' clocks settle on the reference clock before SYNC0 starts).
+    #[serde(default = "EthercatSection::default_dc_static_sync_iterations")]
+    pub dc_static_sync_iterations: u32,
     /// One entry per joint.
     pub drives: Vec<DriveEntry>,
+}
+
+/// How the drives synchronise to the bus cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SyncMode {
+    /// Distributed clocks: the drives apply outputs and latch inputs on SYNC0, and the
+    /// MainDevice keeps its cycle at a fixed phase to SYNC0.
+    #[default]
+    Dc,
+    /// No distributed clocks: the drives act on the frame's arrival.
+    FreeRun,
+}
+
+impl SyncMode {
+    /// The name in the configuration.
+    pub fn name(self) -> &'static str {
+        match self {
+            SyncMode::Dc => "dc",
+            SyncMode::FreeRun => "free-run",
+        }
+    }
 }
 
 /// Rotation sense of a drive relative to its joint.
@@ -155,6 +195,9 @@ impl EthercatSection {
             state_transition_timeout_s: 5.0,
             reinit_interval_s: 0.5,
             sm_watchdog_ms: Self::default_sm_watchdog_ms(),
+            sync: SyncMode::Dc,
+            sync0_shift_us: Self::default_sync0_shift_us(),
+            dc_static_sync_iterations: Self::default_dc_static_sync_iterations(),
             drives: vec![drive(0), drive(1), drive(2)],
         }
     }
@@ -162,6 +205,16 @@ impl EthercatSection {
     /// 100 ms, the ESC's own default (divider 2498, 1000 steps of 100 µs).
     pub fn default_sm_watchdog_ms() -> f64 {
         100.0
+    }
+
+    /// 50 µs: a tenth of the shipped 2 kHz cycle, which leaves the rest for a late wake-up.
+    pub fn default_sync0_shift_us() -> f64 {
+        50.0
+    }
+
+    /// 10000, ethercrab's default (about a second on a 100 Mbit/s segment).
+    pub fn default_dc_static_sync_iterations() -> u32 {
+        10_000
     }
 
     /// The drive of joint `j`.
@@ -253,6 +306,28 @@ pub(crate) fn validate(
                 toml_float(min_ms),
                 toml_float(control_period_s)
             ),
+        ));
+    }
+    let shift_max_us = SYNC0_SHIFT_MAX_CYCLE_FRACTION * control_period_s * 1e6;
+    if !(s.sync0_shift_us.is_finite() && (0.0..=shift_max_us).contains(&s.sync0_shift_us)) {
+        return Err(invalid(
+            file,
+            "ethercat.sync0_shift_us".into(),
+            toml_float(s.sync0_shift_us),
+            format!(
+                "0 <= sync0_shift_us <= {} (half the bus cycle cell.control_period_s = {}: the \
+                 rest is the margin for a late frame before the next SYNC0)",
+                toml_float(shift_max_us),
+                toml_float(control_period_s)
+            ),
+        ));
+    }
+    if s.dc_static_sync_iterations > DC_STATIC_SYNC_ITERATIONS_MAX {
+        return Err(invalid(
+            file,
+            "ethercat.dc_static_sync_iterations".into(),
+            s.dc_static_sync_iterations.to_string(),
+            format!("0 <= dc_static_sync_iterations <= {DC_STATIC_SYNC_ITERATIONS_MAX}"),
         ));
     }
     if s.drives.len() != ETHERCAT_DRIVES {
@@ -419,6 +494,53 @@ mod tests {
         let text = text.replacen(line, "", 1);
         let cfg = crate::CellConfig::from_toml_str(&text, Path::new("cell.toml")).unwrap();
         assert_eq!(cfg.ethercat.unwrap().sm_watchdog_ms, 100.0);
+    }
+
+    #[test]
+    fn the_sync_mode_and_the_sync0_shift_are_checked() {
+        let mut s = EthercatSection::shipped();
+        assert_eq!(s.sync, SyncMode::Dc);
+        s.sync0_shift_us = 250.0;
+        check(&s).unwrap();
+        s.sync0_shift_us = 250.5;
+        assert_eq!(
+            check(&s).unwrap_err(),
+            "cell.toml: ethercat.sync0_shift_us = 250.5 is out of range (allowed: 0 <= \
+             sync0_shift_us <= 250 (half the bus cycle cell.control_period_s = 0.0005: the rest \
+             is the margin for a late frame before the next SYNC0))"
+        );
+        s.sync0_shift_us = -1.0;
+        assert!(check(&s).unwrap_err().contains("sync0_shift_us = -1 "));
+        s.sync0_shift_us = f64::NAN;
+        assert!(check(&s).unwrap_err().contains("sync0_shift_us = nan"));
+        let mut s = EthercatSection::shipped();
+        s.dc_static_sync_iterations = 100_001;
+        assert_eq!(
+            check(&s).unwrap_err(),
+            "cell.toml: ethercat.dc_static_sync_iterations = 100001 is out of range (allowed: 0 \
+             <= dc_static_sync_iterations <= 100000)"
+        );
+        let e = load_with("sync = \"dc\"", "sync = \"dcx\"");
+        assert!(e.contains("ethercat.sync"), "{e}");
+        let e = load_with("sync = \"dc\"", "sync = \"free-run\"");
+        assert_eq!(e, "", "free-run is a mode");
+        // Without the keys: DC, with the defaults.
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/delta-rt.toml");
+        let text = std::fs::read_to_string(path).unwrap();
+        let text: String = text
+            .lines()
+            .filter(|l| {
+                !l.starts_with("sync ")
+                    && !l.starts_with("sync0_shift_us")
+                    && !l.starts_with("dc_static_sync_iterations")
+            })
+            .map(|l| format!("{l}\n"))
+            .collect();
+        let cfg = crate::CellConfig::from_toml_str(&text, Path::new("cell.toml")).unwrap();
+        let e = cfg.ethercat.unwrap();
+        assert_eq!(e.sync, SyncMode::Dc);
+        assert_eq!(e.sync0_shift_us, 50.0);
+        assert_eq!(e.dc_static_sync_iterations, 10_000);
     }
 
     #[test]

@@ -35,7 +35,9 @@ pub use bridge::{
     validate_endpoints,
 };
 pub use error::{ConfigError, Location};
-pub use ethercat::{DriveDirection, DriveEntry, ETHERCAT_DRIVES, EthercatSection, InterfaceName};
+pub use ethercat::{
+    DriveDirection, DriveEntry, ETHERCAT_DRIVES, EthercatSection, InterfaceName, SyncMode,
+};
 pub use parse::{parse_document, trajectory_kind};
 pub use runtime::{
     ClockMode, ControllerSection, IoSection, IpcSection, LogCompression, LoggerSection,

@@ -91,6 +91,13 @@ impl PeriodicTimer {
         self.deadline_of(self.next_cycle)
     }
 
+    /// Moves the next deadline and every later one by `delta_ns` (later when positive), e.g. to
+    /// keep the cycle at a fixed phase to a clock the timer does not follow (the distributed
+    /// clocks of an EtherCAT segment). A deadline moved into the past is woken for at once.
+    pub fn shift(&mut self, delta_ns: i64) {
+        self.start_ns = self.start_ns.saturating_add_signed(delta_ns);
+    }
+
     /// Deadlines skipped since start.
     pub fn overruns(&self) -> u64 {
         self.overruns
@@ -175,6 +182,17 @@ mod tests {
             PeriodicTimer::new(Duration::MAX, None),
             Err(TimerError::PeriodTooLong(_))
         ));
+    }
+
+    #[test]
+    fn a_shift_moves_the_next_deadline_and_all_later_ones() {
+        let mut timer = PeriodicTimer::starting_at(1_000_000, PERIOD, None).unwrap();
+        let period = timer.period_ns();
+        timer.shift(-3_000);
+        assert_eq!(timer.next_deadline_ns(), 1_000_000 - 3_000);
+        timer.shift(10_000);
+        assert_eq!(timer.next_deadline_ns(), 1_000_000 + 7_000);
+        assert_eq!(timer.deadline_of(2), 1_000_000 + 7_000 + 2 * period);
     }
 
     /// Only logical properties: deadlines on the period grid, wake never before the deadline,
