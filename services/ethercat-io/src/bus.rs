@@ -3,6 +3,12 @@
 //! `tx_rx`, working counter and AL states checked, inputs unpacked and converted, the CiA 402
 //! sequencer advanced).
 //!
+//! With `[ethercat] sync = "dc"` the bring-up also configures the distributed clocks: ethercrab
+//! measures the propagation delays, writes the offsets and runs the static drift compensation
+//! in `init_single_group`; here every drive gets SYNC0 at the bus cycle, and every cycle's frame
+//! carries the FRMW that keeps the drives' clocks on the reference clock and tells the I/O
+//! process the DC time (see `crate::dc`).
+//!
 //! The cycle allocates nothing: errors of the cycle are `Copy` values, the process image is the
 //! group's own, and the future is polled by a caller's `block_on`.
 
@@ -10,13 +16,13 @@ use crate::cia402::{self, Goal, Sequencer, State};
 use crate::emergency::{self, Emergency};
 use crate::pdo::{self, INPUT_ENTRIES, INPUT_LEN, Inputs, OUTPUT_ENTRIES, OUTPUT_LEN, Outputs};
 use crate::units::{Scaling, UnitError};
-use delta_config::{ETHERCAT_DRIVES, EthercatSection};
-use ethercrab::subdevice_group::Op;
+use delta_config::{ETHERCAT_DRIVES, EthercatSection, SyncMode};
+use ethercrab::subdevice_group::{DcConfiguration, HasDc, HasPdi, Op};
 use ethercrab::{
-    DefaultLock, MainDevice, MainDeviceConfig, PduStorage, RetryBehaviour, SubDeviceGroup,
-    SubDeviceState, Timeouts,
+    DcSync, DefaultLock, MainDevice, MainDeviceConfig, PduStorage, RetryBehaviour, SubDeviceGroup,
+    SubDevicePdi, SubDeviceRef, SubDeviceState, Timeouts,
 };
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use thiserror::Error;
 
 /// Most SubDevices on the segment.
@@ -30,8 +36,14 @@ pub const MAX_PDU_DATA: usize = PduStorage::element_size(1100);
 
 /// The PDU storage a process needs (a `static`, split once).
 pub type Storage = PduStorage<MAX_FRAMES, MAX_PDU_DATA>;
-/// The drives' group in OP.
+/// The drives' group in OP, free-running.
 pub type OpGroup = SubDeviceGroup<MAX_SUBDEVICES, MAX_PDI, DefaultLock, Op>;
+/// The drives' group in OP, on distributed clocks.
+pub type DcOpGroup = SubDeviceGroup<MAX_SUBDEVICES, MAX_PDI, DefaultLock, Op, HasDc>;
+
+/// How long after the DC configuration the drives' first SYNC0 comes: time for the MainDevice
+/// to reach SAFE-OP and OP first.
+pub const SYNC0_START_DELAY: Duration = Duration::from_millis(100);
 
 /// ethercrab's timeouts from `[ethercat]`.
 pub fn timeouts(cfg: &EthercatSection) -> Timeouts {
@@ -46,8 +58,8 @@ pub fn timeouts(cfg: &EthercatSection) -> Timeouts {
     }
 }
 
-/// ethercrab's MainDevice configuration from `[ethercat]` (no DC: the drives run free-running
-/// CST on the frame's arrival).
+/// ethercrab's MainDevice configuration from `[ethercat]`: the static drift compensation only
+/// with `sync = "dc"` (free-running drives do not use their clocks).
 pub fn maindevice_config(cfg: &EthercatSection) -> MainDeviceConfig {
     MainDeviceConfig {
         retry_behaviour: if cfg.pdu_retries == 0 {
@@ -55,7 +67,19 @@ pub fn maindevice_config(cfg: &EthercatSection) -> MainDeviceConfig {
         } else {
             RetryBehaviour::Count(cfg.pdu_retries as usize)
         },
-        dc_static_sync_iterations: 0,
+        dc_static_sync_iterations: match cfg.sync {
+            SyncMode::Dc => cfg.dc_static_sync_iterations,
+            SyncMode::FreeRun => 0,
+        },
+    }
+}
+
+/// The SYNC0 configuration of `[ethercat]` for a bus cycle of `period_s`.
+pub fn dc_configuration(cfg: &EthercatSection, period_s: f64) -> DcConfiguration {
+    DcConfiguration {
+        start_delay: SYNC0_START_DELAY,
+        sync0_period: Duration::from_secs_f64(period_s),
+        sync0_shift: Duration::from_secs_f64(cfg.sync0_shift_us * 1e-6),
     }
 }
 
@@ -109,6 +133,11 @@ pub enum BringUpError {
     },
     #[error("[ethercat] has no drive for joint {0}")]
     NoDriveForJoint(usize),
+    #[error(
+        "sync = \"dc\", but no SubDevice on the segment has distributed clocks (set [ethercat] \
+         sync = \"free-run\" for drives without DC)"
+    )]
+    NoDcReference,
 }
 
 /// A mailbox error of drive `d` in `step`: an emergency is named with the drive and its code.
@@ -177,6 +206,8 @@ pub struct Feedback {
     pub error_codes: [u16; ETHERCAT_DRIVES],
     /// Bit j: joint j's drive is in operation enabled, in CST.
     pub enabled: u8,
+    /// With distributed clocks: the reference clock's system time when the frame passed it [ns].
+    pub dc_time_ns: Option<u64>,
 }
 
 impl Feedback {
@@ -228,10 +259,85 @@ const SM1_REGISTERS: u16 = 0x0808;
 const SM1_STATUS: u16 = SM1_REGISTERS + 5;
 const SM_STATUS_FULL: u8 = 0x08;
 
+/// The group in OP, in either sync mode.
+enum Group {
+    FreeRun(OpGroup),
+    Dc(DcOpGroup),
+}
+
+type Pdi<'g> = SubDevicePdi<'g, MAX_PDI, DefaultLock>;
+
+/// What one exchange brought back.
+struct Exchange {
+    working_counter: u16,
+    /// The first SubDevice not in OP, and its state.
+    not_op: Option<(usize, SubDeviceState)>,
+    /// The reference clock's DC system time when the frame passed it (DC only) [ns].
+    dc_time_ns: Option<u64>,
+}
+
+impl Group {
+    fn subdevice<'m, 'g>(
+        &'g self,
+        md: &'m MainDevice<'m>,
+        index: usize,
+    ) -> Result<SubDeviceRef<'m, Pdi<'g>>, ethercrab::error::Error> {
+        match self {
+            Group::FreeRun(g) => g.subdevice(md, index),
+            Group::Dc(g) => g.subdevice(md, index),
+        }
+    }
+
+    fn expected_working_counter<'m>(&self, md: &'m MainDevice<'m>) -> u16 {
+        let count = |ios: &mut dyn Iterator<Item = (bool, bool)>| {
+            ios.map(|(i, o)| u16::from(i) + 2 * u16::from(o)).sum()
+        };
+        let io = |sd: SubDeviceRef<'_, Pdi<'_>>| {
+            let io = sd.io_raw();
+            (!io.inputs().is_empty(), !io.outputs().is_empty())
+        };
+        match self {
+            Group::FreeRun(g) => count(&mut g.iter(md).map(io)),
+            Group::Dc(g) => count(&mut g.iter(md).map(io)),
+        }
+    }
+
+    async fn exchange<'m>(
+        &self,
+        md: &'m MainDevice<'m>,
+    ) -> Result<Exchange, ethercrab::error::Error> {
+        let first_not_op = |states: &[SubDeviceState]| {
+            states
+                .iter()
+                .enumerate()
+                .find(|(_, s)| **s != SubDeviceState::Op)
+                .map(|(i, s)| (i, *s))
+        };
+        Ok(match self {
+            Group::FreeRun(g) => {
+                let r = g.tx_rx(md).await?;
+                Exchange {
+                    working_counter: r.working_counter,
+                    not_op: first_not_op(&r.subdevice_states),
+                    dc_time_ns: None,
+                }
+            }
+            Group::Dc(g) => {
+                let r = g.tx_rx_dc(md).await?;
+                Exchange {
+                    working_counter: r.working_counter,
+                    not_op: first_not_op(&r.subdevice_states),
+                    dc_time_ns: Some(r.extra.dc_system_time),
+                }
+            }
+        })
+    }
+}
+
 /// The drives of the cell, in OP.
 pub struct Drives<'md> {
     md: &'md MainDevice<'md>,
-    group: OpGroup,
+    group: Group,
     /// Per joint.
     slots: [Slot; ETHERCAT_DRIVES],
     expected_wkc: u16,
@@ -258,6 +364,40 @@ where
     Ok(())
 }
 
+/// In SAFE-OP: every drive's process image has the layout of the mapping (ethercrab sized it
+/// from the mapping the drive reports).
+fn check_layout<'m, S: HasPdi, Dc>(
+    group: &SubDeviceGroup<MAX_SUBDEVICES, MAX_PDI, DefaultLock, S, Dc>,
+    md: &'m MainDevice<'m>,
+    cfg: &EthercatSection,
+) -> Result<(), BringUpError> {
+    for d in &cfg.drives {
+        let sd = group
+            .subdevice(md, usize::from(d.position))
+            .map_err(|source| BringUpError::Bus {
+                step: "process image",
+                source,
+            })?;
+        let io = sd.io_raw();
+        let layout = |what, len, expected| {
+            (len != expected).then_some(BringUpError::Layout {
+                position: d.position,
+                source: pdo::LayoutError {
+                    what,
+                    len,
+                    expected,
+                },
+            })
+        };
+        if let Some(e) = layout("input", io.inputs().len(), INPUT_LEN)
+            .or_else(|| layout("output", io.outputs().len(), OUTPUT_LEN))
+        {
+            return Err(e);
+        }
+    }
+    Ok(())
+}
+
 impl<'md> Drives<'md> {
     /// Initialises the segment from scratch (also after a lost segment: the drives may have
     /// been power-cycled, so identity and mapping are done again), and brings it to OP. The
@@ -265,9 +405,10 @@ impl<'md> Drives<'md> {
     pub async fn bring_up(
         md: &'md MainDevice<'md>,
         cfg: &EthercatSection,
+        period_s: f64,
     ) -> Result<Self, BringUpError> {
         let bus = |step| move |source| BringUpError::Bus { step, source };
-        let group = md
+        let mut group = md
             .init_single_group::<MAX_SUBDEVICES, MAX_PDI>(ethercrab::std::ethercat_now)
             .await
             .map_err(bus("init (INIT -> PRE-OP)"))?;
@@ -304,38 +445,65 @@ impl<'md> Drives<'md> {
                 .await
                 .map_err(bus("sync-manager watchdog (0x0420)"))?;
         }
-        let group = group
-            .into_safe_op(md)
-            .await
-            .map_err(bus("PRE-OP -> SAFE-OP"))?;
-        for d in &cfg.drives {
-            let sd = group
-                .subdevice(md, usize::from(d.position))
-                .map_err(bus("process image"))?;
-            let io = sd.io_raw();
-            let layout = |what, len, expected| {
-                (len != expected).then_some(BringUpError::Layout {
-                    position: d.position,
-                    source: pdo::LayoutError {
-                        what,
-                        len,
-                        expected,
-                    },
-                })
-            };
-            if let Some(e) = layout("input", io.inputs().len(), INPUT_LEN)
-                .or_else(|| layout("output", io.outputs().len(), OUTPUT_LEN))
-            {
-                return Err(e);
+        let group = match cfg.sync {
+            SyncMode::FreeRun => Group::FreeRun(
+                group
+                    .into_safe_op(md)
+                    .await
+                    .map_err(bus("PRE-OP -> SAFE-OP"))
+                    .and_then(|g| check_layout(&g, md, cfg).map(|()| g))?
+                    .into_op(md)
+                    .await
+                    .map_err(bus("SAFE-OP -> OP"))?,
+            ),
+            SyncMode::Dc => {
+                if group.iter(md).all(|sd| !sd.dc_support().any()) {
+                    return Err(BringUpError::NoDcReference);
+                }
+                for mut sd in group.iter_mut(md) {
+                    if sd.dc_support().enhanced() {
+                        sd.set_dc_sync(DcSync::Sync0);
+                    }
+                }
+                let group = group
+                    .into_pre_op_pdi(md)
+                    .await
+                    .map_err(bus("process image (PRE-OP)"))?
+                    .configure_dc_sync(md, dc_configuration(cfg, period_s))
+                    .await
+                    .map_err(bus("distributed clocks: SYNC0 (PRE-OP)"))?
+                    .into_safe_op(md)
+                    .await
+                    .map_err(bus("PRE-OP -> SAFE-OP"))?;
+                check_layout(&group, md, cfg)?;
+                // Real drives on DC take OP only once process data comes on SYNC0: the group is
+                // asked for OP and cycled at the SYNC0 phase until all of it is there.
+                let group = group
+                    .request_into_op(md)
+                    .await
+                    .map_err(bus("SAFE-OP -> OP"))?;
+                let step = "SAFE-OP -> OP (process data on SYNC0)";
+                let give_up =
+                    Instant::now() + Duration::from_secs_f64(cfg.state_transition_timeout_s);
+                loop {
+                    let r = group.tx_rx_dc(md).await.map_err(bus(step))?;
+                    if r.all_op() {
+                        break;
+                    }
+                    if Instant::now() > give_up {
+                        return Err(BringUpError::Bus {
+                            step,
+                            source: ethercrab::error::Error::Timeout(
+                                ethercrab::error::TimeoutError::StateTransition,
+                            ),
+                        });
+                    }
+                    std::thread::sleep(r.extra.next_cycle_wait);
+                }
+                Group::Dc(group)
             }
-        }
-        let group = group.into_op(md).await.map_err(bus("SAFE-OP -> OP"))?;
-        let mut expected_wkc = 0u16;
-        for sd in group.iter(md) {
-            let io = sd.io_raw();
-            expected_wkc +=
-                u16::from(!io.inputs().is_empty()) + 2 * u16::from(!io.outputs().is_empty());
-        }
+        };
+        let expected_wkc = group.expected_working_counter(md);
         let mut slots = [None; ETHERCAT_DRIVES];
         for (j, slot) in slots.iter_mut().enumerate() {
             let d = cfg
@@ -448,23 +616,19 @@ impl<'md> Drives<'md> {
             let mut io = sd.io_raw_mut();
             out.pack(io.outputs()).map_err(CycleError::Layout)?;
         }
-        let response = self.group.tx_rx(self.md).await.map_err(CycleError::Bus)?;
+        let response = self
+            .group
+            .exchange(self.md)
+            .await
+            .map_err(CycleError::Bus)?;
         if response.working_counter != self.expected_wkc {
             return Err(CycleError::WorkingCounter {
                 got: response.working_counter,
                 expected: self.expected_wkc,
             });
         }
-        if let Some((index, state)) = response
-            .subdevice_states
-            .iter()
-            .enumerate()
-            .find(|(_, s)| **s != SubDeviceState::Op)
-        {
-            return Err(CycleError::NotOp {
-                index,
-                state: *state,
-            });
+        if let Some((index, state)) = response.not_op {
+            return Err(CycleError::NotOp { index, state });
         }
         let mut fb = Feedback {
             q: [0.0; ETHERCAT_DRIVES],
@@ -473,6 +637,7 @@ impl<'md> Drives<'md> {
             states: [None; ETHERCAT_DRIVES],
             error_codes: [0; ETHERCAT_DRIVES],
             enabled: 0,
+            dc_time_ns: response.dc_time_ns,
         };
         for (j, slot) in self.slots.iter_mut().enumerate() {
             let sd = self

@@ -13,15 +13,22 @@
 //! stay out of operation, until a reset (refused while the segment is lost), and after it until
 //! a controller's first fresh torque.
 //!
+//! With distributed clocks the engine also keeps the cycle at the configured phase to the
+//! drives' SYNC0: every cycle's DC time goes into a [`PhaseLock`], whose correction the caller
+//! applies to its timer ([`Engine::take_clock_correction_ns`]) and whose phase-error histogram
+//! the summary reports ([`Engine::phase_lock`]).
+//!
 //! A torque is applied only while it is fresh or held within the watchdog time, and only from
 //! this process's epoch (checked by the caller); the cycle allocates nothing.
 
 use crate::bus::{BringUpError, CycleError, DriveEmergency, Drives, Feedback};
 use crate::cia402::Goal;
-use delta_config::{ETHERCAT_DRIVES, EthercatSection};
+use crate::dc::PhaseLock;
+use delta_config::{ETHERCAT_DRIVES, EthercatSection, SyncMode};
 pub use delta_io::TorqueIn;
 use delta_io::{DriveCommand, DrivePolicy};
 use delta_protocol::{FaultCode, FaultRecord, IoStatus};
+use delta_rt_support::{monotonic_ns, sleep_until};
 use ethercrab::MainDevice;
 use std::time::{Duration, Instant};
 
@@ -68,6 +75,11 @@ pub struct Engine<'md> {
     /// Cycles since the last reset (saturating).
     since_reset: u32,
     last_emergency: Option<DriveEmergency>,
+    period_s: f64,
+    /// With distributed clocks.
+    phase: Option<PhaseLock>,
+    /// The last idle cycle: CLOCK_MONOTONIC before it was sent, and its DC time [ns].
+    idle_dc_sample: Option<(u64, u64)>,
 }
 
 /// What one cycle measured.
@@ -89,7 +101,13 @@ impl<'md> Engine<'md> {
         torque_limit_nm: f64,
         status: IoStatus,
     ) -> Result<Engine<'md>, BringUpError> {
-        let drives = Drives::bring_up(md, cfg).await?;
+        let drives = Drives::bring_up(md, cfg, period_s).await?;
+        let phase = (cfg.sync == SyncMode::Dc).then(|| {
+            PhaseLock::new(
+                (period_s * 1e9).round() as u64,
+                (cfg.sync0_shift_us * 1e3).round() as u64,
+            )
+        });
         Ok(Self {
             md,
             cfg: cfg.clone(),
@@ -103,7 +121,21 @@ impl<'md> Engine<'md> {
             in_fault: [false; ETHERCAT_DRIVES],
             since_reset: u32::MAX,
             last_emergency: None,
+            period_s,
+            phase,
+            idle_dc_sample: None,
         })
+    }
+
+    /// The phase of the cycle to the drives' SYNC0 (with `sync = "dc"`).
+    pub fn phase_lock(&self) -> Option<&PhaseLock> {
+        self.phase.as_ref()
+    }
+
+    /// How far to move the I/O timer's next deadline and all later ones [ns] (negative:
+    /// earlier), from the cycles since the last call; 0 without distributed clocks.
+    pub fn take_clock_correction_ns(&mut self) -> i64 {
+        self.phase.as_mut().map_or(0, PhaseLock::take_correction_ns)
     }
 
     /// The fault latched, if any.
@@ -150,13 +182,23 @@ impl<'md> Engine<'md> {
     }
 
     /// A cycle while no controller is there yet: the drives are kept out of operation (switched
-    /// on) and the bus alive (a real ESC's watchdog would drop to SAFE-OP without cycles).
+    /// on) and the bus alive (a real ESC's watchdog would drop to SAFE-OP without cycles). With
+    /// distributed clocks it first sleeps to the next SYNC0 + shift, reckoned from the last idle
+    /// cycle's DC time, so that the drives see the frame where they expect it.
     pub async fn idle(&mut self) -> Result<(), CycleError> {
         let goal = self.resting_goal();
-        match self.drives.as_mut() {
-            Some(d) => d.cycle(None, goal).await.map(|_| ()),
-            None => Ok(()),
+        let Some(d) = self.drives.as_mut() else {
+            return Ok(());
+        };
+        if let (Some(lock), Some((sent_ns, dc_ns))) = (&self.phase, self.idle_dc_sample) {
+            let now = monotonic_ns();
+            let dc_now = dc_ns + now.saturating_sub(sent_ns);
+            sleep_until(now + lock.wait_to_next_slot_ns(dc_now));
         }
+        let sent_ns = monotonic_ns();
+        let fb = d.cycle(None, goal).await?;
+        self.idle_dc_sample = fb.dc_time_ns.map(|dc| (sent_ns, dc));
+        Ok(())
     }
 
     /// Leaves the drives in the safe state (zero torque, quick stop), for the end of a run.
@@ -191,6 +233,9 @@ impl<'md> Engine<'md> {
         };
         match result {
             Ok(fb) => {
+                if let (Some(lock), Some(dc)) = (self.phase.as_mut(), fb.dc_time_ns) {
+                    lock.update(dc);
+                }
                 self.errors_in_row = 0;
                 self.policy.status_mut().drives_enabled = fb.enabled;
                 self.since_reset = self.since_reset.saturating_add(1);
@@ -303,8 +348,12 @@ impl<'md> Engine<'md> {
             return;
         }
         self.counters.reinit_attempts += 1;
-        match Drives::bring_up(self.md, &self.cfg).await {
+        match Drives::bring_up(self.md, &self.cfg, self.period_s).await {
             Ok(d) => {
+                // SYNC0 starts anew: its phase is acquired again.
+                if let Some(lock) = self.phase.as_mut() {
+                    lock.reacquire();
+                }
                 tracing::warn!(
                     cycle = k,
                     "segment re-initialised (mapping redone); fault stays latched until reset"

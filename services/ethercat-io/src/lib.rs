@@ -3,6 +3,7 @@
 
 pub mod bus;
 pub mod cia402;
+pub mod dc;
 pub mod emergency;
 pub mod engine;
 pub mod pdo;

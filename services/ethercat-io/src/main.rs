@@ -75,6 +75,12 @@ struct Summary {
     expected_working_counter: Option<u16>,
     /// Time of the EtherCAT exchange (outputs sent to inputs back) [µs].
     exchange_us: LatencyUs,
+    /// `dc` or `free-run`.
+    sync: &'static str,
+    /// With DC: |phase error| of the frame to SYNC0 + shift at the reference clock, from the
+    /// cycle after the phase was acquired [µs], and how often it was acquired.
+    phase_error_us: Option<LatencyUs>,
+    phase_acquisitions: Option<u64>,
 }
 
 fn main() -> std::process::ExitCode {
@@ -210,6 +216,7 @@ fn run(args: Args) -> Result<()> {
         let before = monotonic_ns();
         let measured = block_on(engine.cycle(k, newest, reset));
         exchange_hist.record(monotonic_ns().saturating_sub(before));
+        timer.shift(engine.take_clock_correction_ns());
         match measured {
             Measured::State(fb) => ports.publish_state(&JointState::new(
                 Header::new(k, monotonic_ns(), epoch),
@@ -287,6 +294,9 @@ fn run(args: Args) -> Result<()> {
         cycles_without_state,
         expected_working_counter: expected_wkc,
         exchange_us: exchange_hist.summary().into(),
+        sync: ecat.sync.name(),
+        phase_error_us: engine.phase_lock().map(|p| p.errors().summary().into()),
+        phase_acquisitions: engine.phase_lock().map(|p| p.acquisitions()),
     };
     if let Some(path) = &args.common.summary {
         write_summary(path, &summary)?;
