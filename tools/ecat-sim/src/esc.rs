@@ -2,11 +2,13 @@
 //! datagram commands it answers, the SII EEPROM interface, the sync managers with the CoE
 //! mailbox, the FMMUs and the AL state machine, around one [`DriveApp`].
 //!
-//! Enough of ETG.1000.4 for an unmodified MainDevice (measured against ethercrab 0.7.1): no
-//! distributed clocks (registers 0x09xx do not count in the working counter), no EoE/FoE,
+//! Enough of ETG.1000.4 for an unmodified MainDevice (measured against ethercrab 0.7.1):
+//! distributed clocks when the ESC has a [`DcUnit`] (see `crate::dc`; without one, registers
+//! 0x09xx do not count in the working counter and the feature register says so), no EoE/FoE,
 //! expedited SDO only (what ethercrab sends), mailbox write completes on its last byte and the
 //! reply's "full" flag clears when its last byte is read.
 
+use crate::dc::{self, Arrival, DcUnit, Sync0};
 use crate::drive::DriveApp;
 use delta_ethercat_io::bus::watchdog;
 use delta_ethercat_io::emergency::{Emergency, FRAME_LEN};
@@ -107,6 +109,12 @@ pub struct Esc {
     last_outputs_at: Option<Instant>,
     /// Sync-manager watchdog expiries: when each would have been due (last outputs + time).
     watchdog_expiries: Vec<Instant>,
+    /// The distributed clock, if the ESC has one.
+    dc: Option<DcUnit>,
+    /// Segment time at which the frame being processed passes this ESC on its way out, and on
+    /// its way back (port 1) [ns].
+    pub(crate) frame_ns: u64,
+    pub(crate) return_ns: u64,
 }
 
 fn put16(buf: &mut [u8], at: usize, v: u16) {
@@ -178,8 +186,9 @@ pub fn sii_image(vendor: u32, product: u32, serial: u32, name: &str) -> Vec<u8> 
 }
 
 impl Esc {
-    /// A powered-on ESC (INIT, no station address) of `app`; `last_in_chain`: port 1 is open.
-    pub fn new(app: DriveApp, serial: u32, last_in_chain: bool) -> Self {
+    /// A powered-on ESC (INIT, no station address) of `app`; `last_in_chain`: port 1 is open;
+    /// `dc`: its distributed clock, if it has one.
+    pub fn new(app: DriveApp, serial: u32, last_in_chain: bool, dc: Option<DcUnit>) -> Self {
         let entry = *app.entry();
         let mut esc = Self {
             mem: vec![0; MEM_LEN],
@@ -202,6 +211,9 @@ impl Esc {
             outputs_written: false,
             last_outputs_at: None,
             watchdog_expiries: Vec::new(),
+            dc,
+            frame_ns: 0,
+            return_ns: 0,
         };
         esc.mem[usize::from(reg::TYPE)] = ESC_TYPE;
         esc.mem[0x0001] = 1; // revision
@@ -209,7 +221,8 @@ impl Esc {
         esc.mem[0x0005] = 8; // sync managers
         esc.mem[0x0006] = (MEM_LEN / 1024) as u8; // process RAM [KiB]
         esc.mem[0x0007] = 0x0F; // ports 0 and 1: MII
-        put16(&mut esc.mem, usize::from(reg::FEATURES), 0); // no DC
+        let features = if esc.dc.is_some() { dc::FEATURES_DC } else { 0 };
+        put16(&mut esc.mem, usize::from(reg::FEATURES), features);
         // Watchdog reset values: 100 µs steps, 1000 of them for the process data.
         put16(
             &mut esc.mem,
@@ -430,6 +443,12 @@ impl Esc {
     /// Reads `out.len()` bytes at `addr` with the side effects of a read.
     fn read(&mut self, addr: u16, out: &mut [u8], or: bool) {
         let a = usize::from(addr);
+        let system = usize::from(dc::reg::SYSTEM_TIME);
+        if a < system + 8 && a + out.len() > system {
+            if let Some(t) = self.system_time() {
+                self.mem[system..system + 8].copy_from_slice(&t.to_le_bytes());
+            }
+        }
         for (i, b) in out.iter_mut().enumerate() {
             let v = self.mem.get(a + i).copied().unwrap_or(0);
             if or {
@@ -516,12 +535,130 @@ impl Esc {
         if touches(reg::SII_CONTROL + 1, reg::SII_CONTROL + 2) {
             self.sii_command();
         }
+        if self.dc.is_some() {
+            self.dc_write(&touches);
+        }
         let (start, len, on) = self.sm(0);
         let last = usize::from(start) + usize::from(len);
         if on && len > 0 && a < last && end >= last && self.al_state != al::BOOT {
             self.set_sm_status(0, true);
             self.mailbox();
         }
+    }
+
+    fn get64(&self, at: u16) -> u64 {
+        let a = usize::from(at);
+        u64::from_le_bytes(self.mem[a..a + 8].try_into().unwrap_or([0; 8]))
+    }
+
+    /// The system time now (as the frame passes), if the ESC has a clock.
+    fn system_time(&self) -> Option<u64> {
+        let offset = self.get64(dc::reg::SYSTEM_TIME_OFFSET);
+        self.dc.as_ref().map(|d| d.system(self.frame_ns, offset))
+    }
+
+    /// The system time this ESC's clock shows at segment time `t_ns`, if it has a clock.
+    pub fn system_time_at(&self, t_ns: u64) -> Option<u64> {
+        let offset = self.get64(dc::reg::SYSTEM_TIME_OFFSET);
+        self.dc.as_ref().map(|d| d.system(t_ns, offset))
+    }
+
+    /// SYNC0 as the registers program it.
+    pub fn sync0(&self) -> Option<Sync0> {
+        self.dc.as_ref()?;
+        Sync0::from_registers(
+            self.mem[usize::from(dc::reg::ACTIVATION)],
+            self.get64(dc::reg::SYNC0_START_TIME),
+            get32(&self.mem, usize::from(dc::reg::SYNC0_CYCLE)),
+        )
+    }
+
+    /// The distributed clock, if the ESC has one.
+    pub fn dc(&self) -> Option<&DcUnit> {
+        self.dc.as_ref()
+    }
+
+    pub fn dc_mut(&mut self) -> Option<&mut DcUnit> {
+        self.dc.as_mut()
+    }
+
+    /// The side effects of a write to the DC registers.
+    fn dc_write(&mut self, touches: &dyn Fn(u16, u16) -> bool) {
+        let (frame_ns, return_ns, last) = (self.frame_ns, self.return_ns, self.last_in_chain);
+        let offset = self.get64(dc::reg::SYSTEM_TIME_OFFSET);
+        let delay = get32(&self.mem, usize::from(dc::reg::TRANSMISSION_DELAY));
+        let written = self.get64(dc::reg::SYSTEM_TIME);
+        let Some(unit) = self.dc.as_mut() else {
+            return;
+        };
+        if touches(dc::reg::RECEIVE_TIME_PORT0, dc::reg::RECEIVE_TIME_PORT0 + 4) {
+            let out = unit.local(frame_ns);
+            // Port 1 sees the frame come back from the rest of the line; closed at the end.
+            let back = if last {
+                0
+            } else {
+                unit.local(return_ns) as u32
+            };
+            put32(
+                &mut self.mem,
+                usize::from(dc::reg::RECEIVE_TIME_PORT0),
+                out as u32,
+            );
+            put32(
+                &mut self.mem,
+                usize::from(dc::reg::RECEIVE_TIME_PORT1),
+                back,
+            );
+            put32(
+                &mut self.mem,
+                usize::from(dc::reg::RECEIVE_TIME_PORT1) + 4,
+                0,
+            );
+            put32(
+                &mut self.mem,
+                usize::from(dc::reg::RECEIVE_TIME_PORT1) + 8,
+                0,
+            );
+            let unit_at = usize::from(dc::reg::RECEIVE_TIME_UNIT);
+            self.mem[unit_at..unit_at + 8].copy_from_slice(&out.to_le_bytes());
+        }
+        if touches(dc::reg::SYSTEM_TIME, dc::reg::SYSTEM_TIME + 8) {
+            let difference = unit.compare(frame_ns, offset, delay, written);
+            put32(
+                &mut self.mem,
+                usize::from(dc::reg::SYSTEM_TIME_DIFFERENCE),
+                difference,
+            );
+        }
+        if touches(dc::reg::ACTIVATION, dc::reg::ACTIVATION + 1) {
+            unit.supervisor.restart();
+        }
+    }
+
+    /// Outputs arrived in OP: the drive's check against SYNC0. Past the sync error counter's
+    /// limit the drive faults with [`dc::ERROR_SYNC`]; returns whether it did.
+    pub(crate) fn check_sync(&mut self) -> bool {
+        if self.al_state != al::OP {
+            return false;
+        }
+        let (Some(sync0), Some(system)) = (self.sync0(), self.system_time()) else {
+            return false;
+        };
+        let enabled = self.app.state().is_enabled();
+        let Some(unit) = self.dc.as_mut() else {
+            return false;
+        };
+        let arrival = Arrival::of(sync0, system, unit.sync0_offset_ns);
+        if !unit.supervisor.outputs(arrival, enabled) {
+            return false;
+        }
+        // The drive latches the error; its counter starts over.
+        unit.supervisor.restart_counter();
+        if self.app.state().is_fault() {
+            return false;
+        }
+        self.app.fault(dc::ERROR_SYNC);
+        true
     }
 
     fn is_dc_register(ado: u16, len: usize) -> bool {
@@ -531,7 +668,7 @@ impl Esc {
 
     /// A register datagram addressed to this ESC.
     fn register(&mut self, command: u8, ado: u16, data: &mut [u8], wkc: &mut u16) {
-        if Self::is_dc_register(ado, data.len()) {
+        if self.dc.is_none() && Self::is_dc_register(ado, data.len()) {
             // No DC unit: not addressed.
             return;
         }
@@ -645,7 +782,7 @@ impl Esc {
             cmd::ARMW => {
                 if *adp == 0 {
                     self.register(cmd::APRD, ado, data, wkc);
-                } else if !Self::is_dc_register(ado, data.len()) {
+                } else {
                     self.register(cmd::APWR, ado, data, wkc);
                 }
                 *adp = adp.wrapping_add(1);
@@ -653,7 +790,7 @@ impl Esc {
             cmd::FRMW => {
                 if *adp == self.station_address() {
                     self.register(cmd::FPRD, ado, data, wkc);
-                } else if !Self::is_dc_register(ado, data.len()) {
+                } else {
                     self.register(cmd::BWR, ado, data, wkc);
                 }
             }

@@ -7,6 +7,8 @@
 //! fault I CODE      drive at bus position I faults with error code CODE (0x7500 or decimal)
 //! emergency I CODE  drive at bus position I sends a CoE emergency with error code CODE: in
 //!                   place of its next SDO response while configured, in its mailbox in OP
+//! sync0 I NS         drive at bus position I fires its SYNC0 NS nanoseconds (may be negative)
+//!                   after the programmed grid: process data then misses its window
 //! unplug            pull the cable: no frame reaches the drives
 //! plug              plug it back in: the drives come back power-cycled
 //! status            print the counters
@@ -19,8 +21,8 @@ use thiserror::Error;
 #[derive(Debug, Error)]
 pub enum KnobError {
     #[error(
-        "unknown command {0:?} (drop N, delay MS, fault I CODE, emergency I CODE, unplug, plug, \
-         status)"
+        "unknown command {0:?} (drop N, delay MS, fault I CODE, emergency I CODE, sync0 I NS, \
+         unplug, plug, status)"
     )]
     Unknown(String),
     #[error("{command}: {value:?} is not a number")]
@@ -83,6 +85,16 @@ pub fn apply(segment: &mut Segment, line: &str) -> Result<String, KnobError> {
             segment.emergency(i, code)?;
             Ok(format!("drive {i} sends emergency {code:#06x}"))
         }
+        Some("sync0") => {
+            let i = number("sync0", words.next())? as usize;
+            let v = words.next().unwrap_or("");
+            let ns: i64 = v.parse().map_err(|_| KnobError::Number {
+                command: "sync0",
+                value: v.to_string(),
+            })?;
+            segment.shift_sync0(i, ns)?;
+            Ok(format!("drive {i}: SYNC0 {ns} ns after the grid"))
+        }
         Some("unplug") => {
             segment.unplug();
             Ok("unplugged".into())
@@ -99,6 +111,19 @@ pub fn apply(segment: &mut Segment, line: &str) -> Result<String, KnobError> {
                 .collect();
             // How long ago each drive's last watchdog expiry was due [ms] (-1: never).
             let now = std::time::Instant::now();
+            // Per drive: SYNC0 cycle [ns] (0: not programmed), and the sync check's frames in
+            // the window / late / SYNC0 events missed.
+            let sync: Vec<String> = drives
+                .clone()
+                .map(|e| match (e.sync0(), e.dc()) {
+                    (Some(s0), Some(u)) => format!(
+                        "{}/{}/{}/{}",
+                        s0.cycle, u.supervisor.in_window, u.supervisor.late, u.supervisor.missed
+                    ),
+                    (None, Some(_)) => "0".into(),
+                    (_, None) => "no-dc".into(),
+                })
+                .collect();
             let expired_ms_ago: Vec<i64> = drives
                 .map(|e| {
                     e.watchdog_expiries().last().map_or(-1, |due| {
@@ -108,7 +133,7 @@ pub fn apply(segment: &mut Segment, line: &str) -> Result<String, KnobError> {
                 .collect();
             Ok(format!(
                 "{:?} plugged={} q={:?} al={al:?} sm_watchdog_expired_ms_ago={expired_ms_ago:?} \
-                 brakes={}",
+                 sync0={sync:?} brakes={}",
                 segment.stats(),
                 segment.is_plugged(),
                 segment.plant().state().q.as_slice(),

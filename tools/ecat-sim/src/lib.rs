@@ -3,12 +3,15 @@
 //!
 //! - [`esc`]: one SubDevice controller (registers, SII EEPROM, sync managers and the CoE
 //!   mailbox, FMMUs, AL states);
+//! - [`dc`]: the distributed clock of each ESC (receive times, system time, SYNC0) and the
+//!   drive's check of the process data against SYNC0;
 //! - [`drive`]: the drive application (object dictionary, PDO mapping, CiA 402, CST);
 //! - [`segment`]: the drives in bus order, the plant, the fault knobs;
 //! - [`inprocess`]: the segment behind ethercrab's `PduTx`/`PduRx` in the same process (tests,
 //!   no privileges); [`raw`]: the segment on an `AF_PACKET` socket (the `delta-ecat-sim` binary);
 //! - [`knobs`]: the text commands that turn the fault knobs.
 
+pub mod dc;
 pub mod drive;
 pub mod esc;
 pub mod inprocess;
@@ -16,4 +19,5 @@ pub mod knobs;
 pub mod raw;
 pub mod segment;
 
+pub use dc::LockstepClock;
 pub use segment::{Knobs, Outcome, Segment, SegmentError, Stats};

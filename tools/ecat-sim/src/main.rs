@@ -2,12 +2,13 @@
 //!
 //! ```text
 //! delta-ecat-sim --interface veth-sim [--drives 3] [--scenario paper] [--trajectory door]
+//!                [--no-dc] [--sync-error-limit N]
 //! ```
 //!
 //! The drives are those of `[ethercat].drives` (identity, units, bus position); the plant is
 //! placed at the trajectory's start, as `delta-sim-io` does. Fault knobs are read as lines from
-//! standard input (`drop N`, `delay MS`, `fault I CODE`, `emergency I CODE`, `unplug`, `plug`,
-//! `status`).
+//! standard input (`drop N`, `delay MS`, `fault I CODE`, `emergency I CODE`, `sync0 I NS`,
+//! `unplug`, `plug`, `status`).
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
@@ -51,6 +52,13 @@ struct Args {
     /// Do not read fault knobs from standard input.
     #[arg(long)]
     no_knobs: bool,
+    /// Drives without distributed clocks (the feature register says so; 0x09xx unanswered).
+    #[arg(long)]
+    no_dc: bool,
+    /// The drives' sync error counter limit (0x10F1:02): each frame outside the SYNC0 window
+    /// and each SYNC0 without outputs while enabled adds 3, each good frame takes 1 off.
+    #[arg(long, value_name = "N", default_value_t = delta_ecat_sim::dc::SYNC_ERROR_LIMIT)]
+    sync_error_limit: u32,
 }
 
 fn main() -> std::process::ExitCode {
@@ -123,7 +131,12 @@ fn run(args: Args) -> Result<()> {
             qdot: Vector3::zeros(),
         },
     )?;
-    let segment = Arc::new(Mutex::new(Segment::new(&drives, plant, period_s)?));
+    let mut segment = Segment::new(&drives, plant, period_s)?;
+    if args.no_dc {
+        segment.set_distributed_clocks(false);
+    }
+    segment.set_sync_error_limit(args.sync_error_limit);
+    let segment = Arc::new(Mutex::new(segment));
     if let Err(rule) = delta_config::InterfaceName::new(&args.interface) {
         anyhow::bail!("--interface {:?}: allowed {rule}", args.interface);
     }

@@ -2,12 +2,20 @@
 //! Delta plant of spec §3.2 for joints 0–2, a plain inertia for any further drive), and the fault
 //! knobs (drop or delay replies, a drive fault with an error code, unplug and re-plug).
 //!
+//! Distributed clocks: every drive has a clock (see `crate::dc`) unless the segment is made
+//! without ([`Segment::set_distributed_clocks`]). The segment's time is wall time since the
+//! segment was made, or a [`LockstepClock`] the test moves. A frame passes drive i
+//! [`HOP_NS`]·i after it entered the segment, and comes back through it on its way out again.
+//! With SYNC0 programmed, each drive checks that outputs come within its window of SYNC0 and
+//! faults with a sync error ([`crate::dc::ERROR_SYNC`]) when they do not.
+//!
 //! Clocking: every frame whose logical datagram exchanged process data with a drive is one bus
 //! cycle. The reply carries the inputs latched at the end of the previous cycle (the state at
 //! t_k); the outputs it brought are then applied over [t_k, t_{k+1}): the plant is stepped once,
 //! and the new state is latched for the next frame. A stalled MainDevice thus pauses the
 //! emulated drives, like `delta-sim-io`'s plant.
 
+use crate::dc::{self, DcUnit, HOP_NS, LockstepClock};
 use crate::drive::{DriveApp, ERROR_PLANT};
 use crate::esc::Esc;
 use delta_config::DriveEntry;
@@ -82,6 +90,13 @@ pub struct Segment {
     pub knobs: Knobs,
     stats: Stats,
     plant_fault: Option<String>,
+    /// Wall time zero of the segment's time.
+    epoch: Instant,
+    lockstep: Option<LockstepClock>,
+    distributed_clocks: bool,
+    sync_error_limit: u32,
+    /// Per drive: the SYNC0 offset knob [ns] (kept over power cycles).
+    sync0_offsets: Vec<i64>,
 }
 
 impl Segment {
@@ -101,6 +116,11 @@ impl Segment {
             knobs: Knobs::default(),
             stats: Stats::default(),
             plant_fault: None,
+            epoch: Instant::now(),
+            lockstep: None,
+            distributed_clocks: true,
+            sync_error_limit: dc::SYNC_ERROR_LIMIT,
+            sync0_offsets: vec![0; drives.len()],
         };
         s.power_on();
         Ok(s)
@@ -114,7 +134,17 @@ impl Segment {
             .enumerate()
             .map(|(i, e)| {
                 let serial = i as u32 + 1;
-                Esc::new(DriveApp::new(*e, serial), serial, i + 1 == n)
+                let clock = self.distributed_clocks.then(|| {
+                    // Each ESC's clock counts from its own power-on value.
+                    let mut u = DcUnit::new(
+                        u64::from(serial) * 1_000_000_007,
+                        dc::default_ppm(i),
+                        self.sync_error_limit,
+                    );
+                    u.sync0_offset_ns = self.sync0_offsets[i];
+                    u
+                });
+                Esc::new(DriveApp::new(*e, serial), serial, i + 1 == n, clock)
             })
             .collect();
         self.plant.set_brakes(true);
@@ -174,6 +204,50 @@ impl Segment {
             "CoE emergency injected"
         );
         Ok(())
+    }
+
+    /// Drives with (default) or without distributed clocks; the drives are power-cycled.
+    pub fn set_distributed_clocks(&mut self, on: bool) {
+        self.distributed_clocks = on;
+        self.power_on();
+    }
+
+    /// The segment's time follows `clock` instead of wall time.
+    pub fn set_lockstep_clock(&mut self, clock: LockstepClock) {
+        self.lockstep = Some(clock);
+    }
+
+    /// The sync error counter limit of every drive (a drive's 0x10F1:02).
+    pub fn set_sync_error_limit(&mut self, limit: u32) {
+        self.sync_error_limit = limit;
+        for esc in &mut self.escs {
+            if let Some(u) = esc.dc_mut() {
+                u.supervisor = dc::SyncSupervisor::new(limit);
+            }
+        }
+    }
+
+    /// Drive `index` (bus position) fires its SYNC0 `offset_ns` after the programmed grid.
+    pub fn shift_sync0(&mut self, index: usize, offset_ns: i64) -> Result<(), SegmentError> {
+        let count = self.escs.len();
+        let esc = self
+            .escs
+            .get_mut(index)
+            .ok_or(SegmentError::NoSuchDrive { index, count })?;
+        self.sync0_offsets[index] = offset_ns;
+        if let Some(u) = esc.dc_mut() {
+            u.sync0_offset_ns = offset_ns;
+        }
+        tracing::warn!(drive = index, offset_ns, "SYNC0 of the drive shifted");
+        Ok(())
+    }
+
+    /// The segment's time at wall time `now` [ns].
+    pub fn time_ns(&self, now: Instant) -> u64 {
+        match &self.lockstep {
+            Some(c) => c.now_ns(),
+            None => now.saturating_duration_since(self.epoch).as_nanos() as u64,
+        }
     }
 
     /// Pulls the cable: frames go nowhere.
@@ -307,9 +381,15 @@ impl Segment {
             return Outcome::Ignored;
         }
         self.check_watchdogs(now);
-        for esc in &mut self.escs {
+        let t = self.time_ns(now);
+        let last = self.escs.len() as u64 - 1;
+        for (i, esc) in self.escs.iter_mut().enumerate() {
             esc.pd_touched = false;
             esc.outputs_written = false;
+            let i = i as u64;
+            esc.frame_ns = t + i * HOP_NS;
+            // Out to the end of the line and back through the drives after this one.
+            esc.return_ns = t + (2 * last - i) * HOP_NS;
         }
         let mut at = 16;
         let end = 16 + payload_len;
@@ -339,9 +419,16 @@ impl Segment {
                 break;
             }
         }
-        for esc in &mut self.escs {
+        for (i, esc) in self.escs.iter_mut().enumerate() {
             if esc.outputs_written {
                 esc.outputs_arrived(now);
+                if esc.check_sync() {
+                    tracing::warn!(
+                        drive = i,
+                        code = format_args!("{:#06x}", dc::ERROR_SYNC),
+                        "sync error: process data outside the SYNC0 window; drive fault"
+                    );
+                }
             }
         }
         if self.escs.iter().any(|e| e.pd_touched) {

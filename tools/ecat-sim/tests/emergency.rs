@@ -4,7 +4,7 @@
 //! third_party/PATCHES.md); an emergency in OP is read from the mailbox, latches a `DriveFault`
 //! with its code and puts the drives in the safe state.
 
-use delta_config::EthercatSection;
+use delta_config::{EthercatSection, SyncMode};
 use delta_ecat_sim::inprocess::InProcess;
 use delta_ethercat_io::bus::{self, BringUpError, Storage};
 use delta_ethercat_io::engine::{Engine, MAILBOX_POLL_CYCLES, Measured, TorqueIn};
@@ -28,6 +28,8 @@ fn config() -> EthercatSection {
         pdu_retries: 1,
         // Longer than this VM's stalls between the test's cycles.
         sm_watchdog_ms: 3000.0,
+        // Cycles as fast as the test runs them, on no clock (distributed clocks: tests/dc.rs).
+        sync: SyncMode::FreeRun,
         ..EthercatSection::shipped()
     }
 }

@@ -4,7 +4,7 @@
 //! redone) once it is plugged in again; a reset clears the latch and fresh torque then enables
 //! the drives.
 
-use delta_config::EthercatSection;
+use delta_config::{EthercatSection, SyncMode};
 use delta_ecat_sim::Segment;
 use delta_ecat_sim::inprocess::InProcess;
 use delta_ethercat_io::bus::{self, CycleError, Storage};
@@ -34,6 +34,8 @@ fn config() -> EthercatSection {
         reinit_interval_s: 0.05,
         // Longer than the test's own pauses (and this VM's stalls): the watchdog has its test.
         sm_watchdog_ms: 3000.0,
+        // Cycles as fast as the test runs them, on no clock (distributed clocks: tests/dc.rs).
+        sync: SyncMode::FreeRun,
         ..EthercatSection::shipped()
     }
 }

@@ -2,7 +2,7 @@
 //! privileges): bring-up to OP with the PDO mapping by SDO, CiA 402 enable, and a torque command
 //! that moves the emulated plant exactly as the plant model stepped directly predicts.
 
-use delta_config::{DriveDirection, EthercatSection};
+use delta_config::{DriveDirection, EthercatSection, SyncMode};
 use delta_ecat_sim::Segment;
 use delta_ecat_sim::inprocess::InProcess;
 use delta_ethercat_io::bus::{self, Drives, Storage};
@@ -20,6 +20,8 @@ fn config() -> EthercatSection {
     let mut cfg = EthercatSection::shipped();
     // Longer than this VM's stalls between the test's cycles.
     cfg.sm_watchdog_ms = 3000.0;
+    // Cycles as fast as the test runs them, on no clock (distributed clocks: tests/dc.rs).
+    cfg.sync = SyncMode::FreeRun;
     cfg.drives[1].direction = DriveDirection::Negative;
     cfg.drives[1].zero_offset_counts = 123_456_789;
     cfg.drives[2].zero_offset_counts = -4_321;
@@ -68,7 +70,9 @@ fn three_drives_to_op_enabled_and_torque_moves_the_plant_as_the_model_predicts()
     let md = MainDevice::new(pdu_loop, bus::timeouts(&cfg), bus::maindevice_config(&cfg));
 
     block_on(async {
-        let mut drives = Drives::bring_up(&md, &cfg).await.expect("bring-up to OP");
+        let mut drives = Drives::bring_up(&md, &cfg, PERIOD_S)
+            .await
+            .expect("bring-up to OP");
         assert_eq!(
             drives.expected_working_counter(),
             9,
@@ -164,7 +168,9 @@ fn a_fourth_subdevice_on_the_segment_counts_in_the_working_counter() {
     let _sim = InProcess::spawn(tx, rx, Arc::clone(&segment));
     let md = MainDevice::new(pdu_loop, bus::timeouts(&cfg), bus::maindevice_config(&cfg));
     block_on(async {
-        let mut drives = Drives::bring_up(&md, &cfg).await.expect("bring-up to OP");
+        let mut drives = Drives::bring_up(&md, &cfg, PERIOD_S)
+            .await
+            .expect("bring-up to OP");
         assert_eq!(drives.expected_working_counter(), 12);
         let mut fb = drives.cycle(None, Goal::Enable).await.unwrap();
         for _ in 0..10 {

@@ -1,0 +1,264 @@
+//! Distributed clocks in the same process, on the lockstep clock: the segment's time is moved to
+//! each of the I/O cycle's deadlines, and the deadlines follow the engine's phase corrections, as
+//! the I/O process's timer does. Every DC time is then deterministic: the phase error, the
+//! drives' check of the process data against SYNC0 and the sync error are asserted exactly, with
+//! no wall-time race.
+
+mod common;
+
+use common::{PERIOD_S, status};
+use delta_config::{EthercatSection, SyncMode};
+use delta_ecat_sim::dc::{ERROR_SYNC, HOP_NS};
+use delta_ecat_sim::inprocess::InProcess;
+use delta_ecat_sim::{LockstepClock, Segment};
+use delta_ethercat_io::bus::{self, BringUpError, Drives, Storage};
+use delta_ethercat_io::cia402::State;
+use delta_ethercat_io::engine::{Engine, Measured, TorqueIn};
+use delta_protocol::FaultCode;
+use delta_robot::Vector3;
+use ethercrab::MainDevice;
+use futures_lite::future::block_on;
+use std::sync::{Arc, Mutex};
+
+const PERIOD_NS: u64 = 500_000;
+/// Segment time when the MainDevice starts [ns].
+const START_NS: u64 = 3_000_000_000;
+
+fn config() -> EthercatSection {
+    EthercatSection {
+        pdu_timeout_s: 0.2,
+        pdu_retries: 1,
+        // The watchdog counts wall time; the lockstep cycles take their own.
+        sm_watchdog_ms: 3000.0,
+        dc_static_sync_iterations: 300,
+        ..EthercatSection::shipped()
+    }
+}
+
+/// The I/O cycle on the lockstep clock, with gravity compensation from the emulated plant's
+/// model as the controller (fresh torque every cycle).
+struct Lockstep<'e, 'md> {
+    engine: &'e mut Engine<'md>,
+    segment: Arc<Mutex<Segment>>,
+    clock: LockstepClock,
+    deadline_ns: u64,
+    k: u64,
+    last: Option<[f64; 3]>,
+}
+
+impl Lockstep<'_, '_> {
+    async fn step(&mut self) -> Measured {
+        self.clock.set_ns(self.deadline_ns);
+        let newest = self.last.map(|tau| TorqueIn {
+            cycle: self.k - 1,
+            tau,
+        });
+        let m = self.engine.cycle(self.k, newest, false).await;
+        let correction = self.engine.take_clock_correction_ns();
+        self.deadline_ns = (self.deadline_ns + PERIOD_NS).saturating_add_signed(correction);
+        self.last = match m {
+            Measured::State(fb) => {
+                let seg = self.segment.lock().unwrap();
+                let q = Vector3::from(fb.q);
+                let g = seg
+                    .plant()
+                    .model()
+                    .terms(&q, &Vector3::zeros())
+                    .unwrap()
+                    .gravity;
+                Some([g[0], g[1], g[2]])
+            }
+            Measured::Nothing => None,
+        };
+        self.k += 1;
+        m
+    }
+}
+
+fn lockstep_segment(cfg: &EthercatSection) -> (Arc<Mutex<Segment>>, LockstepClock) {
+    let seg = common::segment(cfg);
+    let clock = LockstepClock::new();
+    clock.set_ns(START_NS);
+    seg.lock().unwrap().set_lockstep_clock(clock.clone());
+    (seg, clock)
+}
+
+#[test]
+fn dc_bring_up_reaches_op_with_sync0_on_the_cycle_and_the_phase_error_bounded() {
+    static STORAGE: Storage = Storage::new();
+    let (tx, rx, pdu_loop) = STORAGE.try_split().expect("split once");
+    let cfg = config();
+    let (seg, clock) = lockstep_segment(&cfg);
+    let _sim = InProcess::spawn(tx, rx, Arc::clone(&seg));
+    let md = MainDevice::new(pdu_loop, bus::timeouts(&cfg), bus::maindevice_config(&cfg));
+    block_on(async {
+        let mut engine = Engine::start(&md, &cfg, PERIOD_S, 0.05, 100.0, status())
+            .await
+            .expect("DC bring-up to OP");
+        let sync0 = {
+            let s = seg.lock().unwrap();
+            let first = s.esc(0).unwrap().sync0().expect("SYNC0 programmed");
+            for i in 0..3 {
+                let esc = s.esc(i).unwrap();
+                assert_eq!(esc.al_state(), 8, "drive {i} in OP");
+                assert_eq!(esc.sync0(), Some(first), "drive {i}: the same SYNC0");
+            }
+            assert_eq!(first.cycle, PERIOD_NS, "SYNC0 at the bus cycle");
+            assert_eq!(first.start % PERIOD_NS, 0, "on the cycle grid");
+            first
+        };
+        let mut lp = Lockstep {
+            engine: &mut engine,
+            segment: Arc::clone(&seg),
+            clock,
+            deadline_ns: START_NS,
+            k: 0,
+            last: None,
+        };
+        // 1.5 s: SYNC0 starts 0.1 s in, the drives enable, the controller holds the arms.
+        let mut enabled = false;
+        for _ in 0..3000 {
+            if let Measured::State(fb) = lp.step().await {
+                enabled |= fb.all_enabled();
+            }
+        }
+        assert!(enabled, "drives enabled");
+        assert!(
+            !lp.engine.fault().is_fault(),
+            "no fault: {:?}",
+            lp.engine.fault()
+        );
+        let t = lp.deadline_ns;
+        drop(lp);
+
+        // The I/O side: acquired once, then within a microsecond of SYNC0 + shift.
+        let lock = engine.phase_lock().expect("DC");
+        assert_eq!(lock.acquisitions(), 1);
+        assert_eq!(lock.errors().count(), 2999);
+        let worst = lock.errors().max().unwrap();
+        assert!(worst <= 1_000, "phase error up to {worst} ns");
+        let last = lock.last_error_ns().unwrap();
+        println!("phase error after acquisition: max {worst} ns, last {last} ns");
+        assert!(last.abs() <= 10, "settled phase error {last} ns");
+
+        // The drives' side: their clocks agree (the delay measurement and the cyclic FRMW), and
+        // every frame since SYNC0 started came in its window, at the shift after SYNC0.
+        let s = seg.lock().unwrap();
+        let reference = s.esc(0).unwrap().system_time_at(t).unwrap();
+        for i in 0..3 {
+            let esc = s.esc(i).unwrap();
+            let own = esc.system_time_at(t).unwrap();
+            let off = own as i64 - reference as i64;
+            // One cycle of their rate difference since the last FRMW (74 ppm at most: 37 ns).
+            assert!(
+                off.abs() <= 100,
+                "drive {i}: {off} ns off the reference clock"
+            );
+            let sup = esc.dc().unwrap().supervisor;
+            assert_eq!((sup.late, sup.missed), (0, 0), "drive {i}");
+            let expected = (own - sync0.start) / PERIOD_NS;
+            assert!(
+                sup.in_window + 2 >= expected,
+                "drive {i}: {} frames in the window of {expected} SYNC0 cycles",
+                sup.in_window
+            );
+            let phase = sup.last_phase_ns.unwrap() as i64;
+            let want = (cfg.sync0_shift_us * 1e3) as i64 + i as i64 * HOP_NS as i64;
+            assert!(
+                (phase - want).abs() <= 100,
+                "drive {i}: frame {phase} ns after SYNC0, wanted {want}"
+            );
+            assert_eq!(esc.app.error_code(), 0);
+        }
+    });
+}
+
+#[test]
+fn process_data_outside_the_sync0_window_latches_a_sync_error_as_a_drive_fault() {
+    static STORAGE: Storage = Storage::new();
+    let (tx, rx, pdu_loop) = STORAGE.try_split().expect("split once");
+    let cfg = config();
+    let (seg, clock) = lockstep_segment(&cfg);
+    let _sim = InProcess::spawn(tx, rx, Arc::clone(&seg));
+    let md = MainDevice::new(pdu_loop, bus::timeouts(&cfg), bus::maindevice_config(&cfg));
+    block_on(async {
+        let mut engine = Engine::start(&md, &cfg, PERIOD_S, 0.05, 100.0, status())
+            .await
+            .unwrap();
+        let mut lp = Lockstep {
+            engine: &mut engine,
+            segment: Arc::clone(&seg),
+            clock,
+            deadline_ns: START_NS,
+            k: 0,
+            last: None,
+        };
+        // Past SYNC0's start, enabled, in sync.
+        for _ in 0..400 {
+            lp.step().await;
+        }
+        assert!(!lp.engine.fault().is_fault());
+        let in_window = seg.lock().unwrap().esc(1).unwrap().dc().unwrap().supervisor;
+        assert!(in_window.in_window > 100 && in_window.late == 0);
+
+        // Drive 1's SYNC0 comes 80 µs after the grid: the frames, 50 µs after it, reach the
+        // drive 30 µs before its SYNC0, inside the 50 µs guard.
+        seg.lock().unwrap().shift_sync0(1, 80_000).unwrap();
+        let mut fb = None;
+        for _ in 0..5 {
+            if let Measured::State(f) = lp.step().await {
+                fb = Some(f);
+            }
+        }
+        let fault = lp.engine.fault();
+        assert_eq!(fault.fault_code(), Some(FaultCode::DriveFault));
+        assert_eq!(fault.joint, 1);
+        assert_eq!(fault.value, f64::from(ERROR_SYNC), "the sync error's code");
+        let fb = fb.unwrap();
+        assert_eq!(fb.states[1], Some(State::Fault));
+        assert_eq!(fb.error_codes[1], ERROR_SYNC, "0x603F");
+        let s = seg.lock().unwrap();
+        let sup = s.esc(1).unwrap().dc().unwrap().supervisor;
+        assert!(sup.late >= 2, "{sup:?}");
+        for i in [0, 2] {
+            let other = s.esc(i).unwrap().dc().unwrap().supervisor;
+            assert_eq!(other.late, 0, "drive {i} stays in sync");
+        }
+    });
+}
+
+#[test]
+fn dc_without_a_dc_drive_is_a_start_up_error_and_free_run_leaves_sync0_off() {
+    static STORAGE: Storage = Storage::new();
+    let (tx, rx, pdu_loop) = STORAGE.try_split().expect("split once");
+    let cfg = config();
+    let seg = common::segment(&cfg);
+    seg.lock().unwrap().set_distributed_clocks(false);
+    let _sim = InProcess::spawn(tx, rx, Arc::clone(&seg));
+    let md = MainDevice::new(pdu_loop, bus::timeouts(&cfg), bus::maindevice_config(&cfg));
+    block_on(async {
+        let e = Drives::bring_up(&md, &cfg, PERIOD_S)
+            .await
+            .err()
+            .expect("no DC on the segment");
+        assert!(matches!(e, BringUpError::NoDcReference), "{e}");
+        assert!(e.to_string().contains("sync = \"free-run\""), "{e}");
+
+        // Drives with clocks, free-running: SYNC0 stays off, the frames carry no FRMW.
+        seg.lock().unwrap().set_distributed_clocks(true);
+        let free = EthercatSection {
+            sync: SyncMode::FreeRun,
+            ..cfg.clone()
+        };
+        let mut drives = Drives::bring_up(&md, &free, PERIOD_S).await.unwrap();
+        let fb = drives
+            .cycle(None, delta_ethercat_io::cia402::Goal::Ready)
+            .await
+            .unwrap();
+        assert_eq!(fb.dc_time_ns, None);
+        let s = seg.lock().unwrap();
+        for i in 0..3 {
+            assert_eq!(s.esc(i).unwrap().sync0(), None, "drive {i}");
+        }
+    });
+}
