@@ -48,6 +48,12 @@ impl Drives for BusDrives<'_> {
         })
     }
 
+    /// With distributed clocks: the phase lock's correction, so the I/O timer keeps its phase to
+    /// SYNC0.
+    fn take_clock_correction_ns(&mut self) -> i64 {
+        self.engine.take_clock_correction_ns()
+    }
+
     /// A drive's emergency read here latches a fault seen from the next cycle on.
     fn after_cycle(&mut self, k: u64) -> Result<(), Infallible> {
         block_on(self.engine.poll_mailbox(k));

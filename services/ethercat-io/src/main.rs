@@ -67,6 +67,12 @@ struct Summary {
     expected_working_counter: Option<u16>,
     /// Time of the EtherCAT exchange (outputs sent to inputs back) [µs].
     exchange_us: LatencyUs,
+    /// `dc` or `free-run`.
+    sync: &'static str,
+    /// With DC: |phase error| of the frame to SYNC0 + shift at the reference clock, from the
+    /// cycle after the phase was acquired [µs], and how often it was acquired.
+    phase_error_us: Option<LatencyUs>,
+    phase_acquisitions: Option<u64>,
 }
 
 fn main() -> std::process::ExitCode {
@@ -228,6 +234,9 @@ fn run(args: Args) -> Result<()> {
         cycles_without_state: run.cycles_without_state,
         expected_working_counter: expected_wkc,
         exchange_us: drives.exchange.summary().into(),
+        sync: ecat.sync.name(),
+        phase_error_us: engine.phase_lock().map(|p| p.errors().summary().into()),
+        phase_acquisitions: engine.phase_lock().map(|p| p.acquisitions()),
     };
     if let Some(path) = &args.common.summary {
         write_summary(path, &summary)?;

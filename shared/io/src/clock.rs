@@ -4,7 +4,8 @@
 //! and the operator's resets; the drives run the policy and exchange with the hardware (or the
 //! plant), bringing back state k; publish state k (waking the controller) and the status; then,
 //! in the slack, connect observers that attached and let the drives do what must not delay the
-//! samples ([`Drives::after_cycle`]). Periods the thread slept through are skipped, not caught up,
+//! samples ([`Drives::after_cycle`]). Drives with a clock of their own (EtherCAT distributed
+//! clocks) move the deadlines to follow it ([`Drives::take_clock_correction_ns`]). Periods the thread slept through are skipped, not caught up,
 //! and counted as overruns.
 //!
 //! The loop allocates nothing after the warm-up, which [`ClockRecorder`] proves by counting.
@@ -46,6 +47,13 @@ pub trait Drives {
     /// After cycle k's samples are out: the work that must not delay them (the plant's step, a
     /// mailbox poll).
     fn after_cycle(&mut self, k: u64) -> Result<(), Self::Error>;
+
+    /// How far the clock's next deadlines must move to follow the drives' own clock (EtherCAT
+    /// distributed clocks) [ns, positive: later], taken once per cycle after [`Drives::cycle`].
+    /// Drives that follow the clock's deadlines move it by nothing.
+    fn take_clock_correction_ns(&mut self) -> i64 {
+        0
+    }
 }
 
 /// Why a clock loop stopped early.
@@ -189,6 +197,7 @@ pub fn run_realtime<D: Drives>(
             ))?,
             None => clock.no_state(),
         }
+        timer.shift(drives.take_clock_correction_ns());
         clock.publish_status(ports, epoch, drives.policy().status(), timer.overruns())?;
         ports.connect_new_subscribers();
         drives.after_cycle(k).map_err(ClockError::Drives)?;
