@@ -476,7 +476,7 @@ pub fn checked_model(
     };
     let j = |joint: usize| Some(joint as u8);
     let geometry = model.kinematics().geometry();
-    let violation = match limits.check(&terms.jacobian, &measured.qdot, geometry) {
+    let violation = match limits.verdict(&terms.jacobian, &measured.qdot, geometry) {
         Ok(_) => return Ok(terms),
         Err(violation) => violation,
     };

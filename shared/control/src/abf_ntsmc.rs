@@ -14,8 +14,8 @@
 //! ```
 
 use crate::gl::{DualOrderGl, GlKernel, KernelUnavailable};
-use crate::signal::{check_inputs, check_output, sig_pow_vec, sign_with_boundary_layer_vec};
-use crate::{AbfNtsmcGains, ControlError, ControlLaw, ControllerKind, Diagnostics};
+use crate::signal::{check_output, sig_pow_vec, sign_with_boundary_layer_vec};
+use crate::{AbfNtsmcGains, ControlError, ControlLaw, ControllerKind, Diagnostics, model_terms};
 use delta_robot::{DeltaModel, JointReference, ModelTerms, PlantState, Vector3};
 
 #[derive(Debug, Clone)]
@@ -150,25 +150,14 @@ impl ControlLaw for AbfNtsmc {
         ControllerKind::AbfNtsmc
     }
 
-    fn compute(
+    fn compute_checked(
         &mut self,
         measured: &PlantState,
         reference: &JointReference,
+        terms: Option<&ModelTerms>,
     ) -> Result<Vector3<f64>, ControlError> {
-        check_inputs(measured, reference)?;
-        let terms = self.model.terms(&measured.q, &measured.qdot)?;
+        let terms = model_terms(&self.model, measured, terms)?;
         self.torque(measured, reference, &terms)
-    }
-
-    fn compute_with_terms(
-        &mut self,
-        measured: &PlantState,
-        reference: &JointReference,
-        terms: &ModelTerms,
-    ) -> Result<Vector3<f64>, ControlError> {
-        check_inputs(measured, reference)?;
-        debug_assert_eq!(terms.jacobian.q, measured.q, "model terms of another state");
-        self.torque(measured, reference, terms)
     }
 
     fn model(&self) -> &DeltaModel {

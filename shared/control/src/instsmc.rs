@@ -15,10 +15,8 @@
 //! `D_k ≥ 1` because ω1 > 1 makes `|ė|^{ω1−1}` finite and non-negative everywhere: the law is
 //! non-singular by construction, no guard needed.
 
-use crate::signal::{
-    abs_pow_vec, check_inputs, check_output, sig_pow_vec, sign_with_boundary_layer_vec,
-};
-use crate::{ControlError, ControlLaw, ControllerKind, Diagnostics, InstsmcGains};
+use crate::signal::{Powers, check_output, sign_with_boundary_layer_vec};
+use crate::{ControlError, ControlLaw, ControllerKind, Diagnostics, InstsmcGains, model_terms};
 use delta_robot::{DeltaModel, JointReference, ModelTerms, PlantState, Vector3};
 
 #[derive(Debug, Clone)]
@@ -86,18 +84,21 @@ impl Instsmc {
         let e = measured.q - reference.q;
         let e_dot = measured.qdot - reference.qdot;
 
+        // Two powers of each of ė and e: one logarithm each.
+        let e_dot_powers = Powers::of(&e_dot);
+        let e_powers = Powers::of(&e);
         let g = self
             .lambda1
-            .component_mul(&sig_pow_vec(&e_dot, self.omega1))
-            + self.lambda2.component_mul(&sig_pow_vec(&e, self.omega2));
+            .component_mul(&e_dot_powers.sig_pow(self.omega1))
+            + self.lambda2.component_mul(&e_powers.sig_pow(self.omega2));
         let integral = self.integral + g * self.period_s;
         let s = e + integral;
         let s_dot = e_dot + g;
         let sigma = s_dot + self.c.component_mul(&s);
         let denominator = Vector3::repeat(1.0)
-            + (self.lambda1 * self.omega1).component_mul(&abs_pow_vec(&e_dot, self.omega1 - 1.0));
+            + (self.lambda1 * self.omega1).component_mul(&e_dot_powers.abs_pow(self.omega1 - 1.0));
         let numerator = (self.lambda2 * self.omega2)
-            .component_mul(&abs_pow_vec(&e, self.omega2 - 1.0))
+            .component_mul(&e_powers.abs_pow(self.omega2 - 1.0))
             .component_mul(&e_dot)
             + self.c.component_mul(&s_dot);
         let v = reference.qddot
@@ -122,25 +123,14 @@ impl ControlLaw for Instsmc {
         ControllerKind::Instsmc
     }
 
-    fn compute(
+    fn compute_checked(
         &mut self,
         measured: &PlantState,
         reference: &JointReference,
+        terms: Option<&ModelTerms>,
     ) -> Result<Vector3<f64>, ControlError> {
-        check_inputs(measured, reference)?;
-        let terms = self.model.terms(&measured.q, &measured.qdot)?;
+        let terms = model_terms(&self.model, measured, terms)?;
         self.torque(measured, reference, &terms)
-    }
-
-    fn compute_with_terms(
-        &mut self,
-        measured: &PlantState,
-        reference: &JointReference,
-        terms: &ModelTerms,
-    ) -> Result<Vector3<f64>, ControlError> {
-        check_inputs(measured, reference)?;
-        debug_assert_eq!(terms.jacobian.q, measured.q, "model terms of another state");
-        self.torque(measured, reference, terms)
     }
 
     fn model(&self) -> &DeltaModel {

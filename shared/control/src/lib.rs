@@ -21,6 +21,8 @@ pub use pid::Pid;
 
 use delta_robot::{DeltaModel, JointReference, KinematicsError, ModelTerms, PlantState, Vector3};
 use serde::{Deserialize, Serialize};
+use signal::check_inputs;
+use std::borrow::Cow;
 use thiserror::Error;
 
 /// Which law: the one enum every command line (`clap`) and file (`serde`) names a law with.
@@ -88,6 +90,35 @@ pub struct Diagnostics {
     pub b1: f64,
 }
 
+/// M, C q̇, G at the measured state for a law's compute: the terms the caller evaluated, else
+/// the law's own model evaluated there.
+pub(crate) fn model_terms<'t>(
+    model: &DeltaModel,
+    measured: &PlantState,
+    evaluated: Option<&'t ModelTerms>,
+) -> Result<Cow<'t, ModelTerms>, ControlError> {
+    Ok(match evaluated {
+        Some(terms) => Cow::Borrowed(terms),
+        None => Cow::Owned(model.terms(&measured.q, &measured.qdot)?),
+    })
+}
+
+/// Ĝ(q) where `enabled` (from the caller's terms, else G alone from the model, without M and
+/// C q̇), and zero otherwise without evaluating the model, so that a law without feed-forward
+/// never fails where the model would.
+pub(crate) fn gravity_feed_forward(
+    enabled: bool,
+    model: &DeltaModel,
+    q: &Vector3<f64>,
+    evaluated: Option<&ModelTerms>,
+) -> Result<Vector3<f64>, ControlError> {
+    Ok(match (enabled, evaluated) {
+        (false, _) => Vector3::zeros(),
+        (true, Some(terms)) => terms.gravity,
+        (true, None) => model.gravity(q)?,
+    })
+}
+
 /// One discrete-time control law of spec §5. Per sample k the caller runs `compute`, saturates
 /// the command to ±τ_max, applies it and then runs `post_update` with both values.
 ///
@@ -98,6 +129,9 @@ pub struct Diagnostics {
 /// the O(Nm) tails of sample k + 1. A real-time caller publishes the torque between the two, so
 /// that only `compute` lies between the state and the torque. A `compute` that returns an error
 /// has changed nothing, and no `post_update` follows it.
+///
+/// A law implements [`ControlLaw::compute_checked`]; `compute` and `compute_with_terms` are that
+/// one method behind the input check, without and with the model evaluated by the caller.
 pub trait ControlLaw {
     fn kind(&self) -> ControllerKind;
     /// τ_cmd for sample k from the measurement at t_k and the reference at t_k (unsaturated).
@@ -106,7 +140,10 @@ pub trait ControlLaw {
         &mut self,
         measured: &PlantState,
         reference: &JointReference,
-    ) -> Result<Vector3<f64>, ControlError>;
+    ) -> Result<Vector3<f64>, ControlError> {
+        check_inputs(measured, reference)?;
+        self.compute_checked(measured, reference, None)
+    }
     /// [`ControlLaw::compute`] with the nominal model already evaluated: `terms` must be
     /// `self.model().terms(&measured.q, &measured.qdot)`, which a caller that checks limits on
     /// the same terms computes once per sample. The same value, bit for bit, as `compute`.
@@ -115,6 +152,19 @@ pub trait ControlLaw {
         measured: &PlantState,
         reference: &JointReference,
         terms: &ModelTerms,
+    ) -> Result<Vector3<f64>, ControlError> {
+        check_inputs(measured, reference)?;
+        debug_assert_eq!(terms.jacobian.q, measured.q, "model terms of another state");
+        self.compute_checked(measured, reference, Some(terms))
+    }
+    /// The law's τ_cmd from inputs that passed [`signal::check_inputs`]: on `terms` where the
+    /// caller evaluated the model at the measured state, else on what the law evaluates of its
+    /// model itself, and only that (a law without feed-forward evaluates none).
+    fn compute_checked(
+        &mut self,
+        measured: &PlantState,
+        reference: &JointReference,
+        terms: Option<&ModelTerms>,
     ) -> Result<Vector3<f64>, ControlError>;
     /// The nominal model the law computes with.
     fn model(&self) -> &DeltaModel;
@@ -223,21 +273,13 @@ impl ControlLaw for Controller {
         dispatch!(self, law => law.kind())
     }
 
-    fn compute(
+    fn compute_checked(
         &mut self,
         measured: &PlantState,
         reference: &JointReference,
+        terms: Option<&ModelTerms>,
     ) -> Result<Vector3<f64>, ControlError> {
-        dispatch!(self, law => law.compute(measured, reference))
-    }
-
-    fn compute_with_terms(
-        &mut self,
-        measured: &PlantState,
-        reference: &JointReference,
-        terms: &ModelTerms,
-    ) -> Result<Vector3<f64>, ControlError> {
-        dispatch!(self, law => law.compute_with_terms(measured, reference, terms))
+        dispatch!(self, law => law.compute_checked(measured, reference, terms))
     }
 
     fn model(&self) -> &DeltaModel {

@@ -8,8 +8,10 @@
 //!        which keep I_{k−1}
 //! ```
 
-use crate::signal::{check_inputs, check_output, sign};
-use crate::{ControlError, ControlLaw, ControllerKind, Diagnostics, PidGains};
+use crate::signal::{check_output, sign};
+use crate::{
+    ControlError, ControlLaw, ControllerKind, Diagnostics, PidGains, gravity_feed_forward,
+};
 use delta_robot::{DeltaModel, JointReference, ModelTerms, PlantState, Vector3};
 
 #[derive(Debug, Clone)]
@@ -77,34 +79,13 @@ impl ControlLaw for Pid {
         ControllerKind::Pid
     }
 
-    fn compute(
+    fn compute_checked(
         &mut self,
         measured: &PlantState,
         reference: &JointReference,
+        terms: Option<&ModelTerms>,
     ) -> Result<Vector3<f64>, ControlError> {
-        check_inputs(measured, reference)?;
-        // Without feed-forward the law needs no model, so it must not fail where the model would.
-        let feed_forward = if self.gravity_ff {
-            self.model.gravity(&measured.q)?
-        } else {
-            Vector3::zeros()
-        };
-        self.torque(measured, reference, feed_forward)
-    }
-
-    fn compute_with_terms(
-        &mut self,
-        measured: &PlantState,
-        reference: &JointReference,
-        terms: &ModelTerms,
-    ) -> Result<Vector3<f64>, ControlError> {
-        check_inputs(measured, reference)?;
-        debug_assert_eq!(terms.jacobian.q, measured.q, "model terms of another state");
-        let feed_forward = if self.gravity_ff {
-            terms.gravity
-        } else {
-            Vector3::zeros()
-        };
+        let feed_forward = gravity_feed_forward(self.gravity_ff, &self.model, &measured.q, terms)?;
         self.torque(measured, reference, feed_forward)
     }
 

@@ -3,6 +3,7 @@
 //! `G = −g k_arm cos θ + m_P g Jᵀ e_z`.
 
 use crate::GRAVITY_MPS2;
+use crate::elementary::sin_cos3;
 use crate::geometry::Geometry;
 use crate::kinematics::{DeltaKinematics, JacobianTerms, KinematicsError};
 use nalgebra::{Matrix3, Vector3};
@@ -155,7 +156,7 @@ impl DeltaModel {
 
     /// M, C q̇ and G from already computed Jacobian terms.
     pub fn terms_from(&self, jac: &JacobianTerms, qdot: &Vector3<f64>) -> ModelTerms {
-        let cos = jac.q.map(f64::cos).into();
+        let cos = sin_cos3([jac.q[0], jac.q[1], jac.q[2]]).1;
         let (mass, coriolis_qdot, gravity) = self.mass_coriolis_gravity(jac, &cos, qdot);
         ModelTerms {
             jacobian: *jac,
@@ -183,7 +184,7 @@ impl DeltaModel {
         Ok(self.mass_coriolis_gravity(&jacobian, &cos, qdot))
     }
 
-    /// (M, C q̇, G) from the Jacobian terms at q and cos θ_i (`cos[i]` = `jac.q[i].cos()`). J is
+    /// (M, C q̇, G) from the Jacobian terms at q and cos θ_i (`cos` = `sin_cos3(jac.q).1`). J is
     /// formed once and shared by the three.
     #[inline(always)]
     fn mass_coriolis_gravity(
@@ -237,7 +238,7 @@ impl DeltaModel {
 mod tests {
     use super::*;
 
-    /// `terms` takes cos θ from the `sin_cos` that FK needs, `terms_from` calls `cos`, `gravity`
+    /// `terms` takes cos θ from the `sin_cos3` that FK needs, `terms_from` evaluates it again, `gravity`
     /// skips M and C q̇: all three agree bit for bit, and fail where `terms` fails.
     #[test]
     fn the_model_entry_points_agree_bit_for_bit() {

@@ -4,6 +4,7 @@
 //! Every function returns an error value for an unreachable, degenerate or non-finite input; none
 //! of them ever returns a NaN.
 
+use crate::elementary::sin_cos3;
 use crate::geometry::{Geometry, arm_frames};
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -89,6 +90,8 @@ pub struct JacobianTerms {
     pub ax: Matrix3<f64>,
     /// Inverse of Ax.
     pub ax_inv: Matrix3<f64>,
+    /// det Ax, the one the inverse divides by.
+    pub ax_det: f64,
     /// Diagonal of Bq, s_i·b_i.
     pub bq: Vector3<f64>,
 }
@@ -183,8 +186,8 @@ impl DeltaKinematics {
 
     /// sin θ_i, cos θ_i and the sphere centres c_i = B_i − r·u_i at joint angles q: what FK, the
     /// Jacobian terms and the gravity torque all start from. Computed once per configuration,
-    /// because the three `sin_cos` are most of the cost of FK and used to be evaluated up to four
-    /// times per `DeltaModel::terms`.
+    /// all three joints at once ([`sin_cos3`]), because the sines and cosines are most of the cost
+    /// of FK.
     #[inline(always)]
     fn arms(&self, q: &Vector3<f64>) -> ArmAngles {
         let g = &self.geometry;
@@ -193,10 +196,10 @@ impl DeltaKinematics {
             cos: [0.0; 3],
             centre: [Vector3::zeros(); 3],
         };
+        (arms.sin, arms.cos) = sin_cos3([q[0], q[1], q[2]]);
         for i in 0..3 {
-            let (s, c) = q[i].sin_cos();
-            arms.sin[i] = s;
-            arms.cos[i] = c;
+            let c = arms.cos[i];
+            let s = arms.sin[i];
             arms.centre[i] = self.u[i]
                 * (g.base_radius_m - g.platform_radius_m + g.upper_arm_m * c)
                 - Vector3::z() * (g.upper_arm_m * s);
@@ -330,6 +333,7 @@ impl DeltaKinematics {
             b_prime,
             ax,
             ax_inv,
+            ax_det: det,
             bq,
         })
     }
@@ -401,21 +405,48 @@ impl JacobianTerms {
 
     /// Singularity measures (spec §2.6).
     pub fn singularity(&self, geometry: &Geometry) -> Singularity {
-        let mu_i = self.bq.abs().min() / (geometry.forearm_m * geometry.upper_arm_m);
-        let mu_ii = self.ax.determinant().abs() / geometry.forearm_m.powi(3);
-        let j = self.jacobian();
-        let (lo, hi) = symmetric_eigenvalue_range(&(j.transpose() * j));
-        let lo = lo.max(0.0);
-        let cond_j = if lo > 0.0 {
-            (hi / lo).sqrt()
-        } else {
-            f64::INFINITY
-        };
+        let (mu_i, mu_ii) = self.singularity_measures(geometry);
         Singularity {
             mu_i,
             mu_ii,
-            cond_j,
+            cond_j: self.condition_number(),
         }
+    }
+
+    /// (μ_I, μ_II) of spec §2.6, from what the terms already hold.
+    #[inline]
+    fn singularity_measures(&self, geometry: &Geometry) -> (f64, f64) {
+        let mu_i = self.bq.abs().min() / (geometry.forearm_m * geometry.upper_arm_m);
+        let mu_ii = self.ax_det.abs() / geometry.forearm_m.powi(3);
+        (mu_i, mu_ii)
+    }
+
+    /// cond₂(J) = σ_max/σ_min, from the eigenvalues of JᵀJ in closed form (∞ where the smallest
+    /// is not positive).
+    pub fn condition_number(&self) -> f64 {
+        let j = self.jacobian();
+        let (lo, hi) = symmetric_eigenvalue_range(&(j.transpose() * j));
+        let lo = lo.max(0.0);
+        if lo > 0.0 {
+            (hi / lo).sqrt()
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// ‖J‖_F · ‖J⁻¹‖_F: an upper bound of cond₂(J), since ‖A‖₂ ≤ ‖A‖_F, and at most 3 cond₂(J),
+    /// since ‖A‖_F ≤ √3 ‖A‖₂. J⁻¹ = Bq⁻¹ Ax, so it takes no inverse and no eigenvalues: a
+    /// handful of multiply-adds, three divisions and one square root.
+    #[inline]
+    pub fn condition_bound(&self) -> f64 {
+        let mut jacobian_sq = 0.0;
+        let mut inverse_sq = 0.0;
+        for c in 0..3 {
+            let bq_sq = self.bq[c] * self.bq[c];
+            jacobian_sq += bq_sq * self.ax_inv.column(c).norm_squared();
+            inverse_sq += self.s[c].norm_squared() / bq_sq;
+        }
+        (jacobian_sq * inverse_sq).sqrt()
     }
 }
 
@@ -494,15 +525,63 @@ pub enum LimitViolation {
     Kinematics(#[from] KinematicsError),
 }
 
+/// Where [`JacobianTerms::condition_bound`] is at most this share of the limit on cond₂(J), the
+/// closed-form value is certainly within the limit too. The bound is exact to a few rounding
+/// errors, and the closed form's relative error at cond₂(J) = κ is below 1e-8 κ² (the
+/// eigenvalues of JᵀJ come out to about 1e-8 of the largest even where two of them meet and the
+/// `acos` is ill-conditioned): at κ ≤ [`CONDITION_BOUND_DECIDES_UP_TO`] that is under 3e-5, well
+/// inside this margin.
+const CONDITION_BOUND_MARGIN: f64 = 1.0 - 1e-3;
+
+/// Above this the closed form's own error grows as κ², so a bound above it never decides: the
+/// closed form does, as [`WorkspaceLimits::check`] does.
+const CONDITION_BOUND_DECIDES_UP_TO: f64 = 50.0;
+
 impl WorkspaceLimits {
     /// Checks joint position and rate limits and, from the Jacobian terms, the singularity
-    /// thresholds.
+    /// thresholds; returns the singularity measures.
     pub fn check(
         &self,
         terms: &JacobianTerms,
         qdot: &Vector3<f64>,
         geometry: &Geometry,
     ) -> Result<Singularity, LimitViolation> {
+        self.check_joints(terms, qdot)?;
+        let m = terms.singularity(geometry);
+        self.check_measures(m.mu_i, m.mu_ii)?;
+        self.check_condition(m.cond_j)?;
+        Ok(m)
+    }
+
+    /// The verdict of [`WorkspaceLimits::check`], the same for every state (the same violation,
+    /// with the same value), without the measures' values where the state is within the
+    /// limits: cond₂(J) is evaluated in closed form only where its cheap bound
+    /// ([`JacobianTerms::condition_bound`]) does not already decide that it is within the limit.
+    /// What the controller runs between the state and the torque.
+    #[inline]
+    pub fn verdict(
+        &self,
+        terms: &JacobianTerms,
+        qdot: &Vector3<f64>,
+        geometry: &Geometry,
+    ) -> Result<(), LimitViolation> {
+        self.check_joints(terms, qdot)?;
+        let (mu_i, mu_ii) = terms.singularity_measures(geometry);
+        self.check_measures(mu_i, mu_ii)?;
+        let decided_within =
+            self.max_cond_j.min(CONDITION_BOUND_DECIDES_UP_TO) * CONDITION_BOUND_MARGIN;
+        if terms.condition_bound() <= decided_within {
+            return Ok(());
+        }
+        self.check_condition(terms.condition_number())
+    }
+
+    #[inline]
+    fn check_joints(
+        &self,
+        terms: &JacobianTerms,
+        qdot: &Vector3<f64>,
+    ) -> Result<(), LimitViolation> {
         for joint in 0..3 {
             let value = terms.q[joint];
             if !(self.joint_min_rad..=self.joint_max_rad).contains(&value) {
@@ -522,26 +601,34 @@ impl WorkspaceLimits {
                 });
             }
         }
-        let m = terms.singularity(geometry);
-        if m.mu_i < self.min_mu_i {
+        Ok(())
+    }
+
+    #[inline]
+    fn check_measures(&self, mu_i: f64, mu_ii: f64) -> Result<(), LimitViolation> {
+        if mu_i < self.min_mu_i {
             return Err(LimitViolation::SerialMeasure {
-                value: m.mu_i,
+                value: mu_i,
                 min: self.min_mu_i,
             });
         }
-        if m.mu_ii < self.min_mu_ii {
+        if mu_ii < self.min_mu_ii {
             return Err(LimitViolation::ParallelMeasure {
-                value: m.mu_ii,
+                value: mu_ii,
                 min: self.min_mu_ii,
             });
         }
-        if m.cond_j.is_nan() || m.cond_j > self.max_cond_j {
+        Ok(())
+    }
+
+    fn check_condition(&self, cond_j: f64) -> Result<(), LimitViolation> {
+        if cond_j.is_nan() || cond_j > self.max_cond_j {
             return Err(LimitViolation::Condition {
-                value: m.cond_j,
+                value: cond_j,
                 max: self.max_cond_j,
             });
         }
-        Ok(m)
+        Ok(())
     }
 }
 
@@ -581,6 +668,153 @@ mod tests {
             .wrapping_mul(6364136223846793005)
             .wrapping_add(1442695040888963407);
         (*state >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    }
+
+    /// Joint angles over and beyond the joint range, and angles bisected onto the edge of the
+    /// assemblable set (where FK or Ax fails), so that cond₂(J) runs from near 1 to over 1000.
+    fn states_up_to_the_singularities(kin: &DeltaKinematics) -> Vec<(JacobianTerms, f64)> {
+        let mut state = 17;
+        let mut out = Vec::new();
+        let inside = Vector3::repeat(0.325430);
+        while out.len() < 12_000 {
+            let q = Vector3::from_fn(|_, _| 0.35 + 1.6 * lcg(&mut state));
+            match kin.terms(&q) {
+                Ok(terms) => out.push((terms, terms.condition_number())),
+                Err(_) => {
+                    // Bisect from home towards q onto the edge, keeping the assemblable side.
+                    let (mut good, mut bad) = (inside, q);
+                    for _ in 0..60 {
+                        let mid = (good + bad) * 0.5;
+                        if kin.terms(&mid).is_ok() {
+                            good = mid;
+                        } else {
+                            bad = mid;
+                        }
+                    }
+                    let terms = kin.terms(&good).unwrap();
+                    out.push((terms, terms.condition_number()));
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_condition_bound_lies_between_cond_and_three_times_cond() {
+        let kin = DeltaKinematics::new(Geometry::RL5);
+        let states = states_up_to_the_singularities(&kin);
+        let mut worst = 0.0f64;
+        for (terms, cond) in &states {
+            let bound = terms.condition_bound();
+            if *cond < 1e4 {
+                assert!(
+                    bound >= cond * (1.0 - 1e-12),
+                    "q {}: {bound} < {cond}",
+                    terms.q
+                );
+                assert!(
+                    bound <= 3.0 * cond * (1.0 + 1e-12),
+                    "q {}: {bound}",
+                    terms.q
+                );
+            }
+            worst = worst.max(*cond);
+        }
+        assert!(
+            worst > 1e3,
+            "the sample reaches near-singular states: {worst}"
+        );
+    }
+
+    /// `verdict` decides like `check` for every state: the same violation with the same value,
+    /// whether its bound decided or the closed form did. Limits range from none to tight, with
+    /// the cond₂(J) limit also placed at each state's own cond₂(J), at its bound, and a rounding
+    /// error either side of both.
+    #[test]
+    fn the_verdict_is_the_checks_verdict_everywhere() {
+        let kin = DeltaKinematics::new(Geometry::RL5);
+        let geometry = kin.geometry();
+        let states = states_up_to_the_singularities(&kin);
+        let open = WorkspaceLimits {
+            joint_min_rad: -10.0,
+            joint_max_rad: 10.0,
+            joint_rate_max_radps: 1e9,
+            min_mu_i: 0.0,
+            min_mu_ii: 0.0,
+            max_cond_j: 100.0,
+        };
+        let mut rates = 23;
+        let (mut by_bound, mut by_closed_form, mut rejected) = (0, 0, 0);
+        for (terms, cond) in &states {
+            let qdot = Vector3::from_fn(|_, _| 12.0 * lcg(&mut rates));
+            let bound = terms.condition_bound();
+            let mut limits = vec![WorkspaceLimits::SPEC, open];
+            for max_cond_j in [
+                1.0 + 1e-9,
+                2.0,
+                3.0,
+                10.0,
+                CONDITION_BOUND_DECIDES_UP_TO * CONDITION_BOUND_MARGIN,
+                CONDITION_BOUND_DECIDES_UP_TO,
+                1e3,
+                1e8,
+                *cond,
+                cond * (1.0 + 1e-12),
+                cond * (1.0 - 1e-12),
+                bound,
+                bound * (1.0 + 1e-12),
+                bound * (1.0 - 1e-12),
+                bound / CONDITION_BOUND_MARGIN,
+            ] {
+                limits.push(WorkspaceLimits { max_cond_j, ..open });
+            }
+            for l in limits {
+                let checked = l.check(terms, &qdot, geometry).map(|_| ());
+                assert_eq!(
+                    l.verdict(terms, &qdot, geometry),
+                    checked,
+                    "q {} cond {cond} bound {bound} limits {l:?}",
+                    terms.q
+                );
+                let decided = bound
+                    <= l.max_cond_j.min(CONDITION_BOUND_DECIDES_UP_TO) * CONDITION_BOUND_MARGIN;
+                match (checked.is_ok(), decided) {
+                    (true, true) => by_bound += 1,
+                    (true, false) => by_closed_form += 1,
+                    (false, _) => rejected += 1,
+                }
+            }
+        }
+        // All three ways were taken, many times each.
+        assert!(by_bound > 10_000 && by_closed_form > 1_000 && rejected > 10_000);
+    }
+
+    /// Within the joint range of spec §2.6 the bound alone decides: the controller's check
+    /// never needs the closed form there.
+    #[test]
+    fn within_the_joint_range_the_bound_decides() {
+        let kin = DeltaKinematics::new(Geometry::RL5);
+        let l = WorkspaceLimits::SPEC;
+        let mut state = 29;
+        let mut within = 0;
+        for _ in 0..20_000 {
+            let q = Vector3::from_fn(|_, _| {
+                l.joint_min_rad
+                    + (l.joint_max_rad - l.joint_min_rad) * (lcg(&mut state) + 1.0) / 2.0
+            });
+            let Ok(terms) = kin.terms(&q) else { continue };
+            if l.check(&terms, &Vector3::zeros(), kin.geometry()).is_err() {
+                continue;
+            }
+            within += 1;
+            assert!(
+                terms.condition_bound()
+                    <= l.max_cond_j.min(CONDITION_BOUND_DECIDES_UP_TO) * CONDITION_BOUND_MARGIN,
+                "q {q}: bound {}",
+                terms.condition_bound()
+            );
+        }
+        assert!(within > 5_000, "{within}");
     }
 
     #[test]

@@ -5,6 +5,7 @@
 //! simulation and the real-time services call the very same code.
 
 pub mod dynamics;
+pub mod elementary;
 pub mod geometry;
 pub mod kinematics;
 pub mod plant;
