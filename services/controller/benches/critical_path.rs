@@ -177,12 +177,14 @@ fn bench_critical_path(c: &mut Criterion) {
     });
     for kind in ControllerKind::ALL {
         for flushed in [false, true] {
-            let mut cell = Cell::new(kind);
+            // Built when its benchmark runs, so that a filtered run (callgrind) runs one law only.
+            let mut cell = None;
             let name = match flushed {
                 false => kind.cli_name().to_string(),
                 true => format!("{}/flushed", kind.cli_name()),
             };
             group.bench_function(name, |b| {
+                let cell = cell.get_or_insert_with(|| Cell::new(kind));
                 b.iter_custom(|iters| {
                     let mut total = Duration::ZERO;
                     for _ in 0..iters {
@@ -206,8 +208,9 @@ fn bench_critical_path(c: &mut Criterion) {
 
     let mut group = c.benchmark_group("slack");
     for kind in ControllerKind::ALL {
-        let mut cell = Cell::new(kind);
+        let mut cell = None;
         group.bench_function(kind.cli_name(), |b| {
+            let cell = cell.get_or_insert_with(|| Cell::new(kind));
             b.iter_custom(|iters| {
                 let mut total = Duration::ZERO;
                 for _ in 0..iters {

@@ -458,6 +458,7 @@ struct UnfinishedStep {
 /// The nominal model at the measured state, or the first breached limit of spec §2.6 there as
 /// a fault record (checked on the model's Jacobian terms; a state that cannot be assembled is a
 /// singularity).
+#[inline]
 pub fn checked_model(
     model: &DeltaModel,
     limits: &WorkspaceLimits,

@@ -156,8 +156,9 @@ impl ControlLaw for AbfNtsmc {
         reference: &JointReference,
         terms: Option<&ModelTerms>,
     ) -> Result<Vector3<f64>, ControlError> {
-        let terms = model_terms(&self.model, measured, terms)?;
-        self.torque(measured, reference, &terms)
+        let mut evaluated = None;
+        let terms = model_terms(&self.model, measured, terms, &mut evaluated)?;
+        self.torque(measured, reference, terms)
     }
 
     fn model(&self) -> &DeltaModel {

@@ -22,7 +22,6 @@ pub use pid::Pid;
 use delta_robot::{DeltaModel, JointReference, KinematicsError, ModelTerms, PlantState, Vector3};
 use serde::{Deserialize, Serialize};
 use signal::check_inputs;
-use std::borrow::Cow;
 use thiserror::Error;
 
 /// Which law: the one enum every command line (`clap`) and file (`serde`) names a law with.
@@ -91,15 +90,18 @@ pub struct Diagnostics {
 }
 
 /// M, C q̇, G at the measured state for a law's compute: the terms the caller evaluated, else
-/// the law's own model evaluated there.
+/// the law's own model evaluated there into `slot`. A reference either way, so that the
+/// caller's terms (about 560 bytes) are not copied.
+#[inline(always)]
 pub(crate) fn model_terms<'t>(
     model: &DeltaModel,
     measured: &PlantState,
     evaluated: Option<&'t ModelTerms>,
-) -> Result<Cow<'t, ModelTerms>, ControlError> {
+    slot: &'t mut Option<ModelTerms>,
+) -> Result<&'t ModelTerms, ControlError> {
     Ok(match evaluated {
-        Some(terms) => Cow::Borrowed(terms),
-        None => Cow::Owned(model.terms(&measured.q, &measured.qdot)?),
+        Some(terms) => terms,
+        None => slot.insert(model.terms(&measured.q, &measured.qdot)?),
     })
 }
 
