@@ -458,6 +458,7 @@ struct UnfinishedStep {
 /// The nominal model at the measured state, or the first breached limit of spec §2.6 there as
 /// a fault record (checked on the model's Jacobian terms; a state that cannot be assembled is a
 /// singularity).
+#[inline]
 pub fn checked_model(
     model: &DeltaModel,
     limits: &WorkspaceLimits,
@@ -476,7 +477,7 @@ pub fn checked_model(
     };
     let j = |joint: usize| Some(joint as u8);
     let geometry = model.kinematics().geometry();
-    let violation = match limits.check(&terms.jacobian, &measured.qdot, geometry) {
+    let violation = match limits.verdict(&terms.jacobian, &measured.qdot, geometry) {
         Ok(_) => return Ok(terms),
         Err(violation) => violation,
     };
