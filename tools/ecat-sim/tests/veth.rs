@@ -37,6 +37,10 @@ const WHOLE_RUN_SPREAD: f64 = 5.0;
 const SETTLE_S: f64 = 0.25;
 /// The drives' sync-manager watchdog in these runs [ms]: longer than this VM's stalls.
 const SM_WATCHDOG_MS: u64 = 500;
+/// The emulated drives' sync error counter limit in these runs: as the watchdog, a stall of up
+/// to 500 ms (1000 SYNC0 cycles at 2 kHz, 3 each) is forgiven. The window check itself is
+/// tested deterministically in-process (tests/dc.rs).
+const SYNC_ERROR_LIMIT: u32 = 3000;
 
 fn skip(reason: &str) {
     println!("SKIPPED veth end-to-end test: {reason}");
@@ -334,6 +338,8 @@ fn start_emulator_with(
             "door",
             "--scenario",
             "paper",
+            "--sync-error-limit",
+            &SYNC_ERROR_LIMIT.to_string(),
         ])
         .arg("--config")
         .arg(config)
@@ -393,6 +399,9 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
     // The emulator on the far end, its knobs on stdin (kept open, unused here).
     let sim_log = sandbox.out.join("delta-ecat-sim.log");
     let mut sim = start_emulator(&bins, &netns, &config, &sim_log);
+    // The frames on the wire, for tshark's EtherCAT dissector afterwards.
+    let pcap = sandbox.out.join("segment.pcapng");
+    let capture = start_capture(&netns, &pcap);
 
     let ecat = deltactl_run(
         &bins,
@@ -410,6 +419,36 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
     });
     if let Some(stdin) = sim.0.stdin.as_mut() {
         let _ = writeln!(stdin, "status");
+    }
+    // Distributed clocks: every drive has SYNC0 at the bus cycle; frames came in its window
+    // (how many depends on this VM's stalls, so only that there were).
+    let status = wait_for_line(&sim_log, "sync0=");
+    let sync0 = status
+        .split("sync0=[")
+        .nth(1)
+        .and_then(|r| r.split(']').next())
+        .unwrap_or_default()
+        .to_string();
+    let drives: Vec<Vec<u64>> = sync0
+        .split(", ")
+        .map(|d| {
+            d.trim_matches('"')
+                .split('/')
+                .map(|n| n.parse().unwrap_or(0))
+                .collect()
+        })
+        .collect();
+    assert_eq!(drives.len(), 3, "{status}");
+    for (i, d) in drives.iter().enumerate() {
+        assert_eq!(d.len(), 4, "drive {i}: {status}");
+        assert_eq!(
+            d[0], 500_000,
+            "drive {i}: SYNC0 at the 2 kHz cycle: {status}"
+        );
+        assert!(d[1] > 0, "drive {i}: frames in the SYNC0 window: {status}");
+    }
+    if let Some(capture) = capture {
+        check_capture(capture, &pcap);
     }
     let sim_sandbox = Sandbox::new("s");
     let reference = deltactl_run(&bins, None, &config, &sim_sandbox, &["--io", "sim"], false)
@@ -434,6 +473,14 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
             .expect("delta-ethercat-io.json"),
     )
     .expect("a JSON summary");
+    assert_eq!(summary["sync"], "dc", "{summary}");
+    assert!(
+        summary["phase_acquisitions"]
+            .as_u64()
+            .is_some_and(|n| n >= 1),
+        "the phase to SYNC0 was acquired: {summary}"
+    );
+    assert!(summary["phase_error_us"]["max"].is_number(), "{summary}");
     let steady = &summary["steady_state_histograms"];
     let record: delta_rt_support::HistogramRecord =
         serde_json::from_value(steady["wake_latency"].clone()).expect("a histogram record");
@@ -727,6 +774,93 @@ fn wait_for_process(binary: &str, prefix: &str) -> libc::pid_t {
 }
 
 /// The first line of the file at `path` containing `needle`, waited for.
+/// tshark capturing the EtherCAT frames on the emulator's end of the veth pair into `pcap`;
+/// `None` (with a printed reason) when tshark is not installed.
+fn start_capture(netns: &Netns, pcap: &Path) -> Option<Guard> {
+    if Command::new("tshark").arg("--version").output().is_err() {
+        skip("the capture part: no tshark (Debian package tshark)");
+        return None;
+    }
+    let log = pcap.with_extension("log");
+    let child = Command::new("ip")
+        .args([
+            "netns",
+            "exec",
+            &netns.sim,
+            "tshark",
+            "-q",
+            "-i",
+            &netns.sim_if,
+        ])
+        .args(["-f", "ether proto 0x88a4", "-w"])
+        .arg(pcap)
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&log).unwrap())
+        .spawn()
+        .expect("tshark starts");
+    let guard = Guard(child);
+    // tshark says "Capturing on" once it listens.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !std::fs::read_to_string(&log)
+        .unwrap_or_default()
+        .contains("Capturing on")
+    {
+        assert!(
+            Instant::now() < deadline,
+            "tshark did not start: {}",
+            std::fs::read_to_string(&log).unwrap_or_default()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    Some(guard)
+}
+
+/// Stops the capture and reads it with tshark's EtherCAT dissector: the cycle's frames carry the
+/// DC sync datagram (FRMW, command 14) beside the process data (LRW, command 12), in that order.
+fn check_capture(capture: Guard, pcap: &Path) {
+    drop(capture);
+    let out = Command::new("tshark")
+        .arg("-r")
+        .arg(pcap)
+        .args(["-Y", "ecat", "-T", "fields", "-e", "ecat.cmd"])
+        .output()
+        .expect("tshark reads the capture");
+    assert!(
+        out.status.success(),
+        "tshark -r: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let frames: Vec<Vec<u32>> = text
+        .lines()
+        .map(|l| {
+            l.split(',')
+                .filter_map(|c| {
+                    let c = c.trim();
+                    match c.strip_prefix("0x") {
+                        Some(h) => u32::from_str_radix(h, 16).ok(),
+                        None => c.parse().ok(),
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let cycles = frames
+        .iter()
+        .filter(|cmds| cmds.len() >= 2 && cmds[0] == 14 && cmds[1] == 12)
+        .count();
+    println!(
+        "capture: {} EtherCAT frames, {cycles} with FRMW then LRW",
+        frames.len()
+    );
+    assert!(
+        cycles >= 100,
+        "FRMW beside LRW in the dissected frames ({cycles} of {}); first frames: {:?}",
+        frames.len(),
+        &frames[..frames.len().min(5)]
+    );
+}
+
 fn wait_for_line(path: &Path, needle: &str) -> String {
     let deadline = Instant::now() + Duration::from_secs(10);
     loop {
