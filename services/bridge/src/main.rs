@@ -61,6 +61,11 @@ struct Args {
     /// Once subscribed and on the network, write "ready" to FILE.
     #[arg(long, value_name = "FILE")]
     ready_file: Option<PathBuf>,
+    /// Start the Zenoh session from this Zenoh configuration file (JSON5, Zenoh's format), e.g.
+    /// for its access control (docs/DEPLOY.md); mode and endpoints still come from [bridge] and
+    /// the options above.
+    #[arg(long, value_name = "FILE")]
+    zenoh_config: Option<PathBuf>,
 }
 
 #[derive(Serialize)]
@@ -96,7 +101,8 @@ fn run(args: Args) -> Result<()> {
             cell.config_path.display()
         );
     };
-    let options = SessionOptions::from_config(&section, &args.listen, &args.connect)?;
+    let mut options = SessionOptions::from_config(&section, &args.listen, &args.connect)?;
+    options.config_file = args.zenoh_config.clone();
     let node = cell.node("bridge")?;
     let name = cell.name.clone();
 

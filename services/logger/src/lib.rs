@@ -1,4 +1,5 @@
 pub mod account;
+pub mod decode;
 pub mod json;
 pub mod repair;
 pub mod sink;

@@ -3,9 +3,11 @@
 //! - [`attach`]: subscribers only, opened on services the cell created, dropped when it goes;
 //! - [`model`]: the newest samples, sparkline histories, timing window and the [`model::Snapshot`];
 //! - [`fox`]: the same channels over the Foxglove WebSocket protocol;
+//! - [`feed`]: the model fed over Zenoh from a cell's bridge (`--zenoh`);
 //! - [`tui`]: the terminal UI.
 
 pub mod attach;
+pub mod feed;
 pub mod fox;
 pub mod model;
 pub mod tui;

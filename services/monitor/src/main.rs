@@ -8,7 +8,10 @@
 //!   `--wait` has passed, then exit;
 //! - `--foxglove [ADDR]`: also serve the cell's channels over the Foxglove WebSocket protocol
 //!   (with any of the above);
-//! - `--summary FILE`: the last snapshot, as JSON, when the monitor ends.
+//! - `--summary FILE`: the last snapshot, as JSON, when the monitor ends;
+//! - `--zenoh ENDPOINT`: the cells behind a bridge on another machine instead (see `remote`):
+//!   the same terminal UI, fed over Zenoh (Tab switches between cells), or the remote view with
+//!   `--once`/`--json`.
 //!
 //! A plain subscriber: no publisher or notifier anywhere, services opened only once the cell has
 //! created them, safe overflow (see `delta_monitor::attach`). When the cell's processes have all
@@ -71,7 +74,8 @@ struct Args {
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = FOXGLOVE_DEFAULT)]
     foxglove: Option<String>,
     /// Watch over Zenoh through the bridge (or router) at ENDPOINT (tcp/HOST:PORT) instead of
-    /// this machine's shared memory; --cell NAME or every cell seen. --once and --json only.
+    /// this machine's shared memory: --cell NAME, or every cell seen (the terminal UI shows one
+    /// at a time, Tab switches).
     #[arg(long, value_name = "ENDPOINT")]
     zenoh: Option<delta_fleet::Endpoint>,
 }
@@ -216,13 +220,14 @@ impl Monitor {
 
 fn run(args: Args, tui_mode: bool) -> Result<()> {
     let opts = check(&args)?;
+    if tui_mode && !std::io::stdout().is_terminal() {
+        bail!("the terminal UI needs a terminal on stdout; use --json (or --once) for scripts");
+    }
     if let Some(endpoint) = args.zenoh.clone() {
-        if tui_mode || opts.foxglove.is_some() {
-            bail!(
-                "--zenoh: only --once and --json (the terminal UI and --foxglove read the local cell)"
-            );
+        if opts.foxglove.is_some() {
+            bail!("--zenoh: --foxglove serves the local cell only");
         }
-        return remote::run(remote::Options {
+        let options = remote::Options {
             endpoint,
             cells: match &args.common.cell {
                 Some(c) => c.parse()?,
@@ -232,10 +237,11 @@ fn run(args: Args, tui_mode: bool) -> Result<()> {
             json: args.json,
             interval: opts.interval,
             wait: opts.wait,
-        });
-    }
-    if tui_mode && !std::io::stdout().is_terminal() {
-        bail!("the terminal UI needs a terminal on stdout; use --json (or --once) for scripts");
+        };
+        return match tui_mode {
+            true => remote::run_tui(options, opts.history),
+            false => remote::run(options),
+        };
     }
     let cell = Cell::open(&args.common)?;
     let node = cell.node("monitor")?;
@@ -308,10 +314,32 @@ fn run_json(m: &mut Monitor, opts: &Options) -> Result<()> {
     Ok(())
 }
 
-fn run_tui(m: &mut Monitor) -> Result<()> {
+/// What the terminal UI shows: the local cell, or the remote cells of `--zenoh`.
+trait Screen {
+    /// One step of the loop: take what came, tick.
+    fn step(&mut self, now: Instant) -> Result<()>;
+    fn draw(&self, frame: &mut ratatui::Frame, now: Instant);
+    /// Tab, → (`forward`) or Shift-Tab, ←: show the next or previous cell, where there are several.
+    fn switch_cell(&mut self, _forward: bool) {}
+}
+
+impl Screen for Monitor {
+    fn step(&mut self, now: Instant) -> Result<()> {
+        Monitor::step(self, now)
+    }
+
+    fn draw(&self, frame: &mut ratatui::Frame, now: Instant) {
+        let note = self
+            .bridge
+            .as_ref()
+            .map(|b| format!("foxglove ws://{} ({} clients)", b.addr, b.clients()));
+        tui::draw(frame, &self.snapshot(now), &self.model, note.as_deref());
+    }
+}
+
+fn run_tui(screen: &mut impl Screen) -> Result<()> {
     use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers};
     let mut terminal = ratatui::try_init().context("setting up the terminal")?;
-    let fox = m.bridge.as_ref().map(|b| format!("ws://{}", b.addr));
     let result = (|| -> Result<()> {
         let mut next_draw = Instant::now();
         loop {
@@ -319,16 +347,11 @@ fn run_tui(m: &mut Monitor) -> Result<()> {
                 return Ok(());
             }
             let now = Instant::now();
-            m.step(now)?;
+            screen.step(now)?;
             if now >= next_draw {
                 next_draw = now + TICK;
-                let snap = m.snapshot(now);
-                let clients = m.bridge.as_ref().map(|b| b.clients());
-                let fox_text = fox
-                    .as_ref()
-                    .map(|f| format!("{f} ({} clients)", clients.unwrap_or(0)));
                 terminal
-                    .draw(|frame| tui::draw(frame, &snap, &m.model, fox_text.as_deref()))
+                    .draw(|frame| screen.draw(frame, now))
                     .context("drawing")?;
             }
             // Waiting for a key is the loop's sleep.
@@ -338,9 +361,15 @@ fn run_tui(m: &mut Monitor) -> Result<()> {
             {
                 let ctrl_c =
                     k.code == KeyCode::Char('c') && k.modifiers.contains(KeyModifiers::CONTROL);
-                if matches!(k.code, KeyCode::Char('q') | KeyCode::Esc) || ctrl_c {
-                    return Ok(());
+                match k.code {
+                    KeyCode::Char('q') | KeyCode::Esc => return Ok(()),
+                    _ if ctrl_c => return Ok(()),
+                    KeyCode::Tab | KeyCode::Right => screen.switch_cell(true),
+                    KeyCode::BackTab | KeyCode::Left => screen.switch_cell(false),
+                    _ => {}
                 }
+                // Drawn at once, not at the next tick.
+                next_draw = Instant::now();
             }
         }
     })();

@@ -6,10 +6,15 @@
 //! `--cell NAME` watches one cell, otherwise every cell it hears of. `--once` prints one view
 //! once every watched cell's controller and I/O status has arrived (or `--wait` has passed);
 //! `--json` prints JSON, one view per `--interval` without `--once`.
+//!
+//! Without either, the terminal UI of a local monitor, drawn from `delta_monitor::feed`: one
+//! cell at a time, the cells heard of listed on the title line, Tab (→) and Shift-Tab (←)
+//! switching between them.
 
 use anyhow::Result;
 use delta_fleet::watch::{CellView, Watcher};
 use delta_fleet::{CellSelector, Endpoint};
+use delta_monitor::feed::Feed;
 use delta_protocol::registry::{CTRL_STATUS, IO_STATUS};
 use delta_rt_support::shutdown;
 use serde::Serialize;
@@ -95,4 +100,92 @@ pub fn run(opts: Options) -> Result<()> {
         std::thread::sleep(POLL);
     }
     Ok(())
+}
+
+/// The terminal UI's view of the remote cells.
+struct RemoteScreen {
+    source: String,
+    feed: Feed,
+    /// The cell shown; the first heard of until one is chosen.
+    shown: Option<String>,
+    next_tick: Instant,
+}
+
+impl crate::Screen for RemoteScreen {
+    fn step(&mut self, now: Instant) -> Result<()> {
+        self.feed.drain(now);
+        if self.shown.is_none() {
+            self.shown = self.feed.cells().into_iter().next();
+        }
+        if now >= self.next_tick {
+            self.next_tick = now + crate::TICK;
+            self.feed.tick();
+        }
+        Ok(())
+    }
+
+    fn draw(&self, frame: &mut ratatui::Frame, now: Instant) {
+        let cells = self.feed.cells();
+        let shown = self.shown.clone().unwrap_or_else(|| "(none yet)".into());
+        let list = cells
+            .iter()
+            .map(|c| match *c == shown {
+                true => format!("[{c}]"),
+                false => c.clone(),
+            })
+            .collect::<Vec<_>>()
+            .join(" ");
+        let mut note = format!("{}  cells: {list}", self.source);
+        if cells.len() > 1 {
+            note.push_str("  Tab: next cell");
+        }
+        let snap = self.feed.snapshot(&shown, now);
+        let empty;
+        let model = match self.feed.model(&shown) {
+            Some(m) => m,
+            None => {
+                empty = delta_monitor::model::Model::new(1);
+                &empty
+            }
+        };
+        delta_monitor::tui::draw(frame, &snap, model, Some(&note));
+    }
+
+    fn switch_cell(&mut self, forward: bool) {
+        let cells = self.feed.cells();
+        if cells.is_empty() {
+            return;
+        }
+        let at = self
+            .shown
+            .as_ref()
+            .and_then(|s| cells.iter().position(|c| c == s))
+            .unwrap_or(0);
+        let n = cells.len();
+        let next = match forward {
+            true => (at + 1) % n,
+            false => (at + n - 1) % n,
+        };
+        self.shown = Some(cells[next].clone());
+    }
+}
+
+/// The terminal UI over Zenoh; `history`: points per sparkline.
+pub fn run_tui(opts: Options, history: usize) -> Result<()> {
+    shutdown::install()?;
+    let session = delta_fleet::open_observer(&opts.endpoint)?;
+    let feed = Feed::start(&session, &opts.cells, history)?;
+    let mut screen = RemoteScreen {
+        source: format!("zenoh {}", opts.endpoint),
+        feed,
+        shown: match &opts.cells {
+            CellSelector::One(c) => Some(c.to_string()),
+            CellSelector::All => None,
+        },
+        next_tick: Instant::now(),
+    };
+    let result = crate::run_tui(&mut screen);
+    drop(screen);
+    let _ = delta_fleet::zenoh::Wait::wait(session.close());
+    result
 }

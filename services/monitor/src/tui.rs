@@ -73,8 +73,9 @@ fn bad(s: impl Into<String>) -> Span<'static> {
     )
 }
 
-/// Draws the whole screen.
-pub fn draw(frame: &mut Frame, snap: &Snapshot, model: &Model, foxglove: Option<&str>) {
+/// Draws the whole screen; `note` goes on the title line (the Foxglove address, the cells to
+/// choose from).
+pub fn draw(frame: &mut Frame, snap: &Snapshot, model: &Model, note: Option<&str>) {
     let [title, joints, middle, bottom] = Layout::vertical([
         Constraint::Length(1),
         Constraint::Length(3 * 3 + 2),
@@ -97,8 +98,8 @@ pub fn draw(frame: &mut Frame, snap: &Snapshot, model: &Model, foxglove: Option<
         val(format!("delta-monitor  cell {}  ", snap.cell)),
         Span::styled(state_text, state_style.add_modifier(Modifier::BOLD)),
     ];
-    if let Some(f) = foxglove {
-        head.push(key(format!("  foxglove {f}").as_str()));
+    if let Some(n) = note {
+        head.push(key(format!("  {n}").as_str()));
     }
     head.push(key("   q: quit"));
     frame.render_widget(Paragraph::new(Line::from(head)), title);
@@ -286,7 +287,13 @@ fn draw_processes(frame: &mut Frame, area: Rect, snap: &Snapshot) {
         })
         .collect();
     if lines.is_empty() {
-        lines.push(Line::from(key("no process of the cell")));
+        lines.push(Line::from(key("no process of the cell seen from here")));
+    }
+    if !snap.attached.is_empty() {
+        lines.push(Line::from(vec![
+            key("receiving "),
+            val(snap.attached.join(", ")),
+        ]));
     }
     for l in &snap.loggers {
         lines.push(Line::from(vec![

@@ -3,9 +3,15 @@
 //!
 //! Discovery is explicit: multicast scouting is off (a plant network is not scanned, and tests
 //! send nothing but to their own addresses); endpoints say who talks to whom.
+//!
+//! The bridge may start from a Zenoh configuration file (`delta-bridge --zenoh-config FILE`,
+//! Zenoh's own JSON5 format): everything Zenoh offers there, access control above all, applies;
+//! the mode, the endpoints and scouting are then set over it from `[bridge]` and the command
+//! line, so one place says those.
 
 use crate::FleetError;
 use delta_config::{BridgeMode, BridgeSection, Endpoint};
+use std::path::PathBuf;
 
 /// What the bridge's session is opened with.
 #[derive(Debug, Clone, PartialEq)]
@@ -13,6 +19,8 @@ pub struct SessionOptions {
     pub mode: BridgeMode,
     pub listen: Vec<Endpoint>,
     pub connect: Vec<Endpoint>,
+    /// A Zenoh configuration file the session starts from (access control, transport options).
+    pub config_file: Option<PathBuf>,
 }
 
 impl SessionOptions {
@@ -53,12 +61,19 @@ impl SessionOptions {
             mode: section.mode,
             listen,
             connect,
+            config_file: None,
         })
     }
 
     /// The Zenoh configuration.
     pub fn zenoh_config(&self) -> Result<zenoh::Config, FleetError> {
-        let mut c = zenoh::Config::default();
+        let mut c = match &self.config_file {
+            None => zenoh::Config::default(),
+            Some(path) => zenoh::Config::from_file(path).map_err(|source| FleetError::Session {
+                what: format!("Zenoh configuration file {}", path.display()),
+                source,
+            })?,
+        };
         let list = |l: &[Endpoint]| {
             serde_json::to_string(&l.iter().map(Endpoint::as_str).collect::<Vec<_>>())
                 .unwrap_or_default()
@@ -104,6 +119,7 @@ pub fn open_observer(endpoint: &Endpoint) -> Result<zenoh::Session, FleetError> 
         mode: BridgeMode::Client,
         listen: Vec::new(),
         connect: vec![endpoint.clone()],
+        config_file: None,
     })
 }
 
@@ -142,6 +158,43 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("bridge.connect"), "{e}");
+    }
+
+    #[test]
+    fn a_zenoh_file_is_the_base_and_the_bridge_sets_its_own_over_it() {
+        let dir = std::env::temp_dir().join(format!("delta-fleet-cfg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("zenoh.json5");
+        std::fs::write(
+            &file,
+            r#"{ mode: "router", listen: { endpoints: ["tcp/127.0.0.1:1"] },
+                 access_control: { enabled: true, default_permission: "allow",
+                   rules: [{ id: "no-jobs", messages: ["query"], flows: ["ingress"],
+                             permission: "deny", key_exprs: ["delta/*/job"] }],
+                   subjects: [{ id: "all" }],
+                   policies: [{ rules: ["no-jobs"], subjects: ["all"] }] } }"#,
+        )
+        .unwrap();
+        let mut o = SessionOptions::from_config(&BridgeSection::shipped(), &[], &[]).unwrap();
+        o.config_file = Some(file.clone());
+        let c = o.zenoh_config().unwrap();
+        assert_eq!(
+            c.get_json("mode").unwrap(),
+            "\"peer\"",
+            "[bridge].mode wins"
+        );
+        assert!(
+            c.get_json("listen/endpoints")
+                .unwrap()
+                .contains("0.0.0.0:7447")
+        );
+        assert_eq!(c.get_json("access_control/enabled").unwrap(), "true");
+        std::fs::write(&file, "{ nonsense: ").unwrap();
+        let e = o.zenoh_config().unwrap_err().to_string();
+        assert!(e.contains(&file.display().to_string()), "{e}");
+        o.config_file = Some(dir.join("missing.json5"));
+        assert!(o.zenoh_config().is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
