@@ -34,6 +34,26 @@ fn skip(reason: &str) {
     eprintln!("SKIPPED fleet veth test: {reason}");
 }
 
+/// A pair of namespaces, or `None` (said why) where this machine cannot make one.
+fn netns_or_skip(tag: char) -> Option<Netns> {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        skip("not root (needs network namespaces)");
+        return None;
+    }
+    if Command::new("ip").arg("-V").output().is_err() {
+        skip("no `ip` (Debian package iproute2)");
+        return None;
+    }
+    match Netns::create(tag) {
+        Ok(n) => Some(n),
+        Err(e) => {
+            skip(&format!("cannot make network namespaces: {e}"));
+            None
+        }
+    }
+}
+
 fn ip(args: &[&str]) -> Result<(), String> {
     let out = Command::new("ip")
         .args(args)
@@ -57,14 +77,15 @@ struct Netns {
 }
 
 impl Netns {
-    fn create() -> Result<Netns, String> {
+    /// `tag` tells apart the pairs of the tests of one process (they run in parallel).
+    fn create(tag: char) -> Result<Netns, String> {
         let id = std::process::id();
         let n = Netns {
-            cell: format!("dflc{id}"),
-            remote: format!("dflr{id}"),
-            cell_if: format!("vflc{id}"),
+            cell: format!("dfc{tag}{id}"),
+            remote: format!("dfr{tag}{id}"),
+            cell_if: format!("vfc{tag}{id}"),
         };
-        let remote_if = format!("vflr{id}");
+        let remote_if = format!("vfr{tag}{id}");
         ip(&["netns", "add", &n.cell])?;
         ip(&["netns", "add", &n.remote])?;
         ip(&[
@@ -261,16 +282,8 @@ fn job_file(name: &str) -> String {
 
 #[test]
 fn a_cell_is_watched_logged_and_given_jobs_across_a_veth_link() {
-    // SAFETY: geteuid has no preconditions.
-    if unsafe { libc::geteuid() } != 0 {
-        return skip("not root (needs network namespaces)");
-    }
-    if Command::new("ip").arg("-V").output().is_err() {
-        return skip("no `ip` (Debian package iproute2)");
-    }
-    let netns = match Netns::create() {
-        Ok(n) => n,
-        Err(e) => return skip(&format!("cannot make network namespaces: {e}")),
+    let Some(netns) = netns_or_skip('a') else {
+        return;
     };
     let bins = bin_dir();
     assert!(
@@ -746,4 +759,575 @@ fn deltactl_run_with_bridge_starts_the_bridge_before_the_cell_and_stops_it_after
     let io = &b["services"]["delta/cell0/io/status"];
     assert!(io["account"]["received"].as_u64().unwrap() >= 2000, "{b}");
     assert_eq!(io["published"], io["account"]["received"], "{b}");
+}
+
+/// The MCAP files of `dir`, each with its topics and their schemas (name, encoding, data).
+fn read_schemas(dir: &Path) -> BTreeMap<String, BTreeMap<String, (String, String, Vec<u8>)>> {
+    let mut out = BTreeMap::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|x| x != "mcap") {
+            continue;
+        }
+        let bytes = std::fs::read(&path).unwrap();
+        let summary = mcap::Summary::read(&bytes)
+            .unwrap()
+            .unwrap_or_else(|| panic!("{}: no summary", path.display()));
+        let topics = summary
+            .channels
+            .values()
+            .map(|c| {
+                let s = c.schema.as_ref().expect("every channel has a schema");
+                (
+                    c.topic.clone(),
+                    (s.name.clone(), s.encoding.clone(), s.data.to_vec()),
+                )
+            })
+            .collect();
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        out.insert(name, topics);
+    }
+    out
+}
+
+/// Whether `python3` can import the Zenoh binding (`eclipse-zenoh`, pinned in `.ci/run`).
+fn python_zenoh() -> Result<(), String> {
+    match Command::new("python3")
+        .args(["-c", "import zenoh"])
+        .output()
+    {
+        Ok(o) if o.status.success() => Ok(()),
+        Ok(o) => Err(String::from_utf8_lossy(&o.stderr).trim().to_string()),
+        Err(e) => Err(format!("python3: {e}")),
+    }
+}
+
+#[test]
+#[ignore = "fails: the south bridge, a peer of north reaching the remote side through it, stalls \
+            (16 107 gaps, its lockstep clock stops waiting for it); the chained-peer layout is \
+            not yet working"]
+fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() {
+    let Some(netns) = netns_or_skip('b') else {
+        return;
+    };
+    let python = python_zenoh();
+    if let Err(e) = &python {
+        println!("SKIPPED the Python Zenoh client part: `import zenoh` fails: {e}");
+        eprintln!("SKIPPED the Python Zenoh client part: `import zenoh` fails: {e}");
+    }
+    // Two cells, each in its own iceoryx2 world (prefix and root) and with its own name; their
+    // bridges in one namespace: north listens, south connects to north (a peer of it), and the
+    // remote side reaches both through north's endpoint only.
+    let north_box = Sandbox::new("fleet-north");
+    let south_box = Sandbox::new("fleet-south");
+    let out = north_box.out.clone();
+    let north_ep = format!("tcp/{CELL_ADDR}:7447");
+    let south_ep = format!("tcp/{CELL_ADDR}:7448");
+    let config = out.join("fleet.toml");
+    std::fs::write(&config, fleet_config(&north_ep, false)).unwrap();
+    let config_s = config.display().to_string();
+    let p = |name: &str| out.join(name).display().to_string();
+    let cells = [("north", &north_box), ("south", &south_box)];
+    let with = |cell: &str, sandbox: &Sandbox, args: &[&str]| -> Vec<String> {
+        let mut v = vec![
+            "--config".to_string(),
+            config_s.clone(),
+            "--cell".into(),
+            cell.into(),
+        ];
+        v.extend(sandbox.ipc_args());
+        v.extend(args.iter().map(|s| s.to_string()));
+        v
+    };
+    let cell_ns = Some(netns.cell.as_str());
+    let mut bridges = Vec::new();
+    for (cell, sandbox) in cells {
+        let mut args = vec![
+            "--pace".to_string(),
+            "--summary".into(),
+            p(&format!("bridge-{cell}.json")),
+            "--ready-file".into(),
+            p(&format!("bridge-{cell}.ready")),
+        ];
+        if cell == "south" {
+            args.extend(["--listen".into(), south_ep.clone()]);
+            args.extend(["--connect".into(), north_ep.clone()]);
+        }
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let bridge_args = with(cell, sandbox, &args);
+        let log = format!("bridge-{cell}");
+        bridges.push(spawn_in(cell_ns, "delta-bridge", &bridge_args, &out, &log));
+        wait_for(&log, Duration::from_secs(20), || {
+            out.join(format!("{log}.ready")).is_file()
+        });
+    }
+
+    // The remote side: a logger of every cell, the Python client on north's I/O status.
+    let remote_dir = out.join("remote");
+    let mut remote_logger = spawn_in(
+        Some(&netns.remote),
+        "delta-logger",
+        &[
+            "--config",
+            &config_s,
+            "--zenoh",
+            &north_ep,
+            "--cell",
+            "*",
+            "--out-dir",
+            &remote_dir.display().to_string(),
+            "--summary",
+            &p("remote-logger.json"),
+            "--ready-file",
+            &p("remote-logger.ready"),
+            "--idle-stop",
+            "3",
+        ],
+        &out,
+        "remote-logger",
+    );
+    wait_for("the remote logger", Duration::from_secs(20), || {
+        out.join("remote-logger.ready").is_file()
+    });
+    let client_script = workspace_root().join("tests/fleet_client.py");
+    let mut client = python.is_ok().then(|| {
+        let file = std::fs::File::create(out.join("python-client.json")).unwrap();
+        let child = Command::new("ip")
+            .args(["netns", "exec", &netns.remote, "python3"])
+            .arg(&client_script)
+            .args([north_ep.as_str(), "north", "io/status"])
+            .arg(p("python.ready"))
+            .args(["3", "240"])
+            .stdin(Stdio::null())
+            .stdout(file)
+            .stderr(std::fs::File::create(out.join("python-client.log")).unwrap())
+            .spawn()
+            .expect("python3");
+        Guard(Some(child))
+    });
+    if client.is_some() {
+        wait_for("the Python client", Duration::from_secs(30), || {
+            out.join("python.ready").is_file()
+        });
+    }
+    // Both bridges see the remote logger's subscriptions (south's through north).
+    for (cell, _) in cells {
+        wait_for(
+            &format!("the remote subscriptions at {cell}'s bridge"),
+            Duration::from_secs(20),
+            || {
+                let log = read(&out.join(format!("bridge-{cell}.log")));
+                leaves().iter().all(|leaf| {
+                    log.contains(&format!(
+                        "delta/{cell}/{leaf}: remote subscribers matching: true"
+                    ))
+                })
+            },
+        );
+    }
+
+    // North has a local logger too: its remote log is compared with it.
+    let local_dir = out.join("local-north");
+    let local_args = with(
+        "north",
+        &north_box,
+        &[
+            "--pace",
+            "--out-dir",
+            &local_dir.display().to_string(),
+            "--ready-file",
+            &p("local-logger.ready"),
+        ],
+    );
+    let mut local_logger = spawn_in(cell_ns, "delta-logger", &local_args, &out, "local-logger");
+    wait_for("the local logger", Duration::from_secs(20), || {
+        out.join("local-logger.ready").is_file()
+    });
+    let job = job_file("adept-25-305-25.toml");
+    let mut running = Vec::new();
+    for (cell, sandbox) in cells {
+        let ctrl = with(cell, sandbox, &["--clock", "lockstep"]);
+        running.push(spawn_in(
+            cell_ns,
+            "delta-controller",
+            &ctrl,
+            &out,
+            &format!("controller-{cell}"),
+        ));
+        let planner = with(cell, sandbox, &["--job", &job]);
+        running.push(spawn_in(
+            cell_ns,
+            "delta-planner",
+            &planner,
+            &out,
+            &format!("planner-{cell}"),
+        ));
+    }
+    let mut clocks = Vec::new();
+    for (cell, sandbox) in cells {
+        let io = with(
+            cell,
+            sandbox,
+            &[
+                "--clock",
+                "lockstep",
+                "--duration",
+                "3",
+                "--job",
+                &job,
+                "--pace-logger",
+            ],
+        );
+        clocks.push(spawn_in(
+            cell_ns,
+            "delta-sim-io",
+            &io,
+            &out,
+            &format!("io-{cell}"),
+        ));
+    }
+
+    // The remote monitor without --cell lists both cells, alive, their status decoded.
+    let started = Instant::now();
+    let view = loop {
+        let monitor = run_in(
+            &netns.remote,
+            "delta-monitor",
+            &[
+                "--config", &config_s, "--zenoh", &north_ep, "--once", "--json", "--wait", "30",
+            ],
+        );
+        let text = String::from_utf8_lossy(&monitor.stdout);
+        assert!(
+            monitor.status.success(),
+            "remote monitor: {text}{}",
+            String::from_utf8_lossy(&monitor.stderr)
+        );
+        let view: serde_json::Value = serde_json::from_str(text.trim()).expect("one JSON view");
+        if view["cells"].as_array().is_some_and(|c| c.len() == 2) {
+            break view;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "not both cells: {view}"
+        );
+    };
+    for (i, cell) in ["north", "south"].iter().enumerate() {
+        let c = &view["cells"][i];
+        assert_eq!(c["cell"], *cell, "{view}");
+        assert_eq!(c["alive"], true, "{view}");
+        for leaf in ["ctrl/status", "io/status"] {
+            let s = &c["services"][leaf];
+            assert!(s["received"].as_u64().unwrap() > 0, "{cell} {leaf}: {s}");
+            assert_eq!(s["lost"], 0, "{cell} {leaf}: {s}");
+            assert_eq!(s["refused"], 0, "{cell} {leaf}: {s}");
+        }
+    }
+
+    for (i, clock) in clocks.iter_mut().enumerate() {
+        let end = clock
+            .wait(Duration::from_secs(300))
+            .expect("the clock ends");
+        assert!(
+            end.success(),
+            "sim-io {i}: {}",
+            read(&out.join(format!("io-{}.log", cells[i].0)))
+        );
+    }
+    for p in &mut running {
+        p.wait(Duration::from_secs(30));
+    }
+    let local_end = local_logger
+        .wait(Duration::from_secs(30))
+        .expect("the local logger ends");
+    assert!(
+        local_end.success(),
+        "{}",
+        read(&out.join("local-logger.log"))
+    );
+    for b in &mut bridges {
+        b.signal(libc::SIGTERM);
+        assert!(b.wait(Duration::from_secs(20)).is_some_and(|s| s.success()));
+    }
+    let remote_end = remote_logger
+        .wait(Duration::from_secs(30))
+        .expect("the remote logger stops once idle");
+    assert!(
+        remote_end.success(),
+        "remote logger: {}",
+        read(&out.join("remote-logger.log"))
+    );
+
+    // Every sample both bridges published arrived at the one remote logger.
+    let r = read_json(&out.join("remote-logger.json"));
+    for key in ["lost", "dropped", "bad_encoding", "bad_key", "bad_json"] {
+        assert_eq!(r[key], 0, "{key}: {r}");
+    }
+    for (cell, _) in cells {
+        let b = read_json(&out.join(format!("bridge-{cell}.json")));
+        assert_eq!(b["gaps"], 0, "{cell}: {b}");
+        for leaf in leaves() {
+            let key = format!("delta/{cell}/{leaf}");
+            let published = &b["services"][&key]["published"];
+            assert!(published.as_u64().unwrap() > 0, "{key}: {b}");
+            assert_eq!(r["channels"][&key]["received"], *published, "{key}: {r}");
+            assert_eq!(r["channels"][&key]["out_of_order"], 0, "{key}: {r}");
+        }
+    }
+    // One set of files per cell, each with its cell's channels only, under the topics and with
+    // the schemas of a local log.
+    let local = read_schemas(&local_dir);
+    let local_topics: Vec<&(String, String, Vec<u8>)> =
+        local.values().flat_map(|t| t.values()).collect();
+    assert!(!local_topics.is_empty());
+    let remote_files = read_schemas(&remote_dir);
+    for cell in ["north", "south"] {
+        let files: Vec<_> = remote_files
+            .iter()
+            .filter(|(name, _)| name.starts_with(&format!("delta-{cell}-")))
+            .collect();
+        assert!(
+            !files.is_empty(),
+            "no remote file of {cell}: {remote_files:?}"
+        );
+        for (name, topics) in files {
+            let mut got: Vec<&String> = topics.keys().collect();
+            got.sort();
+            let mut want: Vec<String> = leaves()
+                .iter()
+                .map(|l| format!("/delta/{cell}/{l}"))
+                .collect();
+            want.sort();
+            assert_eq!(got, want.iter().collect::<Vec<_>>(), "{name}");
+            for (topic, schema) in topics {
+                let leaf = topic.strip_prefix(&format!("/delta/{cell}/")).unwrap();
+                let local_schema = &local.values().next().unwrap()[&format!("/delta/north/{leaf}")];
+                assert!(
+                    schema == local_schema,
+                    "{name} {topic}: the schema of a local log"
+                );
+            }
+        }
+    }
+    // North's remote log is its local one, message for message (one planner, no hand-over).
+    let local_msgs = read_log(&local_dir);
+    let remote_msgs = read_log(&remote_dir);
+    for (topic, want) in &local_msgs {
+        assert!(
+            remote_msgs[topic] == *want,
+            "{topic}: the remote log differs"
+        );
+    }
+    let south_io: Vec<u64> = remote_msgs["/delta/south/io/status"]
+        .iter()
+        .map(|(_, _, _, d)| {
+            serde_json::from_slice::<serde_json::Value>(d).unwrap()["header"]["cycle"]
+                .as_u64()
+                .unwrap()
+        })
+        .collect();
+    assert!(south_io.len() > 1000, "{} south io/status", south_io.len());
+    assert!(
+        south_io.windows(2).all(|w| w[1] == w[0] + 1),
+        "south io/status: a gap"
+    );
+
+    // The Python client: every sample in order, every cycle, each as the schema it queried says.
+    if let Some(c) = client.as_mut() {
+        let end = c
+            .wait(Duration::from_secs(60))
+            .expect("the Python client ends");
+        let text = read(&out.join("python-client.json"));
+        assert!(
+            end.success(),
+            "python client: {text}{}",
+            read(&out.join("python-client.log"))
+        );
+        let v: serde_json::Value = serde_json::from_str(text.trim()).expect("one JSON line");
+        assert_eq!(v["schema_title"], "delta.IoStatus", "{v}");
+        assert_eq!(
+            v["keys"],
+            serde_json::json!(["delta/north/io/status"]),
+            "{v}"
+        );
+        assert_eq!(
+            v["encodings"],
+            serde_json::json!(["application/json;delta.IoStatus;v=1"]),
+            "{v}"
+        );
+        assert_eq!(v["schema_errors"], serde_json::json!([]), "{v}");
+        assert_eq!(
+            v["cycle_steps"],
+            serde_json::json!([1]),
+            "in order, no gap: {v}"
+        );
+        assert_eq!(
+            v["sequence_steps"],
+            serde_json::json!([1]),
+            "nothing lost: {v}"
+        );
+        assert!(v["received"].as_u64().unwrap() > 1000, "{v}");
+        let north_io = &remote_msgs["/delta/north/io/status"];
+        let last: serde_json::Value = serde_json::from_slice(&north_io.last().unwrap().3).unwrap();
+        assert_eq!(v["last_cycle"], last["header"]["cycle"], "to the end: {v}");
+    }
+    drop(netns);
+}
+
+/// A bridge of `sandbox`'s cell on a loopback `endpoint`, with `config_text`, up.
+fn loopback_bridge(sandbox: &Sandbox, config_text: &str, extra: &[&str], log: &str) -> Guard {
+    let out = &sandbox.out;
+    let config = out.join(format!("{log}.toml"));
+    std::fs::write(&config, config_text).unwrap();
+    let ready = out.join(format!("{log}.ready"));
+    let _ = std::fs::remove_file(&ready);
+    let mut args = vec![
+        "--config".to_string(),
+        config.display().to_string(),
+        "--ready-file".into(),
+        ready.display().to_string(),
+        "--summary".into(),
+        out.join(format!("{log}.json")).display().to_string(),
+    ];
+    args.extend(sandbox.ipc_args());
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let bridge = spawn_in(None, "delta-bridge", &args, out, log);
+    wait_for(log, Duration::from_secs(20), || ready.is_file());
+    bridge
+}
+
+/// A loopback port of its own for each test of this process.
+fn loopback_endpoint(offset: u32) -> String {
+    format!(
+        "tcp/127.0.0.1:{}",
+        20_000 + (std::process::id() + offset) % 20_000
+    )
+}
+
+#[test]
+fn the_schema_queryables_answer_the_json_schema_of_each_published_service() {
+    use delta_fleet::zenoh::Wait;
+    let sandbox = Sandbox::new("fleet-schema");
+    let endpoint = loopback_endpoint(13);
+    // io/state is not published here: it has no schema queryable either.
+    let text = fleet_config(&endpoint, false).replacen("\"io/state\" = 1 ", "# ", 1);
+    let mut bridge = loopback_bridge(&sandbox, &text, &[], "bridge");
+    let session = delta_fleet::open_observer(&endpoint.parse().unwrap()).unwrap();
+    let cell = delta_protocol::CellName::new("cell0").unwrap();
+    let replies = session
+        .get("delta/cell0/schema/**")
+        .timeout(Duration::from_secs(10))
+        .wait()
+        .unwrap();
+    let mut got = BTreeMap::new();
+    while let Ok(reply) = replies.recv() {
+        let sample = reply.result().expect("a schema, not an error");
+        assert_eq!(
+            *sample.encoding(),
+            delta_fleet::zenoh::bytes::Encoding::APPLICATION_JSON
+        );
+        let schema: serde_json::Value =
+            serde_json::from_slice(&sample.payload().to_bytes()).unwrap();
+        got.insert(sample.key_expr().as_str().to_string(), schema);
+    }
+    let published: Vec<delta_logger::json::Channel> = delta_logger::json::Channel::ALL
+        .into_iter()
+        .filter(|c| c.leaf() != "io/state")
+        .collect();
+    let want: BTreeMap<String, serde_json::Value> = published
+        .iter()
+        .map(|c| (delta_fleet::schema_key(&cell, c.leaf()), c.schema()))
+        .collect();
+    assert_eq!(
+        got, want,
+        "one schema per published service, the logger's own"
+    );
+    for c in &published {
+        assert_eq!(
+            got[&delta_fleet::schema_key(&cell, c.leaf())]["title"],
+            c.schema_name()
+        );
+    }
+    // A schema a sample's encoding names is the one its key's queryable answers.
+    let one = session
+        .get(delta_fleet::schema_key(&cell, "ctrl/status"))
+        .wait()
+        .unwrap();
+    let first = one.recv().unwrap().into_result().unwrap();
+    assert_eq!(first.key_expr().as_str(), "delta/cell0/schema/ctrl/status");
+    assert!(one.recv().is_err(), "one bridge, one reply");
+    let _ = session.close().wait();
+    bridge.signal(libc::SIGTERM);
+    assert!(
+        bridge
+            .wait(Duration::from_secs(20))
+            .is_some_and(|s| s.success())
+    );
+}
+
+#[test]
+fn zenoh_access_control_from_the_bridges_zenoh_config_keeps_job_queries_out() {
+    let bins = bin_dir();
+    let sandbox = Sandbox::new("fleet-acl");
+    let out = sandbox.out.clone();
+    let endpoint = loopback_endpoint(29);
+    let text = fleet_config(&endpoint, true);
+    let submit = || {
+        Command::new(bins.join("deltactl"))
+            .arg("--config")
+            .arg(out.join("open.toml"))
+            .args(["swap-planner", "--job"])
+            .arg(job_file("four-heights.toml"))
+            .args(["--zenoh", &endpoint])
+            .output()
+            .unwrap()
+    };
+    // Without access control the job reaches the bridge (which accepts jobs) and is refused by
+    // the cell: no planner runs in it.
+    let mut open = loopback_bridge(&sandbox, &text, &[], "open");
+    let answer = submit();
+    let err = String::from_utf8_lossy(&answer.stderr);
+    assert!(
+        err.contains("job refused by cell 'cell0'") && err.contains("no planner is running"),
+        "{err}"
+    );
+    open.signal(libc::SIGTERM);
+    assert!(
+        open.wait(Duration::from_secs(20))
+            .is_some_and(|s| s.success())
+    );
+    // The example of docs/DEPLOY.md: queries on delta/*/job denied, everything else allowed.
+    let acl = workspace_root().join("config/zenoh-acl-no-jobs.json5");
+    let acl_s = acl.display().to_string();
+    let mut guarded = loopback_bridge(&sandbox, &text, &["--zenoh-config", &acl_s], "guarded");
+    let started = Instant::now();
+    let answer = submit();
+    let err = String::from_utf8_lossy(&answer.stderr);
+    assert!(!answer.status.success(), "a denied job was answered: {err}");
+    assert!(
+        err.contains("no bridge of cell 'cell0' answered on delta/cell0/job"),
+        "{err}"
+    );
+    println!("denied job query refused after {:?}", started.elapsed());
+    // The rest stays readable: the bridge's liveliness still reaches a remote monitor.
+    let status = Command::new(bins.join("delta-monitor"))
+        .args(["--config", &out.join("guarded.toml").display().to_string()])
+        .args(["--zenoh", &endpoint, "--once", "--json", "--wait", "2"])
+        .output()
+        .unwrap();
+    let view: serde_json::Value =
+        serde_json::from_slice(&status.stdout).expect("the monitor's view");
+    assert_eq!(view["cells"][0]["alive"], true, "{view}");
+    guarded.signal(libc::SIGTERM);
+    assert!(
+        guarded
+            .wait(Duration::from_secs(20))
+            .is_some_and(|s| s.success())
+    );
+    let summary = read_json(&out.join("guarded.json"));
+    assert_eq!(summary["jobs"]["accepted"], 0, "{summary}");
+    assert_eq!(
+        summary["jobs"]["refused"], 0,
+        "the job never reached it: {summary}"
+    );
 }

@@ -215,12 +215,15 @@ fn subscribe<T: Bridgeable>(
     // The JSON Schema, for readers in any language.
     let schema_key = delta_fleet::schema_key(cell, channel.leaf());
     let schema = serde_json::to_string(&channel.schema())?;
+    // Each reply is keyed by its own service's schema key, not the query's (a wildcard query,
+    // `delta/<cell>/schema/**`, would otherwise get every schema under one key, consolidated
+    // into one reply).
+    let own_key = schema_key.clone();
     session
         .declare_queryable(schema_key.clone())
         .callback(move |q| {
-            let key = q.key_expr().clone();
             if let Err(e) = q
-                .reply(key, schema.clone())
+                .reply(own_key.clone(), schema.clone())
                 .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
                 .wait()
             {
