@@ -14,6 +14,10 @@
 //! Plain IEEE arithmetic in a fixed order, no FMA contraction and no run-time CPU dispatch: the
 //! same bits on every x86-64 machine, in the offline simulation and in the real-time controller.
 
+// The constants are fdlibm's, digit for digit, so that they can be checked against its sources;
+// each rounds to the double fdlibm uses.
+#![allow(clippy::excessive_precision)]
+
 const LANES: usize = 4;
 
 /// 1.5 · 2⁵²: adding and subtracting it rounds a double below 2⁵¹ in magnitude to an integer
@@ -26,7 +30,7 @@ const TWO_52: f64 = 4503599627370496.0;
 // ln 2 split so that k · LN2_HI is exact for |k| < 2¹¹ (fdlibm).
 const LN2_HI: f64 = 6.93147180369123816490e-01;
 const LN2_LO: f64 = 1.90821492927058770002e-10;
-const INV_LN2: f64 = 1.44269504088896338700e+00;
+const INV_LN2: f64 = std::f64::consts::LOG2_E;
 
 // fdlibm e_log.c: ln(1 + f) = f − f²/2 + s (f²/2 + R(s²)), s = f / (2 + f).
 const LG1: f64 = 6.666666666666735130e-01;
