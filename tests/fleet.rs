@@ -761,8 +761,11 @@ fn deltactl_run_with_bridge_starts_the_bridge_before_the_cell_and_stops_it_after
     assert_eq!(io["published"], io["account"]["received"], "{b}");
 }
 
+/// Per MCAP file, per topic: the schema's name, encoding and data.
+type SchemasByFile = BTreeMap<String, BTreeMap<String, (String, String, Vec<u8>)>>;
+
 /// The MCAP files of `dir`, each with its topics and their schemas (name, encoding, data).
-fn read_schemas(dir: &Path) -> BTreeMap<String, BTreeMap<String, (String, String, Vec<u8>)>> {
+fn read_schemas(dir: &Path) -> SchemasByFile {
     let mut out = BTreeMap::new();
     for entry in std::fs::read_dir(dir).unwrap() {
         let path = entry.unwrap().path();

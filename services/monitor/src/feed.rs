@@ -49,7 +49,8 @@ enum Incoming {
         cell: String,
         key: String,
         seq: Option<u64>,
-        sample: Result<Sample, String>,
+        /// Boxed: a sample is large beside the liveliness variant.
+        sample: Result<Box<Sample>, String>,
     },
     Alive {
         cell: String,
@@ -137,7 +138,8 @@ impl Feed {
                         cell: cell.to_string(),
                         key: key.to_string(),
                         seq: delta_fleet::sequence_of(&s),
-                        sample: sample_of(channel, s.encoding(), &s.payload().to_bytes()),
+                        sample: sample_of(channel, s.encoding(), &s.payload().to_bytes())
+                            .map(Box::new),
                     };
                     if tx.try_send(incoming).is_err() {
                         dropped.fetch_add(1, Ordering::Relaxed);
@@ -307,7 +309,7 @@ mod tests {
                 cell: "a".into(),
                 key: "delta/a/ctrl/status".into(),
                 seq: Some(seq),
-                sample: Ok(Sample::Controller(c)),
+                sample: Ok(Box::new(Sample::Controller(c))),
             })
             .unwrap();
         }
@@ -321,7 +323,7 @@ mod tests {
             cell: "b".into(),
             key: "delta/b/io/status".into(),
             seq: Some(0),
-            sample: Ok(Sample::Io(io)),
+            sample: Ok(Box::new(Sample::Io(io))),
         })
         .unwrap();
         feed.drain(now);

@@ -444,10 +444,11 @@ impl Esc {
     fn read(&mut self, addr: u16, out: &mut [u8], or: bool) {
         let a = usize::from(addr);
         let system = usize::from(dc::reg::SYSTEM_TIME);
-        if a < system + 8 && a + out.len() > system {
-            if let Some(t) = self.system_time() {
-                self.mem[system..system + 8].copy_from_slice(&t.to_le_bytes());
-            }
+        if a < system + 8
+            && a + out.len() > system
+            && let Some(t) = self.system_time()
+        {
+            self.mem[system..system + 8].copy_from_slice(&t.to_le_bytes());
         }
         for (i, b) in out.iter_mut().enumerate() {
             let v = self.mem.get(a + i).copied().unwrap_or(0);
