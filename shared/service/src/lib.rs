@@ -2,10 +2,12 @@
 //! with its overrides, the iceoryx2 configuration and node, orderly shutdown on SIGINT/SIGTERM,
 //! and the JSON summary a process writes when it ends.
 
+pub mod loan_ahead;
 pub mod node;
 pub mod port;
 pub mod steady;
 pub mod wire;
+pub use loan_ahead::LoanAhead;
 pub use node::{NodeError, create_node};
 pub use port::{AtService, PortError, PortFailure};
 pub use steady::{AllocationWindow, WARM_UP_CYCLES};
