@@ -13,7 +13,7 @@ use crate::signal::check_output;
 use crate::{
     ControlError, ControlLaw, ControllerKind, Diagnostics, FopidGains, gravity_feed_forward,
 };
-use delta_robot::{DeltaModel, JointReference, ModelTerms, PlantState, Vector3};
+use delta_robot::{DeltaModel, JointReference, ModelNeeds, ModelTerms, PlantState, Vector3};
 
 #[derive(Debug, Clone)]
 pub struct Fopid {
@@ -112,6 +112,11 @@ impl ControlLaw for Fopid {
 
     fn model(&self) -> &DeltaModel {
         &self.model
+    }
+
+    /// The gravity feed-forward at most.
+    fn model_needs(&self) -> ModelNeeds {
+        ModelNeeds::Gravity
     }
 
     fn post_update(&mut self, _tau_cmd: &Vector3<f64>, _tau_applied: &Vector3<f64>) {

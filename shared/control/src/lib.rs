@@ -19,7 +19,9 @@ pub use gl::{DualOrderGl, GlKernel, KernelUnavailable};
 pub use instsmc::Instsmc;
 pub use pid::Pid;
 
-use delta_robot::{DeltaModel, JointReference, KinematicsError, ModelTerms, PlantState, Vector3};
+use delta_robot::{
+    DeltaModel, JointReference, KinematicsError, ModelNeeds, ModelTerms, PlantState, Vector3,
+};
 use serde::{Deserialize, Serialize};
 use signal::check_inputs;
 use thiserror::Error;
@@ -170,6 +172,11 @@ pub trait ControlLaw {
     ) -> Result<Vector3<f64>, ControlError>;
     /// The nominal model the law computes with.
     fn model(&self) -> &DeltaModel;
+    /// What of the model `compute_with_terms` reads from its terms: a caller that evaluates the
+    /// model for it forms only that ([`DeltaModel::terms_into`]).
+    fn model_needs(&self) -> ModelNeeds {
+        ModelNeeds::Dynamics
+    }
     /// Called once after compute with the command and the value actually applied (saturated to
     /// ±τ_max by the caller).
     fn post_update(&mut self, tau_cmd: &Vector3<f64>, tau_applied: &Vector3<f64>);
@@ -288,6 +295,10 @@ impl ControlLaw for Controller {
         dispatch!(self, law => law.model())
     }
 
+    fn model_needs(&self) -> ModelNeeds {
+        dispatch!(self, law => law.model_needs())
+    }
+
     fn post_update(&mut self, tau_cmd: &Vector3<f64>, tau_applied: &Vector3<f64>) {
         dispatch!(self, law => law.post_update(tau_cmd, tau_applied))
     }
@@ -372,10 +383,36 @@ mod tests {
                     let (measured, reference) = moving_reference(k);
                     let a = own.compute(&measured, &reference).unwrap();
                     let terms = shared.model().terms(&measured.q, &measured.qdot).unwrap();
+                    let mut needed = ModelTerms::unevaluated();
+                    let needs = shared.model_needs();
+                    (shared.model())
+                        .terms_into(&measured.q, &measured.qdot, needs, &mut needed)
+                        .unwrap();
+                    // What the law needs gives the same torque as the whole model: it reads
+                    // nothing that was left out.
+                    let mut probe = shared.clone();
+                    let c = probe
+                        .compute_with_terms(&measured, &reference, &needed)
+                        .unwrap();
                     let b = shared
                         .compute_with_terms(&measured, &reference, &terms)
                         .unwrap();
                     assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "{kind:?} k {k}");
+                    assert_eq!(a.map(f64::to_bits), c.map(f64::to_bits), "{kind:?} k {k}");
+                    if needs == ModelNeeds::Dynamics {
+                        // A law that needs M and C q̇ refuses terms without them.
+                        (shared.model())
+                            .terms_into(
+                                &measured.q,
+                                &measured.qdot,
+                                ModelNeeds::Gravity,
+                                &mut needed,
+                            )
+                            .unwrap();
+                        let mut probe = shared.clone();
+                        let refused = probe.compute_with_terms(&measured, &reference, &needed);
+                        assert!(refused.is_err(), "{kind:?} k {k}: {refused:?}");
+                    }
                     own.post_update(&a, &saturate(&a));
                     shared.post_update(&b, &saturate(&b));
                     assert_eq!(own.diagnostics(), shared.diagnostics(), "{kind:?} k {k}");

@@ -12,7 +12,7 @@ use crate::signal::{check_output, sign};
 use crate::{
     ControlError, ControlLaw, ControllerKind, Diagnostics, PidGains, gravity_feed_forward,
 };
-use delta_robot::{DeltaModel, JointReference, ModelTerms, PlantState, Vector3};
+use delta_robot::{DeltaModel, JointReference, ModelNeeds, ModelTerms, PlantState, Vector3};
 
 #[derive(Debug, Clone)]
 pub struct Pid {
@@ -91,6 +91,11 @@ impl ControlLaw for Pid {
 
     fn model(&self) -> &DeltaModel {
         &self.model
+    }
+
+    /// The gravity feed-forward at most.
+    fn model_needs(&self) -> ModelNeeds {
+        ModelNeeds::Gravity
     }
 
     fn post_update(&mut self, tau_cmd: &Vector3<f64>, tau_applied: &Vector3<f64>) {

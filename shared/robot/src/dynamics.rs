@@ -99,7 +99,41 @@ pub struct ModelTerms {
     pub gravity: Vector3<f64>,
 }
 
+/// What of the model a caller computes with, besides the Jacobian terms (which every limit
+/// check needs) and G.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ModelNeeds {
+    /// The Jacobian terms and G: M and C q̇ are not formed, and are NaN in the terms, so that a
+    /// computation using them yields NaN (a non-finite torque, refused) rather than a wrong
+    /// value.
+    Gravity,
+    /// The Jacobian terms, M, C q̇ and G.
+    Dynamics,
+}
+
 impl ModelTerms {
+    /// Every value NaN: a slot for [`DeltaModel::terms_into`] before its first evaluation.
+    pub fn unevaluated() -> Self {
+        let nan3 = Vector3::repeat(f64::NAN);
+        let nan33 = Matrix3::repeat(f64::NAN);
+        Self {
+            jacobian: JacobianTerms {
+                q: nan3,
+                p: nan3,
+                s: [nan3; 3],
+                b: [nan3; 3],
+                b_prime: [nan3; 3],
+                ax: nan33,
+                ax_inv: nan33,
+                ax_det: f64::NAN,
+                bq: nan3,
+            },
+            mass: nan33,
+            coriolis_qdot: nan3,
+            gravity: nan3,
+        }
+    }
+
     /// Inverse dynamics M q̈ + C q̇ + G.
     pub fn inverse_dynamics(&self, qddot: &Vector3<f64>) -> Vector3<f64> {
         self.mass * qddot + self.coriolis_qdot + self.gravity
@@ -152,6 +186,37 @@ impl DeltaModel {
             coriolis_qdot,
             gravity,
         })
+    }
+
+    /// [`DeltaModel::terms`] written into `out`, without forming what `needs` leaves out
+    /// (M and C q̇ are then NaN): the controller's one model evaluation per cycle, in a slot it
+    /// keeps, so that the terms are not copied between the limit check and the law. Where it
+    /// fails, `out` keeps its old value.
+    #[inline]
+    pub fn terms_into(
+        &self,
+        q: &Vector3<f64>,
+        qdot: &Vector3<f64>,
+        needs: ModelNeeds,
+        out: &mut ModelTerms,
+    ) -> Result<(), KinematicsError> {
+        let (jacobian, cos) = self.kinematics.terms_and_cos(q)?;
+        match needs {
+            ModelNeeds::Dynamics => {
+                let (mass, coriolis_qdot, gravity) =
+                    self.mass_coriolis_gravity(&jacobian, &cos, qdot);
+                out.mass = mass;
+                out.coriolis_qdot = coriolis_qdot;
+                out.gravity = gravity;
+            }
+            ModelNeeds::Gravity => {
+                out.mass = Matrix3::repeat(f64::NAN);
+                out.coriolis_qdot = Vector3::repeat(f64::NAN);
+                out.gravity = self.gravity_at(&jacobian.jacobian(), &cos);
+            }
+        }
+        out.jacobian = jacobian;
+        Ok(())
     }
 
     /// M, C q̇ and G from already computed Jacobian terms.
@@ -251,9 +316,11 @@ mod tests {
                 .wrapping_add(1442695040888963407);
             (state >> 11) as f64 / (1u64 << 52) as f64 - 1.0
         };
+        let (mut full, mut gravity_only) = (ModelTerms::unevaluated(), ModelTerms::unevaluated());
         for _ in 0..5000 {
             let q = Vector3::new(0.9 * next(), 0.9 * next(), 0.9 * next()).add_scalar(0.3);
             let qdot = Vector3::new(3.0 * next(), 3.0 * next(), 3.0 * next());
+            let into = |needs, out: &mut ModelTerms| model.terms_into(&q, &qdot, needs, out);
             match model.terms(&q, &qdot) {
                 Ok(terms) => {
                     let jacobian = kin.terms(&q).unwrap();
@@ -264,10 +331,22 @@ mod tests {
                         (mass, coriolis_qdot, gravity),
                         (terms.mass, terms.coriolis_qdot, terms.gravity)
                     );
+                    into(ModelNeeds::Dynamics, &mut full).unwrap();
+                    assert_eq!(full, terms);
+                    into(ModelNeeds::Gravity, &mut gravity_only).unwrap();
+                    assert_eq!(
+                        (gravity_only.jacobian, gravity_only.gravity),
+                        (terms.jacobian, terms.gravity)
+                    );
+                    assert!(gravity_only.mass.iter().all(|m| m.is_nan()));
+                    assert!(gravity_only.coriolis_qdot.iter().all(|c| c.is_nan()));
                 }
                 Err(error) => {
                     assert_eq!(model.gravity(&q).unwrap_err(), error);
                     assert_eq!(model.dynamics(&q, &qdot).unwrap_err(), error);
+                    let before = full;
+                    assert_eq!(into(ModelNeeds::Dynamics, &mut full).unwrap_err(), error);
+                    assert!(full == before || full.jacobian.q.iter().all(|q| q.is_nan()));
                 }
             }
         }
