@@ -5,12 +5,14 @@
 //!
 //! 1. [`ControllerCycle::receive_state`] for every state received, then
 //!    [`ControllerCycle::take_state`] with the wake-up time;
-//! 2. [`ControllerCycle::receive_chunk`] for every setpoint chunk (a lockstep loop waits while
-//!    [`ControllerCycle::awaits_setpoint`]), [`ControllerCycle::receive_io_status`] for every I/O
-//!    status;
+//! 2. only if [`ControllerCycle::lacks_setpoint`]: [`ControllerCycle::receive_chunk`] for every
+//!    setpoint chunk (a lockstep loop waits while [`ControllerCycle::awaits_setpoint`]);
 //! 3. [`ControllerCycle::compute_torque`]: the torque to publish at once, or the status of a cycle
 //!    that commands none;
-//! 4. after the publish, [`ControllerCycle::finish_cycle`]: the slack work, and the status.
+//! 4. after the publish, [`ControllerCycle::finish_cycle`]: the slack work, and the status;
+//! 5. in the slack, [`ControllerCycle::receive_chunk`] for every setpoint chunk and
+//!    [`ControllerCycle::receive_io_status`] for every I/O status (in effect
+//!    [`IO_STATUS_LAG`] cycles after its own).
 //!
 //! Without a state for [`ControllerCycle::state_timeout`], [`ControllerCycle::state_timed_out`].
 //! A healthy cycle allocates, locks and formats nothing; only the transitions into a stop, a
@@ -24,7 +26,7 @@ use delta_protocol::{
     ControlLaw, ControllerMode, ControllerStatus, Epoch, FaultCode, FaultRecord, Header, IoStatus,
     JointSetpoint, JointState, PlannerVerdict, SetpointChunk, TorqueCommand,
 };
-use delta_robot::{JointReference, PlantState, WorkspaceLimits};
+use delta_robot::{JointReference, ModelTerms, PlantState, WorkspaceLimits};
 use delta_rt_support::{CycleStats, Histogram};
 use std::fmt::Display;
 use std::time::Duration;
@@ -121,6 +123,67 @@ pub enum Torque<'a> {
     Withheld(&'a ControllerStatus),
 }
 
+/// Cycles from an I/O status to the controller cycle it decides: the status of I/O cycle j
+/// freezes (or resumes) the law from cycle j + 2 on. Status j − 1 is published before state j in
+/// both clocks (realtime: right after state j − 1; lockstep: after torque j − 1), so it has been
+/// received in the slack of cycle j − 1 whatever the scheduling: the freeze is the same cycle in
+/// every run, and no I/O status is read between a state and its torque. The I/O process holds the
+/// drives from its own cycle j on; the lag only delays the law's freeze.
+pub const IO_STATUS_LAG: u64 = 2;
+
+/// I/O statuses received and not yet in effect (at most [`IoStatuses::PENDING`], oldest first),
+/// and the latched fault in effect.
+#[derive(Debug, Clone, Copy)]
+struct IoStatuses {
+    pending: [(u64, Option<FaultRecord>); IoStatuses::PENDING],
+    len: usize,
+    in_effect: Option<FaultRecord>,
+}
+
+impl IoStatuses {
+    /// More than the statuses of a cycle and its lag; a late controller that finds more takes
+    /// the oldest into effect early (the newer ones follow in order).
+    const PENDING: usize = 4;
+
+    fn new() -> Self {
+        Self {
+            pending: [(0, None); Self::PENDING],
+            len: 0,
+            in_effect: None,
+        }
+    }
+
+    fn push(&mut self, cycle: u64, latched: Option<FaultRecord>) {
+        if self.len == Self::PENDING {
+            self.in_effect = self.pending[0].1;
+            self.pending.copy_within(1.., 0);
+            self.len -= 1;
+        }
+        self.pending[self.len] = (cycle, latched);
+        self.len += 1;
+    }
+
+    /// The latched fault that decides cycle `k`.
+    fn latched_at(&mut self, k: u64) -> Option<FaultRecord> {
+        let due = self.pending[..self.len]
+            .iter()
+            .take_while(|(cycle, _)| cycle + IO_STATUS_LAG <= k)
+            .count();
+        if due > 0 {
+            self.in_effect = self.pending[due - 1].1;
+            self.pending.copy_within(due..self.len, 0);
+            self.len -= due;
+        }
+        self.in_effect
+    }
+
+    /// A new I/O epoch: its cycles count from anew, the old epoch's pending statuses are dropped;
+    /// the fault in effect stays until a status of the new epoch says otherwise.
+    fn new_epoch(&mut self) {
+        self.len = 0;
+    }
+}
+
 /// The state taken up for the cycle being computed.
 #[derive(Debug, Clone, Copy)]
 struct InHand {
@@ -156,14 +219,18 @@ pub struct ControllerCycle {
     fault: FaultRecord,
     verdict: PlannerVerdict,
     planner_epoch: u64,
-    /// The I/O process's latched fault as of its newest status of the current I/O epoch.
-    io_latched: Option<FaultRecord>,
+    /// The I/O process's latched faults, by the cycle of its status.
+    io: IoStatuses,
     counts: CycleCounts,
     bad_states_in_a_row: u32,
     bad_chunks_in_a_row: u32,
     saturated_in_a_row: u32,
     consecutive_misses: u32,
     last_cycle: Option<u64>,
+    /// The I/O epoch of the newest state taken up.
+    io_epoch: Option<u64>,
+    /// The model at the state in hand, evaluated once for the limit check and the law.
+    terms: ModelTerms,
     /// Since the last [`ControllerCycle::take_state`]: whether any state arrived, and the newest
     /// if it was valid.
     received: bool,
@@ -193,13 +260,15 @@ impl ControllerCycle {
             fault: FaultRecord::NONE,
             verdict: PlannerVerdict::NoPlanner,
             planner_epoch: 0,
-            io_latched: None,
+            io: IoStatuses::new(),
             counts: CycleCounts::default(),
             bad_states_in_a_row: 0,
             bad_chunks_in_a_row: 0,
             saturated_in_a_row: 0,
             consecutive_misses: 0,
             last_cycle: None,
+            io_epoch: None,
+            terms: ModelTerms::unevaluated(),
             received: false,
             newest: None,
             in_hand: None,
@@ -317,6 +386,10 @@ impl ControllerCycle {
         };
         self.counts.skipped_cycles += skipped;
         self.last_cycle = Some(k);
+        if self.io_epoch != Some(state.header.epoch) {
+            self.io_epoch = Some(state.header.epoch);
+            self.io.new_epoch();
+        }
         self.in_hand = Some(InHand {
             state,
             measured: PlantState {
@@ -378,21 +451,26 @@ impl ControllerCycle {
         }
     }
 
-    /// Whether a lockstep cycle still waits for the setpoint of the state in hand.
-    pub fn awaits_setpoint(&self) -> bool {
-        self.setup.lockstep
-            && self
-                .in_hand
-                .is_some_and(|h| self.core.ring().get(h.state.header.cycle).is_none())
+    /// Whether the ring holds no setpoint for the state in hand. The loop receives the chunks
+    /// in the slack, after the cycle's sends; only a state this finds uncovered makes it receive
+    /// them before the torque (and a lockstep loop wait, [`ControllerCycle::awaits_setpoint`]).
+    pub fn lacks_setpoint(&self) -> bool {
+        self.in_hand
+            .is_some_and(|h| self.core.ring().get(h.state.header.cycle).is_none())
     }
 
-    /// One I/O status as received (published before the state in hand): whether the I/O process
-    /// holds the drives in a latched fault. Statuses of another I/O epoch or that fail
-    /// validation are ignored.
+    /// Whether a lockstep cycle still waits for the setpoint of the state in hand.
+    pub fn awaits_setpoint(&self) -> bool {
+        self.setup.lockstep && self.lacks_setpoint()
+    }
+
+    /// One I/O status as received, in the slack (the loop receives them after its torque):
+    /// whether the I/O process holds the drives in a latched fault. The status of I/O cycle j
+    /// decides from the controller's cycle j + [`IO_STATUS_LAG`] on. Statuses of another I/O
+    /// epoch than the newest state's, or that fail validation, are ignored.
     pub fn receive_io_status(&mut self, status: &IoStatus) {
-        let Some(hand) = self.in_hand else { return };
-        if status.header.epoch == hand.state.header.epoch && status.validate().is_ok() {
-            self.io_latched = status.latched_fault();
+        if self.io_epoch == Some(status.header.epoch) && status.validate().is_ok() {
+            self.io.push(status.header.cycle, status.latched_fault());
         }
     }
 
@@ -409,18 +487,25 @@ impl ControllerCycle {
         }
         let k = hand.state.header.cycle;
         let measured = hand.measured;
-        if let Some(why) = self.io_latched {
+        if let Some(why) = self.io.latched_at(k) {
             self.frozen(k, &measured, why);
             return Torque::Withheld(&self.status);
         }
         // Limits are a controlled stop with the reason published, never a silent clamp.
-        let terms = match checked_model(self.core.model(), &self.policy.workspace, &measured, k) {
-            Ok(terms) => terms,
-            Err(fault) => {
-                self.stop(fault, "a joint or singularity limit was breached");
-                return Torque::Withheld(&self.status);
-            }
-        };
+        let needs = self.core.model_needs();
+        let limits = &self.policy.workspace;
+        if let Err(fault) = checked_model(
+            self.core.model(),
+            limits,
+            &measured,
+            k,
+            needs,
+            &mut self.terms,
+        ) {
+            self.stop(fault, "a joint or singularity limit was breached");
+            return Torque::Withheld(&self.status);
+        }
+        let terms = &self.terms;
         if self.core.is_frozen() {
             // Reset: on from the measured pose at rest, the law commanding its holding torque.
             self.core.resume(k, &measured, &terms.gravity);
@@ -430,7 +515,7 @@ impl ControllerCycle {
                 "the I/O process reset its fault: resumed at rest on the measured pose"
             );
         }
-        let out = match self.core.compute_torque(k, &measured, &terms) {
+        let out = match self.core.compute_torque(k, &measured, terms) {
             Ok(out) => out,
             Err(e) => {
                 let fault = FaultRecord::new(FaultCode::NonFiniteInput, k, None, f64::NAN, 0.0);
@@ -745,9 +830,9 @@ mod tests {
         status: Option<ControllerStatus>,
     }
 
-    /// One wake-up as the process runs it: the states, then the chunks and I/O statuses, the
-    /// torque, and the slack with the torque published `late_ns` after its deadline (negative:
-    /// in time).
+    /// One wake-up as the process runs it: the states, the chunks if the state in hand has no
+    /// setpoint yet, the torque, and the slack with the torque published `late_ns` after its
+    /// deadline (negative: in time), the chunks (if not received before) and the I/O statuses.
     fn wake(
         c: &mut ControllerCycle,
         states: &[JointState],
@@ -774,23 +859,34 @@ mod tests {
             }
             Intake::State(header) => header,
         };
-        for chunk in chunks {
-            c.receive_chunk(chunk);
+        let mut chunks_left = chunks;
+        if c.lacks_setpoint() {
+            for chunk in std::mem::take(&mut chunks_left) {
+                c.receive_chunk(chunk);
+            }
         }
-        for s in io {
-            c.receive_io_status(s);
-        }
+        let slack = |c: &mut ControllerCycle| {
+            for chunk in chunks_left {
+                c.receive_chunk(chunk);
+            }
+            for s in io {
+                c.receive_io_status(s);
+            }
+        };
         let torque = match c.compute_torque() {
             Torque::Withheld(status) => {
+                let status = *status;
+                slack(c);
                 return Outcome {
                     torque: None,
-                    status: Some(*status),
+                    status: Some(status),
                 };
             }
             Torque::Publish(torque) => torque,
         };
         let done = (header.stamp_ns + PERIOD_NS) as i64 + late_ns;
         let status = *c.finish_cycle(done as u64, false);
+        slack(c);
         Outcome {
             torque: Some(torque),
             status: Some(status),
@@ -965,34 +1061,41 @@ mod tests {
             };
         }
         wake(&mut c, &[state(0, POSE)], &[moving], &[], -100_000);
-        for k in 1..10 {
+        for k in 1..9 {
             assert_eq!(mode(&healthy(&mut c, k)), ControllerMode::Tracking as u8);
         }
-        let trip = FaultRecord::new(FaultCode::DriveFault, 9, Some(2), 1.0, 0.0);
-        let latched = io_status(9, trip, WatchdogState::Armed);
+        // The I/O latched in its cycle 8; its status arrives in the slack of cycle 9, whose
+        // torque is already out.
+        let trip = FaultRecord::new(FaultCode::DriveFault, 8, Some(2), 1.0, 0.0);
+        let latched = io_status(8, trip, WatchdogState::Armed);
+        let o = wake(&mut c, &[state(9, POSE)], &[], &[latched], -100_000);
+        assert!(o.torque.is_some());
+        assert_eq!(mode(&o), ControllerMode::Tracking as u8);
         let measured = [0.31, 0.32, 0.33];
-        let o = wake(&mut c, &[state(10, measured)], &[], &[latched], -100_000);
+        let o = wake(&mut c, &[state(10, measured)], &[], &[], -100_000);
         assert!(o.torque.is_none(), "no torque while the drives are held");
         let s = o.status.unwrap();
         assert_eq!(s.mode, ControllerMode::Frozen as u8);
         assert_eq!(s.fault, trip, "the I/O's own record");
-        assert_eq!(s.header.cycle, 10);
+        assert_eq!(
+            s.header.cycle, 10,
+            "status 8 decides cycle 8 + IO_STATUS_LAG"
+        );
         assert_eq!(s.reference, JointSetpoint::at_rest(measured));
         assert!(c.core().is_frozen());
-        // The latch holds across cycles without a new I/O status.
-        assert_eq!(
-            mode(&wake(&mut c, &[state(11, measured)], &[], &[], -100_000)),
-            ControllerMode::Frozen as u8
-        );
-        assert_eq!((c.counts().freezes, c.counts().frozen_cycles), (1, 2));
-        // A status of another I/O epoch says nothing about these drives.
-        let mut foreign = io_status(11, FaultRecord::NONE, WatchdogState::Armed);
+        // The latch holds across cycles without a new I/O status; a status of another I/O
+        // epoch says nothing about these drives.
+        let mut foreign = io_status(10, FaultRecord::NONE, WatchdogState::Armed);
         foreign.header.epoch = IO_EPOCH + 1;
-        let o = wake(&mut c, &[state(12, measured)], &[], &[foreign], -100_000);
+        let o = wake(&mut c, &[state(11, measured)], &[], &[foreign], -100_000);
         assert_eq!(mode(&o), ControllerMode::Frozen as u8);
-        // The reset: on at rest from the measured pose, no fault, holding.
-        let cleared = io_status(12, FaultRecord::NONE, WatchdogState::Disarmed);
-        let o = wake(&mut c, &[state(13, measured)], &[], &[cleared], -100_000);
+        assert_eq!((c.counts().freezes, c.counts().frozen_cycles), (1, 2));
+        // The reset in I/O cycle 11, received in the slack of the frozen cycle 12: on at rest
+        // from the measured pose in cycle 13, no fault, holding.
+        let cleared = io_status(11, FaultRecord::NONE, WatchdogState::Disarmed);
+        let o = wake(&mut c, &[state(12, measured)], &[], &[cleared], -100_000);
+        assert_eq!(mode(&o), ControllerMode::Frozen as u8);
+        let o = wake(&mut c, &[state(13, measured)], &[], &[], -100_000);
         assert!(o.torque.is_some());
         let s = o.status.unwrap();
         assert_eq!(s.mode, ControllerMode::Holding as u8);
@@ -1003,12 +1106,38 @@ mod tests {
         assert_eq!(c.counts().freezes, 1);
     }
 
+    /// An I/O status decides the cycle [`IO_STATUS_LAG`] after its own, however early it
+    /// arrives: a status received in the slack of its own cycle (a quick I/O process) freezes
+    /// the same cycle as one received a cycle later.
+    #[test]
+    fn an_io_status_decides_the_cycle_its_lag_after_whenever_it_arrives() {
+        let trip = FaultRecord::new(FaultCode::DriveFault, 5, Some(0), 1.0, 0.0);
+        let latched = io_status(5, trip, WatchdogState::Armed);
+        let frozen_from = |arrives_with: u64| {
+            let mut c = cycle();
+            for k in 0..12 {
+                let io: &[IoStatus] = if k == arrives_with { &[latched] } else { &[] };
+                let o = wake(&mut c, &[state(k, POSE)], &[], io, -100_000);
+                if o.torque.is_none() {
+                    return k;
+                }
+            }
+            panic!("never frozen");
+        };
+        assert_eq!(frozen_from(5), 5 + IO_STATUS_LAG);
+        assert_eq!(frozen_from(6), 5 + IO_STATUS_LAG);
+        // Late (the controller missed cycles): in effect at once.
+        assert_eq!(frozen_from(8), 9);
+    }
+
     #[test]
     fn a_tripped_watchdog_freezes_like_a_latched_fault() {
         let mut c = cycle();
         healthy(&mut c, 0);
         let tripped = io_status(0, FaultRecord::NONE, WatchdogState::Tripped);
-        let s = wake(&mut c, &[state(1, POSE)], &[], &[tripped], -100_000)
+        let o = wake(&mut c, &[state(1, POSE)], &[], &[tripped], -100_000);
+        assert!(o.torque.is_some(), "status 0 decides cycle 2");
+        let s = wake(&mut c, &[state(2, POSE)], &[], &[], -100_000)
             .status
             .unwrap();
         assert_eq!(s.mode, ControllerMode::Frozen as u8);

@@ -8,7 +8,9 @@ pub mod spin;
 pub mod summary;
 pub mod trace;
 
-pub use cycle::{ControllerCycle, CycleCounts, CycleSetup, FaultPolicy, Intake, Torque};
+pub use cycle::{
+    ControllerCycle, CycleCounts, CycleSetup, FaultPolicy, IO_STATUS_LAG, Intake, Torque,
+};
 pub use ring::{ChunkVerdict, SetpointRing};
 pub use spin::SpinSchedule;
 pub use summary::{RunFacts, SteadyStateHistograms, Summary};
@@ -16,7 +18,9 @@ pub use trace::{Trace, TraceRow};
 
 use delta_control::{ControlError, ControlLaw, Controller, Diagnostics};
 use delta_protocol::{FaultCode, FaultRecord, JointSetpoint, SetpointChunk};
-use delta_robot::{DeltaModel, JointReference, ModelTerms, PlantState, Vector3, WorkspaceLimits};
+use delta_robot::{
+    DeltaModel, JointReference, ModelNeeds, ModelTerms, PlantState, Vector3, WorkspaceLimits,
+};
 use delta_sim::TrackingStats;
 
 /// Where the reference of a cycle came from.
@@ -360,6 +364,11 @@ impl ControllerCore {
         self.law.model()
     }
 
+    /// What of the model the law computes with ([`checked_model`] forms that much).
+    pub fn model_needs(&self) -> ModelNeeds {
+        self.law.model_needs()
+    }
+
     /// One whole control step for cycle `k` on the measured state: the model evaluated,
     /// [`ControllerCore::compute_torque`], then [`ControllerCore::finish_step`].
     pub fn step(&mut self, k: u64, measured: &PlantState) -> Result<StepOutput, ControlError> {
@@ -455,18 +464,23 @@ struct UnfinishedStep {
     error: Vector3<f64>,
 }
 
-/// The nominal model at the measured state, or the first breached limit of spec §2.6 there as
-/// a fault record (checked on the model's Jacobian terms; a state that cannot be assembled is a
-/// singularity).
+/// The nominal model at the measured state, evaluated into `terms` as far as `needs` asks, or
+/// the first breached limit of spec §2.6 there as a fault record (checked on the model's
+/// Jacobian terms; a state that cannot be assembled is a singularity).
 #[inline]
 pub fn checked_model(
     model: &DeltaModel,
     limits: &WorkspaceLimits,
     measured: &PlantState,
     k: u64,
-) -> Result<ModelTerms, FaultRecord> {
+    needs: ModelNeeds,
+    terms: &mut ModelTerms,
+) -> Result<(), FaultRecord> {
     use delta_robot::LimitViolation as V;
-    let Ok(terms) = model.terms(&measured.q, &measured.qdot) else {
+    if model
+        .terms_into(&measured.q, &measured.qdot, needs, terms)
+        .is_err()
+    {
         return Err(FaultRecord::new(
             FaultCode::Singularity,
             k,
@@ -474,11 +488,11 @@ pub fn checked_model(
             0.0,
             limits.min_mu_ii,
         ));
-    };
+    }
     let j = |joint: usize| Some(joint as u8);
     let geometry = model.kinematics().geometry();
     let violation = match limits.verdict(&terms.jacobian, &measured.qdot, geometry) {
-        Ok(_) => return Ok(terms),
+        Ok(_) => return Ok(()),
         Err(violation) => violation,
     };
     Err(match violation {
@@ -720,22 +734,27 @@ mod tests {
         let c = core();
         let limits = WorkspaceLimits::SPEC;
         let inside = state(0.3);
-        let terms = checked_model(c.model(), &limits, &inside, 5).unwrap();
+        let mut terms = ModelTerms::unevaluated();
+        let check = |s: &PlantState, k, terms: &mut ModelTerms| {
+            checked_model(c.model(), &limits, s, k, ModelNeeds::Dynamics, terms)
+        };
+        check(&inside, 5, &mut terms).unwrap();
+        let fault = check(&state(1.4), 6, &mut terms).unwrap_err();
+        assert_eq!(fault.fault_code(), Some(FaultCode::PositionLimit));
+        assert_eq!((fault.cycle, fault.limit), (6, limits.joint_max_rad));
+        let mut fast = inside;
+        fast.qdot[1] = -12.0;
+        let fault = check(&fast, 7, &mut terms).unwrap_err();
+        assert_eq!(fault.fault_code(), Some(FaultCode::VelocityLimit));
+        assert_eq!(fault.value, -12.0);
+        check(&inside, 5, &mut terms).unwrap();
         assert_eq!(
             terms,
             c.model().terms(&inside.q, &inside.qdot).unwrap(),
             "the limit check evaluates the model once and hands it on"
         );
-        let fault = checked_model(c.model(), &limits, &state(1.4), 6).unwrap_err();
-        assert_eq!(fault.fault_code(), Some(FaultCode::PositionLimit));
-        assert_eq!((fault.cycle, fault.limit), (6, limits.joint_max_rad));
-        let mut fast = inside;
-        fast.qdot[1] = -12.0;
-        let fault = checked_model(c.model(), &limits, &fast, 7).unwrap_err();
-        assert_eq!(fault.fault_code(), Some(FaultCode::VelocityLimit));
-        assert_eq!(fault.value, -12.0);
         // The model cannot be evaluated (here: no finite angles): a singularity stop.
-        let fault = checked_model(c.model(), &limits, &state(f64::NAN), 8).unwrap_err();
+        let fault = check(&state(f64::NAN), 8, &mut terms).unwrap_err();
         assert_eq!(fault.fault_code(), Some(FaultCode::Singularity));
     }
 

@@ -20,13 +20,15 @@ use delta_protocol::registry::{
     PLAN_SETPOINTS, PLAN_SETPOINTS_READY,
 };
 use delta_protocol::services::{self, IO_DEAD, IO_STOPPED, STATE_READY, TORQUE_READY};
-use delta_protocol::{ControllerStatus, Epoch, IoStatus, JointState, SetpointChunk, TorqueCommand};
+use delta_protocol::{
+    ControllerStatus, Epoch, Header, IoStatus, JointState, SetpointChunk, TorqueCommand,
+};
 use delta_robot::DeltaModel;
 use delta_rt_support::{monotonic_ns, shutdown};
 use delta_service::AtService;
 use delta_service::{
-    AllocationWindow, Cell, CommonArgs, connect_new_subscribers, publish, realtime_config,
-    wait_event, write_summary,
+    AllocationWindow, Cell, CommonArgs, LoanAhead, connect_new_subscribers, publish,
+    realtime_config, wait_event, write_summary,
 };
 use std::path::PathBuf;
 use std::time::Duration;
@@ -108,7 +110,7 @@ fn run(args: Args) -> Result<()> {
     machine.log("delta-controller", !lockstep);
     let machine_verdict = machine.verdict.machine_verdict().code();
 
-    let ports = Ports::open(&cell, lockstep)?;
+    let mut ports = Ports::open(&cell, lockstep)?;
     let setup = CycleSetup {
         law: delta_service::wire::control_law(args.controller),
         epoch: Epoch::generate(),
@@ -200,7 +202,8 @@ struct Ports {
     /// Lockstep only: a listener nobody drains would fill its socket and make every planner
     /// notification fail.
     setpoints_ready: Option<Listener>,
-    torque: Publisher<TorqueCommand>,
+    /// Its next sample is loaned in the slack.
+    torque: LoanAhead<TorqueCommand>,
     torque_ready: iceoryx2::port::notifier::Notifier<Ipc>,
     status: Publisher<ControllerStatus>,
     /// Declared last: dropped after the ports.
@@ -276,7 +279,7 @@ impl Ports {
             io_status,
             setpoints,
             setpoints_ready,
-            torque,
+            torque: LoanAhead::new(torque, TorqueCommand::new(Header::ZERO, 0, [0.0; 3])),
             torque_ready,
             status,
             _node: node,
@@ -286,14 +289,34 @@ impl Ports {
     /// Subscribers that attached since are connected here, in the slack, not in the next
     /// cycle's torque send (in spin mode the idle poll does it as well).
     fn connect_new_subscribers(&self) {
-        connect_new_subscribers(&self.torque);
+        connect_new_subscribers(self.torque.publisher());
         connect_new_subscribers(&self.status);
+    }
+
+    fn receive_setpoints(&self, cycle: &mut ControllerCycle) -> Result<()> {
+        while let Some(chunk) = self.setpoints.receive().at(PLAN_SETPOINTS.leaf)? {
+            cycle.receive_chunk(chunk.payload());
+        }
+        Ok(())
+    }
+
+    /// The slack after a cycle's sends: what the next torque needs and can be had now, so that
+    /// the critical path does not wait for it (the setpoints published so far, the I/O
+    /// statuses, the next torque sample), then the subscribers that attached.
+    fn between_cycles(&mut self, cycle: &mut ControllerCycle) -> Result<()> {
+        self.receive_setpoints(cycle)?;
+        while let Some(s) = self.io_status.receive().at(IO_STATUS.leaf)? {
+            cycle.receive_io_status(s.payload());
+        }
+        self.torque.loan_next().at(CTRL_TORQUE.leaf)?;
+        self.connect_new_subscribers();
+        Ok(())
     }
 
     /// The cycles, until shutdown, the I/O process's end or a lockstep timeout; the reason when
     /// the process must fail.
     fn run_cycles(
-        &self,
+        &mut self,
         cycle: &mut ControllerCycle,
         wake: WakeMode,
         mut spin: SpinSchedule,
@@ -346,51 +369,48 @@ impl Ports {
             spin.observe(header.stamp_ns, state_was_waiting);
             last_state_stamp = Some(header.stamp_ns);
 
-            // Setpoints: everything published so far; in lockstep, wait for the one of this cycle.
-            if let Some(l) = &self.setpoints_ready {
-                while l.try_wait_one().at(PLAN_SETPOINTS_READY.leaf)?.is_some() {}
-            }
-            loop {
-                while let Some(chunk) = self.setpoints.receive().at(PLAN_SETPOINTS.leaf)? {
-                    cycle.receive_chunk(chunk.payload());
+            // Setpoints arrive in the slack; only a state they do not cover yet receives them
+            // here, and in lockstep waits for the one of this cycle.
+            if cycle.lacks_setpoint() {
+                if let Some(l) = &self.setpoints_ready {
+                    while l.try_wait_one().at(PLAN_SETPOINTS_READY.leaf)?.is_some() {}
                 }
-                let Some(listener) = self
-                    .setpoints_ready
-                    .as_ref()
-                    .filter(|_| cycle.awaits_setpoint())
-                else {
-                    break;
-                };
-                // Wait in short slices and re-publish the status meanwhile, so that a planner
-                // started now (a successor or a replacement) sees where the controller is.
-                match wait_event(listener, STATUS_REPUBLISH).at(PLAN_SETPOINTS_READY.leaf)? {
-                    Some(_) => waited_for_setpoints = Duration::ZERO,
-                    None => {
-                        waited_for_setpoints += STATUS_REPUBLISH;
-                        publish(&self.status, cycle.status()).at(CTRL_STATUS.leaf)?;
-                        let limit = cycle.policy().lockstep_timeout;
-                        if waited_for_setpoints >= limit {
-                            return Ok(Some(format!(
-                                "lockstep: no setpoint for cycle {} within {limit:?}",
-                                header.cycle
-                            )));
+                loop {
+                    self.receive_setpoints(cycle)?;
+                    let Some(listener) = self
+                        .setpoints_ready
+                        .as_ref()
+                        .filter(|_| cycle.awaits_setpoint())
+                    else {
+                        break;
+                    };
+                    // Wait in short slices and re-publish the status meanwhile, so that a planner
+                    // started now (a successor or a replacement) sees where the controller is.
+                    match wait_event(listener, STATUS_REPUBLISH).at(PLAN_SETPOINTS_READY.leaf)? {
+                        Some(_) => waited_for_setpoints = Duration::ZERO,
+                        None => {
+                            waited_for_setpoints += STATUS_REPUBLISH;
+                            publish(&self.status, cycle.status()).at(CTRL_STATUS.leaf)?;
+                            let limit = cycle.policy().lockstep_timeout;
+                            if waited_for_setpoints >= limit {
+                                return Ok(Some(format!(
+                                    "lockstep: no setpoint for cycle {} within {limit:?}",
+                                    header.cycle
+                                )));
+                            }
                         }
                     }
+                    if shutdown::requested() {
+                        return Ok(None);
+                    }
                 }
-                if shutdown::requested() {
-                    return Ok(None);
-                }
-            }
-            // The I/O status of the last cycle, published before this state.
-            while let Some(s) = self.io_status.receive().at(IO_STATUS.leaf)? {
-                cycle.receive_io_status(s.payload());
             }
 
             match cycle.compute_torque() {
-                Torque::Publish(torque) => publish(&self.torque, &torque).at(CTRL_TORQUE.leaf)?,
+                Torque::Publish(torque) => self.torque.publish(&torque).at(CTRL_TORQUE.leaf)?,
                 Torque::Withheld(status) => {
                     publish(&self.status, status).at(CTRL_STATUS.leaf)?;
-                    self.connect_new_subscribers();
+                    self.between_cycles(cycle)?;
                     continue;
                 }
             }
@@ -402,7 +422,7 @@ impl Ports {
             }
             let status = cycle.finish_cycle(done_ns, allocations.is_open());
             publish(&self.status, status).at(CTRL_STATUS.leaf)?;
-            self.connect_new_subscribers();
+            self.between_cycles(cycle)?;
             // Count allocations on this thread once the peers are connected.
             allocations.after_cycle(cycle.counts().cycles);
         }
