@@ -166,7 +166,7 @@ fn run(args: Args) -> Result<()> {
     let mut drives = BusDrives::new(engine);
 
     let node = cell.node("ethercat-io")?;
-    let ports = IoPorts::open(&node, &cell.name)?;
+    let mut ports = IoPorts::open(&node, &cell.name)?;
     // The clock starts once a controller has announced itself; the bus keeps cycling meanwhile
     // (drives out of operation).
     let started = ports.wait_for_controller(&cell.name, || {
@@ -183,7 +183,7 @@ fn run(args: Args) -> Result<()> {
         .apply()
         .context("real-time setup of the I/O thread ([io] in the config)")?;
     let mut timer = PeriodicTimer::new(Duration::from_secs_f64(period_s), None)?;
-    let run = delta_io::run_realtime(&ports, &mut drives, epoch, &mut timer, total_cycles)?;
+    let run = delta_io::run_realtime(&mut ports, &mut drives, epoch, &mut timer, total_cycles)?;
     // Dropping the ports' state notifier tells the controller the clock stopped.
     drop(ports);
     let engine = &mut drives.engine;

@@ -25,7 +25,7 @@ pub struct LockstepRun {
 /// Runs `total_cycles` (0: until SIGINT/SIGTERM) in lockstep with the controller, waiting at most
 /// `timeout` for each torque; `pacer` keeps the run within reach of pacing loggers.
 pub fn run(
-    ports: &IoPorts,
+    ports: &mut IoPorts,
     torque_ready: &Listener<ipc::Service>,
     drives: &mut SimDrives,
     epoch: Epoch,
@@ -63,7 +63,7 @@ pub fn run(
         };
         drives.apply_lockstep(k, tau)?;
         clock.publish_status(ports, epoch, delta_io::Drives::policy(drives).status(), 0)?;
-        ports.connect_new_subscribers();
+        ports.prepare_next_cycle()?;
         clock.cycle_done();
     }
     Ok(LockstepRun {

@@ -126,7 +126,7 @@ fn run(args: Args) -> Result<()> {
     let debug_build = delta_rt_support::warn_if_debug_build("delta-sim-io");
 
     let node = cell.node("sim-io")?;
-    let ports = IoPorts::open(&node, &cell.name)?;
+    let mut ports = IoPorts::open(&node, &cell.name)?;
     let lockstep = args.timing.clock == ClockMode::Lockstep;
     // Only lockstep waits for torque; an undrained listener would make every notify fail.
     let torque_ready = match lockstep {
@@ -179,7 +179,7 @@ fn run(args: Args) -> Result<()> {
     let (run, stopped) = match &torque_ready {
         Some(torque_ready) => {
             let r = lockstep::run(
-                &ports,
+                &mut ports,
                 torque_ready,
                 &mut drives,
                 epoch,
@@ -191,7 +191,8 @@ fn run(args: Args) -> Result<()> {
         }
         None => {
             let mut timer = PeriodicTimer::new(Duration::from_secs_f64(period_s), None)?;
-            let run = delta_io::run_realtime(&ports, &mut drives, epoch, &mut timer, total_cycles)?;
+            let run =
+                delta_io::run_realtime(&mut ports, &mut drives, epoch, &mut timer, total_cycles)?;
             (run, None)
         }
     };

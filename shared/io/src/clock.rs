@@ -176,7 +176,7 @@ impl ClockRecorder {
 
 /// Runs the realtime clock for `total_cycles` (0: until SIGINT/SIGTERM) on `drives`.
 pub fn run_realtime<D: Drives>(
-    ports: &IoPorts,
+    ports: &mut IoPorts,
     drives: &mut D,
     epoch: Epoch,
     timer: &mut PeriodicTimer,
@@ -199,7 +199,7 @@ pub fn run_realtime<D: Drives>(
         }
         timer.shift(drives.take_clock_correction_ns());
         clock.publish_status(ports, epoch, drives.policy().status(), timer.overruns())?;
-        ports.connect_new_subscribers();
+        ports.prepare_next_cycle()?;
         drives.after_cycle(k).map_err(ClockError::Drives)?;
         clock.cycle_done();
     }

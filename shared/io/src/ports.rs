@@ -6,9 +6,9 @@ use delta_protocol::registry::{
     CTRL_STATUS, CTRL_TORQUE, IO_RESET, IO_STATE, IO_STATE_READY, IO_STATUS,
 };
 use delta_protocol::services::{IpcNode, RESET_REQUEST, STATE_READY, ServiceOpenError};
-use delta_protocol::{CellName, Epoch, IoStatus, JointState, TorqueCommand};
+use delta_protocol::{CellName, Epoch, Header, IoStatus, JointState, TorqueCommand};
 use delta_rt_support::shutdown;
-use delta_service::{AtService, PortError, connect_new_subscribers, publish};
+use delta_service::{AtService, LoanAhead, PortError, connect_new_subscribers, publish};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
@@ -42,7 +42,8 @@ pub enum IoPortError {
 /// The state and status an I/O process publishes, the torque it takes, the announcement it waits
 /// for and the operator's resets it honours.
 pub struct IoPorts {
-    state: Publisher<ipc::Service, JointState, ()>,
+    /// Its next sample is loaned in the slack ([`IoPorts::prepare_next_cycle`]).
+    state: LoanAhead<JointState>,
     state_ready: Notifier<ipc::Service>,
     torque: Subscriber<ipc::Service, TorqueCommand, ()>,
     controller_status: Subscriber<ipc::Service, delta_protocol::ControllerStatus, ()>,
@@ -94,7 +95,10 @@ impl IoPorts {
             .create()
             .at(IO_RESET.leaf)?;
         Ok(IoPorts {
-            state,
+            state: LoanAhead::new(
+                state,
+                JointState::new(Header::ZERO, [0.0; 3], [0.0; 3], [0.0; 3]),
+            ),
             state_ready,
             torque,
             controller_status,
@@ -173,8 +177,8 @@ impl IoPorts {
     }
 
     /// Publishes the state of a cycle and wakes the controller.
-    pub fn publish_state(&self, state: &JointState) -> Result<(), IoPortError> {
-        publish(&self.state, state).at(IO_STATE.leaf)?;
+    pub fn publish_state(&mut self, state: &JointState) -> Result<(), IoPortError> {
+        self.state.publish(state).at(IO_STATE.leaf)?;
         self.state_ready.notify().at(IO_STATE_READY.leaf)?;
         Ok(())
     }
@@ -183,10 +187,14 @@ impl IoPorts {
         Ok(publish(&self.status, status).at(IO_STATUS.leaf)?)
     }
 
-    /// Connects subscribers that attached during the cycle (a logger, a monitor), in the slack
+    /// The slack after the cycle's sends: loans the next state sample, so that between the
+    /// state's stamp and its arrival at the controller there is only the payload write and the
+    /// send, and connects subscribers that attached during the cycle (a logger, a monitor) here
     /// rather than in the next cycle's state send on which the controller waits.
-    pub fn connect_new_subscribers(&self) {
-        connect_new_subscribers(&self.state);
+    pub fn prepare_next_cycle(&mut self) -> Result<(), IoPortError> {
+        self.state.loan_next().at(IO_STATE.leaf)?;
+        connect_new_subscribers(self.state.publisher());
         connect_new_subscribers(&self.status);
+        Ok(())
     }
 }
