@@ -805,10 +805,19 @@ fn python_zenoh() -> Result<(), String> {
     }
 }
 
+/// The fleet layout of docs/DEPLOY.md: every bridge a Zenoh client of the plant's router at
+/// `router`, listening on nothing.
+fn router_fleet_config(router: &str) -> String {
+    let text = fleet_config("tcp/0.0.0.0:7447", false);
+    let (listen, mode) = ("listen = [\"tcp/0.0.0.0:7447\"]", "mode = \"peer\"");
+    assert_eq!(text.matches(listen).count(), 1);
+    assert_eq!(text.matches(mode).count(), 1);
+    text.replacen(listen, "listen = []", 1)
+        .replacen(mode, "mode = \"client\"", 1)
+        .replacen("connect = []", &format!("connect = [\"{router}\"]"), 1)
+}
+
 #[test]
-#[ignore = "fails: the south bridge, a peer of north reaching the remote side through it, stalls \
-            (16 107 gaps, its lockstep clock stops waiting for it); the chained-peer layout is \
-            not yet working"]
 fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() {
     let Some(netns) = netns_or_skip('b') else {
         return;
@@ -819,15 +828,14 @@ fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() 
         eprintln!("SKIPPED the Python Zenoh client part: `import zenoh` fails: {e}");
     }
     // Two cells, each in its own iceoryx2 world (prefix and root) and with its own name; their
-    // bridges in one namespace: north listens, south connects to north (a peer of it), and the
-    // remote side reaches both through north's endpoint only.
+    // bridges in one namespace, Zenoh clients of a router (Zenoh's own) on the plant-server side
+    // of the link, where every remote tool connects to the router only.
     let north_box = Sandbox::new("fleet-north");
     let south_box = Sandbox::new("fleet-south");
     let out = north_box.out.clone();
-    let north_ep = format!("tcp/{CELL_ADDR}:7447");
-    let south_ep = format!("tcp/{CELL_ADDR}:7448");
+    let router_ep = format!("tcp/{REMOTE_ADDR}:7447");
     let config = out.join("fleet.toml");
-    std::fs::write(&config, fleet_config(&north_ep, false)).unwrap();
+    std::fs::write(&config, router_fleet_config(&router_ep)).unwrap();
     let config_s = config.display().to_string();
     let p = |name: &str| out.join(name).display().to_string();
     let cells = [("north", &north_box), ("south", &south_box)];
@@ -843,20 +851,26 @@ fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() 
         v
     };
     let cell_ns = Some(netns.cell.as_str());
+    let router_file = std::fs::File::create(out.join("router.log")).unwrap();
+    let _router = Guard(Some(
+        Command::new("ip")
+            .args(["netns", "exec", &netns.remote])
+            .arg(env!("CARGO_BIN_EXE_zenoh-router"))
+            .args(["--listen", &router_ep, "--ready-file", &p("router.ready")])
+            .stdin(Stdio::null())
+            .stdout(router_file.try_clone().unwrap())
+            .stderr(router_file)
+            .spawn()
+            .expect("zenoh-router"),
+    ));
+    wait_for("the router", Duration::from_secs(20), || {
+        out.join("router.ready").is_file()
+    });
     let mut bridges = Vec::new();
     for (cell, sandbox) in cells {
-        let mut args = vec![
-            "--pace".to_string(),
-            "--summary".into(),
-            p(&format!("bridge-{cell}.json")),
-            "--ready-file".into(),
-            p(&format!("bridge-{cell}.ready")),
-        ];
-        if cell == "south" {
-            args.extend(["--listen".into(), south_ep.clone()]);
-            args.extend(["--connect".into(), north_ep.clone()]);
-        }
-        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let summary = p(&format!("bridge-{cell}.json"));
+        let ready = p(&format!("bridge-{cell}.ready"));
+        let args = ["--pace", "--summary", &summary, "--ready-file", &ready];
         let bridge_args = with(cell, sandbox, &args);
         let log = format!("bridge-{cell}");
         bridges.push(spawn_in(cell_ns, "delta-bridge", &bridge_args, &out, &log));
@@ -874,7 +888,7 @@ fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() 
             "--config",
             &config_s,
             "--zenoh",
-            &north_ep,
+            &router_ep,
             "--cell",
             "*",
             "--out-dir",
@@ -898,7 +912,7 @@ fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() 
         let child = Command::new("ip")
             .args(["netns", "exec", &netns.remote, "python3"])
             .arg(&client_script)
-            .args([north_ep.as_str(), "north", "io/status"])
+            .args([router_ep.as_str(), "north", "io/status"])
             .arg(p("python.ready"))
             .args(["3", "240"])
             .stdin(Stdio::null())
@@ -913,7 +927,7 @@ fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() 
             out.join("python.ready").is_file()
         });
     }
-    // Both bridges see the remote logger's subscriptions (south's through north).
+    // Both bridges see the remote logger's subscriptions, through the router.
     for (cell, _) in cells {
         wait_for(
             &format!("the remote subscriptions at {cell}'s bridge"),
@@ -929,23 +943,24 @@ fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() 
         );
     }
 
-    // North has a local logger too: its remote log is compared with it.
-    let local_dir = out.join("local-north");
-    let local_args = with(
-        "north",
-        &north_box,
-        &[
-            "--pace",
-            "--out-dir",
-            &local_dir.display().to_string(),
-            "--ready-file",
-            &p("local-logger.ready"),
-        ],
-    );
-    let mut local_logger = spawn_in(cell_ns, "delta-logger", &local_args, &out, "local-logger");
-    wait_for("the local logger", Duration::from_secs(20), || {
-        out.join("local-logger.ready").is_file()
-    });
+    // Each cell has a local logger too: its remote log is compared with it.
+    let mut local_loggers = Vec::new();
+    for (cell, sandbox) in cells {
+        let dir = out.join(format!("local-{cell}")).display().to_string();
+        let ready = p(&format!("local-logger-{cell}.ready"));
+        let args = ["--pace", "--out-dir", &dir, "--ready-file", &ready];
+        let log = format!("local-logger-{cell}");
+        local_loggers.push(spawn_in(
+            cell_ns,
+            "delta-logger",
+            &with(cell, sandbox, &args),
+            &out,
+            &log,
+        ));
+        wait_for(&log, Duration::from_secs(20), || {
+            Path::new(&ready).is_file()
+        });
+    }
     let job = job_file("adept-25-305-25.toml");
     let mut running = Vec::new();
     for (cell, sandbox) in cells {
@@ -997,7 +1012,7 @@ fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() 
             &netns.remote,
             "delta-monitor",
             &[
-                "--config", &config_s, "--zenoh", &north_ep, "--once", "--json", "--wait", "30",
+                "--config", &config_s, "--zenoh", &router_ep, "--once", "--json", "--wait", "30",
             ],
         );
         let text = String::from_utf8_lossy(&monitor.stdout);
@@ -1040,14 +1055,16 @@ fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() 
     for p in &mut running {
         p.wait(Duration::from_secs(30));
     }
-    let local_end = local_logger
-        .wait(Duration::from_secs(30))
-        .expect("the local logger ends");
-    assert!(
-        local_end.success(),
-        "{}",
-        read(&out.join("local-logger.log"))
-    );
+    for (l, (cell, _)) in local_loggers.iter_mut().zip(cells) {
+        let end = l
+            .wait(Duration::from_secs(30))
+            .expect("the local logger ends");
+        assert!(
+            end.success(),
+            "{}",
+            read(&out.join(format!("local-logger-{cell}.log")))
+        );
+    }
     for b in &mut bridges {
         b.signal(libc::SIGTERM);
         assert!(b.wait(Duration::from_secs(20)).is_some_and(|s| s.success()));
@@ -1069,6 +1086,8 @@ fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() 
     for (cell, _) in cells {
         let b = read_json(&out.join(format!("bridge-{cell}.json")));
         assert_eq!(b["gaps"], 0, "{cell}: {b}");
+        assert_eq!(b["dropped"], 0, "{cell}: {b}");
+        assert_eq!(b["flushed"], true, "{cell}: {b}");
         for leaf in leaves() {
             let key = format!("delta/{cell}/{leaf}");
             let published = &b["services"][&key]["published"];
@@ -1078,13 +1097,13 @@ fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() 
         }
     }
     // One set of files per cell, each with its cell's channels only, under the topics and with
-    // the schemas of a local log.
-    let local = read_schemas(&local_dir);
-    let local_topics: Vec<&(String, String, Vec<u8>)> =
-        local.values().flat_map(|t| t.values()).collect();
-    assert!(!local_topics.is_empty());
+    // the schemas of the cell's local log.
     let remote_files = read_schemas(&remote_dir);
+    let remote_msgs = read_log(&remote_dir);
     for cell in ["north", "south"] {
+        let local_dir = out.join(format!("local-{cell}"));
+        let local = read_schemas(&local_dir);
+        let local_topics = local.values().next().expect("a local file");
         let files: Vec<_> = remote_files
             .iter()
             .filter(|(name, _)| name.starts_with(&format!("delta-{cell}-")))
@@ -1103,37 +1122,38 @@ fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() 
             want.sort();
             assert_eq!(got, want.iter().collect::<Vec<_>>(), "{name}");
             for (topic, schema) in topics {
-                let leaf = topic.strip_prefix(&format!("/delta/{cell}/")).unwrap();
-                let local_schema = &local.values().next().unwrap()[&format!("/delta/north/{leaf}")];
                 assert!(
-                    schema == local_schema,
-                    "{name} {topic}: the schema of a local log"
+                    schema == &local_topics[topic],
+                    "{name} {topic}: the schema of the local log"
                 );
             }
         }
-    }
-    // North's remote log is its local one, message for message (one planner, no hand-over).
-    let local_msgs = read_log(&local_dir);
-    let remote_msgs = read_log(&remote_dir);
-    for (topic, want) in &local_msgs {
+        // The remote log is the cell's local one, message for message (topic, log and publish
+        // time, sequence, bytes: one planner, no hand-over), so cycle by cycle.
+        let local_msgs = read_log(&local_dir);
+        assert_eq!(local_msgs.len(), leaves().len(), "{cell}: {local_msgs:?}");
+        for (topic, want) in &local_msgs {
+            assert_eq!(remote_msgs[topic].len(), want.len(), "{topic}: message count");
+            assert!(
+                remote_msgs[topic] == *want,
+                "{topic}: the remote log differs"
+            );
+        }
+        // The status services at full rate: every cycle, in order.
+        let io: Vec<u64> = remote_msgs[&format!("/delta/{cell}/io/status")]
+            .iter()
+            .map(|(_, _, _, d)| {
+                serde_json::from_slice::<serde_json::Value>(d).unwrap()["header"]["cycle"]
+                    .as_u64()
+                    .unwrap()
+            })
+            .collect();
+        assert!(io.len() > 1000, "{} {cell} io/status", io.len());
         assert!(
-            remote_msgs[topic] == *want,
-            "{topic}: the remote log differs"
+            io.windows(2).all(|w| w[1] == w[0] + 1),
+            "{cell} io/status: a gap"
         );
     }
-    let south_io: Vec<u64> = remote_msgs["/delta/south/io/status"]
-        .iter()
-        .map(|(_, _, _, d)| {
-            serde_json::from_slice::<serde_json::Value>(d).unwrap()["header"]["cycle"]
-                .as_u64()
-                .unwrap()
-        })
-        .collect();
-    assert!(south_io.len() > 1000, "{} south io/status", south_io.len());
-    assert!(
-        south_io.windows(2).all(|w| w[1] == w[0] + 1),
-        "south io/status: a gap"
-    );
 
     // The Python client: every sample in order, every cycle, each as the schema it queried says.
     if let Some(c) = client.as_mut() {

@@ -4,26 +4,28 @@
 //!   `[bridge.publish]` (safe overflow: a bridge that stalls loses its oldest samples, counted in
 //!   `gaps`, and never slows a publisher), and publishes every Nth cycle of each (every Nth chunk
 //!   of the setpoints) on `delta/<cell>/<service>`, in the logger's JSON (`delta_fleet` documents
-//!   the keys and the encoding). A slow network blocks the bridge's own drain only.
+//!   the keys and the encoding). A slow network holds only the bridge's sender thread: the drain
+//!   hands samples over through a bounded queue (`outbox`) and drops, counted, what it refuses.
 //! - It declares the liveliness token `delta/<cell>/alive` while it runs, and a queryable per
 //!   published service answering its JSON Schema (`delta/<cell>/schema/<service>`).
 //! - It answers `delta/<cell>/job` (see `job`): with `[bridge].accept_jobs = true` a job is
 //!   validated and handed to the planner exactly as `deltactl swap-planner --job` does it;
 //!   otherwise every job is refused, with that reason.
 //! - With `--pace` it asks a lockstep clock started with `--pace-logger` to wait for it, like
-//!   `delta-logger --pace` (it reports on `log/status`), so a lockstep run is published whole.
+//!   `delta-logger --pace` (it reports on `log/status` the cycle through which every per-cycle
+//!   service is on the network), so a lockstep run is published whole.
 //!
 //! Not real-time: no pinning, no SCHED_FIFO, it sleeps between drains. It stops on SIGINT or
 //! SIGTERM, and writes its summary (`--summary`).
 
 mod job;
+mod outbox;
 mod port;
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use delta_fleet::zenoh::Wait;
 use delta_fleet::{Endpoint, SessionOptions};
-use delta_logger::account::drained_cycle;
 use delta_logger::json::Channel;
 use delta_protocol::services::MAX_LOGGERS;
 use delta_protocol::{Epoch, Header, LoggerState, LoggerStatus};
@@ -68,6 +70,9 @@ struct Args {
     zenoh_config: Option<PathBuf>,
 }
 
+/// How long a stopping bridge lets its sender put what is still queued.
+const FLUSH_TIMEOUT: Duration = Duration::from_secs(10);
+
 #[derive(Serialize)]
 struct Summary {
     cell: String,
@@ -77,6 +82,10 @@ struct Summary {
     services: BTreeMap<String, PortSummary>,
     /// Cycles possibly lost between the cell and the bridge, all services.
     gaps: u64,
+    /// Samples dropped because the network did not take them fast enough, all services.
+    dropped: u64,
+    /// Whether everything queued was put on the network before the session closed.
+    flushed: bool,
     rounds: u64,
     jobs: job::JobCounts,
     stopped_by: String,
@@ -108,11 +117,20 @@ fn run(args: Args) -> Result<()> {
 
     let session = delta_fleet::open_session(&options)?;
     let mut ports: Vec<Box<dyn port::Bridged>> = Vec::new();
+    let mut outbox = outbox::OutboxBuilder::new(outbox::OUTBOX_SAMPLES);
     for channel in Channel::ALL {
         if let Some(&decimation) = section.publish.get(channel.leaf()) {
-            ports.push(port::open(&node, &name, &session, channel, decimation)?);
+            ports.push(port::open(
+                &node,
+                &name,
+                &session,
+                &mut outbox,
+                channel,
+                decimation,
+            )?);
         }
     }
+    let outbox = outbox.start().context("starting the Zenoh sender thread")?;
     if ports.is_empty() {
         tracing::warn!("[bridge.publish] lists no service: only liveliness and jobs");
     }
@@ -175,11 +193,13 @@ fn run(args: Args) -> Result<()> {
             p.drain()?;
         }
         if let Some(publisher) = &pacing {
-            let per_cycle = ports
+            // The slowest per-cycle service, counted to what is on the network.
+            status.drained_cycle = ports
                 .iter()
                 .filter(|p| p.channel().per_cycle())
-                .map(|p| p.account());
-            status.drained_cycle = drained_cycle(per_cycle).unwrap_or(u64::MAX);
+                .map(|p| p.pace_cycle())
+                .try_fold(u64::MAX, |min, c| c.map(|c| min.min(c)))
+                .unwrap_or(u64::MAX);
             for p in &ports {
                 status.channels[p.channel().index()] = p.account().status();
             }
@@ -200,18 +220,29 @@ fn run(args: Args) -> Result<()> {
         std::thread::sleep(poll);
     }
 
+    // What is queued goes out before the summary counts it.
+    for p in &mut ports {
+        p.close();
+    }
+    let flushed = outbox.finish(FLUSH_TIMEOUT);
+    if !flushed {
+        tracing::warn!("the network took not everything queued within {FLUSH_TIMEOUT:?}");
+    }
     let services: BTreeMap<String, PortSummary> = ports
         .iter()
         .map(|p| (p.channel().service(&name), p.summary()))
         .collect();
     let gaps = services.values().map(|s| s.account.gaps).sum();
-    tracing::info!(gaps, stopped_by, "bridge stopped");
+    let dropped = services.values().map(|s| s.dropped).sum();
+    tracing::info!(gaps, dropped, flushed, stopped_by, "bridge stopped");
     let summary = Summary {
         cell: name.to_string(),
         listen: options.listen.iter().map(ToString::to_string).collect(),
         connect: options.connect.iter().map(ToString::to_string).collect(),
         services,
         gaps,
+        dropped,
+        flushed,
         rounds,
         jobs: jobs.counts(),
         stopped_by,

@@ -1,6 +1,8 @@
 //! One bridged service: its iceoryx2 subscriber (the logger's way: safe overflow, drained until
-//! empty, accounted with `delta_logger::account`), its decimation and its Zenoh publisher.
+//! empty, accounted with `delta_logger::account`), its decimation, and its lane of the outbox
+//! (`outbox`: the Zenoh publisher's thread, which alone may wait for the network).
 
+use crate::outbox::{Lane, OutboxBuilder};
 use anyhow::{Result, anyhow};
 use delta_fleet::zenoh;
 use delta_logger::account::ChannelAccount;
@@ -79,6 +81,9 @@ pub struct PortSummary {
     pub decimation: u32,
     /// Samples put on the network.
     pub published: u64,
+    /// Samples due for the network but dropped because the outbox was full (the network did not
+    /// take them fast enough); the cell was not slowed.
+    pub dropped: u64,
     /// Samples that failed to encode or to send (each is also logged once).
     pub send_errors: u64,
     /// What arrived from the cell (received, missing cycles, gaps: possibly lost).
@@ -90,16 +95,14 @@ struct Port<T: Bridgeable> {
     _service: PubSubService<T>,
     sub: Subscriber<ipc::Service, T, ()>,
     capacity: usize,
-    // Undeclared before its publisher (fields drop in order).
-    _matching: zenoh::matching::MatchingListener<()>,
-    publisher: zenoh::pubsub::Publisher<'static>,
+    /// Undeclared before its publisher, which the outbox's sender drops once it ends.
+    matching: Option<zenoh::matching::MatchingListener<()>>,
+    lane: Lane,
     decimation: u32,
     /// Samples received, for the decimation of the setpoint chunks.
     chunks: u64,
-    seq: u64,
-    send_errors: u64,
+    encode_errors: u64,
     account: ChannelAccount,
-    scratch: Vec<u8>,
 }
 
 impl<T: Bridgeable> Port<T> {
@@ -123,24 +126,17 @@ impl<T: Bridgeable> Port<T> {
     }
 
     fn put(&mut self, value: &T) {
-        self.scratch.clear();
-        let sent = value
-            .encode(&mut self.scratch)
-            .map_err(|e| e.to_string())
-            .and_then(|()| {
-                self.publisher
-                    .put(self.scratch.clone())
-                    .attachment(delta_fleet::sequence_attachment(self.seq).to_vec())
-                    .wait()
-                    .map_err(|e| e.to_string())
-            });
-        match sent {
-            Ok(()) => self.seq += 1,
+        let mut payload = Vec::with_capacity(1024);
+        match value.encode(&mut payload) {
+            Ok(()) => {
+                let through = self.account.last_cycle.unwrap_or(u64::MAX);
+                self.lane.offer(payload, through);
+            }
             Err(e) => {
-                if self.send_errors == 0 {
-                    tracing::warn!(key = %self.publisher.key_expr(), "cannot publish: {e}");
+                if self.encode_errors == 0 {
+                    tracing::warn!(service = self.channel.leaf(), "cannot encode: {e}");
                 }
-                self.send_errors += 1;
+                self.encode_errors += 1;
             }
         }
     }
@@ -154,6 +150,10 @@ pub trait Bridged {
         self.channel().leaf()
     }
     fn account(&self) -> &ChannelAccount;
+    /// The newest cycle through which this service is on the network (pacing).
+    fn pace_cycle(&self) -> Option<u64>;
+    /// Queues nothing more (the bridge is stopping).
+    fn close(&mut self);
     fn summary(&self) -> PortSummary;
 }
 
@@ -167,11 +167,24 @@ impl<T: Bridgeable> Bridged for Port<T> {
     fn account(&self) -> &ChannelAccount {
         &self.account
     }
+    fn pace_cycle(&self) -> Option<u64> {
+        self.lane.progress().pace_cycle(self.account.last_cycle)
+    }
+    fn close(&mut self) {
+        if let Some(m) = self.matching.take()
+            && let Err(e) = m.undeclare().wait()
+        {
+            tracing::warn!(service = self.channel.leaf(), "matching listener: {e}");
+        }
+        self.lane.close();
+    }
     fn summary(&self) -> PortSummary {
+        let progress = self.lane.progress();
         PortSummary {
             decimation: self.decimation,
-            published: self.seq,
-            send_errors: self.send_errors,
+            published: progress.sent() - progress.send_errors(),
+            dropped: self.lane.dropped(),
+            send_errors: self.encode_errors + progress.send_errors(),
             account: self.account.clone(),
         }
     }
@@ -180,6 +193,7 @@ impl<T: Bridgeable> Bridged for Port<T> {
 fn subscribe<T: Bridgeable>(
     cell: &CellName,
     session: &zenoh::Session,
+    outbox: &mut OutboxBuilder,
     channel: Channel,
     service: PubSubService<T>,
     buffer: usize,
@@ -198,8 +212,8 @@ fn subscribe<T: Bridgeable>(
         })?;
     let capacity = sub.buffer_size();
     let key = delta_fleet::sample_key(cell, channel.leaf());
-    // Block, not drop: a slow link holds the bridge's drain (whose own buffer then overflows,
-    // counted), never a sample already taken from the cell.
+    // Block, not drop: a reader that keeps up gets every sample. Only the outbox's sender
+    // thread waits; the drain drops what a full outbox refuses, counted.
     let publisher = session
         .declare_publisher(key.clone())
         .encoding(delta_fleet::sample_encoding(&channel.schema_name()))
@@ -238,14 +252,12 @@ fn subscribe<T: Bridgeable>(
         _service: service,
         sub,
         capacity,
-        _matching: matching,
-        publisher,
+        matching: Some(matching),
+        lane: outbox.lane(Box::new(publisher)),
         decimation,
         chunks: 0,
-        seq: 0,
-        send_errors: 0,
+        encode_errors: 0,
         account: ChannelAccount::default(),
-        scratch: Vec::with_capacity(4096),
     }))
 }
 
@@ -255,6 +267,7 @@ pub fn open(
     node: &IpcNode,
     cell: &CellName,
     session: &zenoh::Session,
+    outbox: &mut OutboxBuilder,
     channel: Channel,
     decimation: u32,
 ) -> Result<Box<dyn Bridged>> {
@@ -263,6 +276,7 @@ pub fn open(
         Channel::IoState => subscribe(
             cell,
             session,
+            outbox,
             channel,
             delta_protocol::registry::IO_STATE.open(node, cell)?,
             hot,
@@ -271,6 +285,7 @@ pub fn open(
         Channel::CtrlTorque => subscribe(
             cell,
             session,
+            outbox,
             channel,
             delta_protocol::registry::CTRL_TORQUE.open(node, cell)?,
             hot,
@@ -279,6 +294,7 @@ pub fn open(
         Channel::PlanSetpoints => subscribe(
             cell,
             session,
+            outbox,
             channel,
             delta_protocol::registry::PLAN_SETPOINTS.open(node, cell)?,
             services::SETPOINTS_QOS.subscriber_max_buffer_size,
@@ -287,6 +303,7 @@ pub fn open(
         Channel::CtrlStatus => subscribe(
             cell,
             session,
+            outbox,
             channel,
             delta_protocol::registry::CTRL_STATUS.open(node, cell)?,
             hot,
@@ -295,6 +312,7 @@ pub fn open(
         Channel::IoStatus => subscribe(
             cell,
             session,
+            outbox,
             channel,
             delta_protocol::registry::IO_STATUS.open(node, cell)?,
             hot,

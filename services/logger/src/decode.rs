@@ -4,8 +4,8 @@
 //!
 //! The codes (`mode_code`, `law_code`, ...) are read, the names beside them are not: a name is
 //! for people, the code is the value. `null` (a value that was not finite) comes back as NaN,
-//! the -1 markers as the protocol's "none" values. The one field the JSON does not carry, the
-//! controller's `machine_verdict`, is 0 (unknown) in a decoded status. A decoded sample is not
+//! the -1 markers as the protocol's "none" values. A controller status written before the JSON
+//! carried `machine_verdict_code` decodes with 0 (the check not run). A decoded sample is not
 //! validated here: the reader validates it as it would a sample off shared memory.
 
 use crate::json::Channel;
@@ -126,6 +126,9 @@ struct ControllerStatusIn {
     law_code: u8,
     mode_code: u8,
     planner_verdict_code: u8,
+    /// Added within version 1 of the encoding: absent from older messages.
+    #[serde(default)]
+    machine_verdict_code: u8,
     fault: FaultIn,
 }
 
@@ -273,7 +276,7 @@ pub fn decode(channel: Channel, json: &[u8]) -> Result<Decoded, DecodeError> {
                 law: m.law_code,
                 mode: m.mode_code,
                 planner_verdict: m.planner_verdict_code,
-                machine_verdict: 0,
+                machine_verdict: m.machine_verdict_code,
             })
         }
         Channel::IoStatus => {
@@ -311,7 +314,8 @@ mod tests {
     use super::*;
     use crate::json;
     use delta_protocol::{
-        BackendKind, ClockKind, ControlLaw, ControllerMode, Epoch, FaultCode, PlannerVerdict,
+        BackendKind, ClockKind, ControlLaw, ControllerMode, Epoch, FaultCode, MachineVerdict,
+        PlannerVerdict,
     };
 
     fn header(k: u64) -> Header {
@@ -362,12 +366,23 @@ mod tests {
         c.slack_ns = -42;
         c.planner_epoch = 0xabc;
         c.planner_verdict = PlannerVerdict::RejectedGap as u8;
+        c.machine_verdict = MachineVerdict::Degraded as u8;
         c.fault = FaultRecord::new(FaultCode::VelocityLimit, 10, Some(2), 0.6, 0.5);
-        let got = decode(
-            Channel::CtrlStatus,
-            &encoded(|o| json::controller_status(&c, o)),
-        );
+        let json = encoded(|o| json::controller_status(&c, o));
+        let got = decode(Channel::CtrlStatus, &json);
         assert_eq!(got, Ok(Decoded::ControllerStatus(c)));
+        // A status written before the encoding carried the machine verdict: the check not run.
+        let mut older: serde_json::Value = serde_json::from_slice(&json).unwrap();
+        assert_eq!(older["machine_verdict"], "Degraded");
+        let fields = older.as_object_mut().unwrap();
+        fields.remove("machine_verdict");
+        fields.remove("machine_verdict_code");
+        let Ok(Decoded::ControllerStatus(back)) =
+            decode(Channel::CtrlStatus, &serde_json::to_vec(&older).unwrap())
+        else {
+            panic!("an older controller status still decodes");
+        };
+        assert_eq!(back.machine_verdict(), Ok(MachineVerdict::NotRun));
 
         let mut io = IoStatus::new(
             header(12),

@@ -21,8 +21,8 @@ use delta_protocol::samples::{FaultRecord, LOG_CTRL_STATUS, LOG_CTRL_TORQUE, LOG
 use delta_protocol::samples::{LOG_IO_STATUS, LOG_PLAN_SETPOINTS, NO_JOINT};
 use delta_protocol::{
     BackendKind, CellName, ClockKind, ControlLaw, ControllerMode, ControllerStatus, FaultCode,
-    Header, IoStatus, JointSetpoint, JointState, PlannerVerdict, SetpointChunk, TorqueCommand,
-    WatchdogState,
+    Header, IoStatus, JointSetpoint, JointState, MachineVerdict, PlannerVerdict, SetpointChunk,
+    TorqueCommand, WatchdogState,
 };
 use serde::Serialize;
 use serde_json::{Value, json};
@@ -266,6 +266,8 @@ struct ControllerStatusJson<'a> {
     mode_code: u8,
     planner_verdict: String,
     planner_verdict_code: u8,
+    machine_verdict: String,
+    machine_verdict_code: u8,
     fault: FaultJson,
 }
 
@@ -362,6 +364,11 @@ pub fn controller_status(s: &ControllerStatus, out: &mut Vec<u8>) -> serde_json:
                 u32::from(s.planner_verdict),
             ),
             planner_verdict_code: s.planner_verdict,
+            machine_verdict: code_name(
+                MachineVerdict::from_code(s.machine_verdict),
+                u32::from(s.machine_verdict),
+            ),
+            machine_verdict_code: s.machine_verdict,
             fault: (&s.fault).into(),
         },
     )
@@ -553,6 +560,7 @@ fn controller_status_schema() -> Value {
     let laws = names(ControlLaw::ALL);
     let modes = names(ControllerMode::ALL);
     let verdicts = names(PlannerVerdict::ALL);
+    let machine = names(MachineVerdict::ALL);
     object(
         "delta.ControllerStatus",
         "The controller's per-cycle report (delta::ControllerStatus/v1)",
@@ -613,6 +621,11 @@ fn controller_status_schema() -> Value {
                 coded("Verdict on the newest planner", &verdicts),
             ),
             ("planner_verdict_code", integer("Numeric planner verdict")),
+            (
+                "machine_verdict",
+                coded("The machine check at controller start", &machine),
+            ),
+            ("machine_verdict_code", integer("Numeric machine verdict")),
             ("fault", fault_schema()),
         ],
     )

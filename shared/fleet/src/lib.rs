@@ -21,8 +21,12 @@
 //! `application/json` with the schema `delta.<Sample>;v=<ENCODING_VERSION>`
 //! (`application/json;delta.JointState;v=1`). The attachment is the bridge's sequence number of
 //! the sample on that key, 8 bytes little-endian, counting from 0 for each bridge run: a gap in it
-//! is a sample lost between the bridge and the reader. Any change of the JSON's shape bumps the
-//! version; a reader refuses samples of another version.
+//! is a sample lost between the bridge and the reader (in the bridge's queue or on the way). A
+//! field added to a message keeps the version (readers ignore fields they do not know, and read a
+//! message without the new field as the field's documented default: `machine_verdict_code` of a
+//! controller status, added within version 1, is then 0, the check not run); renaming, removing or
+//! changing the meaning of a field bumps it, and a reader refuses samples of another version.
+//! The schema queryables always answer the schema of the bridge's own build.
 
 mod keys;
 mod session;

@@ -352,11 +352,19 @@ fn remote(endpoint: &delta_fleet::Endpoint, args: &StatusArgs) -> Result<ExitCod
             if c.alive { "alive" } else { "gone" }
         );
         println!(
-            "  controller: cycle {} {} {}, deadline misses {}, fault {}",
+            "  controller: cycle {} {} {}, deadline misses {}, machine {}, fault {}",
             cycle(&c.controller),
             text(&c.controller, "law"),
             text(&c.controller, "mode"),
             text(&c.controller, "deadline_misses"),
+            // As the local status says it.
+            c.controller.as_ref().map_or("-", |v| {
+                v["machine_verdict_code"]
+                    .as_u64()
+                    .and_then(|k| u8::try_from(k).ok())
+                    .and_then(MachineVerdict::from_code)
+                    .map_or("unknown", MachineVerdict::text)
+            }),
             c.controller
                 .as_ref()
                 .map_or("-".into(), |v| v["fault"]["code"]
