@@ -1131,9 +1131,18 @@ fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() 
         // The remote log is the cell's local one, message for message (topic, log and publish
         // time, sequence, bytes: one planner, no hand-over), so cycle by cycle.
         let local_msgs = read_log(&local_dir);
-        assert_eq!(local_msgs.len(), leaves().len(), "{cell}: {local_msgs:?}");
+        assert_eq!(
+            local_msgs.len(),
+            leaves().len(),
+            "{cell}: {:?}",
+            local_msgs.keys()
+        );
         for (topic, want) in &local_msgs {
-            assert_eq!(remote_msgs[topic].len(), want.len(), "{topic}: message count");
+            assert_eq!(
+                remote_msgs[topic].len(),
+                want.len(),
+                "{topic}: message count"
+            );
             assert!(
                 remote_msgs[topic] == *want,
                 "{topic}: the remote log differs"

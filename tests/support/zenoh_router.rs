@@ -20,7 +20,11 @@ fn main() -> Result<(), String> {
         match a.as_str() {
             "--listen" => listen.push(value),
             "--ready-file" => ready = Some(value),
-            _ => return Err(format!("{a}: unknown; --listen ENDPOINT, --ready-file FILE")),
+            _ => {
+                return Err(format!(
+                    "{a}: unknown; --listen ENDPOINT, --ready-file FILE"
+                ));
+            }
         }
     }
     if listen.is_empty() {

@@ -235,10 +235,13 @@ mod tests {
     use super::*;
     use std::sync::Mutex;
 
+    /// What a network got: (sequence number, payload).
+    type Got = Arc<Mutex<Vec<(u64, Vec<u8>)>>>;
+
     /// A network that takes samples only when let through, recording what it got.
     struct Gate {
         open: Arc<Mutex<bool>>,
-        got: Arc<Mutex<Vec<(u64, Vec<u8>)>>>,
+        got: Got,
     }
 
     impl Sender for Gate {
@@ -257,7 +260,7 @@ mod tests {
     #[test]
     fn a_blocked_network_never_blocks_the_drain_and_drops_are_counted_and_numbered() {
         let open = Arc::new(Mutex::new(false));
-        let got = Arc::new(Mutex::new(Vec::new()));
+        let got: Got = Arc::default();
         let mut builder = OutboxBuilder::new(4);
         let mut lane = builder.lane(Box::new(Gate {
             open: open.clone(),
@@ -266,12 +269,14 @@ mod tests {
         let outbox = builder.start().unwrap();
         // The sender holds one sample at the closed gate, the queue four more; the rest is
         // refused at once (this loop would hang if offering waited).
-        let accepted = (0..20u64)
-            .filter(|&k| lane.offer(vec![k as u8], k))
-            .count();
+        let accepted = (0..20u64).filter(|&k| lane.offer(vec![k as u8], k)).count();
         assert!((4..=5).contains(&accepted), "{accepted} accepted");
         assert_eq!(lane.dropped(), 20 - accepted as u64);
-        assert_eq!(lane.progress().pace_cycle(Some(19)), None, "nothing out yet");
+        assert_eq!(
+            lane.progress().pace_cycle(Some(19)),
+            None,
+            "nothing out yet"
+        );
         *open.lock().unwrap() = true;
         lane.close();
         assert!(!lane.offer(vec![99], 99), "a closed lane takes nothing");
@@ -286,7 +291,7 @@ mod tests {
     #[test]
     fn pacing_follows_what_was_sent() {
         let open = Arc::new(Mutex::new(true));
-        let got = Arc::new(Mutex::new(Vec::new()));
+        let got: Got = Arc::default();
         let mut builder = OutboxBuilder::new(16);
         let mut lane = builder.lane(Box::new(Gate {
             open: open.clone(),
