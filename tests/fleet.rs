@@ -10,6 +10,11 @@
 //! log time, sequence, bytes); a job that cannot be done is refused over the network with the
 //! job's own reason, and a valid one is handed to the planner (a successor takes over).
 //!
+//! A second veth test runs the fleet layout of docs/DEPLOY.md: two cells whose bridges are Zenoh
+//! clients of a router (Zenoh's own, `support/zenoh_router.rs`) on the remote side, where a logger
+//! of every cell, the monitor and a Python client (`fleet_client.py`, Eclipse Zenoh's binding)
+//! connect to the router only; each cell's remote log equals its local one.
+//!
 //! Skips (with the reason printed) when not root, without `ip`, or when network namespaces cannot
 //! be made, as the EtherCAT veth test does. The namespaces and every process are removed even when
 //! the test fails. Two more tests, on loopback and without root: a read-only bridge refuses jobs
