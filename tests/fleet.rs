@@ -428,8 +428,10 @@ fn a_cell_is_watched_logged_and_given_jobs_across_a_veth_link() {
         assert_eq!(s["out_of_order"], 0, "{leaf}: {s}");
         assert_eq!(s["lost"], 0, "{leaf}: {s}");
         assert_eq!(s["refused"], 0, "{leaf}: {s}");
-        // Full rate: consecutive cycles only.
-        if s["received"].as_u64().unwrap() > 1 {
+        // Full rate: consecutive cycles only. A repeat (the controller's status of a cycle it
+        // still waits in) is no step; every other sample after the first is one.
+        let steps = s["received"].as_u64().unwrap() - 1 - s["repeats"].as_u64().unwrap();
+        if steps > 0 {
             assert_eq!(s["cycle_step_max"], 1, "{leaf}: {s}");
         }
     }
@@ -1045,6 +1047,11 @@ fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() 
             assert_eq!(s["lost"], 0, "{cell} {leaf}: {s}");
             assert_eq!(s["refused"], 0, "{cell} {leaf}: {s}");
         }
+        // The machine verdict crosses the network as name and code, as a local status has it.
+        let ctrl = &c["services"]["ctrl/status"]["latest"];
+        let code = ctrl["machine_verdict_code"].as_u64().expect("a code") as u8;
+        let verdict = delta_protocol::MachineVerdict::from_code(code).expect("a verdict");
+        assert_eq!(ctrl["machine_verdict"], format!("{verdict:?}"), "{ctrl}");
     }
 
     for (i, clock) in clocks.iter_mut().enumerate() {
