@@ -1232,6 +1232,9 @@ fn loopback_bridge(sandbox: &Sandbox, config_text: &str, extra: &[&str], log: &s
         ready.display().to_string(),
         "--summary".into(),
         out.join(format!("{log}.json")).display().to_string(),
+        // Jobs it receives are kept in the test's directory, not the working directory's runs/.
+        "--jobs-dir".into(),
+        out.join(format!("{log}-jobs")).display().to_string(),
     ];
     args.extend(sandbox.ipc_args());
     args.extend(extra.iter().map(|s| s.to_string()));
