@@ -8,8 +8,9 @@
 //!   for a seed;
 //! * [`output`]: `DIR/profile.toml`, the convergence figure and the report's pieces.
 //!
-//! The objective also runs the job [`TRAINING_JOB`] on the heaviest plants, where it overloads
-//! the drives, so that the search sees saturation (the door path never reaches the limit).
+//! The objective also runs the jobs [`TRAINING_JOBS`] on the heaviest plants, where they
+//! overload the drives, so that the search sees saturation (the door path never reaches the
+//! limit).
 //!
 //! After the search, the starting and the tuned profile are compared on every scenario over the
 //! spec's 10 s horizon, and on hold-out paths the search never saw (the circle and a
@@ -23,10 +24,10 @@ mod space;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use delta_config::CellConfig;
-use delta_control::ControllerKind;
+use delta_control::{ControllerKind, GainProfile};
 use delta_trajectory::{CartesianReference, Trajectory};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use objective::{Bench, Evaluation, PerfectTracking, RunScore};
+use objective::{Bench, Evaluation, PerfectTracking, RunLimits, RunScore};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::io::IsTerminal;
@@ -42,9 +43,9 @@ pub const THREADS_MAX: usize = 256;
 pub const GOAL_RMS_RAD: f64 = 1.0e-4;
 /// The job of the hold-out check, relative to the configuration file's directory.
 pub const HOLDOUT_JOB: &str = "jobs/adept-25-305-25.toml";
-/// The job of the overload training runs, relative to the configuration file's directory: a
-/// different job than the hold-out's, so that the hold-out stays unseen.
-pub const TRAINING_JOB: &str = "jobs/four-heights.toml";
+/// The jobs of the overload training runs, relative to the configuration file's directory:
+/// other jobs than the hold-out's, so that the hold-out stays unseen.
+pub const TRAINING_JOBS: [&str; 1] = ["jobs/four-heights.toml"];
 /// The training path (a trajectory of the configuration).
 pub const TRAINING_PATH: &str = "door";
 /// The hold-out trajectory.
@@ -200,6 +201,34 @@ struct Holdout {
 }
 
 impl Holdout {
+    /// `recommended` against `tuned` on every scenario along `reference` over `duration_s`, each
+    /// run measured against the plant's perfect tracking of the path.
+    fn check(
+        bench: &Bench,
+        path: &str,
+        reference: &(dyn CartesianReference + Sync),
+        recommended: &GainProfile,
+        tuned: &GainProfile,
+        duration_s: f64,
+    ) -> Holdout {
+        let needs: Vec<Option<PerfectTracking>> = bench
+            .scenarios
+            .iter()
+            .map(|s| bench.perfect_tracking(s, reference, duration_s))
+            .collect();
+        let limits: Vec<RunLimits> = needs
+            .iter()
+            .map(|n| RunLimits::from_need(n.as_ref()))
+            .collect();
+        Holdout::new(
+            bench,
+            path,
+            bench.evaluate_on(recommended, reference, duration_s, &limits),
+            bench.evaluate_on(tuned, reference, duration_s, &limits),
+            needs,
+        )
+    }
+
     fn new(
         bench: &Bench,
         path: &str,
@@ -327,15 +356,15 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
             .unwrap_or(Path::new("."))
             .join(HOLDOUT_JOB)
     });
-    let training_job_path = config_path
-        .parent()
-        .unwrap_or(Path::new("."))
-        .join(TRAINING_JOB);
-    if same_file(&job_path, &training_job_path) {
-        bail!(
-            "--job {}: that is the job the search trains on; allowed: any other job file",
-            job_path.display()
-        );
+    let config_dir = config_path.parent().unwrap_or(Path::new("."));
+    for training in TRAINING_JOBS {
+        if same_file(&job_path, &config_dir.join(training)) {
+            bail!(
+                "--job {}: that is a job the search trains on ({}); allowed: any other job file",
+                job_path.display(),
+                TRAINING_JOBS.join(", ")
+            );
+        }
     }
     let plan = |path: &Path, what: &str| {
         delta_job::Job::load(path, &config)
@@ -343,14 +372,25 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
             .with_context(|| format!("{what} {}", path.display()))
     };
     let job_plan = plan(&job_path, "hold-out job")?;
-    let training_job = plan(&training_job_path, "overload training job")?;
-    let params = space::params_with_bounds(law, args.bounds.as_deref(), &start)?;
+    let training_jobs = TRAINING_JOBS
+        .iter()
+        .map(|name| {
+            let path = config_dir.join(name);
+            plan(&path, "overload training job").map(|p| (*name, path, p))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let lambda_min_m = lambda_min_mass(&config, &trajectory, args.duration.max(2.5))?;
+    let margin = space::TorqueMargin {
+        margin_nm: (1.0 - config.runtime.planner.limits.torque_fraction)
+            * config.cell.torque_limit_nm,
+    };
+    let params = space::params_with_bounds(law, args.bounds.as_deref(), &start, &margin)?;
     let space = space::Space {
         law,
         params,
         base: start,
         period_s: period,
-        lambda_min_m: lambda_min_mass(&config, &trajectory, args.duration.max(2.5))?,
+        lambda_min_m,
     };
     let lambda = optimise::population(space.dim());
     if args.budget < lambda {
@@ -376,18 +416,20 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
         law,
         trajectory,
         duration_s: args.duration,
-        training_thresholds: Vec::new(),
-        overload_path: None,
+        training_limits: Vec::new(),
+        overload_paths: Vec::new(),
         overload_duration_s: args.duration,
         overload: Vec::new(),
     };
-    bench.training_thresholds = bench.ci_thresholds(&trajectory, args.duration);
+    bench.training_limits = bench.run_limits(&trajectory, args.duration);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .context("cannot start the evaluation threads")?;
-    pool.install(|| bench.with_overload_path(training_job, &recommended))
-        .with_context(|| format!("overload training job {}", training_job_path.display()))?;
+    for (name, path, job) in training_jobs {
+        pool.install(|| bench.add_overload_path(name, job, &recommended))
+            .with_context(|| format!("overload training job {}", path.display()))?;
+    }
 
     // --- Search -------------------------------------------------------------------------------
     let start_point = space.unit_point(&start);
@@ -467,7 +509,7 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
 
     // --- Comparison and hold-out --------------------------------------------------------------
     let (before_full, after_full, holdouts, floors, tuned_overload) = pool.install(|| {
-        let limits = bench.ci_thresholds(&trajectory, check_s);
+        let limits = bench.run_limits(&trajectory, check_s);
         let b = bench.evaluate_on(&start, &trajectory, check_s, &limits);
         let a = bench.evaluate_on(&tuned, &trajectory, check_s, &limits);
         let paths: [(&str, &(dyn CartesianReference + Sync)); 2] =
@@ -475,19 +517,7 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
         let holdouts: Vec<Holdout> = paths
             .iter()
             .map(|(path, reference)| {
-                let limits = bench.ci_thresholds(*reference, check_s);
-                let needs = bench
-                    .scenarios
-                    .iter()
-                    .map(|s| bench.perfect_tracking(s, *reference, check_s))
-                    .collect();
-                Holdout::new(
-                    &bench,
-                    path,
-                    bench.evaluate_on(&recommended, *reference, check_s, &limits),
-                    bench.evaluate_on(&tuned, *reference, check_s, &limits),
-                    needs,
-                )
+                Holdout::check(&bench, path, *reference, &recommended, &tuned, check_s)
             })
             .collect();
         let floors: Vec<Option<PerfectTracking>> = bench
@@ -504,7 +534,7 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
     let header = format!(
         "deltactl tune --controller {} --budget {} --seed {} --from {} --duration {}\n\
          {} gains searched ({} evaluations); the other laws are profile {:?}'s.\n\
-         Objective (worst case over the scenarios, {} s door path, times the overload factor of {TRAINING_JOB}): {:.4e} -> {:.4e}.\n\
+         Objective (worst case over the scenarios, {} s door path, times the overload factor of {}): {:.4e} -> {:.4e}.\n\
          Append this block to a copy of config/delta-rt.toml and run it with --profile {name}.",
         law.cli_name(),
         args.budget,
@@ -515,6 +545,7 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
         found.evaluations,
         args.from,
         args.duration,
+        TRAINING_JOBS.join(", "),
         before.objective,
         after_objective
     );
@@ -678,7 +709,8 @@ impl Report<'_> {
         for (o, run) in self.bench.overload.iter().zip(self.tuned_overload) {
             let _ = writeln!(
                 t,
-                "| {TRAINING_JOB} on {} | {:.1} | {} | {} | {:.3e} | {:.3e} |",
+                "| {} on {} | {:.1} | {} | {} | {:.3e} | {:.3e} |",
+                self.bench.overload_paths[o.path].0,
                 self.bench.scenarios[o.scenario].name,
                 o.peak_torque_nm,
                 output::errors_cell(run),
@@ -694,16 +726,17 @@ impl Report<'_> {
         let mut t = String::new();
         let _ = writeln!(
             t,
-            "| path | scenario | peak torque of perfect tracking [N·m] | RMS e recommended [rad] | RMS e tuned [rad] | CI recommended | CI tuned | saturated cycles recommended / tuned | score recommended | score tuned |"
+            "| path | scenario | peak torque of perfect tracking [N·m] | cycles perfect tracking is over the limit | RMS e recommended [rad] | RMS e tuned [rad] | CI recommended | CI tuned | saturated cycles recommended / tuned | score recommended | score tuned |"
         );
-        let _ = writeln!(t, "|---|---|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(t, "|---|---|---|---|---|---|---|---|---|---|---|");
         for h in self.holdouts {
             for (i, s) in self.bench.scenarios.iter().enumerate() {
                 let (r, n): (&RunScore, &RunScore) = (&h.recommended.runs[i], &h.tuned.runs[i]);
                 let peak = h.needs[i].map_or("–".into(), |p| format!("{:.1}", p.peak_torque_nm));
+                let forced = h.needs[i].map_or("–".into(), |p| p.overloaded_cycles.to_string());
                 let _ = writeln!(
                     t,
-                    "| {} | {} | {peak} | {} | {} | {} | {} | {} / {} | {:.3e} | {:.3e} |",
+                    "| {} | {} | {peak} | {forced} | {} | {} | {} | {} | {} / {} | {:.3e} | {:.3e} |",
                     h.path,
                     s.name,
                     output::errors_cell(r),
@@ -792,11 +825,17 @@ impl Report<'_> {
         }
         let _ = writeln!(
             m,
-            "\n## Overload training runs, {} s\n\nThe job `{TRAINING_JOB}` on the heaviest plants, \
-             where following it takes more than the torque limit ({} N·m). The objective above is \
+            "\n## Overload training runs, {} s\n\nThe jobs {} on the heaviest plants, where \
+             following them takes more than the torque limit ({} N·m). The objective above is \
              the door path's times 1 + {} · the relative excess of each run's score over the \
-             `recommended` profile's.\n",
+             `recommended` profile's. Saturation is charged only beyond the cycles in which \
+             perfect tracking needs more than the limit.\n",
             a.duration,
+            TRAINING_JOBS
+                .iter()
+                .map(|j| format!("`{j}`"))
+                .collect::<Vec<_>>()
+                .join(" and "),
             self.bench.config.cell.torque_limit_nm,
             objective::OVERLOAD_WEIGHT
         );
@@ -865,5 +904,70 @@ impl Report<'_> {
             self.name
         );
         m
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shipped_config() -> CellConfig {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/delta-rt.toml");
+        CellConfig::load(&path).expect("the shipped configuration loads")
+    }
+
+    fn bench(config: CellConfig) -> Bench {
+        let trajectory = *config.trajectory(TRAINING_PATH).unwrap();
+        Bench {
+            scenarios: objective::scenario_set(&config).unwrap(),
+            config,
+            law: ControllerKind::AbfNtsmc,
+            trajectory,
+            duration_s: 1.0,
+            training_limits: Vec::new(),
+            overload_paths: Vec::new(),
+            overload_duration_s: 1.0,
+            overload: Vec::new(),
+        }
+    }
+
+    /// The job hold-out, with its overloaded plants, still tells a worse profile from
+    /// `recommended`: not charging the saturation the path forces does not make it unable to
+    /// fail.
+    #[test]
+    fn the_job_hold_out_fails_for_a_profile_that_handles_the_job_worse() {
+        let config = shipped_config();
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config");
+        let period = config.cell.control_period_s;
+        let job = delta_job::Job::load(&dir.join(HOLDOUT_JOB), &config)
+            .and_then(|job| job.plan(&config, period))
+            .unwrap();
+        let recommended = *config.profile("recommended").unwrap();
+        let mut sluggish = recommended;
+        let a = &mut sluggish.abf_ntsmc;
+        a.k1 = a.k1.map(|k| k / 5.0);
+        a.h = a.h.map(|h| h / 5.0);
+        let bench = bench(config);
+        let duration_s = 3.0;
+
+        let same = Holdout::check(&bench, "job", &job, &recommended, &recommended, duration_s);
+        assert!(
+            same.feasible_count() < bench.scenarios.len() && same.feasible_count() > 0,
+            "the horizon must hold plants that can and plants that cannot follow the job: {}",
+            same.feasible_count()
+        );
+        assert!(same.no_worse(), "{}", same.verdict());
+
+        let worse = Holdout::check(&bench, "job", &job, &recommended, &sluggish, duration_s);
+        assert!(!worse.no_worse(), "{}", worse.verdict());
+        // The overloaded plants are judged too, not only the ones that can follow the job.
+        let limit = bench.config.cell.torque_limit_nm;
+        let overloaded_worse = worse
+            .needs
+            .iter()
+            .zip(worse.recommended.runs.iter().zip(&worse.tuned.runs))
+            .filter(|(n, _)| n.is_some_and(|n| n.peak_torque_nm > limit))
+            .any(|(_, (r, t))| t.score > r.score);
+        assert!(overloaded_worse, "{}", worse.verdict());
     }
 }

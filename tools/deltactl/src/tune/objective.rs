@@ -11,6 +11,11 @@
 //! pick-and-place job on the heaviest plants of the set, where following it takes more torque
 //! than the drives have ([`OverloadRun`]). No controller follows the job there; a candidate is
 //! penalised where it handles that overload worse than the `recommended` profile does.
+//!
+//! Saturation is charged to a law only beyond what the path forces on the plant: the cycles in
+//! which following the path exactly would take more than the torque limit ([`RunLimits`]) are
+//! the plant's demand, and every controller that follows the path saturates in them. On a plant
+//! that can follow the path that count is zero and the penalty is on every saturated cycle.
 
 use anyhow::Result;
 use delta_config::CellConfig;
@@ -129,6 +134,43 @@ pub fn scenario_set(config: &CellConfig) -> Result<Vec<Scenario>> {
     Ok(set)
 }
 
+/// What a run is measured against, from the plant's perfect tracking of the same path and
+/// horizon ([`Bench::run_limits`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunLimits {
+    /// Per joint, the chattering index above which the run is penalised: [`CI_LIMIT`], or the
+    /// perfect-tracking CI where that is higher.
+    pub ci: [f64; 3],
+    /// The cycles in which perfect tracking needs more than the torque limit: saturation the
+    /// path forces on the plant, not charged to the law.
+    pub forced_saturation_cycles: u64,
+}
+
+impl RunLimits {
+    /// [`CI_LIMIT`] on every joint and no forced saturation.
+    pub const PLAIN: RunLimits = RunLimits {
+        ci: [CI_LIMIT; 3],
+        forced_saturation_cycles: 0,
+    };
+
+    /// The limits a run is measured against where perfect tracking takes `need`.
+    pub fn from_need(need: Option<&PerfectTracking>) -> RunLimits {
+        let Some(need) = need else {
+            return RunLimits::PLAIN;
+        };
+        RunLimits {
+            ci: need.ci.map(|f| {
+                if f.is_finite() {
+                    f.max(CI_LIMIT)
+                } else {
+                    CI_LIMIT
+                }
+            }),
+            forced_saturation_cycles: need.overloaded_cycles,
+        }
+    }
+}
+
 /// What every simulation of a tune shares.
 #[derive(Debug, Clone)]
 pub struct Bench {
@@ -138,11 +180,11 @@ pub struct Bench {
     /// The training path.
     pub trajectory: Trajectory,
     pub duration_s: f64,
-    /// Per scenario and joint, the chattering index above which the training runs are
-    /// penalised ([`Bench::ci_thresholds`] of the training path).
-    pub training_thresholds: Vec<[f64; 3]>,
-    /// The path of the overload runs (a planned job) and the runs; none without a path.
-    pub overload_path: Option<JobPlan>,
+    /// Per scenario, what the training runs are measured against ([`Bench::run_limits`] of the
+    /// training path).
+    pub training_limits: Vec<RunLimits>,
+    /// The paths of the overload runs (planned jobs, each with its name) and the runs.
+    pub overload_paths: Vec<(String, JobPlan)>,
     /// The horizon of the overload runs [s].
     pub overload_duration_s: f64,
     pub overload: Vec<OverloadRun>,
@@ -152,9 +194,11 @@ pub struct Bench {
 /// limit. Its score is compared with that of the `recommended` profile on the same run.
 #[derive(Debug, Clone)]
 pub struct OverloadRun {
+    /// Index into [`Bench::overload_paths`].
+    pub path: usize,
     /// Index into [`Bench::scenarios`].
     pub scenario: usize,
-    pub ci_threshold: [f64; 3],
+    pub limits: RunLimits,
     /// The peak torque perfect tracking of the path needs on this plant [N·m].
     pub peak_torque_nm: f64,
     /// The `recommended` profile's score on this run.
@@ -184,7 +228,8 @@ pub struct Terms {
     pub error_rad: f64,
     /// The largest excess of a joint's CI over its threshold (0: none).
     pub ci_excess: f64,
-    /// The share of the cycles with a saturated command.
+    /// The share of the cycles with a saturated command beyond those the path forces
+    /// ([`RunLimits::forced_saturation_cycles`]).
     pub saturated_share: f64,
 }
 
@@ -229,6 +274,8 @@ pub struct PerfectTracking {
     pub ci: [f64; 3],
     /// The largest torque of any joint [N·m].
     pub peak_torque_nm: f64,
+    /// The cycles in which a joint needs more than the torque limit.
+    pub overloaded_cycles: u64,
 }
 
 /// A candidate's runs, in the order of the scenario set, and its objective.
@@ -241,8 +288,9 @@ pub struct Evaluation {
 }
 
 /// The factors of one run's score: the worst joint's RMS error, the largest excess of a joint's
-/// CI over its threshold, the saturated share of the cycles; `None` if a value was not finite.
-pub fn terms(metrics: &Metrics, saturated_cycles: u64, ci_threshold: &[f64; 3]) -> Option<Terms> {
+/// CI over its threshold, the share of the cycles saturated beyond those the path forces;
+/// `None` if a value was not finite.
+pub fn terms(metrics: &Metrics, saturated_cycles: u64, limits: &RunLimits) -> Option<Terms> {
     if !metrics.all_finite || metrics.cycles == 0 {
         return None;
     }
@@ -250,13 +298,14 @@ pub fn terms(metrics: &Metrics, saturated_cycles: u64, ci_threshold: &[f64; 3]) 
     let ci_excess = metrics
         .ci
         .iter()
-        .zip(ci_threshold)
+        .zip(&limits.ci)
         .map(|(ci, limit)| (ci - limit).max(0.0))
         .fold(0.0, f64::max);
     let t = Terms {
         error_rad,
         ci_excess,
-        saturated_share: saturated_cycles as f64 / metrics.cycles as f64,
+        saturated_share: saturated_cycles.saturating_sub(limits.forced_saturation_cycles) as f64
+            / metrics.cycles as f64,
     };
     (t.error_rad.is_finite() && metrics.ci.iter().all(|c| c.is_finite())).then_some(t)
 }
@@ -298,14 +347,14 @@ impl Bench {
         }
     }
 
-    /// One run of `gains` on `scenario` along `reference`, its CI penalised above `ci_threshold`.
+    /// One run of `gains` on `scenario` along `reference`, measured against `limits`.
     pub fn run(
         &self,
         gains: &GainProfile,
         scenario: &Scenario,
         reference: &dyn CartesianReference,
         duration_s: f64,
-        ci_threshold: &[f64; 3],
+        limits: &RunLimits,
     ) -> RunScore {
         let setup = self.setup(gains, scenario, duration_s);
         let mut saturated_cycles = 0u64;
@@ -318,7 +367,7 @@ impl Bench {
         let terms = outcome
             .as_ref()
             .ok()
-            .and_then(|m| terms(m, saturated_cycles, ci_threshold));
+            .and_then(|m| terms(m, saturated_cycles, limits));
         RunScore {
             outcome,
             saturated_cycles,
@@ -328,18 +377,18 @@ impl Bench {
     }
 
     /// `gains` on every scenario along `reference`, in parallel, reduced in the set's order;
-    /// `thresholds` as [`Bench::ci_thresholds`] gives them for that path and horizon.
+    /// `limits` as [`Bench::run_limits`] gives them for that path and horizon.
     pub fn evaluate_on(
         &self,
         gains: &GainProfile,
         reference: &(dyn CartesianReference + Sync),
         duration_s: f64,
-        thresholds: &[[f64; 3]],
+        limits: &[RunLimits],
     ) -> Evaluation {
         let runs: Vec<RunScore> = self
             .scenarios
             .par_iter()
-            .zip(thresholds)
+            .zip(limits)
             .map(|(s, limit)| self.run(gains, s, reference, duration_s, limit))
             .collect();
         let objective = objective(&runs);
@@ -359,7 +408,7 @@ impl Bench {
                     gains,
                     &self.trajectory,
                     self.duration_s,
-                    &self.training_thresholds,
+                    &self.training_limits,
                 )
             },
             || self.overload_runs(gains),
@@ -372,28 +421,31 @@ impl Bench {
 
     /// `gains` on each overload run, in parallel, in the order of [`Bench::overload`].
     fn overload_runs(&self, gains: &GainProfile) -> Vec<RunScore> {
-        let Some(path) = &self.overload_path else {
-            return Vec::new();
-        };
         self.overload
             .par_iter()
             .map(|o| {
                 self.run(
                     gains,
                     &self.scenarios[o.scenario],
-                    path,
+                    &self.overload_paths[o.path].1,
                     self.overload_duration_s,
-                    &o.ci_threshold,
+                    &o.limits,
                 )
             })
             .collect()
     }
 
-    /// The overload runs of `path` on the [`OVERLOAD_SCENARIOS`], each with the score of
-    /// `reference` there; an error if a scenario is missing or its plant can follow the path
-    /// within the torque limit (the run would not train saturation).
-    pub fn with_overload_path(&mut self, path: JobPlan, reference: &GainProfile) -> Result<()> {
+    /// Adds the overload runs of `path` (named `path_name`) on the [`OVERLOAD_SCENARIOS`], each
+    /// with the score of `reference` there; an error if a scenario is missing or its plant can
+    /// follow the path within the torque limit (the run would not train saturation).
+    pub fn add_overload_path(
+        &mut self,
+        path_name: &str,
+        path: JobPlan,
+        reference: &GainProfile,
+    ) -> Result<()> {
         let limit = self.config.cell.torque_limit_nm;
+        let index = self.overload_paths.len();
         let mut runs = Vec::new();
         for name in OVERLOAD_SCENARIOS {
             let scenario = self
@@ -411,50 +463,35 @@ impl Bench {
                     need.peak_torque_nm
                 );
             }
-            let ci_threshold = need.ci.map(|f| {
-                if f.is_finite() {
-                    f.max(CI_LIMIT)
-                } else {
-                    CI_LIMIT
-                }
-            });
+            let limits = RunLimits::from_need(Some(&need));
             let reference_score = self
-                .run(reference, s, &path, self.overload_duration_s, &ci_threshold)
+                .run(reference, s, &path, self.overload_duration_s, &limits)
                 .score;
             runs.push(OverloadRun {
+                path: index,
                 scenario,
-                ci_threshold,
+                limits,
                 peak_torque_nm: need.peak_torque_nm,
                 reference_score,
             });
         }
-        self.overload_path = Some(path);
-        self.overload = runs;
+        self.overload_paths.push((path_name.to_string(), path));
+        self.overload.extend(runs);
         Ok(())
     }
 
-    /// Per scenario, the CI above which a run along `reference` is penalised: [`CI_LIMIT`], or
-    /// the plant's perfect-tracking index where that is higher (the part of the torque activity
-    /// that tracking itself needs is not chattering).
-    pub fn ci_thresholds(
+    /// Per scenario, what a run along `reference` is measured against: its CI above
+    /// [`CI_LIMIT`], or above the plant's perfect-tracking index where that is higher (the part
+    /// of the torque activity that tracking itself needs is not chattering), and its saturation
+    /// beyond the cycles in which perfect tracking needs more than the torque limit.
+    pub fn run_limits(
         &self,
         reference: &dyn CartesianReference,
         duration_s: f64,
-    ) -> Vec<[f64; 3]> {
+    ) -> Vec<RunLimits> {
         self.scenarios
             .iter()
-            .map(|s| {
-                let floor = self
-                    .perfect_tracking(s, reference, duration_s)
-                    .map_or([CI_LIMIT; 3], |p| p.ci);
-                floor.map(|f| {
-                    if f.is_finite() {
-                        f.max(CI_LIMIT)
-                    } else {
-                        CI_LIMIT
-                    }
-                })
-            })
+            .map(|s| RunLimits::from_need(self.perfect_tracking(s, reference, duration_s).as_ref()))
             .collect()
     }
 
@@ -481,6 +518,7 @@ impl Bench {
         let mut previous: Option<(Vector3<f64>, Vector3<f64>)> = None;
         let (mut tv_needed, mut tv_nominal) = (Vector3::zeros(), Vector3::zeros());
         let mut peak_torque_nm: f64 = 0.0;
+        let mut overloaded_cycles = 0u64;
         for cycle in 0..setup.cycles() {
             let t = cycle as f64 * setup.period_s;
             let sample = reference.sample(t);
@@ -490,6 +528,9 @@ impl Bench {
                 + scenario.knobs.friction(&r.qdot)
                 - scenario.knobs.disturbance(t);
             peak_torque_nm = peak_torque_nm.max(needed.amax());
+            if needed.amax() > setup.torque_limit_nm {
+                overloaded_cycles += 1;
+            }
             if let Some((n0, p0)) = previous {
                 tv_needed += (needed - n0).abs();
                 tv_nominal += (nominal_tau - p0).abs();
@@ -499,6 +540,7 @@ impl Bench {
         Some(PerfectTracking {
             ci: tv_needed.component_div(&tv_nominal).into(),
             peak_torque_nm,
+            overloaded_cycles,
         })
     }
 }
@@ -523,8 +565,16 @@ mod tests {
         }
     }
 
-    fn run(m: Metrics, saturated_cycles: u64, limit: &[f64; 3]) -> RunScore {
-        let terms = terms(&m, saturated_cycles, limit);
+    fn run(m: Metrics, saturated_cycles: u64, ci: &[f64; 3]) -> RunScore {
+        run_forced(m, saturated_cycles, ci, 0)
+    }
+
+    fn run_forced(m: Metrics, saturated_cycles: u64, ci: &[f64; 3], forced: u64) -> RunScore {
+        let limits = RunLimits {
+            ci: *ci,
+            forced_saturation_cycles: forced,
+        };
+        let terms = terms(&m, saturated_cycles, &limits);
         RunScore {
             outcome: Ok(m),
             saturated_cycles,
@@ -550,6 +600,31 @@ mod tests {
     }
 
     #[test]
+    fn saturation_the_path_forces_is_not_charged_but_any_beyond_it_is() {
+        let limit = [CI_LIMIT; 3];
+        // 1000 cycles, 10 of which perfect tracking needs more than the limit.
+        assert_eq!(run_forced(metrics(1e-4, 1.0), 10, &limit, 10).score, 1e-4);
+        assert_eq!(run_forced(metrics(1e-4, 1.0), 4, &limit, 10).score, 1e-4);
+        let beyond = run_forced(metrics(1e-4, 1.0), 20, &limit, 10).score;
+        assert!((beyond - 2e-4).abs() < 1e-15, "{beyond}");
+        // The error still counts in full where the plant cannot follow.
+        assert_eq!(run_forced(metrics(3e-4, 1.0), 10, &limit, 10).score, 3e-4);
+    }
+
+    #[test]
+    fn limits_come_from_the_plant_s_perfect_tracking() {
+        let need = PerfectTracking {
+            ci: [1.1, 1.3, f64::NAN],
+            peak_torque_nm: 112.0,
+            overloaded_cycles: 42,
+        };
+        let l = RunLimits::from_need(Some(&need));
+        assert_eq!(l.ci, [CI_LIMIT, 1.3, CI_LIMIT]);
+        assert_eq!(l.forced_saturation_cycles, 42);
+        assert_eq!(RunLimits::from_need(None), RunLimits::PLAIN);
+    }
+
+    #[test]
     fn the_objective_takes_each_factor_at_its_worst_scenario() {
         let limit = [CI_LIMIT; 3];
         // A large error without chattering and chattering at a tiny error: both count.
@@ -571,8 +646,9 @@ mod tests {
     fn an_overload_run_worse_than_the_reference_scales_the_objective() {
         let limit = [CI_LIMIT; 3];
         let reference = |score| OverloadRun {
+            path: 0,
             scenario: 0,
-            ci_threshold: limit,
+            limits: RunLimits::PLAIN,
             peak_torque_nm: 110.0,
             reference_score: score,
         };

@@ -268,6 +268,38 @@ pub fn default_params(law: ControllerKind) -> Vec<Param> {
     }
 }
 
+/// The torque a planned path leaves the controller, and the switching gain it caps.
+///
+/// A job is planned so that its feed-forward torque stays within `[planner] torque_fraction` of
+/// the torque limit; the rest is the controller's. An adaptive switching gain that may grow
+/// beyond that margin can by itself drive a planned path into the limit, and it grows exactly
+/// while the drives saturate (the sliding variable stays large). So ABF-NTSMC's projection bound
+/// B_max (B̂0 and B̂1 are torques) is kept within the margin. INSTSMC's ε is not capped: the
+/// margin over M̂ is below the spec's sliding condition ε > ‖M̂⁻¹F̄‖∞ on the robust plant
+/// (docs/TUNING.md).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TorqueMargin {
+    /// (1 − torque_fraction) × torque limit [N·m].
+    pub margin_nm: f64,
+}
+
+impl TorqueMargin {
+    /// The upper bound the margin puts on coordinate `name` of `law`, if any.
+    pub fn cap(&self, law: ControllerKind, name: &str) -> Option<f64> {
+        match (law, name) {
+            (ControllerKind::AbfNtsmc, "b_max") => Some(self.margin_nm),
+            _ => None,
+        }
+    }
+
+    fn describe(&self) -> String {
+        format!(
+            "the torque margin (1 − torque_fraction) × torque limit = {} N·m",
+            self.margin_nm
+        )
+    }
+}
+
 /// The search space of one law around a starting profile.
 #[derive(Debug, Clone)]
 pub struct Space {
@@ -439,8 +471,22 @@ pub fn params_with_bounds(
     law: ControllerKind,
     file: Option<&Path>,
     base: &GainProfile,
+    margin: &TorqueMargin,
 ) -> Result<Vec<Param>> {
     let mut params = default_params(law);
+    for p in &mut params {
+        if let Some(cap) = margin.cap(law, p.name) {
+            if !(cap.is_finite() && cap > p.lo) {
+                bail!(
+                    "{}: the cap {cap} from {} is not above the lower bound {}; allowed: a torque margin that leaves room to search",
+                    p.name,
+                    margin.describe(),
+                    p.lo
+                );
+            }
+            p.hi = p.hi.min(cap);
+        }
+    }
     let Some(file) = file else {
         return Ok(params);
     };
@@ -504,6 +550,15 @@ pub fn params_with_bounds(
                     "{}: {key} = [{lo}, {hi}]: {} is searched on a log scale; allowed: 0 < lo < hi",
                     file.display(),
                     p.name
+                );
+            }
+            if let Some(cap) = margin.cap(law, p.name)
+                && hi > cap
+            {
+                bail!(
+                    "{}: {key} = [{lo}, {hi}]: above the cap {cap:.4} from {}; allowed: hi <= {cap:.4}",
+                    file.display(),
+                    margin.describe()
                 );
             }
             if let Some(derived) = DERIVED.iter().find(|d| d.name == p.name) {
@@ -622,6 +677,43 @@ mod tests {
         let s = space(ControllerKind::Instsmc);
         let g = s.profile(&vec![1.0; s.dim()]).instsmc;
         assert!((s.period_s * g.epsilon[0] / g.boundary_layer - 1.6).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_torque_margin_caps_the_switching_gains() {
+        let margin = TorqueMargin { margin_nm: 20.0 };
+        let base = GainProfile::RECOMMENDED;
+        let abf = params_with_bounds(ControllerKind::AbfNtsmc, None, &base, &margin).unwrap();
+        let b_max = abf.iter().find(|p| p.name == "b_max").unwrap();
+        assert_eq!((b_max.lo, b_max.hi), (1.0, 20.0));
+        // Other coordinates and laws keep their defaults.
+        let k1 = abf.iter().find(|p| p.name == "k1").unwrap();
+        assert_eq!(k1.hi, 500.0);
+        for law in [ControllerKind::Fopid, ControllerKind::Instsmc] {
+            assert_eq!(
+                params_with_bounds(law, None, &base, &margin).unwrap(),
+                default_params(law)
+            );
+        }
+        // A bounds file above the cap is refused, naming the cap; within it, taken.
+        let dir = std::env::temp_dir().join(format!("tune-caps-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("bounds.toml");
+        std::fs::write(&file, "[abf_ntsmc]\nb_max = [2.0, 40.0]\n").unwrap();
+        let e = params_with_bounds(ControllerKind::AbfNtsmc, Some(&file), &base, &margin)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("b_max") && e.contains("40") && e.contains("20"),
+            "{e}"
+        );
+        std::fs::write(&file, "[abf_ntsmc]\nb_max = [2.0, 15.0]\n").unwrap();
+        let p = params_with_bounds(ControllerKind::AbfNtsmc, Some(&file), &base, &margin).unwrap();
+        assert_eq!(p.iter().find(|p| p.name == "b_max").unwrap().hi, 15.0);
+        // A margin that leaves nothing to search is an error, not an empty box.
+        let none = TorqueMargin { margin_nm: 0.5 };
+        assert!(params_with_bounds(ControllerKind::AbfNtsmc, None, &base, &none).is_err());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
