@@ -318,16 +318,14 @@ fn bad_budgets_seeds_and_threads_are_refused_with_the_range() {
         e.contains("--name \"table1\"") && e.contains("allowed: a new name"),
         "{e}"
     );
-    // No job the search trains on can be the hold-out job.
-    for job in ["four-heights"] {
-        let training_job = workspace_root().join(format!("config/jobs/{job}.toml"));
-        let training_job = training_job.to_string_lossy().into_owned();
-        let e = refused(&tune(out.path(), "pid", "7", &["--job", &training_job]));
-        assert!(
-            e.contains("a job the search trains on") && e.contains("allowed: any other job file"),
-            "{job}: {e}"
-        );
-    }
+    // A job the search trains on cannot be the hold-out job.
+    let training_job = workspace_root().join("config/jobs/four-heights.toml");
+    let training_job = training_job.to_string_lossy().into_owned();
+    let e = refused(&tune(out.path(), "pid", "7", &["--job", &training_job]));
+    assert!(
+        e.contains("a job the search trains on") && e.contains("allowed: any other job file"),
+        "{e}"
+    );
     // A switching gain above the torque margin the planner leaves the controller.
     let bounds = out.path().join("above-margin.toml");
     std::fs::write(&bounds, "[abf_ntsmc]\nb_max = [1.0, 50.0]\n").unwrap();

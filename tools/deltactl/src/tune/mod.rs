@@ -258,8 +258,13 @@ impl Holdout {
         }
     }
 
+    /// The verdict: the tuned objective no worse over all plants, and no worse over the plants
+    /// that can follow the path within the torque limit. Over all plants alone, the overloaded
+    /// ones (errors 100 times those of tracking) decide, and a profile that tracks worse
+    /// wherever tracking is possible passes as long as it saturates gently.
     fn no_worse(&self) -> bool {
         self.tuned.objective <= self.recommended.objective
+            && self.feasible.is_none_or(|(r, t)| t <= r)
     }
 
     /// The scenarios whose plant can follow the path within the torque limit.
@@ -931,9 +936,8 @@ mod tests {
         }
     }
 
-    /// The job hold-out, with its overloaded plants, still tells a worse profile from
-    /// `recommended`: not charging the saturation the path forces does not make it unable to
-    /// fail.
+    /// The job hold-out, with its overloaded plants, still tells a worse profile from its
+    /// reference: not charging the saturation the path forces does not make it unable to fail.
     #[test]
     fn the_job_hold_out_fails_for_a_profile_that_handles_the_job_worse() {
         let config = shipped_config();
@@ -958,16 +962,20 @@ mod tests {
         );
         assert!(same.no_worse(), "{}", same.verdict());
 
+        // The sluggish gains track 10 times worse where the job can be followed, and saturate
+        // more gently where it cannot: better over all plants (measured), worse where tracking
+        // is possible, so the verdict fails.
         let worse = Holdout::check(&bench, "job", &job, &recommended, &sluggish, duration_s);
+        let (r, t) = worse.feasible.unwrap();
+        assert!(t > r, "{}", worse.verdict());
         assert!(!worse.no_worse(), "{}", worse.verdict());
-        // The overloaded plants are judged too, not only the ones that can follow the job.
-        let limit = bench.config.cell.torque_limit_nm;
-        let overloaded_worse = worse
-            .needs
-            .iter()
-            .zip(worse.recommended.runs.iter().zip(&worse.tuned.runs))
-            .filter(|(n, _)| n.is_some_and(|n| n.peak_torque_nm > limit))
-            .any(|(_, (r, t))| t.score > r.score);
-        assert!(overloaded_worse, "{}", worse.verdict());
+        // And the other way round: worse over all plants fails too.
+        let reversed = Holdout::check(&bench, "job", &job, &sluggish, &recommended, duration_s);
+        assert!(
+            reversed.tuned.objective > reversed.recommended.objective,
+            "{}",
+            reversed.verdict()
+        );
+        assert!(!reversed.no_worse(), "{}", reversed.verdict());
     }
 }
