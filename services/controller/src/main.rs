@@ -2,8 +2,9 @@
 //! status every cycle, and counts a miss whenever the torque is late for its cycle.
 //!
 //! Parse the arguments → open the ports → configure the real-time thread → loop { wait for
-//! state k → receive the states, the setpoints and the I/O status into the cycle
-//! ([`ControllerCycle`]) → publish torque k → the cycle's slack work → publish the status } →
+//! state k → receive the states into the cycle ([`ControllerCycle`]), and the setpoints only if
+//! the ring lacks k's → publish torque k into the sample loaned ahead → the cycle's slack work →
+//! publish the status → receive the setpoints and I/O statuses, loan the next torque sample } →
 //! write the summary. What the cycle decides (the fault policy included) is in the library.
 
 use anyhow::{Context, Result, bail};
