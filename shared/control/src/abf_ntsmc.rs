@@ -9,7 +9,7 @@
 //! v_k   = q̈_d − (1 + K1) ⊙ ė1 − Dz_k − h ⊙ s_k − h ⊙ sig^{μ}(s_k)
 //! τ_cmd = M̂ v_k + Ĉ q̇_k + Ĝ − (B̂0_k + B̂1_k ‖q_k‖) · sgn_φ(s_k)
 //! post (after τ, with the unsaturated s_k and ‖q_k‖): z_k into the GL history, and
-//!   if ‖s_k‖ > s_dz:  B̂0 ← clip(B̂0 + Ts γ0 ‖s_k‖, 0, B_max),
+//!   if ‖s_k‖ > s_dz and no joint saturated:  B̂0 ← clip(B̂0 + Ts γ0 ‖s_k‖, 0, B_max),
 //!                     B̂1 ← clip(B̂1 + Ts γ1 ‖s_k‖ ‖q_k‖, 0, B_max)
 //! ```
 
@@ -165,14 +165,18 @@ impl ControlLaw for AbfNtsmc {
         &self.model
     }
 
-    fn post_update(&mut self, _tau_cmd: &Vector3<f64>, _tau_applied: &Vector3<f64>) {
+    fn post_update(&mut self, tau_cmd: &Vector3<f64>, tau_applied: &Vector3<f64>) {
         if !std::mem::take(&mut self.adaptation_pending) {
             return;
         }
         let s_norm = self.sliding.norm();
         // Inside the dead-zone (the boundary layer) s is never exactly zero in sampled data, and
-        // pure integral adaptation would drift without bound (spec §5.5, §9 #13).
-        if s_norm > self.adaptation_dead_zone {
+        // pure integral adaptation would drift without bound (spec §5.5, §9 #13). While a drive
+        // is at its limit, s grows because the torque cannot be applied, not because the bound
+        // on the uncertainty is too low: adapting then winds B̂ up to B_max, and the switching
+        // term it leaves behind chatters long after the drive came out of the limit.
+        let saturated = tau_cmd != tau_applied;
+        if s_norm > self.adaptation_dead_zone && !saturated {
             let step0 = self.period_s * self.gamma0 * s_norm;
             let step1 = self.period_s * self.gamma1 * s_norm * self.joint_norm;
             self.b0 = (self.b0 + step0).clamp(0.0, self.b_max);
@@ -320,7 +324,9 @@ mod tests {
                 let tau = law.compute(state, reference).unwrap();
                 assert_vec_close(&tau, &expected[k].0, 1e-12);
                 assert_vec_close(&law.diagnostics().sliding, &expected[k].1, 1e-12);
-                law.post_update(&tau, &saturate(&tau));
+                // Applied as commanded: the by-hand adaptation has no saturation rule (the
+                // held adaptation has its own test).
+                law.post_update(&tau, &tau);
             }
             // The samples are well outside the dead-zone: the estimates moved.
             let diagnostics = law.diagnostics();
@@ -345,7 +351,8 @@ mod tests {
                 let offset = if (k / 500) % 2 == 0 { 0.08 } else { -0.08 };
                 measured.q += Vector3::new(offset, -offset, 0.5 * offset);
                 let tau = law.compute(&measured, &reference).unwrap();
-                law.post_update(&tau, &saturate(&tau));
+                // Applied as commanded: a saturated drive would hold the adaptation.
+                law.post_update(&tau, &tau);
                 let Diagnostics { sliding, b0, b1 } = law.diagnostics();
                 assert!(sliding.norm() > gains.adaptation_dead_zone);
                 assert!((0.0..=gains.b_max).contains(&b0), "k {k}: B̂0 = {b0}");
@@ -404,6 +411,31 @@ mod tests {
             let mut law = AbfNtsmc::new(&gains, nominal_model(), TS);
             assert_rejects_non_finite(&mut law);
         }
+    }
+
+    #[test]
+    fn adaptation_holds_while_a_drive_saturates_and_resumes_after() {
+        let mut law = AbfNtsmc::new(&GainProfile::RECOMMENDED.abf_ntsmc, nominal_model(), TS);
+        let (measured, reference) = moving_reference(0);
+        let mut offset = measured;
+        offset.q[0] += 0.05;
+        let tau = law.compute(&offset, &reference).unwrap();
+        // One joint at the limit is enough: B̂ is one gain for all three.
+        let mut applied = tau;
+        applied[2] = tau[2] - 1.0;
+        law.post_update(&tau, &applied);
+        let held = law.diagnostics();
+        assert!(held.sliding.norm() > GainProfile::RECOMMENDED.abf_ntsmc.adaptation_dead_zone);
+        assert_eq!(
+            (held.b0, held.b1),
+            (0.0, 0.0),
+            "no adaptation while saturated"
+        );
+
+        let tau = law.compute(&offset, &reference).unwrap();
+        law.post_update(&tau, &tau);
+        let resumed = law.diagnostics();
+        assert!(resumed.b0 > 0.0 && resumed.b1 > 0.0, "{resumed:?}");
     }
 
     #[test]
