@@ -205,7 +205,7 @@ impl ControllerCore {
             if let Some(d) = self.continuity(first, &candidate, &own) {
                 return Offer::Discontinuous(d);
             }
-            return match self.ring.insert(chunk) {
+            return match self.ring.take_over(chunk) {
                 ChunkVerdict::Accepted => {
                     self.retired_epoch = self.stream_epoch;
                     self.stream_epoch = epoch;
@@ -687,6 +687,11 @@ mod tests {
         for k in 0..10 {
             c.step(k, &state(0.3)).unwrap();
         }
+        // The running planner is ahead: cycles up to 64 are buffered.
+        assert_eq!(
+            c.offer(&with_epoch(moving(32, 0.3 + 0.2 * 32.0 * TS, 0.2), 1)),
+            Offer::Accepted { handover: false }
+        );
         // A planner with another plan for the buffered cycles is refused.
         let other = with_epoch(moving(16, 0.4, 0.2), 2);
         assert!(matches!(c.offer(&other), Offer::Discontinuous(_)));
@@ -695,9 +700,12 @@ mod tests {
         let successor = with_epoch(moving(16, 0.3 + 0.2 * 16.0 * TS, 0.2), 3);
         assert_eq!(c.offer(&successor), Offer::Accepted { handover: true });
         assert_eq!(c.stream_epoch(), 3);
+        // What the predecessor had buffered beyond the successor's chunk is gone with it: the
+        // stream never returns from the successor's plan to the retired one.
+        assert_eq!(c.ring().end(), successor.end_cycle());
         // The retired predecessor's late chunks are dropped.
         assert_eq!(
-            c.offer(&with_epoch(moving(32, 0.3 + 0.2 * 32.0 * TS, 0.2), 1)),
+            c.offer(&with_epoch(moving(48, 0.3 + 0.2 * 48.0 * TS, 0.2), 1)),
             Offer::Ignored
         );
         // Continuing at the very end works too (extrapolated by one period).

@@ -101,6 +101,19 @@ impl SetpointRing {
         ChunkVerdict::Accepted
     }
 
+    /// Adds the first chunk of a stream that takes the buffered one over at the chunk's first
+    /// cycle. What the retired stream had buffered beyond the chunk is dropped: the controller
+    /// then waits for (lockstep) or runs out towards the new stream's next chunk, and never goes
+    /// back from the new stream to the old one.
+    pub fn take_over(&mut self, chunk: &SetpointChunk) -> ChunkVerdict {
+        let verdict = self.insert(chunk);
+        if verdict == ChunkVerdict::Accepted {
+            // Accepted means first ≥ start, so the end stays at or after the start.
+            self.end = chunk.end_cycle().max(self.start);
+        }
+        verdict
+    }
+
     /// The setpoint of cycle `k`, if buffered.
     pub fn get(&self, k: u64) -> Option<&JointSetpoint> {
         (k >= self.start && k < self.end).then(|| &self.points[(k % RING_CAPACITY as u64) as usize])
@@ -195,6 +208,33 @@ mod tests {
             "{verdict:?}"
         );
         assert!(r.end() <= want);
+    }
+
+    #[test]
+    fn a_take_over_drops_what_the_retired_stream_buffered_beyond_it() {
+        let mut ring = SetpointRing::new();
+        for first in [0, 32, 64] {
+            assert_eq!(ring.insert(&chunk(first, 32)), ChunkVerdict::Accepted);
+        }
+        ring.consumed_through(9);
+        let mut successor = chunk(32, 32);
+        successor.points[0].q[1] = 1.0;
+        assert_eq!(ring.take_over(&successor), ChunkVerdict::Accepted);
+        assert_eq!(ring.end(), 64);
+        assert_eq!(ring.get(32).unwrap().q[1], 1.0);
+        assert!(
+            ring.get(64).is_none(),
+            "the retired stream's cycles 64.. are gone"
+        );
+        // The new stream continues where its chunk ended.
+        assert_eq!(ring.insert(&chunk(64, 32)), ChunkVerdict::Accepted);
+        assert_eq!(ring.end(), 96);
+        // A refused take-over leaves the ring as it was.
+        assert!(matches!(
+            ring.take_over(&chunk(200, 32)),
+            ChunkVerdict::Gap { .. }
+        ));
+        assert_eq!(ring.end(), 96);
     }
 
     #[test]
