@@ -165,3 +165,49 @@ fn a_controller_killed_under_deltactl_run_trips_the_watchdog_and_the_report_says
     assert!(r["cycles"].as_u64().unwrap() > 500, "{r}");
     assert_eq!(code, Some(1), "{r}");
 }
+
+/// Whether `pid` still runs: a zombie has ended, only its parent has not reaped it yet.
+fn running(pid: i32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        // The state follows the parenthesised command name: "pid (comm) S ...".
+        .and_then(|stat| stat.rsplit_once(") ").map(|(_, rest)| rest.to_string()))
+        .is_some_and(|rest| !rest.starts_with('Z') && !rest.starts_with('X'))
+}
+
+#[test]
+fn a_planner_swapped_in_under_deltactl_run_is_stopped_with_the_cell() {
+    let sandbox = Sandbox::new("swap-under-run");
+    let run = start_run(&sandbox, 4.0);
+    let mut status = status_probe(&sandbox);
+    status.wait_for("tracking", GENEROUS, |s| {
+        s.mode() == Ok(ControllerMode::Tracking) && s.header.cycle > 500
+    });
+    let (swap, successor) = sandbox.swap_planner(&[]);
+    assert!(
+        swap.status.success(),
+        "swap-planner: {}{}",
+        String::from_utf8_lossy(&swap.stdout),
+        String::from_utf8_lossy(&swap.stderr)
+    );
+    let pid: i32 = successor
+        .expect("swap-planner names the successor's pid")
+        .parse()
+        .unwrap();
+    let (code, r) = finish(run);
+    // Its own process group makes it no child of the run; the run still owns the cell's planner.
+    assert!(!running(pid), "the successor {pid} outlived the run: {r}");
+    assert_eq!(
+        ended_of(&r, &format!("delta-planner (swapped in, pid {pid})")),
+        vec!["stopped with the cell"],
+        "{r}"
+    );
+    assert_eq!(
+        ended_of(&r, "delta-planner"),
+        vec!["exit code 0"],
+        "the run's own planner, retired by the swap: {r}"
+    );
+    assert_eq!(r["failed_process"], serde_json::Value::Null, "{r}");
+    assert_eq!(r["planner_restarts"], 0, "{r}");
+    assert_eq!(code, Some(0), "{r}");
+}

@@ -131,7 +131,7 @@ fn run(args: Args) -> Result<()> {
     };
     let lookahead = cfg.runtime.planner.lookahead_cycles;
 
-    let node = cell.node("planner")?;
+    let node = cell.node(delta_service::PLANNER_ROLE)?;
     let chunk_pub = PLAN_SETPOINTS
         .open(&node, &cell.name)?
         .publisher_builder()

@@ -9,7 +9,9 @@
 
 use delta_protocol::registry::CTRL_STATUS;
 use delta_protocol::services::ServiceOpenError;
-use delta_service::{AtService, Cell, PortError, ServiceError, list_nodes};
+use delta_service::{
+    AtService, Cell, CommonArgs, PLANNER_ROLE, PortError, ServiceError, list_nodes,
+};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -115,6 +117,17 @@ pub struct CellOptions {
 }
 
 impl CellOptions {
+    /// The same cell as the common arguments a process of it parses.
+    pub fn common_args(&self) -> CommonArgs {
+        CommonArgs {
+            config: Some(self.config.clone()),
+            cell: self.cell.clone(),
+            ipc_root: self.ipc_root.clone(),
+            ipc_prefix: self.ipc_prefix.clone(),
+            summary: None,
+        }
+    }
+
     pub fn apply(&self, cmd: &mut Command) {
         cmd.arg("--config").arg(&self.config);
         if let Some(r) = &self.ipc_root {
@@ -201,6 +214,23 @@ fn newest_planner_epoch(sub: &StatusSubscriber) -> Result<Option<u64>, HandoverE
     Ok(epoch)
 }
 
+/// The iceoryx2 node name of a cell's planners.
+fn planner_node(cell: &Cell) -> String {
+    format!("{PLANNER_ROLE}.{}", cell.name)
+}
+
+/// The process ids of the planners alive in `cell`, whoever started them: the swap's
+/// predecessors, and what a supervisor stopping the cell must stop besides its own children (a
+/// successor runs in its own process group and is no child of the supervisor).
+pub fn live_planners(cell: &Cell) -> Result<Vec<i32>, ServiceError> {
+    let node = planner_node(cell);
+    Ok(list_nodes(&cell.ipc)?
+        .into_iter()
+        .filter(|n| n.state == "alive" && n.name == node)
+        .map(|n| n.pid)
+        .collect())
+}
+
 /// Makes the swap on the running `cell`, whose processes were started with `options`; `node_role`
 /// names this process's iceoryx2 node (`deltactl`, `bridge`).
 pub fn swap_planner(
@@ -213,16 +243,11 @@ pub fn swap_planner(
         // Refused here, before anything changes in the cell, with the job's own message.
         check_job(cell, path, plan.rate)?;
     }
-    let planner_node = format!("planner.{}", cell.name);
-    let predecessors: Vec<i32> = list_nodes(&cell.ipc)?
-        .into_iter()
-        .filter(|n| n.state == "alive" && n.name == planner_node)
-        .map(|n| n.pid)
-        .collect();
+    let predecessors = live_planners(cell)?;
     if predecessors.is_empty() {
         return Err(HandoverError::NoPlanner {
             cell: cell.name.to_string(),
-            node: planner_node,
+            node: planner_node(cell),
         });
     }
 

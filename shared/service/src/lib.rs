@@ -147,6 +147,10 @@ impl Cell {
     }
 }
 
+/// The role (`Cell::node`) of a planner's node: the node `planner.<cell>` that a swap and a
+/// supervisor look for.
+pub const PLANNER_ROLE: &str = "planner";
+
 /// The roles (`Cell::node`) whose node serves a cycle thread and so gets the short creation
 /// timeout of `[ipc].cycle_creation_timeout_ms`.
 pub const CYCLE_ROLES: [&str; 3] = ["controller", "sim-io", "ethercat-io"];

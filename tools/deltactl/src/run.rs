@@ -341,6 +341,8 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
             });
         }
     }
+    // After the bridge: a successor it started is its child until it exits.
+    let swapped_in = stop_swapped_in_planners(&running.cell_options)?;
     if let Some(reason) = log.as_ref().and_then(|l| l.failure.as_ref()) {
         if !args.json {
             eprintln!("deltactl run: {LOGGER} failed: {reason}");
@@ -374,6 +376,7 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
             process: p.name.to_string(),
             ended: ended(p.status),
         })
+        .chain(swapped_in)
         .collect();
     let report = RunReport {
         controller: cv["controller"]
@@ -523,6 +526,41 @@ impl RunningCell {
         self.retired_planners.push(died);
         Ok(())
     }
+}
+
+/// Stops the planners a swap started in this cell (`delta_handover::live_planners`): they run
+/// in their own process groups, are no children of this run, and one left behind would go on
+/// planning for a cell that is gone. SIGTERM, then SIGKILL at the end of [`STOP_GRACE`]; each
+/// one is reported.
+fn stop_swapped_in_planners(options: &CellOptions) -> Result<Vec<ProcessEnd>> {
+    let cell = delta_service::Cell::open(&options.common_args())?;
+    let pids = delta_handover::live_planners(&cell)?;
+    // SAFETY: `kill(pid, 0)` only asks whether the process exists; the pids are planner nodes
+    // iceoryx2 lists as alive in this cell, read a moment ago.
+    let exists = |pid: i32| unsafe { libc::kill(pid, 0) } == 0;
+    for pid in &pids {
+        // SAFETY: as above, a live planner node of this cell.
+        unsafe { libc::kill(*pid, libc::SIGTERM) };
+    }
+    let deadline = Instant::now() + STOP_GRACE;
+    let mut ends = Vec::new();
+    for pid in pids {
+        while exists(pid) && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let ended = if exists(pid) {
+            // SAFETY: as above; it outlived the grace.
+            unsafe { libc::kill(pid, libc::SIGKILL) };
+            "still running (killed at the end of the grace)"
+        } else {
+            "stopped with the cell"
+        };
+        ends.push(ProcessEnd {
+            process: format!("{PLANNER} (swapped in, pid {pid})"),
+            ended: ended.into(),
+        });
+    }
+    Ok(ends)
 }
 
 /// Starts `delta-bridge` and waits until it is subscribed and on the network.
