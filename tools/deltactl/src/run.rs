@@ -342,7 +342,7 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
         }
     }
     // After the bridge: a successor it started is its child until it exits.
-    let swapped_in = stop_swapped_in_planners(&running.cell_options)?;
+    let swapped_in = stop_swapped_in_planners(&running.cell_options);
     if let Some(reason) = log.as_ref().and_then(|l| l.failure.as_ref()) {
         if !args.json {
             eprintln!("deltactl run: {LOGGER} failed: {reason}");
@@ -531,36 +531,55 @@ impl RunningCell {
 /// Stops the planners a swap started in this cell (`delta_handover::live_planners`): they run
 /// in their own process groups, are no children of this run, and one left behind would go on
 /// planning for a cell that is gone. SIGTERM, then SIGKILL at the end of [`STOP_GRACE`]; each
-/// one is reported.
-fn stop_swapped_in_planners(options: &CellOptions) -> Result<Vec<ProcessEnd>> {
-    let cell = delta_service::Cell::open(&options.common_args())?;
-    let pids = delta_handover::live_planners(&cell)?;
-    // SAFETY: `kill(pid, 0)` only asks whether the process exists; the pids are planner nodes
-    // iceoryx2 lists as alive in this cell, read a moment ago.
-    let exists = |pid: i32| unsafe { libc::kill(pid, 0) } == 0;
+/// one is reported, and so is a failure to look for them (the run's report is printed anyway).
+fn stop_swapped_in_planners(options: &CellOptions) -> Vec<ProcessEnd> {
+    let pids = match delta_service::Cell::open(&options.common_args())
+        .and_then(|cell| delta_handover::live_planners(&cell))
+    {
+        Ok(pids) => pids,
+        Err(e) => {
+            return vec![ProcessEnd {
+                process: format!("{PLANNER} (swapped in)"),
+                ended: format!("not looked for: {e}"),
+            }];
+        }
+    };
     for pid in &pids {
-        // SAFETY: as above, a live planner node of this cell.
+        // SAFETY: `kill` on a planner node iceoryx2 lists as alive in this cell a moment ago.
         unsafe { libc::kill(*pid, libc::SIGTERM) };
     }
     let deadline = Instant::now() + STOP_GRACE;
-    let mut ends = Vec::new();
-    for pid in pids {
-        while exists(pid) && Instant::now() < deadline {
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let ended = if exists(pid) {
-            // SAFETY: as above; it outlived the grace.
-            unsafe { libc::kill(pid, libc::SIGKILL) };
-            "still running (killed at the end of the grace)"
-        } else {
-            "stopped with the cell"
-        };
-        ends.push(ProcessEnd {
-            process: format!("{PLANNER} (swapped in, pid {pid})"),
-            ended: ended.into(),
-        });
-    }
-    Ok(ends)
+    pids.into_iter()
+        .map(|pid| {
+            while runs(pid) && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            let ended = if runs(pid) {
+                // SAFETY: as above; it outlived the grace.
+                unsafe { libc::kill(pid, libc::SIGKILL) };
+                "still running (killed at the end of the grace)"
+            } else {
+                "stopped with the cell"
+            };
+            ProcessEnd {
+                process: format!("{PLANNER} (swapped in, pid {pid})"),
+                ended: ended.into(),
+            }
+        })
+        .collect()
+}
+
+/// Whether process `pid` exists and has not ended: a zombie (ended, its parent not yet told) does
+/// not run.
+fn runs(pid: i32) -> bool {
+    let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+        return false;
+    };
+    // "pid (comm) S ...": the state follows the command name's closing parenthesis.
+    let state = stat
+        .rsplit_once(") ")
+        .and_then(|(_, rest)| rest.bytes().next());
+    matches!(state, Some(s) if s != b'Z' && s != b'X')
 }
 
 /// Starts `delta-bridge` and waits until it is subscribed and on the network.
