@@ -173,8 +173,8 @@ impl ControlLaw for AbfNtsmc {
         // Inside the dead-zone (the boundary layer) s is never exactly zero in sampled data, and
         // pure integral adaptation would drift without bound (spec §5.5, §9 #13). While a drive
         // is at its limit, s grows because the torque cannot be applied, not because the bound
-        // on the uncertainty is too low: adapting then winds B̂ up to B_max, and the switching
-        // term it leaves behind chatters long after the drive came out of the limit.
+        // on the uncertainty is too low: adapting then winds B̂ towards B_max, and the switching
+        // term it leaves behind stays after the drive has come out of the limit.
         let saturated = tau_cmd != tau_applied;
         if s_norm > self.adaptation_dead_zone && !saturated {
             let step0 = self.period_s * self.gamma0 * s_norm;

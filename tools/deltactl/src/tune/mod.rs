@@ -861,15 +861,7 @@ impl Report<'_> {
         if let Some(i) = robust {
             let run = &self.after.runs[i];
             let need = self.floors[i].as_ref();
-            let over_need = output::ci_over_need(run, need).map_or_else(
-                || "–".into(),
-                |r| {
-                    r.iter()
-                        .map(|v| format!("{v:.2}"))
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                },
-            );
+            let over_need = output::ci_over_need_cell(run, need);
             let _ = writeln!(
                 m,
                 "\nGoal (robust scenario: ≤ {GOAL_RMS_RAD:e} rad RMS on every joint, no saturation, \

@@ -125,6 +125,14 @@ pub fn ci_cell(run: &RunScore) -> String {
     }
 }
 
+/// [`ci_over_need`] per joint, or `–` without it.
+pub fn ci_over_need_cell(run: &RunScore, need: Option<&PerfectTracking>) -> String {
+    match ci_over_need(run, need) {
+        Some(r) => join(&r, |v| format!("{v:.2}")),
+        None => "–".into(),
+    }
+}
+
 fn join(values: &[f64; 3], f: impl Fn(f64) -> String) -> String {
     values.iter().map(|v| f(*v)).collect::<Vec<_>>().join(", ")
 }
