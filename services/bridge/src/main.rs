@@ -93,13 +93,7 @@ struct Summary {
 
 fn main() -> std::process::ExitCode {
     delta_service::init_tracing();
-    match run(Args::parse()) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("delta-bridge: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    delta_service::exit_code("delta-bridge", run(Args::parse()))
 }
 
 fn run(args: Args) -> Result<()> {

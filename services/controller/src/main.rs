@@ -80,13 +80,7 @@ struct Args {
 
 fn main() -> std::process::ExitCode {
     delta_service::init_tracing();
-    match run(Args::parse()) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("delta-controller: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    delta_service::exit_code("delta-controller", run(Args::parse()))
 }
 
 fn run(args: Args) -> Result<()> {

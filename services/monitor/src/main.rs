@@ -124,13 +124,7 @@ fn main() -> std::process::ExitCode {
         // In the terminal UI the log would write over the screen; there it is off.
         delta_service::init_tracing();
     }
-    match run(args, tui_mode) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("delta-monitor: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    delta_service::exit_code("delta-monitor", run(args, tui_mode))
 }
 
 /// The monitor's state over the loop.

@@ -82,13 +82,7 @@ struct Summary {
 
 fn main() -> std::process::ExitCode {
     delta_service::init_tracing();
-    match run(Args::parse()) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("delta-planner: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    delta_service::exit_code("delta-planner", run(Args::parse()))
 }
 
 fn run(args: Args) -> Result<()> {

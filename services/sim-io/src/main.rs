@@ -70,13 +70,7 @@ struct Summary {
 
 fn main() -> std::process::ExitCode {
     delta_service::init_tracing();
-    match run(Args::parse()) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("delta-sim-io: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    delta_service::exit_code("delta-sim-io", run(Args::parse()))
 }
 
 fn run(args: Args) -> Result<()> {

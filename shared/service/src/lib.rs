@@ -187,6 +187,21 @@ pub fn init_tracing() {
         .try_init();
 }
 
+/// A process's exit status from the result of its `run`: success, or the error with its causes
+/// (`{:#}`) on stderr after the process's name, and failure.
+pub fn exit_code<E: std::fmt::Display>(
+    process: &str,
+    result: Result<(), E>,
+) -> std::process::ExitCode {
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{process}: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
 /// Writes `summary` as pretty JSON to `path` (through a temporary file, so a reader never sees a
 /// half-written summary).
 pub fn write_summary(path: &Path, summary: &impl Serialize) -> Result<(), ServiceError> {

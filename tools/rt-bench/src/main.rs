@@ -234,13 +234,7 @@ fn main() -> ExitCode {
         Command::Summarize(a) => runs::summarize(&a),
         Command::Role(a) => runs::run_role(&a),
     };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("delta-rt-bench: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    delta_service::exit_code("delta-rt-bench", result)
 }
 
 /// Validates the numbers both latency measurements share before anything runs.
