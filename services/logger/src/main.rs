@@ -16,33 +16,34 @@
 //! left unfinished (`delta_logger::repair`); files another live logger is writing are left alone.
 
 mod remote;
+mod repairs;
+mod subscriptions;
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use delta_config::{LogCompression, LoggerSection};
-use delta_logger::account::{ChannelAccount, drained_cycle};
+use delta_logger::account::ChannelAccount;
 use delta_logger::json::Channel;
-use delta_logger::repair::{self, Outcome};
-use delta_logger::sink::{Counters, Item, Sink, SinkOptions, SinkSummary, utc_string};
+use delta_logger::repair;
+use delta_logger::sink::{Counters, Item, Sink, SinkOptions, SinkSummary};
 use delta_protocol::registry::LOG_STATUS;
-use delta_protocol::registry::{CTRL_STATUS, CTRL_TORQUE, IO_STATE, IO_STATUS, PLAN_SETPOINTS};
-use delta_protocol::services::{self, MAX_LOGGERS, MAX_SUBSCRIBER_BUFFER, PubSubService};
-use delta_protocol::{
-    CellName, ControllerStatus, Epoch, Header, IoStatus, JointState, LoggerState, LoggerStatus,
-    SetpointChunk, TorqueCommand,
-};
+use delta_protocol::samples::LOGGED_CHANNELS;
+use delta_protocol::services::MAX_LOGGERS;
+use delta_protocol::{CellName, Epoch, Header, LoggerState, LoggerStatus};
 use delta_rt_support::{monotonic_ns, shutdown};
 use delta_service::AtService;
 use delta_service::{Cell, CommonArgs, publish, write_summary};
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::{PortFactory as _, ZeroCopySend, ipc};
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::prelude::ipc;
+use repairs::{REPAIR_GRACE, RepairLine, Repairer};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+use subscriptions::Subscriptions;
 
 /// After the I/O process has gone, how long to wait for the controller to go too before the last
 /// drain (its final torque and status follow the last state).
@@ -126,157 +127,9 @@ struct Summary {
     repairs: Vec<RepairLine>,
 }
 
-/// One file the repair at start found unfinished, or could not read.
-#[derive(Serialize)]
-struct RepairLine {
-    file: PathBuf,
-    #[serde(flatten)]
-    outcome: Option<Outcome>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    error: Option<String>,
-}
-
-/// Finalises, on a thread of its own, the files a killed logger left in the directory (see
-/// `delta_logger::repair`), so that a long repair never delays this logger's start. `files` were
-/// listed before this logger opened its own. Each result is logged and added to the list as it
-/// comes. A repair still running [`REPAIR_GRACE`] after the logger has finalised its own file is
-/// stopped (the file stays as it was) and the next start does it.
-struct Repairer {
-    done: Arc<Mutex<Vec<RepairLine>>>,
-    stop: Arc<AtomicBool>,
-    thread: std::thread::JoinHandle<()>,
-}
-
-impl Repairer {
-    fn start(files: Vec<PathBuf>) -> Result<Repairer> {
-        let done = Arc::new(Mutex::new(Vec::new()));
-        let stop = Arc::new(AtomicBool::new(false));
-        let (results, stopped) = (done.clone(), stop.clone());
-        let thread = std::thread::Builder::new()
-            .name("mcap-repair".into())
-            .spawn(move || {
-                for file in files {
-                    let result = repair::repair_file_unless(&file, &stopped);
-                    let shown = file.display().to_string();
-                    match &result {
-                        Ok(Outcome::Finalised) => continue,
-                        Err(e @ repair::RepairError::Stopped { .. }) => {
-                            tracing::info!("{e}; the next start repairs it");
-                            break;
-                        }
-                        Ok(done @ Outcome::Repaired(_)) => tracing::info!(file = shown, "{done}"),
-                        Ok(other) => tracing::warn!(file = shown, "{other}"),
-                        Err(e) => tracing::warn!("{e}"),
-                    }
-                    let line = RepairLine {
-                        error: result.as_ref().err().map(ToString::to_string),
-                        outcome: result.ok(),
-                        file,
-                    };
-                    if let Ok(mut d) = results.lock() {
-                        d.push(line);
-                    }
-                }
-            })
-            .context("starting the repair thread")?;
-        Ok(Repairer { done, stop, thread })
-    }
-
-    /// What was done, waiting up to `grace` for the rest before stopping it.
-    fn finish(self, grace: Duration) -> Vec<RepairLine> {
-        let start = Instant::now();
-        while !self.thread.is_finished() && start.elapsed() < grace {
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        self.stop.store(true, Ordering::Relaxed);
-        if self.thread.join().is_err() {
-            tracing::warn!("the repair thread panicked");
-        }
-        std::mem::take(&mut *self.done.lock().unwrap_or_else(|e| e.into_inner()))
-    }
-}
-
-/// How long a stopping logger waits for the repair of the files it found unfinished.
-const REPAIR_GRACE: Duration = Duration::from_secs(5);
-
 fn main() -> std::process::ExitCode {
     delta_service::init_tracing();
-    match run(Args::parse()) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("delta-logger: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
-}
-
-/// One subscribed service and its accounting.
-struct Port<T: std::fmt::Debug + ZeroCopySend + 'static> {
-    channel: Channel,
-    service: PubSubService<T>,
-    sub: Subscriber<ipc::Service, T, ()>,
-    capacity: usize,
-}
-
-impl<T: std::fmt::Debug + Copy + ZeroCopySend + 'static> Port<T> {
-    fn open(
-        cell: &CellName,
-        channel: Channel,
-        service: PubSubService<T>,
-        buffer: usize,
-    ) -> Result<Port<T>> {
-        let sub = service
-            .subscriber_builder()
-            .buffer_size(buffer)
-            .create()
-            .with_context(|| {
-                format!(
-                    "cannot subscribe to {} (a service admits {} subscribers)",
-                    channel.service(cell),
-                    services::MAX_SUBSCRIBERS
-                )
-            })?;
-        let capacity = sub.buffer_size();
-        Ok(Port {
-            channel,
-            service,
-            sub,
-            capacity,
-        })
-    }
-
-    /// Takes everything buffered; `cycles` gives a sample's epoch, cycle range and validity.
-    fn drain(
-        &self,
-        account: &mut ChannelAccount,
-        cycles: impl Fn(&T) -> (u64, u64, u64, bool),
-        item: impl Fn(T) -> Item,
-        tx: &mpsc::SyncSender<Item>,
-    ) -> Result<u64> {
-        let mut n = 0;
-        while let Some(sample) = self.sub.receive().at(self.channel.leaf())? {
-            let value = *sample.payload();
-            drop(sample);
-            let (epoch, first, end, valid) = cycles(&value);
-            account.record(epoch, first, end, valid);
-            match tx.try_send(item(value)) {
-                Ok(()) => {}
-                Err(mpsc::TrySendError::Full(_)) => account.lost_to_backlog(end - first),
-                Err(mpsc::TrySendError::Disconnected(_)) => bail!("the writer thread has stopped"),
-            }
-            n += 1;
-        }
-        account.finish_drain(self.capacity);
-        Ok(n)
-    }
-
-    fn publishers(&self) -> usize {
-        self.service.dynamic_config().number_of_publishers()
-    }
-}
-
-fn per_cycle(h: &Header, valid: bool) -> (u64, u64, u64, bool) {
-    (h.epoch, h.cycle, h.cycle.saturating_add(1), valid)
+    delta_service::exit_code("delta-logger", run(Args::parse()))
 }
 
 fn apply_overrides(args: &Args, l: &mut LoggerSection) {
@@ -323,28 +176,7 @@ fn run(args: Args) -> Result<()> {
 
     let node = cell.node("logger")?;
     let name = &cell.name;
-    let hot = MAX_SUBSCRIBER_BUFFER;
-    let setpoints_buffer = services::SETPOINTS_QOS.subscriber_max_buffer_size;
-    let state = Port::open(name, Channel::IoState, IO_STATE.open(&node, name)?, hot)?;
-    let torque = Port::open(
-        name,
-        Channel::CtrlTorque,
-        CTRL_TORQUE.open(&node, name)?,
-        hot,
-    )?;
-    let setpoints = Port::open(
-        name,
-        Channel::PlanSetpoints,
-        PLAN_SETPOINTS.open(&node, name)?,
-        setpoints_buffer,
-    )?;
-    let ctrl_status = Port::open(
-        name,
-        Channel::CtrlStatus,
-        CTRL_STATUS.open(&node, name)?,
-        hot,
-    )?;
-    let io_status = Port::open(name, Channel::IoStatus, IO_STATUS.open(&node, name)?, hot)?;
+    let subscriptions = Subscriptions::open(&node, name)?;
     let status_pub = LOG_STATUS
         .open(&node, name)?
         .publisher_builder()
@@ -358,42 +190,21 @@ fn run(args: Args) -> Result<()> {
 
     // The files.
     let counters = Arc::new(Counters::default());
-    let accounts: Arc<Mutex<[ChannelAccount; 5]>> = Arc::new(Mutex::new(Default::default()));
+    let accounts: Arc<Mutex<[ChannelAccount; LOGGED_CHANNELS]>> =
+        Arc::new(Mutex::new(Default::default()));
     let closing = {
         let accounts = accounts.clone();
         let cell = name.clone();
         Box::new(move || closing_metadata(&accounts, &cell))
     };
-    let started_unix = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs() as i64)
-        .unwrap_or(0);
-    let opts = SinkOptions {
-        directory: lc.directory.clone(),
-        base_name: format!(
-            "delta-{name}-{}",
-            utc_string(started_unix, "", "", "T") + "Z"
-        ),
-        rotate_size_bytes: (lc.rotate_size_mib > 0).then_some(lc.rotate_size_mib << 20),
-        rotate_interval: (lc.rotate_interval_s > 0.0)
-            .then(|| Duration::from_secs_f64(lc.rotate_interval_s)),
-        chunk_size_bytes: lc.chunk_size_kib << 10,
-        flush_interval: Duration::from_secs_f64(lc.flush_interval_s),
-        compression: lc.compression,
-        cell: name.clone(),
-        metadata: BTreeMap::from([
-            ("config".to_string(), cell.config_path.display().to_string()),
-            (
-                "protocol_version".to_string(),
-                delta_protocol::PROTOCOL_VERSION.to_string(),
-            ),
-            (
-                "logger".to_string(),
-                format!("delta-logger {}", env!("CARGO_PKG_VERSION")),
-            ),
-            ("logger_pid".to_string(), std::process::id().to_string()),
-        ]),
-    };
+    let opts = SinkOptions::from_section(
+        &lc,
+        name,
+        &cell.config_path,
+        format!("delta-logger {}", env!("CARGO_PKG_VERSION")),
+        "",
+        [],
+    );
     let sink = Sink::new(opts, counters.clone(), closing).context("[logger] output")?;
     let repairer = Repairer::start(unfinished)?;
     let first_file = sink.current_path().map(PathBuf::from).unwrap_or_default();
@@ -405,7 +216,7 @@ fn run(args: Args) -> Result<()> {
 
     // Announce: subscribed everywhere, so a pacing lockstep clock may start.
     let epoch = Epoch::generate();
-    let mut status = LoggerStatus::new(Header::new(0, monotonic_ns(), epoch), args.pace);
+    let status = LoggerStatus::new(Header::new(0, monotonic_ns(), epoch), args.pace);
     publish(&status_pub, &status).at(LOG_STATUS.leaf)?;
     if let Some(ready) = &args.ready_file {
         let tmp = ready.with_extension("tmp");
@@ -420,110 +231,17 @@ fn run(args: Args) -> Result<()> {
         "subscribed to every service of the cell"
     );
 
-    let poll = Duration::from_secs_f64(lc.poll_interval_s);
-    let mut rounds: u64 = 0;
-    let mut sent: u64 = 0;
-    let mut max_queued: u64 = 0;
-    let mut last_round: Option<Instant> = None;
-    let mut max_round = Duration::ZERO;
-    let mut io_seen = false;
-    let mut io_gone: Option<Instant> = None;
-    let mut final_round = false;
-    let mut stopped_by = String::new();
-    loop {
-        let now = Instant::now();
-        if let Some(t) = last_round {
-            max_round = max_round.max(now - t);
-        }
-        last_round = Some(now);
-        rounds += 1;
-        {
-            let mut a = accounts
-                .lock()
-                .map_err(|_| anyhow::anyhow!("the writer thread panicked"))?;
-            let [a_state, a_torque, a_setpoints, a_ctrl, a_io] = &mut *a;
-            sent += state.drain(
-                a_state,
-                |s: &JointState| per_cycle(&s.header, s.validate().is_ok()),
-                Item::State,
-                &tx,
-            )?;
-            sent += torque.drain(
-                a_torque,
-                |t: &TorqueCommand| per_cycle(&t.header, t.validate().is_ok()),
-                Item::Torque,
-                &tx,
-            )?;
-            sent += setpoints.drain(
-                a_setpoints,
-                |c: &SetpointChunk| {
-                    (
-                        c.header.epoch,
-                        c.first_cycle,
-                        c.end_cycle(),
-                        c.validate().is_ok(),
-                    )
-                },
-                |c| Item::Setpoints(Box::new(c)),
-                &tx,
-            )?;
-            sent += ctrl_status.drain(
-                a_ctrl,
-                |s: &ControllerStatus| per_cycle(&s.header, s.validate().is_ok()),
-                Item::CtrlStatus,
-                &tx,
-            )?;
-            sent += io_status.drain(
-                a_io,
-                |s: &IoStatus| per_cycle(&s.header, s.validate().is_ok()),
-                Item::IoStatus,
-                &tx,
-            )?;
-            status.drained_cycle =
-                drained_cycle([&*a_state, &*a_torque, &*a_ctrl, &*a_io]).unwrap_or(u64::MAX);
-            for (i, acc) in a.iter().enumerate() {
-                status.channels[i] = acc.status();
-            }
-        }
-        max_queued = max_queued.max(sent.saturating_sub(counters.messages.load(Ordering::Relaxed)));
-        status.header = Header::new(rounds, monotonic_ns(), epoch);
-        status.bytes_written = counters.bytes_written.load(Ordering::Relaxed);
-        status.files = counters.files.load(Ordering::Relaxed) as u32;
-        if final_round {
-            status.state = LoggerState::Closing as u8;
-            publish(&status_pub, &status).at(LOG_STATUS.leaf)?;
-            break;
-        }
-        publish(&status_pub, &status).at(LOG_STATUS.leaf)?;
-
-        if shutdown::requested() {
-            stopped_by = shutdown::cause();
-            final_round = true;
-            continue;
-        }
-        if writer.is_finished() {
-            // It only ends early on an error, which join() below reports.
-            stopped_by = "writer failure".to_string();
-            break;
-        }
-        if !args.keep_running {
-            let io_publishers = state.publishers();
-            if io_publishers > 0 {
-                io_seen = true;
-                io_gone = None;
-            } else if io_seen && io_gone.is_none() {
-                io_gone = Some(Instant::now());
-            }
-            if let Some(t) = io_gone
-                && (torque.publishers() == 0 || t.elapsed() > CONTROLLER_GRACE)
-            {
-                stopped_by = "the I/O process stopped".to_string();
-                final_round = true;
-                continue;
-            }
-        }
-        std::thread::sleep(poll);
+    let drained = DrainLoop {
+        subscriptions: &subscriptions,
+        status_pub: &status_pub,
+        accounts: &accounts,
+        counters: &counters,
+        tx: &tx,
+        writer: &writer,
+        poll: Duration::from_secs_f64(lc.poll_interval_s),
+        keep_running: args.keep_running,
     }
+    .run(status, epoch)?;
     drop(tx);
     let written: SinkSummary = writer
         .join()
@@ -551,7 +269,7 @@ fn run(args: Args) -> Result<()> {
         files = written.files.len(),
         gaps,
         missing_cycles = missing,
-        stopped_by,
+        stopped_by = drained.stopped_by,
         "logger stopped"
     );
     let summary = Summary {
@@ -565,11 +283,11 @@ fn run(args: Args) -> Result<()> {
             .collect(),
         gaps,
         missing_cycles: missing,
-        rounds,
-        max_round_interval_ms: max_round.as_secs_f64() * 1e3,
-        max_queued,
+        rounds: drained.rounds,
+        max_round_interval_ms: drained.max_round.as_secs_f64() * 1e3,
+        max_queued: drained.max_queued,
         pace: args.pace,
-        stopped_by,
+        stopped_by: drained.stopped_by,
         debug_build,
         repairs,
     };
@@ -580,6 +298,106 @@ fn run(args: Args) -> Result<()> {
         bail!("nothing was written");
     }
     Ok(())
+}
+
+/// What the drain thread works with from the announcement to the last drain.
+struct DrainLoop<'a> {
+    subscriptions: &'a Subscriptions,
+    status_pub: &'a Publisher<ipc::Service, LoggerStatus, ()>,
+    accounts: &'a Mutex<[ChannelAccount; LOGGED_CHANNELS]>,
+    counters: &'a Counters,
+    tx: &'a mpsc::SyncSender<Item>,
+    writer: &'a std::thread::JoinHandle<Result<SinkSummary>>,
+    poll: Duration,
+    keep_running: bool,
+}
+
+/// How the drain loop went.
+struct Drained {
+    rounds: u64,
+    /// The longest time between two drain starts.
+    max_round: Duration,
+    /// Most samples waiting for the writer at once.
+    max_queued: u64,
+    stopped_by: String,
+}
+
+impl DrainLoop<'_> {
+    /// Drains every service each `poll` and publishes the logger's status, until shutdown, a
+    /// writer failure or (unless `keep_running`) the cell's end; the last round's status says
+    /// `Closing`.
+    fn run(&self, mut status: LoggerStatus, epoch: Epoch) -> Result<Drained> {
+        let mut rounds: u64 = 0;
+        let mut sent: u64 = 0;
+        let mut max_queued: u64 = 0;
+        let mut last_round: Option<Instant> = None;
+        let mut max_round = Duration::ZERO;
+        let mut io_seen = false;
+        let mut io_gone: Option<Instant> = None;
+        let mut final_round = false;
+        let mut stopped_by = String::new();
+        loop {
+            let now = Instant::now();
+            if let Some(t) = last_round {
+                max_round = max_round.max(now - t);
+            }
+            last_round = Some(now);
+            rounds += 1;
+            {
+                let mut a = self
+                    .accounts
+                    .lock()
+                    .map_err(|_| anyhow::anyhow!("the writer thread panicked"))?;
+                sent += self.subscriptions.drain(&mut a, self.tx, &mut status)?;
+            }
+            max_queued =
+                max_queued.max(sent.saturating_sub(self.counters.messages.load(Ordering::Relaxed)));
+            status.header = Header::new(rounds, monotonic_ns(), epoch);
+            status.bytes_written = self.counters.bytes_written.load(Ordering::Relaxed);
+            status.files = self.counters.files.load(Ordering::Relaxed) as u32;
+            if final_round {
+                status.state = LoggerState::Closing as u8;
+                publish(self.status_pub, &status).at(LOG_STATUS.leaf)?;
+                break;
+            }
+            publish(self.status_pub, &status).at(LOG_STATUS.leaf)?;
+
+            if shutdown::requested() {
+                stopped_by = shutdown::cause();
+                final_round = true;
+                continue;
+            }
+            if self.writer.is_finished() {
+                // It only ends early on an error, which its join reports.
+                stopped_by = "writer failure".to_string();
+                break;
+            }
+            if !self.keep_running {
+                let io_publishers = self.subscriptions.io_publishers();
+                if io_publishers > 0 {
+                    io_seen = true;
+                    io_gone = None;
+                } else if io_seen && io_gone.is_none() {
+                    io_gone = Some(Instant::now());
+                }
+                if let Some(t) = io_gone
+                    && (self.subscriptions.controller_publishers() == 0
+                        || t.elapsed() > CONTROLLER_GRACE)
+                {
+                    stopped_by = "the I/O process stopped".to_string();
+                    final_round = true;
+                    continue;
+                }
+            }
+            std::thread::sleep(self.poll);
+        }
+        Ok(Drained {
+            rounds,
+            max_round,
+            max_queued,
+            stopped_by,
+        })
+    }
 }
 
 /// `--zenoh`: the configuration's `[logger]` with the command line's overrides, then
@@ -649,7 +467,7 @@ fn write_loop(mut sink: Sink, rx: mpsc::Receiver<Item>) -> Result<SinkSummary, a
 
 /// The `delta-logger` metadata record of a file being closed: the accounting so far.
 fn closing_metadata(
-    accounts: &Mutex<[ChannelAccount; 5]>,
+    accounts: &Mutex<[ChannelAccount; LOGGED_CHANNELS]>,
     cell: &CellName,
 ) -> BTreeMap<String, String> {
     let Ok(a) = accounts.lock() else {

@@ -16,7 +16,7 @@ use delta_config::LoggerSection;
 use delta_fleet::zenoh::{self, Wait};
 use delta_fleet::{CellSelector, Endpoint};
 use delta_logger::json::Channel;
-use delta_logger::sink::{Counters, Item, Sink, SinkOptions, utc_string};
+use delta_logger::sink::{Counters, Item, Sink, SinkOptions};
 use delta_protocol::CellName;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -169,42 +169,20 @@ fn sink_for(
     counters: &Arc<Counters>,
     accounts: &Accounts,
 ) -> Result<Sink> {
-    let l = &opts.logger;
-    let started_unix = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs() as i64)
-        .unwrap_or(0);
-    let so = SinkOptions {
-        directory: l.directory.clone(),
-        base_name: format!(
-            "delta-{cell}-{}Z-zenoh",
-            utc_string(started_unix, "", "", "T")
-        ),
-        rotate_size_bytes: (l.rotate_size_mib > 0).then_some(l.rotate_size_mib << 20),
-        rotate_interval: (l.rotate_interval_s > 0.0)
-            .then(|| Duration::from_secs_f64(l.rotate_interval_s)),
-        chunk_size_bytes: l.chunk_size_kib << 10,
-        flush_interval: Duration::from_secs_f64(l.flush_interval_s),
-        compression: l.compression,
-        cell: cell.clone(),
-        metadata: BTreeMap::from([
-            ("config".to_string(), opts.config_path.display().to_string()),
-            (
-                "protocol_version".to_string(),
-                delta_protocol::PROTOCOL_VERSION.to_string(),
-            ),
-            (
-                "logger".to_string(),
-                format!("delta-logger {} (remote)", env!("CARGO_PKG_VERSION")),
-            ),
-            ("logger_pid".to_string(), std::process::id().to_string()),
+    let so = SinkOptions::from_section(
+        &opts.logger,
+        cell,
+        &opts.config_path,
+        format!("delta-logger {} (remote)", env!("CARGO_PKG_VERSION")),
+        "-zenoh",
+        [
             ("source".to_string(), format!("zenoh {}", opts.endpoint)),
             (
                 "fleet_encoding_version".to_string(),
                 delta_fleet::ENCODING_VERSION.to_string(),
             ),
-        ]),
-    };
+        ],
+    );
     let (accounts, prefix) = (accounts.clone(), format!("delta/{cell}/"));
     let closing = Box::new(move || {
         let Ok(a) = accounts.lock() else {

@@ -19,7 +19,7 @@
 
 use crate::json::{self, Channel, MESSAGE_ENCODING, SCHEMA_ENCODING};
 use crate::repair;
-use delta_config::LogCompression;
+use delta_config::{LogCompression, LoggerSection};
 use delta_protocol::{
     CellName, ControllerStatus, IoStatus, JointState, SetpointChunk, TorqueCommand,
 };
@@ -137,6 +137,51 @@ pub struct SinkOptions {
     pub cell: CellName,
     /// Written into every file's `delta-rt` metadata record, besides the time base.
     pub metadata: BTreeMap<String, String>,
+}
+
+impl SinkOptions {
+    /// The files of `cell` as `[logger]` says (a size or interval of 0: never rotate), named
+    /// `delta-<cell>-<UTC start time>Z<name_suffix>-NNN.mcap`, with the metadata every delta-rt
+    /// log carries (the configuration file, the protocol version, `logger`, its pid) and `extra`.
+    pub fn from_section(
+        section: &LoggerSection,
+        cell: &CellName,
+        config_path: &Path,
+        logger: String,
+        name_suffix: &str,
+        extra: impl IntoIterator<Item = (String, String)>,
+    ) -> SinkOptions {
+        let started_unix = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs() as i64)
+            .unwrap_or(0);
+        let mut metadata = BTreeMap::from([
+            ("config".to_string(), config_path.display().to_string()),
+            (
+                "protocol_version".to_string(),
+                delta_protocol::PROTOCOL_VERSION.to_string(),
+            ),
+            ("logger".to_string(), logger),
+            ("logger_pid".to_string(), std::process::id().to_string()),
+        ]);
+        metadata.extend(extra);
+        SinkOptions {
+            directory: section.directory.clone(),
+            base_name: format!(
+                "delta-{cell}-{}Z{name_suffix}",
+                utc_string(started_unix, "", "", "T")
+            ),
+            rotate_size_bytes: (section.rotate_size_mib > 0)
+                .then_some(section.rotate_size_mib << 20),
+            rotate_interval: (section.rotate_interval_s > 0.0)
+                .then(|| Duration::from_secs_f64(section.rotate_interval_s)),
+            chunk_size_bytes: section.chunk_size_kib << 10,
+            flush_interval: Duration::from_secs_f64(section.flush_interval_s),
+            compression: section.compression,
+            cell: cell.clone(),
+            metadata,
+        }
+    }
 }
 
 /// Counters the drain loop reads for its status (the writer runs on its own thread).

@@ -1,0 +1,190 @@
+//! The drain thread's side of the cell: one subscriber per logged service, each drained into
+//! the writer's queue with its accounting.
+
+use anyhow::{Context, Result, bail};
+use delta_logger::account::{ChannelAccount, drained_cycle};
+use delta_logger::json::Channel;
+use delta_logger::sink::Item;
+use delta_protocol::registry::{CTRL_STATUS, CTRL_TORQUE, IO_STATE, IO_STATUS, PLAN_SETPOINTS};
+use delta_protocol::samples::LOGGED_CHANNELS;
+use delta_protocol::services::{self, IpcNode, MAX_SUBSCRIBER_BUFFER, PubSubService};
+use delta_protocol::{
+    CellName, ControllerStatus, Header, IoStatus, JointState, LoggerStatus, SetpointChunk,
+    TorqueCommand,
+};
+use delta_service::AtService;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::{PortFactory as _, ZeroCopySend, ipc};
+use std::sync::mpsc;
+
+/// A subscriber on every logged service, in the order of [`Channel::ALL`].
+pub(crate) struct Subscriptions {
+    state: Port<JointState>,
+    torque: Port<TorqueCommand>,
+    setpoints: Port<SetpointChunk>,
+    ctrl_status: Port<ControllerStatus>,
+    io_status: Port<IoStatus>,
+}
+
+impl Subscriptions {
+    pub(crate) fn open(node: &IpcNode, name: &CellName) -> Result<Subscriptions> {
+        let hot = MAX_SUBSCRIBER_BUFFER;
+        let setpoints_buffer = services::SETPOINTS_QOS.subscriber_max_buffer_size;
+        Ok(Subscriptions {
+            state: Port::open(name, Channel::IoState, IO_STATE.open(node, name)?, hot)?,
+            torque: Port::open(
+                name,
+                Channel::CtrlTorque,
+                CTRL_TORQUE.open(node, name)?,
+                hot,
+            )?,
+            setpoints: Port::open(
+                name,
+                Channel::PlanSetpoints,
+                PLAN_SETPOINTS.open(node, name)?,
+                setpoints_buffer,
+            )?,
+            ctrl_status: Port::open(
+                name,
+                Channel::CtrlStatus,
+                CTRL_STATUS.open(node, name)?,
+                hot,
+            )?,
+            io_status: Port::open(name, Channel::IoStatus, IO_STATUS.open(node, name)?, hot)?,
+        })
+    }
+
+    /// Takes everything buffered on every service into `tx`, accounted in `accounts`, and puts
+    /// the accounting into `status`; returns how many samples were sent.
+    pub(crate) fn drain(
+        &self,
+        accounts: &mut [ChannelAccount; LOGGED_CHANNELS],
+        tx: &mpsc::SyncSender<Item>,
+        status: &mut LoggerStatus,
+    ) -> Result<u64> {
+        let [a_state, a_torque, a_setpoints, a_ctrl, a_io] = &mut *accounts;
+        let mut sent = 0;
+        sent += self.state.drain(
+            a_state,
+            |s: &JointState| per_cycle(&s.header, s.validate().is_ok()),
+            Item::State,
+            tx,
+        )?;
+        sent += self.torque.drain(
+            a_torque,
+            |t: &TorqueCommand| per_cycle(&t.header, t.validate().is_ok()),
+            Item::Torque,
+            tx,
+        )?;
+        sent += self.setpoints.drain(
+            a_setpoints,
+            |c: &SetpointChunk| {
+                (
+                    c.header.epoch,
+                    c.first_cycle,
+                    c.end_cycle(),
+                    c.validate().is_ok(),
+                )
+            },
+            |c| Item::Setpoints(Box::new(c)),
+            tx,
+        )?;
+        sent += self.ctrl_status.drain(
+            a_ctrl,
+            |s: &ControllerStatus| per_cycle(&s.header, s.validate().is_ok()),
+            Item::CtrlStatus,
+            tx,
+        )?;
+        sent += self.io_status.drain(
+            a_io,
+            |s: &IoStatus| per_cycle(&s.header, s.validate().is_ok()),
+            Item::IoStatus,
+            tx,
+        )?;
+        status.drained_cycle =
+            drained_cycle([&*a_state, &*a_torque, &*a_ctrl, &*a_io]).unwrap_or(u64::MAX);
+        for (channel, account) in status.channels.iter_mut().zip(accounts.iter()) {
+            *channel = account.status();
+        }
+        Ok(sent)
+    }
+
+    /// Publishers of `io/state`: the I/O process is there.
+    pub(crate) fn io_publishers(&self) -> usize {
+        self.state.publishers()
+    }
+
+    /// Publishers of `ctrl/torque`: the controller is there.
+    pub(crate) fn controller_publishers(&self) -> usize {
+        self.torque.publishers()
+    }
+}
+
+/// One subscribed service and its accounting.
+struct Port<T: std::fmt::Debug + ZeroCopySend + 'static> {
+    channel: Channel,
+    service: PubSubService<T>,
+    sub: Subscriber<ipc::Service, T, ()>,
+    capacity: usize,
+}
+
+impl<T: std::fmt::Debug + Copy + ZeroCopySend + 'static> Port<T> {
+    fn open(
+        cell: &CellName,
+        channel: Channel,
+        service: PubSubService<T>,
+        buffer: usize,
+    ) -> Result<Port<T>> {
+        let sub = service
+            .subscriber_builder()
+            .buffer_size(buffer)
+            .create()
+            .with_context(|| {
+                format!(
+                    "cannot subscribe to {} (a service admits {} subscribers)",
+                    channel.service(cell),
+                    services::MAX_SUBSCRIBERS
+                )
+            })?;
+        let capacity = sub.buffer_size();
+        Ok(Port {
+            channel,
+            service,
+            sub,
+            capacity,
+        })
+    }
+
+    /// Takes everything buffered; `cycles` gives a sample's epoch, cycle range and validity.
+    fn drain(
+        &self,
+        account: &mut ChannelAccount,
+        cycles: impl Fn(&T) -> (u64, u64, u64, bool),
+        item: impl Fn(T) -> Item,
+        tx: &mpsc::SyncSender<Item>,
+    ) -> Result<u64> {
+        let mut n = 0;
+        while let Some(sample) = self.sub.receive().at(self.channel.leaf())? {
+            let value = *sample.payload();
+            drop(sample);
+            let (epoch, first, end, valid) = cycles(&value);
+            account.record(epoch, first, end, valid);
+            match tx.try_send(item(value)) {
+                Ok(()) => {}
+                Err(mpsc::TrySendError::Full(_)) => account.lost_to_backlog(end - first),
+                Err(mpsc::TrySendError::Disconnected(_)) => bail!("the writer thread has stopped"),
+            }
+            n += 1;
+        }
+        account.finish_drain(self.capacity);
+        Ok(n)
+    }
+
+    fn publishers(&self) -> usize {
+        self.service.dynamic_config().number_of_publishers()
+    }
+}
+
+fn per_cycle(h: &Header, valid: bool) -> (u64, u64, u64, bool) {
+    (h.epoch, h.cycle, h.cycle.saturating_add(1), valid)
+}
