@@ -12,6 +12,7 @@
 //!   overruns.
 //! - [`histogram`]: fixed-memory log-linear histograms (p50/p99/max) for wake latency, compute
 //!   time and slack.
+//! - [`log`]: the processes' log to stderr, filtered by `DELTA_LOG`.
 //! - [`warn_if_debug_build`]: timing figures from a debug build mean nothing; say so loudly.
 //!
 //! Everything here is thread-level: call it on the thread that runs the loop.
@@ -19,6 +20,7 @@
 pub mod affinity;
 pub mod clock;
 pub mod histogram;
+pub mod log;
 pub mod memory;
 pub mod sched;
 pub mod setup;

@@ -179,12 +179,7 @@ pub fn realtime_config(placement: &RealtimePlacement, lockstep: bool) -> Realtim
 /// them would allocate inside a cycle.
 pub fn init_tracing() {
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
-    let filter = tracing_subscriber::EnvFilter::try_from_env("DELTA_LOG")
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .try_init();
+    delta_rt_support::log::init_stderr("info");
 }
 
 /// A process's exit status from the result of its `run`: success, or the error with its causes

@@ -176,7 +176,11 @@ fn realtime_lines(out: &mut String, p: &RealtimePlacement) {
 fn common_lines(out: &mut String, plan: &UnitPlan, root: &str) {
     let _ = writeln!(out, "User={}", plan.user);
     let _ = writeln!(out, "Group={}", plan.user);
-    let _ = writeln!(out, "Environment=DELTA_LOG=info");
+    let _ = writeln!(
+        out,
+        "Environment={}=info",
+        delta_rt_support::log::LOG_FILTER_ENV
+    );
     let _ = writeln!(
         out,
         "# iceoryx2 keeps the cell's segments in /dev/shm and its files in {root}: systemd must not"

@@ -73,13 +73,7 @@ enum Command {
 pub const EXIT_INVALID_INPUT: u8 = 2;
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_env("DELTA_LOG")
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    delta_rt_support::log::init_stderr("warn");
     let cli = Cli::parse();
     let config_path = cli
         .config
