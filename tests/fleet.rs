@@ -214,6 +214,55 @@ fn wait_for(what: &str, timeout: Duration, mut done: impl FnMut() -> bool) {
     }
 }
 
+/// `delta-logger --zenoh ENDPOINT --cell CELLS` in namespace `ns`, into `out/remote`, its summary
+/// `out/remote-logger.json`; stops 3 s after the last sample. Returned once it is ready.
+fn start_remote_logger(ns: &str, config: &str, endpoint: &str, cells: &str, out: &Path) -> Guard {
+    let p = |name: &str| out.join(name).display().to_string();
+    let logger = spawn_in(
+        Some(ns),
+        "delta-logger",
+        &[
+            "--config",
+            config,
+            "--zenoh",
+            endpoint,
+            "--cell",
+            cells,
+            "--out-dir",
+            &p("remote"),
+            "--summary",
+            &p("remote-logger.json"),
+            "--ready-file",
+            &p("remote-logger.ready"),
+            "--idle-stop",
+            "3",
+        ],
+        out,
+        "remote-logger",
+    );
+    wait_for("the remote logger", Duration::from_secs(20), || {
+        out.join("remote-logger.ready").is_file()
+    });
+    logger
+}
+
+/// Waits until the bridge's log `bridge_log` says each of `cell`'s services has a remote
+/// subscriber matching it: only then does a remote logger receive all of them.
+fn wait_for_remote_subscribers(bridge_log: &Path, cell: &str) {
+    wait_for(
+        &format!("the remote subscriptions at {cell}'s bridge"),
+        Duration::from_secs(20),
+        || {
+            let log = read(bridge_log);
+            leaves().iter().all(|leaf| {
+                log.contains(&format!(
+                    "delta/{cell}/{leaf}: remote subscribers matching: true"
+                ))
+            })
+        },
+    );
+}
+
 fn read(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap_or_default()
 }
@@ -330,44 +379,8 @@ fn a_cell_is_watched_logged_and_given_jobs_across_a_veth_link() {
         out.join("bridge.ready").is_file()
     });
     let remote_dir = out.join("remote");
-    let mut remote_logger = spawn_in(
-        Some(&netns.remote),
-        "delta-logger",
-        &[
-            "--config",
-            &config_s,
-            "--zenoh",
-            &endpoint,
-            "--cell",
-            "cell0",
-            "--out-dir",
-            &remote_dir.display().to_string(),
-            "--summary",
-            &p("remote-logger.json"),
-            "--ready-file",
-            &p("remote-logger.ready"),
-            "--idle-stop",
-            "3",
-        ],
-        &out,
-        "remote-logger",
-    );
-    wait_for("the remote logger", Duration::from_secs(20), || {
-        out.join("remote-logger.ready").is_file()
-    });
-    // Its subscriptions have reached the bridge once the bridge sees them match.
-    wait_for(
-        "the remote logger's subscriptions at the bridge",
-        Duration::from_secs(20),
-        || {
-            let log = read(&out.join("bridge.log"));
-            leaves().iter().all(|leaf| {
-                log.contains(&format!(
-                    "delta/cell0/{leaf}: remote subscribers matching: true"
-                ))
-            })
-        },
-    );
+    let mut remote_logger = start_remote_logger(&netns.remote, &config_s, &endpoint, "cell0", &out);
+    wait_for_remote_subscribers(&out.join("bridge.log"), "cell0");
 
     // The cell: a local logger (pacing), controller, planner on a job, the lockstep clock.
     let local_dir = out.join("local");
@@ -888,31 +901,7 @@ fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() 
 
     // The remote side: a logger of every cell, the Python client on north's I/O status.
     let remote_dir = out.join("remote");
-    let mut remote_logger = spawn_in(
-        Some(&netns.remote),
-        "delta-logger",
-        &[
-            "--config",
-            &config_s,
-            "--zenoh",
-            &router_ep,
-            "--cell",
-            "*",
-            "--out-dir",
-            &remote_dir.display().to_string(),
-            "--summary",
-            &p("remote-logger.json"),
-            "--ready-file",
-            &p("remote-logger.ready"),
-            "--idle-stop",
-            "3",
-        ],
-        &out,
-        "remote-logger",
-    );
-    wait_for("the remote logger", Duration::from_secs(20), || {
-        out.join("remote-logger.ready").is_file()
-    });
+    let mut remote_logger = start_remote_logger(&netns.remote, &config_s, &router_ep, "*", &out);
     let client_script = workspace_root().join("tests/fleet_client.py");
     let mut client = python.is_ok().then(|| {
         let file = std::fs::File::create(out.join("python-client.json")).unwrap();
@@ -936,18 +925,7 @@ fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() 
     }
     // Both bridges see the remote logger's subscriptions, through the router.
     for (cell, _) in cells {
-        wait_for(
-            &format!("the remote subscriptions at {cell}'s bridge"),
-            Duration::from_secs(20),
-            || {
-                let log = read(&out.join(format!("bridge-{cell}.log")));
-                leaves().iter().all(|leaf| {
-                    log.contains(&format!(
-                        "delta/{cell}/{leaf}: remote subscribers matching: true"
-                    ))
-                })
-            },
-        );
+        wait_for_remote_subscribers(&out.join(format!("bridge-{cell}.log")), cell);
     }
 
     // Each cell has a local logger too: its remote log is compared with it.
