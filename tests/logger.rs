@@ -4,12 +4,14 @@
 //! several finalised files that lose nothing between them; `deltactl export` writes the torque
 //! CSV the controller's trace equals.
 
-use delta_integration_tests::{Sandbox, bin_dir, read_json, read_torque_trace, topic};
+use delta_integration_tests::{
+    Sandbox, bin_dir, read_json, read_torque_trace, signal, spawn_logger, topic,
+};
 use delta_protocol::registry;
 use mcap::sans_io::LinearReaderOptions;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Command, Output, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
@@ -43,51 +45,6 @@ fn deltactl_run(sandbox: &Sandbox, config: &Path, args: &[&str]) -> Output {
         .env("DELTA_RT_BIN_DIR", bin_dir())
         .output()
         .expect("deltactl runs")
-}
-
-/// A logger of its own (not deltactl's), writing into `<out>/standalone`.
-fn spawn_logger(sandbox: &Sandbox, extra: &[&str], stderr: Stdio) -> (Child, PathBuf) {
-    let dir = sandbox.out.join("standalone");
-    std::fs::create_dir_all(&dir).unwrap();
-    let ready = dir.join("ready");
-    let mut child = Command::new(bin_dir().join("delta-logger"))
-        .arg("--config")
-        .arg(sandbox.config())
-        .args(sandbox.ipc_args())
-        .arg("--out-dir")
-        .arg(&dir)
-        .arg("--summary")
-        .arg(dir.join("logger.json"))
-        .arg("--ready-file")
-        .arg(&ready)
-        .args(extra)
-        .env("DELTA_LOG", "info,delta_logger=debug")
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(stderr)
-        .spawn()
-        .expect("delta-logger starts");
-    let start = Instant::now();
-    let file = loop {
-        if let Ok(t) = std::fs::read_to_string(&ready) {
-            break PathBuf::from(t.trim());
-        }
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "the logger ended early"
-        );
-        assert!(
-            start.elapsed() < Duration::from_secs(30),
-            "logger not ready"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    };
-    (child, file)
-}
-
-fn signal(child: &Child, sig: i32) {
-    // SAFETY: the pid is that of our own child, which has not been reaped yet.
-    unsafe { libc::kill(child.id() as libc::pid_t, sig) };
 }
 
 /// What a set of MCAP files holds.
@@ -318,7 +275,17 @@ fn a_10_s_realtime_run_is_logged_without_gaps() {
 fn sigint_finalises_the_file() {
     let _cell = one_cell();
     let sandbox = Sandbox::new("log-sigint");
-    let (logger, file) = spawn_logger(&sandbox, &["--keep-running"], Stdio::null());
+    let (logger, file) = {
+        let dir = sandbox.out.join("standalone");
+        spawn_logger(
+            &sandbox,
+            &dir,
+            &dir,
+            "logger",
+            &["--keep-running"],
+            Stdio::null(),
+        )
+    };
     let report = report_of(&deltactl_run(
         &sandbox,
         sandbox.config(),
@@ -379,8 +346,12 @@ fn sigkill_leaves_a_file_readable_up_to_its_last_chunk() {
     let sandbox = Sandbox::new("log-sigkill");
     let err_path = sandbox.out.join("standalone-logger.err");
     let err = std::fs::File::create(&err_path).unwrap();
+    let dir = sandbox.out.join("standalone");
     let (logger, file) = spawn_logger(
         &sandbox,
+        &dir,
+        &dir,
+        "logger",
         &["--keep-running", "--flush-interval", "0.1"],
         Stdio::from(err),
     );

@@ -5,12 +5,15 @@
 //! second logger started while the first is alive leaves the first one's file alone, and
 //! `deltactl export --repair` repairs a copy of the file the same way on demand.
 
-use delta_integration_tests::{Sandbox, bin_dir, read_json, topic};
+use delta_integration_tests::{Sandbox, bin_dir, read_json, signal, spawn_logger, topic};
 use delta_protocol::registry;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+
+/// The standalone loggers here outlive their cell and flush often, so a SIGKILL leaves chunks.
+const KEEP_RUNNING: [&str; 3] = ["--keep-running", "--flush-interval", "0.1"];
 
 /// The Python `mcap` version `.ci/run` installs.
 const PYTHON_MCAP: &str = "1.6.0";
@@ -77,50 +80,6 @@ fn read_with_python(file: &Path) -> PythonRead {
     }
 }
 
-/// A logger of its own in `dir`, named `name` (its summary is `<name>.json`); returns when it is
-/// subscribed, with the file it writes.
-fn spawn_logger(sandbox: &Sandbox, dir: &Path, name: &str, stderr: Stdio) -> (Child, PathBuf) {
-    let ready = sandbox.out.join(format!("{name}.ready"));
-    let mut child = Command::new(bin_dir().join("delta-logger"))
-        .arg("--config")
-        .arg(sandbox.config())
-        .args(sandbox.ipc_args())
-        .arg("--out-dir")
-        .arg(dir)
-        .arg("--summary")
-        .arg(sandbox.out.join(format!("{name}.json")))
-        .arg("--ready-file")
-        .arg(&ready)
-        .args(["--keep-running", "--flush-interval", "0.1"])
-        .env("DELTA_LOG", "info,delta_logger=debug")
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(stderr)
-        .spawn()
-        .expect("delta-logger starts");
-    let start = Instant::now();
-    let file = loop {
-        if let Ok(t) = std::fs::read_to_string(&ready) {
-            break PathBuf::from(t.trim());
-        }
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "logger {name} ended early"
-        );
-        assert!(
-            start.elapsed() < Duration::from_secs(30),
-            "logger {name} not ready"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    };
-    (child, file)
-}
-
-fn signal(child: &Child, sig: i32) {
-    // SAFETY: the pid is that of our own child, which has not been reaped yet.
-    unsafe { libc::kill(child.id() as libc::pid_t, sig) };
-}
-
 /// Stops a logger with SIGINT and returns its summary.
 fn stop_logger(sandbox: &Sandbox, logger: Child, name: &str) -> serde_json::Value {
     signal(&logger, libc::SIGINT);
@@ -182,7 +141,14 @@ fn a_killed_loggers_file_opens_with_the_standard_reader_once_a_new_logger_starte
     let dir = sandbox.out.join("logs");
     let err_path = sandbox.out.join("first-logger.err");
     let err = std::fs::File::create(&err_path).unwrap();
-    let (first, file) = spawn_logger(&sandbox, &dir, "first", Stdio::from(err));
+    let (first, file) = spawn_logger(
+        &sandbox,
+        &dir,
+        &sandbox.out,
+        "first",
+        &KEEP_RUNNING,
+        Stdio::from(err),
+    );
     let mut cell = Command::new(bin_dir().join("deltactl"))
         .arg("--config")
         .arg(sandbox.config())
@@ -210,7 +176,14 @@ fn a_killed_loggers_file_opens_with_the_standard_reader_once_a_new_logger_starte
 
     // A second logger in the same directory while the first writes: the first one's file is left
     // alone (its writer holds the lock).
-    let (second, second_file) = spawn_logger(&sandbox, &dir, "second", Stdio::null());
+    let (second, second_file) = spawn_logger(
+        &sandbox,
+        &dir,
+        &sandbox.out,
+        "second",
+        &KEEP_RUNNING,
+        Stdio::null(),
+    );
     assert!(first_alive(&first));
 
     // Then the first logger dies with the cell running.
@@ -260,7 +233,14 @@ fn a_killed_loggers_file_opens_with_the_standard_reader_once_a_new_logger_starte
     }
 
     // A new logger in that directory repairs it before it logs.
-    let (third, third_file) = spawn_logger(&sandbox, &dir, "third", Stdio::null());
+    let (third, third_file) = spawn_logger(
+        &sandbox,
+        &dir,
+        &sandbox.out,
+        "third",
+        &KEEP_RUNNING,
+        Stdio::null(),
+    );
     assert_ne!(third_file, file);
     // It repairs on a thread of its own, without delaying its start.
     let start = Instant::now();

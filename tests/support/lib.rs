@@ -1,7 +1,7 @@
 //! Helpers shared by the workspace-level integration tests.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::{Child, Command, Output, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 
 /// The workspace root (this crate lives in `<root>/tests`).
@@ -387,4 +387,59 @@ pub fn cell0() -> delta_protocol::CellName {
 /// name them: the service name with a leading `/` (`/delta/cell0/io/state`).
 pub fn topic(leaf: &str) -> String {
     format!("/{}", cell0().service(leaf))
+}
+
+/// A `delta-logger` of the sandbox's cell (not `deltactl`'s), writing its files into `dir`, its
+/// summary `<reports>/<name>.json`, with the arguments `extra`; returns once it is subscribed to
+/// every service, with the file it writes. Its stderr goes to `stderr`, its log at
+/// `delta_logger=debug`.
+pub fn spawn_logger(
+    sandbox: &Sandbox,
+    dir: &Path,
+    reports: &Path,
+    name: &str,
+    extra: &[&str],
+    stderr: Stdio,
+) -> (Child, PathBuf) {
+    std::fs::create_dir_all(dir).unwrap();
+    let ready = reports.join(format!("{name}.ready"));
+    let mut child = Command::new(bin_dir().join("delta-logger"))
+        .arg("--config")
+        .arg(sandbox.config())
+        .args(sandbox.ipc_args())
+        .arg("--out-dir")
+        .arg(dir)
+        .arg("--summary")
+        .arg(reports.join(format!("{name}.json")))
+        .arg("--ready-file")
+        .arg(&ready)
+        .args(extra)
+        .env("DELTA_LOG", "info,delta_logger=debug")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(stderr)
+        .spawn()
+        .expect("delta-logger starts");
+    let start = std::time::Instant::now();
+    let file = loop {
+        if let Ok(t) = std::fs::read_to_string(&ready) {
+            break PathBuf::from(t.trim());
+        }
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "logger {name} ended early"
+        );
+        assert!(
+            start.elapsed() < std::time::Duration::from_secs(30),
+            "logger {name} not ready"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    };
+    (child, file)
+}
+
+/// Sends `sig` to the test's own child process.
+pub fn signal(child: &Child, sig: i32) {
+    // SAFETY: the pid is that of our own child, which has not been reaped yet.
+    unsafe { libc::kill(child.id() as libc::pid_t, sig) };
 }
