@@ -2,10 +2,12 @@
 //! 2 kHz logged with zero gaps and the controller's exact torque series; SIGINT finalises the
 //! file; SIGKILL leaves a file readable up to its last flushed chunk; rotation splits a run into
 //! several finalised files that lose nothing between them; `deltactl export` writes the torque
-//! CSV the controller's trace equals.
+//! CSV the controller's trace equals; a planner's chunk published after the controller has gone
+//! is still logged.
 
 use delta_integration_tests::{
-    Sandbox, bin_dir, read_json, read_torque_trace, signal, spawn_logger, topic,
+    FakePlanner, Probe, Sandbox, bin_dir, cell0, read_json, read_torque_trace, signal,
+    spawn_logger, topic,
 };
 use delta_protocol::registry;
 use mcap::sans_io::LinearReaderOptions;
@@ -434,4 +436,91 @@ fn rotation_splits_a_run_into_finalised_files_that_lose_nothing() {
         assert!(size < 3 << 20, "{}: {size} bytes", f.display());
     }
     assert_lossless(&sandbox, &report);
+}
+
+/// The end of a cell, played by the test: the I/O process and the controller leave while a
+/// planner stays; the planner's last chunk, published after the controller has gone (its answer
+/// to the controller's last statuses), is in the log, because the logger waits for the planners
+/// before its last drain.
+#[test]
+fn a_planners_last_chunk_after_the_controller_has_gone_is_logged() {
+    use delta_protocol::services::LOGGER_STATUS_QOS;
+    use delta_protocol::{JointSetpoint, LoggerState, LoggerStatus};
+    let _cell = one_cell();
+    let sandbox = Sandbox::new("log-planner-last");
+    let dir = sandbox.out.join("standalone");
+    let (logger, file) = spawn_logger(&sandbox, &dir, &dir, "logger", &[], Stdio::null());
+    let cell = cell0();
+    let mut status = Probe::<LoggerStatus>::new(
+        &sandbox,
+        &registry::LOG_STATUS.name(&cell),
+        &LOGGER_STATUS_QOS,
+    );
+    let ipc = delta_protocol::ipc_config(&sandbox.root, &sandbox.prefix).unwrap();
+    let node = delta_service::node::create_node(
+        &format!("cell-end{}.cell0", std::process::id()),
+        &ipc,
+        iceoryx2::prelude::SignalHandlingMode::Disabled,
+    )
+    .unwrap();
+    let io = registry::IO_STATE
+        .open(&node, &cell)
+        .unwrap()
+        .publisher_builder()
+        .create()
+        .unwrap();
+    let controller = registry::CTRL_TORQUE
+        .open(&node, &cell)
+        .unwrap()
+        .publisher_builder()
+        .create()
+        .unwrap();
+    let mut planner = FakePlanner::new(&sandbox);
+    let point = JointSetpoint::at_rest([0.1, 0.2, 0.3]);
+    planner.send(1, 10, point);
+    const WAIT: Duration = Duration::from_secs(10);
+    let logging = |s: &LoggerStatus| s.state == LoggerState::Logging as u8;
+    // A round begun after the publishers existed: the logger has seen the cell.
+    let round = status
+        .wait_for("the logger's status", WAIT, logging)
+        .header
+        .cycle;
+    status.wait_for("a round with the cell there", WAIT, |s| {
+        s.header.cycle > round + 1
+    });
+    drop((io, controller));
+    let round = status
+        .wait_for("the logger's status", WAIT, |_| true)
+        .header
+        .cycle;
+    // Two full rounds without the I/O process and the controller: without the wait for the
+    // planners the second would be the logger's last.
+    let after = status.wait_for("two rounds after the controller left", WAIT, |s| {
+        s.header.cycle > round + 2 || !logging(s)
+    });
+    assert!(
+        logging(&after),
+        "the logger closed with a planner still there: {after:?}"
+    );
+    let last_first_cycle = 777_000;
+    planner.send(2, last_first_cycle, point);
+    drop(planner);
+    let end = logger.wait_with_output().unwrap().status;
+    assert!(end.success(), "{end}");
+    let summary = read_json(&dir.join("logger.json"));
+    assert_eq!(
+        summary["stopped_by"], "the I/O process stopped",
+        "{summary}"
+    );
+    let bytes = std::fs::read(&file).unwrap();
+    let chunks: Vec<u64> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic == topic(registry::PLAN_SETPOINTS.leaf))
+        .map(|m| {
+            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            v["first_cycle"].as_u64().unwrap()
+        })
+        .collect();
+    assert_eq!(chunks, [10, last_first_cycle], "{summary}");
 }

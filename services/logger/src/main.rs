@@ -9,8 +9,8 @@
 //! JSON, fills chunks, writes, rotates and finalises files.
 //!
 //! Not real-time: no pinning, no SCHED_FIFO, it sleeps between drains and never spins. It stops on
-//! SIGINT/SIGTERM, or (unless `--keep-running`) by itself once the I/O process it saw has gone and
-//! the controller after it, and then finalises the file (summary section, indexes, footer).
+//! SIGINT/SIGTERM, or (unless `--keep-running`) by itself once the I/O process it saw has gone, the
+//! controller after it and the planners after that (each within a grace), and then finalises the file (summary section, indexes, footer).
 //!
 //! At start it finalises, on a thread of its own, the files in its directory that a killed logger
 //! left unfinished (`delta_logger::repair`); files another live logger is writing are left alone.
@@ -49,6 +49,12 @@ use subscriptions::Subscriptions;
 /// drain (its final torque and status follow the last state).
 const CONTROLLER_GRACE: Duration = Duration::from_secs(2);
 
+/// After the controller has gone, how long to wait for the planners to go before the last drain.
+/// A planner still publishes its answer to the controller's last statuses (the chunks that keep
+/// its lookahead); that takes one planner poll, far below this even on a stalled VM. A planner
+/// nobody stops gives up on its own only after seconds without a status: it is not waited for.
+const PLANNER_GRACE: Duration = Duration::from_secs(1);
+
 #[derive(Parser, Debug)]
 #[command(
     name = "delta-logger",
@@ -83,8 +89,8 @@ struct Args {
     /// Once subscribed to every service, write the path of the first log file to FILE.
     #[arg(long, value_name = "FILE")]
     ready_file: Option<PathBuf>,
-    /// Keep logging when the I/O process stops (default: stop once it and the controller have
-    /// gone).
+    /// Keep logging when the I/O process stops (default: stop once it, the controller and the
+    /// planners have gone).
     #[arg(long)]
     keep_running: bool,
     /// Record over Zenoh from the bridge (or router) at ENDPOINT (tcp/HOST:PORT) instead of this
@@ -334,6 +340,7 @@ impl DrainLoop<'_> {
         let mut max_round = Duration::ZERO;
         let mut io_seen = false;
         let mut io_gone: Option<Instant> = None;
+        let mut controller_gone: Option<Instant> = None;
         let mut final_round = false;
         let mut stopped_by = String::new();
         loop {
@@ -377,6 +384,7 @@ impl DrainLoop<'_> {
                 if io_publishers > 0 {
                     io_seen = true;
                     io_gone = None;
+                    controller_gone = None;
                 } else if io_seen && io_gone.is_none() {
                     io_gone = Some(Instant::now());
                 }
@@ -384,9 +392,14 @@ impl DrainLoop<'_> {
                     && (self.subscriptions.controller_publishers() == 0
                         || t.elapsed() > CONTROLLER_GRACE)
                 {
-                    stopped_by = "the I/O process stopped".to_string();
-                    final_round = true;
-                    continue;
+                    let since = *controller_gone.get_or_insert_with(Instant::now);
+                    if self.subscriptions.planner_publishers() == 0
+                        || since.elapsed() > PLANNER_GRACE
+                    {
+                        stopped_by = "the I/O process stopped".to_string();
+                        final_round = true;
+                        continue;
+                    }
                 }
             }
             std::thread::sleep(self.poll);

@@ -118,6 +118,11 @@ impl Subscriptions {
     pub(crate) fn controller_publishers(&self) -> usize {
         self.torque.publishers()
     }
+
+    /// Publishers of `plan/setpoints`: planners are there (two during a hand-over).
+    pub(crate) fn planner_publishers(&self) -> usize {
+        self.setpoints.publishers()
+    }
 }
 
 /// One subscribed service and its accounting.
