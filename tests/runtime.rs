@@ -1,6 +1,7 @@
 //! The multi-process runtime on real processes over real iceoryx2 shared memory: determinism of
 //! the lockstep clock against the offline simulation, allocation-free cycles, the single torque
-//! publisher, and a realtime run that completes and reports its misses.
+//! publisher, a realtime run that completes and reports its misses, and the one-line error of a
+//! process that cannot start.
 
 use delta_control::ControllerKind;
 use delta_integration_tests::{Probe, Sandbox, bin_dir, offline, read_json, read_torque_trace};
@@ -386,4 +387,42 @@ fn a_torque_limit_breach_is_a_controlled_stop_with_the_reason_published() {
     );
     let c = read_json(&sandbox.out.join("run/delta-controller.json"));
     assert!(c["fault"].as_str().unwrap().contains("TorqueLimit"), "{c}");
+}
+
+/// Every process refuses a configuration file that is not there with one line on stderr: its
+/// name, the path, and the operating system's reason once.
+#[test]
+fn a_missing_configuration_file_is_one_line_naming_the_path_and_the_reason_once() {
+    let missing = std::env::temp_dir().join(format!("delta-rt-none-{}.toml", std::process::id()));
+    let processes: [(&str, &[&str]); 8] = [
+        ("delta-controller", &[]),
+        ("delta-planner", &[]),
+        ("delta-sim-io", &[]),
+        ("delta-ethercat-io", &[]),
+        ("delta-logger", &[]),
+        ("delta-monitor", &["--once"]),
+        ("delta-bridge", &[]),
+        ("deltactl", &["status"]),
+    ];
+    for (process, args) in processes {
+        let out = Command::new(bin_dir().join(process))
+            .arg("--config")
+            .arg(&missing)
+            .args(args)
+            .stdin(Stdio::null())
+            .output()
+            .unwrap_or_else(|e| panic!("{process}: {e}"));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{process}: {stderr}");
+        let line = stderr
+            .lines()
+            .find(|l| l.starts_with(&format!("{process}: ")))
+            .unwrap_or_else(|| panic!("{process}: no error line in {stderr}"));
+        assert!(line.contains(&missing.display().to_string()), "{line}");
+        assert_eq!(
+            line.matches("No such file or directory").count(),
+            1,
+            "{line}"
+        );
+    }
 }

@@ -15,3 +15,66 @@ pub fn init_stderr(default_filter: &str) {
         .with_writer(std::io::stderr)
         .try_init();
 }
+
+/// An error and its causes on one line, `error: cause: cause`, the way a process reports why it
+/// failed. A cause whose text the line already ends with is left out: many errors (ours and
+/// third parties') both write their source into their message and return it from `source()`,
+/// and the plain chain (`anyhow`'s `{:#}`) would say it twice.
+pub fn error_line(error: &(dyn std::error::Error + 'static)) -> String {
+    let mut line = error.to_string();
+    let mut cause = error.source();
+    while let Some(c) = cause {
+        let text = c.to_string();
+        if !line.ends_with(&text) {
+            line.push_str(": ");
+            line.push_str(&text);
+        }
+        cause = c.source();
+    }
+    line
+}
+
+#[cfg(test)]
+mod tests {
+    use super::error_line;
+
+    #[derive(Debug)]
+    struct Wrapper {
+        message: String,
+        source: std::io::Error,
+    }
+
+    impl std::fmt::Display for Wrapper {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str(&self.message)
+        }
+    }
+
+    impl std::error::Error for Wrapper {
+        fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+            Some(&self.source)
+        }
+    }
+
+    fn not_found() -> std::io::Error {
+        std::io::Error::new(std::io::ErrorKind::NotFound, "no such file")
+    }
+
+    #[test]
+    fn a_cause_the_message_already_states_is_said_once() {
+        let e = Wrapper {
+            message: "a.toml: cannot read: no such file".into(),
+            source: not_found(),
+        };
+        assert_eq!(error_line(&e), "a.toml: cannot read: no such file");
+    }
+
+    #[test]
+    fn a_cause_the_message_does_not_state_follows_it() {
+        let e = Wrapper {
+            message: "a.toml: cannot read".into(),
+            source: not_found(),
+        };
+        assert_eq!(error_line(&e), "a.toml: cannot read: no such file");
+    }
+}

@@ -183,15 +183,16 @@ pub fn init_tracing() {
 }
 
 /// A process's exit status from the result of its `run`: success, or the error with its causes
-/// (`{:#}`) on stderr after the process's name, and failure.
-pub fn exit_code<E: std::fmt::Display>(
+/// ([`delta_rt_support::log::error_line`]) on stderr after the process's name, and failure.
+pub fn exit_code<E: AsRef<dyn std::error::Error + Send + Sync + 'static>>(
     process: &str,
     result: Result<(), E>,
 ) -> std::process::ExitCode {
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("{process}: {e:#}");
+            let line = delta_rt_support::log::error_line(e.as_ref());
+            eprintln!("{process}: {line}");
             std::process::ExitCode::FAILURE
         }
     }

@@ -95,7 +95,10 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("deltactl: {e:#}");
+            eprintln!(
+                "deltactl: {}",
+                delta_rt_support::log::error_line(e.as_ref())
+            );
             ExitCode::FAILURE
         }
     }

@@ -66,7 +66,10 @@ fn main() -> std::process::ExitCode {
     match run(Args::parse()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("delta-ecat-sim: {e:#}");
+            eprintln!(
+                "delta-ecat-sim: {}",
+                delta_rt_support::log::error_line(e.as_ref())
+            );
             std::process::ExitCode::FAILURE
         }
     }

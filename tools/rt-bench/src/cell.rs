@@ -271,7 +271,7 @@ pub fn run(
     let figures = match read_figures(out_dir) {
         Ok(f) => Some(f),
         Err(e) => {
-            error.get_or_insert_with(|| format!("{e:#}"));
+            error.get_or_insert_with(|| delta_rt_support::log::error_line(e.as_ref()));
             None
         }
     };
@@ -483,12 +483,13 @@ mod tests {
         let c = json!({"cycles": 1});
         let e = figures_of(&c, &json!({"cycles": 1})).unwrap_err();
         assert!(
-            format!("{e:#}").contains("controller summary has no wake_latency_us"),
+            delta_rt_support::log::error_line(e.as_ref())
+                .contains("controller summary has no wake_latency_us"),
             "{e:#}"
         );
         let e = figures_of(&c, &json!({})).unwrap_err();
         assert!(
-            format!("{e:#}").contains("sim-io summary has no cycles"),
+            delta_rt_support::log::error_line(e.as_ref()).contains("sim-io summary has no cycles"),
             "{e:#}"
         );
     }

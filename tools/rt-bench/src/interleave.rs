@@ -417,7 +417,7 @@ fn cell_window(
     let run = match run {
         Ok(r) => r,
         Err(e) => {
-            w.error = Some(format!("{e:#}"));
+            w.error = Some(delta_rt_support::log::error_line(e.as_ref()));
             return (w, Material::default());
         }
     };
@@ -432,7 +432,8 @@ fn cell_window(
             return (w, Material::default());
         }
         Err(e) => {
-            w.error.get_or_insert_with(|| format!("{e:#}"));
+            w.error
+                .get_or_insert_with(|| delta_rt_support::log::error_line(e.as_ref()));
             return (w, Material::default());
         }
     };

@@ -260,7 +260,13 @@ fn one_round(
         Ok(())
     };
     let (logs_open, logged_finite) = match repaired {
-        Err(e) => (Check::fail(format!("repair: {e:#}")), None),
+        Err(e) => (
+            Check::fail(format!(
+                "repair: {}",
+                delta_rt_support::log::error_line(e.as_ref())
+            )),
+            None,
+        ),
         Ok(()) => read_with_python(&logs),
     };
     let finite_torque = finite_torque(&io, &run_out.join("torque.csv"), logged_finite);

@@ -198,8 +198,11 @@ impl Setup {
         match r {
             Ok(p) => (Some(p), None),
             Err(e) => {
-                eprintln!("delta-rt-bench: ping-pong failed: {e:#}");
-                (None, Some(format!("{e:#}")))
+                eprintln!(
+                    "delta-rt-bench: ping-pong failed: {}",
+                    delta_rt_support::log::error_line(e.as_ref())
+                );
+                (None, Some(delta_rt_support::log::error_line(e.as_ref())))
             }
         }
     }
