@@ -200,13 +200,19 @@ fn a_realtime_run_completes_and_reports_its_misses() {
         "deadline_misses",
         "wake_latency_us",
         "compute_us",
+        "publish_us",
     ] {
         assert!(r.get(key).is_some(), "missing {key}: {r}");
     }
     for key in ["p50", "p99", "max"] {
-        assert!(
-            r["wake_latency_us"][key].as_f64().is_some() && r["compute_us"][key].as_f64().is_some()
-        );
+        let of = |figure: &str| {
+            r[figure][key]
+                .as_f64()
+                .unwrap_or_else(|| panic!("{figure}.{key}: {r}"))
+        };
+        of("wake_latency_us");
+        // The send is part of each cycle's compute: so is every quantile of it.
+        assert!(of("publish_us") <= of("compute_us"), "{key}: {r}");
     }
     // The clock ran its 2000 cycles whatever the machine did; misses are counted, not asserted.
     assert_eq!(r["cycles"], 2000);

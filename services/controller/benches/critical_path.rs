@@ -20,7 +20,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use delta_control::{Controller, ControllerKind, GainProfile};
 use delta_controller::{
-    ControllerCore, ControllerCycle, CycleSetup, FaultPolicy, HandoverLimits, Intake, Torque,
+    ControllerCore, ControllerCycle, CycleSetup, FaultPolicy, HandoverLimits, Intake, Sent, Torque,
 };
 use delta_protocol::{
     ControlLaw, Epoch, Header, JointSetpoint, JointState, SETPOINT_CHUNK_LEN, SetpointChunk,
@@ -149,7 +149,12 @@ impl Cell {
     /// After the publish: the rest of the cycle.
     #[inline(never)]
     fn slack(&mut self) {
-        black_box(self.cycle.finish_cycle(monotonic_ns(), true));
+        let now = monotonic_ns();
+        let sent = Sent {
+            computed_ns: now,
+            sent_ns: now,
+        };
+        black_box(self.cycle.finish_cycle(sent, true));
     }
 }
 

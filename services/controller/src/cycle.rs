@@ -113,6 +113,14 @@ pub enum Intake<'a> {
     State(Header),
 }
 
+/// When the torque of a cycle was computed and when its send returned (both
+/// [`CycleSetup::clock`]); between the two, the delivery to every subscriber of `ctrl/torque`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Sent {
+    pub computed_ns: u64,
+    pub sent_ns: u64,
+}
+
 /// What [`ControllerCycle::compute_torque`] decided.
 #[derive(Debug, PartialEq)]
 pub enum Torque<'a> {
@@ -205,6 +213,7 @@ struct Published {
 struct Steady {
     wake_latency: Histogram,
     compute: Histogram,
+    publish: Histogram,
     state_to_torque: Histogram,
 }
 
@@ -239,6 +248,8 @@ pub struct ControllerCycle {
     published: Option<Published>,
     timing: CycleStats,
     state_to_torque: Histogram,
+    /// [`Sent`]: computed to sent.
+    publish: Histogram,
     steady: Steady,
     trace: Option<Trace>,
 }
@@ -275,9 +286,11 @@ impl ControllerCycle {
             published: None,
             timing: CycleStats::new(),
             state_to_torque: Histogram::new(),
+            publish: Histogram::new(),
             steady: Steady {
                 wake_latency: Histogram::new(),
                 compute: Histogram::new(),
+                publish: Histogram::new(),
                 state_to_torque: Histogram::new(),
             },
             trace: setup.trace_cycles.map(Trace::with_capacity),
@@ -563,14 +576,17 @@ impl ControllerCycle {
         s.planner_verdict = self.verdict as u8;
     }
 
-    /// The slack of the cycle whose torque was published at `done_ns`: the law's post_update
-    /// (adaptation, the GL push with the tails of cycle k + 1), the statistics, the miss
-    /// accounting and the status of the cycle, which it returns. `steady_state`: the warm-up is
-    /// over (the latencies also go into the steady-state histograms).
-    pub fn finish_cycle(&mut self, done_ns: u64, steady_state: bool) -> &ControllerStatus {
+    /// The slack of the cycle whose torque was `sent`: the law's post_update (adaptation, the GL
+    /// push with the tails of cycle k + 1), the statistics, the miss accounting and the status
+    /// of the cycle, which it returns. `steady_state`: the warm-up is over (the latencies also go
+    /// into the steady-state histograms).
+    pub fn finish_cycle(&mut self, sent: Sent, steady_state: bool) -> &ControllerStatus {
         let Some(Published { hand, out }) = self.published.take() else {
             return &self.status;
         };
+        let done_ns = sent.sent_ns;
+        let publish = sent.sent_ns.saturating_sub(sent.computed_ns);
+        self.publish.record(publish);
         let k = hand.state.header.cycle;
         let stamp_ns = hand.state.header.stamp_ns;
         let state_to_torque_ns = done_ns.saturating_sub(stamp_ns);
@@ -601,6 +617,7 @@ impl ControllerCycle {
         if steady_state {
             self.steady.wake_latency.record(wake_latency);
             self.steady.compute.record(compute);
+            self.steady.publish.record(publish);
             self.steady.state_to_torque.record(state_to_torque_ns);
         }
         if out.source != ReferenceSource::Planner {
@@ -714,6 +731,7 @@ impl ControllerCycle {
             frozen_cycles: c.frozen_cycles,
             wake_latency_us: timing.wake_latency.into(),
             compute_us: timing.compute.into(),
+            publish_us: self.publish.summary().into(),
             state_to_torque_us: self.state_to_torque.summary().into(),
             slack_min_us: timing.min_slack_ns as f64 / 1000.0,
             steady_state_allocations: run.steady_state_allocations,
@@ -730,6 +748,7 @@ impl ControllerCycle {
                 warm_up_cycles: delta_service::WARM_UP_CYCLES,
                 wake_latency: self.steady.wake_latency.to_record(),
                 compute: self.steady.compute.to_record(),
+                publish: self.steady.publish.to_record(),
                 state_to_torque: self.steady.state_to_torque.to_record(),
             },
         }
@@ -884,8 +903,12 @@ mod tests {
             }
             Torque::Publish(torque) => torque,
         };
-        let done = (header.stamp_ns + PERIOD_NS) as i64 + late_ns;
-        let status = *c.finish_cycle(done as u64, false);
+        let done = ((header.stamp_ns + PERIOD_NS) as i64 + late_ns) as u64;
+        let sent = Sent {
+            computed_ns: done - 1_000,
+            sent_ns: done,
+        };
+        let status = *c.finish_cycle(sent, false);
         slack(c);
         Outcome {
             torque: Some(torque),

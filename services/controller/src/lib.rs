@@ -9,7 +9,7 @@ pub mod summary;
 pub mod trace;
 
 pub use cycle::{
-    ControllerCycle, CycleCounts, CycleSetup, FaultPolicy, IO_STATUS_LAG, Intake, Torque,
+    ControllerCycle, CycleCounts, CycleSetup, FaultPolicy, IO_STATUS_LAG, Intake, Sent, Torque,
 };
 pub use ring::{ChunkVerdict, SetpointRing};
 pub use spin::SpinSchedule;

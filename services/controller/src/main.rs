@@ -14,7 +14,7 @@ use delta_config::{ClockMode, WakeMode};
 use delta_control::{Controller, ControllerKind};
 use delta_controller::{
     ControllerCore, ControllerCycle, CycleSetup, FaultPolicy, HandoverLimits, Intake, RunFacts,
-    SpinSchedule, Torque,
+    Sent, SpinSchedule, Torque,
 };
 use delta_protocol::registry::{
     CTRL_STATUS, CTRL_TORQUE, CTRL_TORQUE_READY, IO_STATE, IO_STATE_READY, IO_STATUS,
@@ -401,21 +401,28 @@ impl Ports {
                 }
             }
 
-            match cycle.compute_torque() {
-                Torque::Publish(torque) => self.torque.publish(&torque).at(CTRL_TORQUE.leaf)?,
+            let computed_ns = match cycle.compute_torque() {
+                Torque::Publish(torque) => {
+                    let computed_ns = monotonic_ns();
+                    self.torque.publish(&torque).at(CTRL_TORQUE.leaf)?;
+                    computed_ns
+                }
                 Torque::Withheld(status) => {
                     publish(&self.status, status).at(CTRL_STATUS.leaf)?;
                     self.between_cycles(cycle)?;
                     continue;
                 }
-            }
-            let done_ns = monotonic_ns();
+            };
+            let sent = Sent {
+                computed_ns,
+                sent_ns: monotonic_ns(),
+            };
             // Only the lockstep clock waits for this notification (a socket send); a real-time
             // I/O process reads the torque at its own cycle.
             if lockstep {
                 self.torque_ready.notify().at(CTRL_TORQUE_READY.leaf)?;
             }
-            let status = cycle.finish_cycle(done_ns, allocations.is_open());
+            let status = cycle.finish_cycle(sent, allocations.is_open());
             publish(&self.status, status).at(CTRL_STATUS.leaf)?;
             self.between_cycles(cycle)?;
             // Count allocations on this thread once the peers are connected.

@@ -28,7 +28,11 @@ pub struct Summary {
     pub freezes: u64,
     pub frozen_cycles: u64,
     pub wake_latency_us: LatencyUs,
+    /// From the state taken up to the torque's send returned.
     pub compute_us: LatencyUs,
+    /// Of `compute_us`, from the torque computed to its send returned: the iceoryx2 delivery to
+    /// every subscriber of `ctrl/torque`.
+    pub publish_us: LatencyUs,
     /// From the I/O process publishing state k to this process publishing torque k.
     pub state_to_torque_us: LatencyUs,
     pub slack_min_us: f64,
@@ -63,6 +67,7 @@ pub struct SteadyStateHistograms {
     pub warm_up_cycles: u64,
     pub wake_latency: HistogramRecord,
     pub compute: HistogramRecord,
+    pub publish: HistogramRecord,
     pub state_to_torque: HistogramRecord,
 }
 

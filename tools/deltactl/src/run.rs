@@ -91,6 +91,8 @@ struct RunReport {
     faults: Vec<String>,
     wake_latency_us: serde_json::Value,
     compute_us: serde_json::Value,
+    /// Of `compute_us`, the torque's send (the delivery to every subscriber).
+    publish_us: serde_json::Value,
     steady_state_allocations: serde_json::Value,
     /// The cell process whose death or failure ended the run (`null`: none did).
     failed_process: Option<&'static str>,
@@ -400,6 +402,7 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
             .collect(),
         wake_latency_us: cv["wake_latency_us"].clone(),
         compute_us: cv["compute_us"].clone(),
+        publish_us: cv["publish_us"].clone(),
         steady_state_allocations: serde_json::json!({
             "controller": cv["steady_state_allocations"],
             "sim_io": iv["steady_state_allocations"],
@@ -792,6 +795,7 @@ fn print_report(r: &RunReport, c: &serde_json::Value, i: &serde_json::Value) {
         lat(&r.wake_latency_us)
     );
     println!("{:<26}{}", "controller compute", lat(&r.compute_us));
+    println!("{:<26}{}", "  of which torque send", lat(&r.publish_us));
     println!(
         "{:<26}controller {}, sim-io {} (after warm-up)",
         "heap allocations", c["steady_state_allocations"], i["steady_state_allocations"]

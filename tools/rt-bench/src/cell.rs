@@ -42,9 +42,12 @@ pub struct CellFigures {
     /// Controller: from the state's stamp (sim-io, just before publishing) to the controller
     /// holding the sample: one hop plus the wake-up.
     pub controller_wake_us: P50P99Max,
-    /// Controller: from holding the sample to after `torque_ready.notify()`: receive of the
-    /// setpoints, the law, torque publish, notify.
+    /// Controller: from holding the sample to the torque's send returned: the law and the
+    /// publish.
     pub compute_us: P50P99Max,
+    /// Of `compute_us`, the torque's send: the iceoryx2 delivery to every subscriber.
+    #[serde(default)]
+    pub publish_us: Option<P50P99Max>,
     /// From the state's stamp to the torque being published.
     pub state_to_torque_us: P50P99Max,
     pub deadline_misses: u64,
@@ -414,6 +417,7 @@ pub fn figures_of(c: &serde_json::Value, i: &serde_json::Value) -> Result<CellFi
         controller_fault: c["fault"].as_str().map(str::to_string),
         controller_wake_us: lat(c, "wake_latency_us", "controller")?,
         compute_us: lat(c, "compute_us", "controller")?,
+        publish_us: P50P99Max::from_json(&c["publish_us"]),
         state_to_torque_us: lat(c, "state_to_torque_us", "controller")?,
         deadline_misses: num(c, "deadline_misses", "controller")?,
         slack_min_us: c["slack_min_us"].as_f64(),

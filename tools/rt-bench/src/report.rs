@@ -663,6 +663,9 @@ impl Report {
                     "     controller compute   p50/p99/max {} µs",
                     trio(&f.compute_us)
                 );
+                if let Some(p) = &f.publish_us {
+                    let _ = writeln!(s, "       of which the send  p50/p99/max {} µs", trio(p));
+                }
                 let _ = writeln!(
                     s,
                     "     state-to-torque      p50/p99/max {} µs",
@@ -953,6 +956,9 @@ impl Report {
             "controller compute (sample → torque sent)",
             &|c| fig(c, &|f| trio(&f.compute_us)),
         );
+        row(&mut s, "of which the torque's send", &|c| {
+            fig(c, &|f| f.publish_us.as_ref().map_or("–".into(), trio))
+        });
         row(
             &mut s,
             "state-to-torque (state stamp → torque sent)",
@@ -1343,6 +1349,7 @@ mod tests {
             controller_fault: None,
             controller_wake_us: t(4.0, 40.0),
             compute_us: t(compute_p50, 20.0),
+            publish_us: Some(t(compute_p50 / 3.0, 10.0)),
             state_to_torque_us: t(s2t_p50, 60.0),
             deadline_misses: 2,
             slack_min_us: Some(-50.0),
