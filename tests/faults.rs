@@ -36,13 +36,7 @@ struct FakeIo {
 impl FakeIo {
     fn new(sandbox: &Sandbox) -> FakeIo {
         let cell = delta_protocol::CellName::new("cell0").unwrap();
-        let ipc = delta_protocol::ipc_config(&sandbox.root, &sandbox.prefix).unwrap();
-        let node = delta_service::node::create_node(
-            &format!("fake-io{}.cell0", std::process::id()),
-            &ipc,
-            SignalHandlingMode::Disabled,
-        )
-        .unwrap();
+        let node = sandbox.node("fake-io");
         let state = IO_STATE
             .open(&node, &cell)
             .unwrap()

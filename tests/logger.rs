@@ -456,13 +456,7 @@ fn a_planners_last_chunk_after_the_controller_has_gone_is_logged() {
         &registry::LOG_STATUS.name(&cell),
         &LOGGER_STATUS_QOS,
     );
-    let ipc = delta_protocol::ipc_config(&sandbox.root, &sandbox.prefix).unwrap();
-    let node = delta_service::node::create_node(
-        &format!("cell-end{}.cell0", std::process::id()),
-        &ipc,
-        iceoryx2::prelude::SignalHandlingMode::Disabled,
-    )
-    .unwrap();
+    let node = sandbox.node("cell-end");
     let io = registry::IO_STATE
         .open(&node, &cell)
         .unwrap()

@@ -99,6 +99,17 @@ impl Sandbox {
         &self.config
     }
 
+    /// An iceoryx2 node of this test process in the sandbox's cell, named `<role><pid>.cell0`.
+    pub fn node(&self, role: &str) -> delta_protocol::services::IpcNode {
+        let ipc = delta_protocol::ipc_config(&self.root, &self.prefix).unwrap();
+        delta_service::node::create_node(
+            &format!("{role}{}.cell0", std::process::id()),
+            &ipc,
+            iceoryx2::prelude::SignalHandlingMode::Disabled,
+        )
+        .unwrap()
+    }
+
     /// `--ipc-root R --ipc-prefix P` for a process of this sandbox.
     pub fn ipc_args(&self) -> Vec<String> {
         vec![
@@ -288,13 +299,7 @@ impl<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend + 'static> Prob
         service: &str,
         qos: &delta_protocol::services::PubSubQos,
     ) -> Self {
-        let ipc = delta_protocol::ipc_config(&sandbox.root, &sandbox.prefix).unwrap();
-        let node = delta_service::node::create_node(
-            &format!("probe{}.cell0", std::process::id()),
-            &ipc,
-            iceoryx2::prelude::SignalHandlingMode::Disabled,
-        )
-        .unwrap();
+        let node = sandbox.node("probe");
         let sub = delta_protocol::services::open_pub_sub::<T>(&node, service, qos)
             .unwrap()
             .subscriber_builder()
@@ -346,13 +351,7 @@ pub struct FakePlanner {
 impl FakePlanner {
     pub fn new(sandbox: &Sandbox) -> FakePlanner {
         let cell = delta_protocol::CellName::new("cell0").unwrap();
-        let ipc = delta_protocol::ipc_config(&sandbox.root, &sandbox.prefix).unwrap();
-        let node = delta_service::node::create_node(
-            &format!("fake-planner{}.cell0", std::process::id()),
-            &ipc,
-            iceoryx2::prelude::SignalHandlingMode::Disabled,
-        )
-        .unwrap();
+        let node = sandbox.node("fake-planner");
         let setpoints = delta_protocol::registry::PLAN_SETPOINTS
             .open(&node, &cell)
             .unwrap()
