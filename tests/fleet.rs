@@ -627,8 +627,34 @@ fn a_cell_is_watched_logged_and_given_jobs_across_a_veth_link() {
         by_epoch
     };
     let (want, got) = (per_planner(&local), per_planner(&remote));
-    assert_eq!(want.len(), 2, "the first planner and the job's successor");
     assert!(want == got, "{setpoints}: a planner's chunks differ");
+    // The controller followed two streams: the first planner's, then the job's successor's.
+    // A successor whose transition the fast lockstep controller passed by plans it again under
+    // a new epoch; each such attempt left its single first chunk in the log, and nothing more.
+    let mut followed: Vec<String> = Vec::new();
+    for (_, _, _, data) in &local["/delta/cell0/ctrl/status"] {
+        let v: serde_json::Value = serde_json::from_slice(data).unwrap();
+        let epoch = v["planner_epoch"].as_str().unwrap().to_string();
+        if epoch != "0000000000000000" && followed.last() != Some(&epoch) {
+            followed.push(epoch);
+        }
+    }
+    assert_eq!(
+        followed.len(),
+        2,
+        "the first planner and the job's successor: {followed:?}"
+    );
+    for (epoch, chunks) in &want {
+        assert!(
+            followed.contains(epoch) || chunks.len() == 1,
+            "stream {epoch}: {} chunks, yet the controller never followed it",
+            chunks.len()
+        );
+    }
+    assert!(
+        followed.iter().all(|e| want.contains_key(e)),
+        "{followed:?}"
+    );
     // The status services have every cycle of the run, in order.
     let cycles = |topic: &str| -> Vec<u64> {
         remote[topic]
