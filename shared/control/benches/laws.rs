@@ -1,6 +1,13 @@
 //! One control step (compute + post_update) of each law in steady state, GL history full
 //! (Nm = 4000), and the GL operator alone.
 //!
+//! `critical_parts/*`: the two dependency chains of ABF-NTSMC's torque, alone and one after the
+//! other in either order, to show whether the processor overlaps them. The law's chain is its
+//! two fractional powers as the law links them (z = χ1 ⊙ sig^{γ/β}(e1) feeds s, s feeds
+//! sig^μ(s)), with the RECOMMENDED exponents and gains; the model's is `DeltaModel::terms` and
+//! M v + C q̇ + G. Both read only the sample, so a processor that overlapped independent work
+//! would run the pair in about the longer of the two.
+//!
 //! `cargo bench -p delta-control --bench laws -- --warm-up-time 1 --measurement-time 3`
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -89,5 +96,66 @@ fn bench_gl(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_laws, bench_gl);
+fn bench_critical_parts(c: &mut Criterion) {
+    use delta_control::signal::sig_pow_vec;
+    let model = DeltaModel::new(Geometry::RL5, &MassParams::RL5, 0.0);
+    let gains = GainProfile::RECOMMENDED.abf_ntsmc;
+    let (k1, h, chi1) = (
+        Vector3::from(gains.k1),
+        Vector3::from(gains.h),
+        Vector3::from(gains.chi1),
+    );
+    let samples: Vec<_> = (0..SAMPLES).map(sample).collect();
+    let powers = |m: &PlantState, r: &JointReference| -> Vector3<f64> {
+        let e1 = m.q - r.q;
+        let e1_dot = m.qdot - r.qdot;
+        let z = chi1.component_mul(&sig_pow_vec(&e1, gains.gamma_over_beta));
+        let s = e1 + e1_dot + k1.component_mul(&e1) + z;
+        r.qddot - h.component_mul(&s) - h.component_mul(&sig_pow_vec(&s, gains.mu))
+    };
+    let mut group = c.benchmark_group("critical_parts");
+    let mut k = 0;
+    let mut next = || {
+        k = (k + 1) % SAMPLES;
+        black_box(&samples[k])
+    };
+    group.bench_function("one_power", |b| {
+        b.iter(|| {
+            let (m, r) = next();
+            black_box(sig_pow_vec(&(m.q - r.q), gains.gamma_over_beta))
+        })
+    });
+    group.bench_function("law_chain", |b| {
+        b.iter(|| {
+            let (m, r) = next();
+            black_box(powers(m, r))
+        })
+    });
+    group.bench_function("model", |b| {
+        b.iter(|| {
+            let (m, r) = next();
+            let t = model.terms(&m.q, &m.qdot).expect("in the workspace");
+            black_box(t.inverse_dynamics(&r.qddot))
+        })
+    });
+    group.bench_function("model_then_law_chain", |b| {
+        b.iter(|| {
+            let (m, r) = next();
+            let t = model.terms(&m.q, &m.qdot).expect("in the workspace");
+            let v = powers(m, r);
+            black_box(t.inverse_dynamics(&v))
+        })
+    });
+    group.bench_function("law_chain_then_model", |b| {
+        b.iter(|| {
+            let (m, r) = next();
+            let v = black_box(powers(m, r));
+            let t = model.terms(&m.q, &m.qdot).expect("in the workspace");
+            black_box(t.inverse_dynamics(&v))
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench_laws, bench_gl, bench_critical_parts);
 criterion_main!(benches);
