@@ -18,6 +18,7 @@
 //!
 //! This is a measurement, never a test: nothing here asserts a latency.
 
+mod cache_line;
 mod cell;
 mod floor;
 mod interleave;

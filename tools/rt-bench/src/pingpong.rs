@@ -20,6 +20,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use crate::cache_line::CacheLine;
 use crate::floor::RtStatus;
 use crate::sandbox::Sandbox;
 use crate::stats::{Latency, Recorder};
@@ -86,6 +87,11 @@ pub struct PingPong {
     pub payload_bytes: usize,
     pub ping: RoleResult,
     pub pong: RoleResult,
+    /// One cache line bounced between the same two cores, right after the ping-pong.
+    #[serde(default)]
+    pub cache_line: Option<CacheLine>,
+    #[serde(default)]
+    pub cache_line_error: Option<String>,
 }
 
 impl PingPong {
@@ -99,6 +105,10 @@ impl PingPong {
     /// pong → ping, measured by the ping.
     pub fn back(&self) -> Option<&Latency> {
         self.ping.one_way_us.as_ref()
+    }
+    /// One cache line between the same two cores and back, measured by the bench's threads.
+    pub fn cache_line_round_trip(&self) -> Option<&Latency> {
+        self.cache_line.as_ref().map(|c| &c.round_trip_us)
     }
 }
 
@@ -204,6 +214,8 @@ pub fn run(
         payload_bytes: std::mem::size_of::<JointState>(),
         ping: ping_result,
         pong: pong_result,
+        cache_line: None,
+        cache_line_error: None,
     })
 }
 

@@ -566,11 +566,12 @@ impl Report {
                     ("round trip", pp.round_trip()),
                     ("one-way ping→pong", pp.forward()),
                     ("one-way pong→ping", pp.back()),
+                    ("cache-line round trip", pp.cache_line_round_trip()),
                 ] {
                     if let Some(l) = l {
                         let _ = writeln!(
                             s,
-                            "   {:<20} p50 {:>7}  p90 {:>7}  p99 {:>7}  p99.9 {:>7}  max {:>9} µs",
+                            "   {:<22} p50 {:>7}  p90 {:>7}  p99 {:>7}  p99.9 {:>7}  max {:>9} µs",
                             label,
                             num(l.p50),
                             num(l.p90),
@@ -579,6 +580,9 @@ impl Report {
                             num(l.max)
                         );
                     }
+                }
+                if let Some(e) = &pp.cache_line_error {
+                    let _ = writeln!(s, "   cache-line round trip FAILED: {e}");
                 }
             }
             (None, Some(e)) => {
@@ -827,6 +831,7 @@ impl Report {
                     ("round trip", pp.round_trip()),
                     ("one-way ping→pong", pp.forward()),
                     ("one-way pong→ping", pp.back()),
+                    ("cache-line round trip", pp.cache_line_round_trip()),
                 ] {
                     if let Some(l) = l {
                         let _ = writeln!(
@@ -842,6 +847,29 @@ impl Report {
                     }
                 }
                 let _ = writeln!(s, "\n(µs.)\n");
+                match (&pp.cache_line, &pp.cache_line_error) {
+                    (Some(c), _) => {
+                        let _ = writeln!(
+                            s,
+                            "Cache-line round trip: one 8-byte counter on a line of its own, \
+                             written in turn by two threads of the bench on core {} and core {} \
+                             (busy-polling, prio {} and {}), {} round trips after {} warm-up: \
+                             two transfers of the line between the cores, {} each at the median. \
+                             A hop moves several such lines.\n",
+                            c.initiator.core,
+                            c.responder.core,
+                            c.initiator.fifo_priority,
+                            c.responder.fifo_priority,
+                            c.round_trips,
+                            c.warm_up,
+                            fmt_us(c.one_transfer_p50_us())
+                        );
+                    }
+                    (None, Some(e)) => {
+                        let _ = writeln!(s, "Cache-line round trip FAILED: {e}\n");
+                    }
+                    (None, None) => {}
+                }
             }
             (None, Some(e)) => {
                 let _ = writeln!(s, "Raw iceoryx2 ping-pong FAILED: {e}\n");
@@ -1202,6 +1230,9 @@ pub fn markdown_spread(runs: &[Report]) -> String {
     row(&mut s, "one-way ping→pong p50 [µs]", &|r| {
         r.pingpong.as_ref()?.forward().map(|l| l.p50)
     });
+    row(&mut s, "cache-line round trip p50 [µs]", &|r| {
+        r.pingpong.as_ref()?.cache_line_round_trip().map(|l| l.p50)
+    });
     let wakes: Vec<String> = first.params.wake_modes.clone();
     for w in &wakes {
         let w = w.as_str();
@@ -1390,6 +1421,8 @@ mod tests {
                 latency(&[650, 650, 650]),
             ),
             pong: role(Role::Pong, 1, None, latency(&[640, 640, 640])),
+            cache_line: None,
+            cache_line_error: None,
         }
     }
 
@@ -1542,6 +1575,52 @@ mod tests {
             let widths: Vec<usize> = table.lines().map(|l| l.matches('|').count()).collect();
             assert!(widths.iter().all(|&w| w == widths[0]), "{table}");
         }
+    }
+
+    #[test]
+    fn the_cache_line_round_trip_is_reported_beside_the_ping_pong_or_its_failure_is() {
+        let mut r = report();
+        let pp = r.pingpong.as_mut().unwrap();
+        pp.cache_line = Some(crate::cache_line::CacheLine {
+            initiator: rt(0, 85),
+            responder: rt(1, 80),
+            round_trips: 3,
+            warm_up: 1,
+            round_trip_us: latency(&[140, 140, 160]),
+        });
+        let (text, md) = (r.text(), r.markdown("Run 1"));
+        assert!(
+            text.contains("cache-line round trip  p50    0.14"),
+            "{text}"
+        );
+        assert!(md.contains("| cache-line round trip | 0.14 |"), "{md}");
+        assert!(
+            md.contains("core 0 and core 1") && md.contains("72 ns each"),
+            "{md}"
+        );
+        let spread = markdown_spread(&[r.clone(), r.clone()]);
+        assert!(
+            spread.contains("| cache-line round trip p50 [µs] | 0.14 | 0.14 |"),
+            "{spread}"
+        );
+
+        let pp = r.pingpong.as_mut().unwrap();
+        pp.cache_line = None;
+        pp.cache_line_error = Some("the I/O and the controller share core 1".into());
+        let (text, md) = (r.text(), r.markdown("Run 1"));
+        assert!(
+            text.contains("cache-line round trip FAILED: the I/O"),
+            "{text}"
+        );
+        assert!(md.contains("Cache-line round trip FAILED: the I/O"), "{md}");
+
+        // A report written before the measurement existed still reads.
+        let mut json = serde_json::to_value(report()).unwrap();
+        let pp = json["pingpong"].as_object_mut().unwrap();
+        pp.remove("cache_line");
+        pp.remove("cache_line_error");
+        let back: Report = serde_json::from_value(json).unwrap();
+        assert_eq!(back.pingpong.unwrap().cache_line, None);
     }
 
     #[test]

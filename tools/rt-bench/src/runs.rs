@@ -6,13 +6,16 @@ use crate::floor::FloorThread;
 use crate::report::{Params, Report};
 use crate::{
     BeforeAfterArgs, Files, InterleaveArgs, KillCampaignArgs, PingPongArgs, RoleArgs,
-    SummarizeArgs, cell, check_before_after, check_interleave, floor, interleave, kill, machine,
-    pingpong, report, stats,
+    SummarizeArgs, cache_line, cell, check_before_after, check_interleave, floor, interleave, kill,
+    machine, pingpong, report, stats,
 };
 use anyhow::{Context, Result, bail};
 use delta_service::WARM_UP_CYCLES;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
+
+/// Round trips of the cache-line measurement at most (a fraction of a second on any machine).
+const CACHE_LINE_ROUND_TRIPS: u64 = 100_000;
 
 fn unix_now_s() -> u64 {
     std::time::SystemTime::now()
@@ -196,7 +199,25 @@ impl Setup {
         );
         load.push(meter.stop(self.machine.nproc));
         match r {
-            Ok(p) => (Some(p), None),
+            Ok(mut p) => {
+                let round_trips = a.round_trips.min(CACHE_LINE_ROUND_TRIPS);
+                let measured = cache_line::measure(
+                    (io.core, io.fifo_priority),
+                    (ctrl.core, ctrl.fifo_priority),
+                    round_trips,
+                    round_trips / 10,
+                    Duration::from_secs_f64(a.pingpong_timeout),
+                );
+                match measured {
+                    Ok(line) => p.cache_line = Some(line),
+                    Err(e) => {
+                        let e = delta_rt_support::log::error_line(e.as_ref());
+                        eprintln!("delta-rt-bench: cache-line round trip failed: {e}");
+                        p.cache_line_error = Some(e);
+                    }
+                }
+                (Some(p), None)
+            }
             Err(e) => {
                 eprintln!(
                     "delta-rt-bench: ping-pong failed: {}",
