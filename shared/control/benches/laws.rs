@@ -6,7 +6,9 @@
 //! two fractional powers as the law links them (z = χ1 ⊙ sig^{γ/β}(e1) feeds s, s feeds
 //! sig^μ(s)), with the RECOMMENDED exponents and gains; the model's is `DeltaModel::terms` and
 //! M v + C q̇ + G. Both read only the sample, so a processor that overlapped independent work
-//! would run the pair in about the longer of the two.
+//! would run the pair in about the longer of the two. `law_chain_libm` is the law's chain with
+//! the platform's `powf` (glibc's, table-driven) for reference: the laws do not use it, because
+//! its last bits differ between libm versions.
 //!
 //! `cargo bench -p delta-control --bench laws -- --warm-up-time 1 --measurement-time 3`
 
@@ -113,6 +115,14 @@ fn bench_critical_parts(c: &mut Criterion) {
         let s = e1 + e1_dot + k1.component_mul(&e1) + z;
         r.qddot - h.component_mul(&s) - h.component_mul(&sig_pow_vec(&s, gains.mu))
     };
+    let libm_powers = |m: &PlantState, r: &JointReference| -> Vector3<f64> {
+        let sig = |x: &Vector3<f64>, a: f64| x.map(|v| v.abs().powf(a).copysign(v));
+        let e1 = m.q - r.q;
+        let e1_dot = m.qdot - r.qdot;
+        let z = chi1.component_mul(&sig(&e1, gains.gamma_over_beta));
+        let s = e1 + e1_dot + k1.component_mul(&e1) + z;
+        r.qddot - h.component_mul(&s) - h.component_mul(&sig(&s, gains.mu))
+    };
     let mut group = c.benchmark_group("critical_parts");
     let mut k = 0;
     let mut next = || {
@@ -129,6 +139,12 @@ fn bench_critical_parts(c: &mut Criterion) {
         b.iter(|| {
             let (m, r) = next();
             black_box(powers(m, r))
+        })
+    });
+    group.bench_function("law_chain_libm", |b| {
+        b.iter(|| {
+            let (m, r) = next();
+            black_box(libm_powers(m, r))
         })
     });
     group.bench_function("model", |b| {
