@@ -10,13 +10,12 @@
 //! an error.
 
 use anyhow::{Context, Result, bail};
-use delta_rt_support::{RealtimeConfig, Requirement};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use crate::floor::RtStatus;
+use crate::floor::{self, FloorThread, RtStatus};
 use crate::stats::{Latency, Recorder};
 
 /// Turns between two looks at the clock while a thread waits for its peer.
@@ -47,19 +46,19 @@ impl CacheLine {
 #[repr(align(128))]
 struct Line(AtomicU64);
 
-/// `round_trips` round trips after `warm_up`, the initiator on `initiator_core` and the responder
-/// on `responder_core` (SCHED_FIFO at the given priorities, best effort), within `budget`.
+/// `round_trips` round trips after `warm_up`, the initiator and the responder each on its core
+/// at its priority (SCHED_FIFO, best effort), within `budget`.
 pub fn measure(
-    initiator: (usize, i32),
-    responder: (usize, i32),
+    initiator: FloorThread,
+    responder: FloorThread,
     round_trips: u64,
     warm_up: u64,
     budget: Duration,
 ) -> Result<CacheLine> {
-    if initiator.0 == responder.0 {
+    if initiator.core == responder.core {
         bail!(
             "the cache-line round trip needs two cores; the I/O and the controller share core {}",
-            initiator.0
+            initiator.core
         );
     }
     let line = Arc::new(Line(AtomicU64::new(0)));
@@ -69,7 +68,7 @@ pub fn measure(
     let answering = {
         let (line, gave_up) = (Arc::clone(&line), Arc::clone(&gave_up));
         std::thread::Builder::new()
-            .name(format!("line-cpu{}", responder.0))
+            .name(format!("line-cpu{}", responder.core))
             .spawn(move || -> Result<RtStatus> {
                 let rt = setup(responder, &gave_up)?;
                 // The initiator writes odd values, the responder answers with the next even one.
@@ -87,7 +86,7 @@ pub fn measure(
     let initiating = {
         let (line, gave_up) = (Arc::clone(&line), Arc::clone(&gave_up));
         std::thread::Builder::new()
-            .name(format!("line-cpu{}", initiator.0))
+            .name(format!("line-cpu{}", initiator.core))
             .spawn(move || -> Result<(RtStatus, Recorder)> {
                 let rt = setup(initiator, &gave_up)?;
                 let mut rec = Recorder::new();
@@ -123,23 +122,10 @@ pub fn measure(
     })
 }
 
-/// Pins the calling thread and gives it SCHED_FIFO, best effort; on failure tells the peer, so
-/// that it does not wait for this side.
-fn setup((core, fifo_priority): (usize, i32), gave_up: &AtomicBool) -> Result<RtStatus> {
-    let rt = RealtimeConfig {
-        core: Some(core),
-        fifo_priority: Some(fifo_priority),
-        reset_on_fork: true,
-        lock_memory: false,
-        prefault_stack_bytes: 64 * 1024,
-        requirement: Requirement::BestEffort,
-    }
-    .apply()
-    .with_context(|| format!("real-time setup of the cache-line thread on core {core}"))
-    .inspect_err(|_| gave_up.store(true, Ordering::Relaxed))?;
-    let mut status = RtStatus::from_report(core, fifo_priority, &rt);
-    status.memory_locked = "not asked".into();
-    Ok(status)
+/// The thread on its core, as the floor's threads are; on failure tells the peer, so that it
+/// does not wait for this side.
+fn setup(t: FloorThread, gave_up: &AtomicBool) -> Result<RtStatus> {
+    floor::pin_thread(t, "cache-line").inspect_err(|_| gave_up.store(true, Ordering::Relaxed))
 }
 
 /// Spins until `line` holds `value` (true), or until `deadline` passes or the peer gave up
@@ -185,7 +171,11 @@ mod tests {
 
     #[test]
     fn one_core_for_both_is_refused_with_the_core_named() {
-        let e = measure((0, 1), (0, 1), 10, 0, Duration::from_secs(1)).unwrap_err();
+        let t = FloorThread {
+            core: 0,
+            fifo_priority: 1,
+        };
+        let e = measure(t, t, 10, 0, Duration::from_secs(1)).unwrap_err();
         assert!(format!("{e}").contains("share core 0"), "{e}");
     }
 }

@@ -92,22 +92,28 @@ pub fn measure(
         .collect()
 }
 
-/// Pins the calling thread and gives it SCHED_FIFO, best effort; says what it got.
+/// Pins the calling thread and gives it SCHED_FIFO, best effort; says what it got. A floor
+/// thread's memory is locked process-wide by the caller, once.
 fn setup_thread(t: FloorThread, what: &str) -> Result<RtStatus> {
+    let mut status = pin_thread(t, what)?;
+    status.memory_locked = "process-wide, see the run".into();
+    Ok(status)
+}
+
+/// Pins the calling thread and gives it SCHED_FIFO, best effort, without locking memory; says
+/// what it got. `what` names the thread in the error.
+pub(crate) fn pin_thread(t: FloorThread, what: &str) -> Result<RtStatus> {
     let rt = RealtimeConfig {
         core: Some(t.core),
         fifo_priority: Some(t.fifo_priority),
         reset_on_fork: true,
-        // Memory is locked process-wide by the caller, once.
         lock_memory: false,
         prefault_stack_bytes: 64 * 1024,
         requirement: Requirement::BestEffort,
     }
     .apply()
     .with_context(|| format!("real-time setup of the {what} thread on core {}", t.core))?;
-    let mut status = RtStatus::from_report(t.core, t.fifo_priority, &rt);
-    status.memory_locked = "process-wide, see the run".into();
-    Ok(status)
+    Ok(RtStatus::from_report(t.core, t.fifo_priority, &rt))
 }
 
 fn run_thread(

@@ -201,9 +201,13 @@ impl Setup {
         match r {
             Ok(mut p) => {
                 let round_trips = a.round_trips.min(CACHE_LINE_ROUND_TRIPS);
+                let thread = |p: delta_config::RealtimePlacement| FloorThread {
+                    core: p.core,
+                    fifo_priority: p.fifo_priority,
+                };
                 let measured = cache_line::measure(
-                    (io.core, io.fifo_priority),
-                    (ctrl.core, ctrl.fifo_priority),
+                    thread(io),
+                    thread(ctrl),
                     round_trips,
                     round_trips / 10,
                     Duration::from_secs_f64(a.pingpong_timeout),
