@@ -5,9 +5,9 @@
 //! slot, the sample, the queue that returns it), so a hop costs a few of these transfers at
 //! least, whatever the transport does on top.
 //!
-//! Both threads busy-poll for the measurement's few hundred milliseconds, like the ping-pong,
-//! and every wait is bounded by the time budget: a peer that does not answer ends the run with
-//! an error.
+//! Both threads busy-poll for the measurement's tens of milliseconds, like the ping-pong, and
+//! every wait is bounded by the time budget: a peer that does not answer ends the run with an
+//! error. Each round trip is timed with two clock reads, included in the figure.
 
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
@@ -84,17 +84,17 @@ pub fn measure(
             .context("spawning the responder thread")?
     };
     let initiating = {
-        let (line, gave_up) = (Arc::clone(&line), Arc::clone(&gave_up));
-        std::thread::Builder::new()
+        let (line, peer_gave_up) = (Arc::clone(&line), Arc::clone(&gave_up));
+        let spawned = std::thread::Builder::new()
             .name(format!("line-cpu{}", initiator.core))
             .spawn(move || -> Result<(RtStatus, Recorder)> {
-                let rt = setup(initiator, &gave_up)?;
+                let rt = setup(initiator, &peer_gave_up)?;
                 let mut rec = Recorder::new();
                 for turn in 0..total {
                     let odd = 2 * turn + 1;
                     let sent = Instant::now();
                     line.0.store(odd, Ordering::Release);
-                    if !wait_for(&line.0, odd + 1, deadline, &gave_up) {
+                    if !wait_for(&line.0, odd + 1, deadline, &peer_gave_up) {
                         bail!("no answer to turn {turn} from the responder within the time budget");
                     }
                     if turn >= warm_up {
@@ -102,8 +102,16 @@ pub fn measure(
                     }
                 }
                 Ok((rt, rec))
-            })
-            .context("spawning the initiator thread")?
+            });
+        match spawned {
+            Ok(handle) => handle,
+            Err(e) => {
+                // The responder would otherwise poll until the budget ends.
+                gave_up.store(true, Ordering::Relaxed);
+                let _ = answering.join();
+                return Err(e).context("spawning the initiator thread");
+            }
+        }
     };
     let initiated = initiating.join();
     let answered = answering.join();
