@@ -110,6 +110,15 @@ impl PingPong {
     pub fn cache_line_round_trip(&self) -> Option<&Latency> {
         self.cache_line.as_ref().map(|c| &c.round_trip_us)
     }
+    /// Every latency of the transport floor with its label, in the reports' order.
+    pub fn figures(&self) -> [(&'static str, Option<&Latency>); 4] {
+        [
+            ("round trip", self.round_trip()),
+            ("one-way ping→pong", self.forward()),
+            ("one-way pong→ping", self.back()),
+            ("cache-line round trip", self.cache_line_round_trip()),
+        ]
+    }
 }
 
 /// Runs both roles as child processes of `exe` and collects their results, killing both when

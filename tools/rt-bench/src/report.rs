@@ -562,12 +562,7 @@ impl Report {
                         ""
                     }
                 );
-                for (label, l) in [
-                    ("round trip", pp.round_trip()),
-                    ("one-way ping→pong", pp.forward()),
-                    ("one-way pong→ping", pp.back()),
-                    ("cache-line round trip", pp.cache_line_round_trip()),
-                ] {
+                for (label, l) in pp.figures() {
                     if let Some(l) = l {
                         let _ = writeln!(
                             s,
@@ -827,12 +822,7 @@ impl Report {
                 );
                 let _ = writeln!(s, "| | p50 | p90 | p99 | p99.9 | p99.99 | max |");
                 let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|");
-                for (label, l) in [
-                    ("round trip", pp.round_trip()),
-                    ("one-way ping→pong", pp.forward()),
-                    ("one-way pong→ping", pp.back()),
-                    ("cache-line round trip", pp.cache_line_round_trip()),
-                ] {
+                for (label, l) in pp.figures() {
                     if let Some(l) = l {
                         let _ = writeln!(
                             s,
