@@ -164,7 +164,8 @@ impl Setup {
     }
 
     /// The raw iceoryx2 ping-pong (unless `--no-pingpong`), ping on the I/O core and pong on
-    /// the controller's, at their priorities; its load goes into `load`.
+    /// the controller's, at their priorities; its load goes into `load`. After a ping-pong that
+    /// ran, the cache-line round trip between the same two cores goes into its result.
     fn pingpong(
         &self,
         a: &PingPongArgs,
@@ -201,9 +202,9 @@ impl Setup {
         match r {
             Ok(mut p) => {
                 let round_trips = a.round_trips.min(CACHE_LINE_ROUND_TRIPS);
-                let thread = |p: delta_config::RealtimePlacement| FloorThread {
-                    core: p.core,
-                    fifo_priority: p.fifo_priority,
+                let thread = |placement: delta_config::RealtimePlacement| FloorThread {
+                    core: placement.core,
+                    fifo_priority: placement.fifo_priority,
                 };
                 let measured = cache_line::measure(
                     thread(io),
