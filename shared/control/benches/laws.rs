@@ -98,6 +98,32 @@ fn bench_gl(c: &mut Criterion) {
     group.finish();
 }
 
+/// What ABF-NTSMC's chain of powers reads of its gains.
+struct ChainGains {
+    k1: Vector3<f64>,
+    h: Vector3<f64>,
+    chi1: Vector3<f64>,
+    gamma_over_beta: f64,
+    mu: f64,
+}
+
+impl ChainGains {
+    /// The law's chain, sig^{γ/β}(e1) → s → sig^μ(s), on the signed power `sig`.
+    #[inline(always)]
+    fn chain(
+        &self,
+        m: &PlantState,
+        r: &JointReference,
+        sig: impl Fn(&Vector3<f64>, f64) -> Vector3<f64>,
+    ) -> Vector3<f64> {
+        let e1 = m.q - r.q;
+        let e1_dot = m.qdot - r.qdot;
+        let z = self.chi1.component_mul(&sig(&e1, self.gamma_over_beta));
+        let s = e1 + e1_dot + self.k1.component_mul(&e1) + z;
+        r.qddot - self.h.component_mul(&s) - self.h.component_mul(&sig(&s, self.mu))
+    }
+}
+
 fn bench_critical_parts(c: &mut Criterion) {
     use delta_control::signal::sig_pow_vec;
     let model = DeltaModel::new(Geometry::RL5, &MassParams::RL5, 0.0);
@@ -108,20 +134,16 @@ fn bench_critical_parts(c: &mut Criterion) {
         Vector3::from(gains.chi1),
     );
     let samples: Vec<_> = (0..SAMPLES).map(sample).collect();
-    let powers = |m: &PlantState, r: &JointReference| -> Vector3<f64> {
-        let e1 = m.q - r.q;
-        let e1_dot = m.qdot - r.qdot;
-        let z = chi1.component_mul(&sig_pow_vec(&e1, gains.gamma_over_beta));
-        let s = e1 + e1_dot + k1.component_mul(&e1) + z;
-        r.qddot - h.component_mul(&s) - h.component_mul(&sig_pow_vec(&s, gains.mu))
+    let parts = ChainGains {
+        k1,
+        h,
+        chi1,
+        gamma_over_beta: gains.gamma_over_beta,
+        mu: gains.mu,
     };
-    let libm_powers = |m: &PlantState, r: &JointReference| -> Vector3<f64> {
-        let sig = |x: &Vector3<f64>, a: f64| x.map(|v| v.abs().powf(a).copysign(v));
-        let e1 = m.q - r.q;
-        let e1_dot = m.qdot - r.qdot;
-        let z = chi1.component_mul(&sig(&e1, gains.gamma_over_beta));
-        let s = e1 + e1_dot + k1.component_mul(&e1) + z;
-        r.qddot - h.component_mul(&s) - h.component_mul(&sig(&s, gains.mu))
+    let powers = |m: &PlantState, r: &JointReference| parts.chain(m, r, sig_pow_vec);
+    let libm_powers = |m: &PlantState, r: &JointReference| {
+        parts.chain(m, r, |x, a| x.map(|v| v.abs().powf(a).copysign(v)))
     };
     let mut group = c.benchmark_group("critical_parts");
     let mut k = 0;
