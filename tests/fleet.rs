@@ -17,9 +17,10 @@
 //!
 //! Skips (with the reason printed) when not root, without `ip`, or when network namespaces cannot
 //! be made, as the EtherCAT veth test does. The namespaces and every process are removed even when
-//! the test fails. Two more tests, on loopback and without root: a read-only bridge refuses jobs
-//! with its reason and bad endpoints are refused on the command line; `deltactl run --bridge`
-//! starts the bridge before the cell and stops it after, nothing lost.
+//! the test fails. Three more tests, on loopback and without root: a read-only bridge refuses
+//! jobs with its reason and bad endpoints are refused on the command line; `deltactl run
+//! --bridge` starts the bridge before the cell and stops it after, nothing lost; a remote
+//! recording with `--idle-stop` outlasts a stalled cell and ends once its bridge has gone.
 
 use delta_integration_tests::{
     Sandbox, bin_dir, read_json, stall_tolerant_config_text, workspace_root,
@@ -140,18 +141,20 @@ impl Guard {
         }
     }
 
-    /// Waits for the end, at most `timeout`; the exit status.
+    /// Waits for the end, at most `timeout` (zero: looks once); the exit status.
     fn wait(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
         let child = self.0.as_mut()?;
         let deadline = Instant::now() + timeout;
-        while Instant::now() < deadline {
+        loop {
             if let Ok(Some(s)) = child.try_wait() {
                 self.0 = None;
                 return Some(s);
             }
+            if Instant::now() >= deadline {
+                return None;
+            }
             std::thread::sleep(Duration::from_millis(20));
         }
-        None
     }
 }
 
@@ -215,7 +218,8 @@ fn wait_for(what: &str, timeout: Duration, mut done: impl FnMut() -> bool) {
 }
 
 /// `delta-logger --zenoh ENDPOINT --cell CELLS` in namespace `ns`, into `out/remote`, its summary
-/// `out/remote-logger.json`; stops 3 s after the last sample. Returned once it is ready.
+/// `out/remote-logger.json`; stops 3 s after the last sample once the cells' bridges have gone.
+/// Returned once it is ready.
 fn start_remote_logger(ns: &str, config: &str, endpoint: &str, cells: &str, out: &Path) -> Guard {
     let p = |name: &str| out.join(name).display().to_string();
     let logger = spawn_in(
@@ -689,6 +693,119 @@ fn a_cell_is_watched_logged_and_given_jobs_across_a_veth_link() {
         ctrl_cycles.len()
     );
     drop(netns);
+}
+
+/// A remote recording with `--idle-stop` must not end while a cell stalls: the cell's bridge
+/// is still up. It ends once the bridge has gone and the samples have stopped.
+#[test]
+fn a_remote_recording_outlasts_a_stalled_cell_and_ends_once_its_bridge_has_gone() {
+    let bins = bin_dir();
+    assert!(
+        bins.join("delta-bridge").is_file(),
+        "delta-bridge is not built"
+    );
+    let sandbox = Sandbox::new("fleet-stall");
+    let out = sandbox.out.clone();
+    // A loopback port of its own per test process, apart from the read-only bridge test's.
+    let endpoint = format!(
+        "tcp/127.0.0.1:{}",
+        20_000 + (std::process::id() + 10_000) % 20_000
+    );
+    let config = out.join("stall.toml");
+    std::fs::write(&config, fleet_config(&endpoint, false)).unwrap();
+    let config_s = config.display().to_string();
+    let ipc = sandbox.ipc_args();
+    let mut args = vec!["--config", config_s.as_str()];
+    args.extend(ipc.iter().map(String::as_str));
+    let ready = out.join("bridge.ready").display().to_string();
+    args.extend(["--ready-file", ready.as_str()]);
+    let mut bridge = spawn_in(None, "delta-bridge", &args, &out, "bridge");
+    wait_for("the bridge", Duration::from_secs(20), || {
+        Path::new(&ready).is_file()
+    });
+    let p = |name: &str| out.join(name).display().to_string();
+    let idle_stop = Duration::from_secs(1);
+    let mut remote_logger = spawn_in(
+        None,
+        "delta-logger",
+        &[
+            "--config",
+            &config_s,
+            "--zenoh",
+            &endpoint,
+            "--cell",
+            "cell0",
+            "--out-dir",
+            &p("remote"),
+            "--summary",
+            &p("remote-logger.json"),
+            "--ready-file",
+            &p("remote-logger.ready"),
+            "--idle-stop",
+            &idle_stop.as_secs_f64().to_string(),
+        ],
+        &out,
+        "remote-logger",
+    );
+    wait_for("the remote logger", Duration::from_secs(20), || {
+        out.join("remote-logger.ready").is_file()
+    });
+    wait_for_remote_subscribers(&out.join("bridge.log"), "cell0");
+
+    // The cell's I/O process, played by the test: a few states, then nothing.
+    let node = sandbox.node("fake-io");
+    let states = delta_protocol::registry::IO_STATE
+        .open(&node, &delta_integration_tests::cell0())
+        .unwrap()
+        .publisher_builder()
+        .create()
+        .unwrap();
+    let epoch = delta_protocol::Epoch::generate();
+    let sent = 20;
+    for k in 0..sent {
+        let header = delta_protocol::Header::new(k, delta_rt_support::monotonic_ns(), epoch);
+        states
+            .send_copy(delta_protocol::JointState::new(
+                header, [0.3; 3], [0.0; 3], [0.0; 3],
+            ))
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let received = |log: &str| log.contains("recording");
+    wait_for(
+        "the first samples at the remote logger",
+        Duration::from_secs(20),
+        || received(&read(&out.join("remote-logger.log"))),
+    );
+    // Stalled for three times the idle stop: the logger still records, its bridge is up.
+    std::thread::sleep(3 * idle_stop);
+    assert!(
+        remote_logger.wait(Duration::ZERO).is_none(),
+        "the recording ended while the cell's bridge was up: {}",
+        read(&out.join("remote-logger.log"))
+    );
+
+    bridge.signal(libc::SIGTERM);
+    assert!(
+        bridge
+            .wait(Duration::from_secs(20))
+            .is_some_and(|s| s.success())
+    );
+    let end = remote_logger
+        .wait(Duration::from_secs(30))
+        .expect("the recording ends once the bridge has gone");
+    assert!(end.success(), "{}", read(&out.join("remote-logger.log")));
+    let r = read_json(&out.join("remote-logger.json"));
+    assert!(
+        r["stopped_by"]
+            .as_str()
+            .is_some_and(|s| s.contains("no bridge of the cells up")),
+        "{r}"
+    );
+    let states = &r["channels"]["delta/cell0/io/state"];
+    assert_eq!(states["received"], sent, "{r}");
+    assert_eq!(states["lost"], 0, "{r}");
+    drop(node);
 }
 
 #[test]

@@ -97,7 +97,8 @@ struct Args {
     /// machine's shared memory; --cell NAME or --cell '*' chooses the cells.
     #[arg(long, value_name = "ENDPOINT", conflicts_with_all = ["pace", "keep_running"])]
     zenoh: Option<delta_fleet::Endpoint>,
-    /// With --zenoh: stop once samples have come and none has for S seconds.
+    /// With --zenoh: stop once samples have come, no bridge of the chosen cells is up any more
+    /// (their liveliness tokens are gone), and no sample has come for S seconds.
     #[arg(long, value_name = "S", requires = "zenoh")]
     idle_stop: Option<f64>,
 }

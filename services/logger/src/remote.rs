@@ -36,8 +36,51 @@ pub struct Options {
     pub config_path: PathBuf,
     pub summary: Option<PathBuf>,
     pub ready_file: Option<PathBuf>,
-    /// Stop once samples have come and none has for this long.
+    /// Stop once samples have come, no bridge of the chosen cells is on the network any more,
+    /// and no sample has come for this long.
     pub idle_stop: Option<Duration>,
+}
+
+/// The chosen cells whose bridge holds its liveliness token (`delta/<cell>/alive`), kept by a
+/// liveliness subscriber that also learns of the bridges up already.
+struct BridgesUp {
+    up: Arc<Mutex<std::collections::BTreeSet<String>>>,
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+}
+
+impl BridgesUp {
+    fn watch(session: &zenoh::Session, cells: &CellSelector) -> Result<BridgesUp> {
+        let up: Arc<Mutex<std::collections::BTreeSet<String>>> = Arc::default();
+        let seen = up.clone();
+        let selector = delta_fleet::alive_selector(cells);
+        let subscriber = session
+            .liveliness()
+            .declare_subscriber(selector.clone())
+            .history(true)
+            .callback(move |sample| {
+                let Some(cell) = delta_fleet::parse_alive_key(sample.key_expr().as_str()) else {
+                    return;
+                };
+                if let Ok(mut up) = seen.lock() {
+                    match sample.kind() {
+                        zenoh::sample::SampleKind::Put => up.insert(cell.to_string()),
+                        zenoh::sample::SampleKind::Delete => up.remove(cell.as_str()),
+                    };
+                }
+            })
+            .wait()
+            .map_err(|e| anyhow!("Zenoh liveliness subscriber {selector}: {e}"))?;
+        Ok(BridgesUp {
+            up,
+            _subscriber: subscriber,
+        })
+    }
+
+    /// Whether a bridge of the chosen cells is up (a poisoned set counts as up: never stop on
+    /// a doubt).
+    fn any(&self) -> bool {
+        self.up.lock().map_or(true, |up| !up.is_empty())
+    }
 }
 
 /// The accounting of one service of one cell.
@@ -219,6 +262,7 @@ pub fn run(opts: Options) -> Result<()> {
         subscribers.push(sub);
     }
     drop(tx);
+    let bridges = BridgesUp::watch(&session, &opts.cells)?;
     if let Some(ready) = &opts.ready_file {
         let tmp = ready.with_extension("tmp");
         std::fs::write(&tmp, "ready\n")
@@ -231,15 +275,30 @@ pub fn run(opts: Options) -> Result<()> {
     let accounts: Accounts = Arc::default();
     let mut sinks: BTreeMap<String, Sink> = BTreeMap::new();
     let mut last_sample: Option<Instant> = None;
+    let record = |r: Received, sinks: &mut BTreeMap<String, Sink>| -> Result<()> {
+        let key = r.channel.service(&r.cell);
+        accounts
+            .lock()
+            .map_err(|_| anyhow!("accounting poisoned"))?
+            .entry(key)
+            .or_default()
+            .record(r.seq, &r.epoch, r.cycle);
+        let sink = match sinks.entry(r.cell.to_string()) {
+            std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
+            std::collections::btree_map::Entry::Vacant(e) => {
+                let sink = sink_for(&opts, &r.cell, &counters, &accounts)?;
+                tracing::info!(cell = %r.cell, file = ?sink.current_path(), "recording");
+                e.insert(sink)
+            }
+        };
+        sink.write(&Item::Encoded {
+            channel: r.channel,
+            stamp_ns: r.stamp_ns,
+            json: r.json,
+        })?;
+        Ok(())
+    };
     let stopped_by = loop {
-        if delta_rt_support::shutdown::requested() {
-            break delta_rt_support::shutdown::cause();
-        }
-        if let (Some(idle), Some(t)) = (opts.idle_stop, last_sample)
-            && t.elapsed() > idle
-        {
-            break format!("no sample for {idle:?}");
-        }
         let deadline = sinks.values().filter_map(Sink::next_deadline).min();
         let wait = deadline
             .map(|d| d.saturating_duration_since(Instant::now()))
@@ -248,28 +307,21 @@ pub fn run(opts: Options) -> Result<()> {
         match rx.recv_timeout(wait) {
             Ok(r) => {
                 last_sample = Some(Instant::now());
-                let key = r.channel.service(&r.cell);
-                accounts
-                    .lock()
-                    .map_err(|_| anyhow!("accounting poisoned"))?
-                    .entry(key)
-                    .or_default()
-                    .record(r.seq, &r.epoch, r.cycle);
-                let sink = match sinks.entry(r.cell.to_string()) {
-                    std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
-                    std::collections::btree_map::Entry::Vacant(e) => {
-                        let sink = sink_for(&opts, &r.cell, &counters, &accounts)?;
-                        tracing::info!(cell = %r.cell, file = ?sink.current_path(), "recording");
-                        e.insert(sink)
-                    }
-                };
-                sink.write(&Item::Encoded {
-                    channel: r.channel,
-                    stamp_ns: r.stamp_ns,
-                    json: r.json,
-                })?;
+                record(r, &mut sinks)?;
             }
-            Err(mpsc::RecvTimeoutError::Timeout) => {}
+            // Only with nothing queued: a stop never leaves received samples behind.
+            Err(mpsc::RecvTimeoutError::Timeout) => {
+                if delta_rt_support::shutdown::requested() {
+                    break delta_rt_support::shutdown::cause();
+                }
+                // A cell that stalls is not one that ended: its bridge is still there.
+                if let (Some(idle), Some(t)) = (opts.idle_stop, last_sample)
+                    && t.elapsed() > idle
+                    && !bridges.any()
+                {
+                    break format!("no sample for {idle:?} and no bridge of the cells up");
+                }
+            }
             Err(mpsc::RecvTimeoutError::Disconnected) => bail!("the Zenoh subscribers closed"),
         }
         let now = Instant::now();
@@ -278,6 +330,11 @@ pub fn run(opts: Options) -> Result<()> {
         }
     };
     drop(subscribers);
+    // What Zenoh delivered while the subscribers closed.
+    while let Ok(r) = rx.try_recv() {
+        record(r, &mut sinks)?;
+    }
+    drop(bridges);
     let mut files = Vec::new();
     let (mut messages, mut bytes) = (0, 0);
     for (_, sink) in std::mem::take(&mut sinks) {
