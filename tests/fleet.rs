@@ -141,6 +141,16 @@ impl Guard {
         }
     }
 
+    /// SIGTERM, and a clean exit within 20 s.
+    fn stop(&mut self, what: &str) {
+        self.signal(libc::SIGTERM);
+        assert!(
+            self.wait(Duration::from_secs(20))
+                .is_some_and(|s| s.success()),
+            "{what} did not stop cleanly on SIGTERM"
+        );
+    }
+
     /// Waits for the end, at most `timeout` (zero: looks once); the exit status.
     fn wait(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
         let child = self.0.as_mut()?;
@@ -248,6 +258,19 @@ fn start_remote_logger(ns: &str, config: &str, endpoint: &str, cells: &str, out:
         out.join("remote-logger.ready").is_file()
     });
     logger
+}
+
+/// The remote logger's end, at most 30 s after its cells' bridges have gone, and its summary.
+fn remote_logger_summary(remote_logger: &mut Guard, out: &Path) -> serde_json::Value {
+    let end = remote_logger
+        .wait(Duration::from_secs(30))
+        .expect("the remote logger stops once its cells' bridges have gone and it is idle");
+    assert!(
+        end.success(),
+        "remote logger: {}",
+        read(&out.join("remote-logger.log"))
+    );
+    read_json(&out.join("remote-logger.json"))
 }
 
 /// Waits until the bridge's log `bridge_log` says each of `cell`'s services has a remote
@@ -557,20 +580,8 @@ fn a_cell_is_watched_logged_and_given_jobs_across_a_veth_link() {
         read(&out.join("local-logger.log"))
     );
     // Everything the bridge took from the cell is published by now (it drained as it paced).
-    bridge.signal(libc::SIGTERM);
-    assert!(
-        bridge
-            .wait(Duration::from_secs(20))
-            .is_some_and(|s| s.success())
-    );
-    let remote_end = remote_logger
-        .wait(Duration::from_secs(30))
-        .expect("the remote logger stops once idle");
-    assert!(
-        remote_end.success(),
-        "remote logger: {}",
-        read(&out.join("remote-logger.log"))
-    );
+    bridge.stop("the bridge");
+    let r = remote_logger_summary(&mut remote_logger, &out);
 
     // The bridge lost nothing and published every sample (all at full rate).
     let b = read_json(&out.join("bridge.json"));
@@ -583,7 +594,6 @@ fn a_cell_is_watched_logged_and_given_jobs_across_a_veth_link() {
         assert_eq!(s["send_errors"], 0, "{leaf}: {s}");
     }
     // Everything published arrived, in order.
-    let r = read_json(&out.join("remote-logger.json"));
     for key in ["lost", "dropped", "bad_encoding", "bad_key", "bad_json"] {
         assert_eq!(r[key], 0, "{key}: {r}");
     }
@@ -785,17 +795,8 @@ fn a_remote_recording_outlasts_a_stalled_cell_and_ends_once_its_bridge_has_gone(
         read(&out.join("remote-logger.log"))
     );
 
-    bridge.signal(libc::SIGTERM);
-    assert!(
-        bridge
-            .wait(Duration::from_secs(20))
-            .is_some_and(|s| s.success())
-    );
-    let end = remote_logger
-        .wait(Duration::from_secs(30))
-        .expect("the recording ends once the bridge has gone");
-    assert!(end.success(), "{}", read(&out.join("remote-logger.log")));
-    let r = read_json(&out.join("remote-logger.json"));
+    bridge.stop("the bridge");
+    let r = remote_logger_summary(&mut remote_logger, &out);
     assert!(
         r["stopped_by"]
             .as_str()
@@ -846,12 +847,7 @@ fn a_read_only_bridge_refuses_jobs_over_the_network_and_bad_endpoints_are_refuse
             && err.contains("takes no jobs over the network: [bridge].accept_jobs = false"),
         "{err}"
     );
-    bridge.signal(libc::SIGTERM);
-    assert!(
-        bridge
-            .wait(Duration::from_secs(20))
-            .is_some_and(|s| s.success())
-    );
+    bridge.stop("the bridge");
 
     // Endpoints are checked before anything opens.
     let bad = Command::new(bins.join("delta-bridge"))
@@ -1199,20 +1195,11 @@ fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() 
         );
     }
     for b in &mut bridges {
-        b.signal(libc::SIGTERM);
-        assert!(b.wait(Duration::from_secs(20)).is_some_and(|s| s.success()));
+        b.stop("a bridge");
     }
-    let remote_end = remote_logger
-        .wait(Duration::from_secs(30))
-        .expect("the remote logger stops once idle");
-    assert!(
-        remote_end.success(),
-        "remote logger: {}",
-        read(&out.join("remote-logger.log"))
-    );
+    let r = remote_logger_summary(&mut remote_logger, &out);
 
     // Every sample both bridges published arrived at the one remote logger.
-    let r = read_json(&out.join("remote-logger.json"));
     for key in ["lost", "dropped", "bad_encoding", "bad_key", "bad_json"] {
         assert_eq!(r[key], 0, "{key}: {r}");
     }
@@ -1425,12 +1412,7 @@ fn the_schema_queryables_answer_the_json_schema_of_each_published_service() {
     assert_eq!(first.key_expr().as_str(), "delta/cell0/schema/ctrl/status");
     assert!(one.recv().is_err(), "one bridge, one reply");
     let _ = session.close().wait();
-    bridge.signal(libc::SIGTERM);
-    assert!(
-        bridge
-            .wait(Duration::from_secs(20))
-            .is_some_and(|s| s.success())
-    );
+    bridge.stop("the bridge");
 }
 
 #[test]
