@@ -131,6 +131,24 @@ pub enum BringUpError {
         code: u16,
         register: u8,
     },
+    #[error("drive at bus position {position} (joint {joint}): {step}: {source}")]
+    Sdo {
+        step: &'static str,
+        position: u16,
+        joint: u8,
+        source: ethercrab::error::Error,
+    },
+    #[error(
+        "drive at bus position {position} (joint {joint}) holds {got} in its sync error counter \
+         limit (0x10F1:02) after [ethercat].sync_error_limit = {want} was written: the drive does \
+         not take the limit"
+    )]
+    SyncErrorLimit {
+        position: u16,
+        joint: u8,
+        want: u16,
+        got: u16,
+    },
     #[error("[ethercat] has no drive for joint {0}")]
     NoDriveForJoint(usize),
     #[error(
@@ -140,7 +158,7 @@ pub enum BringUpError {
     NoDcReference,
 }
 
-/// A mailbox error of drive `d` in `step`: an emergency is named with the drive and its code.
+/// A mailbox error of drive `d` in `step`, named with the drive (an emergency with its code).
 fn mailbox_error(
     step: &'static str,
     d: &delta_config::DriveEntry,
@@ -156,7 +174,12 @@ fn mailbox_error(
             code: error_code,
             register: error_register,
         },
-        source => BringUpError::Bus { step, source },
+        source => BringUpError::Sdo {
+            step,
+            position: d.position,
+            joint: d.joint,
+            source,
+        },
     }
 }
 
@@ -364,6 +387,35 @@ where
     Ok(())
 }
 
+/// Writes the drive's sync error counter limit (PRE-OP, by SDO) and reads it back.
+async fn set_sync_error_limit<S>(
+    sd: &ethercrab::SubDeviceRef<'_, S>,
+    d: &delta_config::DriveEntry,
+    limit: u16,
+) -> Result<(), BringUpError>
+where
+    S: std::ops::Deref<Target = ethercrab::SubDevice>,
+{
+    use crate::dc::{ERROR_SETTINGS, SYNC_ERROR_COUNTER_LIMIT};
+    let step = "sync error counter limit 0x10F1:02 by SDO (PRE-OP)";
+    sd.sdo_write(ERROR_SETTINGS, SYNC_ERROR_COUNTER_LIMIT, limit)
+        .await
+        .map_err(mailbox_error(step, d))?;
+    let got: u16 = sd
+        .sdo_read(ERROR_SETTINGS, SYNC_ERROR_COUNTER_LIMIT)
+        .await
+        .map_err(mailbox_error(step, d))?;
+    if got != limit {
+        return Err(BringUpError::SyncErrorLimit {
+            position: d.position,
+            joint: d.joint,
+            want: limit,
+            got,
+        });
+    }
+    Ok(())
+}
+
 /// In SAFE-OP: every drive's process image has the layout of the mapping (ethercrab sized it
 /// from the mapping the drive reports).
 fn check_layout<'m, S: HasPdi, Dc>(
@@ -437,6 +489,7 @@ impl<'md> Drives<'md> {
             map_drive(&sd)
                 .await
                 .map_err(mailbox_error("PDO mapping by SDO (PRE-OP)", d))?;
+            set_sync_error_limit(&sd, d, cfg.sync_error_limit_object()).await?;
             // Whatever the drive's default: a frozen MainDevice stops it within sm_watchdog_ms.
             sd.register_write(watchdog::DIVIDER, watchdog::DIVIDER_100US)
                 .await

@@ -17,6 +17,11 @@
 
 use delta_rt_support::Histogram;
 
+/// A drive's error settings (ETG.1020 object 0x10F1).
+pub const ERROR_SETTINGS: u16 = 0x10F1;
+/// Its sub-index of the sync error counter limit (UINT16).
+pub const SYNC_ERROR_COUNTER_LIMIT: u8 = 2;
+
 /// Proportional gain of the phase correction (per cycle).
 pub const PHASE_GAIN_P: f64 = 0.1;
 /// Integral gain of the phase correction (per cycle). With [`PHASE_GAIN_P`] the closed loop's

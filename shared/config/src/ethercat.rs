@@ -62,6 +62,9 @@ pub const SYNC0_SHIFT_MAX_CYCLE_FRACTION: f64 = 0.5;
 /// Most FRMW datagrams of the static drift compensation during the bring-up (ETG.1020 recommends
 /// 15000).
 pub const DC_STATIC_SYNC_ITERATIONS_MAX: u32 = 100_000;
+/// Sync error counter limit (object 0x10F1:02, UINT16) accepted: each SYNC0 a drive misses adds
+/// 3 to its counter, each good frame takes 1 off, and the drive faults past the limit.
+pub const SYNC_ERROR_LIMIT_RANGE: (u32, u32) = (1, u16::MAX as u32);
 /// Highest bus position (a segment has at most this many SubDevices before the drives).
 pub const MAX_BUS_POSITION: u16 = 255;
 /// Encoder counts per motor revolution accepted.
@@ -104,6 +107,13 @@ pub struct EthercatSection {
     /// (the drives' clocks settle on the reference clock before SYNC0 starts).
     #[serde(default = "EthercatSection::default_dc_static_sync_iterations")]
     pub dc_static_sync_iterations: u32,
+    /// Every drive's sync error counter limit (object 0x10F1:02), written during the bring-up:
+    /// each SYNC0 a drive goes without outputs adds 3 to its counter, each good frame takes 1
+    /// off, and past the limit the drive faults (0x8700). 4, what drives ship with, faults them
+    /// on two missed cycles in a row; a larger limit rides out longer stalls of the MainDevice
+    /// and takes as much longer to stop the drives when it is really gone.
+    #[serde(default = "EthercatSection::default_sync_error_limit")]
+    pub sync_error_limit: u32,
     /// One entry per joint.
     pub drives: Vec<DriveEntry>,
 }
@@ -198,6 +208,7 @@ impl EthercatSection {
             sync: SyncMode::Dc,
             sync0_shift_us: Self::default_sync0_shift_us(),
             dc_static_sync_iterations: Self::default_dc_static_sync_iterations(),
+            sync_error_limit: Self::default_sync_error_limit(),
             drives: vec![drive(0), drive(1), drive(2)],
         }
     }
@@ -215,6 +226,21 @@ impl EthercatSection {
     /// 10000, ethercrab's default (about a second on a 100 Mbit/s segment).
     pub fn default_dc_static_sync_iterations() -> u32 {
         10_000
+    }
+
+    /// 4, what drives ship with (ETG.1020): two missed SYNC0 events in a row fault a drive.
+    pub fn default_sync_error_limit() -> u32 {
+        4
+    }
+
+    /// The sync error counter limit as object 0x10F1:02 holds it (validated to fit).
+    pub fn sync_error_limit_object(&self) -> u16 {
+        u16::try_from(self.sync_error_limit).unwrap_or(u16::MAX)
+    }
+
+    /// SYNC0 events a drive goes without outputs, from a counter at 0, before it faults.
+    pub fn sync_errors_to_fault(&self) -> u32 {
+        (self.sync_error_limit + 1).div_ceil(3)
     }
 
     /// The drive of joint `j`.
@@ -328,6 +354,15 @@ pub(crate) fn validate(
             "ethercat.dc_static_sync_iterations".into(),
             s.dc_static_sync_iterations.to_string(),
             format!("0 <= dc_static_sync_iterations <= {DC_STATIC_SYNC_ITERATIONS_MAX}"),
+        ));
+    }
+    let (lo, hi) = SYNC_ERROR_LIMIT_RANGE;
+    if !(lo..=hi).contains(&s.sync_error_limit) {
+        return Err(invalid(
+            file,
+            "ethercat.sync_error_limit".into(),
+            s.sync_error_limit.to_string(),
+            format!("{lo} <= sync_error_limit <= {hi} (object 0x10F1:02 is a UINT16)"),
         ));
     }
     if s.drives.len() != ETHERCAT_DRIVES {
@@ -494,6 +529,41 @@ mod tests {
         let text = text.replacen(line, "", 1);
         let cfg = crate::CellConfig::from_toml_str(&text, Path::new("cell.toml")).unwrap();
         assert_eq!(cfg.ethercat.unwrap().sm_watchdog_ms, 100.0);
+    }
+
+    #[test]
+    fn the_sync_error_limit_fits_object_0x10f1_and_defaults_to_what_drives_ship_with() {
+        let mut s = EthercatSection::shipped();
+        assert_eq!(s.sync_error_limit, 4);
+        assert_eq!(s.sync_errors_to_fault(), 2, "two missed SYNC0 in a row");
+        for bad in [0, 65_536] {
+            s.sync_error_limit = bad;
+            assert_eq!(
+                check(&s).unwrap_err(),
+                format!(
+                    "cell.toml: ethercat.sync_error_limit = {bad} is out of range (allowed: 1 <= \
+                     sync_error_limit <= 65535 (object 0x10F1:02 is a UINT16))"
+                )
+            );
+        }
+        s.sync_error_limit = 1500;
+        check(&s).unwrap();
+        assert_eq!(
+            (s.sync_error_limit_object(), s.sync_errors_to_fault()),
+            (1500, 501)
+        );
+        let e = load_with("sync_error_limit = 4 ", "sync_error_limit = -3 ");
+        assert!(e.contains("sync_error_limit"), "{e}");
+        // A configuration without the key gets the drives' own default.
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/delta-rt.toml");
+        let text = std::fs::read_to_string(path).unwrap();
+        let line = text
+            .lines()
+            .find(|l| l.starts_with("sync_error_limit"))
+            .expect("shipped key");
+        let text = text.replacen(line, "", 1);
+        let cfg = crate::CellConfig::from_toml_str(&text, Path::new("cell.toml")).unwrap();
+        assert_eq!(cfg.ethercat.unwrap().sync_error_limit, 4);
     }
 
     #[test]

@@ -19,8 +19,10 @@
 //! [`SYNC_GUARD_CYCLE_FRACTION`] of a cycle before the SYNC0 that takes them. Each frame that
 //! does not, and each SYNC0 that goes by without outputs while the drive is in operation enabled
 //! (a disabled drive has no setpoint to miss), adds 3 to the sync error counter; each good frame
-//! takes 1 off (ETG.1020's SM-event-missed counter). Past the limit the drive faults with
-//! [`ERROR_SYNC`].
+//! takes 1 off (ETG.1020's SM-event-missed counter). Past the limit (the drive's object
+//! 0x10F1:02, which the MainDevice sets) the drive faults with [`ERROR_SYNC`]. A SYNC0 without
+//! outputs counts when it fires, as on a drive, not when the next frame comes: a MainDevice that
+//! is gone for good faults the drives within the limit's cycles.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -52,9 +54,9 @@ pub const ERROR_SYNC: u16 = 0x8700;
 pub const SYNC_GUARD_CYCLE_FRACTION: f64 = 0.1;
 /// What a sync error event adds to the counter, and a good frame takes off.
 pub const SYNC_ERROR_STEP: u32 = 3;
-/// The counter's limit by default (a drive's 0x10F1:02): two errors in a row fault the drive,
-/// a single one is forgiven after three good frames.
-pub const SYNC_ERROR_LIMIT: u32 = 4;
+/// The counter's limit as drives ship it (0x10F1:02): two errors in a row fault the drive, a
+/// single one is forgiven after three good frames.
+pub const SYNC_ERROR_LIMIT: u16 = 4;
 /// Time for a frame to pass one ESC [ns] (its forwarding delay in the emulated line).
 pub const HOP_NS: u64 = 500;
 
@@ -102,13 +104,13 @@ fn wrapping_add_signed(a: u64, b: i64) -> u64 {
 }
 
 impl DcUnit {
-    pub fn new(local_at_zero: u64, ppm: f64, limit: u32) -> Self {
+    pub fn new(local_at_zero: u64, ppm: f64) -> Self {
         Self {
             local_at_zero,
             ppm,
             adjust: 0,
             sync0_offset_ns: 0,
-            supervisor: SyncSupervisor::new(limit),
+            supervisor: SyncSupervisor::new(),
         }
     }
 
@@ -191,37 +193,36 @@ impl Arrival {
     }
 }
 
-/// The drive's sync error counter and what it saw.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// The drive's sync error counter and what it saw. The limit is the drive's object 0x10F1:02,
+/// passed in at each check (the object dictionary owns it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct SyncSupervisor {
-    limit: u32,
     counter: u32,
-    /// The last SYNC0 event outputs came in time for.
+    /// The highest the counter went since SYNC0 started.
+    pub peak: u32,
+    /// The last SYNC0 event accounted for: served by outputs, or counted as missed.
     last_event: Option<u64>,
+    /// The last SYNC0 event outputs came in time for.
+    last_served: Option<u64>,
     /// Frames in the window, late frames, SYNC0 events without outputs (while enabled).
     pub in_window: u64,
     pub late: u64,
     pub missed: u64,
     /// Phase of the last frame after its SYNC0 [ns].
     pub last_phase_ns: Option<u64>,
+    /// SYNC0 events missed in a row, since the last one served, when the counter last went
+    /// past its limit.
+    pub fault_after_events: Option<u64>,
 }
 
 impl SyncSupervisor {
-    pub fn new(limit: u32) -> Self {
-        Self {
-            limit,
-            counter: 0,
-            last_event: None,
-            in_window: 0,
-            late: 0,
-            missed: 0,
-            last_phase_ns: None,
-        }
+    pub fn new() -> Self {
+        Self::default()
     }
 
     /// Starts over (SYNC0 activated anew, the drive left OP).
     pub fn restart(&mut self) {
-        *self = Self::new(self.limit);
+        *self = Self::new();
     }
 
     /// The counter starts over (the drive latched its sync error), the statistics stay.
@@ -233,9 +234,28 @@ impl SyncSupervisor {
         self.counter
     }
 
+    /// Adds `errors` sync errors, or takes one off for none; whether the counter is past `limit`.
+    /// `outage`: the SYNC0 events missed in a row up to now.
+    fn count(&mut self, errors: u64, outage: Option<u64>, limit: u16) -> bool {
+        if errors > 0 {
+            let add = u32::try_from(errors)
+                .unwrap_or(u32::MAX)
+                .saturating_mul(SYNC_ERROR_STEP);
+            self.counter = self.counter.saturating_add(add);
+            self.peak = self.peak.max(self.counter);
+        } else {
+            self.counter = self.counter.saturating_sub(1);
+        }
+        let past = self.counter > u32::from(limit);
+        if past {
+            self.fault_after_events = outage;
+        }
+        past
+    }
+
     /// Outputs arrived as `arrival`; `enabled`: the drive is in operation enabled (SYNC0
-    /// events without outputs count). Returns whether the counter went past its limit.
-    pub fn outputs(&mut self, arrival: Arrival, enabled: bool) -> bool {
+    /// events without outputs count). Returns whether the counter went past `limit`.
+    pub fn outputs(&mut self, arrival: Arrival, enabled: bool, limit: u16) -> bool {
         let (event, late) = match arrival {
             Arrival::BeforeStart => return false,
             Arrival::InWindow { event, phase } => {
@@ -254,22 +274,46 @@ impl SyncSupervisor {
             _ => 0,
         };
         self.missed += missed;
-        let errors = missed + u64::from(late);
         if late {
             self.late += 1;
         } else {
             self.in_window += 1;
         }
-        if errors > 0 {
-            let add = u32::try_from(errors)
-                .unwrap_or(u32::MAX)
-                .saturating_mul(SYNC_ERROR_STEP);
-            self.counter = self.counter.saturating_add(add);
-        } else {
-            self.counter = self.counter.saturating_sub(1);
-        }
         self.last_event = Some(self.last_event.map_or(served, |l| l.max(served)));
-        self.counter > self.limit
+        let outage = self.last_served.map(|s| served.saturating_sub(s + 1));
+        self.last_served = Some(self.last_served.map_or(served, |l| l.max(served)));
+        self.count(missed + u64::from(late), outage, limit)
+    }
+
+    /// SYNC0 events up to number `fired` have fired (no outputs came for those not yet
+    /// accounted for); `enabled` as for [`SyncSupervisor::outputs`]. Returns whether the
+    /// counter went past `limit`.
+    pub fn elapse(&mut self, fired: u64, enabled: bool, limit: u16) -> bool {
+        let Some(last) = self.last_event else {
+            return false;
+        };
+        if !enabled || fired <= last {
+            return false;
+        }
+        // A drive counts each SYNC0 as it fires: it faults at the first one past the limit,
+        // however late this check comes.
+        let upto = self
+            .fault_event(limit)
+            .filter(|&e| e <= fired)
+            .unwrap_or(fired);
+        let missed = upto - last;
+        self.missed += missed;
+        self.last_event = Some(upto);
+        let outage = self.last_served.map(|s| upto - s);
+        self.count(missed, outage, limit)
+    }
+
+    /// The SYNC0 event at which the counter goes past `limit` if no outputs come, while
+    /// enabled; `None` before the first outputs.
+    pub fn fault_event(&self, limit: u16) -> Option<u64> {
+        let last = self.last_event?;
+        let room = (u32::from(limit) + 1).saturating_sub(self.counter);
+        Some(last + u64::from(room.div_ceil(SYNC_ERROR_STEP).max(1)))
     }
 }
 
@@ -316,34 +360,99 @@ mod tests {
 
     #[test]
     fn the_counter_forgives_one_error_and_faults_on_two_in_a_row() {
-        let mut s = SyncSupervisor::new(SYNC_ERROR_LIMIT);
+        let mut s = SyncSupervisor::new();
+        let l = SYNC_ERROR_LIMIT;
         let at = |event: u64| Arrival::InWindow { event, phase: 1 };
         let late = |event: u64| Arrival::Late { event, phase: 1 };
         for e in 1..10 {
-            assert!(!s.outputs(at(e), true));
+            assert!(!s.outputs(at(e), true, l));
         }
-        assert!(!s.outputs(late(10), true));
+        assert!(!s.outputs(late(10), true, l));
         assert_eq!(s.counter(), 3);
         for e in 12..15 {
-            assert!(!s.outputs(at(e), true));
+            assert!(!s.outputs(at(e), true, l));
         }
         assert_eq!(s.counter(), 0);
         // Event 15 and 16 go by without outputs: 6 > 4.
-        assert!(s.outputs(at(17), true));
+        assert!(s.outputs(at(17), true, l));
         assert_eq!(s.missed, 2);
+        assert_eq!(s.fault_after_events, Some(2));
+        assert_eq!(s.peak, 6);
     }
 
     #[test]
     fn a_disabled_drive_does_not_count_missing_outputs() {
-        let mut s = SyncSupervisor::new(SYNC_ERROR_LIMIT);
-        assert!(!s.outputs(Arrival::InWindow { event: 1, phase: 1 }, false));
-        assert!(!s.outputs(Arrival::InWindow { event: 9, phase: 1 }, false));
+        let mut s = SyncSupervisor::new();
+        let l = SYNC_ERROR_LIMIT;
+        assert!(!s.outputs(Arrival::InWindow { event: 1, phase: 1 }, false, l));
+        assert!(!s.outputs(Arrival::InWindow { event: 9, phase: 1 }, false, l));
+        assert!(!s.elapse(20, false, l));
         assert_eq!(s.missed, 0);
     }
 
     #[test]
+    fn missing_sync0_events_count_as_they_fire_and_fault_at_the_limit() {
+        let mut s = SyncSupervisor::new();
+        let limit = 30;
+        assert!(
+            !s.elapse(5, true, limit),
+            "nothing counts before the first outputs"
+        );
+        assert_eq!(s.fault_event(limit), None);
+        for e in 1..=10 {
+            assert!(!s.outputs(Arrival::InWindow { event: e, phase: 1 }, true, limit));
+        }
+        // 31 > 30 after 11 events without outputs (33), not after 10 (30).
+        assert_eq!(s.fault_event(limit), Some(21));
+        assert!(!s.elapse(15, true, limit));
+        assert_eq!((s.counter(), s.missed), (15, 5));
+        assert!(!s.elapse(15, true, limit), "an event counts once");
+        assert!(!s.elapse(20, true, limit));
+        // Checked late: the fault is at the event that passed the limit.
+        assert!(s.elapse(40, true, limit));
+        assert_eq!(s.fault_after_events, Some(11));
+        assert_eq!(s.peak, 33);
+        // Outputs for event 22 after the events counted as they fired: nothing counts twice.
+        assert!(s.outputs(
+            Arrival::InWindow {
+                event: 22,
+                phase: 1
+            },
+            true,
+            limit
+        ));
+        assert_eq!(s.missed, 11);
+    }
+
+    #[test]
+    fn a_stall_under_a_raised_limit_is_counted_and_forgiven() {
+        let mut s = SyncSupervisor::new();
+        let limit = 1500;
+        for e in 1..=10 {
+            assert!(!s.outputs(Arrival::InWindow { event: e, phase: 1 }, true, limit));
+        }
+        // 40 events (20 ms at 2 kHz) without outputs, counted partly as they fire.
+        assert!(!s.elapse(30, true, limit));
+        assert!(!s.outputs(
+            Arrival::InWindow {
+                event: 51,
+                phase: 1
+            },
+            true,
+            limit
+        ));
+        assert_eq!(s.missed, 40);
+        assert_eq!(s.peak, 120);
+        for e in 52..=171 {
+            assert!(!s.outputs(Arrival::InWindow { event: e, phase: 1 }, true, limit));
+        }
+        assert_eq!(s.counter(), 0);
+        assert_eq!(s.fault_after_events, None);
+    }
+
+    #[test]
     fn the_time_control_loop_takes_out_the_difference() {
-        let mut u = DcUnit::new(123_456, 40.0, SYNC_ERROR_LIMIT);
+        let mut u = DcUnit::new(123_456, 40.0);
         let offset = 1_000_000_000u64;
         let t = 10_000_000;
         let reference = 5_000_000_000;

@@ -4,6 +4,7 @@
 
 use delta_config::DriveEntry;
 use delta_ethercat_io::cia402::{self, DriveStateMachine, State};
+use delta_ethercat_io::dc::{ERROR_SETTINGS, SYNC_ERROR_COUNTER_LIMIT};
 use delta_ethercat_io::pdo::{Entry, RX_PDO, SM2_ASSIGN, SM3_ASSIGN, TX_PDO};
 use delta_ethercat_io::units::Scaling;
 
@@ -18,6 +19,7 @@ pub mod abort {
     pub const NO_SUB_INDEX: u32 = 0x0609_0011;
     pub const VALUE_RANGE: u32 = 0x0609_0030;
     pub const VALUE_TOO_HIGH: u32 = 0x0609_0031;
+    pub const VALUE_TOO_LOW: u32 = 0x0609_0032;
     pub const WRONG_STATE: u32 = 0x0800_0022;
 }
 
@@ -86,13 +88,16 @@ pub struct DriveApp {
     velocity: i32,
     torque_actual: i16,
     error_code: u16,
+    /// 0x10F1:02: past this the sync error counter faults the drive.
+    sync_error_limit: u16,
 }
 
 impl DriveApp {
-    /// A powered-on drive. Its default mapping is deliberately not the one delta-ethercat-io
-    /// needs (controlword only; statusword and position), so a MainDevice that forgets to map
-    /// after a power cycle gets the wrong process image.
-    pub fn new(entry: DriveEntry, serial: u32) -> Self {
+    /// A powered-on drive with its sync error counter limit as shipped, `sync_error_limit`.
+    /// Its default mapping is deliberately not the one delta-ethercat-io needs (controlword
+    /// only; statusword and position), so a MainDevice that forgets to map after a power cycle
+    /// gets the wrong process image.
+    pub fn new(entry: DriveEntry, serial: u32, sync_error_limit: u16) -> Self {
         Self {
             entry,
             scaling: Scaling::new(&entry),
@@ -118,6 +123,7 @@ impl DriveApp {
             velocity: 0,
             torque_actual: 0,
             error_code: 0,
+            sync_error_limit,
         }
     }
 
@@ -131,6 +137,16 @@ impl DriveApp {
 
     pub fn error_code(&self) -> u16 {
         self.error_code
+    }
+
+    /// The sync error counter limit (0x10F1:02).
+    pub fn sync_error_limit(&self) -> u16 {
+        self.sync_error_limit
+    }
+
+    /// Sets 0x10F1:02 from outside the mailbox (the emulator's start-up value).
+    pub fn set_sync_error_limit(&mut self, limit: u16) {
+        self.sync_error_limit = limit;
     }
 
     /// The mode the drive runs (0x6061 follows 0x6060 at once).
@@ -229,6 +245,13 @@ impl DriveApp {
             0x1C00 => match sub_of(sub, 4)? {
                 0 => Ok((4, 1)),
                 n => Ok((n as u32, 1)),
+            },
+            // The local error reaction (sub-index 1) is the drive's own: 0.
+            ERROR_SETTINGS => match sub {
+                0 => Ok((u32::from(SYNC_ERROR_COUNTER_LIMIT), 1)),
+                1 => Ok((0, 4)),
+                SYNC_ERROR_COUNTER_LIMIT => Ok((u32::from(self.sync_error_limit), 2)),
+                _ => Err(abort::NO_SUB_INDEX),
             },
             RX_PDO | TX_PDO => {
                 let m = if index == RX_PDO { &self.rx } else { &self.tx };
@@ -341,6 +364,17 @@ impl DriveApp {
                 self.target_torque = value as u16 as i16;
                 Ok(())
             }
+            ERROR_SETTINGS => match sub {
+                SYNC_ERROR_COUNTER_LIMIT if !pre_op => Err(abort::WRONG_STATE),
+                SYNC_ERROR_COUNTER_LIMIT if len != 2 => Err(abort::LENGTH_MISMATCH),
+                SYNC_ERROR_COUNTER_LIMIT if value == 0 => Err(abort::VALUE_TOO_LOW),
+                SYNC_ERROR_COUNTER_LIMIT => {
+                    self.sync_error_limit = value as u16;
+                    Ok(())
+                }
+                0 | 1 => Err(abort::READ_ONLY),
+                _ => Err(abort::NO_SUB_INDEX),
+            },
             0x1000 | 0x1018 | 0x1C00 => Err(abort::READ_ONLY),
             _ => match Self::object_len(index) {
                 Some(_) if sub == 0 => Err(abort::READ_ONLY),
@@ -418,7 +452,11 @@ mod tests {
     use delta_ethercat_io::pdo::{INPUT_ENTRIES, INPUT_LEN, OUTPUT_ENTRIES, OUTPUT_LEN};
 
     fn drive() -> DriveApp {
-        DriveApp::new(EthercatSection::shipped().drives[0], 1)
+        DriveApp::new(
+            EthercatSection::shipped().drives[0],
+            1,
+            crate::dc::SYNC_ERROR_LIMIT,
+        )
     }
 
     fn map(d: &mut DriveApp, index: u16, entries: &[Entry]) {
@@ -457,6 +495,38 @@ mod tests {
         );
         assert_eq!(d.sdo_read(0x2000, 0), Err(abort::NO_OBJECT));
         assert_eq!(d.sdo_read(0x1018, 1), Ok((0x0de1, 4)));
+    }
+
+    #[test]
+    fn the_sync_error_counter_limit_is_object_0x10f1_02_written_in_pre_op() {
+        let mut d = drive();
+        let limit = (ERROR_SETTINGS, SYNC_ERROR_COUNTER_LIMIT);
+        assert_eq!(d.sdo_read(limit.0, limit.1), Ok((4, 2)), "as shipped");
+        assert_eq!(d.sdo_read(ERROR_SETTINGS, 0), Ok((2, 1)));
+        d.sdo_write(limit.0, limit.1, 1500, 2, true).unwrap();
+        assert_eq!(d.sdo_read(limit.0, limit.1), Ok((1500, 2)));
+        assert_eq!(d.sync_error_limit(), 1500);
+        for (value, len, pre_op, code) in [
+            (40, 2, false, abort::WRONG_STATE),
+            (40, 4, true, abort::LENGTH_MISMATCH),
+            (0, 2, true, abort::VALUE_TOO_LOW),
+        ] {
+            assert_eq!(
+                d.sdo_write(limit.0, limit.1, value, len, pre_op),
+                Err(code),
+                "{value} in {len} bytes, PRE-OP {pre_op}"
+            );
+        }
+        assert_eq!(
+            d.sync_error_limit(),
+            1500,
+            "a refused write changes nothing"
+        );
+        assert_eq!(
+            d.sdo_write(ERROR_SETTINGS, 0, 3, 1, true),
+            Err(abort::READ_ONLY)
+        );
+        assert_eq!(d.sdo_read(ERROR_SETTINGS, 3), Err(abort::NO_SUB_INDEX));
     }
 
     #[test]

@@ -650,16 +650,77 @@ impl Esc {
             return false;
         };
         let arrival = Arrival::of(sync0, system, unit.sync0_offset_ns);
-        if !unit.supervisor.outputs(arrival, enabled) {
+        if !unit
+            .supervisor
+            .outputs(arrival, enabled, self.app.sync_error_limit())
+        {
             return false;
         }
-        // The drive latches the error; its counter starts over.
-        unit.supervisor.restart_counter();
+        self.latch_sync_error()
+    }
+
+    /// The drive latches its sync error (its counter starts over); whether it faulted now.
+    fn latch_sync_error(&mut self) -> bool {
+        if let Some(unit) = self.dc.as_mut() {
+            unit.supervisor.restart_counter();
+        }
         if self.app.state().is_fault() {
             return false;
         }
         self.app.fault(dc::ERROR_SYNC);
         true
+    }
+
+    /// The SYNC0 events fired by segment time `t_ns` without outputs count now, as a drive
+    /// counts them on its SYNC0 interrupt (in OP, while enabled). Returns whether the drive
+    /// faulted.
+    pub(crate) fn check_sync_at(&mut self, t_ns: u64) -> bool {
+        let Some((fired, _)) = self.sync0_fired_at(t_ns) else {
+            return false;
+        };
+        let enabled = self.app.state().is_enabled();
+        let limit = self.app.sync_error_limit();
+        let Some(unit) = self.dc.as_mut() else {
+            return false;
+        };
+        if !unit.supervisor.elapse(fired, enabled, limit) {
+            return false;
+        }
+        self.latch_sync_error()
+    }
+
+    /// The segment time after which, without outputs, this drive's sync error counter passes
+    /// its limit (in OP with SYNC0 running, while enabled), seen from segment time `t_ns`.
+    pub fn sync_fault_due_ns(&self, t_ns: u64) -> Option<u64> {
+        if !self.app.state().is_enabled() {
+            return None;
+        }
+        let (fired, rel) = self.sync0_fired_at(t_ns)?;
+        let sync0 = self.sync0()?;
+        let due = self
+            .dc
+            .as_ref()?
+            .supervisor
+            .fault_event(self.app.sync_error_limit())?;
+        // SYNC0 number `due` fires at rel = due · cycle; the clocks run within 100 ppm of the
+        // segment's time, so the wake-up may come a little early and is then simply repeated.
+        let ahead = due.saturating_sub(fired).saturating_mul(sync0.cycle);
+        let into_cycle = rel % sync0.cycle;
+        Some(t_ns + ahead.saturating_sub(into_cycle))
+    }
+
+    /// The number of the last SYNC0 fired by segment time `t_ns` and the time since the first
+    /// [ns], in OP with SYNC0 running.
+    fn sync0_fired_at(&self, t_ns: u64) -> Option<(u64, u64)> {
+        if self.al_state != al::OP {
+            return None;
+        }
+        let sync0 = self.sync0()?;
+        let system = self.system_time_at(t_ns)?;
+        let offset = self.dc.as_ref()?.sync0_offset_ns;
+        let rel = i128::from(system) - i128::from(sync0.start) - i128::from(offset);
+        let rel = u64::try_from(rel).ok()?;
+        Some((rel / sync0.cycle, rel))
     }
 
     fn is_dc_register(ado: u16, len: usize) -> bool {

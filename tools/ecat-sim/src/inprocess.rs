@@ -76,10 +76,11 @@ fn run(
             }
         }
         let now = Instant::now();
-        segment
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .check_watchdogs(now);
+        {
+            let mut seg = segment.lock().unwrap_or_else(PoisonError::into_inner);
+            seg.check_watchdogs(now);
+            seg.check_sync_errors(now);
+        }
         while pending.front().is_some_and(|(due, _)| *due <= now) {
             if let Some((_, frame)) = pending.pop_front() {
                 // A reply to a frame the MainDevice gave up on (timed out) is refused: fine.

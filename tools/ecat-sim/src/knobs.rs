@@ -124,6 +124,32 @@ pub fn apply(segment: &mut Segment, line: &str) -> Result<String, KnobError> {
                     (_, None) => "no-dc".into(),
                 })
                 .collect();
+            // Per drive: the sync error counter now / its peak / its limit (0x10F1:02), and
+            // the SYNC0 events missed in a row when it last went past the limit (-1: never).
+            let sync_errors: Vec<String> = drives
+                .clone()
+                .map(|e| match e.dc() {
+                    Some(u) => format!(
+                        "{}/{}/{}",
+                        u.supervisor.counter(),
+                        u.supervisor.peak,
+                        e.app.sync_error_limit()
+                    ),
+                    None => "no-dc".into(),
+                })
+                .collect();
+            let sync_fault_after: Vec<i64> = drives
+                .clone()
+                .map(|e| {
+                    e.dc()
+                        .and_then(|u| u.supervisor.fault_after_events)
+                        .map_or(-1, |n| n as i64)
+                })
+                .collect();
+            let errors: Vec<String> = drives
+                .clone()
+                .map(|e| format!("{:#06x}", e.app.error_code()))
+                .collect();
             let expired_ms_ago: Vec<i64> = drives
                 .map(|e| {
                     e.watchdog_expiries().last().map_or(-1, |due| {
@@ -133,7 +159,8 @@ pub fn apply(segment: &mut Segment, line: &str) -> Result<String, KnobError> {
                 .collect();
             Ok(format!(
                 "{:?} plugged={} q={:?} al={al:?} sm_watchdog_expired_ms_ago={expired_ms_ago:?} \
-                 sync0={sync:?} brakes={}",
+                 sync0={sync:?} sync_errors={sync_errors:?} \
+                 sync_fault_after_events={sync_fault_after:?} error_codes={errors:?} brakes={}",
                 segment.stats(),
                 segment.is_plugged(),
                 segment.plant().state().q.as_slice(),

@@ -55,10 +55,12 @@ struct Args {
     /// Drives without distributed clocks (the feature register says so; 0x09xx unanswered).
     #[arg(long)]
     no_dc: bool,
-    /// The drives' sync error counter limit (0x10F1:02): each frame outside the SYNC0 window
-    /// and each SYNC0 without outputs while enabled adds 3, each good frame takes 1 off.
-    #[arg(long, value_name = "N", default_value_t = delta_ecat_sim::dc::SYNC_ERROR_LIMIT)]
-    sync_error_limit: u32,
+    /// The drives' sync error counter limit (0x10F1:02) as they power on: each frame outside
+    /// the SYNC0 window and each SYNC0 without outputs while enabled adds 3, each good frame
+    /// takes 1 off. delta-ethercat-io writes its own ([ethercat].sync_error_limit) at bring-up.
+    #[arg(long, value_name = "N", default_value_t = delta_ecat_sim::dc::SYNC_ERROR_LIMIT,
+          value_parser = clap::value_parser!(u16).range(1..))]
+    sync_error_limit: u16,
 }
 
 fn main() -> std::process::ExitCode {

@@ -215,25 +215,29 @@ pub fn serve(
                 socket.send(&frame)?;
             }
         }
-        // Woken for the next reply due, the next watchdog deadline, or a frame.
-        let watchdog_due = segment
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .next_watchdog_deadline();
+        // Woken for the next reply due, the next watchdog deadline, the next sync error fault
+        // due, or a frame.
+        let (watchdog_due, sync_fault_due) = {
+            let seg = segment.lock().unwrap_or_else(PoisonError::into_inner);
+            (seg.next_watchdog_deadline(), seg.next_sync_fault_due(now))
+        };
         let timeout = pending
             .front()
             .map(|(due, _)| *due)
             .into_iter()
             .chain(watchdog_due)
+            .chain(sync_fault_due)
             .min()
             .map_or(Duration::from_millis(50), |due| {
                 due.saturating_duration_since(now)
             });
         let Some((n, arrived)) = socket.receive(&mut buf, timeout)? else {
-            segment
-                .lock()
-                .unwrap_or_else(PoisonError::into_inner)
-                .check_watchdogs(Instant::now());
+            // No frame came up to `now + timeout`; a frame that came since (while this
+            // process was not scheduled) is stamped later and still counts as in time.
+            let quiet_until = (now + timeout).min(Instant::now());
+            let mut seg = segment.lock().unwrap_or_else(PoisonError::into_inner);
+            seg.check_watchdogs(Instant::now());
+            seg.check_sync_errors(quiet_until);
             continue;
         };
         let mut seg = segment.lock().unwrap_or_else(PoisonError::into_inner);

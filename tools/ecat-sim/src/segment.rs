@@ -94,7 +94,8 @@ pub struct Segment {
     epoch: Instant,
     lockstep: Option<LockstepClock>,
     distributed_clocks: bool,
-    sync_error_limit: u32,
+    /// Every drive's sync error counter limit (0x10F1:02) at power-on.
+    sync_error_limit: u16,
     /// Per drive: the SYNC0 offset knob [ns] (kept over power cycles).
     sync0_offsets: Vec<i64>,
 }
@@ -136,15 +137,12 @@ impl Segment {
                 let serial = i as u32 + 1;
                 let clock = self.distributed_clocks.then(|| {
                     // Each ESC's clock counts from its own power-on value.
-                    let mut u = DcUnit::new(
-                        u64::from(serial) * 1_000_000_007,
-                        dc::default_ppm(i),
-                        self.sync_error_limit,
-                    );
+                    let mut u = DcUnit::new(u64::from(serial) * 1_000_000_007, dc::default_ppm(i));
                     u.sync0_offset_ns = self.sync0_offsets[i];
                     u
                 });
-                Esc::new(DriveApp::new(*e, serial), serial, i + 1 == n, clock)
+                let app = DriveApp::new(*e, serial, self.sync_error_limit);
+                Esc::new(app, serial, i + 1 == n, clock)
             })
             .collect();
         self.plant.set_brakes(true);
@@ -217,14 +215,43 @@ impl Segment {
         self.lockstep = Some(clock);
     }
 
-    /// The sync error counter limit of every drive (a drive's 0x10F1:02).
-    pub fn set_sync_error_limit(&mut self, limit: u32) {
+    /// The sync error counter limit of every drive (a drive's 0x10F1:02), now and after a
+    /// power cycle (the value the drives ship with; a MainDevice may write another by SDO).
+    pub fn set_sync_error_limit(&mut self, limit: u16) {
         self.sync_error_limit = limit;
         for esc in &mut self.escs {
-            if let Some(u) = esc.dc_mut() {
-                u.supervisor = dc::SyncSupervisor::new(limit);
+            esc.app.set_sync_error_limit(limit);
+        }
+    }
+
+    /// When, without process data, the first drive's sync error counter passes its limit.
+    pub fn next_sync_fault_due(&self, now: Instant) -> Option<Instant> {
+        let t = self.time_ns(now);
+        let due = self
+            .escs
+            .iter()
+            .filter_map(|e| e.sync_fault_due_ns(t))
+            .min()?;
+        Some(now + Duration::from_nanos(due.saturating_sub(t)))
+    }
+
+    /// Counts the SYNC0 events that fired by `now` without process data, as the drives do on
+    /// their SYNC0 interrupt: a drive past its limit faults with [`dc::ERROR_SYNC`]. Returns how
+    /// many faulted.
+    pub fn check_sync_errors(&mut self, now: Instant) -> usize {
+        let t = self.time_ns(now);
+        let mut faulted = 0;
+        for (i, esc) in self.escs.iter_mut().enumerate() {
+            if esc.check_sync_at(t) {
+                faulted += 1;
+                tracing::warn!(
+                    drive = i,
+                    code = format_args!("{:#06x}", dc::ERROR_SYNC),
+                    "sync error: SYNC0 events without process data past the limit; drive fault"
+                );
             }
         }
+        faulted
     }
 
     /// Drive `index` (bus position) fires its SYNC0 `offset_ns` after the programmed grid.
@@ -381,6 +408,7 @@ impl Segment {
             return Outcome::Ignored;
         }
         self.check_watchdogs(now);
+        self.check_sync_errors(now);
         let t = self.time_ns(now);
         let last = self.escs.len() as u64 - 1;
         for (i, esc) in self.escs.iter_mut().enumerate() {

@@ -228,6 +228,89 @@ fn process_data_outside_the_sync0_window_latches_a_sync_error_as_a_drive_fault()
 }
 
 #[test]
+fn the_sync_error_limit_is_written_at_bring_up_a_stall_under_it_is_counted_and_a_lost_maindevice_faults_the_drives_at_it()
+ {
+    static STORAGE: Storage = Storage::new();
+    let (tx, rx, pdu_loop) = STORAGE.try_split().expect("split once");
+    let cfg = EthercatSection {
+        sync_error_limit: 30,
+        ..config()
+    };
+    let (seg, clock) = lockstep_segment(&cfg);
+    let _sim = InProcess::spawn(tx, rx, Arc::clone(&seg));
+    let md = MainDevice::new(pdu_loop, bus::timeouts(&cfg), bus::maindevice_config(&cfg));
+    block_on(async {
+        let mut engine = Engine::start(&md, &cfg, PERIOD_S, 0.05, 100.0, status())
+            .await
+            .unwrap();
+        for i in 0..3 {
+            let limit = seg.lock().unwrap().esc(i).unwrap().app.sync_error_limit();
+            assert_eq!(limit, 30, "drive {i}: 0x10F1:02 as [ethercat] sets it");
+        }
+        let mut lp = Lockstep {
+            engine: &mut engine,
+            segment: Arc::clone(&seg),
+            clock,
+            deadline_ns: START_NS,
+            k: 0,
+            last: None,
+        };
+        for _ in 0..400 {
+            lp.step().await;
+        }
+        let supervisors = |seg: &Mutex<Segment>| -> Vec<_> {
+            let s = seg.lock().unwrap();
+            (0..3)
+                .map(|i| s.esc(i).unwrap().dc().unwrap().supervisor)
+                .collect()
+        };
+        for (i, sup) in supervisors(&seg).iter().enumerate() {
+            assert_eq!((sup.missed, sup.peak), (0, 0), "drive {i} in sync: {sup:?}");
+        }
+
+        // The MainDevice stalls for 9 cycles: 27 on the counter, under 30. Counted, survived,
+        // and worked off by the good frames after it.
+        lp.deadline_ns += 9 * PERIOD_NS;
+        lp.k += 9;
+        for _ in 0..100 {
+            lp.step().await;
+        }
+        assert!(!lp.engine.fault().is_fault(), "{:?}", lp.engine.fault());
+        for (i, sup) in supervisors(&seg).iter().enumerate() {
+            assert_eq!((sup.missed, sup.peak), (9, 27), "drive {i}: {sup:?}");
+            assert_eq!(sup.counter(), 0, "drive {i}: worked off");
+            assert_eq!(sup.fault_after_events, None, "drive {i}");
+        }
+
+        // The MainDevice is gone: 50 cycles later every drive has faulted, at the SYNC0 that
+        // took its counter past 30 (the 11th without outputs), however late it was looked at.
+        lp.clock.set_ns(lp.deadline_ns + 50 * PERIOD_NS);
+        seg.lock()
+            .unwrap()
+            .check_sync_errors(std::time::Instant::now());
+        assert_eq!(cfg.sync_errors_to_fault(), 11);
+        {
+            let s = seg.lock().unwrap();
+            for i in 0..3 {
+                let esc = s.esc(i).unwrap();
+                assert_eq!(esc.app.error_code(), ERROR_SYNC, "drive {i}");
+                assert_eq!(esc.app.state(), State::Fault, "drive {i}");
+                let sup = esc.dc().unwrap().supervisor;
+                assert_eq!(sup.fault_after_events, Some(11), "drive {i}: {sup:?}");
+            }
+        }
+        // The MainDevice comes back to drives in fault with the sync error's code.
+        lp.deadline_ns += 50 * PERIOD_NS;
+        lp.k += 50;
+        lp.step().await;
+        lp.step().await;
+        let fault = lp.engine.fault();
+        assert_eq!(fault.fault_code(), Some(FaultCode::DriveFault), "{fault:?}");
+        assert_eq!(fault.value, f64::from(ERROR_SYNC), "{fault:?}");
+    });
+}
+
+#[test]
 fn dc_without_a_dc_drive_is_a_start_up_error_and_free_run_leaves_sync0_off() {
     static STORAGE: Storage = Storage::new();
     let (tx, rx, pdu_loop) = STORAGE.try_split().expect("split once");

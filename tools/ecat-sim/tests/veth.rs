@@ -37,10 +37,19 @@ const WHOLE_RUN_SPREAD: f64 = 5.0;
 const SETTLE_S: f64 = 0.25;
 /// The drives' sync-manager watchdog in these runs [ms]: longer than this VM's stalls.
 const SM_WATCHDOG_MS: u64 = 500;
-/// The emulated drives' sync error counter limit in these runs: as the watchdog, a stall of up
-/// to 500 ms (1000 SYNC0 cycles at 2 kHz, 3 each) is forgiven. The window check itself is
-/// tested deterministically in-process (tests/dc.rs).
-const SYNC_ERROR_LIMIT: u32 = 3000;
+/// `[ethercat].sync_error_limit` in these runs, raised from the drives' 4 because this VM has no
+/// real-time kernel and stalls the I/O process for 1-13 ms a few times a minute (up to ~100 ms
+/// now and then). 1500 forgives a stall of up to 500 SYNC0 cycles (250 ms at 2 kHz) and faults
+/// the drives (0x8700) within 501 cycles of a lost MainDevice: before the sync-manager
+/// watchdog, which takes them out of OP. The counting itself is tested on the lockstep clock
+/// (tests/dc.rs).
+const SYNC_ERROR_LIMIT: u32 = 1500;
+/// SYNC0 cycles a drive goes without outputs, from a counter at 0, before it faults.
+const SYNC_ERRORS_TO_FAULT: u64 = (SYNC_ERROR_LIMIT as u64 + 1).div_ceil(3);
+/// The deliberate stall of the I/O process in the tracking run [ms] (SIGSTOP, then SIGCONT).
+const STALL_MS: u64 = 10;
+/// The bus cycle of the shipped configuration [ms].
+const CYCLE_MS: f64 = 0.5;
 
 fn skip(reason: &str) {
     println!("SKIPPED veth end-to-end test: {reason}");
@@ -183,6 +192,13 @@ fn config_text(interface: &str) -> String {
     t = t.replacen(
         shipped_wd,
         &format!("sm_watchdog_ms = {SM_WATCHDOG_MS} "),
+        1,
+    );
+    let shipped_limit = "sync_error_limit = 4 ";
+    assert_eq!(t.matches(shipped_limit).count(), 1, "{shipped_limit}");
+    t = t.replacen(
+        shipped_limit,
+        &format!("sync_error_limit = {SYNC_ERROR_LIMIT} "),
         1,
     );
     let shipped_if = "interface = \"eth1\" ";
@@ -338,8 +354,6 @@ fn start_emulator_with(
             "door",
             "--scenario",
             "paper",
-            "--sync-error-limit",
-            &SYNC_ERROR_LIMIT.to_string(),
         ])
         .arg("--config")
         .arg(config)
@@ -403,6 +417,19 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
     let pcap = sandbox.out.join("segment.pcapng");
     let capture = start_capture(&netns, &pcap);
 
+    // A deliberate stall of the MainDevice, 3 s in: the drives count the SYNC0 events it misses
+    // and, under the raised limit, ride it out.
+    let stall_prefix = sandbox.prefix.clone();
+    let staller = std::thread::spawn(move || {
+        let io_pid = wait_for_process("delta-ethercat-io", &stall_prefix);
+        std::thread::sleep(Duration::from_secs(3));
+        // SAFETY: `io_pid` is the I/O process this test's deltactl started (found by the
+        // sandbox's unique IPC prefix on its command line).
+        assert_eq!(unsafe { libc::kill(io_pid, libc::SIGSTOP) }, 0);
+        std::thread::sleep(Duration::from_millis(STALL_MS));
+        // SAFETY: as above.
+        assert_eq!(unsafe { libc::kill(io_pid, libc::SIGCONT) }, 0);
+    });
     let ecat = deltactl_run(
         &bins,
         Some(&netns.main),
@@ -417,12 +444,38 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
             std::fs::read_to_string(&sim_log).unwrap_or_default()
         )
     });
+    staller.join().expect("the stall was made");
     if let Some(stdin) = sim.0.stdin.as_mut() {
         let _ = writeln!(stdin, "status");
     }
     // Distributed clocks: every drive has SYNC0 at the bus cycle; frames came in its window
     // (how many depends on this VM's stalls, so only that there were).
     let status = wait_for_line(&sim_log, "sync0=");
+    println!("emulator after the run: {status}");
+    // The stall was counted: at least the SYNC0 events of STALL_MS (less one at either end) went
+    // by without outputs, 3 each on the counter; the limit is the one delta-ethercat-io wrote.
+    // Every other miss comes from this VM's own stalls, so the counts have a floor, not a value.
+    let stalled_cycles = (STALL_MS as f64 / CYCLE_MS) as u64 - 2;
+    for (i, (missed, (peak, limit))) in field(&status, "sync0")
+        .iter()
+        .map(|d| d[3])
+        .zip(field(&status, "sync_errors").iter().map(|d| (d[1], d[2])))
+        .enumerate()
+    {
+        assert_eq!(
+            limit,
+            u64::from(SYNC_ERROR_LIMIT),
+            "drive {i}'s 0x10F1:02: {status}"
+        );
+        assert!(
+            missed >= stalled_cycles,
+            "drive {i} missed {missed} SYNC0: {status}"
+        );
+        assert!(
+            peak >= 3 * stalled_cycles,
+            "drive {i}'s counter peaked at {peak}: {status}"
+        );
+    }
     let sync0 = status
         .split("sync0=[")
         .nth(1)
@@ -638,6 +691,20 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
             && status.contains("brakes=true"),
         "all drives in SAFE-OP with the sync-manager watchdog code, the brakes in: {status}"
     );
+    // Before the watchdog, the lost MainDevice faulted every drive with a sync error, within
+    // the limit's cycles of its last outputs.
+    assert!(
+        status.contains(r#"error_codes=["0x8700", "0x8700", "0x8700"]"#),
+        "every drive latched the sync error: {status}"
+    );
+    for (i, after) in field(&status, "sync_fault_after_events").iter().enumerate() {
+        assert!(
+            (1..=SYNC_ERRORS_TO_FAULT).contains(&after[0]),
+            "drive {i} faulted {} SYNC0 cycles after its last outputs, limit's cycles \
+             {SYNC_ERRORS_TO_FAULT}: {status}",
+            after[0]
+        );
+    }
     // Expired at `due` ≤ last outputs + watchdog ≤ stop + watchdog: the status was asked
     // `asked_at - stopped_at` after the stop, so every expiry is at least that minus the
     // watchdog old (5 ms for the stop signal to land).
@@ -771,6 +838,23 @@ fn wait_for_process(binary: &str, prefix: &str) -> libc::pid_t {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
+}
+
+/// The per-drive values of `name=["a/b/c", …]` in an emulator status line, each split at '/'.
+fn field(status: &str, name: &str) -> Vec<Vec<u64>> {
+    let list = status
+        .split(&format!(" {name}=["))
+        .nth(1)
+        .and_then(|r| r.split(']').next())
+        .unwrap_or_else(|| panic!("no {name} in {status}"));
+    list.split(", ")
+        .map(|d| {
+            d.trim_matches('"')
+                .split('/')
+                .map(|n| n.parse().unwrap_or_else(|_| panic!("{name}: {d}")))
+                .collect()
+        })
+        .collect()
 }
 
 /// The first line of the file at `path` containing `needle`, waited for.
