@@ -15,7 +15,7 @@
 //!   every timed iteration above (each is timed on its own, because the untimed rest of the
 //!   cycle runs between them).
 //!
-//! `cargo bench -p delta-controller --bench critical_path -- --warm-up-time 1 --measurement-time 3`
+//! `cargo bench -p delta-benches --bench critical_path -- --warm-up-time 1 --measurement-time 3`
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use delta_control::{Controller, ControllerKind, GainProfile};

@@ -10,7 +10,7 @@
 //! the platform's `powf` (glibc's, table-driven) for reference: the laws do not use it, because
 //! its last bits differ between libm versions.
 //!
-//! `cargo bench -p delta-control --bench laws -- --warm-up-time 1 --measurement-time 3`
+//! `cargo bench -p delta-benches --bench laws -- --warm-up-time 1 --measurement-time 3`
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use delta_control::gl::{DualOrderGl, GlKernel};

@@ -1,7 +1,7 @@
 //! The robot math on the real-time path: IK, FK, the model terms M / C q̇ / G, and one plant step
 //! (RK4 × 4 sub-steps).
 //!
-//! `cargo bench -p delta-robot --bench model -- --warm-up-time 1 --measurement-time 3`
+//! `cargo bench -p delta-benches --bench model -- --warm-up-time 1 --measurement-time 3`
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use delta_robot::plant::{Plant, PlantKnobs, PlantState};
