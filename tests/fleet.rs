@@ -23,7 +23,7 @@
 //! recording with `--idle-stop` outlasts a stalled cell and ends once its bridge has gone.
 
 use delta_integration_tests::{
-    Sandbox, bin_dir, read_json, stall_tolerant_config_text, workspace_root,
+    Sandbox, bin_dir, python, read_json, stall_tolerant_config_text, workspace_root,
 };
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -952,18 +952,6 @@ fn read_schemas(dir: &Path) -> SchemasByFile {
     out
 }
 
-/// Whether `python3` can import the Zenoh binding (`eclipse-zenoh`, pinned in `.ci/run`).
-fn python_zenoh() -> Result<(), String> {
-    match Command::new("python3")
-        .args(["-c", "import zenoh"])
-        .output()
-    {
-        Ok(o) if o.status.success() => Ok(()),
-        Ok(o) => Err(String::from_utf8_lossy(&o.stderr).trim().to_string()),
-        Err(e) => Err(format!("python3: {e}")),
-    }
-}
-
 /// The fleet layout of docs/DEPLOY.md: every bridge a Zenoh client of the plant's router at
 /// `router`, listening on nothing.
 fn router_fleet_config(router: &str) -> String {
@@ -981,11 +969,7 @@ fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() 
     let Some(netns) = netns_or_skip('b') else {
         return;
     };
-    let python = python_zenoh();
-    if let Err(e) = &python {
-        println!("SKIPPED the Python Zenoh client part: `import zenoh` fails: {e}");
-        eprintln!("SKIPPED the Python Zenoh client part: `import zenoh` fails: {e}");
-    }
+    let python = python::python_or_skip("the Python Zenoh client part");
     // Two cells, each in its own iceoryx2 world (prefix and root) and with its own name; their
     // bridges in one namespace, Zenoh clients of a router (Zenoh's own) on the plant-server side
     // of the link, where every remote tool connects to the router only.
@@ -1042,10 +1026,11 @@ fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() 
     let remote_dir = out.join("remote");
     let mut remote_logger = start_remote_logger(&netns.remote, &config_s, &router_ep, "*", &out);
     let client_script = workspace_root().join("tests/fleet_client.py");
-    let mut client = python.is_ok().then(|| {
+    let mut client = python.as_ref().map(|python| {
         let file = std::fs::File::create(out.join("python-client.json")).unwrap();
         let child = Command::new("ip")
-            .args(["netns", "exec", &netns.remote, "python3"])
+            .args(["netns", "exec", &netns.remote])
+            .arg(python)
             .arg(&client_script)
             .args([router_ep.as_str(), "north", "io/status"])
             .arg(p("python.ready"))
@@ -1054,7 +1039,7 @@ fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() 
             .stdout(file)
             .stderr(std::fs::File::create(out.join("python-client.log")).unwrap())
             .spawn()
-            .expect("python3");
+            .expect("the Python Zenoh client starts");
         Guard(Some(child))
     });
     if client.is_some() {

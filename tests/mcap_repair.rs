@@ -5,7 +5,7 @@
 //! second logger started while the first is alive leaves the first one's file alone, and
 //! `deltactl export --repair` repairs a copy of the file the same way on demand.
 
-use delta_integration_tests::{Sandbox, bin_dir, read_json, signal, spawn_logger, topic};
+use delta_integration_tests::{Sandbox, bin_dir, python, read_json, signal, spawn_logger, topic};
 use delta_protocol::registry;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -14,9 +14,6 @@ use std::time::{Duration, Instant};
 
 /// The standalone loggers here outlive their cell and flush often, so a SIGKILL leaves chunks.
 const KEEP_RUNNING: [&str; 3] = ["--keep-running", "--flush-interval", "0.1"];
-
-/// The Python `mcap` version `.ci/run` installs.
-const PYTHON_MCAP: &str = "1.6.0";
 
 /// Reads FILE with `make_reader(f).iter_messages()`; prints the messages per topic and the
 /// summary's message count as JSON, or exits 2 naming the exception the reader raised.
@@ -49,15 +46,13 @@ enum PythonRead {
     Refused(String),
 }
 
-fn read_with_python(file: &Path) -> PythonRead {
-    let out = Command::new("python3")
+fn read_with_python(python: &Path, file: &Path) -> PythonRead {
+    let out = Command::new(python)
         .arg("-c")
         .arg(READ_WITH_PYTHON_MCAP)
         .arg(file)
         .output()
-        .unwrap_or_else(|e| {
-            panic!("python3 does not run ({e}): this test needs it with mcap=={PYTHON_MCAP}")
-        });
+        .unwrap_or_else(|e| panic!("{} does not run: {e}", python.display()));
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     match out.status.code() {
         Some(0) => {
@@ -74,7 +69,9 @@ fn read_with_python(file: &Path) -> PythonRead {
         }
         Some(2) => PythonRead::Refused(stderr),
         Some(3) => panic!(
-            "{stderr}: install it with `python3 -m pip install mcap=={PYTHON_MCAP}` (.ci/run does)"
+            "{stderr}: {} installs it into {}",
+            python::requirements_path().display(),
+            python.display()
         ),
         _ => panic!("the Python reader failed: {}\n{stderr}", out.status),
     }
@@ -135,8 +132,11 @@ fn exported(file: &Path, csv: &Path) -> (BTreeMap<String, u64>, bool) {
 
 #[test]
 fn a_killed_loggers_file_opens_with_the_standard_reader_once_a_new_logger_started() {
+    let Some(python) = python::python_or_skip("the standard MCAP reader test") else {
+        return;
+    };
     // Fail here, with the fix, rather than deep in the test.
-    let _ = read_with_python(Path::new("/dev/null"));
+    let _ = read_with_python(&python, Path::new("/dev/null"));
     let sandbox = Sandbox::new("mcap-repair");
     let dir = sandbox.out.join("logs");
     let err_path = sandbox.out.join("first-logger.err");
@@ -225,7 +225,7 @@ fn a_killed_loggers_file_opens_with_the_standard_reader_once_a_new_logger_starte
         said_unfinished,
         "deltactl export says the file is not finalised"
     );
-    match read_with_python(&file) {
+    match read_with_python(&python, &file) {
         PythonRead::Refused(why) => assert!(!why.is_empty()),
         PythonRead::Read { message_count, .. } => {
             panic!("make_reader read an unfinished file ({message_count} messages)")
@@ -275,7 +275,7 @@ fn a_killed_loggers_file_opens_with_the_standard_reader_once_a_new_logger_starte
         1,
         "the second logger's file was finalised by SIGINT: {summary}"
     );
-    match read_with_python(&file) {
+    match read_with_python(&python, &file) {
         PythonRead::Read {
             counts,
             message_count,
@@ -293,7 +293,10 @@ fn a_killed_loggers_file_opens_with_the_standard_reader_once_a_new_logger_starte
     );
     for finalised in [&second_file, &third_file] {
         assert!(
-            matches!(read_with_python(finalised), PythonRead::Read { .. }),
+            matches!(
+                read_with_python(&python, finalised),
+                PythonRead::Read { .. }
+            ),
             "{}",
             finalised.display()
         );
@@ -324,7 +327,7 @@ fn a_killed_loggers_file_opens_with_the_standard_reader_once_a_new_logger_starte
     );
     assert!(line(&text).contains("not an MCAP file"), "{stdout}");
     assert_eq!(std::fs::read_to_string(&text).unwrap(), "not a log\n");
-    match read_with_python(&copy) {
+    match read_with_python(&python, &copy) {
         PythonRead::Read { counts, .. } => assert_eq!(counts, in_chunks),
         PythonRead::Refused(why) => panic!("the repaired copy is refused: {why}"),
     }

@@ -1,8 +1,19 @@
 //! Helpers shared by the workspace-level integration tests.
 
+pub mod python;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
+
+/// One cell at a time in a test binary (`cargo test` runs a binary's tests two at a time): two
+/// cells on this 2-core VM, realtime or lockstep, late each other's cycles far beyond the VM's own
+/// stalls (as root both controllers get SCHED_FIFO on the same core). Every test that starts
+/// cell processes holds this guard.
+pub fn one_cell() -> std::sync::MutexGuard<'static, ()> {
+    static ONE_CELL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    ONE_CELL.lock().unwrap_or_else(|e| e.into_inner())
+}
 
 /// The workspace root (this crate lives in `<root>/tests`).
 pub fn workspace_root() -> PathBuf {
