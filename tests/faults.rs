@@ -3,7 +3,9 @@
 //! a fault needs: the limits of spec §2.6, bad samples in a row, and a peer of another build.
 //! What is asserted is the outcome: a controlled stop, the reason in the status, no torque after.
 
-use delta_integration_tests::{FakePlanner, Probe, Sandbox, bin_dir, read_json, shipped_config};
+use delta_integration_tests::{
+    FakePlanner, Probe, Sandbox, bin_dir, one_cell, read_json, shipped_config,
+};
 use delta_protocol::registry::{CTRL_STATUS, CTRL_TORQUE, IO_STATE, IO_STATE_READY};
 use delta_protocol::services::{self, IpcNode};
 use delta_protocol::{
@@ -230,6 +232,7 @@ fn stop_on(
 
 #[test]
 fn a_joint_position_beyond_its_limit_is_a_controlled_stop_naming_joint_and_value() {
+    let _cell = one_cell();
     let cfg = shipped_config();
     let mut q = safe_pose();
     q[1] = cfg.robot.limits.joint_max_rad + 0.05;
@@ -254,6 +257,7 @@ fn a_joint_position_beyond_its_limit_is_a_controlled_stop_naming_joint_and_value
 
 #[test]
 fn a_joint_rate_beyond_its_limit_is_a_controlled_stop_naming_joint_and_value() {
+    let _cell = one_cell();
     let cfg = shipped_config();
     let mut qdot = [0.0; 3];
     qdot[2] = -(cfg.robot.limits.joint_rate_max_radps + 1.0);
@@ -274,6 +278,7 @@ fn a_joint_rate_beyond_its_limit_is_a_controlled_stop_naming_joint_and_value() {
 /// μ_II threshold between the safe pose's value and the box's lowest, then measures that pose.
 #[test]
 fn a_pose_near_a_singularity_is_a_controlled_stop() {
+    let _cell = one_cell();
     let cfg = shipped_config();
     let kin = delta_robot::DeltaKinematics::new(cfg.robot.geometry);
     let limits = cfg.robot.limits;
@@ -320,6 +325,7 @@ fn a_pose_near_a_singularity_is_a_controlled_stop() {
 
 #[test]
 fn bad_joint_states_are_counted_and_only_enough_in_a_row_stop_the_controller() {
+    let _cell = one_cell();
     let max_bad = shipped_config()
         .runtime
         .controller
@@ -330,8 +336,9 @@ fn bad_joint_states_are_counted_and_only_enough_in_a_row_stop_the_controller() {
     let mut status = status_probe(&sandbox);
     status.wait_for("controller announced", GENEROUS, |_| true);
     let mut io = FakeIo::new(&sandbox);
-    // The controller validates every state it receives; its 16-state buffer then covers a stall
-    // of 160 ms, more than this machine's.
+    // The controller validates every state it receives. Each run below is a few states and
+    // waits for the controller to have taken its last one, so its 16-state buffer never holds
+    // more than a run, however long this VM stalls it: no state is overwritten unseen.
     io.gap = Duration::from_millis(10);
     let pose = safe_pose();
     let nan = [f64::NAN, pose[1], pose[2]];
@@ -350,7 +357,7 @@ fn bad_joint_states_are_counted_and_only_enough_in_a_row_stop_the_controller() {
             };
             bad += 1;
         }
-        io.send(pose, [0.0; 3]);
+        io.send_computed(&mut status, pose, [0.0; 3]);
     }
     let last_good = io.send(pose, [0.0; 3]);
     let running = status.wait_for("still running", GENEROUS, |s| s.header.cycle >= last_good);
@@ -386,6 +393,7 @@ fn bad_joint_states_are_counted_and_only_enough_in_a_row_stop_the_controller() {
 
 #[test]
 fn bad_setpoint_chunks_in_a_row_stop_the_controller_with_the_reason_published() {
+    let _cell = one_cell();
     let max_bad = shipped_config()
         .runtime
         .controller
@@ -444,6 +452,7 @@ fn bad_setpoint_chunks_in_a_row_stop_the_controller_with_the_reason_published() 
 
 #[test]
 fn every_process_refuses_a_cell_of_another_build_naming_both_versions() {
+    let _cell = one_cell();
     use iceoryx2::prelude::{AttributeSpecifier, SemanticString as _};
     use iceoryx2::service::attribute::{AttributeKey, AttributeValue};
     let sandbox = Sandbox::new("versions");
@@ -500,6 +509,7 @@ fn every_process_refuses_a_cell_of_another_build_naming_both_versions() {
 
 #[test]
 fn states_the_controller_never_computed_are_misses_and_a_long_run_of_them_stops_it() {
+    let _cell = one_cell();
     let sandbox = Sandbox::new("skipped");
     let shipped = "max_consecutive_misses = 0 ";
     let text = std::fs::read_to_string(sandbox.config()).unwrap();
@@ -521,8 +531,23 @@ fn states_the_controller_never_computed_are_misses_and_a_long_run_of_them_stops_
     for _ in 0..30 {
         io.send_computed(&mut status, pose, [0.0; 3]);
     }
+    // A late cycle of this VM's own (slack < 0) also counts in the run of misses: start the
+    // short run from an on-time cycle, so that only the skipped states and at most one late
+    // cycle after them count, whatever the machine did before.
+    let mut settled = false;
+    for _ in 0..1000 {
+        if io
+            .send_computed(&mut status, pose, [0.0; 3])
+            .consecutive_misses
+            == 0
+        {
+            settled = true;
+            break;
+        }
+    }
+    assert!(settled, "no on-time cycle in 1000");
     // Three states the controller never sees (as if overwritten while it was late): misses,
-    // but a run shorter than 5 when the next one is on time.
+    // but a run shorter than 5 (3, and 4 if the next is late too) when the next one comes.
     io.next_cycle += 3;
     let after_short = io.send_computed(&mut status, pose, [0.0; 3]);
     assert!(after_short.deadline_misses >= 3, "{after_short:?}");

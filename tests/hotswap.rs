@@ -4,7 +4,7 @@
 
 use delta_control::ControllerKind;
 use delta_integration_tests::{
-    Probe, Sandbox, bin_dir, offline, read_json, read_torque_trace, shipped_config,
+    Probe, Sandbox, bin_dir, offline, one_cell, read_json, read_torque_trace, shipped_config,
 };
 use delta_protocol::registry::{CTRL_STATUS, IO_STATE, IO_STATUS};
 use delta_protocol::services;
@@ -75,6 +75,7 @@ impl LockstepCell {
 
 #[test]
 fn swap_planner_hands_over_without_holding() {
+    let _cell = one_cell();
     let sandbox = Sandbox::new("swap");
     let cell = delta_protocol::CellName::new("cell0").unwrap();
     let mut status = Probe::<ControllerStatus>::new(
@@ -126,6 +127,7 @@ fn swap_planner_hands_over_without_holding() {
 
 #[test]
 fn a_crashed_planner_ends_in_a_hold_and_only_a_continuous_replacement_is_accepted() {
+    let _cell = one_cell();
     let sandbox = Sandbox::new("crash");
     let summary = sandbox.out.join("ctrl.json");
     std::fs::create_dir_all(&sandbox.root).unwrap();
@@ -217,6 +219,7 @@ fn a_crashed_planner_ends_in_a_hold_and_only_a_continuous_replacement_is_accepte
 
 #[test]
 fn attaching_detaching_and_killing_subscribers_changes_nothing_the_controller_computes() {
+    let _cell = one_cell();
     let sandbox = Sandbox::new("attach");
     let LockstepCell {
         mut controller,
@@ -276,6 +279,7 @@ fn attaching_detaching_and_killing_subscribers_changes_nothing_the_controller_co
 
 #[test]
 fn a_dead_controller_ends_in_the_safe_state_and_nothing_moves_until_reset() {
+    let _cell = one_cell();
     use delta_protocol::{FaultCode, IoStatus, JointState, WatchdogState};
     let sandbox = Sandbox::new("ctrl-dies");
     std::fs::create_dir_all(&sandbox.root).unwrap();
@@ -362,6 +366,7 @@ fn a_dead_controller_ends_in_the_safe_state_and_nothing_moves_until_reset() {
 
 #[test]
 fn a_dead_io_process_stops_the_controller_with_the_reason_published() {
+    let _cell = one_cell();
     use delta_protocol::FaultCode;
     let sandbox = Sandbox::new("io-dies");
     std::fs::create_dir_all(&sandbox.root).unwrap();
@@ -407,6 +412,7 @@ fn a_dead_io_process_stops_the_controller_with_the_reason_published() {
 #[test]
 fn a_stream_that_does_not_continue_the_running_one_changes_nothing_and_a_third_planner_is_refused()
 {
+    let _cell = one_cell();
     let sandbox = Sandbox::new("rogue");
     let cell = delta_protocol::CellName::new("cell0").unwrap();
     let mut status = Probe::<ControllerStatus>::new(

@@ -6,7 +6,7 @@
 //! is still logged.
 
 use delta_integration_tests::{
-    FakePlanner, Probe, Sandbox, bin_dir, cell0, read_json, read_torque_trace, signal,
+    FakePlanner, Probe, Sandbox, bin_dir, cell0, one_cell, read_json, read_torque_trace, signal,
     spawn_logger, topic,
 };
 use delta_protocol::registry;
@@ -14,15 +14,7 @@ use mcap::sans_io::LinearReaderOptions;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
-
-/// One cell at a time: two 2 kHz cells on two cores would measure each other.
-static ONE_CELL: Mutex<()> = Mutex::new(());
-
-fn one_cell() -> std::sync::MutexGuard<'static, ()> {
-    ONE_CELL.lock().unwrap_or_else(|e| e.into_inner())
-}
 
 /// The topics a logger writes: every publish-subscribe service of the cell but its own
 /// `log/status`.

@@ -4,22 +4,14 @@
 //! channels over the Foxglove WebSocket protocol and a client receives decoded samples; bad
 //! options are refused by name.
 
-use delta_integration_tests::{Sandbox, bin_dir, topic};
+use delta_integration_tests::{Sandbox, bin_dir, one_cell, topic};
 use delta_protocol::registry;
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
-use std::sync::Mutex;
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
-
-/// One cell at a time: two cells on two cores would slow each other down.
-static ONE_CELL: Mutex<()> = Mutex::new(());
-
-fn one_cell() -> std::sync::MutexGuard<'static, ()> {
-    ONE_CELL.lock().unwrap_or_else(|e| e.into_inner())
-}
 
 /// Generous: the machine stalls, lockstep start-up takes a while under load.
 const TIMEOUT: Duration = Duration::from_secs(60);

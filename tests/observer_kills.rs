@@ -83,11 +83,11 @@ fn cycle_timeout_ms(sandbox: &Sandbox) -> u64 {
 /// How long one `connect_new_subscribers` may take. A publisher gives up on each half-created
 /// connection after the timeout (iceoryx2 retries every 1 ms, so it returns just after it), and one
 /// update can meet the connections of several killed observers that were not cleaned up yet (at
-/// most one per subscriber slot). The margin is for this shared VM's stalls; with iceoryx2's own
-/// 500 ms timeout, or with the unpatched crate (which waits for ever on an empty segment), one hit
-/// exceeds the bound.
+/// most one per subscriber slot). The margin is for this shared VM's stalls, which reach ~190 ms
+/// (cyclictest's maximum here); with iceoryx2's own 500 ms timeout, or with the unpatched crate
+/// (which waits for ever on an empty segment), one hit still exceeds the bound.
 fn longest_update_bound_us(timeout_ms: u64) -> f64 {
-    const STALL_MARGIN_MS: u64 = 100;
+    const STALL_MARGIN_MS: u64 = 250;
     ((timeout_ms + 1) * services::MAX_SUBSCRIBERS as u64 + STALL_MARGIN_MS) as f64 * 1000.0
 }
 

@@ -4,7 +4,9 @@
 //! process that cannot start.
 
 use delta_control::ControllerKind;
-use delta_integration_tests::{Probe, Sandbox, bin_dir, offline, read_json, read_torque_trace};
+use delta_integration_tests::{
+    Probe, Sandbox, bin_dir, offline, one_cell, read_json, read_torque_trace,
+};
 use delta_protocol::registry::CTRL_STATUS;
 use delta_protocol::{ControllerStatus, services};
 use std::process::{Command, Stdio};
@@ -21,6 +23,7 @@ fn assert_clean(sandbox: &Sandbox) {
 
 #[test]
 fn lockstep_reproduces_the_offline_simulation_bit_for_bit() {
+    let _cell = one_cell();
     for (law, cli) in [
         (ControllerKind::Pid, "pid"),
         (ControllerKind::Fopid, "fopid"),
@@ -74,6 +77,7 @@ fn lockstep_reproduces_the_offline_simulation_bit_for_bit() {
 
 #[test]
 fn cycles_allocate_nothing_in_steady_state() {
+    let _cell = one_cell();
     let sandbox = Sandbox::new("alloc");
     // 6 s at 2 kHz: 11 000 cycles after the 1 000-cycle warm-up.
     let out = sandbox.deltactl_run(&["--clock", "lockstep", "--duration", "6", "--json"]);
@@ -123,6 +127,7 @@ fn cycles_allocate_nothing_in_steady_state() {
 
 #[test]
 fn a_second_controller_is_refused() {
+    let _cell = one_cell();
     let sandbox = Sandbox::new("second");
     let spawn = || {
         Command::new(bin_dir().join("delta-controller"))
@@ -177,6 +182,7 @@ fn a_second_controller_is_refused() {
 
 #[test]
 fn a_realtime_run_completes_and_reports_its_misses() {
+    let _cell = one_cell();
     let sandbox = Sandbox::new("realtime");
     let out = sandbox.deltactl_run(&["--clock", "realtime", "--duration", "1", "--json"]);
     // 0, or 2 when a stall of this VM made a fault (then the report must name it, below).
@@ -229,6 +235,7 @@ fn a_realtime_run_completes_and_reports_its_misses() {
 
 #[test]
 fn a_failed_process_makes_run_fail() {
+    let _cell = one_cell();
     let sandbox = Sandbox::new("fail");
     let out = sandbox.deltactl_run(&["--profile", "nonexistent", "--duration", "1"]);
     assert!(!out.status.success());
@@ -241,6 +248,7 @@ fn a_failed_process_makes_run_fail() {
 
 #[test]
 fn after_kill_9_of_every_process_a_new_run_starts_cleanly() {
+    let _cell = one_cell();
     let sandbox = Sandbox::new("kill9");
     let mut run = Command::new(bin_dir().join("deltactl"))
         .arg("--config")
@@ -346,6 +354,7 @@ fn after_kill_9_of_every_process_a_new_run_starts_cleanly() {
 
 #[test]
 fn a_torque_limit_breach_is_a_controlled_stop_with_the_reason_published() {
+    let _cell = one_cell();
     // A torque limit below the gravity load (≈ 18 N·m) keeps the command saturated: after
     // [controller].max_saturated_cycles the controller stops, and the I/O watchdog brakes.
     let sandbox = Sandbox::new("torque-limit");
@@ -399,6 +408,7 @@ fn a_torque_limit_breach_is_a_controlled_stop_with_the_reason_published() {
 /// name, the path, and the operating system's reason once.
 #[test]
 fn a_missing_configuration_file_is_one_line_naming_the_path_and_the_reason_once() {
+    let _cell = one_cell();
     let missing = std::env::temp_dir().join(format!("delta-rt-none-{}.toml", std::process::id()));
     let processes: [(&str, &[&str]); 8] = [
         ("delta-controller", &[]),

@@ -3,7 +3,7 @@
 //! reported and the cell runs on; a dead controller leaves the drives to the I/O watchdog. Every
 //! run prints its report, with the process that died and how.
 
-use delta_integration_tests::{Probe, Sandbox, bin_dir};
+use delta_integration_tests::{Probe, Sandbox, bin_dir, one_cell};
 use delta_protocol::registry::CTRL_STATUS;
 use delta_protocol::services;
 use delta_protocol::{ControllerMode, ControllerStatus};
@@ -84,6 +84,7 @@ fn ended_of<'a>(report: &'a serde_json::Value, process: &str) -> Vec<&'a str> {
 
 #[test]
 fn a_planner_killed_under_deltactl_run_is_started_again_and_tracking_resumes() {
+    let _cell = one_cell();
     let sandbox = Sandbox::new("restart-planner");
     let run = start_run(&sandbox, 6.0);
     let mut status = status_probe(&sandbox);
@@ -119,6 +120,7 @@ fn a_planner_killed_under_deltactl_run_is_started_again_and_tracking_resumes() {
 
 #[test]
 fn a_logger_killed_under_deltactl_run_is_reported_and_the_cell_runs_to_the_end() {
+    let _cell = one_cell();
     let sandbox = Sandbox::new("kill-logger");
     let run = start_run(&sandbox, 3.0);
     let mut status = status_probe(&sandbox);
@@ -140,6 +142,7 @@ fn a_logger_killed_under_deltactl_run_is_reported_and_the_cell_runs_to_the_end()
 
 #[test]
 fn a_controller_killed_under_deltactl_run_trips_the_watchdog_and_the_report_says_so() {
+    let _cell = one_cell();
     let sandbox = Sandbox::new("kill-controller");
     let run = start_run(&sandbox, 6.0);
     let mut status = status_probe(&sandbox);
@@ -177,6 +180,7 @@ fn running(pid: i32) -> bool {
 
 #[test]
 fn a_planner_swapped_in_under_deltactl_run_is_stopped_with_the_cell() {
+    let _cell = one_cell();
     let sandbox = Sandbox::new("swap-under-run");
     let run = start_run(&sandbox, 4.0);
     let mut status = status_probe(&sandbox);
