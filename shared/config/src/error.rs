@@ -32,14 +32,15 @@ pub enum ConfigError {
 
     /// The text is not valid TOML, or does not have the shape of a configuration: an unknown
     /// key, a missing key, a wrong type or array length. `message` is the toml crate's (serde's)
-    /// message; `key` is the dotted key path it is about, when known (`None` for a TOML syntax
-    /// error).
-    #[error("{}", parse_line(.file, .location, .key, .message))]
+    /// message; `key` is the dotted key path it is about, when known. For a TOML syntax error
+    /// `source_line` is the text of the line it is on.
+    #[error("{}", parse_line(.file, .location, .key, .message, .source_line))]
     Parse {
         file: PathBuf,
         location: Option<Location>,
         key: Option<String>,
         message: String,
+        source_line: Option<String>,
     },
 
     /// A value is well-formed but not allowed: not finite, out of range, or inconsistent with
@@ -84,6 +85,7 @@ fn parse_line(
     location: &Option<Location>,
     key: &Option<String>,
     message: &str,
+    source_line: &Option<String>,
 ) -> String {
     let mut out = file.display().to_string();
     if let Some(at) = location {
@@ -95,5 +97,9 @@ fn parse_line(
         out.push_str(": ");
     }
     out.push_str(message);
+    if let (Some(at), Some(text)) = (location, source_line) {
+        // Quoted: a line that ends in blanks (`key = `) shows where it ends.
+        out.push_str(&format!(" (line {}: {text:?})", at.line));
+    }
     out
 }

@@ -180,28 +180,25 @@ fn missing_field(message: &str) -> Option<&str> {
     message.strip_prefix("missing field `")?.split('`').next()
 }
 
-/// Builds the one-line error for a toml/serde error, with the key path resolved in `tree`.
+/// Builds the one-line error for a serde error on a parsed document, with the key path resolved
+/// in `tree`.
 fn parse_error(
     file: &Path,
     text: &str,
-    tree: Option<&DeTable<'_>>,
+    tree: &DeTable<'_>,
     error: &toml::de::Error,
 ) -> ConfigError {
     let message = error.message().trim().replace('\n', "; ");
     let span = error.span();
-    let mut path = match (tree, &span) {
-        (Some(tree), Some(span)) => path_of_span(tree, span),
-        _ => Vec::new(),
-    };
+    let mut path = span
+        .as_ref()
+        .map(|span| path_of_span(tree, span))
+        .unwrap_or_default();
     // "missing field `x`" points at the table that lacks x: name x itself.
     if let Some(field) = missing_field(&message) {
         path.push(Segment::Key(field.to_string()));
     }
-    let key = if tree.is_none() || path.is_empty() {
-        None
-    } else {
-        Some(render_path(&path))
-    };
+    let key = (!path.is_empty()).then(|| render_path(&path));
     // A span that is the whole document carries no location worth printing.
     let location = span
         .filter(|s| s.start < s.end)
@@ -211,6 +208,90 @@ fn parse_error(
         location,
         key,
         message,
+        source_line: None,
+    }
+}
+
+/// Builds the one-line error for a TOML syntax error (the text is not TOML): where the parser
+/// stopped, the key being defined there and the text of that line. The parser gives only a
+/// byte position, often an empty span at the end of a line (`key = `) or of the file (an
+/// unclosed array): an error on a blank line is placed at the end of the last line with text
+/// before it, the line the user has to fix.
+fn syntax_error(file: &Path, text: &str, error: &toml::de::Error) -> ConfigError {
+    let message = error.message().trim().replace('\n', "; ");
+    let Some(span) = error.span() else {
+        return ConfigError::Parse {
+            file: file.to_path_buf(),
+            location: None,
+            key: None,
+            message,
+            source_line: None,
+        };
+    };
+    let mut offset = span.start.min(text.len());
+    while !text.is_char_boundary(offset) {
+        offset -= 1;
+    }
+    let line_start = |at: usize| text[..at].rfind('\n').map_or(0, |i| i + 1);
+    let line_end = |at: usize| text[at..].find('\n').map_or(text.len(), |i| at + i);
+    let mut start = line_start(offset);
+    while text[start..line_end(start)].trim().is_empty() && start > 0 {
+        let previous = line_start(start - 1);
+        offset = start - 1;
+        start = previous;
+    }
+    let line = &text[start..line_end(start)];
+    // The recovering parser keeps what it could read: a value the error lies within (an
+    // unclosed array) names its key; a key whose value is missing is not kept and is read
+    // from the line.
+    let (tree, _) = DeTable::parse_recoverable(text);
+    let inside = path_of_span(tree.get_ref(), &(offset..offset + 1));
+    let path = if inside.is_empty() {
+        key_of_line(text, start)
+    } else {
+        inside
+    };
+    ConfigError::Parse {
+        file: file.to_path_buf(),
+        location: Some(location(text, offset)),
+        key: (!path.is_empty()).then(|| render_path(&path)),
+        message,
+        source_line: Some(line.to_string()),
+    }
+}
+
+/// The key the line starting at byte `start` defines (`key = ...`, dotted keys split), under
+/// the table header above it (`[a.b]`, or `[[a.b]]` with the index of that table): empty when
+/// the line defines none.
+fn key_of_line(text: &str, start: usize) -> Vec<Segment> {
+    fn split_key(key: &str) -> Vec<Segment> {
+        key.split('.')
+            .map(|k| Segment::Key(k.trim().trim_matches(['"', '\'']).to_string()))
+            .filter(|s| *s != Segment::Key(String::new()))
+            .collect()
+    }
+    let mut table = Vec::new();
+    let mut array_tables: BTreeMap<String, usize> = BTreeMap::new();
+    for header in text[..start].lines().map(str::trim) {
+        if let Some(name) = header.strip_prefix("[[").and_then(|h| h.split("]]").next()) {
+            let n = array_tables.entry(name.trim().to_string()).or_insert(0);
+            table = split_key(name);
+            table.push(Segment::Index(*n));
+            *n += 1;
+        } else if let Some(name) = header.strip_prefix('[').and_then(|h| h.split(']').next()) {
+            table = split_key(name);
+        }
+    }
+    let line = text[start..].lines().next().unwrap_or_default().trim();
+    if line.starts_with('[') || line.starts_with('#') {
+        return Vec::new();
+    }
+    match line.split_once('=') {
+        Some((key, _)) if !key.trim().is_empty() => {
+            table.extend(split_key(key));
+            table
+        }
+        _ => Vec::new(),
     }
 }
 
@@ -227,6 +308,7 @@ fn shape_error(
         location: Some(location(text, span.start)),
         key: Some(render_path(path)),
         message,
+        source_line: None,
     }
 }
 
@@ -237,19 +319,19 @@ pub fn parse_document<T: serde::de::DeserializeOwned>(
     text: &str,
     file: &Path,
 ) -> Result<T, ConfigError> {
-    let document = DeTable::parse(text).map_err(|e| parse_error(file, text, None, &e))?;
+    let document = DeTable::parse(text).map_err(|e| syntax_error(file, text, &e))?;
     let tree = document.get_ref().clone();
     let root_span = document.span();
     T::deserialize(toml::de::Deserializer::from(Spanned::new(
         root_span,
         document.into_inner(),
     )))
-    .map_err(|e| parse_error(file, text, Some(&tree), &e))
+    .map_err(|e| parse_error(file, text, &tree, &e))
 }
 
 /// Parses the whole document.
 pub(crate) fn parse(text: &str, file: &Path) -> Result<Parsed, ConfigError> {
-    let document = DeTable::parse(text).map_err(|e| parse_error(file, text, None, &e))?;
+    let document = DeTable::parse(text).map_err(|e| syntax_error(file, text, &e))?;
     // A pristine copy to resolve spans against; the working copy is taken apart below.
     let tree = document.get_ref().clone();
     let root_span = document.span();
@@ -257,7 +339,7 @@ pub(crate) fn parse(text: &str, file: &Path) -> Result<Parsed, ConfigError> {
 
     let trajectories_value = root.remove("trajectories");
     let raw = RawConfig::deserialize(toml::de::Deserializer::from(Spanned::new(root_span, root)))
-        .map_err(|e| parse_error(file, text, Some(&tree), &e))?;
+        .map_err(|e| parse_error(file, text, &tree, &e))?;
 
     let Some(trajectories_value) = trajectories_value else {
         return Err(ConfigError::Parse {
@@ -265,6 +347,7 @@ pub(crate) fn parse(text: &str, file: &Path) -> Result<Parsed, ConfigError> {
             location: None,
             key: Some("trajectories".into()),
             message: "missing field `trajectories`".into(),
+            source_line: None,
         });
     };
     let span = trajectories_value.span();
@@ -354,7 +437,7 @@ fn decode_trajectory(
             ));
         }
     };
-    decoded.map_err(|e| parse_error(file, text, Some(tree), &e))
+    decoded.map_err(|e| parse_error(file, text, tree, &e))
 }
 
 fn quoted_list(items: &[&str]) -> String {

@@ -140,6 +140,7 @@ fn parse_failure(e: &ConfigError) -> (String, String, Option<Location>) {
             key,
             message,
             location,
+            ..
         } => {
             assert_eq!(file, Path::new(ORIGIN));
             let key = key.clone().expect("parse error names a key");
@@ -977,13 +978,32 @@ fn syntax_error_has_a_location() {
     let ConfigError::Parse { location, key, .. } = &e else {
         panic!("{e:?}")
     };
-    assert_eq!(*key, None);
+    assert_eq!(key.as_deref(), Some("profiles.table1.instsmc.omega1"));
     let line = line_of(&text, "omega1 = = 2");
     assert_eq!(location.unwrap().line, line);
     assert!(
         e.to_string()
             .starts_with(&format!("config/delta-rt.toml:{line}:")),
         "{e}"
+    );
+}
+
+#[test]
+fn a_missing_value_names_its_line_column_key_and_shows_the_line() {
+    let good = good();
+    let shipped = good
+        .lines()
+        .find(|l| l.starts_with("control_period_s ="))
+        .expect("the shipped config sets control_period_s");
+    let text = good.replacen(shipped, "control_period_s = ", 1);
+    let line = line_of(&text, "control_period_s = ");
+    let e = fail(&text);
+    assert_eq!(
+        e.to_string(),
+        format!(
+            "config/delta-rt.toml:{line}:20: cell.control_period_s: string values must be \
+             quoted, expected literal string (line {line}: \"control_period_s = \")"
+        )
     );
 }
 

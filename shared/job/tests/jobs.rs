@@ -61,6 +61,20 @@ fn an_unknown_key_is_refused_at_its_line() {
 }
 
 #[test]
+fn a_syntax_error_names_its_line_column_key_and_shows_the_line() {
+    let original = text(ADEPT);
+    let line = original.lines().count() + 1;
+    let e = refused(&format!("{original}garbage = [\n"));
+    assert_eq!(
+        e,
+        format!(
+            "jobs/test.toml:{line}:12: job.stations[1].garbage: unclosed array, expected `]` \
+             (line {line}: \"garbage = [\")"
+        )
+    );
+}
+
+#[test]
 fn a_wrong_type_a_missing_key_and_an_unknown_action_are_refused() {
     let e = refused(&edited("cycles = 20 ", "cycles = -1 "));
     assert!(
