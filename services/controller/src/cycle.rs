@@ -926,6 +926,38 @@ mod tests {
     }
 
     #[test]
+    fn the_status_error_is_formed_as_its_definition_says() {
+        let mut c = cycle();
+        healthy(&mut c, 0);
+        let measured = [0.31, 0.29, 0.3];
+        let s = wake(&mut c, &[state(1, measured)], &[], &[], -100_000)
+            .status
+            .expect("a status");
+        let reference = s.reference.q;
+        assert!(
+            reference.iter().all(|q| (q - 0.3).abs() < 1e-12),
+            "holds at the pose"
+        );
+        // The definition read as "<minuend> - <subtrahend>" of the two names it uses.
+        let (minuend, subtrahend) = ControllerStatus::ERROR_DEFINITION
+            .split_once(" - ")
+            .expect("a difference");
+        let named = |name: &str| match name {
+            "q" => measured,
+            "q_ref" => reference,
+            other => panic!("unknown name {other:?} in the error's definition"),
+        };
+        for j in 0..3 {
+            let expected = named(minuend)[j] - named(subtrahend)[j];
+            assert_eq!(s.error[j], expected, "joint {}", j + 1);
+        }
+        assert!(
+            s.error[0] > 0.0,
+            "the robot past its reference is a positive error"
+        );
+    }
+
+    #[test]
     fn a_healthy_cycle_publishes_its_torque_and_a_status_of_that_cycle() {
         let mut c = cycle();
         let o = healthy(&mut c, 0);

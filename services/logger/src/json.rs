@@ -574,7 +574,13 @@ fn controller_status_schema() -> Value {
                     &setpoint_properties(),
                 ),
             ),
-            ("error", joints("Tracking error q_ref - q [rad]")),
+            (
+                "error",
+                joints(&format!(
+                    "Tracking error {} [rad]",
+                    delta_protocol::ControllerStatus::ERROR_DEFINITION
+                )),
+            ),
             (
                 "sliding",
                 joints("The law's sliding variable (zero for PID and FOPID)"),
@@ -693,6 +699,15 @@ mod tests {
         let mut out = Vec::new();
         f(&mut out).unwrap();
         serde_json::from_slice(&out).unwrap()
+    }
+
+    #[test]
+    fn the_status_schema_states_the_sign_of_the_error() {
+        let schema = controller_status_schema();
+        let text = schema["properties"]["error"]["description"]
+            .as_str()
+            .expect("the error has a description");
+        assert!(text.starts_with("Tracking error q - q_ref [rad]"), "{text}");
     }
 
     /// Every message matches its schema: the same keys (all required), the declared types.

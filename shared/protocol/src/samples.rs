@@ -488,7 +488,7 @@ pub struct ControllerStatus {
     pub header: Header,
     /// The reference the controller tracked in this cycle (a new planner plans from here).
     pub reference: JointSetpoint,
-    /// Tracking error `q_ref - q` (rad).
+    /// Tracking error [`ControllerStatus::ERROR_DEFINITION`]: measured minus reference (rad).
     pub error: [f64; JOINTS],
     /// The law's sliding variable (zero for PID and FOPID).
     pub sliding: [f64; JOINTS],
@@ -525,6 +525,10 @@ pub struct ControllerStatus {
 }
 
 impl ControllerStatus {
+    /// How [`ControllerStatus::error`] is formed, in the words the logs' schemas and the plots
+    /// label it with: positive where the robot is past its reference.
+    pub const ERROR_DEFINITION: &'static str = "q - q_ref";
+
     pub const NAME: &'static str = "ControllerStatus";
 
     /// A status with everything zero but the header, law and mode.

@@ -3,8 +3,9 @@
 //! Reads the file, or all the files of a rotated log, linearly (like `deltactl export`, so a file
 //! whose logger was killed is read up to its last complete chunk) and draws:
 //!
-//! * `joints.png`: per joint the measured angle q (`io/state`) over the reference q_d
-//!   (`ctrl/status` `reference.q`), and the tracking error e = q_d − q (`ctrl/status` `error`);
+//! * `joints.png`: per joint the measured angle q (`io/state`) over the reference q_ref
+//!   (`ctrl/status` `reference.q`), and the tracking error e = q - q_ref (`ctrl/status` `error`,
+//!   [`delta_protocol::ControllerStatus::ERROR_DEFINITION`]);
 //! * `torque.png`: per joint the commanded torque (`ctrl/torque` `tau`);
 //! * `sliding.png`: per joint the law's sliding variable, and the adaptive estimates B̂0 and B̂1
 //!   (`ctrl/status`; zero for the laws without them);
@@ -376,6 +377,15 @@ impl Clock {
 const REFERENCE: RGBColor = RGBColor(120, 120, 120);
 const ESTIMATE: RGBColor = RGBColor(214, 39, 40);
 /// The panels of every figure.
+/// The title of joint `j`'s error panel: the error as the controller forms it.
+fn error_title(j: usize) -> String {
+    format!(
+        "joint {}: error e = {}",
+        j + 1,
+        delta_protocol::ControllerStatus::ERROR_DEFINITION
+    )
+}
+
 const PANEL: PanelStyle = PanelStyle {
     caption: 18,
     margin: 8,
@@ -497,11 +507,11 @@ fn joints(file: &Path, title: &str, log: &Log, clock: &Clock) -> Result<()> {
             .collect();
         panel(
             &areas[2 * j],
-            &format!("joint {}: q and q_d", j + 1),
+            &format!("joint {}: q and q_ref", j + 1),
             clock.x_desc,
             "angle [rad]",
             &[
-                Line::new(REFERENCE, 3, q_d).labelled("q_d (reference)"),
+                Line::new(REFERENCE, 3, q_d).labelled("q_ref (reference)"),
                 Line::new(JOINT_COLORS[j], 1, q).labelled("q (measured)"),
             ],
         )?;
@@ -513,7 +523,7 @@ fn joints(file: &Path, title: &str, log: &Log, clock: &Clock) -> Result<()> {
             .collect();
         panel(
             &areas[2 * j + 1],
-            &format!("joint {}: error e = q_d − q", j + 1),
+            &error_title(j),
             clock.x_desc,
             "error [rad]",
             &[Line::new(JOINT_COLORS[j], 1, e).labelled(format!("e{}", j + 1))],
@@ -706,6 +716,12 @@ mod tests {
         let _ = std::fs::remove_dir_all(&d);
         std::fs::create_dir_all(&d).unwrap();
         d
+    }
+
+    #[test]
+    fn the_error_panel_states_the_sign_the_controller_publishes() {
+        assert_eq!(error_title(1), "joint 2: error e = q - q_ref");
+        assert!(error_title(0).ends_with(delta_protocol::ControllerStatus::ERROR_DEFINITION));
     }
 
     #[test]
