@@ -19,18 +19,14 @@ use delta_service::NodeEntry;
 pub const OBSERVER_ROLES: [&str; 6] =
     ["monitor", "status", "logger", "reset", "deltactl", "bridge"];
 
-/// The nodes of `cell` among `nodes`, without this process's own; and whether a process of the
-/// cell proper (controller, I/O, planner, ...) is alive.
-pub fn cell_nodes(nodes: Vec<NodeEntry>, cell: &str, own_pid: i32) -> (Vec<NodeEntry>, bool) {
-    let suffix = format!(".{cell}");
-    let mine: Vec<NodeEntry> = nodes
-        .into_iter()
-        .filter(|n| n.pid != own_pid && (n.name.ends_with(&suffix) || n.name.is_empty()))
-        .collect();
+/// The cell's nodes ([`delta_service::Cell::nodes`]) without this process's own; and whether a
+/// process of the cell proper (controller, I/O, planner, ...) is alive.
+pub fn cell_nodes(nodes: Vec<NodeEntry>, own_pid: i32) -> (Vec<NodeEntry>, bool) {
+    let mine: Vec<NodeEntry> = nodes.into_iter().filter(|n| n.pid != own_pid).collect();
     let alive = mine.iter().any(|n| {
         n.state == "alive"
-            && n.name
-                .strip_suffix(&suffix)
+            && n.role
+                .as_deref()
                 .is_some_and(|role| !OBSERVER_ROLES.contains(&role))
     });
     (mine, alive)
@@ -40,9 +36,10 @@ pub fn cell_nodes(nodes: Vec<NodeEntry>, cell: &str, own_pid: i32) -> (Vec<NodeE
 mod tests {
     use super::*;
 
-    fn node(name: &str, pid: i32, state: &'static str) -> NodeEntry {
+    fn node(role: &str, pid: i32, state: &'static str) -> NodeEntry {
         NodeEntry {
-            name: name.into(),
+            name: format!("{role}.cell0"),
+            role: Some(role.into()),
             pid,
             state,
         }
@@ -51,16 +48,15 @@ mod tests {
     #[test]
     fn only_the_cell_proper_makes_it_present() {
         let nodes = vec![
-            node("monitor.cell0", 1, "alive"),
-            node("logger.cell0", 2, "alive"),
-            node("controller.cell1", 3, "alive"),
-            node("controller.cell0", 4, "dead"),
+            node("monitor", 1, "alive"),
+            node("logger", 2, "alive"),
+            node("controller", 4, "dead"),
         ];
-        let (mine, alive) = cell_nodes(nodes.clone(), "cell0", 1);
+        let (mine, alive) = cell_nodes(nodes.clone(), 1);
         assert!(!alive, "observers and dead nodes are not the cell");
-        assert_eq!(mine.len(), 2, "own node and the other cell's are left out");
+        assert_eq!(mine.len(), 2, "own node is left out");
         let mut more = nodes;
-        more.push(node("sim-io.cell0", 5, "alive"));
-        assert!(cell_nodes(more, "cell0", 1).1);
+        more.push(node("sim-io", 5, "alive"));
+        assert!(cell_nodes(more, 1).1);
     }
 }

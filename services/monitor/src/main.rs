@@ -27,7 +27,7 @@ use delta_monitor::fox::Bridge;
 use delta_monitor::model::{CellState, Model, Snapshot};
 use delta_monitor::{cell_nodes, tui};
 use delta_rt_support::shutdown;
-use delta_service::{Cell, CommonArgs, list_nodes};
+use delta_service::{Cell, CommonArgs};
 use std::io::IsTerminal;
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};
@@ -147,8 +147,7 @@ impl Monitor {
         if now >= self.next_presence {
             self.next_presence = now + PRESENCE;
             let own = std::process::id() as i32;
-            let (processes, alive) =
-                cell_nodes(list_nodes(&self.cell.ipc)?, self.cell.name.as_str(), own);
+            let (processes, alive) = cell_nodes(self.cell.nodes()?, own);
             self.processes = processes;
             if alive && !self.ports.complete() {
                 self.errors = self

@@ -277,10 +277,7 @@ fn draw_processes(frame: &mut Frame, area: Rect, snap: &Snapshot) {
                 bad(p.state)
             };
             Line::from(vec![
-                val(format!(
-                    "{:<28}",
-                    if p.name.is_empty() { "?" } else { &p.name }
-                )),
+                val(format!("{:<28}", p.role.as_deref().unwrap_or(&p.name))),
                 key(format!("pid {:<8} ", p.pid).as_str()),
                 state,
             ])
@@ -377,6 +374,7 @@ mod tests {
         model.ingest(&Sample::Io(io), now);
         let processes = vec![NodeEntry {
             name: "controller.cell0".into(),
+            role: Some("controller".into()),
             pid: 42,
             state: "alive",
         }];
@@ -387,7 +385,7 @@ mod tests {
             "joint 3",
             "Tracking",
             "AbfNtsmc",
-            "controller.cell0",
+            "controller ",
             "Disarmed",
             "ws://127.0.0.1:8765",
             "q: quit",

@@ -9,9 +9,7 @@
 
 use delta_protocol::registry::CTRL_STATUS;
 use delta_protocol::services::ServiceOpenError;
-use delta_service::{
-    AtService, Cell, CommonArgs, PLANNER_ROLE, PortError, ServiceError, list_nodes,
-};
+use delta_service::{AtService, Cell, CommonArgs, PLANNER_ROLE, PortError, ServiceError};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -216,17 +214,17 @@ fn newest_planner_epoch(sub: &StatusSubscriber) -> Result<Option<u64>, HandoverE
 
 /// The iceoryx2 node name of a cell's planners.
 fn planner_node(cell: &Cell) -> String {
-    format!("{PLANNER_ROLE}.{}", cell.name)
+    cell.name.node_name(PLANNER_ROLE)
 }
 
 /// The process ids of the planners alive in `cell`, whoever started them: the swap's
 /// predecessors, and what a supervisor stopping the cell must stop besides its own children (a
 /// successor runs in its own process group and is no child of the supervisor).
 pub fn live_planners(cell: &Cell) -> Result<Vec<i32>, ServiceError> {
-    let node = planner_node(cell);
-    Ok(list_nodes(&cell.ipc)?
+    Ok(cell
+        .nodes()?
         .into_iter()
-        .filter(|n| n.state == "alive" && n.name == node)
+        .filter(|n| n.state == "alive" && n.role.as_deref() == Some(PLANNER_ROLE))
         .map(|n| n.pid)
         .collect())
 }

@@ -64,6 +64,21 @@ impl CellName {
     pub fn service(&self, leaf: &str) -> String {
         format!("delta/{}/{leaf}", self.0)
     }
+
+    /// `<role>.<cell>`: the iceoryx2 node name of the cell's process of `role` (`controller`,
+    /// `planner`, `status`, ...).
+    pub fn node_name(&self, role: &str) -> String {
+        format!("{role}.{}", self.0)
+    }
+
+    /// The role of a node of this cell named by [`CellName::node_name`]; `None` for another
+    /// cell's node or a name that is no such node name.
+    pub fn role_of<'n>(&self, node_name: &'n str) -> Option<&'n str> {
+        node_name
+            .strip_suffix(self.0.as_str())?
+            .strip_suffix('.')
+            .filter(|role| !role.is_empty())
+    }
 }
 
 impl std::fmt::Display for CellName {
@@ -144,6 +159,22 @@ mod tests {
     fn a_service_name_is_the_cell_and_the_leaf() {
         let c = CellName::new("cell0").unwrap();
         assert_eq!(c.service("io/state"), "delta/cell0/io/state");
+    }
+
+    #[test]
+    fn a_node_name_gives_back_its_role_in_its_own_cell_only() {
+        let c = CellName::new("cell0").unwrap();
+        assert_eq!(c.node_name("controller"), "controller.cell0");
+        assert_eq!(c.role_of(&c.node_name("sim-io")), Some("sim-io"));
+        for other in [
+            "controller.cell01",
+            "controller.xcell0",
+            ".cell0",
+            "cell0",
+            "",
+        ] {
+            assert_eq!(c.role_of(other), None, "{other:?}");
+        }
     }
 
     #[test]

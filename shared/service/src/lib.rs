@@ -8,7 +8,7 @@ pub mod port;
 pub mod steady;
 pub mod wire;
 pub use loan_ahead::LoanAhead;
-pub use node::{NodeError, create_node};
+pub use node::{DeadNodeCleanup, NodeError, RemovedNode, create_node, remove_dead_nodes};
 pub use port::{AtService, PortError, PortFailure};
 pub use steady::{AllocationWindow, WARM_UP_CYCLES};
 
@@ -122,12 +122,25 @@ impl Cell {
     /// This process's iceoryx2 node, with [`Cell::node_config`]. Signals are handled by
     /// [`delta_rt_support::shutdown`], not by iceoryx2, so every loop sees the same flag.
     pub fn node(&self, role: &str) -> Result<IpcNode, ServiceError> {
-        let name = format!("{role}.{}", self.name);
+        let name = self.name.node_name(role);
         Ok(create_node(
             &name,
             &self.node_config(role),
             SignalHandlingMode::Disabled,
         )?)
+    }
+
+    /// The nodes of this cell (named `<role>.<cell>`), alive or dead, each with its role. A
+    /// node iceoryx2 cannot name (its details are gone) belongs to no cell that could be told;
+    /// [`remove_dead_nodes`] removes it when it is dead.
+    pub fn nodes(&self) -> Result<Vec<NodeEntry>, ServiceError> {
+        Ok(list_nodes(&self.ipc)?
+            .into_iter()
+            .filter_map(|mut n| {
+                n.role = Some(self.name.role_of(&n.name)?.to_string());
+                Some(n)
+            })
+            .collect())
     }
 
     /// The iceoryx2 configuration of `role`'s node: the cell's, and for a [`CYCLE_ROLES`]
@@ -408,6 +421,9 @@ pub fn wait_event(
 pub struct NodeEntry {
     /// Node name, `<role>.<cell>` for delta-rt processes.
     pub name: String,
+    /// The process's role in the cell (`controller`, `planner`, ...), from [`Cell::nodes`];
+    /// `None` from [`list_nodes`], which knows no cell.
+    pub role: Option<String>,
     pub pid: i32,
     /// `alive`, `dead` (killed without cleaning up), `inaccessible` or `undefined`.
     pub state: &'static str,
@@ -424,6 +440,7 @@ pub fn list_nodes(ipc: &Config) -> Result<Vec<NodeEntry>, ServiceError> {
             .as_ref()
             .map(|d| d.name().to_string())
             .unwrap_or_default(),
+        role: None,
         pid: view.id().pid().value(),
         state,
     };
@@ -433,11 +450,13 @@ pub fn list_nodes(ipc: &Config) -> Result<Vec<NodeEntry>, ServiceError> {
             NodeState::Dead(v) => out.push(entry(v, "dead")),
             NodeState::Inaccessible(id) => out.push(NodeEntry {
                 name: String::new(),
+                role: None,
                 pid: id.pid().value(),
                 state: "inaccessible",
             }),
             NodeState::Undefined(id) => out.push(NodeEntry {
                 name: String::new(),
+                role: None,
                 pid: id.pid().value(),
                 state: "undefined",
             }),

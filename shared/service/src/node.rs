@@ -21,6 +21,15 @@ pub enum NodeError {
         name: String,
         source: NodeCreationFailure,
     },
+    #[error(
+        "cannot make the cell's iceoryx2 configuration the global one through {path}: {reason}"
+    )]
+    GlobalConfig {
+        path: std::path::PathBuf,
+        reason: String,
+    },
+    #[error("cannot list the cell's iceoryx2 nodes: {0:?}")]
+    List(iceoryx2::node::NodeListFailure),
 }
 
 /// Where iceoryx2 0.9.3 keeps a cell's POSIX shared-memory segments.
@@ -103,9 +112,132 @@ fn half_created_segments(
         .collect()
 }
 
+/// Makes `config` iceoryx2's global configuration, once per process (later calls change
+/// nothing).
+///
+/// Why: iceoryx2 0.9.3 falls back to its global configuration where it has no other, when it
+/// removes a dead node whose details file is gone (a process killed while its node was being
+/// dropped: the details go first, the node's monitor token last). Unset, that configuration is
+/// looked up in files (`iceoryx2.toml` of the working directory, the user's, `/etc`) and, with
+/// none found, iceoryx2's defaults are taken with a warning: a cleanup in the wrong root path
+/// and prefix, so such a dead node stayed listed for ever and every process warned about a
+/// missing file. iceoryx2 sets the global configuration only from a file, so the cell's is
+/// written to a file of its own in the cell's private root directory, loaded and removed.
+///
+/// A process serves one cell's iceoryx2 world: the first configuration is the one kept.
+pub fn install_global_config(config: &Config) -> Result<(), NodeError> {
+    static INSTALLED: std::sync::Mutex<bool> = std::sync::Mutex::new(false);
+    let mut installed = INSTALLED.lock().unwrap_or_else(|e| e.into_inner());
+    if *installed {
+        return Ok(());
+    }
+    let fail = |path: &std::path::Path, reason: String| NodeError::GlobalConfig {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let root = std::path::PathBuf::from(config.global.root_path().to_string());
+    let path = root.join(format!(
+        "{}global-config.{}.toml",
+        config.global.prefix,
+        std::process::id()
+    ));
+    use iceoryx2_cal::serialize::Serialize as _;
+    let text = iceoryx2_cal::serialize::toml::Toml::serialize(config)
+        .map_err(|e| fail(&path, format!("cannot serialise the configuration: {e:?}")))?;
+    std::fs::create_dir_all(&root).map_err(|e| fail(&root, e.to_string()))?;
+    let _ = std::fs::remove_file(&path);
+    {
+        use std::io::Write as _;
+        let mut file = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&path)
+            .map_err(|e| fail(&path, e.to_string()))?;
+        file.write_all(&text)
+            .map_err(|e| fail(&path, e.to_string()))?;
+    }
+    use iceoryx2::prelude::SemanticString as _;
+    let file_path = iceoryx2::prelude::FilePath::new(path.as_os_str().as_encoded_bytes())
+        .map_err(|e| fail(&path, format!("not an iceoryx2 file path: {e:?}")));
+    let loaded = file_path.and_then(|p| {
+        Config::setup_global_config_from_file(&p)
+            .map(|_| ())
+            .map_err(|e| fail(&path, format!("iceoryx2 cannot load it: {e:?}")))
+    });
+    let _ = std::fs::remove_file(&path);
+    loaded?;
+    *installed = true;
+    Ok(())
+}
+
+/// A dead node (its process ended without removing it) whose remains were removed.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct RemovedNode {
+    /// Node name, `<role>.<cell>` for delta-rt processes; empty when iceoryx2 could not read it
+    /// (its details file was gone).
+    pub name: String,
+    pub pid: i32,
+}
+
+/// What [`remove_dead_nodes`] did.
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+pub struct DeadNodeCleanup {
+    pub removed: Vec<RemovedNode>,
+    /// Dead nodes that are still there, each with iceoryx2's reason (another process cleaning
+    /// it up at the same moment is not one).
+    pub failed: Vec<(RemovedNode, String)>,
+}
+
+/// Removes what every dead node of the iceoryx2 world `config` (root path + prefix) left
+/// behind: its ports in the services, its service and port tags, its details and monitor. The
+/// same cleanup iceoryx2 does silently when a node is created, done first so that the caller
+/// can say what was removed.
+pub fn remove_dead_nodes(config: &Config) -> Result<DeadNodeCleanup, NodeError> {
+    use iceoryx2::node::{NodeCleanupFailure, NodeState, NodeView};
+    use iceoryx2::prelude::{CallbackProgression, Node};
+    // A dead node without details is removed with the global configuration.
+    install_global_config(config)?;
+    let mut dead = Vec::new();
+    Node::<ipc::Service>::list(config, |node| {
+        if let NodeState::Dead(view) = node {
+            dead.push(view);
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(NodeError::List)?;
+    let mut cleanup = DeadNodeCleanup::default();
+    for view in dead {
+        let node = RemovedNode {
+            name: view
+                .details()
+                .as_ref()
+                .map(|d| d.name().to_string())
+                .unwrap_or_default(),
+            pid: view.id().pid().value(),
+        };
+        match view.try_remove_stale_resources() {
+            Ok(()) => {
+                tracing::info!(
+                    node = %node.name,
+                    pid = node.pid,
+                    "removed what a dead process left in the cell's iceoryx2 world"
+                );
+                cleanup.removed.push(node);
+            }
+            Err(
+                NodeCleanupFailure::ResourcesAlreadyCleanedUp
+                | NodeCleanupFailure::AnotherInstanceIsCleaningUpTheNode,
+            ) => {}
+            Err(e) => cleanup.failed.push((node, format!("{e:?}"))),
+        }
+    }
+    Ok(cleanup)
+}
+
 /// Creates the node of one process, with the cell's iceoryx2 configuration (see
 /// [`ipc_config`](crate::ipc_config())). Half-created segments of the cell's prefix are
 /// removed first ([`remove_half_created_segments`]): the node's creation cleans up dead nodes.
+/// The dead nodes are removed before, and logged ([`remove_dead_nodes`]).
 pub fn create_node(
     name: &str,
     config: &Config,
@@ -116,6 +248,9 @@ pub fn create_node(
         &config.global.prefix.to_string(),
         HALF_CREATED_SETTLE,
     );
+    for (node, reason) in remove_dead_nodes(config)?.failed {
+        tracing::warn!(node = %node.name, pid = node.pid, reason, "cannot remove a dead node");
+    }
     let node_name = NodeName::new(name).map_err(|source| NodeError::InvalidName {
         name: name.to_owned(),
         source,

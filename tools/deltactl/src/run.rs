@@ -109,6 +109,9 @@ struct RunReport {
     /// With `--job`: what the job did, measured from the controller's trace (`null` without the
     /// trace, when the controller died).
     job: Option<crate::jobrun::JobRunReport>,
+    /// What dead processes (of an earlier run, killed) had left in the cell's iceoryx2 world,
+    /// removed before this run started.
+    removed_dead_nodes: Vec<delta_service::RemovedNode>,
 }
 
 /// How one process ended.
@@ -196,6 +199,30 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
         .map(|hz| vec!["--rate".into(), hz.to_string()])
         .unwrap_or_default();
     delta_rt_support::shutdown::install().context("installing the Ctrl-C handler")?;
+    // Before the cell starts, so that its first process does not do it without a word.
+    let cleanup = {
+        let ipc = delta_service::Cell::open(&cell.common_args())?.ipc;
+        delta_service::remove_dead_nodes(&ipc)?
+    };
+    if !args.json {
+        for n in &cleanup.removed {
+            eprintln!(
+                "deltactl run: removed what a dead process left behind: {} (pid {})",
+                if n.name.is_empty() {
+                    "unnamed"
+                } else {
+                    &n.name
+                },
+                n.pid
+            );
+        }
+    }
+    for (n, why) in &cleanup.failed {
+        eprintln!(
+            "deltactl run: cannot remove the dead node {:?} (pid {}): {why}",
+            n.name, n.pid
+        );
+    }
 
     let trace = out.join("torque.csv");
     let cycles_hint = ((args.duration * args.rate.unwrap_or(1.0 / config.cell.control_period_s))
@@ -418,6 +445,7 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
             Some(j) => job_figures(j, &config, &trace, period_s)?,
             None => None,
         },
+        removed_dead_nodes: cleanup.removed,
     };
     if args.json {
         println!("{}", serde_json::to_string(&report)?);

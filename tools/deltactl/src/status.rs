@@ -10,7 +10,7 @@ use delta_protocol::registry::{
 use delta_protocol::services::{self, IpcNode};
 use delta_protocol::{FaultRecord, MachineVerdict, WatchdogState};
 use delta_service::AtService;
-use delta_service::{Cell, NodeEntry, list_nodes};
+use delta_service::{Cell, DeadNodeCleanup, NodeEntry, remove_dead_nodes};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -67,11 +67,27 @@ struct IoReport {
     fault: Option<String>,
 }
 
+/// A dead node whose remains this status removed.
+#[derive(Serialize)]
+struct RemovedReport {
+    /// Empty when iceoryx2 could not read the name (the node's details were gone).
+    name: String,
+    /// Its role, for a node of this cell.
+    role: Option<String>,
+    pid: i32,
+    /// `null`: removed; else why iceoryx2 could not remove it (it stays listed).
+    failure: Option<String>,
+}
+
 #[derive(Serialize)]
 struct StatusReport {
     cell: String,
     ipc_root: PathBuf,
     ipc_prefix: String,
+    /// The dead nodes found in the cell's iceoryx2 world before listing (of any cell of its
+    /// root path and prefix), removed unless `failure` says otherwise.
+    removed: Vec<RemovedReport>,
+    /// The cell's processes (nodes named `<role>.<cell>`), without this status's own.
     processes: Vec<NodeEntry>,
     services: Vec<ServiceReport>,
     controller: Option<ControllerReport>,
@@ -88,6 +104,8 @@ pub fn run(config_path: &Path, args: &StatusArgs) -> Result<ExitCode> {
     }
     let common = args.target.common(config_path);
     let cell = Cell::open(&common)?;
+    // Before this status's node exists: its creation would remove them without a word.
+    let mut cleanup = Some(remove_dead_nodes(&cell.ipc)?);
     let node = cell.node("status")?;
     let interval = match args.watch {
         None => None,
@@ -97,7 +115,11 @@ pub fn run(config_path: &Path, args: &StatusArgs) -> Result<ExitCode> {
         Some(s) => anyhow::bail!("--watch {s}: allowed 0.05 <= seconds <= 3600"),
     };
     loop {
-        let report = report(&cell, &node)?;
+        let cleanup = match cleanup.take() {
+            Some(c) => c,
+            None => remove_dead_nodes(&cell.ipc)?,
+        };
+        let report = report(&cell, &node, cleanup)?;
         if args.json {
             println!("{}", serde_json::to_string(&report)?);
         } else {
@@ -118,13 +140,25 @@ pub fn run(config_path: &Path, args: &StatusArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn report(cell: &Cell, node: &IpcNode) -> Result<StatusReport> {
-    let suffix = format!(".{}", cell.name);
-    // Only this cell's nodes (and nameless ones iceoryx2 could not read), not this one.
-    let own = format!("status.{}", cell.name);
-    let processes: Vec<NodeEntry> = list_nodes(&cell.ipc)?
+fn report(cell: &Cell, node: &IpcNode, cleanup: DeadNodeCleanup) -> Result<StatusReport> {
+    let own = std::process::id() as i32;
+    let processes: Vec<NodeEntry> = cell.nodes()?.into_iter().filter(|n| n.pid != own).collect();
+    let removed_report = |n: delta_service::RemovedNode, failure| RemovedReport {
+        role: cell.name.role_of(&n.name).map(str::to_string),
+        name: n.name,
+        pid: n.pid,
+        failure,
+    };
+    let removed = cleanup
+        .removed
         .into_iter()
-        .filter(|n| (n.name.ends_with(&suffix) || n.name.is_empty()) && n.name != own)
+        .map(|n| removed_report(n, None))
+        .chain(
+            cleanup
+                .failed
+                .into_iter()
+                .map(|(n, why)| removed_report(n, Some(why))),
+        )
         .collect();
     let services = service_counts(node, cell)?;
     let controller = newest(node, cell, &CTRL_STATUS)?.map(|s| ControllerReport {
@@ -157,6 +191,7 @@ fn report(cell: &Cell, node: &IpcNode) -> Result<StatusReport> {
         cell: cell.name.to_string(),
         ipc_root: cell.config.runtime.ipc.root_path.clone(),
         ipc_prefix: cell.config.runtime.ipc.prefix.clone(),
+        removed,
         processes,
         services,
         controller,
@@ -229,19 +264,33 @@ fn print(r: &StatusReport) {
         r.ipc_root.display(),
         r.ipc_prefix
     );
+    for d in &r.removed {
+        let who = match (&d.role, d.name.as_str()) {
+            (Some(role), _) => role.clone(),
+            (None, "") => "a process that left no name".into(),
+            (None, name) => name.to_string(),
+        };
+        match &d.failure {
+            None => println!(
+                "removed: {who} (pid {}), killed without cleaning up: its remains are gone",
+                d.pid
+            ),
+            Some(why) => println!("cannot remove: {who} (pid {}), dead: {why}", d.pid),
+        }
+    }
     println!("processes:");
     if r.processes.is_empty() {
         println!("  none");
     }
     for p in &r.processes {
         let note = if p.state == "dead" {
-            " (killed without cleaning up; removed when the next process starts)"
+            " (killed without cleaning up; removed by the next `deltactl status` or start)"
         } else {
             ""
         };
         println!(
             "  {:<24} pid {:<8} {}{note}",
-            if p.name.is_empty() { "?" } else { &p.name },
+            p.role.as_deref().unwrap_or(&p.name),
             p.pid,
             p.state
         );
