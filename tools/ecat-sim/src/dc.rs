@@ -213,6 +213,8 @@ pub struct SyncSupervisor {
     /// SYNC0 events missed in a row, since the last one served, when the counter last went
     /// past its limit.
     pub fault_after_events: Option<u64>,
+    /// SYNC0 events that went by while the emulator itself was late with a reply (not counted).
+    pub excused: u64,
 }
 
 impl SyncSupervisor {
@@ -306,6 +308,20 @@ impl SyncSupervisor {
         self.last_event = Some(upto);
         let outage = self.last_served.map(|s| upto - s);
         self.count(missed, outage, limit)
+    }
+
+    /// SYNC0 events up to number `fired` went by while the emulator was late answering the
+    /// MainDevice's last frame: a MainDevice waits for the reply before it sends the next cycle's,
+    /// and a drive's ESC answers within microseconds, so they are not the MainDevice's misses.
+    pub fn excuse(&mut self, fired: u64) {
+        let Some(last) = self.last_event else {
+            return;
+        };
+        if fired > last {
+            self.excused += fired - last;
+            self.last_event = Some(fired);
+            self.last_served = Some(fired);
+        }
     }
 
     /// The SYNC0 event at which the counter goes past `limit` if no outputs come, while
@@ -422,6 +438,39 @@ mod tests {
             limit
         ));
         assert_eq!(s.missed, 11);
+    }
+
+    #[test]
+    fn the_emulators_own_late_reply_is_not_a_miss_of_the_maindevice() {
+        let mut s = SyncSupervisor::new();
+        let l = SYNC_ERROR_LIMIT;
+        for e in 1..=10 {
+            assert!(!s.outputs(Arrival::InWindow { event: e, phase: 1 }, true, l));
+        }
+        // The reply to event 10's frame went out after SYNC0 300: the MainDevice could send
+        // nothing in between, so its next frame, for 301, is in time.
+        s.excuse(300);
+        assert!(!s.outputs(
+            Arrival::InWindow {
+                event: 301,
+                phase: 1
+            },
+            true,
+            l
+        ));
+        assert_eq!((s.missed, s.counter(), s.excused), (0, 0, 290));
+        // Excusing what was already served changes nothing; a real gap after it still counts.
+        s.excuse(250);
+        assert_eq!(s.excused, 290);
+        assert!(s.outputs(
+            Arrival::InWindow {
+                event: 304,
+                phase: 1
+            },
+            true,
+            l
+        ));
+        assert_eq!(s.missed, 2);
     }
 
     #[test]

@@ -689,6 +689,16 @@ impl Esc {
         self.latch_sync_error()
     }
 
+    /// The emulator answered a frame only at segment time `t_ns`: the SYNC0 events fired by then
+    /// are not counted against the MainDevice (see [`dc::SyncSupervisor::excuse`]).
+    pub(crate) fn excuse_sync_until(&mut self, t_ns: u64) {
+        if let Some((fired, _)) = self.sync0_fired_at(t_ns)
+            && let Some(unit) = self.dc.as_mut()
+        {
+            unit.supervisor.excuse(fired);
+        }
+    }
+
     /// The segment time after which, without outputs, this drive's sync error counter passes
     /// its limit (in OP with SYNC0 running, while enabled), seen from segment time `t_ns`.
     pub fn sync_fault_due_ns(&self, t_ns: u64) -> Option<u64> {

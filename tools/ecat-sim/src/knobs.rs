@@ -124,16 +124,18 @@ pub fn apply(segment: &mut Segment, line: &str) -> Result<String, KnobError> {
                     (_, None) => "no-dc".into(),
                 })
                 .collect();
-            // Per drive: the sync error counter now / its peak / its limit (0x10F1:02), and
-            // the SYNC0 events missed in a row when it last went past the limit (-1: never).
+            // Per drive: the sync error counter now / its peak / its limit (0x10F1:02) / the
+            // SYNC0 events not counted because the emulator itself answered late, and the SYNC0
+            // events missed in a row when it last went past the limit (-1: never).
             let sync_errors: Vec<String> = drives
                 .clone()
                 .map(|e| match e.dc() {
                     Some(u) => format!(
-                        "{}/{}/{}",
+                        "{}/{}/{}/{}",
                         u.supervisor.counter(),
                         u.supervisor.peak,
-                        e.app.sync_error_limit()
+                        e.app.sync_error_limit(),
+                        u.supervisor.excused
                     ),
                     None => "no-dc".into(),
                 })

@@ -243,6 +243,9 @@ pub fn serve(
         let mut seg = segment.lock().unwrap_or_else(PoisonError::into_inner);
         if seg.process_at(&buf[..n], &mut reply, arrived) == Outcome::Reply {
             let delay = seg.knobs.reply_delay;
+            if delay.is_zero() {
+                seg.answered_late(arrived, Instant::now());
+            }
             drop(seg);
             if delay.is_zero() && pending.is_empty() {
                 socket.send(&reply)?;

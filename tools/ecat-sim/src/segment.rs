@@ -235,6 +235,19 @@ impl Segment {
         Some(now + Duration::from_nanos(due.saturating_sub(t)))
     }
 
+    /// The reply to a frame that arrived at `arrived` went out only at `answered` (this process
+    /// was not scheduled in between): the SYNC0 events of that delay are the emulator's, not the
+    /// MainDevice's, which waits for the reply before its next cycle.
+    pub fn answered_late(&mut self, arrived: Instant, answered: Instant) {
+        if answered <= arrived {
+            return;
+        }
+        let t = self.time_ns(answered);
+        for esc in &mut self.escs {
+            esc.excuse_sync_until(t);
+        }
+    }
+
     /// Counts the SYNC0 events that fired by `now` without process data, as the drives do on
     /// their SYNC0 interrupt: a drive past its limit faults with [`dc::ERROR_SYNC`]. Returns how
     /// many faulted.

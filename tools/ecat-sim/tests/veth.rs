@@ -35,17 +35,26 @@ const REALTIME_SPREAD: f64 = 2.0;
 const WHOLE_RUN_SPREAD: f64 = 5.0;
 /// Start transient left out of the comparison [s].
 const SETTLE_S: f64 = 0.25;
-/// The drives' sync-manager watchdog in these runs [ms]: longer than this VM's stalls.
-const SM_WATCHDOG_MS: u64 = 500;
-/// `[ethercat].sync_error_limit` in these runs, raised from the drives' 4 because this VM has no
-/// real-time kernel and stalls the I/O process for 1-13 ms a few times a minute (up to ~100 ms
-/// now and then). 1500 forgives a stall of up to 500 SYNC0 cycles (250 ms at 2 kHz) and faults
-/// the drives (0x8700) within 501 cycles of a lost MainDevice: before the sync-manager
-/// watchdog, which takes them out of OP. The counting itself is tested on the lockstep clock
-/// (tests/dc.rs).
-const SYNC_ERROR_LIMIT: u32 = 1500;
+/// The drives' sync-manager watchdog in these runs [ms]: longer than this VM's stalls, and than
+/// the sync error fault of a lost MainDevice under [`LOSS_SYNC_ERROR_LIMIT`].
+const SM_WATCHDOG_MS: u64 = 1000;
+/// `[ethercat].sync_error_limit` in the tracking runs, raised from the drives' 4 to the most
+/// 0x10F1:02 holds, because this VM has no real-time kernel: with a cargo build beside it the I/O
+/// process misses 15-25 % of its 2 kHz cycles (measured with the emulator's counters), and past a
+/// quarter the counter (+3 a miss, -1 a good frame) climbs for as long as that lasts. These runs
+/// prove tracking over DC EtherCAT; the counting is proved on the lockstep clock (tests/dc.rs) and
+/// by the deliberate stall and the lost MainDevice below.
+const TRACKING_SYNC_ERROR_LIMIT: u32 = 65_535;
+/// The limit of the run that loses its MainDevice: it rides out a stall of up to 1000 SYNC0
+/// cycles (500 ms at 2 kHz) and a miss rate under 37 % for the 2 s before the loss, and faults the
+/// drives (0x8700) within 1001 cycles of it: before the sync-manager watchdog, which takes them
+/// out of OP.
+const LOSS_SYNC_ERROR_LIMIT: u32 = 3000;
 /// SYNC0 cycles a drive goes without outputs, from a counter at 0, before it faults.
-const SYNC_ERRORS_TO_FAULT: u64 = (SYNC_ERROR_LIMIT as u64 + 1).div_ceil(3);
+const LOSS_SYNC_ERRORS_TO_FAULT: u64 = (LOSS_SYNC_ERROR_LIMIT as u64 + 1).div_ceil(3);
+/// How long after the clock starts a run's fault, stall or stop is made [s]: the drives are
+/// enabled by then, however long the bring-up took.
+const INTO_THE_RUN_S: u64 = 2;
 /// The deliberate stall of the I/O process in the tracking run [ms] (SIGSTOP, then SIGCONT).
 const STALL_MS: u64 = 10;
 /// The bus cycle of the shipped configuration [ms].
@@ -177,9 +186,9 @@ impl Drop for Sandbox {
     }
 }
 
-/// The shipped configuration with stall-tolerant timeouts (this VM stalls up to ~100 ms) and
-/// the segment on `interface`.
-fn config_text(interface: &str) -> String {
+/// The shipped configuration with stall-tolerant timeouts (this VM stalls up to ~100 ms), the
+/// segment on `interface` and the drives' sync error counter limit `sync_error_limit`.
+fn config_text(interface: &str, sync_error_limit: u32) -> String {
     let text = std::fs::read_to_string(workspace_root().join("config/delta-rt.toml")).unwrap();
     let mut t = text;
     for key in ["stale_state_timeout_s", "watchdog_s"] {
@@ -198,7 +207,7 @@ fn config_text(interface: &str) -> String {
     assert_eq!(t.matches(shipped_limit).count(), 1, "{shipped_limit}");
     t = t.replacen(
         shipped_limit,
-        &format!("sync_error_limit = {SYNC_ERROR_LIMIT} "),
+        &format!("sync_error_limit = {sync_error_limit} "),
         1,
     );
     let shipped_if = "interface = \"eth1\" ";
@@ -408,7 +417,17 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
     };
     let sandbox = Sandbox::new("e");
     let config = sandbox.out.join("cell.toml");
-    std::fs::write(&config, config_text(&netns.main_if)).unwrap();
+    std::fs::write(
+        &config,
+        config_text(&netns.main_if, TRACKING_SYNC_ERROR_LIMIT),
+    )
+    .unwrap();
+    let loss_config = sandbox.out.join("cell-loss.toml");
+    std::fs::write(
+        &loss_config,
+        config_text(&netns.main_if, LOSS_SYNC_ERROR_LIMIT),
+    )
+    .unwrap();
 
     // The emulator on the far end, its knobs on stdin (kept open, unused here).
     let sim_log = sandbox.out.join("delta-ecat-sim.log");
@@ -417,12 +436,14 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
     let pcap = sandbox.out.join("segment.pcapng");
     let capture = start_capture(&netns, &pcap);
 
-    // A deliberate stall of the MainDevice, 3 s in: the drives count the SYNC0 events it misses
-    // and, under the raised limit, ride it out.
+    // A deliberate stall of the MainDevice into the run: the drives count the SYNC0 events it
+    // misses and, under the raised limit, ride it out.
     let stall_prefix = sandbox.prefix.clone();
+    let stall_out = sandbox.out.clone();
     let staller = std::thread::spawn(move || {
         let io_pid = wait_for_process("delta-ethercat-io", &stall_prefix);
-        std::thread::sleep(Duration::from_secs(3));
+        wait_for_clock_start(&stall_out);
+        std::thread::sleep(Duration::from_secs(INTO_THE_RUN_S));
         // SAFETY: `io_pid` is the I/O process this test's deltactl started (found by the
         // sandbox's unique IPC prefix on its command line).
         assert_eq!(unsafe { libc::kill(io_pid, libc::SIGSTOP) }, 0);
@@ -464,7 +485,7 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
     {
         assert_eq!(
             limit,
-            u64::from(SYNC_ERROR_LIMIT),
+            u64::from(TRACKING_SYNC_ERROR_LIMIT),
             "drive {i}'s 0x10F1:02: {status}"
         );
         assert!(
@@ -590,8 +611,10 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
         .arg("--ipc-prefix")
         .arg(&fault_sandbox.prefix)
         .env("DELTA_RT_BIN_DIR", &bins);
+    let fault_out = fault_sandbox.out.clone();
     let injector = std::thread::spawn(move || {
-        std::thread::sleep(Duration::from_secs(3));
+        wait_for_clock_start(&fault_out);
+        std::thread::sleep(Duration::from_secs(INTO_THE_RUN_S));
         writeln!(knobs, "fault 1 0x7500").expect("knob written");
         std::thread::sleep(Duration::from_secs(2));
         let out = reset.output().expect("deltactl reset runs");
@@ -640,12 +663,14 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
     let sim_log = sandbox.out.join("delta-ecat-sim-emergency.log");
     let mut sim = start_emulator(&bins, &netns, &config, &sim_log);
     let mut knobs = sim.0.stdin.take().expect("emulator stdin");
+    let emergency_sandbox = Sandbox::new("m");
+    let emergency_out = emergency_sandbox.out.clone();
     let injector = std::thread::spawn(move || {
-        std::thread::sleep(Duration::from_secs(3));
+        wait_for_clock_start(&emergency_out);
+        std::thread::sleep(Duration::from_secs(INTO_THE_RUN_S));
         writeln!(knobs, "emergency 2 0x4310").expect("knob written");
         knobs
     });
-    let emergency_sandbox = Sandbox::new("m");
     let stopped = deltactl_run(
         &bins,
         Some(&netns.main),
@@ -669,11 +694,12 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
     // watchdog within SM_WATCHDOG_MS of the last outputs; after SIGCONT the I/O process finds
     // them out of OP, latches the fault, re-initialises the segment and keeps the fault.
     let sim_log = sandbox.out.join("delta-ecat-sim-sigstop.log");
-    let mut sim = start_emulator(&bins, &netns, &config, &sim_log);
+    let mut sim = start_emulator(&bins, &netns, &loss_config, &sim_log);
     let stop_sandbox = Sandbox::new("w");
-    let run = spawn_deltactl_run(&bins, &netns.main, &config, &stop_sandbox);
+    let run = spawn_deltactl_run(&bins, &netns.main, &loss_config, &stop_sandbox);
     let io_pid = wait_for_process("delta-ethercat-io", &stop_sandbox.prefix);
-    std::thread::sleep(Duration::from_secs(3));
+    wait_for_clock_start(&stop_sandbox.out);
+    std::thread::sleep(Duration::from_secs(INTO_THE_RUN_S));
     // SAFETY: `io_pid` is the I/O process this test's deltactl started (found by the
     // sandbox's unique IPC prefix on its command line).
     assert_eq!(unsafe { libc::kill(io_pid, libc::SIGSTOP) }, 0);
@@ -699,9 +725,9 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
     );
     for (i, after) in field(&status, "sync_fault_after_events").iter().enumerate() {
         assert!(
-            (1..=SYNC_ERRORS_TO_FAULT).contains(&after[0]),
+            (1..=LOSS_SYNC_ERRORS_TO_FAULT).contains(&after[0]),
             "drive {i} faulted {} SYNC0 cycles after its last outputs, limit's cycles \
-             {SYNC_ERRORS_TO_FAULT}: {status}",
+             {LOSS_SYNC_ERRORS_TO_FAULT}: {status}",
             after[0]
         );
     }
@@ -835,6 +861,24 @@ fn wait_for_process(binary: &str, prefix: &str) -> libc::pid_t {
         assert!(
             Instant::now() < deadline,
             "{binary} of {prefix} did not start"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Waits until the run's `delta-ethercat-io` (logging into `out`) has brought the drives up and
+/// started its clock: a slow bring-up on a loaded machine then moves nothing the test times.
+fn wait_for_clock_start(out: &Path) {
+    let log = out.join("delta-ethercat-io.log");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while !std::fs::read_to_string(&log)
+        .unwrap_or_default()
+        .contains("starting the clock")
+    {
+        assert!(
+            Instant::now() < deadline,
+            "{}: the clock did not start",
+            log.display()
         );
         std::thread::sleep(Duration::from_millis(20));
     }
