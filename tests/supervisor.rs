@@ -3,7 +3,7 @@
 //! reported and the cell runs on; a dead controller leaves the drives to the I/O watchdog. Every
 //! run prints its report, with the process that died and how.
 
-use delta_integration_tests::{Probe, Sandbox, bin_dir, one_cell};
+use delta_integration_tests::{Probe, Sandbox, bin_dir, one_cell, read_json};
 use delta_protocol::registry::CTRL_STATUS;
 use delta_protocol::services;
 use delta_protocol::{ControllerMode, ControllerStatus};
@@ -92,9 +92,8 @@ fn a_planner_killed_under_deltactl_run_is_started_again_and_tracking_resumes() {
         s.mode() == Ok(ControllerMode::Tracking) && s.header.cycle > 1000
     });
     kill9(pid_of(&sandbox, "delta-planner").expect("the planner runs"));
-    status.wait_for("holding after the planner's death", GENEROUS, |s| {
-        s.mode() == Ok(ControllerMode::Holding)
-    });
+    // The hold between the death and the successor's stream is short, and this test's own
+    // stall could miss every status of it: the controller's summary counts it below.
     let resumed = status.wait_for("tracking a new planner's stream", GENEROUS, |s| {
         s.mode() == Ok(ControllerMode::Tracking) && s.planner_epoch != tracking.planner_epoch
     });
@@ -116,6 +115,11 @@ fn a_planner_killed_under_deltactl_run_is_started_again_and_tracking_resumes() {
     .unwrap();
     assert_eq!(successor["start"], "from-hold", "{successor}");
     assert!(successor["transfer_cycles"].as_u64().unwrap() > 0);
+    let controller = read_json(&sandbox.out.join("delta-controller.json"));
+    assert!(
+        controller["hold_cycles"].as_u64().is_some_and(|n| n > 0),
+        "the controller held between the two streams: {controller}"
+    );
 }
 
 #[test]
