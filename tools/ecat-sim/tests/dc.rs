@@ -46,7 +46,23 @@ struct Lockstep<'e, 'md> {
     last: Option<[f64; 3]>,
 }
 
-impl Lockstep<'_, '_> {
+impl<'e, 'md> Lockstep<'e, 'md> {
+    /// The cycle from the MainDevice's start (segment time [`START_NS`]), cycle 0.
+    fn new(
+        engine: &'e mut Engine<'md>,
+        segment: Arc<Mutex<Segment>>,
+        clock: LockstepClock,
+    ) -> Self {
+        Self {
+            engine,
+            segment,
+            clock,
+            deadline_ns: START_NS,
+            k: 0,
+            last: None,
+        }
+    }
+
     async fn step(&mut self) -> Measured {
         self.clock.set_ns(self.deadline_ns);
         let newest = self.last.map(|tau| TorqueIn {
@@ -107,14 +123,7 @@ fn dc_bring_up_reaches_op_with_sync0_on_the_cycle_and_the_phase_error_bounded() 
             assert_eq!(first.start % PERIOD_NS, 0, "on the cycle grid");
             first
         };
-        let mut lp = Lockstep {
-            engine: &mut engine,
-            segment: Arc::clone(&seg),
-            clock,
-            deadline_ns: START_NS,
-            k: 0,
-            last: None,
-        };
+        let mut lp = Lockstep::new(&mut engine, Arc::clone(&seg), clock);
         // 1.5 s: SYNC0 starts 0.1 s in, the drives enable, the controller holds the arms.
         let mut enabled = false;
         for _ in 0..3000 {
@@ -185,14 +194,7 @@ fn process_data_outside_the_sync0_window_latches_a_sync_error_as_a_drive_fault()
         let mut engine = Engine::start(&md, &cfg, PERIOD_S, 0.05, 100.0, status())
             .await
             .unwrap();
-        let mut lp = Lockstep {
-            engine: &mut engine,
-            segment: Arc::clone(&seg),
-            clock,
-            deadline_ns: START_NS,
-            k: 0,
-            last: None,
-        };
+        let mut lp = Lockstep::new(&mut engine, Arc::clone(&seg), clock);
         // Past SYNC0's start, enabled, in sync.
         for _ in 0..400 {
             lp.step().await;
@@ -247,14 +249,7 @@ fn the_sync_error_limit_is_written_at_bring_up_a_stall_under_it_is_counted_and_a
             let limit = seg.lock().unwrap().esc(i).unwrap().app.sync_error_limit();
             assert_eq!(limit, 30, "drive {i}: 0x10F1:02 as [ethercat] sets it");
         }
-        let mut lp = Lockstep {
-            engine: &mut engine,
-            segment: Arc::clone(&seg),
-            clock,
-            deadline_ns: START_NS,
-            k: 0,
-            last: None,
-        };
+        let mut lp = Lockstep::new(&mut engine, Arc::clone(&seg), clock);
         for _ in 0..400 {
             lp.step().await;
         }
