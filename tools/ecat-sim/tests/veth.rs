@@ -1,11 +1,11 @@
 //! End to end over a real Ethernet link, as root: a veth pair between two network namespaces,
 //! `delta-ecat-sim` on one end, `deltactl run --io ethercat` (controller, planner,
 //! `delta-ethercat-io` with ethercrab's raw-socket TX/RX) on the other, ABF-NTSMC tracking the
-//! door path. Its RMS tracking error must be within a factor `WHOLE_RUN_SPREAD` of the same
-//! configuration on `delta-sim-io` in realtime over the whole run, and `REALTIME_SPREAD` on the logged
-//! `ctrl/status` error after the start (`SETTLE_S`), where the two I/O processes' first cycles
-//! differ (both keep the brakes in until the first fresh torque, but a drive takes a few cycles
-//! to reach operation).
+//! door path. The median over the cycles of its tracking error's norm (the logged `ctrl/status`)
+//! must be within a factor `WHOLE_RUN_SPREAD` of the same configuration on `delta-sim-io` in
+//! realtime over the whole run, and `REALTIME_SPREAD` after the start (`SETTLE_S`), where the two
+//! I/O processes' first cycles differ (both keep the brakes in until the first fresh torque, but a
+//! drive takes a few cycles to reach operation).
 //!
 //! Skips (with the reason printed) when not root, without `ip`, when network namespaces cannot
 //! be made, in a debug build, or when the workspace's binaries are not built (`cargo test
@@ -286,7 +286,14 @@ fn rms(report: &serde_json::Value) -> [f64; 3] {
 
 /// RMS of the tracking error `ctrl/status.error` from the run's MCAP log, over the cycles from
 /// `from_cycle` on (exported with `deltactl export`).
-fn logged_rms(bins: &Path, report: &serde_json::Value, from_cycle: u64, dir: &Path) -> [f64; 3] {
+/// The tracking error the controller published (`ctrl/status`), from `from_cycle` on: the RMS of
+/// each joint (for information) and the median over the cycles of the error's norm.
+fn logged_error(
+    bins: &Path,
+    report: &serde_json::Value,
+    from_cycle: u64,
+    dir: &Path,
+) -> ([f64; 3], f64) {
     let files = report["log_files"].as_array().expect("log_files");
     assert_eq!(files.len(), 1, "one MCAP file: {report}");
     let mcap = files[0].as_str().unwrap();
@@ -322,20 +329,22 @@ fn logged_rms(bins: &Path, report: &serde_json::Value, from_cycle: u64, dir: &Pa
         [col("error[0]"), col("error[1]"), col("error[2]")],
     );
     let mut sum = [0.0; 3];
-    let mut n = 0usize;
+    let mut norms = Vec::new();
     for line in lines {
         let f: Vec<&str> = line.split(',').collect();
         if f[cycle].parse::<u64>().unwrap() < from_cycle {
             continue;
         }
+        let e: [f64; 3] = err.map(|c| f[c].parse().unwrap());
         for j in 0..3 {
-            let e: f64 = f[err[j]].parse().unwrap();
-            sum[j] += e * e;
+            sum[j] += e[j] * e[j];
         }
-        n += 1;
+        norms.push(e.iter().map(|x| x * x).sum::<f64>().sqrt());
     }
+    let n = norms.len();
     assert!(n > 1000, "{n} logged cycles after the start");
-    sum.map(|s| (s / n as f64).sqrt())
+    norms.sort_by(f64::total_cmp);
+    (sum.map(|s| (s / n as f64).sqrt()), norms[n / 2])
 }
 
 /// Starts `delta-ecat-sim` in the namespace's far end and waits until it serves.
@@ -568,28 +577,38 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
         steady["until_ns"].as_u64().unwrap() > steady["from_ns"].as_u64().unwrap(),
         "{steady}"
     );
-    let norm = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
-    let (e, s) = (rms(&ecat), rms(&reference));
-    let (ne, ns) = (norm(e), norm(s));
-    // Both runs are realtime on a shared VM: their deadline misses, and with them a few tens of
-    // per cent of RMS error, differ from run to run, so the comparison allows a factor of 2. A
-    // wrong unit, gear ratio, direction or zero offset on the bus shows as orders of magnitude.
-    // The whole run adds the start, where the drives take a few cycles to reach operation and
-    // one stall of this VM weighs on a run of a few seconds.
+    // Both runs are realtime on a shared VM, whose stalls of up to ~200 ms weigh on the RMS
+    // of a run of a few seconds (one stall mid-move can multiply it). The comparison is on the
+    // median over the cycles of the error's norm, which a stall of well under 1 % of the cycles
+    // does not move, while a wrong unit, gear ratio, direction or zero offset on the bus moves
+    // every cycle's error, by orders of magnitude. The whole run adds the start, where the
+    // drives take a few cycles to reach operation.
+    println!(
+        "whole-run RMS: ethercat {:?}, sim-io {:?}",
+        rms(&ecat),
+        rms(&reference)
+    );
+    let ecat_csv = sandbox.out.join("csv");
+    let sim_csv = sim_sandbox.out.join("csv");
+    let (_, e) = logged_error(&bins, &ecat, 0, &ecat_csv);
+    let (_, s) = logged_error(&bins, &reference, 0, &sim_csv);
+    println!("whole-run median |e|: ethercat {e:.3e}, sim-io {s:.3e}");
     assert!(
-        ne <= WHOLE_RUN_SPREAD * ns,
-        "RMS tracking error over EtherCAT {e:?} (norm {ne:.3e}) vs sim-io {s:?} (norm {ns:.3e}): \
-         more than {WHOLE_RUN_SPREAD} times worse"
+        e <= WHOLE_RUN_SPREAD * s,
+        "median tracking error over EtherCAT {e:.3e} vs sim-io {s:.3e}: more than \
+         {WHOLE_RUN_SPREAD} times worse"
     );
     let settle = (SETTLE_S / 0.0005) as u64;
-    let e = logged_rms(&bins, &ecat, settle, &sandbox.out.join("csv"));
-    let s = logged_rms(&bins, &reference, settle, &sim_sandbox.out.join("csv"));
-    let (ne, ns) = (norm(e), norm(s));
-    println!("after {SETTLE_S} s: ethercat {e:?} (norm {ne:.3e}), sim-io {s:?} (norm {ns:.3e})");
+    let (e_rms, e) = logged_error(&bins, &ecat, settle, &ecat_csv);
+    let (s_rms, s) = logged_error(&bins, &reference, settle, &sim_csv);
+    println!(
+        "after {SETTLE_S} s: median |e| ethercat {e:.3e}, sim-io {s:.3e}; RMS ethercat \
+         {e_rms:?}, sim-io {s_rms:?}"
+    );
     assert!(
-        ne <= REALTIME_SPREAD * ns && ns <= REALTIME_SPREAD * ne,
-        "RMS tracking error after {SETTLE_S} s over EtherCAT {e:?} (norm {ne:.3e}) vs sim-io \
-         {s:?} (norm {ns:.3e}): more than a factor {REALTIME_SPREAD} apart"
+        e <= REALTIME_SPREAD * s && s <= REALTIME_SPREAD * e,
+        "median tracking error after {SETTLE_S} s over EtherCAT {e:.3e} vs sim-io {s:.3e}: more \
+         than a factor {REALTIME_SPREAD} apart"
     );
     drop(sim);
 
