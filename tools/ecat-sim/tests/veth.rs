@@ -780,10 +780,14 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
     println!("after SIGCONT: {report}\n{summary}");
     let io_log =
         std::fs::read_to_string(stop_sandbox.out.join("delta-ethercat-io.log")).unwrap_or_default();
+    // After SIGCONT the I/O process meets both of what the loss did to the drives: out of OP (the
+    // watchdog) and in fault with the sync error. Which it reads first depends on where it was
+    // stopped; either is latched to the end.
     assert!(
         summary["fault"]
             .as_str()
-            .is_some_and(|f| f.contains("BusError")),
+            .is_some_and(|f| f.contains("BusError")
+                || (f.contains("DriveFault") && f.contains("drive error code 0x8700"))),
         "the fault stayed latched to the end (no reset): {summary}\n{io_log}"
     );
     assert!(
