@@ -159,6 +159,13 @@ impl Sync0 {
             cycle: u64::from(cycle),
         })
     }
+
+    /// Time since the first SYNC0 [ns] at system time `system`, for a drive whose SYNC0 is
+    /// `offset` after the grid; `None` before it.
+    pub fn since_start(self, system: u64, offset: i64) -> Option<u64> {
+        let rel = i128::from(system) - i128::from(self.start) - i128::from(offset);
+        u64::try_from(rel).ok()
+    }
 }
 
 /// Where a process data frame fell relative to SYNC0.
@@ -175,11 +182,10 @@ pub enum Arrival {
 impl Arrival {
     /// A frame at system time `system`, for a drive whose SYNC0 is `offset` after `sync0`'s grid.
     pub fn of(sync0: Sync0, system: u64, offset: i64) -> Self {
-        let rel = i128::from(system) - i128::from(sync0.start) - i128::from(offset);
-        if rel < 0 {
+        let Some(rel) = sync0.since_start(system, offset) else {
             return Arrival::BeforeStart;
-        }
-        let rel = rel as u128;
+        };
+        let rel = u128::from(rel);
         let cycle = u128::from(sync0.cycle);
         let phase = (rel % cycle) as u64;
         // The frame after SYNC0 number n is for SYNC0 number n + 1.

@@ -727,9 +727,7 @@ impl Esc {
         }
         let sync0 = self.sync0()?;
         let system = self.system_time_at(t_ns)?;
-        let offset = self.dc.as_ref()?.sync0_offset_ns;
-        let rel = i128::from(system) - i128::from(sync0.start) - i128::from(offset);
-        let rel = u64::try_from(rel).ok()?;
+        let rel = sync0.since_start(system, self.dc.as_ref()?.sync0_offset_ns)?;
         Some((rel / sync0.cycle, rel))
     }
 
