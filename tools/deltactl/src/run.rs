@@ -131,9 +131,10 @@ const PLANNER_RESTART_LIMIT: u32 = 5;
 /// controller holds meanwhile).
 const PLANNER_RESTART_DELAY: Duration = Duration::from_millis(200);
 
-/// Beyond `[io].watchdog_s`, how long a clock whose controller died keeps running, so that its
-/// watchdog trips (it counts I/O cycles, and a loaded machine runs them late).
-const WATCHDOG_MARGIN: Duration = Duration::from_millis(250);
+/// Beyond `[io].watchdog_s`, the longest a clock whose controller died keeps running while the
+/// run waits for the I/O process to report its watchdog tripped. The watchdog counts I/O cycles,
+/// and a machine that stalls runs them late: the run waits for the I/O's word, not a wall time.
+const WATCHDOG_WAIT_LIMIT: Duration = Duration::from_secs(5);
 
 /// Exit codes of `deltactl run`, most severe first.
 pub mod exit {
@@ -344,14 +345,14 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     }
 
     // A controller that dies leaves the drives to the I/O watchdog, as on a real cell: the
-    // clock is stopped only once the watchdog has had the time to trip and latch its fault.
-    let watchdog_grace = match args.clock {
+    // clock is stopped only once the I/O reports its fault latched (or at the wait's limit).
+    let watchdog_wait = match args.clock {
         ClockMode::Realtime => {
-            Duration::from_secs_f64(config.runtime.io.watchdog_s) + WATCHDOG_MARGIN
+            Some(Duration::from_secs_f64(config.runtime.io.watchdog_s) + WATCHDOG_WAIT_LIMIT)
         }
-        ClockMode::Lockstep => Duration::ZERO,
+        ClockMode::Lockstep => None,
     };
-    let outcome = supervise(&mut running, watchdog_grace, args.json)?;
+    let outcome = supervise(&mut running, watchdog_wait, args.json)?;
     let log = running.logger.as_mut().map(|l| l.stop()).transpose()?;
     let mut observer_failures = outcome.observer_failures.clone();
     if let Some(b) = bridge.as_mut() {
@@ -662,8 +663,111 @@ struct Outcome {
 /// again (the controller holds meanwhile), up to `PLANNER_RESTART_LIMIT` times; an observer that
 /// dies is reported and the run goes on; the controller's or the I/O process's end stops the
 /// cell.
-fn supervise(cell: &mut RunningCell, watchdog_grace: Duration, quiet: bool) -> Result<Outcome> {
+/// The I/O process's status, read once the controller has died: the clock runs on until the
+/// I/O has latched a fault (its watchdog tripped, or a drive fault before it), so that the
+/// drives are in their safe state before the clock stops.
+struct LatchWatch {
+    status: iceoryx2::port::subscriber::Subscriber<
+        iceoryx2::service::ipc::Service,
+        delta_protocol::IoStatus,
+        (),
+    >,
+    _node: delta_protocol::services::IpcNode,
+}
+
+impl LatchWatch {
+    fn open(options: &CellOptions) -> Result<Self> {
+        use delta_protocol::registry::IO_STATUS;
+        use delta_service::AtService;
+        let cell = delta_service::Cell::open(&options.common_args())?;
+        let node = cell.node("run")?;
+        let status = IO_STATUS
+            .open(&node, &cell.name)?
+            .subscriber_builder()
+            .buffer_size(16)
+            .create()
+            .at(IO_STATUS.leaf)?;
+        Ok(Self {
+            status,
+            _node: node,
+        })
+    }
+
+    /// Whether a status received since the last call shows a latched fault.
+    fn latched(&self) -> Result<bool> {
+        use delta_service::AtService;
+        let mut latched = false;
+        while let Some(s) = self
+            .status
+            .receive()
+            .at(delta_protocol::registry::IO_STATUS.leaf)?
+        {
+            latched |= s.payload().latched_fault().is_some();
+        }
+        Ok(latched)
+    }
+}
+
+/// Whether the clock may be stopped after the controller's death: once the I/O reports a latched
+/// fault, or at the end of `wait`; at once in lockstep (`wait` is `None`: the clock waits for
+/// torque, and only the realtime clock runs the watchdog on).
+struct AfterControllerDeath {
+    wait: Option<Duration>,
+    watch: LatchState,
+}
+
+enum LatchState {
+    NotWatched,
+    Watching(LatchWatch),
+    /// The I/O status could not be read: the clock stops at the end of the wait.
+    Unreadable,
+    Latched,
+}
+
+impl AfterControllerDeath {
+    fn clock_may_stop(&mut self, cell: &CellOptions, since: Duration, quiet: bool) -> bool {
+        let Some(wait) = self.wait else {
+            return true;
+        };
+        if since >= wait {
+            return true;
+        }
+        if matches!(self.watch, LatchState::NotWatched) {
+            self.watch = match LatchWatch::open(cell) {
+                Ok(w) => LatchState::Watching(w),
+                Err(e) => {
+                    if !quiet {
+                        eprintln!(
+                            "deltactl run: cannot read the I/O status ({e:#}); the clock stops \
+                             {wait:?} after the controller's death"
+                        );
+                    }
+                    LatchState::Unreadable
+                }
+            };
+        }
+        if let LatchState::Watching(w) = &self.watch {
+            match w.latched() {
+                Ok(true) => self.watch = LatchState::Latched,
+                Ok(false) => {}
+                Err(_) => self.watch = LatchState::Unreadable,
+            }
+        }
+        matches!(self.watch, LatchState::Latched)
+    }
+}
+
+fn supervise(
+    cell: &mut RunningCell,
+    watchdog_wait: Option<Duration>,
+    quiet: bool,
+) -> Result<Outcome> {
+    let mut after_death = AfterControllerDeath {
+        wait: watchdog_wait,
+        watch: LatchState::NotWatched,
+    };
     let mut stopping_since: Option<Instant> = None;
+    let mut clock_stopped_at: Option<Instant> = None;
     let mut outcome = Outcome {
         failed: None,
         planner_restarts: 0,
@@ -736,10 +840,14 @@ fn supervise(cell: &mut RunningCell, watchdog_grace: Duration, quiet: bool) -> R
             // Stopping the clock stops the controller (it sees IO_STOPPED); the planner is told.
             // After a controller's death the clock runs on until its watchdog has tripped.
             let controller_died = outcome.failed == Some(CONTROLLER);
-            if !controller_died || since.elapsed() >= watchdog_grace {
+            if !controller_died
+                || after_death.clock_may_stop(&cell.cell_options, since.elapsed(), quiet)
+            {
                 cell.io.signal(libc::SIGTERM);
+                clock_stopped_at.get_or_insert_with(Instant::now);
             }
             if io_done {
+                clock_stopped_at.get_or_insert_with(Instant::now);
                 // A dead clock sends no IO_STOPPED: the controller is told directly.
                 cell.controller.signal(libc::SIGTERM);
             }
@@ -752,7 +860,8 @@ fn supervise(cell: &mut RunningCell, watchdog_grace: Duration, quiet: bool) -> R
             if all_done {
                 return Ok(outcome);
             }
-            if stopping_since.is_some_and(|t| t.elapsed() > STOP_GRACE) {
+            // The grace counts from the clock's stop: the wait for the watchdog comes before it.
+            if clock_stopped_at.is_some_and(|t| t.elapsed() > STOP_GRACE) {
                 for p in [&mut cell.controller, &mut cell.planner, &mut cell.io] {
                     if p.status.is_none() {
                         outcome.failed = outcome.failed.or(Some(p.name));
