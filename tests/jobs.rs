@@ -2,11 +2,11 @@
 //! lockstep, and a hand-over from one job to another while the robot moves.
 
 use delta_integration_tests::{
-    Probe, Sandbox, bin_dir, read_json, read_torque_trace, workspace_root,
+    Probe, Sandbox, bin_dir, one_cell, read_json, read_torque_trace, workspace_root,
 };
 use delta_protocol::registry::CTRL_STATUS;
 use delta_protocol::{ControllerMode, ControllerStatus, services};
-use std::process::Command;
+use std::process::{Command, Stdio};
 use std::time::Duration;
 
 fn job(name: &str) -> String {
@@ -63,6 +63,7 @@ fn lockstep_job(
 
 #[test]
 fn the_adept_job_reaches_every_station_within_five_hundredths_of_a_millimetre_without_saturating() {
+    let _cell = one_cell();
     let sandbox = Sandbox::new("job-adept");
     let (r, tau) = lockstep_job(&sandbox, &job("adept-25-305-25.toml"), "6");
     let j = &r["job"];
@@ -100,6 +101,7 @@ fn the_adept_job_reaches_every_station_within_five_hundredths_of_a_millimetre_wi
 #[test]
 fn a_swap_to_another_job_while_the_robot_moves_holds_no_cycle_and_steps_the_torque_no_more_than_either_job()
  {
+    let _cell = one_cell();
     let (_, alone_a) = lockstep_job(&Sandbox::new("job-a"), &job("adept-25-305-25.toml"), "6");
     let (_, alone_b) = lockstep_job(&Sandbox::new("job-b"), &job("four-heights.toml"), "6");
 
@@ -180,5 +182,96 @@ fn a_swap_to_another_job_while_the_robot_moves_holds_no_cycle_and_steps_the_torq
     assert!(
         across <= within,
         "largest torque step {across} N·m across the swap, {within} N·m within either job alone"
+    );
+}
+
+#[test]
+fn the_run_report_names_every_job_it_ran_in_order_and_the_swap_between_them() {
+    let _cell = one_cell();
+    let sandbox = Sandbox::new("job-swap-report");
+    let run = Command::new(bin_dir().join("deltactl"))
+        .arg("--config")
+        .arg(sandbox.config())
+        .arg("run")
+        .args(["--job", &job("adept-25-305-25.toml")])
+        .args(["--duration", "10", "--no-log", "--json"])
+        .args(sandbox.ipc_args())
+        .arg("--out")
+        .arg(&sandbox.out)
+        .env("DELTA_RT_BIN_DIR", bin_dir())
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("deltactl runs");
+    let cell = delta_protocol::CellName::new("cell0").unwrap();
+    let mut status = Probe::<ControllerStatus>::new(
+        &sandbox,
+        &CTRL_STATUS.name(&cell),
+        &services::CONTROLLER_STATUS_QOS,
+    );
+    // Two seconds of the first job (at 2 kHz) before the swap: a few of its 0.9 s round trips,
+    // and the rest of the run for the second job's 2 s ones.
+    status.wait_for(
+        "the first job's round trips",
+        Duration::from_secs(30),
+        |s| s.mode == ControllerMode::Tracking as u8 && s.header.cycle > 4000,
+    );
+    let (swap, _) = sandbox.swap_planner(&["--job", &job("four-heights.toml")]);
+    assert!(
+        swap.status.success(),
+        "swap-planner: {}{}",
+        String::from_utf8_lossy(&swap.stdout),
+        String::from_utf8_lossy(&swap.stderr)
+    );
+    let out = run.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let r: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| {
+        panic!(
+            "no JSON report ({e}): {stdout}\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    assert_eq!(out.status.code(), Some(0), "{r}");
+
+    let jobs = r["jobs"]
+        .as_array()
+        .unwrap_or_else(|| panic!("no jobs: {r}"));
+    let names: Vec<&str> = jobs.iter().filter_map(|j| j["name"].as_str()).collect();
+    assert_eq!(names, ["adept-25-305-25", "four-heights"], "{r}");
+    assert_eq!(r["job"], jobs[0], "`job` is the first job: {r}");
+    for j in jobs {
+        assert!(j["cycles_completed"].as_u64().unwrap() >= 1, "{j}");
+        assert!(
+            j["cycle_time_s"].as_f64().is_some_and(f64::is_finite),
+            "{j}"
+        );
+        let errors = j["station_error_mm"].as_array().unwrap();
+        assert_eq!(errors.len(), j["stations"].as_array().unwrap().len(), "{j}");
+        for e in errors {
+            assert!(e.as_f64().is_some_and(|e| e.is_finite() && e >= 0.0), "{j}");
+        }
+    }
+    assert_eq!(jobs[1]["stations"].as_array().unwrap().len(), 4, "{r}");
+
+    let swaps = r["swaps"]
+        .as_array()
+        .unwrap_or_else(|| panic!("no swaps: {r}"));
+    assert_eq!(swaps.len(), 1, "{r}");
+    let s = &swaps[0];
+    assert_eq!(s["to"], "job:four-heights", "{s}");
+    assert_eq!(s["start"], "take-over", "{s}");
+    assert!(s["cycle"].as_u64().unwrap() > 4000, "{s}");
+    assert!(
+        s["transition_s"]
+            .as_f64()
+            .is_some_and(|t| t.is_finite() && t > 0.0),
+        "{s}"
+    );
+    assert!(
+        s["max_torque_step_nm"]
+            .as_f64()
+            .is_some_and(|t| t.is_finite() && t >= 0.0),
+        "{s}"
     );
 }

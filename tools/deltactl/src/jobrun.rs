@@ -16,6 +16,7 @@ use std::path::Path;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TraceRow {
     pub cycle: u64,
+    pub tau: Vector3<f64>,
     pub q: Vector3<f64>,
     pub q_ref: Vector3<f64>,
     pub qdot_ref: Vector3<f64>,
@@ -74,6 +75,7 @@ pub fn read_trace(path: &Path) -> Result<Vec<TraceRow>> {
             };
             Ok(TraceRow {
                 cycle: f[0].parse().map_err(|_| bad())?,
+                tau: vec(1)?,
                 q: vec(4)?,
                 q_ref: vec(7)?,
                 qdot_ref: vec(10)?,
@@ -139,6 +141,14 @@ pub fn measure(
     })
 }
 
+/// The largest change of one joint's torque from one cycle to the next among `rows` [N·m]
+/// (0 with fewer than two rows).
+pub fn max_torque_step(rows: &[TraceRow]) -> f64 {
+    rows.windows(2)
+        .map(|w| (w[1].tau - w[0].tau).amax())
+        .fold(0.0, f64::max)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -159,6 +169,7 @@ mod tests {
             for _ in 0..10 {
                 rows.push(TraceRow {
                     cycle,
+                    tau: Vector3::zeros(),
                     q: q + Vector3::repeat(offset),
                     q_ref: q,
                     qdot_ref: Vector3::zeros(),
@@ -168,6 +179,7 @@ mod tests {
             for _ in 0..5 {
                 rows.push(TraceRow {
                     cycle,
+                    tau: Vector3::zeros(),
                     q,
                     q_ref: q + Vector3::repeat(0.01),
                     qdot_ref: Vector3::repeat(0.1),
@@ -209,6 +221,24 @@ mod tests {
         assert!((r.station_error_mm[0].unwrap() - expected(a)).abs() < 1e-9);
         assert!((r.station_error_mm[1].unwrap() - expected(b)).abs() < 1e-9);
         assert!(r.station_error_mm[0].unwrap() > 0.01);
+    }
+
+    #[test]
+    fn the_largest_torque_step_is_of_one_joint_between_two_cycles() {
+        let row = |cycle, tau: [f64; 3]| TraceRow {
+            cycle,
+            tau: Vector3::from(tau),
+            q: Vector3::zeros(),
+            q_ref: Vector3::zeros(),
+            qdot_ref: Vector3::zeros(),
+        };
+        let rows = [
+            row(0, [1.0, 0.0, 0.0]),
+            row(1, [1.5, -0.25, 0.0]),
+            row(2, [0.0, 0.0, 0.75]),
+        ];
+        assert_eq!(max_torque_step(&rows), 1.5);
+        assert_eq!(max_torque_step(&rows[..1]), 0.0);
     }
 
     #[test]

@@ -106,12 +106,33 @@ struct RunReport {
     /// The logger's MCAP files (none with `--no-log`) and the cycles it may have lost.
     log_files: Vec<PathBuf>,
     log_gaps: Option<u64>,
-    /// With `--job`: what the job did, measured from the controller's trace (`null` without the
-    /// trace, when the controller died).
+    /// With `--job`: what the run's own job did until a swap replaced it, measured from the
+    /// controller's trace (`null` without the trace, when the controller died); `jobs[0]`.
     job: Option<crate::jobrun::JobRunReport>,
+    /// Every job the run executed, in order: its own, then each job a swap started, each measured
+    /// on its own part of the trace (from its motion's start to the next take-over).
+    jobs: Vec<crate::jobrun::JobRunReport>,
+    /// The swaps the run saw (`deltactl swap-planner`, the bridge's jobs), in order.
+    swaps: Vec<SwapReport>,
     /// What dead processes (of an earlier run, killed) had left in the cell's iceoryx2 world,
     /// removed before this run started.
     removed_dead_nodes: Vec<delta_service::RemovedNode>,
+}
+
+/// A planner swapped in while the run went on.
+#[derive(Serialize, Debug, Clone, PartialEq)]
+struct SwapReport {
+    /// The first cycle the successor published: the controller followed it from there.
+    cycle: u64,
+    /// The successor's motion (`job:<name>` or a trajectory).
+    to: String,
+    /// How it started (`take-over`, `continue`).
+    start: String,
+    /// Its transition from the running stream into its motion [s] (0: none).
+    transition_s: f64,
+    /// The largest torque step of one joint from the cycle before the take-over to the
+    /// motion's start [N·m].
+    max_torque_step_nm: f64,
 }
 
 /// How one process ended.
@@ -201,10 +222,8 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
         .unwrap_or_default();
     delta_rt_support::shutdown::install().context("installing the Ctrl-C handler")?;
     // Before the cell starts, so that its first process does not do it without a word.
-    let cleanup = {
-        let ipc = delta_service::Cell::open(&cell.common_args())?.ipc;
-        delta_service::remove_dead_nodes(&ipc)?
-    };
+    let ipc_cell = delta_service::Cell::open(&cell.common_args())?;
+    let cleanup = delta_service::remove_dead_nodes(&ipc_cell.ipc)?;
     if !args.json {
         for n in &cleanup.removed {
             eprintln!(
@@ -326,6 +345,9 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
         planner_args,
         out: out.clone(),
         retired_planners: Vec::new(),
+        ipc_cell,
+        swapped_in: Vec::new(),
+        swaps_looked_at: None,
     };
     if !args.json {
         eprintln!(
@@ -371,7 +393,9 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
             });
         }
     }
-    // After the bridge: a successor it started is its child until it exits.
+    // After the bridge: a successor it started is its child until it exits. One look first, for
+    // a successor that took over since the last one.
+    running.look_for_swaps();
     let swapped_in = stop_swapped_in_planners(&running.cell_options);
     if let Some(reason) = log.as_ref().and_then(|l| l.failure.as_ref()) {
         if !args.json {
@@ -399,6 +423,17 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     let null = serde_json::Value::Null;
     let cv = c.as_ref().unwrap_or(&null);
     let iv = i.as_ref().unwrap_or(&null);
+    let (jobs, swaps) = match trace.is_file() {
+        true => jobs_and_swaps(
+            job.as_ref(),
+            &running.swapped_in,
+            &config,
+            &crate::jobrun::read_trace(&trace)?,
+            period_s,
+        )?,
+        // A controller that dies writes no trace.
+        false => (Vec::new(), Vec::new()),
+    };
     let processes = [&running.controller, &running.planner, &running.io]
         .into_iter()
         .chain(running.retired_planners.iter())
@@ -442,10 +477,9 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
         out_dir: out.clone(),
         log_files: log.as_ref().map(|l| l.files.clone()).unwrap_or_default(),
         log_gaps: log.as_ref().map(|l| l.gaps),
-        job: match &job {
-            Some(j) => job_figures(j, &config, &trace, period_s)?,
-            None => None,
-        },
+        job: jobs.first().filter(|_| job.is_some()).cloned(),
+        jobs,
+        swaps,
         removed_dead_nodes: cleanup.removed,
     };
     if args.json {
@@ -467,30 +501,91 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     Ok(ExitCode::from(code))
 }
 
-/// The job's figures from the controller's trace; None when there is no trace (a controller
-/// that died writes none).
-fn job_figures(
-    job: &delta_job::Job,
+/// The jobs and swaps of the run from the controller's trace and the swapped-in planners'
+/// summaries: the trace is cut at each take-over; the run's own job is measured up to the first,
+/// each successor's job from its motion's start (after its transition) to the next take-over.
+/// A successor that wrote no summary (killed) is not known to have taken over and is left out.
+fn jobs_and_swaps(
+    own: Option<&delta_job::Job>,
+    swapped_in: &[SwappedIn],
     config: &delta_config::CellConfig,
-    trace: &Path,
+    rows: &[crate::jobrun::TraceRow],
     period_s: f64,
-) -> Result<Option<crate::jobrun::JobRunReport>> {
-    if !trace.is_file() {
-        return Ok(None);
+) -> Result<(Vec<crate::jobrun::JobRunReport>, Vec<SwapReport>)> {
+    struct Part {
+        job: Option<delta_job::Job>,
+        from: u64,
+        takeover: Option<(u64, serde_json::Value)>,
     }
-    let rows = crate::jobrun::read_trace(trace)?;
-    let stations: Vec<crate::jobrun::StationPose> = job
-        .stations()
+    let mut parts = vec![Part {
+        job: own.cloned(),
+        from: 0,
+        takeover: None,
+    }];
+    let mut successors: Vec<(u64, &SwappedIn, serde_json::Value)> = swapped_in
         .iter()
-        .map(|s| crate::jobrun::StationPose {
-            name: s.name.clone(),
-            xyz_m: s.xyz_m.into(),
+        .filter_map(|s| {
+            let text = std::fs::read_to_string(s.summary.as_ref()?).ok()?;
+            let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+            Some((v["first_cycle"].as_u64()?, s, v))
         })
         .collect();
+    successors.sort_by_key(|(first, _, _)| *first);
+    for (first, s, v) in successors {
+        let job = s
+            .job
+            .as_ref()
+            .map(|p| delta_job::Job::load(p, config))
+            .transpose()
+            .with_context(|| format!("the job of the planner swapped in at cycle {first}"))?;
+        let origin = v["origin"].as_u64().unwrap_or(first).max(first);
+        parts.push(Part {
+            job,
+            from: origin,
+            takeover: Some((first, v)),
+        });
+    }
     let kin = delta_robot::DeltaKinematics::new(config.robot.geometry);
-    Ok(Some(crate::jobrun::measure(
-        &job.name, &stations, &kin, &rows, period_s,
-    )?))
+    let mut jobs = Vec::new();
+    let mut swaps = Vec::new();
+    for (i, part) in parts.iter().enumerate() {
+        let until = parts
+            .get(i + 1)
+            .and_then(|next| next.takeover.as_ref())
+            .map_or(u64::MAX, |(first, _)| *first);
+        if let Some((first, v)) = &part.takeover {
+            let across: Vec<_> = rows
+                .iter()
+                .filter(|r| (first.saturating_sub(1)..=part.from).contains(&r.cycle))
+                .copied()
+                .collect();
+            swaps.push(SwapReport {
+                cycle: *first,
+                to: v["motion"].as_str().unwrap_or_default().to_string(),
+                start: v["start"].as_str().unwrap_or_default().to_string(),
+                transition_s: v["transfer_cycles"].as_u64().unwrap_or(0) as f64 * period_s,
+                max_torque_step_nm: crate::jobrun::max_torque_step(&across),
+            });
+        }
+        let Some(job) = &part.job else { continue };
+        let stations: Vec<crate::jobrun::StationPose> = job
+            .stations()
+            .iter()
+            .map(|s| crate::jobrun::StationPose {
+                name: s.name.clone(),
+                xyz_m: s.xyz_m.into(),
+            })
+            .collect();
+        let own_rows: Vec<_> = rows
+            .iter()
+            .filter(|r| (part.from..until).contains(&r.cycle))
+            .copied()
+            .collect();
+        jobs.push(crate::jobrun::measure(
+            &job.name, &stations, &kin, &own_rows, period_s,
+        )?);
+    }
+    Ok((jobs, swaps))
 }
 
 /// "exit code N" or "signal N (NAME)".
@@ -534,9 +629,73 @@ struct RunningCell {
     out: PathBuf,
     /// Planners that died and were replaced, in order.
     retired_planners: Vec<Process>,
+    /// The cell as its processes see it: its nodes and services.
+    ipc_cell: delta_service::Cell,
+    /// Planners a swap started in the cell, as first seen alive.
+    swapped_in: Vec<SwappedIn>,
+    swaps_looked_at: Option<Instant>,
 }
 
+/// A planner that another process (`deltactl swap-planner`, the bridge) started in the run's
+/// cell: what its command line says it runs and where its summary goes, so that the report can
+/// name its job and read where it took over once it has ended.
+#[derive(Debug, Clone)]
+struct SwappedIn {
+    pid: i32,
+    job: Option<PathBuf>,
+    summary: Option<PathBuf>,
+}
+
+impl SwappedIn {
+    /// From `/proc/<pid>`; relative paths are the process's own, resolved against its working
+    /// directory. None once it has ended.
+    fn of(pid: i32) -> Option<SwappedIn> {
+        let proc = PathBuf::from(format!("/proc/{pid}"));
+        let cmdline = std::fs::read(proc.join("cmdline")).ok()?;
+        let cwd = std::fs::read_link(proc.join("cwd")).ok()?;
+        let args: Vec<String> = cmdline
+            .split(|b| *b == 0)
+            .map(|a| String::from_utf8_lossy(a).into_owned())
+            .collect();
+        let value = |flag: &str| {
+            args.windows(2)
+                .find(|w| w[0] == flag)
+                .map(|w| cwd.join(&w[1]))
+        };
+        Some(SwappedIn {
+            pid,
+            job: value("--job"),
+            summary: value("--summary"),
+        })
+    }
+}
+
+/// How often supervision looks for swapped-in planners: a successor lives far longer (a swap
+/// waits for the controller to take its stream).
+const SWAP_LOOK_INTERVAL: Duration = Duration::from_millis(200);
+
 impl RunningCell {
+    /// Notes every planner alive in the cell that this run did not start. A failed look is not
+    /// the cell's failure: the next one retries.
+    fn look_for_swaps(&mut self) {
+        self.swaps_looked_at = Some(Instant::now());
+        let Ok(pids) = delta_handover::live_planners(&self.ipc_cell) else {
+            return;
+        };
+        let own: Vec<i32> = std::iter::once(&self.planner)
+            .chain(self.retired_planners.iter())
+            .map(|p| p.child.id() as i32)
+            .collect();
+        for pid in pids {
+            if own.contains(&pid) || self.swapped_in.iter().any(|s| s.pid == pid) {
+                continue;
+            }
+            if let Some(s) = SwappedIn::of(pid) {
+                self.swapped_in.push(s);
+            }
+        }
+    }
+
     fn process(&self, name: &str) -> &Process {
         [&self.controller, &self.planner, &self.io]
             .into_iter()
@@ -676,10 +835,9 @@ struct LatchWatch {
 }
 
 impl LatchWatch {
-    fn open(options: &CellOptions) -> Result<Self> {
+    fn open(cell: &delta_service::Cell) -> Result<Self> {
         use delta_protocol::registry::IO_STATUS;
         use delta_service::AtService;
-        let cell = delta_service::Cell::open(&options.common_args())?;
         let node = cell.node("run")?;
         let status = IO_STATUS
             .open(&node, &cell.name)?
@@ -725,7 +883,7 @@ enum LatchState {
 }
 
 impl AfterControllerDeath {
-    fn clock_may_stop(&mut self, cell: &CellOptions, since: Duration, quiet: bool) -> bool {
+    fn clock_may_stop(&mut self, cell: &delta_service::Cell, since: Duration, quiet: bool) -> bool {
         let Some(wait) = self.wait else {
             return true;
         };
@@ -775,6 +933,12 @@ fn supervise(
     };
     let mut planner_died_at: Option<Instant> = None;
     loop {
+        if cell
+            .swaps_looked_at
+            .is_none_or(|t| t.elapsed() >= SWAP_LOOK_INTERVAL)
+        {
+            cell.look_for_swaps();
+        }
         let controller = cell.controller.poll()?;
         let io = cell.io.poll()?;
         let planner = cell.planner.poll()?;
@@ -841,7 +1005,7 @@ fn supervise(
             // After a controller's death the clock runs on until its watchdog has tripped.
             let controller_died = outcome.failed == Some(CONTROLLER);
             if !controller_died
-                || after_death.clock_may_stop(&cell.cell_options, since.elapsed(), quiet)
+                || after_death.clock_may_stop(&cell.ipc_cell, since.elapsed(), quiet)
             {
                 cell.io.signal(libc::SIGTERM);
                 clock_stopped_at.get_or_insert_with(Instant::now);
@@ -940,10 +1104,16 @@ fn print_report(r: &RunReport, c: &serde_json::Value, i: &serde_json::Value) {
     for f in &r.faults {
         println!("{:<26}{f}", "fault");
     }
-    if let Some(j) = &r.job {
+    for s in &r.swaps {
+        println!(
+            "{:<26}cycle {} to {} ({}), {:.3} s transition, largest torque step {:.3} N m",
+            "swap", s.cycle, s.to, s.start, s.transition_s, s.max_torque_step_nm
+        );
+    }
+    for j in &r.jobs {
         println!(
             "{:<26}{} round trips, {}",
-            "job",
+            format!("job {}", j.name),
             j.cycles_completed,
             j.cycle_time_s
                 .map_or("no station reached twice".into(), |t| format!(
