@@ -16,7 +16,7 @@ pub use spin::SpinSchedule;
 pub use summary::{RunFacts, SteadyStateHistograms, Summary};
 pub use trace::{Trace, TraceRow};
 
-use delta_control::{ControlError, ControlLaw, Controller, Diagnostics};
+use delta_control::{ControlError, ControlLaw, Controller, Diagnostics, OpenStep};
 use delta_protocol::{FaultCode, FaultRecord, JointSetpoint, SetpointChunk};
 use delta_robot::{
     DeltaModel, JointReference, ModelNeeds, ModelTerms, PlantState, Vector3, WorkspaceLimits,
@@ -417,24 +417,22 @@ impl ControllerCore {
                 self.refused = None;
             }
         }
-        let tau_cmd = self.law.compute_with_terms(measured, &reference, terms)?;
-        let limit = self.torque_limit_nm;
-        let tau = tau_cmd.map(|t| t.clamp(-limit, limit));
-        let saturated = tau != tau_cmd;
+        let step = self
+            .law
+            .open_step(measured, &reference, Some(terms), self.torque_limit_nm)?;
         self.ring.consumed_through(k);
         self.last_reference = Some(reference);
         self.last_source = source;
         self.tracked_a_stream |= source == ReferenceSource::Planner;
         self.unfinished = Some(UnfinishedStep {
-            tau_cmd,
-            tau,
+            step,
             error: measured.q - reference.q,
         });
         Ok(StepOutput {
-            tau,
+            tau: step.tau,
             reference,
             source,
-            saturated,
+            saturated: step.saturated(),
         })
     }
 
@@ -442,14 +440,9 @@ impl ControllerCore {
     /// (adaptation, GL push and the O(Nm) tails of the next cycle) and the tracking statistics.
     /// Returns the law's diagnostics after it. Does nothing to the law when no step is open.
     pub fn finish_step(&mut self) -> Diagnostics {
-        if let Some(UnfinishedStep {
-            tau_cmd,
-            tau,
-            error,
-        }) = self.unfinished.take()
-        {
-            self.law.post_update(&tau_cmd, &tau);
-            self.stats.add(&error, &tau);
+        if let Some(UnfinishedStep { step, error }) = self.unfinished.take() {
+            self.law.close_step(step);
+            self.stats.add(&error, &step.tau);
         }
         self.law.diagnostics()
     }
@@ -458,8 +451,7 @@ impl ControllerCore {
 /// What [`ControllerCore::finish_step`] needs of the step [`ControllerCore::compute_torque`] ran.
 #[derive(Debug, Clone, Copy)]
 struct UnfinishedStep {
-    tau_cmd: Vector3<f64>,
-    tau: Vector3<f64>,
+    step: OpenStep,
     /// q − q_d.
     error: Vector3<f64>,
 }

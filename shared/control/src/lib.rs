@@ -11,6 +11,7 @@ pub mod gl;
 pub mod instsmc;
 pub mod pid;
 pub mod signal;
+pub mod step;
 
 pub use abf_ntsmc::AbfNtsmc;
 pub use fopid::Fopid;
@@ -18,6 +19,7 @@ pub use gains::{AbfNtsmcGains, FopidGains, GainProfile, InstsmcGains, PidGains};
 pub use gl::{DualOrderGl, GlKernel, KernelUnavailable};
 pub use instsmc::Instsmc;
 pub use pid::Pid;
+pub use step::OpenStep;
 
 use delta_robot::{
     DeltaModel, JointReference, KinematicsError, ModelNeeds, ModelTerms, PlantState, Vector3,
@@ -192,6 +194,26 @@ pub trait ControlLaw {
     /// empty, one without seeds its integrating term with `holding`. What the law learned that
     /// is not a memory of that error, the adaptive gains B̂0 and B̂1, is kept.
     fn resume_at_rest(&mut self, holding: &Vector3<f64>);
+
+    /// The closed-loop step's part before the torque ([`step`]): `compute` (on `terms` where the
+    /// caller evaluated the model) and the saturation to ±`torque_limit_nm`. The offline
+    /// simulation and the real-time controller both step through this and
+    /// [`ControlLaw::close_step`].
+    fn open_step(
+        &mut self,
+        measured: &PlantState,
+        reference: &JointReference,
+        terms: Option<&ModelTerms>,
+        torque_limit_nm: f64,
+    ) -> Result<OpenStep, ControlError> {
+        step::open(self, measured, reference, terms, torque_limit_nm)
+    }
+
+    /// The closed-loop step's part after the torque went out: `post_update` with the step's
+    /// command and applied torque.
+    fn close_step(&mut self, step: OpenStep) {
+        self.post_update(&step.tau_cmd, &step.tau);
+    }
 }
 
 /// Any of the four laws, dispatched statically (the real-time loop calls it 2000 times a second

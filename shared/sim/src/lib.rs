@@ -155,11 +155,13 @@ pub fn run_with(
         let reference = delta_trajectory::joint_reference(&kin, &sample)
             .map_err(|source| SimError::Reference { cycle, source })?;
         let measured = plant.measure();
-        let tau_cmd = controller
-            .compute(&measured, &reference)
+        let step = controller
+            .open_step(&measured, &reference, None, setup.torque_limit_nm)
             .map_err(|source| SimError::Control { cycle, source })?;
-        let tau = plant.saturate(&tau_cmd)?;
-        controller.post_update(&tau_cmd, &tau);
+        // The drive's own limit is the controller's here: this clamps nothing more.
+        let tau = plant.saturate(&step.tau)?;
+        let tau_cmd = step.tau_cmd;
+        controller.close_step(step);
         let tau_id = inverse_dynamics_along(&model, &reference, &sample.p)
             .map_err(|source| SimError::Reference { cycle, source })?;
         let diag = controller.diagnostics();
