@@ -45,11 +45,11 @@ fn control_steps_do_not_allocate() {
             let (checksum, allocations) = count_allocations(|| {
                 let mut checksum = 0.0;
                 for (measured, reference) in &samples {
-                    let tau = controller
-                        .compute(measured, reference)
+                    let step = controller
+                        .open_step(measured, reference, None, TAU_MAX)
                         .expect("valid sample");
-                    let applied = tau.map(|t| t.clamp(-TAU_MAX, TAU_MAX));
-                    controller.post_update(&tau, &applied);
+                    let applied = step.tau;
+                    controller.close_step(step);
                     checksum += applied.sum() + controller.diagnostics().sliding.sum();
                 }
                 checksum

@@ -41,12 +41,11 @@ fn sample(k: usize) -> (PlantState, JointReference) {
 }
 
 fn step(controller: &mut Controller, sample: &(PlantState, JointReference)) -> Vector3<f64> {
-    let tau = controller
-        .compute(&sample.0, &sample.1)
+    let step = controller
+        .open_step(&sample.0, &sample.1, None, TAU_MAX)
         .expect("valid sample");
-    let applied = tau.map(|t| t.clamp(-TAU_MAX, TAU_MAX));
-    controller.post_update(&tau, &applied);
-    applied
+    controller.close_step(step);
+    step.tau
 }
 
 fn bench_laws(c: &mut Criterion) {
