@@ -1,6 +1,6 @@
 //! Faults of the controller on real processes. The test stands in for the I/O process (and, for
 //! setpoints, for the planner) so that it can feed the real `delta-controller` exactly the samples
-//! a fault needs: the limits of spec §2.6, bad samples in a row, and a peer of another build.
+//! a fault needs: the limits of CONTROL.md §2.6, bad samples in a row, and a peer of another build.
 //! What is asserted is the outcome: a controlled stop, the reason in the status, no torque after.
 
 use delta_integration_tests::{

@@ -34,7 +34,7 @@ use std::time::Duration;
 /// The limits and timeouts of the controller's fault policy.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FaultPolicy {
-    /// Joint, rate and singularity limits checked on every measured state (spec §2.6).
+    /// Joint, rate and singularity limits checked on every measured state (CONTROL.md §2.6).
     pub workspace: WorkspaceLimits,
     /// No fresh state for this long stops the controller (`StaleState`).
     pub stale_state_timeout: Duration,

@@ -465,7 +465,7 @@ struct UnfinishedStep {
 }
 
 /// The nominal model at the measured state, evaluated into `terms` as far as `needs` asks, or
-/// the first breached limit of spec §2.6 there as a fault record (checked on the model's
+/// the first breached limit of CONTROL.md §2.6 there as a fault record (checked on the model's
 /// Jacobian terms; a state that cannot be assembled is a singularity).
 #[inline]
 pub fn checked_model(

@@ -1,5 +1,5 @@
 //! `delta-planner`: turns a motion (a reference path of the configuration, or a pick-and-place
-//! job) into joint setpoints (spec §4.4) and publishes them in chunks ahead of the cycle the
+//! job) into joint setpoints (CONTROL.md §4.4) and publishes them in chunks ahead of the cycle the
 //! controller is at. Not real-time: it plans first, then publishes, and stays
 //! `lookahead_cycles` ahead, so its own scheduling hiccups never reach the loop.
 //!

@@ -1,4 +1,4 @@
-//! The simulated drives: the plant of spec §3.2 under the shared drive policy.
+//! The simulated drives: the plant of CONTROL.md §3.2 under the shared drive policy.
 
 use delta_io::{DriveCommand, DrivePolicy, Drives, Measurement, TorqueIn};
 use delta_robot::Vector3;

@@ -1,6 +1,6 @@
-//! `delta-sim-io`: the plant of spec §3.2 in place of the drives. It owns the cell's clock, as an
-//! EtherCAT bus cycle does: in cycle k it takes the newest torque, publishes state k, and steps
-//! the plant over [t_k, t_{k+1}).
+//! `delta-sim-io`: the plant of CONTROL.md §3.2 in place of the drives. It owns the cell's clock,
+//! as an EtherCAT bus cycle does: in cycle k it takes the newest torque, publishes state k, and
+//! steps the plant over [t_k, t_{k+1}).
 //!
 //! - `realtime`: the I/O processes' one clock loop (`delta_io::run_realtime`) over the plant
 //!   (`drives`): the torque computed from state k−1 is applied in cycle k (one-cycle transport

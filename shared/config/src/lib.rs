@@ -64,11 +64,11 @@ pub const CONFIG_ENV_VAR: &str = "DELTA_RT_CONFIG";
 /// The system-wide file, the last resort.
 pub const SYSTEM_PATH: &str = "/etc/delta-rt/delta-rt.toml";
 
-/// Scenarios every configuration defines (spec §3.2).
+/// Scenarios every configuration defines (CONTROL.md §3.2).
 pub const REQUIRED_SCENARIOS: [&str; 2] = ["paper", "robust"];
-/// Gain profiles every configuration defines (spec §5).
+/// Gain profiles every configuration defines (CONTROL.md §5.3).
 pub const REQUIRED_PROFILES: [&str; 2] = ["table1", "recommended"];
-/// Trajectories every configuration defines (spec §4).
+/// Trajectories every configuration defines (CONTROL.md §4).
 pub const REQUIRED_TRAJECTORIES: [&str; 2] = ["door", "circle"];
 
 /// `[cell]`: what the processes of one cell share.
@@ -78,9 +78,9 @@ pub struct CellSection {
     /// Cell name, the prefix of the cell's IPC services (`delta/<name>/...`): 1 to 64 characters
     /// from `A-Z a-z 0-9 _ -`.
     pub name: String,
-    /// Control period Ts [s], 1e-5 ≤ Ts ≤ 0.01 (spec: 0.0005).
+    /// Control period Ts [s], 1e-5 ≤ Ts ≤ 0.01 (CONTROL.md §5.1: 0.0005).
     pub control_period_s: f64,
-    /// Torque saturation τ_max per joint, output side [N·m] (spec §3.3: 100).
+    /// Torque saturation τ_max per joint, output side [N·m] (CONTROL.md §8.1: 100).
     pub torque_limit_nm: f64,
 }
 
@@ -88,11 +88,11 @@ pub struct CellSection {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RobotSection {
-    /// `[robot.geometry]` (spec §2.2).
+    /// `[robot.geometry]` (CONTROL.md §2.2).
     pub geometry: Geometry,
-    /// `[robot.mass]` (spec §3.4).
+    /// `[robot.mass]` (CONTROL.md §3.3).
     pub mass: MassParams,
-    /// `[robot.limits]` (spec §2.6).
+    /// `[robot.limits]` (CONTROL.md §2.6).
     pub limits: WorkspaceLimits,
 }
 
@@ -166,7 +166,7 @@ impl CellConfig {
         validate::validate(self, origin)
     }
 
-    /// The configuration of the spec, from the crates' constants: what the shipped
+    /// The configuration docs/CONTROL.md describes, from the crates' constants: what the shipped
     /// `config/delta-rt.toml` holds (a test keeps the two equal).
     pub fn spec() -> CellConfig {
         fn map<V: Copy>(entries: &[(&str, V)]) -> BTreeMap<String, V> {

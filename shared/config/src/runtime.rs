@@ -87,7 +87,7 @@ impl ClockMode {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum IoBackend {
-    /// `delta-sim-io`: the plant of spec §3.2 in place of the drives.
+    /// `delta-sim-io`: the plant of CONTROL.md §3.2 in place of the drives.
     Sim,
     /// `delta-ethercat-io`: CiA 402 drives on an EtherCAT segment.
     Ethercat,

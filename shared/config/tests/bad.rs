@@ -840,7 +840,7 @@ fn unreachable_trajectory_is_rejected() {
 
 #[test]
 fn trajectory_outside_the_joint_limits_is_rejected() {
-    // The reference paths reach θ = 0.558 rad (spec §2.6); a 0.5 rad limit must catch them.
+    // The reference paths reach θ = 0.558 rad (CONTROL.md §2.6); a 0.5 rad limit must catch them.
     let text = set(&good(), "robot.limits", "joint_max_rad", "0.5");
     let e = fail(&text);
     let ConfigError::Workspace { key, .. } = &e else {

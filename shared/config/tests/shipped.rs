@@ -1,4 +1,4 @@
-//! The shipped `config/delta-rt.toml` holds exactly the spec's values.
+//! The shipped `config/delta-rt.toml` holds exactly the values of docs/CONTROL.md.
 
 use delta_config::{CellConfig, ConfigError, DEFAULT_RELATIVE_PATH, trajectory_kind};
 use delta_control::GainProfile;

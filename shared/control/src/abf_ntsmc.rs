@@ -1,5 +1,5 @@
 //! Adaptive backstepping fractional-order non-singular terminal sliding-mode control
-//! (spec §5.5, paper eqs. 25–34).
+//! (CONTROL.md §7.4, paper eqs. 25–34).
 //!
 //! ```text
 //! e1 = q − q_d,   ė1 = q̇ − q̇_d,   e2 = ė1 + K1 ⊙ e1       (x2d = −K1 ⊙ e1 + q̇_d)
@@ -109,8 +109,8 @@ impl AbfNtsmc {
         &self.surface_integral_and_derivative
     }
 
-    /// τ_cmd of spec §5.5 from checked inputs and the model at the measured state. The GL sums
-    /// are their O(1) heads; z_k enters the history in `post_update`.
+    /// τ_cmd of CONTROL.md §7.4 from checked inputs and the model at the measured state. The GL
+    /// sums are their O(1) heads; z_k enters the history in `post_update`.
     #[inline]
     fn torque(
         &mut self,
@@ -171,10 +171,11 @@ impl ControlLaw for AbfNtsmc {
         }
         let s_norm = self.sliding.norm();
         // Inside the dead-zone (the boundary layer) s is never exactly zero in sampled data, and
-        // pure integral adaptation would drift without bound (spec §5.5, §9 #13). While a drive
-        // is at its limit, s grows because the torque cannot be applied, not because the bound
-        // on the uncertainty is too low: adapting then winds B̂ towards B_max, and the switching
-        // term it leaves behind stays after the drive has come out of the limit.
+        // pure integral adaptation would drift without bound (CONTROL.md §8.3, §12.12). While a
+        // drive is at its limit, s grows because the torque cannot be applied, not because the
+        // bound on the uncertainty is too low: adapting then winds B̂ towards B_max, and the
+        // switching term it leaves behind stays after the drive has come out of the limit
+        // (CONTROL.md §12.13).
         let saturated = tau_cmd != tau_applied;
         if s_norm > self.adaptation_dead_zone && !saturated {
             let step0 = self.period_s * self.gamma0 * s_norm;
@@ -245,7 +246,7 @@ mod tests {
         }
     }
 
-    /// Spec §5.5 written out per joint for samples k = 0 and k = 1, where the GL sums are
+    /// CONTROL.md §7.4 written out per joint for samples k = 0 and k = 1, where the GL sums are
     /// `Ts^-a z_0` and `Ts^-a (z_1 − a z_0)`.
     fn expected_torques(
         gains: &AbfNtsmcGains,

@@ -1,4 +1,4 @@
-//! Fractional-order PID, PI^λ D^μ (spec §5.3).
+//! Fractional-order PID, PI^λ D^μ (CONTROL.md §7.2).
 //!
 //! ```text
 //! e_k   = q_d,k − q_k
@@ -73,8 +73,8 @@ impl Fopid {
         &self.integral_and_derivative
     }
 
-    /// τ_cmd of spec §5.3 from checked inputs. The GL sums are their O(1) heads; e_k enters the
-    /// history in `post_update`.
+    /// τ_cmd of CONTROL.md §7.2 from checked inputs. The GL sums are their O(1) heads; e_k enters
+    /// the history in `post_update`.
     #[inline]
     fn torque(
         &mut self,

@@ -1,9 +1,9 @@
-//! Gains of the four laws (spec §5), loaded from `config/` and validated there. Per-joint gains
-//! are 3-arrays (the diagonal of the paper's gain matrices).
+//! Gains of the four laws (CONTROL.md §7), loaded from `config/` and validated there. Per-joint
+//! gains are 3-arrays (the diagonal of the paper's gain matrices).
 
 use serde::{Deserialize, Serialize};
 
-/// PID (spec §5.2).
+/// PID (CONTROL.md §7.1).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PidGains {
@@ -17,7 +17,7 @@ pub struct PidGains {
     pub gravity_ff: bool,
 }
 
-/// Fractional-order PID, PI^λ D^μ (spec §5.3).
+/// Fractional-order PID, PI^λ D^μ (CONTROL.md §7.2).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FopidGains {
@@ -33,7 +33,7 @@ pub struct FopidGains {
     pub gravity_ff: bool,
 }
 
-/// Integral non-singular terminal sliding-mode control (spec §5.4, paper eqs. 6–9).
+/// Integral non-singular terminal sliding-mode control (CONTROL.md §7.3, paper eqs. 6–9).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InstsmcGains {
@@ -54,7 +54,7 @@ pub struct InstsmcGains {
 }
 
 /// Adaptive backstepping fractional-order non-singular terminal sliding-mode control
-/// (spec §5.5, paper eqs. 25–34).
+/// (CONTROL.md §7.4, paper eqs. 25–34).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AbfNtsmcGains {
@@ -143,7 +143,7 @@ impl GainProfile {
         },
     };
 
-    /// "recommended": gains sized for this plant at 2 kHz (spec §5).
+    /// "recommended": gains sized for this plant at 2 kHz (CONTROL.md §5.3, §7).
     pub const RECOMMENDED: GainProfile = GainProfile {
         pid: PidGains {
             kp: [3750.0; 3],

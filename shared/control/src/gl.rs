@@ -1,4 +1,5 @@
-//! Grünwald–Letnikov fractional differ-integral of spec §5.1, two orders over one 3-channel signal.
+//! Grünwald–Letnikov fractional differ-integral of CONTROL.md §6, two orders over one 3-channel
+//! signal.
 //!
 //! ```text
 //! w_0 = 1,   w_j = w_{j−1} (1 − (a + 1)/j),   j = 1 … Nm−1
@@ -123,7 +124,8 @@ pub struct KernelUnavailable {
 }
 
 /// The first `count` Grünwald–Letnikov weights `w_0 … w_{count−1}` of order `order`, by the
-/// recursion of spec §5.1 (which is exactly how the reference computes them).
+/// recursion of CONTROL.md §6.1 (which is exactly how the reference implementation of §10
+/// computes them).
 pub fn grunwald_letnikov_weights(order: f64, count: usize) -> Vec<f64> {
     let mut weights = Vec::with_capacity(count);
     let mut previous = 1.0;

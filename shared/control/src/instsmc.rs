@@ -1,4 +1,4 @@
-//! Integral non-singular terminal sliding-mode control (spec §5.4, paper eqs. 6–9).
+//! Integral non-singular terminal sliding-mode control (CONTROL.md §7.3, paper eqs. 6–9).
 //!
 //! ```text
 //! e = q − q_d,  ė = q̇ − q̇_d,  ω2 = ω1/(2 − ω1)
@@ -73,7 +73,7 @@ impl Instsmc {
         self.integral
     }
 
-    /// τ_cmd of spec §5.4 from checked inputs and the model at the measured state.
+    /// τ_cmd of CONTROL.md §7.3 from checked inputs and the model at the measured state.
     #[inline]
     fn torque(
         &mut self,
@@ -190,7 +190,7 @@ mod tests {
         }
     }
 
-    /// The spec formulas written out per joint, with the model terms from the robot crate.
+    /// CONTROL.md §7.3 written out per joint, with the model terms from the robot crate.
     fn expected_torque(
         gains: &InstsmcGains,
         state: &PlantState,

@@ -1,5 +1,5 @@
-//! The four joint-space control laws of spec §5 behind one trait, and the Grünwald–Letnikov
-//! fractional operator they share.
+//! The four joint-space control laws of CONTROL.md §7 behind one trait, and the Grünwald–Letnikov
+//! fractional operator they share (§6).
 //!
 //! A law is plain data plus a `compute`/`post_update` pair: no allocation after construction, no
 //! I/O, no clocks. The offline simulation and the real-time controller run exactly this code.
@@ -123,8 +123,9 @@ pub(crate) fn gravity_feed_forward(
     })
 }
 
-/// One discrete-time control law of spec §5. Per sample k the caller runs `compute`, saturates
-/// the command to ±τ_max, applies it and then runs `post_update` with both values.
+/// One discrete-time control law of CONTROL.md §7. Per sample k the caller runs `compute`,
+/// saturates the command to ±τ_max, applies it and then runs `post_update` with both values
+/// (CONTROL.md §5.1).
 ///
 /// `compute` is what the torque of sample k needs, and no more: the INSTSMC integral advances
 /// there, but the fractional laws only evaluate the O(1) heads of their GL sums

@@ -1,4 +1,4 @@
-//! PID with conditional-integration anti-windup (spec §5.2).
+//! PID with conditional-integration anti-windup (CONTROL.md §7.1, §8.2).
 //!
 //! ```text
 //! e_k   = q_d,k − q_k            ė_k = q̇_d,k − q̇_k
@@ -53,7 +53,7 @@ impl Pid {
         self.integral
     }
 
-    /// τ_cmd of spec §5.2 from checked inputs and the feed-forward.
+    /// τ_cmd of CONTROL.md §7.1 from checked inputs and the feed-forward.
     #[inline]
     fn torque(
         &mut self,

@@ -1,11 +1,11 @@
-//! The helper functions of spec §1, element-wise over joint vectors, and the input checks every
-//! law runs first.
+//! The helper functions of CONTROL.md §1.3, element-wise over joint vectors, and the input checks
+//! every law runs first.
 
 use crate::ControlError;
 use delta_robot::elementary::{exp3, ln3};
 use delta_robot::{JointReference, PlantState, Vector3};
 
-/// `sign(x)` with `sign(0) = 0` (spec §1). Not `f64::signum`, which gives ±1 at ±0.
+/// `sign(x)` with `sign(0) = 0` (CONTROL.md §1.3). Not `f64::signum`, which gives ±1 at ±0.
 pub fn sign(x: f64) -> f64 {
     if x > 0.0 {
         1.0
@@ -16,8 +16,8 @@ pub fn sign(x: f64) -> f64 {
     }
 }
 
-/// `sig^a(x) = |x|^a · sign(x)` (spec §1), so `sig^a(0) = 0`. The definition, with `powf`; the
-/// laws evaluate it per joint vector with [`Powers`].
+/// `sig^a(x) = |x|^a · sign(x)` (CONTROL.md §1.3), so `sig^a(0) = 0`. The definition, with
+/// `powf`; the laws evaluate it per joint vector with [`Powers`].
 pub fn sig_pow(x: f64, exponent: f64) -> f64 {
     x.abs().powf(exponent) * sign(x)
 }

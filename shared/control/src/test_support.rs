@@ -8,7 +8,7 @@ use delta_robot::{
 
 pub const TS: f64 = 0.5e-3;
 pub const TAU_MAX: f64 = 100.0;
-/// θ_i at the home pose P = (0, 0, −1) (spec §2.2).
+/// θ_i at the home pose P = (0, 0, −1) (CONTROL.md §2.2).
 pub const HOME_RAD: f64 = 0.325430;
 
 pub fn nominal_model() -> DeltaModel {

@@ -129,7 +129,7 @@ coded_enum! {
         TorqueLimit = 2,
         PositionLimit = 3,
         VelocityLimit = 4,
-        /// A singularity measure crossed its threshold (spec §2.6).
+        /// A singularity measure crossed its threshold (CONTROL.md §2.6).
         Singularity = 5,
         /// A received or computed value was not finite; `value` may be NaN.
         NonFiniteInput = 6,

@@ -1,4 +1,4 @@
-//! Lumped-mass (Codourey) dynamics model of spec §3.1:
+//! Lumped-mass (Codourey) dynamics model of CONTROL.md §3.1:
 //! `M(q) q̈ + C(q, q̇) q̇ + G(q) = τ` with `M = I_arm I + m_P JᵀJ`, `C = m_P Jᵀ J̇`,
 //! `G = −g k_arm cos θ + m_P g Jᵀ e_z`.
 
@@ -9,7 +9,7 @@ use crate::kinematics::{DeltaKinematics, JacobianTerms, KinematicsError};
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-/// Mass properties of the robot (spec §3.4), as published for the real robot.
+/// Mass properties of the robot (CONTROL.md §3.3), as published for the real robot.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MassParams {
@@ -38,7 +38,7 @@ pub struct MassParams {
 }
 
 impl MassParams {
-    /// The Autonox24 RL5-1450-6kg values of spec §3.4.
+    /// The Autonox24 RL5-1450-6kg values of CONTROL.md §3.3.
     pub const RL5: MassParams = MassParams {
         upper_arm_mass_kg: 3.696,
         upper_arm_com_m: 0.2463,

@@ -1,4 +1,4 @@
-//! Geometry of a symmetric 3-DoF Delta robot (spec §2.1, §2.2).
+//! Geometry of a symmetric 3-DoF Delta robot (CONTROL.md §2.1, §2.2).
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -18,7 +18,7 @@ pub struct Geometry {
 }
 
 impl Geometry {
-    /// The Autonox24 RL5-1450-6kg robot of spec §3.4.
+    /// The Autonox24 RL5-1450-6kg robot of CONTROL.md §2.2.
     pub const RL5: Geometry = Geometry {
         base_radius_m: 0.330,
         platform_radius_m: 0.125,

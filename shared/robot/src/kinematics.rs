@@ -1,5 +1,5 @@
 //! Inverse and forward kinematics, the velocity Jacobian, its derivative and the singularity
-//! measures (spec §2.3–§2.6).
+//! measures (CONTROL.md §2.3–§2.6).
 //!
 //! Every function returns an error value for an unreachable, degenerate or non-finite input; none
 //! of them ever returns a NaN.
@@ -10,7 +10,7 @@ use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-/// Below this, a length or determinant is treated as zero (spec §2.4).
+/// Below this, a length or determinant is treated as zero (CONTROL.md §2.4).
 const DEGENERATE_EPS: f64 = 1e-12;
 
 /// What can go wrong in the kinematics. Each variant carries the input that caused it.
@@ -71,9 +71,9 @@ pub struct DeltaKinematics {
     v: [Vector3<f64>; 3],
 }
 
-/// The per-arm vectors of spec §2.5 at one configuration, from which J, J⁻¹, J̇ and the singularity
-/// measures all follow. Computing them once per cycle and deriving the rest is what keeps the model
-/// cheap.
+/// The per-arm vectors of CONTROL.md §2.5 at one configuration, from which J, J⁻¹, J̇ and the
+/// singularity measures all follow. Computing them once per cycle and deriving the rest is what
+/// keeps the model cheap.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct JacobianTerms {
     /// Joint angles the terms were evaluated at.
@@ -130,7 +130,7 @@ fn determinant_and_adjugate(a: &Matrix3<f64>) -> (f64, Matrix3<f64>) {
     (det, adjugate)
 }
 
-/// Singularity measures of spec §2.6.
+/// Singularity measures of CONTROL.md §2.6.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Singularity {
     /// Type-I (serial) measure min_i |s_i·b_i| / (l·L).
@@ -156,7 +156,7 @@ impl DeltaKinematics {
         self.u[arm]
     }
 
-    /// Inverse kinematics, knee-out assembly only (spec §2.3).
+    /// Inverse kinematics, knee-out assembly only (CONTROL.md §2.3).
     pub fn ik(&self, p: &Vector3<f64>) -> Result<Vector3<f64>, KinematicsError> {
         finite("platform position", p)?;
         let g = &self.geometry;
@@ -208,7 +208,7 @@ impl DeltaKinematics {
     }
 
     /// Forward kinematics by three-sphere intersection, choosing the solution below the base
-    /// (spec §2.4).
+    /// (CONTROL.md §2.4).
     pub fn fk(&self, q: &Vector3<f64>) -> Result<Vector3<f64>, KinematicsError> {
         finite("joint angles", q)?;
         self.fk_from(q, &self.arms(q))
@@ -378,7 +378,7 @@ impl JacobianTerms {
         (s_dot, bq_dot)
     }
 
-    /// J̇ q̇ = Ax⁻¹ (Bq˙ q̇ − Ax˙ Ṗ), without forming J̇ (spec §3.1).
+    /// J̇ q̇ = Ax⁻¹ (Bq˙ q̇ − Ax˙ Ṗ), without forming J̇ (CONTROL.md §2.5).
     #[inline]
     pub fn jdot_qdot(&self, qdot: &Vector3<f64>) -> Vector3<f64> {
         let pdot = self.platform_velocity(qdot);
@@ -403,7 +403,7 @@ impl JacobianTerms {
         self.ax_inv * (Matrix3::from_diagonal(&bq_dot) - ax_dot * self.jacobian())
     }
 
-    /// Singularity measures (spec §2.6).
+    /// Singularity measures (CONTROL.md §2.6).
     pub fn singularity(&self, geometry: &Geometry) -> Singularity {
         let (mu_i, mu_ii) = self.singularity_measures(geometry);
         Singularity {
@@ -413,7 +413,7 @@ impl JacobianTerms {
         }
     }
 
-    /// (μ_I, μ_II) of spec §2.6, from what the terms already hold.
+    /// (μ_I, μ_II) of CONTROL.md §2.6, from what the terms already hold.
     #[inline]
     fn singularity_measures(&self, geometry: &Geometry) -> (f64, f64) {
         let mu_i = self.bq.abs().min() / (geometry.forearm_m * geometry.upper_arm_m);
@@ -472,7 +472,7 @@ fn symmetric_eigenvalue_range(a: &Matrix3<f64>) -> (f64, f64) {
     (smallest, largest)
 }
 
-/// Software joint limits and safe-stop thresholds of spec §2.6.
+/// Software joint limits and safe-stop thresholds of CONTROL.md §2.6.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WorkspaceLimits {
@@ -491,8 +491,8 @@ pub struct WorkspaceLimits {
 }
 
 impl WorkspaceLimits {
-    /// The values of spec §2.6 (joint rate limit: an assumption, ≈ 3× the reference trajectories'
-    /// peak).
+    /// The values of CONTROL.md §2.6 (joint rate limit: an assumption, ≈ 3× the reference
+    /// trajectories' peak).
     pub const SPEC: WorkspaceLimits = WorkspaceLimits {
         joint_min_rad: -0.6,
         joint_max_rad: 1.3,
@@ -789,7 +789,7 @@ mod tests {
         assert!(by_bound > 10_000 && by_closed_form > 1_000 && rejected > 10_000);
     }
 
-    /// Within the joint range of spec §2.6 the bound alone decides: the controller's check
+    /// Within the joint range of CONTROL.md §2.6 the bound alone decides: the controller's check
     /// never needs the closed form there.
     #[test]
     fn within_the_joint_range_the_bound_decides() {

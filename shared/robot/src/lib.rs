@@ -1,4 +1,4 @@
-//! Delta robot math of `delta-controller-spec.md` §2 and §3: geometry, kinematics, the lumped-mass
+//! Delta robot math of `docs/CONTROL.md` §2 and §3: geometry, kinematics, the lumped-mass
 //! dynamics model and the simulated plant.
 //!
 //! Everything here is plain functions over plain data: no I/O, no clocks, no allocation. The offline
@@ -19,7 +19,7 @@ pub use plant::{Plant, PlantError, PlantKnobs, PlantState};
 
 pub use nalgebra::{Matrix3, Vector3};
 
-/// Standard gravity used throughout the spec [m/s²].
+/// Standard gravity used throughout CONTROL.md (§2.1) [m/s²].
 pub const GRAVITY_MPS2: f64 = 9.81;
 
 /// Joint-space reference at one control sample: q_d, q̇_d, q̈_d.

@@ -1,5 +1,5 @@
-//! The simulated plant of spec §3.2: the lumped-mass model with the plant's own parameters and
-//! model-error knobs, integrated by RK4 with four sub-steps per control period under a
+//! The simulated plant of CONTROL.md §3.2: the lumped-mass model with the plant's own parameters
+//! and model-error knobs, integrated by RK4 with four sub-steps per control period under a
 //! zero-order-held, saturated torque.
 
 use crate::dynamics::{DeltaModel, MassParams};
@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 use thiserror::Error;
 
-/// RK4 sub-steps per control period (spec §3.2).
+/// RK4 sub-steps per control period (CONTROL.md §3.2).
 pub const RK4_SUBSTEPS: u32 = 4;
 
 /// Longest transport delay the plant models, in control samples.
@@ -19,7 +19,7 @@ pub const MAX_TRANSPORT_DELAY: usize = 15;
 /// Amplitude of the paper's disturbance before its gain k_d [N·m].
 pub const DISTURBANCE_AMPLITUDE_NM: f64 = 0.002;
 
-/// The plant's model-error knobs (spec §3.2), unknown to the controllers.
+/// The plant's model-error knobs (CONTROL.md §3.2), unknown to the controllers.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlantKnobs {

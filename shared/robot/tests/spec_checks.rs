@@ -1,5 +1,5 @@
-//! The model sanity checks of spec §8 and the home-pose values printed in §2.2, §2.5, §3.1, §3.4,
-//! with the spec's tolerances.
+//! The model checks of CONTROL.md §11 and the home-pose values given in §2.2, §2.5, §3.1 and
+//! §3.3, with the tolerances given there.
 
 use delta_robot::dynamics::LumpedParams;
 use delta_robot::plant::{Plant, PlantKnobs, PlantState};

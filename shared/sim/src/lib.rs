@@ -1,4 +1,4 @@
-//! Offline closed-loop simulation (spec §7) and the metrics of spec §6.
+//! Offline closed-loop simulation (CONTROL.md §5.1, §10) and the metrics of CONTROL.md §9.
 //!
 //! The loop below is the reference semantics of one control cycle: measure at t_k, compute with
 //! the reference at t_k, saturate, post-update, step the plant over [t_k, t_{k+1}). The real-time
@@ -96,7 +96,7 @@ pub enum SimError {
     Plant(#[from] PlantError),
 }
 
-/// One control cycle as recorded (spec §7 CSV columns).
+/// One control cycle as recorded (a row of the CSV files of `deltactl reproduce`).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct CycleRecord {
     pub cycle: u64,

@@ -1,10 +1,10 @@
-//! Tracking and torque metrics of spec §6, accumulated sample by sample in fixed memory.
+//! Tracking and torque metrics of CONTROL.md §9, accumulated sample by sample in fixed memory.
 
 use crate::CycleRecord;
 use delta_robot::{DeltaKinematics, Vector3};
 use serde::Serialize;
 
-/// Every how many samples the Cartesian error is evaluated (spec §6: every 10th is enough).
+/// Every how many samples the Cartesian error is evaluated (CONTROL.md §9: every 10th).
 pub const CARTESIAN_STRIDE: u64 = 10;
 
 /// Summary metrics of one run, per joint where an array.

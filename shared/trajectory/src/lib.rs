@@ -1,6 +1,6 @@
-//! Reference trajectories of spec §4: a door-shaped pick-and-place path with rounded corners and a
-//! smooth circle, both C² with analytic velocity and acceleration, and their conversion to joint
-//! space through the Jacobian (§4.4).
+//! Reference trajectories of CONTROL.md §4: a door-shaped pick-and-place path with rounded corners
+//! and a smooth circle, both C² with analytic velocity and acceleration, and their conversion to
+//! joint space through the Jacobian (§4.4).
 
 pub mod path;
 pub mod smoothstep;
@@ -71,7 +71,7 @@ pub enum WorkspaceError {
 /// Most samples one workspace check evaluates (a guard against a degenerate period or horizon).
 pub const MAX_CHECK_SAMPLES: f64 = 1e7;
 
-/// Extremes of a trajectory over the checked horizon (compare spec §2.6).
+/// Extremes of a trajectory over the checked horizon (compare CONTROL.md §2.6).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct WorkspaceReport {
     pub q_min_rad: f64,

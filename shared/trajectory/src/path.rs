@@ -1,4 +1,4 @@
-//! The two reference paths of spec §4.2 and §4.3.
+//! The two reference paths of CONTROL.md §4.2 and §4.3.
 
 use crate::smoothstep::transition;
 use delta_robot::Vector3;
@@ -13,8 +13,8 @@ pub struct CartesianSample {
     pub a: Vector3<f64>,
 }
 
-/// Door-shaped pick-and-place path (spec §4.2): lift, transfer and descent overlap in time so the
-/// corners are rounded and the path is C² everywhere.
+/// Door-shaped pick-and-place path (CONTROL.md §4.2): lift, transfer and descent overlap in time
+/// so the corners are rounded and the path is C² everywhere.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DoorPath {
@@ -31,7 +31,7 @@ pub struct DoorPath {
 }
 
 impl DoorPath {
-    /// The default path of spec §4.2.
+    /// The default path of CONTROL.md §4.2.
     pub const SPEC: DoorPath = DoorPath {
         start_m: [-0.15, -0.05, -1.0],
         end_m: [0.15, 0.05, -1.0],
@@ -68,7 +68,7 @@ impl DoorPath {
     }
 }
 
-/// Horizontal circle started from rest with a cosine ramp of the angular rate (spec §4.3).
+/// Horizontal circle started from rest with a cosine ramp of the angular rate (CONTROL.md §4.3).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CirclePath {
@@ -83,7 +83,7 @@ pub struct CirclePath {
 }
 
 impl CirclePath {
-    /// The circle of spec §4.3.
+    /// The circle of CONTROL.md §4.3.
     pub const SPEC: CirclePath = CirclePath {
         centre_m: [0.0, 0.0, -1.0],
         radius_m: 0.15,

@@ -1,4 +1,4 @@
-//! The quintic smooth-step S(u) = 10u³ − 15u⁴ + 6u⁵ of spec §4.1, with S' and S''.
+//! The quintic smooth-step S(u) = 10u³ − 15u⁴ + 6u⁵ of CONTROL.md §4.1, with S' and S''.
 
 /// (S, S', S'') at u; S = 0 before 0, 1 after 1, derivatives 0 outside [0, 1].
 pub fn smoothstep(u: f64) -> (f64, f64, f64) {

@@ -1,5 +1,6 @@
-//! The reference paths against spec §4 and §2.6: continuity, analytic derivatives versus numerical
-//! differentiation, the printed extremes, and the inverse-dynamics torque variation baselines of §6.
+//! The reference paths against CONTROL.md §4 and §2.6: continuity, analytic derivatives versus
+//! numerical differentiation, the printed extremes, and the inverse-dynamics torque variation
+//! baselines of §9.
 
 use delta_robot::{DeltaKinematics, DeltaModel, Geometry, MassParams, Vector3, WorkspaceLimits};
 use delta_trajectory::{CirclePath, DoorPath, Trajectory, WorkspaceError, joint_reference};
@@ -104,7 +105,7 @@ fn joint_reference_matches_numerical_differentiation() {
             da.push((r.qddot - a_fd).amax());
         }
         let (mv, ma) = (median(dv.clone()), median(da.clone()));
-        // Spec §4.4: they agree to 7e-6 rad/s and 2e-5 rad/s² median.
+        // CONTROL.md §4.4: they agree to 7e-6 rad/s and 2e-5 rad/s² median.
         assert!(mv < 1e-5, "{name}: median q̇ difference {mv:e}");
         assert!(ma < 5e-5, "{name}: median q̈ difference {ma:e}");
         assert!(
@@ -123,7 +124,7 @@ fn reference_paths_stay_inside_spec_workspace_bounds() {
         let report = path
             .check_workspace(&Geometry::RL5, &WorkspaceLimits::SPEC, TS)
             .unwrap();
-        // Spec §2.6 over both paths: θ ∈ [0.025, 0.558], μ_I ≥ 0.89, μ_II ≥ 0.69, cond ≤ 2.13,
+        // CONTROL.md §2.6 for both paths: θ ∈ [0.025, 0.558], μ_I ≥ 0.89, μ_II ≥ 0.69, cond ≤ 2.13,
         // printed rounded to two digits (measured here: μ_II 0.6863, cond 2.1347 on the door).
         assert!(report.mu_i_min >= 0.89, "{name}: {report:?}");
         assert!(report.mu_ii_min >= 0.685, "{name}: {report:?}");
@@ -169,7 +170,7 @@ fn workspace_check_refuses_degenerate_sampling() {
 
 #[test]
 fn inverse_dynamics_torque_variation_matches_spec_baselines() {
-    // Spec §6: TV(τ_id) door (728.1, 378.5, 627.1), circle (29.5, 32.1, 31.2) N·m over 10 s.
+    // CONTROL.md §9: TV(τ_id) door (728.1, 378.5, 627.1), circle (29.5, 32.1, 31.2) N·m over 10 s.
     let model = DeltaModel::new(Geometry::RL5, &MassParams::RL5, 0.0);
     let kin = *model.kinematics();
     let baselines = [[728.1, 378.5, 627.1], [29.5, 32.1, 31.2]];

@@ -45,7 +45,7 @@ fn bench_model(c: &mut Criterion) {
             black_box(kin.fk(black_box(&angles[i])).unwrap())
         })
     });
-    // What the controller checks on every measured state before the law runs (spec §2.6).
+    // What the controller checks on every measured state before the law runs (CONTROL.md §2.6).
     c.bench_function("limits_check", |b| {
         b.iter(|| {
             i = (i + 1) % POSES;

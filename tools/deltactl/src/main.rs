@@ -40,8 +40,8 @@ struct Cli {
 enum Command {
     /// Kinematics and dynamics of the configured robot at one pose.
     Model(model::ModelArgs),
-    /// Re-run the four-law comparison of Zhu, He & Li (2024) offline (spec §7): tables,
-    /// results.json, CSV files, figures and REPORT.md.
+    /// Re-run the four-law comparison of Zhu, He & Li (2024) offline (docs/CONTROL.md §10):
+    /// tables, results.json, CSV files, figures and REPORT.md.
     Reproduce(reproduce::ReproduceArgs),
     /// Search one law's gains offline for the worst case over a set of plants (payload, mass
     /// error, friction, disturbance) and write them as a gain profile (profile.toml, REPORT.md).

@@ -1,6 +1,6 @@
-//! `deltactl reproduce` as a user runs it: the real binary, the shipped config, a temporary
-//! output directory. The claims asserted are those that spec §7 says carry over to this plant;
-//! one door cycle (2.5 s) is enough for each of them and keeps the file fast.
+//! `deltactl reproduce` as a user runs it: the real binary, the shipped config, a temporary output
+//! directory. The claims asserted are those that CONTROL.md §10 says carry over to this plant; one
+//! door cycle (2.5 s) is enough for each of them and keeps the file fast.
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -191,8 +191,8 @@ fn paper_gains_on_the_nominal_plant_abf_ntsmc_wins_and_instsmc_chatters() {
     check_schema(&runs, "paper", "table1");
     check_files(dir.path(), &runs, 5000);
 
-    // Spec §7: with the paper's gains the proposed law has the smallest error on every joint,
-    // and it is chattering-free where INSTSMC chatters.
+    // CONTROL.md §10: with the paper's gains the proposed law has the smallest error on every
+    // joint, and it is chattering-free where INSTSMC chatters.
     let abf = run_of(&runs, "ABF-NTSMC");
     let e_abf = triple(abf, "rms_error_rad");
     for law in ["PID", "FOPID", "INSTSMC"] {

@@ -1,5 +1,6 @@
 //! `delta-ecat-sim`: an emulator of CiA 402 EtherCAT drives, good enough for an unmodified
-//! ethercrab MainDevice, whose shafts are the Delta plant of spec §3.2: torque in, motion out.
+//! ethercrab MainDevice, whose shafts are the Delta plant of CONTROL.md §3.2: torque in,
+//! motion out.
 //!
 //! - [`esc`]: one SubDevice controller (registers, SII EEPROM, sync managers and the CoE
 //!   mailbox, FMMUs, AL states);

@@ -1,6 +1,6 @@
 //! A segment of emulated drives: the frames' path through the ESCs in bus order, the shafts (the
-//! Delta plant of spec §3.2 for joints 0–2, a plain inertia for any further drive), and the fault
-//! knobs (drop or delay replies, a drive fault with an error code, unplug and re-plug).
+//! Delta plant of CONTROL.md §3.2 for joints 0–2, a plain inertia for any further drive), and the
+//! fault knobs (drop or delay replies, a drive fault with an error code, unplug and re-plug).
 //!
 //! Distributed clocks: every drive has a clock (see `crate::dc`) unless the segment is made
 //! without ([`Segment::set_distributed_clocks`]). The segment's time is wall time since the

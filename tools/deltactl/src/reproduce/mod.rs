@@ -1,5 +1,5 @@
 //! `deltactl reproduce`: the closed-loop comparison of Zhu, He & Li (2024) between PID, FOPID,
-//! INSTSMC and ABF-NTSMC, re-run offline on the configured plant (spec §7).
+//! INSTSMC and ABF-NTSMC, re-run offline on the configured plant (CONTROL.md §10).
 //!
 //! Every selected (scenario, path, profile) combination is run with all four laws through
 //! [`delta_sim::run`], the very loop and law code the real-time services execute. The runs are
@@ -344,7 +344,7 @@ pub fn run(config_path: &Path, args: &ReproduceArgs) -> Result<ExitCode> {
 }
 
 /// The names `value` selects among `available`: itself, or all of them for `all` (the required
-/// ones first, in the spec's order, then the others).
+/// ones first, in the documented order, then the others).
 fn select<'a>(
     flag: &str,
     value: &str,

@@ -1,18 +1,20 @@
 //! Published numbers the measured ones are set beside: the paper's Table 2 and the independent
-//! reference implementation of spec §7.
+//! reference implementation of CONTROL.md §10.
 
 use super::Combo;
 use delta_config::CellConfig;
 use delta_control::ControllerKind;
 use delta_trajectory::{DoorPath, Trajectory};
 
-/// One row of the paper's Table 2 (its error column says "m"; the values are radians, spec §6).
+/// One row of the paper's Table 2 (its error column says "m"; the values are radians,
+/// CONTROL.md §12.19).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PaperRow {
     pub controller: ControllerKind,
     /// RMS joint tracking error, joints 1#, 2#, 3# [rad].
     pub rms_error_rad: [f64; 3],
-    /// RMS joint torque [N·m] (not comparable with any gravity-loaded Delta robot, spec §6).
+    /// RMS joint torque [N·m] (not comparable with any gravity-loaded Delta robot,
+    /// CONTROL.md §12.19).
     pub rms_torque_nm: [f64; 3],
 }
 
@@ -58,14 +60,14 @@ pub fn mean(v: &[f64; 3]) -> f64 {
     (v[0] + v[1] + v[2]) / 3.0
 }
 
-/// Chattering index as spec §7 gives it: per joint, or one value for all joints.
+/// Chattering index as CONTROL.md §10 gives it: per joint, or one value for all joints.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum RefCi {
     PerJoint([f64; 3]),
     Overall(f64),
 }
 
-/// One row of spec §7 (door path, 10 s, the spec's robot, cell and profiles).
+/// One row of CONTROL.md §10 (door path, 10 s, the shipped robot, cell and profiles).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SpecRow {
     pub scenario: &'static str,
@@ -97,7 +99,7 @@ const fn row(
 use ControllerKind::{AbfNtsmc, Fopid, Instsmc, Pid};
 use RefCi::{Overall, PerJoint};
 
-/// Spec §7, as printed (2 to 3 significant digits).
+/// CONTROL.md §10, as printed (2 to 3 significant digits).
 pub const SPEC_SECTION7: [SpecRow; 12] = [
     row(
         "paper",
@@ -197,14 +199,15 @@ pub const SPEC_SECTION7: [SpecRow; 12] = [
     ),
 ];
 
-/// Relative deviation above which a measured value is flagged against spec §7.
+/// Relative deviation above which a measured value is flagged against CONTROL.md §10.
 pub const SPEC_TOLERANCE: f64 = 0.05;
 
-/// Horizon of the spec §7 runs [s].
+/// Horizon of the CONTROL.md §10 runs [s].
 pub const SPEC_DURATION_S: f64 = 10.0;
 
-/// The spec §7 row for a run, when the run is the one §7 describes: the spec's robot and cell,
-/// the door path of §4.2, 10 s, and the named scenario and profile holding the spec's values.
+/// The CONTROL.md §10 row for a run, when the run is the one §10 describes: the shipped robot and
+/// cell, the door path of §4.2, 10 s, and the named scenario and profile holding the documented
+/// values.
 pub fn spec_row(
     config: &CellConfig,
     duration_s: f64,
@@ -257,7 +260,7 @@ mod tests {
         assert!(spec_row(&c, 2.5, &paper, Pid).is_none());
         let relabelled = combo("paper", PlantKnobs::ROBUST, "table1", t1);
         assert!(spec_row(&c, 10.0, &relabelled, Pid).is_none());
-        // §7 has no row for the paper scenario with the recommended profile.
+        // CONTROL.md §10 has no row for the paper scenario with the recommended profile.
         let rec = combo(
             "paper",
             PlantKnobs::PAPER,

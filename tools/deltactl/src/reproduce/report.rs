@@ -695,7 +695,7 @@ pub fn markdown(
         let _ = writeln!(s);
     }
 
-    // --- Spec §7 ---
+    // --- CONTROL.md §10 ---
     spec_section(&mut s, ctx, runs);
 
     // --- Files and timing ---

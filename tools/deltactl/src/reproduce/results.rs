@@ -95,7 +95,7 @@ pub struct RunResult<'a> {
     pub profile: &'a str,
     /// `PID`, `FOPID`, `INSTSMC` or `ABF-NTSMC`.
     pub controller: &'static str,
-    /// Per joint, spec §6 [rad].
+    /// Per joint, CONTROL.md §9 [rad].
     pub rms_error_rad: Option<[f64; 3]>,
     pub max_error_rad: Option<[f64; 3]>,
     /// RMS of the applied (saturated) torque [N·m].

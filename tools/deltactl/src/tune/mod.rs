@@ -13,7 +13,7 @@
 //! limit).
 //!
 //! After the search, the starting and the tuned profile are compared on every scenario over the
-//! spec's 10 s horizon, and on hold-out paths the search never saw (the circle and a
+//! 10 s horizon of CONTROL.md §10, and on hold-out paths the search never saw (the circle and a
 //! pick-and-place job) against the `recommended` profile.
 
 mod objective;
@@ -84,7 +84,7 @@ pub struct TuneArgs {
     #[arg(long, value_name = "S", default_value_t = 5.0, value_parser = parse_duration, allow_hyphen_values = true)]
     duration: f64,
     /// Simulated horizon of the before/after comparison and of the hold-out check [s],
-    /// 0 < S <= 60 (the spec's: 10).
+    /// 0 < S <= 60 (the paper's: 10).
     #[arg(long, value_name = "S", default_value_t = 10.0, value_parser = parse_duration, allow_hyphen_values = true)]
     check_duration: f64,
     /// Pick-and-place job of the hold-out check (default: config/jobs/adept-25-305-25.toml
@@ -307,7 +307,7 @@ fn same_file(a: &Path, b: &Path) -> bool {
 }
 
 /// Smallest eigenvalue of the nominal mass matrix along `trajectory`, every 10 ms of one door
-/// cycle and more (the boundary-layer condition of spec §5.5 needs it).
+/// cycle and more (the boundary-layer condition of CONTROL.md §7.4 needs it).
 fn lambda_min_mass(config: &CellConfig, trajectory: &Trajectory, duration_s: f64) -> Result<f64> {
     let model = delta_robot::DeltaModel::new(config.robot.geometry, &config.robot.mass, 0.0);
     let kin = *model.kinematics();

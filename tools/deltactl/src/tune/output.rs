@@ -138,8 +138,8 @@ fn join(values: &[f64; 3], f: impl Fn(f64) -> String) -> String {
 }
 
 /// The chattering index of a run over that of the plant's perfect tracking of the same path, per
-/// joint: the torque activity beyond what this plant needs to follow the path. The spec's CI
-/// (spec §6) divides by the nominal model's inverse dynamics, which is what the trajectory
+/// joint: the torque activity beyond what this plant needs to follow the path. The CI of
+/// CONTROL.md §9 divides by the nominal model's inverse dynamics, which is what the trajectory
 /// needs only on the nominal plant; on a heavier plant with friction perfect tracking itself has
 /// a CI above 1 (1.29 on `robust`). `None` without a finite floor.
 pub fn ci_over_need(run: &RunScore, need: Option<&PerfectTracking>) -> Option<[f64; 3]> {
@@ -196,7 +196,8 @@ mod tests {
     #[test]
     fn the_goal_judges_chattering_against_what_the_plant_needs() {
         let robust = need(1.29);
-        // Above 1.2 in the spec's CI, 1.04 over perfect tracking: tracking, not chattering.
+        // Above 1.2 in the CI of CONTROL.md §9, 1.04 over perfect tracking: tracking, not
+        // chattering.
         assert!(meets_goal(
             &run(5e-6, [1.32, 1.34, 1.33], 0),
             Some(&robust),

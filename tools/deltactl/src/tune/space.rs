@@ -6,9 +6,9 @@
 //! path, not to the robot. The GL memories, the gravity feed-forward switches and everything not
 //! listed here keep the starting profile's values.
 //!
-//! Two coordinates are not configuration keys but the stability conditions of the spec's boundary
-//! layers (§5.4, §5.5): the per-sample loop gain of the layer, which must stay below 2. Searching
-//! the loop gain instead of φ keeps every candidate inside that condition.
+//! Two coordinates are not configuration keys but the stability conditions of the boundary layers
+//! (CONTROL.md §7.3, §7.4): the per-sample loop gain of the layer, which must stay below 2.
+//! Searching the loop gain instead of φ keeps every candidate inside that condition.
 
 use anyhow::{Context, Result, anyhow, bail};
 use delta_control::{ControllerKind, GainProfile};
@@ -97,7 +97,7 @@ impl Derived {
 }
 
 const DERIVED: [Derived; 3] = [
-    // Ts ε / φ (spec §5.4) and (B_max/φ) Ts/λ_min (§5.5): the layer does not limit-cycle below 2.
+    // Ts ε / φ (CONTROL.md §7.3) and (B_max/φ) Ts/λ_min (§7.4): no limit cycle below 2.
     Derived {
         name: "layer_loop_gain",
         lo: 0.0,
@@ -275,8 +275,8 @@ pub fn default_params(law: ControllerKind) -> Vec<Param> {
 /// beyond that margin can by itself drive a planned path into the limit, and it grows exactly
 /// while the drives saturate (the sliding variable stays large). So ABF-NTSMC's projection bound
 /// B_max (B̂0 and B̂1 are torques) is kept within the margin. INSTSMC's ε is not capped: the
-/// margin over M̂ is below the spec's sliding condition ε > ‖M̂⁻¹F̄‖∞ on the robust plant
-/// (docs/TUNING.md).
+/// margin over M̂ is below the sliding condition ε > ‖M̂⁻¹F̄‖∞ on the robust plant
+/// (CONTROL.md §7.3, docs/TUNING.md).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TorqueMargin {
     /// (1 − torque_fraction) × torque limit [N·m].
