@@ -491,8 +491,8 @@ pub struct WorkspaceLimits {
 }
 
 impl WorkspaceLimits {
-    /// The values of CONTROL.md §2.6 (joint rate limit: an assumption, ≈ 3× the reference
-    /// trajectories' peak).
+    /// The values of CONTROL.md §2.6 (joint rate limit: the project's own, about 7× the door
+    /// path's 1.5 rad/s peak).
     pub const SPEC: WorkspaceLimits = WorkspaceLimits {
         joint_min_rad: -0.6,
         joint_max_rad: 1.3,

@@ -325,7 +325,7 @@ fn findings_for_combo(combo: &Combo, four: &Four) -> Vec<Finding> {
         },
         evidence: format!(
             "ABF-NTSMC {} N·m; least other per joint: {}{}. The absolute values are {:.0}× the \
-             paper's, which cannot hold a gravity-loaded arm (spec §6)",
+             paper's, which cannot hold a gravity-loaded arm (CONTROL.md §12.19)",
             joints(&tau_abf),
             (0..3)
                 .map(|j| format!("{} {}", name(best_tau[j].0), sig(best_tau[j].1)))
@@ -421,7 +421,7 @@ fn boundary_layer_findings(ctx: &Session, runs: &[Run]) -> Vec<Finding> {
                 out.push(Finding {
                     claim: "a boundary layer sat(s/φ) removes the chattering that sign() causes \
                             through the adaptive term of ABF-NTSMC, at little cost in accuracy",
-                    source: "spec §5.5 and §9 #14; the paper uses sign() throughout".into(),
+                    source: "CONTROL.md §7.4 and §12.14; the paper uses sign() throughout".into(),
                     scope: scope.clone(),
                     verdict,
                     evidence: format!(
@@ -458,7 +458,7 @@ fn boundary_layer_findings(ctx: &Session, runs: &[Run]) -> Vec<Finding> {
                 let confounded = same != *ib;
                 out.push(Finding {
                     claim: "a boundary layer sat(σ/φ) removes the chattering of INSTSMC",
-                    source: "spec §5.4 and §9 #14".into(),
+                    source: "CONTROL.md §7.3 and §12.14".into(),
                     scope: scope.clone(),
                     verdict: if ci_a <= CHATTER_FREE_CI {
                         Verdict::NotTested
@@ -613,10 +613,10 @@ pub fn markdown(
     let _ = writeln!(
         s,
         "\nThresholds: chattering-free means CI ≤ {CHATTER_FREE_CI} on every joint, chattering \
-         CI ≥ {CHATTERING_CI}, with CI = TV(τ)/TV(τ_id) (spec §6). The paper's Table 2 labels the \
+         CI ≥ {CHATTERING_CI}, with CI = TV(τ)/TV(τ_id) (CONTROL.md §9). The paper's Table 2 labels the \
          joint errors in metres; they are radians. Its RMS torques (0.002–0.012 N·m) are not \
          physically consistent with its own gains nor with a gravity-loaded Delta robot, so only \
-         their ordering is compared (spec §6).\n"
+         their ordering is compared (CONTROL.md §12.19).\n"
     );
     if let Some((task, path)) = figures.iter().find(|(t, _)| t.kind == FigureKind::Summary) {
         let _ = writeln!(s, "![{}]({})\n", figure_caption(task.kind), path.display());
@@ -702,7 +702,7 @@ pub fn markdown(
     let _ = writeln!(
         s,
         "## Files and timing\n\n\
-         * `results.json`: one object per run (metrics of spec §6 per joint, wall time).\n\
+         * `results.json`: one object per run (metrics of CONTROL.md §9 per joint, wall time).\n\
          * `csv/<scenario>_<path>_<profile>_<law>.csv`: every control sample, columns `{}` \
          (SI units; e = q − q_d; τ the saturated torque applied; s the sliding variable: σ for \
          INSTSMC, s for ABF-NTSMC, 0 for PID and FOPID; b0, b1 the ABF-NTSMC estimates).\n\
@@ -738,7 +738,7 @@ pub fn markdown(
 fn spec_section(s: &mut String, ctx: &Session, runs: &[Run]) {
     let _ = writeln!(
         s,
-        "## Against the independent reference implementation (spec §7)\n"
+        "## Against the independent reference implementation (CONTROL.md §10)\n"
     );
     let rows: Vec<(&Run, &super::reference::SpecRow)> = runs
         .iter()
@@ -755,8 +755,8 @@ fn spec_section(s: &mut String, ctx: &Session, runs: &[Run]) {
     if rows.is_empty() {
         let _ = writeln!(
             s,
-            "Spec §7 quotes 10 s runs of the door path with the spec's robot, cell, scenarios and \
-             profiles (paper/table1, robust/table1, robust/recommended); none of this invocation's \
+            "CONTROL.md §10 gives 10 s runs of the door path with the shipped robot, cell, scenarios \
+             and profiles (paper/table1, robust/table1, robust/recommended); none of this invocation's \
              runs is one of them, so there is nothing to compare.\n"
         );
         return;
@@ -765,7 +765,7 @@ fn spec_section(s: &mut String, ctx: &Session, runs: &[Run]) {
         s,
         "Deviation = measured / reference − 1 of the RMS joint error, largest over the joints; \
          flagged above {:.0} % (the reference is printed with 2–3 significant digits).\n\n\
-         | run | RMS e measured [rad] | RMS e spec §7 [rad] | deviation | CI measured | CI spec §7 | flag |\n\
+         | run | RMS e measured [rad] | RMS e CONTROL.md §10 [rad] | deviation | CI measured | CI CONTROL.md §10 | flag |\n\
          |---|---|---|---|---|---|---|",
         100.0 * SPEC_TOLERANCE
     );
@@ -809,7 +809,7 @@ fn spec_section(s: &mut String, ctx: &Session, runs: &[Run]) {
     }
     let _ = writeln!(
         s,
-        "\n{} of {} runs differ from spec §7 by more than {:.0} %{}\n",
+        "\n{} of {} runs differ from CONTROL.md §10 by more than {:.0} %{}\n",
         flagged,
         rows.len(),
         100.0 * SPEC_TOLERANCE,

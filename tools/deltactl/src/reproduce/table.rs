@@ -108,7 +108,7 @@ pub fn console(ctx: &Session, combo: &Combo, runs: &[&Run]) -> String {
     }
     let _ = writeln!(
         s,
-        "* the paper's RMS torques (0.002-0.012 N·m) are not physically comparable (spec §6); its error \
+        "* the paper's RMS torques (0.002-0.012 N·m) are not physically comparable (CONTROL.md §12.19); its error \
          column says \"m\", the values are rad."
     );
     s

@@ -122,21 +122,22 @@ const DERIVED: [Derived; 3] = [
 const LOG: Scale = Scale::Log;
 const LIN: Scale = Scale::Linear;
 
-const SPEC_5_2: &str = "spec §5.2: recommended ×/÷ 10 around the triple-pole design; Kd Ts/J_n < 2";
+const PID_BOUNDS: &str =
+    "CONTROL.md §7.1: recommended ×/÷ 10 around the triple-pole design; Kd Ts/J_n < 2";
 const ORDER: &str = "config range (0, 2) with 5 % margin";
 
 /// The default coordinates of each law.
 pub fn default_params(law: ControllerKind) -> Vec<Param> {
     match law {
         ControllerKind::Pid => vec![
-            Param::new("kp", 100.0, 1.0e5, LOG, SPEC_5_2),
-            Param::new("ki", 100.0, 1.0e6, LOG, SPEC_5_2),
-            Param::new("kd", 5.0, 4000.0, LOG, SPEC_5_2),
+            Param::new("kp", 100.0, 1.0e5, LOG, PID_BOUNDS),
+            Param::new("ki", 100.0, 1.0e6, LOG, PID_BOUNDS),
+            Param::new("kd", 5.0, 4000.0, LOG, PID_BOUNDS),
         ],
         ControllerKind::Fopid => vec![
-            Param::new("kp", 100.0, 1.0e5, LOG, SPEC_5_2),
-            Param::new("ki", 100.0, 1.0e6, LOG, SPEC_5_2),
-            Param::new("kd", 5.0, 4000.0, LOG, SPEC_5_2),
+            Param::new("kp", 100.0, 1.0e5, LOG, PID_BOUNDS),
+            Param::new("ki", 100.0, 1.0e6, LOG, PID_BOUNDS),
+            Param::new("kd", 5.0, 4000.0, LOG, PID_BOUNDS),
             Param::new("integral_order", 0.1, 1.9, LIN, ORDER),
             Param::new("derivative_order", 0.1, 1.9, LIN, ORDER),
         ],
@@ -169,14 +170,14 @@ pub fn default_params(law: ControllerKind) -> Vec<Param> {
                 0.1,
                 1000.0,
                 LOG,
-                "spec §5.4: ε > ‖M̂⁻¹F̄‖∞ ≈ 8 rad/s² in the robust scenario, two decades either side",
+                "CONTROL.md §7.3: ε > ‖M̂⁻¹F̄‖∞ ≈ 8 rad/s² in the robust scenario, two decades either side",
             ),
             Param::new(
                 "layer_loop_gain",
                 0.01,
                 1.6,
                 LOG,
-                "spec §5.4: Ts ε/φ < 2 (φ = Ts ε / this)",
+                "CONTROL.md §7.3: Ts ε/φ < 2 (φ = Ts ε / this)",
             ),
         ],
         ControllerKind::AbfNtsmc => vec![
@@ -220,7 +221,7 @@ pub fn default_params(law: ControllerKind) -> Vec<Param> {
                 0.5,
                 0.95,
                 LIN,
-                "spec §5.5: μ ≥ 0.5 keeps the period-2 orbit |s*| = (Ts h/2)^(1/(1-μ)) small",
+                "CONTROL.md §7.4: μ ≥ 0.5 keeps the period-2 orbit |s*| = (Ts h/2)^(1/(1-μ)) small",
             ),
             Param::new(
                 "gamma0",
@@ -248,7 +249,7 @@ pub fn default_params(law: ControllerKind) -> Vec<Param> {
                 0.01,
                 1.6,
                 LOG,
-                "spec §5.5: (B_max/φ) Ts/λ_min(M̂) < 2 (φ = B_max Ts / (this · λ_min)); s_dz = φ",
+                "CONTROL.md §7.4: (B_max/φ) Ts/λ_min(M̂) < 2 (φ = B_max Ts / (this · λ_min)); s_dz = φ",
             ),
             Param::new(
                 "b0_share",
