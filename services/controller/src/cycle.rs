@@ -23,8 +23,8 @@ use crate::trace::{Trace, TraceRow};
 use crate::{ChunkVerdict, ControllerCore, Offer, ReferenceSource, StepOutput, checked_model};
 use delta_config::CellConfig;
 use delta_protocol::{
-    ControlLaw, ControllerMode, ControllerStatus, Epoch, FaultCode, FaultRecord, Header, IoStatus,
-    JointSetpoint, JointState, PlannerVerdict, SetpointChunk, TorqueCommand,
+    ControllerKind, ControllerMode, ControllerStatus, Epoch, FaultCode, FaultRecord, Header,
+    IoStatus, JointSetpoint, JointState, PlannerVerdict, SetpointChunk, TorqueCommand,
 };
 use delta_robot::{JointReference, ModelTerms, PlantState, WorkspaceLimits};
 use delta_rt_support::{CycleStats, Histogram};
@@ -67,7 +67,7 @@ impl FaultPolicy {
 #[derive(Debug, Clone, Copy)]
 pub struct CycleSetup {
     /// The law's code in the status.
-    pub law: ControlLaw,
+    pub law: ControllerKind,
     /// This controller's epoch, in the header of everything it publishes.
     pub epoch: Epoch,
     /// `ControllerStatus::machine_verdict`: the machine check at start.
@@ -795,7 +795,7 @@ mod tests {
         };
         let core = ControllerCore::new(law, TS, 100.0, limits);
         let setup = CycleSetup {
-            law: ControlLaw::Pid,
+            law: ControllerKind::Pid,
             epoch: Epoch::from_raw(0x20).unwrap(),
             machine_verdict: 1,
             lockstep,

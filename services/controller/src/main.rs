@@ -107,7 +107,7 @@ fn run(args: Args) -> Result<()> {
 
     let mut ports = Ports::open(&cell, lockstep)?;
     let setup = CycleSetup {
-        law: delta_service::wire::control_law(args.controller),
+        law: args.controller,
         epoch: Epoch::generate(),
         machine_verdict,
         lockstep,

@@ -314,7 +314,7 @@ mod tests {
     use super::*;
     use crate::json;
     use delta_protocol::{
-        BackendKind, ClockKind, ControlLaw, ControllerMode, Epoch, FaultCode, MachineVerdict,
+        BackendKind, ClockKind, ControllerKind, ControllerMode, Epoch, FaultCode, MachineVerdict,
         PlannerVerdict,
     };
 
@@ -359,8 +359,11 @@ mod tests {
         );
         assert_eq!(got, Ok(Decoded::Setpoints(Box::new(chunk))));
 
-        let mut c =
-            ControllerStatus::new(header(11), ControlLaw::AbfNtsmc, ControllerMode::Holding);
+        let mut c = ControllerStatus::new(
+            header(11),
+            ControllerKind::AbfNtsmc,
+            ControllerMode::Holding,
+        );
         c.reference.q = [0.1, 0.2, 0.3];
         c.error = [1e-6, -2e-6, 3e-300];
         c.slack_ns = -42;

@@ -20,7 +20,7 @@ use delta_protocol::registry::{self, PayloadInfo, ServiceEntry};
 use delta_protocol::samples::{FaultRecord, LOG_CTRL_STATUS, LOG_CTRL_TORQUE, LOG_IO_STATE};
 use delta_protocol::samples::{LOG_IO_STATUS, LOG_PLAN_SETPOINTS, NO_JOINT};
 use delta_protocol::{
-    BackendKind, CellName, ClockKind, ControlLaw, ControllerMode, ControllerStatus, FaultCode,
+    BackendKind, CellName, ClockKind, ControllerKind, ControllerMode, ControllerStatus, FaultCode,
     Header, IoStatus, JointSetpoint, JointState, MachineVerdict, PlannerVerdict, SetpointChunk,
     TorqueCommand, WatchdogState,
 };
@@ -355,7 +355,7 @@ pub fn controller_status(s: &ControllerStatus, out: &mut Vec<u8>) -> serde_json:
             consecutive_misses: s.consecutive_misses,
             planner_epoch: epoch_hex(s.planner_epoch),
             setpoints_end: s.setpoints_end,
-            law: code_name(ControlLaw::from_code(s.law), u32::from(s.law)),
+            law: code_name(ControllerKind::from_code(s.law), u32::from(s.law)),
             law_code: s.law,
             mode: code_name(ControllerMode::from_code(s.mode), u32::from(s.mode)),
             mode_code: s.mode,
@@ -557,7 +557,7 @@ fn setpoints_schema() -> Value {
 }
 
 fn controller_status_schema() -> Value {
-    let laws = names(ControlLaw::ALL);
+    let laws = names(&ControllerKind::ALL);
     let modes = names(ControllerMode::ALL);
     let verdicts = names(PlannerVerdict::ALL);
     let machine = names(MachineVerdict::ALL);
@@ -773,8 +773,11 @@ mod tests {
         let mut chunk = SetpointChunk::empty(header(5), 100);
         chunk.count = 3;
         chunk.points[1].q = [0.5; 3];
-        let mut cs =
-            ControllerStatus::new(header(7), ControlLaw::AbfNtsmc, ControllerMode::Tracking);
+        let mut cs = ControllerStatus::new(
+            header(7),
+            ControllerKind::AbfNtsmc,
+            ControllerMode::Tracking,
+        );
         cs.slack_ns = -5;
         let mut io = IoStatus::new(
             header(7),
@@ -832,7 +835,8 @@ mod tests {
         io.fault = FaultRecord::new(FaultCode::NonFiniteInput, 1, None, f64::NAN, 0.0);
         let v = encode(|o| io_status(&io, o));
         assert!(v["fault"]["value"].is_null());
-        let mut odd = ControllerStatus::new(header(1), ControlLaw::Pid, ControllerMode::Holding);
+        let mut odd =
+            ControllerStatus::new(header(1), ControllerKind::Pid, ControllerMode::Holding);
         odd.mode = 99;
         let v = encode(|o| controller_status(&odd, o));
         assert_eq!(v["mode"], "unknown(99)");

@@ -251,7 +251,7 @@ impl Feed {
 mod tests {
     use super::*;
     use delta_protocol::{
-        ControlLaw, ControllerMode, ControllerStatus, Epoch, Header, IoStatus, JointState,
+        ControllerKind, ControllerMode, ControllerStatus, Epoch, Header, IoStatus, JointState,
     };
 
     fn json_of(f: impl FnOnce(&mut Vec<u8>) -> serde_json::Result<()>) -> Vec<u8> {
@@ -302,7 +302,7 @@ mod tests {
         for (seq, k) in [(0, 1), (1, 2), (3, 4)] {
             let c = ControllerStatus::new(
                 Header::new(k, 1, epoch),
-                ControlLaw::Pid,
+                ControllerKind::Pid,
                 ControllerMode::Tracking,
             );
             tx.send(Incoming::Sample {

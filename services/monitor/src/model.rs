@@ -468,7 +468,7 @@ impl Model {
 mod tests {
     use super::*;
     use delta_protocol::{
-        BackendKind, ClockKind, ControlLaw, ControllerMode, Epoch, FaultCode, Header,
+        BackendKind, ClockKind, ControllerKind, ControllerMode, Epoch, FaultCode, Header,
         PlannerVerdict,
     };
 
@@ -484,8 +484,11 @@ mod tests {
         assert_eq!(empty.state, CellState::Stale);
         assert!(empty.controller.is_none());
         for k in 1..=10u64 {
-            let mut c =
-                ControllerStatus::new(header(k, 7), ControlLaw::AbfNtsmc, ControllerMode::Tracking);
+            let mut c = ControllerStatus::new(
+                header(k, 7),
+                ControllerKind::AbfNtsmc,
+                ControllerMode::Tracking,
+            );
             c.error = [0.1 * k as f64, 0.0, 0.0];
             c.wake_latency_ns = 1000 * k;
             c.compute_ns = 2000;
@@ -548,8 +551,11 @@ mod tests {
         let mut m = Model::new(4);
         let now = Instant::now();
         for (k, epoch) in [(1, 7), (2, 7), (1, 8)] {
-            let mut c =
-                ControllerStatus::new(header(k, epoch), ControlLaw::Pid, ControllerMode::Tracking);
+            let mut c = ControllerStatus::new(
+                header(k, epoch),
+                ControllerKind::Pid,
+                ControllerMode::Tracking,
+            );
             c.compute_ns = 1000 * epoch;
             m.ingest(&Sample::Controller(c), now);
         }

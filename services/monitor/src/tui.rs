@@ -326,7 +326,7 @@ mod tests {
     use super::*;
     use crate::model::Sample;
     use delta_protocol::{
-        BackendKind, ClockKind, ControlLaw, ControllerMode, ControllerStatus, Epoch, Header,
+        BackendKind, ClockKind, ControllerKind, ControllerMode, ControllerStatus, Epoch, Header,
         IoStatus, TorqueCommand,
     };
     use delta_service::NodeEntry;
@@ -357,7 +357,8 @@ mod tests {
         let epoch = Epoch::from_raw(3).unwrap();
         for k in 0..60u64 {
             let h = Header::new(k, 1, epoch);
-            let mut c = ControllerStatus::new(h, ControlLaw::AbfNtsmc, ControllerMode::Tracking);
+            let mut c =
+                ControllerStatus::new(h, ControllerKind::AbfNtsmc, ControllerMode::Tracking);
             c.error = [1e-6 * (k as f64).sin(), 0.0, -1e-6];
             c.compute_ns = 5000 + k;
             model.ingest(&Sample::Controller(c), now);

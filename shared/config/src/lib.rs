@@ -3,7 +3,7 @@
 //! One TOML file holds the cell (name, control period, torque limit), the robot (geometry, mass
 //! properties, workspace limits), the plant scenarios, the controller gain profiles and the
 //! reference trajectories. [`CellConfig::load`] reads, parses and validates it; the result holds
-//! the parameter structs of `delta-robot`, `delta-control` and `delta-trajectory` as they are, so
+//! the parameter structs of `delta-robot`, `delta-law` and `delta-trajectory` as they are, so
 //! a tool passes them on without conversion.
 //!
 //! Validation (after serde, which already rejects unknown keys, missing keys and wrong types):
@@ -50,7 +50,7 @@ pub use validate::{
     TRAJECTORY_DURATION_MAX_S, derived_float, toml_float, validate_profile,
 };
 
-use delta_control::GainProfile;
+use delta_law::GainProfile;
 use delta_robot::{Geometry, MassParams, PlantKnobs, WorkspaceLimits};
 use delta_trajectory::{CirclePath, DoorPath, Trajectory};
 use serde::{Deserialize, Serialize};

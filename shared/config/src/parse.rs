@@ -13,7 +13,7 @@
 
 use crate::error::{ConfigError, Location};
 use crate::{CellSection, RobotSection};
-use delta_control::GainProfile;
+use delta_law::GainProfile;
 use delta_robot::PlantKnobs;
 use delta_trajectory::{CirclePath, DoorPath, Trajectory};
 use serde::Deserialize;

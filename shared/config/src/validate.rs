@@ -6,7 +6,7 @@ use crate::error::ConfigError;
 use crate::{
     CellConfig, CellSection, REQUIRED_PROFILES, REQUIRED_SCENARIOS, REQUIRED_TRAJECTORIES,
 };
-use delta_control::{AbfNtsmcGains, FopidGains, GainProfile, InstsmcGains, PidGains};
+use delta_law::{AbfNtsmcGains, FopidGains, GainProfile, InstsmcGains, PidGains};
 use delta_robot::plant::MAX_TRANSPORT_DELAY;
 use delta_robot::{DeltaKinematics, Geometry, MassParams, PlantKnobs, Vector3, WorkspaceLimits};
 use delta_trajectory::{CirclePath, DoorPath, Trajectory};

@@ -1,7 +1,7 @@
 //! The shipped `config/delta-rt.toml` holds exactly the values of docs/CONTROL.md.
 
 use delta_config::{CellConfig, ConfigError, DEFAULT_RELATIVE_PATH, trajectory_kind};
-use delta_control::GainProfile;
+use delta_law::GainProfile;
 use delta_robot::{Geometry, MassParams, PlantKnobs, WorkspaceLimits};
 use delta_trajectory::{CirclePath, DoorPath, Trajectory};
 use std::path::{Path, PathBuf};

@@ -6,7 +6,6 @@
 
 pub mod abf_ntsmc;
 pub mod fopid;
-pub mod gains;
 pub mod gl;
 pub mod instsmc;
 pub mod pid;
@@ -14,8 +13,10 @@ pub mod signal;
 pub mod step;
 
 pub use abf_ntsmc::AbfNtsmc;
+pub use delta_law::{
+    AbfNtsmcGains, ControllerKind, FopidGains, GainProfile, InstsmcGains, PidGains, gains,
+};
 pub use fopid::Fopid;
-pub use gains::{AbfNtsmcGains, FopidGains, GainProfile, InstsmcGains, PidGains};
 pub use gl::{DualOrderGl, GlKernel, KernelUnavailable};
 pub use instsmc::Instsmc;
 pub use pid::Pid;
@@ -24,48 +25,8 @@ pub use step::OpenStep;
 use delta_robot::{
     DeltaModel, JointReference, KinematicsError, ModelNeeds, ModelTerms, PlantState, Vector3,
 };
-use serde::{Deserialize, Serialize};
 use signal::check_inputs;
 use thiserror::Error;
-
-/// Which law: the one enum every command line (`clap`) and file (`serde`) names a law with.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "kebab-case")]
-pub enum ControllerKind {
-    Pid,
-    Fopid,
-    Instsmc,
-    AbfNtsmc,
-}
-
-impl ControllerKind {
-    pub const ALL: [ControllerKind; 4] = [
-        ControllerKind::Pid,
-        ControllerKind::Fopid,
-        ControllerKind::Instsmc,
-        ControllerKind::AbfNtsmc,
-    ];
-
-    /// The name used in tables and result files (`PID`, `FOPID`, `INSTSMC`, `ABF-NTSMC`).
-    pub fn display_name(self) -> &'static str {
-        match self {
-            ControllerKind::Pid => "PID",
-            ControllerKind::Fopid => "FOPID",
-            ControllerKind::Instsmc => "INSTSMC",
-            ControllerKind::AbfNtsmc => "ABF-NTSMC",
-        }
-    }
-
-    /// The name used on command lines and in config (`pid`, `fopid`, `instsmc`, `abf-ntsmc`).
-    pub fn cli_name(self) -> &'static str {
-        match self {
-            ControllerKind::Pid => "pid",
-            ControllerKind::Fopid => "fopid",
-            ControllerKind::Instsmc => "instsmc",
-            ControllerKind::AbfNtsmc => "abf-ntsmc",
-        }
-    }
-}
 
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
 pub enum ControlError {

@@ -24,12 +24,13 @@ pub mod samples;
 pub mod services;
 pub mod validate;
 
+pub use delta_law::ControllerKind;
 pub use delta_names::{CellName, CellNameError};
 pub use header::{Epoch, Header, PROTOCOL_VERSION};
 pub use ipc_config::{IpcConfigError, ipc_config};
 pub use samples::{
-    BackendKind, ClockKind, ControlLaw, ControllerMode, ControllerStatus, FaultCode, FaultRecord,
-    IoStatus, JointSetpoint, JointState, LOGGED_CHANNELS, LOGGER_PACE_WINDOW, LoggerChannelStatus,
+    BackendKind, ClockKind, ControllerMode, ControllerStatus, FaultCode, FaultRecord, IoStatus,
+    JointSetpoint, JointState, LOGGED_CHANNELS, LOGGER_PACE_WINDOW, LoggerChannelStatus,
     LoggerState, LoggerStatus, MachineVerdict, PlannerVerdict, SETPOINT_CHUNK_LEN, SetpointChunk,
     TorqueCommand, WatchdogState,
 };

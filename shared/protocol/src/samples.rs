@@ -11,6 +11,7 @@ use crate::validate::{
     Field, MAX_ABS_ACCELERATION, MAX_ABS_ANGLE, MAX_ABS_TORQUE, MAX_ABS_VELOCITY, ValidationError,
     check_finite, check_joints,
 };
+use delta_law::ControllerKind;
 
 /// Setpoints carried by one [`SetpointChunk`]: 32 cycles, 8 ms at a 4 kHz bus.
 pub const SETPOINT_CHUNK_LEN: usize = 32;
@@ -39,16 +40,6 @@ macro_rules! coded_enum {
             }
         }
     };
-}
-
-coded_enum! {
-    /// The control law a controller runs (`ControllerStatus::law`).
-    ControlLaw: u8 {
-        Pid = 1,
-        Fopid = 2,
-        Instsmc = 3,
-        AbfNtsmc = 4,
-    }
 }
 
 coded_enum! {
@@ -513,7 +504,7 @@ pub struct ControllerStatus {
     pub fault: FaultRecord,
     /// Deadline misses in a row, up to this cycle.
     pub consecutive_misses: u32,
-    /// A [`ControlLaw`] code.
+    /// A [`ControllerKind`] code.
     pub law: u8,
     /// A [`ControllerMode`] code.
     pub mode: u8,
@@ -532,7 +523,7 @@ impl ControllerStatus {
     pub const NAME: &'static str = "ControllerStatus";
 
     /// A status with everything zero but the header, law and mode.
-    pub const fn new(header: Header, law: ControlLaw, mode: ControllerMode) -> Self {
+    pub const fn new(header: Header, law: ControllerKind, mode: ControllerMode) -> Self {
         Self {
             header,
             reference: JointSetpoint::ZERO,
@@ -555,8 +546,8 @@ impl ControllerStatus {
         }
     }
 
-    pub fn law(&self) -> Result<ControlLaw, ValidationError> {
-        code_of(Self::NAME, "law", self.law, ControlLaw::from_code)
+    pub fn law(&self) -> Result<ControllerKind, ValidationError> {
+        code_of(Self::NAME, "law", self.law, ControllerKind::from_code)
     }
 
     pub fn mode(&self) -> Result<ControllerMode, ValidationError> {

@@ -3,7 +3,7 @@
 use delta_protocol::samples::NO_JOINT;
 use delta_protocol::validate::{MAX_ABS_ANGLE, MAX_ABS_TORQUE};
 use delta_protocol::{
-    BackendKind, ClockKind, ControlLaw, ControllerMode, ControllerStatus, Epoch, FaultCode,
+    BackendKind, ClockKind, ControllerKind, ControllerMode, ControllerStatus, Epoch, FaultCode,
     FaultRecord, Field, Header, IoStatus, JointSetpoint, JointState, PlannerVerdict,
     SETPOINT_CHUNK_LEN, SetpointChunk, TorqueCommand, ValidationError, WatchdogState,
 };
@@ -180,7 +180,11 @@ fn setpoint_chunk() {
 }
 
 fn status() -> ControllerStatus {
-    let mut s = ControllerStatus::new(header(11), ControlLaw::AbfNtsmc, ControllerMode::Tracking);
+    let mut s = ControllerStatus::new(
+        header(11),
+        ControllerKind::AbfNtsmc,
+        ControllerMode::Tracking,
+    );
     s.reference = JointSetpoint::at_rest([0.1, 0.2, 0.3]);
     s.error = [1e-3, -1e-3, 0.0];
     s.sliding = [0.01, 0.02, 0.03];
@@ -195,7 +199,7 @@ fn status() -> ControllerStatus {
 fn controller_status() {
     let s = status();
     assert_eq!(s.validate(), Ok(()));
-    assert_eq!(s.law(), Ok(ControlLaw::AbfNtsmc));
+    assert_eq!(s.law(), Ok(ControllerKind::AbfNtsmc));
     assert_eq!(s.mode(), Ok(ControllerMode::Tracking));
     assert_eq!(s.planner_verdict(), Ok(PlannerVerdict::Accepted));
 
@@ -311,8 +315,8 @@ fn io_status() {
 
 #[test]
 fn codes_round_trip() {
-    for &l in ControlLaw::ALL {
-        assert_eq!(ControlLaw::from_code(l.code()), Some(l));
+    for l in ControllerKind::ALL {
+        assert_eq!(ControllerKind::from_code(l.code()), Some(l));
     }
     for &m in ControllerMode::ALL {
         assert_eq!(ControllerMode::from_code(m.code()), Some(m));
@@ -323,7 +327,7 @@ fn codes_round_trip() {
     for &w in WatchdogState::ALL {
         assert_eq!(WatchdogState::from_code(w.code()), Some(w));
     }
-    assert_eq!(ControlLaw::from_code(5), None);
+    assert_eq!(ControllerKind::from_code(5), None);
 }
 
 #[test]

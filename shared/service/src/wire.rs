@@ -2,8 +2,7 @@
 //! know each other, the processes (through this crate) know both.
 
 use delta_config::{ClockMode, IoBackend};
-use delta_control::ControllerKind;
-use delta_protocol::{BackendKind, ClockKind, ControlLaw};
+use delta_protocol::{BackendKind, ClockKind};
 
 /// The code of a clock mode on the wire (`IoStatus::clock`).
 pub fn clock_kind(mode: ClockMode) -> ClockKind {
@@ -18,15 +17,5 @@ pub fn backend_kind(io: IoBackend) -> BackendKind {
     match io {
         IoBackend::Sim => BackendKind::Simulation,
         IoBackend::Ethercat => BackendKind::EtherCat,
-    }
-}
-
-/// The code of a law on the wire (`ControllerStatus::law`).
-pub fn control_law(kind: ControllerKind) -> ControlLaw {
-    match kind {
-        ControllerKind::Pid => ControlLaw::Pid,
-        ControllerKind::Fopid => ControlLaw::Fopid,
-        ControllerKind::Instsmc => ControlLaw::Instsmc,
-        ControllerKind::AbfNtsmc => ControlLaw::AbfNtsmc,
     }
 }

@@ -23,8 +23,7 @@ use delta_controller::{
     ControllerCore, ControllerCycle, CycleSetup, FaultPolicy, HandoverLimits, Intake, Sent, Torque,
 };
 use delta_protocol::{
-    ControlLaw, Epoch, Header, JointSetpoint, JointState, SETPOINT_CHUNK_LEN, SetpointChunk,
-    TorqueCommand,
+    Epoch, Header, JointSetpoint, JointState, SETPOINT_CHUNK_LEN, SetpointChunk, TorqueCommand,
 };
 use delta_robot::{DeltaModel, Geometry, MassParams, WorkspaceLimits};
 use delta_rt_support::monotonic_ns;
@@ -81,7 +80,7 @@ impl Cell {
         let epoch = Epoch::from_raw(7).expect("non-zero");
         let setup = CycleSetup {
             // The status's law code: not looked at here.
-            law: ControlLaw::Pid,
+            law: ControllerKind::Pid,
             epoch,
             machine_verdict: 0,
             lockstep: false,
