@@ -10,7 +10,7 @@
 
 use delta_integration_tests::Sandbox;
 use delta_protocol::registry::IO_STATE;
-use delta_service::{Cell, CommonArgs};
+use delta_service::{Cell, CommonArgs, Role};
 use iceoryx2::prelude::{NodeBuilder, SignalHandlingMode, ipc};
 use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
 use std::path::{Path, PathBuf};
@@ -117,7 +117,7 @@ fn a_publishers_connection_update_gives_up_on_a_half_created_connection() {
         // breaks the subscriber's connection segment in between.
         let worker = std::thread::spawn(move || {
             let cell = Cell::open(&args).unwrap();
-            let node = cell.node("sim-io").unwrap();
+            let node = cell.node(Role::SimIo).unwrap();
             assert_eq!(
                 node.config().global.creation_timeout,
                 Duration::from_millis(u64::from(CYCLE_TIMEOUT_MS))
@@ -129,7 +129,7 @@ fn a_publishers_connection_update_gives_up_on_a_half_created_connection() {
                 .set_degradation_handler(delta_service::count_failed_connections)
                 .create()
                 .unwrap();
-            let observer = cell.node("observer").unwrap();
+            let observer = cell.node(Role::Status).unwrap();
             let _subscriber = IO_STATE
                 .open(&observer, &cell.name)
                 .unwrap()
@@ -176,9 +176,9 @@ fn opening_a_service_gives_up_on_a_half_created_dynamic_config() {
         let (broken_tx, broken_rx) = std::sync::mpsc::channel::<()>();
         let worker = std::thread::spawn(move || {
             let cell = Cell::open(&args).unwrap();
-            let creator = cell.node("planner").unwrap();
+            let creator = cell.node(Role::Planner).unwrap();
             let _service = IO_STATE.open(&creator, &cell.name).unwrap();
-            let opener = cell.node("controller").unwrap();
+            let opener = cell.node(Role::Controller).unwrap();
             tx.send(()).unwrap();
             broken_rx.recv().unwrap();
             let start = Instant::now();
@@ -256,7 +256,7 @@ fn creating_a_node_cleans_up_a_dead_node_with_a_half_created_service() {
             let cell = Cell::open(&args).unwrap();
             let start = Instant::now();
             let created = NodeBuilder::new()
-                .config(&cell.node_config("controller"))
+                .config(&cell.node_config(Role::Controller))
                 .signal_handling_mode(SignalHandlingMode::Disabled)
                 .create::<ipc::Service>()
                 .map(|_| ())

@@ -193,7 +193,12 @@ impl Desk {
             rate: None,
             log: self.jobs_dir.join(format!("{stem}.planner.log")),
         };
-        match delta_handover::swap_planner(&self.cell, &self.options, &plan, "bridge") {
+        match delta_handover::swap_planner(
+            &self.cell,
+            &self.options,
+            &plan,
+            delta_service::Role::Bridge,
+        ) {
             Ok(swapped) => {
                 let detail = swapped.to_string();
                 self.successors.push(swapped.process);

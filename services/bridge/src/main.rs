@@ -106,7 +106,7 @@ fn run(args: Args) -> Result<()> {
     };
     let mut options = SessionOptions::from_config(&section, &args.listen, &args.connect)?;
     options.config_file = args.zenoh_config.clone();
-    let node = cell.node("bridge")?;
+    let node = cell.node(delta_service::Role::Bridge)?;
     let name = cell.name.clone();
 
     let session = delta_fleet::open_session(&options)?;

@@ -207,7 +207,7 @@ struct Ports {
 
 impl Ports {
     fn open(cell: &Cell, lockstep: bool) -> Result<Ports> {
-        let node = cell.node("controller")?;
+        let node = cell.node(delta_service::Role::Controller)?;
         // Room for a stall of a few cycles: every state that arrives is validated and counted.
         let state = IO_STATE
             .open(&node, &cell.name)?

@@ -159,7 +159,7 @@ fn run(args: Args) -> Result<()> {
     let expected_wkc = engine.expected_working_counter();
     let mut drives = BusDrives::new(engine);
 
-    let node = cell.node("ethercat-io")?;
+    let node = cell.node(delta_service::Role::EthercatIo)?;
     let mut ports = IoPorts::open(&node, &cell.name)?;
     // The clock starts once a controller has announced itself; the bus keeps cycling meanwhile
     // (drives out of operation).

@@ -181,7 +181,7 @@ fn run(args: Args) -> Result<()> {
         Vec::new()
     });
 
-    let node = cell.node("logger")?;
+    let node = cell.node(delta_service::Role::Logger)?;
     let name = &cell.name;
     let subscriptions = Subscriptions::open(&node, name)?;
     let status_pub = LOG_STATUS

@@ -12,22 +12,18 @@ pub mod fox;
 pub mod model;
 pub mod tui;
 
-use delta_service::NodeEntry;
-
-/// Node roles (`<role>.<cell>`) that watch a cell but are not part of it: their presence alone
-/// does not make a cell present.
-pub const OBSERVER_ROLES: [&str; 6] =
-    ["monitor", "status", "logger", "reset", "deltactl", "bridge"];
+use delta_service::{NodeEntry, Role};
 
 /// The cell's nodes ([`delta_service::Cell::nodes`]) without this process's own; and whether a
-/// process of the cell proper (controller, I/O, planner, ...) is alive.
+/// process of the cell proper (controller, I/O, planner, ...) is alive. A role no process of
+/// the project has counts as the cell's: only a known observer is not.
 pub fn cell_nodes(nodes: Vec<NodeEntry>, own_pid: i32) -> (Vec<NodeEntry>, bool) {
     let mine: Vec<NodeEntry> = nodes.into_iter().filter(|n| n.pid != own_pid).collect();
     let alive = mine.iter().any(|n| {
         n.state == "alive"
             && n.role
                 .as_deref()
-                .is_some_and(|role| !OBSERVER_ROLES.contains(&role))
+                .is_some_and(|role| Role::from_name(role).is_none_or(|r| !r.is_observer()))
     });
     (mine, alive)
 }
@@ -50,11 +46,12 @@ mod tests {
         let nodes = vec![
             node("monitor", 1, "alive"),
             node("logger", 2, "alive"),
+            node("run", 3, "alive"),
             node("controller", 4, "dead"),
         ];
         let (mine, alive) = cell_nodes(nodes.clone(), 1);
         assert!(!alive, "observers and dead nodes are not the cell");
-        assert_eq!(mine.len(), 2, "own node is left out");
+        assert_eq!(mine.len(), 3, "own node is left out");
         let mut more = nodes;
         more.push(node("sim-io", 5, "alive"));
         assert!(cell_nodes(more, 1).1);

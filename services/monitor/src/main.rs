@@ -237,7 +237,7 @@ fn run(args: Args, tui_mode: bool) -> Result<()> {
         };
     }
     let cell = Cell::open(&args.common)?;
-    let node = cell.node("monitor")?;
+    let node = cell.node(delta_service::Role::Monitor)?;
     let bridge = match opts.foxglove {
         None => None,
         Some(addr) => {

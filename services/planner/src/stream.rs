@@ -51,7 +51,7 @@ pub(crate) struct Ports<'c> {
 
 impl<'c> Ports<'c> {
     pub(crate) fn open(cell: &'c Cell) -> Result<Ports<'c>> {
-        let node = cell.node(delta_service::PLANNER_ROLE)?;
+        let node = cell.node(delta_service::Role::Planner)?;
         let setpoints = PLAN_SETPOINTS
             .open(&node, &cell.name)?
             .publisher_builder()

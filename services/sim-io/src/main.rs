@@ -119,7 +119,7 @@ fn run(args: Args) -> Result<()> {
     )?;
     let debug_build = delta_rt_support::warn_if_debug_build("delta-sim-io");
 
-    let node = cell.node("sim-io")?;
+    let node = cell.node(delta_service::Role::SimIo)?;
     let mut ports = IoPorts::open(&node, &cell.name)?;
     let lockstep = args.timing.clock == ClockMode::Lockstep;
     // Only lockstep waits for torque; an undrained listener would make every notify fail.

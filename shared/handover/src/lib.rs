@@ -9,7 +9,7 @@
 
 use delta_protocol::registry::CTRL_STATUS;
 use delta_protocol::services::ServiceOpenError;
-use delta_service::{AtService, Cell, CommonArgs, PLANNER_ROLE, PortError, ServiceError};
+use delta_service::{AtService, Cell, CommonArgs, PortError, Role, ServiceError};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -214,7 +214,7 @@ fn newest_planner_epoch(sub: &StatusSubscriber) -> Result<Option<u64>, HandoverE
 
 /// The iceoryx2 node name of a cell's planners.
 fn planner_node(cell: &Cell) -> String {
-    cell.name.node_name(PLANNER_ROLE)
+    cell.name.node_name(Role::Planner)
 }
 
 /// The process ids of the planners alive in `cell`, whoever started them: the swap's
@@ -224,7 +224,7 @@ pub fn live_planners(cell: &Cell) -> Result<Vec<i32>, ServiceError> {
     Ok(cell
         .nodes()?
         .into_iter()
-        .filter(|n| n.state == "alive" && n.role.as_deref() == Some(PLANNER_ROLE))
+        .filter(|n| n.state == "alive" && n.role.as_deref() == Some(Role::Planner.name()))
         .map(|n| n.pid)
         .collect())
 }
@@ -235,7 +235,7 @@ pub fn swap_planner(
     cell: &Cell,
     options: &CellOptions,
     plan: &SwapPlan,
-    node_role: &str,
+    node_role: Role,
 ) -> Result<Swapped, HandoverError> {
     if let Successor::Job(path) = &plan.successor {
         // Refused here, before anything changes in the cell, with the job's own message.

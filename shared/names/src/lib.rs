@@ -65,10 +65,9 @@ impl CellName {
         format!("delta/{}/{leaf}", self.0)
     }
 
-    /// `<role>.<cell>`: the iceoryx2 node name of the cell's process of `role` (`controller`,
-    /// `planner`, `status`, ...).
-    pub fn node_name(&self, role: &str) -> String {
-        format!("{role}.{}", self.0)
+    /// `<role>.<cell>`: the iceoryx2 node name of the cell's process of `role`.
+    pub fn node_name(&self, role: Role) -> String {
+        format!("{}.{}", role.name(), self.0)
     }
 
     /// The role of a node of this cell named by [`CellName::node_name`]; `None` for another
@@ -78,6 +77,80 @@ impl CellName {
             .strip_suffix(self.0.as_str())?
             .strip_suffix('.')
             .filter(|role| !role.is_empty())
+    }
+}
+
+/// What a process is to a cell: the first part of its iceoryx2 node name, `<role>.<cell>`
+/// ([`CellName::node_name`]). Every process of the project names its node with one of these.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Role {
+    Controller,
+    Planner,
+    SimIo,
+    EthercatIo,
+    Logger,
+    Monitor,
+    Bridge,
+    /// `deltactl status`.
+    Status,
+    /// `deltactl reset`.
+    Reset,
+    /// `deltactl swap-planner`'s hand-over.
+    Deltactl,
+    /// `deltactl run`, reading the I/O status while a dead controller's watchdog trips.
+    Run,
+}
+
+impl Role {
+    pub const ALL: [Role; 11] = [
+        Role::Controller,
+        Role::Planner,
+        Role::SimIo,
+        Role::EthercatIo,
+        Role::Logger,
+        Role::Monitor,
+        Role::Bridge,
+        Role::Status,
+        Role::Reset,
+        Role::Deltactl,
+        Role::Run,
+    ];
+
+    /// The role's part of the node name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Role::Controller => "controller",
+            Role::Planner => "planner",
+            Role::SimIo => "sim-io",
+            Role::EthercatIo => "ethercat-io",
+            Role::Logger => "logger",
+            Role::Monitor => "monitor",
+            Role::Bridge => "bridge",
+            Role::Status => "status",
+            Role::Reset => "reset",
+            Role::Deltactl => "deltactl",
+            Role::Run => "run",
+        }
+    }
+
+    /// The role a node name's role part names, if any.
+    pub fn from_name(name: &str) -> Option<Role> {
+        Role::ALL.into_iter().find(|r| r.name() == name)
+    }
+
+    /// Watches or serves a cell but is not part of it: its node alone does not make a cell
+    /// present.
+    pub const fn is_observer(self) -> bool {
+        !matches!(
+            self,
+            Role::Controller | Role::Planner | Role::SimIo | Role::EthercatIo
+        )
+    }
+
+    /// Serves a cycle thread: its node gets the short creation timeout of
+    /// `[ipc].cycle_creation_timeout_ms`.
+    pub const fn runs_the_cycle(self) -> bool {
+        matches!(self, Role::Controller | Role::SimIo | Role::EthercatIo)
     }
 }
 
@@ -164,8 +237,8 @@ mod tests {
     #[test]
     fn a_node_name_gives_back_its_role_in_its_own_cell_only() {
         let c = CellName::new("cell0").unwrap();
-        assert_eq!(c.node_name("controller"), "controller.cell0");
-        assert_eq!(c.role_of(&c.node_name("sim-io")), Some("sim-io"));
+        assert_eq!(c.node_name(Role::Controller), "controller.cell0");
+        assert_eq!(c.role_of(&c.node_name(Role::SimIo)), Some("sim-io"));
         for other in [
             "controller.cell01",
             "controller.xcell0",
@@ -175,6 +248,29 @@ mod tests {
         ] {
             assert_eq!(c.role_of(other), None, "{other:?}");
         }
+    }
+
+    #[test]
+    fn every_role_has_its_own_name_and_only_the_cell_proper_is_no_observer() {
+        for role in Role::ALL {
+            assert_eq!(Role::from_name(role.name()), Some(role));
+        }
+        assert_eq!(Role::from_name("fake-io"), None);
+        let proper: Vec<Role> = Role::ALL.into_iter().filter(|r| !r.is_observer()).collect();
+        assert_eq!(
+            proper,
+            [
+                Role::Controller,
+                Role::Planner,
+                Role::SimIo,
+                Role::EthercatIo
+            ]
+        );
+        assert!(
+            Role::ALL
+                .iter()
+                .all(|r| !r.runs_the_cycle() || !r.is_observer())
+        );
     }
 
     #[test]

@@ -25,7 +25,7 @@ pub mod services;
 pub mod validate;
 
 pub use delta_law::ControllerKind;
-pub use delta_names::{CellName, CellNameError};
+pub use delta_names::{CellName, CellNameError, Role};
 pub use header::{Epoch, Header, PROTOCOL_VERSION};
 pub use ipc_config::{IpcConfigError, ipc_config};
 pub use samples::{

@@ -14,6 +14,7 @@ pub use steady::{AllocationWindow, WARM_UP_CYCLES};
 
 use clap::Args;
 use delta_config::{CellConfig, ConfigError, RealtimePlacement, RealtimeRequirement};
+pub use delta_protocol::Role;
 use delta_protocol::services::IpcNode;
 use delta_protocol::{CellName, CellNameError, IpcConfigError};
 use delta_rt_support::{RealtimeConfig, Requirement};
@@ -121,7 +122,7 @@ impl Cell {
 
     /// This process's iceoryx2 node, with [`Cell::node_config`]. Signals are handled by
     /// [`delta_rt_support::shutdown`], not by iceoryx2, so every loop sees the same flag.
-    pub fn node(&self, role: &str) -> Result<IpcNode, ServiceError> {
+    pub fn node(&self, role: Role) -> Result<IpcNode, ServiceError> {
         let name = self.name.node_name(role);
         Ok(create_node(
             &name,
@@ -143,15 +144,15 @@ impl Cell {
             .collect())
     }
 
-    /// The iceoryx2 configuration of `role`'s node: the cell's, and for a [`CYCLE_ROLES`]
-    /// process a creation timeout of `[ipc].cycle_creation_timeout_ms`. iceoryx2 reads its
+    /// The iceoryx2 configuration of `role`'s node: the cell's, and for a process that
+    /// [`Role::runs_the_cycle`] a creation timeout of `[ipc].cycle_creation_timeout_ms`. iceoryx2 reads its
     /// `global.creation_timeout` from the node's configuration wherever it waits for a peer's
     /// half-created resource (a service's static and dynamic config, the port-to-port
     /// connection a publisher opens in `update_connections`); its default of 500 ms would stall
     /// a cycle that long for every subscriber killed while connecting.
-    pub fn node_config(&self, role: &str) -> Config {
+    pub fn node_config(&self, role: Role) -> Config {
         let mut ipc = self.ipc.clone();
-        if CYCLE_ROLES.contains(&role) {
+        if role.runs_the_cycle() {
             ipc.global.creation_timeout = std::time::Duration::from_millis(u64::from(
                 self.config.runtime.ipc.cycle_creation_timeout_ms,
             ));
@@ -159,14 +160,6 @@ impl Cell {
         ipc
     }
 }
-
-/// The role (`Cell::node`) of a planner's node: the node `planner.<cell>` that a swap and a
-/// supervisor look for.
-pub const PLANNER_ROLE: &str = "planner";
-
-/// The roles (`Cell::node`) whose node serves a cycle thread and so gets the short creation
-/// timeout of `[ipc].cycle_creation_timeout_ms`.
-pub const CYCLE_ROLES: [&str; 3] = ["controller", "sim-io", "ethercat-io"];
 
 /// The real-time setup a placement from the configuration asks for. `lockstep` runs skip it:
 /// nothing there depends on wall time, and pinning two processes to one core would serialise them.
@@ -482,15 +475,19 @@ mod tests {
             name: CellName::new("cell0").unwrap(),
         };
         let timeout = |role| cell.node_config(role).global.creation_timeout;
-        for role in CYCLE_ROLES {
-            assert_eq!(timeout(role), std::time::Duration::from_millis(7), "{role}");
+        for role in [Role::Controller, Role::SimIo, Role::EthercatIo] {
+            assert_eq!(
+                timeout(role),
+                std::time::Duration::from_millis(7),
+                "{role:?}"
+            );
         }
         let iceoryx2_default = Config::default().global.creation_timeout;
-        for role in ["planner", "logger", "monitor", "status"] {
-            assert_eq!(timeout(role), iceoryx2_default, "{role}");
+        for role in [Role::Planner, Role::Logger, Role::Monitor, Role::Status] {
+            assert_eq!(timeout(role), iceoryx2_default, "{role:?}");
         }
         assert_eq!(
-            cell.node_config("controller").global.prefix,
+            cell.node_config(Role::Controller).global.prefix,
             cell.ipc.global.prefix
         );
     }

@@ -24,7 +24,7 @@ const RESET_TIMEOUT: Duration = Duration::from_secs(2);
 pub fn run(config_path: &Path, args: &ResetArgs) -> Result<ExitCode> {
     let common = args.target.common(config_path);
     let cell = Cell::open(&common)?;
-    let node = cell.node("reset")?;
+    let node = cell.node(delta_service::Role::Reset)?;
     let status_sub = IO_STATUS
         .open(&node, &cell.name)?
         .subscriber_builder()

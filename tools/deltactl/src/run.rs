@@ -838,7 +838,7 @@ impl LatchWatch {
     fn open(cell: &delta_service::Cell) -> Result<Self> {
         use delta_protocol::registry::IO_STATUS;
         use delta_service::AtService;
-        let node = cell.node("run")?;
+        let node = cell.node(delta_service::Role::Run)?;
         let status = IO_STATUS
             .open(&node, &cell.name)?
             .subscriber_builder()

@@ -106,7 +106,7 @@ pub fn run(config_path: &Path, args: &StatusArgs) -> Result<ExitCode> {
     let cell = Cell::open(&common)?;
     // Before this status's node exists: its creation would remove them without a word.
     let mut cleanup = Some(remove_dead_nodes(&cell.ipc)?);
-    let node = cell.node("status")?;
+    let node = cell.node(delta_service::Role::Status)?;
     let interval = match args.watch {
         None => None,
         Some(s) if s.is_finite() && (0.05..=3600.0).contains(&s) => {

@@ -81,7 +81,8 @@ pub fn run(config_path: &Path, args: &SwapArgs) -> Result<ExitCode> {
         ipc_prefix: args.target.ipc_prefix.clone(),
         cell: args.target.cell.clone(),
     };
-    let swapped = delta_handover::swap_planner(&cell, &options, &plan, "deltactl")?;
+    let swapped =
+        delta_handover::swap_planner(&cell, &options, &plan, delta_service::Role::Deltactl)?;
     println!("{swapped}");
     Ok(ExitCode::SUCCESS)
 }
