@@ -154,12 +154,7 @@ impl Drop for ControllerProcess {
 }
 
 fn status_probe(sandbox: &Sandbox) -> Probe<ControllerStatus> {
-    let cell = delta_protocol::CellName::new("cell0").unwrap();
-    Probe::new(
-        sandbox,
-        &CTRL_STATUS.name(&cell),
-        &services::CONTROLLER_STATUS_QOS,
-    )
+    sandbox.controller_status()
 }
 
 /// The door path's start pose: well inside every limit.

@@ -6,9 +6,9 @@ use delta_control::ControllerKind;
 use delta_integration_tests::{
     Probe, Sandbox, bin_dir, offline, one_cell, read_json, read_torque_trace, shipped_config,
 };
-use delta_protocol::registry::{CTRL_STATUS, IO_STATE, IO_STATUS};
+use delta_protocol::registry::{IO_STATE, IO_STATUS};
 use delta_protocol::services;
-use delta_protocol::{ControllerMode, ControllerStatus, PlannerVerdict};
+use delta_protocol::{ControllerMode, PlannerVerdict};
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
@@ -77,12 +77,7 @@ impl LockstepCell {
 fn swap_planner_hands_over_without_holding() {
     let _cell = one_cell();
     let sandbox = Sandbox::new("swap");
-    let cell = delta_protocol::CellName::new("cell0").unwrap();
-    let mut status = Probe::<ControllerStatus>::new(
-        &sandbox,
-        &CTRL_STATUS.name(&cell),
-        &services::CONTROLLER_STATUS_QOS,
-    );
+    let mut status = sandbox.controller_status();
     let LockstepCell {
         mut controller,
         mut planner,
@@ -141,12 +136,7 @@ fn a_crashed_planner_ends_in_a_hold_and_only_a_continuous_replacement_is_accepte
             summary.to_str().unwrap(),
         ],
     );
-    let cell = delta_protocol::CellName::new("cell0").unwrap();
-    let mut probe = Probe::<ControllerStatus>::new(
-        &sandbox,
-        &CTRL_STATUS.name(&cell),
-        &services::CONTROLLER_STATUS_QOS,
-    );
+    let mut probe = sandbox.controller_status();
     let mut planner = spawn(&sandbox, "delta-planner", &[]);
     let mut io = spawn(
         &sandbox,
@@ -291,11 +281,7 @@ fn a_dead_controller_ends_in_the_safe_state_and_nothing_moves_until_reset() {
         Probe::<IoStatus>::new(&sandbox, &IO_STATUS.name(&cell), &services::IO_STATUS_QOS);
     let mut state =
         Probe::<JointState>::new(&sandbox, &IO_STATE.name(&cell), &services::JOINT_STATE_QOS);
-    let mut ctrl_status = Probe::<ControllerStatus>::new(
-        &sandbox,
-        &CTRL_STATUS.name(&cell),
-        &services::CONTROLLER_STATUS_QOS,
-    );
+    let mut ctrl_status = sandbox.controller_status();
     let generous = Duration::from_secs(10);
     io_status.wait_for("armed", generous, |s| {
         s.watchdog == WatchdogState::Armed as u8 && s.header.cycle > 2000
@@ -370,18 +356,13 @@ fn a_dead_io_process_stops_the_controller_with_the_reason_published() {
     use delta_protocol::FaultCode;
     let sandbox = Sandbox::new("io-dies");
     std::fs::create_dir_all(&sandbox.root).unwrap();
-    let cell = delta_protocol::CellName::new("cell0").unwrap();
     let summary = sandbox.out.join("ctrl.json");
     let mut controller = spawn(
         &sandbox,
         "delta-controller",
         &["--summary", summary.to_str().unwrap()],
     );
-    let mut status = Probe::<ControllerStatus>::new(
-        &sandbox,
-        &CTRL_STATUS.name(&cell),
-        &services::CONTROLLER_STATUS_QOS,
-    );
+    let mut status = sandbox.controller_status();
     let mut planner = spawn(&sandbox, "delta-planner", &[]);
     let mut io = spawn(&sandbox, "delta-sim-io", &["--duration", "60"]);
     let generous = Duration::from_secs(10);
@@ -414,12 +395,7 @@ fn a_stream_that_does_not_continue_the_running_one_changes_nothing_and_a_third_p
 {
     let _cell = one_cell();
     let sandbox = Sandbox::new("rogue");
-    let cell = delta_protocol::CellName::new("cell0").unwrap();
-    let mut status = Probe::<ControllerStatus>::new(
-        &sandbox,
-        &CTRL_STATUS.name(&cell),
-        &services::CONTROLLER_STATUS_QOS,
-    );
+    let mut status = sandbox.controller_status();
     let LockstepCell {
         mut controller,
         mut planner,

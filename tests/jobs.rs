@@ -2,11 +2,10 @@
 //! lockstep, and a hand-over from one job to another while the robot moves.
 
 use delta_integration_tests::{
-    Probe, Sandbox, bin_dir, one_cell, read_json, read_torque_trace, workspace_root,
+    Sandbox, bin_dir, one_cell, read_json, read_torque_trace, run_report, workspace_root,
 };
-use delta_protocol::registry::CTRL_STATUS;
-use delta_protocol::{ControllerMode, ControllerStatus, services};
-use std::process::{Command, Stdio};
+use delta_protocol::ControllerMode;
+use std::process::Command;
 use std::time::Duration;
 
 fn job(name: &str) -> String {
@@ -109,12 +108,7 @@ fn a_swap_to_another_job_while_the_robot_moves_holds_no_cycle_and_steps_the_torq
     let summary = sandbox.out.join("ctrl.json");
     let trace = sandbox.out.join("torque.csv");
     let a = job("adept-25-305-25.toml");
-    let cell = delta_protocol::CellName::new("cell0").unwrap();
-    let mut status = Probe::<ControllerStatus>::new(
-        &sandbox,
-        &CTRL_STATUS.name(&cell),
-        &services::CONTROLLER_STATUS_QOS,
-    );
+    let mut status = sandbox.controller_status();
     let mut controller = sandbox.spawn(
         "delta-controller",
         &[
@@ -189,27 +183,14 @@ fn a_swap_to_another_job_while_the_robot_moves_holds_no_cycle_and_steps_the_torq
 fn the_run_report_names_every_job_it_ran_in_order_and_the_swap_between_them() {
     let _cell = one_cell();
     let sandbox = Sandbox::new("job-swap-report");
-    let run = Command::new(bin_dir().join("deltactl"))
-        .arg("--config")
-        .arg(sandbox.config())
-        .arg("run")
-        .args(["--job", &job("adept-25-305-25.toml")])
-        .args(["--duration", "10", "--no-log", "--json"])
-        .args(sandbox.ipc_args())
-        .arg("--out")
-        .arg(&sandbox.out)
-        .env("DELTA_RT_BIN_DIR", bin_dir())
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("deltactl runs");
-    let cell = delta_protocol::CellName::new("cell0").unwrap();
-    let mut status = Probe::<ControllerStatus>::new(
-        &sandbox,
-        &CTRL_STATUS.name(&cell),
-        &services::CONTROLLER_STATUS_QOS,
-    );
+    let run = sandbox.spawn_deltactl_run(&[
+        "--job",
+        &job("adept-25-305-25.toml"),
+        "--duration",
+        "10",
+        "--no-log",
+    ]);
+    let mut status = sandbox.controller_status();
     // Two seconds of the first job (at 2 kHz) before the swap: a few of its 0.9 s round trips,
     // and the rest of the run for the second job's 2 s ones.
     status.wait_for(
@@ -224,15 +205,8 @@ fn the_run_report_names_every_job_it_ran_in_order_and_the_swap_between_them() {
         String::from_utf8_lossy(&swap.stdout),
         String::from_utf8_lossy(&swap.stderr)
     );
-    let out = run.wait_with_output().unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let r: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| {
-        panic!(
-            "no JSON report ({e}): {stdout}\n{}",
-            String::from_utf8_lossy(&out.stderr)
-        )
-    });
-    assert_eq!(out.status.code(), Some(0), "{r}");
+    let (code, r) = run_report(run);
+    assert_eq!(code, Some(0), "{r}");
 
     let jobs = r["jobs"]
         .as_array()

@@ -6,9 +6,9 @@
 //! creation; where each lands depends on scheduling, so the test prints how many had attached
 //! instead of asserting it. `half_created_segments.rs` makes the leftovers deterministically.
 
-use delta_integration_tests::{Probe, Sandbox, bin_dir, read_json};
+use delta_integration_tests::{Sandbox, bin_dir, read_json};
 use delta_protocol::registry::{CTRL_STATUS, CTRL_TORQUE, IO_STATE, IO_STATUS};
-use delta_protocol::{ControllerMode, ControllerStatus, services};
+use delta_protocol::{ControllerMode, services};
 use iceoryx2::prelude::SignalHandlingMode;
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -118,12 +118,7 @@ fn observers_killed_while_attaching_never_stall_the_cell() {
     // Let the cell come up (the probe detaches before the observers start), then spread the
     // observers over the rest of the run.
     {
-        let cell = delta_protocol::CellName::new("cell0").unwrap();
-        let mut status = Probe::<ControllerStatus>::new(
-            &sandbox,
-            &CTRL_STATUS.name(&cell),
-            &services::CONTROLLER_STATUS_QOS,
-        );
+        let mut status = sandbox.controller_status();
         status.wait_for("tracking", Duration::from_secs(20), |s| {
             s.mode == ControllerMode::Tracking as u8
         });

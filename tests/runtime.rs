@@ -4,11 +4,7 @@
 //! process that cannot start.
 
 use delta_control::ControllerKind;
-use delta_integration_tests::{
-    Probe, Sandbox, bin_dir, offline, one_cell, read_json, read_torque_trace,
-};
-use delta_protocol::registry::CTRL_STATUS;
-use delta_protocol::{ControllerStatus, services};
+use delta_integration_tests::{Sandbox, bin_dir, offline, one_cell, read_json, read_torque_trace};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -145,12 +141,7 @@ fn a_second_controller_is_refused() {
     // The first one announces itself on ctrl/status only after it opened its torque publisher.
     std::fs::create_dir_all(&sandbox.root).unwrap();
     {
-        let cell = delta_protocol::CellName::new("cell0").unwrap();
-        let mut status = Probe::<ControllerStatus>::new(
-            &sandbox,
-            &CTRL_STATUS.name(&cell),
-            &services::CONTROLLER_STATUS_QOS,
-        );
+        let mut status = sandbox.controller_status();
         status.wait_for(
             "the first controller's announcement",
             Duration::from_secs(20),

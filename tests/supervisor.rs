@@ -3,31 +3,16 @@
 //! reported and the cell runs on; a dead controller leaves the drives to the I/O watchdog. Every
 //! run prints its report, with the process that died and how.
 
-use delta_integration_tests::{Probe, Sandbox, bin_dir, one_cell, read_json};
-use delta_protocol::registry::CTRL_STATUS;
-use delta_protocol::services;
-use delta_protocol::{ControllerMode, ControllerStatus};
-use std::process::{Child, Command, Stdio};
+use delta_integration_tests::{Sandbox, one_cell, read_json, run_report};
+use delta_protocol::ControllerMode;
+use std::process::Child;
 use std::time::Duration;
 
 const GENEROUS: Duration = Duration::from_secs(30);
 
 /// `deltactl run --json` of this sandbox, started in the background.
 fn start_run(sandbox: &Sandbox, duration_s: f64) -> Child {
-    Command::new(bin_dir().join("deltactl"))
-        .arg("--config")
-        .arg(sandbox.config())
-        .arg("run")
-        .args(["--duration", &duration_s.to_string(), "--json"])
-        .args(sandbox.ipc_args())
-        .arg("--out")
-        .arg(&sandbox.out)
-        .env("DELTA_RT_BIN_DIR", bin_dir())
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("deltactl runs")
+    sandbox.spawn_deltactl_run(&["--duration", &duration_s.to_string()])
 }
 
 /// The pid of this sandbox's process running `binary` (its command line names the prefix).
@@ -50,28 +35,6 @@ fn kill9(pid: i32) {
     assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0);
 }
 
-fn status_probe(sandbox: &Sandbox) -> Probe<ControllerStatus> {
-    let cell = delta_protocol::CellName::new("cell0").unwrap();
-    Probe::new(
-        sandbox,
-        &CTRL_STATUS.name(&cell),
-        &services::CONTROLLER_STATUS_QOS,
-    )
-}
-
-/// Waits for `deltactl run` and returns its exit code and JSON report.
-fn finish(run: Child) -> (Option<i32>, serde_json::Value) {
-    let out = run.wait_with_output().unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let report = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| {
-        panic!(
-            "no JSON report ({e}): {stdout}\n{}",
-            String::from_utf8_lossy(&out.stderr)
-        )
-    });
-    (out.status.code(), report)
-}
-
 fn ended_of<'a>(report: &'a serde_json::Value, process: &str) -> Vec<&'a str> {
     report["processes"]
         .as_array()
@@ -87,7 +50,7 @@ fn a_planner_killed_under_deltactl_run_is_started_again_and_tracking_resumes() {
     let _cell = one_cell();
     let sandbox = Sandbox::new("restart-planner");
     let run = start_run(&sandbox, 6.0);
-    let mut status = status_probe(&sandbox);
+    let mut status = sandbox.controller_status();
     let tracking = status.wait_for("tracking", GENEROUS, |s| {
         s.mode() == Ok(ControllerMode::Tracking) && s.header.cycle > 1000
     });
@@ -98,7 +61,7 @@ fn a_planner_killed_under_deltactl_run_is_started_again_and_tracking_resumes() {
         s.mode() == Ok(ControllerMode::Tracking) && s.planner_epoch != tracking.planner_epoch
     });
     assert_ne!(resumed.planner_epoch, 0);
-    let (code, r) = finish(run);
+    let (code, r) = run_report(run);
     assert_eq!(r["planner_restarts"], 1, "{r}");
     assert_eq!(r["failed_process"], serde_json::Value::Null, "{r}");
     assert_eq!(
@@ -127,12 +90,12 @@ fn a_logger_killed_under_deltactl_run_is_reported_and_the_cell_runs_to_the_end()
     let _cell = one_cell();
     let sandbox = Sandbox::new("kill-logger");
     let run = start_run(&sandbox, 3.0);
-    let mut status = status_probe(&sandbox);
+    let mut status = sandbox.controller_status();
     status.wait_for("tracking", GENEROUS, |s| {
         s.mode() == Ok(ControllerMode::Tracking) && s.header.cycle > 500
     });
     kill9(pid_of(&sandbox, "delta-logger").expect("the logger runs"));
-    let (code, r) = finish(run);
+    let (code, r) = run_report(run);
     assert_eq!(r["cycles"], 6000, "the whole run: {r}");
     assert_eq!(r["failed_process"], serde_json::Value::Null, "{r}");
     assert_eq!(r["observer_failures"][0]["process"], "delta-logger", "{r}");
@@ -149,12 +112,12 @@ fn a_controller_killed_under_deltactl_run_trips_the_watchdog_and_the_report_says
     let _cell = one_cell();
     let sandbox = Sandbox::new("kill-controller");
     let run = start_run(&sandbox, 6.0);
-    let mut status = status_probe(&sandbox);
+    let mut status = sandbox.controller_status();
     status.wait_for("tracking", GENEROUS, |s| {
         s.mode() == Ok(ControllerMode::Tracking) && s.header.cycle > 500
     });
     kill9(pid_of(&sandbox, "delta-controller").expect("the controller runs"));
-    let (code, r) = finish(run);
+    let (code, r) = run_report(run);
     assert_eq!(r["failed_process"], "delta-controller", "{r}");
     assert_eq!(ended_of(&r, "delta-controller"), vec!["signal 9 (SIGKILL)"]);
     assert_eq!(
@@ -187,7 +150,7 @@ fn a_planner_swapped_in_under_deltactl_run_is_stopped_with_the_cell() {
     let _cell = one_cell();
     let sandbox = Sandbox::new("swap-under-run");
     let run = start_run(&sandbox, 4.0);
-    let mut status = status_probe(&sandbox);
+    let mut status = sandbox.controller_status();
     status.wait_for("tracking", GENEROUS, |s| {
         s.mode() == Ok(ControllerMode::Tracking) && s.header.cycle > 500
     });
@@ -202,7 +165,7 @@ fn a_planner_swapped_in_under_deltactl_run_is_stopped_with_the_cell() {
         .expect("swap-planner names the successor's pid")
         .parse()
         .unwrap();
-    let (code, r) = finish(run);
+    let (code, r) = run_report(run);
     // Its own process group makes it no child of the run; the run still owns the cell's planner.
     assert!(!running(pid), "the successor {pid} outlived the run: {r}");
     assert_eq!(

@@ -5,9 +5,9 @@
 //! (SIGSTOP) until the I/O process has latched it, then continued.
 
 use delta_integration_tests::{Probe, Sandbox, read_json, shipped_config};
-use delta_protocol::registry::{CTRL_STATUS, IO_STATUS};
+use delta_protocol::registry::IO_STATUS;
 use delta_protocol::services;
-use delta_protocol::{ControllerMode, ControllerStatus, FaultCode, IoStatus, WatchdogState};
+use delta_protocol::{ControllerMode, FaultCode, IoStatus, WatchdogState};
 use delta_robot::{DeltaModel, Vector3};
 use std::process::{Child, Command};
 use std::time::Duration;
@@ -45,11 +45,7 @@ fn a_trip_freezes_the_law_and_the_reset_resumes_at_the_holding_torque() {
     let summary = sandbox.out.join("ctrl.json");
     let mut io_status =
         Probe::<IoStatus>::new(&sandbox, &IO_STATUS.name(&cell), &services::IO_STATUS_QOS);
-    let mut ctrl_status = Probe::<ControllerStatus>::new(
-        &sandbox,
-        &CTRL_STATUS.name(&cell),
-        &services::CONTROLLER_STATUS_QOS,
-    );
+    let mut ctrl_status = sandbox.controller_status();
     let controller = sandbox.spawn(
         "delta-controller",
         &[

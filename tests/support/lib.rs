@@ -131,8 +131,8 @@ impl Sandbox {
         ]
     }
 
-    /// Runs `deltactl --config <shipped> ARGS --ipc-root .. --ipc-prefix .. --out <sandbox>`.
-    pub fn deltactl_run(&self, args: &[&str]) -> Output {
+    /// `deltactl --config <shipped> run ARGS --ipc-root .. --ipc-prefix .. --out <sandbox>`.
+    fn deltactl_run_command(&self, args: &[&str]) -> Command {
         let mut cmd = Command::new(bin_dir().join("deltactl"));
         cmd.arg("--config")
             .arg(self.config())
@@ -141,7 +141,36 @@ impl Sandbox {
             .args(self.ipc_args());
         cmd.arg("--out").arg(&self.out);
         cmd.env("DELTA_RT_BIN_DIR", bin_dir());
-        cmd.output().expect("deltactl runs")
+        cmd
+    }
+
+    /// Runs `deltactl run ARGS` on this sandbox to its end.
+    pub fn deltactl_run(&self, args: &[&str]) -> Output {
+        self.deltactl_run_command(args)
+            .output()
+            .expect("deltactl runs")
+    }
+
+    /// Starts `deltactl run ARGS --json` on this sandbox in the background; [`run_report`]
+    /// waits for it.
+    pub fn spawn_deltactl_run(&self, args: &[&str]) -> Child {
+        self.deltactl_run_command(args)
+            .arg("--json")
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("deltactl runs")
+    }
+
+    /// A probe on the controller status of this sandbox's cell.
+    pub fn controller_status(&self) -> Probe<delta_protocol::ControllerStatus> {
+        let cell = delta_protocol::CellName::new("cell0").unwrap();
+        Probe::new(
+            self,
+            &delta_protocol::registry::CTRL_STATUS.name(&cell),
+            &delta_protocol::services::CONTROLLER_STATUS_QOS,
+        )
     }
 
     /// Runs `deltactl reset` on this sandbox's running cell and asserts that it succeeded.
@@ -452,4 +481,17 @@ pub fn spawn_logger(
 pub fn signal(child: &Child, sig: i32) {
     // SAFETY: the pid is that of our own child, which has not been reaped yet.
     unsafe { libc::kill(child.id() as libc::pid_t, sig) };
+}
+
+/// Waits for a [`Sandbox::spawn_deltactl_run`] and returns its exit code and JSON report.
+pub fn run_report(run: Child) -> (Option<i32>, serde_json::Value) {
+    let out = run.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let report = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| {
+        panic!(
+            "no JSON report ({e}): {stdout}\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    (out.status.code(), report)
 }
