@@ -90,6 +90,18 @@ pub struct DriveApp {
     error_code: u16,
     /// 0x10F1:02: past this the sync error counter faults the drive.
     sync_error_limit: u16,
+    /// The largest 0x10F1:02 this drive takes, and what it does with a larger one.
+    sync_error_limit_ceiling: Option<(u16, OverCeiling)>,
+}
+
+/// What a drive with a ceiling on its sync error counter limit does with a write above it: real
+/// drives differ, and the MainDevice must catch both.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OverCeiling {
+    /// Refuses it with SDO abort 0x06090031 (value too high).
+    Abort,
+    /// Takes the ceiling instead, without a word: only a read-back shows it.
+    Clamp,
 }
 
 impl DriveApp {
@@ -124,6 +136,7 @@ impl DriveApp {
             torque_actual: 0,
             error_code: 0,
             sync_error_limit,
+            sync_error_limit_ceiling: None,
         }
     }
 
@@ -147,6 +160,12 @@ impl DriveApp {
     /// Sets 0x10F1:02 from outside the mailbox (the emulator's start-up value).
     pub fn set_sync_error_limit(&mut self, limit: u16) {
         self.sync_error_limit = limit;
+    }
+
+    /// Makes 0x10F1:02 take at most `ceiling`, a larger write meeting `over` (`None`: any
+    /// non-zero value).
+    pub fn set_sync_error_limit_ceiling(&mut self, ceiling: Option<(u16, OverCeiling)>) {
+        self.sync_error_limit_ceiling = ceiling;
     }
 
     /// The mode the drive runs (0x6061 follows 0x6060 at once).
@@ -368,10 +387,19 @@ impl DriveApp {
                 SYNC_ERROR_COUNTER_LIMIT if !pre_op => Err(abort::WRONG_STATE),
                 SYNC_ERROR_COUNTER_LIMIT if len != 2 => Err(abort::LENGTH_MISMATCH),
                 SYNC_ERROR_COUNTER_LIMIT if value == 0 => Err(abort::VALUE_TOO_LOW),
-                SYNC_ERROR_COUNTER_LIMIT => {
-                    self.sync_error_limit = value as u16;
-                    Ok(())
-                }
+                SYNC_ERROR_COUNTER_LIMIT => match self.sync_error_limit_ceiling {
+                    Some((ceiling, OverCeiling::Abort)) if value > u32::from(ceiling) => {
+                        Err(abort::VALUE_TOO_HIGH)
+                    }
+                    Some((ceiling, OverCeiling::Clamp)) if value > u32::from(ceiling) => {
+                        self.sync_error_limit = ceiling;
+                        Ok(())
+                    }
+                    _ => {
+                        self.sync_error_limit = value as u16;
+                        Ok(())
+                    }
+                },
                 0 | 1 => Err(abort::READ_ONLY),
                 _ => Err(abort::NO_SUB_INDEX),
             },

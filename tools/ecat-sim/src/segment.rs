@@ -16,7 +16,7 @@
 //! emulated drives, like `delta-sim-io`'s plant.
 
 use crate::dc::{self, DcUnit, HOP_NS, LockstepClock};
-use crate::drive::{DriveApp, ERROR_PLANT};
+use crate::drive::{DriveApp, ERROR_PLANT, OverCeiling};
 use crate::esc::Esc;
 use delta_config::DriveEntry;
 use delta_robot::Vector3;
@@ -98,6 +98,8 @@ pub struct Segment {
     sync_error_limit: u16,
     /// Per drive: the SYNC0 offset knob [ns] (kept over power cycles).
     sync0_offsets: Vec<i64>,
+    /// Per drive: the ceiling of its 0x10F1:02 (kept over power cycles).
+    sync_error_limit_ceilings: Vec<Option<(u16, OverCeiling)>>,
 }
 
 impl Segment {
@@ -122,6 +124,7 @@ impl Segment {
             distributed_clocks: true,
             sync_error_limit: dc::SYNC_ERROR_LIMIT,
             sync0_offsets: vec![0; drives.len()],
+            sync_error_limit_ceilings: vec![None; drives.len()],
         };
         s.power_on();
         Ok(s)
@@ -141,7 +144,8 @@ impl Segment {
                     u.sync0_offset_ns = self.sync0_offsets[i];
                     u
                 });
-                let app = DriveApp::new(*e, serial, self.sync_error_limit);
+                let mut app = DriveApp::new(*e, serial, self.sync_error_limit);
+                app.set_sync_error_limit_ceiling(self.sync_error_limit_ceilings[i]);
                 Esc::new(app, serial, i + 1 == n, clock)
             })
             .collect();
@@ -201,6 +205,24 @@ impl Segment {
             code = format_args!("{code:#06x}"),
             "CoE emergency injected"
         );
+        Ok(())
+    }
+
+    /// Drive `index` (bus position) takes at most `ceiling` into its sync error counter limit
+    /// (0x10F1:02), a larger write meeting `over`; kept across power cycles.
+    pub fn cap_sync_error_limit(
+        &mut self,
+        index: usize,
+        ceiling: u16,
+        over: OverCeiling,
+    ) -> Result<(), SegmentError> {
+        let count = self.escs.len();
+        let esc = self
+            .escs
+            .get_mut(index)
+            .ok_or(SegmentError::NoSuchDrive { index, count })?;
+        esc.app.set_sync_error_limit_ceiling(Some((ceiling, over)));
+        self.sync_error_limit_ceilings[index] = Some((ceiling, over));
         Ok(())
     }
 

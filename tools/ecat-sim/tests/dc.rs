@@ -340,3 +340,65 @@ fn dc_without_a_dc_drive_is_a_start_up_error_and_free_run_leaves_sync0_off() {
         }
     });
 }
+
+/// A drive that does not take the configured sync error counter limit stops the bring-up, and
+/// the error names it: one that refuses the value (SDO abort), and one that silently holds
+/// another (only the read-back shows it).
+#[test]
+fn a_drive_that_does_not_take_the_sync_error_limit_is_named_at_bring_up() {
+    use delta_ecat_sim::drive::OverCeiling;
+    static STORAGE: Storage = Storage::new();
+    let (tx, rx, pdu_loop) = STORAGE.try_split().expect("split once");
+    let cfg = EthercatSection {
+        sync_error_limit: 30,
+        ..config()
+    };
+    let (seg, _clock) = lockstep_segment(&cfg);
+    let joint = cfg.drives[1].joint;
+    seg.lock()
+        .unwrap()
+        .cap_sync_error_limit(1, 20, OverCeiling::Abort)
+        .unwrap();
+    let _sim = InProcess::spawn(tx, rx, Arc::clone(&seg));
+    let md = MainDevice::new(pdu_loop, bus::timeouts(&cfg), bus::maindevice_config(&cfg));
+    block_on(async {
+        let e = Drives::bring_up(&md, &cfg, PERIOD_S)
+            .await
+            .err()
+            .expect("drive 1 refuses a limit of 30");
+        assert!(
+            matches!(
+                e,
+                BringUpError::Sdo {
+                    position: 1,
+                    step,
+                    ..
+                } if step.contains("0x10F1:02")
+            ),
+            "{e}"
+        );
+        assert!(e.to_string().contains("bus position 1"), "{e}");
+
+        seg.lock()
+            .unwrap()
+            .cap_sync_error_limit(1, 20, OverCeiling::Clamp)
+            .unwrap();
+        let e = Drives::bring_up(&md, &cfg, PERIOD_S)
+            .await
+            .err()
+            .expect("drive 1 holds 20, not 30");
+        assert!(
+            matches!(
+                e,
+                BringUpError::SyncErrorLimit {
+                    position: 1,
+                    joint: j,
+                    want: 30,
+                    got: 20,
+                } if j == joint
+            ),
+            "{e}"
+        );
+        assert!(e.to_string().contains("bus position 1"), "{e}");
+    });
+}
