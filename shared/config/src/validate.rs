@@ -6,7 +6,7 @@ use crate::error::ConfigError;
 use crate::{
     CellConfig, CellSection, REQUIRED_PROFILES, REQUIRED_SCENARIOS, REQUIRED_TRAJECTORIES,
 };
-use delta_law::{AbfNtsmcGains, FopidGains, GainProfile, InstsmcGains, PidGains};
+use delta_law::{AbfNtsmcGains, Allowed, Bound, FopidGains, GainProfile, InstsmcGains, PidGains};
 use delta_robot::plant::MAX_TRANSPORT_DELAY;
 use delta_robot::{DeltaKinematics, Geometry, MassParams, PlantKnobs, Vector3, WorkspaceLimits};
 use delta_trajectory::{CirclePath, DoorPath, Trajectory};
@@ -32,135 +32,13 @@ pub const CIRCLE_RATE_RANGE_RADPS: (f64, f64) = (0.1, 100.0);
 /// 1 ms is one retry; above 1 s a broken peer would stall a cycle past any watchdog.
 pub const CYCLE_CREATION_TIMEOUT_RANGE_MS: (u32, u32) = (1, 1000);
 
-/// A float the way TOML writes it, as every error message of a file prints values (`nan`, `inf`, `-inf`, else Rust's shortest round-trip form).
-pub fn toml_float(v: f64) -> String {
-    if v.is_nan() {
-        "nan".into()
-    } else if v.is_infinite() {
-        if v > 0.0 { "inf".into() } else { "-inf".into() }
-    } else if v != 0.0 && (v.abs() >= 1e9 || v.abs() < 1e-5) {
-        format!("{v:e}")
-    } else {
-        format!("{v}")
-    }
-}
+/// How every error message of a file prints a float; defined with the ranges, in delta-law.
+pub use delta_law::toml_float;
 
 /// A value computed from others, rounded to 12 significant digits so that `0.33 - 0.125` prints
 /// as `0.205`.
 pub fn derived_float(v: f64) -> String {
     toml_float(format!("{v:.11e}").parse().unwrap_or(v))
-}
-
-/// One side of a range: its value and, for a bound set by another key, that key's name.
-#[derive(Clone, Copy)]
-enum Bound {
-    None,
-    Open(f64),
-    Closed(f64),
-    /// A strict bound given by another key (`joint_min_rad`).
-    OpenKey(f64, &'static str),
-    /// An inclusive bound given by another key (`b_max`).
-    ClosedKey(f64, &'static str),
-}
-
-impl Bound {
-    fn admits_from_below(self, v: f64) -> bool {
-        match self {
-            Bound::None => true,
-            Bound::Open(b) | Bound::OpenKey(b, _) => v > b,
-            Bound::Closed(b) | Bound::ClosedKey(b, _) => v >= b,
-        }
-    }
-    fn admits_from_above(self, v: f64) -> bool {
-        match self {
-            Bound::None => true,
-            Bound::Open(b) | Bound::OpenKey(b, _) => v < b,
-            Bound::Closed(b) | Bound::ClosedKey(b, _) => v <= b,
-        }
-    }
-    fn text(self) -> Option<String> {
-        match self {
-            Bound::None => None,
-            Bound::Open(b) | Bound::Closed(b) => Some(toml_float(b)),
-            Bound::OpenKey(b, key) | Bound::ClosedKey(b, key) => {
-                Some(format!("{key} ({})", toml_float(b)))
-            }
-        }
-    }
-    fn strict(self) -> bool {
-        matches!(self, Bound::Open(_) | Bound::OpenKey(..))
-    }
-}
-
-/// A range of allowed values; every value must also be finite.
-#[derive(Clone, Copy)]
-struct Allowed {
-    lo: Bound,
-    hi: Bound,
-}
-
-impl Allowed {
-    const FINITE: Allowed = Allowed {
-        lo: Bound::None,
-        hi: Bound::None,
-    };
-    const POSITIVE: Allowed = Allowed {
-        lo: Bound::Open(0.0),
-        hi: Bound::None,
-    };
-    const NON_NEGATIVE: Allowed = Allowed {
-        lo: Bound::Closed(0.0),
-        hi: Bound::None,
-    };
-    const UNIT_OPEN: Allowed = Allowed {
-        lo: Bound::Open(0.0),
-        hi: Bound::Open(1.0),
-    };
-
-    fn open(lo: f64, hi: f64) -> Self {
-        Allowed {
-            lo: Bound::Open(lo),
-            hi: Bound::Open(hi),
-        }
-    }
-    fn closed(lo: f64, hi: f64) -> Self {
-        Allowed {
-            lo: Bound::Closed(lo),
-            hi: Bound::Closed(hi),
-        }
-    }
-    fn above(lo: f64) -> Self {
-        Allowed {
-            lo: Bound::Open(lo),
-            hi: Bound::None,
-        }
-    }
-
-    fn admits(&self, v: f64) -> bool {
-        v.is_finite() && self.lo.admits_from_below(v) && self.hi.admits_from_above(v)
-    }
-
-    /// `1 < omega1 < 2`, `kp >= 0 and finite`, `any finite number`.
-    fn describe(&self, name: &str) -> String {
-        let op = |strict: bool| if strict { "<" } else { "<=" };
-        match (self.lo.text(), self.hi.text()) {
-            (Some(lo), Some(hi)) => {
-                format!(
-                    "{lo} {} {name} {} {hi}",
-                    op(self.lo.strict()),
-                    op(self.hi.strict())
-                )
-            }
-            (Some(lo), None) => {
-                format!(
-                    "{name} {} {lo} and finite",
-                    if self.lo.strict() { ">" } else { ">=" }
-                )
-            }
-            (None, Some(hi)) => format!("{name} {} {hi} and finite", op(self.hi.strict())),
-            (None, None) => format!("{name} finite"),
-        }
-    }
 }
 
 /// The checks of one file.
@@ -845,30 +723,8 @@ mod tests {
     use super::*;
 
     #[test]
-    fn floats_print_as_toml_writes_them() {
-        assert_eq!(toml_float(f64::NAN), "nan");
-        assert_eq!(toml_float(f64::INFINITY), "inf");
-        assert_eq!(toml_float(f64::NEG_INFINITY), "-inf");
-        assert_eq!(toml_float(2.5), "2.5");
-        assert_eq!(toml_float(0.0005), "0.0005");
-        assert_eq!(toml_float(-0.42), "-0.42");
-        assert_eq!(toml_float(2.07e-6), "2.07e-6");
-        assert_eq!(toml_float(0.0), "0");
+    fn derived_floats_are_rounded_to_12_digits() {
         assert_eq!(derived_float(0.33 - 0.125), "0.205");
-    }
-
-    #[test]
-    fn ranges_describe_themselves() {
-        assert_eq!(Allowed::open(1.0, 2.0).describe("omega1"), "1 < omega1 < 2");
-        assert_eq!(Allowed::NON_NEGATIVE.describe("kp"), "kp >= 0 and finite");
-        assert_eq!(Allowed::FINITE.describe("start_m"), "start_m finite");
-        let b = Allowed {
-            lo: Bound::Closed(0.0),
-            hi: Bound::ClosedKey(50.0, "b_max"),
-        };
-        assert_eq!(b.describe("b0_initial"), "0 <= b0_initial <= b_max (50)");
-        assert!(!b.admits(50.5) && b.admits(50.0) && !b.admits(f64::NAN));
-        assert!(!Allowed::FINITE.admits(f64::INFINITY));
     }
 
     #[test]

@@ -3,8 +3,10 @@
 //! process that does not control links no law.
 
 pub mod gains;
+pub mod range;
 
 pub use gains::{AbfNtsmcGains, FopidGains, GainProfile, InstsmcGains, PidGains};
+pub use range::{Allowed, Bound, toml_float};
 
 use serde::{Deserialize, Serialize};
 
