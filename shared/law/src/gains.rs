@@ -1,90 +1,64 @@
 //! Gains of the four laws (CONTROL.md §7), loaded from `config/` and validated there. Per-joint
-//! gains are 3-arrays (the diagonal of the paper's gain matrices).
+//! gains are 3-arrays (the diagonal of the paper's gain matrices). Each field's unit, meaning and
+//! allowed range, and the tuner's bounds, are declared once in [`crate::spec`].
 
 use serde::{Deserialize, Serialize};
 
-/// PID (CONTROL.md §7.1).
+/// PID (CONTROL.md §7.1), declared in [`crate::spec::PID`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PidGains {
-    /// Proportional gain Kp [N·m/rad].
     pub kp: [f64; 3],
-    /// Integral gain Ki [N·m/(rad·s)].
     pub ki: [f64; 3],
-    /// Derivative gain Kd [N·m·s/rad].
     pub kd: [f64; 3],
-    /// Add the nominal gravity torque Ĝ(q).
     pub gravity_ff: bool,
 }
 
-/// Fractional-order PID, PI^λ D^μ (CONTROL.md §7.2).
+/// Fractional-order PID, PI^λ D^μ (CONTROL.md §7.2), declared in [`crate::spec::FOPID`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FopidGains {
     pub kp: [f64; 3],
     pub ki: [f64; 3],
     pub kd: [f64; 3],
-    /// Integral order λ, 0 < λ < 2 (the operator is GL_{−λ}).
     pub integral_order: f64,
-    /// Derivative order μ, 0 < μ < 2.
     pub derivative_order: f64,
-    /// Grünwald–Letnikov memory Nm [samples].
     pub memory_samples: usize,
     pub gravity_ff: bool,
 }
 
-/// Integral non-singular terminal sliding-mode control (CONTROL.md §7.3, paper eqs. 6–9).
+/// Integral non-singular terminal sliding-mode control (CONTROL.md §7.3, paper eqs. 6–9), declared
+/// in [`crate::spec::INSTSMC`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InstsmcGains {
-    /// λ1 (paper χ1), gain on sig^{ω1}(ė).
     pub lambda1: [f64; 3],
-    /// λ2 (paper χ2), gain on sig^{ω2}(e).
     pub lambda2: [f64; 3],
-    /// ω1, 1 < ω1 < 2; ω2 = ω1/(2 − ω1).
     pub omega1: f64,
-    /// c (paper λ), σ = ṡ + c s.
     pub c: [f64; 3],
-    /// kv (paper v) [1/s].
     pub kv: [f64; 3],
-    /// ε [rad/s²].
     pub epsilon: [f64; 3],
-    /// Boundary layer φ on σ; 0 is pure sign.
     pub boundary_layer: f64,
 }
 
 /// Adaptive backstepping fractional-order non-singular terminal sliding-mode control
-/// (CONTROL.md §7.4, paper eqs. 25–34).
+/// (CONTROL.md §7.4, paper eqs. 25–34), declared in [`crate::spec::ABF_NTSMC`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AbfNtsmcGains {
-    /// Backstepping gain K1 [1/s].
     pub k1: [f64; 3],
-    /// Reaching gain h.
     pub h: [f64; 3],
-    /// χ1 (paper η1), gain of the fractional surface term.
     pub chi1: [f64; 3],
-    /// Fractional order α, 0 < α < 1.
     pub alpha: f64,
-    /// Terminal exponent γ/β, odd/odd in (1, 2).
     pub gamma_over_beta: f64,
-    /// Reaching exponent μ, 0 < μ < 1.
     pub mu: f64,
-    /// Adaptation rate γ0 = 1/δ0.
     pub gamma0: f64,
-    /// Adaptation rate γ1 = 1/δ1.
     pub gamma1: f64,
-    /// Initial estimate B̂0(0) [N·m].
     pub b0_initial: f64,
-    /// Initial estimate B̂1(0) [N·m/rad].
     pub b1_initial: f64,
-    /// Projection bound B_max on both estimates [N·m].
     pub b_max: f64,
-    /// Boundary layer φ on s; 0 is pure sign.
     pub boundary_layer: f64,
-    /// Adaptation dead-zone s_dz on ‖s‖.
     pub adaptation_dead_zone: f64,
-    /// Grünwald–Letnikov memory Nm [samples].
     pub memory_samples: usize,
 }
 

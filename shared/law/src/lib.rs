@@ -1,12 +1,15 @@
 //! Which control law a cell runs, and the gains of each: plain data that the configuration, the
 //! wire and the command lines share, apart from the laws' math (`delta-control`), so that a
-//! process that does not control links no law.
+//! process that does not control links no law. Each law's gains are declared once ([`spec`]):
+//! key, shape, unit, allowed range ([`range`]) and the tuner's bounds.
 
 pub mod gains;
 pub mod range;
+pub mod spec;
 
 pub use gains::{AbfNtsmcGains, FopidGains, GainProfile, InstsmcGains, PidGains};
 pub use range::{Allowed, Bound, toml_float};
+pub use spec::{GL_MEMORY_MAX_SAMPLES, GainSpec, Scale, Shape, Tuning};
 
 use serde::{Deserialize, Serialize};
 
@@ -64,6 +67,17 @@ impl ControllerKind {
             ControllerKind::Fopid => "fopid",
             ControllerKind::Instsmc => "instsmc",
             ControllerKind::AbfNtsmc => "abf-ntsmc",
+        }
+    }
+
+    /// The law's section of a gain profile, `[profiles.<name>.<section>]` (`abf_ntsmc`): the
+    /// field of [`GainProfile`] that holds its gains.
+    pub fn section(self) -> &'static str {
+        match self {
+            ControllerKind::Pid => "pid",
+            ControllerKind::Fopid => "fopid",
+            ControllerKind::Instsmc => "instsmc",
+            ControllerKind::AbfNtsmc => "abf_ntsmc",
         }
     }
 }

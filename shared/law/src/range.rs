@@ -1,6 +1,7 @@
 //! The range a value must lie in, and how a value and a range are printed in the errors of a
-//! file. One definition, here beside the gains so that what states a gain's range and what checks
-//! it (the configuration, the tuner) share it.
+//! file. One definition, here beside the gains: the configuration checks every key with it, the
+//! gain declarations ([`crate::spec`]) state their ranges with it, and the tuner checks its derived
+//! coordinates with it.
 
 /// A float the way TOML writes it, as every error message of a file prints values (`nan`, `inf`,
 /// `-inf`, else Rust's shortest round-trip form, with an exponent for very large or very small
