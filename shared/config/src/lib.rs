@@ -10,8 +10,10 @@
 //! every float finite and inside its documented range, the cross-key rules (`joint_min_rad <
 //! joint_max_rad`, initial adaptive estimates within `b_max`, ...), a geometry that closes, the
 //! required map entries, and every trajectory inside the workspace at every control period. The
-//! ranges are written next to each key in the shipped file. The first breach is returned as one
-//! [`ConfigError`] whose text names the file, the key path, the value and the allowed range:
+//! ranges are written next to each key in the shipped file. A gain's range is its declaration's
+//! (`delta_law::spec`), which this check walks; a test holds the file's comments to it. The first
+//! breach is returned as one [`ConfigError`] whose text names the file, the key path, the value
+//! and the allowed range:
 //!
 //! ```text
 //! config/delta-rt.toml: profiles.table1.instsmc.omega1 = 2.5 is out of range (allowed: 1 < omega1 < 2)

@@ -6,7 +6,8 @@ use crate::error::ConfigError;
 use crate::{
     CellConfig, CellSection, REQUIRED_PROFILES, REQUIRED_SCENARIOS, REQUIRED_TRAJECTORIES,
 };
-use delta_law::{AbfNtsmcGains, Allowed, Bound, FopidGains, GainProfile, InstsmcGains, PidGains};
+use delta_law::spec::Access;
+use delta_law::{Allowed, Bound, ControllerKind, GainProfile};
 use delta_robot::plant::MAX_TRANSPORT_DELAY;
 use delta_robot::{DeltaKinematics, Geometry, MassParams, PlantKnobs, Vector3, WorkspaceLimits};
 use delta_trajectory::{CirclePath, DoorPath, Trajectory};
@@ -20,8 +21,8 @@ pub const CELL_NAME_MAX_LEN: usize = delta_names::MAX_CELL_NAME_LEN;
 pub const CONTROL_PERIOD_MIN_S: f64 = 1e-5;
 /// Longest control period accepted [s].
 pub const CONTROL_PERIOD_MAX_S: f64 = 0.01;
-/// Largest Grünwald–Letnikov memory accepted [samples].
-pub const GL_MEMORY_MAX_SAMPLES: usize = 100_000;
+/// The gains' own bound, declared with them in delta-law.
+pub use delta_law::GL_MEMORY_MAX_SAMPLES;
 /// Largest initial joint offset of a scenario [rad].
 pub const INITIAL_OFFSET_MAX_RAD: f64 = 0.25;
 /// Longest move, dwell or ramp of a trajectory [s] (bounds the cost of the workspace check).
@@ -88,6 +89,15 @@ impl Checker<'_> {
             Ok(())
         } else {
             Err(self.invalid(key, v.to_string(), format!("{lo} <= {} <= {hi}", leaf(key))))
+        }
+    }
+
+    /// A count against a declared range (printed as the integer it is).
+    fn samples(&self, key: &str, v: usize, allowed: Allowed) -> Result<(), ConfigError> {
+        if allowed.admits(v as f64) {
+            Ok(())
+        } else {
+            Err(self.invalid(key, v.to_string(), allowed.describe(leaf(key))))
         }
     }
 
@@ -287,92 +297,28 @@ impl Checker<'_> {
         )
     }
 
-    fn pid(&self, p: &str, g: &PidGains) -> Result<(), ConfigError> {
-        self.joints(&format!("{p}.kp"), &g.kp, Allowed::NON_NEGATIVE)?;
-        self.joints(&format!("{p}.ki"), &g.ki, Allowed::NON_NEGATIVE)?;
-        self.joints(&format!("{p}.kd"), &g.kd, Allowed::NON_NEGATIVE)
-    }
-
-    fn fopid(&self, p: &str, g: &FopidGains) -> Result<(), ConfigError> {
-        self.joints(&format!("{p}.kp"), &g.kp, Allowed::NON_NEGATIVE)?;
-        self.joints(&format!("{p}.ki"), &g.ki, Allowed::NON_NEGATIVE)?;
-        self.joints(&format!("{p}.kd"), &g.kd, Allowed::NON_NEGATIVE)?;
-        self.float(
-            &format!("{p}.integral_order"),
-            g.integral_order,
-            Allowed::open(0.0, 2.0),
-        )?;
-        self.float(
-            &format!("{p}.derivative_order"),
-            g.derivative_order,
-            Allowed::open(0.0, 2.0),
-        )?;
-        self.count(
-            &format!("{p}.memory_samples"),
-            g.memory_samples,
-            1,
-            GL_MEMORY_MAX_SAMPLES,
-        )
-    }
-
-    fn instsmc(&self, p: &str, g: &InstsmcGains) -> Result<(), ConfigError> {
-        self.joints(&format!("{p}.lambda1"), &g.lambda1, Allowed::NON_NEGATIVE)?;
-        self.joints(&format!("{p}.lambda2"), &g.lambda2, Allowed::NON_NEGATIVE)?;
-        self.float(&format!("{p}.omega1"), g.omega1, Allowed::open(1.0, 2.0))?;
-        self.joints(&format!("{p}.c"), &g.c, Allowed::POSITIVE)?;
-        self.joints(&format!("{p}.kv"), &g.kv, Allowed::NON_NEGATIVE)?;
-        self.joints(&format!("{p}.epsilon"), &g.epsilon, Allowed::NON_NEGATIVE)?;
-        self.float(
-            &format!("{p}.boundary_layer"),
-            g.boundary_layer,
-            Allowed::NON_NEGATIVE,
-        )
-    }
-
-    fn abf_ntsmc(&self, p: &str, g: &AbfNtsmcGains) -> Result<(), ConfigError> {
-        let k = |name: &str| format!("{p}.{name}");
-        self.joints(&k("k1"), &g.k1, Allowed::NON_NEGATIVE)?;
-        self.joints(&k("h"), &g.h, Allowed::NON_NEGATIVE)?;
-        self.joints(&k("chi1"), &g.chi1, Allowed::NON_NEGATIVE)?;
-        self.float(&k("alpha"), g.alpha, Allowed::UNIT_OPEN)?;
-        self.float(
-            &k("gamma_over_beta"),
-            g.gamma_over_beta,
-            Allowed::open(1.0, 2.0),
-        )?;
-        self.float(&k("mu"), g.mu, Allowed::UNIT_OPEN)?;
-        self.float(&k("gamma0"), g.gamma0, Allowed::NON_NEGATIVE)?;
-        self.float(&k("gamma1"), g.gamma1, Allowed::NON_NEGATIVE)?;
-        self.float(&k("b_max"), g.b_max, Allowed::POSITIVE)?;
-        let estimate = Allowed {
-            lo: Bound::Closed(0.0),
-            hi: Bound::ClosedKey(g.b_max, "b_max"),
-        };
-        self.float(&k("b0_initial"), g.b0_initial, estimate)?;
-        self.float(&k("b1_initial"), g.b1_initial, estimate)?;
-        self.float(
-            &k("boundary_layer"),
-            g.boundary_layer,
-            Allowed::NON_NEGATIVE,
-        )?;
-        self.float(
-            &k("adaptation_dead_zone"),
-            g.adaptation_dead_zone,
-            Allowed::NON_NEGATIVE,
-        )?;
-        self.count(
-            &k("memory_samples"),
-            g.memory_samples,
-            1,
-            GL_MEMORY_MAX_SAMPLES,
-        )
+    /// The gains of `law` in the order of its declaration, each against its declared range.
+    fn gains(&self, p: &str, law: ControllerKind, g: &GainProfile) -> Result<(), ConfigError> {
+        for spec in law.gains() {
+            let Some(allowed) = spec.allowed_in(g) else {
+                continue;
+            };
+            let key = format!("{p}.{}", spec.name);
+            match spec.access {
+                Access::Joints(get, _) => self.joints(&key, get(g), allowed)?,
+                Access::Scalar(get, _) => self.float(&key, *get(g), allowed)?,
+                Access::Samples(get, _) => self.samples(&key, *get(g), allowed)?,
+                Access::Switch(..) => {}
+            }
+        }
+        Ok(())
     }
 
     fn profile(&self, p: &str, g: &GainProfile) -> Result<(), ConfigError> {
-        self.pid(&format!("{p}.pid"), &g.pid)?;
-        self.fopid(&format!("{p}.fopid"), &g.fopid)?;
-        self.instsmc(&format!("{p}.instsmc"), &g.instsmc)?;
-        self.abf_ntsmc(&format!("{p}.abf_ntsmc"), &g.abf_ntsmc)
+        for law in ControllerKind::ALL {
+            self.gains(&format!("{p}.{}", law.section()), law, g)?;
+        }
+        Ok(())
     }
 
     fn door(&self, p: &str, d: &DoorPath) -> Result<(), ConfigError> {
@@ -725,6 +671,40 @@ mod tests {
     #[test]
     fn derived_floats_are_rounded_to_12_digits() {
         assert_eq!(derived_float(0.33 - 0.125), "0.205");
+    }
+
+    /// Every gain a law declares is checked, under its own key path: a gain the declaration gets
+    /// and config forgets cannot be.
+    #[test]
+    fn every_declared_gain_is_checked_under_its_key_path() {
+        let mut checked = 0;
+        for law in ControllerKind::ALL {
+            for spec in law.gains() {
+                let mut g = GainProfile::RECOMMENDED;
+                let path = format!("profiles.t.{}.{}", law.section(), spec.name);
+                let key = match spec.access {
+                    Access::Joints(_, set) => {
+                        set(&mut g)[1] = f64::NAN;
+                        format!("{path}[1]")
+                    }
+                    Access::Scalar(_, set) => {
+                        *set(&mut g) = f64::NAN;
+                        path
+                    }
+                    Access::Samples(_, set) => {
+                        *set(&mut g) = usize::MAX;
+                        path
+                    }
+                    Access::Switch(..) => continue,
+                };
+                match validate_profile("t", &g, Path::new("t.toml")) {
+                    Err(ConfigError::Invalid { key: got, .. }) => assert_eq!(got, key),
+                    other => panic!("{key}: {other:?}"),
+                }
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 3 + 6 + 7 + 14);
     }
 
     #[test]

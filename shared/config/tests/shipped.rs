@@ -1,7 +1,7 @@
 //! The shipped `config/delta-rt.toml` holds exactly the values of docs/CONTROL.md.
 
 use delta_config::{CellConfig, ConfigError, DEFAULT_RELATIVE_PATH, trajectory_kind};
-use delta_law::GainProfile;
+use delta_law::{Bound, ControllerKind, GainProfile, GainSpec, Shape, toml_float};
 use delta_robot::{Geometry, MassParams, PlantKnobs, WorkspaceLimits};
 use delta_trajectory::{CirclePath, DoorPath, Trajectory};
 use std::path::{Path, PathBuf};
@@ -125,6 +125,88 @@ fn every_key_has_a_comment() {
             i + 1
         );
     }
+}
+
+/// A declared range in the short form the shipped file's comments write it, `_` standing for the
+/// symbol: `>= 0`, `0 < _ < 2`, `0 <= _ <= b_max`, `1..100000` for a count.
+fn short_form(spec: &GainSpec) -> String {
+    let allowed = spec
+        .allowed_in(&GainProfile::TABLE1)
+        .expect("a number has a range");
+    let side = |b: Bound| match b {
+        Bound::None => None,
+        Bound::Open(v) => Some(("<", toml_float(v))),
+        Bound::Closed(v) => Some(("<=", toml_float(v))),
+        Bound::OpenKey(_, key) => Some(("<", key.to_string())),
+        Bound::ClosedKey(_, key) => Some(("<=", key.to_string())),
+    };
+    match (side(allowed.lo), side(allowed.hi)) {
+        (Some((_, lo)), Some((_, hi))) if spec.shape() == Shape::Samples => format!("{lo}..{hi}"),
+        (Some((op, lo)), None) => format!("{} {lo}", op.replace('<', ">")),
+        (Some((lo_op, lo)), Some((hi_op, hi))) => format!("{lo} {lo_op} _ {hi_op} {hi}"),
+        (None, hi) => panic!("{}: no lower bound ({hi:?})", spec.name),
+    }
+}
+
+/// The unit and the range in the comment of every gain of the shipped profiles are the declared
+/// ones (delta_law::spec), the range after the last `;`, with the key's symbol in place of its
+/// name (`0 < λ < 2`); a switch states no range.
+#[test]
+fn gain_comments_state_the_declared_unit_and_range() {
+    let text = std::fs::read_to_string(shipped_path()).unwrap();
+    let mut law = None;
+    let mut seen = 0;
+    for (i, line) in text.lines().enumerate() {
+        let t = line.trim();
+        if t.is_empty() || t.starts_with('#') {
+            continue;
+        }
+        if let Some(header) = t.strip_prefix('[') {
+            let header = header.split(']').next().unwrap_or("");
+            law = header
+                .strip_prefix("profiles.")
+                .and_then(|rest| rest.rsplit_once('.'))
+                .and_then(|(_, section)| {
+                    ControllerKind::ALL
+                        .into_iter()
+                        .find(|k| k.section() == section)
+                });
+            continue;
+        }
+        let (Some(law), Some((assignment, comment))) = (law, t.split_once('#')) else {
+            continue;
+        };
+        let key = assignment.split('=').next().unwrap_or("").trim();
+        let at = format!("line {}: {key}", i + 1);
+        let spec = law
+            .gain(key)
+            .unwrap_or_else(|| panic!("{at} is not a declared gain of {law:?}"));
+        let comment = comment.trim();
+        seen += 1;
+        if spec.shape() == Shape::Switch {
+            assert!(!comment.contains(';'), "{at}: a switch has no range");
+            continue;
+        }
+        assert!(
+            comment.contains(&format!("[{}]", spec.unit)),
+            "{at}: the comment does not give the unit [{}]: {comment}",
+            spec.unit
+        );
+        let (_, range) = comment
+            .rsplit_once(';')
+            .unwrap_or_else(|| panic!("{at}: no range after a `;`: {comment}"));
+        let mut tokens: Vec<&str> = range.split_whitespace().collect();
+        if tokens.len() == 5 {
+            tokens[2] = "_";
+        }
+        assert_eq!(
+            tokens.join(" ").to_lowercase(),
+            short_form(spec),
+            "{at}: the comment's range is not the declared one"
+        );
+    }
+    let per_profile: usize = ControllerKind::ALL.iter().map(|k| k.gains().len()).sum();
+    assert_eq!(seen, 2 * per_profile, "every gain of both profiles");
 }
 
 #[test]
