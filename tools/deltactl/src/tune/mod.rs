@@ -385,10 +385,7 @@ pub fn run(config_path: &Path, args: &TuneArgs) -> Result<ExitCode> {
         })
         .collect::<Result<Vec<_>>>()?;
     let lambda_min_m = lambda_min_mass(&config, &trajectory, args.duration.max(2.5))?;
-    let margin = space::TorqueMargin {
-        margin_nm: (1.0 - config.runtime.planner.limits.torque_fraction)
-            * config.cell.torque_limit_nm,
-    };
+    let margin = space::TorqueMargin::of(&config);
     let params = space::params_with_bounds(law, args.bounds.as_deref(), &start, &margin)?;
     let space = space::Space {
         law,

@@ -1,28 +1,27 @@
 //! The search space of `deltactl tune`: per law, the gains searched, each with its lower and upper
 //! bound and its scale, and the map between a point of the unit cube and a gain profile.
 //!
+//! Which gains are searched, within which default bounds and on which scale, is part of each
+//! law's gain declaration (`delta_law::spec`); a gain is set through that declaration too. Only
+//! the derived coordinates below are declared here.
+//!
 //! One value per gain for all three joints: the three arms of a Delta robot are identical and
 //! placed at 120°, so any asymmetry between the joints' gains would be fitted to the training
-//! path, not to the robot. The GL memories, the gravity feed-forward switches and everything not
-//! listed here keep the starting profile's values.
+//! path, not to the robot. The GL memories, the gravity feed-forward switches and every gain
+//! without search bounds keep the starting profile's values.
 //!
-//! Two coordinates are not configuration keys but the stability conditions of the boundary layers
-//! (CONTROL.md §7.3, §7.4): the per-sample loop gain of the layer, which must stay below 2.
-//! Searching the loop gain instead of φ keeps every candidate inside that condition.
+//! The derived coordinates are not configuration keys. Two are the stability conditions of the
+//! boundary layers (CONTROL.md §7.3, §7.4): the per-sample loop gain of the layer, which must stay
+//! below 2. Searching the loop gain instead of φ keeps every candidate inside that condition. The
+//! shares put the initial estimates of ABF-NTSMC inside their bound B_max whatever B_max is.
 
 use anyhow::{Context, Result, anyhow, bail};
+use delta_config::CellConfig;
 use delta_control::{ControllerKind, GainProfile};
+use delta_law::spec::{Access, GainSpec};
+use delta_law::{Allowed, Scale};
 use std::collections::BTreeMap;
 use std::path::Path;
-
-/// How a coordinate maps the unit interval onto its bounds.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Scale {
-    /// Equal steps of the value.
-    Linear,
-    /// Equal steps of its logarithm (for gains that span decades).
-    Log,
-}
 
 /// One searched coordinate.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -37,6 +36,12 @@ pub struct Param {
 }
 
 impl Param {
+    /// The coordinate of a declared gain with its default bounds, if the tuner searches it.
+    fn of_gain(spec: &GainSpec) -> Option<Param> {
+        let t = spec.tuning?;
+        Some(Param::new(spec.name, t.lo, t.hi, t.scale, t.source))
+    }
+
     const fn new(
         name: &'static str,
         lo: f64,
@@ -72,201 +77,71 @@ impl Param {
     }
 }
 
-/// A derived coordinate and the range its condition allows: `lo < v < hi`, or with `closed`
-/// `lo <= v <= hi`.
+/// A coordinate of `law` that is not a gain, with the range it must stay in and its default
+/// bounds. The profile it maps to is computed in [`Space::profile`] and back in
+/// [`Space::unit_point`].
 struct Derived {
-    name: &'static str,
-    lo: f64,
-    hi: f64,
-    closed: bool,
+    law: ControllerKind,
+    allowed: Allowed,
+    param: Param,
 }
 
 impl Derived {
-    fn admits(&self, v: f64) -> bool {
-        if self.closed {
-            v >= self.lo && v <= self.hi
-        } else {
-            v > self.lo && v < self.hi
+    /// The per-sample loop gain of a boundary layer, Ts ε / φ (CONTROL.md §7.3) or
+    /// (B_max/φ) Ts/λ_min (§7.4): no limit cycle below 2, searched up to 1.6.
+    const fn loop_gain(law: ControllerKind, source: &'static str) -> Derived {
+        Derived {
+            law,
+            allowed: Allowed::open(0.0, 2.0),
+            param: Param::new("layer_loop_gain", 0.01, 1.6, Scale::Log, source),
         }
     }
 
-    fn describe(&self) -> String {
-        let op = if self.closed { "<=" } else { "<" };
-        format!("{} {op} {} {op} {}", self.lo, self.name, self.hi)
+    /// An initial estimate of ABF-NTSMC as a share of B_max: inside the projection bound
+    /// whatever B_max is.
+    const fn share(name: &'static str, source: &'static str) -> Derived {
+        Derived {
+            law: ControllerKind::AbfNtsmc,
+            allowed: Allowed::closed(0.0, 1.0),
+            param: Param::new(name, 0.0, 1.0, Scale::Linear, source),
+        }
     }
 }
 
-const DERIVED: [Derived; 3] = [
-    // Ts ε / φ (CONTROL.md §7.3) and (B_max/φ) Ts/λ_min (§7.4): no limit cycle below 2.
-    Derived {
-        name: "layer_loop_gain",
-        lo: 0.0,
-        hi: 2.0,
-        closed: false,
-    },
-    // B̂0(0) / B_max and B̂1(0) / B_max: the initial estimates within the projection bound.
-    Derived {
-        name: "b0_share",
-        lo: 0.0,
-        hi: 1.0,
-        closed: true,
-    },
-    Derived {
-        name: "b1_share",
-        lo: 0.0,
-        hi: 1.0,
-        closed: true,
-    },
+/// Each law's derived coordinates, searched after its gains.
+static DERIVED: [Derived; 4] = [
+    Derived::loop_gain(
+        ControllerKind::Instsmc,
+        "docs/CONTROL.md §7.3: Ts ε/φ < 2 (φ = Ts ε / this)",
+    ),
+    Derived::loop_gain(
+        ControllerKind::AbfNtsmc,
+        "docs/CONTROL.md §7.4: (B_max/φ) Ts/λ_min(M̂) < 2 (φ = B_max Ts / (this · λ_min)); s_dz = φ",
+    ),
+    Derived::share(
+        "b0_share",
+        "B̂0(0) = this · B_max (config: 0 ≤ B̂0(0) ≤ B_max)",
+    ),
+    Derived::share(
+        "b1_share",
+        "B̂1(0) = this · B_max (config: 0 ≤ B̂1(0) ≤ B_max)",
+    ),
 ];
 
-const LOG: Scale = Scale::Log;
-const LIN: Scale = Scale::Linear;
+fn derived(law: ControllerKind, name: &str) -> Option<&'static Derived> {
+    DERIVED
+        .iter()
+        .find(|d| d.law == law && d.param.name == name)
+}
 
-const PID_BOUNDS: &str =
-    "CONTROL.md §7.1: recommended ×/÷ 10 around the triple-pole design; Kd Ts/J_n < 2";
-const ORDER: &str = "config range (0, 2) with 5 % margin";
-
-/// The default coordinates of each law.
+/// The default coordinates of each law: its declared gains that have search bounds, in their
+/// declaration's order, then its derived coordinates.
 pub fn default_params(law: ControllerKind) -> Vec<Param> {
-    match law {
-        ControllerKind::Pid => vec![
-            Param::new("kp", 100.0, 1.0e5, LOG, PID_BOUNDS),
-            Param::new("ki", 100.0, 1.0e6, LOG, PID_BOUNDS),
-            Param::new("kd", 5.0, 4000.0, LOG, PID_BOUNDS),
-        ],
-        ControllerKind::Fopid => vec![
-            Param::new("kp", 100.0, 1.0e5, LOG, PID_BOUNDS),
-            Param::new("ki", 100.0, 1.0e6, LOG, PID_BOUNDS),
-            Param::new("kd", 5.0, 4000.0, LOG, PID_BOUNDS),
-            Param::new("integral_order", 0.1, 1.9, LIN, ORDER),
-            Param::new("derivative_order", 0.1, 1.9, LIN, ORDER),
-        ],
-        ControllerKind::Instsmc => vec![
-            Param::new(
-                "lambda1",
-                0.01,
-                100.0,
-                LOG,
-                "≥ 0 (config); four decades around table1",
-            ),
-            Param::new(
-                "lambda2",
-                0.01,
-                100.0,
-                LOG,
-                "≥ 0 (config); four decades around table1",
-            ),
-            Param::new(
-                "omega1",
-                1.05,
-                1.95,
-                LIN,
-                "config range (1, 2) with 5 % margin",
-            ),
-            Param::new("c", 1.0, 500.0, LOG, "> 0 (config); Ts c ≤ 0.25"),
-            Param::new("kv", 0.1, 1000.0, LOG, "≥ 0 (config); Ts kv ≤ 0.5"),
-            Param::new(
-                "epsilon",
-                0.1,
-                1000.0,
-                LOG,
-                "CONTROL.md §7.3: ε > ‖M̂⁻¹F̄‖∞ ≈ 8 rad/s² in the robust scenario, two decades either side",
-            ),
-            Param::new(
-                "layer_loop_gain",
-                0.01,
-                1.6,
-                LOG,
-                "CONTROL.md §7.3: Ts ε/φ < 2 (φ = Ts ε / this)",
-            ),
-        ],
-        ControllerKind::AbfNtsmc => vec![
-            Param::new(
-                "k1",
-                1.0,
-                500.0,
-                LOG,
-                "> 0 for the backstepping step; Ts K1 ≤ 0.25",
-            ),
-            Param::new(
-                "h",
-                1.0,
-                1000.0,
-                LOG,
-                "> 0; Ts h ≤ 0.5 (the discrete reaching law)",
-            ),
-            Param::new(
-                "chi1",
-                0.01,
-                100.0,
-                LOG,
-                "≥ 0 (config); four decades around table1",
-            ),
-            Param::new(
-                "alpha",
-                0.05,
-                0.95,
-                LIN,
-                "config range (0, 1) with 5 % margin",
-            ),
-            Param::new(
-                "gamma_over_beta",
-                1.05,
-                1.95,
-                LIN,
-                "config range (1, 2) with 5 % margin",
-            ),
-            Param::new(
-                "mu",
-                0.5,
-                0.95,
-                LIN,
-                "CONTROL.md §7.4: μ ≥ 0.5 keeps the period-2 orbit |s*| = (Ts h/2)^(1/(1-μ)) small",
-            ),
-            Param::new(
-                "gamma0",
-                1.0,
-                1.0e4,
-                LOG,
-                "≥ 0 (config); two decades around table1",
-            ),
-            Param::new(
-                "gamma1",
-                1.0,
-                1.0e4,
-                LOG,
-                "≥ 0 (config); two decades around table1",
-            ),
-            Param::new(
-                "b_max",
-                1.0,
-                100.0,
-                LOG,
-                "> 0 (config); at most the torque limit (100 N·m)",
-            ),
-            Param::new(
-                "layer_loop_gain",
-                0.01,
-                1.6,
-                LOG,
-                "CONTROL.md §7.4: (B_max/φ) Ts/λ_min(M̂) < 2 (φ = B_max Ts / (this · λ_min)); s_dz = φ",
-            ),
-            Param::new(
-                "b0_share",
-                0.0,
-                1.0,
-                LIN,
-                "B̂0(0) = this · B_max (config: 0 ≤ B̂0(0) ≤ B_max)",
-            ),
-            Param::new(
-                "b1_share",
-                0.0,
-                1.0,
-                LIN,
-                "B̂1(0) = this · B_max (config: 0 ≤ B̂1(0) ≤ B_max)",
-            ),
-        ],
-    }
+    law.gains()
+        .iter()
+        .filter_map(Param::of_gain)
+        .chain(DERIVED.iter().filter(|d| d.law == law).map(|d| d.param))
+        .collect()
 }
 
 /// The torque a planned path leaves the controller, and the switching gain it caps.
@@ -285,6 +160,14 @@ pub struct TorqueMargin {
 }
 
 impl TorqueMargin {
+    /// The margin of a configuration: what its planner leaves of its torque limit.
+    pub fn of(config: &CellConfig) -> TorqueMargin {
+        TorqueMargin {
+            margin_nm: (1.0 - config.runtime.planner.limits.torque_fraction)
+                * config.cell.torque_limit_nm,
+        }
+    }
+
     /// The upper bound the margin puts on coordinate `name` of `law`, if any.
     pub fn cap(&self, law: ControllerKind, name: &str) -> Option<f64> {
         match (law, name) {
@@ -312,16 +195,6 @@ pub struct Space {
     /// Smallest eigenvalue of the nominal M̂ along the training path [kg·m²] (ABF-NTSMC's
     /// boundary-layer condition).
     pub lambda_min_m: f64,
-}
-
-/// The config section name of a law (`abf_ntsmc`).
-pub fn section(law: ControllerKind) -> &'static str {
-    match law {
-        ControllerKind::Pid => "pid",
-        ControllerKind::Fopid => "fopid",
-        ControllerKind::Instsmc => "instsmc",
-        ControllerKind::AbfNtsmc => "abf_ntsmc",
-    }
 }
 
 fn mean(values: &[f64; 3], scale: Scale) -> f64 {
@@ -354,42 +227,19 @@ impl Space {
             .map(|(p, u)| p.value(*u))
             .collect();
         let v = |name: &str| self.value_of(name, &values);
-        let all = |name: &str| [v(name); 3];
         let mut g = self.base;
+        for (p, value) in self.params.iter().zip(&values) {
+            if let Some(spec) = self.law.gain(p.name) {
+                spec.set_all(&mut g, *value);
+            }
+        }
         match self.law {
-            ControllerKind::Pid => {
-                g.pid.kp = all("kp");
-                g.pid.ki = all("ki");
-                g.pid.kd = all("kd");
-            }
-            ControllerKind::Fopid => {
-                g.fopid.kp = all("kp");
-                g.fopid.ki = all("ki");
-                g.fopid.kd = all("kd");
-                g.fopid.integral_order = v("integral_order");
-                g.fopid.derivative_order = v("derivative_order");
-            }
+            ControllerKind::Pid | ControllerKind::Fopid => {}
             ControllerKind::Instsmc => {
-                let s = &mut g.instsmc;
-                s.lambda1 = all("lambda1");
-                s.lambda2 = all("lambda2");
-                s.omega1 = v("omega1");
-                s.c = all("c");
-                s.kv = all("kv");
-                s.epsilon = all("epsilon");
-                s.boundary_layer = self.period_s * v("epsilon") / v("layer_loop_gain");
+                g.instsmc.boundary_layer = self.period_s * v("epsilon") / v("layer_loop_gain");
             }
             ControllerKind::AbfNtsmc => {
                 let a = &mut g.abf_ntsmc;
-                a.k1 = all("k1");
-                a.h = all("h");
-                a.chi1 = all("chi1");
-                a.alpha = v("alpha");
-                a.gamma_over_beta = v("gamma_over_beta");
-                a.mu = v("mu");
-                a.gamma0 = v("gamma0");
-                a.gamma1 = v("gamma1");
-                a.b_max = v("b_max");
                 a.boundary_layer =
                     v("b_max") * self.period_s / (v("layer_loop_gain") * self.lambda_min_m);
                 a.adaptation_dead_zone = a.boundary_layer;
@@ -407,47 +257,27 @@ impl Space {
         self.params
             .iter()
             .map(|p| {
-                let value = match (self.law, p.name) {
-                    (ControllerKind::Pid, "kp") => mean(&profile.pid.kp, p.scale),
-                    (ControllerKind::Pid, "ki") => mean(&profile.pid.ki, p.scale),
-                    (ControllerKind::Pid, "kd") => mean(&profile.pid.kd, p.scale),
-                    (ControllerKind::Fopid, "kp") => mean(&profile.fopid.kp, p.scale),
-                    (ControllerKind::Fopid, "ki") => mean(&profile.fopid.ki, p.scale),
-                    (ControllerKind::Fopid, "kd") => mean(&profile.fopid.kd, p.scale),
-                    (ControllerKind::Fopid, "integral_order") => profile.fopid.integral_order,
-                    (ControllerKind::Fopid, "derivative_order") => profile.fopid.derivative_order,
-                    (ControllerKind::Instsmc, name) => {
-                        let s = &profile.instsmc;
-                        match name {
-                            "lambda1" => mean(&s.lambda1, p.scale),
-                            "lambda2" => mean(&s.lambda2, p.scale),
-                            "omega1" => s.omega1,
-                            "c" => mean(&s.c, p.scale),
-                            "kv" => mean(&s.kv, p.scale),
-                            "epsilon" => mean(&s.epsilon, p.scale),
-                            _ => ts * mean(&s.epsilon, Scale::Log) / s.boundary_layer,
+                let value = match self.law.gain(p.name).map(|spec| spec.access) {
+                    Some(Access::Joints(get, _)) => mean(get(profile), p.scale),
+                    Some(Access::Scalar(get, _)) => *get(profile),
+                    Some(_) => f64::NAN,
+                    None => match (self.law, p.name) {
+                        (ControllerKind::Instsmc, "layer_loop_gain") => {
+                            let s = &profile.instsmc;
+                            ts * mean(&s.epsilon, Scale::Log) / s.boundary_layer
                         }
-                    }
-                    (ControllerKind::AbfNtsmc, name) => {
-                        let a = &profile.abf_ntsmc;
-                        match name {
-                            "k1" => mean(&a.k1, p.scale),
-                            "h" => mean(&a.h, p.scale),
-                            "chi1" => mean(&a.chi1, p.scale),
-                            "alpha" => a.alpha,
-                            "gamma_over_beta" => a.gamma_over_beta,
-                            "mu" => a.mu,
-                            "gamma0" => a.gamma0,
-                            "gamma1" => a.gamma1,
-                            "b_max" => a.b_max,
-                            "layer_loop_gain" => {
-                                a.b_max * ts / (a.boundary_layer * self.lambda_min_m)
+                        (ControllerKind::AbfNtsmc, name) => {
+                            let a = &profile.abf_ntsmc;
+                            match name {
+                                "layer_loop_gain" => {
+                                    a.b_max * ts / (a.boundary_layer * self.lambda_min_m)
+                                }
+                                "b0_share" => a.b0_initial / a.b_max,
+                                _ => a.b1_initial / a.b_max,
                             }
-                            "b0_share" => a.b0_initial / a.b_max,
-                            _ => a.b1_initial / a.b_max,
                         }
-                    }
-                    _ => f64::NAN,
+                        _ => f64::NAN,
+                    },
                 };
                 p.unit(value)
             })
@@ -495,9 +325,9 @@ pub fn params_with_bounds(
         .with_context(|| format!("--bounds {}: cannot read the file", file.display()))?;
     let table: BTreeMap<String, toml::Value> =
         toml::from_str(&text).map_err(|e| anyhow!("{}: not a bounds file: {e}", file.display()))?;
-    let laws: Vec<&str> = ControllerKind::ALL.iter().map(|k| section(*k)).collect();
+    let laws: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.section()).collect();
     for (name, entries) in &table {
-        let Some(kind) = ControllerKind::ALL.iter().find(|k| section(**k) == name) else {
+        let Some(kind) = ControllerKind::ALL.iter().find(|k| k.section() == name) else {
             bail!(
                 "{}: [{name}] is not a law; allowed: {}",
                 file.display(),
@@ -562,13 +392,13 @@ pub fn params_with_bounds(
                     margin.describe()
                 );
             }
-            if let Some(derived) = DERIVED.iter().find(|d| d.name == p.name) {
+            if let Some(derived) = derived(law, p.name) {
                 for v in [lo, hi] {
-                    if !derived.admits(v) {
+                    if !derived.allowed.admits(v) {
                         bail!(
                             "{}: {key} bound {v} is out of range (allowed: {}; {})",
                             file.display(),
-                            derived.describe(),
+                            derived.allowed.describe(p.name),
                             p.source
                         );
                     }
@@ -593,38 +423,20 @@ fn number(v: &toml::Value) -> Option<f64> {
     v.as_float().or_else(|| v.as_integer().map(|i| i as f64))
 }
 
-/// Sets a configuration key of `law` to `v` on all joints (for checking a bound).
+/// Sets gain `name` of `law` to `v` on all joints (for checking a bound). The gains it bounds
+/// are lowered to it where they exceed it (`b0_initial <= b_max`), so that the check judges the
+/// probed gain alone.
 fn set_direct(g: &mut GainProfile, law: ControllerKind, name: &str, v: f64) {
-    let all = [v; 3];
-    match (law, name) {
-        (ControllerKind::Pid, "kp") => g.pid.kp = all,
-        (ControllerKind::Pid, "ki") => g.pid.ki = all,
-        (ControllerKind::Pid, "kd") => g.pid.kd = all,
-        (ControllerKind::Fopid, "kp") => g.fopid.kp = all,
-        (ControllerKind::Fopid, "ki") => g.fopid.ki = all,
-        (ControllerKind::Fopid, "kd") => g.fopid.kd = all,
-        (ControllerKind::Fopid, "integral_order") => g.fopid.integral_order = v,
-        (ControllerKind::Fopid, "derivative_order") => g.fopid.derivative_order = v,
-        (ControllerKind::Instsmc, "lambda1") => g.instsmc.lambda1 = all,
-        (ControllerKind::Instsmc, "lambda2") => g.instsmc.lambda2 = all,
-        (ControllerKind::Instsmc, "omega1") => g.instsmc.omega1 = v,
-        (ControllerKind::Instsmc, "c") => g.instsmc.c = all,
-        (ControllerKind::Instsmc, "kv") => g.instsmc.kv = all,
-        (ControllerKind::Instsmc, "epsilon") => g.instsmc.epsilon = all,
-        (ControllerKind::AbfNtsmc, "k1") => g.abf_ntsmc.k1 = all,
-        (ControllerKind::AbfNtsmc, "h") => g.abf_ntsmc.h = all,
-        (ControllerKind::AbfNtsmc, "chi1") => g.abf_ntsmc.chi1 = all,
-        (ControllerKind::AbfNtsmc, "alpha") => g.abf_ntsmc.alpha = v,
-        (ControllerKind::AbfNtsmc, "gamma_over_beta") => g.abf_ntsmc.gamma_over_beta = v,
-        (ControllerKind::AbfNtsmc, "mu") => g.abf_ntsmc.mu = v,
-        (ControllerKind::AbfNtsmc, "gamma0") => g.abf_ntsmc.gamma0 = v,
-        (ControllerKind::AbfNtsmc, "gamma1") => g.abf_ntsmc.gamma1 = v,
-        (ControllerKind::AbfNtsmc, "b_max") => {
-            g.abf_ntsmc.b_max = v;
-            g.abf_ntsmc.b0_initial = g.abf_ntsmc.b0_initial.min(v);
-            g.abf_ntsmc.b1_initial = g.abf_ntsmc.b1_initial.min(v);
+    let Some(spec) = law.gain(name) else {
+        return;
+    };
+    spec.set_all(g, v);
+    for bounded in law.gains() {
+        if bounded.at_most.is_some_and(|b| b.name == name)
+            && let Some(&[x]) = bounded.values(g)
+        {
+            bounded.set_all(g, x.min(v));
         }
-        _ => {}
     }
 }
 
@@ -715,6 +527,22 @@ mod tests {
         let none = TorqueMargin { margin_nm: 0.5 };
         assert!(params_with_bounds(ControllerKind::AbfNtsmc, None, &base, &none).is_err());
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn the_derived_coordinates_search_inside_their_conditions() {
+        for d in &DERIVED {
+            let p = d.param;
+            assert!(p.lo < p.hi, "{}", p.name);
+            for v in [p.lo, p.hi] {
+                assert!(d.allowed.admits(v), "{:?}.{} bound {v}", d.law, p.name);
+            }
+            assert!(
+                d.law.gain(p.name).is_none(),
+                "{} is a gain, not a derived coordinate",
+                p.name
+            );
+        }
     }
 
     #[test]
