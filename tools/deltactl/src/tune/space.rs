@@ -545,6 +545,71 @@ mod tests {
         }
     }
 
+    fn workspace_root() -> std::path::PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+    }
+
+    /// docs/TUNING.md's table of the search space as the declarations give it: every coordinate
+    /// of every law with the range the configuration allows and the default bounds, capped by
+    /// the shipped configuration's torque margin as `deltactl tune` caps them.
+    fn search_space_table() -> String {
+        let config = CellConfig::load(&workspace_root().join("config/delta-rt.toml")).unwrap();
+        let margin = TorqueMargin::of(&config);
+        let base = config.profile("recommended").unwrap();
+        let cell = |text: &str| text.replace('|', "\\|");
+        let mut table = String::from(
+            "| law | coordinate | allowed | bounds | scale | source of the bounds |\n\
+             |---|---|---|---|---|---|\n",
+        );
+        for law in ControllerKind::ALL {
+            let params = params_with_bounds(law, None, base, &margin).unwrap();
+            for (i, p) in params.iter().enumerate() {
+                let allowed = match law.gain(p.name) {
+                    Some(spec) => spec.allowed_in(base).expect("a tuned gain has a range"),
+                    None => derived(law, p.name).expect("declared here").allowed,
+                };
+                let scale = match p.scale {
+                    Scale::Linear => "linear",
+                    Scale::Log => "log",
+                };
+                let law_cell = if i == 0 {
+                    format!(" {} ", law.display_name())
+                } else {
+                    " ".to_string()
+                };
+                // The cap is computed ((1 − 0.8) × 100 is 19.999999999999996): printed rounded.
+                table.push_str(&format!(
+                    "|{law_cell}| `{}` | `{}` | {} … {} | {scale} | {} |\n",
+                    p.name,
+                    cell(&allowed.describe(p.name)),
+                    delta_config::derived_float(p.lo),
+                    delta_config::derived_float(p.hi),
+                    cell(p.source)
+                ));
+            }
+        }
+        table
+    }
+
+    #[test]
+    fn the_tuning_doc_table_is_the_declared_search_space() {
+        let doc = std::fs::read_to_string(workspace_root().join("docs/TUNING.md")).unwrap();
+        let start = doc
+            .find("| law | coordinate |")
+            .expect("docs/TUNING.md has the search-space table");
+        let written: String = doc[start..]
+            .lines()
+            .take_while(|l| l.starts_with('|'))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        let declared = search_space_table();
+        assert!(
+            written == declared,
+            "docs/TUNING.md's search-space table is not the declared one \
+             (delta_law::spec, DERIVED here); the declared table:\n{declared}"
+        );
+    }
+
     #[test]
     fn log_coordinates_step_by_decades() {
         let p = Param::new("k", 1.0, 1000.0, Scale::Log, "");
