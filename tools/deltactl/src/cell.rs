@@ -161,3 +161,49 @@ impl CellTarget {
         }
     }
 }
+
+/// The I/O process's status, read by a command of `deltactl` on a running cell under its own
+/// node `role`.
+pub struct IoStatusReader {
+    status: iceoryx2::port::subscriber::Subscriber<
+        iceoryx2::service::ipc::Service,
+        delta_protocol::IoStatus,
+        (),
+    >,
+    /// Declared last: dropped after the port.
+    node: delta_protocol::services::IpcNode,
+}
+
+impl IoStatusReader {
+    pub fn open(cell: &delta_service::Cell, role: delta_service::Role) -> Result<Self> {
+        use delta_protocol::registry::IO_STATUS;
+        use delta_service::AtService;
+        let node = cell.node(role)?;
+        let status = IO_STATUS
+            .open(&node, &cell.name)?
+            .subscriber_builder()
+            .buffer_size(16)
+            .create()
+            .at(IO_STATUS.leaf)?;
+        Ok(Self { status, node })
+    }
+
+    /// The reader's node, for the command's other ports on the cell.
+    pub fn node(&self) -> &delta_protocol::services::IpcNode {
+        &self.node
+    }
+
+    /// The newest status received since the last call, if any.
+    pub fn newest(&self) -> Result<Option<delta_protocol::IoStatus>> {
+        use delta_service::AtService;
+        let mut last = None;
+        while let Some(s) = self
+            .status
+            .receive()
+            .at(delta_protocol::registry::IO_STATUS.leaf)?
+        {
+            last = Some(*s.payload());
+        }
+        Ok(last)
+    }
+}

@@ -5,7 +5,7 @@
 use anyhow::{Result, bail};
 use clap::Args;
 use delta_protocol::IoStatus;
-use delta_protocol::registry::{IO_RESET, IO_STATUS};
+use delta_protocol::registry::IO_RESET;
 use delta_protocol::services;
 use delta_service::AtService;
 use delta_service::Cell;
@@ -24,20 +24,8 @@ const RESET_TIMEOUT: Duration = Duration::from_secs(2);
 pub fn run(config_path: &Path, args: &ResetArgs) -> Result<ExitCode> {
     let common = args.target.common(config_path);
     let cell = Cell::open(&common)?;
-    let node = cell.node(delta_service::Role::Reset)?;
-    let status_sub = IO_STATUS
-        .open(&node, &cell.name)?
-        .subscriber_builder()
-        .buffer_size(16)
-        .create()
-        .at(IO_STATUS.leaf)?;
-    let newest = || -> Result<Option<IoStatus>> {
-        let mut last = None;
-        while let Some(s) = status_sub.receive().at(IO_STATUS.leaf)? {
-            last = Some(*s.payload());
-        }
-        Ok(last)
-    };
+    let status = crate::cell::IoStatusReader::open(&cell, delta_service::Role::Reset)?;
+    let newest = || status.newest();
     let start = Instant::now();
     let before = loop {
         if let Some(s) = newest()? {
@@ -57,7 +45,7 @@ pub fn run(config_path: &Path, args: &ResetArgs) -> Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     let notifier = IO_RESET
-        .open(&node, &cell.name)?
+        .open(status.node(), &cell.name)?
         .notifier_builder()
         .default_event_id(services::RESET_REQUEST)
         .create()

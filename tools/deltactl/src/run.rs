@@ -822,50 +822,6 @@ struct Outcome {
 /// again (the controller holds meanwhile), up to `PLANNER_RESTART_LIMIT` times; an observer that
 /// dies is reported and the run goes on; the controller's or the I/O process's end stops the
 /// cell.
-/// The I/O process's status, read once the controller has died: the clock runs on until the
-/// I/O has latched a fault (its watchdog tripped, or a drive fault before it), so that the
-/// drives are in their safe state before the clock stops.
-struct LatchWatch {
-    status: iceoryx2::port::subscriber::Subscriber<
-        iceoryx2::service::ipc::Service,
-        delta_protocol::IoStatus,
-        (),
-    >,
-    _node: delta_protocol::services::IpcNode,
-}
-
-impl LatchWatch {
-    fn open(cell: &delta_service::Cell) -> Result<Self> {
-        use delta_protocol::registry::IO_STATUS;
-        use delta_service::AtService;
-        let node = cell.node(delta_service::Role::Run)?;
-        let status = IO_STATUS
-            .open(&node, &cell.name)?
-            .subscriber_builder()
-            .buffer_size(16)
-            .create()
-            .at(IO_STATUS.leaf)?;
-        Ok(Self {
-            status,
-            _node: node,
-        })
-    }
-
-    /// Whether a status received since the last call shows a latched fault.
-    fn latched(&self) -> Result<bool> {
-        use delta_service::AtService;
-        let mut latched = false;
-        while let Some(s) = self
-            .status
-            .receive()
-            .at(delta_protocol::registry::IO_STATUS.leaf)?
-        {
-            latched |= s.payload().latched_fault().is_some();
-        }
-        Ok(latched)
-    }
-}
-
 /// Whether the clock may be stopped after the controller's death: once the I/O reports a latched
 /// fault, or at the end of `wait`; at once in lockstep (`wait` is `None`: the clock waits for
 /// torque, and only the realtime clock runs the watchdog on).
@@ -876,7 +832,9 @@ struct AfterControllerDeath {
 
 enum LatchState {
     NotWatched,
-    Watching(LatchWatch),
+    /// The I/O status is read until it shows a latched fault (its watchdog tripped, or a drive
+    /// fault before it): the drives are then in their safe state.
+    Watching(crate::cell::IoStatusReader),
     /// The I/O status could not be read: the clock stops at the end of the wait.
     Unreadable,
     Latched,
@@ -891,7 +849,7 @@ impl AfterControllerDeath {
             return true;
         }
         if matches!(self.watch, LatchState::NotWatched) {
-            self.watch = match LatchWatch::open(cell) {
+            self.watch = match crate::cell::IoStatusReader::open(cell, delta_service::Role::Run) {
                 Ok(w) => LatchState::Watching(w),
                 Err(e) => {
                     if !quiet {
@@ -905,9 +863,9 @@ impl AfterControllerDeath {
             };
         }
         if let LatchState::Watching(w) = &self.watch {
-            match w.latched() {
-                Ok(true) => self.watch = LatchState::Latched,
-                Ok(false) => {}
+            match w.newest() {
+                Ok(Some(s)) if s.latched_fault().is_some() => self.watch = LatchState::Latched,
+                Ok(_) => {}
                 Err(_) => self.watch = LatchState::Unreadable,
             }
         }
