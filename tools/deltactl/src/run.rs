@@ -866,7 +866,15 @@ impl AfterControllerDeath {
             match w.newest() {
                 Ok(Some(s)) if s.latched_fault().is_some() => self.watch = LatchState::Latched,
                 Ok(_) => {}
-                Err(_) => self.watch = LatchState::Unreadable,
+                Err(e) => {
+                    if !quiet {
+                        eprintln!(
+                            "deltactl run: reading the I/O status failed ({e:#}); the clock stops \
+                             {wait:?} after the controller's death"
+                        );
+                    }
+                    self.watch = LatchState::Unreadable;
+                }
             }
         }
         matches!(self.watch, LatchState::Latched)
