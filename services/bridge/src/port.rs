@@ -6,7 +6,8 @@ use crate::outbox::{Lane, OutboxBuilder};
 use anyhow::{Result, anyhow};
 use delta_fleet::zenoh;
 use delta_logger::account::ChannelAccount;
-use delta_logger::json::{self, Channel};
+use delta_logger::json::Channel;
+use delta_protocol::json;
 use delta_protocol::services::{self, IpcNode, MAX_SUBSCRIBER_BUFFER, PubSubService};
 use delta_protocol::{
     CellName, ControllerStatus, IoStatus, JointState, SetpointChunk, TorqueCommand,
@@ -30,7 +31,7 @@ impl Bridgeable for JointState {
         per_cycle(&self.header, self.validate().is_ok())
     }
     fn encode(&self, out: &mut Vec<u8>) -> serde_json::Result<()> {
-        json::joint_state(self, out)
+        json::encode(self, out)
     }
 }
 impl Bridgeable for TorqueCommand {
@@ -38,7 +39,7 @@ impl Bridgeable for TorqueCommand {
         per_cycle(&self.header, self.validate().is_ok())
     }
     fn encode(&self, out: &mut Vec<u8>) -> serde_json::Result<()> {
-        json::torque(self, out)
+        json::encode(self, out)
     }
 }
 impl Bridgeable for SetpointChunk {
@@ -51,7 +52,7 @@ impl Bridgeable for SetpointChunk {
         )
     }
     fn encode(&self, out: &mut Vec<u8>) -> serde_json::Result<()> {
-        json::setpoints(self, out)
+        json::encode(self, out)
     }
 }
 impl Bridgeable for ControllerStatus {
@@ -59,7 +60,7 @@ impl Bridgeable for ControllerStatus {
         per_cycle(&self.header, self.validate().is_ok())
     }
     fn encode(&self, out: &mut Vec<u8>) -> serde_json::Result<()> {
-        json::controller_status(self, out)
+        json::encode(self, out)
     }
 }
 impl Bridgeable for IoStatus {
@@ -67,7 +68,7 @@ impl Bridgeable for IoStatus {
         per_cycle(&self.header, self.validate().is_ok())
     }
     fn encode(&self, out: &mut Vec<u8>) -> serde_json::Result<()> {
-        json::io_status(self, out)
+        json::encode(self, out)
     }
 }
 

@@ -17,9 +17,10 @@
 //! machine), not wall time. Each file's `delta-rt` metadata record holds the wall-clock offset
 //! (`realtime_minus_monotonic_ns`) measured when the file was opened.
 
-use crate::json::{self, Channel, MESSAGE_ENCODING, SCHEMA_ENCODING};
+use crate::json::{Channel, MESSAGE_ENCODING, SCHEMA_ENCODING};
 use crate::repair;
 use delta_config::{LogCompression, LoggerSection};
+use delta_protocol::json;
 use delta_protocol::{
     CellName, ControllerStatus, IoStatus, JointState, SetpointChunk, TorqueCommand,
 };
@@ -77,11 +78,11 @@ impl Item {
     /// Appends the message's JSON to `out`.
     pub fn encode(&self, out: &mut Vec<u8>) -> serde_json::Result<()> {
         match self {
-            Item::State(s) => json::joint_state(s, out),
-            Item::Torque(t) => json::torque(t, out),
-            Item::Setpoints(c) => json::setpoints(c, out),
-            Item::CtrlStatus(s) => json::controller_status(s, out),
-            Item::IoStatus(s) => json::io_status(s, out),
+            Item::State(s) => json::encode(s, out),
+            Item::Torque(t) => json::encode(t, out),
+            Item::Setpoints(c) => json::encode(c.as_ref(), out),
+            Item::CtrlStatus(s) => json::encode(s, out),
+            Item::IoStatus(s) => json::encode(s, out),
             Item::Encoded { json, .. } => {
                 out.extend_from_slice(json);
                 Ok(())

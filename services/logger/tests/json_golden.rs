@@ -2,7 +2,7 @@
 //! tests, Foxglove, the Zenoh clients) has been reading. Non-finite values, the "none" markers, a
 //! partial setpoint chunk and every enum (by name and code, unknown codes included) are pinned.
 
-use delta_logger::json;
+use delta_protocol::json::{self, JsonSample};
 use delta_protocol::samples::NO_JOINT;
 use delta_protocol::{
     BackendKind, ClockKind, ControllerKind, ControllerMode, ControllerStatus, Epoch, FaultCode,
@@ -18,9 +18,9 @@ fn header(k: u64) -> Header {
     )
 }
 
-fn text(f: impl FnOnce(&mut Vec<u8>) -> serde_json::Result<()>) -> String {
+fn text<S: JsonSample>(sample: &S) -> String {
     let mut out = Vec::new();
-    f(&mut out).unwrap();
+    json::encode(sample, &mut out).unwrap();
     String::from_utf8(out).unwrap()
 }
 
@@ -93,17 +93,11 @@ fn io_status() -> IoStatus {
 
 #[test]
 fn the_messages_are_byte_for_byte_those_readers_know() {
-    assert_eq!(
-        text(|o| json::joint_state(&joint_state(), o)),
-        GOLDEN_JOINT_STATE
-    );
-    assert_eq!(text(|o| json::torque(&torque(), o)), GOLDEN_TORQUE);
-    assert_eq!(text(|o| json::setpoints(&setpoints(), o)), GOLDEN_SETPOINTS);
-    assert_eq!(
-        text(|o| json::controller_status(&controller_status(), o)),
-        GOLDEN_CONTROLLER_STATUS
-    );
-    assert_eq!(text(|o| json::io_status(&io_status(), o)), GOLDEN_IO_STATUS);
+    assert_eq!(text(&joint_state()), GOLDEN_JOINT_STATE);
+    assert_eq!(text(&torque()), GOLDEN_TORQUE);
+    assert_eq!(text(&setpoints()), GOLDEN_SETPOINTS);
+    assert_eq!(text(&controller_status()), GOLDEN_CONTROLLER_STATUS);
+    assert_eq!(text(&io_status()), GOLDEN_IO_STATUS);
 }
 
 #[test]
@@ -114,7 +108,7 @@ fn none_markers_and_unknown_codes_are_byte_for_byte_those_readers_know() {
     s.planner_verdict = 77;
     s.machine_verdict = 66;
     s.fault = FaultRecord::NONE;
-    let status = text(|o| json::controller_status(&s, o));
+    let status = text(&s);
     let mut io = io_status();
     io.applied_torque_cycle = 10;
     io.watchdog = 9;
@@ -123,7 +117,7 @@ fn none_markers_and_unknown_codes_are_byte_for_byte_those_readers_know() {
     io.fault = FaultRecord::new(FaultCode::BusError, 11, None, 1.0, 0.0);
     io.fault.code = 999;
     assert_eq!(io.fault.joint, NO_JOINT);
-    let io = text(|o| json::io_status(&io, o));
+    let io = text(&io);
     assert_eq!(status, GOLDEN_CONTROLLER_STATUS_UNKNOWN);
     assert_eq!(io, GOLDEN_IO_STATUS_UNKNOWN);
 }
@@ -157,10 +151,7 @@ fn coded_fields(message: &str, fields: &[&str]) -> String {
 fn every_enum_is_written_by_name_and_code() {
     let mut all = Vec::new();
     let mut status = |s: &ControllerStatus, fields: &[&str]| {
-        all.push(coded_fields(
-            &text(|o| json::controller_status(s, o)),
-            fields,
-        ));
+        all.push(coded_fields(&text(s), fields));
     };
     for law in ControllerKind::ALL {
         status(
@@ -194,10 +185,7 @@ fn every_enum_is_written_by_name_and_code() {
             for &clock in ClockKind::ALL {
                 let mut s = IoStatus::new(header(2), backend, clock, 1_000_000);
                 s.watchdog = watchdog.code();
-                all.push(coded_fields(
-                    &text(|o| json::io_status(&s, o)),
-                    &["watchdog", "backend", "clock"],
-                ));
+                all.push(coded_fields(&text(&s), &["watchdog", "backend", "clock"]));
             }
         }
     }

@@ -254,9 +254,9 @@ mod tests {
         ControllerKind, ControllerMode, ControllerStatus, Epoch, Header, IoStatus, JointState,
     };
 
-    fn json_of(f: impl FnOnce(&mut Vec<u8>) -> serde_json::Result<()>) -> Vec<u8> {
+    fn json_of<S: delta_protocol::json::JsonSample>(sample: &S) -> Vec<u8> {
         let mut out = Vec::new();
-        f(&mut out).unwrap();
+        delta_protocol::json::encode(sample, &mut out).unwrap();
         out
     }
 
@@ -265,7 +265,7 @@ mod tests {
         let h = Header::new(5, 9, Epoch::from_raw(77).unwrap());
         let state = JointState::new(h, [0.1, 0.2, 0.3], [0.0; 3], [1.0; 3]);
         let enc = delta_fleet::sample_encoding(&Channel::IoState.schema_name());
-        let payload = json_of(|o| delta_logger::json::joint_state(&state, o));
+        let payload = json_of(&state);
         let Ok(Sample::State(got)) = sample_of(Channel::IoState, &enc, &payload) else {
             panic!("a joint state");
         };

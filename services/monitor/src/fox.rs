@@ -1,6 +1,6 @@
 //! The cell's channels, live, over the Foxglove WebSocket protocol (the `foxglove` SDK's server):
 //! the same five channels, topics, JSON messages and JSON Schemas as the logger's MCAP files
-//! (`delta_logger::json`), so a Foxglove layout made for a log file works on the live cell.
+//! (`delta_logger::json`, `delta_protocol::json`), so a Foxglove layout made for a log file works on the live cell.
 //!
 //! One more channel, `/delta/<cell>/monitor`, carries the monitor's own snapshot (cell present or
 //! absent, its processes, timing statistics) ten times a second, so the app shows "absent" too.
@@ -10,8 +10,9 @@
 //! start, so the app's clock shows today; the JSON keeps `stamp_ns` as it is.
 
 use crate::model::{Sample, Snapshot};
-use delta_logger::json::{self, Channel, MESSAGE_ENCODING, SCHEMA_ENCODING};
+use delta_logger::json::{Channel, MESSAGE_ENCODING, SCHEMA_ENCODING};
 use delta_protocol::CellName;
+use delta_protocol::json;
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -145,11 +146,11 @@ impl Bridge {
         }
         self.buf.clear();
         let encoded = match sample {
-            Sample::State(s) => json::joint_state(s, &mut self.buf),
-            Sample::Torque(s) => json::torque(s, &mut self.buf),
-            Sample::Setpoints(s) => json::setpoints(s, &mut self.buf),
-            Sample::Controller(s) => json::controller_status(s, &mut self.buf),
-            Sample::Io(s) => json::io_status(s, &mut self.buf),
+            Sample::State(s) => json::encode(s, &mut self.buf),
+            Sample::Torque(s) => json::encode(s, &mut self.buf),
+            Sample::Setpoints(s) => json::encode(s.as_ref(), &mut self.buf),
+            Sample::Controller(s) => json::encode(s, &mut self.buf),
+            Sample::Io(s) => json::encode(s, &mut self.buf),
             Sample::Logger(_) => return,
         };
         if let Err(e) = encoded {

@@ -16,7 +16,7 @@
 //!
 //! # Encoding (version [`ENCODING_VERSION`])
 //!
-//! A sample's payload is the JSON the logger writes into its MCAP files (`delta_logger::json`),
+//! A sample's payload is the JSON the logger writes into its MCAP files (`delta_protocol::json`),
 //! byte for byte, so a remote log and a local one hold the same messages. Its Zenoh encoding is
 //! `application/json` with the schema `delta.<Sample>;v=<ENCODING_VERSION>`
 //! (`application/json;delta.JointState;v=1`). The attachment is the bridge's sequence number of

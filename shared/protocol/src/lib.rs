@@ -14,11 +14,16 @@
 //! - [`ipc_config`](mod@ipc_config): builds the iceoryx2 [`Config`](iceoryx2::config::Config) from the project's own
 //!   root path and prefix, never from iceoryx2's defaults in `/tmp`.
 //!
+//! - [`json`](mod@json) (feature `json`): the samples' JSON encoding and JSON Schemas, from one
+//!   view type per sample, for the processes that log or forward samples as JSON.
+//!
 //! A layout change is a protocol change: bump the type name's `/vN` and [`PROTOCOL_VERSION`], and
 //! update the layout test (`tests/layout.rs`), which pins size, alignment and every field offset.
 
 pub mod header;
 pub mod ipc_config;
+#[cfg(feature = "json")]
+pub mod json;
 pub mod registry;
 pub mod samples;
 pub mod services;

@@ -13,6 +13,15 @@ use crate::validate::{
 };
 use delta_law::ControllerKind;
 
+/// How [`ControllerStatus::error`] is formed, as a literal so that the field's documentation, the
+/// JSON Schema's description and [`ControllerStatus::ERROR_DEFINITION`] all say this one statement.
+macro_rules! error_definition {
+    () => {
+        "q - q_ref"
+    };
+}
+pub(crate) use error_definition;
+
 /// Setpoints carried by one [`SetpointChunk`]: 32 cycles, 8 ms at a 4 kHz bus.
 pub const SETPOINT_CHUNK_LEN: usize = 32;
 
@@ -479,7 +488,7 @@ pub struct ControllerStatus {
     pub header: Header,
     /// The reference the controller tracked in this cycle (a new planner plans from here).
     pub reference: JointSetpoint,
-    /// Tracking error [`ControllerStatus::ERROR_DEFINITION`]: measured minus reference (rad).
+    #[doc = concat!("Tracking error ", error_definition!(), ": measured minus reference (rad).")]
     pub error: [f64; JOINTS],
     /// The law's sliding variable (zero for PID and FOPID).
     pub sliding: [f64; JOINTS],
@@ -518,7 +527,7 @@ pub struct ControllerStatus {
 impl ControllerStatus {
     /// How [`ControllerStatus::error`] is formed, in the words the logs' schemas and the plots
     /// label it with: positive where the robot is past its reference.
-    pub const ERROR_DEFINITION: &'static str = "q - q_ref";
+    pub const ERROR_DEFINITION: &'static str = error_definition!();
 
     pub const NAME: &'static str = "ControllerStatus";
 
