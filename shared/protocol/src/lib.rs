@@ -14,7 +14,7 @@
 //! - [`ipc_config`](mod@ipc_config): builds the iceoryx2 [`Config`](iceoryx2::config::Config) from the project's own
 //!   root path and prefix, never from iceoryx2's defaults in `/tmp`.
 //!
-//! - [`json`](mod@json) (feature `json`): the samples' JSON encoding and JSON Schemas, from one
+//! - `json` (feature `json`): the samples' JSON encoding and JSON Schemas, from one
 //!   view type per sample, for the processes that log or forward samples as JSON.
 //!
 //! A layout change is a protocol change: bump the type name's `/vN` and [`PROTOCOL_VERSION`], and
