@@ -20,6 +20,7 @@ macro_rules! error_definition {
         "q - q_ref"
     };
 }
+#[cfg(feature = "json")]
 pub(crate) use error_definition;
 
 /// Setpoints carried by one [`SetpointChunk`]: 32 cycles, 8 ms at a 4 kHz bus.
