@@ -1,5 +1,6 @@
 pub mod account;
 pub mod decode;
 pub mod json;
+pub mod read;
 pub mod repair;
 pub mod sink;
