@@ -17,8 +17,8 @@
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
+use delta_logger::read::read_messages;
 use delta_logger::repair::Outcome;
-use mcap::sans_io::LinearReaderOptions;
 use serde::de::{self, Deserialize, Deserializer, MapAccess, SeqAccess, Visitor};
 use std::collections::BTreeMap;
 use std::fmt;
@@ -397,32 +397,6 @@ fn rows(v: &Ordered) -> Vec<Vec<(String, String)>> {
             row
         })
         .collect()
-}
-
-/// The messages of a delta-logger MCAP file in file order, without needing its summary or end
-/// magic, so a file cut short by a crash reads up to its last complete chunk. A file that is
-/// not MCAP is an error naming it.
-pub(crate) fn read_messages(
-    file: &Path,
-) -> Result<mcap::io::MessageReader<std::io::BufReader<std::fs::File>>> {
-    use std::io::{Read, Seek};
-    let mut input =
-        std::fs::File::open(file).with_context(|| format!("opening {}", file.display()))?;
-    let mut magic = [0u8; 8];
-    let n = input.read(&mut magic).unwrap_or(0);
-    if n < magic.len() || magic[..] != *mcap::MAGIC {
-        bail!(
-            "{} is not an MCAP file (it does not start with the MCAP magic bytes)",
-            file.display()
-        );
-    }
-    input
-        .rewind()
-        .with_context(|| format!("reading {}", file.display()))?;
-    Ok(mcap::io::MessageReader::new_with_options(
-        std::io::BufReader::new(input),
-        LinearReaderOptions::default().with_skip_end_magic(true),
-    ))
 }
 
 #[cfg(test)]

@@ -4,19 +4,16 @@ mod args;
 mod cell;
 mod doctor;
 mod export;
-mod figure;
 mod install;
 mod jobrun;
+mod lab;
 mod model;
 mod plan;
-mod plot;
-mod reproduce;
 mod reset;
 mod run;
 mod runlog;
 mod status;
 mod swap;
-mod tune;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -41,11 +38,12 @@ enum Command {
     /// Kinematics and dynamics of the configured robot at one pose.
     Model(model::ModelArgs),
     /// Re-run the four-law comparison of Zhu, He & Li (2024) offline (docs/CONTROL.md §10):
-    /// tables, results.json, CSV files, figures and REPORT.md.
-    Reproduce(reproduce::ReproduceArgs),
+    /// tables, results.json, CSV files, figures and REPORT.md. Runs delta-lab (the lab's binary).
+    Reproduce(lab::LabArgs),
     /// Search one law's gains offline for the worst case over a set of plants (payload, mass
     /// error, friction, disturbance) and write them as a gain profile (profile.toml, REPORT.md).
-    Tune(tune::TuneArgs),
+    /// Runs delta-lab (the lab's binary).
+    Tune(lab::LabArgs),
     /// Check and time a pick-and-place job without a cell (exit 2: it cannot be done).
     Plan(plan::PlanArgs),
     /// Run the cell: controller, planner and simulated I/O as separate processes over iceoryx2.
@@ -54,8 +52,9 @@ enum Command {
     /// finalises logs a killed logger left unfinished.
     Export(export::ExportArgs),
     /// Draw PNG figures of an MCAP log (delta-logger's): tracking, error, torque, sliding
-    /// variable and adaptive estimates, controller timing histograms.
-    Plot(plot::PlotArgs),
+    /// variable and adaptive estimates, controller timing histograms. Runs delta-lab (the lab's
+    /// binary).
+    Plot(lab::LabArgs),
     /// Replace the running planner with a successor that continues its stream (no hold cycle).
     SwapPlanner(swap::SwapArgs),
     /// The cell's processes, services, controller mode, planner and faults.
@@ -75,17 +74,18 @@ pub const EXIT_INVALID_INPUT: u8 = 2;
 fn main() -> ExitCode {
     delta_rt_support::log::init_stderr("warn");
     let cli = Cli::parse();
-    let config_path = cli
-        .config
+    let config = cli.config;
+    let config_path = config
+        .clone()
         .unwrap_or_else(delta_config::CellConfig::default_path);
     let result = match cli.command {
         Command::Model(a) => model::run(&config_path, &a),
-        Command::Reproduce(a) => reproduce::run(&config_path, &a),
-        Command::Tune(a) => tune::run(&config_path, &a),
+        Command::Reproduce(a) => lab::run("reproduce", config.as_deref(), &a),
+        Command::Tune(a) => lab::run("tune", config.as_deref(), &a),
         Command::Plan(a) => plan::run(&config_path, &a),
         Command::Run(a) => run::run(&config_path, &a),
         Command::Export(a) => export::run(&a),
-        Command::Plot(a) => plot::run(&a),
+        Command::Plot(a) => lab::run("plot", config.as_deref(), &a),
         Command::SwapPlanner(a) => swap::run(&config_path, &a),
         Command::Status(a) => status::run(&config_path, &a),
         Command::Reset(a) => reset::run(&config_path, &a),

@@ -546,7 +546,7 @@ mod tests {
     }
 
     fn workspace_root() -> std::path::PathBuf {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../..")
     }
 
     /// docs/TUNING.md's table of the search space as the declarations give it: every coordinate

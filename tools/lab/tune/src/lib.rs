@@ -1,5 +1,6 @@
-//! `deltactl tune`: the gains of one law searched offline, in the simulation of this robot, for
-//! the worst case over a set of plants, and written as a gain profile the cell accepts.
+//! `delta-lab tune` (what `deltactl tune` runs): the gains of one law searched offline, in the
+//! simulation of this robot, for the worst case over a set of plants, and written as a gain
+//! profile the cell accepts.
 //!
 //! * [`space`]: the coordinates per law, their bounds and scales, a bounds file;
 //! * [`objective`]: the scenario set and the robust score of a profile ([`delta_sim::run_with`],
@@ -919,7 +920,7 @@ mod tests {
     use super::*;
 
     fn shipped_config() -> CellConfig {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/delta-rt.toml");
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../config/delta-rt.toml");
         CellConfig::load(&path).expect("the shipped configuration loads")
     }
 
@@ -943,7 +944,7 @@ mod tests {
     #[test]
     fn the_job_hold_out_fails_for_a_profile_that_handles_the_job_worse() {
         let config = shipped_config();
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config");
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../config");
         let period = config.cell.control_period_s;
         let job = delta_job::Job::load(&dir.join(HOLDOUT_JOB), &config)
             .and_then(|job| job.plan(&config, period))

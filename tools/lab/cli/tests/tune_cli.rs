@@ -1,7 +1,8 @@
-//! `deltactl tune` as a user runs it: the real binary, the shipped configuration, a tiny budget
-//! and short horizons (one generation, 1 s training runs, 0.5 s checks) so that each test takes
-//! seconds. The emitted profile is appended to a copy of the configuration and run by a lockstep
-//! cell, which must reproduce the offline simulation of the same gains bit for bit.
+//! `delta-lab tune` as a user runs it (and `deltactl tune` runs it): the real binary, the shipped
+//! configuration, a tiny budget and short horizons (one generation, 1 s training runs, 0.5 s
+//! checks) so that each test takes seconds. The emitted profile is appended to a copy of the
+//! configuration and run by a lockstep cell, which must reproduce the offline simulation of the
+//! same gains bit for bit.
 
 use delta_control::ControllerKind;
 use delta_integration_tests::Sandbox;
@@ -10,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn workspace_root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../..")
 }
 
 fn shipped_config() -> PathBuf {
@@ -22,7 +23,8 @@ struct TempDir(PathBuf);
 
 impl TempDir {
     fn new(name: &str) -> TempDir {
-        let dir = std::env::temp_dir().join(format!("deltactl-tune-{name}-{}", std::process::id()));
+        let dir =
+            std::env::temp_dir().join(format!("delta-lab-tune-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).expect("temp dir");
         TempDir(dir)
@@ -39,14 +41,14 @@ impl Drop for TempDir {
     }
 }
 
-fn deltactl(config: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_deltactl"))
+fn delta_lab(config: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_delta-lab"))
         .arg("--config")
         .arg(config)
         .args(args)
         .current_dir(workspace_root())
         .output()
-        .expect("deltactl runs")
+        .expect("delta-lab runs")
 }
 
 /// A short tune of `law` into `out`: one generation of 1 s runs, 0.5 s checks.
@@ -67,13 +69,13 @@ fn tune(out: &Path, law: &str, budget: &str, extra: &[&str]) -> Output {
         out.as_str(),
     ];
     args.extend_from_slice(extra);
-    deltactl(&shipped_config(), &args)
+    delta_lab(&shipped_config(), &args)
 }
 
 fn succeed(output: Output) -> Value {
     assert!(
         output.status.success(),
-        "deltactl tune failed: {}{}",
+        "delta-lab tune failed: {}{}",
         String::from_utf8_lossy(&output.stdout),
         String::from_utf8_lossy(&output.stderr)
     );
@@ -184,7 +186,7 @@ fn a_tiny_budget_improves_on_its_start_and_is_deterministic_across_thread_counts
 
 /// `deltactl run --clock lockstep --profile NAME` on the shipped configuration plus the emitted
 /// block: the cell's errors equal the offline simulation of the same gains to the bit, and
-/// `deltactl reproduce` takes the profile too.
+/// `delta-lab reproduce` takes the profile too.
 #[test]
 fn the_emitted_profile_loads_and_runs_in_a_lockstep_cell() {
     let out = TempDir::new("cell");
@@ -252,7 +254,7 @@ fn the_emitted_profile_loads_and_runs_in_a_lockstep_cell() {
     }
 
     let reproduced = TempDir::new("reproduce");
-    let r = deltactl(
+    let r = delta_lab(
         sandbox.config(),
         &[
             "reproduce",
@@ -270,7 +272,7 @@ fn the_emitted_profile_loads_and_runs_in_a_lockstep_cell() {
     );
     assert!(
         r.status.success(),
-        "deltactl reproduce --profile {name}: {}",
+        "delta-lab reproduce --profile {name}: {}",
         String::from_utf8_lossy(&r.stderr)
     );
 }
@@ -302,7 +304,7 @@ fn bad_budgets_seeds_and_threads_are_refused_with_the_range() {
         let dir = out.path().to_string_lossy().into_owned();
         all.push(&dir);
         all.extend(args.iter().copied());
-        let e = refused(&deltactl(&shipped_config(), &all));
+        let e = refused(&delta_lab(&shipped_config(), &all));
         assert!(e.contains(expect), "{args:?}: {e}");
     }
     // Fewer evaluations than one generation of the law.

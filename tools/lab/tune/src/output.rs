@@ -2,9 +2,9 @@
 
 use super::objective::{CI_LIMIT, PerfectTracking, RunScore};
 use super::optimise::Generation;
-use crate::figure::{self, JOINT_COLORS, PanelStyle};
 use anyhow::{Context, Result};
 use delta_control::GainProfile;
+use delta_plot::figure::{self, JOINT_COLORS, PanelStyle};
 use plotters::prelude::*;
 use serde::Serialize;
 use std::collections::BTreeMap;

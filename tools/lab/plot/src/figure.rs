@@ -1,6 +1,6 @@
-//! What the PNG figures of `deltactl plot` and `deltactl reproduce` are drawn with: the DejaVu
-//! Sans font compiled into the binary (`assets/DejaVuSans.ttf`, so a machine without any system
-//! font renders the same figures), the colours, a polyline and its min/max envelope, and the
+//! What the lab's PNG figures (`plot`, `reproduce`, `tune`) are drawn with: the DejaVu Sans font
+//! compiled into the binary (`assets/DejaVuSans.ttf`, so a machine without any system font
+//! renders the same figures), the colours, a polyline and its min/max envelope, and the
 //! frame, grid and legend of a panel.
 
 use anyhow::{Result, anyhow};

@@ -1,7 +1,9 @@
-//! `deltactl plot FILE.mcap [FILE.mcap ...] [--out DIR]`: PNG figures of a `delta-logger` run.
+//! `delta-lab plot FILE.mcap [FILE.mcap ...] [--out DIR]` (what `deltactl plot` runs): PNG figures
+//! of a `delta-logger` run.
 //!
-//! Reads the file, or all the files of a rotated log, linearly (like `deltactl export`, so a file
-//! whose logger was killed is read up to its last complete chunk) and draws:
+//! Reads the file, or all the files of a rotated log, linearly with the logger's reader
+//! ([`delta_logger::read`], the one `deltactl export` uses: a file whose logger was killed is read
+//! up to its last complete chunk) and draws:
 //!
 //! * `joints.png`: per joint the measured angle q (`io/state`) over the reference q_ref
 //!   (`ctrl/status` `reference.q`), and the tracking error e = q - q_ref (`ctrl/status` `error`,
@@ -162,7 +164,7 @@ fn field_f64(v: &Value, key: &str) -> f64 {
 
 /// Reads the channels the figures need from `file` into `log`.
 fn read(file: &Path, log: &mut Log) -> Result<()> {
-    let reader = crate::export::read_messages(file)?;
+    let reader = delta_logger::read::read_messages(file)?;
     for message in reader {
         let message = match message {
             Ok(m) => m,

@@ -1,5 +1,5 @@
 //! PNG figures in the spirit of the paper's, drawn with plotters' bitmap backend and the font,
-//! colours and helpers of [`crate::figure`].
+//! colours and helpers of [`delta_plot::figure`].
 //!
 //! Per (scenario, path, profile) combination:
 //!
@@ -18,11 +18,11 @@
 
 use super::table::sig;
 use super::{Run, Session};
-use crate::figure::{
-    self, Area, FONT, JOINT_COLORS, Line, PanelStyle, envelope, finite_bounds, register_font,
-};
 use anyhow::Result;
 use delta_control::ControllerKind;
+use delta_plot::figure::{
+    self, Area, FONT, JOINT_COLORS, Line, PanelStyle, envelope, finite_bounds, register_font,
+};
 use delta_robot::{DeltaKinematics, Vector3};
 use delta_sim::CycleRecord;
 use delta_sim::metrics::CARTESIAN_STRIDE;

@@ -1,5 +1,6 @@
-//! `deltactl reproduce`: the closed-loop comparison of Zhu, He & Li (2024) between PID, FOPID,
-//! INSTSMC and ABF-NTSMC, re-run offline on the configured plant (CONTROL.md §10).
+//! `delta-lab reproduce` (what `deltactl reproduce` runs): the closed-loop comparison of Zhu, He &
+//! Li (2024) between PID, FOPID, INSTSMC and ABF-NTSMC, re-run offline on the configured plant
+//! (CONTROL.md §10).
 //!
 //! Every selected (scenario, path, profile) combination is run with all four laws through
 //! [`delta_sim::run`], the very loop and law code the real-time services execute. The runs are

@@ -1,13 +1,14 @@
-//! `deltactl reproduce` as a user runs it: the real binary, the shipped config, a temporary output
-//! directory. The claims asserted are those that CONTROL.md §10 says carry over to this plant; one
-//! door cycle (2.5 s) is enough for each of them and keeps the file fast.
+//! `delta-lab reproduce` as a user runs it (and `deltactl reproduce` runs it): the real binary,
+//! the shipped config, a temporary output directory. The claims asserted are those that
+//! CONTROL.md §10 says carry over to this plant; one door cycle (2.5 s) is enough for each of them
+//! and keeps the file fast.
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn workspace_root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../..")
 }
 
 fn config() -> String {
@@ -23,7 +24,7 @@ struct TempDir(PathBuf);
 impl TempDir {
     fn new(name: &str) -> TempDir {
         let dir =
-            std::env::temp_dir().join(format!("deltactl-reproduce-{name}-{}", std::process::id()));
+            std::env::temp_dir().join(format!("delta-lab-reproduce-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         TempDir(dir)
     }
@@ -50,11 +51,11 @@ fn reproduce(out: &Path, args: &[&str]) -> Output {
         out.as_str(),
     ];
     all.extend_from_slice(args);
-    Command::new(env!("CARGO_BIN_EXE_deltactl"))
+    Command::new(env!("CARGO_BIN_EXE_delta-lab"))
         .args(&all)
         .current_dir(workspace_root())
         .output()
-        .expect("deltactl runs")
+        .expect("delta-lab runs")
 }
 
 fn succeed(out: &Path, args: &[&str]) -> (String, Vec<Value>) {
@@ -62,7 +63,7 @@ fn succeed(out: &Path, args: &[&str]) -> (String, Vec<Value>) {
     let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
     assert!(
         o.status.success(),
-        "deltactl reproduce {args:?} failed\nstdout:\n{stdout}\nstderr:\n{}",
+        "delta-lab reproduce {args:?} failed\nstdout:\n{stdout}\nstderr:\n{}",
         String::from_utf8_lossy(&o.stderr)
     );
     let text = std::fs::read_to_string(out.join("results.json")).expect("results.json written");
