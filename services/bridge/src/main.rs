@@ -24,53 +24,19 @@ mod port;
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
+use delta_bridge::Args;
 use delta_fleet::zenoh::Wait;
 use delta_fleet::{Endpoint, SessionOptions};
 use delta_logger::json::Channel;
 use delta_protocol::services::MAX_LOGGERS;
 use delta_protocol::{Epoch, Header, LoggerState, LoggerStatus};
 use delta_rt_support::{monotonic_ns, shutdown};
-use delta_service::{Cell, CommonArgs, publish, write_summary};
+use delta_service::{Cell, publish, write_summary};
 use port::PortSummary;
 use serde::Serialize;
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 use std::time::Duration;
 
-#[derive(Parser, Debug)]
-#[command(
-    name = "delta-bridge",
-    version,
-    about = "delta-rt bridge: a cell's services, liveliness and jobs over Zenoh"
-)]
-struct Args {
-    #[command(flatten)]
-    common: CommonArgs,
-    /// Listen on this Zenoh endpoint (tcp/HOST:PORT); repeatable; replaces [bridge].listen.
-    #[arg(long, value_name = "ENDPOINT")]
-    listen: Vec<Endpoint>,
-    /// Connect to this Zenoh endpoint (a router, another peer); repeatable; replaces
-    /// [bridge].connect.
-    #[arg(long, value_name = "ENDPOINT")]
-    connect: Vec<Endpoint>,
-    /// Ask a lockstep clock started with `--pace-logger` to stay within 128 cycles of this
-    /// bridge, so that nothing overflows however slow the network is.
-    #[arg(long)]
-    pace: bool,
-    /// Where jobs received over the network and their planners' logs are kept.
-    #[arg(long, value_name = "DIR", default_value = "runs/jobs")]
-    jobs_dir: PathBuf,
-    /// Once subscribed and on the network, write "ready" to FILE.
-    #[arg(long, value_name = "FILE")]
-    ready_file: Option<PathBuf>,
-    /// Start the Zenoh session from this Zenoh configuration file (JSON5, Zenoh's format), e.g.
-    /// for its access control (docs/DEPLOY.md); mode and endpoints still come from [bridge] and
-    /// the options above.
-    #[arg(long, value_name = "FILE")]
-    zenoh_config: Option<PathBuf>,
-}
-
-/// How long a stopping bridge lets its sender put what is still queued.
 const FLUSH_TIMEOUT: Duration = Duration::from_secs(10);
 
 #[derive(Serialize)]

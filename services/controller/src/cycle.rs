@@ -21,7 +21,7 @@
 use crate::summary::{RunFacts, SteadyStateHistograms, Summary};
 use crate::trace::{Trace, TraceRow};
 use crate::{ChunkVerdict, ControllerCore, Offer, ReferenceSource, StepOutput, checked_model};
-use delta_config::CellConfig;
+use delta_config::{CellConfig, ClockMode};
 use delta_protocol::{
     ControllerKind, ControllerMode, ControllerStatus, Epoch, FaultCode, FaultRecord, Header,
     IoStatus, JointSetpoint, JointState, PlannerVerdict, SetpointChunk, TorqueCommand,
@@ -710,12 +710,12 @@ impl ControllerCycle {
         let tracking = self.core.stats();
         let c = self.counts;
         Summary {
-            controller: run.controller,
+            controller: run.controller.to_string(),
             profile: run.profile,
             clock: if self.setup.lockstep {
-                "lockstep"
+                ClockMode::Lockstep
             } else {
-                "realtime"
+                ClockMode::Realtime
             },
             cycles: c.cycles,
             rms_error_rad: tracking.rms_error_rad(),

@@ -1,13 +1,16 @@
 //! The controller's cycle logic, free of IPC so it can be tested without processes: the cycle
 //! with its fault policy ([`ControllerCycle`]), the setpoint ring fed by planner chunks, one
-//! control step ([`ControllerCore`]), and the summary.
+//! control step ([`ControllerCore`]), the summary, and the command line that starts the process
+//! ([`Args`]).
 
+pub mod args;
 pub mod cycle;
 pub mod ring;
 pub mod spin;
 pub mod summary;
 pub mod trace;
 
+pub use args::Args;
 pub use cycle::{
     ControllerCycle, CycleCounts, CycleSetup, FaultPolicy, IO_STATUS_LAG, Intake, Sent, Torque,
 };

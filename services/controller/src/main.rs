@@ -11,10 +11,10 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 use delta_alloc_counter::CountingAllocator;
 use delta_config::{ClockMode, WakeMode};
-use delta_control::{Controller, ControllerKind};
+use delta_control::Controller;
 use delta_controller::{
-    ControllerCore, ControllerCycle, CycleSetup, FaultPolicy, HandoverLimits, Intake, RunFacts,
-    Sent, SpinSchedule, Torque,
+    Args, ControllerCore, ControllerCycle, CycleSetup, FaultPolicy, HandoverLimits, Intake,
+    RunFacts, Sent, SpinSchedule, Torque,
 };
 use delta_protocol::registry::{
     CTRL_STATUS, CTRL_TORQUE, CTRL_TORQUE_READY, IO_STATE, IO_STATE_READY, IO_STATUS,
@@ -28,10 +28,9 @@ use delta_robot::DeltaModel;
 use delta_rt_support::{monotonic_ns, shutdown};
 use delta_service::AtService;
 use delta_service::{
-    AllocationWindow, Cell, CommonArgs, LoanAhead, connect_new_subscribers, publish,
-    realtime_config, wait_event, write_summary,
+    AllocationWindow, Cell, LoanAhead, connect_new_subscribers, publish, realtime_config,
+    wait_event, write_summary,
 };
-use std::path::PathBuf;
 use std::time::Duration;
 
 #[global_allocator]
@@ -44,39 +43,6 @@ type Ipc = iceoryx2::prelude::ipc::Service;
 type Subscriber<T> = iceoryx2::port::subscriber::Subscriber<Ipc, T, ()>;
 type Publisher<T> = iceoryx2::port::publisher::Publisher<Ipc, T, ()>;
 type Listener = iceoryx2::port::listener::Listener<Ipc>;
-
-#[derive(Parser, Debug)]
-#[command(
-    name = "delta-controller",
-    version,
-    about = "delta-rt controller process"
-)]
-struct Args {
-    #[command(flatten)]
-    common: CommonArgs,
-    /// Control law.
-    #[arg(long, value_enum, default_value = "abf-ntsmc")]
-    controller: ControllerKind,
-    /// Gain profile from the configuration.
-    #[arg(long, default_value = "recommended")]
-    profile: String,
-    /// `lockstep` waits for the setpoint of every cycle instead of holding; no real-time setup.
-    #[arg(long, value_enum, default_value = "realtime")]
-    clock: ClockMode,
-    /// Control rate [Hz]; overrides [cell].control_period_s.
-    #[arg(long, value_name = "HZ")]
-    rate: Option<f64>,
-    /// Write the torque, the measured position and the reference of every cycle to FILE (CSV) when
-    /// the controller ends.
-    #[arg(long, value_name = "FILE")]
-    trace: Option<PathBuf>,
-    /// Override [controller].wake: `event` or `spin`.
-    #[arg(long, value_enum)]
-    wake: Option<WakeMode>,
-    /// Cycles the torque trace holds (preallocated).
-    #[arg(long, default_value_t = 200_000)]
-    trace_cycles: usize,
-}
 
 fn main() -> std::process::ExitCode {
     delta_service::init_tracing();

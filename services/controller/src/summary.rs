@@ -1,16 +1,18 @@
 //! What the controller reports when it ends (`--summary FILE`).
 
+use delta_config::ClockMode;
 use delta_rt_support::HistogramRecord;
 use delta_service::LatencyUs;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The controller's summary: the cycle's counters and timings ([`crate::ControllerCycle::summary`])
 /// and what the process knows about its run ([`RunFacts`]).
-#[derive(Debug, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
-    pub controller: &'static str,
+    /// The law's display name.
+    pub controller: String,
     pub profile: String,
-    pub clock: &'static str,
+    pub clock: ClockMode,
     pub cycles: u64,
     pub rms_error_rad: [f64; 3],
     pub max_error_rad: [f64; 3],
@@ -61,7 +63,7 @@ pub struct Summary {
 }
 
 /// Latency histograms recorded only once the warm-up is over (the allocation count's window).
-#[derive(Debug, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SteadyStateHistograms {
     /// Computed cycles before the first one recorded here.
     pub warm_up_cycles: u64,
@@ -89,4 +91,64 @@ pub struct RunFacts {
     /// Why the process ended without a controlled stop (the I/O process died, lockstep timed
     /// out), if it did.
     pub stop_reason: Option<String>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_summary_reads_back() {
+        let mut h = delta_rt_support::Histogram::new();
+        h.record(12_345);
+        h.record(678);
+        let record = h.to_record();
+        let latency = LatencyUs {
+            p50: 1.5,
+            p99: 7.25,
+            max: 12.345,
+        };
+        let summary = Summary {
+            controller: "ABF-NTSMC".into(),
+            profile: "recommended".into(),
+            clock: ClockMode::Lockstep,
+            cycles: 20_000,
+            rms_error_rad: [1e-4, 2e-4, 3e-4],
+            max_error_rad: [1e-3, 2e-3, 3e-3],
+            rms_torque_nm: [1.0, 2.0, 3.0],
+            deadline_misses: 1,
+            hold_cycles: 2,
+            rejected_states: 3,
+            rejected_chunks: 4,
+            refused_streams: 5,
+            handovers: 6,
+            freezes: 7,
+            frozen_cycles: 8,
+            wake_latency_us: latency,
+            compute_us: latency,
+            publish_us: latency,
+            state_to_torque_us: latency,
+            slack_min_us: 100.5,
+            steady_state_allocations: 0,
+            counted_cycles: 19_000,
+            connection_failures: 9,
+            longest_connection_update_us: 47.5,
+            skipped_cycles: 10,
+            realtime_degraded: true,
+            debug_build: false,
+            machine_verdict: delta_doctor::Verdict::Degraded,
+            machine_issues: vec!["cpu governor".into()],
+            fault: Some("watchdog".into()),
+            steady_state_histograms: SteadyStateHistograms {
+                warm_up_cycles: 1000,
+                wake_latency: record.clone(),
+                compute: record.clone(),
+                publish: record.clone(),
+                state_to_torque: record,
+            },
+        };
+        let text = serde_json::to_string(&summary).unwrap();
+        assert!(text.contains(r#""clock":"lockstep""#), "{text}");
+        assert_eq!(serde_json::from_str::<Summary>(&text).unwrap(), summary);
+    }
 }

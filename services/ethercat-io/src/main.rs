@@ -16,13 +16,13 @@ use delta_config::{ClockMode, IoBackend};
 use delta_ethercat_io::bus::{self, Storage};
 use delta_ethercat_io::drives::BusDrives;
 use delta_ethercat_io::engine::Engine;
-use delta_io::{ClockArgs, ClockFigures, IoPorts, IoSummary};
+use delta_ethercat_io::{Args, Summary};
+use delta_io::{ClockFigures, IoPorts, IoSummary};
 use delta_protocol::{Epoch, Header, IoStatus};
 use delta_rt_support::{PeriodicTimer, monotonic_ns};
-use delta_service::{Cell, CommonArgs, LatencyUs, realtime_config, write_summary};
+use delta_service::{Cell, realtime_config, write_summary};
 use ethercrab::MainDevice;
 use futures_lite::future::block_on;
-use serde::Serialize;
 use std::time::Duration;
 
 #[global_allocator]
@@ -30,50 +30,6 @@ static ALLOCATOR: CountingAllocator = CountingAllocator;
 
 /// The PDU frames of the MainDevice (split once).
 static PDU_STORAGE: Storage = Storage::new();
-
-#[derive(Parser, Debug)]
-#[command(
-    name = "delta-ethercat-io",
-    version,
-    about = "delta-rt EtherCAT I/O process (CiA 402 drives through ethercrab)"
-)]
-struct Args {
-    #[command(flatten)]
-    common: CommonArgs,
-    /// Network interface of the EtherCAT segment; overrides [ethercat].interface.
-    #[arg(long, value_name = "IF")]
-    interface: Option<String>,
-    #[command(flatten)]
-    timing: ClockArgs,
-}
-
-#[derive(Serialize)]
-struct Summary {
-    backend: IoBackend,
-    interface: String,
-    #[serde(flatten)]
-    io: IoSummary,
-    bus_errors: u64,
-    drive_faults: u64,
-    segment_lost: u64,
-    reinit_attempts: u64,
-    reinits: u64,
-    /// CoE emergencies read from the drives' mailboxes in OP, and the last one.
-    emergencies: u64,
-    last_emergency: Option<String>,
-    mailbox_poll_errors: u64,
-    /// Cycles without a measurement (bus error, lost segment).
-    cycles_without_state: u64,
-    expected_working_counter: Option<u16>,
-    /// Time of the EtherCAT exchange (outputs sent to inputs back) [µs].
-    exchange_us: LatencyUs,
-    /// `dc` or `free-run`.
-    sync: &'static str,
-    /// With DC: |phase error| of the frame to SYNC0 + shift at the reference clock, from the
-    /// cycle after the phase was acquired [µs], and how often it was acquired.
-    phase_error_us: Option<LatencyUs>,
-    phase_acquisitions: Option<u64>,
-}
 
 fn main() -> std::process::ExitCode {
     delta_service::init_tracing();
@@ -200,7 +156,7 @@ fn run(args: Args) -> Result<()> {
     });
     let io = IoSummary::new(
         ClockFigures {
-            clock: args.timing.clock.cli_name(),
+            clock: args.timing.clock,
             run: &run,
             realtime_degraded: rt.is_degraded(),
             debug_build,
@@ -228,7 +184,7 @@ fn run(args: Args) -> Result<()> {
         cycles_without_state: run.cycles_without_state,
         expected_working_counter: expected_wkc,
         exchange_us: drives.exchange.summary().into(),
-        sync: ecat.sync.name(),
+        sync: ecat.sync,
         phase_error_us: engine.phase_lock().map(|p| p.errors().summary().into()),
         phase_acquisitions: engine.phase_lock().map(|p| p.acquisitions()),
     };

@@ -13,7 +13,7 @@
 //! are counted as `gaps`, cycles possibly lost. Zero gaps is therefore a proof that everything
 //! published while the logger was subscribed was logged, not an estimate.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Producer epochs tracked per channel at once (a planner hand-over interleaves two).
 const MAX_TRACKED_EPOCHS: usize = 4;
@@ -28,7 +28,7 @@ struct Track {
 }
 
 /// The accounting of one channel.
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct ChannelAccount {
     /// Samples received.
     pub received: u64,

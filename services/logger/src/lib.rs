@@ -1,4 +1,5 @@
 pub mod account;
+pub mod args;
 pub mod decode;
 pub mod json;
 pub mod repair;

@@ -23,6 +23,7 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 use delta_config::{LogCompression, LoggerSection};
 use delta_logger::account::ChannelAccount;
+use delta_logger::args::{Args, CompressionArg, Summary};
 use delta_logger::json::Channel;
 use delta_logger::repair;
 use delta_logger::sink::{Counters, Item, Sink, SinkOptions, SinkSummary};
@@ -32,11 +33,10 @@ use delta_protocol::services::MAX_LOGGERS;
 use delta_protocol::{CellName, Epoch, Header, LoggerState, LoggerStatus};
 use delta_rt_support::{monotonic_ns, shutdown};
 use delta_service::AtService;
-use delta_service::{Cell, CommonArgs, publish, write_summary};
+use delta_service::{Cell, publish, write_summary};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::ipc;
-use repairs::{REPAIR_GRACE, RepairLine, Repairer};
-use serde::Serialize;
+use repairs::{REPAIR_GRACE, Repairer};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
@@ -54,85 +54,6 @@ const CONTROLLER_GRACE: Duration = Duration::from_secs(2);
 /// its lookahead); that takes one planner poll, far below this even on a stalled VM. A planner
 /// nobody stops gives up on its own only after seconds without a status: it is not waited for.
 const PLANNER_GRACE: Duration = Duration::from_secs(1);
-
-#[derive(Parser, Debug)]
-#[command(
-    name = "delta-logger",
-    version,
-    about = "delta-rt logger: every service of a cell to MCAP files"
-)]
-struct Args {
-    #[command(flatten)]
-    common: CommonArgs,
-    /// Override [logger].directory: where the MCAP files go.
-    #[arg(long, value_name = "DIR")]
-    out_dir: Option<PathBuf>,
-    /// Override [logger].rotate_size_mib (0: never).
-    #[arg(long, value_name = "MIB")]
-    rotate_size_mib: Option<u64>,
-    /// Override [logger].rotate_interval_s (0: never).
-    #[arg(long, value_name = "S")]
-    rotate_interval: Option<f64>,
-    /// Override [logger].chunk_size_kib.
-    #[arg(long, value_name = "KIB")]
-    chunk_size_kib: Option<u64>,
-    /// Override [logger].flush_interval_s.
-    #[arg(long, value_name = "S")]
-    flush_interval: Option<f64>,
-    /// Override [logger].compression.
-    #[arg(long, value_enum)]
-    compression: Option<CompressionArg>,
-    /// Ask a lockstep clock started with `--pace-logger` to stay within 128 cycles of this
-    /// logger, so that nothing overflows however slow the logger is.
-    #[arg(long)]
-    pace: bool,
-    /// Once subscribed to every service, write the path of the first log file to FILE.
-    #[arg(long, value_name = "FILE")]
-    ready_file: Option<PathBuf>,
-    /// Keep logging when the I/O process stops (default: stop once it, the controller and the
-    /// planners have gone).
-    #[arg(long)]
-    keep_running: bool,
-    /// Record over Zenoh from the bridge (or router) at ENDPOINT (tcp/HOST:PORT) instead of this
-    /// machine's shared memory; --cell NAME or --cell '*' chooses the cells.
-    #[arg(long, value_name = "ENDPOINT", conflicts_with_all = ["pace", "keep_running"])]
-    zenoh: Option<delta_fleet::Endpoint>,
-    /// With --zenoh: stop once samples have come, no bridge of the chosen cells is up any more
-    /// (their liveliness tokens are gone), and no sample has come for S seconds.
-    #[arg(long, value_name = "S", requires = "zenoh")]
-    idle_stop: Option<f64>,
-}
-
-#[derive(clap::ValueEnum, Debug, Clone, Copy)]
-enum CompressionArg {
-    Zstd,
-    None,
-}
-
-/// What the logger reports when it ends.
-#[derive(Serialize)]
-struct Summary {
-    files: Vec<PathBuf>,
-    messages: u64,
-    bytes_written: u64,
-    /// Per service: received, missing cycles, gaps (possibly lost), ...
-    channels: BTreeMap<String, ChannelAccount>,
-    /// Cycles possibly lost, all services: zero means nothing was lost.
-    gaps: u64,
-    /// Cycles missing for any reason (producer skips included), all services.
-    missing_cycles: u64,
-    /// Drain rounds, and the longest time between two drain starts [ms].
-    rounds: u64,
-    max_round_interval_ms: f64,
-    /// Most samples waiting for the writer at once.
-    max_queued: u64,
-    pace: bool,
-    stopped_by: String,
-    debug_build: bool,
-    /// Files of the directory that a killed logger had left unfinished, and what the repair
-    /// started with the logger did with each (finalised files are not listed).
-    repairs: Vec<RepairLine>,
-}
 
 fn main() -> std::process::ExitCode {
     delta_service::init_tracing();

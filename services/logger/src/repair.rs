@@ -21,7 +21,7 @@
 
 use crate::sink;
 use mcap::records::{self, ChunkHeader, Record};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::fmt;
@@ -36,7 +36,7 @@ use thiserror::Error;
 pub const REPAIR_METADATA: &str = "delta-logger-repair";
 
 /// What [`repair_file`] did with one file.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(tag = "outcome", rename_all = "snake_case")]
 pub enum Outcome {
     /// It ends with a footer and the end magic: left as it is.
@@ -50,7 +50,7 @@ pub enum Outcome {
 }
 
 /// What a repair kept and dropped.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Repaired {
     /// Messages in the repaired file.
     pub messages_kept: u64,

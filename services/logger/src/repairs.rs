@@ -2,22 +2,12 @@
 //! while this logger logs (`delta_logger::repair` does the work).
 
 use anyhow::{Context, Result};
+use delta_logger::args::RepairLine;
 use delta_logger::repair::{self, Outcome};
-use serde::Serialize;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-
-/// One file the repair at start found unfinished, or could not read.
-#[derive(Serialize)]
-pub(crate) struct RepairLine {
-    file: PathBuf,
-    #[serde(flatten)]
-    outcome: Option<Outcome>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    error: Option<String>,
-}
 
 /// Finalises, on a thread of its own, the files a killed logger left in the directory (see
 /// `delta_logger::repair`), so that a long repair never delays this logger's start. `files` were

@@ -1,11 +1,13 @@
 //! `delta-monitor`: a live view of a running cell. See `main.rs` for the modes.
 //!
+//! - [`args`]: the command line, parsed and built back;
 //! - [`attach`]: subscribers only, opened on services the cell created, dropped when it goes;
 //! - [`model`]: the newest samples, sparkline histories, timing window and the [`model::Snapshot`];
 //! - [`fox`]: the same channels over the Foxglove WebSocket protocol;
 //! - [`feed`]: the model fed over Zenoh from a cell's bridge (`--zenoh`);
 //! - [`tui`]: the terminal UI.
 
+pub mod args;
 pub mod attach;
 pub mod feed;
 pub mod fox;

@@ -22,18 +22,17 @@ mod remote;
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
+use delta_monitor::args::{Args, FOXGLOVE_DEFAULT};
 use delta_monitor::attach::Ports;
 use delta_monitor::fox::Bridge;
 use delta_monitor::model::{CellState, Model, Snapshot};
 use delta_monitor::{cell_nodes, tui};
 use delta_rt_support::shutdown;
-use delta_service::{Cell, CommonArgs};
+use delta_service::Cell;
 use std::io::IsTerminal;
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};
 
-/// Default address of `--foxglove` (the Foxglove app's default).
-const FOXGLOVE_DEFAULT: &str = "127.0.0.1:8765";
 /// How often the subscribers are drained.
 const POLL: Duration = Duration::from_millis(10);
 /// How often the cell's nodes are listed (presence, processes) and missing services retried.
@@ -44,41 +43,6 @@ const TICK: Duration = Duration::from_millis(100);
 const INTERVAL_RANGE: (f64, f64) = (0.05, 3600.0);
 const WAIT_RANGE: (f64, f64) = (0.1, 60.0);
 const HISTORY_RANGE: (usize, usize) = (10, 10_000);
-
-#[derive(Parser, Debug)]
-#[command(
-    name = "delta-monitor",
-    version,
-    about = "delta-rt live monitor: terminal UI, JSON snapshots, Foxglove WebSocket"
-)]
-struct Args {
-    #[command(flatten)]
-    common: CommonArgs,
-    /// Print one snapshot and exit (JSON with --json, else text).
-    #[arg(long)]
-    once: bool,
-    /// JSON snapshots on stdout instead of the terminal UI: one per --interval, one per line.
-    #[arg(long)]
-    json: bool,
-    /// Seconds between two --json snapshots (0.05 to 3600).
-    #[arg(long, value_name = "S", default_value_t = 1.0)]
-    interval: f64,
-    /// With --once: seconds to wait for the cell's controller and I/O status (0.1 to 60).
-    #[arg(long, value_name = "S", default_value_t = 2.0)]
-    wait: f64,
-    /// Points per sparkline, one per 100 ms (10 to 10000).
-    #[arg(long, value_name = "N", default_value_t = 200)]
-    history: usize,
-    /// Also serve the cell's channels over the Foxglove WebSocket protocol on ADDR
-    /// (default 127.0.0.1:8765; port 0: any free port, printed at start).
-    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = FOXGLOVE_DEFAULT)]
-    foxglove: Option<String>,
-    /// Watch over Zenoh through the bridge (or router) at ENDPOINT (tcp/HOST:PORT) instead of
-    /// this machine's shared memory: --cell NAME, or every cell seen (the terminal UI shows one
-    /// at a time, Tab switches).
-    #[arg(long, value_name = "ENDPOINT")]
-    zenoh: Option<delta_fleet::Endpoint>,
-}
 
 fn seconds(option: &str, value: f64, (lo, hi): (f64, f64)) -> Result<Duration> {
     if value.is_finite() && (lo..=hi).contains(&value) {

@@ -12,73 +12,12 @@ mod stream;
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use delta_protocol::{ControllerMode, ControllerStatus};
+use delta_planner::{Args, Start, Summary};
 use delta_robot::{DeltaKinematics, DeltaModel};
-use delta_service::{Cell, CommonArgs};
+use delta_service::Cell;
 use delta_trajectory::{CartesianReference, MotionLimits};
 use plan::TransferBounds;
-use serde::Serialize;
 use stream::{Planning, Ports, Stream};
-
-#[derive(Parser, Debug)]
-#[command(name = "delta-planner", version, about = "delta-rt planner process")]
-struct Args {
-    #[command(flatten)]
-    common: CommonArgs,
-    /// Trajectory from the configuration.
-    #[arg(long, default_value = "door")]
-    trajectory: String,
-    /// A pick-and-place job file (see README, "Jobs") instead of a trajectory: planned and
-    /// checked in full before anything is published.
-    #[arg(long, value_name = "FILE")]
-    job: Option<std::path::PathBuf>,
-    /// Cycle rate [Hz]; overrides [cell].control_period_s.
-    #[arg(long, value_name = "HZ")]
-    rate: Option<f64>,
-    /// Hand-over: continue the running planner's stream (same motion, same time base) from
-    /// the last cycle it published, so the controller never holds. `deltactl swap-planner` uses it.
-    #[arg(long = "continue", conflicts_with = "take_over")]
-    continue_stream: bool,
-    /// Hand-over to another motion while the robot moves: take the running stream over at a cycle
-    /// ahead of the controller with a jerk-limited move from its position, velocity and
-    /// acceleration there into this planner's motion. `deltactl swap-planner --job` uses it.
-    #[arg(long)]
-    take_over: bool,
-    /// Start the trajectory a few cycles ahead without the transfer move from the current
-    /// reference (the controller refuses it unless the robot already is at the start pose).
-    #[arg(long)]
-    no_transfer: bool,
-}
-
-/// How this planner's stream begins.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
-enum Start {
-    /// A fresh cell: the robot stands at the motion's start.
-    Fresh,
-    /// `--continue`: the same motion, from where the predecessor's stream ends.
-    Continue,
-    /// `--take-over`: a transition from the predecessor's moving stream into this motion.
-    TakeOver,
-    /// A holding cell (its planner died): a transfer from the held reference.
-    FromHold,
-}
-
-/// `--summary`.
-#[derive(Serialize)]
-struct Summary {
-    motion: String,
-    start: Start,
-    epoch: String,
-    /// The cycle of the motion's t = 0.
-    origin: u64,
-    /// The first cycle this planner published.
-    first_cycle: u64,
-    /// Cycles of the transfer or transition before the motion (0: none).
-    transfer_cycles: u64,
-    /// Cycles published, from `first_cycle`.
-    published_through: u64,
-}
 
 fn main() -> std::process::ExitCode {
     delta_service::init_tracing();
@@ -151,21 +90,6 @@ fn run(args: Args) -> Result<()> {
         )?;
     }
     Ok(())
-}
-
-impl Start {
-    /// A hand-over as the arguments ask, else what the controller's first status says.
-    fn of(args: &Args, status: &ControllerStatus) -> Start {
-        if args.continue_stream {
-            Start::Continue
-        } else if args.take_over {
-            Start::TakeOver
-        } else if status.mode() == Ok(ControllerMode::Starting) {
-            Start::Fresh
-        } else {
-            Start::FromHold
-        }
-    }
 }
 
 /// What the planner publishes after its transfer, and the limits its moves keep.

@@ -19,54 +19,18 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 use delta_alloc_counter::CountingAllocator;
 use delta_config::{ClockMode, IoBackend};
-use delta_io::{ClockArgs, ClockFigures, DrivePolicy, Drives, IoPorts, IoSummary};
+use delta_io::{ClockFigures, DrivePolicy, Drives, IoPorts, IoSummary};
 use delta_protocol::registry::CTRL_TORQUE_READY;
 use delta_protocol::{Epoch, Header, IoStatus};
 use delta_robot::{PlantState, Vector3, plant::Plant};
 use delta_rt_support::{PeriodicTimer, monotonic_ns, shutdown};
-use delta_service::{AtService, Cell, CommonArgs, realtime_config, write_summary};
+use delta_service::{AtService, Cell, realtime_config, write_summary};
+use delta_sim_io::{Args, Summary};
 use drives::SimDrives;
-use serde::Serialize;
 use std::time::Duration;
 
 #[global_allocator]
 static ALLOCATOR: CountingAllocator = CountingAllocator;
-
-#[derive(Parser, Debug)]
-#[command(
-    name = "delta-sim-io",
-    version,
-    about = "delta-rt simulated I/O process (the plant)"
-)]
-struct Args {
-    #[command(flatten)]
-    common: CommonArgs,
-    /// Plant scenario from the configuration.
-    #[arg(long, default_value = "paper")]
-    scenario: String,
-    /// Trajectory whose start pose the robot is placed at.
-    #[arg(long, default_value = "door")]
-    trajectory: String,
-    /// A pick-and-place job file instead: the robot is placed on its first station.
-    #[arg(long, value_name = "FILE")]
-    job: Option<std::path::PathBuf>,
-    #[command(flatten)]
-    timing: ClockArgs,
-    /// Lockstep only: wait for a logger started with `delta-logger --pace`, and never run more
-    /// than 128 cycles ahead of the slowest such logger (lossless logging at any speed).
-    #[arg(long)]
-    pace_logger: bool,
-}
-
-#[derive(Serialize)]
-struct Summary {
-    #[serde(flatten)]
-    io: IoSummary,
-    /// `--pace-logger`: cycles that waited for a logger, the total wait, loggers given up on.
-    logger_waits: u64,
-    logger_wait_s: f64,
-    loggers_dropped: u64,
-}
 
 fn main() -> std::process::ExitCode {
     delta_service::init_tracing();
@@ -194,7 +158,7 @@ fn run(args: Args) -> Result<()> {
     drop(ports);
     let io = IoSummary::new(
         ClockFigures {
-            clock: args.timing.clock.cli_name(),
+            clock: args.timing.clock,
             run: &run,
             realtime_degraded: rt.is_degraded(),
             debug_build,

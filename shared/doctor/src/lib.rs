@@ -42,11 +42,11 @@ pub use system::{
     Coalescing, FileMeta, FsSpace, HostProbe, Probe, Resource, Rlimit, SystemView, UserInfo,
 };
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// How well the machine fits, for one check or the whole machine. Ordered: `Ok < Degraded <
 /// Unfit`, so the overall verdict is the maximum.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Verdict {
     /// Fit for real-time control.

@@ -4,7 +4,7 @@ use delta_config::ClockMode;
 use thiserror::Error;
 
 /// `--clock`, `--rate`, `--duration`.
-#[derive(clap::Args, Debug, Clone)]
+#[derive(clap::Args, Debug, Clone, PartialEq)]
 pub struct ClockArgs {
     /// `realtime`, or `lockstep` (simulated drives only: a bus cycles on wall time).
     #[arg(long, value_enum, default_value = "realtime")]
@@ -23,6 +23,13 @@ pub struct ClockArgs {
 pub struct DurationError(pub f64);
 
 impl ClockArgs {
+    /// Appends these options to `line` as the I/O process parses them back.
+    pub fn push_to(&self, line: &mut delta_service::CommandLine) {
+        line.choice("--clock", &self.clock)
+            .value("--duration", self.duration.to_string())
+            .option("--rate", self.rate.map(|hz| hz.to_string()));
+    }
+
     /// The cycles `--duration` lasts at `period_s` (0: until SIGINT/SIGTERM).
     pub fn cycles(&self, period_s: f64) -> Result<u64, DurationError> {
         match self.duration.is_finite() && self.duration >= 0.0 {
@@ -42,6 +49,27 @@ mod tests {
             rate: None,
             duration,
         }
+    }
+
+    #[derive(clap::Parser, Debug, PartialEq)]
+    struct Probe {
+        #[command(flatten)]
+        clock: ClockArgs,
+    }
+
+    #[test]
+    fn the_clock_options_parse_back_to_themselves() {
+        use clap::Parser;
+        let clock = ClockArgs {
+            clock: ClockMode::Lockstep,
+            rate: Some(1234.5),
+            duration: 0.25,
+        };
+        let mut line = delta_service::CommandLine::new();
+        clock.push_to(&mut line);
+        let mut argv = vec![std::ffi::OsString::from("probe")];
+        argv.extend(line.into_args());
+        assert_eq!(Probe::try_parse_from(argv).unwrap(), Probe { clock });
     }
 
     #[test]

@@ -1,13 +1,14 @@
 //! The part of an I/O process's summary that every backend reports the same way.
 
 use crate::{ClockRun, DrivePolicy};
+use delta_config::ClockMode;
 use delta_service::{ClockSteadyStateSummary, LatencyUs};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Flattened into each I/O process's summary (`#[serde(flatten)]`).
-#[derive(Debug, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct IoSummary {
-    pub clock: &'static str,
+    pub clock: ClockMode,
     pub cycles: u64,
     /// Timer periods the clock thread slept through (skipped, not stepped).
     pub overruns: u64,
@@ -41,8 +42,7 @@ pub struct IoSummary {
 
 /// The clock loop's figures and how the process ran, for [`IoSummary::new`].
 pub struct ClockFigures<'a> {
-    /// The clock's name on the command line (`realtime`, `lockstep`).
-    pub clock: &'static str,
+    pub clock: ClockMode,
     pub run: &'a ClockRun,
     pub realtime_degraded: bool,
     pub debug_build: bool,

@@ -2,11 +2,13 @@
 //! with its overrides, the iceoryx2 configuration and node, orderly shutdown on SIGINT/SIGTERM,
 //! and the JSON summary a process writes when it ends.
 
+pub mod command_line;
 pub mod loan_ahead;
 pub mod node;
 pub mod port;
 pub mod steady;
 pub mod wire;
+pub use command_line::{CommandLine, ServiceArgs};
 pub use loan_ahead::LoanAhead;
 pub use node::{DeadNodeCleanup, NodeError, RemovedNode, create_node, remove_dead_nodes};
 pub use port::{AtService, PortError, PortFailure};
@@ -20,12 +22,12 @@ use delta_protocol::{CellName, CellNameError, IpcConfigError};
 use delta_rt_support::{RealtimeConfig, Requirement};
 use iceoryx2::config::Config;
 use iceoryx2::prelude::SignalHandlingMode;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
 /// Options every process takes. `deltactl run` passes the same ones to each process of a cell.
-#[derive(Args, Debug, Clone, Default)]
+#[derive(Args, Debug, Clone, Default, PartialEq)]
 pub struct CommonArgs {
     /// Cell configuration file (default: config/delta-rt.toml of the checkout, or $DELTA_RT_CONFIG).
     #[arg(long, value_name = "FILE")]
@@ -42,6 +44,17 @@ pub struct CommonArgs {
     /// Write this process's summary as JSON to FILE when it ends.
     #[arg(long, value_name = "FILE")]
     pub summary: Option<PathBuf>,
+}
+
+impl CommonArgs {
+    /// Appends these options to `line` as a process parses them back.
+    pub fn push_to(&self, line: &mut CommandLine) {
+        line.option("--config", self.config.as_ref())
+            .option("--ipc-root", self.ipc_root.as_ref())
+            .option("--ipc-prefix", self.ipc_prefix.as_ref())
+            .option("--cell", self.cell.as_ref())
+            .option("--summary", self.summary.as_ref());
+    }
 }
 
 #[derive(Debug, Error)]
@@ -218,7 +231,7 @@ pub fn write_summary(path: &Path, summary: &impl Serialize) -> Result<(), Servic
 }
 
 /// Latency figures of one histogram in µs, as the summaries print them.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LatencyUs {
     pub p50: f64,
     pub p99: f64,
@@ -247,7 +260,7 @@ pub struct ClockSteadyState {
 }
 
 /// [`ClockSteadyState`] as the summaries write it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ClockSteadyStateSummary {
     /// Clock cycles before the first one recorded.
     pub warm_up_cycles: u64,

@@ -1,0 +1,112 @@
+//! What starts a bridge: its command line ([`Args`]), parsed and built back, shared with whoever
+//! starts one (`deltactl run`, `deltactl install`).
+
+use clap::Parser;
+use delta_fleet::Endpoint;
+use delta_service::{CommandLine, CommonArgs, Role, ServiceArgs};
+use std::ffi::OsString;
+use std::path::PathBuf;
+
+/// `--jobs-dir` when none is given.
+pub const DEFAULT_JOBS_DIR: &str = "runs/jobs";
+
+#[derive(Parser, Debug, Clone, PartialEq)]
+#[command(
+    name = "delta-bridge",
+    version,
+    about = "delta-rt bridge: a cell's services, liveliness and jobs over Zenoh"
+)]
+pub struct Args {
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// Listen on this Zenoh endpoint (tcp/HOST:PORT); repeatable; replaces [bridge].listen.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub listen: Vec<Endpoint>,
+    /// Connect to this Zenoh endpoint (a router, another peer); repeatable; replaces
+    /// [bridge].connect.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Vec<Endpoint>,
+    /// Ask a lockstep clock started with `--pace-logger` to stay within 128 cycles of this
+    /// bridge, so that nothing overflows however slow the network is.
+    #[arg(long)]
+    pub pace: bool,
+    /// Where jobs received over the network and their planners' logs are kept.
+    #[arg(long, value_name = "DIR", default_value = DEFAULT_JOBS_DIR)]
+    pub jobs_dir: PathBuf,
+    /// Once subscribed and on the network, write "ready" to FILE.
+    #[arg(long, value_name = "FILE")]
+    pub ready_file: Option<PathBuf>,
+    /// Start the Zenoh session from this Zenoh configuration file (JSON5, Zenoh's format), e.g.
+    /// for its access control (docs/DEPLOY.md); mode and endpoints still come from [bridge] and
+    /// the options above.
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+}
+
+impl Args {
+    /// A bridge of the cell `common` names keeping its jobs in `jobs_dir`, every other option at
+    /// its default.
+    pub fn new(common: CommonArgs, jobs_dir: PathBuf) -> Args {
+        Args {
+            common,
+            listen: Vec::new(),
+            connect: Vec::new(),
+            pace: false,
+            jobs_dir,
+            ready_file: None,
+            zenoh_config: None,
+        }
+    }
+}
+
+impl ServiceArgs for Args {
+    const ROLE: Role = Role::Bridge;
+
+    fn common(&self) -> &CommonArgs {
+        &self.common
+    }
+
+    fn common_mut(&mut self) -> &mut CommonArgs {
+        &mut self.common
+    }
+
+    fn to_args(&self) -> Vec<OsString> {
+        let mut line = CommandLine::new();
+        self.common.push_to(&mut line);
+        line.each("--listen", self.listen.iter().map(Endpoint::as_str))
+            .each("--connect", self.connect.iter().map(Endpoint::as_str))
+            .option("--ready-file", self.ready_file.as_ref())
+            .value("--jobs-dir", &self.jobs_dir)
+            .flag("--pace", self.pace)
+            .option("--zenoh-config", self.zenoh_config.as_ref());
+        line.into_args()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_command_line_parses_back_to_the_same_arguments() {
+        let endpoint = |s: &str| s.parse::<Endpoint>().unwrap();
+        let args = Args {
+            common: CommonArgs {
+                config: Some("/etc/delta-rt/delta-rt.toml".into()),
+                cell: Some("east".into()),
+                ipc_root: Some("/run/delta-rt/".into()),
+                ipc_prefix: Some("t1_".into()),
+                summary: Some("runs/x/delta-bridge.json".into()),
+            },
+            listen: vec![endpoint("tcp/0.0.0.0:7447"), endpoint("tcp/127.0.0.1:7448")],
+            connect: vec![endpoint("tcp/10.0.0.1:7447")],
+            pace: true,
+            jobs_dir: "/var/lib/delta-rt/jobs".into(),
+            ready_file: Some("runs/x/delta-bridge.ready".into()),
+            zenoh_config: Some("config/zenoh-acl-no-jobs.json5".into()),
+        };
+        let mut argv = vec![OsString::from("delta-bridge")];
+        argv.extend(args.to_args());
+        assert_eq!(Args::try_parse_from(argv).unwrap(), args);
+    }
+}

@@ -1,0 +1,169 @@
+//! What starts `delta-ethercat-io` and what it reports: its command line and its `--summary`.
+
+use clap::Parser;
+use delta_config::{IoBackend, SyncMode};
+use delta_io::{ClockArgs, IoSummary};
+use delta_protocol::Role;
+use delta_service::{CommandLine, CommonArgs, LatencyUs, ServiceArgs};
+use serde::{Deserialize, Serialize};
+use std::ffi::OsString;
+
+#[derive(Parser, Debug, Clone, PartialEq)]
+#[command(
+    name = "delta-ethercat-io",
+    version,
+    about = "delta-rt EtherCAT I/O process (CiA 402 drives through ethercrab)"
+)]
+pub struct Args {
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// Network interface of the EtherCAT segment; overrides [ethercat].interface.
+    #[arg(long, value_name = "IF")]
+    pub interface: Option<String>,
+    #[command(flatten)]
+    pub timing: ClockArgs,
+}
+
+impl ServiceArgs for Args {
+    const ROLE: Role = Role::EthercatIo;
+
+    fn common(&self) -> &CommonArgs {
+        &self.common
+    }
+
+    fn common_mut(&mut self) -> &mut CommonArgs {
+        &mut self.common
+    }
+
+    fn to_args(&self) -> Vec<OsString> {
+        let mut line = CommandLine::new();
+        self.common.push_to(&mut line);
+        line.option("--interface", self.interface.as_ref());
+        self.timing.push_to(&mut line);
+        line.into_args()
+    }
+}
+
+/// `--summary`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub backend: IoBackend,
+    pub interface: String,
+    #[serde(flatten)]
+    pub io: IoSummary,
+    pub bus_errors: u64,
+    pub drive_faults: u64,
+    pub segment_lost: u64,
+    pub reinit_attempts: u64,
+    pub reinits: u64,
+    /// CoE emergencies read from the drives' mailboxes in OP, and the last one.
+    pub emergencies: u64,
+    pub last_emergency: Option<String>,
+    pub mailbox_poll_errors: u64,
+    /// Cycles without a measurement (bus error, lost segment).
+    pub cycles_without_state: u64,
+    pub expected_working_counter: Option<u16>,
+    /// Time of the EtherCAT exchange (outputs sent to inputs back) [µs].
+    pub exchange_us: LatencyUs,
+    pub sync: SyncMode,
+    /// With DC: |phase error| of the frame to SYNC0 + shift at the reference clock, from the
+    /// cycle after the phase was acquired [µs], and how often it was acquired.
+    pub phase_error_us: Option<LatencyUs>,
+    pub phase_acquisitions: Option<u64>,
+}
+
+/// An I/O summary with a value in every field, for the backends' round-trip tests.
+#[cfg(test)]
+pub(crate) fn sample_io() -> delta_io::IoSummary {
+    let mut h = delta_rt_support::Histogram::new();
+    h.record(4_321);
+    delta_io::IoSummary {
+        clock: delta_config::ClockMode::Realtime,
+        cycles: 1,
+        overruns: 2,
+        late_torque_cycles: 3,
+        rejected_torques: 4,
+        watchdog_tripped: true,
+        watchdog_trips: 5,
+        resets: 6,
+        resets_refused: 7,
+        wake_latency_us: delta_service::LatencyUs {
+            p50: 1.0,
+            p99: 2.0,
+            max: 3.0,
+        },
+        steady_state_allocations: 8,
+        counted_cycles: 9,
+        connection_failures: 10,
+        longest_connection_update_us: 11.5,
+        realtime_degraded: true,
+        debug_build: true,
+        fault: Some("watchdog".into()),
+        fault_cleared: true,
+        steady_state_histograms: delta_service::ClockSteadyStateSummary {
+            warm_up_cycles: 12,
+            from_ns: 13,
+            until_ns: 14,
+            wake_latency: h.to_record(),
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use delta_config::ClockMode;
+
+    #[test]
+    fn the_command_line_parses_back_to_the_same_arguments() {
+        let args = Args {
+            common: CommonArgs {
+                config: Some("/etc/delta-rt/delta-rt.toml".into()),
+                cell: Some("east".into()),
+                ipc_root: Some("/run/delta-rt/".into()),
+                ipc_prefix: Some("t1_".into()),
+                summary: Some("runs/x/delta-ethercat-io.json".into()),
+            },
+            interface: Some("enp3s0".into()),
+            timing: ClockArgs {
+                clock: ClockMode::Lockstep,
+                rate: Some(4000.0),
+                duration: 0.0,
+            },
+        };
+        let mut argv = vec![OsString::from("delta-ethercat-io")];
+        argv.extend(args.to_args());
+        assert_eq!(Args::try_parse_from(argv).unwrap(), args);
+    }
+
+    #[test]
+    fn the_summary_reads_back() {
+        let latency = LatencyUs {
+            p50: 4.0,
+            p99: 5.0,
+            max: 6.0,
+        };
+        let summary = Summary {
+            backend: IoBackend::Ethercat,
+            interface: "enp3s0".into(),
+            io: crate::args::sample_io(),
+            bus_errors: 1,
+            drive_faults: 2,
+            segment_lost: 3,
+            reinit_attempts: 4,
+            reinits: 5,
+            emergencies: 6,
+            last_emergency: Some("drive at bus position 1".into()),
+            mailbox_poll_errors: 7,
+            cycles_without_state: 8,
+            expected_working_counter: Some(9),
+            exchange_us: latency,
+            sync: SyncMode::FreeRun,
+            phase_error_us: Some(latency),
+            phase_acquisitions: Some(10),
+        };
+        let text = serde_json::to_string(&summary).unwrap();
+        assert!(text.contains(r#""sync":"free-run""#), "{text}");
+        assert_eq!(serde_json::from_str::<Summary>(&text).unwrap(), summary);
+    }
+}

@@ -1,0 +1,161 @@
+//! What starts the simulated I/O process and what it reports: its command line ([`Args`]) and
+//! its `--summary` ([`Summary`]), shared with whoever starts one or reads its summary.
+
+use clap::Parser;
+use delta_io::{ClockArgs, IoSummary};
+use delta_protocol::Role;
+use delta_service::{CommandLine, CommonArgs, ServiceArgs};
+use serde::{Deserialize, Serialize};
+use std::ffi::OsString;
+use std::path::PathBuf;
+
+#[derive(Parser, Debug, Clone, PartialEq)]
+#[command(
+    name = "delta-sim-io",
+    version,
+    about = "delta-rt simulated I/O process (the plant)"
+)]
+pub struct Args {
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// Plant scenario from the configuration.
+    #[arg(long, default_value = "paper")]
+    pub scenario: String,
+    /// Trajectory whose start pose the robot is placed at.
+    #[arg(long, default_value = "door")]
+    pub trajectory: String,
+    /// A pick-and-place job file instead: the robot is placed on its first station.
+    #[arg(long, value_name = "FILE")]
+    pub job: Option<PathBuf>,
+    #[command(flatten)]
+    pub timing: ClockArgs,
+    /// Lockstep only: wait for a logger started with `delta-logger --pace`, and never run more
+    /// than 128 cycles ahead of the slowest such logger (lossless logging at any speed).
+    #[arg(long)]
+    pub pace_logger: bool,
+}
+
+impl ServiceArgs for Args {
+    const ROLE: Role = Role::SimIo;
+
+    fn common(&self) -> &CommonArgs {
+        &self.common
+    }
+
+    fn common_mut(&mut self) -> &mut CommonArgs {
+        &mut self.common
+    }
+
+    /// `--trajectory` is left out with `--job`, which replaces it.
+    fn to_args(&self) -> Vec<OsString> {
+        let mut line = CommandLine::new();
+        self.common.push_to(&mut line);
+        line.value("--scenario", &self.scenario);
+        match &self.job {
+            Some(job) => line.value("--job", job),
+            None => line.value("--trajectory", &self.trajectory),
+        };
+        self.timing.push_to(&mut line);
+        line.flag("--pace-logger", self.pace_logger);
+        line.into_args()
+    }
+}
+
+/// `--summary`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    #[serde(flatten)]
+    pub io: IoSummary,
+    /// `--pace-logger`: cycles that waited for a logger, the total wait, loggers given up on.
+    pub logger_waits: u64,
+    pub logger_wait_s: f64,
+    pub loggers_dropped: u64,
+}
+
+/// An I/O summary with a value in every field, for the backends' round-trip tests.
+#[cfg(test)]
+pub(crate) fn sample_io() -> delta_io::IoSummary {
+    let mut h = delta_rt_support::Histogram::new();
+    h.record(4_321);
+    delta_io::IoSummary {
+        clock: delta_config::ClockMode::Realtime,
+        cycles: 1,
+        overruns: 2,
+        late_torque_cycles: 3,
+        rejected_torques: 4,
+        watchdog_tripped: true,
+        watchdog_trips: 5,
+        resets: 6,
+        resets_refused: 7,
+        wake_latency_us: delta_service::LatencyUs {
+            p50: 1.0,
+            p99: 2.0,
+            max: 3.0,
+        },
+        steady_state_allocations: 8,
+        counted_cycles: 9,
+        connection_failures: 10,
+        longest_connection_update_us: 11.5,
+        realtime_degraded: true,
+        debug_build: true,
+        fault: Some("watchdog".into()),
+        fault_cleared: true,
+        steady_state_histograms: delta_service::ClockSteadyStateSummary {
+            warm_up_cycles: 12,
+            from_ns: 13,
+            until_ns: 14,
+            wake_latency: h.to_record(),
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use delta_config::ClockMode;
+
+    #[test]
+    fn the_command_line_parses_back_to_the_same_arguments() {
+        let trajectory = Args {
+            common: CommonArgs {
+                config: Some("/etc/delta-rt/delta-rt.toml".into()),
+                cell: Some("east".into()),
+                ipc_root: Some("/run/delta-rt/".into()),
+                ipc_prefix: Some("t1_".into()),
+                summary: Some("runs/x/delta-sim-io.json".into()),
+            },
+            scenario: "nominal".into(),
+            trajectory: "square".into(),
+            job: None,
+            timing: ClockArgs {
+                clock: ClockMode::Lockstep,
+                rate: Some(1500.0),
+                duration: 0.0,
+            },
+            pace_logger: true,
+        };
+        let job = Args {
+            job: Some("config/jobs/four heights.toml".into()),
+            trajectory: "door".into(),
+            ..trajectory.clone()
+        };
+        for args in [trajectory, job] {
+            let mut argv = vec![OsString::from("delta-sim-io")];
+            argv.extend(args.to_args());
+            assert_eq!(Args::try_parse_from(argv).unwrap(), args);
+        }
+    }
+
+    #[test]
+    fn the_summary_reads_back() {
+        let summary = Summary {
+            io: crate::sample_io(),
+            logger_waits: 1,
+            logger_wait_s: 0.5,
+            loggers_dropped: 2,
+        };
+        let text = serde_json::to_string(&summary).unwrap();
+        assert!(text.contains(r#""clock":"realtime""#), "{text}");
+        assert_eq!(serde_json::from_str::<Summary>(&text).unwrap(), summary);
+    }
+}
