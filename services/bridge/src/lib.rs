@@ -61,6 +61,7 @@ impl Args {
 
 impl ServiceArgs for Args {
     const ROLE: Role = Role::Bridge;
+    const BINARY: &'static str = "delta-bridge";
 
     fn common(&self) -> &CommonArgs {
         &self.common

@@ -46,6 +46,7 @@ pub const DEFAULT_TRACE_CYCLES: usize = 200_000;
 
 impl ServiceArgs for Args {
     const ROLE: Role = Role::Controller;
+    const BINARY: &'static str = "delta-controller";
 
     fn common(&self) -> &CommonArgs {
         &self.common

@@ -26,6 +26,7 @@ pub struct Args {
 
 impl ServiceArgs for Args {
     const ROLE: Role = Role::EthercatIo;
+    const BINARY: &'static str = "delta-ethercat-io";
 
     fn common(&self) -> &CommonArgs {
         &self.common

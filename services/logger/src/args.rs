@@ -87,6 +87,7 @@ impl Args {
 
 impl ServiceArgs for Args {
     const ROLE: Role = Role::Logger;
+    const BINARY: &'static str = "delta-logger";
 
     fn common(&self) -> &CommonArgs {
         &self.common

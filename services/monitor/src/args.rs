@@ -64,6 +64,7 @@ impl Args {
 
 impl ServiceArgs for Args {
     const ROLE: Role = Role::Monitor;
+    const BINARY: &'static str = "delta-monitor";
 
     fn common(&self) -> &CommonArgs {
         &self.common

@@ -67,6 +67,7 @@ pub enum Motion {
 
 impl ServiceArgs for Args {
     const ROLE: Role = Role::Planner;
+    const BINARY: &'static str = "delta-planner";
 
     fn common(&self) -> &CommonArgs {
         &self.common

@@ -37,6 +37,7 @@ pub struct Args {
 
 impl ServiceArgs for Args {
     const ROLE: Role = Role::SimIo;
+    const BINARY: &'static str = "delta-sim-io";
 
     fn common(&self) -> &CommonArgs {
         &self.common

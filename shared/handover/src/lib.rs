@@ -9,7 +9,7 @@
 
 use delta_protocol::registry::CTRL_STATUS;
 use delta_protocol::services::ServiceOpenError;
-use delta_service::{AtService, Cell, CommonArgs, PortError, Role, ServiceError};
+use delta_service::{AtService, Cell, CommonArgs, PortError, Role, ServiceArgs, ServiceError};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 use thiserror::Error;
 
 /// The planner binary.
-pub const PLANNER: &str = "delta-planner";
+pub const PLANNER: &str = <delta_planner::Args as ServiceArgs>::BINARY;
 
 /// How long the controller has to take the successor's stream.
 pub const TAKEOVER_TIMEOUT: Duration = Duration::from_secs(10);
@@ -123,19 +123,6 @@ impl CellOptions {
             ipc_root: self.ipc_root.clone(),
             ipc_prefix: self.ipc_prefix.clone(),
             summary: None,
-        }
-    }
-
-    pub fn apply(&self, cmd: &mut Command) {
-        cmd.arg("--config").arg(&self.config);
-        if let Some(r) = &self.ipc_root {
-            cmd.arg("--ipc-root").arg(r);
-        }
-        if let Some(p) = &self.ipc_prefix {
-            cmd.arg("--ipc-prefix").arg(p);
-        }
-        if let Some(c) = &self.cell {
-            cmd.arg("--cell").arg(c);
         }
     }
 }
@@ -276,26 +263,19 @@ pub fn swap_planner(
     let out_err = out
         .try_clone()
         .map_err(io(format!("opening {}", log.display())))?;
-    let mut cmd = Command::new(binary(PLANNER)?);
-    options.apply(&mut cmd);
-    cmd.arg("--summary").arg(log.with_extension("json"));
-    if let Some(hz) = plan.rate {
-        cmd.arg("--rate").arg(hz.to_string());
-    }
-    let take_over = match &plan.successor {
-        Successor::Job(job) => {
-            cmd.arg("--job").arg(job);
-            true
-        }
+    let (motion, take_over) = match &plan.successor {
+        Successor::Job(job) => (delta_planner::Motion::Job(job.clone()), true),
         Successor::Trajectory { name, take_over } => {
-            cmd.args(["--trajectory", name]);
-            *take_over
+            (delta_planner::Motion::Trajectory(name.clone()), *take_over)
         }
     };
-    cmd.arg(match take_over {
-        true => "--take-over",
-        false => "--continue",
-    });
+    let mut args = delta_planner::Args::new(options.common_args(), motion);
+    args.common.summary = Some(log.with_extension("json"));
+    args.rate = plan.rate;
+    args.take_over = take_over;
+    args.continue_stream = !take_over;
+    let mut cmd = Command::new(binary(PLANNER)?);
+    cmd.args(args.to_args());
     // Its own process group: the successor outlives the command that started it and a Ctrl-C in
     // its terminal.
     cmd.process_group(0)

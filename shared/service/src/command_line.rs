@@ -77,8 +77,9 @@ impl CommandLine {
 /// The arguments of one service binary: which process it is, its [`CommonArgs`], and the
 /// command line its parser turns back into the same arguments.
 pub trait ServiceArgs {
-    /// The process these arguments start.
+    /// The process these arguments start, and its binary's name.
     const ROLE: Role;
+    const BINARY: &'static str;
 
     fn common(&self) -> &CommonArgs;
 
@@ -87,11 +88,6 @@ pub trait ServiceArgs {
     /// The command line, program name excluded: the common options first, then the service's
     /// own.
     fn to_args(&self) -> Vec<OsString>;
-}
-
-/// The binary of a service: `delta-` and its role's name.
-pub fn binary_name(role: Role) -> String {
-    format!("delta-{}", role.name())
 }
 
 #[cfg(test)]

@@ -2,17 +2,16 @@
 //! and how a whole cell is shut down in order.
 
 use anyhow::{Context, Result};
+use delta_service::ServiceArgs;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 /// The service binaries `deltactl` starts.
-pub const CONTROLLER: &str = "delta-controller";
-pub const SIM_IO: &str = "delta-sim-io";
-pub const ETHERCAT_IO: &str = "delta-ethercat-io";
+pub const CONTROLLER: &str = <delta_controller::Args as ServiceArgs>::BINARY;
 pub const PLANNER: &str = delta_handover::PLANNER;
-pub const LOGGER: &str = "delta-logger";
-pub const BRIDGE: &str = "delta-bridge";
+pub const LOGGER: &str = <delta_logger::args::Args as ServiceArgs>::BINARY;
+pub const BRIDGE: &str = <delta_bridge::Args as ServiceArgs>::BINARY;
 
 /// Where a service binary is (see `delta_handover::binary`).
 pub fn binary(name: &str) -> Result<PathBuf> {
@@ -31,45 +30,30 @@ pub struct Process {
 }
 
 impl Process {
-    /// Spawns `name` with the cell options, `args`, stdout and stderr to `dir/<name>.log` and a
-    /// summary to `dir/<name>.json`.
-    pub fn spawn(
-        name: &'static str,
-        cell: &CellOptions,
-        args: &[String],
-        dir: &Path,
-    ) -> Result<Process> {
-        Self::spawn_as(name, name, cell, args, dir)
+    /// Spawns the service `args` start, with stdout and stderr to `dir/<binary>.log` and its
+    /// summary to `dir/<binary>.json`.
+    pub fn spawn<A: ServiceArgs + Clone>(args: &A, dir: &Path) -> Result<Process> {
+        Self::spawn_as(A::BINARY, args, dir)
     }
 
-    /// Like [`Process::spawn`] for the `n`-th restart of `name`: its log and summary are
-    /// `dir/<name>.<n>.log` and `.json`, beside its predecessors'.
-    pub fn spawn_numbered(
-        name: &'static str,
-        n: u32,
-        cell: &CellOptions,
-        args: &[String],
-        dir: &Path,
-    ) -> Result<Process> {
-        Self::spawn_as(name, &format!("{name}.{n}"), cell, args, dir)
+    /// Like [`Process::spawn`] for the `n`-th restart of the service: its log and summary are
+    /// `dir/<binary>.<n>.log` and `.json`, beside its predecessors'.
+    pub fn spawn_numbered<A: ServiceArgs + Clone>(n: u32, args: &A, dir: &Path) -> Result<Process> {
+        Self::spawn_as(&format!("{}.{n}", A::BINARY), args, dir)
     }
 
-    fn spawn_as(
-        name: &'static str,
-        file_stem: &str,
-        cell: &CellOptions,
-        args: &[String],
-        dir: &Path,
-    ) -> Result<Process> {
+    fn spawn_as<A: ServiceArgs + Clone>(file_stem: &str, args: &A, dir: &Path) -> Result<Process> {
+        let name = A::BINARY;
         let exe = binary(name)?;
         let log = dir.join(format!("{file_stem}.log"));
         let summary = dir.join(format!("{file_stem}.json"));
         let out =
             std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
         let err = out.try_clone()?;
+        let mut args = args.clone();
+        args.common_mut().summary = Some(summary.clone());
         let mut cmd = Command::new(&exe);
-        cell.apply(&mut cmd);
-        cmd.arg("--summary").arg(&summary).args(args);
+        cmd.args(args.to_args());
         cmd.stdin(Stdio::null()).stdout(out).stderr(err);
         let child = cmd
             .spawn()
@@ -123,7 +107,8 @@ impl Process {
         all[all.len().saturating_sub(lines)..].join("\n")
     }
 
-    pub fn read_summary(&self) -> Result<serde_json::Value> {
+    /// The summary the process wrote when it ended, as its own type.
+    pub fn read_summary<T: serde::de::DeserializeOwned>(&self) -> Result<T> {
         let text = std::fs::read_to_string(&self.summary).with_context(|| {
             format!(
                 "{} wrote no summary ({})",
@@ -131,7 +116,13 @@ impl Process {
                 self.summary.display()
             )
         })?;
-        Ok(serde_json::from_str(&text)?)
+        serde_json::from_str(&text).with_context(|| {
+            format!(
+                "{} wrote a summary that does not read ({})",
+                self.name,
+                self.summary.display()
+            )
+        })
     }
 }
 

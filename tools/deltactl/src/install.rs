@@ -17,7 +17,8 @@
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use delta_config::{CellConfig, IoBackend, RealtimePlacement};
+use delta_config::{CellConfig, ClockMode, IoBackend, RealtimePlacement};
+use delta_service::ServiceArgs;
 use std::collections::BTreeSet;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -90,7 +91,7 @@ pub struct UnitPlan {
     pub ipc_root: PathBuf,
     pub interface: Option<String>,
     pub io_backend: IoBackend,
-    pub law: &'static str,
+    pub law: delta_control::ControllerKind,
     pub profile: String,
     pub scenario: String,
     pub trajectory: String,
@@ -113,6 +114,17 @@ fn unit_safe_path(what: &str, p: &Path) -> Result<String> {
         );
     }
     Ok(s.to_string())
+}
+
+/// The `ExecStart=` line of the service `args` start, its binary in `bin`. Every value in it has
+/// passed the checks above (no quoting needed in a unit), so the arguments are joined as they are.
+fn exec_start<A: ServiceArgs>(bin: &str, args: &A) -> String {
+    let mut line = format!("ExecStart={bin}/{}", A::BINARY);
+    for arg in args.to_args() {
+        line.push(' ');
+        line.push_str(&arg.to_string_lossy());
+    }
+    line
 }
 
 /// A user name systemd-sysusers and useradd accept: `[a-z_][a-z0-9_-]*`, at most 31 characters.
@@ -258,6 +270,18 @@ pub fn units(plan: &UnitPlan) -> Result<Vec<(&'static str, String)>> {
         (_, nic) => nic.clone(),
     };
 
+    // Every service's command line: the cell's configuration, and the I/O clock on wall time
+    // until the unit is stopped.
+    let common = delta_service::CommonArgs {
+        config: Some(cfg.clone().into()),
+        ..delta_service::CommonArgs::default()
+    };
+    let runs_until_stopped = delta_io::ClockArgs {
+        clock: ClockMode::Realtime,
+        rate: None,
+        duration: 0.0,
+    };
+
     // --- I/O ---
     let mut io = String::new();
     header(&mut io, plan);
@@ -278,17 +302,23 @@ pub fn units(plan: &UnitPlan) -> Result<Vec<(&'static str, String)>> {
     let _ = writeln!(io, "Type=exec");
     match (&plan.io_backend, &nic) {
         (IoBackend::Ethercat, Some(n)) => {
-            let _ = writeln!(
-                io,
-                "ExecStart={bin}/delta-ethercat-io --config {cfg} --interface {n} --clock realtime --duration 0"
-            );
+            let args = delta_ethercat_io::Args {
+                common: common.clone(),
+                interface: Some(n.clone()),
+                timing: runs_until_stopped.clone(),
+            };
+            let _ = writeln!(io, "{}", exec_start(&bin, &args));
         }
         _ => {
-            let _ = writeln!(
-                io,
-                "ExecStart={bin}/delta-sim-io --config {cfg} --scenario {} --trajectory {} --clock realtime --duration 0",
-                plan.scenario, plan.trajectory
-            );
+            let args = delta_sim_io::Args {
+                common: common.clone(),
+                scenario: plan.scenario.clone(),
+                trajectory: plan.trajectory.clone(),
+                job: None,
+                timing: runs_until_stopped.clone(),
+                pace_logger: false,
+            };
+            let _ = writeln!(io, "{}", exec_start(&bin, &args));
         }
     }
     common_lines(&mut io, plan, &root);
@@ -322,7 +352,9 @@ pub fn units(plan: &UnitPlan) -> Result<Vec<(&'static str, String)>> {
     let _ = writeln!(
         ctrl,
         "Description=delta-rt controller of cell {cell} ({}, SCHED_FIFO {} on core {})",
-        plan.law, plan.controller.fifo_priority, plan.controller.core
+        plan.law.cli_name(),
+        plan.controller.fifo_priority,
+        plan.controller.core
     );
     let _ = writeln!(ctrl, "PartOf={TARGET_UNIT}");
     let _ = writeln!(
@@ -335,11 +367,17 @@ pub fn units(plan: &UnitPlan) -> Result<Vec<(&'static str, String)>> {
     let _ = writeln!(ctrl);
     let _ = writeln!(ctrl, "[Service]");
     let _ = writeln!(ctrl, "Type=exec");
-    let _ = writeln!(
-        ctrl,
-        "ExecStart={bin}/delta-controller --config {cfg} --controller {} --profile {} --clock realtime",
-        plan.law, plan.profile
-    );
+    let args = delta_controller::Args {
+        common: common.clone(),
+        controller: plan.law,
+        profile: plan.profile.clone(),
+        clock: ClockMode::Realtime,
+        rate: None,
+        trace: None,
+        wake: None,
+        trace_cycles: delta_controller::args::DEFAULT_TRACE_CYCLES,
+    };
+    let _ = writeln!(ctrl, "{}", exec_start(&bin, &args));
     common_lines(&mut ctrl, plan, &root);
     realtime_lines(&mut ctrl, &plan.controller);
     let _ = writeln!(ctrl, "CapabilityBoundingSet=");
@@ -376,11 +414,11 @@ pub fn units(plan: &UnitPlan) -> Result<Vec<(&'static str, String)>> {
     let _ = writeln!(plan_u);
     let _ = writeln!(plan_u, "[Service]");
     let _ = writeln!(plan_u, "Type=exec");
-    let _ = writeln!(
-        plan_u,
-        "ExecStart={bin}/delta-planner --config {cfg} --trajectory {}",
-        plan.trajectory
+    let args = delta_planner::Args::new(
+        common.clone(),
+        delta_planner::Motion::Trajectory(plan.trajectory.clone()),
     );
+    let _ = writeln!(plan_u, "{}", exec_start(&bin, &args));
     common_lines(&mut plan_u, plan, &root);
     match &plan.housekeeping {
         Some(h) if !h.is_empty() => {
@@ -463,10 +501,12 @@ pub fn units(plan: &UnitPlan) -> Result<Vec<(&'static str, String)>> {
     let _ = writeln!(logger);
     let _ = writeln!(logger, "[Service]");
     let _ = writeln!(logger, "Type=exec");
-    let _ = writeln!(
-        logger,
-        "ExecStart={bin}/delta-logger --config {cfg} --out-dir /var/log/delta-rt --keep-running"
-    );
+    let args = delta_logger::args::Args {
+        out_dir: Some("/var/log/delta-rt".into()),
+        keep_running: true,
+        ..delta_logger::args::Args::new(common.clone())
+    };
+    let _ = writeln!(logger, "{}", exec_start(&bin, &args));
     common_lines(&mut logger, plan, &root);
     let _ = writeln!(logger, "LogsDirectory=delta-rt");
     let _ = writeln!(logger, "LogsDirectoryMode=0750");
@@ -507,10 +547,8 @@ pub fn units(plan: &UnitPlan) -> Result<Vec<(&'static str, String)>> {
     let _ = writeln!(bridge);
     let _ = writeln!(bridge, "[Service]");
     let _ = writeln!(bridge, "Type=exec");
-    let _ = writeln!(
-        bridge,
-        "ExecStart={bin}/delta-bridge --config {cfg} --jobs-dir /var/lib/delta-rt/jobs"
-    );
+    let args = delta_bridge::Args::new(common.clone(), "/var/lib/delta-rt/jobs".into());
+    let _ = writeln!(bridge, "{}", exec_start(&bin, &args));
     common_lines(&mut bridge, plan, &root);
     let _ = writeln!(bridge, "StateDirectory=delta-rt");
     let _ = writeln!(bridge, "StateDirectoryMode=0750");
@@ -685,7 +723,7 @@ pub fn run(config_path: &Path, args: &InstallArgs) -> Result<ExitCode> {
             IoBackend::Sim => args.interface.clone(),
         },
         io_backend: args.io,
-        law: args.controller.cli_name(),
+        law: args.controller,
         profile: args.profile.clone(),
         scenario: args.scenario.clone(),
         trajectory: args.trajectory.clone(),
@@ -809,7 +847,7 @@ mod tests {
             ipc_root: "/run/delta-rt/".into(),
             interface: None,
             io_backend: IoBackend::Sim,
-            law: "abf-ntsmc",
+            law: delta_control::ControllerKind::AbfNtsmc,
             profile: "recommended".into(),
             scenario: "paper".into(),
             trajectory: "door".into(),

@@ -2,11 +2,12 @@
 //! planner, simulated I/O), runs for the duration, stops them in order (also on Ctrl-C) and prints
 //! the summary.
 
-use crate::cell::{BRIDGE, CONTROLLER, CellOptions, ETHERCAT_IO, LOGGER, PLANNER, Process, SIM_IO};
+use crate::cell::{BRIDGE, CONTROLLER, CellOptions, LOGGER, PLANNER, Process};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use delta_config::{ClockMode, IoBackend, WakeMode};
 use delta_control::ControllerKind;
+use delta_service::LatencyUs;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -81,19 +82,19 @@ struct RunReport {
     trajectory: Option<String>,
     clock: &'static str,
     cycles: Option<u64>,
-    rms_error_rad: serde_json::Value,
-    max_error_rad: serde_json::Value,
-    rms_torque_nm: serde_json::Value,
+    rms_error_rad: Option<[f64; 3]>,
+    max_error_rad: Option<[f64; 3]>,
+    rms_torque_nm: Option<[f64; 3]>,
     deadline_misses: Option<u64>,
     late_torque_cycles: Option<u64>,
     /// The I/O watchdog tripped (zero torque, brakes in): the rest of the run did not track.
     watchdog_tripped: bool,
     faults: Vec<String>,
-    wake_latency_us: serde_json::Value,
-    compute_us: serde_json::Value,
+    wake_latency_us: Option<LatencyUs>,
+    compute_us: Option<LatencyUs>,
     /// Of `compute_us`, the torque's send (the delivery to every subscriber).
-    publish_us: serde_json::Value,
-    steady_state_allocations: serde_json::Value,
+    publish_us: Option<LatencyUs>,
+    steady_state_allocations: Allocations,
     /// The cell process whose death or failure ended the run (`null`: none did).
     failed_process: Option<&'static str>,
     /// How every process of the cell ended.
@@ -117,6 +118,20 @@ struct RunReport {
     /// What dead processes (of an earlier run, killed) had left in the cell's iceoryx2 world,
     /// removed before this run started.
     removed_dead_nodes: Vec<delta_service::RemovedNode>,
+}
+
+/// Heap allocations after the warm-up, as the controller's and the I/O process's summaries
+/// report them (`null`: that process wrote no summary).
+#[derive(Serialize)]
+struct Allocations {
+    controller: Option<u64>,
+    sim_io: Option<u64>,
+}
+
+/// The arguments of the cell's I/O process, one backend's.
+enum IoArgs {
+    Sim(delta_sim_io::Args),
+    Ethercat(delta_ethercat_io::Args),
 }
 
 /// A planner swapped in while the run went on.
@@ -216,10 +231,6 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
         ipc_prefix: args.ipc_prefix.clone(),
         cell: args.cell.clone(),
     };
-    let rate: Vec<String> = args
-        .rate
-        .map(|hz| vec!["--rate".into(), hz.to_string()])
-        .unwrap_or_default();
     delta_rt_support::shutdown::install().context("installing the Ctrl-C handler")?;
     // Before the cell starts, so that its first process does not do it without a word.
     let ipc_cell = delta_service::Cell::open(&cell.common_args())?;
@@ -248,28 +259,24 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     let cycles_hint = ((args.duration * args.rate.unwrap_or(1.0 / config.cell.control_period_s))
         .ceil() as usize)
         + 16;
-    let mut controller_args: Vec<String> = vec![
-        "--controller".into(),
-        args.controller.cli_name().into(),
-        "--profile".into(),
-        args.profile.clone(),
-        "--clock".into(),
-        args.clock.cli_name().into(),
-        "--trace".into(),
-        trace.display().to_string(),
-        "--trace-cycles".into(),
-        cycles_hint.to_string(),
-    ];
-    controller_args.extend(rate.iter().cloned());
-    if let Some(w) = args.wake {
-        controller_args.extend(["--wake".into(), w.cli_name().into()]);
-    }
-    let motion_args: Vec<String> = match &args.job {
-        Some(path) => vec!["--job".into(), path.display().to_string()],
-        None => vec!["--trajectory".into(), args.trajectory.clone()],
+    let controller_args = delta_controller::Args {
+        common: cell.common_args(),
+        controller: args.controller,
+        profile: args.profile.clone(),
+        clock: args.clock,
+        rate: args.rate,
+        trace: Some(trace.clone()),
+        wake: args.wake,
+        trace_cycles: cycles_hint,
     };
-    let mut planner_args = motion_args.clone();
-    planner_args.extend(rate.iter().cloned());
+    let motion = match &args.job {
+        Some(path) => delta_planner::Motion::Job(path.clone()),
+        None => delta_planner::Motion::Trajectory(args.trajectory.clone()),
+    };
+    let planner_args = delta_planner::Args {
+        rate: args.rate,
+        ..delta_planner::Args::new(cell.common_args(), motion)
+    };
     if args.interface.is_some() && args.io != IoBackend::Ethercat {
         bail!("--interface: only with --io ethercat");
     }
@@ -278,12 +285,20 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     {
         bail!("--interface {i:?}: allowed {rule}");
     }
-    let mut io_args: Vec<String> = match args.io {
-        IoBackend::Sim => [
-            vec!["--scenario".into(), args.scenario.clone()],
-            motion_args,
-        ]
-        .concat(),
+    let timing = delta_io::ClockArgs {
+        clock: args.clock,
+        rate: args.rate,
+        duration: args.duration,
+    };
+    let mut io_args = match args.io {
+        IoBackend::Sim => IoArgs::Sim(delta_sim_io::Args {
+            common: cell.common_args(),
+            scenario: args.scenario.clone(),
+            trajectory: args.trajectory.clone(),
+            job: args.job.clone(),
+            timing,
+            pace_logger: false,
+        }),
         IoBackend::Ethercat => {
             if args.clock != ClockMode::Realtime {
                 bail!("--io ethercat: only --clock realtime (a bus has no lockstep)");
@@ -294,20 +309,13 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
                     config_path.display()
                 );
             }
-            let mut a = Vec::new();
-            if let Some(i) = &args.interface {
-                a.extend(["--interface".into(), i.clone()]);
-            }
-            a
+            IoArgs::Ethercat(delta_ethercat_io::Args {
+                common: cell.common_args(),
+                interface: args.interface.clone(),
+                timing,
+            })
         }
     };
-    io_args.extend([
-        "--clock".into(),
-        args.clock.cli_name().into(),
-        "--duration".into(),
-        args.duration.to_string(),
-    ]);
-    io_args.extend(rate.iter().cloned());
 
     // The logger before everything (subscribed before the first sample; in lockstep it paces the
     // clock), then the controller (the others wait for its announcement), planner, the clock.
@@ -320,26 +328,27 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
         true => None,
         false => Some(crate::runlog::start(&cell, &out, lockstep)?),
     };
-    if logger.is_some() || bridge.is_some() {
-        io_args.extend(crate::runlog::clock_args(lockstep));
+    // In lockstep the clock waits for the logger and the bridge (`--pace`), never in realtime.
+    if let IoArgs::Sim(sim) = &mut io_args {
+        sim.pace_logger = lockstep && (logger.is_some() || bridge.is_some());
     }
-    let (io_name, io_text) = match args.io {
-        IoBackend::Sim => (SIM_IO, "simulated I/O".to_string()),
-        IoBackend::Ethercat => (
-            ETHERCAT_IO,
-            format!(
-                "EtherCAT on {}",
-                args.interface
-                    .as_deref()
-                    .or(config.ethercat.as_ref().map(|e| e.interface.as_str()))
-                    .unwrap_or("?")
-            ),
+    let io_text = match args.io {
+        IoBackend::Sim => "simulated I/O".to_string(),
+        IoBackend::Ethercat => format!(
+            "EtherCAT on {}",
+            args.interface
+                .as_deref()
+                .or(config.ethercat.as_ref().map(|e| e.interface.as_str()))
+                .unwrap_or("?")
         ),
     };
     let mut running = RunningCell {
-        controller: Process::spawn(CONTROLLER, &cell, &controller_args, &out)?,
-        planner: Process::spawn(PLANNER, &cell, &planner_args, &out)?,
-        io: Process::spawn(io_name, &cell, &io_args, &out)?,
+        controller: Process::spawn(&controller_args, &out)?,
+        planner: Process::spawn(&planner_args, &out)?,
+        io: match &io_args {
+            IoArgs::Sim(a) => Process::spawn(a, &out)?,
+            IoArgs::Ethercat(a) => Process::spawn(a, &out)?,
+        },
         logger,
         cell_options: cell,
         planner_args,
@@ -418,11 +427,9 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     }
     // Whatever ended the run, the summaries that were written are read; a process that died
     // wrote none, and its figures are null.
-    let c = running.controller.read_summary().ok();
-    let i = running.io.read_summary().ok();
-    let null = serde_json::Value::Null;
-    let cv = c.as_ref().unwrap_or(&null);
-    let iv = i.as_ref().unwrap_or(&null);
+    // Both I/O backends' summaries begin with the same figures (`delta_io::IoSummary`).
+    let c: Option<delta_controller::Summary> = running.controller.read_summary().ok();
+    let i: Option<delta_io::IoSummary> = running.io.read_summary().ok();
     let (jobs, swaps) = match trace.is_file() {
         true => jobs_and_swaps(
             job.as_ref(),
@@ -444,32 +451,38 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
         .chain(swapped_in)
         .collect();
     let report = RunReport {
-        controller: cv["controller"]
-            .as_str()
-            .unwrap_or(args.controller.cli_name())
+        controller: c
+            .as_ref()
+            .map_or(args.controller.cli_name(), |c| c.controller.as_str())
             .to_string(),
         profile: args.profile.clone(),
         scenario: args.scenario.clone(),
         trajectory: job.is_none().then(|| args.trajectory.clone()),
         clock: args.clock.cli_name(),
-        cycles: iv["cycles"].as_u64(),
-        rms_error_rad: cv["rms_error_rad"].clone(),
-        max_error_rad: cv["max_error_rad"].clone(),
-        rms_torque_nm: cv["rms_torque_nm"].clone(),
-        deadline_misses: cv["deadline_misses"].as_u64(),
-        late_torque_cycles: iv["late_torque_cycles"].as_u64(),
-        watchdog_tripped: iv["watchdog_tripped"].as_bool().unwrap_or(false),
-        faults: [("controller", cv), (args.io.process_name(), iv)]
-            .iter()
-            .filter_map(|(who, s)| s["fault"].as_str().map(|f| format!("{who}: {f}")))
-            .collect(),
-        wake_latency_us: cv["wake_latency_us"].clone(),
-        compute_us: cv["compute_us"].clone(),
-        publish_us: cv["publish_us"].clone(),
-        steady_state_allocations: serde_json::json!({
-            "controller": cv["steady_state_allocations"],
-            "sim_io": iv["steady_state_allocations"],
-        }),
+        cycles: i.as_ref().map(|i| i.cycles),
+        rms_error_rad: c.as_ref().map(|c| c.rms_error_rad),
+        max_error_rad: c.as_ref().map(|c| c.max_error_rad),
+        rms_torque_nm: c.as_ref().map(|c| c.rms_torque_nm),
+        deadline_misses: c.as_ref().map(|c| c.deadline_misses),
+        late_torque_cycles: i.as_ref().map(|i| i.late_torque_cycles),
+        watchdog_tripped: i.as_ref().is_some_and(|i| i.watchdog_tripped),
+        faults: [
+            ("controller", c.as_ref().and_then(|c| c.fault.as_ref())),
+            (
+                args.io.process_name(),
+                i.as_ref().and_then(|i| i.fault.as_ref()),
+            ),
+        ]
+        .iter()
+        .filter_map(|(who, fault)| fault.map(|f| format!("{who}: {f}")))
+        .collect(),
+        wake_latency_us: c.as_ref().map(|c| c.wake_latency_us),
+        compute_us: c.as_ref().map(|c| c.compute_us),
+        publish_us: c.as_ref().map(|c| c.publish_us),
+        steady_state_allocations: Allocations {
+            controller: c.as_ref().map(|c| c.steady_state_allocations),
+            sim_io: i.as_ref().map(|i| i.steady_state_allocations),
+        },
         failed_process: outcome.failed,
         processes,
         planner_restarts: outcome.planner_restarts,
@@ -485,7 +498,7 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
-        print_report(&report, cv, iv);
+        print_report(&report, c.as_ref(), i.as_ref());
     }
     let code = if report.failed_process.is_some() {
         exit::FAILED
@@ -515,19 +528,19 @@ fn jobs_and_swaps(
     struct Part {
         job: Option<delta_job::Job>,
         from: u64,
-        takeover: Option<(u64, serde_json::Value)>,
+        takeover: Option<(u64, delta_planner::Summary)>,
     }
     let mut parts = vec![Part {
         job: own.cloned(),
         from: 0,
         takeover: None,
     }];
-    let mut successors: Vec<(u64, &SwappedIn, serde_json::Value)> = swapped_in
+    let mut successors: Vec<(u64, &SwappedIn, delta_planner::Summary)> = swapped_in
         .iter()
         .filter_map(|s| {
             let text = std::fs::read_to_string(s.summary.as_ref()?).ok()?;
-            let v: serde_json::Value = serde_json::from_str(&text).ok()?;
-            Some((v["first_cycle"].as_u64()?, s, v))
+            let summary: delta_planner::Summary = serde_json::from_str(&text).ok()?;
+            Some((summary.first_cycle, s, summary))
         })
         .collect();
     successors.sort_by_key(|(first, _, _)| *first);
@@ -538,7 +551,7 @@ fn jobs_and_swaps(
             .map(|p| delta_job::Job::load(p, config))
             .transpose()
             .with_context(|| format!("the job of the planner swapped in at cycle {first}"))?;
-        let origin = v["origin"].as_u64().unwrap_or(first).max(first);
+        let origin = v.origin.max(first);
         parts.push(Part {
             job,
             from: origin,
@@ -561,9 +574,9 @@ fn jobs_and_swaps(
                 .collect();
             swaps.push(SwapReport {
                 cycle: *first,
-                to: v["motion"].as_str().unwrap_or_default().to_string(),
-                start: v["start"].as_str().unwrap_or_default().to_string(),
-                transition_s: v["transfer_cycles"].as_u64().unwrap_or(0) as f64 * period_s,
+                to: v.motion.clone(),
+                start: v.start.name().to_string(),
+                transition_s: v.transfer_cycles as f64 * period_s,
                 max_torque_step_nm: crate::jobrun::max_torque_step(&across),
             });
         }
@@ -625,7 +638,7 @@ struct RunningCell {
     io: Process,
     logger: Option<crate::runlog::RunLogger>,
     cell_options: CellOptions,
-    planner_args: Vec<String>,
+    planner_args: delta_planner::Args,
     out: PathBuf,
     /// Planners that died and were replaced, in order.
     retired_planners: Vec<Process>,
@@ -653,19 +666,26 @@ impl SwappedIn {
         let proc = PathBuf::from(format!("/proc/{pid}"));
         let cmdline = std::fs::read(proc.join("cmdline")).ok()?;
         let cwd = std::fs::read_link(proc.join("cwd")).ok()?;
+        // Every argument ends with a NUL, the last one too.
         let args: Vec<String> = cmdline
+            .strip_suffix(b"\0")
+            .unwrap_or(&cmdline)
             .split(|b| *b == 0)
             .map(|a| String::from_utf8_lossy(a).into_owned())
             .collect();
-        let value = |flag: &str| {
-            args.windows(2)
-                .find(|w| w[0] == flag)
-                .map(|w| cwd.join(&w[1]))
-        };
+        // A command line the planner's own parser does not take is no planner of this build's:
+        // nothing is known of its job or summary.
+        let parsed = <delta_planner::Args as clap::Parser>::try_parse_from(&args).ok();
         Some(SwappedIn {
             pid,
-            job: value("--job"),
-            summary: value("--summary"),
+            job: parsed
+                .as_ref()
+                .and_then(|a| a.job.as_ref())
+                .map(|p| cwd.join(p)),
+            summary: parsed
+                .as_ref()
+                .and_then(|a| a.common.summary.as_ref())
+                .map(|p| cwd.join(p)),
         })
     }
 }
@@ -706,13 +726,7 @@ impl RunningCell {
     /// Starts a new planner in place of one that died; it plans its transfer from the reference
     /// the controller holds. Its log and summary get the restart's number.
     fn restart_planner(&mut self, restart: u32) -> Result<()> {
-        let successor = Process::spawn_numbered(
-            PLANNER,
-            restart,
-            &self.cell_options,
-            &self.planner_args,
-            &self.out,
-        )?;
+        let successor = Process::spawn_numbered(restart, &self.planner_args, &self.out)?;
         let died = std::mem::replace(&mut self.planner, successor);
         self.retired_planners.push(died);
         Ok(())
@@ -776,16 +790,12 @@ fn runs(pid: i32) -> bool {
 /// Starts `delta-bridge` and waits until it is subscribed and on the network.
 fn start_bridge(cell: &CellOptions, out: &Path, lockstep: bool) -> Result<Process> {
     let ready = out.join("delta-bridge.ready");
-    let mut args = vec![
-        "--ready-file".to_string(),
-        ready.display().to_string(),
-        "--jobs-dir".to_string(),
-        out.join("jobs").display().to_string(),
-    ];
-    if lockstep {
-        args.push("--pace".into());
-    }
-    let mut bridge = Process::spawn(BRIDGE, cell, &args, out)?;
+    let args = delta_bridge::Args {
+        ready_file: Some(ready.clone()),
+        pace: lockstep,
+        ..delta_bridge::Args::new(cell.common_args(), out.join("jobs"))
+    };
+    let mut bridge = Process::spawn(&args, out)?;
     let start = Instant::now();
     while !ready.is_file() {
         if let Some(status) = bridge.poll()? {
@@ -1005,21 +1015,30 @@ fn supervise(
     }
 }
 
-fn print_report(r: &RunReport, c: &serde_json::Value, i: &serde_json::Value) {
-    let joints = |v: &serde_json::Value, scale: f64, prec: usize| -> String {
+fn print_report(
+    r: &RunReport,
+    c: Option<&delta_controller::Summary>,
+    i: Option<&delta_io::IoSummary>,
+) {
+    let joints = |v: &Option<[f64; 3]>, scale: f64, prec: usize| -> String {
         (0..3)
-            .map(|j| format!("{:>12.prec$e}", v[j].as_f64().unwrap_or(f64::NAN) * scale))
+            .map(|j| format!("{:>12.prec$e}", v.map_or(f64::NAN, |v| v[j]) * scale))
             .collect::<Vec<_>>()
             .join(" ")
     };
-    let lat = |v: &serde_json::Value| {
+    let lat = |v: &Option<LatencyUs>| {
+        let v = v.unwrap_or(LatencyUs {
+            p50: 0.0,
+            p99: 0.0,
+            max: 0.0,
+        });
         format!(
             "p50 {:>8.1}  p99 {:>8.1}  max {:>9.1} µs",
-            v["p50"].as_f64().unwrap_or(0.0),
-            v["p99"].as_f64().unwrap_or(0.0),
-            v["max"].as_f64().unwrap_or(0.0)
+            v.p50, v.p99, v.max
         )
     };
+    // As the JSON report writes them: `null` for a process that wrote no summary.
+    let or_null = |v: Option<u64>| v.map_or("null".to_string(), |n| n.to_string());
     let motion = match &r.job {
         Some(j) => format!("job {}", j.name),
         None => r.trajectory.clone().unwrap_or_default(),
@@ -1054,7 +1073,7 @@ fn print_report(r: &RunReport, c: &serde_json::Value, i: &serde_json::Value) {
         "deadline misses",
         count(r.deadline_misses),
         count(r.late_torque_cycles),
-        count(i["overruns"].as_u64())
+        count(i.map(|i| i.overruns))
     );
     println!(
         "{:<26}{}",
@@ -1065,7 +1084,9 @@ fn print_report(r: &RunReport, c: &serde_json::Value, i: &serde_json::Value) {
     println!("{:<26}{}", "  of which torque send", lat(&r.publish_us));
     println!(
         "{:<26}controller {}, sim-io {} (after warm-up)",
-        "heap allocations", c["steady_state_allocations"], i["steady_state_allocations"]
+        "heap allocations",
+        or_null(r.steady_state_allocations.controller),
+        or_null(r.steady_state_allocations.sim_io)
     );
     for f in &r.faults {
         println!("{:<26}{f}", "fault");
@@ -1119,14 +1140,12 @@ fn print_report(r: &RunReport, c: &serde_json::Value, i: &serde_json::Value) {
             "observer died", o.process, o.ended
         );
     }
-    if c["realtime_degraded"].as_bool() == Some(true)
-        || i["realtime_degraded"].as_bool() == Some(true)
-    {
+    if c.is_some_and(|c| c.realtime_degraded) || i.is_some_and(|i| i.realtime_degraded) {
         println!(
             "note: real-time setup was degraded (no SCHED_FIFO or pinning permitted): timing is not representative"
         );
     }
-    if c["debug_build"].as_bool() == Some(true) {
+    if c.is_some_and(|c| c.debug_build) {
         println!("note: DEBUG BUILD: timing is meaningless; use --release");
     }
     println!(

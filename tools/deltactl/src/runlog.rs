@@ -35,28 +35,17 @@ pub struct LogReport {
     pub failure: Option<String>,
 }
 
-/// The clock's extra option when the logger paces it.
-pub fn clock_args(lockstep: bool) -> Vec<String> {
-    match lockstep {
-        true => vec!["--pace-logger".into()],
-        false => Vec::new(),
-    }
-}
-
 /// Starts the logger with the cell's options, writing into `out`, and waits until it is subscribed.
 pub fn start(cell: &CellOptions, out: &Path, lockstep: bool) -> Result<RunLogger> {
     let ready = out.join("delta-logger.ready");
     let _ = std::fs::remove_file(&ready);
-    let mut args = vec![
-        "--out-dir".to_string(),
-        out.display().to_string(),
-        "--ready-file".to_string(),
-        ready.display().to_string(),
-    ];
-    if lockstep {
-        args.push("--pace".into());
-    }
-    let mut process = Process::spawn(LOGGER, cell, &args, out)
+    let args = delta_logger::args::Args {
+        out_dir: Some(out.to_path_buf()),
+        ready_file: Some(ready.clone()),
+        pace: lockstep,
+        ..delta_logger::args::Args::new(cell.common_args())
+    };
+    let mut process = Process::spawn(&args, out)
         .context("starting the logger (`deltactl run --no-log` runs without one)")?;
     let start = Instant::now();
     loop {
@@ -107,21 +96,13 @@ impl RunLogger {
                 failure: Some(format!("{status}:\n{}", self.process.log_tail(15))),
             });
         }
-        let s = self
+        let s: delta_logger::args::Summary = self
             .process
             .read_summary()
             .with_context(|| format!("{LOGGER} summary"))?;
-        let files = s["files"]
-            .as_array()
-            .map(|a| {
-                a.iter()
-                    .filter_map(|f| f.as_str().map(PathBuf::from))
-                    .collect()
-            })
-            .unwrap_or_default();
         Ok(LogReport {
-            files,
-            gaps: s["gaps"].as_u64().unwrap_or(0),
+            files: s.files,
+            gaps: s.gaps,
             failure: None,
         })
     }
