@@ -17,13 +17,13 @@ pub struct P50P99Max {
     pub max: f64,
 }
 
-impl P50P99Max {
-    fn from_json(v: &serde_json::Value) -> Option<Self> {
-        Some(Self {
-            p50: v["p50"].as_f64()?,
-            p99: v["p99"].as_f64()?,
-            max: v["max"].as_f64()?,
-        })
+impl From<delta_service::LatencyUs> for P50P99Max {
+    fn from(v: delta_service::LatencyUs) -> Self {
+        Self {
+            p50: v.p50,
+            p99: v.p99,
+            max: v.max,
+        }
     }
 }
 
@@ -239,6 +239,15 @@ pub fn run(
                 "--ipc-root".into(),
                 sandbox.root.display().to_string(),
             ],
+            logger: delta_logger::args::Args {
+                out_dir: Some(out_dir.join("attached-logs")),
+                ..delta_logger::args::Args::new(delta_service::CommonArgs {
+                    config: Some(spec.config.to_path_buf()),
+                    ipc_root: Some(sandbox.root.clone()),
+                    ipc_prefix: Some(sandbox.prefix.clone()),
+                    ..delta_service::CommonArgs::default()
+                })
+            },
             log_dir: out_dir.join("attached-logs"),
             until: spec.duration_s - 1.0,
         };
@@ -315,6 +324,8 @@ struct Observers {
     deltactl: PathBuf,
     config: PathBuf,
     ipc: Vec<String>,
+    /// The attaching logger's command line: the cell's, logging to `log_dir`.
+    logger: delta_logger::args::Args,
     log_dir: PathBuf,
     /// Seconds after the start; none attaches later (the cell is about to end).
     until: f64,
@@ -334,7 +345,9 @@ impl Observers {
         if !quiet(Duration::from_secs(1)) {
             return 0;
         }
-        let logger = self.deltactl.with_file_name("delta-logger");
+        let logger = self
+            .deltactl
+            .with_file_name(<delta_logger::args::Args as delta_service::ServiceArgs>::BINARY);
         let _ = std::fs::create_dir_all(&self.log_dir);
         for i in 0u64.. {
             let watcher = Command::new(&self.deltactl)
@@ -349,11 +362,7 @@ impl Observers {
             let logging = (i % 4 == 0)
                 .then(|| {
                     Command::new(&logger)
-                        .arg("--config")
-                        .arg(&self.config)
-                        .args(&self.ipc)
-                        .arg("--out-dir")
-                        .arg(&self.log_dir)
+                        .args(delta_service::ServiceArgs::to_args(&self.logger))
                         .stdin(Stdio::null())
                         .stdout(Stdio::null())
                         .stderr(Stdio::null())
@@ -385,55 +394,54 @@ fn tail(path: &Path, lines: usize) -> String {
     all[all.len().saturating_sub(lines)..].join("\n")
 }
 
-pub fn read_json(path: &Path) -> Result<serde_json::Value> {
+/// A process's summary as its own type; `who` names the process in the error.
+pub fn read_summary<T: serde::de::DeserializeOwned>(path: &Path, who: &str) -> Result<T> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+    serde_json::from_str(&text).with_context(|| format!("{who} summary {}", path.display()))
+}
+
+/// The controller's and the simulated I/O's summaries of a run directory.
+pub fn read_summaries(out_dir: &Path) -> Result<(delta_controller::Summary, delta_io::IoSummary)> {
+    Ok((
+        read_summary(&out_dir.join("delta-controller.json"), "controller")?,
+        read_summary(&out_dir.join("delta-sim-io.json"), "sim-io")?,
+    ))
 }
 
 /// Reads `delta-controller.json` and `delta-sim-io.json` of a run directory.
 pub fn read_figures(out_dir: &Path) -> Result<CellFigures> {
-    let c = read_json(&out_dir.join("delta-controller.json"))?;
-    let i = read_json(&out_dir.join("delta-sim-io.json"))?;
-    let mut f = figures_of(&c, &i)?;
+    let (c, i) = read_summaries(out_dir)?;
+    let mut f = figures_of(&c, &i);
     // A missing or unreadable trace only loses the gap analysis.
     f.gaps = Gaps::read(&out_dir.join("torque.csv")).ok().flatten();
     Ok(f)
 }
 
-/// The figures from the two summaries' JSON.
-pub fn figures_of(c: &serde_json::Value, i: &serde_json::Value) -> Result<CellFigures> {
-    let lat = |v: &serde_json::Value, key: &str, who: &str| {
-        P50P99Max::from_json(&v[key]).with_context(|| format!("{who} summary has no {key}"))
-    };
-    let num = |v: &serde_json::Value, key: &str, who: &str| {
-        v[key]
-            .as_u64()
-            .with_context(|| format!("{who} summary has no {key}"))
-    };
-    Ok(CellFigures {
-        cycles: num(c, "cycles", "controller")?,
-        io_cycles: num(i, "cycles", "sim-io")?,
-        controller_fault: c["fault"].as_str().map(str::to_string),
-        controller_wake_us: lat(c, "wake_latency_us", "controller")?,
-        compute_us: lat(c, "compute_us", "controller")?,
-        publish_us: P50P99Max::from_json(&c["publish_us"]),
-        state_to_torque_us: lat(c, "state_to_torque_us", "controller")?,
-        deadline_misses: num(c, "deadline_misses", "controller")?,
-        slack_min_us: c["slack_min_us"].as_f64(),
-        controller_realtime_degraded: c["realtime_degraded"].as_bool().unwrap_or(true),
-        controller_allocations: c["steady_state_allocations"].as_u64(),
-        io_wake_us: lat(i, "wake_latency_us", "sim-io")?,
-        io_overruns: num(i, "overruns", "sim-io")?,
-        late_torque_cycles: num(i, "late_torque_cycles", "sim-io")?,
-        watchdog_tripped: i["watchdog_tripped"].as_bool().unwrap_or(false),
-        watchdog_trips: i["watchdog_trips"].as_u64(),
-        io_realtime_degraded: i["realtime_degraded"].as_bool().unwrap_or(true),
-        io_allocations: i["steady_state_allocations"].as_u64(),
-        debug_build: c["debug_build"].as_bool().unwrap_or(false)
-            || i["debug_build"].as_bool().unwrap_or(false),
+/// The figures from the two summaries.
+pub fn figures_of(c: &delta_controller::Summary, i: &delta_io::IoSummary) -> CellFigures {
+    CellFigures {
+        cycles: c.cycles,
+        io_cycles: i.cycles,
+        controller_fault: c.fault.clone(),
+        controller_wake_us: c.wake_latency_us.into(),
+        compute_us: c.compute_us.into(),
+        publish_us: Some(c.publish_us.into()),
+        state_to_torque_us: c.state_to_torque_us.into(),
+        deadline_misses: c.deadline_misses,
+        slack_min_us: Some(c.slack_min_us),
+        controller_realtime_degraded: c.realtime_degraded,
+        controller_allocations: Some(c.steady_state_allocations),
+        io_wake_us: i.wake_latency_us.into(),
+        io_overruns: i.overruns,
+        late_torque_cycles: i.late_torque_cycles,
+        watchdog_tripped: i.watchdog_tripped,
+        watchdog_trips: Some(i.watchdog_trips),
+        io_realtime_degraded: i.realtime_degraded,
+        io_allocations: Some(i.steady_state_allocations),
+        debug_build: c.debug_build || i.debug_build,
         gaps: None,
-    })
+    }
 }
 
 #[cfg(test)]
@@ -441,23 +449,51 @@ mod tests {
     use super::*;
     use serde_json::json;
 
-    #[test]
-    fn reads_the_summaries() {
+    /// The summaries as the processes write them, with the figures the bench reads.
+    fn summaries() -> (serde_json::Value, serde_json::Value) {
+        let lat = |p50: f64, p99: f64, max: f64| json!({"p50": p50, "p99": p99, "max": max});
+        let hist = serde_json::to_value(delta_rt_support::Histogram::new().to_record()).unwrap();
         let c = json!({
-            "cycles": 20000, "deadline_misses": 3, "slack_min_us": -120.5,
-            "wake_latency_us": {"p50": 50.0, "p99": 300.0, "max": 9000.0},
-            "compute_us": {"p50": 6.0, "p99": 20.0, "max": 400.0},
-            "state_to_torque_us": {"p50": 55.0, "p99": 310.0, "max": 9100.0},
-            "realtime_degraded": false, "steady_state_allocations": 0, "debug_build": false,
-            "fault": null
+            "controller": "ABF-NTSMC", "profile": "recommended", "clock": "realtime",
+            "cycles": 20000, "rms_error_rad": [0.0, 0.0, 0.0], "max_error_rad": [0.0, 0.0, 0.0],
+            "rms_torque_nm": [0.0, 0.0, 0.0], "deadline_misses": 3, "hold_cycles": 0,
+            "rejected_states": 0, "rejected_chunks": 0, "refused_streams": 0, "handovers": 0,
+            "freezes": 0, "frozen_cycles": 0,
+            "wake_latency_us": lat(50.0, 300.0, 9000.0),
+            "compute_us": lat(6.0, 20.0, 400.0),
+            "publish_us": lat(1.0, 2.0, 3.0),
+            "state_to_torque_us": lat(55.0, 310.0, 9100.0),
+            "slack_min_us": -120.5, "steady_state_allocations": 0, "counted_cycles": 19000,
+            "connection_failures": 0, "longest_connection_update_us": 0.0, "skipped_cycles": 0,
+            "realtime_degraded": false, "debug_build": false, "machine_verdict": "ok",
+            "machine_issues": [], "fault": null,
+            "steady_state_histograms": {
+                "warm_up_cycles": 1000, "wake_latency": hist, "compute": hist,
+                "publish": hist, "state_to_torque": hist
+            }
         });
         let i = json!({
-            "cycles": 20000, "watchdog_trips": 0,
-            "overruns": 4, "late_torque_cycles": 9, "watchdog_tripped": false,
-            "wake_latency_us": {"p50": 30.0, "p99": 280.0, "max": 100000.0},
-            "realtime_degraded": false, "steady_state_allocations": 0, "debug_build": false
+            "clock": "realtime", "cycles": 20000, "overruns": 4, "late_torque_cycles": 9,
+            "rejected_torques": 0, "watchdog_tripped": false, "watchdog_trips": 0,
+            "resets": 0, "resets_refused": 0,
+            "wake_latency_us": lat(30.0, 280.0, 100000.0),
+            "steady_state_allocations": 0, "counted_cycles": 19000, "connection_failures": 0,
+            "longest_connection_update_us": 0.0, "realtime_degraded": false,
+            "debug_build": false, "fault": null, "fault_cleared": false,
+            "steady_state_histograms": {
+                "warm_up_cycles": 1000, "from_ns": 1, "until_ns": 2, "wake_latency": hist
+            },
+            "logger_waits": 0, "logger_wait_s": 0.0, "loggers_dropped": 0
         });
-        let f = figures_of(&c, &i).unwrap();
+        (c, i)
+    }
+
+    #[test]
+    fn reads_the_summaries() {
+        let (c, i) = summaries();
+        let c: delta_controller::Summary = serde_json::from_value(c).unwrap();
+        let i: delta_io::IoSummary = serde_json::from_value(i).unwrap();
+        let f = figures_of(&c, &i);
         assert_eq!(f.cycles, 20000);
         assert_eq!(f.deadline_misses, 3);
         assert_eq!(f.state_to_torque_us.p50, 55.0);
@@ -484,17 +520,18 @@ mod tests {
 
     #[test]
     fn a_missing_figure_is_an_error_naming_it() {
-        let c = json!({"cycles": 1});
-        let e = figures_of(&c, &json!({"cycles": 1})).unwrap_err();
+        let dir = std::env::temp_dir().join(format!("rt-bench-summaries-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (mut c, i) = summaries();
+        c.as_object_mut().unwrap().remove("wake_latency_us");
+        std::fs::write(dir.join("delta-controller.json"), c.to_string()).unwrap();
+        std::fs::write(dir.join("delta-sim-io.json"), i.to_string()).unwrap();
+        let e = read_figures(&dir).unwrap_err();
+        let line = delta_rt_support::log::error_line(e.as_ref());
+        let _ = std::fs::remove_dir_all(&dir);
         assert!(
-            delta_rt_support::log::error_line(e.as_ref())
-                .contains("controller summary has no wake_latency_us"),
-            "{e:#}"
-        );
-        let e = figures_of(&c, &json!({})).unwrap_err();
-        assert!(
-            delta_rt_support::log::error_line(e.as_ref()).contains("sim-io summary has no cycles"),
-            "{e:#}"
+            line.contains("controller summary") && line.contains("wake_latency_us"),
+            "{line}"
         );
     }
 }

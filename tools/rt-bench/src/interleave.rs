@@ -372,27 +372,18 @@ struct Steady {
 }
 
 fn read_steady(out_dir: &Path) -> Result<Steady> {
-    let c = cell::read_json(&out_dir.join("delta-controller.json"))?;
-    let i = cell::read_json(&out_dir.join("delta-sim-io.json"))?;
-    let hist = |v: &serde_json::Value, who: &str, key: &str| -> Result<Histogram> {
-        let r: HistogramRecord = serde_json::from_value(v["steady_state_histograms"][key].clone())
-            .with_context(|| {
-                format!("{who} summary: steady_state_histograms.{key} missing or malformed")
-            })?;
-        Histogram::from_record(&r).with_context(|| format!("{who} steady_state_histograms.{key}"))
+    let (c, i) = cell::read_summaries(out_dir)?;
+    let hist = |r: &HistogramRecord, who: &str, key: &str| -> Result<Histogram> {
+        Histogram::from_record(r).with_context(|| format!("{who} steady_state_histograms.{key}"))
     };
-    let ns = |key: &str| {
-        i["steady_state_histograms"][key]
-            .as_u64()
-            .with_context(|| format!("sim-io summary: steady_state_histograms.{key} missing"))
-    };
+    let (ch, ih) = (&c.steady_state_histograms, &i.steady_state_histograms);
     Ok(Steady {
-        from_ns: ns("from_ns")?,
-        until_ns: ns("until_ns")?,
-        io_clock: hist(&i, "sim-io", "wake_latency")?,
-        controller_wake: hist(&c, "controller", "wake_latency")?,
-        compute: hist(&c, "controller", "compute")?,
-        state_to_torque: hist(&c, "controller", "state_to_torque")?,
+        from_ns: ih.from_ns,
+        until_ns: ih.until_ns,
+        io_clock: hist(&ih.wake_latency, "sim-io", "wake_latency")?,
+        controller_wake: hist(&ch.wake_latency, "controller", "wake_latency")?,
+        compute: hist(&ch.compute, "controller", "compute")?,
+        state_to_torque: hist(&ch.state_to_torque, "controller", "state_to_torque")?,
     })
 }
 

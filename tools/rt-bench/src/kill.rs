@@ -17,6 +17,7 @@
 use crate::cell::find_deltactl;
 use crate::sandbox::Sandbox;
 use anyhow::{Context, Result, bail};
+use delta_service::ServiceArgs;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -177,19 +178,19 @@ fn one_round(
         .join(format!("round-{n:03}-{}", victim.binary()));
     let _ = std::fs::remove_dir_all(&out);
     std::fs::create_dir_all(&out)?;
-    let ipc = |cmd: &mut Command| {
-        cmd.arg("--config")
-            .arg(&spec.config)
-            .arg("--ipc-root")
-            .arg(&sandbox.root)
-            .arg("--ipc-prefix")
-            .arg(&sandbox.prefix);
+    let monitor_args = delta_monitor::args::Args {
+        json: true,
+        interval: 0.2,
+        ..delta_monitor::args::Args::new(delta_service::CommonArgs {
+            config: Some(spec.config.clone()),
+            ipc_root: Some(sandbox.root.clone()),
+            ipc_prefix: Some(sandbox.prefix.clone()),
+            ..delta_service::CommonArgs::default()
+        })
     };
-    let monitor_bin = deltactl.with_file_name("delta-monitor");
-    let mut monitor = Command::new(&monitor_bin);
-    ipc(&mut monitor);
-    let mut monitor = monitor
-        .args(["--json", "--interval", "0.2"])
+    let monitor_bin = deltactl.with_file_name(<delta_monitor::args::Args as ServiceArgs>::BINARY);
+    let mut monitor = Command::new(&monitor_bin)
+        .args(monitor_args.to_args())
         .stdin(Stdio::null())
         .stdout(std::fs::File::create(out.join("monitor.jsonl"))?)
         .stderr(std::fs::File::create(out.join("monitor.log"))?)
@@ -245,13 +246,10 @@ fn one_round(
         (_, None) => Check::fail("deltactl run did not end within its time: killed"),
         _ => Check::fail(format!("no JSON report; stdout {:?}", stdout.trim())),
     };
-    let read = |name: &str| -> Option<serde_json::Value> {
-        std::fs::read_to_string(run_out.join(name))
-            .ok()
-            .and_then(|t| serde_json::from_str(&t).ok())
-    };
-    let controller = read("delta-controller.json");
-    let io = read("delta-sim-io.json");
+    let controller: Option<delta_controller::Summary> =
+        crate::cell::read_summary(&run_out.join("delta-controller.json"), "controller").ok();
+    let io: Option<delta_io::IoSummary> =
+        crate::cell::read_summary(&run_out.join("delta-sim-io.json"), "sim-io").ok();
     let safe_state = safe_state(victim, killed, &report, &controller, &io);
     let logs = mcap_files(&run_out);
     let repaired = if victim == Victim::Logger {
@@ -287,26 +285,24 @@ fn safe_state(
     victim: Victim,
     killed: Option<f64>,
     report: &Option<serde_json::Value>,
-    controller: &Option<serde_json::Value>,
-    io: &Option<serde_json::Value>,
+    controller: &Option<delta_controller::Summary>,
+    io: &Option<delta_io::IoSummary>,
 ) -> Check {
     if killed.is_none() {
         return Check::fail(format!("{} was not running", victim.binary()));
     }
-    let fault = |s: &Option<serde_json::Value>| {
-        s.as_ref()
-            .and_then(|v| v["fault"].as_str().map(str::to_string))
-    };
+    let controller_fault = controller.as_ref().and_then(|c| c.fault.clone());
+    let io_fault = io.as_ref().and_then(|i| i.fault.clone());
     match victim {
         Victim::Controller => {
-            let tripped = io.as_ref().and_then(|v| v["watchdog_tripped"].as_bool());
+            let tripped = io.as_ref().map(|i| i.watchdog_tripped);
             Check::of(
                 tripped == Some(true),
-                format!("I/O watchdog tripped: {tripped:?}, fault {:?}", fault(io)),
+                format!("I/O watchdog tripped: {tripped:?}, fault {io_fault:?}"),
             )
         }
         Victim::Io => {
-            let f = fault(controller);
+            let f = controller_fault;
             Check::of(
                 f.as_deref().is_some_and(|f| f.contains("StaleState")),
                 format!("controller: {f:?}"),
@@ -314,12 +310,11 @@ fn safe_state(
         }
         Victim::Planner => {
             let restarts = report.as_ref().and_then(|r| r["planner_restarts"].as_u64());
-            let held = controller.as_ref().and_then(|c| c["hold_cycles"].as_u64());
+            let held = controller.as_ref().map(|c| c.hold_cycles);
             Check::of(
-                restarts >= Some(1) && held > Some(0) && fault(controller).is_none(),
+                restarts >= Some(1) && held > Some(0) && controller_fault.is_none(),
                 format!(
-                    "held {held:?} cycles, planner restarts {restarts:?}, fault {:?}",
-                    fault(controller)
+                    "held {held:?} cycles, planner restarts {restarts:?}, fault {controller_fault:?}"
                 ),
             )
         }
@@ -327,16 +322,16 @@ fn safe_state(
             let failed = report.as_ref().map(|r| r["failed_process"].clone());
             Check::of(
                 failed == Some(serde_json::Value::Null)
-                    && fault(controller).is_none()
-                    && fault(io).is_none(),
+                    && controller_fault.is_none()
+                    && io_fault.is_none(),
                 format!("the cell ran on: failed_process {failed:?}"),
             )
         }
     }
 }
 
-fn finite_torque(io: &Option<serde_json::Value>, trace: &Path, logged: Option<bool>) -> Check {
-    let rejected = io.as_ref().and_then(|v| v["rejected_torques"].as_u64());
+fn finite_torque(io: &Option<delta_io::IoSummary>, trace: &Path, logged: Option<bool>) -> Check {
+    let rejected = io.as_ref().map(|i| i.rejected_torques);
     let traced = std::fs::read_to_string(trace).ok().map(|t| {
         t.lines().skip(1).all(|l| {
             l.split(',')
