@@ -200,8 +200,32 @@ pub struct HistogramRecord {
     /// Exact minimum and maximum (0 and 0 when empty).
     pub min_ns: u64,
     pub max_ns: u64,
+    /// Read through `deserialize_any`, so that a record inside a summary with a flattened part
+    /// reads back too (serde buffers such a summary, and its buffer has no 128-bit integers).
+    #[serde(deserialize_with = "sum_ns_any")]
     pub sum_ns: u128,
     pub buckets: Vec<(u32, u64)>,
+}
+
+/// A sum of nanoseconds given as any non-negative integer the format has.
+fn sum_ns_any<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Result<u128, D::Error> {
+    struct Sum;
+    impl serde::de::Visitor<'_> for Sum {
+        type Value = u128;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("a non-negative integer number of nanoseconds")
+        }
+        fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<u128, E> {
+            Ok(u128::from(v))
+        }
+        fn visit_u128<E: serde::de::Error>(self, v: u128) -> Result<u128, E> {
+            Ok(v)
+        }
+        fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<u128, E> {
+            u128::try_from(v).map_err(|_| E::invalid_value(serde::de::Unexpected::Signed(v), &self))
+        }
+    }
+    deserializer.deserialize_any(Sum)
 }
 
 /// Why a [`HistogramRecord`] does not describe a histogram.
