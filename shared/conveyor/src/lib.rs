@@ -14,14 +14,18 @@
 //! and restarts at a bounded acceleration, quantised to encoder counts. [`TrackingBuffer`] is the
 //! queue of detected items a planner picks from: it refuses detections that cannot be right (not
 //! finite, off the belt, an unknown conveyor, a count from the future or far in the past), queues
-//! an item seen twice once, and never allocates after it is built.
+//! an item seen twice once, and never allocates after it is built. [`CameraSim`] stands in for a
+//! vision system: products arriving at a seeded rate and place, seen by an encoder-triggered
+//! camera with overlapping images, misses and measurement noise.
 
 mod belt;
+mod camera;
 mod items;
 mod motion;
 mod rng;
 
 pub use belt::{Belt, BeltError, BeltPoint, EncoderCount};
+pub use camera::{CameraError, CameraModel, CameraSim};
 pub use items::{
     Detection, DuplicateRule, LatchWindow, Offer, Refusal, RefusalKind, TrackedItem, TrackingBuffer,
 };
