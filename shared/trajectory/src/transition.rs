@@ -1,6 +1,8 @@
 //! A jerk-limited move of the platform from any state (position, velocity, acceleration) to rest
 //! at a point: what a planner that takes over a moving robot, or starts on a held one, publishes
-//! before its own motion begins.
+//! before its own motion begins. The same move to a moving state ([`Transition::to_state`]), taking
+//! at least a given time, is how a pick from a belt meets its item: it arrives where the item will
+//! be, at the belt's velocity, at the instant the item is there.
 //!
 //! The move is Ruckig's (through `rsruckig`): time-optimal per axis under velocity, acceleration
 //! and jerk limits, and time-synchronised so that the three axes arrive together. Ruckig limits
@@ -35,10 +37,12 @@ pub enum TransitionError {
     },
 }
 
-/// The planned move; `sample(t)` for t in [0, duration], at rest on the target after it.
+/// The planned move; `sample(t)` for t in [0, duration], and after it the target state carried on
+/// at its velocity (at rest on the target for a move to rest).
 pub struct Transition {
     trajectory: Trajectory<3>,
     to: Vector3<f64>,
+    to_velocity: Vector3<f64>,
 }
 
 impl std::fmt::Debug for Transition {
@@ -57,6 +61,19 @@ impl Transition {
         to: Vector3<f64>,
         limits: &MotionLimits,
     ) -> Result<Transition, TransitionError> {
+        Self::to_state(from, to, Vector3::zeros(), limits, None)
+    }
+
+    /// Plans the move from `from` to position `to` at velocity `to_velocity` with no
+    /// acceleration, within `limits`, taking at least `at_least_s` when given (the move is then
+    /// synchronised to that time where Ruckig can; [`Transition::duration_s`] says what it took).
+    pub fn to_state(
+        from: &CartesianSample,
+        to: Vector3<f64>,
+        to_velocity: Vector3<f64>,
+        limits: &MotionLimits,
+        at_least_s: Option<f64>,
+    ) -> Result<Transition, TransitionError> {
         for (name, value) in [
             ("speed_mps", limits.speed_mps),
             ("accel_mps2", limits.accel_mps2),
@@ -71,6 +88,7 @@ impl Transition {
             ("velocity", from.v),
             ("acceleration", from.a),
             ("target", to),
+            ("target velocity", to_velocity),
         ] {
             if !value.iter().all(|x| x.is_finite()) {
                 return Err(TransitionError::State {
@@ -79,6 +97,12 @@ impl Transition {
                 });
             }
         }
+        if let Some(t) = at_least_s.filter(|t| !(t.is_finite() && *t >= 0.0)) {
+            return Err(TransitionError::Limit {
+                name: "at_least_s",
+                value: t,
+            });
+        }
         let share = 1.0 / 3f64.sqrt();
         let mut input = InputParameter::<3>::new(None);
         for axis in 0..3 {
@@ -86,12 +110,13 @@ impl Transition {
             input.current_velocity[axis] = from.v[axis];
             input.current_acceleration[axis] = from.a[axis];
             input.target_position[axis] = to[axis];
-            input.target_velocity[axis] = 0.0;
+            input.target_velocity[axis] = to_velocity[axis];
             input.target_acceleration[axis] = 0.0;
             input.max_velocity[axis] = limits.speed_mps * share;
             input.max_acceleration[axis] = limits.accel_mps2 * share;
             input.max_jerk[axis] = limits.jerk_mps3 * share;
         }
+        input.minimum_duration = at_least_s;
         let unsolvable = |reason: String| TransitionError::Unsolvable {
             from: from.p.into(),
             to: to.into(),
@@ -110,19 +135,23 @@ impl Transition {
                 trajectory.get_duration()
             )));
         }
-        Ok(Transition { trajectory, to })
+        Ok(Transition {
+            trajectory,
+            to,
+            to_velocity,
+        })
     }
 
     pub fn duration_s(&self) -> f64 {
         self.trajectory.get_duration()
     }
 
-    /// Position, velocity and acceleration at `t` after the start (clamped to the move).
+    /// Position, velocity and acceleration at `t` after the start; before the start, the start.
     pub fn sample(&self, t: f64) -> CartesianSample {
         if t >= self.duration_s() {
             return CartesianSample {
-                p: self.to,
-                v: Vector3::zeros(),
+                p: self.to + self.to_velocity * (t - self.duration_s()),
+                v: self.to_velocity,
                 a: Vector3::zeros(),
             };
         }
@@ -208,6 +237,28 @@ mod tests {
             assert!(jerk <= LIMITS.jerk_mps3 * (1.0 + 1e-6), "jerk {jerk}");
             prev = s;
         }
+    }
+
+    #[test]
+    fn meets_a_moving_target_at_the_time_asked_for() {
+        let from = CartesianSample {
+            p: Vector3::new(0.15, 0.0, -1.0),
+            ..Default::default()
+        };
+        let belt = Vector3::new(0.5, 0.0, 0.0);
+        let to = Vector3::new(-0.1, 0.05, -1.02);
+        let fastest = Transition::to_state(&from, to, belt, &LIMITS, None).unwrap();
+        let later = fastest.duration_s() + 0.2;
+        let t = Transition::to_state(&from, to, belt, &LIMITS, Some(later)).unwrap();
+        assert!((t.duration_s() - later).abs() < 1e-9, "{}", t.duration_s());
+        let end = t.sample(t.duration_s() - 1e-9);
+        assert!((end.p - to).amax() < 1e-6 && (end.v - belt).amax() < 1e-6);
+        // After the move it rides on with the target's velocity.
+        let after = t.sample(t.duration_s() + 0.1);
+        assert!((after.p - (to + belt * 0.1)).amax() < 1e-12);
+        assert_eq!(after.v, belt);
+        let e = Transition::to_state(&from, to, belt, &LIMITS, Some(f64::NAN)).unwrap_err();
+        assert!(e.to_string().contains("at_least_s"), "{e}");
     }
 
     #[test]
