@@ -10,6 +10,7 @@
 //! with every violation listed; nothing is clamped.
 
 mod file;
+pub mod intercept;
 pub mod path;
 mod plan;
 pub mod timing;
