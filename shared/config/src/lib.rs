@@ -26,6 +26,7 @@
 //! which covers its start pose.
 
 mod bridge;
+mod conveyor;
 mod error;
 mod ethercat;
 mod parse;
@@ -35,6 +36,10 @@ mod validate;
 pub use bridge::{
     BRIDGE_DECIMATION_MAX, BRIDGE_ENDPOINTS_MAX, BridgeMode, BridgeSection, Endpoint,
     validate_endpoints,
+};
+pub use conveyor::{
+    BeltSimSection, CAMERAS_MAX, CONVEYOR_NAME_MAX_LEN, CONVEYORS_MAX, CameraSection,
+    CameraSimSection, ConveyorSection, StopEntry, VariationKind,
 };
 pub use error::{ConfigError, Location};
 pub use ethercat::{
@@ -115,6 +120,11 @@ pub struct CellConfig {
     pub ethercat: Option<EthercatSection>,
     /// `[bridge]`: the cell over Zenoh, for `delta-bridge` (optional).
     pub bridge: Option<BridgeSection>,
+    /// `[[conveyors]]`: the belts under the robot, in the order their counts travel (none for a
+    /// cell that only visits stations).
+    pub conveyors: Vec<ConveyorSection>,
+    /// `[[cameras]]`: the cameras that see items on the belts.
+    pub cameras: Vec<CameraSection>,
 }
 
 /// `section.name`, quoting a name that is not a bare TOML key.
@@ -158,6 +168,8 @@ impl CellConfig {
             },
             ethercat: parsed.raw.ethercat,
             bridge: parsed.raw.bridge,
+            conveyors: parsed.raw.conveyors,
+            cameras: parsed.raw.cameras,
         };
         config.validate(origin)?;
         Ok(config)
@@ -197,6 +209,8 @@ impl CellConfig {
             runtime: RuntimeSections::shipped(),
             ethercat: Some(EthercatSection::shipped()),
             bridge: Some(BridgeSection::shipped()),
+            conveyors: vec![ConveyorSection::shipped()],
+            cameras: vec![CameraSection::shipped()],
         }
     }
 
@@ -224,6 +238,20 @@ impl CellConfig {
     /// The gain profile `name`; the error lists the names available.
     pub fn profile(&self, name: &str) -> Result<&GainProfile, ConfigError> {
         lookup(&self.profiles, "profile", name)
+    }
+
+    /// The conveyor `name` and its index (the place of its count in each cycle's state); the
+    /// error lists the names available.
+    pub fn conveyor(&self, name: &str) -> Result<(usize, &ConveyorSection), ConfigError> {
+        self.conveyors
+            .iter()
+            .enumerate()
+            .find(|(_, c)| c.name == name)
+            .ok_or_else(|| ConfigError::UnknownName {
+                kind: "conveyor",
+                name: name.to_string(),
+                available: self.conveyors.iter().map(|c| c.name.clone()).collect(),
+            })
     }
 
     /// The trajectory `name`; the error lists the names available.

@@ -52,6 +52,10 @@ pub(crate) struct RawConfig {
     pub ethercat: Option<crate::EthercatSection>,
     #[serde(default)]
     pub bridge: Option<crate::BridgeSection>,
+    #[serde(default)]
+    pub conveyors: Vec<crate::ConveyorSection>,
+    #[serde(default)]
+    pub cameras: Vec<crate::CameraSection>,
 }
 
 /// The parsed document: serde sections plus the hand-decoded trajectories.

@@ -661,6 +661,7 @@ pub(crate) fn validate(config: &CellConfig, file: &Path) -> Result<(), ConfigErr
     if let Some(bridge) = &config.bridge {
         crate::bridge::validate(bridge, config.cell.control_period_s, file)?;
     }
+    crate::conveyor::validate(&config.conveyors, &config.cameras, file)?;
     Ok(())
 }
 

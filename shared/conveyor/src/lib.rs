@@ -31,3 +31,6 @@ pub use items::{
 };
 pub use motion::{BeltMotion, BeltStop, MotionError, SpeedProfile, Variation};
 pub use rng::SplitMix64;
+
+/// Most belts one cell tracks: the belt counts each cycle's state carries.
+pub const CONVEYORS_MAX: usize = 4;
