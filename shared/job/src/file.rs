@@ -69,11 +69,30 @@ struct RawJob {
 
 #[derive(Deserialize, Default)]
 #[serde(deny_unknown_fields)]
-struct RawLimits {
+pub(crate) struct RawLimits {
     tcp_speed_mps: Option<f64>,
     tcp_accel_mps2: Option<f64>,
     tcp_jerk_mps3: Option<f64>,
     torque_fraction: Option<f64>,
+}
+
+impl RawLimits {
+    /// `[job.limits]` with the cell configuration's `[planner]` defaults filled in, checked.
+    pub fn with_defaults(
+        &self,
+        cell: &CellConfig,
+        origin: &Path,
+    ) -> Result<PlannerLimits, JobError> {
+        let defaults = cell.runtime.planner.limits;
+        let limits = PlannerLimits {
+            tcp_speed_mps: self.tcp_speed_mps.unwrap_or(defaults.tcp_speed_mps),
+            tcp_accel_mps2: self.tcp_accel_mps2.unwrap_or(defaults.tcp_accel_mps2),
+            tcp_jerk_mps3: self.tcp_jerk_mps3.unwrap_or(defaults.tcp_jerk_mps3),
+            torque_fraction: self.torque_fraction.unwrap_or(defaults.torque_fraction),
+        };
+        limits.validate("job.limits", origin)?;
+        Ok(limits)
+    }
 }
 
 /// `[x, y, z]` as TOML writes it.
@@ -86,12 +105,12 @@ pub(crate) fn xyz_text(xyz: &[f64; 3]) -> String {
     )
 }
 
-struct Checker<'a> {
-    file: &'a Path,
+pub(crate) struct Checker<'a> {
+    pub file: &'a Path,
 }
 
 impl Checker<'_> {
-    fn invalid(&self, key: impl Into<String>, value: String, allowed: String) -> JobError {
+    pub fn invalid(&self, key: impl Into<String>, value: String, allowed: String) -> JobError {
         JobError::Config(ConfigError::Invalid {
             file: self.file.to_path_buf(),
             key: key.into(),
@@ -101,7 +120,14 @@ impl Checker<'_> {
     }
 
     /// `lo <= v <= hi` (or `lo < v` when `open_lo`), finite.
-    fn float(&self, key: &str, v: f64, lo: f64, open_lo: bool, hi: f64) -> Result<(), JobError> {
+    pub fn float(
+        &self,
+        key: &str,
+        v: f64,
+        lo: f64,
+        open_lo: bool,
+        hi: f64,
+    ) -> Result<(), JobError> {
         let above = if open_lo { v > lo } else { v >= lo };
         if v.is_finite() && above && v <= hi {
             return Ok(());
@@ -116,7 +142,7 @@ impl Checker<'_> {
         ))
     }
 
-    fn name(&self, key: &str, name: &str) -> Result<(), JobError> {
+    pub fn name(&self, key: &str, name: &str) -> Result<(), JobError> {
         let length = name.chars().count();
         if name.trim().is_empty() || length > NAME_MAX_LEN || name.chars().any(char::is_control) {
             return Err(self.invalid(
@@ -154,17 +180,7 @@ pub(crate) fn parse(text: &str, origin: &Path, cell: &CellConfig) -> Result<Job,
             )
         })?;
 
-    let defaults = cell.runtime.planner.limits;
-    let limits = PlannerLimits {
-        tcp_speed_mps: raw.limits.tcp_speed_mps.unwrap_or(defaults.tcp_speed_mps),
-        tcp_accel_mps2: raw.limits.tcp_accel_mps2.unwrap_or(defaults.tcp_accel_mps2),
-        tcp_jerk_mps3: raw.limits.tcp_jerk_mps3.unwrap_or(defaults.tcp_jerk_mps3),
-        torque_fraction: raw
-            .limits
-            .torque_fraction
-            .unwrap_or(defaults.torque_fraction),
-    };
-    limits.validate("job.limits", origin)?;
+    let limits = raw.limits.with_defaults(cell, origin)?;
 
     let (lo, hi) = STATIONS_RANGE;
     let count = raw.stations.len();

@@ -9,12 +9,14 @@
 //! robot's workspace limits, the torque and the TCP limits. A job that cannot be done is refused
 //! with every violation listed; nothing is clamped.
 
+pub mod conveyor;
 mod file;
 pub mod intercept;
 pub mod path;
 mod plan;
 pub mod timing;
 
+pub use conveyor::{ConveyorJob, PickOrder, is_conveyor_job};
 pub use file::{Action, Station};
 pub use plan::{JobPlan, PlanOptions, PlanReport, Violation};
 
