@@ -1,6 +1,11 @@
-//! A simulated line-scan of products: products arrive on the belt at a seeded rate and place, and
+//! A simulated line-scan of products: products arrive on the belt at a seeded pitch and place, and
 //! a camera above the belt takes an image each time the belt has run a fixed distance (an
 //! encoder-triggered camera, as on a real line), latching the count with the image.
+//!
+//! Products land at a pitch along the belt, not at a rate in time: the machine that feeds a belt
+//! places products on it as it runs, so a stopped belt receives none and a faster belt carries
+//! them further apart. The pitch is the one that gives the model's rate at the belt's nominal
+//! speed.
 //!
 //! The images overlap, so a product is usually seen in two of them (the tracking buffer queues it
 //! once); each sighting is missed with a seeded probability, and its position carries a seeded
@@ -15,10 +20,10 @@ use thiserror::Error;
 /// How products arrive and how the camera sees them.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CameraModel {
-    /// Mean arrival rate [items/min].
+    /// Mean arrival rate at the belt's nominal speed [items/min].
     pub items_per_min: f64,
-    /// Spread of the arrival times about the regular spacing, as a fraction of it (0: a product
-    /// every 60/rate seconds exactly; 1: uniform over the whole spacing).
+    /// Spread of the landing places about the regular pitch, as a fraction of it (0: a product
+    /// every pitch exactly; 1: uniform over the whole pitch).
     pub spacing_jitter: f64,
     /// Products land within ±this of the belt's centre line [m].
     pub across_spread_m: f64,
@@ -139,7 +144,8 @@ pub struct CameraSim {
     rng: SplitMix64,
     products: Vec<Product>,
     next_id: u64,
-    next_arrival_s: f64,
+    pitch_m: f64,
+    next_landing_m: f64,
     slot: u64,
     next_trigger_m: f64,
     start: EncoderCount,
@@ -147,12 +153,14 @@ pub struct CameraSim {
 
 impl CameraSim {
     /// The camera `camera` over belt `conveyor` (its encoder `counts_per_m`, reading `start` at
-    /// time 0), `model` already validated; `seed` draws arrivals, places, misses and noise.
+    /// time 0, its nominal speed `nominal_mps`), `model` already validated; `seed` draws
+    /// landings, places, misses and noise.
     pub fn new(
         model: CameraModel,
         conveyor: u16,
         camera: u16,
         counts_per_m: f64,
+        nominal_mps: f64,
         seed: u64,
         start: EncoderCount,
     ) -> CameraSim {
@@ -164,12 +172,17 @@ impl CameraSim {
             rng: SplitMix64::stream(seed, CAMERA_STREAM),
             products: Vec::with_capacity(64),
             next_id: 1,
-            next_arrival_s: 0.0,
+            // A belt with no nominal speed is fed nothing.
+            pitch_m: match nominal_mps > 0.0 {
+                true => nominal_mps * 60.0 / model.items_per_min,
+                false => f64::INFINITY,
+            },
+            next_landing_m: 0.0,
             slot: 0,
             next_trigger_m: 0.0,
             start,
         };
-        sim.next_arrival_s = sim.arrival_in_slot(0);
+        sim.next_landing_m = sim.landing_in_slot(0);
         sim
     }
 
@@ -178,28 +191,23 @@ impl CameraSim {
         self.next_id - 1
     }
 
-    fn spacing_s(&self) -> f64 {
-        60.0 / self.model.items_per_min
-    }
-
-    /// Products arrive one per slot of the regular spacing, at a jittered time within it, so the
-    /// rate is the model's exactly over any long run and two products never swap order.
-    fn arrival_in_slot(&mut self, slot: u64) -> f64 {
-        let spacing = self.spacing_s();
+    /// Products land one per slot of the pitch, at a jittered place within it, so the pitch is
+    /// the model's exactly over any long run and two products never swap order.
+    fn landing_in_slot(&mut self, slot: u64) -> f64 {
         let jitter = self.model.spacing_jitter * self.rng.between(-0.5, 0.5);
-        (slot as f64 + 0.5 + jitter) * spacing
+        (slot as f64 + 0.5 + jitter) * self.pitch_m
     }
 
-    /// Advances to `time_s` with the belt's count `count`: lands the products due by then, and
-    /// when the belt has run past the next trigger, takes an image and hands each sighting to
-    /// `seen` (in order along the belt, upstream first).
-    pub fn advance(&mut self, time_s: f64, count: EncoderCount, mut seen: impl FnMut(Detection)) {
+    /// Advances to the belt's count `count`: lands the products due by then, and when the belt
+    /// has run past the next trigger, takes an image and hands each sighting to `seen` (in order
+    /// along the belt, upstream first).
+    pub fn advance(&mut self, count: EncoderCount, mut seen: impl FnMut(Detection)) {
         let travel_m = count.since(self.start) as f64 / self.counts_per_m;
-        while self.next_arrival_s <= time_s {
+        while self.next_landing_m <= travel_m {
             let half = self.model.across_spread_m;
             let product = Product {
                 id: self.next_id,
-                landed_at_travel_m: travel_m,
+                landed_at_travel_m: self.next_landing_m,
                 across_m: self.rng.between(-half, half),
                 yaw_rad: self
                     .rng
@@ -208,7 +216,7 @@ impl CameraSim {
             self.products.push(product);
             self.next_id += 1;
             self.slot += 1;
-            self.next_arrival_s = self.arrival_in_slot(self.slot);
+            self.next_landing_m = self.landing_in_slot(self.slot);
         }
         if travel_m < self.next_trigger_m {
             return;
@@ -281,13 +289,13 @@ mod tests {
             0.2,
         );
         let start = EncoderCount(7);
-        let mut cam = CameraSim::new(model, 0, 1, counts_per_m, seed, start);
+        let mut cam = CameraSim::new(model, 0, 1, counts_per_m, 0.5, seed, start);
         let ts = 0.0005;
         let mut sightings = 0;
         for k in 1..=(seconds / ts) as u64 {
             let t = k as f64 * ts;
             let count = start.advanced((0.5 * t * counts_per_m).floor() as i64);
-            cam.advance(t, count, |d| {
+            cam.advance(count, |d| {
                 sightings += 1;
                 buffer.offer(&d, &[count]).unwrap();
             });

@@ -8,8 +8,13 @@
 //! tolerance of a queued item on the same belt (overlapping snaps, a vision system that reports
 //! twice) is that item, and is counted as a duplicate.
 //!
-//! The buffer holds at most its capacity, reserved when it is built: offering, taking and expiring
-//! never allocate.
+//! An item the robot has claimed stays in the buffer until it is taken (picked) or expired, and an
+//! item that left the buffer is remembered among the last [`RETIRED_KEPT`], so that a later image
+//! of it (the robot plans ahead, while the item may still be under the camera) is a duplicate, not
+//! a new item.
+//!
+//! The buffer holds at most its capacity, reserved when it is built: offering, claiming, taking
+//! and expiring never allocate.
 
 use crate::belt::{Belt, BeltPoint, EncoderCount};
 
@@ -30,6 +35,9 @@ pub struct Detection {
     pub latched: EncoderCount,
 }
 
+/// Items that left the buffer kept for the duplicate rule.
+pub const RETIRED_KEPT: usize = 64;
+
 /// An item in the buffer.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackedItem {
@@ -39,6 +47,8 @@ pub struct TrackedItem {
     pub at_latch: BeltPoint,
     pub yaw_rad: Option<f64>,
     pub latched: EncoderCount,
+    /// A robot is picking it.
+    pub claimed: bool,
 }
 
 impl TrackedItem {
@@ -50,6 +60,7 @@ impl TrackedItem {
             at_latch: d.at_latch,
             yaw_rad: d.yaw_rad,
             latched: d.latched,
+            claimed: false,
         }
     }
 
@@ -144,6 +155,8 @@ pub struct TrackingBuffer {
     belts: Vec<Belt>,
     items: Vec<TrackedItem>,
     capacity: usize,
+    retired: [Option<TrackedItem>; RETIRED_KEPT],
+    next_retired: usize,
     duplicates: DuplicateRule,
     window: LatchWindow,
     height_max_m: f64,
@@ -166,6 +179,8 @@ impl TrackingBuffer {
             belts,
             items: Vec::with_capacity(capacity),
             capacity,
+            retired: [None; RETIRED_KEPT],
+            next_retired: 0,
             duplicates,
             window,
             height_max_m,
@@ -289,7 +304,8 @@ impl TrackingBuffer {
             ));
         }
         let tolerance2 = self.duplicates.tolerance_m * self.duplicates.tolerance_m;
-        let twin = self.items.iter().find(|i| {
+        let retired = self.retired.iter().flatten();
+        let twin = self.items.iter().chain(retired).find(|i| {
             i.conveyor == d.conveyor && {
                 let q = i.on_belt(belt, d.latched);
                 let (da, dc) = (q.along_m - p.along_m, q.across_m - p.across_m);
@@ -310,14 +326,32 @@ impl TrackingBuffer {
         Ok(Offer::Queued)
     }
 
+    /// Marks the item `id` as being picked; false if it is not queued.
+    pub fn claim(&mut self, id: u64) -> bool {
+        match self.items.iter_mut().find(|i| i.id == id) {
+            Some(i) => {
+                i.claimed = true;
+                true
+            }
+            None => false,
+        }
+    }
+
     /// Removes the item `id` (picked, or handed to the next cell) and returns it.
     pub fn take(&mut self, id: u64) -> Option<TrackedItem> {
         let at = self.items.iter().position(|i| i.id == id)?;
-        Some(self.items.remove(at))
+        let item = self.items.remove(at);
+        self.retire(item);
+        Some(item)
     }
 
-    /// Removes every item of belt `conveyor` that is past `along_limit_m` at the count `now`,
-    /// oldest first, handing each to `passed`.
+    fn retire(&mut self, item: TrackedItem) {
+        self.retired[self.next_retired] = Some(item);
+        self.next_retired = (self.next_retired + 1) % RETIRED_KEPT;
+    }
+
+    /// Removes every unclaimed item of belt `conveyor` that is past `along_limit_m` at the count
+    /// `now`, oldest first, handing each to `passed`.
     pub fn expire_past(
         &mut self,
         conveyor: u16,
@@ -328,13 +362,20 @@ impl TrackingBuffer {
         let Some(belt) = self.belts.get(conveyor as usize).copied() else {
             return;
         };
-        self.items.retain(|i| {
-            let gone = i.conveyor == conveyor && i.on_belt(&belt, now).along_m > along_limit_m;
+        let mut at = 0;
+        while at < self.items.len() {
+            let i = self.items[at];
+            let gone = i.conveyor == conveyor
+                && !i.claimed
+                && i.on_belt(&belt, now).along_m > along_limit_m;
             if gone {
-                passed(*i);
+                self.items.remove(at);
+                self.retire(i);
+                passed(i);
+            } else {
+                at += 1;
             }
-            !gone
-        });
+        }
     }
 }
 
@@ -475,6 +516,21 @@ mod tests {
             b.offer(&seen(4, 0.001, 0.0, 0), &now),
             Ok(Offer::Duplicate { of: 1 })
         );
+    }
+
+    #[test]
+    fn an_item_seen_again_after_it_left_the_buffer_is_a_duplicate_not_a_new_item() {
+        let mut b = buffer(8);
+        let now = [EncoderCount(5_000)];
+        b.offer(&seen(1, 0.10, 0.0, 1_000), &now).unwrap();
+        assert!(b.claim(1) && !b.claim(9));
+        b.expire_past(0, 0.0, now[0], |_| panic!("a claimed item does not expire"));
+        assert_eq!(b.take(1).map(|i| i.id), Some(1));
+        assert_eq!(
+            b.offer(&seen(2, 0.30, 0.0, 3_000), &now),
+            Ok(Offer::Duplicate { of: 1 })
+        );
+        assert_eq!((b.queued(), b.items().len()), (1, 0));
     }
 
     #[test]

@@ -23,6 +23,7 @@ mod camera;
 mod items;
 mod motion;
 mod rng;
+mod speed;
 
 pub use belt::{Belt, BeltError, BeltPoint, EncoderCount};
 pub use camera::{CameraError, CameraModel, CameraSim};
@@ -31,6 +32,7 @@ pub use items::{
 };
 pub use motion::{BeltMotion, BeltStop, MotionError, SpeedProfile, Variation};
 pub use rng::SplitMix64;
+pub use speed::{SPEED_WINDOW, SpeedEstimator};
 
 /// Most belts one cell tracks: the belt counts each cycle's state carries.
 pub const CONVEYORS_MAX: usize = 4;

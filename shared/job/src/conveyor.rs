@@ -334,7 +334,7 @@ mod tests {
                 "job.pick.downstream_m",
                 "0.3",
             ),
-            ("lift_m = 0.05", "lift_m = 0.0", "job.lift_m", "0"),
+            ("lift_m = 0.03", "lift_m = 0.0", "job.lift_m", "0"),
         ];
         for (from, to, key, value) in cases {
             assert!(text.contains(from), "{from}");

@@ -139,6 +139,9 @@ pub enum PickError {
         "item {item}: no arrival time found in {iterations} steps (the belt outruns the approach)"
     )]
     NoArrival { item: u64, iterations: usize },
+    /// Every plan of the pick broke a limit of the robot (the slowest one tried is named).
+    #[error("item {item}: no pick within the robot's limits: {breach}")]
+    Limits { item: u64, breach: String },
     #[error(transparent)]
     Motion(#[from] TransitionError),
 }
@@ -148,12 +151,20 @@ const ARRIVAL_ITERATIONS: usize = 40;
 /// The arrival time is settled when the move's minimum time is this close to the time left [s].
 const ARRIVAL_TOLERANCE_S: f64 = 1e-5;
 
-/// A vertical jerk-limited move of `lift_m`, down; the way up is its time reverse.
+/// A vertical jerk-limited move of `lift_m`, down; the way up is its time reverse. Only one axis
+/// moves, so that axis has the whole of each vector limit: [`Transition`] gives each axis its
+/// 1/√3 share, which is scaled back here.
 fn vertical(lift_m: f64, limits: &MotionLimits) -> Result<Transition, TransitionError> {
+    let whole = 3f64.sqrt();
+    let one_axis = MotionLimits {
+        speed_mps: limits.speed_mps * whole,
+        accel_mps2: limits.accel_mps2 * whole,
+        jerk_mps3: limits.jerk_mps3 * whole,
+    };
     Transition::plan(
         &CartesianSample::default(),
         Vector3::new(0.0, 0.0, -lift_m),
-        limits,
+        &one_axis,
     )
 }
 
@@ -512,6 +523,7 @@ mod tests {
             },
             yaw_rad: None,
             latched: estimate.count,
+            claimed: false,
         }
     }
 
@@ -672,7 +684,26 @@ mod tests {
 
     #[test]
     fn the_cycle_check_holds_torques_and_names_a_breach() {
-        let pick = plan(0.1, 0.5).unwrap();
+        let e = estimate(0.5);
+        let gentle = PickMotion {
+            limits: MotionLimits {
+                speed_mps: 2.0,
+                accel_mps2: 8.0,
+                jerk_mps3: 400.0,
+            },
+            ..MOTION
+        };
+        let from = at_rest(place() + Vector3::z() * MOTION.lift_m);
+        let pick = BeltPick::plan(
+            &from,
+            10.0,
+            &item(0.1, 0.08, &e),
+            &e,
+            &ZONE,
+            &gentle,
+            place(),
+        )
+        .unwrap();
         let empty = DeltaModel::new(Geometry::RL5, &MassParams::RL5, 0.0);
         let loaded = DeltaModel::new(Geometry::RL5, &MassParams::RL5, 1.0);
         let g = Geometry::RL5;

@@ -12,6 +12,7 @@
 pub mod conveyor;
 mod file;
 pub mod intercept;
+pub mod line;
 pub mod path;
 mod plan;
 pub mod timing;

@@ -58,6 +58,7 @@ fn main() {
             },
             yaw_rad: None,
             latched: estimate.count,
+            claimed: false,
         };
         let started = Instant::now();
         let plan = BeltPick::plan(&from, 0.0, &item, &estimate, &zone, &motion, place);
