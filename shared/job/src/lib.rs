@@ -18,7 +18,7 @@ mod plan;
 pub mod timing;
 
 pub use conveyor::{ConveyorJob, PickOrder, is_conveyor_job};
-pub use file::{Action, Station};
+pub use file::{Action, PAYLOAD_MAX_KG, Station};
 pub use plan::{JobPlan, PlanOptions, PlanReport, Violation};
 
 use delta_config::{CellConfig, ConfigError, PlannerLimits};

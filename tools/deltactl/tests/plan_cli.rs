@@ -205,3 +205,49 @@ fn a_bad_file_fails_with_the_key_and_exit_1() {
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("cannot read the job file"));
 }
+
+#[test]
+fn a_conveyor_job_runs_the_simulated_line_and_accounts_for_every_item() {
+    let job = "config/jobs/conveyor.toml";
+    let run = |extra: &[&str]| {
+        let mut args = vec!["plan", "--job", job, "--json", "--duration", "30"];
+        args.extend_from_slice(extra);
+        let out = deltactl(&args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        json(&out)
+    };
+    let within = run(&["--items-per-min", "20"]);
+    let n = |v: &serde_json::Value, k: &str| v[k].as_u64().unwrap_or_else(|| panic!("{k}: {v}"));
+    for v in [&within, &run(&["--items-per-min", "200", "--seed", "3"])] {
+        assert_eq!(
+            n(v, "items_seen"),
+            n(v, "items_picked") + n(v, "items_passed") + n(v, "items_pending"),
+            "{v}"
+        );
+    }
+    assert_eq!(n(&within, "items_passed"), 0, "{within}");
+    assert!(n(&within, "items_picked") >= 8, "{within}");
+    // The same seed is the same line.
+    assert_eq!(within, run(&["--items-per-min", "20"]));
+
+    let out = deltactl(&["plan", "--job", job, "--items-per-min", "5000"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("cameras[0].sim.items_per_min = 5000") && err.contains("config/delta-rt.toml"),
+        "{err}"
+    );
+    let out = deltactl(&[
+        "plan",
+        "--job",
+        "config/jobs/adept-25-305-25.toml",
+        "--items-per-min",
+        "5",
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("only for a conveyor job"));
+}
