@@ -9,12 +9,16 @@
 //! robot's workspace limits, the torque and the TCP limits. A job that cannot be done is refused
 //! with every violation listed; nothing is clamped.
 
+pub mod conveyor;
 mod file;
+pub mod intercept;
+pub mod line;
 pub mod path;
 mod plan;
 pub mod timing;
 
-pub use file::{Action, Station};
+pub use conveyor::{ConveyorJob, PickOrder, is_conveyor_job};
+pub use file::{Action, PAYLOAD_MAX_KG, Station};
 pub use plan::{JobPlan, PlanOptions, PlanReport, Violation};
 
 use delta_config::{CellConfig, ConfigError, PlannerLimits};
