@@ -24,8 +24,17 @@ pub enum Decoded {
 /// Why a message is not a sample of its channel.
 #[derive(Debug, Error, PartialEq)]
 pub enum DecodeError {
-    #[error("{schema}: not its JSON: {reason}")]
-    Json { schema: String, reason: String },
+    /// Not the view's JSON (a syntax error, a missing field, a value of the wrong type or out of
+    /// its type's range); `at` is the field the parser was in, when it was in one.
+    #[error(
+        "{schema}: not its JSON{}: {reason}",
+        .at.as_ref().map(|f| format!(" at {f}")).unwrap_or_default()
+    )]
+    Json {
+        schema: String,
+        at: Option<String>,
+        reason: String,
+    },
     #[error("{schema}: {field} = {value}: allowed {allowed}")]
     Field {
         schema: String,
@@ -41,6 +50,10 @@ pub fn decode(channel: Channel, json: &[u8]) -> Result<Decoded, DecodeError> {
         json::decode(json).map_err(|e| match e {
             JsonError::Syntax { reason } => DecodeError::Json {
                 schema: channel.schema_name(),
+                // serde's error says where, not in which field: parsed again for its position.
+                at: serde_json::from_slice::<S::Json>(json)
+                    .err()
+                    .and_then(|e| field_at(json, e.line(), e.column())),
                 reason,
             },
             JsonError::Field {
@@ -62,6 +75,94 @@ pub fn decode(channel: Channel, json: &[u8]) -> Result<Decoded, DecodeError> {
         Channel::CtrlStatus => Decoded::ControllerStatus(sample(channel, json)?),
         Channel::IoStatus => Decoded::IoStatus(sample(channel, json)?),
     })
+}
+
+impl Decoded {
+    /// The message of this sample, as the logger writes it (`delta_protocol::json::encode`).
+    pub fn encode(&self) -> Vec<u8> {
+        fn encoded<S: JsonSample>(sample: &S) -> Vec<u8> {
+            let mut out = Vec::new();
+            json::encode(sample, &mut out).expect("a sample's view always serialises");
+            out
+        }
+        match self {
+            Decoded::JointState(s) => encoded(s),
+            Decoded::Torque(s) => encoded(s),
+            Decoded::Setpoints(s) => encoded(s.as_ref()),
+            Decoded::ControllerStatus(s) => encoded(s),
+            Decoded::IoStatus(s) => encoded(s),
+        }
+    }
+}
+
+/// The field (`fault.joint`, `q[1]`) that the parser of `json` was in at `line` and `column`
+/// (serde_json's 1-based position of an error: just past the offending token), or `None` outside
+/// every field.
+fn field_at(json: &[u8], line: usize, column: usize) -> Option<String> {
+    enum Frame {
+        Object { key: Option<String>, in_key: bool },
+        Array { index: usize },
+    }
+    let line_start = if line <= 1 {
+        0
+    } else {
+        json.iter()
+            .enumerate()
+            .filter(|(_, b)| **b == b'\n')
+            .nth(line - 2)
+            .map(|(i, _)| i + 1)?
+    };
+    let end = (line_start + column).min(json.len());
+    let mut stack: Vec<Frame> = Vec::new();
+    let mut i = 0;
+    while i < end {
+        match json[i] {
+            b'"' => {
+                let start = i + 1;
+                i += 1;
+                while i < json.len() && json[i] != b'"' {
+                    i += if json[i] == b'\\' { 2 } else { 1 };
+                }
+                if let Some(Frame::Object { key, in_key: true }) = stack.last_mut() {
+                    *key = Some(String::from_utf8_lossy(&json[start..i.min(json.len())]).into());
+                }
+            }
+            b'{' => stack.push(Frame::Object {
+                key: None,
+                in_key: true,
+            }),
+            b'[' => stack.push(Frame::Array { index: 0 }),
+            b'}' | b']' => {
+                stack.pop();
+            }
+            b':' => {
+                if let Some(Frame::Object { in_key, .. }) = stack.last_mut() {
+                    *in_key = false;
+                }
+            }
+            b',' => match stack.last_mut() {
+                Some(Frame::Object { in_key, .. }) => *in_key = true,
+                Some(Frame::Array { index }) => *index += 1,
+                None => {}
+            },
+            _ => {}
+        }
+        i += 1;
+    }
+    let mut path = String::new();
+    for frame in &stack {
+        match frame {
+            Frame::Object { key: Some(k), .. } => {
+                if !path.is_empty() {
+                    path.push('.');
+                }
+                path.push_str(k);
+            }
+            Frame::Object { key: None, .. } => break,
+            Frame::Array { index } => path.push_str(&format!("[{index}]")),
+        }
+    }
+    (!path.is_empty()).then_some(path)
 }
 
 #[cfg(test)]
@@ -186,5 +287,65 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("points = 2 points, count 3"), "{e}");
+    }
+
+    #[test]
+    fn a_value_of_the_wrong_type_or_range_is_refused_at_its_field() {
+        let mut c = ControllerStatus::new(header(3), ControllerKind::Pid, ControllerMode::Holding);
+        c.wake_latency_ns = 1234;
+        let text = String::from_utf8(encoded(&c)).unwrap();
+        let cases = [
+            (
+                text.replace("\"wake_latency_ns\":1234", "\"wake_latency_ns\":\"fast\""),
+                "wake_latency_ns",
+                "invalid type: string \"fast\"",
+            ),
+            (
+                text.replace("\"mode_code\":4", "\"mode_code\":300"),
+                "mode_code",
+                "300",
+            ),
+            (
+                text.replace("\"error\":[0.0,0.0,0.0]", "\"error\":[0.0,\"x\",0.0]"),
+                "error[1]",
+                "invalid type",
+            ),
+            (
+                text.replace("\"cycle\":3,", "\"cycle\":-3,"),
+                "header.cycle",
+                "-3",
+            ),
+        ];
+        for (bad, field, what) in cases {
+            assert_ne!(bad, text, "{field}: the case changes the message");
+            let e = decode(Channel::CtrlStatus, bad.as_bytes()).unwrap_err();
+            let DecodeError::Json { at, .. } = &e else {
+                panic!("{field}: {e}");
+            };
+            assert_eq!(at.as_deref(), Some(field), "{e}");
+            let e = e.to_string();
+            assert!(
+                e.starts_with(&format!(
+                    "delta.ControllerStatus: not its JSON at {field}: "
+                )) && e.contains(what),
+                "{e}"
+            );
+        }
+        // A missing field is named by the parser itself; outside every field, no place is added.
+        let e = decode(Channel::CtrlStatus, b"{}").unwrap_err().to_string();
+        assert!(
+            e.starts_with("delta.ControllerStatus: not its JSON: missing field"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_decoded_sample_encodes_to_the_message_it_came_from() {
+        let mut c =
+            ControllerStatus::new(header(4), ControllerKind::Instsmc, ControllerMode::Tracking);
+        c.error = [0.1 + 0.2, -1e-300, f64::NAN];
+        let text = encoded(&c);
+        let back = decode(Channel::CtrlStatus, &text).unwrap();
+        assert_eq!(back.encode(), text);
     }
 }

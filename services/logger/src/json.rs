@@ -112,6 +112,20 @@ impl Channel {
         }
     }
 
+    /// The channel whose MCAP schema is `name` (`delta.<sample>`, what [`Channel::schema_name`]
+    /// writes), if it is one of a cell's.
+    pub fn of_schema_name(name: &str) -> Option<Channel> {
+        Channel::ALL.into_iter().find(|c| c.schema_name() == name)
+    }
+
+    /// The cell and channel of a topic `/delta/<cell>/<leaf>` (what [`Channel::topic`] writes),
+    /// if it is one of a cell's.
+    pub fn of_topic(topic: &str) -> Option<(&str, Channel)> {
+        let (cell, leaf) = topic.strip_prefix("/delta/")?.split_once('/')?;
+        let channel = Channel::ALL.into_iter().find(|c| c.leaf() == leaf)?;
+        Some((cell, channel))
+    }
+
     /// The JSON Schema of this channel's messages.
     pub fn schema(self) -> Value {
         match self {
@@ -329,6 +343,14 @@ mod tests {
             "delta/cell0/ctrl/status"
         );
         assert_eq!(Channel::IoStatus.service(&cell), "delta/cell0/io/status");
+        for c in Channel::ALL {
+            assert_eq!(Channel::of_schema_name(&c.schema_name()), Some(c));
+            assert_eq!(Channel::of_topic(&c.topic(&cell)), Some(("cell0", c)));
+        }
+        assert_eq!(Channel::of_schema_name("delta.Camera"), None);
+        assert_eq!(Channel::of_topic("/delta/cell0/camera"), None);
+        assert_eq!(Channel::of_topic("/other/cell0/io/state"), None);
+        assert_eq!(Channel::of_topic("/delta/cell0"), None);
         assert_eq!(Channel::IoState.type_name(), "delta::JointState/v1");
         assert_eq!(Channel::CtrlStatus.schema_name(), "delta.ControllerStatus");
     }

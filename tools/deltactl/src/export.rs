@@ -1,8 +1,12 @@
 //! `deltactl export FILE.mcap --csv DIR`: the messages of an MCAP log as one CSV file per channel.
 //!
-//! Generic over JSON channels (what `delta-logger` writes): each message becomes one row,
-//! `log_time_ns,publish_time_ns,sequence` and then the message's fields flattened in the order the
-//! message has them (`header.cycle`, `q[0]`, `fault.code`, ...). A message with an array of
+//! Each message of a JSON channel becomes one row, `log_time_ns,publish_time_ns,sequence` and then
+//! the message's fields flattened in the order the message has them (`header.cycle`, `q[0]`,
+//! `fault.code`, ...). A message of a cell's channel (its schema named `delta.<sample>`, what
+//! `delta-logger` writes) is first decoded into its sample through the samples' one JSON
+//! definition (`delta_logger::decode`), and its row is that sample's encoding: a message that is
+//! not its sample's stops the export, naming the field, the value and what is allowed. A channel
+//! of another schema (another tool's, in the same file) is flattened as its messages are. A message with an array of
 //! objects (the `points` of a setpoint chunk) becomes one row per element instead, the element's
 //! fields under the array's name (`points.cycle`, `points.q[0]`, ...), the other fields repeated.
 //! The columns are those of a channel's first message; a later message without one of them leaves
@@ -17,6 +21,8 @@
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
+use delta_logger::decode::decode;
+use delta_logger::json::Channel;
 use delta_logger::read::read_messages;
 use delta_logger::repair::Outcome;
 use serde::de::{self, Deserialize, Deserializer, MapAccess, SeqAccess, Visitor};
@@ -182,12 +188,31 @@ pub fn export(file: &Path, dir: &Path) -> Result<ExportReport> {
                 })
             }
         };
-        let value: Ordered = serde_json::from_slice(&message.data).with_context(|| {
-            format!(
-                "{}: message {} (log time {}) is not valid JSON",
-                ch.topic, message.sequence, message.log_time
-            )
-        })?;
+        let known = ch
+            .schema
+            .as_ref()
+            .and_then(|s| Channel::of_schema_name(&s.name));
+        let value: Ordered = match known {
+            Some(channel) => {
+                let sample = decode(channel, &message.data).with_context(|| {
+                    format!(
+                        "{}: {} message {} (log time {})",
+                        file.display(),
+                        ch.topic,
+                        message.sequence,
+                        message.log_time
+                    )
+                })?;
+                serde_json::from_slice(&sample.encode())
+                    .expect("a sample's encoding is one JSON value")
+            }
+            None => serde_json::from_slice(&message.data).with_context(|| {
+                format!(
+                    "{}: message {} (log time {}) is not valid JSON",
+                    ch.topic, message.sequence, message.log_time
+                )
+            })?,
+        };
         let prefix = [
             ("log_time_ns".to_string(), message.log_time.to_string()),
             (
@@ -593,6 +618,118 @@ mod tests {
         let bad = cli(&["--repair", path, text.to_str().unwrap()]).unwrap();
         assert_eq!(run(&bad).unwrap(), ExitCode::FAILURE);
         assert_eq!(std::fs::read_to_string(&text).unwrap(), "cycle\n");
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    /// A file with one channel of schema `schema` on `topic`, holding `messages`.
+    fn write_channel(path: &Path, schema: &str, topic: &str, messages: &[Vec<u8>]) {
+        let f = std::fs::File::create(path).unwrap();
+        let mut w = mcap::WriteOptions::new()
+            .create(std::io::BufWriter::new(f))
+            .unwrap();
+        let schema = w.add_schema(schema, "jsonschema", b"{}").unwrap();
+        let ch = w
+            .add_channel(schema, topic, "json", &BTreeMap::new())
+            .unwrap();
+        for (k, data) in messages.iter().enumerate() {
+            let header = mcap::records::MessageHeader {
+                channel_id: ch,
+                sequence: k as u32,
+                log_time: 100 + k as u64,
+                publish_time: 100 + k as u64,
+            };
+            w.write_to_known_channel(&header, data).unwrap();
+        }
+        w.finish().unwrap();
+    }
+
+    fn status_message() -> Vec<u8> {
+        use delta_protocol::{ControllerKind, ControllerMode, ControllerStatus, Epoch, Header};
+        let epoch = Epoch::from_raw(0x0123_4567_89ab_cdef).unwrap();
+        let mut s = ControllerStatus::new(
+            Header::new(7, 1_000, epoch),
+            ControllerKind::AbfNtsmc,
+            ControllerMode::Tracking,
+        );
+        s.wake_latency_ns = 4321;
+        s.error = [0.1 + 0.2, -1e-300, f64::NAN];
+        let mut out = Vec::new();
+        delta_protocol::json::encode(&s, &mut out).unwrap();
+        out
+    }
+
+    #[test]
+    fn a_cells_channel_is_written_from_its_decoded_samples() {
+        let d = tmp("typed");
+        let file = d.join("a.mcap");
+        let good = status_message();
+        write_channel(
+            &file,
+            "delta.ControllerStatus",
+            "/delta/c/ctrl/status",
+            &[good.clone(), good.clone()],
+        );
+        let r = export(&file, &d.join("csv")).unwrap();
+        assert_eq!(r.messages, 2);
+        let text = std::fs::read_to_string(d.join("csv/delta_c_ctrl_status.csv")).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        // The columns and cells are the message's own, field for field.
+        let flat = &rows(&serde_json::from_slice(&good).unwrap())[0];
+        let names: Vec<&str> = flat.iter().map(|(k, _)| k.as_str()).collect();
+        let cells: Vec<String> = flat.iter().map(|(_, v)| quote(v)).collect();
+        assert_eq!(
+            lines[0],
+            format!("log_time_ns,publish_time_ns,sequence,{}", names.join(","))
+        );
+        assert_eq!(lines[2], format!("101,101,1,{}", cells.join(",")));
+        assert!(lines[0].contains(",wake_latency_ns,") && lines[2].contains(",4321,"));
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn a_message_that_is_not_its_sample_is_refused_naming_the_field() {
+        let d = tmp("typed-bad");
+        let good = String::from_utf8(status_message()).unwrap();
+        let cases = [
+            (
+                good.replace("\"wake_latency_ns\":4321", "\"wake_latency_ns\":\"fast\""),
+                "not its JSON at wake_latency_ns: invalid type: string \"fast\"",
+            ),
+            (
+                good.replace("\"mode_code\":2", "\"mode_code\":300"),
+                "not its JSON at mode_code: invalid value: integer `300`",
+            ),
+            (
+                good.replace("\"joint\":-1", "\"joint\":300"),
+                "fault.joint = 300: allowed -1 (none) or 0..254",
+            ),
+        ];
+        for (i, (bad, said)) in cases.iter().enumerate() {
+            assert_ne!(*bad, good, "case {i} changes the message");
+            let file = d.join(format!("bad-{i}.mcap"));
+            write_channel(
+                &file,
+                "delta.ControllerStatus",
+                "/delta/c/ctrl/status",
+                &[good.clone().into_bytes(), bad.clone().into_bytes()],
+            );
+            let e = format!("{:#}", export(&file, &d.join("csv")).unwrap_err());
+            assert!(
+                e.contains(&format!("bad-{i}.mcap: /delta/c/ctrl/status message 1"))
+                    && e.contains(&format!("delta.ControllerStatus: {said}")),
+                "{e}"
+            );
+        }
+        // Another tool's schema on the same topic is flattened as it is.
+        let file = d.join("other.mcap");
+        let odd = br#"{"wake_latency_ns":"fast"}"#.to_vec();
+        write_channel(&file, "acme.Status", "/delta/c/ctrl/status", &[odd]);
+        export(&file, &d.join("csv")).unwrap();
+        let text = std::fs::read_to_string(d.join("csv/delta_c_ctrl_status.csv")).unwrap();
+        assert_eq!(
+            text,
+            "log_time_ns,publish_time_ns,sequence,wake_latency_ns\n100,100,0,fast\n"
+        );
         let _ = std::fs::remove_dir_all(&d);
     }
 

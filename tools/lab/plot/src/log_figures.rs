@@ -3,7 +3,9 @@
 //!
 //! Reads the file, or all the files of a rotated log, linearly with the logger's reader
 //! ([`delta_logger::read`], the one `deltactl export` uses: a file whose logger was killed is read
-//! up to its last complete chunk) and draws:
+//! up to its last complete chunk), decodes each message of the cell's channels into its typed
+//! sample through the samples' one JSON definition ([`delta_logger::decode`]; a message that does
+//! not decode stops the plot, naming the file, topic, message and field) and draws:
 //!
 //! * `joints.png`: per joint the measured angle q (`io/state`) over the reference q_ref
 //!   (`ctrl/status` `reference.q`), and the tracking error e = q - q_ref (`ctrl/status` `error`,
@@ -22,12 +24,15 @@
 //! keeps every extreme.
 
 use crate::figure::{self, Area, FONT, JOINT_COLORS, Line, PanelStyle, register_font};
-use anyhow::{Context, Result, anyhow, bail};
+use anyhow::{Context, Result, bail};
 use clap::Args;
-use delta_protocol::registry::{CTRL_STATUS, CTRL_TORQUE, IO_STATE, IO_STATUS};
+use delta_logger::decode::{Decoded, decode};
+use delta_logger::json::Channel;
+use delta_protocol::ControllerMode;
+use delta_protocol::json::JsonSample;
+use delta_protocol::registry::{CTRL_STATUS, CTRL_TORQUE, IO_STATE};
 use plotters::prelude::*;
-use serde_json::Value;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -111,7 +116,8 @@ struct Log {
     deadline_misses: u64,
     law: Option<String>,
     cell: Option<String>,
-    epochs: BTreeMap<String, String>,
+    /// The first producer epoch of each channel: the one drawn.
+    epochs: HashMap<Channel, u64>,
     other_epochs: BTreeMap<String, u64>,
     truncated: Vec<(PathBuf, String)>,
 }
@@ -132,37 +138,10 @@ struct StatusRow {
     referenced: bool,
 }
 
-/// Which logged service a topic `/delta/<cell>/<leaf>` is.
-fn leaf_of(topic: &str) -> Option<(&str, &str)> {
-    let rest = topic.strip_prefix("/delta/")?;
-    let (cell, leaf) = rest.split_once('/')?;
-    Some((cell, leaf))
-}
-
-fn joints3(v: &Value, what: &str) -> Result<[f64; 3]> {
-    let a = v
-        .as_array()
-        .filter(|a| a.len() == 3)
-        .ok_or_else(|| anyhow!("{what} is not an array of three numbers"))?;
-    let mut out = [f64::NAN; 3];
-    for (o, x) in out.iter_mut().zip(a) {
-        // null: a non-finite value (only in a sample that failed validation).
-        *o = x.as_f64().unwrap_or(f64::NAN);
-    }
-    Ok(out)
-}
-
-fn field_u64(v: &Value, key: &str) -> Result<u64> {
-    v[key]
-        .as_u64()
-        .ok_or_else(|| anyhow!("{key} is not an unsigned integer"))
-}
-
-fn field_f64(v: &Value, key: &str) -> f64 {
-    v[key].as_f64().unwrap_or(f64::NAN)
-}
-
-/// Reads the channels the figures need from `file` into `log`.
+/// Reads the channels the figures need from `file` into `log`. Each message of them is decoded
+/// into its sample through the samples' JSON definition ([`delta_logger::decode`]); one that does
+/// not decode stops the plot with the decode error (the field, its value and what is allowed) and
+/// the message's place in the file.
 fn read(file: &Path, log: &mut Log) -> Result<()> {
     let reader = delta_logger::read::read_messages(file)?;
     for message in reader {
@@ -174,23 +153,23 @@ fn read(file: &Path, log: &mut Log) -> Result<()> {
             }
         };
         let ch = &message.channel;
-        let Some((cell, leaf)) = leaf_of(&ch.topic) else {
+        let Some((cell, channel)) = Channel::of_topic(&ch.topic) else {
             continue;
         };
         let drawn = [
-            CTRL_STATUS.leaf,
-            IO_STATE.leaf,
-            CTRL_TORQUE.leaf,
-            IO_STATUS.leaf,
+            Channel::CtrlStatus,
+            Channel::IoState,
+            Channel::CtrlTorque,
+            Channel::IoStatus,
         ];
-        if !drawn.contains(&leaf) || ch.message_encoding != "json" {
+        if !drawn.contains(&channel) || ch.message_encoding != "json" {
             continue;
         }
         if log.cell.as_deref().is_some_and(|c| c != cell) {
             // A file holds one cell; a foreign topic is not drawn.
             continue;
         }
-        let context = || {
+        let sample = decode(channel, &message.data).with_context(|| {
             format!(
                 "{}: {} message {} (log time {})",
                 file.display(),
@@ -198,61 +177,55 @@ fn read(file: &Path, log: &mut Log) -> Result<()> {
                 message.sequence,
                 message.log_time
             )
+        })?;
+        let header = match &sample {
+            Decoded::ControllerStatus(s) => s.header,
+            Decoded::JointState(s) => s.header,
+            Decoded::Torque(s) => s.header,
+            Decoded::IoStatus(s) => s.header,
+            Decoded::Setpoints(s) => s.header,
         };
-        let v: Value = serde_json::from_slice(&message.data)
-            .with_context(|| format!("{} is not valid JSON", context()))?;
-        let header = &v["header"];
-        let epoch = header["epoch"].as_str().unwrap_or("").to_string();
-        match log.epochs.get(leaf) {
+        match log.epochs.get(&channel) {
             None => {
-                log.epochs.insert(leaf.to_string(), epoch);
+                log.epochs.insert(channel, header.epoch);
             }
-            Some(first) if *first != epoch => {
+            Some(&first) if first != header.epoch => {
                 *log.other_epochs.entry(ch.topic.clone()).or_default() += 1;
                 continue;
             }
             Some(_) => {}
         }
         log.cell.get_or_insert_with(|| cell.to_string());
-        let mut decode = || -> Result<()> {
-            let cycle = field_u64(header, "cycle")?;
-            let stamp = field_u64(header, "stamp_ns")?;
-            match leaf {
-                l if l == CTRL_STATUS.leaf => {
-                    log.status.push(StatusRow {
-                        cycle,
-                        stamp_ns: stamp,
-                        q_d: joints3(&v["reference"]["q"], "reference.q")?,
-                        error: joints3(&v["error"], "error")?,
-                        sliding: joints3(&v["sliding"], "sliding")?,
-                        b0: field_f64(&v, "b0"),
-                        b1: field_f64(&v, "b1"),
-                        wake_ns: field_u64(&v, "wake_latency_ns")?,
-                        compute_ns: field_u64(&v, "compute_ns")?,
-                        slack_ns: v["slack_ns"]
-                            .as_i64()
-                            .ok_or_else(|| anyhow!("slack_ns is not an integer"))?,
-                        referenced: v["mode"].as_str() != Some("Starting"),
-                    });
-                    log.deadline_misses =
-                        log.deadline_misses.max(field_u64(&v, "deadline_misses")?);
-                    if log.law.is_none() {
-                        log.law = v["law"].as_str().map(str::to_string);
-                    }
-                }
-                l if l == IO_STATE.leaf => log.state.push((cycle, stamp, joints3(&v["q"], "q")?)),
-                l if l == CTRL_TORQUE.leaf => {
-                    log.torque.push((cycle, stamp, joints3(&v["tau"], "tau")?))
-                }
-                _ => {
-                    if log.bus_period_ns.is_none() {
-                        log.bus_period_ns = v["bus_period_ns"].as_u64().filter(|&p| p > 0);
-                    }
+        let (cycle, stamp) = (header.cycle, header.stamp_ns);
+        match sample {
+            Decoded::ControllerStatus(s) => {
+                log.status.push(StatusRow {
+                    cycle,
+                    stamp_ns: stamp,
+                    q_d: s.reference.q,
+                    error: s.error,
+                    sliding: s.sliding,
+                    b0: s.b0,
+                    b1: s.b1,
+                    wake_ns: s.wake_latency_ns,
+                    compute_ns: s.compute_ns,
+                    slack_ns: s.slack_ns,
+                    referenced: s.mode != ControllerMode::Starting as u8,
+                });
+                log.deadline_misses = log.deadline_misses.max(s.deadline_misses);
+                // The law's name as the message states it (`unknown(<code>)` for a code this
+                // build does not know).
+                log.law.get_or_insert_with(|| s.to_json().law);
+            }
+            Decoded::JointState(s) => log.state.push((cycle, stamp, s.q)),
+            Decoded::Torque(s) => log.torque.push((cycle, stamp, s.tau)),
+            Decoded::IoStatus(s) => {
+                if log.bus_period_ns.is_none() {
+                    log.bus_period_ns = Some(s.bus_period_ns).filter(|&p| p > 0);
                 }
             }
-            Ok(())
-        };
-        decode().with_context(context)?;
+            Decoded::Setpoints(_) => {}
+        }
     }
     Ok(())
 }
@@ -751,6 +724,76 @@ mod tests {
         );
         assert!(histogram(&[], 5).is_empty());
         assert_eq!(quantile(&v, 0.5), 50.0);
+    }
+
+    fn status_message(cycle: u64) -> Vec<u8> {
+        use delta_protocol::{ControllerKind, ControllerStatus, Epoch, Header};
+        let epoch = Epoch::from_raw(0x0123_4567_89ab_cdef).unwrap();
+        let mut s = ControllerStatus::new(
+            Header::new(cycle, 1_000 + cycle, epoch),
+            ControllerKind::Pid,
+            ControllerMode::Tracking,
+        );
+        s.wake_latency_ns = 4321;
+        let mut out = Vec::new();
+        delta_protocol::json::encode(&s, &mut out).unwrap();
+        out
+    }
+
+    /// A file with the cell's controller statuses `messages`.
+    fn status_file(path: &Path, messages: &[Vec<u8>]) {
+        let f = std::fs::File::create(path).unwrap();
+        let mut w = mcap::WriteOptions::new()
+            .create(std::io::BufWriter::new(f))
+            .unwrap();
+        let schema = w
+            .add_schema("delta.ControllerStatus", "jsonschema", b"{}")
+            .unwrap();
+        let ch = w
+            .add_channel(schema, "/delta/c/ctrl/status", "json", &BTreeMap::new())
+            .unwrap();
+        for (k, data) in messages.iter().enumerate() {
+            let header = mcap::records::MessageHeader {
+                channel_id: ch,
+                sequence: k as u32,
+                log_time: 1 + k as u64,
+                publish_time: 1 + k as u64,
+            };
+            w.write_to_known_channel(&header, data).unwrap();
+        }
+        w.finish().unwrap();
+    }
+
+    #[test]
+    fn a_message_that_is_not_its_sample_is_refused_naming_the_field() {
+        let d = tmp("typed");
+        let good = String::from_utf8(status_message(1)).unwrap();
+        let cases = [
+            (
+                good.replace("\"wake_latency_ns\":4321", "\"wake_latency_ns\":\"fast\""),
+                "not its JSON at wake_latency_ns: invalid type: string \"fast\"",
+            ),
+            (
+                good.replace("\"mode_code\":2", "\"mode_code\":300"),
+                "not its JSON at mode_code: invalid value: integer `300`",
+            ),
+            (
+                good.replace("\"joint\":-1", "\"joint\":300"),
+                "fault.joint = 300: allowed -1 (none) or 0..254",
+            ),
+        ];
+        for (i, (bad, said)) in cases.iter().enumerate() {
+            assert_ne!(*bad, good, "case {i} changes the message");
+            let file = d.join(format!("bad-{i}.mcap"));
+            status_file(&file, &[status_message(0), bad.clone().into_bytes()]);
+            let e = format!("{:#}", plot(std::slice::from_ref(&file), &d).unwrap_err());
+            assert!(
+                e.contains(&format!("bad-{i}.mcap: /delta/c/ctrl/status message 1"))
+                    && e.contains(&format!("delta.ControllerStatus: {said}")),
+                "{e}"
+            );
+        }
+        let _ = std::fs::remove_dir_all(&d);
     }
 
     #[test]
