@@ -1,10 +1,10 @@
 //! A message of a logged channel back into its typed sample, for a reader that gets the JSON from
-//! a log or over the network (`delta-monitor --zenoh`, `deltactl plot`) and wants the samples a
-//! local subscriber has. The decoding is `delta_protocol::json`'s, the inverse of the encoding the
-//! logger writes: codes are read, not the names beside them; `null` comes back as NaN, the -1
-//! markers as the protocol's "none" values; a controller status written before the JSON carried
-//! `machine_verdict_code` decodes with 0 (the check not run). A decoded sample is not validated
-//! here: the reader validates it as it would a sample off shared memory.
+//! a log or over the network (`delta-monitor --zenoh`, `deltactl plot`, `deltactl export`) and
+//! wants the samples a local subscriber has. The decoding is `delta_protocol::json`'s, the inverse
+//! of the encoding the logger writes: codes are read, not the names beside them; `null` comes back
+//! as NaN, the -1 markers as the protocol's "none" values; a controller status written before the
+//! JSON carried `machine_verdict_code` decodes with 0 (the check not run). A decoded sample is not
+//! validated here: the reader validates it as it would a sample off shared memory.
 
 use crate::json::Channel;
 use delta_protocol::json::{self, JsonError, JsonSample};
