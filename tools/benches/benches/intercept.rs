@@ -1,14 +1,17 @@
 //! Planning one pick from a moving belt (`delta_job::intercept::BeltPick::plan`: the arrival-time
 //! iteration, the approach, the ride and the carry), for items at seeded places across the pick
-//! zone and belt speeds from 0.3 to 0.7 m/s, from rest above the place station. Each plan is timed
-//! alone with the monotonic clock; the figures are percentiles over all plans, which is what the
-//! line needs (an item must be scheduled within a few cycles of being seen), not a mean.
+//! zone and belt speeds from 0.3 to 0.7 m/s, from rest above the place station; and the same plan
+//! followed by the line's torque and workspace check of the whole cycle (`check_cycle` at the
+//! scheduler's step). Each is timed alone with the monotonic clock; the figures are percentiles
+//! over all plans, which is what the line needs (an item must be scheduled within a few cycles of
+//! being seen), not a mean.
 //!
 //! `cargo bench -p delta-benches --bench intercept`
 
 use delta_conveyor::{Belt, BeltPoint, EncoderCount, SplitMix64, TrackedItem};
-use delta_job::intercept::{BeltEstimate, BeltPick, PickMotion, PickZone};
-use delta_robot::Vector3;
+use delta_job::intercept::{BeltEstimate, BeltPick, PickMotion, PickZone, check_cycle};
+use delta_job::line::CHECK_STEP_S;
+use delta_robot::{DeltaModel, Geometry, MassParams, Vector3, WorkspaceLimits};
 use delta_trajectory::{CartesianSample, MotionLimits};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -38,7 +41,10 @@ fn main() {
         ..Default::default()
     };
     let mut rng = SplitMix64::new(2024);
+    let empty = DeltaModel::new(Geometry::RL5, &MassParams::RL5, 0.0);
+    let loaded = DeltaModel::new(Geometry::RL5, &MassParams::RL5, 0.2);
     let mut times = Vec::with_capacity(PLANS);
+    let mut checked = Vec::with_capacity(PLANS);
     let mut refused = 0usize;
     for k in 0..WARM_UP + PLANS {
         let estimate = BeltEstimate {
@@ -63,17 +69,40 @@ fn main() {
         let started = Instant::now();
         let plan = BeltPick::plan(&from, 0.0, &item, &estimate, &zone, &motion, place);
         let took = started.elapsed();
-        refused += black_box(plan).is_err() as usize;
+        let plan = black_box(plan);
+        refused += plan.is_err() as usize;
+        if let Ok(pick) = &plan {
+            let (g, w) = (Geometry::RL5, WorkspaceLimits::SPEC);
+            let check = check_cycle(pick, &empty, &loaded, &g, &w, 80.0, CHECK_STEP_S);
+            black_box(check);
+            if k >= WARM_UP {
+                checked.push(started.elapsed());
+            }
+        }
         if k >= WARM_UP {
             times.push(took);
         }
     }
+    report(
+        "intercept plan",
+        &mut times,
+        &format!("{refused} refused: not in time"),
+    );
+    report(
+        "intercept plan + cycle check",
+        &mut checked,
+        "the plans that were made",
+    );
+}
+
+fn report(what: &str, times: &mut [Duration], note: &str) {
     times.sort_unstable();
     let at = |q: f64| times[((times.len() - 1) as f64 * q).round() as usize];
     let us = |d: Duration| d.as_secs_f64() * 1e6;
     println!(
-        "intercept plan: {PLANS} plans ({refused} refused: not in time), \
+        "{what}: {} plans ({note}), \
          p50 {:.1} µs, p90 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
+        times.len(),
         us(at(0.5)),
         us(at(0.9)),
         us(at(0.99)),
