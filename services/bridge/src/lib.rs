@@ -92,13 +92,7 @@ mod tests {
     fn the_command_line_parses_back_to_the_same_arguments() {
         let endpoint = |s: &str| s.parse::<Endpoint>().unwrap();
         let args = Args {
-            common: CommonArgs {
-                config: Some("/etc/delta-rt/delta-rt.toml".into()),
-                cell: Some("east".into()),
-                ipc_root: Some("/run/delta-rt/".into()),
-                ipc_prefix: Some("t1_".into()),
-                summary: Some("runs/x/delta-bridge.json".into()),
-            },
+            common: CommonArgs::example("delta-bridge"),
             listen: vec![endpoint("tcp/0.0.0.0:7447"), endpoint("tcp/127.0.0.1:7448")],
             connect: vec![endpoint("tcp/10.0.0.1:7447")],
             pace: true,

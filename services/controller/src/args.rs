@@ -80,13 +80,7 @@ mod tests {
     #[test]
     fn the_command_line_parses_back_to_the_same_arguments() {
         let args = Args {
-            common: CommonArgs {
-                config: Some("/etc/delta-rt/delta-rt.toml".into()),
-                cell: Some("east".into()),
-                ipc_root: Some("/run/delta-rt/".into()),
-                ipc_prefix: Some("t1_".into()),
-                summary: Some("runs/x/delta-controller.json".into()),
-            },
+            common: CommonArgs::example("delta-controller"),
             controller: ControllerKind::Fopid,
             profile: "paper".into(),
             clock: ClockMode::Lockstep,

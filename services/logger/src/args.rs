@@ -177,13 +177,7 @@ mod tests {
     #[test]
     fn the_command_line_parses_back_to_the_same_arguments() {
         let local = Args {
-            common: CommonArgs {
-                config: Some("/etc/delta-rt/delta-rt.toml".into()),
-                cell: Some("east".into()),
-                ipc_root: Some("/run/delta-rt/".into()),
-                ipc_prefix: Some("t1_".into()),
-                summary: Some("runs/x/delta-logger.json".into()),
-            },
+            common: CommonArgs::example("delta-logger"),
             out_dir: Some("/var/log/delta-rt".into()),
             rotate_size_mib: Some(64),
             rotate_interval: Some(30.5),

@@ -165,6 +165,27 @@ fn field_at(json: &[u8], line: usize, column: usize) -> Option<String> {
     (!path.is_empty()).then_some(path)
 }
 
+/// A controller status message `good` (its JSON as the logger writes it) spoilt three ways, each
+/// with what its refusal must say: a field of the wrong type, a code out of its range, a marker
+/// out of its range. The readers of log files (export, plot) hold their refusals to these.
+#[doc(hidden)]
+pub fn malformed_status_cases(good: &str) -> [(String, &'static str); 3] {
+    [
+        (
+            good.replace("\"wake_latency_ns\":4321", "\"wake_latency_ns\":\"fast\""),
+            "not its JSON at wake_latency_ns: invalid type: string \"fast\"",
+        ),
+        (
+            good.replace("\"mode_code\":2", "\"mode_code\":300"),
+            "not its JSON at mode_code: invalid value: integer `300`",
+        ),
+        (
+            good.replace("\"joint\":-1", "\"joint\":300"),
+            "fault.joint = 300: allowed -1 (none) or 0..254",
+        ),
+    ]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

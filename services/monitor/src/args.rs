@@ -106,13 +106,7 @@ mod tests {
     #[test]
     fn the_command_line_parses_back_to_the_same_arguments() {
         let args = Args {
-            common: CommonArgs {
-                config: Some("/etc/delta-rt/delta-rt.toml".into()),
-                cell: Some("east".into()),
-                ipc_root: Some("/run/delta-rt/".into()),
-                ipc_prefix: Some("t1_".into()),
-                summary: Some("runs/x/delta-monitor.json".into()),
-            },
+            common: CommonArgs::example("delta-monitor"),
             once: true,
             json: true,
             interval: 0.2,

@@ -160,13 +160,7 @@ mod tests {
     }
 
     fn common() -> CommonArgs {
-        CommonArgs {
-            config: Some("/etc/delta-rt/delta-rt.toml".into()),
-            cell: Some("east".into()),
-            ipc_root: Some("/run/delta-rt/".into()),
-            ipc_prefix: Some("t1_".into()),
-            summary: Some("runs/x/delta-planner.json".into()),
-        }
+        CommonArgs::example("delta-planner")
     }
 
     #[test]

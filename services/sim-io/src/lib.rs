@@ -73,43 +73,6 @@ pub struct Summary {
     pub loggers_dropped: u64,
 }
 
-/// An I/O summary with a value in every field, for the backends' round-trip tests.
-#[cfg(test)]
-pub(crate) fn sample_io() -> delta_io::IoSummary {
-    let mut h = delta_rt_support::Histogram::new();
-    h.record(4_321);
-    delta_io::IoSummary {
-        clock: delta_config::ClockMode::Realtime,
-        cycles: 1,
-        overruns: 2,
-        late_torque_cycles: 3,
-        rejected_torques: 4,
-        watchdog_tripped: true,
-        watchdog_trips: 5,
-        resets: 6,
-        resets_refused: 7,
-        wake_latency_us: delta_service::LatencyUs {
-            p50: 1.0,
-            p99: 2.0,
-            max: 3.0,
-        },
-        steady_state_allocations: 8,
-        counted_cycles: 9,
-        connection_failures: 10,
-        longest_connection_update_us: 11.5,
-        realtime_degraded: true,
-        debug_build: true,
-        fault: Some("watchdog".into()),
-        fault_cleared: true,
-        steady_state_histograms: delta_service::ClockSteadyStateSummary {
-            warm_up_cycles: 12,
-            from_ns: 13,
-            until_ns: 14,
-            wake_latency: h.to_record(),
-        },
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -118,13 +81,7 @@ mod tests {
     #[test]
     fn the_command_line_parses_back_to_the_same_arguments() {
         let trajectory = Args {
-            common: CommonArgs {
-                config: Some("/etc/delta-rt/delta-rt.toml".into()),
-                cell: Some("east".into()),
-                ipc_root: Some("/run/delta-rt/".into()),
-                ipc_prefix: Some("t1_".into()),
-                summary: Some("runs/x/delta-sim-io.json".into()),
-            },
+            common: CommonArgs::example("delta-sim-io"),
             scenario: "nominal".into(),
             trajectory: "square".into(),
             job: None,
@@ -150,7 +107,7 @@ mod tests {
     #[test]
     fn the_summary_reads_back() {
         let summary = Summary {
-            io: crate::sample_io(),
+            io: delta_io::IoSummary::example(),
             logger_waits: 1,
             logger_wait_s: 0.5,
             loggers_dropped: 2,

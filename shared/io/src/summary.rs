@@ -40,6 +40,45 @@ pub struct IoSummary {
     pub steady_state_histograms: ClockSteadyStateSummary,
 }
 
+impl IoSummary {
+    /// A summary with a value in every field: what the I/O backends' round-trip tests encode.
+    #[doc(hidden)]
+    pub fn example() -> IoSummary {
+        let mut h = delta_rt_support::Histogram::new();
+        h.record(4_321);
+        IoSummary {
+            clock: delta_config::ClockMode::Realtime,
+            cycles: 1,
+            overruns: 2,
+            late_torque_cycles: 3,
+            rejected_torques: 4,
+            watchdog_tripped: true,
+            watchdog_trips: 5,
+            resets: 6,
+            resets_refused: 7,
+            wake_latency_us: delta_service::LatencyUs {
+                p50: 1.0,
+                p99: 2.0,
+                max: 3.0,
+            },
+            steady_state_allocations: 8,
+            counted_cycles: 9,
+            connection_failures: 10,
+            longest_connection_update_us: 11.5,
+            realtime_degraded: true,
+            debug_build: true,
+            fault: Some("watchdog".into()),
+            fault_cleared: true,
+            steady_state_histograms: delta_service::ClockSteadyStateSummary {
+                warm_up_cycles: 12,
+                from_ns: 13,
+                until_ns: 14,
+                wake_latency: h.to_record(),
+            },
+        }
+    }
+}
+
 /// The clock loop's figures and how the process ran, for [`IoSummary::new`].
 pub struct ClockFigures<'a> {
     pub clock: ClockMode,

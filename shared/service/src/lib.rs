@@ -47,6 +47,21 @@ pub struct CommonArgs {
 }
 
 impl CommonArgs {
+    /// Options with a value in each, the summary at `runs/x/<binary>.json`: what the services'
+    /// command-line round-trip tests start from.
+    #[doc(hidden)]
+    pub fn example(binary: &str) -> CommonArgs {
+        CommonArgs {
+            config: Some("/etc/delta-rt/delta-rt.toml".into()),
+            cell: Some("east".into()),
+            ipc_root: Some("/run/delta-rt/".into()),
+            ipc_prefix: Some("t1_".into()),
+            summary: Some(format!("runs/x/{binary}.json").into()),
+        }
+    }
+}
+
+impl CommonArgs {
     /// Appends these options to `line` as a process parses them back.
     pub fn push_to(&self, line: &mut CommandLine) {
         line.option("--config", self.config.as_ref())

@@ -690,20 +690,7 @@ mod tests {
     fn a_message_that_is_not_its_sample_is_refused_naming_the_field() {
         let d = tmp("typed-bad");
         let good = String::from_utf8(status_message()).unwrap();
-        let cases = [
-            (
-                good.replace("\"wake_latency_ns\":4321", "\"wake_latency_ns\":\"fast\""),
-                "not its JSON at wake_latency_ns: invalid type: string \"fast\"",
-            ),
-            (
-                good.replace("\"mode_code\":2", "\"mode_code\":300"),
-                "not its JSON at mode_code: invalid value: integer `300`",
-            ),
-            (
-                good.replace("\"joint\":-1", "\"joint\":300"),
-                "fault.joint = 300: allowed -1 (none) or 0..254",
-            ),
-        ];
+        let cases = delta_logger::decode::malformed_status_cases(&good);
         for (i, (bad, said)) in cases.iter().enumerate() {
             assert_ne!(*bad, good, "case {i} changes the message");
             let file = d.join(format!("bad-{i}.mcap"));
