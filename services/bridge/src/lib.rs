@@ -4,7 +4,6 @@
 use clap::Parser;
 use delta_fleet::Endpoint;
 use delta_service::{CommandLine, CommonArgs, Role, ServiceArgs};
-use std::ffi::OsString;
 use std::path::PathBuf;
 
 /// `--jobs-dir` when none is given.
@@ -71,16 +70,13 @@ impl ServiceArgs for Args {
         &mut self.common
     }
 
-    fn to_args(&self) -> Vec<OsString> {
-        let mut line = CommandLine::new();
-        self.common.push_to(&mut line);
+    fn push_own(&self, line: &mut CommandLine) {
         line.each("--listen", self.listen.iter().map(Endpoint::as_str))
             .each("--connect", self.connect.iter().map(Endpoint::as_str))
             .option("--ready-file", self.ready_file.as_ref())
             .value("--jobs-dir", &self.jobs_dir)
             .flag("--pace", self.pace)
             .option("--zenoh-config", self.zenoh_config.as_ref());
-        line.into_args()
     }
 }
 
@@ -100,7 +96,7 @@ mod tests {
             ready_file: Some("runs/x/delta-bridge.ready".into()),
             zenoh_config: Some("config/zenoh-acl-no-jobs.json5".into()),
         };
-        let mut argv = vec![OsString::from("delta-bridge")];
+        let mut argv = vec![std::ffi::OsString::from("delta-bridge")];
         argv.extend(args.to_args());
         assert_eq!(Args::try_parse_from(argv).unwrap(), args);
     }

@@ -5,7 +5,6 @@ use delta_config::{ClockMode, WakeMode};
 use delta_control::ControllerKind;
 use delta_protocol::Role;
 use delta_service::{CommandLine, CommonArgs, ServiceArgs};
-use std::ffi::OsString;
 use std::path::PathBuf;
 
 #[derive(Parser, Debug, Clone, PartialEq)]
@@ -57,9 +56,7 @@ impl ServiceArgs for Args {
     }
 
     /// `--trace-cycles` goes with `--trace` only: without a trace nothing is preallocated.
-    fn to_args(&self) -> Vec<OsString> {
-        let mut line = CommandLine::new();
-        self.common.push_to(&mut line);
+    fn push_own(&self, line: &mut CommandLine) {
         line.choice("--controller", &self.controller)
             .value("--profile", &self.profile)
             .choice("--clock", &self.clock);
@@ -69,7 +66,6 @@ impl ServiceArgs for Args {
         }
         line.option("--rate", self.rate.map(|hz| hz.to_string()))
             .option_choice("--wake", self.wake.as_ref());
-        line.into_args()
     }
 }
 
@@ -89,7 +85,7 @@ mod tests {
             wake: Some(WakeMode::Spin),
             trace_cycles: 1234,
         };
-        let mut argv = vec![OsString::from("delta-controller")];
+        let mut argv = vec![std::ffi::OsString::from("delta-controller")];
         argv.extend(args.to_args());
         assert_eq!(Args::try_parse_from(argv).unwrap(), args);
     }

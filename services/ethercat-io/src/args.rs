@@ -6,7 +6,6 @@ use delta_io::{ClockArgs, IoSummary};
 use delta_protocol::Role;
 use delta_service::{CommandLine, CommonArgs, LatencyUs, ServiceArgs};
 use serde::{Deserialize, Serialize};
-use std::ffi::OsString;
 
 #[derive(Parser, Debug, Clone, PartialEq)]
 #[command(
@@ -36,12 +35,9 @@ impl ServiceArgs for Args {
         &mut self.common
     }
 
-    fn to_args(&self) -> Vec<OsString> {
-        let mut line = CommandLine::new();
-        self.common.push_to(&mut line);
+    fn push_own(&self, line: &mut CommandLine) {
         line.option("--interface", self.interface.as_ref());
-        self.timing.push_to(&mut line);
-        line.into_args()
+        self.timing.push_to(line);
     }
 }
 
@@ -89,7 +85,7 @@ mod tests {
                 duration: 0.0,
             },
         };
-        let mut argv = vec![OsString::from("delta-ethercat-io")];
+        let mut argv = vec![std::ffi::OsString::from("delta-ethercat-io")];
         argv.extend(args.to_args());
         assert_eq!(Args::try_parse_from(argv).unwrap(), args);
     }

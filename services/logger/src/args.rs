@@ -8,7 +8,6 @@ use delta_protocol::Role;
 use delta_service::{CommandLine, CommonArgs, ServiceArgs};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::ffi::OsString;
 use std::path::PathBuf;
 
 #[derive(Parser, Debug, Clone, PartialEq)]
@@ -97,9 +96,7 @@ impl ServiceArgs for Args {
         &mut self.common
     }
 
-    fn to_args(&self) -> Vec<OsString> {
-        let mut line = CommandLine::new();
-        self.common.push_to(&mut line);
+    fn push_own(&self, line: &mut CommandLine) {
         line.option("--out-dir", self.out_dir.as_ref())
             .option("--ready-file", self.ready_file.as_ref())
             .flag("--pace", self.pace)
@@ -123,7 +120,6 @@ impl ServiceArgs for Args {
             .option_choice("--compression", self.compression.as_ref())
             .option("--zenoh", self.zenoh.as_ref().map(|e| e.as_str()))
             .option("--idle-stop", self.idle_stop.map(|v| v.to_string()));
-        line.into_args()
     }
 }
 
@@ -169,7 +165,7 @@ mod tests {
     use crate::repair::Repaired;
 
     fn parsed(args: &Args) -> Args {
-        let mut argv = vec![OsString::from("delta-logger")];
+        let mut argv = vec![std::ffi::OsString::from("delta-logger")];
         argv.extend(args.to_args());
         Args::try_parse_from(argv).unwrap()
     }

@@ -2,7 +2,6 @@
 
 use clap::Parser;
 use delta_service::{CommandLine, CommonArgs, Role, ServiceArgs};
-use std::ffi::OsString;
 
 /// Where `--foxglove` without a value serves (the Foxglove app's default).
 pub const FOXGLOVE_DEFAULT: &str = "127.0.0.1:8765";
@@ -75,10 +74,8 @@ impl ServiceArgs for Args {
     }
 
     /// `--interval`, `--wait` and `--history` are left out at their defaults.
-    fn to_args(&self) -> Vec<OsString> {
+    fn push_own(&self, line: &mut CommandLine) {
         let unless = |value: f64, default: f64| (value != default).then(|| value.to_string());
-        let mut line = CommandLine::new();
-        self.common.push_to(&mut line);
         line.flag("--once", self.once)
             .flag("--json", self.json)
             .option("--interval", unless(self.interval, DEFAULT_INTERVAL_S))
@@ -89,7 +86,6 @@ impl ServiceArgs for Args {
             )
             .option("--foxglove", self.foxglove.as_ref())
             .option("--zenoh", self.zenoh.as_ref().map(|e| e.as_str()));
-        line.into_args()
     }
 }
 
@@ -98,7 +94,7 @@ mod tests {
     use super::*;
 
     fn parsed(args: &Args) -> Args {
-        let mut argv = vec![OsString::from("delta-monitor")];
+        let mut argv = vec![std::ffi::OsString::from("delta-monitor")];
         argv.extend(args.to_args());
         Args::try_parse_from(argv).unwrap()
     }

@@ -6,7 +6,6 @@ use clap::Parser;
 use delta_protocol::{ControllerMode, ControllerStatus, Role};
 use delta_service::{CommandLine, CommonArgs, ServiceArgs};
 use serde::{Deserialize, Serialize};
-use std::ffi::OsString;
 use std::path::PathBuf;
 
 #[derive(Parser, Debug, Clone, PartialEq)]
@@ -78,9 +77,7 @@ impl ServiceArgs for Args {
     }
 
     /// `--trajectory` is left out with `--job`, which replaces it.
-    fn to_args(&self) -> Vec<OsString> {
-        let mut line = CommandLine::new();
-        self.common.push_to(&mut line);
+    fn push_own(&self, line: &mut CommandLine) {
         match &self.job {
             Some(job) => line.value("--job", job),
             None => line.value("--trajectory", &self.trajectory),
@@ -89,7 +86,6 @@ impl ServiceArgs for Args {
             .flag("--continue", self.continue_stream)
             .flag("--take-over", self.take_over)
             .flag("--no-transfer", self.no_transfer);
-        line.into_args()
     }
 }
 
@@ -154,7 +150,7 @@ mod tests {
     use super::*;
 
     fn parsed(args: &Args) -> Args {
-        let mut argv = vec![OsString::from("delta-planner")];
+        let mut argv = vec![std::ffi::OsString::from("delta-planner")];
         argv.extend(args.to_args());
         Args::try_parse_from(argv).unwrap()
     }

@@ -6,7 +6,6 @@ use delta_io::{ClockArgs, IoSummary};
 use delta_protocol::Role;
 use delta_service::{CommandLine, CommonArgs, ServiceArgs};
 use serde::{Deserialize, Serialize};
-use std::ffi::OsString;
 use std::path::PathBuf;
 
 #[derive(Parser, Debug, Clone, PartialEq)]
@@ -48,17 +47,14 @@ impl ServiceArgs for Args {
     }
 
     /// `--trajectory` is left out with `--job`, which replaces it.
-    fn to_args(&self) -> Vec<OsString> {
-        let mut line = CommandLine::new();
-        self.common.push_to(&mut line);
+    fn push_own(&self, line: &mut CommandLine) {
         line.value("--scenario", &self.scenario);
         match &self.job {
             Some(job) => line.value("--job", job),
             None => line.value("--trajectory", &self.trajectory),
         };
-        self.timing.push_to(&mut line);
+        self.timing.push_to(line);
         line.flag("--pace-logger", self.pace_logger);
-        line.into_args()
     }
 }
 
@@ -98,7 +94,7 @@ mod tests {
             ..trajectory.clone()
         };
         for args in [trajectory, job] {
-            let mut argv = vec![OsString::from("delta-sim-io")];
+            let mut argv = vec![std::ffi::OsString::from("delta-sim-io")];
             argv.extend(args.to_args());
             assert_eq!(Args::try_parse_from(argv).unwrap(), args);
         }

@@ -85,9 +85,17 @@ pub trait ServiceArgs {
 
     fn common_mut(&mut self) -> &mut CommonArgs;
 
+    /// Writes the service's own options (the common ones are written before them).
+    fn push_own(&self, line: &mut CommandLine);
+
     /// The command line, program name excluded: the common options first, then the service's
     /// own.
-    fn to_args(&self) -> Vec<OsString>;
+    fn to_args(&self) -> Vec<OsString> {
+        let mut line = CommandLine::new();
+        self.common().push_to(&mut line);
+        self.push_own(&mut line);
+        line.into_args()
+    }
 }
 
 #[cfg(test)]
