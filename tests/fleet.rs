@@ -22,9 +22,12 @@
 //! --bridge` starts the bridge before the cell and stops it after, nothing lost; a remote
 //! recording with `--idle-stop` outlasts a stalled cell and ends once its bridge has gone.
 
+use delta_bridge::{JobCounts, Summary as BridgeSummary};
 use delta_integration_tests::{
-    Sandbox, bin_dir, python, read_json, stall_tolerant_config_text, workspace_root,
+    Sandbox, bin_dir, python, read_summary, stall_tolerant_config_text, workspace_root,
 };
+use delta_logger::args::RemoteSummary;
+use delta_monitor::FleetView;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -261,7 +264,7 @@ fn start_remote_logger(ns: &str, config: &str, endpoint: &str, cells: &str, out:
 }
 
 /// The remote logger's end, at most 30 s after its cells' bridges have gone, and its summary.
-fn remote_logger_summary(remote_logger: &mut Guard, out: &Path) -> serde_json::Value {
+fn remote_logger_summary(remote_logger: &mut Guard, out: &Path) -> RemoteSummary {
     let end = remote_logger
         .wait(Duration::from_secs(30))
         .expect("the remote logger stops once its cells' bridges have gone and it is idle");
@@ -270,7 +273,16 @@ fn remote_logger_summary(remote_logger: &mut Guard, out: &Path) -> serde_json::V
         "remote logger: {}",
         read(&out.join("remote-logger.log"))
     );
-    read_json(&out.join("remote-logger.json"))
+    read_summary(&out.join("remote-logger.json"))
+}
+
+/// Between the bridges and the remote logger nothing was lost, dropped or refused.
+fn assert_nothing_refused_or_lost(r: &RemoteSummary) {
+    let counts = [r.lost, r.dropped, r.bad_encoding, r.bad_key, r.bad_json];
+    assert_eq!(
+        counts, [0; 5],
+        "lost, dropped, bad encoding, key, JSON: {r:?}"
+    );
 }
 
 /// Waits until the bridge's log `bridge_log` says each of `cell`'s services has a remote
@@ -457,27 +469,30 @@ fn a_cell_is_watched_logged_and_given_jobs_across_a_veth_link() {
         "remote monitor: {text}{}",
         String::from_utf8_lossy(&monitor.stderr)
     );
-    let view: serde_json::Value = serde_json::from_str(text.trim()).expect("one JSON view");
-    let cell = &view["cells"][0];
-    assert_eq!(cell["cell"], "cell0", "{view}");
-    assert_eq!(cell["alive"], true, "{view}");
+    let view: FleetView = serde_json::from_str(text.trim()).expect("one JSON view");
+    let cell = &view.cells[0];
+    assert_eq!(cell.cell, "cell0", "{view:?}");
+    assert!(cell.alive, "{view:?}");
     for leaf in ["ctrl/status", "io/status"] {
-        let s = &cell["services"][leaf];
-        assert!(s["received"].as_u64().unwrap() > 0, "{leaf}: {s}");
-        assert!(s["latest"]["header"]["cycle"].is_u64(), "{leaf}: {s}");
-        assert_eq!(s["out_of_order"], 0, "{leaf}: {s}");
-        assert_eq!(s["lost"], 0, "{leaf}: {s}");
-        assert_eq!(s["refused"], 0, "{leaf}: {s}");
+        let s = &cell.services[leaf];
+        assert!(s.received > 0, "{leaf}: {s:?}");
+        let latest = s.latest.as_ref().expect("the newest message");
+        assert!(latest["header"]["cycle"].is_u64(), "{leaf}: {s:?}");
+        assert_eq!(s.out_of_order, 0, "{leaf}: {s:?}");
+        assert_eq!(s.lost, 0, "{leaf}: {s:?}");
+        assert_eq!(s.refused, 0, "{leaf}: {s:?}");
         // Full rate: consecutive cycles only. A repeat (the controller's status of a cycle it
         // still waits in) is no step; every other sample after the first is one.
-        let steps = s["received"].as_u64().unwrap() - 1 - s["repeats"].as_u64().unwrap();
+        let steps = s.received - 1 - s.repeats;
         if steps > 0 {
-            assert_eq!(s["cycle_step_max"], 1, "{leaf}: {s}");
+            assert_eq!(s.cycle_step_max, Some(1), "{leaf}: {s:?}");
         }
     }
+    let io_status = cell.services["io/status"].latest.as_ref();
     assert_eq!(
-        cell["services"]["io/status"]["latest"]["clock"], "Lockstep",
-        "{view}"
+        io_status.map(|m| &m["clock"]),
+        Some(&serde_json::json!("Lockstep")),
+        "{view:?}"
     );
 
     // deltactl status --zenoh: the same cell, its controller's newest status.
@@ -584,27 +599,28 @@ fn a_cell_is_watched_logged_and_given_jobs_across_a_veth_link() {
     let r = remote_logger_summary(&mut remote_logger, &out);
 
     // The bridge lost nothing and published every sample (all at full rate).
-    let b = read_json(&out.join("bridge.json"));
-    assert_eq!(b["gaps"], 0, "{b}");
-    assert_eq!(b["jobs"]["accepted"], 1, "{b}");
-    assert_eq!(b["jobs"]["refused"], 1, "{b}");
+    let b: BridgeSummary = read_summary(&out.join("bridge.json"));
+    assert_eq!(b.gaps, 0, "{b:?}");
+    assert_eq!(
+        b.jobs,
+        JobCounts {
+            accepted: 1,
+            refused: 1
+        },
+        "{b:?}"
+    );
     for leaf in leaves() {
-        let s = &b["services"][format!("delta/cell0/{leaf}")];
-        assert_eq!(s["published"], s["account"]["received"], "{leaf}: {s}");
-        assert_eq!(s["send_errors"], 0, "{leaf}: {s}");
+        let s = &b.services[&format!("delta/cell0/{leaf}")];
+        assert_eq!(s.published, s.account.received, "{leaf}: {s:?}");
+        assert_eq!(s.send_errors, 0, "{leaf}: {s:?}");
     }
     // Everything published arrived, in order.
-    for key in ["lost", "dropped", "bad_encoding", "bad_key", "bad_json"] {
-        assert_eq!(r[key], 0, "{key}: {r}");
-    }
+    assert_nothing_refused_or_lost(&r);
     for leaf in leaves() {
         let key = format!("delta/cell0/{leaf}");
-        let c = &r["channels"][&key];
-        assert_eq!(c["out_of_order"], 0, "{key}: {c}");
-        assert_eq!(
-            c["received"], b["services"][&key]["published"],
-            "{key}: {c}"
-        );
+        let c = &r.channels[&key];
+        assert_eq!(c.out_of_order, 0, "{key}: {c:?}");
+        assert_eq!(c.received, b.services[&key].published, "{key}: {c:?}");
     }
 
     // The remote log is the local one, message for message. Each service has one publisher but
@@ -797,15 +813,10 @@ fn a_remote_recording_outlasts_a_stalled_cell_and_ends_once_its_bridge_has_gone(
 
     bridge.stop("the bridge");
     let r = remote_logger_summary(&mut remote_logger, &out);
-    assert!(
-        r["stopped_by"]
-            .as_str()
-            .is_some_and(|s| s.contains("no bridge of the cells up")),
-        "{r}"
-    );
-    let states = &r["channels"]["delta/cell0/io/state"];
-    assert_eq!(states["received"], sent, "{r}");
-    assert_eq!(states["lost"], 0, "{r}");
+    assert!(r.stopped_by.contains("no bridge of the cells up"), "{r:?}");
+    let states = &r.channels["delta/cell0/io/state"];
+    assert_eq!(states.received, sent, "{r:?}");
+    assert_eq!(states.lost, 0, "{r:?}");
     drop(node);
 }
 
@@ -912,12 +923,12 @@ fn deltactl_run_with_bridge_starts_the_bridge_before_the_cell_and_stops_it_after
         String::from_utf8_lossy(&run.stderr)
     );
     // Subscribed before the first cycle and paced by the clock: every sample published.
-    let b = read_json(&out.join("delta-bridge.json"));
-    assert_eq!(b["stopped_by"], "SIGTERM", "{b}");
-    assert_eq!(b["gaps"], 0, "{b}");
-    let io = &b["services"]["delta/cell0/io/status"];
-    assert!(io["account"]["received"].as_u64().unwrap() >= 2000, "{b}");
-    assert_eq!(io["published"], io["account"]["received"], "{b}");
+    let b: BridgeSummary = read_summary(&out.join("delta-bridge.json"));
+    assert_eq!(b.stopped_by, "SIGTERM", "{b:?}");
+    assert_eq!(b.gaps, 0, "{b:?}");
+    let io = &b.services["delta/cell0/io/status"];
+    assert!(io.account.received >= 2000, "{b:?}");
+    assert_eq!(io.published, io.account.received, "{b:?}");
 }
 
 /// Per MCAP file, per topic: the schema's name, encoding and data.
@@ -1185,20 +1196,18 @@ fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() 
     let r = remote_logger_summary(&mut remote_logger, &out);
 
     // Every sample both bridges published arrived at the one remote logger.
-    for key in ["lost", "dropped", "bad_encoding", "bad_key", "bad_json"] {
-        assert_eq!(r[key], 0, "{key}: {r}");
-    }
+    assert_nothing_refused_or_lost(&r);
     for (cell, _) in cells {
-        let b = read_json(&out.join(format!("bridge-{cell}.json")));
-        assert_eq!(b["gaps"], 0, "{cell}: {b}");
-        assert_eq!(b["dropped"], 0, "{cell}: {b}");
-        assert_eq!(b["flushed"], true, "{cell}: {b}");
+        let b: BridgeSummary = read_summary(&out.join(format!("bridge-{cell}.json")));
+        assert_eq!(b.gaps, 0, "{cell}: {b:?}");
+        assert_eq!(b.dropped, 0, "{cell}: {b:?}");
+        assert!(b.flushed, "{cell}: {b:?}");
         for leaf in leaves() {
             let key = format!("delta/{cell}/{leaf}");
-            let published = &b["services"][&key]["published"];
-            assert!(published.as_u64().unwrap() > 0, "{key}: {b}");
-            assert_eq!(r["channels"][&key]["received"], *published, "{key}: {r}");
-            assert_eq!(r["channels"][&key]["out_of_order"], 0, "{key}: {r}");
+            let published = b.services[&key].published;
+            assert!(published > 0, "{key}: {b:?}");
+            assert_eq!(r.channels[&key].received, published, "{key}: {r:?}");
+            assert_eq!(r.channels[&key].out_of_order, 0, "{key}: {r:?}");
         }
     }
     // One set of files per cell, each with its cell's channels only, under the topics and with
@@ -1450,19 +1459,18 @@ fn zenoh_access_control_from_the_bridges_zenoh_config_keeps_job_queries_out() {
         .args(["--zenoh", &endpoint, "--once", "--json", "--wait", "2"])
         .output()
         .unwrap();
-    let view: serde_json::Value =
-        serde_json::from_slice(&status.stdout).expect("the monitor's view");
-    assert_eq!(view["cells"][0]["alive"], true, "{view}");
+    let view: FleetView = serde_json::from_slice(&status.stdout).expect("the monitor's view");
+    assert!(view.cells[0].alive, "{view:?}");
     guarded.signal(libc::SIGTERM);
     assert!(
         guarded
             .wait(Duration::from_secs(20))
             .is_some_and(|s| s.success())
     );
-    let summary = read_json(&out.join("guarded.json"));
-    assert_eq!(summary["jobs"]["accepted"], 0, "{summary}");
+    let summary: BridgeSummary = read_summary(&out.join("guarded.json"));
     assert_eq!(
-        summary["jobs"]["refused"], 0,
-        "the job never reached it: {summary}"
+        summary.jobs,
+        JobCounts::default(),
+        "the job never reached it: {summary:?}"
     );
 }

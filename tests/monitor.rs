@@ -347,9 +347,13 @@ fn the_monitor_survives_the_cell_going_away_and_coming_back() {
         "SIGINT ends the monitor cleanly"
     );
     // Its summary is its last snapshot: the cell gone again.
-    let last = delta_integration_tests::read_json(&summary);
-    assert_eq!(last["cell"], "cell0", "{last}");
-    assert_eq!(last["state"], "absent", "{last}");
+    let last: delta_monitor::model::Snapshot = delta_integration_tests::read_summary(&summary);
+    assert_eq!(last.cell, "cell0", "{last:?}");
+    assert_eq!(
+        last.state,
+        delta_monitor::model::CellState::Absent,
+        "{last:?}"
+    );
 }
 
 /// A free TCP port on the loopback (bound, then released for the monitor).

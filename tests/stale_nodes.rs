@@ -29,7 +29,7 @@ fn observers(sandbox: &Sandbox, n: usize) -> Vec<std::process::Child> {
     while !pids.iter().all(|p| {
         nodes(sandbox)
             .iter()
-            .any(|e| e.pid == *p && e.state == "alive")
+            .any(|e| e.pid == *p && e.state == delta_service::NodeLiveness::Alive)
     }) {
         assert!(
             start.elapsed() < APPEAR,
@@ -102,7 +102,7 @@ fn status_removes_the_nodes_of_killed_processes_and_names_them_by_role() {
     drop_one_details_file(&sandbox);
     let dead: Vec<i32> = nodes(&sandbox)
         .iter()
-        .filter(|n| n.state == "dead")
+        .filter(|n| n.state == delta_service::NodeLiveness::Dead)
         .map(|n| n.pid)
         .collect();
     assert_eq!(dead.len(), 2, "both killed monitors left a dead node");

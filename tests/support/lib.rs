@@ -295,6 +295,12 @@ pub fn read_torque_trace(path: &Path) -> Vec<(u64, [f64; 3])> {
         .collect()
 }
 
+/// The summary a process wrote, read through its service's own summary type.
+pub fn read_summary<T: serde::de::DeserializeOwned>(path: &Path) -> T {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
 /// The JSON summary a process wrote.
 pub fn read_json(path: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));

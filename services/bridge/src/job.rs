@@ -10,10 +10,10 @@
 //! never holds the drain loop.
 
 use anyhow::{Result, anyhow};
+use delta_bridge::JobCounts;
 use delta_fleet::{JobReply, zenoh};
 use delta_handover::{CellOptions, Successor, SwapPlan};
 use delta_service::{Cell, CommonArgs};
-use serde::Serialize;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -22,12 +22,6 @@ use zenoh::Wait;
 
 /// Largest job file accepted over the network.
 pub const MAX_JOB_BYTES: usize = 64 * 1024;
-
-#[derive(Debug, Default, Serialize)]
-pub struct JobCounts {
-    pub accepted: u64,
-    pub refused: u64,
-}
 
 #[derive(Default)]
 struct Counters {

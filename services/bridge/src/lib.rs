@@ -1,9 +1,13 @@
-//! What starts a bridge: its command line ([`Args`]), parsed and built back, shared with whoever
-//! starts one (`deltactl run`, `deltactl install`).
+//! What starts a bridge and what it reports: its command line ([`Args`]), parsed and built back,
+//! shared with whoever starts one (`deltactl run`, `deltactl install`), and its summary
+//! ([`Summary`]), read back by whoever started it.
 
 use clap::Parser;
 use delta_fleet::Endpoint;
+use delta_logger::account::ChannelAccount;
 use delta_service::{CommandLine, CommonArgs, Role, ServiceArgs};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 /// `--jobs-dir` when none is given.
@@ -78,6 +82,49 @@ impl ServiceArgs for Args {
             .flag("--pace", self.pace)
             .option("--zenoh-config", self.zenoh_config.as_ref());
     }
+}
+
+/// `--summary`: what the bridge took from the cell and put on the network.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Summary {
+    pub cell: String,
+    pub listen: Vec<String>,
+    pub connect: Vec<String>,
+    /// Per Zenoh key (`delta/<cell>/<service>`).
+    pub services: BTreeMap<String, PortSummary>,
+    /// Cycles possibly lost between the cell and the bridge, all services.
+    pub gaps: u64,
+    /// Samples dropped because the network did not take them fast enough, all services.
+    pub dropped: u64,
+    /// Whether everything queued was put on the network before the session closed.
+    pub flushed: bool,
+    /// Drains of the cell's services.
+    pub rounds: u64,
+    pub jobs: JobCounts,
+    /// The signal that stopped the bridge.
+    pub stopped_by: String,
+}
+
+/// What the summary says of one service.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PortSummary {
+    pub decimation: u32,
+    /// Samples put on the network.
+    pub published: u64,
+    /// Samples due for the network but dropped because the outbox was full (the network did not
+    /// take them fast enough); the cell was not slowed.
+    pub dropped: u64,
+    /// Samples that failed to encode or to send (each is also logged once).
+    pub send_errors: u64,
+    /// What arrived from the cell (received, missing cycles, gaps: possibly lost).
+    pub account: ChannelAccount,
+}
+
+/// The jobs handed to the cell over `delta/<cell>/job`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct JobCounts {
+    pub accepted: u64,
+    pub refused: u64,
 }
 
 #[cfg(test)]

@@ -24,7 +24,7 @@ mod port;
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use delta_bridge::Args;
+use delta_bridge::{Args, PortSummary, Summary};
 use delta_fleet::zenoh::Wait;
 use delta_fleet::{Endpoint, SessionOptions};
 use delta_logger::json::Channel;
@@ -32,30 +32,10 @@ use delta_protocol::services::MAX_LOGGERS;
 use delta_protocol::{Epoch, Header, LoggerState, LoggerStatus};
 use delta_rt_support::{monotonic_ns, shutdown};
 use delta_service::{Cell, publish, write_summary};
-use port::PortSummary;
-use serde::Serialize;
 use std::collections::BTreeMap;
 use std::time::Duration;
 
 const FLUSH_TIMEOUT: Duration = Duration::from_secs(10);
-
-#[derive(Serialize)]
-struct Summary {
-    cell: String,
-    listen: Vec<String>,
-    connect: Vec<String>,
-    /// Per service: received from the cell, published, decimation, cycles possibly lost.
-    services: BTreeMap<String, PortSummary>,
-    /// Cycles possibly lost between the cell and the bridge, all services.
-    gaps: u64,
-    /// Samples dropped because the network did not take them fast enough, all services.
-    dropped: u64,
-    /// Whether everything queued was put on the network before the session closed.
-    flushed: bool,
-    rounds: u64,
-    jobs: job::JobCounts,
-    stopped_by: String,
-}
 
 fn main() -> std::process::ExitCode {
     delta_service::init_tracing();

@@ -4,6 +4,7 @@
 
 use crate::outbox::{Lane, OutboxBuilder};
 use anyhow::{Result, anyhow};
+use delta_bridge::PortSummary;
 use delta_fleet::zenoh;
 use delta_logger::account::ChannelAccount;
 use delta_logger::json::Channel;
@@ -15,7 +16,6 @@ use delta_protocol::{
 use delta_service::AtService;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{ZeroCopySend, ipc};
-use serde::Serialize;
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 
@@ -74,21 +74,6 @@ impl Bridgeable for IoStatus {
 
 fn per_cycle(h: &delta_protocol::Header, valid: bool) -> (u64, u64, u64, bool) {
     (h.epoch, h.cycle, h.cycle.saturating_add(1), valid)
-}
-
-/// What the summary says of one service.
-#[derive(Debug, Clone, Serialize)]
-pub struct PortSummary {
-    pub decimation: u32,
-    /// Samples put on the network.
-    pub published: u64,
-    /// Samples due for the network but dropped because the outbox was full (the network did not
-    /// take them fast enough); the cell was not slowed.
-    pub dropped: u64,
-    /// Samples that failed to encode or to send (each is also logged once).
-    pub send_errors: u64,
-    /// What arrived from the cell (received, missing cycles, gaps: possibly lost).
-    pub account: ChannelAccount,
 }
 
 struct Port<T: Bridgeable> {

@@ -148,6 +148,52 @@ pub fn drained_cycle<'a>(per_cycle: impl IntoIterator<Item = &'a ChannelAccount>
     min
 }
 
+/// The accounting of one service of one cell as a remote logger receives it over Zenoh.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct RemoteAccount {
+    pub received: u64,
+    /// Samples the bridge sent that never arrived (gaps in its sequence numbers).
+    pub lost: u64,
+    /// Samples whose cycle is before the previous one's (same producer epoch).
+    pub out_of_order: u64,
+    /// Samples of the previous one's cycle again (a status repeated while the cell waits).
+    pub repeats: u64,
+    pub first_cycle: Option<u64>,
+    pub last_cycle: Option<u64>,
+    #[serde(skip)]
+    next_seq: Option<u64>,
+    #[serde(skip)]
+    epoch: String,
+}
+
+impl RemoteAccount {
+    /// One sample: its bridge sequence number (`None`: the bridge gave none), its producer
+    /// epoch and its cycle.
+    pub fn record(&mut self, seq: Option<u64>, epoch: &str, cycle: u64) {
+        self.received += 1;
+        if let Some(seq) = seq {
+            if let Some(next) = self.next_seq
+                && seq > next
+            {
+                self.lost += seq - next;
+            }
+            self.next_seq = Some(seq + 1);
+        }
+        if self.epoch == epoch
+            && let Some(last) = self.last_cycle
+        {
+            match cycle.cmp(&last) {
+                std::cmp::Ordering::Less => self.out_of_order += 1,
+                std::cmp::Ordering::Equal => self.repeats += 1,
+                std::cmp::Ordering::Greater => {}
+            }
+        }
+        self.epoch = epoch.to_string();
+        self.first_cycle.get_or_insert(cycle);
+        self.last_cycle = Some(cycle);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

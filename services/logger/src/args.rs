@@ -1,7 +1,7 @@
 //! What starts `delta-logger` and what it reports: its command line, parsed and built back, and
 //! its `--summary` when it logs this machine's cell.
 
-use crate::account::ChannelAccount;
+use crate::account::{ChannelAccount, RemoteAccount};
 use crate::repair::Outcome;
 use clap::Parser;
 use delta_protocol::Role;
@@ -121,6 +121,27 @@ impl ServiceArgs for Args {
             .option("--zenoh", self.zenoh.as_ref().map(|e| e.as_str()))
             .option("--idle-stop", self.idle_stop.map(|v| v.to_string()));
     }
+}
+
+/// What a remote logger (`--zenoh`) reports when it ends (`--summary`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RemoteSummary {
+    /// `zenoh <endpoint>`.
+    pub source: String,
+    pub files: Vec<PathBuf>,
+    pub messages: u64,
+    pub bytes_written: u64,
+    /// Per `delta/<cell>/<service>`.
+    pub channels: BTreeMap<String, RemoteAccount>,
+    /// Samples lost between the bridges and this logger, all services.
+    pub lost: u64,
+    /// Samples dropped because the writer's queue was full.
+    pub dropped: u64,
+    /// Samples refused: another encoding version, a key that is no service, JSON without a header.
+    pub bad_encoding: u64,
+    pub bad_key: u64,
+    pub bad_json: u64,
+    pub stopped_by: String,
 }
 
 /// What the logger of this machine's cell reports when it ends (`--summary`; with `--zenoh` the

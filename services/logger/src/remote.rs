@@ -15,10 +15,12 @@ use anyhow::{Context, Result, anyhow, bail};
 use delta_config::LoggerSection;
 use delta_fleet::zenoh::{self, Wait};
 use delta_fleet::{CellSelector, Endpoint};
+use delta_logger::account::RemoteAccount;
+use delta_logger::args::RemoteSummary;
 use delta_logger::json::Channel;
 use delta_logger::sink::{Counters, Item, Sink, SinkOptions};
 use delta_protocol::CellName;
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -83,50 +85,6 @@ impl BridgesUp {
     }
 }
 
-/// The accounting of one service of one cell.
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct RemoteAccount {
-    pub received: u64,
-    /// Samples the bridge sent that never arrived (gaps in its sequence numbers).
-    pub lost: u64,
-    /// Samples whose cycle is before the previous one's (same producer epoch).
-    pub out_of_order: u64,
-    /// Samples of the previous one's cycle again (a status repeated while the cell waits).
-    pub repeats: u64,
-    pub first_cycle: Option<u64>,
-    pub last_cycle: Option<u64>,
-    #[serde(skip)]
-    next_seq: Option<u64>,
-    #[serde(skip)]
-    epoch: String,
-}
-
-impl RemoteAccount {
-    fn record(&mut self, seq: Option<u64>, epoch: &str, cycle: u64) {
-        self.received += 1;
-        if let Some(seq) = seq {
-            if let Some(next) = self.next_seq
-                && seq > next
-            {
-                self.lost += seq - next;
-            }
-            self.next_seq = Some(seq + 1);
-        }
-        if self.epoch == epoch
-            && let Some(last) = self.last_cycle
-        {
-            match cycle.cmp(&last) {
-                std::cmp::Ordering::Less => self.out_of_order += 1,
-                std::cmp::Ordering::Equal => self.repeats += 1,
-                std::cmp::Ordering::Greater => {}
-            }
-        }
-        self.epoch = epoch.to_string();
-        self.first_cycle.get_or_insert(cycle);
-        self.last_cycle = Some(cycle);
-    }
-}
-
 /// One sample off the network.
 struct Received {
     cell: CellName,
@@ -159,25 +117,6 @@ struct Refused {
 }
 
 type Accounts = Arc<Mutex<BTreeMap<String, RemoteAccount>>>;
-
-#[derive(Serialize)]
-struct Summary {
-    source: String,
-    files: Vec<PathBuf>,
-    messages: u64,
-    bytes_written: u64,
-    /// Per `delta/<cell>/<service>`.
-    channels: BTreeMap<String, RemoteAccount>,
-    /// Samples lost between the bridges and this logger, all services.
-    lost: u64,
-    /// Samples dropped because the writer's queue was full.
-    dropped: u64,
-    /// Samples refused: another encoding version, a key that is no service, JSON without a header.
-    bad_encoding: u64,
-    bad_key: u64,
-    bad_json: u64,
-    stopped_by: String,
-}
 
 fn decode(sample: &zenoh::sample::Sample, channel: Channel, refused: &Refused) -> Option<Received> {
     let Some((cell, _)) = delta_fleet::parse_sample_key(sample.key_expr().as_str())
@@ -348,7 +287,7 @@ pub fn run(opts: Options) -> Result<()> {
         .lock()
         .map_err(|_| anyhow!("accounting poisoned"))?
         .clone();
-    let summary = Summary {
+    let summary = RemoteSummary {
         source: format!("zenoh {}", opts.endpoint),
         files,
         messages,

@@ -14,7 +14,17 @@ pub mod fox;
 pub mod model;
 pub mod tui;
 
-use delta_service::{NodeEntry, Role};
+use delta_fleet::watch::CellView;
+use delta_service::{NodeEntry, NodeLiveness, Role};
+use serde::{Deserialize, Serialize};
+
+/// What `delta-monitor --zenoh ENDPOINT --json` prints: the cells heard of through their bridges.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct FleetView {
+    /// `zenoh <endpoint>`.
+    pub source: String,
+    pub cells: Vec<CellView>,
+}
 
 /// The cell's nodes ([`delta_service::Cell::nodes`]) without this process's own; and whether a
 /// process of the cell proper (controller, I/O, planner, ...) is alive. A role no process of
@@ -22,7 +32,7 @@ use delta_service::{NodeEntry, Role};
 pub fn cell_nodes(nodes: Vec<NodeEntry>, own_pid: i32) -> (Vec<NodeEntry>, bool) {
     let mine: Vec<NodeEntry> = nodes.into_iter().filter(|n| n.pid != own_pid).collect();
     let alive = mine.iter().any(|n| {
-        n.state == "alive"
+        n.state == NodeLiveness::Alive
             && n.role
                 .as_deref()
                 .is_some_and(|role| Role::from_name(role).is_none_or(|r| !r.is_observer()))
@@ -34,7 +44,7 @@ pub fn cell_nodes(nodes: Vec<NodeEntry>, own_pid: i32) -> (Vec<NodeEntry>, bool)
 mod tests {
     use super::*;
 
-    fn node(role: &str, pid: i32, state: &'static str) -> NodeEntry {
+    fn node(role: &str, pid: i32, state: NodeLiveness) -> NodeEntry {
         NodeEntry {
             name: format!("{role}.cell0"),
             role: Some(role.into()),
@@ -46,16 +56,16 @@ mod tests {
     #[test]
     fn only_the_cell_proper_makes_it_present() {
         let nodes = vec![
-            node("monitor", 1, "alive"),
-            node("logger", 2, "alive"),
-            node("run", 3, "alive"),
-            node("controller", 4, "dead"),
+            node("monitor", 1, NodeLiveness::Alive),
+            node("logger", 2, NodeLiveness::Alive),
+            node("run", 3, NodeLiveness::Alive),
+            node("controller", 4, NodeLiveness::Dead),
         ];
         let (mine, alive) = cell_nodes(nodes.clone(), 1);
         assert!(!alive, "observers and dead nodes are not the cell");
         assert_eq!(mine.len(), 3, "own node is left out");
         let mut more = nodes;
-        more.push(node("sim-io", 5, "alive"));
+        more.push(node("sim-io", 5, NodeLiveness::Alive));
         assert!(cell_nodes(more, 1).1);
     }
 }

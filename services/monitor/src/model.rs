@@ -9,7 +9,7 @@ use delta_protocol::{
     SetpointChunk, TorqueCommand,
 };
 use delta_service::NodeEntry;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, VecDeque};
 use std::time::{Duration, Instant};
 
@@ -55,7 +55,7 @@ impl Sample {
 }
 
 /// Whether the cell is there.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum CellState {
     /// Its processes are alive and its status samples are fresh.
@@ -103,7 +103,7 @@ pub struct Model {
 }
 
 /// p50/p99/max of a window [µs].
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Stats {
     pub last: f64,
     pub p50: f64,
@@ -129,7 +129,7 @@ impl Stats {
     }
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct JointView {
     pub joint: usize,
     /// Measured angle [rad] (`io/state`).
@@ -144,7 +144,7 @@ pub struct JointView {
     pub sliding: Option<f64>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ControllerView {
     pub cycle: u64,
     pub epoch: String,
@@ -159,11 +159,11 @@ pub struct ControllerView {
     pub compute_us: Option<Stats>,
     pub slack_us: Option<Stats>,
     pub timing_cycles: usize,
-    pub machine: &'static str,
+    pub machine: String,
     pub fault: Option<String>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlannerView {
     pub verdict: String,
     /// Epoch of the planner whose setpoints the controller buffers (0: none).
@@ -176,14 +176,14 @@ pub struct PlannerView {
     pub last_chunk: Option<ChunkView>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ChunkView {
     pub epoch: String,
     pub first_cycle: u64,
     pub count: u32,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct IoView {
     pub cycle: u64,
     pub epoch: String,
@@ -198,7 +198,7 @@ pub struct IoView {
     pub fault: Option<String>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LoggerView {
     pub epoch: String,
     pub state: String,
@@ -209,7 +209,7 @@ pub struct LoggerView {
     pub gaps: u64,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ChannelView {
     pub received: u64,
     pub invalid: u64,
@@ -218,7 +218,7 @@ pub struct ChannelView {
 }
 
 /// One picture of the cell.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Snapshot {
     pub cell: String,
     pub state: CellState,
@@ -391,7 +391,10 @@ impl Model {
                 compute_us: Stats::of(compute, us(c.compute_ns as f64)),
                 slack_us: Stats::of(slack, us(c.slack_ns as f64)),
                 timing_cycles: self.timing.len(),
-                machine: c.machine_verdict().map_or("unknown", MachineVerdict::text),
+                machine: c
+                    .machine_verdict()
+                    .map_or("unknown", MachineVerdict::text)
+                    .to_string(),
                 fault: fault_text(&c.fault),
             }
         });

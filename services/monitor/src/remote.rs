@@ -14,20 +14,14 @@
 use anyhow::Result;
 use delta_fleet::watch::{CellView, Watcher};
 use delta_fleet::{CellSelector, Endpoint};
+use delta_monitor::FleetView;
 use delta_monitor::feed::Feed;
 use delta_protocol::registry::{CTRL_STATUS, IO_STATUS};
 use delta_rt_support::shutdown;
-use serde::Serialize;
 use std::time::{Duration, Instant};
 
 /// How often the view is looked at.
 const POLL: Duration = Duration::from_millis(20);
-
-#[derive(Serialize)]
-struct View {
-    source: String,
-    cells: Vec<CellView>,
-}
 
 pub struct Options {
     pub endpoint: Endpoint,
@@ -47,7 +41,7 @@ fn settled(cells: &[CellView]) -> bool {
 }
 
 fn print(opts: &Options, cells: Vec<CellView>) -> Result<()> {
-    let view = View {
+    let view = FleetView {
         source: format!("zenoh {}", opts.endpoint),
         cells,
     };

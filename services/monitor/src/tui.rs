@@ -1,6 +1,7 @@
 //! The terminal UI: one screen drawn from a [`Snapshot`] and the sparkline histories.
 
 use crate::model::{CellState, Model, Snapshot, Stats};
+use delta_service::NodeLiveness;
 use ratatui::Frame;
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};
@@ -182,7 +183,7 @@ fn draw_controller(frame: &mut Frame, area: Rect, snap: &Snapshot) {
                     key("  cycle "),
                     val(c.cycle.to_string()),
                     key("  machine "),
-                    val(c.machine),
+                    val(c.machine.as_str()),
                 ]),
                 Line::from(vec![
                     key("deadline misses "),
@@ -271,10 +272,10 @@ fn draw_processes(frame: &mut Frame, area: Rect, snap: &Snapshot) {
         .processes
         .iter()
         .map(|p| {
-            let state = if p.state == "alive" {
-                val(p.state)
+            let state = if p.state == NodeLiveness::Alive {
+                val(p.state.name())
             } else {
-                bad(p.state)
+                bad(p.state.name())
             };
             Line::from(vec![
                 val(format!("{:<28}", p.role.as_deref().unwrap_or(&p.name))),
@@ -377,7 +378,7 @@ mod tests {
             name: "controller.cell0".into(),
             role: Some("controller".into()),
             pid: 42,
-            state: "alive",
+            state: NodeLiveness::Alive,
         }];
         let snap = model.snapshot("cell0", true, processes, vec![], vec![], now);
         let text = screen(&snap, &model, (150, 50));

@@ -9,7 +9,7 @@
 
 use crate::{CellSelector, FleetError, check_encoding, parse_alive_key, parse_sample_key};
 use delta_protocol::registry::{self, SERVICES};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
@@ -17,7 +17,7 @@ use zenoh::Wait;
 use zenoh::sample::SampleKind;
 
 /// One service of one cell as seen remotely.
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct ServiceView {
     pub received: u64,
     pub first_cycle: Option<u64>,
@@ -78,7 +78,7 @@ impl ServiceView {
 }
 
 /// One cell as seen remotely.
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct CellView {
     pub cell: String,
     /// Whether the cell's bridge holds its liveliness token.

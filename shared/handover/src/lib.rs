@@ -211,7 +211,10 @@ pub fn live_planners(cell: &Cell) -> Result<Vec<i32>, ServiceError> {
     Ok(cell
         .nodes()?
         .into_iter()
-        .filter(|n| n.state == "alive" && n.role.as_deref() == Some(Role::Planner.name()))
+        .filter(|n| {
+            n.state == delta_service::NodeLiveness::Alive
+                && n.role.as_deref() == Some(Role::Planner.name())
+        })
         .map(|n| n.pid)
         .collect())
 }

@@ -437,8 +437,39 @@ pub fn wait_event(
     take()
 }
 
+/// Whether an iceoryx2 node's process is there, as `Node::list` tells it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NodeLiveness {
+    Alive,
+    /// Killed without cleaning up: its resources are still in the iceoryx2 world.
+    Dead,
+    /// Its details cannot be read (another user's node).
+    Inaccessible,
+    /// Half created or half removed.
+    Undefined,
+}
+
+impl NodeLiveness {
+    /// The name in JSON and on the screen.
+    pub fn name(self) -> &'static str {
+        match self {
+            NodeLiveness::Alive => "alive",
+            NodeLiveness::Dead => "dead",
+            NodeLiveness::Inaccessible => "inaccessible",
+            NodeLiveness::Undefined => "undefined",
+        }
+    }
+}
+
+impl std::fmt::Display for NodeLiveness {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// One iceoryx2 node of the cell's iceoryx2 world, as `Node::list` sees it.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct NodeEntry {
     /// Node name, `<role>.<cell>` for delta-rt processes.
     pub name: String,
@@ -446,8 +477,7 @@ pub struct NodeEntry {
     /// `None` from [`list_nodes`], which knows no cell.
     pub role: Option<String>,
     pub pid: i32,
-    /// `alive`, `dead` (killed without cleaning up), `inaccessible` or `undefined`.
-    pub state: &'static str,
+    pub state: NodeLiveness,
 }
 
 /// Lists the nodes of the iceoryx2 world `ipc` (root path + prefix).
@@ -467,19 +497,19 @@ pub fn list_nodes(ipc: &Config) -> Result<Vec<NodeEntry>, ServiceError> {
     };
     Node::<Service>::list(ipc, |node| {
         match &node {
-            NodeState::Alive(v) => out.push(entry(v, "alive")),
-            NodeState::Dead(v) => out.push(entry(v, "dead")),
+            NodeState::Alive(v) => out.push(entry(v, NodeLiveness::Alive)),
+            NodeState::Dead(v) => out.push(entry(v, NodeLiveness::Dead)),
             NodeState::Inaccessible(id) => out.push(NodeEntry {
                 name: String::new(),
                 role: None,
                 pid: id.pid().value(),
-                state: "inaccessible",
+                state: NodeLiveness::Inaccessible,
             }),
             NodeState::Undefined(id) => out.push(NodeEntry {
                 name: String::new(),
                 role: None,
                 pid: id.pid().value(),
-                state: "undefined",
+                state: NodeLiveness::Undefined,
             }),
         }
         CallbackProgression::Continue

@@ -283,7 +283,7 @@ fn print(r: &StatusReport) {
         println!("  none");
     }
     for p in &r.processes {
-        let note = if p.state == "dead" {
+        let note = if p.state == delta_service::NodeLiveness::Dead {
             " (killed without cleaning up; removed by the next `deltactl status` or start)"
         } else {
             ""
