@@ -14,6 +14,12 @@ impl CommandLine {
         Self::default()
     }
 
+    /// A bare word: a subcommand.
+    pub fn word(&mut self, word: impl Into<OsString>) -> &mut Self {
+        self.0.push(word.into());
+        self
+    }
+
     /// `flag value`.
     pub fn value(&mut self, flag: &str, value: impl Into<OsString>) -> &mut Self {
         self.0.push(flag.into());

@@ -47,7 +47,7 @@ enum Command {
     /// Check and time a pick-and-place job without a cell (exit 2: it cannot be done).
     Plan(plan::PlanArgs),
     /// Run the cell: controller, planner and simulated I/O as separate processes over iceoryx2.
-    Run(run::RunArgs),
+    Run(deltactl::run_args::RunArgs),
     /// Write the messages of an MCAP log (delta-logger's) as one CSV file per channel; `--repair`
     /// finalises logs a killed logger left unfinished.
     Export(export::ExportArgs),

@@ -4,72 +4,13 @@
 
 use crate::cell::{BRIDGE, CONTROLLER, CellOptions, LOGGER, PLANNER, Process};
 use anyhow::{Context, Result, bail};
-use clap::Args;
-use delta_config::{ClockMode, IoBackend, WakeMode};
-use delta_control::ControllerKind;
+use delta_config::{ClockMode, IoBackend};
 use delta_service::LatencyUs;
+use deltactl::run_args::RunArgs;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
-
-#[derive(Args, Debug)]
-pub struct RunArgs {
-    #[arg(long, value_enum, default_value = "abf-ntsmc")]
-    controller: ControllerKind,
-    #[arg(long, default_value = "recommended")]
-    profile: String,
-    #[arg(long, default_value = "paper")]
-    scenario: String,
-    #[arg(long, default_value = "door")]
-    trajectory: String,
-    /// Run a pick-and-place job file (README, "Jobs") instead of a trajectory; the report gains
-    /// `job`.
-    #[arg(long, value_name = "FILE")]
-    job: Option<PathBuf>,
-    /// `realtime`: absolute-deadline cycles; `lockstep`: deterministic, as fast as the processes go.
-    #[arg(long, value_enum, default_value = "realtime")]
-    clock: ClockMode,
-    /// Cycle rate [Hz] (default: 1 / [cell].control_period_s).
-    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
-    rate: Option<f64>,
-    /// Run time [s].
-    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
-    duration: f64,
-    /// One JSON object instead of the table.
-    #[arg(long)]
-    json: bool,
-    /// Directory for the processes' logs, summaries and the torque trace (default: runs/run-<time>).
-    #[arg(long, value_name = "DIR")]
-    out: Option<PathBuf>,
-    /// iceoryx2 root path override (tests give every run its own).
-    #[arg(long, value_name = "DIR")]
-    ipc_root: Option<PathBuf>,
-    /// iceoryx2 prefix override.
-    #[arg(long, value_name = "PREFIX")]
-    ipc_prefix: Option<String>,
-    /// Cell name override.
-    #[arg(long, value_name = "NAME")]
-    cell: Option<String>,
-    /// Controller wake-up, passed on as its `--wake`: `event` or `spin` (default: [controller].wake).
-    #[arg(long, value_enum)]
-    wake: Option<WakeMode>,
-    /// Do not start the logger (by default `delta-logger` writes MCAP files into the run directory).
-    #[arg(long)]
-    no_log: bool,
-    /// Also start `delta-bridge` (the cell over Zenoh as `[bridge]` says) before the cell, and
-    /// stop it after; in lockstep the clock waits for it too. Jobs it is handed go to
-    /// `<out>/jobs`.
-    #[arg(long)]
-    bridge: bool,
-    /// The I/O process: `sim` (delta-sim-io, the plant) or `ethercat` (delta-ethercat-io, CiA 402
-    /// drives on the EtherCAT segment of [ethercat]; realtime clock only).
-    #[arg(long, value_enum, default_value = "sim")]
-    io: IoBackend,
-    /// `--io ethercat`: the segment's network interface (overrides [ethercat].interface).
-    #[arg(long, value_name = "IF")]
-    interface: Option<String>,
-}
 
 /// `deltactl run --json`. Printed for every run that started, whichever process died: what a
 /// process that ended early could not report is `null`.

@@ -2,6 +2,9 @@
 //! figures its processes write into their summaries.
 
 use anyhow::{Context, Result, bail};
+use delta_config::{ClockMode, WakeMode};
+use delta_law::ControllerKind;
+use deltactl::run_args::RunArgs;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -150,7 +153,7 @@ pub struct CellRun {
 pub struct CellSpec<'a> {
     pub deltactl: &'a Path,
     pub config: &'a Path,
-    pub controller: &'a str,
+    pub controller: ControllerKind,
     pub rate_hz: f64,
     pub duration_s: f64,
 }
@@ -186,36 +189,31 @@ pub fn find_deltactl() -> Result<PathBuf> {
 /// Runs the cell once with `wake` (`event` or `spin`), output under `out_dir`.
 pub fn run(
     spec: &CellSpec,
-    wake: &str,
+    wake: WakeMode,
     out_dir: &Path,
     tag: &str,
     attach: bool,
 ) -> Result<CellRun> {
     let sandbox = Sandbox::new(tag)?;
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
-    let args: Vec<String> = vec![
-        "--config".into(),
-        spec.config.display().to_string(),
-        "run".into(),
-        "--clock".into(),
-        "realtime".into(),
-        "--rate".into(),
-        spec.rate_hz.to_string(),
-        "--duration".into(),
-        spec.duration_s.to_string(),
-        "--controller".into(),
-        spec.controller.into(),
-        "--wake".into(),
-        wake.into(),
-        "--json".into(),
-        "--out".into(),
-        out_dir.display().to_string(),
-        "--ipc-prefix".into(),
-        sandbox.prefix.clone(),
-        "--ipc-root".into(),
-        sandbox.root.display().to_string(),
-    ];
-    let command = format!("{} {}", spec.deltactl.display(), args.join(" "));
+    let args = RunArgs {
+        controller: spec.controller,
+        clock: ClockMode::Realtime,
+        rate: Some(spec.rate_hz),
+        duration: spec.duration_s,
+        wake: Some(wake),
+        json: true,
+        out: Some(out_dir.to_path_buf()),
+        ipc_prefix: Some(sandbox.prefix.clone()),
+        ipc_root: Some(sandbox.root.clone()),
+        ..RunArgs::default()
+    }
+    .command_line(Some(spec.config));
+    let command = std::iter::once(spec.deltactl.as_os_str())
+        .chain(args.iter().map(|a| a.as_os_str()))
+        .map(|a| a.to_string_lossy())
+        .collect::<Vec<_>>()
+        .join(" ");
     let stdout_path = out_dir.join("deltactl.stdout");
     let stderr_path = out_dir.join("deltactl.stderr");
     let stdout = std::fs::File::create(&stdout_path)?;
@@ -308,7 +306,7 @@ pub fn run(
     Ok(CellRun {
         deltactl_faults,
         attach_events,
-        wake: wake.into(),
+        wake: wake.cli_name().into(),
         command,
         out_dir: out_dir.to_path_buf(),
         exit_ok,

@@ -13,6 +13,7 @@
 //! "undecided" otherwise.
 
 use anyhow::{Context, Result};
+use delta_config::WakeMode;
 use delta_rt_support::{Histogram, HistogramRecord, monotonic_ns};
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
@@ -221,7 +222,7 @@ pub struct InterleavedReport {
 pub struct Spec<'a> {
     pub cell: CellSpec<'a>,
     pub rounds: usize,
-    pub wake_modes: Vec<&'static str>,
+    pub wake_modes: Vec<WakeMode>,
     pub probes: Vec<FloorThread>,
     pub probe_period: Duration,
     pub warm_up_s: f64,
@@ -230,10 +231,27 @@ pub struct Spec<'a> {
     pub started: Instant,
 }
 
+/// What one window measures: the machine alone, or a cell whose controller wakes one way.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WindowKind {
+    Floor,
+    Cell(WakeMode),
+}
+
+impl WindowKind {
+    /// The window's name in the report: `floor`, or the wake mode's.
+    pub fn name(self) -> &'static str {
+        match self {
+            WindowKind::Floor => "floor",
+            WindowKind::Cell(wake) => wake.cli_name(),
+        }
+    }
+}
+
 /// The kinds of the windows of round `round`: the floor first in even rounds, last in odd ones.
-pub fn round_order<'a>(round: usize, modes: &[&'a str]) -> Vec<&'a str> {
-    let mut order = vec!["floor"];
-    order.extend_from_slice(modes);
+pub fn round_order(round: usize, modes: &[WakeMode]) -> Vec<WindowKind> {
+    let mut order = vec![WindowKind::Floor];
+    order.extend(modes.iter().map(|&w| WindowKind::Cell(w)));
     if round % 2 == 1 {
         order.reverse();
     }
@@ -258,7 +276,8 @@ pub fn run(spec: &Spec) -> Result<Measured> {
     // Probe wake-ups of one window, with room for the cell's start and stop.
     let capacity = ((window_s + 60.0) / spec.probe_period.as_secs_f64()).ceil() as usize;
     for round in 0..spec.rounds {
-        for kind in round_order(round, &spec.wake_modes) {
+        for window in round_order(round, &spec.wake_modes) {
+            let kind = window.name();
             eprintln!(
                 "delta-rt-bench: round {}/{}: {kind} window, {window_s} s",
                 round + 1,
@@ -269,13 +288,16 @@ pub fn run(spec: &Spec) -> Result<Measured> {
             let stop = Arc::new(AtomicBool::new(false));
             let t0 = monotonic_ns();
             let handles = floor::probe(&spec.probes, spec.probe_period, capacity, &stop)?;
-            let cell_run = if kind == "floor" {
-                std::thread::sleep(Duration::from_secs_f64(window_s));
-                None
-            } else {
-                let dir = spec.out_dir.join(format!("round{}-{kind}", round + 1));
-                let tag = format!("i{round}{}", &kind[..1]);
-                Some(cell::run(&spec.cell, kind, &dir, &tag, false))
+            let cell_run = match window {
+                WindowKind::Floor => {
+                    std::thread::sleep(Duration::from_secs_f64(window_s));
+                    None
+                }
+                WindowKind::Cell(wake) => {
+                    let dir = spec.out_dir.join(format!("round{}-{kind}", round + 1));
+                    let tag = format!("i{round}{}", &kind[..1]);
+                    Some(cell::run(&spec.cell, wake, &dir, &tag, false))
+                }
             };
             let t1 = monotonic_ns();
             stop.store(true, Ordering::Relaxed);
@@ -999,10 +1021,16 @@ mod tests {
 
     #[test]
     fn the_order_reverses_every_round() {
-        let modes = ["event", "spin"];
-        assert_eq!(round_order(0, &modes), ["floor", "event", "spin"]);
-        assert_eq!(round_order(1, &modes), ["spin", "event", "floor"]);
-        assert_eq!(round_order(2, &modes), ["floor", "event", "spin"]);
+        let modes = [WakeMode::Event, WakeMode::Spin];
+        let names = |round| -> Vec<&str> {
+            round_order(round, &modes)
+                .into_iter()
+                .map(WindowKind::name)
+                .collect()
+        };
+        assert_eq!(names(0), ["floor", "event", "spin"]);
+        assert_eq!(names(1), ["spin", "event", "floor"]);
+        assert_eq!(names(2), ["floor", "event", "spin"]);
     }
 
     #[test]

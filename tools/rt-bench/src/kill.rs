@@ -18,6 +18,7 @@ use crate::cell::find_deltactl;
 use crate::sandbox::Sandbox;
 use anyhow::{Context, Result, bail};
 use delta_service::ServiceArgs;
+use deltactl::run_args::RunArgs;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -196,21 +197,17 @@ fn one_round(
         .stderr(std::fs::File::create(out.join("monitor.log"))?)
         .spawn()
         .with_context(|| format!("starting {}", monitor_bin.display()))?;
-    let mut run = Command::new(deltactl);
-    run.arg("--config").arg(&spec.config).arg("run");
     let run_out = out.join("run");
-    let mut run = run
-        .args([
-            "--duration",
-            &spec.duration_s.to_string(),
-            "--json",
-            "--ipc-root",
-        ])
-        .arg(&sandbox.root)
-        .arg("--ipc-prefix")
-        .arg(&sandbox.prefix)
-        .arg("--out")
-        .arg(&run_out)
+    let run_args = RunArgs {
+        duration: spec.duration_s,
+        json: true,
+        ipc_root: Some(sandbox.root.clone()),
+        ipc_prefix: Some(sandbox.prefix.clone()),
+        out: Some(run_out.clone()),
+        ..RunArgs::default()
+    };
+    let mut run = Command::new(deltactl)
+        .args(run_args.command_line(Some(&spec.config)))
         .stdin(Stdio::null())
         .stdout(std::fs::File::create(out.join("deltactl.stdout"))?)
         .stderr(std::fs::File::create(out.join("deltactl.stderr"))?)

@@ -33,6 +33,7 @@ mod stats;
 use anyhow::{Result, bail};
 use clap::{Parser, Subcommand};
 use delta_config::WakeMode;
+use delta_law::ControllerKind;
 use delta_service::WARM_UP_CYCLES;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -110,8 +111,8 @@ struct CellArgs {
     #[arg(long, default_value_t = 2000.0, value_name = "HZ")]
     rate: f64,
     /// Control law of the cell.
-    #[arg(long, default_value = "abf-ntsmc")]
-    controller: String,
+    #[arg(long, value_enum, default_value = "abf-ntsmc")]
+    controller: ControllerKind,
     /// Wake modes of the controller to run the cell with, in order.
     #[arg(long, value_delimiter = ',', default_value = "event,spin")]
     wake: Vec<WakeMode>,
@@ -328,7 +329,7 @@ mod tests {
         assert_eq!(a.duration, 10.0);
         assert_eq!(a.pingpong.round_trips, 200_000);
         assert_eq!(a.cell.wake, vec![WakeMode::Event, WakeMode::Spin]);
-        assert_eq!(a.cell.controller, "abf-ntsmc");
+        assert_eq!(a.cell.controller, ControllerKind::AbfNtsmc);
         assert!(!a.attach && !a.no_floor_after);
         check_before_after(&a).unwrap();
         let i = interleave_of(&["interleave"]);

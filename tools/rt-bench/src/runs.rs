@@ -297,12 +297,12 @@ pub(crate) fn interleaved(a: &InterleaveArgs) -> Result<()> {
         cell: cell::CellSpec {
             deltactl: &deltactl,
             config: config_path,
-            controller: &a.cell.controller,
+            controller: a.cell.controller,
             rate_hz: a.cell.rate,
             duration_s: a.window,
         },
         rounds: a.rounds,
-        wake_modes: a.cell.wake.iter().map(|w| w.cli_name()).collect(),
+        wake_modes: a.cell.wake.clone(),
         probes,
         probe_period: Duration::from_secs_f64(probe_period_us / 1e6),
         warm_up_s,
@@ -327,7 +327,7 @@ pub(crate) fn interleaved(a: &InterleaveArgs) -> Result<()> {
         window_s: a.window,
         rounds: a.rounds,
         warm_up_s,
-        controller: a.cell.controller.clone(),
+        controller: a.cell.controller.cli_name().to_string(),
         controller_core: ctrl.core,
         controller_priority: ctrl.fifo_priority,
         io_core: io.core,
@@ -429,7 +429,7 @@ pub(crate) fn before_after(a: &BeforeAfterArgs) -> Result<()> {
         let spec = cell::CellSpec {
             deltactl,
             config: config_path,
-            controller: &a.cell.controller,
+            controller: a.cell.controller,
             rate_hz: a.cell.rate,
             duration_s: a.duration,
         };
@@ -451,7 +451,7 @@ pub(crate) fn before_after(a: &BeforeAfterArgs) -> Result<()> {
                     w.cli_name(),
                     if attach { " with observers" } else { "" }
                 ));
-                let run = cell::run(&spec, w.cli_name(), &out_dir.join(name), &tag, attach)?;
+                let run = cell::run(&spec, *w, &out_dir.join(name), &tag, attach)?;
                 load.push(meter.stop(nproc));
                 if let Some(e) = &run.error {
                     eprintln!("delta-rt-bench: cell --wake {}: {e}", w.cli_name());
@@ -484,7 +484,7 @@ pub(crate) fn before_after(a: &BeforeAfterArgs) -> Result<()> {
             duration_s: a.duration,
             round_trips: a.pingpong.round_trips,
             warm_up: a.pingpong.warm_up,
-            controller: a.cell.controller.clone(),
+            controller: a.cell.controller.cli_name().to_string(),
             controller_core: ctrl.core,
             controller_priority: ctrl.fifo_priority,
             io_core: io.core,
