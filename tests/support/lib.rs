@@ -1,6 +1,7 @@
 //! Helpers shared by the workspace-level integration tests.
 
 pub mod python;
+pub mod tmpfs;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -133,13 +134,18 @@ impl Sandbox {
 
     /// `deltactl --config <shipped> run ARGS --ipc-root .. --ipc-prefix .. --out <sandbox>`.
     fn deltactl_run_command(&self, args: &[&str]) -> Command {
+        self.deltactl_run_command_in(&self.out, args)
+    }
+
+    /// [`Self::deltactl_run_command`] with its run directory `out`.
+    fn deltactl_run_command_in(&self, out: &Path, args: &[&str]) -> Command {
         let mut cmd = Command::new(bin_dir().join("deltactl"));
         cmd.arg("--config")
             .arg(self.config())
             .arg("run")
             .args(args)
             .args(self.ipc_args());
-        cmd.arg("--out").arg(&self.out);
+        cmd.arg("--out").arg(out);
         cmd.env("DELTA_RT_BIN_DIR", bin_dir());
         cmd
     }
@@ -155,6 +161,17 @@ impl Sandbox {
     /// waits for it.
     pub fn spawn_deltactl_run(&self, args: &[&str]) -> Child {
         self.deltactl_run_command(args)
+            .arg("--json")
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("deltactl runs")
+    }
+
+    /// [`Self::spawn_deltactl_run`] with its run directory `out` instead of the sandbox's.
+    pub fn spawn_deltactl_run_in(&self, out: &Path, args: &[&str]) -> Child {
+        self.deltactl_run_command_in(out, args)
             .arg("--json")
             .stdin(Stdio::null())
             .stdout(Stdio::piped())

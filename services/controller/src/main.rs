@@ -99,11 +99,15 @@ fn run(args: Args) -> Result<()> {
     if let Some(reason) = &stop_reason {
         tracing::warn!("{reason}");
     }
-    if let (Some(trace), Some(path)) = (cycle.trace(), &args.trace) {
-        trace
-            .write(path)
-            .with_context(|| format!("writing the torque trace {}", path.display()))?;
-    }
+    // A trace the disk refuses costs the trace (a cut one would read as a shorter run), not the
+    // summary.
+    let trace_not_written = match (cycle.trace(), &args.trace) {
+        (Some(trace), Some(path)) => trace.write(path).err().map(|e| {
+            let _ = std::fs::remove_file(path);
+            delta_service::NotWritten::tell("the torque trace", path, e)
+        }),
+        _ => None,
+    };
     let summary = cycle.summary(RunFacts {
         controller: args.controller.display_name(),
         profile: args.profile.clone(),
@@ -127,6 +131,9 @@ fn run(args: Args) -> Result<()> {
     );
     if let Some(reason) = stop_reason {
         bail!(reason);
+    }
+    if let Some(e) = trace_not_written {
+        return Err(e.into());
     }
     Ok(())
 }

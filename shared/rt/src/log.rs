@@ -10,9 +10,12 @@ pub const LOG_FILTER_ENV: &str = "DELTA_LOG";
 pub fn init_stderr(default_filter: &str) {
     let filter = tracing_subscriber::EnvFilter::try_from_env(LOG_FILTER_ENV)
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_filter));
+    // A stderr that cannot be written (a full disk under the file it goes to) costs the lines,
+    // never the process: tracing-subscriber reports a failed write with `eprint!`, which panics.
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
+        .log_internal_errors(false)
         .try_init();
 }
 

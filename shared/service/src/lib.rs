@@ -5,12 +5,14 @@
 pub mod command_line;
 pub mod loan_ahead;
 pub mod node;
+pub mod outputs;
 pub mod port;
 pub mod steady;
 pub mod wire;
 pub use command_line::{CommandLine, ServiceArgs};
 pub use loan_ahead::LoanAhead;
 pub use node::{DeadNodeCleanup, NodeError, RemovedNode, create_node, remove_dead_nodes};
+pub use outputs::{EXIT_NOT_WRITTEN, NotWritten, write_summary};
 pub use port::{AtService, PortError, PortFailure};
 pub use steady::{AllocationWindow, WARM_UP_CYCLES};
 
@@ -23,7 +25,8 @@ use delta_rt_support::{RealtimeConfig, Requirement};
 use iceoryx2::config::Config;
 use iceoryx2::prelude::SignalHandlingMode;
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
+use std::io::Write;
+use std::path::PathBuf;
 use thiserror::Error;
 
 /// Options every process takes. `deltactl run` passes the same ones to each process of a cell.
@@ -88,11 +91,6 @@ pub enum ServiceError {
     Rate(f64),
     #[error("cannot list the cell's iceoryx2 nodes: {0}")]
     NodeList(#[from] iceoryx2::node::NodeListFailure),
-    #[error("cannot write the summary {path}: {source}")]
-    Summary {
-        path: PathBuf,
-        source: std::io::Error,
-    },
 }
 
 /// A process's view of its cell: the validated configuration with the command-line overrides
@@ -210,14 +208,17 @@ pub fn realtime_config(placement: &RealtimePlacement, lockstep: bool) -> Realtim
 
 /// Logs to stderr, filtered by `DELTA_LOG` (default `info`). iceoryx2's own log is limited to
 /// errors (`IOX2_LOG_LEVEL` overrides): its warnings print whole port structures, and formatting
-/// them would allocate inside a cycle.
+/// them would allocate inside a cycle. Also takes the pipe of the process that started this one
+/// ([`outputs::claim`]).
 pub fn init_tracing() {
+    outputs::claim();
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     delta_rt_support::log::init_stderr("info");
 }
 
 /// A process's exit status from the result of its `run`: success, or the error with its causes
-/// ([`delta_rt_support::log::error_line`]) on stderr after the process's name, and failure.
+/// ([`delta_rt_support::log::error_line`]) on stderr after the process's name, and failure
+/// ([`EXIT_NOT_WRITTEN`] when the error is only an output that could not be written).
 pub fn exit_code<E: AsRef<dyn std::error::Error + Send + Sync + 'static>>(
     process: &str,
     result: Result<(), E>,
@@ -226,23 +227,14 @@ pub fn exit_code<E: AsRef<dyn std::error::Error + Send + Sync + 'static>>(
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             let line = delta_rt_support::log::error_line(e.as_ref());
-            eprintln!("{process}: {line}");
-            std::process::ExitCode::FAILURE
+            // A full disk may refuse the log too: that must not stop the exit.
+            let _ = writeln!(std::io::stderr(), "{process}: {line}");
+            match outputs::is_not_written(e.as_ref()) {
+                true => std::process::ExitCode::from(EXIT_NOT_WRITTEN),
+                false => std::process::ExitCode::FAILURE,
+            }
         }
     }
-}
-
-/// Writes `summary` as pretty JSON to `path` (through a temporary file, so a reader never sees a
-/// half-written summary).
-pub fn write_summary(path: &Path, summary: &impl Serialize) -> Result<(), ServiceError> {
-    let fail = |source| ServiceError::Summary {
-        path: path.to_path_buf(),
-        source,
-    };
-    let text = serde_json::to_string_pretty(summary).map_err(|e| fail(std::io::Error::other(e)))?;
-    let tmp = path.with_extension("json.tmp");
-    std::fs::write(&tmp, text).map_err(fail)?;
-    std::fs::rename(&tmp, path).map_err(fail)
 }
 
 /// Latency figures of one histogram in µs, as the summaries print them.

@@ -3,8 +3,13 @@
 
 use anyhow::{Context, Result};
 use delta_service::ServiceArgs;
+use delta_service::outputs::{Output, PIPE_ENV};
+use std::io::BufRead;
+use std::os::fd::AsRawFd;
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 /// The service binaries `deltactl` starts.
@@ -20,14 +25,31 @@ pub fn binary(name: &str) -> Result<PathBuf> {
 
 pub use delta_handover::CellOptions;
 
-/// One spawned process, its log file and its summary file.
+/// Whether a process that ended with `status` failed: a process that ran to its end and only
+/// could not write an output (`delta_service::EXIT_NOT_WRITTEN`) did not.
+pub fn failed(status: ExitStatus) -> bool {
+    !status.success() && status.code() != Some(i32::from(delta_service::EXIT_NOT_WRITTEN))
+}
+
+/// One spawned process, its log file, its summary file and its output pipe
+/// (`delta_service::outputs`: the summary and what it could not write, whatever the disk did).
 pub struct Process {
     pub name: &'static str,
     pub child: Child,
     pub log: PathBuf,
     pub summary: PathBuf,
     pub status: Option<ExitStatus>,
+    outputs: OutputPipe,
 }
+
+/// The messages of a process's output pipe, read by a thread until the process closes it.
+enum OutputPipe {
+    Reading(mpsc::Receiver<Vec<Output>>),
+    Read(Vec<Output>),
+}
+
+/// How long, after a process has ended, its pipe's last messages may take to be read.
+const OUTPUT_PIPE_GRACE: Duration = Duration::from_secs(2);
 
 impl Process {
     /// Spawns the service `args` start, with stdout and stderr to `dir/<binary>.log` and its
@@ -55,16 +77,73 @@ impl Process {
         let mut cmd = Command::new(&exe);
         cmd.args(args.to_args());
         cmd.stdin(Stdio::null()).stdout(out).stderr(err);
+        // Both ends are close-on-exec here; only the child's copy of the write end survives its
+        // exec, so no other process started meanwhile holds the pipe open.
+        let (reader, writer) = std::io::pipe().context("creating a process's output pipe")?;
+        let fd = writer.as_raw_fd();
+        cmd.env(PIPE_ENV, format!("{fd}:{}", std::process::id()));
+        // SAFETY: between fork and exec the closure only calls fcntl (async-signal-safe) on an fd
+        // that is open in the child (inherited from this process), and allocates nothing.
+        unsafe {
+            cmd.pre_exec(move || {
+                let flags = libc::fcntl(fd, libc::F_GETFD);
+                if flags < 0 || libc::fcntl(fd, libc::F_SETFD, flags & !libc::FD_CLOEXEC) < 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
         let child = cmd
             .spawn()
             .with_context(|| format!("starting {}", exe.display()))?;
+        drop(writer);
+        let (tx, rx) = mpsc::channel();
+        std::thread::Builder::new()
+            .name(format!("{name}-outputs"))
+            .spawn(move || {
+                let messages = std::io::BufReader::new(reader)
+                    .lines()
+                    .map_while(Result::ok)
+                    .filter_map(|line| serde_json::from_str(&line).ok())
+                    .collect();
+                let _ = tx.send(messages);
+            })
+            .context("starting a process's output pipe reader")?;
         Ok(Process {
             name,
             child,
             log,
             summary,
             status: None,
+            outputs: OutputPipe::Reading(rx),
         })
+    }
+
+    /// What the process sent on its pipe: once it has ended, everything (the pipe is read to its
+    /// end, or for [`OUTPUT_PIPE_GRACE`] at most); before, nothing.
+    pub fn outputs(&mut self) -> &[Output] {
+        if self.status.is_some()
+            && let OutputPipe::Reading(rx) = &self.outputs
+        {
+            self.outputs = OutputPipe::Read(rx.recv_timeout(OUTPUT_PIPE_GRACE).unwrap_or_default());
+        }
+        match &self.outputs {
+            OutputPipe::Read(m) => m,
+            OutputPipe::Reading(_) => &[],
+        }
+    }
+
+    /// The outputs the process could not write: `(what, path, error)`.
+    pub fn not_written(&mut self) -> Vec<(String, PathBuf, String)> {
+        self.outputs()
+            .iter()
+            .filter_map(|m| match m {
+                Output::NotWritten { what, path, error } => {
+                    Some((what.clone(), path.clone(), error.clone()))
+                }
+                Output::Summary { .. } => None,
+            })
+            .collect()
     }
 
     /// Polls for exit; returns the status once the process has ended.
@@ -107,15 +186,28 @@ impl Process {
         all[all.len().saturating_sub(lines)..].join("\n")
     }
 
-    /// The summary the process wrote when it ended, as its own type.
-    pub fn read_summary<T: serde::de::DeserializeOwned>(&self) -> Result<T> {
-        let text = std::fs::read_to_string(&self.summary).with_context(|| {
-            format!(
-                "{} wrote no summary ({})",
-                self.name,
-                self.summary.display()
-            )
-        })?;
+    /// The summary the process wrote when it ended, as its own type: the file, or, when the disk
+    /// did not take it, the copy the process sent on its pipe.
+    pub fn read_summary<T: serde::de::DeserializeOwned>(&mut self) -> Result<T> {
+        let text = match std::fs::read_to_string(&self.summary) {
+            Ok(text) => text,
+            Err(e) => {
+                let summary = self.summary.clone();
+                let sent = self.outputs().iter().rev().find_map(|m| match m {
+                    Output::Summary { path, summary: s } if *path == summary => Some(s.clone()),
+                    _ => None,
+                });
+                let Some(sent) = sent else {
+                    return Err(anyhow::Error::new(e).context(format!(
+                        "{} wrote no summary ({})",
+                        self.name,
+                        self.summary.display()
+                    )));
+                };
+                return serde_json::from_value(sent)
+                    .with_context(|| format!("{} sent a summary that does not read", self.name));
+            }
+        };
         serde_json::from_str(&text).with_context(|| {
             format!(
                 "{} wrote a summary that does not read ({})",

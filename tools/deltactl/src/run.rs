@@ -2,7 +2,7 @@
 //! planner, simulated I/O), runs for the duration, stops them in order (also on Ctrl-C) and prints
 //! the summary.
 
-use crate::cell::{BRIDGE, CONTROLLER, CellOptions, LOGGER, PLANNER, Process};
+use crate::cell::{BRIDGE, CONTROLLER, CellOptions, LOGGER, PLANNER, Process, failed};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use delta_config::{ClockMode, IoBackend, WakeMode};
@@ -103,6 +103,9 @@ struct RunReport {
     planner_restarts: u32,
     /// Observers (the logger) that died; the run went on without them.
     observer_failures: Vec<ProcessEnd>,
+    /// Outputs a process could not write (a full disk): what, where, why. The figures they held
+    /// reached the report all the same when the process sent them (its summary).
+    not_written: Vec<NotWrittenReport>,
     out_dir: PathBuf,
     /// The logger's MCAP files (none with `--no-log`) and the cycles it may have lost.
     log_files: Vec<PathBuf>,
@@ -150,6 +153,16 @@ struct SwapReport {
     max_torque_step_nm: f64,
 }
 
+/// An output a process could not write.
+#[derive(Serialize, Debug, Clone)]
+pub struct NotWrittenReport {
+    pub process: String,
+    /// "the summary", "the torque trace".
+    pub what: String,
+    pub path: PathBuf,
+    pub error: String,
+}
+
 /// How one process ended.
 #[derive(Serialize, Debug, Clone)]
 struct ProcessEnd {
@@ -178,7 +191,8 @@ pub mod exit {
     pub const FAILED: u8 = 1;
     /// The run completed, but a fault stopped the controller or tripped the I/O watchdog.
     pub const FAULTED: u8 = 2;
-    /// The run completed clean, but a planner was restarted or an observer died.
+    /// The run completed clean, but a planner was restarted, an observer died or an output could
+    /// not be written (a full disk).
     pub const INCIDENTS: u8 = 3;
 }
 
@@ -389,7 +403,7 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     if let Some(b) = bridge.as_mut() {
         b.signal(libc::SIGTERM);
         let status = b.wait_or_kill(STOP_GRACE)?;
-        if !status.success() {
+        if failed(status) {
             if !args.json {
                 eprintln!(
                     "deltactl run: {BRIDGE} ended ({status}):\n{}",
@@ -430,6 +444,40 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     // Both I/O backends' summaries begin with the same figures (`delta_io::IoSummary`).
     let c: Option<delta_controller::Summary> = running.controller.read_summary().ok();
     let i: Option<delta_io::IoSummary> = running.io.read_summary().ok();
+    let mut not_written: Vec<NotWrittenReport> = log
+        .as_ref()
+        .map(|l| l.not_written.clone())
+        .unwrap_or_default();
+    for p in [
+        &mut running.controller,
+        &mut running.planner,
+        &mut running.io,
+    ]
+    .into_iter()
+    .chain(running.retired_planners.iter_mut())
+    .chain(bridge.as_mut())
+    {
+        let name = p.name;
+        not_written.extend(p.not_written().into_iter().map(|(what, path, error)| {
+            NotWrittenReport {
+                process: name.to_string(),
+                what,
+                path,
+                error,
+            }
+        }));
+    }
+    if !args.json {
+        for n in &not_written {
+            eprintln!(
+                "deltactl run: {} could not write {} {}: {}",
+                n.process,
+                n.what,
+                n.path.display(),
+                n.error
+            );
+        }
+    }
     let (jobs, swaps) = match trace.is_file() {
         true => jobs_and_swaps(
             job.as_ref(),
@@ -487,6 +535,7 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
         processes,
         planner_restarts: outcome.planner_restarts,
         observer_failures,
+        not_written,
         out_dir: out.clone(),
         log_files: log.as_ref().map(|l| l.files.clone()).unwrap_or_default(),
         log_gaps: log.as_ref().map(|l| l.gaps),
@@ -506,7 +555,10 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
         // A run that ended because a fault stopped it is not a success, even though every
         // process did what it had to: scripts must not read it as a clean run.
         exit::FAULTED
-    } else if report.planner_restarts > 0 || !report.observer_failures.is_empty() {
+    } else if report.planner_restarts > 0
+        || !report.observer_failures.is_empty()
+        || !report.not_written.is_empty()
+    {
         exit::INCIDENTS
     } else {
         0
@@ -920,7 +972,7 @@ fn supervise(
         let planner = cell.planner.poll()?;
         if let Some(logger) = cell.logger.as_mut()
             && let Some(status) = logger.poll()?
-            && !status.success()
+            && failed(status)
             && outcome.observer_failures.is_empty()
         {
             let end = ProcessEnd {
@@ -938,7 +990,7 @@ fn supervise(
         let stopping = stopping_since.is_some() || delta_rt_support::shutdown::requested();
         for (name, status) in [(CONTROLLER, controller), (cell.io.name, io)] {
             if let Some(s) = status
-                && !s.success()
+                && failed(s)
                 && outcome.failed.is_none()
                 && !stopping
             {
@@ -946,7 +998,7 @@ fn supervise(
             }
         }
         if let Some(s) = planner
-            && !s.success()
+            && failed(s)
             && !stopping
             && controller.is_none()
             && io.is_none()
@@ -1138,6 +1190,16 @@ fn print_report(
         println!(
             "{:<26}{} ({}); the cell ran on",
             "observer died", o.process, o.ended
+        );
+    }
+    for n in &r.not_written {
+        println!(
+            "{:<26}{}: {} {} ({})",
+            "NOT WRITTEN",
+            n.process,
+            n.what,
+            n.path.display(),
+            n.error
         );
     }
     if c.is_some_and(|c| c.realtime_degraded) || i.is_some_and(|i| i.realtime_degraded) {

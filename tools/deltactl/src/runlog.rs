@@ -8,7 +8,7 @@
 //! the loop runs. In realtime nothing waits for it (it drains every millisecond; its gap
 //! accounting says whether anything was lost).
 
-use crate::cell::{CellOptions, LOGGER, Process};
+use crate::cell::{CellOptions, LOGGER, Process, failed};
 use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -33,6 +33,8 @@ pub struct LogReport {
     pub gaps: u64,
     /// `Some(reason)` when the logger failed.
     pub failure: Option<String>,
+    /// What it could not write.
+    pub not_written: Vec<crate::run::NotWrittenReport>,
 }
 
 /// Starts the logger with the cell's options, writing into `out`, and waits until it is subscribed.
@@ -89,11 +91,23 @@ impl RunLogger {
         }
         self.process.signal(libc::SIGTERM);
         let status = self.process.wait_or_kill(STOP_TIMEOUT)?;
-        if !status.success() {
+        let not_written = self
+            .process
+            .not_written()
+            .into_iter()
+            .map(|(what, path, error)| crate::run::NotWrittenReport {
+                process: LOGGER.to_string(),
+                what,
+                path,
+                error,
+            })
+            .collect();
+        if failed(status) {
             return Ok(LogReport {
                 files: vec![self.first_file.clone()],
                 gaps: 0,
                 failure: Some(format!("{status}:\n{}", self.process.log_tail(15))),
+                not_written,
             });
         }
         let s: delta_logger::args::Summary = self
@@ -104,6 +118,7 @@ impl RunLogger {
             files: s.files,
             gaps: s.gaps,
             failure: None,
+            not_written,
         })
     }
 }
