@@ -147,6 +147,15 @@ pub struct Summary {
     /// Files of the directory that a killed logger had left unfinished, and what the repair
     /// started with the logger did with each (finalised files are not listed).
     pub repairs: Vec<RepairLine>,
+    /// Messages received while the disk was full: in no file.
+    #[serde(default)]
+    pub messages_not_written: u64,
+    /// The files retention deleted (`[logger].max_total_mib`, `max_age_h`), oldest first.
+    #[serde(default)]
+    pub deleted: Vec<crate::retention::Deletion>,
+    /// Each stop of the writing for a full disk: the file, why, both sizes, where it resumed.
+    #[serde(default)]
+    pub disk_full: Vec<crate::sink::DiskFull>,
 }
 
 /// One file the repair at start found unfinished, or could not read.
@@ -239,10 +248,28 @@ mod tests {
                     error: Some("cannot read".into()),
                 },
             ],
+            messages_not_written: 5,
+            deleted: vec![crate::retention::Deletion {
+                file: "runs/x/cell-000.mcap".into(),
+                bytes: 1 << 20,
+                reason: "max_total_mib".into(),
+                closed_unix_ms: 1,
+                deleted_unix_ms: 2,
+            }],
+            disk_full: vec![crate::sink::DiskFull {
+                file: "runs/x/cell-001.mcap".into(),
+                cause: "min_free_mib".into(),
+                free_bytes: 3,
+                min_free_bytes: 4,
+                stopped_unix_ms: 5,
+                resumed_in: Some("runs/x/cell-002.mcap".into()),
+            }],
         };
         let text = serde_json::to_string(&summary).unwrap();
         let back: Summary = serde_json::from_str(&text).unwrap();
         assert_eq!(serde_json::to_string(&back).unwrap(), text);
         assert_eq!(back.repairs, summary.repairs);
+        assert_eq!(back.deleted, summary.deleted);
+        assert_eq!(back.disk_full, summary.disk_full);
     }
 }

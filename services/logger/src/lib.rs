@@ -4,4 +4,5 @@ pub mod decode;
 pub mod json;
 pub mod read;
 pub mod repair;
+pub mod retention;
 pub mod sink;

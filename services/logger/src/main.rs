@@ -195,6 +195,8 @@ fn run(args: Args) -> Result<()> {
     tracing::info!(
         messages = written.messages,
         files = written.files.len(),
+        messages_not_written = written.messages_not_written,
+        deleted_files = written.deleted.len(),
         gaps,
         missing_cycles = missing,
         stopped_by = drained.stopped_by,
@@ -218,6 +220,9 @@ fn run(args: Args) -> Result<()> {
         stopped_by: drained.stopped_by,
         debug_build,
         repairs,
+        messages_not_written: written.messages_not_written,
+        deleted: written.deleted,
+        disk_full: written.disk_full,
     };
     if let Some(path) = &args.common.summary {
         write_summary(path, &summary)?;
@@ -284,6 +289,10 @@ impl DrainLoop<'_> {
             status.header = Header::new(rounds, monotonic_ns(), epoch);
             status.bytes_written = self.counters.bytes_written.load(Ordering::Relaxed);
             status.files = self.counters.files.load(Ordering::Relaxed) as u32;
+            status.state = match self.counters.disk_full.load(Ordering::Relaxed) {
+                true => LoggerState::DiskFull as u8,
+                false => LoggerState::Logging as u8,
+            };
             if final_round {
                 status.state = LoggerState::Closing as u8;
                 publish(self.status_pub, &status).at(LOG_STATUS.leaf)?;

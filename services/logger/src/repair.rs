@@ -721,6 +721,9 @@ mod tests {
             compression,
             cell: CellName::new("cell0").unwrap(),
             metadata: BTreeMap::new(),
+            max_total_bytes: None,
+            max_age: None,
+            min_free_bytes: None,
         };
         Sink::new(opts, Arc::new(Counters::default()), Box::new(BTreeMap::new)).unwrap()
     }

@@ -12,6 +12,20 @@
 //! while it is written; [`crate::repair`] finalises a file whose writer died (the kernel released
 //! the lock) and leaves a locked one alone.
 //!
+//! A full disk: before each chunk reaches the file, the free space of the directory's filesystem
+//! is read (`statvfs`, once per chunk, and once a second while stopped). When writing this chunk,
+//! one more and the file's summary section would leave less than `[logger].min_free_mib`, the
+//! file is finalised (so the chunk, summary and footer still fit above the limit) and nothing is
+//! written until the free space is back above the limit by four chunks; the next file then
+//! starts. A write the kernel refuses with ENOSPC (another process filled the disk) poisons the
+//! file: nothing more is written into it, it is left unfinished for [`crate::repair`] (`deltactl
+//! export --repair`), and the sink waits for room the same way. Each stop is in
+//! [`Sink::disk_full`]; while stopped [`Counters::disk_full`] is set for the status.
+//!
+//! Retention ([`crate::retention`]): after each chunk and each closed file, the oldest of the
+//! logger's own closed files are deleted to keep within `[logger].max_total_mib` and
+//! `[logger].max_age_h`.
+//!
 //! Time: `log_time` and `publish_time` of a message are the sample's `header.stamp_ns`, the
 //! producer's CLOCK_MONOTONIC in ns (time since boot, comparable between the processes of one
 //! machine), not wall time. Each file's `delta-rt` metadata record holds the wall-clock offset
@@ -19,6 +33,7 @@
 
 use crate::json::{Channel, MESSAGE_ENCODING, SCHEMA_ENCODING};
 use crate::repair;
+use crate::retention::{Deletion, Retention};
 use delta_config::{LogCompression, LoggerSection};
 use delta_protocol::json;
 use delta_protocol::{
@@ -30,8 +45,8 @@ use std::collections::BTreeMap;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::time::{Duration, Instant};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant, SystemTime};
 use thiserror::Error;
 
 /// One received sample, as the drain loop hands it to the writer.
@@ -113,6 +128,11 @@ pub enum SinkError {
         path: PathBuf,
         source: std::io::Error,
     },
+    #[error("the filesystem of the log file {path} is full (ENOSPC): {source}")]
+    DiskFull {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("encoding a {channel} message as JSON failed: {source}")]
     Encode {
         channel: String,
@@ -138,6 +158,12 @@ pub struct SinkOptions {
     pub cell: CellName,
     /// Written into every file's `delta-rt` metadata record, besides the time base.
     pub metadata: BTreeMap<String, String>,
+    /// Retention: the logger's closed files and the open one stay within this many bytes.
+    pub max_total_bytes: Option<u64>,
+    /// Retention: the logger's files closed longer ago than this are deleted.
+    pub max_age: Option<Duration>,
+    /// The disk-full guard: free space the file system keeps.
+    pub min_free_bytes: Option<u64>,
 }
 
 impl SinkOptions {
@@ -181,6 +207,10 @@ impl SinkOptions {
             compression: section.compression,
             cell: cell.clone(),
             metadata,
+            max_total_bytes: (section.max_total_mib > 0).then_some(section.max_total_mib << 20),
+            max_age: (section.max_age_h > 0.0)
+                .then(|| Duration::from_secs_f64(section.max_age_h * 3600.0)),
+            min_free_bytes: (section.min_free_mib > 0).then_some(section.min_free_mib << 20),
         }
     }
 }
@@ -196,6 +226,12 @@ pub struct Counters {
     pub messages: AtomicU64,
     /// Messages in chunks that reached the kernel: what a SIGKILL cannot take away.
     pub messages_flushed: AtomicU64,
+    /// Messages received while the disk was full, in no file.
+    pub messages_not_written: AtomicU64,
+    /// Not writing: the disk is full ([`Sink::disk_full`] says why).
+    pub disk_full: AtomicBool,
+    /// Files retention deleted.
+    pub deleted_files: AtomicU64,
 }
 
 /// What was written, when the sink is finished.
@@ -204,18 +240,84 @@ pub struct SinkSummary {
     pub files: Vec<PathBuf>,
     pub messages: u64,
     pub bytes_written: u64,
+    pub messages_not_written: u64,
+    pub deleted: Vec<Deletion>,
+    pub disk_full: Vec<DiskFull>,
 }
 
-/// Bytes that reached the file, counted for rotation and the status.
+/// A stop of the writing for a full disk.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct DiskFull {
+    /// The file closed (finalised) before the limit, or left unfinished by ENOSPC.
+    pub file: PathBuf,
+    /// `min_free_mib`, or the kernel's error (`ENOSPC: ...`).
+    pub cause: String,
+    /// Free space of the filesystem when the writing stopped, and the limit [bytes].
+    pub free_bytes: u64,
+    pub min_free_bytes: u64,
+    /// When it stopped [ms since the Unix epoch].
+    pub stopped_unix_ms: u64,
+    /// The file the writing resumed in (`null`: it had not when the logger stopped).
+    pub resumed_in: Option<PathBuf>,
+}
+
+/// Free bytes of the filesystem of `dir` for an unprivileged writer (`statvfs` `f_bavail`).
+pub fn free_bytes(dir: &Path) -> std::io::Result<u64> {
+    use std::os::unix::ffi::OsStrExt;
+    let c = std::ffi::CString::new(dir.as_os_str().as_bytes()).map_err(std::io::Error::other)?;
+    // SAFETY: an all-zero statvfs is a valid value of the plain C struct.
+    let mut s: libc::statvfs = unsafe { std::mem::zeroed() };
+    // SAFETY: the path is NUL-terminated and `s` is a valid statvfs to write into.
+    if unsafe { libc::statvfs(c.as_ptr(), &mut s) } != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(s.f_bavail as u64 * s.f_frsize as u64)
+}
+
+/// Whether an error is the kernel's ENOSPC.
+fn is_enospc(e: &std::io::Error) -> bool {
+    e.raw_os_error() == Some(libc::ENOSPC)
+}
+
+impl SinkError {
+    /// The ENOSPC under this error, if it is one.
+    fn enospc(&self) -> Option<&std::io::Error> {
+        match self {
+            SinkError::DiskFull { source, .. } => Some(source),
+            SinkError::Create { source, .. } | SinkError::Io { source, .. }
+                if is_enospc(source) =>
+            {
+                Some(source)
+            }
+            SinkError::Mcap {
+                source: mcap::McapError::Io(e),
+                ..
+            } if is_enospc(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
+/// Bytes that reached the file, counted for rotation and the status. After an ENOSPC it refuses
+/// every write without touching the file: what the kernel took stays as it is, and dropping the
+/// writer (whose drop would finish the file) adds nothing a repair would have to cut.
 struct CountingFile {
     file: std::fs::File,
     written: u64,
     total: Arc<Counters>,
+    poisoned: bool,
 }
 
 impl Write for CountingFile {
     fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
-        let n = self.file.write(buf)?;
+        if self.poisoned {
+            return Err(std::io::Error::from_raw_os_error(libc::ENOSPC));
+        }
+        let n = self.file.write(buf).inspect_err(|e| {
+            if is_enospc(e) {
+                self.poisoned = true;
+            }
+        })?;
         self.written += n as u64;
         self.total
             .bytes_written
@@ -239,6 +341,22 @@ struct OpenFile {
     chunk_bytes: u64,
     chunk_started: Option<Instant>,
     messages: u64,
+    /// Chunks written into the file (each adds to its summary section).
+    chunks: u64,
+}
+
+/// Room the summary section of a file takes: statistics, schemas, channels, metadata indexes,
+/// plus a chunk index and message indexes per chunk.
+const SUMMARY_BASE_BYTES: u64 = 64 * 1024;
+const SUMMARY_BYTES_PER_CHUNK: u64 = 256;
+/// While stopped for a full disk, how often the free space is read.
+const FREE_CHECK_INTERVAL: Duration = Duration::from_secs(1);
+/// How often retention looks at the files' ages.
+const AGE_CHECK_INTERVAL: Duration = Duration::from_secs(10);
+
+/// The writing stopped for a full disk.
+struct Stopped {
+    checked: Instant,
 }
 
 /// The writer of a run's MCAP files.
@@ -251,6 +369,10 @@ pub struct Sink {
     counters: Arc<Counters>,
     closing: Box<dyn FnMut() -> BTreeMap<String, String> + Send>,
     scratch: Vec<u8>,
+    retention: Option<Retention>,
+    age_checked: Instant,
+    stopped: Option<Stopped>,
+    disk_full: Vec<DiskFull>,
 }
 
 /// Record overhead of one message inside a chunk: opcode, length, channel, sequence, two times.
@@ -269,17 +391,161 @@ impl Sink {
             path: opts.directory.clone(),
             source,
         })?;
+        let retention = Retention::open(
+            &opts.directory,
+            opts.cell.as_str(),
+            opts.max_total_bytes,
+            opts.max_age,
+        );
         let mut sink = Sink {
             opts,
             current: None,
             files: Vec::new(),
             bytes_at_open: 0,
+            retention,
             counters,
             closing,
             scratch: Vec::with_capacity(8192),
+            age_checked: Instant::now(),
+            stopped: None,
+            disk_full: Vec::new(),
         };
+        if let Some(r) = sink.retention.as_mut() {
+            let n = r.enforce(0, SystemTime::now());
+            sink.counters
+                .deleted_files
+                .fetch_add(n as u64, Ordering::Relaxed);
+        }
         sink.open_next()?;
         Ok(sink)
+    }
+
+    /// The stops for a full disk so far.
+    pub fn disk_full(&self) -> &[DiskFull] {
+        &self.disk_full
+    }
+
+    /// The most a chunk adds to the file: a full chunk, one more message, compression's worst.
+    fn chunk_bound(&self) -> u64 {
+        self.opts.chunk_size_bytes + self.opts.chunk_size_bytes / 64 + 128 * 1024
+    }
+
+    /// Whether this chunk, one more and the summary section leave `min_free_bytes` free; the free
+    /// space read, when the guard is on.
+    fn room_for_chunk(&self) -> Result<Option<u64>, SinkError> {
+        let (Some(min_free), Some(f)) = (self.opts.min_free_bytes, self.current.as_ref()) else {
+            return Ok(None);
+        };
+        let free = free_bytes(&self.opts.directory).map_err(|source| SinkError::Io {
+            path: self.opts.directory.clone(),
+            source,
+        })?;
+        let need =
+            2 * self.chunk_bound() + SUMMARY_BASE_BYTES + SUMMARY_BYTES_PER_CHUNK * (f.chunks + 2);
+        Ok((free < min_free.saturating_add(need)).then_some(free))
+    }
+
+    /// Stops writing: the open file is finalised (`free` was read before) or, after an ENOSPC,
+    /// dropped as the kernel left it.
+    fn stop_writing(&mut self, cause: String, free: Option<u64>, finalise: bool) {
+        let file = self.files.last().cloned().unwrap_or_default();
+        if finalise {
+            if let Err(e) = self.close_current() {
+                tracing::error!("{e}");
+            }
+        } else {
+            // Its CountingFile refuses every write now: the drop adds nothing to the file.
+            self.current = None;
+        }
+        let free = free.unwrap_or_else(|| free_bytes(&self.opts.directory).unwrap_or(0));
+        let min_free = self.opts.min_free_bytes.unwrap_or(0);
+        tracing::error!(
+            file = %file.display(),
+            free_bytes = free,
+            min_free_bytes = min_free,
+            cause = %cause,
+            finalised = finalise,
+            "the log directory's disk is full: not writing until there is room"
+        );
+        self.disk_full.push(DiskFull {
+            file,
+            cause,
+            free_bytes: free,
+            min_free_bytes: min_free,
+            stopped_unix_ms: SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_millis() as u64),
+            resumed_in: None,
+        });
+        self.stopped = Some(Stopped {
+            checked: Instant::now(),
+        });
+        self.counters.disk_full.store(true, Ordering::Relaxed);
+    }
+
+    /// An error of the open file: an ENOSPC stops the writing (the file is left for a repair),
+    /// anything else is returned.
+    fn on_error(&mut self, e: SinkError) -> Result<(), SinkError> {
+        let Some(source) = e.enospc() else {
+            return Err(e);
+        };
+        // The file being written is the last one started (a failed close has let go of it).
+        let path = self.files.last().cloned().unwrap_or_default();
+        let cause = SinkError::DiskFull {
+            path: path.clone(),
+            source: std::io::Error::from_raw_os_error(
+                source.raw_os_error().unwrap_or(libc::ENOSPC),
+            ),
+        }
+        .to_string();
+        tracing::error!(
+            file = %path.display(),
+            "{cause}; the file is left unfinished (`deltactl export --repair` finalises it)"
+        );
+        self.stop_writing(cause, None, false);
+        Ok(())
+    }
+
+    /// While stopped: once a second, whether there is room again (four chunks and a summary above
+    /// the limit), and then the next file.
+    fn resume_if_room(&mut self, now: Instant) -> Result<(), SinkError> {
+        let Some(s) = self.stopped.as_mut() else {
+            return Ok(());
+        };
+        if now.duration_since(s.checked) < FREE_CHECK_INTERVAL {
+            return Ok(());
+        }
+        s.checked = now;
+        let free = free_bytes(&self.opts.directory).unwrap_or(0);
+        let need =
+            self.opts.min_free_bytes.unwrap_or(0) + 4 * self.chunk_bound() + SUMMARY_BASE_BYTES;
+        if free < need {
+            return Ok(());
+        }
+        self.stopped = None;
+        self.counters.disk_full.store(false, Ordering::Relaxed);
+        match self.open_next() {
+            Ok(()) => {
+                let path = self.current_path().map(Path::to_path_buf);
+                tracing::info!(file = ?path, free_bytes = free, "room on the disk again: writing");
+                if let Some(d) = self.disk_full.last_mut() {
+                    d.resumed_in = path;
+                }
+                Ok(())
+            }
+            Err(e) => self.on_error(e),
+        }
+    }
+
+    /// Retention after a chunk or a file.
+    fn enforce_retention(&mut self) {
+        let open = self.current.as_ref().map_or(0, |_| self.file_bytes());
+        if let Some(r) = self.retention.as_mut() {
+            let n = r.enforce(open, SystemTime::now());
+            self.counters
+                .deleted_files
+                .fetch_add(n as u64, Ordering::Relaxed);
+        }
     }
 
     /// The file being written.
@@ -343,9 +609,43 @@ impl Sink {
             file,
             written: 0,
             total: self.counters.clone(),
+            poisoned: false,
         };
+        match self.write_header(counting, &path, index) {
+            Ok((writer, channel_ids)) => {
+                tracing::info!(file = %path.display(), "logging to");
+                self.files.push(path.clone());
+                self.counters.files.fetch_add(1, Ordering::Relaxed);
+                self.current = Some(OpenFile {
+                    writer,
+                    path,
+                    channel_ids,
+                    sequence: [0; Channel::ALL.len()],
+                    opened: Instant::now(),
+                    chunk_bytes: 0,
+                    chunk_started: None,
+                    messages: 0,
+                    chunks: 0,
+                });
+                Ok(())
+            }
+            Err(e) => {
+                // A file that holds no message yet: nothing is lost with it.
+                let _ = std::fs::remove_file(&path);
+                Err(e)
+            }
+        }
+    }
+
+    /// The header, schemas, channels and `delta-rt` metadata of a file, flushed to it.
+    fn write_header(
+        &mut self,
+        counting: CountingFile,
+        path: &Path,
+        index: usize,
+    ) -> Result<(McapWriter, [u16; Channel::ALL.len()]), SinkError> {
         let mcap_err = |source| SinkError::Mcap {
-            path: path.clone(),
+            path: path.to_path_buf(),
             source,
         };
         let compression = match self.opts.compression {
@@ -401,20 +701,7 @@ impl Sink {
         // The header, schemas, channels and metadata reach the file at once: even a file killed
         // before its first chunk says what it is.
         writer.flush().map_err(mcap_err)?;
-        tracing::info!(file = %path.display(), "logging to");
-        self.files.push(path.clone());
-        self.counters.files.fetch_add(1, Ordering::Relaxed);
-        self.current = Some(OpenFile {
-            writer,
-            path,
-            channel_ids,
-            sequence: [0; Channel::ALL.len()],
-            opened: Instant::now(),
-            chunk_bytes: 0,
-            chunk_started: None,
-            messages: 0,
-        });
-        Ok(())
+        Ok((writer, channel_ids))
     }
 
     /// Writes one sample as a message of its channel; closes the chunk when it is full and
@@ -428,6 +715,10 @@ impl Sink {
                 source,
             })?;
         let Some(f) = self.current.as_mut() else {
+            // Stopped for a full disk.
+            self.counters
+                .messages_not_written
+                .fetch_add(1, Ordering::Relaxed);
             return Ok(());
         };
         let i = channel.index();
@@ -457,20 +748,42 @@ impl Sink {
         Ok(())
     }
 
-    /// Closes the open chunk (compress, write, index) and hands it to the kernel.
+    /// Closes the open chunk (compress, write, index) and hands it to the kernel; first stops
+    /// writing if the disk-full guard says so.
     pub fn flush(&mut self) -> Result<(), SinkError> {
+        let r = self.flush_chunk();
+        r.or_else(|e| self.on_error(e))
+    }
+
+    fn flush_chunk(&mut self) -> Result<(), SinkError> {
+        if self
+            .current
+            .as_ref()
+            .is_none_or(|f| f.chunk_started.is_none())
+        {
+            return Ok(());
+        }
+        if let Some(free) = self.room_for_chunk()? {
+            let min = self.opts.min_free_bytes.unwrap_or(0);
+            self.stop_writing(
+                format!(
+                    "min_free_mib: {free} bytes free, {min} to keep, less than a chunk and a                      summary between them"
+                ),
+                Some(free),
+                true,
+            );
+            return Ok(());
+        }
         let Some(f) = self.current.as_mut() else {
             return Ok(());
         };
-        if f.chunk_started.is_none() {
-            return Ok(());
-        }
         f.writer.flush().map_err(|source| SinkError::Mcap {
             path: f.path.clone(),
             source,
         })?;
         f.chunk_bytes = 0;
         f.chunk_started = None;
+        f.chunks += 1;
         let total = self.counters.messages.load(Ordering::Relaxed);
         self.counters
             .messages_flushed
@@ -480,11 +793,16 @@ impl Sink {
             file = %f.path.display(),
             "chunk flushed"
         );
+        self.enforce_retention();
         self.rotate_if_due()
     }
 
-    /// When the open chunk must be closed or the file rotated at the latest.
+    /// When the open chunk must be closed or the file rotated at the latest (while stopped for a
+    /// full disk: when to look at the free space again).
     pub fn next_deadline(&self) -> Option<Instant> {
+        if let Some(s) = &self.stopped {
+            return Some(s.checked + FREE_CHECK_INTERVAL);
+        }
         let f = self.current.as_ref()?;
         let flush = f.chunk_started.map(|t| t + self.opts.flush_interval);
         let rotate = self.opts.rotate_interval.map(|d| f.opened + d);
@@ -494,8 +812,14 @@ impl Sink {
         }
     }
 
-    /// Closes the chunk or rotates the file if its time has come.
+    /// Closes the chunk or rotates the file if its time has come; applies the age limit; while
+    /// stopped for a full disk, resumes once there is room.
     pub fn tick(&mut self, now: Instant) -> Result<(), SinkError> {
+        if now.duration_since(self.age_checked) >= AGE_CHECK_INTERVAL {
+            self.age_checked = now;
+            self.enforce_retention();
+        }
+        self.resume_if_room(now)?;
         let Some(f) = self.current.as_ref() else {
             return Ok(());
         };
@@ -504,7 +828,8 @@ impl Sink {
         {
             self.flush()?;
         }
-        self.rotate_if_due()
+        let r = self.rotate_if_due();
+        r.or_else(|e| self.on_error(e))
     }
 
     fn rotate_if_due(&mut self) -> Result<(), SinkError> {
@@ -560,16 +885,29 @@ impl Sink {
             bytes = counting.written,
             "log file finalised"
         );
+        if let Some(r) = self.retention.as_mut() {
+            r.closed(&path);
+        }
+        self.enforce_retention();
         Ok(())
     }
 
-    /// Finalises the open file and returns what was written.
+    /// Finalises the open file and returns what was written. A disk that refuses the last file
+    /// leaves it unfinished (for a repair) and is in [`SinkSummary::disk_full`], not an error.
     pub fn finish(mut self) -> Result<SinkSummary, SinkError> {
-        self.close_current()?;
+        let r = self.close_current();
+        r.or_else(|e| self.on_error(e))?;
         Ok(SinkSummary {
             files: self.files.clone(),
             messages: self.counters.messages.load(Ordering::Relaxed),
             bytes_written: self.counters.bytes_written.load(Ordering::Relaxed),
+            messages_not_written: self.counters.messages_not_written.load(Ordering::Relaxed),
+            deleted: self
+                .retention
+                .as_ref()
+                .map(|r| r.deletions().to_vec())
+                .unwrap_or_default(),
+            disk_full: self.disk_full.clone(),
         })
     }
 }
@@ -653,6 +991,9 @@ mod tests {
             compression: LogCompression::Zstd,
             cell: CellName::new("cell0").unwrap(),
             metadata: BTreeMap::new(),
+            max_total_bytes: None,
+            max_age: None,
+            min_free_bytes: None,
         }
     }
 

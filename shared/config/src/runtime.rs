@@ -250,6 +250,27 @@ pub struct LoggerSection {
     pub compression: LogCompression,
     /// How often the logger drains its subscribers [s].
     pub poll_interval_s: f64,
+    /// Retention: the logger deletes its own oldest closed files so that they and the open one
+    /// stay within this many MiB; 0: unbounded. Needs `rotate_size_mib`.
+    #[serde(default)]
+    pub max_total_mib: u64,
+    /// Retention: the logger deletes its own files closed longer ago than this [h]; 0: kept
+    /// forever. Needs `rotate_interval_s`.
+    #[serde(default)]
+    pub max_age_h: f64,
+    /// The disk-full guard: before the free space of the log directory's filesystem would drop
+    /// below this [MiB], the logger closes its file and stops writing until there is room again;
+    /// 0: off.
+    #[serde(default = "default_min_free_mib")]
+    pub min_free_mib: u64,
+}
+
+/// The shipped `logger.min_free_mib`: room left for the rest of the machine (journal, the other
+/// processes' summaries and traces) when the log fills the disk.
+pub const DEFAULT_MIN_FREE_MIB: u64 = 256;
+
+fn default_min_free_mib() -> u64 {
+    DEFAULT_MIN_FREE_MIB
 }
 
 /// Everything that says how the cell's processes run.
@@ -308,6 +329,9 @@ impl RuntimeSections {
                 flush_interval_s: 1.0,
                 compression: LogCompression::Zstd,
                 poll_interval_s: 0.001,
+                max_total_mib: 0,
+                max_age_h: 0.0,
+                min_free_mib: DEFAULT_MIN_FREE_MIB,
             },
         }
     }

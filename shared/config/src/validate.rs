@@ -559,6 +559,54 @@ impl Checker<'_> {
             l.poll_interval_s,
             control_period_s,
         )?;
+        if l.max_total_mib != 0 {
+            // The open file counts too: at most half the total, so that a closed one can stay.
+            let hi = LOG_MAX_TOTAL_MAX_MIB;
+            if !(2..=hi).contains(&l.max_total_mib) {
+                return Err(self.invalid(
+                    "logger.max_total_mib",
+                    l.max_total_mib.to_string(),
+                    format!("max_total_mib = 0 (unbounded) or 2 <= max_total_mib <= {hi}"),
+                ));
+            }
+            if l.rotate_size_mib == 0 || l.rotate_size_mib > l.max_total_mib / 2 {
+                return Err(self.invalid(
+                    "logger.rotate_size_mib",
+                    l.rotate_size_mib.to_string(),
+                    format!(
+                        "1 <= rotate_size_mib <= max_total_mib / 2 = {} (with logger.max_total_mib                          = {}, the open file counts too)",
+                        l.max_total_mib / 2,
+                        l.max_total_mib
+                    ),
+                ));
+            }
+        }
+        self.off_or_float(
+            "logger.max_age_h",
+            l.max_age_h,
+            LOG_MAX_AGE_MIN_H,
+            LOG_MAX_AGE_MAX_H,
+        )?;
+        if l.max_age_h != 0.0
+            && !(l.rotate_interval_s > 0.0 && l.rotate_interval_s <= l.max_age_h * 3600.0)
+        {
+            return Err(self.invalid(
+                "logger.rotate_interval_s",
+                toml_float(l.rotate_interval_s),
+                format!(
+                    "0 < rotate_interval_s <= max_age_h × 3600 = {} (with logger.max_age_h = {},                      a file must close to grow old)",
+                    derived_float(l.max_age_h * 3600.0),
+                    toml_float(l.max_age_h)
+                ),
+            ));
+        }
+        if l.min_free_mib > LOG_MIN_FREE_MAX_MIB {
+            return Err(self.invalid(
+                "logger.min_free_mib",
+                l.min_free_mib.to_string(),
+                format!("min_free_mib = 0 (off) or 1 <= min_free_mib <= {LOG_MIN_FREE_MAX_MIB}"),
+            ));
+        }
         Ok(())
     }
 }
@@ -595,6 +643,13 @@ pub(crate) fn poll_interval(
     Ok(())
 }
 
+/// Largest `logger.max_total_mib` (16 TiB).
+pub const LOG_MAX_TOTAL_MAX_MIB: u64 = 1 << 24;
+/// Shortest and longest `logger.max_age_h` (3.6 s, ten years).
+pub const LOG_MAX_AGE_MIN_H: f64 = 0.001;
+pub const LOG_MAX_AGE_MAX_H: f64 = 87_600.0;
+/// Largest `logger.min_free_mib` (1 TiB).
+pub const LOG_MIN_FREE_MAX_MIB: u64 = 1 << 20;
 /// Largest `logger.rotate_size_mib` (1 TiB).
 pub const LOG_ROTATE_SIZE_MAX_MIB: u64 = 1 << 20;
 /// Longest `logger.rotate_interval_s` (one week).

@@ -715,6 +715,10 @@ coded_enum! {
         Logging = 1,
         /// Finalising its file and leaving: a lockstep clock stops waiting for it.
         Closing = 2,
+        /// Subscribed and accounting, but not writing: the log directory's filesystem has less
+        /// free space than `[logger].min_free_mib` (or refused a write); its file is closed, a
+        /// new one starts when there is room (the logger's log and summary say which and why).
+        DiskFull = 3,
     }
 }
 
