@@ -767,7 +767,8 @@ impl Sink {
             let min = self.opts.min_free_bytes.unwrap_or(0);
             self.stop_writing(
                 format!(
-                    "min_free_mib: {free} bytes free, {min} to keep, less than a chunk and a                      summary between them"
+                    "min_free_mib: {free} bytes free, {min} to keep, less than two chunks and a \
+                     summary between them"
                 ),
                 Some(free),
                 true,

@@ -574,7 +574,8 @@ impl Checker<'_> {
                     "logger.rotate_size_mib",
                     l.rotate_size_mib.to_string(),
                     format!(
-                        "1 <= rotate_size_mib <= max_total_mib / 2 = {} (with logger.max_total_mib                          = {}, the open file counts too)",
+                        "1 <= rotate_size_mib <= max_total_mib / 2 = {} (with logger.max_total_mib \
+                         = {}, the open file counts too)",
                         l.max_total_mib / 2,
                         l.max_total_mib
                     ),
@@ -594,7 +595,8 @@ impl Checker<'_> {
                 "logger.rotate_interval_s",
                 toml_float(l.rotate_interval_s),
                 format!(
-                    "0 < rotate_interval_s <= max_age_h × 3600 = {} (with logger.max_age_h = {},                      a file must close to grow old)",
+                    "0 < rotate_interval_s <= max_age_h × 3600 = {} (with logger.max_age_h = {}, \
+                     a file must close to grow old)",
                     derived_float(l.max_age_h * 3600.0),
                     toml_float(l.max_age_h)
                 ),

@@ -649,6 +649,73 @@ fn logger_section_is_checked() {
 }
 
 #[test]
+fn logger_retention_and_guard_are_checked() {
+    let cases: [(&[(&str, &str)], &str, &str, &str); 6] = [
+        (
+            &[("max_total_mib", "1")],
+            "logger.max_total_mib",
+            "1",
+            "max_total_mib = 0 (unbounded) or 2 <= max_total_mib <= 16777216",
+        ),
+        (
+            &[("max_total_mib", "100")],
+            "logger.rotate_size_mib",
+            "0",
+            "1 <= rotate_size_mib <= max_total_mib / 2 = 50 (with logger.max_total_mib = 100, \
+             the open file counts too)",
+        ),
+        (
+            &[("max_total_mib", "100"), ("rotate_size_mib", "51")],
+            "logger.rotate_size_mib",
+            "51",
+            "1 <= rotate_size_mib <= max_total_mib / 2 = 50 (with logger.max_total_mib = 100, \
+             the open file counts too)",
+        ),
+        (
+            &[("max_age_h", "0.0001")],
+            "logger.max_age_h",
+            "0.0001",
+            "max_age_h = 0 (off) or 0.001 <= max_age_h <= 87600",
+        ),
+        (
+            &[("max_age_h", "1.0"), ("rotate_interval_s", "7200.0")],
+            "logger.rotate_interval_s",
+            "7200",
+            "0 < rotate_interval_s <= max_age_h × 3600 = 3600 (with logger.max_age_h = 1, a file \
+             must close to grow old)",
+        ),
+        (
+            &[("min_free_mib", "2000000")],
+            "logger.min_free_mib",
+            "2000000",
+            "min_free_mib = 0 (off) or 1 <= min_free_mib <= 1048576",
+        ),
+    ];
+    for (keys, want_key, want_value, want_allowed) in cases {
+        let mut text = good();
+        for (name, value) in keys {
+            text = set(&text, "logger", name, value);
+        }
+        let (key, got, allowed) = invalid(&fail(&text));
+        assert_eq!(
+            (key.as_str(), got.as_str(), allowed.as_str()),
+            (want_key, want_value, want_allowed),
+            "{keys:?}"
+        );
+    }
+    let text = set(&good(), "logger", "max_total_mib", "100");
+    let text = set(&text, "logger", "rotate_size_mib", "50");
+    let text = set(&text, "logger", "max_age_h", "1.0");
+    let text = set(&text, "logger", "rotate_interval_s", "3600.0");
+    let text = set(&text, "logger", "min_free_mib", "0");
+    let l = load(&text).unwrap().runtime.logger;
+    assert_eq!(
+        (l.max_total_mib, l.max_age_h, l.min_free_mib),
+        (100, 1.0, 0)
+    );
+}
+
+#[test]
 fn logger_compression_names_the_choices() {
     let text = set(&good(), "logger", "compression", "\"lz77\"");
     let (key, message, _) = parse_failure(&fail(&text));
