@@ -177,6 +177,10 @@ struct Summary {
     bad_key: u64,
     bad_json: u64,
     stopped_by: String,
+    /// As a local logger's summary says them (`delta_logger::args::Summary`), all cells.
+    messages_not_written: u64,
+    deleted: Vec<delta_logger::retention::Deletion>,
+    disk_full: Vec<delta_logger::sink::DiskFull>,
 }
 
 fn decode(sample: &zenoh::sample::Sample, channel: Channel, refused: &Refused) -> Option<Received> {
@@ -336,12 +340,16 @@ pub fn run(opts: Options) -> Result<()> {
     }
     drop(bridges);
     let mut files = Vec::new();
-    let (mut messages, mut bytes) = (0, 0);
+    let (mut messages, mut bytes, mut not_written) = (0, 0, 0);
+    let (mut deleted, mut disk_full) = (Vec::new(), Vec::new());
     for (_, sink) in std::mem::take(&mut sinks) {
         let s = sink.finish()?;
         files.extend(s.files);
         messages += s.messages;
         bytes += s.bytes_written;
+        not_written += s.messages_not_written;
+        deleted.extend(s.deleted);
+        disk_full.extend(s.disk_full);
     }
     let _ = session.close().wait();
     let channels = accounts
@@ -360,6 +368,9 @@ pub fn run(opts: Options) -> Result<()> {
         bad_key: refused.bad_key.load(Ordering::Relaxed),
         bad_json: refused.bad_json.load(Ordering::Relaxed),
         stopped_by,
+        messages_not_written: not_written,
+        deleted,
+        disk_full,
     };
     tracing::info!(
         messages = summary.messages,

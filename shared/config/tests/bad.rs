@@ -648,9 +648,12 @@ fn logger_section_is_checked() {
     assert_eq!(c.runtime.logger.rotate_interval_s, 604800.0);
 }
 
+/// Keys set, then the key, value and allowed range of the error.
+type Case<'a> = (&'a [(&'a str, &'a str)], &'a str, &'a str, &'a str);
+
 #[test]
 fn logger_retention_and_guard_are_checked() {
-    let cases: [(&[(&str, &str)], &str, &str, &str); 6] = [
+    let cases: [Case; 6] = [
         (
             &[("max_total_mib", "1")],
             "logger.max_total_mib",

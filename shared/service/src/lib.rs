@@ -482,6 +482,7 @@ pub fn list_nodes(ipc: &Config) -> Result<Vec<NodeEntry>, ServiceError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::path::Path;
 
     #[test]
     fn only_cycle_processes_get_the_short_creation_timeout() {
