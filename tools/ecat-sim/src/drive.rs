@@ -8,25 +8,46 @@ use delta_ethercat_io::dc::{ERROR_SETTINGS, SYNC_ERROR_COUNTER_LIMIT};
 use delta_ethercat_io::pdo::{Entry, RX_PDO, SM2_ASSIGN, SM3_ASSIGN, TX_PDO};
 use delta_ethercat_io::units::Scaling;
 
-/// CoE SDO abort codes (ETG.1000.6 Table 41) the emulator answers with.
-pub mod abort {
-    pub const UNSUPPORTED_ACCESS: u32 = 0x0601_0000;
-    pub const READ_ONLY: u32 = 0x0601_0002;
-    pub const SUB_INDEX_NOT_WRITABLE_NOW: u32 = 0x0601_0003;
-    pub const NO_OBJECT: u32 = 0x0602_0000;
-    pub const CANNOT_MAP: u32 = 0x0604_0041;
-    pub const LENGTH_MISMATCH: u32 = 0x0607_0010;
-    pub const NO_SUB_INDEX: u32 = 0x0609_0011;
-    pub const VALUE_RANGE: u32 = 0x0609_0030;
-    pub const VALUE_TOO_HIGH: u32 = 0x0609_0031;
-    pub const VALUE_TOO_LOW: u32 = 0x0609_0032;
-    pub const WRONG_STATE: u32 = 0x0800_0022;
-}
+pub use crate::od::abort;
+use crate::od::{self, Access, sm_parameter};
+use delta_ethercat_io::emergency::Emergency;
 
 /// CiA 402 device type (0x1000): servo drive profile 402.
 pub const DEVICE_TYPE: u32 = 0x0002_0192;
+/// Revision number (0x1018:03, the SII's word 0x0C, the ESI's `RevisionNo`).
+pub const REVISION: u32 = 1;
 /// Mapping entries a PDO holds.
-pub const MAX_MAPPING: usize = 8;
+pub const MAX_MAPPING: usize = od::MAX_MAPPING as usize;
+/// 0x6007 as shipped: a connection abort (the sync-manager watchdog) is a drive fault.
+pub const ABORT_CONNECTION_FAULT: i16 = 1;
+/// 0x605A: quick stop on the quick stop ramp, then stay in quick stop active (the state
+/// machine of `cia402::DriveStateMachine`).
+pub const QUICK_STOP_OPTION: i16 = 6;
+/// 0x6072 as shipped: 300 % of the rated torque [per mille].
+pub const MAX_TORQUE_PERMILLE: u16 = 3000;
+/// 0x6502: cyclic synchronous torque (bit 9) only.
+pub const SUPPORTED_DRIVE_MODES: u32 = 1 << 9;
+/// 0x1C32:05 / 0x1C33:05: the shortest cycle the drive runs [ns].
+pub const MINIMUM_CYCLE_NS: u32 = 125_000;
+/// Error code a drive latches when the sync-manager watchdog expires with 0x6007 = 1
+/// (CiA 301 "life guard error": the MainDevice's process data stopped).
+pub const ERROR_WATCHDOG: u16 = 0x8130;
+
+/// What the ESC knows of the synchronisation, for 0x1C32/0x1C33.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SyncState {
+    /// The ESC has distributed clocks.
+    pub dc: bool,
+    /// SYNC0 cycle [ns] while SYNC0 runs (the drive is in DC mode), else `None` (free run).
+    pub sync0_cycle_ns: Option<u32>,
+    /// The guard before SYNC0 within which outputs come too late [ns].
+    pub guard_ns: u32,
+    /// SYNC0 events without outputs, and frames too late for their SYNC0.
+    pub missed: u64,
+    pub late: u64,
+    /// The sync error counter went past its limit since SYNC0 started.
+    pub error: bool,
+}
 /// Error code a drive latches when the plant fails (left the workspace): "device specific".
 pub const ERROR_PLANT: u16 = 0xFF00;
 
@@ -92,6 +113,13 @@ pub struct DriveApp {
     sync_error_limit: u16,
     /// The largest 0x10F1:02 this drive takes, and what it does with a larger one.
     sync_error_limit_ceiling: Option<(u16, OverCeiling)>,
+    /// 0x6007, 0x6072.
+    abort_connection_option: i16,
+    max_torque: u16,
+    /// The synchronisation as the ESC last reported it.
+    sync: SyncState,
+    /// Faults not yet sent as an emergency (the ESC takes them).
+    faults_to_report: Vec<u16>,
 }
 
 /// What a drive with a ceiling on its sync error counter limit does with a write above it: real
@@ -137,6 +165,39 @@ impl DriveApp {
             error_code: 0,
             sync_error_limit,
             sync_error_limit_ceiling: None,
+            abort_connection_option: ABORT_CONNECTION_FAULT,
+            max_torque: MAX_TORQUE_PERMILLE,
+            sync: SyncState::default(),
+            faults_to_report: Vec::new(),
+        }
+        .powered_up()
+    }
+
+    /// After its self-test a drive leaves "not ready to switch on" by itself, whatever the
+    /// MainDevice does: its statusword shows "switch on disabled" (0x0240) from the start.
+    fn powered_up(mut self) -> Self {
+        self.machine.update(cia402::command::DISABLE_VOLTAGE);
+        self
+    }
+
+    /// The synchronisation the ESC runs (read in 0x1C32/0x1C33).
+    pub fn set_sync_state(&mut self, sync: SyncState) {
+        self.sync = sync;
+    }
+
+    /// The error codes of the faults since the last call, oldest first: each is sent as an
+    /// emergency.
+    pub fn take_faults(&mut self) -> std::vec::Drain<'_, u16> {
+        self.faults_to_report.drain(..)
+    }
+
+    /// The sync-manager watchdog expired (the MainDevice's connection is lost): the outputs go
+    /// to their safe state, and the drive reacts as 0x6007 says (1: a fault with
+    /// [`ERROR_WATCHDOG`], latched until a fault reset; otherwise it switches off).
+    pub fn connection_lost(&mut self) {
+        self.take_outputs(&[], false);
+        if self.abort_connection_option == ABORT_CONNECTION_FAULT && !self.state().is_fault() {
+            self.fault(ERROR_WATCHDOG);
         }
     }
 
@@ -174,9 +235,20 @@ impl DriveApp {
     }
 
     /// A drive fault with its error code (0x603F).
+    /// The drive sends an emergency with the code and its error register (0x1001).
     pub fn fault(&mut self, code: u16) {
         self.machine.fault();
         self.error_code = code;
+        self.faults_to_report.push(code);
+    }
+
+    /// The error register (0x1001): the class bits of the error code while one is set.
+    pub fn error_register(&self) -> u8 {
+        if self.error_code == 0 {
+            0
+        } else {
+            Emergency::of_code(self.error_code).register
+        }
     }
 
     /// Output bytes of the assigned mapping (what sync manager 2 must hold).
@@ -197,34 +269,6 @@ impl DriveApp {
         }
     }
 
-    fn object_len(index: u16) -> Option<usize> {
-        use cia402::*;
-        Some(match index {
-            CONTROLWORD | STATUSWORD | TARGET_TORQUE | TORQUE_ACTUAL | ERROR_CODE => 2,
-            MODES_OF_OPERATION | MODES_OF_OPERATION_DISPLAY => 1,
-            POSITION_ACTUAL | VELOCITY_ACTUAL | MOTOR_RATED_TORQUE => 4,
-            _ => return None,
-        })
-    }
-
-    fn rx_mappable(index: u16) -> bool {
-        use cia402::*;
-        matches!(index, CONTROLWORD | MODES_OF_OPERATION | TARGET_TORQUE)
-    }
-
-    fn tx_mappable(index: u16) -> bool {
-        use cia402::*;
-        matches!(
-            index,
-            STATUSWORD
-                | MODES_OF_OPERATION_DISPLAY
-                | POSITION_ACTUAL
-                | VELOCITY_ACTUAL
-                | TORQUE_ACTUAL
-                | ERROR_CODE
-        )
-    }
-
     fn value_402(&self, index: u16) -> u32 {
         use cia402::*;
         match index {
@@ -242,41 +286,54 @@ impl DriveApp {
         }
     }
 
-    /// SDO upload: the value and its length in bytes (1, 2 or 4), or an abort code.
+    /// SDO upload of a numeric sub-index: the value and its length in bytes (1, 2 or 4), or an
+    /// abort code.
     pub fn sdo_read(&self, index: u16, sub: u8) -> Result<(u32, usize), u32> {
-        let sub_of = |n: u8, max: usize| -> Result<usize, u32> {
-            if usize::from(n) <= max {
-                Ok(usize::from(n))
-            } else {
-                Err(abort::NO_SUB_INDEX)
+        let e = od::entry(index, sub)?;
+        let len = e.data_type.bytes();
+        let sync = |sub: u8| -> u32 {
+            use sm_parameter::*;
+            let s = self.sync;
+            let count = |n: u64| n.min(u64::from(u16::MAX)) as u32;
+            match sub {
+                SYNC_MODE => s.sync0_cycle_ns.map_or(0, |_| 2),
+                CYCLE_TIME => s.sync0_cycle_ns.unwrap_or(0),
+                SYNC_MODES_SUPPORTED => 0x0001 | if s.dc { 0x0004 } else { 0 },
+                MINIMUM_CYCLE_TIME => MINIMUM_CYCLE_NS,
+                CALC_AND_COPY_TIME => s.sync0_cycle_ns.map_or(0, |_| s.guard_ns),
+                SM_EVENT_MISSED => count(s.missed),
+                CYCLE_TIME_TOO_SMALL => count(s.late),
+                SYNC_ERROR => u32::from(s.error),
+                // Shift and delay time: outputs act and inputs latch at SYNC0.
+                _ => 0,
             }
         };
-        match index {
-            0x1000 if sub == 0 => Ok((DEVICE_TYPE, 4)),
-            0x1018 => match sub {
-                0 => Ok((4, 1)),
-                1 => Ok((self.entry.vendor_id, 4)),
-                2 => Ok((self.entry.product_id, 4)),
-                3 => Ok((1, 4)),
-                4 => Ok((self.serial, 4)),
-                _ => Err(abort::NO_SUB_INDEX),
+        let value = match index {
+            od::DEVICE_TYPE => DEVICE_TYPE,
+            od::ERROR_REGISTER => u32::from(self.error_register()),
+            od::MANUFACTURER_DEVICE_NAME => return Err(abort::UNSUPPORTED_ACCESS),
+            od::IDENTITY => match sub {
+                0 => 4,
+                1 => self.entry.vendor_id,
+                2 => self.entry.product_id,
+                3 => REVISION,
+                _ => self.serial,
             },
-            0x1C00 => match sub_of(sub, 4)? {
-                0 => Ok((4, 1)),
-                n => Ok((n as u32, 1)),
+            od::SM_COMMUNICATION_TYPE => match sub {
+                0 => 4,
+                n => u32::from(n),
             },
-            // The local error reaction (sub-index 1) is the drive's own: 0.
             ERROR_SETTINGS => match sub {
-                0 => Ok((u32::from(SYNC_ERROR_COUNTER_LIMIT), 1)),
-                1 => Ok((0, 4)),
-                SYNC_ERROR_COUNTER_LIMIT => Ok((u32::from(self.sync_error_limit), 2)),
-                _ => Err(abort::NO_SUB_INDEX),
+                0 => u32::from(SYNC_ERROR_COUNTER_LIMIT),
+                SYNC_ERROR_COUNTER_LIMIT => u32::from(self.sync_error_limit),
+                // The local error reaction is the drive's own: 0.
+                _ => 0,
             },
             RX_PDO | TX_PDO => {
                 let m = if index == RX_PDO { &self.rx } else { &self.tx };
-                match sub_of(sub, MAX_MAPPING)? {
-                    0 => Ok((u32::from(m.count), 1)),
-                    n => Ok((m.entries[n - 1], 4)),
+                match usize::from(sub) {
+                    0 => u32::from(m.count),
+                    n => m.entries[n - 1],
                 }
             }
             SM2_ASSIGN | SM3_ASSIGN => {
@@ -285,21 +342,35 @@ impl DriveApp {
                 } else {
                     &self.tx_assign
                 };
-                match sub_of(sub, 1)? {
-                    0 => Ok((u32::from(a.count), 1)),
-                    _ => Ok((u32::from(a.pdo), 2)),
+                match sub {
+                    0 => u32::from(a.count),
+                    _ => u32::from(a.pdo),
                 }
             }
-            _ => match Self::object_len(index) {
-                Some(len) if sub == 0 => Ok((self.value_402(index), len)),
-                Some(_) => Err(abort::NO_SUB_INDEX),
-                None => Err(abort::NO_OBJECT),
+            od::SM_OUTPUT_PARAMETER | od::SM_INPUT_PARAMETER => match sub {
+                0 => u32::from(sm_parameter::SYNC_ERROR),
+                n => sync(n),
             },
-        }
+            od::ABORT_CONNECTION_OPTION => self.abort_connection_option as u16 as u32,
+            od::QUICK_STOP_OPTION => QUICK_STOP_OPTION as u16 as u32,
+            od::MAX_TORQUE => u32::from(self.max_torque),
+            od::SUPPORTED_DRIVE_MODES => SUPPORTED_DRIVE_MODES,
+            _ => self.value_402(index),
+        };
+        Ok((value, len))
     }
 
-    /// SDO download of `len` bytes; `pre_op`: the EtherCAT state is PRE-OP (mapping objects are
-    /// writable only there).
+    /// SDO upload of any sub-index as its bytes (little-endian numbers, or a string).
+    pub fn sdo_read_bytes(&self, index: u16, sub: u8) -> Result<Vec<u8>, u32> {
+        if index == od::MANUFACTURER_DEVICE_NAME && sub == 0 {
+            return Ok(od::DEVICE_NAME.as_bytes().to_vec());
+        }
+        let (value, len) = self.sdo_read(index, sub)?;
+        Ok(value.to_le_bytes()[..len].to_vec())
+    }
+
+    /// SDO download of `len` bytes; `pre_op`: the EtherCAT state is PRE-OP (the process data
+    /// configuration is writable only there).
     pub fn sdo_write(
         &mut self,
         index: u16,
@@ -308,11 +379,10 @@ impl DriveApp {
         len: usize,
         pre_op: bool,
     ) -> Result<(), u32> {
+        let e = od::check_download(index, sub, len, pre_op)?;
+        debug_assert!(e.access != Access::ReadOnly);
         match index {
             RX_PDO | TX_PDO => {
-                if !pre_op {
-                    return Err(abort::WRONG_STATE);
-                }
                 let rx = index == RX_PDO;
                 let m = if rx { &mut self.rx } else { &mut self.tx };
                 match usize::from(sub) {
@@ -323,34 +393,24 @@ impl DriveApp {
                         m.count = value as u8;
                         Ok(())
                     }
-                    n if n <= MAX_MAPPING => {
+                    n => {
                         if m.count != 0 {
                             return Err(abort::SUB_INDEX_NOT_WRITABLE_NOW);
                         }
-                        if len != 4 {
-                            return Err(abort::LENGTH_MISMATCH);
-                        }
-                        let e = Entry::from_raw(value);
-                        let mappable = if rx {
-                            Self::rx_mappable(e.index)
-                        } else {
-                            Self::tx_mappable(e.index)
-                        };
-                        let fits =
-                            Self::object_len(e.index).map(|l| l * 8) == Some(usize::from(e.bits));
-                        if !mappable || e.sub_index != 0 || !fits {
+                        let entry = Entry::from_raw(value);
+                        let direction = if rx { od::Pdo::Rx } else { od::Pdo::Tx };
+                        let fits = od::entry(entry.index, entry.sub_index).is_ok_and(|s| {
+                            s.pdo == direction && s.data_type.bits() == u16::from(entry.bits)
+                        });
+                        if !fits {
                             return Err(abort::CANNOT_MAP);
                         }
                         m.entries[n - 1] = value;
                         Ok(())
                     }
-                    _ => Err(abort::NO_SUB_INDEX),
                 }
             }
             SM2_ASSIGN | SM3_ASSIGN => {
-                if !pre_op {
-                    return Err(abort::WRONG_STATE);
-                }
                 let (a, pdo) = if index == SM2_ASSIGN {
                     (&mut self.rx_assign, RX_PDO)
                 } else {
@@ -362,32 +422,52 @@ impl DriveApp {
                         Ok(())
                     }
                     0 => Err(abort::VALUE_TOO_HIGH),
-                    1 if a.count != 0 => Err(abort::SUB_INDEX_NOT_WRITABLE_NOW),
-                    1 if value == u32::from(pdo) => {
+                    _ if a.count != 0 => Err(abort::SUB_INDEX_NOT_WRITABLE_NOW),
+                    _ if value == u32::from(pdo) => {
                         a.pdo = pdo;
                         Ok(())
                     }
-                    1 => Err(abort::VALUE_RANGE),
-                    _ => Err(abort::NO_SUB_INDEX),
+                    _ => Err(abort::VALUE_RANGE),
                 }
             }
-            cia402::CONTROLWORD if sub == 0 => {
+            cia402::CONTROLWORD => {
                 self.controlword = value as u16;
                 Ok(())
             }
-            cia402::MODES_OF_OPERATION if sub == 0 => {
-                self.mode = value as u8 as i8;
+            cia402::MODES_OF_OPERATION => {
+                let mode = value as u8 as i8;
+                // No mode (0), or one of 0x6502's.
+                if mode != 0 && mode != cia402::MODE_CST {
+                    return Err(abort::VALUE_RANGE);
+                }
+                self.mode = mode;
                 Ok(())
             }
-            cia402::TARGET_TORQUE if sub == 0 => {
+            cia402::TARGET_TORQUE => {
                 self.target_torque = value as u16 as i16;
                 Ok(())
             }
-            ERROR_SETTINGS => match sub {
-                SYNC_ERROR_COUNTER_LIMIT if !pre_op => Err(abort::WRONG_STATE),
-                SYNC_ERROR_COUNTER_LIMIT if len != 2 => Err(abort::LENGTH_MISMATCH),
-                SYNC_ERROR_COUNTER_LIMIT if value == 0 => Err(abort::VALUE_TOO_LOW),
-                SYNC_ERROR_COUNTER_LIMIT => match self.sync_error_limit_ceiling {
+            od::MAX_TORQUE => {
+                if value > i16::MAX as u32 {
+                    return Err(abort::VALUE_TOO_HIGH);
+                }
+                self.max_torque = value as u16;
+                Ok(())
+            }
+            od::ABORT_CONNECTION_OPTION => {
+                let option = value as u16 as i16;
+                if !(0..=3).contains(&option) {
+                    return Err(abort::VALUE_RANGE);
+                }
+                self.abort_connection_option = option;
+                Ok(())
+            }
+            // 0x10F1:02, the one other writable sub-index.
+            _ => {
+                if value == 0 {
+                    return Err(abort::VALUE_TOO_LOW);
+                }
+                match self.sync_error_limit_ceiling {
                     Some((ceiling, OverCeiling::Abort)) if value > u32::from(ceiling) => {
                         Err(abort::VALUE_TOO_HIGH)
                     }
@@ -399,16 +479,8 @@ impl DriveApp {
                         self.sync_error_limit = value as u16;
                         Ok(())
                     }
-                },
-                0 | 1 => Err(abort::READ_ONLY),
-                _ => Err(abort::NO_SUB_INDEX),
-            },
-            0x1000 | 0x1018 | 0x1C00 => Err(abort::READ_ONLY),
-            _ => match Self::object_len(index) {
-                Some(_) if sub == 0 => Err(abort::READ_ONLY),
-                Some(_) => Err(abort::NO_SUB_INDEX),
-                None => Err(abort::NO_OBJECT),
-            },
+                }
+            }
         }
     }
 
@@ -445,8 +517,11 @@ impl DriveApp {
             // Fault reset clears the error code.
             self.error_code = 0;
         }
+        // The drive limits the torque to 0x6072.
+        let limit = self.max_torque.min(i16::MAX as u16) as i16;
+        let torque = self.target_torque.clamp(-limit, limit);
         (state.is_enabled() && self.mode == cia402::MODE_CST)
-            .then(|| self.scaling.torque_nm(self.target_torque))
+            .then(|| self.scaling.torque_nm(torque))
     }
 
     /// Latches the shaft's state into the input objects and writes the sync manager 3 image.
@@ -454,7 +529,8 @@ impl DriveApp {
     pub fn latch_inputs(&mut self, q: f64, qdot: f64, applied_nm: f64, image: &mut [u8]) {
         match self.scaling.position_counts(q) {
             Ok(c) => self.position = c,
-            Err(_) => self.fault(ERROR_PLANT),
+            Err(_) if self.error_code != ERROR_PLANT => self.fault(ERROR_PLANT),
+            Err(_) => {}
         }
         self.velocity = self.scaling.velocity_counts(qdot).unwrap_or(0);
         self.torque_actual = self.scaling.torque_permille(applied_nm).unwrap_or(0);
@@ -536,7 +612,7 @@ mod tests {
         assert_eq!(d.sync_error_limit(), 1500);
         for (value, len, pre_op, code) in [
             (40, 2, false, abort::WRONG_STATE),
-            (40, 4, true, abort::LENGTH_MISMATCH),
+            (40, 4, true, abort::LENGTH_TOO_HIGH),
             (0, 2, true, abort::VALUE_TOO_LOW),
         ] {
             assert_eq!(

@@ -9,9 +9,9 @@
 //! reply's "full" flag clears when its last byte is read.
 
 use crate::dc::{self, Arrival, DcUnit, Sync0};
-use crate::drive::DriveApp;
+use crate::drive::{DriveApp, REVISION, SyncState};
 use delta_ethercat_io::bus::watchdog;
-use delta_ethercat_io::emergency::{Emergency, FRAME_LEN};
+use delta_ethercat_io::emergency::Emergency;
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
@@ -96,13 +96,25 @@ pub struct Esc {
     pub app: DriveApp,
     /// Process data was exchanged in the frame being processed.
     pub(crate) pd_touched: bool,
-    /// Sent in place of the response to the next SDO request (a drive faulting during
-    /// configuration).
+    /// Raised when the drive executes its next SDO request (a drive faulting during
+    /// configuration): queued ahead of that request's response.
     emergency_for_sdo: Option<Emergency>,
-    /// Unsolicited emergencies waiting for an empty input mailbox (SAFE-OP, OP).
-    emergencies: VecDeque<Emergency>,
-    /// Counter of the mailbox frames this ESC sends on its own (1..=7).
+    /// Mailbox frames waiting for an empty input mailbox, oldest first (their counter is set
+    /// when they go in).
+    outbox: VecDeque<Vec<u8>>,
+    /// The frame last put into the input mailbox, for a repeat request.
+    last_sent: Option<Vec<u8>>,
+    /// Counter of the mailbox frames this ESC sends (1..=7).
     mailbox_counter: u8,
+    /// Counter of the last mailbox request taken (0: none since INIT).
+    last_request_counter: u8,
+    /// The repeat request bit of SM1 (0x080E bit 1) last seen, and the repeat ack (0x080F
+    /// bit 1) that answers it.
+    repeat_request: bool,
+    repeat_ack: bool,
+    /// The shaft state last latched (q, q̇, applied torque), latched again when the inputs
+    /// become valid in SAFE-OP.
+    shaft: (f64, f64, f64),
     /// Outputs (sync manager 2) were written in the frame being processed.
     pub(crate) outputs_written: bool,
     /// When the outputs were last written in OP (the sync-manager watchdog counts from here).
@@ -133,13 +145,35 @@ fn get32(buf: &[u8], at: usize) -> u32 {
     u32::from_le_bytes([buf[at], buf[at + 1], buf[at + 2], buf[at + 3]])
 }
 
+/// SII version (word 0x3F).
+pub const SII_VERSION: u16 = 1;
+
+/// The checksum of the SII's ESC configuration area (ETG.2010 §2.2): CRC-8 with polynomial
+/// 0x07 (x⁸ + x² + x + 1), initial value 0xFF, over the bytes of words 0..7, MSB first.
+pub fn sii_checksum(bytes: &[u8]) -> u8 {
+    let mut crc = 0xFFu8;
+    for &b in bytes {
+        crc ^= b;
+        for _ in 0..8 {
+            crc = if crc & 0x80 != 0 {
+                (crc << 1) ^ 0x07
+            } else {
+                crc << 1
+            };
+        }
+    }
+    crc
+}
+
 /// The SII EEPROM image of a drive (ETG.2010): identity, the standard mailbox, and the strings,
 /// general, FMMU and sync manager categories.
 pub fn sii_image(vendor: u32, product: u32, serial: u32, name: &str) -> Vec<u8> {
     let mut e = vec![0u8; 0x80];
+    // Words 0..7, the ESC configuration area, end with their checksum.
+    e[0x07 * 2] = sii_checksum(&e[..0x07 * 2]);
     put32(&mut e, 0x08 * 2, vendor);
     put32(&mut e, 0x0A * 2, product);
-    put32(&mut e, 0x0C * 2, 1);
+    put32(&mut e, 0x0C * 2, REVISION);
     put32(&mut e, 0x0E * 2, serial);
     put16(&mut e, 0x18 * 2, MBX_OUT_ADDR);
     put16(&mut e, 0x19 * 2, MBX_LEN);
@@ -147,6 +181,7 @@ pub fn sii_image(vendor: u32, product: u32, serial: u32, name: &str) -> Vec<u8> 
     put16(&mut e, 0x1B * 2, MBX_LEN);
     put16(&mut e, 0x1C * 2, 0x0004); // CoE
     put16(&mut e, 0x3E * 2, 3); // 4 kbit
+    put16(&mut e, 0x3F * 2, SII_VERSION);
     let category = |e: &mut Vec<u8>, kind: u16, mut data: Vec<u8>| {
         if data.len() % 2 == 1 {
             data.push(0);
@@ -196,7 +231,7 @@ impl Esc {
                 entry.vendor_id,
                 entry.product_id,
                 serial,
-                "DELTA-ECAT-DRIVE",
+                crate::od::DEVICE_NAME,
             ),
             sm_status: [0; 8],
             al_state: al::INIT,
@@ -206,8 +241,13 @@ impl Esc {
             app,
             pd_touched: false,
             emergency_for_sdo: None,
-            emergencies: VecDeque::new(),
+            outbox: VecDeque::new(),
+            last_sent: None,
             mailbox_counter: 0,
+            last_request_counter: 0,
+            repeat_request: false,
+            repeat_ack: false,
+            shaft: (0.0, 0.0, 0.0),
             outputs_written: false,
             last_outputs_at: None,
             watchdog_expiries: Vec::new(),
@@ -303,6 +343,7 @@ impl Esc {
                 self.al_state = al::INIT;
                 self.al_error = false;
                 self.al_code = 0;
+                self.reset_mailbox();
             }
             al::PRE_OP => match self.al_state {
                 al::INIT => {
@@ -336,6 +377,9 @@ impl Esc {
                         fail(self, al::INVALID_INPUT_CONFIG);
                     } else {
                         self.al_state = al::SAFE_OP;
+                        // The inputs are valid from the first SAFE-OP frame on.
+                        let (q, qdot, applied) = self.shaft;
+                        self.latch_inputs(q, qdot, applied);
                     }
                 }
                 al::SAFE_OP | al::OP => self.al_state = al::SAFE_OP,
@@ -369,75 +413,59 @@ impl Esc {
         self.mem[control + 1] = 0x00;
     }
 
-    /// A complete mailbox request in SM0: answer it into SM1 (CoE SDO, expedited).
+    /// The synchronisation as the drive reports it in 0x1C32/0x1C33.
+    fn sync_state(&self) -> SyncState {
+        let sync0 = self.sync0();
+        let supervisor = self.dc.as_ref().map(|d| d.supervisor).unwrap_or_default();
+        SyncState {
+            dc: self.dc.is_some(),
+            sync0_cycle_ns: sync0.map(|s| u32::try_from(s.cycle).unwrap_or(u32::MAX)),
+            guard_ns: sync0.map_or(0, |s| {
+                (s.cycle as f64 * dc::SYNC_GUARD_CYCLE_FRACTION).round() as u32
+            }),
+            missed: supervisor.missed,
+            late: supervisor.late,
+            error: supervisor.fault_after_events.is_some(),
+        }
+    }
+
+    /// The mailbox as after INIT: nothing queued, counters from the start.
+    fn reset_mailbox(&mut self) {
+        self.outbox.clear();
+        self.last_sent = None;
+        self.mailbox_counter = 0;
+        self.last_request_counter = 0;
+        self.repeat_request = false;
+        self.repeat_ack = false;
+    }
+
+    /// A complete mailbox request in SM0: executed, its answer queued for SM1.
     fn mailbox(&mut self) {
         let (start, len, _) = self.sm(0);
         let start = usize::from(start);
         let req = self.mem[start..start + usize::from(len)].to_vec();
         self.set_sm_status(0, false);
-        let mbx_type = req[5] & 0x0F;
-        let counter = req[5] & 0x70;
-        let service = get16(&req, 6) >> 12;
-        let mut reply = [0u8; 16];
-        put16(&mut reply, 0, 10);
-        reply[5] = 0x03 | counter;
-        put16(&mut reply, 6, 3 << 12);
-        let sdo = req[8];
-        let index = get16(&req, 9);
-        let sub = req[11];
-        put16(&mut reply, 9, index);
-        reply[11] = sub;
-        let abort = |reply: &mut [u8; 16], code: u32| {
-            reply[8] = 4 << 5;
-            put32(reply, 12, code);
-        };
+        // ETG.1000.4 §5.6: a write with the counter of the previous one is the MainDevice
+        // repeating a write whose working counter it lost; it is not executed twice.
+        let counter = (req[5] >> 4) & 0x07;
+        if counter != 0 && counter == self.last_request_counter {
+            tracing::debug!(counter, "repeated mailbox write ignored");
+            return;
+        }
+        self.last_request_counter = counter;
         if let Some(e) = self.emergency_for_sdo.take() {
-            // The request is not executed: the drive answers with the error it ran into.
-            reply = e.encode(counter >> 4);
             tracing::warn!(
                 code = format_args!("{:#06x}", e.code),
-                index = format_args!("{index:#06x}"),
-                "emergency sent in place of the SDO response"
+                "emergency raised by the SDO request"
             );
-        } else if mbx_type != 0x03 || service != 2 {
-            abort(&mut reply, crate::drive::abort::UNSUPPORTED_ACCESS);
-        } else {
-            match sdo >> 5 {
-                // Download (write) request.
-                1 => {
-                    let expedited = sdo & 0x02 != 0;
-                    let n = if sdo & 0x01 != 0 {
-                        4 - usize::from((sdo >> 2) & 0x03)
-                    } else {
-                        4
-                    };
-                    let value =
-                        get32(&req, 12) & if n == 4 { u32::MAX } else { (1 << (8 * n)) - 1 };
-                    let pre_op = self.al_state == al::PRE_OP;
-                    match (expedited, self.app.sdo_write(index, sub, value, n, pre_op)) {
-                        (false, _) => abort(&mut reply, crate::drive::abort::UNSUPPORTED_ACCESS),
-                        (true, Ok(())) => reply[8] = 3 << 5,
-                        (true, Err(code)) => abort(&mut reply, code),
-                    }
-                }
-                // Upload (read) request.
-                2 => match self.app.sdo_read(index, sub) {
-                    Ok((value, n)) => {
-                        reply[8] = (2 << 5) | 0x02 | 0x01 | (((4 - n) as u8) << 2);
-                        put32(&mut reply, 12, value);
-                    }
-                    Err(code) => abort(&mut reply, code),
-                },
-                _ => abort(&mut reply, crate::drive::abort::UNSUPPORTED_ACCESS),
-            }
+            self.outbox.push_back(e.encode(0).to_vec());
         }
-        let (in_start, in_len, _) = self.sm(1);
-        let in_start = usize::from(in_start);
-        let area = &mut self.mem[in_start..in_start + usize::from(in_len)];
-        area.fill(0);
-        let n = area.len().min(reply.len());
-        area[..n].copy_from_slice(&reply[..n]);
-        self.set_sm_status(1, true);
+        let pre_op = self.al_state == al::PRE_OP;
+        let sync = self.sync_state();
+        self.app.set_sync_state(sync);
+        self.outbox
+            .extend(crate::coe::answer(&req, &mut self.app, pre_op));
+        self.deliver();
     }
 
     /// Reads `out.len()` bytes at `addr` with the side effects of a read.
@@ -463,27 +491,47 @@ impl Esc {
         let last = usize::from(start) + usize::from(len);
         if on && len > 0 && a < last && a + out.len() >= last && self.sm_status[1] & 0x08 != 0 {
             self.set_sm_status(1, false);
-            self.deliver_emergency();
+            self.deliver();
         }
     }
 
-    /// A CoE emergency with `code`: before SAFE-OP (configuration) it answers the next SDO
-    /// request in place of the response; from SAFE-OP on it is queued in the input mailbox,
-    /// where the MainDevice finds it when it polls.
+    /// A CoE emergency with `code`: before SAFE-OP (configuration) it is raised by the next SDO
+    /// request, queued ahead of its response; from SAFE-OP on it is queued for the input
+    /// mailbox at once, where the MainDevice finds it when it polls.
     pub fn emergency(&mut self, code: u16) {
         let e = Emergency::of_code(code);
         if self.al_state >= al::SAFE_OP {
-            self.emergencies.push_back(e);
-            self.deliver_emergency();
+            self.outbox.push_back(e.encode(0).to_vec());
+            self.deliver();
         } else {
             self.emergency_for_sdo = Some(e);
         }
     }
 
+    /// Every drive fault since the last call is sent as an emergency with its error code and
+    /// error register, once the mailbox runs (PRE-OP and up; in INIT there is no mailbox).
+    pub(crate) fn report_faults(&mut self) {
+        let running = self.al_state >= al::PRE_OP && self.al_state != al::BOOT;
+        let codes: Vec<u16> = self.app.take_faults().collect();
+        if !running {
+            return;
+        }
+        for code in codes {
+            self.outbox
+                .push_back(Emergency::of_code(code).encode(0).to_vec());
+        }
+        self.deliver();
+    }
+
     /// Emergencies not yet in the input mailbox (waiting for an SDO request or for the
     /// mailbox to be read).
     pub fn emergencies_waiting(&self) -> usize {
-        self.emergencies.len() + usize::from(self.emergency_for_sdo.is_some())
+        let queued = self
+            .outbox
+            .iter()
+            .filter(|f| Emergency::decode(f).is_some())
+            .count();
+        queued + usize::from(self.emergency_for_sdo.is_some())
     }
 
     /// The input mailbox (SM1) holds a frame the MainDevice has not read.
@@ -491,21 +539,63 @@ impl Esc {
         self.sm_status[1] & 0x08 != 0
     }
 
-    /// Puts the oldest queued emergency into SM1 when it is empty.
-    fn deliver_emergency(&mut self) {
+    /// The frame in the input mailbox (SM1), if it is full.
+    pub fn input_mailbox(&self) -> Option<&[u8]> {
+        let (start, len, _) = self.sm(1);
+        let s = usize::from(start);
+        self.input_mailbox_full()
+            .then(|| &self.mem[s..(s + usize::from(len)).min(MEM_LEN)])
+    }
+
+    /// Puts the oldest queued frame into SM1 when it is empty, with the next mailbox counter.
+    fn deliver(&mut self) {
         let (start, len, on) = self.sm(1);
-        if !on || self.sm_status[1] & 0x08 != 0 || usize::from(len) < FRAME_LEN {
+        if !on || self.input_mailbox_full() {
             return;
         }
-        let Some(e) = self.emergencies.pop_front() else {
+        let Some(mut frame) = self.outbox.pop_front() else {
             return;
         };
+        if frame.len() > usize::from(len) {
+            tracing::error!(
+                bytes = frame.len(),
+                mailbox = len,
+                "mailbox frame longer than the input mailbox: dropped"
+            );
+            return;
+        }
         self.mailbox_counter = self.mailbox_counter % 7 + 1;
+        frame[5] = (frame[5] & 0x8F) | (self.mailbox_counter << 4);
+        self.put_in_mailbox(start, len, &frame);
+        self.last_sent = Some(frame);
+    }
+
+    fn put_in_mailbox(&mut self, start: u16, len: u16, frame: &[u8]) {
         let start = usize::from(start);
         let area = &mut self.mem[start..start + usize::from(len)];
         area.fill(0);
-        area[..FRAME_LEN].copy_from_slice(&e.encode(self.mailbox_counter));
+        area[..frame.len()].copy_from_slice(frame);
         self.set_sm_status(1, true);
+    }
+
+    /// The MainDevice toggled SM1's repeat request (it lost the last frame read): the frame goes
+    /// into the mailbox again, with its counter, and the repeat ack follows the request.
+    fn repeat_requested(&mut self) {
+        let at = usize::from(reg::SM) + 8 + 6;
+        let request = self.mem[at] & 0x02 != 0;
+        if request != self.repeat_request {
+            self.repeat_request = request;
+            let (start, len, on) = self.sm(1);
+            if on
+                && !self.input_mailbox_full()
+                && let Some(frame) = self.last_sent.clone()
+            {
+                self.put_in_mailbox(start, len, &frame);
+            }
+            self.repeat_ack = request;
+        }
+        let ack = usize::from(reg::SM) + 8 + 7;
+        self.mem[ack] = (self.mem[ack] & !0x02) | if self.repeat_ack { 0x02 } else { 0 };
     }
 
     /// Writes `data` at `addr` with the side effects of a write.
@@ -528,6 +618,7 @@ impl Esc {
                     self.set_sm_status(n, false);
                 }
             }
+            self.repeat_requested();
         }
         if touches(reg::AL_CONTROL, reg::AL_CONTROL + 1) {
             let control = get16(&self.mem, usize::from(reg::AL_CONTROL));
@@ -731,6 +822,19 @@ impl Esc {
         Some((rel / sync0.cycle, rel))
     }
 
+    /// `len` bytes at `ado` touch a mailbox that is not open yet (INIT, BOOT).
+    fn mailbox_closed(&self, ado: u16, len: usize) -> bool {
+        if self.al_state != al::INIT && self.al_state != al::BOOT {
+            return false;
+        }
+        let (a, end) = (usize::from(ado), usize::from(ado) + len);
+        (0..2).any(|n| {
+            let (start, sm_len, on) = self.sm(n);
+            let (s, e) = (usize::from(start), usize::from(start) + usize::from(sm_len));
+            on && sm_len > 0 && a < e && end > s
+        })
+    }
+
     fn is_dc_register(ado: u16, len: usize) -> bool {
         let end = usize::from(ado) + len;
         usize::from(ado) < usize::from(reg::DC_END) && end > usize::from(reg::DC_FIRST)
@@ -740,6 +844,11 @@ impl Esc {
     fn register(&mut self, command: u8, ado: u16, data: &mut [u8], wkc: &mut u16) {
         if self.dc.is_none() && Self::is_dc_register(ado, data.len()) {
             // No DC unit: not addressed.
+            return;
+        }
+        if self.mailbox_closed(ado, data.len()) {
+            // The application opens the mailbox in PRE-OP: before, its sync managers do not
+            // take a datagram.
             return;
         }
         match command {
@@ -909,7 +1018,7 @@ impl Esc {
         self.al_code = al::SYNC_MANAGER_WATCHDOG;
         self.sync_al_status();
         self.last_outputs_at = None;
-        self.app.take_outputs(&[], false);
+        self.app.connection_lost();
         true
     }
 
@@ -941,6 +1050,7 @@ impl Esc {
     }
 
     pub(crate) fn latch_inputs(&mut self, q: f64, qdot: f64, applied: f64) {
+        self.shaft = (q, qdot, applied);
         let (start, len, _) = self.sm(3);
         let s = usize::from(start).min(MEM_LEN);
         let e = (s + usize::from(len)).min(MEM_LEN);

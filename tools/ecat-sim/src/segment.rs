@@ -182,6 +182,7 @@ impl Segment {
             .get_mut(index)
             .ok_or(SegmentError::NoSuchDrive { index, count })?;
         esc.app.fault(code);
+        esc.report_faults();
         tracing::warn!(
             drive = index,
             code = format_args!("{code:#06x}"),
@@ -286,7 +287,15 @@ impl Segment {
                 );
             }
         }
+        self.report_faults();
         faulted
+    }
+
+    /// Every drive sends the emergencies of its new faults.
+    fn report_faults(&mut self) {
+        for esc in &mut self.escs {
+            esc.report_faults();
+        }
     }
 
     /// Drive `index` (bus position) fires its SYNC0 `offset_ns` after the programmed grid.
@@ -410,6 +419,7 @@ impl Segment {
         }
         if expired > 0 {
             self.plant.set_brakes(true);
+            self.report_faults();
         }
         expired
     }
@@ -497,6 +507,7 @@ impl Segment {
         if self.escs.iter().any(|e| e.pd_touched) {
             self.cycle();
         }
+        self.report_faults();
         if self.knobs.drop_replies > 0 {
             self.knobs.drop_replies -= 1;
             self.stats.dropped += 1;
