@@ -1058,3 +1058,165 @@ impl Esc {
         app.latch_inputs(q, qdot, applied, &mut mem[s..e]);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::od::abort;
+    use delta_config::EthercatSection;
+
+    fn esc() -> Esc {
+        let app = DriveApp::new(EthercatSection::shipped().drives[0], 1, 4);
+        Esc::new(app, 1, true, Some(DcUnit::new(0, 0.0)))
+    }
+
+    /// One auto-increment datagram to the first ESC; returns the data and working counter.
+    fn datagram(e: &mut Esc, command: u8, ado: u16, data: &[u8]) -> (Vec<u8>, u16) {
+        let (mut d, mut adp, mut wkc) = (data.to_vec(), 0u16, 0u16);
+        e.datagram(command, &mut adp, ado, &mut d, &mut wkc);
+        (d, wkc)
+    }
+
+    /// Sync managers 0 and 1 as the SII describes them.
+    fn configure_mailbox(e: &mut Esc) {
+        for (n, start, control) in [(0u16, MBX_OUT_ADDR, 0x26u8), (1, MBX_IN_ADDR, 0x22)] {
+            let mut sm = start.to_le_bytes().to_vec();
+            sm.extend_from_slice(&MBX_LEN.to_le_bytes());
+            sm.extend_from_slice(&[control, 0, 0x01, 0]);
+            datagram(e, cmd::APWR, reg::SM + 8 * n, &sm);
+        }
+    }
+
+    fn request_state(e: &mut Esc, state: u8) {
+        datagram(e, cmd::APWR, reg::AL_CONTROL, &[state, 0]);
+    }
+
+    /// Writes a mailbox frame into SM0 (padded to the mailbox); the working counter.
+    fn send(e: &mut Esc, frame: &[u8]) -> u16 {
+        let mut f = frame.to_vec();
+        f.resize(usize::from(MBX_LEN), 0);
+        datagram(e, cmd::APWR, MBX_OUT_ADDR, &f).1
+    }
+
+    /// The frame in SM1 if it is full, read as a MainDevice reads it (which empties it).
+    fn receive(e: &mut Esc) -> Option<Vec<u8>> {
+        let (status, _) = datagram(e, cmd::APRD, reg::SM + 8 + 5, &[0]);
+        if status[0] & 0x08 == 0 {
+            return None;
+        }
+        let (frame, _) = datagram(e, cmd::APRD, MBX_IN_ADDR, &[0; MBX_LEN as usize]);
+        Some(frame)
+    }
+
+    fn upload(index: u16, sub: u8, counter: u8) -> Vec<u8> {
+        let mut body = vec![0x40];
+        body.extend_from_slice(&index.to_le_bytes());
+        body.extend_from_slice(&[sub, 0, 0, 0, 0]);
+        let mut f = crate::coe::coe_frame(crate::coe::SERVICE_SDO_REQUEST, &body);
+        f[5] |= counter << 4;
+        f
+    }
+
+    fn service(frame: &[u8]) -> u16 {
+        get16(frame, 6) >> 12
+    }
+
+    fn counter(frame: &[u8]) -> u8 {
+        (frame[5] >> 4) & 0x07
+    }
+
+    #[test]
+    fn the_mailbox_opens_in_pre_op_and_an_abort_is_an_sdo_request() {
+        let mut e = esc();
+        configure_mailbox(&mut e);
+        assert_eq!(send(&mut e, &upload(0x6041, 0, 1)), 0, "INIT: no mailbox");
+        assert_eq!(receive(&mut e), None);
+        request_state(&mut e, al::PRE_OP);
+        assert_eq!(e.al_state(), al::PRE_OP);
+        assert_eq!(send(&mut e, &upload(0x6041, 0, 1)), 1);
+        let r = receive(&mut e).expect("a response");
+        assert_eq!(service(&r), crate::coe::SERVICE_SDO_RESPONSE);
+        assert_eq!(get16(&r, 12), 0x0240, "switch on disabled, by itself");
+        assert_eq!(send(&mut e, &upload(0x2FFF, 0, 2)), 1);
+        let r = receive(&mut e).expect("an abort");
+        assert_eq!(service(&r), crate::coe::SERVICE_SDO_REQUEST);
+        assert_eq!((r[8], get32(&r, 12)), (0x80, abort::NO_OBJECT));
+    }
+
+    #[test]
+    fn an_emergency_is_a_frame_of_its_own_behind_the_pending_response_and_can_be_repeated() {
+        let mut e = esc();
+        configure_mailbox(&mut e);
+        request_state(&mut e, al::PRE_OP);
+        send(&mut e, &upload(0x1001, 0, 1));
+        // The drive faults while its response waits in SM1.
+        e.app.fault(0x7500);
+        e.report_faults();
+        assert_eq!(e.emergencies_waiting(), 1);
+        let response = receive(&mut e).expect("the response first");
+        assert_eq!(service(&response), crate::coe::SERVICE_SDO_RESPONSE);
+        assert_eq!(response[12], 0, "no error when it was answered");
+        let emergency = receive(&mut e).expect("then the emergency");
+        let decoded = Emergency::decode(&emergency).expect("an emergency");
+        assert_eq!((decoded.code, decoded.register), (0x7500, 0x01));
+        assert_eq!(counter(&emergency), counter(&response) % 7 + 1);
+        assert_eq!(receive(&mut e), None);
+        // The MainDevice lost it: it toggles the repeat request, the drive puts it in again
+        // (same counter) and toggles the repeat ack.
+        datagram(&mut e, cmd::APWR, reg::SM + 8 + 6, &[0x03]);
+        let (pdi, _) = datagram(&mut e, cmd::APRD, reg::SM + 8 + 7, &[0]);
+        assert_eq!(pdi[0] & 0x02, 0x02, "repeat ack");
+        assert_eq!(receive(&mut e), Some(emergency));
+        // 0x1001 holds the error register now.
+        send(&mut e, &upload(0x1001, 0, 2));
+        assert_eq!(receive(&mut e).expect("a response")[12], 0x01);
+        // A write with the counter of the previous one is a repeated write: not executed again.
+        send(&mut e, &upload(0x1001, 0, 2));
+        assert_eq!(receive(&mut e), None);
+        send(&mut e, &upload(0x1001, 0, 3));
+        assert!(receive(&mut e).is_some());
+    }
+
+    #[test]
+    fn sync_manager_parameters_report_dc_sync0_and_its_cycle() {
+        let mut e = esc();
+        configure_mailbox(&mut e);
+        request_state(&mut e, al::PRE_OP);
+        let read = |e: &mut Esc, sub: u8, counter: u8| {
+            send(e, &upload(crate::od::SM_OUTPUT_PARAMETER, sub, counter));
+            get32(&receive(e).expect("a response"), 12)
+        };
+        assert_eq!(read(&mut e, 1, 1), 0, "free run before SYNC0 is programmed");
+        assert_eq!(
+            read(&mut e, 4, 2),
+            0x0005,
+            "free run and DC SYNC0 supported"
+        );
+        datagram(
+            &mut e,
+            cmd::APWR,
+            dc::reg::SYNC0_CYCLE,
+            &500_000u32.to_le_bytes(),
+        );
+        datagram(&mut e, cmd::APWR, dc::reg::ACTIVATION, &[0x03]);
+        assert_eq!(read(&mut e, 1, 3), 2, "DC SYNC0");
+        assert_eq!(read(&mut e, 2, 4), 500_000);
+        assert_eq!(read(&mut e, 6, 5), 50_000, "the guard before SYNC0");
+        assert_eq!(read(&mut e, 32, 6), 0, "no sync error");
+    }
+
+    #[test]
+    fn the_sii_carries_its_checksum_and_version() {
+        let sii = sii_image(0x0de1, 0x0402, 7, crate::od::DEVICE_NAME);
+        // A CRC over its data followed by the CRC is 0.
+        assert_eq!(sii_checksum(&sii[..15]), 0);
+        assert_eq!(sii[15], 0);
+        assert_ne!(sii[14], 0, "not left empty");
+        assert_eq!(get16(&sii, 0x3F * 2), SII_VERSION);
+        assert_eq!(get32(&sii, 0x0C * 2), REVISION);
+        // A changed configuration word no longer matches.
+        let mut bad = sii.clone();
+        bad[4] ^= 0x01;
+        assert_ne!(sii_checksum(&bad[..15]), 0);
+    }
+}

@@ -6,6 +6,7 @@
 
 use delta_config::{EthercatSection, SyncMode};
 use delta_ecat_sim::Segment;
+use delta_ecat_sim::drive::ERROR_WATCHDOG;
 use delta_ecat_sim::inprocess::InProcess;
 use delta_ethercat_io::bus::{self, CycleError, Storage};
 use delta_ethercat_io::cia402::State;
@@ -442,7 +443,9 @@ fn a_frozen_maindevice_trips_the_sm_watchdog_and_the_fault_stays_latched_until_a
                     expiries[0] <= frozen_at + Duration::from_millis(400),
                     "drive {i} stopped within sm_watchdog_ms of the last outputs"
                 );
-                assert!(!esc.app.state().is_enabled(), "drive {i} switched off");
+                // 0x6007 = 1 as shipped: the lost connection is a fault the drive latches.
+                assert_eq!(esc.app.state(), State::Fault, "drive {i} latched a fault");
+                assert_eq!(esc.app.error_code(), ERROR_WATCHDOG, "drive {i}");
             }
             assert!(s.plant().brakes_engaged());
             assert_eq!(s.plant().state().q, q, "the arms held");

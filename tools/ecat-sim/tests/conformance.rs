@@ -1,0 +1,132 @@
+//! What a MainDevice sees of the emulated drives' CoE, through unmodified ethercrab code paths
+//! in-process: SDO aborts arrive as aborts with their CiA 301 codes, the standard objects of a
+//! CST drive are there, the SDO information service lists the dictionary, the statusword is
+//! "switch on disabled" before any cycle, and the inputs are valid in the first SAFE-OP frame.
+
+use delta_config::{EthercatSection, SyncMode};
+use delta_ecat_sim::inprocess::InProcess;
+use delta_ecat_sim::od::{self, DICTIONARY};
+use delta_ethercat_io::bus::{self, MAX_PDI, MAX_SUBDEVICES, Storage};
+use delta_ethercat_io::units::Scaling;
+use ethercrab::error::{Error, MailboxError};
+use ethercrab::{MainDevice, ObjectDescriptionListQuery};
+use futures_lite::future::block_on;
+use std::sync::Arc;
+
+mod common;
+
+fn config() -> EthercatSection {
+    EthercatSection {
+        pdu_timeout_s: 0.2,
+        pdu_retries: 2,
+        sync: SyncMode::FreeRun,
+        ..EthercatSection::shipped()
+    }
+}
+
+/// The abort code, index and sub-index of an SDO that must have been aborted.
+fn aborted<T: std::fmt::Debug>(r: Result<T, Error>) -> (u32, u16, u8) {
+    match r {
+        Err(Error::Mailbox(MailboxError::Aborted {
+            code,
+            address,
+            sub_index,
+        })) => (u32::from(code), address, sub_index),
+        other => panic!("not an SDO abort: {other:?}"),
+    }
+}
+
+#[test]
+fn aborts_standard_objects_sdo_information_and_valid_inputs_from_the_first_safe_op_frame() {
+    static STORAGE: Storage = Storage::new();
+    let (tx, rx, pdu_loop) = STORAGE.try_split().expect("split once");
+    let cfg = config();
+    let seg = common::segment(&cfg);
+    let _sim = InProcess::spawn(tx, rx, Arc::clone(&seg));
+    let md = MainDevice::new(pdu_loop, bus::timeouts(&cfg), bus::maindevice_config(&cfg));
+    block_on(async {
+        let group = md
+            .init_single_group::<MAX_SUBDEVICES, MAX_PDI>(ethercrab::std::ethercat_now)
+            .await
+            .expect("PRE-OP");
+        let sd = group.subdevice(&md, 0).expect("drive 0");
+        // The cases, each an abort with its code, naming the object.
+        assert_eq!(
+            aborted(sd.sdo_write(0x6041, 0, 0x000Fu16).await),
+            (od::abort::READ_ONLY, 0x6041, 0)
+        );
+        for (index, sub, code) in [
+            (0x2FFF, 0, od::abort::NO_OBJECT),
+            (0x1018, 9, od::abort::NO_SUB_INDEX),
+        ] {
+            assert_eq!(
+                aborted(sd.sdo_read::<u32>(index, sub).await),
+                (code, index, sub)
+            );
+        }
+        assert_eq!(
+            aborted(sd.sdo_write(0x6060, 0, 10u16).await),
+            (od::abort::LENGTH_TOO_HIGH, 0x6060, 0),
+            "a 2-byte download to the 8-bit mode"
+        );
+        assert_eq!(
+            aborted(sd.sdo_write(0x6060, 0, 7i8).await),
+            (od::abort::VALUE_RANGE, 0x6060, 0),
+            "a mode 0x6502 does not list"
+        );
+        // Before any cycle the drive is in "switch on disabled".
+        assert_eq!(sd.sdo_read::<u16>(0x6041, 0).await.unwrap(), 0x0240);
+        // The standard objects of a CST servo drive.
+        let name: [u8; od::DEVICE_NAME.len()] = sd.sdo_read(0x1008, 0).await.unwrap();
+        assert_eq!(&name, od::DEVICE_NAME.as_bytes());
+        assert_eq!(sd.name(), od::DEVICE_NAME, "SII string and 0x1008 agree");
+        assert_eq!(sd.sdo_read::<u32>(0x6502, 0).await.unwrap(), 1 << 9, "CST");
+        assert_eq!(sd.sdo_read::<u16>(0x6072, 0).await.unwrap(), 3000);
+        assert_eq!(sd.sdo_read::<i16>(0x605A, 0).await.unwrap(), 6);
+        assert_eq!(sd.sdo_read::<i16>(0x6007, 0).await.unwrap(), 1);
+        assert_eq!(sd.sdo_read::<u8>(0x1001, 0).await.unwrap(), 0);
+        assert_eq!(sd.sdo_read::<u16>(0x1C32, 4).await.unwrap(), 0x0005);
+        assert_eq!(sd.sdo_read::<u16>(0x1C33, 1).await.unwrap(), 0, "free run");
+        assert_eq!(sd.sdo_read::<u16>(0x10F1, 2).await.unwrap(), 4);
+        // The SDO information service lists the dictionary the drive serves.
+        let all = sd
+            .sdo_info_object_description_list(ObjectDescriptionListQuery::All)
+            .await
+            .unwrap()
+            .expect("a CoE drive");
+        let want: Vec<u16> = DICTIONARY.iter().map(|o| o.index).collect();
+        assert_eq!(all.as_slice(), want.as_slice());
+        let tx = sd
+            .sdo_info_object_description_list(ObjectDescriptionListQuery::TxPdoMappable)
+            .await
+            .unwrap()
+            .unwrap();
+        assert_eq!(
+            tx.as_slice(),
+            &[0x603F, 0x6041, 0x6061, 0x6064, 0x606C, 0x6077]
+        );
+        let counts = sd.sdo_info_object_quantities().await.unwrap().unwrap();
+        assert_eq!(usize::from(counts.all), DICTIONARY.len());
+        assert_eq!(counts.rx_pdo_mappable, 3);
+
+        // SAFE-OP with the drive's default mapping: statusword and position.
+        let group = group.into_safe_op(&md).await.expect("SAFE-OP");
+        let sd = group.subdevice(&md, 0).unwrap();
+        assert_eq!(
+            aborted(sd.sdo_write(0x1C12, 0, 0u8).await),
+            (od::abort::WRONG_STATE, 0x1C12, 0),
+            "the PDO assignment outside PRE-OP"
+        );
+        group.tx_rx(&md).await.expect("the first SAFE-OP frame");
+        let inputs = group.subdevice(&md, 0).unwrap().io_raw().inputs().to_vec();
+        assert_eq!(u16::from_le_bytes([inputs[0], inputs[1]]), 0x0240);
+        let q = seg.lock().unwrap().plant().state().q[0];
+        let counts = Scaling::new(&cfg.drives[0]).position_counts(q).unwrap();
+        assert_ne!(counts, 0, "the arm is not at the encoder's zero");
+        assert_eq!(
+            i32::from_le_bytes(inputs[2..6].try_into().unwrap()),
+            counts,
+            "the position in the first frame"
+        );
+    });
+}
