@@ -131,6 +131,35 @@ pub enum BringUpError {
         code: u16,
         register: u8,
     },
+    #[error(
+        "drive at bus position {position} (joint {joint}) aborted the SDO {access} of \
+         {index:#06x}:{sub:02} in the {step}: abort code {code:#010x}, {}",
+        crate::sdo_abort::meaning(*code)
+    )]
+    SdoAbort {
+        step: &'static str,
+        position: u16,
+        joint: u8,
+        /// "download" (a write) or "upload" (a read).
+        access: &'static str,
+        index: u16,
+        sub: u8,
+        code: u32,
+    },
+    #[error(
+        "drive at bus position {position} (joint {joint}) refused {step}: it stays in {} with \
+         AL status code {code}",
+        al_state_name(*state)
+    )]
+    Refused {
+        step: &'static str,
+        position: u16,
+        joint: u8,
+        /// The AL state it is in (AL status bits 0..4).
+        state: u8,
+        /// The AL status code (0x0134) and its meaning.
+        code: ethercrab::AlStatusCode,
+    },
     #[error("drive at bus position {position} (joint {joint}): {step}: {source}")]
     Sdo {
         step: &'static str,
@@ -158,12 +187,77 @@ pub enum BringUpError {
     NoDcReference,
 }
 
-/// A mailbox error of drive `d` in `step`, named with the drive (an emergency with its code).
+/// The name of AL state `state` (ETG.1000.6 Table 9).
+pub fn al_state_name(state: u8) -> &'static str {
+    match state {
+        1 => "INIT",
+        2 => "PRE-OP",
+        3 => "BOOT",
+        4 => "SAFE-OP",
+        8 => "OP",
+        _ => "an undefined AL state",
+    }
+}
+
+/// AL status register bit: the last state change failed (the code is in 0x0134).
+const AL_STATUS_ERROR: u16 = 0x0010;
+
+/// The station address of each configured drive: (position, joint, address).
+type Stations = [(u16, u8, u16); ETHERCAT_DRIVES];
+
+/// After a failed AL transition `step`: the first drive that reports a refused state change
+/// with its AL status code, or the bus error as it came when none does.
+async fn refused<'m>(
+    md: &'m MainDevice<'m>,
+    stations: &Stations,
+    step: &'static str,
+    source: ethercrab::error::Error,
+) -> BringUpError {
+    for &(position, joint, address) in stations {
+        let status = ethercrab::Command::fprd(address, ethercrab::RegisterAddress::AlStatus.into())
+            .receive::<u16>(md)
+            .await;
+        let Ok(status) = status else { continue };
+        if status & AL_STATUS_ERROR == 0 {
+            continue;
+        }
+        let code =
+            ethercrab::Command::fprd(address, ethercrab::RegisterAddress::AlStatusCode.into())
+                .receive::<ethercrab::AlStatusCode>(md)
+                .await
+                .unwrap_or(ethercrab::AlStatusCode::UnspecifiedError);
+        return BringUpError::Refused {
+            step,
+            position,
+            joint,
+            state: (status & 0x0F) as u8,
+            code,
+        };
+    }
+    BringUpError::Bus { step, source }
+}
+
+/// A mailbox error of drive `d` in `step`, named with the drive (an emergency with its code,
+/// an abort with the object and the code's meaning).
 fn mailbox_error(
     step: &'static str,
     d: &delta_config::DriveEntry,
+    access: &'static str,
 ) -> impl Fn(ethercrab::error::Error) -> BringUpError {
     move |source| match source {
+        ethercrab::error::Error::Mailbox(ethercrab::error::MailboxError::Aborted {
+            code,
+            address,
+            sub_index,
+        }) => BringUpError::SdoAbort {
+            step,
+            position: d.position,
+            joint: d.joint,
+            access,
+            index: address,
+            sub: sub_index,
+            code: u32::from(code),
+        },
         ethercrab::error::Error::Mailbox(ethercrab::error::MailboxError::Emergency {
             error_code,
             error_register,
@@ -400,11 +494,11 @@ where
     let step = "sync error counter limit 0x10F1:02 by SDO (PRE-OP)";
     sd.sdo_write(ERROR_SETTINGS, SYNC_ERROR_COUNTER_LIMIT, limit)
         .await
-        .map_err(mailbox_error(step, d))?;
+        .map_err(mailbox_error(step, d, "download"))?;
     let got: u16 = sd
         .sdo_read(ERROR_SETTINGS, SYNC_ERROR_COUNTER_LIMIT)
         .await
-        .map_err(mailbox_error(step, d))?;
+        .map_err(mailbox_error(step, d, "upload"))?;
     if got != limit {
         return Err(BringUpError::SyncErrorLimit {
             position: d.position,
@@ -465,6 +559,7 @@ impl<'md> Drives<'md> {
             .await
             .map_err(bus("init (INIT -> PRE-OP)"))?;
         let found = group.len();
+        let mut stations: Stations = [(0, 0, 0); ETHERCAT_DRIVES];
         for (entry, d) in cfg.drives.iter().enumerate() {
             let index = usize::from(d.position);
             let Ok(sd) = group.subdevice(md, index) else {
@@ -474,6 +569,9 @@ impl<'md> Drives<'md> {
                     position: d.position,
                 });
             };
+            if let Some(s) = stations.get_mut(entry) {
+                *s = (d.position, d.joint, sd.configured_address());
+            }
             let id = sd.identity();
             if id.vendor_id != d.vendor_id || id.product_id != d.product_id {
                 return Err(BringUpError::Identity {
@@ -486,9 +584,11 @@ impl<'md> Drives<'md> {
                     want_product: d.product_id,
                 });
             }
-            map_drive(&sd)
-                .await
-                .map_err(mailbox_error("PDO mapping by SDO (PRE-OP)", d))?;
+            map_drive(&sd).await.map_err(mailbox_error(
+                "PDO mapping by SDO (PRE-OP)",
+                d,
+                "download",
+            ))?;
             set_sync_error_limit(&sd, d, cfg.sync_error_limit_object()).await?;
             // Whatever the drive's default: a frozen MainDevice stops it within sm_watchdog_ms.
             sd.register_write(watchdog::DIVIDER, watchdog::DIVIDER_100US)
@@ -499,16 +599,19 @@ impl<'md> Drives<'md> {
                 .map_err(bus("sync-manager watchdog (0x0420)"))?;
         }
         let group = match cfg.sync {
-            SyncMode::FreeRun => Group::FreeRun(
-                group
-                    .into_safe_op(md)
-                    .await
-                    .map_err(bus("PRE-OP -> SAFE-OP"))
-                    .and_then(|g| check_layout(&g, md, cfg).map(|()| g))?
-                    .into_op(md)
-                    .await
-                    .map_err(bus("SAFE-OP -> OP"))?,
-            ),
+            SyncMode::FreeRun => {
+                let step = "PRE-OP -> SAFE-OP";
+                let group = match group.into_safe_op(md).await {
+                    Ok(g) => g,
+                    Err(e) => return Err(refused(md, &stations, step, e).await),
+                };
+                check_layout(&group, md, cfg)?;
+                let step = "SAFE-OP -> OP";
+                match group.into_op(md).await {
+                    Ok(g) => Group::FreeRun(g),
+                    Err(e) => return Err(refused(md, &stations, step, e).await),
+                }
+            }
             SyncMode::Dc => {
                 if group.iter(md).all(|sd| !sd.dc_support().any()) {
                     return Err(BringUpError::NoDcReference);
@@ -524,17 +627,20 @@ impl<'md> Drives<'md> {
                     .map_err(bus("process image (PRE-OP)"))?
                     .configure_dc_sync(md, dc_configuration(cfg, period_s))
                     .await
-                    .map_err(bus("distributed clocks: SYNC0 (PRE-OP)"))?
-                    .into_safe_op(md)
-                    .await
-                    .map_err(bus("PRE-OP -> SAFE-OP"))?;
+                    .map_err(bus("distributed clocks: SYNC0 (PRE-OP)"))?;
+                let step = "PRE-OP -> SAFE-OP";
+                let group = match group.into_safe_op(md).await {
+                    Ok(g) => g,
+                    Err(e) => return Err(refused(md, &stations, step, e).await),
+                };
                 check_layout(&group, md, cfg)?;
                 // Real drives on DC take OP only once process data comes on SYNC0: the group is
                 // asked for OP and cycled at the SYNC0 phase until all of it is there.
-                let group = group
-                    .request_into_op(md)
-                    .await
-                    .map_err(bus("SAFE-OP -> OP"))?;
+                let step = "SAFE-OP -> OP";
+                let group = match group.request_into_op(md).await {
+                    Ok(g) => g,
+                    Err(e) => return Err(refused(md, &stations, step, e).await),
+                };
                 let step = "SAFE-OP -> OP (process data on SYNC0)";
                 let give_up =
                     Instant::now() + Duration::from_secs_f64(cfg.state_transition_timeout_s);
@@ -544,12 +650,10 @@ impl<'md> Drives<'md> {
                         break;
                     }
                     if Instant::now() > give_up {
-                        return Err(BringUpError::Bus {
-                            step,
-                            source: ethercrab::error::Error::Timeout(
-                                ethercrab::error::TimeoutError::StateTransition,
-                            ),
-                        });
+                        let timeout = ethercrab::error::Error::Timeout(
+                            ethercrab::error::TimeoutError::StateTransition,
+                        );
+                        return Err(refused(md, &stations, step, timeout).await);
                     }
                     std::thread::sleep(r.extra.next_cycle_wait);
                 }

@@ -15,5 +15,6 @@ pub mod emergency;
 #[cfg(feature = "bus")]
 pub mod engine;
 pub mod pdo;
+pub mod sdo_abort;
 pub mod units;
 pub use args::{Args, Summary};

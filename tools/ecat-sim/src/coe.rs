@@ -27,8 +27,6 @@ pub const SERVICE_SDO_REQUEST: u16 = 2;
 pub const SERVICE_SDO_RESPONSE: u16 = 3;
 /// Mailbox error detail "unsupported protocol" (ETG.1000.4 Table 30).
 pub const MAILBOX_ERROR_UNSUPPORTED_PROTOCOL: u16 = 0x0002;
-/// SDO abort code "complete access not supported" (the SII does not offer it).
-pub const NO_COMPLETE_ACCESS: u32 = 0x0601_0004;
 
 /// SDO command specifiers (bits 5..8 of byte 8).
 mod cs {
@@ -81,7 +79,7 @@ pub fn answer(req: &[u8], app: &mut DriveApp, pre_op: bool) -> Vec<Vec<u8>> {
         return vec![mailbox_error(MAILBOX_ERROR_UNSUPPORTED_PROTOCOL)];
     }
     match get16(req, 6) >> 12 {
-        crate::sdo_info::SERVICE_SDO_INFO => crate::sdo_info::answer(req),
+        crate::sdo_info::SERVICE_SDO_INFO => crate::sdo_info::answer(req, app.missing_objects()),
         SERVICE_SDO_REQUEST if req.len() >= 16 => vec![sdo(req, app, pre_op)],
         _ => vec![mailbox_error(MAILBOX_ERROR_UNSUPPORTED_PROTOCOL)],
     }
@@ -94,7 +92,7 @@ fn sdo(req: &[u8], app: &mut DriveApp, pre_op: bool) -> Vec<u8> {
     let sub = req[11];
     let complete_access = command & 0x10 != 0;
     match command >> 5 {
-        _ if complete_access => abort_frame(index, sub, NO_COMPLETE_ACCESS),
+        _ if complete_access => abort_frame(index, sub, abort::NO_COMPLETE_ACCESS),
         cs::DOWNLOAD_REQUEST => {
             let expedited = command & 0x02 != 0;
             let size_given = command & 0x01 != 0;

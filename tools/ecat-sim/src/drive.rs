@@ -120,6 +120,8 @@ pub struct DriveApp {
     sync: SyncState,
     /// Faults not yet sent as an emergency (the ESC takes them).
     faults_to_report: Vec<u16>,
+    /// Objects of the dictionary this drive does not have (a drive without an optional one).
+    missing: Vec<u16>,
 }
 
 /// What a drive with a ceiling on its sync error counter limit does with a write above it: real
@@ -169,6 +171,7 @@ impl DriveApp {
             max_torque: MAX_TORQUE_PERMILLE,
             sync: SyncState::default(),
             faults_to_report: Vec::new(),
+            missing: Vec::new(),
         }
         .powered_up()
     }
@@ -178,6 +181,27 @@ impl DriveApp {
     fn powered_up(mut self) -> Self {
         self.machine.update(cia402::command::DISABLE_VOLTAGE);
         self
+    }
+
+    /// The drive does not have object `index` (an optional one): SDOs to it are aborted with
+    /// 0x06020000, it cannot be mapped, and the SDO information does not list it.
+    pub fn remove_object(&mut self, index: u16) {
+        if !self.missing.contains(&index) {
+            self.missing.push(index);
+        }
+    }
+
+    /// The objects of the dictionary this drive does not have.
+    pub fn missing_objects(&self) -> &[u16] {
+        &self.missing
+    }
+
+    /// The sub-index of an object this drive has.
+    fn od_entry(&self, index: u16, sub: u8) -> Result<&'static od::Sub, u32> {
+        if self.missing.contains(&index) {
+            return Err(abort::NO_OBJECT);
+        }
+        od::entry(index, sub)
     }
 
     /// The synchronisation the ESC runs (read in 0x1C32/0x1C33).
@@ -289,7 +313,7 @@ impl DriveApp {
     /// SDO upload of a numeric sub-index: the value and its length in bytes (1, 2 or 4), or an
     /// abort code.
     pub fn sdo_read(&self, index: u16, sub: u8) -> Result<(u32, usize), u32> {
-        let e = od::entry(index, sub)?;
+        let e = self.od_entry(index, sub)?;
         let len = e.data_type.bytes();
         let sync = |sub: u8| -> u32 {
             use sm_parameter::*;
@@ -362,7 +386,7 @@ impl DriveApp {
 
     /// SDO upload of any sub-index as its bytes (little-endian numbers, or a string).
     pub fn sdo_read_bytes(&self, index: u16, sub: u8) -> Result<Vec<u8>, u32> {
-        if index == od::MANUFACTURER_DEVICE_NAME && sub == 0 {
+        if index == od::MANUFACTURER_DEVICE_NAME && sub == 0 && self.od_entry(index, sub).is_ok() {
             return Ok(od::DEVICE_NAME.as_bytes().to_vec());
         }
         let (value, len) = self.sdo_read(index, sub)?;
@@ -379,11 +403,20 @@ impl DriveApp {
         len: usize,
         pre_op: bool,
     ) -> Result<(), u32> {
+        self.od_entry(index, sub)?;
         let e = od::check_download(index, sub, len, pre_op)?;
         debug_assert!(e.access != Access::ReadOnly);
         match index {
             RX_PDO | TX_PDO => {
                 let rx = index == RX_PDO;
+                // What may be mapped, decided before the mapping is borrowed.
+                let mappable = |entry: Entry| {
+                    let direction = if rx { od::Pdo::Rx } else { od::Pdo::Tx };
+                    self.od_entry(entry.index, entry.sub_index).is_ok_and(|s| {
+                        s.pdo == direction && s.data_type.bits() == u16::from(entry.bits)
+                    })
+                };
+                let fits = mappable(Entry::from_raw(value));
                 let m = if rx { &mut self.rx } else { &mut self.tx };
                 match usize::from(sub) {
                     0 => {
@@ -397,11 +430,6 @@ impl DriveApp {
                         if m.count != 0 {
                             return Err(abort::SUB_INDEX_NOT_WRITABLE_NOW);
                         }
-                        let entry = Entry::from_raw(value);
-                        let direction = if rx { od::Pdo::Rx } else { od::Pdo::Tx };
-                        let fits = od::entry(entry.index, entry.sub_index).is_ok_and(|s| {
-                            s.pdo == direction && s.data_type.bits() == u16::from(entry.bits)
-                        });
                         if !fits {
                             return Err(abort::CANNOT_MAP);
                         }

@@ -112,6 +112,8 @@ pub struct Esc {
     /// bit 1) that answers it.
     repeat_request: bool,
     repeat_ack: bool,
+    /// Knob: a request of this AL state is refused with this AL status code.
+    refusal: Option<(u8, u16)>,
     /// The shaft state last latched (q, q̇, applied torque), latched again when the inputs
     /// become valid in SAFE-OP.
     shaft: (f64, f64, f64),
@@ -248,6 +250,7 @@ impl Esc {
             repeat_request: false,
             repeat_ack: false,
             shaft: (0.0, 0.0, 0.0),
+            refusal: None,
             outputs_written: false,
             last_outputs_at: None,
             watchdog_expiries: Vec::new(),
@@ -281,6 +284,11 @@ impl Esc {
         put16(&mut esc.mem, usize::from(reg::DL_STATUS), dl);
         esc.sync_al_status();
         esc
+    }
+
+    /// Requests of AL state `state` are refused with AL status code `code` (`None`: taken).
+    pub fn set_refusal(&mut self, refusal: Option<(u8, u16)>) {
+        self.refusal = refusal;
     }
 
     pub fn al_state(&self) -> u8 {
@@ -338,6 +346,14 @@ impl Esc {
             s.al_error = true;
             s.al_code = code;
         };
+        if let Some((state, code)) = self.refusal
+            && requested == state
+            && self.al_state != state
+        {
+            fail(self, code);
+            self.sync_al_status();
+            return;
+        }
         match requested {
             al::INIT => {
                 self.al_state = al::INIT;

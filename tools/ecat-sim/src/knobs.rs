@@ -9,6 +9,9 @@
 //!                   place of its next SDO response while configured, in its mailbox in OP
 //! sync0 I NS         drive at bus position I fires its SYNC0 NS nanoseconds (may be negative)
 //!                   after the programmed grid: process data then misses its window
+//! refuse I STATE CODE  drive I refuses AL state STATE (2 PRE-OP, 4 SAFE-OP, 8 OP) with AL
+//!                   status code CODE, e.g. `refuse 1 8 0x001d`
+//! remove I INDEX    drive I does not have object INDEX (SDOs to it: abort 0x06020000)
 //! unplug            pull the cable: no frame reaches the drives
 //! plug              plug it back in: the drives come back power-cycled
 //! status            print the counters
@@ -22,7 +25,7 @@ use thiserror::Error;
 pub enum KnobError {
     #[error(
         "unknown command {0:?} (drop N, delay MS, fault I CODE, emergency I CODE, sync0 I NS, \
-         unplug, plug, status)"
+         refuse I STATE CODE, remove I INDEX, unplug, plug, status)"
     )]
     Unknown(String),
     #[error("{command}: {value:?} is not a number")]
@@ -94,6 +97,24 @@ pub fn apply(segment: &mut Segment, line: &str) -> Result<String, KnobError> {
             })?;
             segment.shift_sync0(i, ns)?;
             Ok(format!("drive {i}: SYNC0 {ns} ns after the grid"))
+        }
+        Some("refuse") => {
+            let i = number("refuse", words.next())? as usize;
+            let state = number("refuse", words.next())?;
+            let state = u8::try_from(state).map_err(|_| KnobError::Number {
+                command: "refuse",
+                value: state.to_string(),
+            })?;
+            let (_, code) = drive_and_code("refuse", &mut std::iter::once("0").chain(words))?;
+            segment.refuse_state(i, state, code)?;
+            Ok(format!(
+                "drive {i} refuses AL state {state} with {code:#06x}"
+            ))
+        }
+        Some("remove") => {
+            let (i, object) = drive_and_code("remove", &mut words)?;
+            segment.remove_object(i, object)?;
+            Ok(format!("drive {i} has no object {object:#06x}"))
         }
         Some("unplug") => {
             segment.unplug();

@@ -8,24 +8,8 @@ use delta_ethercat_io::cia402;
 use delta_ethercat_io::dc::{ERROR_SETTINGS, SYNC_ERROR_COUNTER_LIMIT};
 use delta_ethercat_io::pdo::{RX_PDO, SM2_ASSIGN, SM3_ASSIGN, TX_PDO};
 
-/// CoE SDO abort codes (ETG.1000.6 Table 41, CiA 301 §7.2.4.3.17) the drive answers with.
-pub mod abort {
-    pub const INVALID_COMMAND: u32 = 0x0504_0001;
-    pub const UNSUPPORTED_ACCESS: u32 = 0x0601_0000;
-    pub const WRITE_ONLY: u32 = 0x0601_0001;
-    pub const READ_ONLY: u32 = 0x0601_0002;
-    pub const SUB_INDEX_NOT_WRITABLE_NOW: u32 = 0x0601_0003;
-    pub const NO_OBJECT: u32 = 0x0602_0000;
-    pub const CANNOT_MAP: u32 = 0x0604_0041;
-    pub const LENGTH_MISMATCH: u32 = 0x0607_0010;
-    pub const LENGTH_TOO_HIGH: u32 = 0x0607_0012;
-    pub const LENGTH_TOO_LOW: u32 = 0x0607_0013;
-    pub const NO_SUB_INDEX: u32 = 0x0609_0011;
-    pub const VALUE_RANGE: u32 = 0x0609_0030;
-    pub const VALUE_TOO_HIGH: u32 = 0x0609_0031;
-    pub const VALUE_TOO_LOW: u32 = 0x0609_0032;
-    pub const WRONG_STATE: u32 = 0x0800_0022;
-}
+/// CoE SDO abort codes (ETG.1000.6 Table 41), as `delta-ethercat-io` names them.
+pub use delta_ethercat_io::sdo_abort as abort;
 
 /// The device name: SII string 1, object 0x1008, the ESI's `Type` and `Name`.
 pub const DEVICE_NAME: &str = "DELTA-ECAT-DRIVE";

@@ -41,24 +41,24 @@ pub mod list {
 /// headers.
 const FRAGMENT_DATA: usize = MBX_LEN as usize - 6 - 2 - 4;
 
-/// The objects of OD list `kind` (`None`: no such list).
-pub fn od_list(kind: u16) -> Option<Vec<u16>> {
+/// The objects of OD list `kind` of a drive without the objects `missing` (`None`: no such
+/// list).
+pub fn od_list(kind: u16, missing: &[u16]) -> Option<Vec<u16>> {
+    let objects = || DICTIONARY.iter().filter(|o| !missing.contains(&o.index));
     let with = |pdo: Pdo| -> Vec<u16> {
-        DICTIONARY
-            .iter()
+        objects()
             .filter(|o| o.subs.iter().any(|s| s.pdo == pdo))
             .map(|o| o.index)
             .collect()
     };
     Some(match kind {
-        list::ALL => DICTIONARY.iter().map(|o| o.index).collect(),
+        list::ALL => objects().map(|o| o.index).collect(),
         list::RX_PDO_MAPPABLE => with(Pdo::Rx),
         list::TX_PDO_MAPPABLE => with(Pdo::Tx),
         // Nothing to back up: the drive keeps no settings over a power cycle; the start-up
         // parameters are the ones written in PRE-OP.
         list::BACKUP => Vec::new(),
-        list::STARTUP => DICTIONARY
-            .iter()
+        list::STARTUP => objects()
             .filter(|o| o.subs.iter().any(|s| s.access == Access::ReadWritePreOp))
             .map(|o| o.index)
             .collect(),
@@ -107,8 +107,10 @@ fn error(code: u32) -> Vec<Vec<u8>> {
     fragments(op::ERROR, &code.to_le_bytes())
 }
 
-/// The response frames to the SDO information request `req` (a complete mailbox frame).
-pub fn answer(req: &[u8]) -> Vec<Vec<u8>> {
+/// The response frames to the SDO information request `req` (a complete mailbox frame) of a
+/// drive without the objects `missing`.
+pub fn answer(req: &[u8], missing: &[u16]) -> Vec<Vec<u8>> {
+    let object = |index: u16| od::object(index).filter(|_| !missing.contains(&index));
     if req.len() < 14 {
         return error(abort::INVALID_COMMAND);
     }
@@ -119,11 +121,11 @@ pub fn answer(req: &[u8]) -> Vec<Vec<u8>> {
             let mut data = kind.to_le_bytes().to_vec();
             if kind == list::LENGTHS {
                 for k in list::ALL..=list::STARTUP {
-                    let n = od_list(k).map_or(0, |l| l.len()) as u16;
+                    let n = od_list(k, missing).map_or(0, |l| l.len()) as u16;
                     data.extend_from_slice(&n.to_le_bytes());
                 }
             } else {
-                let Some(objects) = od_list(kind) else {
+                let Some(objects) = od_list(kind, missing) else {
                     return error(abort::VALUE_RANGE);
                 };
                 for index in objects {
@@ -134,7 +136,7 @@ pub fn answer(req: &[u8]) -> Vec<Vec<u8>> {
         }
         op::OBJECT_DESCRIPTION_REQUEST => {
             let index = get16(12);
-            let Some(o) = od::object(index) else {
+            let Some(o) = object(index) else {
                 return error(abort::NO_OBJECT);
             };
             let first = o.subs[0];
@@ -156,7 +158,10 @@ pub fn answer(req: &[u8]) -> Vec<Vec<u8>> {
         op::ENTRY_DESCRIPTION_REQUEST if req.len() >= 16 => {
             let index = get16(12);
             let sub = req[14];
-            let s = match od::entry(index, sub) {
+            let s = match object(index)
+                .ok_or(abort::NO_OBJECT)
+                .and_then(|o| o.sub(sub).ok_or(abort::NO_SUB_INDEX))
+            {
                 Ok(s) => s,
                 Err(code) => return error(code),
             };
@@ -201,26 +206,26 @@ mod tests {
 
     #[test]
     fn the_object_list_names_every_object_and_the_mappable_ones() {
-        let d = data_of(&answer(&request(1, &[1, 0])), op::OD_LIST_RESPONSE);
+        let d = data_of(&answer(&request(1, &[1, 0]), &[]), op::OD_LIST_RESPONSE);
         let listed: Vec<u16> = d[2..]
             .chunks(2)
             .map(|c| u16::from_le_bytes([c[0], c[1]]))
             .collect();
         let all: Vec<u16> = DICTIONARY.iter().map(|o| o.index).collect();
         assert_eq!(listed, all);
-        let counts = data_of(&answer(&request(1, &[0, 0])), op::OD_LIST_RESPONSE);
+        let counts = data_of(&answer(&request(1, &[0, 0]), &[]), op::OD_LIST_RESPONSE);
         let count = |k: usize| u16::from_le_bytes([counts[2 + 2 * k], counts[3 + 2 * k]]);
         assert_eq!(usize::from(count(0)), DICTIONARY.len());
         assert_eq!(count(1), 3, "controlword, mode, target torque");
         assert_eq!(count(2), 6, "the six inputs of delta-ethercat-io's TxPDO");
-        let e = answer(&request(1, &[9, 0]));
+        let e = answer(&request(1, &[9, 0]), &[]);
         assert_eq!(data_of(&e, op::ERROR), abort::VALUE_RANGE.to_le_bytes());
     }
 
     #[test]
     fn descriptions_of_objects_and_entries_and_the_error_for_a_missing_one() {
         let d = data_of(
-            &answer(&request(3, &[0x32, 0x1C])),
+            &answer(&request(3, &[0x32, 0x1C]), &[]),
             op::OBJECT_DESCRIPTION_RESPONSE,
         );
         assert_eq!(
@@ -231,7 +236,7 @@ mod tests {
         assert_eq!((d[4], d[5]), (32, 9), "sub-indices up to 32, RECORD");
         assert_eq!(&d[6..], b"SM output parameter");
         let d = data_of(
-            &answer(&request(5, &[0x71, 0x60, 0, 0])),
+            &answer(&request(5, &[0x71, 0x60, 0, 0]), &[]),
             op::ENTRY_DESCRIPTION_RESPONSE,
         );
         assert_eq!(&d[..4], &[0x71, 0x60, 0, 0]);
@@ -243,9 +248,9 @@ mod tests {
             "rw, RxPDO mappable"
         );
         assert_eq!(&d[10..], b"Target torque");
-        let e = answer(&request(3, &[0xFF, 0x2F]));
+        let e = answer(&request(3, &[0xFF, 0x2F]), &[]);
         assert_eq!(data_of(&e, op::ERROR), abort::NO_OBJECT.to_le_bytes());
-        let e = answer(&request(5, &[0x18, 0x10, 9, 0]));
+        let e = answer(&request(5, &[0x18, 0x10, 9, 0]), &[]);
         assert_eq!(data_of(&e, op::ERROR), abort::NO_SUB_INDEX.to_le_bytes());
     }
 }

@@ -100,6 +100,10 @@ pub struct Segment {
     sync0_offsets: Vec<i64>,
     /// Per drive: the ceiling of its 0x10F1:02 (kept over power cycles).
     sync_error_limit_ceilings: Vec<Option<(u16, OverCeiling)>>,
+    /// Per drive: the AL state it refuses and the AL status code it refuses it with, and the
+    /// objects it does not have (kept over power cycles).
+    refusals: Vec<Option<(u8, u16)>>,
+    missing_objects: Vec<Vec<u16>>,
 }
 
 impl Segment {
@@ -125,6 +129,8 @@ impl Segment {
             sync_error_limit: dc::SYNC_ERROR_LIMIT,
             sync0_offsets: vec![0; drives.len()],
             sync_error_limit_ceilings: vec![None; drives.len()],
+            refusals: vec![None; drives.len()],
+            missing_objects: vec![Vec::new(); drives.len()],
         };
         s.power_on();
         Ok(s)
@@ -146,7 +152,12 @@ impl Segment {
                 });
                 let mut app = DriveApp::new(*e, serial, self.sync_error_limit);
                 app.set_sync_error_limit_ceiling(self.sync_error_limit_ceilings[i]);
-                Esc::new(app, serial, i + 1 == n, clock)
+                for &index in &self.missing_objects[i] {
+                    app.remove_object(index);
+                }
+                let mut esc = Esc::new(app, serial, i + 1 == n, clock);
+                esc.set_refusal(self.refusals[i]);
+                esc
             })
             .collect();
         self.plant.set_brakes(true);
@@ -224,6 +235,43 @@ impl Segment {
             .ok_or(SegmentError::NoSuchDrive { index, count })?;
         esc.app.set_sync_error_limit_ceiling(Some((ceiling, over)));
         self.sync_error_limit_ceilings[index] = Some((ceiling, over));
+        Ok(())
+    }
+
+    /// Drive `index` (bus position) refuses every request of AL state `state` with AL status
+    /// code `code` (a drive whose configuration does not fit it); kept across power cycles.
+    pub fn refuse_state(&mut self, index: usize, state: u8, code: u16) -> Result<(), SegmentError> {
+        let count = self.escs.len();
+        let esc = self
+            .escs
+            .get_mut(index)
+            .ok_or(SegmentError::NoSuchDrive { index, count })?;
+        esc.set_refusal(Some((state, code)));
+        self.refusals[index] = Some((state, code));
+        tracing::warn!(
+            drive = index,
+            state,
+            code = format_args!("{code:#06x}"),
+            "AL state refused"
+        );
+        Ok(())
+    }
+
+    /// Drive `index` (bus position) does not have object `object` (an optional one); kept
+    /// across power cycles.
+    pub fn remove_object(&mut self, index: usize, object: u16) -> Result<(), SegmentError> {
+        let count = self.escs.len();
+        let esc = self
+            .escs
+            .get_mut(index)
+            .ok_or(SegmentError::NoSuchDrive { index, count })?;
+        esc.app.remove_object(object);
+        self.missing_objects[index].push(object);
+        tracing::warn!(
+            drive = index,
+            object = format_args!("{object:#06x}"),
+            "object removed"
+        );
         Ok(())
     }
 

@@ -2,11 +2,15 @@
 //! in-process: SDO aborts arrive as aborts with their CiA 301 codes, the standard objects of a
 //! CST drive are there, the SDO information service lists the dictionary, the statusword is
 //! "switch on disabled" before any cycle, and the inputs are valid in the first SAFE-OP frame.
+//! And the MainDevice's side: an SDO abort, a missing optional object and a refused AL
+//! transition each stop the bring-up with one error naming the drive, the object or state and
+//! what the code means, with the drives out of operation.
 
 use delta_config::{EthercatSection, SyncMode};
 use delta_ecat_sim::inprocess::InProcess;
 use delta_ecat_sim::od::{self, DICTIONARY};
-use delta_ethercat_io::bus::{self, MAX_PDI, MAX_SUBDEVICES, Storage};
+use delta_ethercat_io::bus::{self, BringUpError, MAX_PDI, MAX_SUBDEVICES, Storage};
+use delta_ethercat_io::engine::Engine;
 use delta_ethercat_io::units::Scaling;
 use ethercrab::error::{Error, MailboxError};
 use ethercrab::{MainDevice, ObjectDescriptionListQuery};
@@ -14,6 +18,8 @@ use futures_lite::future::block_on;
 use std::sync::Arc;
 
 mod common;
+
+use common::{PERIOD_S, status};
 
 fn config() -> EthercatSection {
     EthercatSection {
@@ -129,4 +135,85 @@ fn aborts_standard_objects_sdo_information_and_valid_inputs_from_the_first_safe_
             "the position in the first frame"
         );
     });
+}
+
+/// Starts `delta-ethercat-io`'s engine against a segment `prepare` set up; the error it fails
+/// with, after checking that no drive was left in operation and the brakes hold.
+fn start_fails(
+    storage: &'static Storage,
+    prepare: impl Fn(&mut delta_ecat_sim::Segment),
+) -> BringUpError {
+    let (tx, rx, pdu_loop) = storage.try_split().expect("split once");
+    let cfg = config();
+    let seg = common::segment(&cfg);
+    prepare(&mut seg.lock().unwrap());
+    let _sim = InProcess::spawn(tx, rx, Arc::clone(&seg));
+    let md = MainDevice::new(pdu_loop, bus::timeouts(&cfg), bus::maindevice_config(&cfg));
+    let e = block_on(Engine::start(&md, &cfg, PERIOD_S, 0.05, 100.0, status()))
+        .err()
+        .expect("the bring-up fails");
+    let s = seg.lock().unwrap();
+    for i in 0..s.drives() {
+        assert!(
+            !s.esc(i).unwrap().app.state().is_enabled(),
+            "drive {i} not in operation"
+        );
+    }
+    assert!(s.plant().brakes_engaged());
+    e
+}
+
+#[test]
+fn a_missing_optional_object_is_an_error_naming_drive_object_and_code() {
+    static STORAGE: Storage = Storage::new();
+    let e = start_fails(&STORAGE, |s| s.remove_object(1, 0x10F1).unwrap());
+    assert!(
+        matches!(
+            e,
+            BringUpError::SdoAbort { position: 1, joint: 1, index: 0x10F1, sub: 2, code, .. }
+                if code == od::abort::NO_OBJECT
+        ),
+        "{e:?}"
+    );
+    assert_eq!(
+        e.to_string(),
+        "drive at bus position 1 (joint 1) aborted the SDO download of 0x10f1:02 in the sync \
+         error counter limit 0x10F1:02 by SDO (PRE-OP): abort code 0x06020000, the object does \
+         not exist in the drive's object dictionary"
+    );
+}
+
+#[test]
+fn an_sdo_abort_of_the_mapping_is_an_error_naming_drive_object_and_code() {
+    static STORAGE: Storage = Storage::new();
+    // A drive without torque actual value cannot map the TxPDO's fifth entry.
+    let e = start_fails(&STORAGE, |s| s.remove_object(2, 0x6077).unwrap());
+    assert_eq!(
+        e.to_string(),
+        "drive at bus position 2 (joint 2) aborted the SDO download of 0x1a00:05 in the PDO \
+         mapping by SDO (PRE-OP): abort code 0x06040041, the object cannot be mapped into the PDO"
+    );
+}
+
+#[test]
+fn a_refused_al_transition_is_an_error_naming_drive_state_and_al_status_code() {
+    static STORAGE: Storage = Storage::new();
+    let e = start_fails(&STORAGE, |s| s.refuse_state(2, 8, 0x001D).unwrap());
+    assert!(
+        matches!(
+            e,
+            BringUpError::Refused {
+                position: 2,
+                joint: 2,
+                state: 4,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert_eq!(
+        e.to_string(),
+        "drive at bus position 2 (joint 2) refused SAFE-OP -> OP: it stays in SAFE-OP with AL \
+         status code 0x001d: Invalid Output Configuration"
+    );
 }

@@ -369,9 +369,10 @@ fn a_drive_that_does_not_take_the_sync_error_limit_is_named_at_bring_up() {
         assert!(
             matches!(
                 e,
-                BringUpError::Sdo {
+                BringUpError::SdoAbort {
                     position: 1,
                     step,
+                    code: delta_ethercat_io::sdo_abort::VALUE_TOO_HIGH,
                     ..
                 } if step.contains("0x10F1:02")
             ),
