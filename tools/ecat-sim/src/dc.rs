@@ -45,8 +45,8 @@ pub mod reg {
 /// ESC features (0x0008): DC available, 64-bit DC, enhanced DC sync activation.
 pub const FEATURES_DC: u16 = 0x0004 | 0x0008 | 0x0100;
 /// 0x0981 bits: cyclic operation and SYNC0 enabled.
-const ACTIVATE_CYCLIC: u8 = 0x01;
-const ACTIVATE_SYNC0: u8 = 0x02;
+pub const ACTIVATE_CYCLIC: u8 = 0x01;
+pub const ACTIVATE_SYNC0: u8 = 0x02;
 
 /// CiA 402 error code of a sync error (0x8700, "sync controller").
 pub const ERROR_SYNC: u16 = 0x8700;

@@ -24,6 +24,12 @@ pub const MBX_LEN: u16 = 128;
 /// Process data sync managers: SM2 outputs, SM3 inputs.
 pub const PD_OUT_ADDR: u16 = 0x1100;
 pub const PD_IN_ADDR: u16 = 0x1180;
+/// Sync manager control bytes (ETG.1000.4 Table 58): mailbox write/read, 3-buffer outputs
+/// with the watchdog, 3-buffer inputs.
+pub const SM_CONTROL_MBX_OUT: u8 = 0x26;
+pub const SM_CONTROL_MBX_IN: u8 = 0x22;
+pub const SM_CONTROL_OUTPUTS: u8 = 0x64;
+pub const SM_CONTROL_INPUTS: u8 = 0x20;
 
 /// Registers used here (ETG.1000.4).
 pub mod reg {
@@ -207,10 +213,10 @@ pub fn sii_image(vendor: u32, product: u32, serial: u32, name: &str) -> Vec<u8> 
     // Sync managers (41): start, length, control, status, enable, type.
     let mut sms = Vec::new();
     for (start, len, control, kind) in [
-        (MBX_OUT_ADDR, MBX_LEN, 0x26u8, 1u8),
-        (MBX_IN_ADDR, MBX_LEN, 0x22, 2),
-        (PD_OUT_ADDR, 0, 0x64, 3),
-        (PD_IN_ADDR, 0, 0x20, 4),
+        (MBX_OUT_ADDR, MBX_LEN, SM_CONTROL_MBX_OUT, 1u8),
+        (MBX_IN_ADDR, MBX_LEN, SM_CONTROL_MBX_IN, 2),
+        (PD_OUT_ADDR, 0, SM_CONTROL_OUTPUTS, 3),
+        (PD_IN_ADDR, 0, SM_CONTROL_INPUTS, 4),
     ] {
         sms.extend_from_slice(&start.to_le_bytes());
         sms.extend_from_slice(&len.to_le_bytes());
@@ -311,6 +317,18 @@ impl Esc {
             usize::from(reg::AL_STATUS_CODE),
             self.al_code,
         );
+    }
+
+    /// Sync manager `n` as the MainDevice configured it: (start, length, control byte,
+    /// enabled).
+    pub fn sync_manager(&self, n: usize) -> (u16, u16, u8, bool) {
+        let (start, len, on) = self.sm(n);
+        (start, len, self.mem[usize::from(reg::SM) + 8 * n + 4], on)
+    }
+
+    /// The DC activation register 0x0981 as the MainDevice wrote it.
+    pub fn dc_activation(&self) -> u8 {
+        self.mem[usize::from(dc::reg::ACTIVATION)]
     }
 
     /// Sync manager `n`: (start, length, enabled).
@@ -1095,7 +1113,10 @@ mod tests {
 
     /// Sync managers 0 and 1 as the SII describes them.
     fn configure_mailbox(e: &mut Esc) {
-        for (n, start, control) in [(0u16, MBX_OUT_ADDR, 0x26u8), (1, MBX_IN_ADDR, 0x22)] {
+        for (n, start, control) in [
+            (0u16, MBX_OUT_ADDR, SM_CONTROL_MBX_OUT),
+            (1, MBX_IN_ADDR, SM_CONTROL_MBX_IN),
+        ] {
             let mut sm = start.to_le_bytes().to_vec();
             sm.extend_from_slice(&MBX_LEN.to_le_bytes());
             sm.extend_from_slice(&[control, 0, 0x01, 0]);

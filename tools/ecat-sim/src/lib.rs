@@ -9,6 +9,7 @@
 //!   drive's check of the process data against SYNC0;
 //! - [`od`]: the object dictionary (objects, types, access, PDO mapping), once;
 //! - [`drive`]: the drive application (the objects' values, PDO mapping, CiA 402, CST);
+//! - [`esi`]: the ESI file (ETG.2000) written from the same dictionary and SII;
 //! - [`segment`]: the drives in bus order, the plant, the fault knobs;
 //! - [`inprocess`]: the segment behind ethercrab's `PduTx`/`PduRx` in the same process (tests,
 //!   no privileges); [`raw`]: the segment on an `AF_PACKET` socket (the `delta-ecat-sim` binary);
@@ -18,6 +19,7 @@ pub mod coe;
 pub mod dc;
 pub mod drive;
 pub mod esc;
+pub mod esi;
 pub mod inprocess;
 pub mod knobs;
 pub mod od;
