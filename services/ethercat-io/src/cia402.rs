@@ -191,8 +191,8 @@ impl DriveStateMachine {
         self.state = State::Fault;
     }
 
-    /// Applies one controlword (the standard's transitions 1–16; quick stop option code 2:
-    /// quick stop active stays until "disable voltage").
+    /// Applies one controlword (the standard's transitions 1–16; quick stop as with option code
+    /// 6 in 0x605A: quick stop active stays until "disable voltage").
     pub fn update(&mut self, cw: u16) -> State {
         let rising_reset = cw & 0x80 != 0 && self.last_controlword & 0x80 == 0;
         self.last_controlword = cw;

@@ -4,9 +4,11 @@
 //!
 //! Enough of ETG.1000.4 for an unmodified MainDevice (measured against ethercrab 0.7.1):
 //! distributed clocks when the ESC has a [`DcUnit`] (see `crate::dc`; without one, registers
-//! 0x09xx do not count in the working counter and the feature register says so), no EoE/FoE,
-//! expedited SDO only (what ethercrab sends), mailbox write completes on its last byte and the
-//! reply's "full" flag clears when its last byte is read.
+//! 0x09xx do not count in the working counter and the feature register says so), no EoE/FoE
+//! (a mailbox error answers them), SDO in one frame (`crate::coe`), a mailbox that is shut in
+//! INIT, completes a write on its last byte, queues what the drive sends (one frame in SM1 at a
+//! time, its "full" flag cleared when its last byte is read) and repeats the last frame on
+//! request.
 
 use crate::dc::{self, Arrival, DcUnit, Sync0};
 use crate::drive::{DriveApp, REVISION, SyncState};

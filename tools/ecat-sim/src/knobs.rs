@@ -5,8 +5,9 @@
 //! drop N            drop the next N replies (frames are processed, replies lost)
 //! delay MS          hold every reply MS milliseconds (0: off)
 //! fault I CODE      drive at bus position I faults with error code CODE (0x7500 or decimal)
-//! emergency I CODE  drive at bus position I sends a CoE emergency with error code CODE: in
-//!                   place of its next SDO response while configured, in its mailbox in OP
+//! emergency I CODE  drive at bus position I sends a CoE emergency with error code CODE: raised
+//!                   by its next SDO request while configured (queued ahead of the response),
+//!                   queued in its mailbox at once in SAFE-OP and OP
 //! sync0 I NS         drive at bus position I fires its SYNC0 NS nanoseconds (may be negative)
 //!                   after the programmed grid: process data then misses its window
 //! refuse I STATE CODE  drive I refuses AL state STATE (2 PRE-OP, 4 SAFE-OP, 8 OP) with AL

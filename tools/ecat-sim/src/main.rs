@@ -8,7 +8,7 @@
 //! The drives are those of `[ethercat].drives` (identity, units, bus position); the plant is
 //! placed at the trajectory's start, as `delta-sim-io` does. Fault knobs are read as lines from
 //! standard input (`drop N`, `delay MS`, `fault I CODE`, `emergency I CODE`, `sync0 I NS`,
-//! `unplug`, `plug`, `status`).
+//! `refuse I STATE CODE`, `remove I INDEX`, `unplug`, `plug`, `status`).
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;

@@ -202,9 +202,9 @@ impl Segment {
         Ok(())
     }
 
-    /// Drive `index` (bus position) sends a CoE emergency with `code`: in place of the response
-    /// to its next SDO request while it is being configured, into its input mailbox in SAFE-OP
-    /// and OP.
+    /// Drive `index` (bus position) sends a CoE emergency with `code`: raised by its next SDO
+    /// request while it is being configured (queued ahead of the response), queued for its
+    /// input mailbox at once in SAFE-OP and OP.
     pub fn emergency(&mut self, index: usize, code: u16) -> Result<(), SegmentError> {
         let count = self.escs.len();
         let esc = self
@@ -376,8 +376,8 @@ impl Segment {
     }
 
     /// Plugs the cable back in. The drives were without power meanwhile: they come back as at
-    /// power-on (INIT, no station address, default mapping, CiA 402 not ready); the arms stayed
-    /// on their brakes.
+    /// power-on (INIT, no station address, default mapping, CiA 402 switch on disabled); the
+    /// arms stayed on their brakes.
     pub fn plug(&mut self) {
         if !self.plugged {
             self.power_on();
