@@ -178,6 +178,20 @@ pub enum BringUpError {
         want: u16,
         got: u16,
     },
+    #[error(
+        "drive at bus position {position} (joint {joint}) limits its torque to {max_permille} ‰ \
+         of its rated torque (0x6072), {max_nm:.1} N·m at the joint, below [cell].torque_limit_nm \
+         = {limit_nm}: raise the drive's 0x6072 to at least {need_permille} ‰, or lower the \
+         torque limit"
+    )]
+    MaxTorque {
+        position: u16,
+        joint: u8,
+        max_permille: u16,
+        max_nm: f64,
+        limit_nm: f64,
+        need_permille: u32,
+    },
     #[error("[ethercat] has no drive for joint {0}")]
     NoDriveForJoint(usize),
     #[error(
@@ -352,6 +366,8 @@ struct Slot {
     mode: i8,
     /// The drive's input mailbox (sync manager 1): start address and length.
     mailbox_in: (u16, u16),
+    /// The drive's max torque 0x6072 [‰ of rated torque], if it has the object.
+    max_torque: Option<u16>,
 }
 
 /// The ESC's watchdog registers (ETG.1000.4 §6.3): the divider (ESC-wide) and the process data
@@ -510,6 +526,29 @@ where
     Ok(())
 }
 
+/// The drive's max torque 0x6072 [‰] (PRE-OP, by SDO); `None` when the drive does not have
+/// this optional object (then it has no limit to check against).
+async fn read_max_torque<S>(
+    sd: &ethercrab::SubDeviceRef<'_, S>,
+    d: &delta_config::DriveEntry,
+) -> Result<Option<u16>, BringUpError>
+where
+    S: std::ops::Deref<Target = ethercrab::SubDevice>,
+{
+    match sd.sdo_read::<u16>(cia402::MAX_TORQUE, 0).await {
+        Ok(v) => Ok(Some(v)),
+        Err(ethercrab::error::Error::Mailbox(ethercrab::error::MailboxError::Aborted {
+            code,
+            ..
+        })) if u32::from(code) == crate::sdo_abort::NO_OBJECT => Ok(None),
+        Err(e) => Err(mailbox_error(
+            "max torque 0x6072 by SDO (PRE-OP)",
+            d,
+            "upload",
+        )(e)),
+    }
+}
+
 /// In SAFE-OP: every drive's process image has the layout of the mapping (ethercrab sized it
 /// from the mapping the drive reports).
 fn check_layout<'m, S: HasPdi, Dc>(
@@ -560,6 +599,7 @@ impl<'md> Drives<'md> {
             .map_err(bus("init (INIT -> PRE-OP)"))?;
         let found = group.len();
         let mut stations: Stations = [(0, 0, 0); ETHERCAT_DRIVES];
+        let mut max_torques = vec![None; cfg.drives.len()];
         for (entry, d) in cfg.drives.iter().enumerate() {
             let index = usize::from(d.position);
             let Ok(sd) = group.subdevice(md, index) else {
@@ -590,6 +630,7 @@ impl<'md> Drives<'md> {
                 "download",
             ))?;
             set_sync_error_limit(&sd, d, cfg.sync_error_limit_object()).await?;
+            max_torques[entry] = read_max_torque(&sd, d).await?;
             // Whatever the drive's default: a frozen MainDevice stops it within sm_watchdog_ms.
             sd.register_write(watchdog::DIVIDER, watchdog::DIVIDER_100US)
                 .await
@@ -680,6 +721,11 @@ impl<'md> Drives<'md> {
                 state: None,
                 mode: 0,
                 mailbox_in: (u16::from_le_bytes([s0, s1]), u16::from_le_bytes([l0, l1])),
+                max_torque: cfg
+                    .drives
+                    .iter()
+                    .position(|e| e.joint == d.joint)
+                    .and_then(|e| max_torques[e]),
             });
         }
         let slots = slots.map(|s| s.expect("every joint was given a slot above"));
@@ -727,6 +773,30 @@ impl<'md> Drives<'md> {
             joint,
             emergency,
         }))
+    }
+
+    /// Every drive can apply `torque_limit_nm` at its joint within its max torque (0x6072), or
+    /// the error naming the first that cannot.
+    pub fn check_torque_limit(&self, torque_limit_nm: f64) -> Result<(), BringUpError> {
+        for (joint, slot) in self.slots.iter().enumerate() {
+            let Some(max) = slot.max_torque else {
+                continue;
+            };
+            let max_permille = max.min(i16::MAX as u16);
+            let max_nm = slot.scaling.torque_nm(max_permille as i16);
+            if max_nm < torque_limit_nm {
+                let need = (torque_limit_nm / slot.scaling.torque_nm(1)).ceil() as u32;
+                return Err(BringUpError::MaxTorque {
+                    position: slot.index as u16,
+                    joint: joint as u8,
+                    max_permille: max,
+                    max_nm,
+                    limit_nm: torque_limit_nm,
+                    need_permille: need,
+                });
+            }
+        }
+        Ok(())
     }
 
     pub fn scaling(&self, joint: usize) -> &Scaling {

@@ -17,6 +17,8 @@ pub const POSITION_ACTUAL: u16 = 0x6064;
 pub const VELOCITY_ACTUAL: u16 = 0x606C;
 /// Target torque 0x6071 [‰ of rated torque].
 pub const TARGET_TORQUE: u16 = 0x6071;
+/// Max torque 0x6072 [‰ of rated torque]: the drive limits the target torque to it.
+pub const MAX_TORQUE: u16 = 0x6072;
 /// Motor rated torque 0x6076 [mN·m].
 pub const MOTOR_RATED_TORQUE: u16 = 0x6076;
 /// Torque actual value 0x6077 [‰ of rated torque].

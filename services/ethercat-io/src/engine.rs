@@ -102,6 +102,7 @@ impl<'md> Engine<'md> {
         status: IoStatus,
     ) -> Result<Engine<'md>, BringUpError> {
         let drives = Drives::bring_up(md, cfg, period_s).await?;
+        drives.check_torque_limit(torque_limit_nm)?;
         let phase = (cfg.sync == SyncMode::Dc).then(|| {
             PhaseLock::new(
                 (period_s * 1e9).round() as u64,
@@ -348,7 +349,11 @@ impl<'md> Engine<'md> {
             return;
         }
         self.counters.reinit_attempts += 1;
-        match Drives::bring_up(self.md, &self.cfg, self.period_s).await {
+        let brought_up = match Drives::bring_up(self.md, &self.cfg, self.period_s).await {
+            Ok(d) => d.check_torque_limit(self.torque_limit_nm).map(|()| d),
+            Err(e) => Err(e),
+        };
+        match brought_up {
             Ok(d) => {
                 // SYNC0 starts anew: its phase is acquired again.
                 if let Some(lock) = self.phase.as_mut() {

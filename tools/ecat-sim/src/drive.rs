@@ -9,7 +9,7 @@ use delta_ethercat_io::pdo::{Entry, RX_PDO, SM2_ASSIGN, SM3_ASSIGN, TX_PDO};
 use delta_ethercat_io::units::Scaling;
 
 pub use crate::od::abort;
-use crate::od::{self, Access, sm_parameter};
+use crate::od::{self, sm_parameter};
 use delta_ethercat_io::emergency::Emergency;
 
 /// CiA 402 device type (0x1000): servo drive profile 402.
@@ -404,8 +404,7 @@ impl DriveApp {
         pre_op: bool,
     ) -> Result<(), u32> {
         self.od_entry(index, sub)?;
-        let e = od::check_download(index, sub, len, pre_op)?;
-        debug_assert!(e.access != Access::ReadOnly);
+        od::check_download(index, sub, len, pre_op)?;
         match index {
             RX_PDO | TX_PDO => {
                 let rx = index == RX_PDO;

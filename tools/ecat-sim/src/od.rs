@@ -216,7 +216,7 @@ pub const SM_OUTPUT_PARAMETER: u16 = 0x1C32;
 pub const SM_INPUT_PARAMETER: u16 = 0x1C33;
 pub const ABORT_CONNECTION_OPTION: u16 = 0x6007;
 pub const QUICK_STOP_OPTION: u16 = 0x605A;
-pub const MAX_TORQUE: u16 = 0x6072;
+pub const MAX_TORQUE: u16 = cia402::MAX_TORQUE;
 pub const SUPPORTED_DRIVE_MODES: u16 = 0x6502;
 
 /// Every object the drive has, by index.

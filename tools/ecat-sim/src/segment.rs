@@ -275,6 +275,20 @@ impl Segment {
         Ok(())
     }
 
+    /// Drive `index` (bus position) holds `permille` in its max torque 0x6072 (as its own
+    /// configuration tool would have set it), until it is power-cycled.
+    pub fn set_max_torque(&mut self, index: usize, permille: u16) -> Result<(), SegmentError> {
+        let count = self.escs.len();
+        let esc = self
+            .escs
+            .get_mut(index)
+            .ok_or(SegmentError::NoSuchDrive { index, count })?;
+        let _ = esc
+            .app
+            .sdo_write(crate::od::MAX_TORQUE, 0, u32::from(permille), 2, true);
+        Ok(())
+    }
+
     /// Drives with (default) or without distributed clocks; the drives are power-cycled.
     pub fn set_distributed_clocks(&mut self, on: bool) {
         self.distributed_clocks = on;

@@ -217,3 +217,26 @@ fn a_refused_al_transition_is_an_error_naming_drive_state_and_al_status_code() {
          status code 0x001d: Invalid Output Configuration"
     );
 }
+
+#[test]
+fn a_drive_whose_max_torque_is_below_the_torque_limit_is_an_error_naming_it() {
+    static STORAGE: Storage = Storage::new();
+    // 2000 ‰ of 2 N·m through gear 20: 80 N·m at the joint, the cell's limit is 100.
+    let e = start_fails(&STORAGE, |s| s.set_max_torque(1, 2000).unwrap());
+    assert_eq!(
+        e.to_string(),
+        "drive at bus position 1 (joint 1) limits its torque to 2000 ‰ of its rated torque \
+         (0x6072), 80.0 N·m at the joint, below [cell].torque_limit_nm = 100: raise the drive's \
+         0x6072 to at least 2500 ‰, or lower the torque limit"
+    );
+    // Without the optional 0x6072 there is nothing to check against.
+    static STORAGE_2: Storage = Storage::new();
+    let (tx, rx, pdu_loop) = STORAGE_2.try_split().expect("split once");
+    let cfg = config();
+    let seg = common::segment(&cfg);
+    seg.lock().unwrap().remove_object(1, 0x6072).unwrap();
+    let _sim = InProcess::spawn(tx, rx, Arc::clone(&seg));
+    let md = MainDevice::new(pdu_loop, bus::timeouts(&cfg), bus::maindevice_config(&cfg));
+    block_on(Engine::start(&md, &cfg, PERIOD_S, 0.05, 100.0, status()))
+        .expect("a drive without 0x6072 starts");
+}
