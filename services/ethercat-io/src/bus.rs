@@ -131,6 +131,35 @@ pub enum BringUpError {
         code: u16,
         register: u8,
     },
+    #[error(
+        "drive at bus position {position} (joint {joint}) aborted the SDO {access} of \
+         {index:#06x}:{sub:02} in the {step}: abort code {code:#010x}, {}",
+        crate::sdo_abort::meaning(*code)
+    )]
+    SdoAbort {
+        step: &'static str,
+        position: u16,
+        joint: u8,
+        /// "download" (a write) or "upload" (a read).
+        access: &'static str,
+        index: u16,
+        sub: u8,
+        code: u32,
+    },
+    #[error(
+        "drive at bus position {position} (joint {joint}) refused {step}: it stays in {} with \
+         AL status code {code}",
+        al_state_name(*state)
+    )]
+    Refused {
+        step: &'static str,
+        position: u16,
+        joint: u8,
+        /// The AL state it is in (AL status bits 0..4).
+        state: u8,
+        /// The AL status code (0x0134) and its meaning.
+        code: ethercrab::AlStatusCode,
+    },
     #[error("drive at bus position {position} (joint {joint}): {step}: {source}")]
     Sdo {
         step: &'static str,
@@ -149,6 +178,20 @@ pub enum BringUpError {
         want: u16,
         got: u16,
     },
+    #[error(
+        "drive at bus position {position} (joint {joint}) limits its torque to {max_permille} ‰ \
+         of its rated torque (0x6072), {max_nm:.1} N·m at the joint, below [cell].torque_limit_nm \
+         = {limit_nm}: raise the drive's 0x6072 to at least {need_permille} ‰, or lower the \
+         torque limit"
+    )]
+    MaxTorque {
+        position: u16,
+        joint: u8,
+        max_permille: u16,
+        max_nm: f64,
+        limit_nm: f64,
+        need_permille: u32,
+    },
     #[error("[ethercat] has no drive for joint {0}")]
     NoDriveForJoint(usize),
     #[error(
@@ -158,12 +201,77 @@ pub enum BringUpError {
     NoDcReference,
 }
 
-/// A mailbox error of drive `d` in `step`, named with the drive (an emergency with its code).
+/// The name of AL state `state` (ETG.1000.6 Table 9).
+pub fn al_state_name(state: u8) -> &'static str {
+    match state {
+        1 => "INIT",
+        2 => "PRE-OP",
+        3 => "BOOT",
+        4 => "SAFE-OP",
+        8 => "OP",
+        _ => "an undefined AL state",
+    }
+}
+
+/// AL status register bit: the last state change failed (the code is in 0x0134).
+const AL_STATUS_ERROR: u16 = 0x0010;
+
+/// The station address of each configured drive: (position, joint, address).
+type Stations = [(u16, u8, u16); ETHERCAT_DRIVES];
+
+/// After a failed AL transition `step`: the first drive that reports a refused state change
+/// with its AL status code, or the bus error as it came when none does.
+async fn refused<'m>(
+    md: &'m MainDevice<'m>,
+    stations: &Stations,
+    step: &'static str,
+    source: ethercrab::error::Error,
+) -> BringUpError {
+    for &(position, joint, address) in stations {
+        let status = ethercrab::Command::fprd(address, ethercrab::RegisterAddress::AlStatus.into())
+            .receive::<u16>(md)
+            .await;
+        let Ok(status) = status else { continue };
+        if status & AL_STATUS_ERROR == 0 {
+            continue;
+        }
+        let code =
+            ethercrab::Command::fprd(address, ethercrab::RegisterAddress::AlStatusCode.into())
+                .receive::<ethercrab::AlStatusCode>(md)
+                .await
+                .unwrap_or(ethercrab::AlStatusCode::UnspecifiedError);
+        return BringUpError::Refused {
+            step,
+            position,
+            joint,
+            state: (status & 0x0F) as u8,
+            code,
+        };
+    }
+    BringUpError::Bus { step, source }
+}
+
+/// A mailbox error of drive `d` in `step`, named with the drive (an emergency with its code,
+/// an abort with the object and the code's meaning).
 fn mailbox_error(
     step: &'static str,
     d: &delta_config::DriveEntry,
+    access: &'static str,
 ) -> impl Fn(ethercrab::error::Error) -> BringUpError {
     move |source| match source {
+        ethercrab::error::Error::Mailbox(ethercrab::error::MailboxError::Aborted {
+            code,
+            address,
+            sub_index,
+        }) => BringUpError::SdoAbort {
+            step,
+            position: d.position,
+            joint: d.joint,
+            access,
+            index: address,
+            sub: sub_index,
+            code: u32::from(code),
+        },
         ethercrab::error::Error::Mailbox(ethercrab::error::MailboxError::Emergency {
             error_code,
             error_register,
@@ -258,6 +366,8 @@ struct Slot {
     mode: i8,
     /// The drive's input mailbox (sync manager 1): start address and length.
     mailbox_in: (u16, u16),
+    /// The drive's max torque 0x6072 [‰ of rated torque], if it has the object.
+    max_torque: Option<u16>,
 }
 
 /// The ESC's watchdog registers (ETG.1000.4 §6.3): the divider (ESC-wide) and the process data
@@ -400,11 +510,11 @@ where
     let step = "sync error counter limit 0x10F1:02 by SDO (PRE-OP)";
     sd.sdo_write(ERROR_SETTINGS, SYNC_ERROR_COUNTER_LIMIT, limit)
         .await
-        .map_err(mailbox_error(step, d))?;
+        .map_err(mailbox_error(step, d, "download"))?;
     let got: u16 = sd
         .sdo_read(ERROR_SETTINGS, SYNC_ERROR_COUNTER_LIMIT)
         .await
-        .map_err(mailbox_error(step, d))?;
+        .map_err(mailbox_error(step, d, "upload"))?;
     if got != limit {
         return Err(BringUpError::SyncErrorLimit {
             position: d.position,
@@ -414,6 +524,29 @@ where
         });
     }
     Ok(())
+}
+
+/// The drive's max torque 0x6072 [‰] (PRE-OP, by SDO); `None` when the drive does not have
+/// this optional object (then it has no limit to check against).
+async fn read_max_torque<S>(
+    sd: &ethercrab::SubDeviceRef<'_, S>,
+    d: &delta_config::DriveEntry,
+) -> Result<Option<u16>, BringUpError>
+where
+    S: std::ops::Deref<Target = ethercrab::SubDevice>,
+{
+    match sd.sdo_read::<u16>(cia402::MAX_TORQUE, 0).await {
+        Ok(v) => Ok(Some(v)),
+        Err(ethercrab::error::Error::Mailbox(ethercrab::error::MailboxError::Aborted {
+            code,
+            ..
+        })) if u32::from(code) == crate::sdo_abort::NO_OBJECT => Ok(None),
+        Err(e) => Err(mailbox_error(
+            "max torque 0x6072 by SDO (PRE-OP)",
+            d,
+            "upload",
+        )(e)),
+    }
 }
 
 /// In SAFE-OP: every drive's process image has the layout of the mapping (ethercrab sized it
@@ -465,6 +598,8 @@ impl<'md> Drives<'md> {
             .await
             .map_err(bus("init (INIT -> PRE-OP)"))?;
         let found = group.len();
+        let mut stations: Stations = [(0, 0, 0); ETHERCAT_DRIVES];
+        let mut max_torques = vec![None; cfg.drives.len()];
         for (entry, d) in cfg.drives.iter().enumerate() {
             let index = usize::from(d.position);
             let Ok(sd) = group.subdevice(md, index) else {
@@ -474,6 +609,9 @@ impl<'md> Drives<'md> {
                     position: d.position,
                 });
             };
+            if let Some(s) = stations.get_mut(entry) {
+                *s = (d.position, d.joint, sd.configured_address());
+            }
             let id = sd.identity();
             if id.vendor_id != d.vendor_id || id.product_id != d.product_id {
                 return Err(BringUpError::Identity {
@@ -486,10 +624,13 @@ impl<'md> Drives<'md> {
                     want_product: d.product_id,
                 });
             }
-            map_drive(&sd)
-                .await
-                .map_err(mailbox_error("PDO mapping by SDO (PRE-OP)", d))?;
+            map_drive(&sd).await.map_err(mailbox_error(
+                "PDO mapping by SDO (PRE-OP)",
+                d,
+                "download",
+            ))?;
             set_sync_error_limit(&sd, d, cfg.sync_error_limit_object()).await?;
+            max_torques[entry] = read_max_torque(&sd, d).await?;
             // Whatever the drive's default: a frozen MainDevice stops it within sm_watchdog_ms.
             sd.register_write(watchdog::DIVIDER, watchdog::DIVIDER_100US)
                 .await
@@ -499,16 +640,19 @@ impl<'md> Drives<'md> {
                 .map_err(bus("sync-manager watchdog (0x0420)"))?;
         }
         let group = match cfg.sync {
-            SyncMode::FreeRun => Group::FreeRun(
-                group
-                    .into_safe_op(md)
-                    .await
-                    .map_err(bus("PRE-OP -> SAFE-OP"))
-                    .and_then(|g| check_layout(&g, md, cfg).map(|()| g))?
-                    .into_op(md)
-                    .await
-                    .map_err(bus("SAFE-OP -> OP"))?,
-            ),
+            SyncMode::FreeRun => {
+                let step = "PRE-OP -> SAFE-OP";
+                let group = match group.into_safe_op(md).await {
+                    Ok(g) => g,
+                    Err(e) => return Err(refused(md, &stations, step, e).await),
+                };
+                check_layout(&group, md, cfg)?;
+                let step = "SAFE-OP -> OP";
+                match group.into_op(md).await {
+                    Ok(g) => Group::FreeRun(g),
+                    Err(e) => return Err(refused(md, &stations, step, e).await),
+                }
+            }
             SyncMode::Dc => {
                 if group.iter(md).all(|sd| !sd.dc_support().any()) {
                     return Err(BringUpError::NoDcReference);
@@ -524,17 +668,20 @@ impl<'md> Drives<'md> {
                     .map_err(bus("process image (PRE-OP)"))?
                     .configure_dc_sync(md, dc_configuration(cfg, period_s))
                     .await
-                    .map_err(bus("distributed clocks: SYNC0 (PRE-OP)"))?
-                    .into_safe_op(md)
-                    .await
-                    .map_err(bus("PRE-OP -> SAFE-OP"))?;
+                    .map_err(bus("distributed clocks: SYNC0 (PRE-OP)"))?;
+                let step = "PRE-OP -> SAFE-OP";
+                let group = match group.into_safe_op(md).await {
+                    Ok(g) => g,
+                    Err(e) => return Err(refused(md, &stations, step, e).await),
+                };
                 check_layout(&group, md, cfg)?;
                 // Real drives on DC take OP only once process data comes on SYNC0: the group is
                 // asked for OP and cycled at the SYNC0 phase until all of it is there.
-                let group = group
-                    .request_into_op(md)
-                    .await
-                    .map_err(bus("SAFE-OP -> OP"))?;
+                let step = "SAFE-OP -> OP";
+                let group = match group.request_into_op(md).await {
+                    Ok(g) => g,
+                    Err(e) => return Err(refused(md, &stations, step, e).await),
+                };
                 let step = "SAFE-OP -> OP (process data on SYNC0)";
                 let give_up =
                     Instant::now() + Duration::from_secs_f64(cfg.state_transition_timeout_s);
@@ -544,12 +691,10 @@ impl<'md> Drives<'md> {
                         break;
                     }
                     if Instant::now() > give_up {
-                        return Err(BringUpError::Bus {
-                            step,
-                            source: ethercrab::error::Error::Timeout(
-                                ethercrab::error::TimeoutError::StateTransition,
-                            ),
-                        });
+                        let timeout = ethercrab::error::Error::Timeout(
+                            ethercrab::error::TimeoutError::StateTransition,
+                        );
+                        return Err(refused(md, &stations, step, timeout).await);
                     }
                     std::thread::sleep(r.extra.next_cycle_wait);
                 }
@@ -576,6 +721,11 @@ impl<'md> Drives<'md> {
                 state: None,
                 mode: 0,
                 mailbox_in: (u16::from_le_bytes([s0, s1]), u16::from_le_bytes([l0, l1])),
+                max_torque: cfg
+                    .drives
+                    .iter()
+                    .position(|e| e.joint == d.joint)
+                    .and_then(|e| max_torques[e]),
             });
         }
         let slots = slots.map(|s| s.expect("every joint was given a slot above"));
@@ -623,6 +773,30 @@ impl<'md> Drives<'md> {
             joint,
             emergency,
         }))
+    }
+
+    /// Every drive can apply `torque_limit_nm` at its joint within its max torque (0x6072), or
+    /// the error naming the first that cannot.
+    pub fn check_torque_limit(&self, torque_limit_nm: f64) -> Result<(), BringUpError> {
+        for (joint, slot) in self.slots.iter().enumerate() {
+            let Some(max) = slot.max_torque else {
+                continue;
+            };
+            let max_permille = max.min(i16::MAX as u16);
+            let max_nm = slot.scaling.torque_nm(max_permille as i16);
+            if max_nm < torque_limit_nm {
+                let need = (torque_limit_nm / slot.scaling.torque_nm(1)).ceil() as u32;
+                return Err(BringUpError::MaxTorque {
+                    position: slot.index as u16,
+                    joint: joint as u8,
+                    max_permille: max,
+                    max_nm,
+                    limit_nm: torque_limit_nm,
+                    need_permille: need,
+                });
+            }
+        }
+        Ok(())
     }
 
     pub fn scaling(&self, joint: usize) -> &Scaling {

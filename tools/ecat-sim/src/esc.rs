@@ -4,14 +4,16 @@
 //!
 //! Enough of ETG.1000.4 for an unmodified MainDevice (measured against ethercrab 0.7.1):
 //! distributed clocks when the ESC has a [`DcUnit`] (see `crate::dc`; without one, registers
-//! 0x09xx do not count in the working counter and the feature register says so), no EoE/FoE,
-//! expedited SDO only (what ethercrab sends), mailbox write completes on its last byte and the
-//! reply's "full" flag clears when its last byte is read.
+//! 0x09xx do not count in the working counter and the feature register says so), no EoE/FoE
+//! (a mailbox error answers them), SDO in one frame (`crate::coe`), a mailbox that is shut in
+//! INIT, completes a write on its last byte, queues what the drive sends (one frame in SM1 at a
+//! time, its "full" flag cleared when its last byte is read) and repeats the last frame on
+//! request.
 
 use crate::dc::{self, Arrival, DcUnit, Sync0};
-use crate::drive::DriveApp;
+use crate::drive::{DriveApp, REVISION, SyncState};
 use delta_ethercat_io::bus::watchdog;
-use delta_ethercat_io::emergency::{Emergency, FRAME_LEN};
+use delta_ethercat_io::emergency::Emergency;
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
@@ -24,6 +26,12 @@ pub const MBX_LEN: u16 = 128;
 /// Process data sync managers: SM2 outputs, SM3 inputs.
 pub const PD_OUT_ADDR: u16 = 0x1100;
 pub const PD_IN_ADDR: u16 = 0x1180;
+/// Sync manager control bytes (ETG.1000.4 Table 58): mailbox write/read, 3-buffer outputs
+/// with the watchdog, 3-buffer inputs.
+pub const SM_CONTROL_MBX_OUT: u8 = 0x26;
+pub const SM_CONTROL_MBX_IN: u8 = 0x22;
+pub const SM_CONTROL_OUTPUTS: u8 = 0x64;
+pub const SM_CONTROL_INPUTS: u8 = 0x20;
 
 /// Registers used here (ETG.1000.4).
 pub mod reg {
@@ -96,13 +104,27 @@ pub struct Esc {
     pub app: DriveApp,
     /// Process data was exchanged in the frame being processed.
     pub(crate) pd_touched: bool,
-    /// Sent in place of the response to the next SDO request (a drive faulting during
-    /// configuration).
+    /// Raised when the drive executes its next SDO request (a drive faulting during
+    /// configuration): queued ahead of that request's response.
     emergency_for_sdo: Option<Emergency>,
-    /// Unsolicited emergencies waiting for an empty input mailbox (SAFE-OP, OP).
-    emergencies: VecDeque<Emergency>,
-    /// Counter of the mailbox frames this ESC sends on its own (1..=7).
+    /// Mailbox frames waiting for an empty input mailbox, oldest first (their counter is set
+    /// when they go in).
+    outbox: VecDeque<Vec<u8>>,
+    /// The frame last put into the input mailbox, for a repeat request.
+    last_sent: Option<Vec<u8>>,
+    /// Counter of the mailbox frames this ESC sends (1..=7).
     mailbox_counter: u8,
+    /// Counter of the last mailbox request taken (0: none since INIT).
+    last_request_counter: u8,
+    /// The repeat request bit of SM1 (0x080E bit 1) last seen, and the repeat ack (0x080F
+    /// bit 1) that answers it.
+    repeat_request: bool,
+    repeat_ack: bool,
+    /// Knob: a request of this AL state is refused with this AL status code.
+    refusal: Option<(u8, u16)>,
+    /// The shaft state last latched (q, q̇, applied torque), latched again when the inputs
+    /// become valid in SAFE-OP.
+    shaft: (f64, f64, f64),
     /// Outputs (sync manager 2) were written in the frame being processed.
     pub(crate) outputs_written: bool,
     /// When the outputs were last written in OP (the sync-manager watchdog counts from here).
@@ -133,13 +155,35 @@ fn get32(buf: &[u8], at: usize) -> u32 {
     u32::from_le_bytes([buf[at], buf[at + 1], buf[at + 2], buf[at + 3]])
 }
 
+/// SII version (word 0x3F).
+pub const SII_VERSION: u16 = 1;
+
+/// The checksum of the SII's ESC configuration area (ETG.2010 §2.2): CRC-8 with polynomial
+/// 0x07 (x⁸ + x² + x + 1), initial value 0xFF, over the bytes of words 0..7, MSB first.
+pub fn sii_checksum(bytes: &[u8]) -> u8 {
+    let mut crc = 0xFFu8;
+    for &b in bytes {
+        crc ^= b;
+        for _ in 0..8 {
+            crc = if crc & 0x80 != 0 {
+                (crc << 1) ^ 0x07
+            } else {
+                crc << 1
+            };
+        }
+    }
+    crc
+}
+
 /// The SII EEPROM image of a drive (ETG.2010): identity, the standard mailbox, and the strings,
 /// general, FMMU and sync manager categories.
 pub fn sii_image(vendor: u32, product: u32, serial: u32, name: &str) -> Vec<u8> {
     let mut e = vec![0u8; 0x80];
+    // Words 0..7, the ESC configuration area, end with their checksum.
+    e[0x07 * 2] = sii_checksum(&e[..0x07 * 2]);
     put32(&mut e, 0x08 * 2, vendor);
     put32(&mut e, 0x0A * 2, product);
-    put32(&mut e, 0x0C * 2, 1);
+    put32(&mut e, 0x0C * 2, REVISION);
     put32(&mut e, 0x0E * 2, serial);
     put16(&mut e, 0x18 * 2, MBX_OUT_ADDR);
     put16(&mut e, 0x19 * 2, MBX_LEN);
@@ -147,6 +191,7 @@ pub fn sii_image(vendor: u32, product: u32, serial: u32, name: &str) -> Vec<u8> 
     put16(&mut e, 0x1B * 2, MBX_LEN);
     put16(&mut e, 0x1C * 2, 0x0004); // CoE
     put16(&mut e, 0x3E * 2, 3); // 4 kbit
+    put16(&mut e, 0x3F * 2, SII_VERSION);
     let category = |e: &mut Vec<u8>, kind: u16, mut data: Vec<u8>| {
         if data.len() % 2 == 1 {
             data.push(0);
@@ -170,10 +215,10 @@ pub fn sii_image(vendor: u32, product: u32, serial: u32, name: &str) -> Vec<u8> 
     // Sync managers (41): start, length, control, status, enable, type.
     let mut sms = Vec::new();
     for (start, len, control, kind) in [
-        (MBX_OUT_ADDR, MBX_LEN, 0x26u8, 1u8),
-        (MBX_IN_ADDR, MBX_LEN, 0x22, 2),
-        (PD_OUT_ADDR, 0, 0x64, 3),
-        (PD_IN_ADDR, 0, 0x20, 4),
+        (MBX_OUT_ADDR, MBX_LEN, SM_CONTROL_MBX_OUT, 1u8),
+        (MBX_IN_ADDR, MBX_LEN, SM_CONTROL_MBX_IN, 2),
+        (PD_OUT_ADDR, 0, SM_CONTROL_OUTPUTS, 3),
+        (PD_IN_ADDR, 0, SM_CONTROL_INPUTS, 4),
     ] {
         sms.extend_from_slice(&start.to_le_bytes());
         sms.extend_from_slice(&len.to_le_bytes());
@@ -196,7 +241,7 @@ impl Esc {
                 entry.vendor_id,
                 entry.product_id,
                 serial,
-                "DELTA-ECAT-DRIVE",
+                crate::od::DEVICE_NAME,
             ),
             sm_status: [0; 8],
             al_state: al::INIT,
@@ -206,8 +251,14 @@ impl Esc {
             app,
             pd_touched: false,
             emergency_for_sdo: None,
-            emergencies: VecDeque::new(),
+            outbox: VecDeque::new(),
+            last_sent: None,
             mailbox_counter: 0,
+            last_request_counter: 0,
+            repeat_request: false,
+            repeat_ack: false,
+            shaft: (0.0, 0.0, 0.0),
+            refusal: None,
             outputs_written: false,
             last_outputs_at: None,
             watchdog_expiries: Vec::new(),
@@ -243,6 +294,11 @@ impl Esc {
         esc
     }
 
+    /// Requests of AL state `state` are refused with AL status code `code` (`None`: taken).
+    pub fn set_refusal(&mut self, refusal: Option<(u8, u16)>) {
+        self.refusal = refusal;
+    }
+
     pub fn al_state(&self) -> u8 {
         self.al_state
     }
@@ -263,6 +319,18 @@ impl Esc {
             usize::from(reg::AL_STATUS_CODE),
             self.al_code,
         );
+    }
+
+    /// Sync manager `n` as the MainDevice configured it: (start, length, control byte,
+    /// enabled).
+    pub fn sync_manager(&self, n: usize) -> (u16, u16, u8, bool) {
+        let (start, len, on) = self.sm(n);
+        (start, len, self.mem[usize::from(reg::SM) + 8 * n + 4], on)
+    }
+
+    /// The DC activation register 0x0981 as the MainDevice wrote it.
+    pub fn dc_activation(&self) -> u8 {
+        self.mem[usize::from(dc::reg::ACTIVATION)]
     }
 
     /// Sync manager `n`: (start, length, enabled).
@@ -298,11 +366,20 @@ impl Esc {
             s.al_error = true;
             s.al_code = code;
         };
+        if let Some((state, code)) = self.refusal
+            && requested == state
+            && self.al_state != state
+        {
+            fail(self, code);
+            self.sync_al_status();
+            return;
+        }
         match requested {
             al::INIT => {
                 self.al_state = al::INIT;
                 self.al_error = false;
                 self.al_code = 0;
+                self.reset_mailbox();
             }
             al::PRE_OP => match self.al_state {
                 al::INIT => {
@@ -336,6 +413,9 @@ impl Esc {
                         fail(self, al::INVALID_INPUT_CONFIG);
                     } else {
                         self.al_state = al::SAFE_OP;
+                        // The inputs are valid from the first SAFE-OP frame on.
+                        let (q, qdot, applied) = self.shaft;
+                        self.latch_inputs(q, qdot, applied);
                     }
                 }
                 al::SAFE_OP | al::OP => self.al_state = al::SAFE_OP,
@@ -369,75 +449,59 @@ impl Esc {
         self.mem[control + 1] = 0x00;
     }
 
-    /// A complete mailbox request in SM0: answer it into SM1 (CoE SDO, expedited).
+    /// The synchronisation as the drive reports it in 0x1C32/0x1C33.
+    fn sync_state(&self) -> SyncState {
+        let sync0 = self.sync0();
+        let supervisor = self.dc.as_ref().map(|d| d.supervisor).unwrap_or_default();
+        SyncState {
+            dc: self.dc.is_some(),
+            sync0_cycle_ns: sync0.map(|s| u32::try_from(s.cycle).unwrap_or(u32::MAX)),
+            guard_ns: sync0.map_or(0, |s| {
+                (s.cycle as f64 * dc::SYNC_GUARD_CYCLE_FRACTION).round() as u32
+            }),
+            missed: supervisor.missed,
+            late: supervisor.late,
+            error: supervisor.fault_after_events.is_some(),
+        }
+    }
+
+    /// The mailbox as after INIT: nothing queued, counters from the start.
+    fn reset_mailbox(&mut self) {
+        self.outbox.clear();
+        self.last_sent = None;
+        self.mailbox_counter = 0;
+        self.last_request_counter = 0;
+        self.repeat_request = false;
+        self.repeat_ack = false;
+    }
+
+    /// A complete mailbox request in SM0: executed, its answer queued for SM1.
     fn mailbox(&mut self) {
         let (start, len, _) = self.sm(0);
         let start = usize::from(start);
         let req = self.mem[start..start + usize::from(len)].to_vec();
         self.set_sm_status(0, false);
-        let mbx_type = req[5] & 0x0F;
-        let counter = req[5] & 0x70;
-        let service = get16(&req, 6) >> 12;
-        let mut reply = [0u8; 16];
-        put16(&mut reply, 0, 10);
-        reply[5] = 0x03 | counter;
-        put16(&mut reply, 6, 3 << 12);
-        let sdo = req[8];
-        let index = get16(&req, 9);
-        let sub = req[11];
-        put16(&mut reply, 9, index);
-        reply[11] = sub;
-        let abort = |reply: &mut [u8; 16], code: u32| {
-            reply[8] = 4 << 5;
-            put32(reply, 12, code);
-        };
+        // ETG.1000.4 §5.6: a write with the counter of the previous one is the MainDevice
+        // repeating a write whose working counter it lost; it is not executed twice.
+        let counter = (req[5] >> 4) & 0x07;
+        if counter != 0 && counter == self.last_request_counter {
+            tracing::debug!(counter, "repeated mailbox write ignored");
+            return;
+        }
+        self.last_request_counter = counter;
         if let Some(e) = self.emergency_for_sdo.take() {
-            // The request is not executed: the drive answers with the error it ran into.
-            reply = e.encode(counter >> 4);
             tracing::warn!(
                 code = format_args!("{:#06x}", e.code),
-                index = format_args!("{index:#06x}"),
-                "emergency sent in place of the SDO response"
+                "emergency raised by the SDO request"
             );
-        } else if mbx_type != 0x03 || service != 2 {
-            abort(&mut reply, crate::drive::abort::UNSUPPORTED_ACCESS);
-        } else {
-            match sdo >> 5 {
-                // Download (write) request.
-                1 => {
-                    let expedited = sdo & 0x02 != 0;
-                    let n = if sdo & 0x01 != 0 {
-                        4 - usize::from((sdo >> 2) & 0x03)
-                    } else {
-                        4
-                    };
-                    let value =
-                        get32(&req, 12) & if n == 4 { u32::MAX } else { (1 << (8 * n)) - 1 };
-                    let pre_op = self.al_state == al::PRE_OP;
-                    match (expedited, self.app.sdo_write(index, sub, value, n, pre_op)) {
-                        (false, _) => abort(&mut reply, crate::drive::abort::UNSUPPORTED_ACCESS),
-                        (true, Ok(())) => reply[8] = 3 << 5,
-                        (true, Err(code)) => abort(&mut reply, code),
-                    }
-                }
-                // Upload (read) request.
-                2 => match self.app.sdo_read(index, sub) {
-                    Ok((value, n)) => {
-                        reply[8] = (2 << 5) | 0x02 | 0x01 | (((4 - n) as u8) << 2);
-                        put32(&mut reply, 12, value);
-                    }
-                    Err(code) => abort(&mut reply, code),
-                },
-                _ => abort(&mut reply, crate::drive::abort::UNSUPPORTED_ACCESS),
-            }
+            self.outbox.push_back(e.encode(0).to_vec());
         }
-        let (in_start, in_len, _) = self.sm(1);
-        let in_start = usize::from(in_start);
-        let area = &mut self.mem[in_start..in_start + usize::from(in_len)];
-        area.fill(0);
-        let n = area.len().min(reply.len());
-        area[..n].copy_from_slice(&reply[..n]);
-        self.set_sm_status(1, true);
+        let pre_op = self.al_state == al::PRE_OP;
+        let sync = self.sync_state();
+        self.app.set_sync_state(sync);
+        self.outbox
+            .extend(crate::coe::answer(&req, &mut self.app, pre_op));
+        self.deliver();
     }
 
     /// Reads `out.len()` bytes at `addr` with the side effects of a read.
@@ -463,27 +527,47 @@ impl Esc {
         let last = usize::from(start) + usize::from(len);
         if on && len > 0 && a < last && a + out.len() >= last && self.sm_status[1] & 0x08 != 0 {
             self.set_sm_status(1, false);
-            self.deliver_emergency();
+            self.deliver();
         }
     }
 
-    /// A CoE emergency with `code`: before SAFE-OP (configuration) it answers the next SDO
-    /// request in place of the response; from SAFE-OP on it is queued in the input mailbox,
-    /// where the MainDevice finds it when it polls.
+    /// A CoE emergency with `code`: before SAFE-OP (configuration) it is raised by the next SDO
+    /// request, queued ahead of its response; from SAFE-OP on it is queued for the input
+    /// mailbox at once, where the MainDevice finds it when it polls.
     pub fn emergency(&mut self, code: u16) {
         let e = Emergency::of_code(code);
         if self.al_state >= al::SAFE_OP {
-            self.emergencies.push_back(e);
-            self.deliver_emergency();
+            self.outbox.push_back(e.encode(0).to_vec());
+            self.deliver();
         } else {
             self.emergency_for_sdo = Some(e);
         }
     }
 
+    /// Every drive fault since the last call is sent as an emergency with its error code and
+    /// error register, once the mailbox runs (PRE-OP and up; in INIT there is no mailbox).
+    pub(crate) fn report_faults(&mut self) {
+        let running = self.al_state >= al::PRE_OP && self.al_state != al::BOOT;
+        let codes: Vec<u16> = self.app.take_faults().collect();
+        if !running {
+            return;
+        }
+        for code in codes {
+            self.outbox
+                .push_back(Emergency::of_code(code).encode(0).to_vec());
+        }
+        self.deliver();
+    }
+
     /// Emergencies not yet in the input mailbox (waiting for an SDO request or for the
     /// mailbox to be read).
     pub fn emergencies_waiting(&self) -> usize {
-        self.emergencies.len() + usize::from(self.emergency_for_sdo.is_some())
+        let queued = self
+            .outbox
+            .iter()
+            .filter(|f| Emergency::decode(f).is_some())
+            .count();
+        queued + usize::from(self.emergency_for_sdo.is_some())
     }
 
     /// The input mailbox (SM1) holds a frame the MainDevice has not read.
@@ -491,21 +575,63 @@ impl Esc {
         self.sm_status[1] & 0x08 != 0
     }
 
-    /// Puts the oldest queued emergency into SM1 when it is empty.
-    fn deliver_emergency(&mut self) {
+    /// The frame in the input mailbox (SM1), if it is full.
+    pub fn input_mailbox(&self) -> Option<&[u8]> {
+        let (start, len, _) = self.sm(1);
+        let s = usize::from(start);
+        self.input_mailbox_full()
+            .then(|| &self.mem[s..(s + usize::from(len)).min(MEM_LEN)])
+    }
+
+    /// Puts the oldest queued frame into SM1 when it is empty, with the next mailbox counter.
+    fn deliver(&mut self) {
         let (start, len, on) = self.sm(1);
-        if !on || self.sm_status[1] & 0x08 != 0 || usize::from(len) < FRAME_LEN {
+        if !on || self.input_mailbox_full() {
             return;
         }
-        let Some(e) = self.emergencies.pop_front() else {
+        let Some(mut frame) = self.outbox.pop_front() else {
             return;
         };
+        if frame.len() > usize::from(len) {
+            tracing::error!(
+                bytes = frame.len(),
+                mailbox = len,
+                "mailbox frame longer than the input mailbox: dropped"
+            );
+            return;
+        }
         self.mailbox_counter = self.mailbox_counter % 7 + 1;
+        frame[5] = (frame[5] & 0x8F) | (self.mailbox_counter << 4);
+        self.put_in_mailbox(start, len, &frame);
+        self.last_sent = Some(frame);
+    }
+
+    fn put_in_mailbox(&mut self, start: u16, len: u16, frame: &[u8]) {
         let start = usize::from(start);
         let area = &mut self.mem[start..start + usize::from(len)];
         area.fill(0);
-        area[..FRAME_LEN].copy_from_slice(&e.encode(self.mailbox_counter));
+        area[..frame.len()].copy_from_slice(frame);
         self.set_sm_status(1, true);
+    }
+
+    /// The MainDevice toggled SM1's repeat request (it lost the last frame read): the frame goes
+    /// into the mailbox again, with its counter, and the repeat ack follows the request.
+    fn repeat_requested(&mut self) {
+        let at = usize::from(reg::SM) + 8 + 6;
+        let request = self.mem[at] & 0x02 != 0;
+        if request != self.repeat_request {
+            self.repeat_request = request;
+            let (start, len, on) = self.sm(1);
+            if on
+                && !self.input_mailbox_full()
+                && let Some(frame) = self.last_sent.clone()
+            {
+                self.put_in_mailbox(start, len, &frame);
+            }
+            self.repeat_ack = request;
+        }
+        let ack = usize::from(reg::SM) + 8 + 7;
+        self.mem[ack] = (self.mem[ack] & !0x02) | if self.repeat_ack { 0x02 } else { 0 };
     }
 
     /// Writes `data` at `addr` with the side effects of a write.
@@ -528,6 +654,7 @@ impl Esc {
                     self.set_sm_status(n, false);
                 }
             }
+            self.repeat_requested();
         }
         if touches(reg::AL_CONTROL, reg::AL_CONTROL + 1) {
             let control = get16(&self.mem, usize::from(reg::AL_CONTROL));
@@ -731,6 +858,19 @@ impl Esc {
         Some((rel / sync0.cycle, rel))
     }
 
+    /// `len` bytes at `ado` touch a mailbox that is not open yet (INIT, BOOT).
+    fn mailbox_closed(&self, ado: u16, len: usize) -> bool {
+        if self.al_state != al::INIT && self.al_state != al::BOOT {
+            return false;
+        }
+        let (a, end) = (usize::from(ado), usize::from(ado) + len);
+        (0..2).any(|n| {
+            let (start, sm_len, on) = self.sm(n);
+            let (s, e) = (usize::from(start), usize::from(start) + usize::from(sm_len));
+            on && sm_len > 0 && a < e && end > s
+        })
+    }
+
     fn is_dc_register(ado: u16, len: usize) -> bool {
         let end = usize::from(ado) + len;
         usize::from(ado) < usize::from(reg::DC_END) && end > usize::from(reg::DC_FIRST)
@@ -740,6 +880,11 @@ impl Esc {
     fn register(&mut self, command: u8, ado: u16, data: &mut [u8], wkc: &mut u16) {
         if self.dc.is_none() && Self::is_dc_register(ado, data.len()) {
             // No DC unit: not addressed.
+            return;
+        }
+        if self.mailbox_closed(ado, data.len()) {
+            // The application opens the mailbox in PRE-OP: before, its sync managers do not
+            // take a datagram.
             return;
         }
         match command {
@@ -909,7 +1054,7 @@ impl Esc {
         self.al_code = al::SYNC_MANAGER_WATCHDOG;
         self.sync_al_status();
         self.last_outputs_at = None;
-        self.app.take_outputs(&[], false);
+        self.app.connection_lost();
         true
     }
 
@@ -941,10 +1086,176 @@ impl Esc {
     }
 
     pub(crate) fn latch_inputs(&mut self, q: f64, qdot: f64, applied: f64) {
+        self.shaft = (q, qdot, applied);
         let (start, len, _) = self.sm(3);
         let s = usize::from(start).min(MEM_LEN);
         let e = (s + usize::from(len)).min(MEM_LEN);
         let (app, mem) = (&mut self.app, &mut self.mem);
         app.latch_inputs(q, qdot, applied, &mut mem[s..e]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::od::abort;
+    use delta_config::EthercatSection;
+
+    fn esc() -> Esc {
+        let app = DriveApp::new(EthercatSection::shipped().drives[0], 1, 4);
+        Esc::new(app, 1, true, Some(DcUnit::new(0, 0.0)))
+    }
+
+    /// One auto-increment datagram to the first ESC; returns the data and working counter.
+    fn datagram(e: &mut Esc, command: u8, ado: u16, data: &[u8]) -> (Vec<u8>, u16) {
+        let (mut d, mut adp, mut wkc) = (data.to_vec(), 0u16, 0u16);
+        e.datagram(command, &mut adp, ado, &mut d, &mut wkc);
+        (d, wkc)
+    }
+
+    /// Sync managers 0 and 1 as the SII describes them.
+    fn configure_mailbox(e: &mut Esc) {
+        for (n, start, control) in [
+            (0u16, MBX_OUT_ADDR, SM_CONTROL_MBX_OUT),
+            (1, MBX_IN_ADDR, SM_CONTROL_MBX_IN),
+        ] {
+            let mut sm = start.to_le_bytes().to_vec();
+            sm.extend_from_slice(&MBX_LEN.to_le_bytes());
+            sm.extend_from_slice(&[control, 0, 0x01, 0]);
+            datagram(e, cmd::APWR, reg::SM + 8 * n, &sm);
+        }
+    }
+
+    fn request_state(e: &mut Esc, state: u8) {
+        datagram(e, cmd::APWR, reg::AL_CONTROL, &[state, 0]);
+    }
+
+    /// Writes a mailbox frame into SM0 (padded to the mailbox); the working counter.
+    fn send(e: &mut Esc, frame: &[u8]) -> u16 {
+        let mut f = frame.to_vec();
+        f.resize(usize::from(MBX_LEN), 0);
+        datagram(e, cmd::APWR, MBX_OUT_ADDR, &f).1
+    }
+
+    /// The frame in SM1 if it is full, read as a MainDevice reads it (which empties it).
+    fn receive(e: &mut Esc) -> Option<Vec<u8>> {
+        let (status, _) = datagram(e, cmd::APRD, reg::SM + 8 + 5, &[0]);
+        if status[0] & 0x08 == 0 {
+            return None;
+        }
+        let (frame, _) = datagram(e, cmd::APRD, MBX_IN_ADDR, &[0; MBX_LEN as usize]);
+        Some(frame)
+    }
+
+    fn upload(index: u16, sub: u8, counter: u8) -> Vec<u8> {
+        let mut body = vec![0x40];
+        body.extend_from_slice(&index.to_le_bytes());
+        body.extend_from_slice(&[sub, 0, 0, 0, 0]);
+        let mut f = crate::coe::coe_frame(crate::coe::SERVICE_SDO_REQUEST, &body);
+        f[5] |= counter << 4;
+        f
+    }
+
+    fn service(frame: &[u8]) -> u16 {
+        get16(frame, 6) >> 12
+    }
+
+    fn counter(frame: &[u8]) -> u8 {
+        (frame[5] >> 4) & 0x07
+    }
+
+    #[test]
+    fn the_mailbox_opens_in_pre_op_and_an_abort_is_an_sdo_request() {
+        let mut e = esc();
+        configure_mailbox(&mut e);
+        assert_eq!(send(&mut e, &upload(0x6041, 0, 1)), 0, "INIT: no mailbox");
+        assert_eq!(receive(&mut e), None);
+        request_state(&mut e, al::PRE_OP);
+        assert_eq!(e.al_state(), al::PRE_OP);
+        assert_eq!(send(&mut e, &upload(0x6041, 0, 1)), 1);
+        let r = receive(&mut e).expect("a response");
+        assert_eq!(service(&r), crate::coe::SERVICE_SDO_RESPONSE);
+        assert_eq!(get16(&r, 12), 0x0240, "switch on disabled, by itself");
+        assert_eq!(send(&mut e, &upload(0x2FFF, 0, 2)), 1);
+        let r = receive(&mut e).expect("an abort");
+        assert_eq!(service(&r), crate::coe::SERVICE_SDO_REQUEST);
+        assert_eq!((r[8], get32(&r, 12)), (0x80, abort::NO_OBJECT));
+    }
+
+    #[test]
+    fn an_emergency_is_a_frame_of_its_own_behind_the_pending_response_and_can_be_repeated() {
+        let mut e = esc();
+        configure_mailbox(&mut e);
+        request_state(&mut e, al::PRE_OP);
+        send(&mut e, &upload(0x1001, 0, 1));
+        // The drive faults while its response waits in SM1.
+        e.app.fault(0x7500);
+        e.report_faults();
+        assert_eq!(e.emergencies_waiting(), 1);
+        let response = receive(&mut e).expect("the response first");
+        assert_eq!(service(&response), crate::coe::SERVICE_SDO_RESPONSE);
+        assert_eq!(response[12], 0, "no error when it was answered");
+        let emergency = receive(&mut e).expect("then the emergency");
+        let decoded = Emergency::decode(&emergency).expect("an emergency");
+        assert_eq!((decoded.code, decoded.register), (0x7500, 0x01));
+        assert_eq!(counter(&emergency), counter(&response) % 7 + 1);
+        assert_eq!(receive(&mut e), None);
+        // The MainDevice lost it: it toggles the repeat request, the drive puts it in again
+        // (same counter) and toggles the repeat ack.
+        datagram(&mut e, cmd::APWR, reg::SM + 8 + 6, &[0x03]);
+        let (pdi, _) = datagram(&mut e, cmd::APRD, reg::SM + 8 + 7, &[0]);
+        assert_eq!(pdi[0] & 0x02, 0x02, "repeat ack");
+        assert_eq!(receive(&mut e), Some(emergency));
+        // 0x1001 holds the error register now.
+        send(&mut e, &upload(0x1001, 0, 2));
+        assert_eq!(receive(&mut e).expect("a response")[12], 0x01);
+        // A write with the counter of the previous one is a repeated write: not executed again.
+        send(&mut e, &upload(0x1001, 0, 2));
+        assert_eq!(receive(&mut e), None);
+        send(&mut e, &upload(0x1001, 0, 3));
+        assert!(receive(&mut e).is_some());
+    }
+
+    #[test]
+    fn sync_manager_parameters_report_dc_sync0_and_its_cycle() {
+        let mut e = esc();
+        configure_mailbox(&mut e);
+        request_state(&mut e, al::PRE_OP);
+        let read = |e: &mut Esc, sub: u8, counter: u8| {
+            send(e, &upload(crate::od::SM_OUTPUT_PARAMETER, sub, counter));
+            get32(&receive(e).expect("a response"), 12)
+        };
+        assert_eq!(read(&mut e, 1, 1), 0, "free run before SYNC0 is programmed");
+        assert_eq!(
+            read(&mut e, 4, 2),
+            0x0005,
+            "free run and DC SYNC0 supported"
+        );
+        datagram(
+            &mut e,
+            cmd::APWR,
+            dc::reg::SYNC0_CYCLE,
+            &500_000u32.to_le_bytes(),
+        );
+        datagram(&mut e, cmd::APWR, dc::reg::ACTIVATION, &[0x03]);
+        assert_eq!(read(&mut e, 1, 3), 2, "DC SYNC0");
+        assert_eq!(read(&mut e, 2, 4), 500_000);
+        assert_eq!(read(&mut e, 6, 5), 50_000, "the guard before SYNC0");
+        assert_eq!(read(&mut e, 32, 6), 0, "no sync error");
+    }
+
+    #[test]
+    fn the_sii_carries_its_checksum_and_version() {
+        let sii = sii_image(0x0de1, 0x0402, 7, crate::od::DEVICE_NAME);
+        // A CRC over its data followed by the CRC is 0.
+        assert_eq!(sii_checksum(&sii[..15]), 0);
+        assert_eq!(sii[15], 0);
+        assert_ne!(sii[14], 0, "not left empty");
+        assert_eq!(get16(&sii, 0x3F * 2), SII_VERSION);
+        assert_eq!(get32(&sii, 0x0C * 2), REVISION);
+        // A changed configuration word no longer matches.
+        let mut bad = sii.clone();
+        bad[4] ^= 0x01;
+        assert_ne!(sii_checksum(&bad[..15]), 0);
     }
 }

@@ -100,6 +100,10 @@ pub struct Segment {
     sync0_offsets: Vec<i64>,
     /// Per drive: the ceiling of its 0x10F1:02 (kept over power cycles).
     sync_error_limit_ceilings: Vec<Option<(u16, OverCeiling)>>,
+    /// Per drive: the AL state it refuses and the AL status code it refuses it with, and the
+    /// objects it does not have (kept over power cycles).
+    refusals: Vec<Option<(u8, u16)>>,
+    missing_objects: Vec<Vec<u16>>,
 }
 
 impl Segment {
@@ -125,6 +129,8 @@ impl Segment {
             sync_error_limit: dc::SYNC_ERROR_LIMIT,
             sync0_offsets: vec![0; drives.len()],
             sync_error_limit_ceilings: vec![None; drives.len()],
+            refusals: vec![None; drives.len()],
+            missing_objects: vec![Vec::new(); drives.len()],
         };
         s.power_on();
         Ok(s)
@@ -146,7 +152,12 @@ impl Segment {
                 });
                 let mut app = DriveApp::new(*e, serial, self.sync_error_limit);
                 app.set_sync_error_limit_ceiling(self.sync_error_limit_ceilings[i]);
-                Esc::new(app, serial, i + 1 == n, clock)
+                for &index in &self.missing_objects[i] {
+                    app.remove_object(index);
+                }
+                let mut esc = Esc::new(app, serial, i + 1 == n, clock);
+                esc.set_refusal(self.refusals[i]);
+                esc
             })
             .collect();
         self.plant.set_brakes(true);
@@ -182,6 +193,7 @@ impl Segment {
             .get_mut(index)
             .ok_or(SegmentError::NoSuchDrive { index, count })?;
         esc.app.fault(code);
+        esc.report_faults();
         tracing::warn!(
             drive = index,
             code = format_args!("{code:#06x}"),
@@ -190,9 +202,9 @@ impl Segment {
         Ok(())
     }
 
-    /// Drive `index` (bus position) sends a CoE emergency with `code`: in place of the response
-    /// to its next SDO request while it is being configured, into its input mailbox in SAFE-OP
-    /// and OP.
+    /// Drive `index` (bus position) sends a CoE emergency with `code`: raised by its next SDO
+    /// request while it is being configured (queued ahead of the response), queued for its
+    /// input mailbox at once in SAFE-OP and OP.
     pub fn emergency(&mut self, index: usize, code: u16) -> Result<(), SegmentError> {
         let count = self.escs.len();
         let esc = self
@@ -223,6 +235,57 @@ impl Segment {
             .ok_or(SegmentError::NoSuchDrive { index, count })?;
         esc.app.set_sync_error_limit_ceiling(Some((ceiling, over)));
         self.sync_error_limit_ceilings[index] = Some((ceiling, over));
+        Ok(())
+    }
+
+    /// Drive `index` (bus position) refuses every request of AL state `state` with AL status
+    /// code `code` (a drive whose configuration does not fit it); kept across power cycles.
+    pub fn refuse_state(&mut self, index: usize, state: u8, code: u16) -> Result<(), SegmentError> {
+        let count = self.escs.len();
+        let esc = self
+            .escs
+            .get_mut(index)
+            .ok_or(SegmentError::NoSuchDrive { index, count })?;
+        esc.set_refusal(Some((state, code)));
+        self.refusals[index] = Some((state, code));
+        tracing::warn!(
+            drive = index,
+            state,
+            code = format_args!("{code:#06x}"),
+            "AL state refused"
+        );
+        Ok(())
+    }
+
+    /// Drive `index` (bus position) does not have object `object` (an optional one); kept
+    /// across power cycles.
+    pub fn remove_object(&mut self, index: usize, object: u16) -> Result<(), SegmentError> {
+        let count = self.escs.len();
+        let esc = self
+            .escs
+            .get_mut(index)
+            .ok_or(SegmentError::NoSuchDrive { index, count })?;
+        esc.app.remove_object(object);
+        self.missing_objects[index].push(object);
+        tracing::warn!(
+            drive = index,
+            object = format_args!("{object:#06x}"),
+            "object removed"
+        );
+        Ok(())
+    }
+
+    /// Drive `index` (bus position) holds `permille` in its max torque 0x6072 (as its own
+    /// configuration tool would have set it), until it is power-cycled.
+    pub fn set_max_torque(&mut self, index: usize, permille: u16) -> Result<(), SegmentError> {
+        let count = self.escs.len();
+        let esc = self
+            .escs
+            .get_mut(index)
+            .ok_or(SegmentError::NoSuchDrive { index, count })?;
+        let _ = esc
+            .app
+            .sdo_write(crate::od::MAX_TORQUE, 0, u32::from(permille), 2, true);
         Ok(())
     }
 
@@ -286,7 +349,15 @@ impl Segment {
                 );
             }
         }
+        self.report_faults();
         faulted
+    }
+
+    /// Every drive sends the emergencies of its new faults.
+    fn report_faults(&mut self) {
+        for esc in &mut self.escs {
+            esc.report_faults();
+        }
     }
 
     /// Drive `index` (bus position) fires its SYNC0 `offset_ns` after the programmed grid.
@@ -319,8 +390,8 @@ impl Segment {
     }
 
     /// Plugs the cable back in. The drives were without power meanwhile: they come back as at
-    /// power-on (INIT, no station address, default mapping, CiA 402 not ready); the arms stayed
-    /// on their brakes.
+    /// power-on (INIT, no station address, default mapping, CiA 402 switch on disabled); the
+    /// arms stayed on their brakes.
     pub fn plug(&mut self) {
         if !self.plugged {
             self.power_on();
@@ -410,6 +481,7 @@ impl Segment {
         }
         if expired > 0 {
             self.plant.set_brakes(true);
+            self.report_faults();
         }
         expired
     }
@@ -497,6 +569,7 @@ impl Segment {
         if self.escs.iter().any(|e| e.pd_touched) {
             self.cycle();
         }
+        self.report_faults();
         if self.knobs.drop_replies > 0 {
             self.knobs.drop_replies -= 1;
             self.stats.dropped += 1;
