@@ -171,7 +171,7 @@ pub fn install_global_config(config: &Config) -> Result<(), NodeError> {
 }
 
 /// A dead node (its process ended without removing it) whose remains were removed.
-#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct RemovedNode {
     /// Node name, `<role>.<cell>` for delta-rt processes; empty when iceoryx2 could not read it
     /// (its details file was gone).

@@ -9,7 +9,7 @@
 
 use anyhow::{Context, Result, bail};
 use delta_robot::{DeltaKinematics, Vector3};
-use serde::Serialize;
+use deltactl::run_report::JobRunReport;
 use std::path::Path;
 
 /// One row of the controller's trace.
@@ -27,24 +27,6 @@ pub struct TraceRow {
 pub struct StationPose {
     pub name: String,
     pub xyz_m: Vector3<f64>,
-}
-
-/// The `job` object of `deltactl run --json`.
-#[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct JobRunReport {
-    pub name: String,
-    /// Arrivals back at the first station.
-    pub cycles_completed: u64,
-    /// Mean time between two arrivals at the same station [s] (`null`: no station was reached
-    /// twice).
-    pub cycle_time_s: Option<f64>,
-    /// The stations, in the job's order.
-    pub stations: Vec<String>,
-    /// Per station: the largest distance between the measured platform and the station at an
-    /// arrival [mm] (`null`: never reached).
-    pub station_error_mm: Vec<Option<f64>>,
-    /// Per station: how many arrivals the trace shows.
-    pub arrivals: Vec<u64>,
 }
 
 /// How close the reference must be to a station's joint pose to rest on it [rad].

@@ -7,109 +7,17 @@ use anyhow::{Context, Result, bail};
 use delta_config::{ClockMode, IoBackend};
 use delta_service::LatencyUs;
 use deltactl::run_args::RunArgs;
-use serde::Serialize;
+use deltactl::run_report::{
+    Allocations, JobRunReport, NotWrittenReport, ProcessEnd, RunReport, SwapReport,
+};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
-
-/// `deltactl run --json`. Printed for every run that started, whichever process died: what a
-/// process that ended early could not report is `null`.
-#[derive(Serialize)]
-struct RunReport {
-    controller: String,
-    profile: String,
-    scenario: String,
-    /// The trajectory run (`null` for a job).
-    trajectory: Option<String>,
-    clock: &'static str,
-    cycles: Option<u64>,
-    rms_error_rad: Option<[f64; 3]>,
-    max_error_rad: Option<[f64; 3]>,
-    rms_torque_nm: Option<[f64; 3]>,
-    deadline_misses: Option<u64>,
-    late_torque_cycles: Option<u64>,
-    /// The I/O watchdog tripped (zero torque, brakes in): the rest of the run did not track.
-    watchdog_tripped: bool,
-    faults: Vec<String>,
-    wake_latency_us: Option<LatencyUs>,
-    compute_us: Option<LatencyUs>,
-    /// Of `compute_us`, the torque's send (the delivery to every subscriber).
-    publish_us: Option<LatencyUs>,
-    steady_state_allocations: Allocations,
-    /// The cell process whose death or failure ended the run (`null`: none did).
-    failed_process: Option<&'static str>,
-    /// How every process of the cell ended.
-    processes: Vec<ProcessEnd>,
-    /// Planners that died and were started again while the controller held the robot.
-    planner_restarts: u32,
-    /// Observers (the logger) that died; the run went on without them.
-    observer_failures: Vec<ProcessEnd>,
-    /// Outputs a process could not write (a full disk): what, where, why. The figures they held
-    /// reached the report all the same when the process sent them (its summary).
-    not_written: Vec<NotWrittenReport>,
-    out_dir: PathBuf,
-    /// The logger's MCAP files (none with `--no-log`) and the cycles it may have lost.
-    log_files: Vec<PathBuf>,
-    log_gaps: Option<u64>,
-    /// With `--job`: what the run's own job did until a swap replaced it, measured from the
-    /// controller's trace (`null` without the trace, when the controller died); `jobs[0]`.
-    job: Option<crate::jobrun::JobRunReport>,
-    /// Every job the run executed, in order: its own, then each job a swap started, each measured
-    /// on its own part of the trace (from its motion's start to the next take-over).
-    jobs: Vec<crate::jobrun::JobRunReport>,
-    /// The swaps the run saw (`deltactl swap-planner`, the bridge's jobs), in order.
-    swaps: Vec<SwapReport>,
-    /// What dead processes (of an earlier run, killed) had left in the cell's iceoryx2 world,
-    /// removed before this run started.
-    removed_dead_nodes: Vec<delta_service::RemovedNode>,
-}
-
-/// Heap allocations after the warm-up, as the controller's and the I/O process's summaries
-/// report them (`null`: that process wrote no summary).
-#[derive(Serialize)]
-struct Allocations {
-    controller: Option<u64>,
-    sim_io: Option<u64>,
-}
 
 /// The arguments of the cell's I/O process, one backend's.
 enum IoArgs {
     Sim(delta_sim_io::Args),
     Ethercat(delta_ethercat_io::Args),
-}
-
-/// A planner swapped in while the run went on.
-#[derive(Serialize, Debug, Clone, PartialEq)]
-struct SwapReport {
-    /// The first cycle the successor published: the controller followed it from there.
-    cycle: u64,
-    /// The successor's motion (`job:<name>` or a trajectory).
-    to: String,
-    /// How it started (`take-over`, `continue`).
-    start: String,
-    /// Its transition from the running stream into its motion [s] (0: none).
-    transition_s: f64,
-    /// The largest torque step of one joint from the cycle before the take-over to the
-    /// motion's start [N·m].
-    max_torque_step_nm: f64,
-}
-
-/// An output a process could not write.
-#[derive(Serialize, Debug, Clone)]
-pub struct NotWrittenReport {
-    pub process: String,
-    /// "the summary", "the torque trace".
-    pub what: String,
-    pub path: PathBuf,
-    pub error: String,
-}
-
-/// How one process ended.
-#[derive(Serialize, Debug, Clone)]
-struct ProcessEnd {
-    process: String,
-    /// "exit code N", "signal N (NAME)", or "still running" (killed at the end of the grace).
-    ended: String,
 }
 
 /// Grace period for the processes to stop after the clock stops or a signal.
@@ -447,7 +355,7 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
         profile: args.profile.clone(),
         scenario: args.scenario.clone(),
         trajectory: job.is_none().then(|| args.trajectory.clone()),
-        clock: args.clock.cli_name(),
+        clock: args.clock.cli_name().to_string(),
         cycles: i.as_ref().map(|i| i.cycles),
         rms_error_rad: c.as_ref().map(|c| c.rms_error_rad),
         max_error_rad: c.as_ref().map(|c| c.max_error_rad),
@@ -472,7 +380,7 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
             controller: c.as_ref().map(|c| c.steady_state_allocations),
             sim_io: i.as_ref().map(|i| i.steady_state_allocations),
         },
-        failed_process: outcome.failed,
+        failed_process: outcome.failed.map(str::to_string),
         processes,
         planner_restarts: outcome.planner_restarts,
         observer_failures,
@@ -517,7 +425,7 @@ fn jobs_and_swaps(
     config: &delta_config::CellConfig,
     rows: &[crate::jobrun::TraceRow],
     period_s: f64,
-) -> Result<(Vec<crate::jobrun::JobRunReport>, Vec<SwapReport>)> {
+) -> Result<(Vec<JobRunReport>, Vec<SwapReport>)> {
     struct Part {
         job: Option<delta_job::Job>,
         from: u64,
@@ -1110,11 +1018,11 @@ fn print_report(
             );
         }
     }
-    if let Some(p) = r.failed_process {
+    if let Some(p) = &r.failed_process {
         let how = r
             .processes
             .iter()
-            .find(|e| e.process == p)
+            .find(|e| &e.process == p)
             .map_or("?", |e| e.ended.as_str());
         println!(
             "{:<26}{p} ({how}): the figures are those up to its end",

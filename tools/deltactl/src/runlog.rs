@@ -34,7 +34,7 @@ pub struct LogReport {
     /// `Some(reason)` when the logger failed.
     pub failure: Option<String>,
     /// What it could not write.
-    pub not_written: Vec<crate::run::NotWrittenReport>,
+    pub not_written: Vec<deltactl::run_report::NotWrittenReport>,
 }
 
 /// Starts the logger with the cell's options, writing into `out`, and waits until it is subscribed.
@@ -95,12 +95,14 @@ impl RunLogger {
             .process
             .not_written()
             .into_iter()
-            .map(|(what, path, error)| crate::run::NotWrittenReport {
-                process: LOGGER.to_string(),
-                what,
-                path,
-                error,
-            })
+            .map(
+                |(what, path, error)| deltactl::run_report::NotWrittenReport {
+                    process: LOGGER.to_string(),
+                    what,
+                    path,
+                    error,
+                },
+            )
             .collect();
         if failed(status) {
             return Ok(LogReport {

@@ -5,6 +5,7 @@ use anyhow::{Context, Result, bail};
 use delta_config::{ClockMode, WakeMode};
 use delta_law::ControllerKind;
 use deltactl::run_args::RunArgs;
+use deltactl::run_report::RunReport;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -293,15 +294,9 @@ pub fn run(
                 .rev()
                 .find(|l| l.trim_start().starts_with('{'))?
                 .to_string();
-            serde_json::from_str::<serde_json::Value>(&line).ok()
+            serde_json::from_str::<RunReport>(&line).ok()
         })
-        .and_then(|v| {
-            v["faults"].as_array().map(|a| {
-                a.iter()
-                    .filter_map(|x| x.as_str().map(str::to_string))
-                    .collect()
-            })
-        })
+        .map(|r| r.faults)
         .unwrap_or_default();
     Ok(CellRun {
         deltactl_faults,

@@ -19,6 +19,7 @@ use crate::sandbox::Sandbox;
 use anyhow::{Context, Result, bail};
 use delta_service::ServiceArgs;
 use deltactl::run_args::RunArgs;
+use deltactl::run_report::RunReport;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -233,15 +234,20 @@ fn one_round(
     stop(&mut monitor);
 
     let stdout = std::fs::read_to_string(out.join("deltactl.stdout")).unwrap_or_default();
-    let report: Option<serde_json::Value> = serde_json::from_str(stdout.trim()).ok();
+    let parsed = serde_json::from_str::<RunReport>(stdout.trim());
+    let report = parsed.as_ref().ok().cloned();
     let report_printed = match (&report, status) {
-        (Some(r), Some(s)) if r.get("failed_process").is_some() => Check::pass(format!(
-            "exit {}, failed_process {}",
+        (Some(r), Some(s)) => Check::pass(format!(
+            "exit {}, failed_process {:?}",
             s.code().map_or("by signal".into(), |c| c.to_string()),
-            r["failed_process"]
+            r.failed_process
         )),
         (_, None) => Check::fail("deltactl run did not end within its time: killed"),
-        _ => Check::fail(format!("no JSON report; stdout {:?}", stdout.trim())),
+        _ => Check::fail(format!(
+            "no JSON report ({}); stdout {:?}",
+            parsed.err().map_or(String::new(), |e| e.to_string()),
+            stdout.trim()
+        )),
     };
     let controller: Option<delta_controller::Summary> =
         crate::cell::read_summary(&run_out.join("delta-controller.json"), "controller").ok();
@@ -281,7 +287,7 @@ fn one_round(
 fn safe_state(
     victim: Victim,
     killed: Option<f64>,
-    report: &Option<serde_json::Value>,
+    report: &Option<RunReport>,
     controller: &Option<delta_controller::Summary>,
     io: &Option<delta_io::IoSummary>,
 ) -> Check {
@@ -306,7 +312,7 @@ fn safe_state(
             )
         }
         Victim::Planner => {
-            let restarts = report.as_ref().and_then(|r| r["planner_restarts"].as_u64());
+            let restarts = report.as_ref().map(|r| r.planner_restarts);
             let held = controller.as_ref().map(|c| c.hold_cycles);
             Check::of(
                 restarts >= Some(1) && held > Some(0) && controller_fault.is_none(),
@@ -316,11 +322,9 @@ fn safe_state(
             )
         }
         Victim::Logger | Victim::Monitor => {
-            let failed = report.as_ref().map(|r| r["failed_process"].clone());
+            let failed = report.as_ref().map(|r| r.failed_process.clone());
             Check::of(
-                failed == Some(serde_json::Value::Null)
-                    && controller_fault.is_none()
-                    && io_fault.is_none(),
+                failed == Some(None) && controller_fault.is_none() && io_fault.is_none(),
                 format!("the cell ran on: failed_process {failed:?}"),
             )
         }
