@@ -229,6 +229,134 @@ fn process_data_outside_the_sync0_window_latches_a_sync_error_as_a_drive_fault()
     });
 }
 
+/// An SDO upload of `index:sub` through drive `position`'s mailbox by register access, as any
+/// MainDevice does it: the request written into sync manager 0, the response read out of sync
+/// manager 1 (an emergency queued before it is read and passed over). The engine holds the
+/// group, so ethercrab's own SDO API is out of reach here; the wire is the same.
+async fn sdo_upload(md: &MainDevice<'_>, position: u16, index: u16, sub: u8) -> Vec<u8> {
+    use ethercrab::Command;
+    // ethercrab's station addresses: 0x1000 + bus position.
+    let station = 0x1000 + position;
+    let sm = |n: u16| 0x0800 + 8 * n;
+    let area = |r: [u8; 4]| {
+        (
+            u16::from_le_bytes([r[0], r[1]]),
+            u16::from_le_bytes([r[2], r[3]]),
+        )
+    };
+    let (out_start, out_len) = area(Command::fprd(station, sm(0)).receive(md).await.unwrap());
+    let (in_start, in_len) = area(Command::fprd(station, sm(1)).receive(md).await.unwrap());
+    // Mailbox header (length, address, channel, type CoE with counter 0: not a repeat), CoE
+    // header (service 2: SDO request), SDO upload initiate.
+    let mut req = vec![0u8; usize::from(out_len)];
+    req[0..2].copy_from_slice(&10u16.to_le_bytes());
+    req[5] = 0x03;
+    req[6..8].copy_from_slice(&(2u16 << 12).to_le_bytes());
+    req[8] = 0x40;
+    req[9..11].copy_from_slice(&index.to_le_bytes());
+    req[11] = sub;
+    Command::fpwr(station, out_start)
+        .send(md, &req[..])
+        .await
+        .unwrap();
+    for _ in 0..1000 {
+        let status: u8 = Command::fprd(station, sm(1) + 5).receive(md).await.unwrap();
+        if status & 0x08 == 0 {
+            std::thread::sleep(std::time::Duration::from_millis(1));
+            continue;
+        }
+        let frame = Command::fprd(station, in_start)
+            .receive_slice(md, in_len)
+            .await
+            .unwrap()
+            .to_vec();
+        let service = frame[7] >> 4;
+        if service == 1 {
+            continue; // an emergency
+        }
+        assert_eq!(service, 3, "an SDO response: {frame:02x?}");
+        let cmd = frame[8];
+        assert_eq!(
+            cmd >> 5,
+            2,
+            "{index:#06x}:{sub:02}: an upload response: {frame:02x?}"
+        );
+        assert_eq!(cmd & 0x03, 0x03, "expedited, size indicated");
+        let len = 4 - usize::from((cmd >> 2) & 0x03);
+        return frame[12..12 + len].to_vec();
+    }
+    panic!("no SDO response from drive {position}");
+}
+
+fn le(bytes: &[u8]) -> u32 {
+    let mut b = [0u8; 4];
+    b[..bytes.len()].copy_from_slice(bytes);
+    u32::from_le_bytes(b)
+}
+
+#[test]
+fn the_sm_parameters_report_dc_mode_cycle_shift_counters_and_the_sync_error_flag_over_the_mailbox()
+{
+    static STORAGE: Storage = Storage::new();
+    let (tx, rx, pdu_loop) = STORAGE.try_split().expect("split once");
+    let cfg = config();
+    let (seg, clock) = lockstep_segment(&cfg);
+    let _sim = InProcess::spawn(tx, rx, Arc::clone(&seg));
+    let md = MainDevice::new(pdu_loop, bus::timeouts(&cfg), bus::maindevice_config(&cfg));
+    block_on(async {
+        let mut engine = Engine::start(&md, &cfg, PERIOD_S, 0.05, 100.0, status())
+            .await
+            .unwrap();
+        let mut lp = Lockstep::new(&mut engine, Arc::clone(&seg), clock);
+        for _ in 0..400 {
+            lp.step().await;
+        }
+        assert!(!lp.engine.fault().is_fault());
+        use delta_ecat_sim::od::sm_parameter::*;
+        for position in 0..3 {
+            for index in [0x1C32, 0x1C33] {
+                let read = |sub| sdo_upload(&md, position, index, sub);
+                assert_eq!(le(&read(SYNC_MODE).await), 2, "DC SYNC0");
+                assert_eq!(
+                    le(&read(CYCLE_TIME).await),
+                    PERIOD_NS as u32,
+                    "the bus cycle"
+                );
+                assert_eq!(
+                    le(&read(SHIFT_TIME).await),
+                    0,
+                    "outputs act, inputs latch at SYNC0"
+                );
+                assert_eq!(le(&read(SYNC_MODES_SUPPORTED).await), 0x0005);
+                assert_eq!(
+                    read(SYNC_ERROR).await,
+                    [0],
+                    "drive {position}: no sync error"
+                );
+                assert_eq!(le(&read(CYCLE_TIME_TOO_SMALL).await), 0);
+            }
+            let limit = sdo_upload(&md, position, 0x10F1, 2).await;
+            assert_eq!(le(&limit), cfg.sync_error_limit, "0x10F1:02 as written");
+        }
+
+        // Drive 1's SYNC0 moves so that every frame comes inside its guard: too late for it.
+        seg.lock().unwrap().shift_sync0(1, 80_000).unwrap();
+        for _ in 0..5 {
+            lp.step().await;
+        }
+        assert_eq!(lp.engine.fault().joint, 1, "{:?}", lp.engine.fault());
+        let flag = sdo_upload(&md, 1, 0x1C32, SYNC_ERROR).await;
+        assert_eq!(flag, [1], "the sync error flag of drive 1");
+        let late = le(&sdo_upload(&md, 1, 0x1C32, CYCLE_TIME_TOO_SMALL).await);
+        assert!(late >= 2, "frames too late for SYNC0 counted: {late}");
+        assert_eq!(sdo_upload(&md, 1, 0x1C33, SYNC_ERROR).await, [1]);
+        for position in [0, 2] {
+            let flag = sdo_upload(&md, position, 0x1C32, SYNC_ERROR).await;
+            assert_eq!(flag, [0], "drive {position} stays in sync");
+        }
+    });
+}
+
 #[test]
 fn the_sync_error_limit_is_written_at_bring_up_a_stall_under_it_is_counted_and_a_lost_maindevice_faults_the_drives_at_it()
  {
