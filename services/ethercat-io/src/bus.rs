@@ -1,5 +1,6 @@
-//! The drives on an ethercrab MainDevice: bring-up (identity check against `[ethercat]`, PDO
-//! mapping by SDO in PRE-OP, CST mode, SAFE-OP, OP) and the cycle (outputs packed, one
+//! The drives on an ethercrab MainDevice: bring-up (identity check against `[ethercat]`, the
+//! PDO mapping of each drive's profile by SDO in PRE-OP (written for a flexible mapping, and
+//! read back and compared for both kinds), CST mode, SAFE-OP, OP) and the cycle (outputs packed, one
 //! `tx_rx`, working counter and AL states checked, inputs unpacked and converted, the CiA 402
 //! sequencer advanced).
 //!
@@ -14,9 +15,11 @@
 
 use crate::cia402::{self, Goal, Sequencer, State};
 use crate::emergency::{self, Emergency};
-use crate::pdo::{self, INPUT_ENTRIES, INPUT_LEN, Inputs, OUTPUT_ENTRIES, OUTPUT_LEN, Outputs};
+use crate::pdo::{self, Inputs, Layout, Outputs};
 use crate::units::{Scaling, UnitError};
-use delta_config::{ETHERCAT_DRIVES, EthercatSection, SyncMode};
+use delta_config::{
+    ETHERCAT_DRIVES, EthercatSection, MappingKind, OptionalObject, PdoProfile, SyncMode,
+};
 use ethercrab::subdevice_group::{DcConfiguration, HasDc, HasPdi, Op};
 use ethercrab::{
     DcSync, DefaultLock, MainDevice, MainDeviceConfig, PduStorage, RetryBehaviour, SubDeviceGroup,
@@ -192,6 +195,47 @@ pub enum BringUpError {
         limit_nm: f64,
         need_permille: u32,
     },
+    #[error(
+        "drive at bus position {position} (joint {joint}) names PDO profile {profile:?}, which \
+         [ethercat] does not define (defined: {defined:?})"
+    )]
+    UnknownProfile {
+        position: u16,
+        joint: u8,
+        profile: String,
+        defined: Vec<String>,
+    },
+    #[error("drive at bus position {position} (joint {joint}): {source}")]
+    Profile {
+        position: u16,
+        joint: u8,
+        source: pdo::ProfileError,
+    },
+    #[error(
+        "drive at bus position {position} (joint {joint}) holds {index:#06x}:{sub:02} = {got:#x} \
+         where its {kind} PDO profile {profile:?} needs {want:#x}: {hint}"
+    )]
+    Mapping {
+        position: u16,
+        joint: u8,
+        profile: String,
+        kind: &'static str,
+        index: u16,
+        sub: u8,
+        want: u32,
+        got: u32,
+        hint: &'static str,
+    },
+    #[error(
+        "drive at bus position {position} (joint {joint}) shows mode {got} in 0x6061 after mode \
+         {want} (cyclic synchronous torque) was written to 0x6060: the drive does not run CST"
+    )]
+    Mode {
+        position: u16,
+        joint: u8,
+        want: i8,
+        got: i8,
+    },
     #[error("[ethercat] has no drive for joint {0}")]
     NoDriveForJoint(usize),
     #[error(
@@ -366,8 +410,12 @@ struct Slot {
     mode: i8,
     /// The drive's input mailbox (sync manager 1): start address and length.
     mailbox_in: (u16, u16),
-    /// The drive's max torque 0x6072 [‰ of rated torque], if it has the object.
+    /// The drive's max torque 0x6072 [‰ of rated torque], if its profile has the object.
     max_torque: Option<u16>,
+    /// Where the profile puts the cycle's objects.
+    layout: Layout,
+    /// The mode read by SDO at bring-up, for a profile without 0x6061 in its inputs.
+    mode_by_sdo: i8,
 }
 
 /// The ESC's watchdog registers (ETG.1000.4 §6.3): the divider (ESC-wide) and the process data
@@ -478,23 +526,138 @@ pub struct Drives<'md> {
     next_poll: usize,
 }
 
-/// Maps the drive's PDOs and selects CST (PRE-OP, by SDO).
-async fn map_drive<S>(sd: &ethercrab::SubDeviceRef<'_, S>) -> Result<(), ethercrab::error::Error>
+/// Writes the mapping of a flexible profile (PRE-OP, by SDO): assignments off, the mapping
+/// objects, the assignments of the profile's PDOs.
+async fn write_mapping<S>(
+    sd: &ethercrab::SubDeviceRef<'_, S>,
+    p: &PdoProfile,
+) -> Result<(), ethercrab::error::Error>
 where
     S: std::ops::Deref<Target = ethercrab::SubDevice>,
 {
     sd.sdo_write(pdo::SM2_ASSIGN, 0, 0u8).await?;
     sd.sdo_write(pdo::SM3_ASSIGN, 0, 0u8).await?;
-    let out: [u32; OUTPUT_ENTRIES.len()] = OUTPUT_ENTRIES.map(|e| e.raw());
-    let inp: [u32; INPUT_ENTRIES.len()] = INPUT_ENTRIES.map(|e| e.raw());
-    sd.sdo_write_array(pdo::RX_PDO, out).await?;
-    sd.sdo_write_array(pdo::TX_PDO, inp).await?;
-    sd.sdo_write_array(pdo::SM2_ASSIGN, [pdo::RX_PDO]).await?;
-    sd.sdo_write_array(pdo::SM3_ASSIGN, [pdo::TX_PDO]).await?;
-    sd.sdo_write(cia402::MODES_OF_OPERATION, 0, cia402::MODE_CST)
-        .await?;
-    sd.sdo_write(cia402::TARGET_TORQUE, 0, 0i16).await?;
+    for (pdo, entries) in [(p.rx_pdo, &p.outputs), (p.tx_pdo, &p.inputs)] {
+        sd.sdo_write(pdo, 0, 0u8).await?;
+        for (k, e) in entries.iter().enumerate() {
+            sd.sdo_write(pdo, k as u8 + 1, e.raw()).await?;
+        }
+        sd.sdo_write(pdo, 0, entries.len() as u8).await?;
+    }
+    sd.sdo_write_array(pdo::SM2_ASSIGN, [p.rx_pdo]).await?;
+    sd.sdo_write_array(pdo::SM3_ASSIGN, [p.tx_pdo]).await?;
     Ok(())
+}
+
+/// Reads the drive's PDO assignment and mapping back (PRE-OP, by SDO) and compares every
+/// sub-index with the profile: the first difference is the error, naming the object and both
+/// values.
+async fn verify_mapping<S>(
+    sd: &ethercrab::SubDeviceRef<'_, S>,
+    d: &delta_config::DriveEntry,
+    p: &PdoProfile,
+) -> Result<(), BringUpError>
+where
+    S: std::ops::Deref<Target = ethercrab::SubDevice>,
+{
+    let read = mailbox_error("PDO mapping read-back by SDO (PRE-OP)", d, "upload");
+    let mismatch = |index: u16, sub: u8, want: u32, got: u32| BringUpError::Mapping {
+        position: d.position,
+        joint: d.joint,
+        profile: p.name.clone(),
+        kind: p.mapping.name(),
+        index,
+        sub,
+        want,
+        got,
+        hint: match p.mapping {
+            MappingKind::Fixed => {
+                "the drive's fixed mapping is not the profile's; name the profile of this drive \
+                 model in [[ethercat.drives]].profile (docs/ETHERCAT.md, PDO profiles)"
+            }
+            MappingKind::Flexible => {
+                "the drive did not take the mapping written to it; it may have a fixed mapping \
+                 (then give it a fixed profile) or limits of its own (see its manual)"
+            }
+        },
+    };
+    for (assign, pdo, entries) in [
+        (pdo::SM2_ASSIGN, p.rx_pdo, &p.outputs),
+        (pdo::SM3_ASSIGN, p.tx_pdo, &p.inputs),
+    ] {
+        let count: u8 = sd.sdo_read(assign, 0).await.map_err(&read)?;
+        if count != 1 {
+            return Err(mismatch(assign, 0, 1, u32::from(count)));
+        }
+        let assigned: u16 = sd.sdo_read(assign, 1).await.map_err(&read)?;
+        if assigned != pdo {
+            return Err(mismatch(assign, 1, u32::from(pdo), u32::from(assigned)));
+        }
+        let count: u8 = sd.sdo_read(pdo, 0).await.map_err(&read)?;
+        if usize::from(count) != entries.len() {
+            return Err(mismatch(pdo, 0, entries.len() as u32, u32::from(count)));
+        }
+        for (k, e) in entries.iter().enumerate() {
+            let sub = k as u8 + 1;
+            let got: u32 = sd.sdo_read(pdo, sub).await.map_err(&read)?;
+            if got != e.raw() {
+                return Err(mismatch(pdo, sub, e.raw(), got));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Configures the drive's process data from its profile and selects CST (PRE-OP, by SDO): a
+/// flexible mapping is written, either kind is read back and compared; the mode is written to
+/// 0x6060, and read back from 0x6061 when the profile does not map it. Returns that mode.
+async fn configure_drive<S>(
+    sd: &ethercrab::SubDeviceRef<'_, S>,
+    d: &delta_config::DriveEntry,
+    p: &PdoProfile,
+) -> Result<i8, BringUpError>
+where
+    S: std::ops::Deref<Target = ethercrab::SubDevice>,
+{
+    if p.mapping == MappingKind::Flexible {
+        write_mapping(sd, p).await.map_err(mailbox_error(
+            "PDO mapping by SDO (PRE-OP)",
+            d,
+            "download",
+        ))?;
+    }
+    verify_mapping(sd, d, p).await?;
+    let step = "CST mode 0x6060 by SDO (PRE-OP)";
+    sd.sdo_write(cia402::MODES_OF_OPERATION, 0, cia402::MODE_CST)
+        .await
+        .map_err(mailbox_error(step, d, "download"))?;
+    sd.sdo_write(cia402::TARGET_TORQUE, 0, 0i16)
+        .await
+        .map_err(mailbox_error(
+            "target torque 0x6071 by SDO (PRE-OP)",
+            d,
+            "download",
+        ))?;
+    if p.find(false, cia402::MODES_OF_OPERATION_DISPLAY).is_some() {
+        return Ok(cia402::MODE_CST);
+    }
+    let mode: i8 = sd
+        .sdo_read(cia402::MODES_OF_OPERATION_DISPLAY, 0)
+        .await
+        .map_err(mailbox_error(
+            "mode display 0x6061 by SDO (PRE-OP)",
+            d,
+            "upload",
+        ))?;
+    if mode != cia402::MODE_CST {
+        return Err(BringUpError::Mode {
+            position: d.position,
+            joint: d.joint,
+            want: cia402::MODE_CST,
+            got: mode,
+        });
+    }
+    Ok(mode)
 }
 
 /// Writes the drive's sync error counter limit (PRE-OP, by SDO) and reads it back.
@@ -526,27 +689,22 @@ where
     Ok(())
 }
 
-/// The drive's max torque 0x6072 [‰] (PRE-OP, by SDO); `None` when the drive does not have
-/// this optional object (then it has no limit to check against).
+/// The drive's max torque 0x6072 [‰] (PRE-OP, by SDO), which its profile says it has: a
+/// drive without it is an error naming the object.
 async fn read_max_torque<S>(
     sd: &ethercrab::SubDeviceRef<'_, S>,
     d: &delta_config::DriveEntry,
-) -> Result<Option<u16>, BringUpError>
+) -> Result<u16, BringUpError>
 where
     S: std::ops::Deref<Target = ethercrab::SubDevice>,
 {
-    match sd.sdo_read::<u16>(cia402::MAX_TORQUE, 0).await {
-        Ok(v) => Ok(Some(v)),
-        Err(ethercrab::error::Error::Mailbox(ethercrab::error::MailboxError::Aborted {
-            code,
-            ..
-        })) if u32::from(code) == crate::sdo_abort::NO_OBJECT => Ok(None),
-        Err(e) => Err(mailbox_error(
+    sd.sdo_read::<u16>(cia402::MAX_TORQUE, 0)
+        .await
+        .map_err(mailbox_error(
             "max torque 0x6072 by SDO (PRE-OP)",
             d,
             "upload",
-        )(e)),
-    }
+        ))
 }
 
 /// In SAFE-OP: every drive's process image has the layout of the mapping (ethercrab sized it
@@ -555,8 +713,9 @@ fn check_layout<'m, S: HasPdi, Dc>(
     group: &SubDeviceGroup<MAX_SUBDEVICES, MAX_PDI, DefaultLock, S, Dc>,
     md: &'m MainDevice<'m>,
     cfg: &EthercatSection,
+    layouts: &[Layout],
 ) -> Result<(), BringUpError> {
-    for d in &cfg.drives {
+    for (d, l) in cfg.drives.iter().zip(layouts) {
         let sd = group
             .subdevice(md, usize::from(d.position))
             .map_err(|source| BringUpError::Bus {
@@ -574,8 +733,8 @@ fn check_layout<'m, S: HasPdi, Dc>(
                 },
             })
         };
-        if let Some(e) = layout("input", io.inputs().len(), INPUT_LEN)
-            .or_else(|| layout("output", io.outputs().len(), OUTPUT_LEN))
+        if let Some(e) = layout("input", io.inputs().len(), l.input_len)
+            .or_else(|| layout("output", io.outputs().len(), l.output_len))
         {
             return Err(e);
         }
@@ -600,7 +759,24 @@ impl<'md> Drives<'md> {
         let found = group.len();
         let mut stations: Stations = [(0, 0, 0); ETHERCAT_DRIVES];
         let mut max_torques = vec![None; cfg.drives.len()];
+        let mut modes = vec![0i8; cfg.drives.len()];
+        let mut layouts = Vec::with_capacity(cfg.drives.len());
         for (entry, d) in cfg.drives.iter().enumerate() {
+            let profile = cfg
+                .profile(&d.profile)
+                .ok_or_else(|| BringUpError::UnknownProfile {
+                    position: d.position,
+                    joint: d.joint,
+                    profile: d.profile.clone(),
+                    defined: cfg.profile_names(),
+                })?;
+            layouts.push(
+                Layout::of(&profile).map_err(|source| BringUpError::Profile {
+                    position: d.position,
+                    joint: d.joint,
+                    source,
+                })?,
+            );
             let index = usize::from(d.position);
             let Ok(sd) = group.subdevice(md, index) else {
                 return Err(BringUpError::Missing {
@@ -624,13 +800,20 @@ impl<'md> Drives<'md> {
                     want_product: d.product_id,
                 });
             }
-            map_drive(&sd).await.map_err(mailbox_error(
-                "PDO mapping by SDO (PRE-OP)",
-                d,
-                "download",
-            ))?;
-            set_sync_error_limit(&sd, d, cfg.sync_error_limit_object()).await?;
-            max_torques[entry] = read_max_torque(&sd, d).await?;
+            modes[entry] = configure_drive(&sd, d, &profile).await?;
+            if profile.has(OptionalObject::SyncErrorLimit) {
+                set_sync_error_limit(&sd, d, cfg.sync_error_limit_object()).await?;
+            } else if cfg.sync == SyncMode::Dc {
+                tracing::warn!(
+                    position = d.position,
+                    profile = %profile.name,
+                    "the drive's profile has no sync error counter limit 0x10F1:02: the drive \
+                     keeps its own, [ethercat].sync_error_limit does not reach it"
+                );
+            }
+            if profile.has(OptionalObject::MaxTorque) {
+                max_torques[entry] = Some(read_max_torque(&sd, d).await?);
+            }
             // Whatever the drive's default: a frozen MainDevice stops it within sm_watchdog_ms.
             sd.register_write(watchdog::DIVIDER, watchdog::DIVIDER_100US)
                 .await
@@ -646,7 +829,7 @@ impl<'md> Drives<'md> {
                     Ok(g) => g,
                     Err(e) => return Err(refused(md, &stations, step, e).await),
                 };
-                check_layout(&group, md, cfg)?;
+                check_layout(&group, md, cfg, &layouts)?;
                 let step = "SAFE-OP -> OP";
                 match group.into_op(md).await {
                     Ok(g) => Group::FreeRun(g),
@@ -674,7 +857,7 @@ impl<'md> Drives<'md> {
                     Ok(g) => g,
                     Err(e) => return Err(refused(md, &stations, step, e).await),
                 };
-                check_layout(&group, md, cfg)?;
+                check_layout(&group, md, cfg, &layouts)?;
                 // Real drives on DC take OP only once process data comes on SYNC0: the group is
                 // asked for OP and cycled at the SYNC0 phase until all of it is there.
                 let step = "SAFE-OP -> OP";
@@ -714,18 +897,29 @@ impl<'md> Drives<'md> {
                 .register_read::<[u8; 4]>(SM1_REGISTERS)
                 .await
                 .map_err(bus("input mailbox address (SM1)"))?;
+            let entry = cfg
+                .drives
+                .iter()
+                .position(|e| e.joint == d.joint)
+                .ok_or(BringUpError::NoDriveForJoint(j))?;
+            let profile = cfg
+                .profile(&d.profile)
+                .ok_or_else(|| BringUpError::UnknownProfile {
+                    position: d.position,
+                    joint: d.joint,
+                    profile: d.profile.clone(),
+                    defined: cfg.profile_names(),
+                })?;
             *slot = Some(Slot {
                 index: usize::from(d.position),
-                scaling: Scaling::new(d),
+                scaling: Scaling::new(d, &profile),
                 sequencer: Sequencer::new(),
                 state: None,
                 mode: 0,
                 mailbox_in: (u16::from_le_bytes([s0, s1]), u16::from_le_bytes([l0, l1])),
-                max_torque: cfg
-                    .drives
-                    .iter()
-                    .position(|e| e.joint == d.joint)
-                    .and_then(|e| max_torques[e]),
+                max_torque: max_torques[entry],
+                layout: layouts[entry],
+                mode_by_sdo: modes[entry],
             });
         }
         let slots = slots.map(|s| s.expect("every joint was given a slot above"));
@@ -841,7 +1035,8 @@ impl<'md> Drives<'md> {
                 .subdevice(self.md, slot.index)
                 .map_err(CycleError::Bus)?;
             let mut io = sd.io_raw_mut();
-            out.pack(io.outputs()).map_err(CycleError::Layout)?;
+            out.pack(&slot.layout, io.outputs())
+                .map_err(CycleError::Layout)?;
         }
         let response = self
             .group
@@ -872,14 +1067,15 @@ impl<'md> Drives<'md> {
                 .subdevice(self.md, slot.index)
                 .map_err(CycleError::Bus)?;
             let io = sd.io_raw();
-            let i = Inputs::unpack(io.inputs()).map_err(CycleError::Layout)?;
+            let i = Inputs::unpack(&slot.layout, io.inputs()).map_err(CycleError::Layout)?;
             slot.state = State::from_statusword(i.statusword);
-            slot.mode = i.mode_display;
+            slot.mode = i.mode_display.unwrap_or(slot.mode_by_sdo);
             fb.q[j] = slot.scaling.position_rad(i.position);
             fb.qdot[j] = slot.scaling.velocity_radps(i.velocity);
             fb.tau[j] = slot.scaling.torque_nm(i.torque);
             fb.states[j] = slot.state;
-            fb.error_codes[j] = i.error_code;
+            // Without 0x603F in the inputs the code arrives with the drive's emergency.
+            fb.error_codes[j] = i.error_code.unwrap_or(0);
             if slot.state.is_some_and(State::is_enabled) && slot.mode == cia402::MODE_CST {
                 fb.enabled |= 1 << j;
             }

@@ -3,28 +3,13 @@
 //! "switch on disabled" to "operation enabled" (with fault reset), and the drive-side state
 //! machine the emulator runs.
 
-/// Controlword 0x6040.
-pub const CONTROLWORD: u16 = 0x6040;
-/// Statusword 0x6041.
-pub const STATUSWORD: u16 = 0x6041;
-/// Modes of operation 0x6060.
-pub const MODES_OF_OPERATION: u16 = 0x6060;
-/// Modes of operation display 0x6061.
-pub const MODES_OF_OPERATION_DISPLAY: u16 = 0x6061;
-/// Position actual value 0x6064 [counts].
-pub const POSITION_ACTUAL: u16 = 0x6064;
-/// Velocity actual value 0x606C [counts/s].
-pub const VELOCITY_ACTUAL: u16 = 0x606C;
-/// Target torque 0x6071 [‰ of rated torque].
-pub const TARGET_TORQUE: u16 = 0x6071;
-/// Max torque 0x6072 [‰ of rated torque]: the drive limits the target torque to it.
-pub const MAX_TORQUE: u16 = 0x6072;
+// The objects of the cycle are the PDO profiles' (delta-config), defined there once.
+pub use delta_config::ethercat_profile::object::{
+    CONTROLWORD, ERROR_CODE, MAX_TORQUE, MODES_OF_OPERATION, MODES_OF_OPERATION_DISPLAY,
+    POSITION_ACTUAL, STATUSWORD, TARGET_TORQUE, TORQUE_ACTUAL, VELOCITY_ACTUAL,
+};
 /// Motor rated torque 0x6076 [mN·m].
 pub const MOTOR_RATED_TORQUE: u16 = 0x6076;
-/// Torque actual value 0x6077 [‰ of rated torque].
-pub const TORQUE_ACTUAL: u16 = 0x6077;
-/// Error code 0x603F (the drive's error code, also in its emergency message).
-pub const ERROR_CODE: u16 = 0x603F;
 /// Mode 10: cyclic synchronous torque.
 pub const MODE_CST: i8 = 10;
 

@@ -18,9 +18,10 @@
 use delta_rt_support::Histogram;
 
 /// A drive's error settings (ETG.1020 object 0x10F1).
-pub const ERROR_SETTINGS: u16 = 0x10F1;
+pub const ERROR_SETTINGS: u16 = delta_config::ethercat_profile::object::ERROR_SETTINGS;
 /// Its sub-index of the sync error counter limit (UINT16).
-pub const SYNC_ERROR_COUNTER_LIMIT: u8 = 2;
+pub const SYNC_ERROR_COUNTER_LIMIT: u8 =
+    delta_config::ethercat_profile::object::SYNC_ERROR_COUNTER_LIMIT;
 
 /// Proportional gain of the phase correction (per cycle).
 pub const PHASE_GAIN_P: f64 = 0.1;

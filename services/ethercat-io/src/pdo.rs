@@ -1,85 +1,26 @@
-//! The process data of one drive: what is mapped (objects, sub-indices, bit lengths, in
-//! order), the byte layout that mapping gives, and packing to and from the process image.
+//! The process data of one drive: where its PDO profile (`[[ethercat.drives]].profile`, see
+//! [`delta_config::PdoProfile`]) puts each object the cycle uses in the process image, and
+//! packing to and from it.
 //!
-//! Outputs (RxPDO 0x1600, sync manager 2): controlword 0x6040, mode 0x6060, target torque 0x6071.
-//! Inputs (TxPDO 0x1A00, sync manager 3): statusword 0x6041, mode display 0x6061, position 0x6064,
-//! velocity 0x606C, torque 0x6077, error code 0x603F (so a drive fault's code arrives with the
-//! statusword, without SDO traffic while the drive faults). All little-endian, byte-aligned.
+//! The cycle writes controlword 0x6040, target torque 0x6071 and, when mapped, mode 0x6060; it
+//! reads statusword 0x6041, position 0x6064, velocity 0x606C, torque 0x6077 and, when mapped, mode
+//! display 0x6061 and error code 0x603F (a fault's code then arrives with the statusword, without
+//! SDO traffic while the drive faults). Other mapped objects are skipped. All little-endian,
+//! byte-aligned (the profile's validation makes it so).
 
-use crate::cia402::*;
+pub use delta_config::PdoEntry as Entry;
+use delta_config::PdoProfile;
+use delta_config::ethercat_profile::object::*;
 use thiserror::Error;
 
-/// RxPDO mapping object (outputs).
-pub const RX_PDO: u16 = 0x1600;
-/// TxPDO mapping object (inputs).
-pub const TX_PDO: u16 = 0x1A00;
+/// RxPDO mapping object (outputs) of the built-in profiles.
+pub const RX_PDO: u16 = delta_config::ethercat_profile::object::RX_PDO;
+/// TxPDO mapping object (inputs) of the built-in profiles.
+pub const TX_PDO: u16 = delta_config::ethercat_profile::object::TX_PDO;
 /// Sync manager 2 PDO assignment (outputs).
 pub const SM2_ASSIGN: u16 = 0x1C12;
 /// Sync manager 3 PDO assignment (inputs).
 pub const SM3_ASSIGN: u16 = 0x1C13;
-
-/// One mapping entry as written to 0x1600:n / 0x1A00:n: index, sub-index, bit length.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Entry {
-    pub index: u16,
-    pub sub_index: u8,
-    pub bits: u8,
-}
-
-impl Entry {
-    pub const fn new(index: u16, sub_index: u8, bits: u8) -> Self {
-        Self {
-            index,
-            sub_index,
-            bits,
-        }
-    }
-
-    /// The UNSIGNED32 of the mapping object: index << 16 | sub-index << 8 | bit length.
-    pub const fn raw(self) -> u32 {
-        (self.index as u32) << 16 | (self.sub_index as u32) << 8 | self.bits as u32
-    }
-
-    pub const fn from_raw(raw: u32) -> Self {
-        Self {
-            index: (raw >> 16) as u16,
-            sub_index: (raw >> 8) as u8,
-            bits: raw as u8,
-        }
-    }
-}
-
-/// The output mapping, in order.
-pub const OUTPUT_ENTRIES: [Entry; 3] = [
-    Entry::new(CONTROLWORD, 0, 16),
-    Entry::new(MODES_OF_OPERATION, 0, 8),
-    Entry::new(TARGET_TORQUE, 0, 16),
-];
-
-/// The input mapping, in order.
-pub const INPUT_ENTRIES: [Entry; 6] = [
-    Entry::new(STATUSWORD, 0, 16),
-    Entry::new(MODES_OF_OPERATION_DISPLAY, 0, 8),
-    Entry::new(POSITION_ACTUAL, 0, 32),
-    Entry::new(VELOCITY_ACTUAL, 0, 32),
-    Entry::new(TORQUE_ACTUAL, 0, 16),
-    Entry::new(ERROR_CODE, 0, 16),
-];
-
-const fn bytes_of(entries: &[Entry]) -> usize {
-    let mut bits = 0usize;
-    let mut i = 0;
-    while i < entries.len() {
-        bits += entries[i].bits as usize;
-        i += 1;
-    }
-    bits.div_ceil(8)
-}
-
-/// Output bytes per drive.
-pub const OUTPUT_LEN: usize = bytes_of(&OUTPUT_ENTRIES);
-/// Input bytes per drive.
-pub const INPUT_LEN: usize = bytes_of(&INPUT_ENTRIES);
 
 /// A process image of the wrong size (the mapping on the drive is not this one).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Error)]
@@ -90,10 +31,78 @@ pub struct LayoutError {
     pub expected: usize,
 }
 
+/// A profile without an object the cycle needs (a profile that bypassed the configuration's
+/// validation).
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+#[error("PDO profile {profile:?} does not map the {what} {index:#06x} (bits {bits})")]
+pub struct ProfileError {
+    pub profile: String,
+    pub what: &'static str,
+    pub index: u16,
+    pub bits: u8,
+}
+
+/// Byte offsets of the cycle's objects in one drive's process image.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Layout {
+    pub output_len: usize,
+    pub controlword: usize,
+    pub mode: Option<usize>,
+    pub target_torque: usize,
+    pub input_len: usize,
+    pub statusword: usize,
+    pub mode_display: Option<usize>,
+    pub position: usize,
+    pub velocity: usize,
+    pub torque: usize,
+    pub error_code: Option<usize>,
+}
+
+/// The byte offset of object `index` (sub-index 0, `bits` long) in `entries`.
+fn offset(entries: &[Entry], index: u16, bits: u8) -> Option<usize> {
+    let mut at = 0;
+    for e in entries {
+        if e.index == index && e.sub == 0 && e.bits == bits {
+            return Some(at);
+        }
+        at += usize::from(e.bits) / 8;
+    }
+    None
+}
+
+impl Layout {
+    /// The layout of `profile`, or the first object the cycle needs that it does not map.
+    pub fn of(profile: &PdoProfile) -> Result<Layout, ProfileError> {
+        let need = |entries: &[Entry], index: u16, bits: u8, what: &'static str| {
+            offset(entries, index, bits).ok_or_else(|| ProfileError {
+                profile: profile.name.clone(),
+                what,
+                index,
+                bits,
+            })
+        };
+        let (o, i) = (&profile.outputs[..], &profile.inputs[..]);
+        Ok(Layout {
+            output_len: profile.bytes(true),
+            controlword: need(o, CONTROLWORD, 16, "controlword")?,
+            mode: offset(o, MODES_OF_OPERATION, 8),
+            target_torque: need(o, TARGET_TORQUE, 16, "target torque")?,
+            input_len: profile.bytes(false),
+            statusword: need(i, STATUSWORD, 16, "statusword")?,
+            mode_display: offset(i, MODES_OF_OPERATION_DISPLAY, 8),
+            position: need(i, POSITION_ACTUAL, 32, "position actual value")?,
+            velocity: need(i, VELOCITY_ACTUAL, 32, "velocity actual value")?,
+            torque: need(i, TORQUE_ACTUAL, 16, "torque actual value")?,
+            error_code: offset(i, ERROR_CODE, 16),
+        })
+    }
+}
+
 /// MainDevice → drive.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Outputs {
     pub controlword: u16,
+    /// Sent when the profile maps 0x6060 (otherwise it was written by SDO at bring-up).
     pub mode: i8,
     pub target_torque: i16,
 }
@@ -102,11 +111,13 @@ pub struct Outputs {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Inputs {
     pub statusword: u16,
-    pub mode_display: i8,
+    /// `None` when the profile does not map 0x6061.
+    pub mode_display: Option<i8>,
     pub position: i32,
     pub velocity: i32,
     pub torque: i16,
-    pub error_code: u16,
+    /// `None` when the profile does not map 0x603F.
+    pub error_code: Option<u16>,
 }
 
 fn check(what: &'static str, len: usize, expected: usize) -> Result<(), LayoutError> {
@@ -121,48 +132,69 @@ fn check(what: &'static str, len: usize, expected: usize) -> Result<(), LayoutEr
     }
 }
 
+fn put(out: &mut [u8], at: usize, bytes: &[u8]) {
+    out[at..at + bytes.len()].copy_from_slice(bytes);
+}
+
+fn get<const N: usize>(data: &[u8], at: usize) -> [u8; N] {
+    let mut b = [0u8; N];
+    b.copy_from_slice(&data[at..at + N]);
+    b
+}
+
 impl Outputs {
-    pub fn pack(&self, out: &mut [u8]) -> Result<(), LayoutError> {
-        check("output", out.len(), OUTPUT_LEN)?;
-        out[0..2].copy_from_slice(&self.controlword.to_le_bytes());
-        out[2] = self.mode as u8;
-        out[3..5].copy_from_slice(&self.target_torque.to_le_bytes());
+    /// Writes the outputs into an image of `layout`. Entries the cycle does not use are zero.
+    pub fn pack(&self, layout: &Layout, out: &mut [u8]) -> Result<(), LayoutError> {
+        check("output", out.len(), layout.output_len)?;
+        out.fill(0);
+        put(out, layout.controlword, &self.controlword.to_le_bytes());
+        if let Some(at) = layout.mode {
+            out[at] = self.mode as u8;
+        }
+        put(out, layout.target_torque, &self.target_torque.to_le_bytes());
         Ok(())
     }
 
-    pub fn unpack(data: &[u8]) -> Result<Self, LayoutError> {
-        check("output", data.len(), OUTPUT_LEN)?;
+    /// The outputs of an image of `layout` (a mode not mapped reads 0).
+    pub fn unpack(layout: &Layout, data: &[u8]) -> Result<Self, LayoutError> {
+        check("output", data.len(), layout.output_len)?;
         Ok(Self {
-            controlword: u16::from_le_bytes([data[0], data[1]]),
-            mode: data[2] as i8,
-            target_torque: i16::from_le_bytes([data[3], data[4]]),
+            controlword: u16::from_le_bytes(get(data, layout.controlword)),
+            mode: layout.mode.map_or(0, |at| data[at] as i8),
+            target_torque: i16::from_le_bytes(get(data, layout.target_torque)),
         })
     }
 }
 
 impl Inputs {
-    pub fn pack(&self, out: &mut [u8]) -> Result<(), LayoutError> {
-        check("input", out.len(), INPUT_LEN)?;
-        out[0..2].copy_from_slice(&self.statusword.to_le_bytes());
-        out[2] = self.mode_display as u8;
-        out[3..7].copy_from_slice(&self.position.to_le_bytes());
-        out[7..11].copy_from_slice(&self.velocity.to_le_bytes());
-        out[11..13].copy_from_slice(&self.torque.to_le_bytes());
-        out[13..15].copy_from_slice(&self.error_code.to_le_bytes());
+    /// Writes the inputs into an image of `layout` (what a drive does; for tests).
+    pub fn pack(&self, layout: &Layout, out: &mut [u8]) -> Result<(), LayoutError> {
+        check("input", out.len(), layout.input_len)?;
+        out.fill(0);
+        put(out, layout.statusword, &self.statusword.to_le_bytes());
+        if let (Some(at), Some(m)) = (layout.mode_display, self.mode_display) {
+            out[at] = m as u8;
+        }
+        put(out, layout.position, &self.position.to_le_bytes());
+        put(out, layout.velocity, &self.velocity.to_le_bytes());
+        put(out, layout.torque, &self.torque.to_le_bytes());
+        if let (Some(at), Some(c)) = (layout.error_code, self.error_code) {
+            put(out, at, &c.to_le_bytes());
+        }
         Ok(())
     }
 
-    pub fn unpack(data: &[u8]) -> Result<Self, LayoutError> {
-        check("input", data.len(), INPUT_LEN)?;
-        let i32_at =
-            |o: usize| i32::from_le_bytes([data[o], data[o + 1], data[o + 2], data[o + 3]]);
+    pub fn unpack(layout: &Layout, data: &[u8]) -> Result<Self, LayoutError> {
+        check("input", data.len(), layout.input_len)?;
         Ok(Self {
-            statusword: u16::from_le_bytes([data[0], data[1]]),
-            mode_display: data[2] as i8,
-            position: i32_at(3),
-            velocity: i32_at(7),
-            torque: i16::from_le_bytes([data[11], data[12]]),
-            error_code: u16::from_le_bytes([data[13], data[14]]),
+            statusword: u16::from_le_bytes(get(data, layout.statusword)),
+            mode_display: layout.mode_display.map(|at| data[at] as i8),
+            position: i32::from_le_bytes(get(data, layout.position)),
+            velocity: i32::from_le_bytes(get(data, layout.velocity)),
+            torque: i16::from_le_bytes(get(data, layout.torque)),
+            error_code: layout
+                .error_code
+                .map(|at| u16::from_le_bytes(get(data, at))),
         })
     }
 }
@@ -170,51 +202,80 @@ impl Inputs {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::cia402::MODE_CST;
+    use delta_config::ethercat_profile::{FIXED, FLEXIBLE};
 
-    #[test]
-    fn layout_sizes() {
-        assert_eq!(OUTPUT_LEN, 5);
-        assert_eq!(INPUT_LEN, 15);
+    fn layout(name: &str) -> Layout {
+        Layout::of(&PdoProfile::builtin(name).unwrap()).unwrap()
     }
 
     #[test]
-    fn entries_pack_as_the_standard_says() {
-        assert_eq!(OUTPUT_ENTRIES[0].raw(), 0x6040_0010);
-        assert_eq!(INPUT_ENTRIES[2].raw(), 0x6064_0020);
-        for e in OUTPUT_ENTRIES.iter().chain(&INPUT_ENTRIES) {
-            assert_eq!(Entry::from_raw(e.raw()), *e);
-        }
+    fn the_layout_follows_the_profile() {
+        let f = layout(FLEXIBLE);
+        assert_eq!((f.output_len, f.input_len), (5, 15));
+        assert_eq!((f.mode, f.target_torque), (Some(2), 3));
+        assert_eq!((f.position, f.error_code), (3, Some(13)));
+        let x = layout(FIXED);
+        assert_eq!((x.output_len, x.input_len), (4, 12));
+        assert_eq!((x.mode, x.target_torque), (None, 2));
+        assert_eq!((x.position, x.torque, x.velocity), (2, 6, 8));
+        assert_eq!((x.mode_display, x.error_code), (None, None));
+        // A vendor object in between moves what follows it.
+        let mut p = PdoProfile::builtin(FIXED).unwrap();
+        p.inputs.insert(1, Entry::new(0x60FD, 0, 32));
+        let l = Layout::of(&p).unwrap();
+        assert_eq!((l.input_len, l.position), (16, 6));
+        p.inputs.retain(|e| e.index != TORQUE_ACTUAL);
+        assert_eq!(
+            Layout::of(&p).unwrap_err().to_string(),
+            "PDO profile \"delta-fixed\" does not map the torque actual value 0x6077 (bits 16)"
+        );
     }
 
     #[test]
     fn images_round_trip() {
+        let l = layout(FLEXIBLE);
         let o = Outputs {
             controlword: 0x000F,
             mode: MODE_CST,
             target_torque: -1234,
         };
-        let mut buf = [0u8; OUTPUT_LEN];
-        o.pack(&mut buf).unwrap();
+        let mut buf = [0u8; 5];
+        o.pack(&l, &mut buf).unwrap();
         assert_eq!(buf, [0x0F, 0, 10, 0x2E, 0xFB]);
-        assert_eq!(Outputs::unpack(&buf).unwrap(), o);
+        assert_eq!(Outputs::unpack(&l, &buf).unwrap(), o);
         let i = Inputs {
             statusword: 0x0237,
-            mode_display: MODE_CST,
+            mode_display: Some(MODE_CST),
             position: -5_000_000,
             velocity: 123_456,
             torque: 321,
-            error_code: 0x7500,
+            error_code: Some(0x7500),
         };
-        let mut buf = [0u8; INPUT_LEN];
-        i.pack(&mut buf).unwrap();
-        assert_eq!(Inputs::unpack(&buf).unwrap(), i);
+        let mut buf = [0u8; 15];
+        i.pack(&l, &mut buf).unwrap();
+        assert_eq!(Inputs::unpack(&l, &buf).unwrap(), i);
         assert_eq!(
-            Inputs::unpack(&buf[..12]).unwrap_err(),
+            Inputs::unpack(&l, &buf[..12]).unwrap_err(),
             LayoutError {
                 what: "input",
                 len: 12,
                 expected: 15
             }
         );
+        // The fixed profile: no mode, no error code, torque before velocity.
+        let x = layout(FIXED);
+        let mut buf = [0u8; 4];
+        o.pack(&x, &mut buf).unwrap();
+        assert_eq!(buf, [0x0F, 0, 0x2E, 0xFB]);
+        let i = Inputs {
+            mode_display: None,
+            error_code: None,
+            ..i
+        };
+        let mut buf = [0u8; 12];
+        i.pack(&x, &mut buf).unwrap();
+        assert_eq!(&buf[6..8], &321i16.to_le_bytes());
+        assert_eq!(Inputs::unpack(&x, &buf).unwrap(), i);
     }
 }

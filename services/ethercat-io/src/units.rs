@@ -1,8 +1,9 @@
-//! Drive units ↔ joint units: encoder counts (motor side, with a zero offset) ↔ rad, counts/s ↔
-//! rad/s, per mille of the rated motor torque ↔ joint N·m, each through the gear ratio and the
-//! direction of `[[ethercat.drives]]`.
+//! Drive units ↔ joint units: encoder counts (motor side, with a zero offset) ↔ rad, the
+//! velocity unit of the drive's PDO profile (counts/s, or a fraction of a motor rpm) ↔ rad/s, the
+//! profile's torque unit (per mille of the rated motor torque, or a fraction of it) ↔ joint N·m,
+//! each through the gear ratio and the direction of `[[ethercat.drives]]`.
 
-use delta_config::DriveEntry;
+use delta_config::{DriveEntry, PdoProfile};
 use std::f64::consts::TAU;
 use thiserror::Error;
 
@@ -31,18 +32,25 @@ pub struct Scaling {
     /// Counts per joint radian, signed by the direction.
     counts_per_rad: f64,
     zero_offset_counts: i64,
-    /// Joint N·m per ‰ of rated torque, signed by the direction.
+    /// Velocity units of 0x606C per joint rad/s, signed by the direction.
+    velocity_units_per_radps: f64,
+    /// Joint N·m per unit of 0x6071/0x6077, signed by the direction.
     nm_per_permille: f64,
 }
 
 impl Scaling {
-    pub fn new(d: &DriveEntry) -> Self {
+    /// The conversion of drive `d` with its profile `p`.
+    pub fn new(d: &DriveEntry, p: &PdoProfile) -> Self {
         let sign = d.direction.sign();
+        let counts_per_rad = sign * f64::from(d.encoder_counts_per_rev) * d.gear_ratio / TAU;
         Self {
             joint: d.joint,
-            counts_per_rad: sign * f64::from(d.encoder_counts_per_rev) * d.gear_ratio / TAU,
+            counts_per_rad,
             zero_offset_counts: d.zero_offset_counts,
-            nm_per_permille: sign * d.gear_ratio * d.rated_torque_nm / 1000.0,
+            velocity_units_per_radps: counts_per_rad
+                / p.counts_per_s_per_velocity_unit(d.encoder_counts_per_rev),
+            nm_per_permille: sign * d.gear_ratio * d.rated_torque_nm / 1000.0
+                * p.torque_unit_permille,
         }
     }
 
@@ -55,7 +63,12 @@ impl Scaling {
         1.0 / self.counts_per_rad.abs()
     }
 
-    /// One per mille in joint N·m.
+    /// One unit of 0x606C in joint rad/s.
+    pub fn radps_per_velocity_unit(&self) -> f64 {
+        1.0 / self.velocity_units_per_radps.abs()
+    }
+
+    /// One unit of torque (‰ with the built-in profiles) in joint N·m.
     pub fn nm_per_permille(&self) -> f64 {
         self.nm_per_permille.abs()
     }
@@ -74,16 +87,18 @@ impl Scaling {
         })
     }
 
-    /// Velocity actual value 0x606C [counts/s] → joint rate [rad/s].
-    pub fn velocity_radps(&self, counts_per_s: i32) -> f64 {
-        f64::from(counts_per_s) / self.counts_per_rad
+    /// Velocity actual value 0x606C [the profile's unit] → joint rate [rad/s].
+    pub fn velocity_radps(&self, units: i32) -> f64 {
+        f64::from(units) / self.velocity_units_per_radps
     }
 
-    /// Joint rate → counts/s.
+    /// Joint rate → 0x606C in the profile's unit.
     pub fn velocity_counts(&self, qdot: f64) -> Result<i32, UnitError> {
         self.finite("velocity", qdot)?;
-        let c = (qdot * self.counts_per_rad).round();
-        self.fit_i32("velocity", qdot, c, |lim| lim / self.counts_per_rad.abs())
+        let c = (qdot * self.velocity_units_per_radps).round();
+        self.fit_i32("velocity", qdot, c, |lim| {
+            lim / self.velocity_units_per_radps.abs()
+        })
     }
 
     /// Joint torque [N·m] → target torque 0x6071 [‰ of rated, rounded].
@@ -142,13 +157,30 @@ impl Scaling {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use delta_config::ethercat_profile::{FIXED, FLEXIBLE};
     use delta_config::{DriveDirection, EthercatSection};
 
     fn drive(direction: DriveDirection, offset: i64) -> Scaling {
-        let mut d = EthercatSection::shipped().drives[1];
+        let mut d = EthercatSection::shipped().drives[1].clone();
         d.direction = direction;
         d.zero_offset_counts = offset;
-        Scaling::new(&d)
+        Scaling::new(&d, &PdoProfile::builtin(FLEXIBLE).unwrap())
+    }
+
+    #[test]
+    fn the_profile_sets_the_velocity_and_torque_units() {
+        let d = EthercatSection::shipped().drives[0].clone();
+        let mut p = PdoProfile::builtin(FIXED).unwrap();
+        let s = Scaling::new(&d, &p);
+        // 0.1 rpm at the motor is 1/200 rpm at the joint through gear 20.
+        let one_unit = TAU / 60.0 / 200.0;
+        assert!((s.velocity_radps(1) - one_unit).abs() < 1e-15);
+        assert_eq!(s.velocity_counts(100.0 * one_unit).unwrap(), 100);
+        assert_eq!(s.torque_permille(4.0).unwrap(), 100, "1 ‰ per unit");
+        p.torque_unit_permille = 0.1;
+        let s = Scaling::new(&d, &p);
+        assert_eq!(s.torque_permille(4.0).unwrap(), 1000, "0.1 ‰ per unit");
+        assert_eq!(s.torque_nm(1000), 4.0);
     }
 
     #[test]

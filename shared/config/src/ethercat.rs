@@ -7,6 +7,7 @@
 //! start without it.
 
 use crate::error::ConfigError;
+use crate::ethercat_profile::{self, PdoProfile};
 use crate::validate::toml_float;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -114,6 +115,10 @@ pub struct EthercatSection {
     /// and takes as much longer to stop the drives when it is really gone.
     #[serde(default = "EthercatSection::default_sync_error_limit")]
     pub sync_error_limit: u32,
+    /// PDO profiles of the cell's drives besides the built-in ones
+    /// ([`PdoProfile::BUILTIN`]).
+    #[serde(default)]
+    pub profiles: Vec<PdoProfile>,
     /// One entry per joint.
     pub drives: Vec<DriveEntry>,
 }
@@ -160,7 +165,7 @@ impl DriveDirection {
 }
 
 /// `[[ethercat.drives]]`: one CiA 402 drive.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DriveEntry {
     /// Joint index 0..2 this drive moves.
@@ -181,6 +186,16 @@ pub struct DriveEntry {
     pub direction: DriveDirection,
     /// Encoder count at joint angle 0.
     pub zero_offset_counts: i64,
+    /// The drive's PDO profile: a built-in one or one of `[[ethercat.profiles]]`.
+    #[serde(default = "DriveEntry::default_profile")]
+    pub profile: String,
+}
+
+impl DriveEntry {
+    /// The emulated drive's profile.
+    pub fn default_profile() -> String {
+        ethercat_profile::FLEXIBLE.into()
+    }
 }
 
 impl EthercatSection {
@@ -197,6 +212,7 @@ impl EthercatSection {
             rated_torque_nm: 2.0,
             direction: DriveDirection::Positive,
             zero_offset_counts: 0,
+            profile: DriveEntry::default_profile(),
         };
         Self {
             interface: "eth1".into(),
@@ -209,6 +225,7 @@ impl EthercatSection {
             sync0_shift_us: Self::default_sync0_shift_us(),
             dc_static_sync_iterations: Self::default_dc_static_sync_iterations(),
             sync_error_limit: Self::default_sync_error_limit(),
+            profiles: Vec::new(),
             drives: vec![drive(0), drive(1), drive(2)],
         }
     }
@@ -241,6 +258,20 @@ impl EthercatSection {
     /// SYNC0 events a drive goes without outputs, from a counter at 0, before it faults.
     pub fn sync_errors_to_fault(&self) -> u32 {
         (self.sync_error_limit + 1).div_ceil(3)
+    }
+
+    /// The profile `name`: a built-in one, else one of `[[ethercat.profiles]]`.
+    pub fn profile(&self, name: &str) -> Option<PdoProfile> {
+        ethercat_profile::resolve(name, &self.profiles)
+    }
+
+    /// The names of every profile a drive may name.
+    pub fn profile_names(&self) -> Vec<String> {
+        PdoProfile::BUILTIN
+            .iter()
+            .map(|n| n.to_string())
+            .chain(self.profiles.iter().map(|p| p.name.clone()))
+            .collect()
     }
 
     /// The drive of joint `j`.
@@ -365,6 +396,18 @@ pub(crate) fn validate(
             format!("{lo} <= sync_error_limit <= {hi} (object 0x10F1:02 is a UINT16)"),
         ));
     }
+    for (i, p) in s.profiles.iter().enumerate() {
+        let key = format!("ethercat.profiles[{i}]");
+        ethercat_profile::validate(p, &key, file)?;
+        if let Some(j) = s.profiles[..i].iter().position(|o| o.name == p.name) {
+            return Err(invalid(
+                file,
+                format!("{key}.name"),
+                format!("{:?}", p.name),
+                format!("a distinct name (profiles[{j}] is {:?})", p.name),
+            ));
+        }
+    }
     if s.drives.len() != ETHERCAT_DRIVES {
         return Err(invalid(
             file,
@@ -437,9 +480,19 @@ pub(crate) fn validate(
                 format!("{} <= zero_offset_counts <= {}", i32::MIN, i32::MAX),
             ));
         }
-        // The torque limit must be commandable: τ_max / (gear · rated) · 1000 ≤ 32767 ‰.
-        let permille = torque_limit_nm / (d.gear_ratio * d.rated_torque_nm) * 1000.0;
-        if permille > MAX_TORQUE_PERMILLE {
+        let Some(profile) = s.profile(&d.profile) else {
+            return Err(invalid(
+                file,
+                key("profile"),
+                format!("{:?}", d.profile),
+                format!("one of the profiles {:?}", s.profile_names()),
+            ));
+        };
+        // The torque limit must be commandable: τ_max / (gear · rated) · 1000 ≤ 32767 units of
+        // the profile's torque unit.
+        let units = torque_limit_nm / (d.gear_ratio * d.rated_torque_nm) * 1000.0
+            / profile.torque_unit_permille;
+        if units > MAX_TORQUE_PERMILLE {
             return Err(invalid(
                 file,
                 key("rated_torque_nm"),
@@ -447,7 +500,10 @@ pub(crate) fn validate(
                 format!(
                     "gear_ratio * rated_torque_nm >= {} N·m, so that cell.torque_limit_nm = {} \
                      fits the drive's INT16 target torque in per mille",
-                    toml_float(torque_limit_nm * 1000.0 / MAX_TORQUE_PERMILLE),
+                    toml_float(
+                        torque_limit_nm * 1000.0
+                            / (MAX_TORQUE_PERMILLE * profile.torque_unit_permille)
+                    ),
                     toml_float(torque_limit_nm)
                 ),
             ));
@@ -611,6 +667,58 @@ mod tests {
         assert_eq!(e.sync, SyncMode::Dc);
         assert_eq!(e.sync0_shift_us, 50.0);
         assert_eq!(e.dc_static_sync_iterations, 10_000);
+    }
+
+    #[test]
+    fn a_drive_names_a_built_in_or_a_configured_profile() {
+        let e = load_with("profile = \"delta-flexible\"", "profile = \"sv660n\"");
+        assert_eq!(
+            e,
+            "cell.toml: ethercat.drives[0].profile = \"sv660n\" is out of range (allowed: one \
+             of the profiles [\"delta-flexible\", \"delta-fixed\"])"
+        );
+        let e = load_with("profile = \"delta-flexible\"", "profile = \"delta-fixed\"");
+        assert_eq!(e, "", "the fixed built-in profile");
+        let table = "[[ethercat.profiles]]\nname = \"sv660n\"\nmapping = \"fixed\"\n\
+                     rx_pdo = 0x1701\ntx_pdo = 0x1B01\n\
+                     outputs = [{ index = 0x6040, bits = 16 }, { index = 0x6071, bits = 16 }]\n\
+                     inputs = [{ index = 0x6041, bits = 16 }, { index = 0x6064, bits = 32 }, \
+                     { index = 0x606C, bits = 32 }, { index = 0x6077, bits = 16 }, \
+                     { index = 0x60FD, bits = 32 }]\n\
+                     torque_unit_permille = 0.1\nvelocity_unit = { rpm = 0.1 }\n\
+                     objects = [\"max-torque\"]\n\n";
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/delta-rt.toml");
+        let text = std::fs::read_to_string(path).unwrap();
+        let text = text
+            .replacen(
+                "# One [[ethercat.drives]] entry per joint.\n",
+                &format!("{table}# One [[ethercat.drives]] entry per joint.\n"),
+                1,
+            )
+            .replacen("profile = \"delta-flexible\"", "profile = \"sv660n\"", 1);
+        let cfg = crate::CellConfig::from_toml_str(&text, Path::new("cell.toml")).unwrap();
+        let ecat = cfg.ethercat.unwrap();
+        let p = ecat.profile(&ecat.drives[0].profile).unwrap();
+        assert_eq!(p.mapping, crate::MappingKind::Fixed);
+        assert_eq!((p.rx_pdo, p.tx_pdo, p.bytes(false)), (0x1701, 0x1B01, 16));
+        assert_eq!(p.velocity_unit, crate::VelocityUnit::Rpm(0.1));
+        assert!(p.has(crate::OptionalObject::MaxTorque));
+        // The torque unit enters the check that the torque limit is commandable: 0.1 ‰ per
+        // unit needs ten times the rated torque of 1 ‰ per unit.
+        let mut s = ecat.clone();
+        s.drives[0].rated_torque_nm = 1.0;
+        assert!(
+            check(&s)
+                .unwrap_err()
+                .contains("gear_ratio * rated_torque_nm >= 30.518"),
+            "{}",
+            check(&s).unwrap_err()
+        );
+        let mut s = ecat;
+        s.profiles.push(s.profiles[0].clone());
+        assert!(check(&s).unwrap_err().contains(
+            "ethercat.profiles[1].name = \"sv660n\" is out of range (allowed: a distinct name"
+        ));
     }
 
     #[test]

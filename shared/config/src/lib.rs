@@ -29,6 +29,7 @@ mod bridge;
 mod conveyor;
 mod error;
 mod ethercat;
+pub mod ethercat_profile;
 mod parse;
 mod runtime;
 mod validate;
@@ -45,6 +46,7 @@ pub use error::{ConfigError, Location};
 pub use ethercat::{
     DriveDirection, DriveEntry, ETHERCAT_DRIVES, EthercatSection, InterfaceName, SyncMode,
 };
+pub use ethercat_profile::{MappingKind, OptionalObject, PdoEntry, PdoProfile, VelocityUnit};
 pub use parse::{parse_document, trajectory_kind};
 pub use runtime::{
     ClockMode, ControllerSection, IoBackend, IoSection, IpcSection, LogCompression, LoggerSection,

@@ -79,7 +79,9 @@ pub fn answer(req: &[u8], app: &mut DriveApp, pre_op: bool) -> Vec<Vec<u8>> {
         return vec![mailbox_error(MAILBOX_ERROR_UNSUPPORTED_PROTOCOL)];
     }
     match get16(req, 6) >> 12 {
-        crate::sdo_info::SERVICE_SDO_INFO => crate::sdo_info::answer(req, app.missing_objects()),
+        crate::sdo_info::SERVICE_SDO_INFO => {
+            crate::sdo_info::answer(req, app.missing_objects(), app.read_only_objects())
+        }
         SERVICE_SDO_REQUEST if req.len() >= 16 => vec![sdo(req, app, pre_op)],
         _ => vec![mailbox_error(MAILBOX_ERROR_UNSUPPORTED_PROTOCOL)],
     }
@@ -161,7 +163,12 @@ mod tests {
     use delta_config::EthercatSection;
 
     fn drive() -> DriveApp {
-        DriveApp::new(EthercatSection::shipped().drives[0], 1, 4)
+        DriveApp::new(
+            EthercatSection::shipped().drives[0].clone(),
+            delta_config::PdoProfile::builtin(delta_config::ethercat_profile::FLEXIBLE).unwrap(),
+            1,
+            4,
+        )
     }
 
     fn request(command: u8, index: u16, sub: u8, data: u32) -> Vec<u8> {

@@ -1,8 +1,9 @@
 //! The application of one emulated drive: its CoE object dictionary (identity, PDO mapping and
 //! assignment, the CiA 402 objects), the drive-side 402 state machine, and the process data
-//! through whatever mapping the MainDevice wrote.
+//! through whatever mapping the MainDevice wrote (a flexible profile) or the drive's own (a
+//! fixed one).
 
-use delta_config::DriveEntry;
+use delta_config::{DriveEntry, MappingKind, OptionalObject, PdoProfile};
 use delta_ethercat_io::cia402::{self, DriveStateMachine, State};
 use delta_ethercat_io::dc::{ERROR_SETTINGS, SYNC_ERROR_COUNTER_LIMIT};
 use delta_ethercat_io::pdo::{Entry, RX_PDO, SM2_ASSIGN, SM3_ASSIGN, TX_PDO};
@@ -71,6 +72,7 @@ impl Mapping {
     }
 
     fn active(&self) -> impl Iterator<Item = Entry> + '_ {
+        // Fixed arrays: iterating allocates nothing (this runs in the plant step).
         self.entries[..usize::from(self.count)]
             .iter()
             .map(|&r| Entry::from_raw(r))
@@ -95,6 +97,10 @@ struct Assign {
 #[derive(Debug, Clone)]
 pub struct DriveApp {
     entry: DriveEntry,
+    /// The PDO profile the drive is: its mapping (flexible or fixed), units, optional objects.
+    profile: PdoProfile,
+    /// Objects read-only in this drive beyond the dictionary's rule (a fixed mapping's).
+    read_only: Vec<u16>,
     scaling: Scaling,
     serial: u32,
     machine: DriveStateMachine,
@@ -135,21 +141,45 @@ pub enum OverCeiling {
 }
 
 impl DriveApp {
-    /// A powered-on drive with its sync error counter limit as shipped, `sync_error_limit`.
-    /// Its default mapping is deliberately not the one delta-ethercat-io needs (controlword
-    /// only; statusword and position), so a MainDevice that forgets to map after a power cycle
-    /// gets the wrong process image.
-    pub fn new(entry: DriveEntry, serial: u32, sync_error_limit: u16) -> Self {
+    /// A powered-on drive of `profile` with its sync error counter limit as shipped,
+    /// `sync_error_limit`. With a flexible profile its default mapping is deliberately not the
+    /// profile's (controlword only; statusword and position), so a MainDevice that forgets to
+    /// map after a power cycle gets the wrong process image; with a fixed one it is the
+    /// profile's, and the mapping and assignment objects are read-only. An optional object the
+    /// profile does not list is absent. `profile` must map through 0x1600/0x1A00, the mapping
+    /// objects of the dictionary ([`crate::Segment`] checks it).
+    pub fn new(entry: DriveEntry, profile: PdoProfile, serial: u32, sync_error_limit: u16) -> Self {
+        let fixed = profile.mapping == MappingKind::Fixed;
+        let (rx, tx) = if fixed {
+            (Mapping::of(&profile.outputs), Mapping::of(&profile.inputs))
+        } else {
+            (
+                Mapping::of(&[Entry::new(cia402::CONTROLWORD, 0, 16)]),
+                Mapping::of(&[
+                    Entry::new(cia402::STATUSWORD, 0, 16),
+                    Entry::new(cia402::POSITION_ACTUAL, 0, 32),
+                ]),
+            )
+        };
+        let mut missing = Vec::new();
+        for o in [OptionalObject::MaxTorque, OptionalObject::SyncErrorLimit] {
+            if !profile.has(o) {
+                missing.push(o.object().0);
+            }
+        }
         Self {
+            scaling: Scaling::new(&entry, &profile),
+            read_only: if fixed {
+                vec![RX_PDO, TX_PDO, SM2_ASSIGN, SM3_ASSIGN]
+            } else {
+                Vec::new()
+            },
+            profile,
             entry,
-            scaling: Scaling::new(&entry),
             serial,
             machine: DriveStateMachine::new(),
-            rx: Mapping::of(&[Entry::new(cia402::CONTROLWORD, 0, 16)]),
-            tx: Mapping::of(&[
-                Entry::new(cia402::STATUSWORD, 0, 16),
-                Entry::new(cia402::POSITION_ACTUAL, 0, 32),
-            ]),
+            rx,
+            tx,
             rx_assign: Assign {
                 count: 1,
                 pdo: RX_PDO,
@@ -161,7 +191,7 @@ impl DriveApp {
             controlword: 0,
             mode: 0,
             target_torque: 0,
-            position: entry.zero_offset_counts as i32,
+            position: 0,
             velocity: 0,
             torque_actual: 0,
             error_code: 0,
@@ -171,7 +201,7 @@ impl DriveApp {
             max_torque: MAX_TORQUE_PERMILLE,
             sync: SyncState::default(),
             faults_to_report: Vec::new(),
-            missing: Vec::new(),
+            missing,
         }
         .powered_up()
     }
@@ -179,8 +209,20 @@ impl DriveApp {
     /// After its self-test a drive leaves "not ready to switch on" by itself, whatever the
     /// MainDevice does: its statusword shows "switch on disabled" (0x0240) from the start.
     fn powered_up(mut self) -> Self {
+        self.position = self.entry.zero_offset_counts as i32;
         self.machine.update(cia402::command::DISABLE_VOLTAGE);
         self
+    }
+
+    /// The PDO profile the drive is.
+    pub fn profile(&self) -> &PdoProfile {
+        &self.profile
+    }
+
+    /// Objects this drive has read-only although the dictionary lets a drive write them (the
+    /// mapping and assignment of a fixed profile).
+    pub fn read_only_objects(&self) -> &[u16] {
+        &self.read_only
     }
 
     /// The drive does not have object `index` (an optional one): SDOs to it are aborted with
@@ -404,6 +446,9 @@ impl DriveApp {
         pre_op: bool,
     ) -> Result<(), u32> {
         self.od_entry(index, sub)?;
+        if self.read_only.contains(&index) {
+            return Err(abort::READ_ONLY);
+        }
         od::check_download(index, sub, len, pre_op)?;
         match index {
             RX_PDO | TX_PDO => {
@@ -411,7 +456,7 @@ impl DriveApp {
                 // What may be mapped, decided before the mapping is borrowed.
                 let mappable = |entry: Entry| {
                     let direction = if rx { od::Pdo::Rx } else { od::Pdo::Tx };
-                    self.od_entry(entry.index, entry.sub_index).is_ok_and(|s| {
+                    self.od_entry(entry.index, entry.sub).is_ok_and(|s| {
                         s.pdo == direction && s.data_type.bits() == u16::from(entry.bits)
                     })
                 };
@@ -580,14 +625,55 @@ impl DriveApp {
 mod tests {
     use super::*;
     use delta_config::EthercatSection;
-    use delta_ethercat_io::pdo::{INPUT_ENTRIES, INPUT_LEN, OUTPUT_ENTRIES, OUTPUT_LEN};
+    use delta_config::ethercat_profile::{FIXED, FLEXIBLE};
+    use delta_ethercat_io::pdo::Layout;
 
-    fn drive() -> DriveApp {
+    fn drive_of(profile: &str) -> DriveApp {
         DriveApp::new(
-            EthercatSection::shipped().drives[0],
+            EthercatSection::shipped().drives[0].clone(),
+            PdoProfile::builtin(profile).unwrap(),
             1,
             crate::dc::SYNC_ERROR_LIMIT,
         )
+    }
+
+    fn drive() -> DriveApp {
+        drive_of(FLEXIBLE)
+    }
+
+    fn flexible() -> PdoProfile {
+        PdoProfile::builtin(FLEXIBLE).unwrap()
+    }
+
+    #[test]
+    fn a_fixed_drive_has_its_profiles_mapping_read_only_and_lacks_the_objects_it_does_not_list() {
+        let mut d = drive_of(FIXED);
+        let p = PdoProfile::builtin(FIXED).unwrap();
+        assert_eq!((d.output_len(), d.input_len()), (4, 12));
+        assert_eq!(d.sdo_read(TX_PDO, 0), Ok((4, 1)));
+        assert_eq!(d.sdo_read(TX_PDO, 3), Ok((p.inputs[2].raw(), 4)));
+        assert_eq!(d.sdo_read(SM3_ASSIGN, 1), Ok((u32::from(TX_PDO), 2)));
+        for (index, sub, value, len) in [
+            (SM2_ASSIGN, 0, 0, 1),
+            (RX_PDO, 0, 0, 1),
+            (TX_PDO, 1, 0x6061_0008, 4),
+        ] {
+            assert_eq!(
+                d.sdo_write(index, sub, value, len, true),
+                Err(abort::READ_ONLY),
+                "{index:#06x}:{sub}"
+            );
+        }
+        assert_eq!(d.sdo_read(cia402::MAX_TORQUE, 0), Err(abort::NO_OBJECT));
+        assert!(d.sdo_read(ERROR_SETTINGS, SYNC_ERROR_COUNTER_LIMIT).is_ok());
+        // Velocity in 0.1 rpm of the motor: 1 rad/s at the joint is 20 rad/s at the motor.
+        let l = Layout::of(&p).unwrap();
+        let mut img = [0u8; 12];
+        d.latch_inputs(0.1, 1.0, 0.0, &mut img);
+        let i = delta_ethercat_io::pdo::Inputs::unpack(&l, &img).unwrap();
+        let rpm_tenths = (20.0 * 60.0 / std::f64::consts::TAU * 10.0_f64).round() as i32;
+        assert_eq!(i.velocity, rpm_tenths);
+        assert_eq!(i.mode_display, None);
     }
 
     fn map(d: &mut DriveApp, index: u16, entries: &[Entry]) {
@@ -604,11 +690,12 @@ mod tests {
         let mut d = drive();
         assert_eq!(d.output_len(), 2);
         assert_eq!(d.input_len(), 6);
-        map(&mut d, RX_PDO, &OUTPUT_ENTRIES);
-        map(&mut d, TX_PDO, &INPUT_ENTRIES);
-        assert_eq!(d.output_len(), OUTPUT_LEN);
-        assert_eq!(d.input_len(), INPUT_LEN);
-        assert_eq!(d.sdo_read(TX_PDO, 3), Ok((INPUT_ENTRIES[2].raw(), 4)));
+        let p = flexible();
+        map(&mut d, RX_PDO, &p.outputs);
+        map(&mut d, TX_PDO, &p.inputs);
+        assert_eq!(d.output_len(), p.bytes(true));
+        assert_eq!(d.input_len(), p.bytes(false));
+        assert_eq!(d.sdo_read(TX_PDO, 3), Ok((p.inputs[2].raw(), 4)));
         assert_eq!(d.sdo_write(RX_PDO, 0, 0, 1, false), Err(abort::WRONG_STATE));
         // Entries only while sub 0 is 0, and only mappable objects of the right length.
         assert_eq!(
@@ -663,8 +750,10 @@ mod tests {
     #[test]
     fn enabled_in_cst_the_target_torque_comes_out_in_joint_units() {
         let mut d = drive();
-        map(&mut d, RX_PDO, &OUTPUT_ENTRIES);
-        map(&mut d, TX_PDO, &INPUT_ENTRIES);
+        let p = flexible();
+        let l = Layout::of(&p).unwrap();
+        map(&mut d, RX_PDO, &p.outputs);
+        map(&mut d, TX_PDO, &p.inputs);
         let mut seq = cia402::Sequencer::new();
         let mut torque = None;
         for _ in 0..8 {
@@ -674,28 +763,28 @@ mod tests {
                 mode: cia402::MODE_CST,
                 target_torque: 250,
             };
-            let mut img = [0u8; OUTPUT_LEN];
-            out.pack(&mut img).unwrap();
+            let mut img = [0u8; 5];
+            out.pack(&l, &mut img).unwrap();
             torque = d.take_outputs(&img, true);
         }
         // 250 ‰ of 2 N·m at the motor, times gear 20.
         assert_eq!(torque, Some(10.0));
-        let mut img = [0u8; INPUT_LEN];
+        let mut img = [0u8; 15];
         d.latch_inputs(0.5, -1.0, 10.0, &mut img);
-        let i = delta_ethercat_io::pdo::Inputs::unpack(&img).unwrap();
+        let i = delta_ethercat_io::pdo::Inputs::unpack(&l, &img).unwrap();
         assert_eq!(
             State::from_statusword(i.statusword),
             Some(State::OperationEnabled)
         );
         assert_eq!(i.torque, 250);
-        assert_eq!(i.mode_display, cia402::MODE_CST);
+        assert_eq!(i.mode_display, Some(cia402::MODE_CST));
         // Leaving OP switches the drive off.
-        assert_eq!(d.take_outputs(&[0; OUTPUT_LEN], false), None);
+        assert_eq!(d.take_outputs(&[0; 5], false), None);
         assert_eq!(d.state(), State::SwitchOnDisabled);
         d.fault(0x7500);
         d.latch_inputs(0.5, 0.0, 0.0, &mut img);
-        let i = delta_ethercat_io::pdo::Inputs::unpack(&img).unwrap();
+        let i = delta_ethercat_io::pdo::Inputs::unpack(&l, &img).unwrap();
         assert_eq!(State::from_statusword(i.statusword), Some(State::Fault));
-        assert_eq!(i.error_code, 0x7500);
+        assert_eq!(i.error_code, Some(0x7500));
     }
 }

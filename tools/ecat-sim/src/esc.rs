@@ -234,15 +234,10 @@ impl Esc {
     /// A powered-on ESC (INIT, no station address) of `app`; `last_in_chain`: port 1 is open;
     /// `dc`: its distributed clock, if it has one.
     pub fn new(app: DriveApp, serial: u32, last_in_chain: bool, dc: Option<DcUnit>) -> Self {
-        let entry = *app.entry();
+        let (vendor_id, product_id) = (app.entry().vendor_id, app.entry().product_id);
         let mut esc = Self {
             mem: vec![0; MEM_LEN],
-            sii: sii_image(
-                entry.vendor_id,
-                entry.product_id,
-                serial,
-                crate::od::DEVICE_NAME,
-            ),
+            sii: sii_image(vendor_id, product_id, serial, crate::od::DEVICE_NAME),
             sm_status: [0; 8],
             al_state: al::INIT,
             al_error: false,
@@ -1102,7 +1097,12 @@ mod tests {
     use delta_config::EthercatSection;
 
     fn esc() -> Esc {
-        let app = DriveApp::new(EthercatSection::shipped().drives[0], 1, 4);
+        let app = DriveApp::new(
+            EthercatSection::shipped().drives[0].clone(),
+            delta_config::PdoProfile::builtin(delta_config::ethercat_profile::FLEXIBLE).unwrap(),
+            1,
+            4,
+        );
         Esc::new(app, 1, true, Some(DcUnit::new(0, 0.0)))
     }
 

@@ -10,7 +10,8 @@ use crate::drive::{DEVICE_TYPE, DriveApp, REVISION};
 use crate::esc::{self, MBX_IN_ADDR, MBX_LEN, MBX_OUT_ADDR, PD_IN_ADDR, PD_OUT_ADDR};
 use crate::od::{self, Access, DICTIONARY, DataType, ObjectCode, Pdo};
 use delta_config::DriveEntry;
-use delta_ethercat_io::pdo::{Entry, INPUT_ENTRIES, OUTPUT_ENTRIES, RX_PDO, TX_PDO};
+use delta_config::{MappingKind, PdoProfile};
+use delta_ethercat_io::pdo::Entry;
 use std::fmt::Write;
 
 /// The ESI of the shipped configuration, relative to the checkout.
@@ -92,22 +93,27 @@ fn default_data(app: &DriveApp, index: u16, s: &od::Sub) -> String {
     }
 }
 
-fn pdo_xml(out: &mut String, tag: &str, sm: u8, index: u16, name: &str, entries: &[Entry]) {
+fn pdo_xml(
+    out: &mut String,
+    (tag, sm, index, name): (&str, u8, u16, &str),
+    fixed: bool,
+    entries: &[Entry],
+) {
     let _ = writeln!(
         out,
-        "        <{tag} Fixed=\"false\" Mandatory=\"true\" Sm=\"{sm}\">\n          \
+        "        <{tag} Fixed=\"{fixed}\" Mandatory=\"true\" Sm=\"{sm}\">\n          \
          <Index>#x{index:04X}</Index>\n          <Name>{name}</Name>"
     );
     for e in entries {
         let (obj_name, ty) = od::object(e.index)
-            .and_then(|o| o.sub(e.sub_index).map(|s| (o.name, s.data_type)))
-            .expect("delta-ethercat-io maps objects of the dictionary");
+            .and_then(|o| o.sub(e.sub).map(|s| (o.name, s.data_type)))
+            .expect("the emulator serves profiles of objects of the dictionary");
         let _ = writeln!(
             out,
             "          <Entry><Index>#x{:04X}</Index><SubIndex>{}</SubIndex><BitLen>{}</BitLen>\
              <Name>{}</Name><DataType>{}</DataType></Entry>",
             e.index,
-            e.sub_index,
+            e.sub,
             e.bits,
             escape(obj_name),
             ty.esi_name()
@@ -116,9 +122,13 @@ fn pdo_xml(out: &mut String, tag: &str, sm: u8, index: u16, name: &str, entries:
     let _ = writeln!(out, "        </{tag}>");
 }
 
-/// The ESI file of drives with identity `entry` (vendor and product id of `[ethercat]`).
-pub fn esi_xml(entry: &DriveEntry) -> String {
-    let app = DriveApp::new(*entry, 0, dc::SYNC_ERROR_LIMIT);
+/// The ESI file of drives with identity `entry` (vendor and product id of `[ethercat]`) as the
+/// emulator serves them with PDO `profile` (its PDOs, fixed or not, and its optional objects).
+/// `profile` must be one the emulator serves ([`crate::Segment`] checks it).
+pub fn esi_xml(entry: &DriveEntry, profile: &PdoProfile) -> String {
+    let app = DriveApp::new(entry.clone(), profile.clone(), 0, dc::SYNC_ERROR_LIMIT);
+    let missing = app.missing_objects().to_vec();
+    let has = |o: &&od::Object| !missing.contains(&o.index);
     let sii = esc::sii_image(entry.vendor_id, entry.product_id, 0, od::DEVICE_NAME);
     let mut o = String::new();
     let _ = writeln!(o, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>");
@@ -177,7 +187,11 @@ pub fn esi_xml(entry: &DriveEntry) -> String {
             t.bits()
         );
     }
-    for obj in DICTIONARY.iter().filter(|o| o.code != ObjectCode::Var) {
+    for obj in DICTIONARY
+        .iter()
+        .filter(has)
+        .filter(|o| o.code != ObjectCode::Var)
+    {
         let offsets = bit_offsets(obj.subs);
         let size = offsets.last().copied().unwrap_or(0)
             + obj.subs.last().map_or(0, |s| s.data_type.bits());
@@ -201,7 +215,7 @@ pub fn esi_xml(entry: &DriveEntry) -> String {
         let _ = writeln!(o, "              </DataType>");
     }
     let _ = writeln!(o, "            </DataTypes>\n            <Objects>");
-    for obj in DICTIONARY {
+    for obj in DICTIONARY.iter().filter(has) {
         let _ = write!(
             o,
             "              <Object><Index>#x{:04X}</Index><Name>{}</Name>",
@@ -258,13 +272,17 @@ pub fn esi_xml(entry: &DriveEntry) -> String {
              Enable=\"1\">{kind}</Sm>"
         );
     }
-    pdo_xml(&mut o, "RxPdo", 2, RX_PDO, "RxPDO", &OUTPUT_ENTRIES);
-    pdo_xml(&mut o, "TxPdo", 3, TX_PDO, "TxPDO", &INPUT_ENTRIES);
+    let fixed = profile.mapping == MappingKind::Fixed;
+    let rx = ("RxPdo", 2, profile.rx_pdo, "RxPDO");
+    pdo_xml(&mut o, rx, fixed, &profile.outputs);
+    let tx = ("TxPdo", 3, profile.tx_pdo, "TxPDO");
+    pdo_xml(&mut o, tx, fixed, &profile.inputs);
     let _ = writeln!(
         o,
         "        <Mailbox DataLinkLayer=\"true\">\n          <CoE SdoInfo=\"true\" \
-         PdoAssign=\"true\" PdoConfig=\"true\" CompleteAccess=\"false\" \
-         SegmentedSdo=\"false\"/>\n        </Mailbox>"
+         PdoAssign=\"{flexible}\" PdoConfig=\"{flexible}\" CompleteAccess=\"false\" \
+         SegmentedSdo=\"false\"/>\n        </Mailbox>",
+        flexible = !fixed
     );
     let _ = writeln!(o, "        <Dc>");
     for (name, desc, assign) in DC_MODES {

@@ -218,7 +218,7 @@ mod tests {
             },
         )
         .unwrap();
-        Segment::new(&EthercatSection::shipped().drives, plant, 0.0005).unwrap()
+        Segment::new(&EthercatSection::shipped().drives, &[], plant, 0.0005).unwrap()
     }
 
     #[test]

@@ -2,10 +2,11 @@
 //!
 //! ```text
 //! delta-ecat-sim --interface veth-sim [--drives 3] [--scenario paper] [--trajectory door]
-//!                [--no-dc] [--sync-error-limit N]
+//!                [--no-dc] [--sync-error-limit N] [--profile POSITION=NAME]...
 //! ```
 //!
-//! The drives are those of `[ethercat].drives` (identity, units, bus position); the plant is
+//! The drives are those of `[ethercat].drives` (identity, units, bus position, PDO profile;
+//! `--profile` makes the drive at a bus position one of another profile); the plant is
 //! placed at the trajectory's start, as `delta-sim-io` does. Fault knobs are read as lines from
 //! standard input (`drop N`, `delay MS`, `fault I CODE`, `emergency I CODE`, `sync0 I NS`,
 //! `refuse I STATE CODE`, `remove I INDEX`, `unplug`, `plug`, `status`).
@@ -61,6 +62,25 @@ struct Args {
     #[arg(long, value_name = "N", default_value_t = delta_ecat_sim::dc::SYNC_ERROR_LIMIT,
           value_parser = clap::value_parser!(u16).range(1..))]
     sync_error_limit: u16,
+    /// The drive at bus position POSITION is of PDO profile NAME (built in: delta-flexible,
+    /// delta-fixed; or one of [[ethercat.profiles]]) instead of the one its
+    /// [[ethercat.drives]] entry names; repeatable.
+    #[arg(long = "profile", value_name = "POSITION=NAME", value_parser = parse_profile_arg)]
+    profiles: Vec<(usize, String)>,
+}
+
+/// `POSITION=NAME` of `--profile`.
+fn parse_profile_arg(s: &str) -> Result<(usize, String), String> {
+    let (pos, name) = s
+        .split_once('=')
+        .ok_or_else(|| format!("{s:?}: allowed POSITION=NAME, e.g. 1=delta-fixed"))?;
+    let pos = pos
+        .parse::<usize>()
+        .map_err(|_| format!("{pos:?}: POSITION is a bus position 0..15"))?;
+    if name.is_empty() {
+        return Err(format!("{s:?}: NAME is a PDO profile name"));
+    }
+    Ok((pos, name.to_owned()))
 }
 
 fn main() -> std::process::ExitCode {
@@ -109,7 +129,7 @@ fn run(args: Args) -> Result<()> {
     drives.sort_by_key(|d| d.position);
     drives.truncate(args.drives);
     while drives.len() < args.drives {
-        let mut extra = drives[0];
+        let mut extra = drives[0].clone();
         extra.joint = drives.len() as u8;
         extra.position = drives.len() as u16;
         drives.push(extra);
@@ -131,7 +151,18 @@ fn run(args: Args) -> Result<()> {
             qdot: Vector3::zeros(),
         },
     )?;
-    let mut segment = Segment::new(&drives, plant, period_s)?;
+    let mut segment = Segment::new(&drives, &ecat.profiles, plant, period_s)?;
+    for (position, name) in &args.profiles {
+        let profile = ecat.profile(name).with_context(|| {
+            format!(
+                "--profile {position}={name}: no such PDO profile (defined: {:?})",
+                ecat.profile_names()
+            )
+        })?;
+        segment
+            .serve_profile(*position, profile)
+            .with_context(|| format!("--profile {position}={name}"))?;
+    }
     if args.no_dc {
         segment.set_distributed_clocks(false);
     }

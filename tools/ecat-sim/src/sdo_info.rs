@@ -41,9 +41,9 @@ pub mod list {
 /// headers.
 const FRAGMENT_DATA: usize = MBX_LEN as usize - 6 - 2 - 4;
 
-/// The objects of OD list `kind` of a drive without the objects `missing` (`None`: no such
-/// list).
-pub fn od_list(kind: u16, missing: &[u16]) -> Option<Vec<u16>> {
+/// The objects of OD list `kind` of a drive without the objects `missing` and with the objects
+/// `read_only` not writable (`None`: no such list).
+pub fn od_list(kind: u16, missing: &[u16], read_only: &[u16]) -> Option<Vec<u16>> {
     let objects = || DICTIONARY.iter().filter(|o| !missing.contains(&o.index));
     let with = |pdo: Pdo| -> Vec<u16> {
         objects()
@@ -59,6 +59,7 @@ pub fn od_list(kind: u16, missing: &[u16]) -> Option<Vec<u16>> {
         // parameters are the ones written in PRE-OP.
         list::BACKUP => Vec::new(),
         list::STARTUP => objects()
+            .filter(|o| !read_only.contains(&o.index))
             .filter(|o| o.subs.iter().any(|s| s.access == Access::ReadWritePreOp))
             .map(|o| o.index)
             .collect(),
@@ -108,8 +109,9 @@ fn error(code: u32) -> Vec<Vec<u8>> {
 }
 
 /// The response frames to the SDO information request `req` (a complete mailbox frame) of a
-/// drive without the objects `missing`.
-pub fn answer(req: &[u8], missing: &[u16]) -> Vec<Vec<u8>> {
+/// drive without the objects `missing` and with the objects `read_only` not writable (a fixed
+/// mapping).
+pub fn answer(req: &[u8], missing: &[u16], read_only: &[u16]) -> Vec<Vec<u8>> {
     let object = |index: u16| od::object(index).filter(|_| !missing.contains(&index));
     if req.len() < 14 {
         return error(abort::INVALID_COMMAND);
@@ -121,11 +123,11 @@ pub fn answer(req: &[u8], missing: &[u16]) -> Vec<Vec<u8>> {
             let mut data = kind.to_le_bytes().to_vec();
             if kind == list::LENGTHS {
                 for k in list::ALL..=list::STARTUP {
-                    let n = od_list(k, missing).map_or(0, |l| l.len()) as u16;
+                    let n = od_list(k, missing, read_only).map_or(0, |l| l.len()) as u16;
                     data.extend_from_slice(&n.to_le_bytes());
                 }
             } else {
-                let Some(objects) = od_list(kind, missing) else {
+                let Some(objects) = od_list(kind, missing, read_only) else {
                     return error(abort::VALUE_RANGE);
                 };
                 for index in objects {
@@ -170,6 +172,14 @@ pub fn answer(req: &[u8], missing: &[u16]) -> Vec<Vec<u8>> {
             data.extend_from_slice(&[sub, 0]);
             data.extend_from_slice(&s.data_type.code().to_le_bytes());
             data.extend_from_slice(&s.data_type.bits().to_le_bytes());
+            let s = if read_only.contains(&index) {
+                &od::Sub {
+                    access: Access::ReadOnly,
+                    ..*s
+                }
+            } else {
+                s
+            };
             data.extend_from_slice(&access_bits(s).to_le_bytes());
             data.extend_from_slice(s.name.as_bytes());
             fragments(op::ENTRY_DESCRIPTION_RESPONSE, &data)
@@ -206,26 +216,32 @@ mod tests {
 
     #[test]
     fn the_object_list_names_every_object_and_the_mappable_ones() {
-        let d = data_of(&answer(&request(1, &[1, 0]), &[]), op::OD_LIST_RESPONSE);
+        let d = data_of(
+            &answer(&request(1, &[1, 0]), &[], &[]),
+            op::OD_LIST_RESPONSE,
+        );
         let listed: Vec<u16> = d[2..]
             .chunks(2)
             .map(|c| u16::from_le_bytes([c[0], c[1]]))
             .collect();
         let all: Vec<u16> = DICTIONARY.iter().map(|o| o.index).collect();
         assert_eq!(listed, all);
-        let counts = data_of(&answer(&request(1, &[0, 0]), &[]), op::OD_LIST_RESPONSE);
+        let counts = data_of(
+            &answer(&request(1, &[0, 0]), &[], &[]),
+            op::OD_LIST_RESPONSE,
+        );
         let count = |k: usize| u16::from_le_bytes([counts[2 + 2 * k], counts[3 + 2 * k]]);
         assert_eq!(usize::from(count(0)), DICTIONARY.len());
         assert_eq!(count(1), 3, "controlword, mode, target torque");
         assert_eq!(count(2), 6, "the six inputs of delta-ethercat-io's TxPDO");
-        let e = answer(&request(1, &[9, 0]), &[]);
+        let e = answer(&request(1, &[9, 0]), &[], &[]);
         assert_eq!(data_of(&e, op::ERROR), abort::VALUE_RANGE.to_le_bytes());
     }
 
     #[test]
     fn descriptions_of_objects_and_entries_and_the_error_for_a_missing_one() {
         let d = data_of(
-            &answer(&request(3, &[0x32, 0x1C]), &[]),
+            &answer(&request(3, &[0x32, 0x1C]), &[], &[]),
             op::OBJECT_DESCRIPTION_RESPONSE,
         );
         assert_eq!(
@@ -236,7 +252,7 @@ mod tests {
         assert_eq!((d[4], d[5]), (32, 9), "sub-indices up to 32, RECORD");
         assert_eq!(&d[6..], b"SM output parameter");
         let d = data_of(
-            &answer(&request(5, &[0x71, 0x60, 0, 0]), &[]),
+            &answer(&request(5, &[0x71, 0x60, 0, 0]), &[], &[]),
             op::ENTRY_DESCRIPTION_RESPONSE,
         );
         assert_eq!(&d[..4], &[0x71, 0x60, 0, 0]);
@@ -248,9 +264,9 @@ mod tests {
             "rw, RxPDO mappable"
         );
         assert_eq!(&d[10..], b"Target torque");
-        let e = answer(&request(3, &[0xFF, 0x2F]), &[]);
+        let e = answer(&request(3, &[0xFF, 0x2F]), &[], &[]);
         assert_eq!(data_of(&e, op::ERROR), abort::NO_OBJECT.to_le_bytes());
-        let e = answer(&request(5, &[0x18, 0x10, 9, 0]), &[]);
+        let e = answer(&request(5, &[0x18, 0x10, 9, 0]), &[], &[]);
         assert_eq!(data_of(&e, op::ERROR), abort::NO_SUB_INDEX.to_le_bytes());
     }
 }

@@ -18,7 +18,9 @@
 use crate::dc::{self, DcUnit, HOP_NS, LockstepClock};
 use crate::drive::{DriveApp, ERROR_PLANT, OverCeiling};
 use crate::esc::Esc;
-use delta_config::DriveEntry;
+use crate::od;
+use delta_config::{DriveEntry, PdoProfile, ethercat_profile};
+use delta_ethercat_io::pdo::{RX_PDO, TX_PDO};
 use delta_robot::Vector3;
 use delta_robot::plant::Plant;
 use std::time::{Duration, Instant};
@@ -35,6 +37,57 @@ pub enum SegmentError {
     DriveCount(usize),
     #[error("drive {index}: no such drive (the segment has {count})")]
     NoSuchDrive { index: usize, count: usize },
+    #[error(
+        "drive {index}: PDO profile {profile:?} is not defined (defined: the built-in {:?} and \
+         [[ethercat.profiles]])",
+        PdoProfile::BUILTIN
+    )]
+    UnknownProfile { index: usize, profile: String },
+    #[error(
+        "PDO profile {profile:?}: {what} = {value:#x} is not one the emulated drive serves \
+         (allowed: {allowed})"
+    )]
+    Unservable {
+        profile: String,
+        what: String,
+        value: u32,
+        allowed: &'static str,
+    },
+}
+
+/// Whether the emulated drive can be a drive of `p`: its PDOs are the dictionary's mapping
+/// objects, and every entry is an object of the dictionary, mappable that way, of its length.
+pub fn check_profile(p: &PdoProfile) -> Result<(), SegmentError> {
+    let unservable = |what: String, value: u32, allowed| SegmentError::Unservable {
+        profile: p.name.clone(),
+        what,
+        value,
+        allowed,
+    };
+    if p.rx_pdo != RX_PDO {
+        return Err(unservable("rx_pdo".into(), u32::from(p.rx_pdo), "0x1600"));
+    }
+    if p.tx_pdo != TX_PDO {
+        return Err(unservable("tx_pdo".into(), u32::from(p.tx_pdo), "0x1a00"));
+    }
+    for (leaf, list, direction) in [
+        ("outputs", &p.outputs, od::Pdo::Rx),
+        ("inputs", &p.inputs, od::Pdo::Tx),
+    ] {
+        for (i, e) in list.iter().enumerate() {
+            let ok = od::entry(e.index, e.sub)
+                .is_ok_and(|s| s.pdo == direction && s.data_type.bits() == u16::from(e.bits));
+            if !ok {
+                return Err(unservable(
+                    format!("{leaf}[{i}]"),
+                    e.raw(),
+                    "objects of the emulator's dictionary mappable in that direction, at their \
+                     bit length (`delta-ecat-esi` lists them)",
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The fault knobs.
@@ -104,15 +157,38 @@ pub struct Segment {
     /// objects it does not have (kept over power cycles).
     refusals: Vec<Option<(u8, u16)>>,
     missing_objects: Vec<Vec<u16>>,
+    /// Per drive: the PDO profile it is (kept over power cycles).
+    profiles: Vec<PdoProfile>,
 }
 
 impl Segment {
     /// `drives[i]` is the drive at bus position i (its `joint` names the plant joint; drives
-    /// beyond the third are free rotors). `plant` is stepped once per bus cycle of `period_s`.
-    pub fn new(drives: &[DriveEntry], plant: Plant, period_s: f64) -> Result<Self, SegmentError> {
+    /// beyond the third are free rotors), of the PDO profile its entry names: a built-in one or
+    /// one of `profiles` (`[[ethercat.profiles]]`). `plant` is stepped once per bus cycle of
+    /// `period_s`.
+    pub fn new(
+        drives: &[DriveEntry],
+        profiles: &[PdoProfile],
+        plant: Plant,
+        period_s: f64,
+    ) -> Result<Self, SegmentError> {
         if drives.is_empty() || drives.len() > 16 {
             return Err(SegmentError::DriveCount(drives.len()));
         }
+        let profiles = drives
+            .iter()
+            .enumerate()
+            .map(|(index, d)| {
+                let p = ethercat_profile::resolve(&d.profile, profiles).ok_or_else(|| {
+                    SegmentError::UnknownProfile {
+                        index,
+                        profile: d.profile.clone(),
+                    }
+                })?;
+                check_profile(&p)?;
+                Ok(p)
+            })
+            .collect::<Result<Vec<_>, SegmentError>>()?;
         let mut s = Self {
             escs: Vec::new(),
             entries: drives.to_vec(),
@@ -131,6 +207,7 @@ impl Segment {
             sync_error_limit_ceilings: vec![None; drives.len()],
             refusals: vec![None; drives.len()],
             missing_objects: vec![Vec::new(); drives.len()],
+            profiles,
         };
         s.power_on();
         Ok(s)
@@ -150,7 +227,12 @@ impl Segment {
                     u.sync0_offset_ns = self.sync0_offsets[i];
                     u
                 });
-                let mut app = DriveApp::new(*e, serial, self.sync_error_limit);
+                let mut app = DriveApp::new(
+                    e.clone(),
+                    self.profiles[i].clone(),
+                    serial,
+                    self.sync_error_limit,
+                );
                 app.set_sync_error_limit_ceiling(self.sync_error_limit_ceilings[i]);
                 for &index in &self.missing_objects[i] {
                     app.remove_object(index);
@@ -218,6 +300,26 @@ impl Segment {
             "CoE emergency injected"
         );
         Ok(())
+    }
+
+    /// Drive `index` (bus position) becomes a drive of PDO `profile` (the MainDevice may expect
+    /// another: a mismatch), kept across power cycles. The segment is powered on anew, as after
+    /// swapping the drive: for before a MainDevice starts.
+    pub fn serve_profile(&mut self, index: usize, profile: PdoProfile) -> Result<(), SegmentError> {
+        let count = self.escs.len();
+        if index >= count {
+            return Err(SegmentError::NoSuchDrive { index, count });
+        }
+        check_profile(&profile)?;
+        tracing::info!(drive = index, profile = %profile.name, "PDO profile");
+        self.profiles[index] = profile;
+        self.power_on();
+        Ok(())
+    }
+
+    /// The PDO profile of drive `index` (bus position).
+    pub fn profile(&self, index: usize) -> Option<&PdoProfile> {
+        self.profiles.get(index)
     }
 
     /// Drive `index` (bus position) takes at most `ceiling` into its sync error counter limit

@@ -2,11 +2,13 @@
 //! in-process: SDO aborts arrive as aborts with their CiA 301 codes, the standard objects of a
 //! CST drive are there, the SDO information service lists the dictionary, the statusword is
 //! "switch on disabled" before any cycle, and the inputs are valid in the first SAFE-OP frame.
-//! And the MainDevice's side: an SDO abort, a missing optional object and a refused AL
-//! transition each stop the bring-up with one error naming the drive, the object or state and
-//! what the code means, with the drives out of operation.
+//! And the MainDevice's side: an SDO abort, a missing optional object, a refused AL transition
+//! and a PDO mapping that is not the drive's profile's each stop the bring-up with one error
+//! naming the drive, the object or state and what the code means (or both values), with the
+//! drives out of operation.
 
-use delta_config::{EthercatSection, SyncMode};
+use delta_config::ethercat_profile::{FIXED, FLEXIBLE};
+use delta_config::{EthercatSection, PdoProfile, SyncMode};
 use delta_ecat_sim::inprocess::InProcess;
 use delta_ecat_sim::od::{self, DICTIONARY};
 use delta_ethercat_io::bus::{self, BringUpError, MAX_PDI, MAX_SUBDEVICES, Storage};
@@ -127,7 +129,12 @@ fn aborts_standard_objects_sdo_information_and_valid_inputs_from_the_first_safe_
         let inputs = group.subdevice(&md, 0).unwrap().io_raw().inputs().to_vec();
         assert_eq!(u16::from_le_bytes([inputs[0], inputs[1]]), 0x0240);
         let q = seg.lock().unwrap().plant().state().q[0];
-        let counts = Scaling::new(&cfg.drives[0]).position_counts(q).unwrap();
+        let counts = Scaling::new(
+            &cfg.drives[0],
+            &cfg.profile(&cfg.drives[0].profile).unwrap(),
+        )
+        .position_counts(q)
+        .unwrap();
         assert_ne!(counts, 0, "the arm is not at the encoder's zero");
         assert_eq!(
             i32::from_le_bytes(inputs[2..6].try_into().unwrap()),
@@ -143,8 +150,17 @@ fn start_fails(
     storage: &'static Storage,
     prepare: impl Fn(&mut delta_ecat_sim::Segment),
 ) -> BringUpError {
+    start_fails_with(storage, config(), prepare)
+}
+
+/// [`start_fails`] with the MainDevice's configuration `cfg` (the emulator's drives are those
+/// of `cfg` before `prepare`).
+fn start_fails_with(
+    storage: &'static Storage,
+    cfg: EthercatSection,
+    prepare: impl Fn(&mut delta_ecat_sim::Segment),
+) -> BringUpError {
     let (tx, rx, pdu_loop) = storage.try_split().expect("split once");
-    let cfg = config();
     let seg = common::segment(&cfg);
     prepare(&mut seg.lock().unwrap());
     let _sim = InProcess::spawn(tx, rx, Arc::clone(&seg));
@@ -229,14 +245,96 @@ fn a_drive_whose_max_torque_is_below_the_torque_limit_is_an_error_naming_it() {
          (0x6072), 80.0 N·m at the joint, below [cell].torque_limit_nm = 100: raise the drive's \
          0x6072 to at least 2500 ‰, or lower the torque limit"
     );
-    // Without the optional 0x6072 there is nothing to check against.
+    // A drive whose profile lists 0x6072 but that lacks it: the error names the object.
     static STORAGE_2: Storage = Storage::new();
-    let (tx, rx, pdu_loop) = STORAGE_2.try_split().expect("split once");
-    let cfg = config();
+    let e = start_fails(&STORAGE_2, |s| s.remove_object(1, 0x6072).unwrap());
+    assert_eq!(
+        e.to_string(),
+        "drive at bus position 1 (joint 1) aborted the SDO upload of 0x6072:00 in the max torque \
+         0x6072 by SDO (PRE-OP): abort code 0x06020000, the object does not exist in the drive's \
+         object dictionary"
+    );
+    // A drive whose profile has no 0x6072 (the fixed one): nothing to check against.
+    static STORAGE_3: Storage = Storage::new();
+    let (tx, rx, pdu_loop) = STORAGE_3.try_split().expect("split once");
+    let mut cfg = config();
+    cfg.drives[1].profile = FIXED.into();
     let seg = common::segment(&cfg);
-    seg.lock().unwrap().remove_object(1, 0x6072).unwrap();
+    assert_eq!(
+        seg.lock().unwrap().esc(1).unwrap().app.sdo_read(0x6072, 0),
+        Err(od::abort::NO_OBJECT)
+    );
     let _sim = InProcess::spawn(tx, rx, Arc::clone(&seg));
     let md = MainDevice::new(pdu_loop, bus::timeouts(&cfg), bus::maindevice_config(&cfg));
     block_on(Engine::start(&md, &cfg, PERIOD_S, 0.05, 100.0, status()))
-        .expect("a drive without 0x6072 starts");
+        .expect("a drive of a profile without 0x6072 starts");
+}
+
+#[test]
+fn a_fixed_drive_whose_mapping_is_not_its_profiles_is_an_error_naming_drive_object_and_both_values()
+{
+    static STORAGE: Storage = Storage::new();
+    // [ethercat] says drive 2 has the fixed profile; the drive on the bus is a flexible one
+    // with its power-on mapping (controlword only). Nothing is written to it, the read-back
+    // finds the difference.
+    let mut cfg = config();
+    cfg.drives[2].profile = FIXED.into();
+    let e = start_fails_with(&STORAGE, cfg, |s| {
+        s.serve_profile(2, PdoProfile::builtin(FLEXIBLE).unwrap())
+            .unwrap()
+    });
+    assert!(
+        matches!(
+            &e,
+            BringUpError::Mapping {
+                position: 2,
+                joint: 2,
+                index: 0x1600,
+                sub: 0,
+                want: 2,
+                got: 1,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert_eq!(
+        e.to_string(),
+        "drive at bus position 2 (joint 2) holds 0x1600:00 = 0x1 where its fixed PDO profile \
+         \"delta-fixed\" needs 0x2: the drive's fixed mapping is not the profile's; name the \
+         profile of this drive model in [[ethercat.drives]].profile (docs/ETHERCAT.md, PDO \
+         profiles)"
+    );
+
+    // The same profile on the drive but another entry in it: the entry is named.
+    static STORAGE_2: Storage = Storage::new();
+    let mut cfg = config();
+    cfg.drives[2].profile = FIXED.into();
+    let e = start_fails_with(&STORAGE_2, cfg, |s| {
+        let mut other = PdoProfile::builtin(FIXED).unwrap();
+        other.inputs.swap(2, 3);
+        s.serve_profile(2, other).unwrap()
+    });
+    assert_eq!(
+        e.to_string(),
+        "drive at bus position 2 (joint 2) holds 0x1a00:03 = 0x606c0020 where its fixed PDO \
+         profile \"delta-fixed\" needs 0x60770010: the drive's fixed mapping is not the \
+         profile's; name the profile of this drive model in [[ethercat.drives]].profile \
+         (docs/ETHERCAT.md, PDO profiles)"
+    );
+}
+
+#[test]
+fn a_flexible_profile_on_a_drive_with_a_fixed_mapping_is_the_drives_abort_naming_the_object() {
+    static STORAGE: Storage = Storage::new();
+    let e = start_fails(&STORAGE, |s| {
+        s.serve_profile(1, PdoProfile::builtin(FIXED).unwrap())
+            .unwrap()
+    });
+    assert_eq!(
+        e.to_string(),
+        "drive at bus position 1 (joint 1) aborted the SDO download of 0x1c12:00 in the PDO \
+         mapping by SDO (PRE-OP): abort code 0x06010002, the object is read-only: it cannot be \
+         written"
+    );
 }

@@ -102,7 +102,9 @@ fn the_shipped_esi_is_the_generated_one() {
         .join("../..")
         .join(SHIPPED_PATH);
     let shipped = std::fs::read_to_string(&path).expect("the shipped ESI");
-    let generated = esi_xml(&EthercatSection::shipped().drives[0]);
+    let shipped_cfg = EthercatSection::shipped();
+    let d = &shipped_cfg.drives[0];
+    let generated = esi_xml(d, &shipped_cfg.profile(&d.profile).unwrap());
     assert!(
         shipped == generated,
         "{} is not what delta-ecat-esi writes for the shipped configuration: run \
@@ -130,7 +132,10 @@ fn the_esi_agrees_with_the_sii_the_sync_managers_the_mapping_and_the_dc_modes() 
         sync: SyncMode::FreeRun,
         ..EthercatSection::shipped()
     };
-    let xml = esi_xml(&cfg.drives[0]);
+    let xml = esi_xml(
+        &cfg.drives[0],
+        &cfg.profile(&cfg.drives[0].profile).unwrap(),
+    );
     let device = text(&xml, "Device");
     let (type_attrs, type_name) = elements(device, "Type")[0];
     let sms = elements(device, "Sm");

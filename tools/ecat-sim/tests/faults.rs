@@ -4,6 +4,8 @@
 //! redone) once it is plugged in again; a reset clears the latch and fresh torque then enables
 //! the drives.
 
+use delta_config::PdoProfile;
+use delta_config::ethercat_profile::FLEXIBLE;
 use delta_config::{EthercatSection, SyncMode};
 use delta_ecat_sim::Segment;
 use delta_ecat_sim::drive::ERROR_WATCHDOG;
@@ -11,7 +13,6 @@ use delta_ecat_sim::inprocess::InProcess;
 use delta_ethercat_io::bus::{self, CycleError, Storage};
 use delta_ethercat_io::cia402::State;
 use delta_ethercat_io::engine::{Engine, Measured, TorqueIn};
-use delta_ethercat_io::pdo::INPUT_LEN;
 use delta_protocol::{FaultCode, WatchdogState};
 use delta_robot::Vector3;
 use ethercrab::MainDevice;
@@ -219,7 +220,7 @@ fn unplugged_segment_times_out_to_the_safe_state_and_is_reinitialised_when_plugg
                 assert_eq!(esc.al_state(), 8, "drive {i} back in OP");
                 assert_eq!(
                     esc.app.input_len(),
-                    INPUT_LEN,
+                    PdoProfile::builtin(FLEXIBLE).unwrap().bytes(false),
                     "mapping redone after the power cycle"
                 );
             }

@@ -1,7 +1,10 @@
 //! Unmodified ethercrab against three emulated drives in the same process (no sockets, no
-//! privileges): bring-up to OP with the PDO mapping by SDO, CiA 402 enable, and a torque command
-//! that moves the emulated plant exactly as the plant model stepped directly predicts.
+//! privileges): bring-up to OP with the PDO mapping of each drive's profile (two drives of the
+//! flexible profile, mapped by SDO; one of the fixed profile, only read back), CiA 402 enable,
+//! and a torque command that moves the emulated plant exactly as the plant model stepped directly
+//! predicts, through either profile's layout and units.
 
+use delta_config::ethercat_profile::FIXED;
 use delta_config::{DriveDirection, EthercatSection, SyncMode};
 use delta_ecat_sim::Segment;
 use delta_ecat_sim::inprocess::InProcess;
@@ -25,6 +28,9 @@ fn config() -> EthercatSection {
     cfg.drives[1].direction = DriveDirection::Negative;
     cfg.drives[1].zero_offset_counts = 123_456_789;
     cfg.drives[2].zero_offset_counts = -4_321;
+    // A drive with a fixed mapping of another layout, without the mode in its process data and
+    // with its velocity in 0.1 rpm.
+    cfg.drives[1].profile = FIXED.into();
     cfg
 }
 
@@ -64,7 +70,7 @@ fn three_drives_to_op_enabled_and_torque_moves_the_plant_as_the_model_predicts()
     let (tx, rx, pdu_loop) = STORAGE.try_split().expect("split once");
     let cfg = config();
     let segment = Arc::new(Mutex::new(
-        Segment::new(&cfg.drives, plant(home()), PERIOD_S).unwrap(),
+        Segment::new(&cfg.drives, &cfg.profiles, plant(home()), PERIOD_S).unwrap(),
     ));
     let _sim = InProcess::spawn(tx, rx, Arc::clone(&segment));
     let md = MainDevice::new(pdu_loop, bus::timeouts(&cfg), bus::maindevice_config(&cfg));
@@ -84,6 +90,12 @@ fn three_drives_to_op_enabled_and_torque_moves_the_plant_as_the_model_predicts()
                 assert_eq!(seg.esc(i).unwrap().al_state(), 8, "drive {i} in OP");
                 assert_eq!(seg.esc(i).unwrap().app.mode_display(), 10, "CST");
             }
+            // The flexible drives took the profile's mapping; the fixed one kept its own.
+            let app = |i: usize| &seg.esc(i).unwrap().app;
+            assert_eq!(app(0).sdo_read(0x1A00, 0), Ok((6, 1)));
+            assert_eq!(app(2).sdo_read(0x1A00, 0), Ok((6, 1)));
+            assert_eq!(app(1).sdo_read(0x1A00, 0), Ok((4, 1)));
+            assert_eq!((app(1).output_len(), app(1).input_len()), (4, 12));
         }
         // Walk the drives up through CiA 402; the brakes hold the arms meanwhile.
         let mut fb = drives.cycle(None, Goal::Enable).await.unwrap();
@@ -124,6 +136,17 @@ fn three_drives_to_op_enabled_and_torque_moves_the_plant_as_the_model_predicts()
                     reference.state().q[j]
                 );
             }
+            for j in 0..3 {
+                // The velocity within half the profile's unit (0.1 rpm for the fixed drive).
+                let err = (fb.qdot[j] - reference.state().qdot[j]).abs();
+                let quantum = drives.scaling(j).radps_per_velocity_unit();
+                assert!(
+                    err <= quantum / 2.0 + 1e-12,
+                    "cycle {k} joint {j}: velocity {} vs model {} (unit {quantum} rad/s)",
+                    fb.qdot[j],
+                    reference.state().qdot[j]
+                );
+            }
             if k > 0 {
                 for j in 0..3 {
                     assert!((fb.tau[j] - quantised[j]).abs() < 1e-9, "torque actual");
@@ -158,12 +181,12 @@ fn a_fourth_subdevice_on_the_segment_counts_in_the_working_counter() {
     // Bus order: the three joint drives, then a free rotor the cell does not use (left with its
     // default mapping).
     let mut drives = cfg.drives.clone();
-    let mut extra = drives[0];
+    let mut extra = drives[0].clone();
     extra.joint = 3;
     extra.position = 3;
     drives.push(extra);
     let segment = Arc::new(Mutex::new(
-        Segment::new(&drives, plant(home()), PERIOD_S).unwrap(),
+        Segment::new(&drives, &[], plant(home()), PERIOD_S).unwrap(),
     ));
     let _sim = InProcess::spawn(tx, rx, Arc::clone(&segment));
     let md = MainDevice::new(pdu_loop, bus::timeouts(&cfg), bus::maindevice_config(&cfg));

@@ -67,7 +67,28 @@ fn run(args: Args) -> Result<()> {
             );
         }
     }
-    let xml = delta_ecat_sim::esi::esi_xml(first);
+    // One ESI device: every drive must be of one profile too.
+    for (i, d) in ecat.drives.iter().enumerate() {
+        if d.profile != first.profile {
+            bail!(
+                "{}: ethercat.drives[{i}].profile = {:?}, drives[0] is {:?}: the emulated drives \
+                 are one device type (allowed: the same profile for all)",
+                path.display(),
+                d.profile,
+                first.profile
+            );
+        }
+    }
+    let profile = ecat.profile(&first.profile).with_context(|| {
+        format!(
+            "{}: ethercat.drives[0].profile = {:?} is not defined",
+            path.display(),
+            first.profile
+        )
+    })?;
+    delta_ecat_sim::segment::check_profile(&profile)
+        .with_context(|| format!("{}: ethercat.drives[0].profile", path.display()))?;
+    let xml = delta_ecat_sim::esi::esi_xml(first, &profile);
     match args.out {
         Some(out) => {
             std::fs::write(&out, xml).with_context(|| format!("writing {}", out.display()))?

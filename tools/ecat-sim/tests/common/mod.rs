@@ -28,7 +28,7 @@ pub fn segment(config: &EthercatSection) -> Arc<Mutex<Segment>> {
     )
     .unwrap();
     Arc::new(Mutex::new(
-        Segment::new(&config.drives, plant, PERIOD_S).unwrap(),
+        Segment::new(&config.drives, &config.profiles, plant, PERIOD_S).unwrap(),
     ))
 }
 
