@@ -174,6 +174,11 @@ pub fn apply(segment: &mut Segment, line: &str) -> Result<String, KnobError> {
                 .clone()
                 .map(|e| format!("{:#06x}", e.app.error_code()))
                 .collect();
+            // Per drive: its PDO profile and the input bytes of its mapping now.
+            let profiles: Vec<String> = drives
+                .clone()
+                .map(|e| format!("{}/{}", e.app.profile().name, e.app.input_len()))
+                .collect();
             let expired_ms_ago: Vec<i64> = drives
                 .map(|e| {
                     e.watchdog_expiries().last().map_or(-1, |due| {
@@ -184,7 +189,8 @@ pub fn apply(segment: &mut Segment, line: &str) -> Result<String, KnobError> {
             Ok(format!(
                 "{:?} plugged={} q={:?} al={al:?} sm_watchdog_expired_ms_ago={expired_ms_ago:?} \
                  sync0={sync:?} sync_errors={sync_errors:?} \
-                 sync_fault_after_events={sync_fault_after:?} error_codes={errors:?} brakes={}",
+                 sync_fault_after_events={sync_fault_after:?} error_codes={errors:?} \
+                 profiles={profiles:?} brakes={}",
                 segment.stats(),
                 segment.is_plugged(),
                 segment.plant().state().q.as_slice(),

@@ -227,3 +227,46 @@ fn the_esi_agrees_with_the_sii_the_sync_managers_the_mapping_and_the_dc_modes() 
         }
     }
 }
+
+#[test]
+fn the_esi_of_a_fixed_profile_lists_the_drives_own_pdos_as_fixed_and_only_the_objects_it_has() {
+    use delta_config::PdoProfile;
+    use delta_config::ethercat_profile::FIXED;
+    use delta_ecat_sim::drive::DriveApp;
+    let cfg = EthercatSection::shipped();
+    let p = PdoProfile::builtin(FIXED).unwrap();
+    let xml = esi_xml(&cfg.drives[0], &p);
+    assert_well_formed(&xml);
+    let device = text(&xml, "Device");
+    // The PDOs the emulated drive of this profile holds from power-on, marked fixed.
+    let app = DriveApp::new(cfg.drives[0].clone(), p.clone(), 1, 4);
+    for (tag, index, entries) in [("RxPdo", RX_PDO, &p.outputs), ("TxPdo", TX_PDO, &p.inputs)] {
+        let (attrs, pdo) = elements(device, tag)[0];
+        assert_eq!(attr(attrs, "Fixed"), "true", "{tag}");
+        assert_eq!(hex(text(pdo, "Index")) as u16, index);
+        let listed: Vec<(u16, u8, u8)> = pdo_entries(pdo).iter().map(|e| (e.0, e.1, e.2)).collect();
+        let want: Vec<(u16, u8, u8)> = entries.iter().map(|e| (e.index, e.sub, e.bits)).collect();
+        assert_eq!(listed, want, "{tag}");
+        assert_eq!(app.sdo_read(index, 0), Ok((want.len() as u32, 1)));
+        for (k, e) in entries.iter().enumerate() {
+            assert_eq!(app.sdo_read(index, k as u8 + 1), Ok((e.raw(), 4)));
+        }
+    }
+    assert!(
+        xml.contains("PdoAssign=\"false\" PdoConfig=\"false\""),
+        "no PDO assignment or configuration for a fixed mapping"
+    );
+    // The optional objects the profile lists, and not the one it does not (0x6072).
+    let objects: Vec<u16> = elements(&xml, "Object")
+        .iter()
+        .map(|(_, o)| hex(text(o, "Index")) as u16)
+        .collect();
+    assert!(!objects.contains(&0x6072), "{objects:x?}");
+    assert!(objects.contains(&0x10F1), "{objects:x?}");
+    let want: Vec<u16> = DICTIONARY
+        .iter()
+        .map(|o| o.index)
+        .filter(|i| *i != 0x6072)
+        .collect();
+    assert_eq!(objects, want);
+}

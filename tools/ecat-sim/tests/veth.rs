@@ -5,7 +5,10 @@
 //! must be within a factor `WHOLE_RUN_SPREAD` of the same configuration on `delta-sim-io` in
 //! realtime over the whole run, and `REALTIME_SPREAD` after the start (`SETTLE_S`), where the two
 //! I/O processes' first cycles differ (both keep the brakes in until the first fresh torque, but a
-//! drive takes a few cycles to reach operation).
+//! drive takes a few cycles to reach operation). The segment is mixed: joints 0 and 1 on drives of
+//! the flexible PDO profile (mapped by the MainDevice), joint 2 on one of the fixed profile
+//! (another layout, velocity in 0.1 rpm, read back only); a last run has a drive on the bus that is
+//! not the profile the configuration names, which delta-ethercat-io refuses, naming it.
 //!
 //! Skips (with the reason printed) when not root, without `ip`, when network namespaces cannot
 //! be made, in a debug build, or when the workspace's binaries are not built (`cargo test
@@ -186,11 +189,22 @@ impl Drop for Sandbox {
     }
 }
 
+/// The drive of joint 2 is of this PDO profile in every run (joints 0 and 1: the shipped one).
+const JOINT_2_PROFILE: &str = "delta-fixed";
+
 /// The shipped configuration with stall-tolerant timeouts (this VM stalls up to ~100 ms), the
-/// segment on `interface` and the drives' sync error counter limit `sync_error_limit`.
+/// segment on `interface`, the drives' sync error counter limit `sync_error_limit`, and joint 2
+/// on a drive of [`JOINT_2_PROFILE`].
 fn config_text(interface: &str, sync_error_limit: u32) -> String {
     let text = std::fs::read_to_string(workspace_root().join("config/delta-rt.toml")).unwrap();
     let mut t = text;
+    let shipped_profile = "profile = \"delta-flexible\" ";
+    assert_eq!(t.matches(shipped_profile).count(), 3, "{shipped_profile}");
+    let last = t.rfind(shipped_profile).unwrap();
+    t.replace_range(
+        last..last + shipped_profile.len(),
+        &format!("profile = \"{JOINT_2_PROFILE}\" "),
+    );
     for key in ["stale_state_timeout_s", "watchdog_s"] {
         let shipped = format!("{key} = 0.05 ");
         assert_eq!(t.matches(&shipped).count(), 1, "{shipped}");
@@ -361,6 +375,18 @@ fn start_emulator_with(
     log_path: &Path,
     early_knobs: &[&str],
 ) -> Guard {
+    start_emulator_with_args(bins, netns, config, log_path, early_knobs, &[])
+}
+
+/// [`start_emulator_with`] with `args` added to the emulator's command line.
+fn start_emulator_with_args(
+    bins: &Path,
+    netns: &Netns,
+    config: &Path,
+    log_path: &Path,
+    early_knobs: &[&str],
+    args: &[&str],
+) -> Guard {
     let log = std::fs::File::create(log_path).unwrap();
     let child = Command::new("ip")
         .args(["netns", "exec", &netns.sim])
@@ -375,6 +401,7 @@ fn start_emulator_with(
         ])
         .arg("--config")
         .arg(config)
+        .args(args)
         .stdin(Stdio::piped())
         .stdout(log.try_clone().unwrap())
         .stderr(log)
@@ -482,6 +509,14 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
     // (how many depends on this VM's stalls, so only that there were).
     let status = wait_for_line(&sim_log, "sync0=");
     println!("emulator after the run: {status}");
+    // Both profiles ran: the flexible drives with the mapping delta-ethercat-io wrote (15 input
+    // bytes), the fixed one with its own (12).
+    assert!(
+        status.contains(
+            "profiles=[\"delta-flexible/15\", \"delta-flexible/15\", \"delta-fixed/12\"]"
+        ),
+        "{status}"
+    );
     // The stall was counted: at least the SYNC0 events of STALL_MS (less one at either end) went
     // by without outputs, 3 each on the counter; the limit is the one delta-ethercat-io wrote.
     // Every other miss comes from this VM's own stalls, so the counts have a floor, not a value.
@@ -823,6 +858,54 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
         "a clear start-up error: {stderr}"
     );
     assert!(!stderr.contains("panicked"), "{stderr}");
+    drop(sim);
+
+    // The drive at bus position 2 is a flexible one where the configuration names the fixed
+    // profile: delta-ethercat-io writes nothing to it, reads its mapping back and refuses to
+    // start, naming the drive, the object and both values.
+    let sim_log = sandbox.out.join("delta-ecat-sim-mismatch.log");
+    let sim = start_emulator_with_args(
+        &bins,
+        &netns,
+        &config,
+        &sim_log,
+        &[],
+        &["--profile", "2=delta-flexible"],
+    );
+    let mismatch_sandbox = Sandbox::new("p");
+    let out = Command::new("ip")
+        .args(["netns", "exec", &netns.main])
+        .arg(bins.join("delta-ethercat-io"))
+        .arg("--config")
+        .arg(&config)
+        .arg("--ipc-root")
+        .arg(&mismatch_sandbox.root)
+        .arg("--ipc-prefix")
+        .arg(&mismatch_sandbox.prefix)
+        .args(["--duration", "1"])
+        .output()
+        .expect("delta-ethercat-io runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains(
+            "drive at bus position 2 (joint 2) holds 0x1600:00 = 0x1 where its fixed PDO profile \
+             \"delta-fixed\" needs 0x2"
+        ),
+        "a clear start-up error naming drive, object and both values: {stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    // The drives end out of operation: none reached OP, none is enabled.
+    let sim = {
+        let mut sim = sim;
+        if let Some(stdin) = sim.0.stdin.as_mut() {
+            let _ = writeln!(stdin, "status");
+        }
+        let status = wait_for_line(&sim_log, "sync0=");
+        assert!(!status.contains("\"8/0x"), "no drive in OP: {status}");
+        assert!(status.contains("brakes=true"), "{status}");
+        sim
+    };
     drop(sim);
     drop(netns);
 }
