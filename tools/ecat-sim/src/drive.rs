@@ -128,6 +128,8 @@ pub struct DriveApp {
     faults_to_report: Vec<u16>,
     /// Objects of the dictionary this drive does not have (a drive without an optional one).
     missing: Vec<u16>,
+    /// The most entries a mapping object keeps; a larger count is silently cut to it.
+    mapping_cap: Option<u8>,
 }
 
 /// What a drive with a ceiling on its sync error counter limit does with a write above it: real
@@ -202,6 +204,7 @@ impl DriveApp {
             sync: SyncState::default(),
             faults_to_report: Vec::new(),
             missing,
+            mapping_cap: None,
         }
         .powered_up()
     }
@@ -231,6 +234,12 @@ impl DriveApp {
         if !self.missing.contains(&index) {
             self.missing.push(index);
         }
+    }
+
+    /// The mapping objects keep at most `cap` entries (`None`: all [`MAX_MAPPING`]); a larger
+    /// count written to sub-index 0 is taken as `cap` without an abort.
+    pub fn cap_mapping(&mut self, cap: Option<u8>) {
+        self.mapping_cap = cap;
     }
 
     /// The objects of the dictionary this drive does not have.
@@ -467,7 +476,7 @@ impl DriveApp {
                         if value as usize > MAX_MAPPING {
                             return Err(abort::VALUE_TOO_HIGH);
                         }
-                        m.count = value as u8;
+                        m.count = self.mapping_cap.map_or(value as u8, |c| c.min(value as u8));
                         Ok(())
                     }
                     n => {

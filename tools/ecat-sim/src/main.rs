@@ -237,3 +237,42 @@ fn run(args: Args) -> Result<()> {
     tracing::info!(stats = ?s.stats(), "stopped");
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn profile_args_are_position_equals_name() {
+        assert_eq!(
+            parse_profile_arg("2=delta-fixed"),
+            Ok((2, "delta-fixed".to_string()))
+        );
+        assert_eq!(
+            parse_profile_arg("delta-fixed").unwrap_err(),
+            "\"delta-fixed\": allowed POSITION=NAME, e.g. 1=delta-fixed"
+        );
+        assert_eq!(
+            parse_profile_arg("x=delta-fixed").unwrap_err(),
+            "\"x\": POSITION is a bus position 0..15"
+        );
+        assert_eq!(
+            parse_profile_arg("1=").unwrap_err(),
+            "\"1=\": NAME is a PDO profile name"
+        );
+        let args = Args::try_parse_from([
+            "delta-ecat-sim",
+            "--interface",
+            "veth0",
+            "--profile",
+            "0=delta-fixed",
+            "--profile",
+            "2=my-drive",
+        ])
+        .unwrap();
+        assert_eq!(
+            args.profiles,
+            [(0, "delta-fixed".into()), (2, "my-drive".into())]
+        );
+    }
+}

@@ -159,6 +159,8 @@ pub struct Segment {
     missing_objects: Vec<Vec<u16>>,
     /// Per drive: the PDO profile it is (kept over power cycles).
     profiles: Vec<PdoProfile>,
+    /// Per drive: the most entries its mapping objects keep (kept over power cycles).
+    mapping_caps: Vec<Option<u8>>,
 }
 
 impl Segment {
@@ -208,6 +210,7 @@ impl Segment {
             refusals: vec![None; drives.len()],
             missing_objects: vec![Vec::new(); drives.len()],
             profiles,
+            mapping_caps: vec![None; drives.len()],
         };
         s.power_on();
         Ok(s)
@@ -237,6 +240,7 @@ impl Segment {
                 for &index in &self.missing_objects[i] {
                     app.remove_object(index);
                 }
+                app.cap_mapping(self.mapping_caps[i]);
                 let mut esc = Esc::new(app, serial, i + 1 == n, clock);
                 esc.set_refusal(self.refusals[i]);
                 esc
@@ -374,6 +378,20 @@ impl Segment {
             object = format_args!("{object:#06x}"),
             "object removed"
         );
+        Ok(())
+    }
+
+    /// Drive `index` (bus position) keeps at most `entries` in each mapping object: a larger
+    /// count written to sub-index 0 is taken as `entries`, without an abort (some drives do
+    /// that; only a read-back shows it). Kept across power cycles.
+    pub fn cap_mapping(&mut self, index: usize, entries: u8) -> Result<(), SegmentError> {
+        let count = self.escs.len();
+        let esc = self
+            .escs
+            .get_mut(index)
+            .ok_or(SegmentError::NoSuchDrive { index, count })?;
+        esc.app.cap_mapping(Some(entries));
+        self.mapping_caps[index] = Some(entries);
         Ok(())
     }
 

@@ -325,6 +325,20 @@ fn a_fixed_drive_whose_mapping_is_not_its_profiles_is_an_error_naming_drive_obje
 }
 
 #[test]
+fn a_flexible_drive_that_does_not_keep_the_mapping_written_is_an_error_naming_object_and_values() {
+    static STORAGE: Storage = Storage::new();
+    // Drive 0 takes every write but keeps 4 entries of a PDO: only the read-back shows it.
+    let e = start_fails(&STORAGE, |s| s.cap_mapping(0, 4).unwrap());
+    assert_eq!(
+        e.to_string(),
+        "drive at bus position 0 (joint 0) holds 0x1a00:00 = 0x4 where its flexible PDO profile \
+         \"delta-flexible\" needs 0x6: the drive did not take the mapping written to it; it may \
+         have a fixed mapping (then give it a fixed profile) or limits of its own (see its \
+         manual)"
+    );
+}
+
+#[test]
 fn a_flexible_profile_on_a_drive_with_a_fixed_mapping_is_the_drives_abort_naming_the_object() {
     static STORAGE: Storage = Storage::new();
     let e = start_fails(&STORAGE, |s| {
