@@ -98,10 +98,12 @@ impl<T: Bridgeable> Port<T> {
             drop(sample);
             let (epoch, first, end, valid) = value.cycles();
             self.account.record(epoch, first, end, valid);
-            let due = match self.channel.per_cycle() {
-                true => first.is_multiple_of(u64::from(self.decimation)),
-                false => self.chunks.is_multiple_of(u64::from(self.decimation)),
-            };
+            let due = delta_config::decimation_due(
+                self.channel.per_cycle(),
+                first,
+                self.chunks,
+                self.decimation,
+            );
             self.chunks += 1;
             if due {
                 self.put(&value);

@@ -5,14 +5,14 @@
 //! refuses to start without it. The endpoint rule ([`Endpoint`]) is the one the bridge's and the
 //! remote observers' command lines apply too.
 
+use crate::decimation::{self, DECIMATION_MAX, Decimation};
 use crate::error::ConfigError;
-use delta_protocol::registry::{self, SERVICES};
+use delta_protocol::registry;
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
 use std::path::Path;
 
 /// Largest decimation of a published service (one sample in this many cycles or chunks).
-pub const BRIDGE_DECIMATION_MAX: u32 = 100_000;
+pub const BRIDGE_DECIMATION_MAX: u32 = DECIMATION_MAX;
 /// Most endpoints in `listen` or `connect`.
 pub const BRIDGE_ENDPOINTS_MAX: usize = 16;
 
@@ -115,8 +115,8 @@ pub struct BridgeSection {
     /// How often the bridge drains its subscribers [s] (the `[logger]` rule).
     pub poll_interval_s: f64,
     /// `[bridge.publish]`: service leaf → decimation (every Nth cycle; every Nth chunk for the
-    /// setpoints). A service not listed is not published.
-    pub publish: BTreeMap<String, u32>,
+    /// setpoints; [`crate::decimation_due`]). A service not listed is not published.
+    pub publish: Decimation,
 }
 
 impl BridgeSection {
@@ -128,26 +128,19 @@ impl BridgeSection {
             connect: vec![],
             accept_jobs: false,
             poll_interval_s: 0.001,
-            publish: [
+            publish: decimation::decimation_table(&[
                 (registry::IO_STATE.leaf, 10),
                 (registry::CTRL_TORQUE.leaf, 10),
                 (registry::PLAN_SETPOINTS.leaf, 1),
                 (registry::CTRL_STATUS.leaf, 1),
                 (registry::IO_STATUS.leaf, 1),
-            ]
-            .into_iter()
-            .map(|(leaf, n)| (leaf.to_string(), n))
-            .collect(),
+            ]),
         }
     }
 
-    /// The leaf names `[bridge.publish]` accepts: every publish-subscribe service of the
-    /// registry but `log/status` (a logger's own report, which has no JSON encoding).
+    /// The leaf names `[bridge.publish]` accepts ([`crate::decimated_services`]).
     pub fn publishable() -> impl Iterator<Item = &'static str> {
-        SERVICES
-            .iter()
-            .filter(|s| !s.is_event() && s.leaf != registry::LOG_STATUS.leaf)
-            .map(|s| s.leaf)
+        decimation::decimated_services()
     }
 }
 
@@ -198,27 +191,7 @@ pub(crate) fn validate(
         s.poll_interval_s,
         control_period_s,
     )?;
-    let allowed: Vec<&str> = BridgeSection::publishable().collect();
-    for (leaf, n) in &s.publish {
-        let key = crate::entry_key("bridge.publish", leaf);
-        if !allowed.contains(&leaf.as_str()) {
-            return Err(invalid(
-                file,
-                key,
-                n.to_string(),
-                format!("a service among {}", allowed.join(", ")),
-            ));
-        }
-        if !(1..=BRIDGE_DECIMATION_MAX).contains(n) {
-            return Err(invalid(
-                file,
-                key,
-                n.to_string(),
-                format!("1 <= decimation <= {BRIDGE_DECIMATION_MAX}"),
-            ));
-        }
-    }
-    Ok(())
+    decimation::validate_decimation(file, "bridge.publish", &s.publish)
 }
 
 #[cfg(test)]

@@ -27,6 +27,7 @@
 
 mod bridge;
 mod conveyor;
+mod decimation;
 mod error;
 mod ethercat;
 mod parse;
@@ -41,15 +42,18 @@ pub use conveyor::{
     BeltSimSection, CAMERAS_MAX, CONVEYOR_NAME_MAX_LEN, CONVEYORS_MAX, CameraSection,
     CameraSimSection, ConveyorSection, StopEntry, VariationKind,
 };
+pub use decimation::{
+    DECIMATION_MAX, Decimation, decimated_services, decimation_due, decimation_table,
+};
 pub use error::{ConfigError, Location};
 pub use ethercat::{
     DriveDirection, DriveEntry, ETHERCAT_DRIVES, EthercatSection, InterfaceName, SyncMode,
 };
 pub use parse::{parse_document, trajectory_kind};
 pub use runtime::{
-    ClockMode, ControllerSection, IoBackend, IoSection, IpcSection, LogCompression, LoggerSection,
-    PlannerLimits, PlannerSection, RealtimePlacement, RealtimeRequirement, RuntimeSections,
-    WakeMode,
+    ClockMode, ControllerSection, IoBackend, IoSection, IpcSection, LogCompression, LoggerMode,
+    LoggerSection, PlannerLimits, PlannerSection, RealtimePlacement, RealtimeRequirement,
+    RuntimeSections, WakeMode,
 };
 pub use validate::{
     CELL_NAME_MAX_LEN, CIRCLE_RATE_RANGE_RADPS, CONTROL_PERIOD_MAX_S, CONTROL_PERIOD_MIN_S,

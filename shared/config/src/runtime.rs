@@ -232,6 +232,51 @@ pub enum LogCompression {
     None,
 }
 
+/// What a local logger keeps (`[logger].mode`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LoggerMode {
+    /// Every sample of every service, at full rate, in the continuous files.
+    #[default]
+    Continuous,
+    /// A flight recorder: the last `flight_seconds` of every service at full rate in memory,
+    /// written to a file of its own when the controller or the I/O reports a fault (or on
+    /// `deltactl snapshot`), with `flight_seconds / 2` after it; the continuous files keep the
+    /// `[logger.decimation]` of each service.
+    Flight,
+}
+
+impl LoggerMode {
+    /// The name in the configuration file.
+    pub const fn name(self) -> &'static str {
+        match self {
+            LoggerMode::Continuous => "continuous",
+            LoggerMode::Flight => "flight",
+        }
+    }
+}
+
+/// The shipped `logger.flight_seconds`.
+pub const DEFAULT_FLIGHT_SECONDS: f64 = 10.0;
+
+fn default_flight_seconds() -> f64 {
+    DEFAULT_FLIGHT_SECONDS
+}
+
+/// The shipped `[logger.decimation]`: every per-cycle service at one in 20 (100 Hz at the shipped
+/// 2 kHz: the statuses' counters, such as `deadline_misses`, are cumulative, so a trend loses no
+/// count), every setpoint chunk (the reference path whole; a chunk is not a sample of a signal).
+pub fn default_trend_decimation() -> crate::Decimation {
+    use delta_protocol::registry;
+    crate::decimation::decimation_table(&[
+        (registry::IO_STATE.leaf, 20),
+        (registry::CTRL_TORQUE.leaf, 20),
+        (registry::PLAN_SETPOINTS.leaf, 1),
+        (registry::CTRL_STATUS.leaf, 20),
+        (registry::IO_STATUS.leaf, 20),
+    ])
+}
+
 /// `[logger]`: where and how `delta-logger` writes the cell's MCAP files.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -263,6 +308,18 @@ pub struct LoggerSection {
     /// 0: off.
     #[serde(default = "default_min_free_mib")]
     pub min_free_mib: u64,
+    /// `continuous` (everything at full rate) or `flight` (a flight recorder plus a decimated
+    /// continuous log).
+    #[serde(default)]
+    pub mode: LoggerMode,
+    /// In `flight` mode: the seconds before a fault the snapshot holds at full rate [s]; it
+    /// holds half as many after it.
+    #[serde(default = "default_flight_seconds")]
+    pub flight_seconds: f64,
+    /// `[logger.decimation]`, in `flight` mode: what the continuous files keep of each service
+    /// (the `[bridge.publish]` rule); a service not listed is only in the snapshots.
+    #[serde(default = "default_trend_decimation")]
+    pub decimation: crate::Decimation,
 }
 
 /// The shipped `logger.min_free_mib`: room left for the rest of the machine (journal, the other
@@ -332,6 +389,9 @@ impl RuntimeSections {
                 max_total_mib: 0,
                 max_age_h: 0.0,
                 min_free_mib: DEFAULT_MIN_FREE_MIB,
+                mode: LoggerMode::Continuous,
+                flight_seconds: DEFAULT_FLIGHT_SECONDS,
+                decimation: default_trend_decimation(),
             },
         }
     }

@@ -609,9 +609,20 @@ impl Checker<'_> {
                 format!("min_free_mib = 0 (off) or 1 <= min_free_mib <= {LOG_MIN_FREE_MAX_MIB}"),
             ));
         }
-        Ok(())
+        // Checked in either mode: a file switched to `flight` later must not start to fail.
+        let (lo, hi) = LOG_FLIGHT_SECONDS_RANGE;
+        self.float(
+            "logger.flight_seconds",
+            l.flight_seconds,
+            Allowed::closed(lo, hi),
+        )?;
+        crate::decimation::validate_decimation(self.file, "logger.decimation", &l.decimation)
     }
 }
+
+/// Shortest and longest `logger.flight_seconds`: the ring holds 1.5 times this of every service
+/// at full rate (BENCHMARKS.md has its memory per second).
+pub const LOG_FLIGHT_SECONDS_RANGE: (f64, f64) = (0.1, 300.0);
 
 /// The rule of an observer's drain interval (`logger.poll_interval_s`,
 /// `bridge.poll_interval_s`): a subscriber holds MAX_SUBSCRIBER_BUFFER samples of a per-cycle
