@@ -95,6 +95,8 @@ pub enum Role {
     Status,
     /// `deltactl reset`.
     Reset,
+    /// `deltactl snapshot`.
+    Snapshot,
     /// `deltactl swap-planner`'s hand-over.
     Deltactl,
     /// `deltactl run`, reading the I/O status while a dead controller's watchdog trips.
@@ -102,7 +104,7 @@ pub enum Role {
 }
 
 impl Role {
-    pub const ALL: [Role; 11] = [
+    pub const ALL: [Role; 12] = [
         Role::Controller,
         Role::Planner,
         Role::SimIo,
@@ -112,6 +114,7 @@ impl Role {
         Role::Bridge,
         Role::Status,
         Role::Reset,
+        Role::Snapshot,
         Role::Deltactl,
         Role::Run,
     ];
@@ -128,6 +131,7 @@ impl Role {
             Role::Bridge => "bridge",
             Role::Status => "status",
             Role::Reset => "reset",
+            Role::Snapshot => "snapshot",
             Role::Deltactl => "deltactl",
             Role::Run => "run",
         }

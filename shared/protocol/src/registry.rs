@@ -17,9 +17,10 @@ use crate::samples::{
 };
 use crate::services::{
     self, CONTROLLER_STATUS_QOS, CTRL_DEAD, CTRL_STOPPED, EventQos, EventService, IO_DEAD,
-    IO_RESET_QOS, IO_STATUS_QOS, IO_STOPPED, IpcNode, JOINT_STATE_QOS, LOGGER_STATUS_QOS,
-    PLANNER_DEAD, PLANNER_STOPPED, PubSubQos, PubSubService, RESET_NOTIFIER_DEAD,
-    RESET_NOTIFIER_STOPPED, RESET_REQUEST, SETPOINTS_QOS, SETPOINTS_READY, SETPOINTS_READY_QOS,
+    IO_RESET_QOS, IO_STATUS_QOS, IO_STOPPED, IpcNode, JOINT_STATE_QOS, LOG_SNAPSHOT_QOS,
+    LOGGER_STATUS_QOS, PLANNER_DEAD, PLANNER_STOPPED, PubSubQos, PubSubService,
+    RESET_NOTIFIER_DEAD, RESET_NOTIFIER_STOPPED, RESET_REQUEST, SETPOINTS_QOS, SETPOINTS_READY,
+    SETPOINTS_READY_QOS, SNAPSHOT_NOTIFIER_DEAD, SNAPSHOT_NOTIFIER_STOPPED, SNAPSHOT_REQUEST,
     STATE_READY, STATE_READY_QOS, ServiceOpenError, TORQUE_COMMAND_QOS, TORQUE_READY,
     TORQUE_READY_QOS,
 };
@@ -322,8 +323,29 @@ pub const IO_RESET: Event = Event {
     ],
 };
 
+/// `log/snapshot`: an operator asks the cell's flight-mode loggers for a snapshot of their flight
+/// recorder; each says it has written one in `LoggerStatus::snapshots`.
+pub const LOG_SNAPSHOT: Event = Event {
+    leaf: "log/snapshot",
+    qos: LOG_SNAPSHOT_QOS,
+    events: &[
+        NamedEvent {
+            name: "snapshot_request",
+            id: SNAPSHOT_REQUEST,
+        },
+        NamedEvent {
+            name: "snapshot_notifier_stopped",
+            id: SNAPSHOT_NOTIFIER_STOPPED,
+        },
+        NamedEvent {
+            name: "snapshot_notifier_dead",
+            id: SNAPSHOT_NOTIFIER_DEAD,
+        },
+    ],
+};
+
 /// Every service of a cell: the publish-subscribe services, then the event services.
-pub static SERVICES: [ServiceEntry; 10] = [
+pub static SERVICES: [ServiceEntry; 11] = [
     IO_STATE.entry(),
     CTRL_TORQUE.entry(),
     PLAN_SETPOINTS.entry(),
@@ -334,6 +356,7 @@ pub static SERVICES: [ServiceEntry; 10] = [
     CTRL_TORQUE_READY.entry(),
     PLAN_SETPOINTS_READY.entry(),
     IO_RESET.entry(),
+    LOG_SNAPSHOT.entry(),
 ];
 
 #[cfg(test)]
@@ -403,6 +426,6 @@ mod tests {
                 "LoggerStatus"
             ]
         );
-        assert_eq!(SERVICES.iter().filter(|s| s.is_event()).count(), 4);
+        assert_eq!(SERVICES.iter().filter(|s| s.is_event()).count(), 5);
     }
 }

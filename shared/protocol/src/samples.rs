@@ -796,7 +796,9 @@ pub struct LoggerStatus {
     /// 1: this logger asks a lockstep clock started with `--pace-logger` to wait for it; 0: it
     /// only watches.
     pub pace: u8,
-    pub reserved: [u8; 2],
+    /// Flight-recorder snapshots this logger has written (`[logger].mode = "flight"`), counting
+    /// from 1 (wraps at 65 536). Reserved bytes before, so a peer that predates it reads 0: none.
+    pub snapshots: u16,
 }
 
 impl LoggerStatus {
@@ -811,7 +813,7 @@ impl LoggerStatus {
             files: 0,
             state: LoggerState::Logging as u8,
             pace: pace as u8,
-            reserved: [0; 2],
+            snapshots: 0,
         }
     }
 

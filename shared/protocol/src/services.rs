@@ -304,6 +304,24 @@ pub const IO_RESET_QOS: EventQos = EventQos {
     notifier_dead_event: RESET_NOTIFIER_DEAD,
 };
 
+/// `log/snapshot`: an operator (`deltactl snapshot`) asks every flight-mode logger of the cell
+/// to write its flight recorder to a file, as on a fault.
+pub const SNAPSHOT_REQUEST: EventId = EventId::new(1);
+/// `log/snapshot`: an operator tool closed its notifier.
+pub const SNAPSHOT_NOTIFIER_STOPPED: EventId = EventId::new(2);
+/// `log/snapshot`: an operator tool was found dead.
+pub const SNAPSHOT_NOTIFIER_DEAD: EventId = EventId::new(3);
+
+pub const LOG_SNAPSHOT_QOS: EventQos = EventQos {
+    // Any operator tool may ask; every logger of the cell listens.
+    max_notifiers: 4,
+    max_listeners: MAX_LOGGERS,
+    max_nodes: MAX_NODES,
+    event_id_max_value: 3,
+    notifier_dropped_event: SNAPSHOT_NOTIFIER_STOPPED,
+    notifier_dead_event: SNAPSHOT_NOTIFIER_DEAD,
+};
+
 /// The builder of an event service with `qos`.
 fn event_builder(
     node: &IpcNode,

@@ -97,6 +97,6 @@ fn logger_status_layout() {
     });
     pin_layout!(LoggerStatus, size 256, align 8, name "delta::LoggerStatus/v1", {
         header: 0, drained_cycle: 32, bytes_written: 40, channels: 48, files: 248, state: 252,
-        pace: 253, reserved: 254,
+        pace: 253, snapshots: 254,
     });
 }

@@ -5,7 +5,7 @@ mod common;
 use common::IpcSandbox;
 use delta_protocol::registry::{
     CTRL_STATUS, CTRL_TORQUE, CTRL_TORQUE_READY, IO_RESET, IO_STATE, IO_STATE_READY, IO_STATUS,
-    LOG_STATUS, PLAN_SETPOINTS, PLAN_SETPOINTS_READY,
+    LOG_SNAPSHOT, LOG_STATUS, PLAN_SETPOINTS, PLAN_SETPOINTS_READY,
 };
 use delta_protocol::services::{self, ServiceOpenError, TORQUE_COMMAND_QOS};
 use delta_protocol::{CellName, JointState, TorqueCommand};
@@ -286,6 +286,7 @@ fn every_service_of_the_registry_opens_under_its_name() {
             .name()
             .to_string(),
         IO_RESET.open(&n, &cell).unwrap().name().to_string(),
+        LOG_SNAPSHOT.open(&n, &cell).unwrap().name().to_string(),
     ];
     let mut listed: Vec<String> = SERVICES.iter().map(|s| s.name(&cell)).collect();
     opened.sort();
