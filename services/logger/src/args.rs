@@ -184,6 +184,15 @@ pub struct Summary {
     /// Each stop of the writing for a full disk: the file, why, both sizes, where it resumed.
     #[serde(default)]
     pub disk_full: Vec<crate::sink::DiskFull>,
+    /// `[logger].mode`: `continuous`, or `flight` (the continuous files are decimated).
+    #[serde(default)]
+    pub mode: delta_config::LoggerMode,
+    /// In flight mode: the memory of the flight recorder's rings, allocated at start [bytes].
+    #[serde(default)]
+    pub flight_ring_bytes: u64,
+    /// In flight mode: each snapshot, which file holds it and which fault (or request) it holds.
+    #[serde(default)]
+    pub snapshots: Vec<crate::flight::SnapshotRecord>,
 }
 
 /// One file the repair at start found unfinished, or could not read.
@@ -292,6 +301,22 @@ mod tests {
                 stopped_unix_ms: 5,
                 resumed_in: Some("runs/x/cell-002.mcap".into()),
             }],
+            mode: delta_config::LoggerMode::Flight,
+            flight_ring_bytes: 1 << 20,
+            snapshots: vec![crate::flight::SnapshotRecord {
+                number: 1,
+                file: Some("runs/x/cell-flight-001-000.mcap".into()),
+                source: crate::flight::TriggerSource::Controller,
+                fault: Some("PositionLimit at cycle 51 on joint 2: value 1.35, limit 1.3".into()),
+                cycle: 51,
+                from_cycle: 0,
+                to_cycle: 76,
+                later_faults: 0,
+                messages: 300,
+                bytes: 4096,
+                written_unix_ms: 6,
+                error: None,
+            }],
         };
         let text = serde_json::to_string(&summary).unwrap();
         let back: Summary = serde_json::from_str(&text).unwrap();
@@ -299,5 +324,7 @@ mod tests {
         assert_eq!(back.repairs, summary.repairs);
         assert_eq!(back.deleted, summary.deleted);
         assert_eq!(back.disk_full, summary.disk_full);
+        assert_eq!(back.snapshots, summary.snapshots);
+        assert_eq!(back.mode, summary.mode);
     }
 }

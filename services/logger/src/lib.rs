@@ -1,6 +1,7 @@
 pub mod account;
 pub mod args;
 pub mod decode;
+pub mod flight;
 pub mod json;
 pub mod read;
 pub mod repair;

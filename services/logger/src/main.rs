@@ -12,6 +12,12 @@
 //! SIGINT/SIGTERM, or (unless `--keep-running`) by itself once the I/O process it saw has gone, the
 //! controller after it and the planners after that (each within a grace), and then finalises the file (summary section, indexes, footer).
 //!
+//! In flight mode (`[logger].mode = "flight"`, `delta_logger::flight`) the drain thread also
+//! keeps every sample in the flight recorder's rings, sends the writer only the
+//! `[logger.decimation]` of each service, and hands each snapshot (a fault, or a request on
+//! `log/snapshot`) to a third thread that writes it into a file of its own; `log/status` counts
+//! the snapshots written.
+//!
 //! At start it finalises, on a thread of its own, the files in its directory that a killed logger
 //! left unfinished (`delta_logger::repair`); files another live logger is writing are left alone.
 
@@ -21,25 +27,27 @@ mod subscriptions;
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use delta_config::{LogCompression, LoggerSection};
+use delta_config::{LogCompression, LoggerMode, LoggerSection};
 use delta_logger::account::ChannelAccount;
 use delta_logger::args::{Args, CompressionArg, Summary};
+use delta_logger::flight::{self, FlightRecorder, FlightSizes, Snapshot, SnapshotRecord};
 use delta_logger::json::Channel;
 use delta_logger::repair;
 use delta_logger::sink::{Counters, Item, Sink, SinkOptions, SinkSummary};
-use delta_protocol::registry::LOG_STATUS;
+use delta_protocol::registry::{LOG_SNAPSHOT, LOG_STATUS};
 use delta_protocol::samples::LOGGED_CHANNELS;
 use delta_protocol::services::MAX_LOGGERS;
 use delta_protocol::{CellName, Epoch, Header, LoggerState, LoggerStatus};
 use delta_rt_support::{monotonic_ns, shutdown};
 use delta_service::AtService;
 use delta_service::{Cell, publish, write_summary};
+use iceoryx2::port::listener::Listener;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::ipc;
 use repairs::{REPAIR_GRACE, Repairer};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -104,7 +112,7 @@ fn run(args: Args) -> Result<()> {
 
     let node = cell.node(delta_service::Role::Logger)?;
     let name = &cell.name;
-    let subscriptions = Subscriptions::open(&node, name)?;
+    let mut subscriptions = Subscriptions::open(&node, name, &lc)?;
     let status_pub = LOG_STATUS
         .open(&node, name)?
         .publisher_builder()
@@ -133,6 +141,7 @@ fn run(args: Args) -> Result<()> {
         "",
         [],
     );
+    let snapshot_opts = opts.clone();
     let sink = Sink::new(opts, counters.clone(), closing).context("[logger] output")?;
     let repairer = Repairer::start(unfinished)?;
     let first_file = sink.current_path().map(PathBuf::from).unwrap_or_default();
@@ -141,6 +150,13 @@ fn run(args: Args) -> Result<()> {
         .name("mcap-writer".into())
         .spawn(move || write_loop(sink, rx))
         .context("starting the writer thread")?;
+    let mut flight = match lc.mode {
+        LoggerMode::Continuous => None,
+        LoggerMode::Flight => Some(Flight::start(&cell, &node, &lc, snapshot_opts)?),
+    };
+    let flight_ring_bytes = flight
+        .as_ref()
+        .map_or(0, |f| f.recorder.ring_bytes() as u64);
 
     // Announce: subscribed everywhere, so a pacing lockstep clock may start.
     let epoch = Epoch::generate();
@@ -160,7 +176,8 @@ fn run(args: Args) -> Result<()> {
     );
 
     let drained = DrainLoop {
-        subscriptions: &subscriptions,
+        subscriptions: &mut subscriptions,
+        flight: flight.as_mut(),
         status_pub: &status_pub,
         accounts: &accounts,
         counters: &counters,
@@ -174,6 +191,10 @@ fn run(args: Args) -> Result<()> {
     let written: SinkSummary = writer
         .join()
         .map_err(|_| anyhow::anyhow!("the writer thread panicked"))??;
+    let snapshots = match flight {
+        Some(f) => f.finish()?,
+        None => Vec::new(),
+    };
     let repairs = repairer.finish(REPAIR_GRACE);
 
     let accounts = accounts
@@ -197,6 +218,7 @@ fn run(args: Args) -> Result<()> {
         files = written.files.len(),
         messages_not_written = written.messages_not_written,
         deleted_files = written.deleted.len(),
+        snapshots = snapshots.len(),
         gaps,
         missing_cycles = missing,
         stopped_by = drained.stopped_by,
@@ -223,6 +245,9 @@ fn run(args: Args) -> Result<()> {
         messages_not_written: written.messages_not_written,
         deleted: written.deleted,
         disk_full: written.disk_full,
+        mode: lc.mode,
+        flight_ring_bytes,
+        snapshots,
     };
     if let Some(path) = &args.common.summary {
         write_summary(path, &summary)?;
@@ -233,9 +258,141 @@ fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
+/// The flight recorder of a flight-mode logger: its rings, the listener of `log/snapshot`, and
+/// the thread that writes the snapshots.
+struct Flight {
+    recorder: FlightRecorder,
+    requests: Listener<ipc::Service>,
+    jobs: Option<mpsc::SyncSender<(u32, Snapshot)>>,
+    thread: std::thread::JoinHandle<Vec<SnapshotRecord>>,
+    /// Snapshots handed to the thread, and written by it.
+    taken: u32,
+    written: Arc<AtomicU32>,
+}
+
+impl Flight {
+    fn start(
+        cell: &Cell,
+        node: &delta_protocol::services::IpcNode,
+        lc: &LoggerSection,
+        opts: delta_logger::sink::SinkOptions,
+    ) -> Result<Flight> {
+        let sizes = FlightSizes::new(
+            lc.flight_seconds,
+            cell.config.cell.control_period_s,
+            cell.config.runtime.planner.lookahead_cycles,
+        );
+        let recorder = FlightRecorder::new(sizes);
+        let requests = LOG_SNAPSHOT
+            .open(node, &cell.name)?
+            .listener_builder()
+            .create()
+            .with_context(|| {
+                format!(
+                    "cannot listen on {}: at most {MAX_LOGGERS} loggers per cell",
+                    LOG_SNAPSHOT.name(&cell.name)
+                )
+            })?;
+        // Two snapshots may wait while one is written; one more is dropped, and logged (faults
+        // that come while one is pending are in that one anyway).
+        let (jobs, rx) = mpsc::sync_channel::<(u32, Snapshot)>(2);
+        let written = Arc::new(AtomicU32::new(0));
+        let thread = {
+            let written = written.clone();
+            std::thread::Builder::new()
+                .name("flight-writer".into())
+                .spawn(move || {
+                    let mut records = Vec::new();
+                    for (number, snapshot) in rx {
+                        let r = flight::write_snapshot(&opts, number, &snapshot);
+                        match (&r.file, &r.error) {
+                            (Some(file), None) => {
+                                tracing::warn!(
+                                    file = %file.display(),
+                                    source = r.source.name(),
+                                    fault = r.fault.as_deref().unwrap_or("none"),
+                                    cycles = %format!("{}..={}", r.from_cycle, r.to_cycle),
+                                    messages = r.messages,
+                                    "flight recorder snapshot written"
+                                );
+                                written.fetch_add(1, Ordering::Relaxed);
+                            }
+                            (_, error) => tracing::error!(
+                                snapshot = number,
+                                error = error.as_deref().unwrap_or("no file"),
+                                "the flight recorder snapshot could not be written"
+                            ),
+                        }
+                        records.push(r);
+                    }
+                    records
+                })
+                .context("starting the flight recorder's writer thread")?
+        };
+        tracing::info!(
+            flight_seconds = lc.flight_seconds,
+            pre_cycles = sizes.pre_cycles,
+            post_cycles = sizes.post_cycles,
+            ring_bytes = recorder.ring_bytes(),
+            "flight recorder ready"
+        );
+        Ok(Flight {
+            recorder,
+            requests,
+            jobs: Some(jobs),
+            thread,
+            taken: 0,
+            written,
+        })
+    }
+
+    /// After a drain: takes the operator's requests, hands a due snapshot to the writer thread
+    /// (every pending one when `closing`).
+    fn after_drain(&mut self, closing: bool) -> Result<()> {
+        while let Some(id) = self.requests.try_wait_one().at(LOG_SNAPSHOT.leaf)? {
+            if id == delta_protocol::services::SNAPSHOT_REQUEST {
+                self.recorder.request();
+            }
+        }
+        let Some(jobs) = self.jobs.as_ref() else {
+            return Ok(());
+        };
+        if let Some(snapshot) = self.recorder.take_due(Instant::now(), closing) {
+            self.taken += 1;
+            match jobs.try_send((self.taken, snapshot)) {
+                Ok(()) => {}
+                Err(mpsc::TrySendError::Full((n, _))) => {
+                    tracing::error!(
+                        snapshot = n,
+                        "flight recorder snapshot dropped: two are still being written"
+                    );
+                }
+                Err(mpsc::TrySendError::Disconnected(_)) => {
+                    bail!("the flight recorder's writer thread has stopped")
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Snapshots written so far, as `LoggerStatus::snapshots` counts them.
+    fn written(&self) -> u16 {
+        self.written.load(Ordering::Relaxed) as u16
+    }
+
+    /// Waits for the snapshots handed over to be written.
+    fn finish(mut self) -> Result<Vec<SnapshotRecord>> {
+        self.jobs = None;
+        self.thread
+            .join()
+            .map_err(|_| anyhow::anyhow!("the flight recorder's writer thread panicked"))
+    }
+}
+
 /// What the drain thread works with from the announcement to the last drain.
 struct DrainLoop<'a> {
-    subscriptions: &'a Subscriptions,
+    subscriptions: &'a mut Subscriptions,
+    flight: Option<&'a mut Flight>,
     status_pub: &'a Publisher<ipc::Service, LoggerStatus, ()>,
     accounts: &'a Mutex<[ChannelAccount; LOGGED_CHANNELS]>,
     counters: &'a Counters,
@@ -259,7 +416,7 @@ impl DrainLoop<'_> {
     /// Drains every service each `poll` and publishes the logger's status, until shutdown, a
     /// writer failure or (unless `keep_running`) the cell's end; the last round's status says
     /// `Closing`.
-    fn run(&self, mut status: LoggerStatus, epoch: Epoch) -> Result<Drained> {
+    fn run(mut self, mut status: LoggerStatus, epoch: Epoch) -> Result<Drained> {
         let mut rounds: u64 = 0;
         let mut sent: u64 = 0;
         let mut max_queued: u64 = 0;
@@ -282,7 +439,14 @@ impl DrainLoop<'_> {
                     .accounts
                     .lock()
                     .map_err(|_| anyhow::anyhow!("the writer thread panicked"))?;
-                sent += self.subscriptions.drain(&mut a, self.tx, &mut status)?;
+                let recorder = self.flight.as_deref_mut().map(|f| &mut f.recorder);
+                sent += self
+                    .subscriptions
+                    .drain(&mut a, self.tx, &mut status, recorder)?;
+            }
+            if let Some(f) = self.flight.as_deref_mut() {
+                f.after_drain(final_round)?;
+                status.snapshots = f.written();
             }
             max_queued =
                 max_queued.max(sent.saturating_sub(self.counters.messages.load(Ordering::Relaxed)));
@@ -357,6 +521,12 @@ fn run_remote(args: &Args, endpoint: delta_fleet::Endpoint) -> Result<()> {
     config
         .validate(&config_path)
         .context("the [logger] options given on the command line")?;
+    if config.runtime.logger.mode == LoggerMode::Flight {
+        tracing::warn!(
+            "[logger].mode = \"flight\" is for the logger of this machine's cell: a remote \
+             logger records every sample the bridges send"
+        );
+    }
     let cells = match &args.common.cell {
         Some(c) => c.parse()?,
         None => delta_fleet::CellSelector::One(CellName::new(&config.cell.name)?),

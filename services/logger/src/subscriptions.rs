@@ -1,8 +1,11 @@
 //! The drain thread's side of the cell: one subscriber per logged service, each drained into
-//! the writer's queue with its accounting.
+//! the writer's queue with its accounting, and, in flight mode, into the flight recorder's rings
+//! (every sample) with only the `[logger.decimation]` of each service to the writer.
 
 use anyhow::{Context, Result, bail};
+use delta_config::{LoggerMode, LoggerSection, decimation_due};
 use delta_logger::account::{ChannelAccount, drained_cycle};
+use delta_logger::flight::FlightRecorder;
 use delta_logger::json::Channel;
 use delta_logger::sink::Item;
 use delta_protocol::registry::{CTRL_STATUS, CTRL_TORQUE, IO_STATE, IO_STATUS, PLAN_SETPOINTS};
@@ -16,6 +19,30 @@ use delta_service::AtService;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{PortFactory as _, ZeroCopySend, ipc};
 use std::sync::mpsc;
+use std::time::Instant;
+
+/// What the continuous files keep of a service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Keep {
+    /// Every sample (`continuous` mode).
+    All,
+    /// One in N (`flight` mode, `[logger.decimation]`).
+    Every(u32),
+    /// Nothing: the service is only in the snapshots.
+    Nothing,
+}
+
+impl Keep {
+    fn of(section: &LoggerSection, channel: Channel) -> Keep {
+        match section.mode {
+            LoggerMode::Continuous => Keep::All,
+            LoggerMode::Flight => match section.decimation.get(channel.leaf()) {
+                Some(&n) => Keep::Every(n),
+                None => Keep::Nothing,
+            },
+        }
+    }
+}
 
 /// A subscriber on every logged service, in the order of [`Channel::ALL`].
 pub(crate) struct Subscriptions {
@@ -27,54 +54,87 @@ pub(crate) struct Subscriptions {
 }
 
 impl Subscriptions {
-    pub(crate) fn open(node: &IpcNode, name: &CellName) -> Result<Subscriptions> {
+    pub(crate) fn open(
+        node: &IpcNode,
+        name: &CellName,
+        section: &LoggerSection,
+    ) -> Result<Subscriptions> {
         let hot = MAX_SUBSCRIBER_BUFFER;
         let setpoints_buffer = services::SETPOINTS_QOS.subscriber_max_buffer_size;
+        let keep = |c| Keep::of(section, c);
         Ok(Subscriptions {
-            state: Port::open(name, Channel::IoState, IO_STATE.open(node, name)?, hot)?,
+            state: Port::open(
+                name,
+                Channel::IoState,
+                IO_STATE.open(node, name)?,
+                hot,
+                keep(Channel::IoState),
+            )?,
             torque: Port::open(
                 name,
                 Channel::CtrlTorque,
                 CTRL_TORQUE.open(node, name)?,
                 hot,
+                keep(Channel::CtrlTorque),
             )?,
             setpoints: Port::open(
                 name,
                 Channel::PlanSetpoints,
                 PLAN_SETPOINTS.open(node, name)?,
                 setpoints_buffer,
+                keep(Channel::PlanSetpoints),
             )?,
             ctrl_status: Port::open(
                 name,
                 Channel::CtrlStatus,
                 CTRL_STATUS.open(node, name)?,
                 hot,
+                keep(Channel::CtrlStatus),
             )?,
-            io_status: Port::open(name, Channel::IoStatus, IO_STATUS.open(node, name)?, hot)?,
+            io_status: Port::open(
+                name,
+                Channel::IoStatus,
+                IO_STATUS.open(node, name)?,
+                hot,
+                keep(Channel::IoStatus),
+            )?,
         })
     }
 
-    /// Takes everything buffered on every service into `tx`, accounted in `accounts`, and puts
-    /// the accounting into `status`; returns how many samples were sent.
+    /// Takes everything buffered on every service, accounted in `accounts`, into the flight
+    /// recorder if there is one and, as far as the continuous files keep it, into `tx`; puts the
+    /// accounting into `status`; returns how many samples were sent.
     pub(crate) fn drain(
-        &self,
+        &mut self,
         accounts: &mut [ChannelAccount; LOGGED_CHANNELS],
         tx: &mpsc::SyncSender<Item>,
         status: &mut LoggerStatus,
+        mut flight: Option<&mut FlightRecorder>,
     ) -> Result<u64> {
         let [a_state, a_torque, a_setpoints, a_ctrl, a_io] = &mut *accounts;
+        let now = Instant::now();
         let mut sent = 0;
         sent += self.state.drain(
             a_state,
             |s: &JointState| per_cycle(&s.header, s.validate().is_ok()),
             Item::State,
             tx,
+            |s| {
+                if let Some(f) = flight.as_deref_mut() {
+                    f.state(s, now);
+                }
+            },
         )?;
         sent += self.torque.drain(
             a_torque,
             |t: &TorqueCommand| per_cycle(&t.header, t.validate().is_ok()),
             Item::Torque,
             tx,
+            |t| {
+                if let Some(f) = flight.as_deref_mut() {
+                    f.torque(t, now);
+                }
+            },
         )?;
         sent += self.setpoints.drain(
             a_setpoints,
@@ -88,18 +148,33 @@ impl Subscriptions {
             },
             |c| Item::Setpoints(Box::new(c)),
             tx,
+            |c| {
+                if let Some(f) = flight.as_deref_mut() {
+                    f.setpoints(c);
+                }
+            },
         )?;
         sent += self.ctrl_status.drain(
             a_ctrl,
             |s: &ControllerStatus| per_cycle(&s.header, s.validate().is_ok()),
             Item::CtrlStatus,
             tx,
+            |s| {
+                if let Some(f) = flight.as_deref_mut() {
+                    f.ctrl_status(s, now);
+                }
+            },
         )?;
         sent += self.io_status.drain(
             a_io,
             |s: &IoStatus| per_cycle(&s.header, s.validate().is_ok()),
             Item::IoStatus,
             tx,
+            |s| {
+                if let Some(f) = flight.as_deref_mut() {
+                    f.io_status(s, now);
+                }
+            },
         )?;
         status.drained_cycle =
             drained_cycle([&*a_state, &*a_torque, &*a_ctrl, &*a_io]).unwrap_or(u64::MAX);
@@ -131,6 +206,9 @@ struct Port<T: std::fmt::Debug + ZeroCopySend + 'static> {
     service: PubSubService<T>,
     sub: Subscriber<ipc::Service, T, ()>,
     capacity: usize,
+    keep: Keep,
+    /// Samples received, for the decimation of the setpoint chunks.
+    received: u64,
 }
 
 impl<T: std::fmt::Debug + Copy + ZeroCopySend + 'static> Port<T> {
@@ -139,6 +217,7 @@ impl<T: std::fmt::Debug + Copy + ZeroCopySend + 'static> Port<T> {
         channel: Channel,
         service: PubSubService<T>,
         buffer: usize,
+        keep: Keep,
     ) -> Result<Port<T>> {
         let sub = service
             .subscriber_builder()
@@ -157,16 +236,20 @@ impl<T: std::fmt::Debug + Copy + ZeroCopySend + 'static> Port<T> {
             service,
             sub,
             capacity,
+            keep,
+            received: 0,
         })
     }
 
-    /// Takes everything buffered; `cycles` gives a sample's epoch, cycle range and validity.
+    /// Takes everything buffered; `cycles` gives a sample's epoch, cycle range and validity;
+    /// `record` sees every sample, the writer gets those the continuous files keep.
     fn drain(
-        &self,
+        &mut self,
         account: &mut ChannelAccount,
         cycles: impl Fn(&T) -> (u64, u64, u64, bool),
         item: impl Fn(T) -> Item,
         tx: &mpsc::SyncSender<Item>,
+        mut record: impl FnMut(&T),
     ) -> Result<u64> {
         let mut n = 0;
         while let Some(sample) = self.sub.receive().at(self.channel.leaf())? {
@@ -174,6 +257,16 @@ impl<T: std::fmt::Debug + Copy + ZeroCopySend + 'static> Port<T> {
             drop(sample);
             let (epoch, first, end, valid) = cycles(&value);
             account.record(epoch, first, end, valid);
+            record(&value);
+            let kept = match self.keep {
+                Keep::All => true,
+                Keep::Every(d) => decimation_due(self.channel.per_cycle(), first, self.received, d),
+                Keep::Nothing => false,
+            };
+            self.received += 1;
+            if !kept {
+                continue;
+            }
             match tx.try_send(item(value)) {
                 Ok(()) => {}
                 Err(mpsc::TrySendError::Full(_)) => account.lost_to_backlog(end - first),
