@@ -12,6 +12,7 @@ mod plan;
 mod reset;
 mod run;
 mod runlog;
+mod snapshot;
 mod status;
 mod swap;
 
@@ -61,6 +62,9 @@ enum Command {
     Status(status::StatusArgs),
     /// Clear the I/O process's latched fault so the drives move again (after a fault stop).
     Reset(reset::ResetArgs),
+    /// Ask the running cell's flight-mode loggers ([logger].mode = "flight") to write their
+    /// flight recorder to a file, as a fault does; prints the file.
+    Snapshot(snapshot::SnapshotArgs),
     /// Check whether this machine fits the cell (kernel, real-time rights, isolation, IRQs,
     /// /dev/shm, iceoryx2 root, NIC, wake-up latency); exit 0 fit, 1 degraded, 2 unfit.
     Doctor(doctor::DoctorArgs),
@@ -89,6 +93,7 @@ fn main() -> ExitCode {
         Command::SwapPlanner(a) => swap::run(&config_path, &a),
         Command::Status(a) => status::run(&config_path, &a),
         Command::Reset(a) => reset::run(&config_path, &a),
+        Command::Snapshot(a) => snapshot::run(&config_path, &a),
         Command::Doctor(a) => doctor::run(&config_path, &a),
         Command::Install(a) => install::run(&config_path, &a),
     };

@@ -134,7 +134,7 @@ mod tests {
         let parsed = RunArgs::try_parse_from(&line[2..]).unwrap();
         assert_eq!(parsed, args);
         assert_eq!(
-            RunArgs::try_parse_from(&RunArgs::default().command_line(None)).unwrap(),
+            RunArgs::try_parse_from(RunArgs::default().command_line(None)).unwrap(),
             RunArgs::default()
         );
     }
