@@ -94,6 +94,8 @@ pub struct Model {
     controller: Option<ControllerStatus>,
     io: Option<IoStatus>,
     loggers: BTreeMap<u64, LoggerStatus>,
+    /// Per logger: when its count of flight-recorder snapshots last went up.
+    snapshot_seen: BTreeMap<u64, Instant>,
     counts: BTreeMap<&'static str, Counts>,
     /// Per joint: error and torque, one point per [`Model::tick`].
     error_history: [VecDeque<f64>; 3],
@@ -207,6 +209,12 @@ pub struct LoggerView {
     pub bytes_written: u64,
     /// Cycles the logger may have lost, all services.
     pub gaps: u64,
+    /// Flight-recorder snapshots it has written (`[logger].mode = "flight"`).
+    #[serde(default)]
+    pub snapshots: u16,
+    /// Since the monitor saw the newest one written [ms] (`None`: none while it watched).
+    #[serde(default)]
+    pub snapshot_age_ms: Option<u64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -267,6 +275,7 @@ impl Model {
             controller: None,
             io: None,
             loggers: BTreeMap::new(),
+            snapshot_seen: BTreeMap::new(),
             counts: BTreeMap::new(),
             error_history: Default::default(),
             torque_history: Default::default(),
@@ -307,7 +316,16 @@ impl Model {
             }
             Sample::Io(s) => self.io = Some(*s),
             Sample::Logger(s) => {
-                self.loggers.insert(s.header.epoch, *s);
+                let before = self.loggers.insert(s.header.epoch, *s);
+                if before.is_some_and(|b| b.snapshots != s.snapshots) {
+                    tracing::warn!(
+                        logger = %epoch(s.header.epoch),
+                        snapshot = s.snapshots,
+                        "the logger wrote a flight-recorder snapshot (its summary and log name \
+                         the file and the fault)"
+                    );
+                    self.snapshot_seen.insert(s.header.epoch, now);
+                }
             }
         }
     }
@@ -335,6 +353,7 @@ impl Model {
     /// Forgets the loggers (they are per cell run); the other newest samples stay for display.
     pub fn cell_gone(&mut self) {
         self.loggers.clear();
+        self.snapshot_seen.clear();
     }
 
     fn fresh(&self, leaf: &str, now: Instant) -> bool {
@@ -433,6 +452,11 @@ impl Model {
                 files: l.files,
                 bytes_written: l.bytes_written,
                 gaps: l.channels.iter().map(|c| c.gaps).sum(),
+                snapshots: l.snapshots,
+                snapshot_age_ms: self
+                    .snapshot_seen
+                    .get(&l.header.epoch)
+                    .map(|t| now.saturating_duration_since(*t).as_millis() as u64),
             })
             .collect();
         let channels = self

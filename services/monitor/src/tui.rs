@@ -308,6 +308,16 @@ fn draw_processes(frame: &mut Frame, area: Rect, snap: &Snapshot) {
                 val("0")
             },
         ]));
+        if l.snapshots > 0 {
+            let when = match l.snapshot_age_ms {
+                Some(ms) => format!(" (the newest {:.1} s ago)", ms as f64 / 1e3),
+                None => String::new(),
+            };
+            lines.push(Line::from(vec![
+                key("  flight recorder: "),
+                bad(format!("{} snapshot(s) written{when}", l.snapshots)),
+            ]));
+        }
     }
     for e in &snap.errors {
         lines.push(Line::from(bad(e.clone())));
