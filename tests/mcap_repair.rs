@@ -5,6 +5,7 @@
 //! second logger started while the first is alive leaves the first one's file alone, and
 //! `deltactl export --repair` repairs a copy of the file the same way on demand.
 
+use delta_integration_tests::python::{PythonRead, read_mcap as read_with_python};
 use delta_integration_tests::{Sandbox, bin_dir, python, read_json, signal, spawn_logger, topic};
 use delta_protocol::registry;
 use std::collections::BTreeMap;
@@ -14,68 +15,6 @@ use std::time::{Duration, Instant};
 
 /// The standalone loggers here outlive their cell and flush often, so a SIGKILL leaves chunks.
 const KEEP_RUNNING: [&str; 3] = ["--keep-running", "--flush-interval", "0.1"];
-
-/// Reads FILE with `make_reader(f).iter_messages()`; prints the messages per topic and the
-/// summary's message count as JSON, or exits 2 naming the exception the reader raised.
-const READ_WITH_PYTHON_MCAP: &str = r#"
-import json, sys
-try:
-    from mcap.reader import make_reader
-except ImportError as e:
-    print(f"the Python mcap package is missing: {e}", file=sys.stderr)
-    sys.exit(3)
-counts = {}
-try:
-    with open(sys.argv[1], "rb") as f:
-        reader = make_reader(f)
-        for _schema, channel, _message in reader.iter_messages():
-            counts[channel.topic] = counts.get(channel.topic, 0) + 1
-        statistics = reader.get_summary().statistics
-except Exception as e:
-    print(f"{type(e).__name__}: {e}", file=sys.stderr)
-    sys.exit(2)
-print(json.dumps({"counts": counts, "message_count": statistics.message_count}))
-"#;
-
-enum PythonRead {
-    Read {
-        counts: BTreeMap<String, u64>,
-        message_count: u64,
-    },
-    /// The reader raised this exception.
-    Refused(String),
-}
-
-fn read_with_python(python: &Path, file: &Path) -> PythonRead {
-    let out = Command::new(python)
-        .arg("-c")
-        .arg(READ_WITH_PYTHON_MCAP)
-        .arg(file)
-        .output()
-        .unwrap_or_else(|e| panic!("{} does not run: {e}", python.display()));
-    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-    match out.status.code() {
-        Some(0) => {
-            let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
-            PythonRead::Read {
-                counts: v["counts"]
-                    .as_object()
-                    .unwrap()
-                    .iter()
-                    .map(|(k, n)| (k.clone(), n.as_u64().unwrap()))
-                    .collect(),
-                message_count: v["message_count"].as_u64().unwrap(),
-            }
-        }
-        Some(2) => PythonRead::Refused(stderr),
-        Some(3) => panic!(
-            "{stderr}: {} installs it into {}",
-            python::requirements_path().display(),
-            python.display()
-        ),
-        _ => panic!("the Python reader failed: {}\n{stderr}", out.status),
-    }
-}
 
 /// Stops a logger with SIGINT and returns its summary.
 fn stop_logger(sandbox: &Sandbox, logger: Child, name: &str) -> serde_json::Value {

@@ -3,9 +3,10 @@
 //! (a file lock keeps two from building it at once). A newcomer's `cargo test` then needs no
 //! `pip install` of its own.
 
+use std::collections::BTreeMap;
 use std::io::Write;
 use std::os::fd::AsRawFd;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// Why there is no such Python.
@@ -122,5 +123,70 @@ pub fn python_or_skip(part: &str) -> Option<PathBuf> {
             None
         }
         Err(e @ PythonError::Install(_)) => panic!("{part}: {e}"),
+    }
+}
+
+/// Reads FILE with `make_reader(f).iter_messages()`; prints the messages per topic and the
+/// summary's message count as JSON, or exits 2 naming the exception the reader raised.
+const READ_WITH_PYTHON_MCAP: &str = r#"
+import json, sys
+try:
+    from mcap.reader import make_reader
+except ImportError as e:
+    print(f"the Python mcap package is missing: {e}", file=sys.stderr)
+    sys.exit(3)
+counts = {}
+try:
+    with open(sys.argv[1], "rb") as f:
+        reader = make_reader(f)
+        for _schema, channel, _message in reader.iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+        statistics = reader.get_summary().statistics
+except Exception as e:
+    print(f"{type(e).__name__}: {e}", file=sys.stderr)
+    sys.exit(2)
+print(json.dumps({"counts": counts, "message_count": statistics.message_count}))
+"#;
+
+/// What the standard reader made of a file.
+pub enum PythonRead {
+    Read {
+        counts: BTreeMap<String, u64>,
+        message_count: u64,
+    },
+    /// The reader raised this exception.
+    Refused(String),
+}
+
+/// Reads `file` with the Python `mcap` package's `make_reader(f).iter_messages()` (which needs
+/// the footer and summary), in the interpreter `python`.
+pub fn read_mcap(python: &Path, file: &Path) -> PythonRead {
+    let out = Command::new(python)
+        .arg("-c")
+        .arg(READ_WITH_PYTHON_MCAP)
+        .arg(file)
+        .output()
+        .unwrap_or_else(|e| panic!("{} does not run: {e}", python.display()));
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    match out.status.code() {
+        Some(0) => {
+            let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+            PythonRead::Read {
+                counts: v["counts"]
+                    .as_object()
+                    .unwrap()
+                    .iter()
+                    .map(|(k, n)| (k.clone(), n.as_u64().unwrap()))
+                    .collect(),
+                message_count: v["message_count"].as_u64().unwrap(),
+            }
+        }
+        Some(2) => PythonRead::Refused(stderr),
+        Some(3) => panic!(
+            "{stderr}: {} installs it into {}",
+            requirements_path().display(),
+            python.display()
+        ),
+        _ => panic!("the Python reader failed: {}\n{stderr}", out.status),
     }
 }
