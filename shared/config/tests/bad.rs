@@ -719,6 +719,70 @@ fn logger_retention_and_guard_are_checked() {
 }
 
 #[test]
+fn logger_flight_recorder_keys_are_checked() {
+    let cases: [(&str, &str, &str, &str, &str, &str); 4] = [
+        (
+            "logger",
+            "flight_seconds",
+            "0.05",
+            "logger.flight_seconds",
+            "0.05",
+            "0.1 <= flight_seconds <= 300",
+        ),
+        (
+            "logger",
+            "flight_seconds",
+            "301.0",
+            "logger.flight_seconds",
+            "301",
+            "0.1 <= flight_seconds <= 300",
+        ),
+        (
+            "logger.decimation",
+            "\"io/state\"",
+            "0",
+            "logger.decimation.\"io/state\"",
+            "0",
+            "1 <= decimation <= 100000",
+        ),
+        (
+            "logger.decimation",
+            "\"ctrl/status\"",
+            "100001",
+            "logger.decimation.\"ctrl/status\"",
+            "100001",
+            "1 <= decimation <= 100000",
+        ),
+    ];
+    for (table, name, value, want_key, want_value, want_allowed) in cases {
+        let text = set(&good(), table, name, value);
+        let (key, got, allowed) = invalid(&fail(&text));
+        assert_eq!(
+            (key.as_str(), got.as_str(), allowed.as_str()),
+            (want_key, want_value, want_allowed),
+            "[{table}] {name} = {value}"
+        );
+    }
+    let text = insert(&good(), "logger.decimation", "\"log/status\" = 1");
+    let (key, _, allowed) = invalid(&fail(&text));
+    assert_eq!(key, "logger.decimation.\"log/status\"");
+    assert!(allowed.starts_with("a service among io/state"), "{allowed}");
+    let text = set(&good(), "logger", "mode", "\"black-box\"");
+    let (key, message, _) = parse_failure(&fail(&text));
+    assert_eq!(key, "logger.mode");
+    assert!(
+        message.contains("continuous") && message.contains("flight"),
+        "{message}"
+    );
+    let text = set(&good(), "logger", "mode", "\"flight\"");
+    let text = set(&text, "logger", "flight_seconds", "0.5");
+    let l = load(&text).unwrap().runtime.logger;
+    assert_eq!(l.mode, delta_config::LoggerMode::Flight);
+    assert_eq!(l.flight_seconds, 0.5);
+    assert_eq!(l.decimation["io/state"], 20);
+}
+
+#[test]
 fn logger_compression_names_the_choices() {
     let text = set(&good(), "logger", "compression", "\"lz77\"");
     let (key, message, _) = parse_failure(&fail(&text));
