@@ -27,6 +27,7 @@
 
 mod bridge;
 mod conveyor;
+mod decimation;
 mod error;
 mod ethercat;
 pub mod ethercat_profile;
@@ -42,6 +43,9 @@ pub use conveyor::{
     BeltSimSection, CAMERAS_MAX, CONVEYOR_NAME_MAX_LEN, CONVEYORS_MAX, CameraSection,
     CameraSimSection, ConveyorSection, StopEntry, VariationKind,
 };
+pub use decimation::{
+    DECIMATION_MAX, Decimation, decimated_services, decimation_due, decimation_table,
+};
 pub use error::{ConfigError, Location};
 pub use ethercat::{
     DriveDirection, DriveEntry, ETHERCAT_DRIVES, EthercatSection, InterfaceName, SyncMode,
@@ -49,9 +53,9 @@ pub use ethercat::{
 pub use ethercat_profile::{MappingKind, OptionalObject, PdoEntry, PdoProfile, VelocityUnit};
 pub use parse::{parse_document, trajectory_kind};
 pub use runtime::{
-    ClockMode, ControllerSection, IoBackend, IoSection, IpcSection, LogCompression, LoggerSection,
-    PlannerLimits, PlannerSection, RealtimePlacement, RealtimeRequirement, RuntimeSections,
-    WakeMode,
+    ClockMode, ControllerSection, IoBackend, IoSection, IpcSection, LogCompression, LoggerMode,
+    LoggerSection, PlannerLimits, PlannerSection, RealtimePlacement, RealtimeRequirement,
+    RuntimeSections, WakeMode,
 };
 pub use validate::{
     CELL_NAME_MAX_LEN, CIRCLE_RATE_RANGE_RADPS, CONTROL_PERIOD_MAX_S, CONTROL_PERIOD_MIN_S,
