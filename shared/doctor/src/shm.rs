@@ -90,9 +90,9 @@ mod tests {
     #[test]
     fn every_service_the_protocol_opens_is_counted() {
         assert_eq!(cell_services().len(), 6, "the publish-subscribe services");
-        // io/state_ready, ctrl/torque_ready, plan/setpoints_ready and io/reset: each has its
-        // dynamic segment and management files.
+        // io/state_ready, ctrl/torque_ready, plan/setpoints_ready, io/reset and log/snapshot:
+        // each has its dynamic segment and management files.
         let pub_sub: u64 = cell_services().iter().map(ServiceDemand::bytes).sum();
-        assert_eq!(cell_demand_bytes() - pub_sub, 4 * SERVICE_ALLOWANCE_BYTES);
+        assert_eq!(cell_demand_bytes() - pub_sub, 5 * SERVICE_ALLOWANCE_BYTES);
     }
 }

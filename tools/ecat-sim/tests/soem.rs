@@ -8,10 +8,13 @@
 //! be made, or without `python3 -m venv`; pysoem is installed into `target/<profile>/../
 //! ecat-soem-python` from `tests/soem-requirements.txt` on first use.
 
+mod netns;
+
+use netns::{Guard, Netns};
 use serde_json::Value;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 fn skip(reason: &str) {
@@ -21,79 +24,6 @@ fn skip(reason: &str) {
 
 fn here() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests")
-}
-
-fn ip(args: &[&str]) -> Result<(), String> {
-    let out = Command::new("ip")
-        .args(args)
-        .output()
-        .map_err(|e| format!("ip {}: {e}", args.join(" ")))?;
-    if out.status.success() {
-        Ok(())
-    } else {
-        Err(format!(
-            "ip {}: {}",
-            args.join(" "),
-            String::from_utf8_lossy(&out.stderr).trim()
-        ))
-    }
-}
-
-/// Two namespaces joined by a veth pair; deleted on drop (which deletes the pair too).
-struct Netns {
-    main: String,
-    sim: String,
-    main_if: String,
-    sim_if: String,
-}
-
-impl Netns {
-    fn create() -> Result<Netns, String> {
-        let id = std::process::id();
-        let n = Netns {
-            main: format!("dsoem{id}m"),
-            sim: format!("dsoem{id}s"),
-            main_if: format!("vsm{id}"),
-            sim_if: format!("vss{id}"),
-        };
-        ip(&["netns", "add", &n.main])?;
-        ip(&["netns", "add", &n.sim])?;
-        ip(&[
-            "link", "add", &n.main_if, "type", "veth", "peer", "name", &n.sim_if,
-        ])?;
-        ip(&["link", "set", &n.main_if, "netns", &n.main])?;
-        ip(&["link", "set", &n.sim_if, "netns", &n.sim])?;
-        ip(&["-n", &n.main, "link", "set", &n.main_if, "up"])?;
-        ip(&["-n", &n.sim, "link", "set", &n.sim_if, "up"])?;
-        Ok(n)
-    }
-}
-
-impl Drop for Netns {
-    fn drop(&mut self) {
-        let _ = ip(&["netns", "del", &self.main]);
-        let _ = ip(&["netns", "del", &self.sim]);
-        let _ = ip(&["link", "del", &self.main_if]);
-    }
-}
-
-/// The emulator, stopped on drop.
-struct Emulator(Child);
-
-impl Drop for Emulator {
-    fn drop(&mut self) {
-        // SAFETY: the pid is our own unreaped child's.
-        unsafe { libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM) };
-        let deadline = Instant::now() + Duration::from_secs(5);
-        while Instant::now() < deadline {
-            if let Ok(Some(_)) = self.0.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
 }
 
 /// A Python with pysoem, made on first use and remade when the pin changes; `Err` with why not.
@@ -157,7 +87,7 @@ fn soem_sees_the_abort_codes_the_standard_objects_and_the_sdo_information() {
         Ok(p) => p,
         Err(why) => return skip(&why),
     };
-    let netns = match Netns::create() {
+    let netns = match Netns::create("dsoem", "vs") {
         Ok(n) => n,
         Err(e) => return skip(&format!("cannot make network namespaces: {e}")),
     };
@@ -176,7 +106,7 @@ fn soem_sees_the_abort_codes_the_standard_objects_and_the_sdo_information() {
         .stderr(std::fs::File::create(&log).unwrap())
         .spawn()
         .expect("delta-ecat-sim starts");
-    let _sim = Emulator(sim);
+    let _sim = Guard(sim);
     // The emulator logs when it serves.
     let deadline = Instant::now() + Duration::from_secs(30);
     while !std::fs::read_to_string(&log).is_ok_and(|l| l.contains("serving")) {

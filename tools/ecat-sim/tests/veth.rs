@@ -15,6 +15,9 @@
 //! --workspace --release` builds them). The namespaces and the emulator are removed even when
 //! the test fails.
 
+mod netns;
+
+use netns::{Guard, Netns};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -80,79 +83,6 @@ fn bin_dir() -> Option<PathBuf> {
         .iter()
         .all(|b| dir.join(b).is_file())
         .then_some(dir)
-}
-
-fn ip(args: &[&str]) -> Result<(), String> {
-    let out = Command::new("ip")
-        .args(args)
-        .output()
-        .map_err(|e| format!("ip {}: {e}", args.join(" ")))?;
-    if out.status.success() {
-        Ok(())
-    } else {
-        Err(format!(
-            "ip {}: {}",
-            args.join(" "),
-            String::from_utf8_lossy(&out.stderr).trim()
-        ))
-    }
-}
-
-/// Two namespaces joined by a veth pair; deleted on drop (which deletes the pair too).
-struct Netns {
-    main: String,
-    sim: String,
-    main_if: String,
-    sim_if: String,
-}
-
-impl Netns {
-    fn create() -> Result<Netns, String> {
-        let id = std::process::id();
-        let n = Netns {
-            main: format!("decat{id}m"),
-            sim: format!("decat{id}s"),
-            main_if: format!("vem{id}"),
-            sim_if: format!("ves{id}"),
-        };
-        ip(&["netns", "add", &n.main])?;
-        ip(&["netns", "add", &n.sim])?;
-        ip(&[
-            "link", "add", &n.main_if, "type", "veth", "peer", "name", &n.sim_if,
-        ])?;
-        ip(&["link", "set", &n.main_if, "netns", &n.main])?;
-        ip(&["link", "set", &n.sim_if, "netns", &n.sim])?;
-        ip(&["-n", &n.main, "link", "set", &n.main_if, "up"])?;
-        ip(&["-n", &n.sim, "link", "set", &n.sim_if, "up"])?;
-        Ok(n)
-    }
-}
-
-impl Drop for Netns {
-    fn drop(&mut self) {
-        let _ = ip(&["netns", "del", &self.main]);
-        let _ = ip(&["netns", "del", &self.sim]);
-        let _ = ip(&["link", "del", &self.main_if]);
-    }
-}
-
-/// A child killed on drop.
-struct Guard(Child);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        // SAFETY: the pid is our own unreaped child's.
-        unsafe { libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM) };
-        let deadline = Instant::now() + Duration::from_secs(5);
-        while Instant::now() < deadline {
-            if let Ok(Some(_)) = self.0.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
 }
 
 /// A private iceoryx2 world and output directory; removed on drop.
@@ -447,7 +377,7 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
             "the workspace's binaries are not built next to this test (cargo test --workspace --release)",
         );
     };
-    let netns = match Netns::create() {
+    let netns = match Netns::create("decat", "ve") {
         Ok(n) => n,
         Err(e) => return skip(&format!("cannot make network namespaces: {e}")),
     };
