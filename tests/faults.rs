@@ -459,8 +459,12 @@ fn every_process_refuses_a_cell_of_another_build_naming_both_versions() {
             .unwrap();
     let key = |k: &str| AttributeKey::new(k.as_bytes()).unwrap();
     let value = |v: &str| AttributeValue::new(v.as_bytes()).unwrap();
+    let version = delta_protocol::PROTOCOL_VERSION;
     let theirs = AttributeSpecifier::new()
-        .define(&key(services::PROTOCOL_ATTRIBUTE), &value("1"))
+        .define(
+            &key(services::PROTOCOL_ATTRIBUTE),
+            &value(&version.to_string()),
+        )
         .unwrap()
         .define(&key(services::ICEORYX2_ATTRIBUTE), &value("0.10.0"))
         .unwrap();
@@ -491,9 +495,9 @@ fn every_process_refuses_a_cell_of_another_build_naming_both_versions() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success(), "{binary} started: {err}");
         for part in [
-            "delta-rt protocol 1 with iceoryx2 0.10.0",
+            &format!("delta-rt protocol {version} with iceoryx2 0.10.0"),
             &format!(
-                "this process is delta-rt protocol 1 with iceoryx2 {}",
+                "this process is delta-rt protocol {version} with iceoryx2 {}",
                 delta_protocol::ICEORYX2_VERSION
             ),
         ] {

@@ -351,7 +351,7 @@ mod tests {
         assert_eq!(Channel::of_topic("/delta/cell0/camera"), None);
         assert_eq!(Channel::of_topic("/other/cell0/io/state"), None);
         assert_eq!(Channel::of_topic("/delta/cell0"), None);
-        assert_eq!(Channel::IoState.type_name(), "delta::JointState/v1");
+        assert_eq!(Channel::IoState.type_name(), "delta::JointState/v2");
         assert_eq!(Channel::CtrlStatus.schema_name(), "delta.ControllerStatus");
     }
 

@@ -5,9 +5,9 @@
 use delta_protocol::json::{self, JsonSample};
 use delta_protocol::samples::NO_JOINT;
 use delta_protocol::{
-    BackendKind, ClockKind, ControllerKind, ControllerMode, ControllerStatus, Epoch, FaultCode,
-    FaultRecord, Header, IoStatus, JointState, MachineVerdict, PlannerVerdict, SetpointChunk,
-    TorqueCommand, WatchdogState,
+    BackendKind, BeltRide, ClockKind, ControllerKind, ControllerMode, ControllerStatus, Epoch,
+    FaultCode, FaultRecord, Header, IoStatus, JointState, MachineVerdict, PlannerVerdict,
+    SetpointChunk, TorqueCommand, WatchdogState,
 };
 
 fn header(k: u64) -> Header {
@@ -31,6 +31,7 @@ fn joint_state() -> JointState {
         [1.0, f64::INFINITY, -0.0],
         [0.1 + 0.2, 1e-300, -123456.789e10],
     )
+    .with_belts(&[7, u32::MAX])
 }
 
 fn torque() -> TorqueCommand {
@@ -43,6 +44,13 @@ fn setpoints() -> SetpointChunk {
     chunk.points[0].q = [0.5, -0.5, 0.25];
     chunk.points[1].qdot = [1.0, 2.0, f64::NAN];
     chunk.points[1].qddot = [-3.0, 0.0, 4.5];
+    chunk.rides[1] = BeltRide {
+        weight: 0.5,
+        weight_rate: 2.0,
+        speed_mps: 0.4,
+        count: 123_456,
+        conveyor: 1,
+    };
     // Beyond `count`: never written.
     chunk.points[2].q = [9.0; 3];
     chunk
@@ -192,13 +200,13 @@ fn every_enum_is_written_by_name_and_code() {
     assert_eq!(all, GOLDEN_EVERY_ENUM);
 }
 
-const GOLDEN_JOINT_STATE: &str = "{\"header\":{\"cycle\":7,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":1},\"q\":[0.1,-0.2,null],\"qdot\":[1.0,null,-0.0],\"tau_measured\":[0.30000000000000004,1e-300,-1234567890000000.0]}";
-const GOLDEN_TORQUE: &str = "{\"header\":{\"cycle\":8,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":1},\"state_epoch\":\"000000000000002a\",\"tau\":[1.5,null,-2.25]}";
-const GOLDEN_SETPOINTS: &str = "{\"header\":{\"cycle\":9,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":1},\"first_cycle\":100,\"count\":2,\"points\":[{\"cycle\":100,\"q\":[0.5,-0.5,0.25],\"qdot\":[0.0,0.0,0.0],\"qddot\":[0.0,0.0,0.0]},{\"cycle\":101,\"q\":[0.0,0.0,0.0],\"qdot\":[1.0,2.0,null],\"qddot\":[-3.0,0.0,4.5]}]}";
-const GOLDEN_CONTROLLER_STATUS: &str = "{\"header\":{\"cycle\":10,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":1},\"reference\":{\"q\":[0.1,0.2,0.3],\"qdot\":[-0.1,0.0,0.1],\"qddot\":[1.0,-1.0,0.5]},\"error\":[1e-6,-2e-6,null],\"sliding\":[0.01,-0.02,0.03],\"b0\":1.25,\"b1\":null,\"wake_latency_ns\":12345,\"compute_ns\":6789,\"slack_ns\":-42,\"deadline_misses\":3,\"consecutive_misses\":2,\"planner_epoch\":\"0000000000000abc\",\"setpoints_end\":132,\"law\":\"AbfNtsmc\",\"law_code\":4,\"mode\":\"RunningOut\",\"mode_code\":3,\"planner_verdict\":\"RejectedGap\",\"planner_verdict_code\":4,\"machine_verdict\":\"Degraded\",\"machine_verdict_code\":2,\"fault\":{\"code\":\"NonFiniteInput\",\"code_id\":6,\"cycle\":10,\"joint\":-1,\"value\":null,\"limit\":0.0}}";
-const GOLDEN_IO_STATUS: &str = "{\"header\":{\"cycle\":11,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":1},\"bus_period_ns\":250000,\"applied_torque_cycle\":-1,\"overruns\":4,\"bus_errors\":5,\"wake_latency_ns\":6000,\"cycles_without_torque\":7,\"watchdog\":\"Tripped\",\"watchdog_code\":3,\"backend\":\"EtherCat\",\"backend_code\":2,\"clock\":\"Lockstep\",\"clock_code\":2,\"drives_enabled\":5,\"fault\":{\"code\":\"VelocityLimit\",\"code_id\":4,\"cycle\":11,\"joint\":2,\"value\":3.5,\"limit\":3.0}}";
-const GOLDEN_CONTROLLER_STATUS_UNKNOWN: &str = "{\"header\":{\"cycle\":10,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":1},\"reference\":{\"q\":[0.1,0.2,0.3],\"qdot\":[-0.1,0.0,0.1],\"qddot\":[1.0,-1.0,0.5]},\"error\":[1e-6,-2e-6,null],\"sliding\":[0.01,-0.02,0.03],\"b0\":1.25,\"b1\":null,\"wake_latency_ns\":12345,\"compute_ns\":6789,\"slack_ns\":-42,\"deadline_misses\":3,\"consecutive_misses\":2,\"planner_epoch\":\"0000000000000abc\",\"setpoints_end\":132,\"law\":\"unknown(200)\",\"law_code\":200,\"mode\":\"unknown(99)\",\"mode_code\":99,\"planner_verdict\":\"unknown(77)\",\"planner_verdict_code\":77,\"machine_verdict\":\"unknown(66)\",\"machine_verdict_code\":66,\"fault\":{\"code\":\"None\",\"code_id\":0,\"cycle\":0,\"joint\":-1,\"value\":0.0,\"limit\":0.0}}";
-const GOLDEN_IO_STATUS_UNKNOWN: &str = "{\"header\":{\"cycle\":11,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":1},\"bus_period_ns\":250000,\"applied_torque_cycle\":10,\"overruns\":4,\"bus_errors\":5,\"wake_latency_ns\":6000,\"cycles_without_torque\":7,\"watchdog\":\"unknown(9)\",\"watchdog_code\":9,\"backend\":\"unknown(8)\",\"backend_code\":8,\"clock\":\"unknown(7)\",\"clock_code\":7,\"drives_enabled\":5,\"fault\":{\"code\":\"unknown(999)\",\"code_id\":999,\"cycle\":11,\"joint\":-1,\"value\":1.0,\"limit\":0.0}}";
+const GOLDEN_JOINT_STATE: &str = "{\"header\":{\"cycle\":7,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":2},\"q\":[0.1,-0.2,null],\"qdot\":[1.0,null,-0.0],\"tau_measured\":[0.30000000000000004,1e-300,-1234567890000000.0],\"belt_counts\":[7,4294967295]}";
+const GOLDEN_TORQUE: &str = "{\"header\":{\"cycle\":8,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":2},\"state_epoch\":\"000000000000002a\",\"tau\":[1.5,null,-2.25]}";
+const GOLDEN_SETPOINTS: &str = "{\"header\":{\"cycle\":9,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":2},\"first_cycle\":100,\"count\":2,\"points\":[{\"cycle\":100,\"q\":[0.5,-0.5,0.25],\"qdot\":[0.0,0.0,0.0],\"qddot\":[0.0,0.0,0.0],\"ride\":{\"weight\":0.0,\"weight_rate\":0.0,\"speed_mps\":0.0,\"count\":0,\"conveyor\":0}},{\"cycle\":101,\"q\":[0.0,0.0,0.0],\"qdot\":[1.0,2.0,null],\"qddot\":[-3.0,0.0,4.5],\"ride\":{\"weight\":0.5,\"weight_rate\":2.0,\"speed_mps\":0.4,\"count\":123456,\"conveyor\":1}}]}";
+const GOLDEN_CONTROLLER_STATUS: &str = "{\"header\":{\"cycle\":10,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":2},\"reference\":{\"q\":[0.1,0.2,0.3],\"qdot\":[-0.1,0.0,0.1],\"qddot\":[1.0,-1.0,0.5]},\"error\":[1e-6,-2e-6,null],\"sliding\":[0.01,-0.02,0.03],\"b0\":1.25,\"b1\":null,\"wake_latency_ns\":12345,\"compute_ns\":6789,\"slack_ns\":-42,\"deadline_misses\":3,\"consecutive_misses\":2,\"planner_epoch\":\"0000000000000abc\",\"setpoints_end\":132,\"law\":\"AbfNtsmc\",\"law_code\":4,\"mode\":\"RunningOut\",\"mode_code\":3,\"planner_verdict\":\"RejectedGap\",\"planner_verdict_code\":4,\"machine_verdict\":\"Degraded\",\"machine_verdict_code\":2,\"fault\":{\"code\":\"NonFiniteInput\",\"code_id\":6,\"cycle\":10,\"joint\":-1,\"value\":null,\"limit\":0.0}}";
+const GOLDEN_IO_STATUS: &str = "{\"header\":{\"cycle\":11,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":2},\"bus_period_ns\":250000,\"applied_torque_cycle\":-1,\"overruns\":4,\"bus_errors\":5,\"wake_latency_ns\":6000,\"cycles_without_torque\":7,\"watchdog\":\"Tripped\",\"watchdog_code\":3,\"backend\":\"EtherCat\",\"backend_code\":2,\"clock\":\"Lockstep\",\"clock_code\":2,\"drives_enabled\":5,\"fault\":{\"code\":\"VelocityLimit\",\"code_id\":4,\"cycle\":11,\"joint\":2,\"value\":3.5,\"limit\":3.0}}";
+const GOLDEN_CONTROLLER_STATUS_UNKNOWN: &str = "{\"header\":{\"cycle\":10,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":2},\"reference\":{\"q\":[0.1,0.2,0.3],\"qdot\":[-0.1,0.0,0.1],\"qddot\":[1.0,-1.0,0.5]},\"error\":[1e-6,-2e-6,null],\"sliding\":[0.01,-0.02,0.03],\"b0\":1.25,\"b1\":null,\"wake_latency_ns\":12345,\"compute_ns\":6789,\"slack_ns\":-42,\"deadline_misses\":3,\"consecutive_misses\":2,\"planner_epoch\":\"0000000000000abc\",\"setpoints_end\":132,\"law\":\"unknown(200)\",\"law_code\":200,\"mode\":\"unknown(99)\",\"mode_code\":99,\"planner_verdict\":\"unknown(77)\",\"planner_verdict_code\":77,\"machine_verdict\":\"unknown(66)\",\"machine_verdict_code\":66,\"fault\":{\"code\":\"None\",\"code_id\":0,\"cycle\":0,\"joint\":-1,\"value\":0.0,\"limit\":0.0}}";
+const GOLDEN_IO_STATUS_UNKNOWN: &str = "{\"header\":{\"cycle\":11,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":2},\"bus_period_ns\":250000,\"applied_torque_cycle\":10,\"overruns\":4,\"bus_errors\":5,\"wake_latency_ns\":6000,\"cycles_without_torque\":7,\"watchdog\":\"unknown(9)\",\"watchdog_code\":9,\"backend\":\"unknown(8)\",\"backend_code\":8,\"clock\":\"unknown(7)\",\"clock_code\":7,\"drives_enabled\":5,\"fault\":{\"code\":\"unknown(999)\",\"code_id\":999,\"cycle\":11,\"joint\":-1,\"value\":1.0,\"limit\":0.0}}";
 const GOLDEN_EVERY_ENUM: &[&str] = &[
     "\"law\":\"Pid\",\"law_code\":1",
     "\"law\":\"Fopid\",\"law_code\":2",
@@ -233,6 +241,7 @@ const GOLDEN_EVERY_ENUM: &[&str] = &[
     "\"code\":\"TorqueTimeout\",\"code_id\":9",
     "\"code\":\"DriveFault\",\"code_id\":10",
     "\"code\":\"BusError\",\"code_id\":11",
+    "\"code\":\"BeltNotMeasured\",\"code_id\":12",
     "\"watchdog\":\"Disarmed\",\"watchdog_code\":1,\"backend\":\"Simulation\",\"backend_code\":1,\"clock\":\"Realtime\",\"clock_code\":1",
     "\"watchdog\":\"Disarmed\",\"watchdog_code\":1,\"backend\":\"Simulation\",\"backend_code\":1,\"clock\":\"Lockstep\",\"clock_code\":2",
     "\"watchdog\":\"Disarmed\",\"watchdog_code\":1,\"backend\":\"EtherCat\",\"backend_code\":2,\"clock\":\"Realtime\",\"clock_code\":1",

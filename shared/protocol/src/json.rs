@@ -29,9 +29,10 @@ use thiserror::Error;
 
 use crate::samples::{NO_JOINT, error_definition};
 use crate::{
-    BackendKind, ClockKind, ControllerKind, ControllerMode, ControllerStatus, FaultCode,
-    FaultRecord, Header, IoStatus, JOINTS, JointSetpoint, JointState, MachineVerdict,
-    PlannerVerdict, SETPOINT_CHUNK_LEN, SetpointChunk, TorqueCommand, WatchdogState,
+    BackendKind, BeltRide, CONVEYORS_MAX, ClockKind, ControllerKind, ControllerMode,
+    ControllerStatus, FaultCode, FaultRecord, Header, IoStatus, JOINTS, JointSetpoint, JointState,
+    MachineVerdict, PlannerVerdict, SETPOINT_CHUNK_LEN, SetpointChunk, TorqueCommand,
+    WatchdogState,
 };
 
 /// Why a message is not the JSON of its sample.
@@ -313,7 +314,7 @@ impl From<&SetpointJson> for JointSetpoint {
     }
 }
 
-/// Joint state measured by the I/O process (delta::JointState/v1).
+/// Joint state measured by the I/O process (delta::JointState/v2).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[schemars(title = "delta.JointState")]
 pub struct JointStateJson {
@@ -328,6 +329,10 @@ pub struct JointStateJson {
     /// Measured (simulation: applied) joint torque, joints 1, 2, 3 (N·m).
     #[serde(deserialize_with = "nullable_joints")]
     pub tau_measured: [f64; JOINTS],
+    /// Encoder counts of the cell's conveyors, in `[[conveyors]]` order, latched with the joints
+    /// (32-bit counters that wrap).
+    #[schemars(length(max = CONVEYORS_MAX))]
+    pub belt_counts: Vec<u32>,
 }
 
 impl JsonSample for JointState {
@@ -339,16 +344,22 @@ impl JsonSample for JointState {
             q: self.q,
             qdot: self.qdot,
             tau_measured: self.tau_measured,
+            belt_counts: self.belt_counts[..(self.belts as usize).min(CONVEYORS_MAX)].to_vec(),
         }
     }
 
     fn from_json(m: JointStateJson) -> Result<Self, JsonError> {
-        Ok(JointState {
-            header: m.header.header()?,
-            q: m.q,
-            qdot: m.qdot,
-            tau_measured: m.tau_measured,
-        })
+        if m.belt_counts.len() > CONVEYORS_MAX {
+            return Err(JsonError::Field {
+                field: "belt_counts",
+                value: format!("{} counts", m.belt_counts.len()),
+                allowed: "at most 4 counts, one per conveyor",
+            });
+        }
+        Ok(
+            JointState::new(m.header.header()?, m.q, m.qdot, m.tau_measured)
+                .with_belts(&m.belt_counts),
+        )
     }
 }
 
@@ -393,10 +404,52 @@ pub struct SetpointPointJson {
     pub cycle: u64,
     #[serde(flatten)]
     pub setpoint: SetpointJson,
+    /// How the reference rides a conveyor (all zero: fixed in the base frame).
+    pub ride: BeltRideJson,
+}
+
+/// How one cycle's reference rides a conveyor (delta::BeltRide/v1).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(title = "delta.BeltRide")]
+pub struct BeltRideJson {
+    /// How much of the belt's measured deviation from the forecast the reference takes, 0..1.
+    pub weight: f64,
+    /// d(weight)/dt (1/s).
+    pub weight_rate: f64,
+    /// The belt speed the plan assumed (m/s).
+    pub speed_mps: f64,
+    /// The encoder count the plan assumed (32 bits, wrapping).
+    pub count: u32,
+    /// The conveyor, an index into `[[conveyors]]`.
+    pub conveyor: u32,
+}
+
+impl From<&BeltRide> for BeltRideJson {
+    fn from(r: &BeltRide) -> Self {
+        BeltRideJson {
+            weight: r.weight,
+            weight_rate: r.weight_rate,
+            speed_mps: r.speed_mps,
+            count: r.count,
+            conveyor: r.conveyor,
+        }
+    }
+}
+
+impl From<&BeltRideJson> for BeltRide {
+    fn from(r: &BeltRideJson) -> Self {
+        BeltRide {
+            weight: r.weight,
+            weight_rate: r.weight_rate,
+            speed_mps: r.speed_mps,
+            count: r.count,
+            conveyor: r.conveyor,
+        }
+    }
 }
 
 /// Setpoints for count consecutive cycles from first_cycle, from the planner
-/// (delta::SetpointChunk/v1).
+/// (delta::SetpointChunk/v2).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[schemars(title = "delta.SetpointChunk")]
 pub struct SetpointChunkJson {
@@ -422,10 +475,12 @@ impl JsonSample for SetpointChunk {
             points: self
                 .valid_points()
                 .iter()
+                .zip(&self.rides)
                 .zip(self.first_cycle..)
-                .map(|(p, cycle)| SetpointPointJson {
+                .map(|((p, ride), cycle)| SetpointPointJson {
                     cycle,
                     setpoint: p.into(),
+                    ride: ride.into(),
                 })
                 .collect(),
         }
@@ -449,6 +504,7 @@ impl JsonSample for SetpointChunk {
                 });
             }
             chunk.points[i] = (&p.setpoint).into();
+            chunk.rides[i] = (&p.ride).into();
         }
         chunk.count = m.count;
         Ok(chunk)
@@ -875,8 +931,14 @@ mod tests {
         let point = &points["items"];
         let mut keys: Vec<&String> = point["properties"].as_object().unwrap().keys().collect();
         keys.sort();
-        assert_eq!(keys, ["cycle", "q", "qddot", "qdot"]);
-        assert_eq!(point["required"].as_array().unwrap().len(), 4);
+        assert_eq!(keys, ["cycle", "q", "qddot", "qdot", "ride"]);
+        assert_eq!(point["required"].as_array().unwrap().len(), 5);
+        assert_eq!(point["properties"]["ride"]["title"], "delta.BeltRide");
+        let state = schema::<JointState>();
+        assert_eq!(
+            state["properties"]["belt_counts"]["maxItems"],
+            CONVEYORS_MAX
+        );
         assert_eq!(point["properties"]["q"]["minItems"], JOINTS);
         assert_eq!(point["properties"]["q"]["maxItems"], JOINTS);
     }

@@ -2,7 +2,7 @@
 //! names of the services that carry them, and the quality of service they are opened with.
 //!
 //! - [`samples`]: fixed-layout `#[repr(C)]` payloads with explicit, versioned iceoryx2 type names
-//!   (`delta::JointState/v1`, ...). Every one starts with a [`Header`] (cycle `k`, monotonic
+//!   (`delta::JointState/v2`, ...). Every one starts with a [`Header`] (cycle `k`, monotonic
 //!   timestamp, producer epoch, protocol version) and has a `validate()` that a consumer calls on
 //!   receipt, so a NaN never reaches a drive.
 //! - [`names`]: the cell name and the service names under `delta/<cell>/...`.
@@ -29,13 +29,14 @@ pub mod samples;
 pub mod services;
 pub mod validate;
 
+pub use delta_conveyor::CONVEYORS_MAX;
 pub use delta_law::ControllerKind;
 pub use delta_names::{CellName, CellNameError, Role};
 pub use header::{Epoch, Header, PROTOCOL_VERSION};
 pub use ipc_config::{IpcConfigError, ipc_config};
 pub use samples::{
-    BackendKind, ClockKind, ControllerMode, ControllerStatus, FaultCode, FaultRecord, IoStatus,
-    JointSetpoint, JointState, LOGGED_CHANNELS, LOGGER_PACE_WINDOW, LoggerChannelStatus,
+    BackendKind, BeltRide, ClockKind, ControllerMode, ControllerStatus, FaultCode, FaultRecord,
+    IoStatus, JointSetpoint, JointState, LOGGED_CHANNELS, LOGGER_PACE_WINDOW, LoggerChannelStatus,
     LoggerState, LoggerStatus, MachineVerdict, PlannerVerdict, SETPOINT_CHUNK_LEN, SetpointChunk,
     TorqueCommand, WatchdogState,
 };

@@ -70,7 +70,7 @@ impl PayloadInfo {
         }
     }
 
-    /// The versioned iceoryx2 type name (`delta::JointState/v1`) that a peer's payload must match.
+    /// The versioned iceoryx2 type name (`delta::JointState/v2`) that a peer's payload must match.
     pub fn type_name(&self) -> &'static str {
         (self.type_name)()
     }
@@ -410,7 +410,7 @@ mod tests {
         let info = IO_STATE.payload();
         assert_eq!(info.name, "JointState");
         assert_eq!(info.size, size_of::<JointState>());
-        assert_eq!(info.type_name(), "delta::JointState/v1");
+        assert_eq!(info.type_name(), "delta::JointState/v2");
         let names: Vec<_> = SERVICES
             .iter()
             .filter_map(|s| s.payload().map(|p| p.name))

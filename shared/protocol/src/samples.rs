@@ -5,12 +5,12 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
-use crate::JOINTS;
 use crate::header::Header;
 use crate::validate::{
-    Field, MAX_ABS_ACCELERATION, MAX_ABS_ANGLE, MAX_ABS_TORQUE, MAX_ABS_VELOCITY, ValidationError,
-    check_finite, check_joints,
+    Field, MAX_ABS_ACCELERATION, MAX_ABS_ANGLE, MAX_ABS_BELT_SPEED, MAX_ABS_BELT_WEIGHT_RATE,
+    MAX_ABS_TORQUE, MAX_ABS_VELOCITY, ValidationError, check_bounded, check_finite, check_joints,
 };
+use crate::{CONVEYORS_MAX, JOINTS};
 use delta_law::ControllerKind;
 
 /// How [`ControllerStatus::error`] is formed, as a literal so that the field's documentation, the
@@ -144,6 +144,9 @@ coded_enum! {
         DriveFault = 10,
         /// Bus error: lost frames, working-counter mismatch.
         BusError = 11,
+        /// A setpoint rides a conveyor whose encoder count the state does not carry; `value` is
+        /// the conveyor's index, `limit` the number of counts the state carries.
+        BeltNotMeasured = 12,
     }
 }
 
@@ -290,7 +293,7 @@ fn code_of<T>(
 /// Joint state measured by the I/O process. Header `k`: the I/O cycle in which it was sampled.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("delta::JointState/v1")]
+#[type_name("delta::JointState/v2")]
 pub struct JointState {
     pub header: Header,
     /// Joint angles (rad).
@@ -299,6 +302,12 @@ pub struct JointState {
     pub qdot: [f64; JOINTS],
     /// Measured (sim: applied) joint torque (N·m).
     pub tau_measured: [f64; JOINTS],
+    /// Encoder counts of the cell's conveyors (`[[conveyors]]` in order), latched with the
+    /// joints: 32-bit counters that wrap. Entries from `belts` on are 0.
+    pub belt_counts: [u32; CONVEYORS_MAX],
+    /// How many of `belt_counts` are read.
+    pub belts: u32,
+    pub reserved: u32,
 }
 
 impl JointState {
@@ -315,11 +324,48 @@ impl JointState {
             q,
             qdot,
             tau_measured,
+            belt_counts: [0; CONVEYORS_MAX],
+            belts: 0,
+            reserved: 0,
         }
+    }
+
+    /// The same state with the belt counts `counts` (one per conveyor; past
+    /// [`CONVEYORS_MAX`] they are not carried).
+    pub fn with_belts(self, counts: &[u32]) -> Self {
+        let mut all = [0; CONVEYORS_MAX];
+        let n = counts.len().min(CONVEYORS_MAX);
+        all[..n].copy_from_slice(&counts[..n]);
+        // n ≤ CONVEYORS_MAX = 4: fits a u32.
+        self.with_belt_counts(all, n as u32)
+    }
+
+    /// The same state with the first `belts` of `counts` (at most [`CONVEYORS_MAX`]); the
+    /// others are zeroed, as the layout promises.
+    pub fn with_belt_counts(mut self, counts: [u32; CONVEYORS_MAX], belts: u32) -> Self {
+        let n = (belts as usize).min(CONVEYORS_MAX);
+        self.belt_counts = [0; CONVEYORS_MAX];
+        self.belt_counts[..n].copy_from_slice(&counts[..n]);
+        // n ≤ CONVEYORS_MAX = 4: fits a u32.
+        self.belts = n as u32;
+        self
+    }
+
+    /// Conveyor `belt`'s count, if the state carries it.
+    pub fn belt_count(&self, belt: usize) -> Option<u32> {
+        (belt < self.belts as usize).then(|| self.belt_counts[belt])
     }
 
     pub fn validate(&self) -> Result<(), ValidationError> {
         self.header.validate(Self::NAME)?;
+        if self.belts as usize > CONVEYORS_MAX {
+            return Err(ValidationError::IndexTooLarge {
+                sample: Self::NAME,
+                field: Field::scalar("belts"),
+                value: self.belts,
+                limit: CONVEYORS_MAX as u32 + 1,
+            });
+        }
         check_joints(Self::NAME, "q", None, &self.q, MAX_ABS_ANGLE)?;
         check_joints(Self::NAME, "qdot", None, &self.qdot, MAX_ABS_VELOCITY)?;
         check_joints(
@@ -414,12 +460,87 @@ enum Prefix {
     Reference,
 }
 
+/// How one cycle's reference rides a conveyor: the reference follows the belt's measured
+/// deviation from the plan's forecast, `weight` of it (docs/CONTROL.md §5.1.1).
+/// All zero: a reference fixed in the base frame.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("delta::BeltRide/v1")]
+pub struct BeltRide {
+    /// How much of the belt's deviation the reference takes, 0..=1: 0 fixed in the base frame,
+    /// 1 moving with the belt.
+    pub weight: f64,
+    /// d(weight)/dt (1/s).
+    pub weight_rate: f64,
+    /// The belt speed the plan assumed at this cycle (m/s).
+    pub speed_mps: f64,
+    /// The encoder count the plan assumed at this cycle (32 bits, wrapping).
+    pub count: u32,
+    /// The conveyor, an index into `[[conveyors]]`.
+    pub conveyor: u32,
+}
+
+impl BeltRide {
+    /// No ride: the reference is fixed in the base frame.
+    pub const NONE: Self = Self {
+        weight: 0.0,
+        weight_rate: 0.0,
+        speed_mps: 0.0,
+        count: 0,
+        conveyor: 0,
+    };
+
+    /// Whether the belt's measurement enters the reference at all.
+    pub fn rides(&self) -> bool {
+        self.weight != 0.0 || self.weight_rate != 0.0
+    }
+
+    fn validate(&self, sample: &'static str, point: u16) -> Result<(), ValidationError> {
+        let field = |name| Field {
+            name,
+            point: Some(point),
+            joint: None,
+        };
+        check_bounded(sample, field("rides.weight"), self.weight, 1.0)?;
+        if self.weight < 0.0 {
+            return Err(ValidationError::OutOfInterval {
+                sample,
+                field: field("rides.weight"),
+                value: self.weight,
+                min: 0.0,
+                max: 1.0,
+            });
+        }
+        check_bounded(
+            sample,
+            field("rides.weight_rate"),
+            self.weight_rate,
+            MAX_ABS_BELT_WEIGHT_RATE,
+        )?;
+        check_bounded(
+            sample,
+            field("rides.speed_mps"),
+            self.speed_mps,
+            MAX_ABS_BELT_SPEED,
+        )?;
+        if self.conveyor as usize >= CONVEYORS_MAX {
+            return Err(ValidationError::IndexTooLarge {
+                sample,
+                field: field("rides.conveyor"),
+                value: self.conveyor,
+                limit: CONVEYORS_MAX as u32,
+            });
+        }
+        Ok(())
+    }
+}
+
 /// Setpoints for `count` consecutive future cycles starting at `first_cycle`, from the planner.
 /// Header `k`: the newest controller cycle the planner had seen in `ctrl/status` when it wrote
 /// the chunk (so `first_cycle - k` is its lead). Only `points[..count]` are meaningful.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("delta::SetpointChunk/v1")]
+#[type_name("delta::SetpointChunk/v2")]
 pub struct SetpointChunk {
     pub header: Header,
     /// Cycle of `points[0]`.
@@ -428,6 +549,8 @@ pub struct SetpointChunk {
     pub count: u32,
     pub reserved: u32,
     pub points: [JointSetpoint; SETPOINT_CHUNK_LEN],
+    /// How each point rides a conveyor (`rides[i]` with `points[i]`).
+    pub rides: [BeltRide; SETPOINT_CHUNK_LEN],
 }
 
 impl SetpointChunk {
@@ -441,6 +564,7 @@ impl SetpointChunk {
             count: 0,
             reserved: 0,
             points: [JointSetpoint::ZERO; SETPOINT_CHUNK_LEN],
+            rides: [BeltRide::NONE; SETPOINT_CHUNK_LEN],
         }
     }
 
@@ -476,6 +600,7 @@ impl SetpointChunk {
         for (i, p) in self.valid_points().iter().enumerate() {
             // i < SETPOINT_CHUNK_LEN = 32: fits a u16.
             p.validate(Self::NAME, Prefix::Point(i as u16))?;
+            self.rides[i].validate(Self::NAME, i as u16)?;
         }
         Ok(())
     }

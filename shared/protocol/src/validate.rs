@@ -19,6 +19,10 @@ pub const MAX_ABS_VELOCITY: f64 = 1.0e3;
 pub const MAX_ABS_ACCELERATION: f64 = 1.0e6;
 /// Plausibility bound on a joint torque (N·m).
 pub const MAX_ABS_TORQUE: f64 = 1.0e4;
+/// Plausibility bound on a conveyor belt's speed (m/s).
+pub const MAX_ABS_BELT_SPEED: f64 = 100.0;
+/// Plausibility bound on how fast a belt weight changes (1/s): from 0 to 1 within 1 ms.
+pub const MAX_ABS_BELT_WEIGHT_RATE: f64 = 1.0e3;
 
 /// Names a field of a sample, down to the joint (`q[1]`) and, in a setpoint chunk, the point
 /// (`points[3].qdot[0]`).
@@ -100,6 +104,25 @@ pub enum ValidationError {
     },
     #[error("{sample}: producer epoch is 0 (unset); the producer did not fill the header")]
     MissingEpoch { sample: &'static str },
+    #[error(
+        "{sample}.{field} = {value} is outside {min}..={max}; the producer is broken or the sample corrupt"
+    )]
+    OutOfInterval {
+        sample: &'static str,
+        field: Field,
+        value: f64,
+        min: f64,
+        max: f64,
+    },
+    #[error(
+        "{sample}.{field} = {value} is not below {limit}; the producer is broken or the sample corrupt"
+    )]
+    IndexTooLarge {
+        sample: &'static str,
+        field: Field,
+        value: u32,
+        limit: u32,
+    },
     #[error("SetpointChunk.count = {count}, expected 1..={max}")]
     SetpointCount { count: u32, max: u32 },
     #[error("SetpointChunk: first_cycle {first_cycle} + count {count} overflows the cycle counter")]

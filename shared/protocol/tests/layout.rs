@@ -6,7 +6,7 @@ use std::mem::{align_of, offset_of, size_of};
 
 use delta_protocol::samples::{FaultRecord, JointSetpoint, LoggerChannelStatus, LoggerStatus};
 use delta_protocol::{
-    ControllerStatus, Header, IoStatus, JointState, PROTOCOL_VERSION, SETPOINT_CHUNK_LEN,
+    BeltRide, ControllerStatus, Header, IoStatus, JointState, PROTOCOL_VERSION, SETPOINT_CHUNK_LEN,
     SetpointChunk, TorqueCommand,
 };
 use iceoryx2::prelude::ZeroCopySend;
@@ -25,7 +25,7 @@ macro_rules! pin_layout {
 
 #[test]
 fn protocol_version_is_pinned() {
-    assert_eq!(PROTOCOL_VERSION, 1);
+    assert_eq!(PROTOCOL_VERSION, 2);
     assert_eq!(SETPOINT_CHUNK_LEN, 32);
 }
 
@@ -52,8 +52,8 @@ fn joint_setpoint_layout() {
 
 #[test]
 fn joint_state_layout() {
-    pin_layout!(JointState, size 104, align 8, name "delta::JointState/v1", {
-        header: 0, q: 32, qdot: 56, tau_measured: 80,
+    pin_layout!(JointState, size 128, align 8, name "delta::JointState/v2", {
+        header: 0, q: 32, qdot: 56, tau_measured: 80, belt_counts: 104, belts: 120, reserved: 124,
     });
 }
 
@@ -66,8 +66,15 @@ fn torque_command_layout() {
 
 #[test]
 fn setpoint_chunk_layout() {
-    pin_layout!(SetpointChunk, size 2352, align 8, name "delta::SetpointChunk/v1", {
-        header: 0, first_cycle: 32, count: 40, reserved: 44, points: 48,
+    pin_layout!(SetpointChunk, size 3376, align 8, name "delta::SetpointChunk/v2", {
+        header: 0, first_cycle: 32, count: 40, reserved: 44, points: 48, rides: 2352,
+    });
+}
+
+#[test]
+fn belt_ride_layout() {
+    pin_layout!(BeltRide, size 32, align 8, name "delta::BeltRide/v1", {
+        weight: 0, weight_rate: 8, speed_mps: 16, count: 24, conveyor: 28,
     });
 }
 

@@ -8,7 +8,7 @@ use delta_protocol::registry::{
     LOG_SNAPSHOT, LOG_STATUS, PLAN_SETPOINTS, PLAN_SETPOINTS_READY,
 };
 use delta_protocol::services::{self, ServiceOpenError, TORQUE_COMMAND_QOS};
-use delta_protocol::{CellName, JointState, TorqueCommand};
+use delta_protocol::{CellName, JointState, PROTOCOL_VERSION, TorqueCommand};
 use iceoryx2::node::NodeState;
 use iceoryx2::prelude::{
     AttributeSpecifier, CallbackProgression, Node, PortFactory as _, SemanticString as _,
@@ -201,7 +201,10 @@ fn a_service_of_another_build_is_refused_naming_both_versions() {
         .subscriber_max_buffer_size(q.subscriber_max_buffer_size)
         .subscriber_max_borrowed_samples(q.subscriber_max_borrowed_samples)
         .enable_safe_overflow(q.safe_overflow)
-        .create_with_attributes(&other_build_attributes("1", "0.10.0"))
+        .create_with_attributes(&other_build_attributes(
+            &PROTOCOL_VERSION.to_string(),
+            "0.10.0",
+        ))
         .unwrap();
     let ours = node(&sandbox, "ours");
     let err = IO_STATE.open(&ours, &cell).unwrap_err();
@@ -212,9 +215,9 @@ fn a_service_of_another_build_is_refused_naming_both_versions() {
     );
     for part in [
         &IO_STATE.name(&cell),
-        "delta-rt protocol 1 with iceoryx2 0.10.0",
+        &format!("delta-rt protocol {PROTOCOL_VERSION} with iceoryx2 0.10.0"),
         &format!(
-            "delta-rt protocol 1 with iceoryx2 {}",
+            "delta-rt protocol {PROTOCOL_VERSION} with iceoryx2 {}",
             delta_protocol::ICEORYX2_VERSION
         ),
     ] {
@@ -224,9 +227,9 @@ fn a_service_of_another_build_is_refused_naming_both_versions() {
 
 /// The payload of a future protocol: another type name, another layout.
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("delta::JointState/v2")]
+#[type_name("delta::JointState/v3")]
 #[repr(C)]
-struct JointStateV2 {
+struct JointStateV3 {
     header: delta_protocol::Header,
     q: [f64; 3],
     qdot: [f64; 3],
@@ -242,9 +245,9 @@ fn a_service_of_a_newer_protocol_is_refused_naming_both_versions() {
     let name = ServiceName::new(&IO_STATE.name(&cell)).unwrap();
     let _theirs = other
         .service_builder(&name)
-        .publish_subscribe::<JointStateV2>()
+        .publish_subscribe::<JointStateV3>()
         .create_with_attributes(&other_build_attributes(
-            "2",
+            &(PROTOCOL_VERSION + 1).to_string(),
             delta_protocol::ICEORYX2_VERSION,
         ))
         .unwrap();
@@ -252,11 +255,16 @@ fn a_service_of_a_newer_protocol_is_refused_naming_both_versions() {
     let err = IO_STATE.open(&ours, &cell).unwrap_err();
     let text = err.to_string();
     assert!(
-        text.contains("created by a process of delta-rt protocol 2 with"),
+        text.contains(&format!(
+            "created by a process of delta-rt protocol {} with",
+            PROTOCOL_VERSION + 1
+        )),
         "{text}"
     );
     assert!(
-        text.contains("this process is delta-rt protocol 1 with"),
+        text.contains(&format!(
+            "this process is delta-rt protocol {PROTOCOL_VERSION} with"
+        )),
         "{text}"
     );
 }

@@ -3,9 +3,10 @@
 use delta_protocol::samples::NO_JOINT;
 use delta_protocol::validate::{MAX_ABS_ANGLE, MAX_ABS_TORQUE};
 use delta_protocol::{
-    BackendKind, ClockKind, ControllerKind, ControllerMode, ControllerStatus, Epoch, FaultCode,
-    FaultRecord, Field, Header, IoStatus, JointSetpoint, JointState, PlannerVerdict,
-    SETPOINT_CHUNK_LEN, SetpointChunk, TorqueCommand, ValidationError, WatchdogState,
+    BackendKind, BeltRide, CONVEYORS_MAX, ClockKind, ControllerKind, ControllerMode,
+    ControllerStatus, Epoch, FaultCode, FaultRecord, Field, Header, IoStatus, JointSetpoint,
+    JointState, PROTOCOL_VERSION, PlannerVerdict, SETPOINT_CHUNK_LEN, SetpointChunk, TorqueCommand,
+    ValidationError, WatchdogState,
 };
 
 fn header(k: u64) -> Header {
@@ -74,14 +75,14 @@ fn joint_state() {
     ));
 
     let mut s = state();
-    s.header.protocol_version = 2;
+    s.header.protocol_version = PROTOCOL_VERSION + 1;
     assert!(matches!(
         s.validate(),
         Err(ValidationError::ProtocolVersion {
-            found: 2,
-            expected: 1,
+            found,
+            expected: PROTOCOL_VERSION,
             ..
-        })
+        }) if found == PROTOCOL_VERSION + 1
     ));
 }
 
@@ -372,4 +373,92 @@ fn the_machine_verdict_is_a_coded_enum() {
             code: 4
         })
     );
+}
+
+#[test]
+fn a_state_carries_at_most_conveyors_max_belt_counts() {
+    let s = state().with_belts(&[7, u32::MAX]);
+    assert_eq!(s.validate(), Ok(()));
+    assert_eq!(
+        (s.belt_count(0), s.belt_count(1), s.belt_count(2)),
+        (Some(7), Some(u32::MAX), None)
+    );
+    let mut s = state();
+    s.belts = CONVEYORS_MAX as u32 + 1;
+    let err = s.validate().unwrap_err();
+    assert!(
+        err.to_string()
+            .starts_with("JointState.belts = 5 is not below 5"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_ride_names_its_weight_rate_speed_or_conveyor_when_implausible() {
+    let ride = BeltRide {
+        weight: 0.5,
+        weight_rate: 2.0,
+        speed_mps: 0.4,
+        count: 123,
+        conveyor: 1,
+    };
+    let mut c = chunk(4);
+    c.rides[2] = ride;
+    assert_eq!(c.validate(), Ok(()));
+    // Rides past `count` are not read.
+    c.rides[5].weight = f64::NAN;
+    assert_eq!(c.validate(), Ok(()));
+
+    for (bad, field) in [
+        (
+            BeltRide {
+                weight: 1.5,
+                ..ride
+            },
+            "rides.weight",
+        ),
+        (
+            BeltRide {
+                weight: -0.1,
+                ..ride
+            },
+            "rides.weight",
+        ),
+        (
+            BeltRide {
+                weight: f64::NAN,
+                ..ride
+            },
+            "rides.weight",
+        ),
+        (
+            BeltRide {
+                weight_rate: f64::INFINITY,
+                ..ride
+            },
+            "rides.weight_rate",
+        ),
+        (
+            BeltRide {
+                speed_mps: 1e3,
+                ..ride
+            },
+            "rides.speed_mps",
+        ),
+        (
+            BeltRide {
+                conveyor: CONVEYORS_MAX as u32,
+                ..ride
+            },
+            "rides.conveyor",
+        ),
+    ] {
+        let mut c = chunk(4);
+        c.rides[3] = bad;
+        let err = c.validate().unwrap_err().to_string();
+        assert!(
+            err.starts_with(&format!("SetpointChunk.points[3].{field} = ")),
+            "{bad:?}: {err}"
+        );
+    }
 }

@@ -219,7 +219,10 @@ pub fn run(
     Ok(PingPong {
         round_trips,
         warm_up,
-        payload: "delta::JointState/v1".into(),
+        payload: delta_protocol::registry::IO_STATE
+            .payload()
+            .type_name()
+            .into(),
         payload_bytes: std::mem::size_of::<JointState>(),
         ping: ping_result,
         pong: pong_result,

@@ -1402,8 +1402,8 @@ mod tests {
         PingPong {
             round_trips: 3,
             warm_up: 1,
-            payload: "delta::JointState/v1".into(),
-            payload_bytes: 104,
+            payload: "delta::JointState/v2".into(),
+            payload_bytes: 128,
             ping: role(
                 Role::Ping,
                 0,
