@@ -48,6 +48,8 @@ struct Logged {
     torque: Vec<(u64, [f64; 3])>,
     /// `io/state` header cycles.
     state_cycles: Vec<u64>,
+    /// `io/state` belt counts, one list per state.
+    belt_counts: Vec<Vec<u32>>,
     messages: BTreeMap<String, u64>,
 }
 
@@ -111,6 +113,17 @@ fn collect(logged: &mut Logged, m: &mcap::Message) {
         logged.torque.push((cycle, [tau(0), tau(1), tau(2)]));
     } else if m.channel.topic == topic(registry::IO_STATE.leaf) {
         logged.state_cycles.push(cycle);
+        let counts = v["belt_counts"].as_array().expect("belt_counts");
+        logged.belt_counts.push(
+            counts
+                .iter()
+                .map(|c| {
+                    c.as_u64()
+                        .and_then(|c| u32::try_from(c).ok())
+                        .expect("a u32 count")
+                })
+                .collect(),
+        );
     }
 }
 
@@ -190,6 +203,20 @@ fn a_10_s_lockstep_run_is_logged_without_gaps() {
     let report = report_of(&out);
     assert_eq!(report["cycles"], 20_000);
     let files = assert_lossless(&sandbox, &report);
+    // The shipped belt runs in the same cycles as the joints: every state carries its count,
+    // which never runs backwards and covers 10 s at 0.5 m/s ±5 % at 10⁵ counts/m.
+    let logged = read_finalised(&files);
+    assert!(logged.belt_counts.iter().all(|c| c.len() == 1));
+    let counts: Vec<u32> = logged.belt_counts.iter().map(|c| c[0]).collect();
+    assert!(
+        counts.windows(2).all(|w| w[1] >= w[0]),
+        "the belt ran backwards"
+    );
+    let travel = f64::from(counts[counts.len() - 1] - counts[0]);
+    assert!(
+        (0.94 * 500_000.0..=1.06 * 500_000.0).contains(&travel),
+        "{travel} counts in 10 s"
+    );
     // The clock was paced by the logger (how often it waited depends on the machine).
     let io = read_json(&sandbox.out.join("delta-sim-io.json"));
     assert!(io["logger_waits"].as_u64().is_some(), "{io}");

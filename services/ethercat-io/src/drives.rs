@@ -2,6 +2,7 @@
 
 use crate::engine::{Engine, Measured};
 use delta_io::{DrivePolicy, Drives, Measurement, TorqueIn};
+use delta_protocol::CONVEYORS_MAX;
 use delta_rt_support::{Histogram, monotonic_ns};
 use futures_lite::future::block_on;
 use std::convert::Infallible;
@@ -39,10 +40,14 @@ impl Drives for BusDrives<'_> {
         let measured = block_on(self.engine.cycle(k, newest, reset));
         self.exchange.record(monotonic_ns().saturating_sub(before));
         Ok(match measured {
+            // The segment has no conveyor encoder yet: its states carry no belt count, and a
+            // setpoint riding a belt faults the controller (`BeltNotMeasured`).
             Measured::State(fb) => Some(Measurement {
                 q: fb.q,
                 qdot: fb.qdot,
                 tau: fb.tau,
+                belt_counts: [0; CONVEYORS_MAX],
+                belts: 0,
             }),
             Measured::Nothing => None,
         })

@@ -1,34 +1,52 @@
-//! The simulated drives: the plant of CONTROL.md §3.2 under the shared drive policy.
+//! The simulated drives: the plant of CONTROL.md §3.2 under the shared drive policy, and the
+//! cell's simulated conveyors, whose encoders are read in the same cycle as the joints.
 
+use delta_conveyor::BeltMotion;
 use delta_io::{DriveCommand, DrivePolicy, Drives, Measurement, TorqueIn};
+use delta_protocol::CONVEYORS_MAX;
 use delta_robot::Vector3;
 use delta_robot::plant::{Plant, PlantError};
 
 /// The plant behind the drive policy. The plant's time is the cycle count: the step of cycle k
 /// runs after state k is out, with the command of cycle k, so a stall of the host stalls the
-/// simulated drives too and never runs the robot open-loop on a stale torque.
+/// simulated drives too and never runs the robot open-loop on a stale torque. The belts run on
+/// the same count: a stalled host stalls them too, and the robot never sees a belt that ran on
+/// while its own time stood still.
 pub struct SimDrives {
     plant: Plant,
     policy: DrivePolicy,
     command: DriveCommand,
+    /// `[[conveyors]]` order; at most [`CONVEYORS_MAX`] (the configuration refuses more).
+    belts: Vec<BeltMotion>,
 }
 
 impl SimDrives {
-    pub fn new(plant: Plant, policy: DrivePolicy) -> Self {
+    /// `belts` beyond [`CONVEYORS_MAX`] are not simulated (the configuration refuses them).
+    pub fn new(plant: Plant, policy: DrivePolicy, mut belts: Vec<BeltMotion>) -> Self {
+        belts.truncate(CONVEYORS_MAX);
         Self {
             plant,
             policy,
             command: DriveCommand::Ready,
+            belts,
         }
     }
 
-    /// State k, before cycle k's command is applied (the torque: the one applied in cycle k−1).
+    /// State k, before cycle k's command is applied (the torque: the one applied in cycle k−1),
+    /// with the belts' counts at t_k.
     pub fn measure(&self) -> Measurement {
         let m = self.plant.measure();
+        let mut belt_counts = [0; CONVEYORS_MAX];
+        for (count, belt) in belt_counts.iter_mut().zip(&self.belts) {
+            *count = belt.count().0;
+        }
         Measurement {
             q: m.q.into(),
             qdot: m.qdot.into(),
             tau: (*self.plant.last_applied()).into(),
+            belt_counts,
+            // At most CONVEYORS_MAX = 4 (truncated in `new`): fits a u32.
+            belts: self.belts.len() as u32,
         }
     }
 
@@ -42,6 +60,9 @@ impl SimDrives {
     /// The simulated drives over [t_k, t_{k+1}): in operation with the torque, or braked (quick
     /// stop) at zero.
     fn step(&mut self) -> Result<(), PlantError> {
+        for belt in &mut self.belts {
+            belt.step();
+        }
         match self.command {
             DriveCommand::Torque(tau) => {
                 self.plant.set_brakes(false);

@@ -32,7 +32,14 @@ pub struct Args {
     /// than 128 cycles ahead of the slowest such logger (lossless logging at any speed).
     #[arg(long)]
     pub pace_logger: bool,
+    /// Draws the simulated belts' speed variation (`[conveyors.sim]`): the same seed, the same
+    /// belts.
+    #[arg(long, default_value_t = DEFAULT_BELT_SEED)]
+    pub belt_seed: u64,
 }
+
+/// `--belt-seed` unless told otherwise.
+pub const DEFAULT_BELT_SEED: u64 = 1;
 
 impl ServiceArgs for Args {
     const ROLE: Role = Role::SimIo;
@@ -55,6 +62,10 @@ impl ServiceArgs for Args {
         };
         self.timing.push_to(line);
         line.flag("--pace-logger", self.pace_logger);
+        // The default is left out: a unit or a run that never set it reads as before.
+        if self.belt_seed != DEFAULT_BELT_SEED {
+            line.value("--belt-seed", self.belt_seed.to_string());
+        }
     }
 }
 
@@ -87,6 +98,7 @@ mod tests {
                 duration: 0.0,
             },
             pace_logger: true,
+            belt_seed: 7,
         };
         let job = Args {
             job: Some("config/jobs/four heights.toml".into()),

@@ -7,7 +7,7 @@ use crate::pace::LoggerPacer;
 use delta_io::{ClockRecorder, ClockRun, IoPorts};
 use delta_protocol::registry::{CTRL_TORQUE, CTRL_TORQUE_READY};
 use delta_protocol::services::{CTRL_DEAD, CTRL_STOPPED, TORQUE_READY};
-use delta_protocol::{Epoch, Header, JointState, TorqueCommand};
+use delta_protocol::{Epoch, Header, TorqueCommand};
 use delta_rt_support::{monotonic_ns, shutdown};
 use delta_service::{AtService, wait_event};
 use iceoryx2::port::listener::Listener;
@@ -41,12 +41,7 @@ pub fn run(
             p.before_cycle(k)?;
         }
         let m = drives.measure();
-        ports.publish_state(&JointState::new(
-            Header::new(k, monotonic_ns(), epoch),
-            m.q,
-            m.qdot,
-            m.tau,
-        ))?;
+        ports.publish_state(&m.state(Header::new(k, monotonic_ns(), epoch)))?;
         let torque = wait_for_torque(
             ports.torque_subscriber(),
             torque_ready,

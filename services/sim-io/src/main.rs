@@ -2,6 +2,9 @@
 //! as an EtherCAT bus cycle does: in cycle k it takes the newest torque, publishes state k, and
 //! steps the plant over [t_k, t_{k+1}).
 //!
+//! The cell's conveyors run beside the robot (`[conveyors.sim]`, varied by `--belt-seed`), stepped
+//! on the same cycle count; each state carries their encoder counts of that cycle.
+//!
 //! - `realtime`: the I/O processes' one clock loop (`delta_io::run_realtime`) over the plant
 //!   (`drives`): the torque computed from state k−1 is applied in cycle k (one-cycle transport
 //!   delay, as on a real bus). Late torque is counted; the last one is held up to the watchdog
@@ -19,6 +22,7 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 use delta_alloc_counter::CountingAllocator;
 use delta_config::{ClockMode, IoBackend};
+use delta_conveyor::{BeltMotion, EncoderCount, SpeedProfile};
 use delta_io::{ClockFigures, DrivePolicy, Drives, IoPorts, IoSummary};
 use delta_protocol::registry::CTRL_TORQUE_READY;
 use delta_protocol::{Epoch, Header, IoStatus};
@@ -81,6 +85,7 @@ fn run(args: Args) -> Result<()> {
         period_s,
         initial,
     )?;
+    let belts = simulated_belts(&cfg.conveyors, period_s, args.belt_seed)?;
     let debug_build = delta_rt_support::warn_if_debug_build("delta-sim-io");
 
     let node = cell.node(delta_service::Role::SimIo)?;
@@ -133,7 +138,7 @@ fn run(args: Args) -> Result<()> {
         period_s,
         cfg.runtime.io.watchdog_s,
     );
-    let mut drives = SimDrives::new(plant, policy);
+    let mut drives = SimDrives::new(plant, policy, belts);
     let (run, stopped) = match &torque_ready {
         Some(torque_ready) => {
             let r = lockstep::run(
@@ -183,4 +188,42 @@ fn run(args: Args) -> Result<()> {
         bail!(reason);
     }
     Ok(())
+}
+
+/// The belts of `[[conveyors]]` as their `[conveyors.sim]` describes them, each encoder at 0 when
+/// the clock starts. A conveyor without `[conveyors.sim]` stands still (and says so): its count
+/// never moves, as a real belt's whose drive is off.
+fn simulated_belts(
+    conveyors: &[delta_config::ConveyorSection],
+    period_s: f64,
+    seed: u64,
+) -> Result<Vec<BeltMotion>> {
+    conveyors
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let profile = match &c.sim {
+                Some(sim) => sim.profile(),
+                None => {
+                    tracing::warn!(
+                        conveyor = c.name,
+                        "no [conveyors.sim]: the simulated belt stands still"
+                    );
+                    SpeedProfile::standing()
+                }
+            };
+            profile
+                .validate()
+                .with_context(|| format!("[[conveyors]] {} ([conveyors.sim])", c.name))?;
+            // One stream per belt: two belts of one seed do not vary alike.
+            let belt_seed = seed.wrapping_add(i as u64);
+            Ok(BeltMotion::new(
+                profile,
+                c.counts_per_m,
+                period_s,
+                belt_seed,
+                EncoderCount(0),
+            ))
+        })
+        .collect()
 }

@@ -54,6 +54,16 @@ impl SpeedProfile {
     /// Most scripted stops.
     pub const STOPS_MAX: usize = 1000;
 
+    /// A belt whose drive is off: it never moves.
+    pub fn standing() -> SpeedProfile {
+        SpeedProfile {
+            nominal_mps: 0.0,
+            variation: Variation::Steady,
+            accel_mps2: 1.0,
+            stops: Vec::new(),
+        }
+    }
+
     /// The checks of every field; the first breach is returned.
     pub fn validate(&self) -> Result<(), MotionError> {
         fn bad(field: impl Into<String>, value: f64, allowed: &'static str) -> MotionError {

@@ -11,7 +11,7 @@
 //! The loop allocates nothing after the warm-up, which [`ClockRecorder`] proves by counting.
 
 use crate::{DrivePolicy, IoPortError, IoPorts, TorqueIn};
-use delta_protocol::{Epoch, Header, IoStatus, JOINTS, JointState};
+use delta_protocol::{CONVEYORS_MAX, Epoch, Header, IoStatus, JOINTS, JointState};
 use delta_rt_support::{Histogram, PeriodicTimer, Wake, monotonic_ns, shutdown};
 use delta_service::{AllocationWindow, ClockSteadyState, ClockSteadyStateSummary, WARM_UP_CYCLES};
 use thiserror::Error;
@@ -24,6 +24,18 @@ pub struct Measurement {
     pub qdot: [f64; JOINTS],
     /// The torque the drives applied [N·m] (the plant: the one applied in the previous cycle).
     pub tau: [f64; JOINTS],
+    /// The conveyors' encoder counts (`[[conveyors]]` order), latched with the joints; the first
+    /// `belts` are read.
+    pub belt_counts: [u32; CONVEYORS_MAX],
+    pub belts: u32,
+}
+
+impl Measurement {
+    /// State `header` of this measurement, as it goes on the bus.
+    pub fn state(&self, header: Header) -> JointState {
+        JointState::new(header, self.q, self.qdot, self.tau)
+            .with_belt_counts(self.belt_counts, self.belts)
+    }
 }
 
 /// The drives an I/O process serves (the simulated plant, an EtherCAT segment), as its realtime
@@ -189,12 +201,7 @@ pub fn run_realtime<D: Drives>(
         let newest = ports.newest_torque(epoch, clock.rejected_torques())?;
         let reset = ports.reset_requested()?;
         match drives.cycle(k, newest, reset).map_err(ClockError::Drives)? {
-            Some(m) => ports.publish_state(&JointState::new(
-                Header::new(k, monotonic_ns(), epoch),
-                m.q,
-                m.qdot,
-                m.tau,
-            ))?,
+            Some(m) => ports.publish_state(&m.state(Header::new(k, monotonic_ns(), epoch)))?,
             None => clock.no_state(),
         }
         timer.shift(drives.take_clock_correction_ns());

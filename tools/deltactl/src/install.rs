@@ -317,6 +317,7 @@ pub fn units(plan: &UnitPlan) -> Result<Vec<(&'static str, String)>> {
                 job: None,
                 timing: runs_until_stopped.clone(),
                 pace_logger: false,
+                belt_seed: delta_sim_io::DEFAULT_BELT_SEED,
             };
             let _ = writeln!(io, "{}", exec_start(&bin, &args));
         }

@@ -161,6 +161,7 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
             job: args.job.clone(),
             timing,
             pace_logger: false,
+            belt_seed: delta_sim_io::DEFAULT_BELT_SEED,
         }),
         IoBackend::Ethercat => {
             if args.clock != ClockMode::Realtime {
