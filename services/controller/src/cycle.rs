@@ -20,7 +20,10 @@
 
 use crate::summary::{RunFacts, SteadyStateHistograms, Summary};
 use crate::trace::{Trace, TraceRow};
-use crate::{ChunkVerdict, ControllerCore, Offer, ReferenceSource, StepOutput, checked_model};
+use crate::{
+    BeltCounts, ChunkVerdict, ControllerCore, Offer, ReferenceSource, RideError, StepError,
+    StepOutput, checked_model,
+};
 use delta_config::{CellConfig, ClockMode};
 use delta_protocol::{
     ControllerKind, ControllerMode, ControllerStatus, Epoch, FaultCode, FaultRecord, Header,
@@ -528,10 +531,11 @@ impl ControllerCycle {
                 "the I/O process reset its fault: resumed at rest on the measured pose"
             );
         }
-        let out = match self.core.compute_torque(k, &measured, terms) {
+        let belts = BeltCounts::of(&hand.state);
+        let out = match self.core.compute_torque(k, &measured, terms, &belts) {
             Ok(out) => out,
             Err(e) => {
-                let fault = FaultRecord::new(FaultCode::NonFiniteInput, k, None, f64::NAN, 0.0);
+                let fault = step_fault(&e, k);
                 self.stop(fault, format_args!("the control step failed: {e}"));
                 return Torque::Withheld(&self.status);
             }
@@ -763,6 +767,35 @@ fn setpoint_of(r: &JointReference) -> JointSetpoint {
     }
 }
 
+/// The fault record of a step that produced no torque.
+fn step_fault(e: &StepError, k: u64) -> FaultRecord {
+    match *e {
+        StepError::Control(_) => {
+            FaultRecord::new(FaultCode::NonFiniteInput, k, None, f64::NAN, 0.0)
+        }
+        StepError::Ride(RideError::NotMeasured { conveyor, belts }) => FaultRecord::new(
+            FaultCode::BeltNotMeasured,
+            k,
+            None,
+            f64::from(conveyor),
+            f64::from(belts),
+        ),
+        StepError::Ride(RideError::UnknownConveyor {
+            conveyor,
+            configured,
+        }) => FaultRecord::new(
+            FaultCode::BeltNotMeasured,
+            k,
+            None,
+            f64::from(conveyor),
+            f64::from(configured),
+        ),
+        StepError::Ride(RideError::OutOfReach { shift_m, .. }) => {
+            FaultRecord::new(FaultCode::PositionLimit, k, None, shift_m, 0.0)
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -786,6 +819,14 @@ mod tests {
     }
 
     fn cycle_with(policy: FaultPolicy, lockstep: bool) -> ControllerCycle {
+        cycle_on(policy, lockstep, &[])
+    }
+
+    fn cycle_on(
+        policy: FaultPolicy,
+        lockstep: bool,
+        belts: &[delta_conveyor::Belt],
+    ) -> ControllerCycle {
         let model = DeltaModel::new(Geometry::RL5, &MassParams::RL5, 0.0);
         let law = Controller::new(ControllerKind::Pid, &GainProfile::RECOMMENDED, model, TS);
         let limits = HandoverLimits {
@@ -793,7 +834,8 @@ mod tests {
             position_tolerance_rad: 1e-3,
             velocity_tolerance_radps: 1e-2,
         };
-        let core = ControllerCore::new(law, TS, 100.0, limits);
+        let core =
+            ControllerCore::new(law, TS, 100.0, limits).with_belts(crate::BeltFollower::new(belts));
         let setup = CycleSetup {
             law: ControllerKind::Pid,
             epoch: Epoch::from_raw(0x20).unwrap(),
@@ -1285,6 +1327,67 @@ mod tests {
         assert_eq!(s.fault.fault_code(), Some(FaultCode::TorqueLimit));
         assert_eq!((s.fault.cycle, s.fault.limit), (3, 100.0));
         assert!(s.fault.value >= 100.0);
+    }
+
+    /// The shipped belt: along +x, 10⁵ counts per metre.
+    fn belt() -> delta_conveyor::Belt {
+        delta_conveyor::Belt::new([-0.6, 0.0, -1.05], [1.0, 0.0], 100_000.0, 0.4).unwrap()
+    }
+
+    /// [`at_rest`] with every point riding conveyor 0, the plan expecting its count at `count`.
+    fn riding_at_rest(epoch: u64, first: u64, q: f64, count: u32) -> SetpointChunk {
+        let mut c = at_rest(epoch, first, q);
+        for r in c.rides.iter_mut() {
+            *r = delta_protocol::BeltRide {
+                weight: 1.0,
+                weight_rate: 0.0,
+                speed_mps: 0.0,
+                count,
+                conveyor: 0,
+            };
+        }
+        c
+    }
+
+    #[test]
+    fn a_riding_setpoint_moves_with_the_belt_count_of_its_own_state() {
+        let mut c = cycle_on(policy(0), false, &[belt()]);
+        // The belt stands 500 counts (5 mm) past the plan's forecast.
+        let s = state(0, POSE).with_belts(&[1_500]);
+        let o = wake(
+            &mut c,
+            &[s],
+            &[riding_at_rest(3, 0, 0.3, 1_000)],
+            &[],
+            -100_000,
+        );
+        assert!(o.torque.is_some());
+        let reference = o.status.unwrap().reference.q;
+        let kin = delta_robot::DeltaKinematics::new(Geometry::RL5);
+        let planned = kin.fk(&POSE.into()).unwrap();
+        let followed = kin.fk(&reference.into()).unwrap();
+        let shift = followed - planned;
+        assert!(
+            (shift - delta_robot::Vector3::new(0.005, 0.0, 0.0)).norm() < 1e-9,
+            "{shift:?}"
+        );
+    }
+
+    #[test]
+    fn a_ride_on_a_belt_the_state_does_not_carry_stops_the_controller_by_name() {
+        let mut c = cycle_on(policy(0), false, &[belt()]);
+        let o = wake(
+            &mut c,
+            &[state(0, POSE)],
+            &[riding_at_rest(3, 0, 0.3, 1_000)],
+            &[],
+            -100_000,
+        );
+        assert!(o.torque.is_none(), "no torque from a guess");
+        let s = o.status.unwrap();
+        assert_eq!(s.mode, ControllerMode::Stopped as u8);
+        assert_eq!(s.fault.fault_code(), Some(FaultCode::BeltNotMeasured));
+        assert_eq!((s.fault.value, s.fault.limit), (0.0, 0.0));
     }
 
     #[test]

@@ -4,6 +4,7 @@
 //! ([`Args`]).
 
 pub mod args;
+pub mod belt;
 pub mod cycle;
 pub mod ring;
 pub mod spin;
@@ -11,6 +12,7 @@ pub mod summary;
 pub mod trace;
 
 pub use args::Args;
+pub use belt::{BeltCounts, BeltFollower, RideError};
 pub use cycle::{
     ControllerCycle, CycleCounts, CycleSetup, FaultPolicy, IO_STATUS_LAG, Intake, Sent, Torque,
 };
@@ -105,6 +107,17 @@ pub struct ControllerCore {
     unfinished: Option<UnfinishedStep>,
     /// The I/O process holds the drives in a latched fault: no step runs until [`ControllerCore::resume`].
     frozen: bool,
+    /// The conveyors riding setpoints move with.
+    belts: BeltFollower,
+}
+
+/// Why a control step produced no torque.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum StepError {
+    #[error(transparent)]
+    Control(#[from] ControlError),
+    #[error(transparent)]
+    Ride(#[from] RideError),
 }
 
 /// What became of one chunk offered by a planner.
@@ -151,7 +164,15 @@ impl ControllerCore {
             stats: TrackingStats::new(),
             unfinished: None,
             frozen: false,
+            belts: BeltFollower::none(),
         }
+    }
+
+    /// The same core following the cell's conveyors (`[[conveyors]]` in order) for setpoints
+    /// that ride them.
+    pub fn with_belts(mut self, belts: BeltFollower) -> Self {
+        self.belts = belts;
+        self
     }
 
     /// Epoch of the planner whose stream is buffered (0 before any).
@@ -372,17 +393,21 @@ impl ControllerCore {
         self.law.model_needs()
     }
 
-    /// One whole control step for cycle `k` on the measured state: the model evaluated,
-    /// [`ControllerCore::compute_torque`], then [`ControllerCore::finish_step`].
-    pub fn step(&mut self, k: u64, measured: &PlantState) -> Result<StepOutput, ControlError> {
-        let terms = self.model().terms(&measured.q, &measured.qdot)?;
-        let out = self.compute_torque(k, measured, &terms)?;
+    /// One whole control step for cycle `k` on the measured state (no conveyor read): the model
+    /// evaluated, [`ControllerCore::compute_torque`], then [`ControllerCore::finish_step`].
+    pub fn step(&mut self, k: u64, measured: &PlantState) -> Result<StepOutput, StepError> {
+        let terms = self
+            .model()
+            .terms(&measured.q, &measured.qdot)
+            .map_err(ControlError::from)?;
+        let out = self.compute_torque(k, measured, &terms, &BeltCounts::NONE)?;
         self.finish_step();
         Ok(out)
     }
 
     /// What lies between the state of cycle `k` and its torque: the reference from the ring (or
-    /// the last one held at rest, or the measured position at rest before any setpoint), the
+    /// the last one held at rest, or the measured position at rest before any setpoint), moved
+    /// with its belt when it rides one (on `belts`, the counts of the same state), the
     /// law's compute on the model `terms` at `measured` ([`ControllerCore::model`]), the
     /// saturation. Everything else the step owes (the law's post_update, with the GL tails of
     /// k + 1, and the tracking statistics) is left to [`ControllerCore::finish_step`], which the
@@ -393,10 +418,19 @@ impl ControllerCore {
         k: u64,
         measured: &PlantState,
         terms: &ModelTerms,
-    ) -> Result<StepOutput, ControlError> {
+        belts: &BeltCounts,
+    ) -> Result<StepOutput, StepError> {
         self.finish_step();
+        self.belts.observe(k as f64 * self.period_s, belts);
         let (mut reference, mut source) = match self.ring.get(k) {
-            Some(p) => (reference_of(p), ReferenceSource::Planner),
+            Some(p) => {
+                let planned = reference_of(p);
+                let ride = self.ring.ride(k);
+                let reference = self
+                    .belts
+                    .ride(self.law.model().kinematics(), &planned, &ride)?;
+                (reference, ReferenceSource::Planner)
+            }
             None => self.internal_reference(measured),
         };
         // Taking up a new stream after the last one ran out: only if it starts where the
@@ -783,7 +817,9 @@ mod tests {
             };
             let a = whole.step(k, &measured).unwrap();
             let terms = split.model().terms(&measured.q, &measured.qdot).unwrap();
-            let b = split.compute_torque(k, &measured, &terms).unwrap();
+            let b = split
+                .compute_torque(k, &measured, &terms, &BeltCounts::NONE)
+                .unwrap();
             assert_eq!(a, b, "cycle {k}");
             assert_eq!(whole.finish_step(), split.finish_step(), "cycle {k}");
         }

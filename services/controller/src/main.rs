@@ -13,8 +13,8 @@ use delta_alloc_counter::CountingAllocator;
 use delta_config::{ClockMode, WakeMode};
 use delta_control::Controller;
 use delta_controller::{
-    Args, ControllerCore, ControllerCycle, CycleSetup, FaultPolicy, HandoverLimits, Intake,
-    RunFacts, Sent, SpinSchedule, Torque,
+    Args, BeltFollower, ControllerCore, ControllerCycle, CycleSetup, FaultPolicy, HandoverLimits,
+    Intake, RunFacts, Sent, SpinSchedule, Torque,
 };
 use delta_protocol::registry::{
     CTRL_STATUS, CTRL_TORQUE, CTRL_TORQUE_READY, IO_STATE, IO_STATE_READY, IO_STATUS,
@@ -60,7 +60,16 @@ fn run(args: Args) -> Result<()> {
     let model = DeltaModel::new(cfg.robot.geometry, &cfg.robot.mass, 0.0);
     let law = Controller::new(args.controller, gains, model, period_s);
     let limits = HandoverLimits::from_config(&cfg.runtime.controller);
-    let core = ControllerCore::new(law, period_s, cfg.cell.torque_limit_nm, limits);
+    let belts = cfg
+        .conveyors
+        .iter()
+        .map(|c| {
+            c.belt()
+                .with_context(|| format!("[[conveyors]] {}", c.name))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let core = ControllerCore::new(law, period_s, cfg.cell.torque_limit_nm, limits)
+        .with_belts(BeltFollower::new(&belts));
     let debug_build = delta_rt_support::warn_if_debug_build("delta-controller");
     // The fast checks of `deltactl doctor` (no latency probe): a degraded machine is logged and
     // reported in the summary and in `ControllerStatus.machine_verdict`, never silent.

@@ -1,6 +1,6 @@
 //! Setpoints indexed by cycle, fed by planner chunks ahead of time.
 
-use delta_protocol::{JointSetpoint, SetpointChunk};
+use delta_protocol::{BeltRide, JointSetpoint, SetpointChunk};
 
 /// Cycles the ring holds: the largest planner look-ahead (4096) plus a chunk, rounded up.
 pub const RING_CAPACITY: usize = 8192;
@@ -30,6 +30,8 @@ pub enum ChunkVerdict {
 /// not yet consumed by the controller.
 pub struct SetpointRing {
     points: Box<[JointSetpoint]>,
+    /// How each point rides a conveyor, `rides[i]` with `points[i]`.
+    rides: Box<[BeltRide]>,
     start: u64,
     end: u64,
     next_needed: u64,
@@ -46,6 +48,7 @@ impl SetpointRing {
     pub fn new() -> Self {
         Self {
             points: vec![JointSetpoint::ZERO; RING_CAPACITY].into_boxed_slice(),
+            rides: vec![BeltRide::NONE; RING_CAPACITY].into_boxed_slice(),
             start: 0,
             end: 0,
             next_needed: 0,
@@ -91,10 +94,12 @@ impl SetpointRing {
                 first,
             };
         }
-        for (i, p) in chunk.valid_points().iter().enumerate() {
+        for (i, (p, ride)) in chunk.valid_points().iter().zip(&chunk.rides).enumerate() {
             let k = first + i as u64;
             if k >= self.next_needed {
-                self.points[(k % RING_CAPACITY as u64) as usize] = *p;
+                let slot = (k % RING_CAPACITY as u64) as usize;
+                self.points[slot] = *p;
+                self.rides[slot] = *ride;
             }
         }
         self.end = self.end.max(end);
@@ -117,6 +122,14 @@ impl SetpointRing {
     /// The setpoint of cycle `k`, if buffered.
     pub fn get(&self, k: u64) -> Option<&JointSetpoint> {
         (k >= self.start && k < self.end).then(|| &self.points[(k % RING_CAPACITY as u64) as usize])
+    }
+
+    /// How the setpoint of cycle `k` rides a conveyor ([`BeltRide::NONE`] if not buffered).
+    pub fn ride(&self, k: u64) -> BeltRide {
+        match k >= self.start && k < self.end {
+            true => self.rides[(k % RING_CAPACITY as u64) as usize],
+            false => BeltRide::NONE,
+        }
     }
 
     /// Discards everything buffered from cycle `k` on (a refused stream).

@@ -11,6 +11,9 @@
 //! * `slack/<law>`: what the loop does after the publish, `ControllerCycle::finish_cycle` (the
 //!   law's post_update with the GL push and the tails of the next cycle, the statistics, the
 //!   miss accounting, the status).
+//! * `critical_path/<law>/ride`: the same with every setpoint riding a conveyor (weight 1, the
+//!   belt 1 mm ahead of the plan's forecast): the reference moved with the belt of the state's
+//!   count (`delta_controller::belt`, one FK, one IK, two Jacobian terms) on top.
 //! * `critical_path/clock-only`: two `Instant::now()` around nothing, the timer's own share of
 //!   every timed iteration above (each is timed on its own, because the untimed rest of the
 //!   cycle runs between them).
@@ -20,10 +23,13 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use delta_control::{Controller, ControllerKind, GainProfile};
 use delta_controller::{
-    ControllerCore, ControllerCycle, CycleSetup, FaultPolicy, HandoverLimits, Intake, Sent, Torque,
+    BeltFollower, ControllerCore, ControllerCycle, CycleSetup, FaultPolicy, HandoverLimits, Intake,
+    Sent, Torque,
 };
+use delta_conveyor::Belt;
 use delta_protocol::{
-    Epoch, Header, JointSetpoint, JointState, SETPOINT_CHUNK_LEN, SetpointChunk, TorqueCommand,
+    BeltRide, Epoch, Header, JointSetpoint, JointState, SETPOINT_CHUNK_LEN, SetpointChunk,
+    TorqueCommand,
 };
 use delta_robot::{DeltaModel, Geometry, MassParams, WorkspaceLimits};
 use delta_rt_support::monotonic_ns;
@@ -56,6 +62,17 @@ fn sample(k: u64) -> (JointSetpoint, [f64; 3], [f64; 3]) {
     (setpoint, q, qdot)
 }
 
+/// Encoder counts per metre of the riding benchmark's belt, and counts per cycle (0.5 m/s).
+const COUNTS_PER_M: f64 = 100_000.0;
+const COUNTS_PER_CYCLE: u32 = 25;
+/// How far the belt runs ahead of the plan's forecast in the riding benchmark (1 mm).
+const AHEAD_COUNTS: u32 = 100;
+
+/// The belt count of cycle k.
+fn belt_count(k: u64) -> u32 {
+    (k as u32).wrapping_mul(COUNTS_PER_CYCLE)
+}
+
 /// A controller cell without the IPC: the cycle, the states the I/O process would send, and a
 /// planner keeping the ring a chunk ahead.
 struct Cell {
@@ -63,10 +80,12 @@ struct Cell {
     epoch: Epoch,
     k: u64,
     planned_until: u64,
+    /// Every setpoint rides the belt.
+    riding: bool,
 }
 
 impl Cell {
-    fn new(kind: ControllerKind) -> Cell {
+    fn new(kind: ControllerKind, riding: bool) -> Cell {
         let model = DeltaModel::new(Geometry::RL5, &MassParams::RL5, 0.0);
         let law = Controller::new(kind, &GainProfile::RECOMMENDED, model, TS);
         let policy = FaultPolicy {
@@ -88,12 +107,15 @@ impl Cell {
             trace_cycles: None,
             clock: monotonic_ns,
         };
-        let core = ControllerCore::new(law, TS, TAU_MAX, LIMITS);
+        let belt = Belt::new([-0.6, 0.0, -1.05], [1.0, 0.0], COUNTS_PER_M, 0.4).expect("a belt");
+        let core =
+            ControllerCore::new(law, TS, TAU_MAX, LIMITS).with_belts(BeltFollower::new(&[belt]));
         let mut cell = Cell {
             cycle: ControllerCycle::new(core, policy, setup),
             epoch,
             k: 0,
             planned_until: 0,
+            riding,
         };
         // Fill the GL history (Nm = 4000) so that every push sums all the lags.
         for _ in 0..5000 {
@@ -111,8 +133,18 @@ impl Cell {
             let first = self.planned_until;
             let mut chunk = SetpointChunk::empty(Header::new(first, 1, self.epoch), first);
             chunk.count = SETPOINT_CHUNK_LEN as u32;
-            for (i, point) in chunk.points.iter_mut().enumerate() {
-                *point = sample(first + i as u64).0;
+            for (i, (point, ride)) in chunk.points.iter_mut().zip(&mut chunk.rides).enumerate() {
+                let k = first + i as u64;
+                *point = sample(k).0;
+                if self.riding {
+                    *ride = BeltRide {
+                        weight: 1.0,
+                        weight_rate: 0.0,
+                        speed_mps: 0.5,
+                        count: belt_count(k).wrapping_sub(AHEAD_COUNTS),
+                        conveyor: 0,
+                    };
+                }
             }
             self.cycle.receive_chunk(&chunk);
             self.planned_until += SETPOINT_CHUNK_LEN as u64;
@@ -128,6 +160,7 @@ impl Cell {
             qdot,
             [0.0; 3],
         )
+        .with_belts(&[belt_count(self.k)])
     }
 
     /// State in hand → torque ready to publish.
@@ -180,15 +213,16 @@ fn bench_critical_path(c: &mut Criterion) {
         })
     });
     for kind in ControllerKind::ALL {
-        for flushed in [false, true] {
+        for (flushed, riding) in [(false, false), (true, false), (false, true)] {
             // Built when its benchmark runs, so that a filtered run (callgrind) runs one law only.
             let mut cell = None;
-            let name = match flushed {
-                false => kind.cli_name().to_string(),
-                true => format!("{}/flushed", kind.cli_name()),
+            let name = match (flushed, riding) {
+                (false, false) => kind.cli_name().to_string(),
+                (true, _) => format!("{}/flushed", kind.cli_name()),
+                (false, true) => format!("{}/ride", kind.cli_name()),
             };
             group.bench_function(name, |b| {
-                let cell = cell.get_or_insert_with(|| Cell::new(kind));
+                let cell = cell.get_or_insert_with(|| Cell::new(kind, riding));
                 b.iter_custom(|iters| {
                     let mut total = Duration::ZERO;
                     for _ in 0..iters {
@@ -214,7 +248,7 @@ fn bench_critical_path(c: &mut Criterion) {
     for kind in ControllerKind::ALL {
         let mut cell = None;
         group.bench_function(kind.cli_name(), |b| {
-            let cell = cell.get_or_insert_with(|| Cell::new(kind));
+            let cell = cell.get_or_insert_with(|| Cell::new(kind, false));
             b.iter_custom(|iters| {
                 let mut total = Duration::ZERO;
                 for _ in 0..iters {
