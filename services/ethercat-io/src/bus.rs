@@ -49,6 +49,20 @@ pub type DcOpGroup = SubDeviceGroup<MAX_SUBDEVICES, MAX_PDI, DefaultLock, Op, Ha
 pub const SYNC0_START_DELAY: Duration = Duration::from_millis(100);
 
 /// ethercrab's timeouts from `[ethercat]`.
+/// The PDO profile drive `d` names, or the error naming the drive and the profiles defined.
+fn profile_of(
+    cfg: &EthercatSection,
+    d: &delta_config::DriveEntry,
+) -> Result<PdoProfile, BringUpError> {
+    cfg.profile(&d.profile)
+        .ok_or_else(|| BringUpError::UnknownProfile {
+            position: d.position,
+            joint: d.joint,
+            profile: d.profile.clone(),
+            defined: cfg.profile_names(),
+        })
+}
+
 pub fn timeouts(cfg: &EthercatSection) -> Timeouts {
     let pdu = Duration::from_secs_f64(cfg.pdu_timeout_s);
     Timeouts {
@@ -762,14 +776,7 @@ impl<'md> Drives<'md> {
         let mut modes = vec![0i8; cfg.drives.len()];
         let mut layouts = Vec::with_capacity(cfg.drives.len());
         for (entry, d) in cfg.drives.iter().enumerate() {
-            let profile = cfg
-                .profile(&d.profile)
-                .ok_or_else(|| BringUpError::UnknownProfile {
-                    position: d.position,
-                    joint: d.joint,
-                    profile: d.profile.clone(),
-                    defined: cfg.profile_names(),
-                })?;
+            let profile = profile_of(cfg, d)?;
             layouts.push(
                 Layout::of(&profile).map_err(|source| BringUpError::Profile {
                     position: d.position,
@@ -902,14 +909,7 @@ impl<'md> Drives<'md> {
                 .iter()
                 .position(|e| e.joint == d.joint)
                 .ok_or(BringUpError::NoDriveForJoint(j))?;
-            let profile = cfg
-                .profile(&d.profile)
-                .ok_or_else(|| BringUpError::UnknownProfile {
-                    position: d.position,
-                    joint: d.joint,
-                    profile: d.profile.clone(),
-                    defined: cfg.profile_names(),
-                })?;
+            let profile = profile_of(cfg, d)?;
             *slot = Some(Slot {
                 index: usize::from(d.position),
                 scaling: Scaling::new(d, &profile),
