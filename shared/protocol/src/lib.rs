@@ -35,10 +35,10 @@ pub use delta_names::{CellName, CellNameError, Role};
 pub use header::{Epoch, Header, PROTOCOL_VERSION};
 pub use ipc_config::{IpcConfigError, ipc_config};
 pub use samples::{
-    BackendKind, BeltRide, ClockKind, ControllerMode, ControllerStatus, FaultCode, FaultRecord,
-    IoStatus, JointSetpoint, JointState, LOGGED_CHANNELS, LOGGER_PACE_WINDOW, LoggerChannelStatus,
-    LoggerState, LoggerStatus, MachineVerdict, PlannerVerdict, SETPOINT_CHUNK_LEN, SetpointChunk,
-    TorqueCommand, WatchdogState,
+    BackendKind, BeltRide, CameraStatus, ClockKind, ControllerMode, ControllerStatus, DetectedItem,
+    FaultCode, FaultRecord, IoStatus, JointSetpoint, JointState, LOGGED_CHANNELS,
+    LOGGER_PACE_WINDOW, LoggerChannelStatus, LoggerState, LoggerStatus, MachineVerdict,
+    PlannerVerdict, SETPOINT_CHUNK_LEN, SetpointChunk, TorqueCommand, WatchdogState,
 };
 pub use services::{BuildVersions, ICEORYX2_VERSION};
 pub use validate::{Field, ValidationError};

@@ -13,16 +13,17 @@ use std::marker::PhantomData;
 use iceoryx2::prelude::{EventId, ZeroCopySend};
 
 use crate::samples::{
-    ControllerStatus, IoStatus, JointState, LoggerStatus, SetpointChunk, TorqueCommand,
+    CameraStatus, ControllerStatus, DetectedItem, IoStatus, JointState, LoggerStatus,
+    SetpointChunk, TorqueCommand,
 };
 use crate::services::{
-    self, CONTROLLER_STATUS_QOS, CTRL_DEAD, CTRL_STOPPED, EventQos, EventService, IO_DEAD,
-    IO_RESET_QOS, IO_STATUS_QOS, IO_STOPPED, IpcNode, JOINT_STATE_QOS, LOG_SNAPSHOT_QOS,
-    LOGGER_STATUS_QOS, PLANNER_DEAD, PLANNER_STOPPED, PubSubQos, PubSubService,
-    RESET_NOTIFIER_DEAD, RESET_NOTIFIER_STOPPED, RESET_REQUEST, SETPOINTS_QOS, SETPOINTS_READY,
-    SETPOINTS_READY_QOS, SNAPSHOT_NOTIFIER_DEAD, SNAPSHOT_NOTIFIER_STOPPED, SNAPSHOT_REQUEST,
-    STATE_READY, STATE_READY_QOS, ServiceOpenError, TORQUE_COMMAND_QOS, TORQUE_READY,
-    TORQUE_READY_QOS,
+    self, CAMERA_STATUS_QOS, CONTROLLER_STATUS_QOS, CTRL_DEAD, CTRL_STOPPED, DETECTED_ITEMS_QOS,
+    EventQos, EventService, IO_DEAD, IO_RESET_QOS, IO_STATUS_QOS, IO_STOPPED, IpcNode,
+    JOINT_STATE_QOS, LOG_SNAPSHOT_QOS, LOGGER_STATUS_QOS, PLANNER_DEAD, PLANNER_STOPPED, PubSubQos,
+    PubSubService, RESET_NOTIFIER_DEAD, RESET_NOTIFIER_STOPPED, RESET_REQUEST, SETPOINTS_QOS,
+    SETPOINTS_READY, SETPOINTS_READY_QOS, SNAPSHOT_NOTIFIER_DEAD, SNAPSHOT_NOTIFIER_STOPPED,
+    SNAPSHOT_REQUEST, STATE_READY, STATE_READY_QOS, ServiceOpenError, TORQUE_COMMAND_QOS,
+    TORQUE_READY, TORQUE_READY_QOS,
 };
 use delta_names::CellName;
 
@@ -49,6 +50,12 @@ impl Payload for IoStatus {
 }
 impl Payload for LoggerStatus {
     const NAME: &'static str = LoggerStatus::NAME;
+}
+impl Payload for DetectedItem {
+    const NAME: &'static str = DetectedItem::NAME;
+}
+impl Payload for CameraStatus {
+    const NAME: &'static str = CameraStatus::NAME;
 }
 
 /// What a publish-subscribe service carries, without its Rust type.
@@ -244,6 +251,11 @@ pub const CTRL_STATUS: PubSub<ControllerStatus> = PubSub::new("ctrl/status", CON
 pub const IO_STATUS: PubSub<IoStatus> = PubSub::new("io/status", IO_STATUS_QOS);
 /// `log/status`: [`LoggerStatus`], each logger's report.
 pub const LOG_STATUS: PubSub<LoggerStatus> = PubSub::new("log/status", LOGGER_STATUS_QOS);
+/// `vision/items`: [`DetectedItem`], cameras (delta-camera-sim, delta-bridge's vision input) →
+/// planner.
+pub const VISION_ITEMS: PubSub<DetectedItem> = PubSub::new("vision/items", DETECTED_ITEMS_QOS);
+/// `vision/status`: [`CameraStatus`], each camera's progress.
+pub const VISION_STATUS: PubSub<CameraStatus> = PubSub::new("vision/status", CAMERA_STATUS_QOS);
 
 /// `io/state_ready`: the I/O process wakes the controller when state `k` is published.
 pub const IO_STATE_READY: Event = Event {
@@ -345,13 +357,15 @@ pub const LOG_SNAPSHOT: Event = Event {
 };
 
 /// Every service of a cell: the publish-subscribe services, then the event services.
-pub static SERVICES: [ServiceEntry; 11] = [
+pub static SERVICES: [ServiceEntry; 13] = [
     IO_STATE.entry(),
     CTRL_TORQUE.entry(),
     PLAN_SETPOINTS.entry(),
     CTRL_STATUS.entry(),
     IO_STATUS.entry(),
     LOG_STATUS.entry(),
+    VISION_ITEMS.entry(),
+    VISION_STATUS.entry(),
     IO_STATE_READY.entry(),
     CTRL_TORQUE_READY.entry(),
     PLAN_SETPOINTS_READY.entry(),
@@ -423,7 +437,9 @@ mod tests {
                 "SetpointChunk",
                 "ControllerStatus",
                 "IoStatus",
-                "LoggerStatus"
+                "LoggerStatus",
+                "DetectedItem",
+                "CameraStatus"
             ]
         );
         assert_eq!(SERVICES.iter().filter(|s| s.is_event()).count(), 5);

@@ -964,3 +964,121 @@ impl LoggerStatus {
         Ok(())
     }
 }
+
+/// Plausibility bound on a place on a belt or across it (m): no cell's belt frame reaches farther.
+pub const MAX_ABS_BELT_PLACE: f64 = 1.0e3;
+
+/// One item a camera saw on a conveyor: where it was on the belt when the image was taken and the
+/// belt's encoder count latched with that image, so that where it is now follows from the count
+/// now (delta_conveyor's tracking buffer). Header `k`: the I/O cycle of the state whose count the
+/// camera latched (a real vision system reports the count it latched; `k` then is the newest cycle
+/// the publisher had seen). Finite by construction: a detection that is not is refused where it
+/// enters the cell (delta-bridge's vision input, a camera process), counted there, and never
+/// published.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("delta::DetectedItem/v1")]
+pub struct DetectedItem {
+    pub header: Header,
+    /// The camera's identifier of the item; a duplicate sighting may repeat it or not.
+    pub id: u64,
+    /// Along the belt's frame, from its origin, at the latch (m).
+    pub along_m: f64,
+    /// Across the belt, from its centre line, positive to the left of the direction of travel (m).
+    pub across_m: f64,
+    /// Height of the item's top above the belt surface (m).
+    pub height_m: f64,
+    /// Orientation about the vertical (rad), when `has_yaw` is 1; 0 otherwise.
+    pub yaw_rad: f64,
+    /// The conveyor's encoder count latched with the image (32 bits, wrapping).
+    pub latched_count: u32,
+    /// The conveyor, an index into `[[conveyors]]`.
+    pub conveyor: u16,
+    /// The camera, an index into `[[cameras]]` (or the vision system's own number).
+    pub camera: u16,
+    /// 1: `yaw_rad` is measured; 0: the camera gives no orientation.
+    pub has_yaw: u8,
+    pub reserved: [u8; 7],
+}
+
+impl DetectedItem {
+    pub const NAME: &'static str = "DetectedItem";
+
+    pub fn validate(&self) -> Result<(), ValidationError> {
+        self.header.validate(Self::NAME)?;
+        let s = Self::NAME;
+        check_bounded(
+            s,
+            Field::scalar("along_m"),
+            self.along_m,
+            MAX_ABS_BELT_PLACE,
+        )?;
+        check_bounded(
+            s,
+            Field::scalar("across_m"),
+            self.across_m,
+            MAX_ABS_BELT_PLACE,
+        )?;
+        check_bounded(
+            s,
+            Field::scalar("height_m"),
+            self.height_m,
+            MAX_ABS_BELT_PLACE,
+        )?;
+        check_bounded(s, Field::scalar("yaw_rad"), self.yaw_rad, MAX_ABS_ANGLE)?;
+        if self.has_yaw > 1 {
+            return Err(ValidationError::UnknownCode {
+                sample: s,
+                field: "has_yaw",
+                code: u32::from(self.has_yaw),
+            });
+        }
+        Ok(())
+    }
+
+    /// The orientation, when measured.
+    pub fn yaw(&self) -> Option<f64> {
+        (self.has_yaw == 1).then_some(self.yaw_rad)
+    }
+}
+
+/// A camera's progress and counts, published at every image and at least every
+/// [`SETPOINT_CHUNK_LEN`] states it looked at. Header `k`: the newest I/O cycle whose belt count
+/// the camera has looked at; every detection of an image latched at or before `k` has been
+/// published. A lockstep planner waits for a simulated camera to be through a cycle before it
+/// plans with the items seen by then, so a run does not depend on the processes' timing.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[type_name("delta::CameraStatus/v1")]
+pub struct CameraStatus {
+    pub header: Header,
+    /// Images taken so far.
+    pub images: u64,
+    /// Detections published so far.
+    pub detections: u64,
+    /// Sightings missed so far (a simulated camera's miss rate; 0 for a real one).
+    pub missed: u64,
+    /// The camera, an index into `[[cameras]]`.
+    pub camera: u16,
+    /// The conveyor it sees, an index into `[[conveyors]]`.
+    pub conveyor: u16,
+    /// 1: a simulated camera (delta-camera-sim), which a lockstep planner waits for; 0: a real one.
+    pub simulated: u8,
+    pub reserved: [u8; 3],
+}
+
+impl CameraStatus {
+    pub const NAME: &'static str = "CameraStatus";
+
+    pub fn validate(&self) -> Result<(), ValidationError> {
+        self.header.validate(Self::NAME)?;
+        if self.simulated > 1 {
+            return Err(ValidationError::UnknownCode {
+                sample: Self::NAME,
+                field: "simulated",
+                code: u32::from(self.simulated),
+            });
+        }
+        Ok(())
+    }
+}

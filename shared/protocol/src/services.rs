@@ -79,6 +79,21 @@ pub const IO_STATUS_QOS: PubSubQos = PubSubQos {
     history_size: 16,
     ..HOT
 };
+/// Publishers of detected items at once: simulated cameras and the bridge's vision input.
+pub const MAX_VISION_PUBLISHERS: usize = 4;
+/// `vision/items`: a sighting lost is an item never picked, so a subscriber's buffer holds
+/// a burst (a full image of items from every camera) and the publishers keep no history (a late
+/// planner starts with the items seen from then on).
+pub const DETECTED_ITEMS_QOS: PubSubQos = PubSubQos {
+    max_publishers: MAX_VISION_PUBLISHERS,
+    ..HOT
+};
+/// `vision/status`: a camera's progress, with the newest of each publisher for a late joiner.
+pub const CAMERA_STATUS_QOS: PubSubQos = PubSubQos {
+    max_publishers: MAX_VISION_PUBLISHERS,
+    history_size: MAX_VISION_PUBLISHERS,
+    ..HOT
+};
 
 /// Loggers that may publish on `log/status` at once.
 pub const MAX_LOGGERS: usize = 4;

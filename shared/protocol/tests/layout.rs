@@ -6,8 +6,8 @@ use std::mem::{align_of, offset_of, size_of};
 
 use delta_protocol::samples::{FaultRecord, JointSetpoint, LoggerChannelStatus, LoggerStatus};
 use delta_protocol::{
-    BeltRide, ControllerStatus, Header, IoStatus, JointState, PROTOCOL_VERSION, SETPOINT_CHUNK_LEN,
-    SetpointChunk, TorqueCommand,
+    BeltRide, CameraStatus, ControllerStatus, DetectedItem, Header, IoStatus, JointState,
+    PROTOCOL_VERSION, SETPOINT_CHUNK_LEN, SetpointChunk, TorqueCommand,
 };
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -105,5 +105,17 @@ fn logger_status_layout() {
     pin_layout!(LoggerStatus, size 256, align 8, name "delta::LoggerStatus/v1", {
         header: 0, drained_cycle: 32, bytes_written: 40, channels: 48, files: 248, state: 252,
         pace: 253, snapshots: 254,
+    });
+}
+
+#[test]
+fn vision_layouts() {
+    pin_layout!(DetectedItem, size 88, align 8, name "delta::DetectedItem/v1", {
+        header: 0, id: 32, along_m: 40, across_m: 48, height_m: 56, yaw_rad: 64,
+        latched_count: 72, conveyor: 76, camera: 78, has_yaw: 80, reserved: 81,
+    });
+    pin_layout!(CameraStatus, size 64, align 8, name "delta::CameraStatus/v1", {
+        header: 0, images: 32, detections: 40, missed: 48, camera: 56, conveyor: 58,
+        simulated: 60, reserved: 61,
     });
 }

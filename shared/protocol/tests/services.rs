@@ -5,7 +5,7 @@ mod common;
 use common::IpcSandbox;
 use delta_protocol::registry::{
     CTRL_STATUS, CTRL_TORQUE, CTRL_TORQUE_READY, IO_RESET, IO_STATE, IO_STATE_READY, IO_STATUS,
-    LOG_SNAPSHOT, LOG_STATUS, PLAN_SETPOINTS, PLAN_SETPOINTS_READY,
+    LOG_SNAPSHOT, LOG_STATUS, PLAN_SETPOINTS, PLAN_SETPOINTS_READY, VISION_ITEMS, VISION_STATUS,
 };
 use delta_protocol::services::{self, ServiceOpenError, TORQUE_COMMAND_QOS};
 use delta_protocol::{CellName, JointState, PROTOCOL_VERSION, TorqueCommand};
@@ -282,6 +282,8 @@ fn every_service_of_the_registry_opens_under_its_name() {
         CTRL_STATUS.open(&n, &cell).unwrap().name().to_string(),
         IO_STATUS.open(&n, &cell).unwrap().name().to_string(),
         LOG_STATUS.open(&n, &cell).unwrap().name().to_string(),
+        VISION_ITEMS.open(&n, &cell).unwrap().name().to_string(),
+        VISION_STATUS.open(&n, &cell).unwrap().name().to_string(),
         IO_STATE_READY.open(&n, &cell).unwrap().name().to_string(),
         CTRL_TORQUE_READY
             .open(&n, &cell)
