@@ -143,6 +143,9 @@ pub struct Summary {
     pub transfer_cycles: u64,
     /// Cycles published, from `first_cycle`.
     pub published_through: u64,
+    /// A conveyor job's items and picks; absent for a trajectory or a station job.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub conveyor: Option<LineSummary>,
 }
 
 #[cfg(test)]
@@ -192,6 +195,7 @@ mod tests {
             first_cycle: 100,
             transfer_cycles: 20,
             published_through: 4000,
+            conveyor: None,
         };
         let text = serde_json::to_string(&summary).unwrap();
         assert!(text.contains(r#""start":"take-over""#), "{text}");
@@ -205,4 +209,39 @@ mod tests {
             assert_eq!(serde_json::to_value(s).unwrap(), s.name());
         }
     }
+}
+
+/// One pick as planned, in controller cycles.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PickCycles {
+    pub item: u64,
+    /// The approach ends above the item: the ride with the belt begins.
+    pub arrive_cycle: u64,
+    /// The gripper is on the item, riding with the belt.
+    pub grip_from_cycle: u64,
+    pub grip_to_cycle: u64,
+    /// The item is lifted off: the ride ends, the carry begins.
+    pub ride_end_cycle: u64,
+}
+
+/// What a conveyor job did, in the planner's `--summary`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LineSummary {
+    pub conveyor: String,
+    /// The belt lag `D`: chunk `k` is planned from the belt as measured at cycle `k − D`.
+    pub belt_lag_cycles: u64,
+    #[serde(flatten)]
+    pub account: delta_job::line::ItemAccount,
+    /// Detections that were an item already queued (overlapping images).
+    pub duplicates: u64,
+    /// Refused detections by reason (`delta_conveyor::RefusalKind::name`).
+    pub refused: std::collections::BTreeMap<String, u64>,
+    /// Picks planned again at slower limits to keep the torque limit.
+    pub slowed_picks: u64,
+    /// Every pick planned, in order.
+    pub picks: Vec<PickCycles>,
+    /// Items passed on (past the zone, or not pickable in time), and the cycle they were.
+    pub passed: Vec<(u64, u64)>,
+    /// The last cycle planned: the account holds through it.
+    pub planned_through_cycle: u64,
 }

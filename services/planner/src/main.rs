@@ -7,6 +7,7 @@
 //! status → begin the stream as the arguments and that status say ([`Start`]) → keep it ahead
 //! of the controller until shutdown or the cell stops → write the summary.
 
+mod line;
 mod plan;
 mod stream;
 
@@ -28,6 +29,11 @@ fn run(args: Args) -> Result<()> {
     let cell = Cell::open(&args.common)?;
     let cfg = &cell.config;
     let period_s = cell.period_s(args.rate)?;
+    if let Some(path) = &args.job
+        && let delta_job::AnyJob::Conveyor(job) = delta_job::AnyJob::load(path, cfg)?
+    {
+        return run_line(&args, &cell, &job, period_s);
+    }
     let Motion {
         reference: motion,
         name: motion_name,
@@ -86,6 +92,7 @@ fn run(args: Args) -> Result<()> {
                 first_cycle,
                 transfer_cycles,
                 published_through: stream.next,
+                conveyor: None,
             },
         )?;
     }
@@ -129,4 +136,52 @@ fn motion(args: &Args, cfg: &delta_config::CellConfig, period_s: f64) -> Result<
             })
         }
     }
+}
+
+/// A conveyor job: picks planned as the items come, from the belt as measured ([`line`]).
+fn run_line(args: &Args, cell: &Cell, job: &delta_job::ConveyorJob, period_s: f64) -> Result<()> {
+    let ports = Ports::open(cell)?;
+    let line_ports = line::LinePorts::open(&ports, cell)?;
+    let Some(status) = ports.first_status()? else {
+        return Ok(());
+    };
+    let start = Start::of(args, &status);
+    if start != Start::Fresh {
+        anyhow::bail!(
+            "conveyor job {}: a conveyor job starts a fresh stream only (the controller is in \
+             mode code {}; --continue, --take-over and a restart from a hold are for station \
+             jobs and trajectories)",
+            job.name,
+            status.mode
+        );
+    }
+    let mut stream = line::LineStream::fresh(job, cell, &status, period_s)?;
+    let kin = DeltaKinematics::new(cell.config.robot.geometry);
+    let lookahead = cell.config.runtime.planner.lookahead_cycles;
+    tracing::info!(job = %job.name, lookahead, origin = stream.origin, "planner running a conveyor job");
+    stream.keep_ahead(&ports, &line_ports, &kin, status, lookahead)?;
+    let line = stream.summary();
+    tracing::info!(
+        published_through = stream.next,
+        seen = line.account.items_seen,
+        picked = line.account.items_picked,
+        passed = line.account.items_passed,
+        "planner stopped"
+    );
+    if let Some(path) = &args.common.summary {
+        delta_service::write_summary(
+            path,
+            &Summary {
+                motion: format!("job:{}", job.name),
+                start,
+                epoch: stream.epoch.to_string(),
+                origin: stream.origin,
+                first_cycle: stream.origin,
+                transfer_cycles: 0,
+                published_through: stream.next,
+                conveyor: Some(line),
+            },
+        )?;
+    }
+    Ok(())
 }

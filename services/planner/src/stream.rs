@@ -111,21 +111,26 @@ impl<'c> Ports<'c> {
         }
     }
 
+    /// The node the ports are on, for more ports.
+    pub(crate) fn node(&self) -> &delta_protocol::services::IpcNode {
+        &self.node
+    }
+
     /// `status` replaced by the newest the controller published since, if any.
-    fn refresh(&self, status: &mut ControllerStatus) -> Result<()> {
+    pub(crate) fn refresh(&self, status: &mut ControllerStatus) -> Result<()> {
         while let Some(s) = self.status.receive().at(CTRL_STATUS.leaf)? {
             *status = *s.payload();
         }
         Ok(())
     }
 
-    fn publish(&self, chunk: &SetpointChunk) -> Result<()> {
+    pub(crate) fn publish(&self, chunk: &SetpointChunk) -> Result<()> {
         publish(&self.setpoints, chunk).at(PLAN_SETPOINTS.leaf)?;
         Ok(())
     }
 
     /// Wakes a lockstep controller waiting for setpoints.
-    fn notify(&self) -> Result<()> {
+    pub(crate) fn notify(&self) -> Result<()> {
         self.ready.notify().at(PLAN_SETPOINTS_READY.leaf)?;
         Ok(())
     }

@@ -11,7 +11,6 @@ use delta_protocol::{Epoch, Header, TorqueCommand};
 use delta_rt_support::{monotonic_ns, shutdown};
 use delta_service::{AtService, wait_event};
 use iceoryx2::port::listener::Listener;
-use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::ipc;
 use std::time::{Duration, Instant};
 
@@ -43,7 +42,7 @@ pub fn run(
         let m = drives.measure();
         ports.publish_state(&m.state(Header::new(k, monotonic_ns(), epoch)))?;
         let torque = wait_for_torque(
-            ports.torque_subscriber(),
+            ports,
             torque_ready,
             k,
             epoch,
@@ -67,10 +66,13 @@ pub fn run(
     })
 }
 
+/// Longest wait for a torque between two looks for new subscribers.
+const CONNECT_SLICE: Duration = Duration::from_millis(20);
+
 /// Waits until torque `k` (computed from this process's state) arrives; `None` when the
 /// controller stopped, shutdown was requested or `timeout` passed.
 fn wait_for_torque(
-    torque_sub: &Subscriber<ipc::Service, TorqueCommand, ()>,
+    ports: &IoPorts,
     torque_ready: &Listener<ipc::Service>,
     k: u64,
     epoch: Epoch,
@@ -78,6 +80,7 @@ fn wait_for_torque(
     rejected: &mut u64,
 ) -> anyhow::Result<Option<[f64; 3]>> {
     let deadline = Instant::now() + timeout;
+    let torque_sub = ports.torque_subscriber();
     loop {
         while let Some(s) = torque_sub.receive().at(CTRL_TORQUE.leaf)? {
             let t: TorqueCommand = *s.payload();
@@ -93,7 +96,9 @@ fn wait_for_torque(
         if left.is_zero() || shutdown::requested() {
             return Ok(None);
         }
-        match wait_event(torque_ready, left).at(CTRL_TORQUE_READY.leaf)? {
+        // In slices: a subscriber that joins while the clock waits gets the state waited on.
+        ports.connect_new_subscribers();
+        match wait_event(torque_ready, left.min(CONNECT_SLICE)).at(CTRL_TORQUE_READY.leaf)? {
             Some(id) if id == CTRL_STOPPED || id == CTRL_DEAD => return Ok(None),
             Some(id) if id == TORQUE_READY => {}
             _ => {}

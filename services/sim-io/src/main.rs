@@ -56,11 +56,10 @@ fn run(args: Args) -> Result<()> {
     let kin = delta_robot::DeltaKinematics::new(cfg.robot.geometry);
     let start = match &args.job {
         Some(path) => {
-            let job = delta_job::Job::load(path, cfg)?;
-            let first = &job.stations()[0];
+            let job = delta_job::AnyJob::load(path, cfg)?;
             let q = kin
-                .ik(&Vector3::from(first.xyz_m))
-                .with_context(|| format!("station {} of job {}", first.name, job.name))?;
+                .ik(&Vector3::from(job.start_xyz_m()))
+                .with_context(|| format!("the start pose of job {}", job.name()))?;
             delta_robot::JointReference {
                 q,
                 qdot: Vector3::zeros(),

@@ -149,6 +149,7 @@ pub struct CameraSim {
     slot: u64,
     next_trigger_m: f64,
     start: EncoderCount,
+    missed: u64,
 }
 
 impl CameraSim {
@@ -181,6 +182,7 @@ impl CameraSim {
             slot: 0,
             next_trigger_m: 0.0,
             start,
+            missed: 0,
         };
         sim.next_landing_m = sim.landing_in_slot(0);
         sim
@@ -191,6 +193,11 @@ impl CameraSim {
         self.next_id - 1
     }
 
+    /// Sightings missed so far (the model's miss rate).
+    pub fn missed(&self) -> u64 {
+        self.missed
+    }
+
     /// Products land one per slot of the pitch, at a jittered place within it, so the pitch is
     /// the model's exactly over any long run and two products never swap order.
     fn landing_in_slot(&mut self, slot: u64) -> f64 {
@@ -198,11 +205,27 @@ impl CameraSim {
         (slot as f64 + 0.5 + jitter) * self.pitch_m
     }
 
-    /// Advances to the belt's count `count`: lands the products due by then, and when the belt
-    /// has run past the next trigger, takes an image and hands each sighting to `seen` (in order
-    /// along the belt, upstream first).
+    /// Advances to the belt's count `count`: takes an image at each trigger the belt has run
+    /// past since the last call, each latched at the trigger's own count (as an
+    /// encoder-triggered camera latches it), and hands each sighting to `seen` (image by image,
+    /// in order along the belt, upstream first); lands the products due by then. What is seen
+    /// depends on the counts alone, not on how often this is called.
     pub fn advance(&mut self, count: EncoderCount, mut seen: impl FnMut(Detection)) {
         let travel_m = count.since(self.start) as f64 / self.counts_per_m;
+        while self.next_trigger_m <= travel_m {
+            let at_m = self.next_trigger_m;
+            self.land_until(at_m);
+            let latched = self
+                .start
+                .advanced((at_m * self.counts_per_m).round() as i64);
+            self.image(at_m, latched, &mut seen);
+            self.next_trigger_m += self.model.trigger_every_m;
+        }
+        self.land_until(travel_m);
+    }
+
+    /// Lands the products due by belt travel `travel_m`.
+    fn land_until(&mut self, travel_m: f64) {
         while self.next_landing_m <= travel_m {
             let half = self.model.across_spread_m;
             let product = Product {
@@ -218,12 +241,10 @@ impl CameraSim {
             self.slot += 1;
             self.next_landing_m = self.landing_in_slot(self.slot);
         }
-        if travel_m < self.next_trigger_m {
-            return;
-        }
-        while self.next_trigger_m <= travel_m {
-            self.next_trigger_m += self.model.trigger_every_m;
-        }
+    }
+
+    /// One image at belt travel `travel_m`, the count `latched`.
+    fn image(&mut self, travel_m: f64, latched: EncoderCount, seen: &mut impl FnMut(Detection)) {
         let (from, to) = (self.model.view_from_m, self.model.view_to_m);
         let noise = self.model.position_noise_m;
         // Past the view: never seen again by this camera.
@@ -238,6 +259,7 @@ impl CameraSim {
             let missed = self.rng.chance(self.model.miss_rate);
             let (e_along, e_across) = (noise * self.rng.normal(), noise * self.rng.normal());
             if missed {
+                self.missed += 1;
                 continue;
             }
             seen(Detection {
@@ -250,7 +272,7 @@ impl CameraSim {
                     height_m: self.model.item_height_m,
                 },
                 yaw_rad: Some(p.yaw_rad),
-                latched: count,
+                latched,
             });
         }
     }
@@ -365,5 +387,26 @@ mod tests {
         ids.sort_unstable();
         ids.dedup();
         assert_eq!(ids.len(), buffer.items().len());
+    }
+
+    #[test]
+    fn what_is_seen_depends_on_the_counts_not_on_how_often_they_are_read() {
+        let start = EncoderCount(u32::MAX - 5_000);
+        let run = |every: u64| {
+            let mut cam = CameraSim::new(MODEL, 0, 0, 10_000.0, 0.5, 3, start);
+            let mut seen = Vec::new();
+            for k in (0..400_000u64).step_by(every as usize) {
+                cam.advance(start.advanced((k / 4) as i64), |d| seen.push(d));
+            }
+            cam.advance(start.advanced(100_000), |d| seen.push(d));
+            seen
+        };
+        let each_cycle = run(1);
+        assert!(each_cycle.len() > 10, "{}", each_cycle.len());
+        assert_eq!(each_cycle, run(97));
+        // Every image is latched at its trigger: a multiple of trigger_every_m from the start.
+        for d in &each_cycle {
+            assert_eq!(d.latched.since(start) % 2_000, 0, "{d:?}");
+        }
     }
 }

@@ -193,8 +193,16 @@ impl IoPorts {
     /// rather than in the next cycle's state send on which the controller waits.
     pub fn prepare_next_cycle(&mut self) -> Result<(), IoPortError> {
         self.state.loan_next().at(IO_STATE.leaf)?;
+        self.connect_new_subscribers();
+        Ok(())
+    }
+
+    /// Connects the subscribers that joined since the last cycle; each receives the newest
+    /// state (`io/state` keeps one of history). A lockstep clock waiting for a torque does it
+    /// while it waits, so a process that joins then (a conveyor planner, a camera) gets the state
+    /// the clock is waiting on.
+    pub fn connect_new_subscribers(&self) {
         connect_new_subscribers(self.state.publisher());
         connect_new_subscribers(&self.status);
-        Ok(())
     }
 }

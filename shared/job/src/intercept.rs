@@ -109,6 +109,10 @@ pub struct BeltSample {
     pub belt_weight_rate: f64,
     /// The belt travel the sample assumes, from the estimate's count [m].
     pub forecast_travel_m: f64,
+    /// The belt's count the sample assumes: the estimate's count advanced by the forecast travel.
+    pub forecast_count: EncoderCount,
+    /// The belt speed the sample assumes [m/s].
+    pub forecast_speed_mps: f64,
 }
 
 /// Why an item cannot be picked.
@@ -345,6 +349,11 @@ impl BeltPick {
     pub fn sample(&self, t: f64) -> BeltSample {
         let t = t.clamp(self.start_s, self.end_s());
         let forecast_travel_m = self.estimate.travel_m(t);
+        let forecast_count = self
+            .estimate
+            .count
+            .advanced((forecast_travel_m * self.estimate.belt.counts_per_m()).round() as i64);
+        let forecast_speed_mps = self.estimate.speed_mps;
         let arrive_s = self.arrive_s();
         if t < arrive_s {
             let (w, dw, _) = transition(t, self.start_s, self.approach.duration_s());
@@ -354,6 +363,8 @@ impl BeltPick {
                 belt_weight: w,
                 belt_weight_rate: dw,
                 forecast_travel_m,
+                forecast_count,
+                forecast_speed_mps,
             };
         }
         if t < self.carry_start_s {
@@ -370,6 +381,8 @@ impl BeltPick {
                 belt_weight: 1.0,
                 belt_weight_rate: 0.0,
                 forecast_travel_m,
+                forecast_count,
+                forecast_speed_mps,
             };
         }
         let carry_s = self.carry.duration_s();
@@ -381,6 +394,8 @@ impl BeltPick {
                 belt_weight: 1.0 - w,
                 belt_weight_rate: -dw,
                 forecast_travel_m,
+                forecast_count,
+                forecast_speed_mps,
             };
         }
         let ((z, vz, az), phase) = lower_dwell_raise(
@@ -400,6 +415,8 @@ impl BeltPick {
             belt_weight: 0.0,
             belt_weight_rate: 0.0,
             forecast_travel_m,
+            forecast_count,
+            forecast_speed_mps,
         }
     }
 }

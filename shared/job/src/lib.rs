@@ -162,3 +162,43 @@ impl Job {
             .is_some_and(|a| *a == Action::Pick)
     }
 }
+
+/// A job file of either kind: stations visited in turn, or items picked off a conveyor.
+#[derive(Debug, Clone)]
+pub enum AnyJob {
+    Stations(Job),
+    Conveyor(ConveyorJob),
+}
+
+impl AnyJob {
+    /// Reads the file and checks it as the kind it is (a conveyor job has `[job.pick]`).
+    pub fn load(path: &Path, cell: &CellConfig) -> Result<AnyJob, JobError> {
+        let text = std::fs::read_to_string(path).map_err(|source| JobError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        match is_conveyor_job(&text) {
+            true => Ok(AnyJob::Conveyor(ConveyorJob::from_toml(&text, path, cell)?)),
+            false => Ok(AnyJob::Stations(Job::from_toml(&text, path, cell)?)),
+        }
+    }
+
+    pub fn name(&self) -> &str {
+        match self {
+            AnyJob::Stations(j) => &j.name,
+            AnyJob::Conveyor(j) => &j.name,
+        }
+    }
+
+    /// Where the robot starts, at rest: the first station, or `lift_m` above the place station
+    /// of a conveyor job (where its picks start and end).
+    pub fn start_xyz_m(&self) -> [f64; 3] {
+        match self {
+            AnyJob::Stations(j) => j.stations()[0].xyz_m,
+            AnyJob::Conveyor(j) => {
+                let [x, y, z] = j.place_xyz_m;
+                [x, y, z + j.lift_m]
+            }
+        }
+    }
+}

@@ -21,7 +21,7 @@ use delta_conveyor::{
 };
 use delta_robot::{DeltaModel, Vector3};
 use delta_trajectory::{CartesianSample, MotionLimits};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
 /// Items the tracking buffer holds at most.
@@ -48,7 +48,7 @@ pub enum LineEvent {
 }
 
 /// The account of the items of a run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct ItemAccount {
     pub items_seen: u64,
     pub items_refused: u64,
@@ -178,6 +178,8 @@ impl PickScheduler {
                 belt_weight: 0.0,
                 belt_weight_rate: 0.0,
                 forecast_travel_m: 0.0,
+                forecast_count: EncoderCount(0),
+                forecast_speed_mps: 0.0,
             },
         }
     }

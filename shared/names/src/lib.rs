@@ -91,6 +91,8 @@ pub enum Role {
     Logger,
     Monitor,
     Bridge,
+    /// `delta-camera-sim`, a simulated camera over a conveyor.
+    CameraSim,
     /// `deltactl status`.
     Status,
     /// `deltactl reset`.
@@ -104,7 +106,7 @@ pub enum Role {
 }
 
 impl Role {
-    pub const ALL: [Role; 12] = [
+    pub const ALL: [Role; 13] = [
         Role::Controller,
         Role::Planner,
         Role::SimIo,
@@ -112,6 +114,7 @@ impl Role {
         Role::Logger,
         Role::Monitor,
         Role::Bridge,
+        Role::CameraSim,
         Role::Status,
         Role::Reset,
         Role::Snapshot,
@@ -129,6 +132,7 @@ impl Role {
             Role::Logger => "logger",
             Role::Monitor => "monitor",
             Role::Bridge => "bridge",
+            Role::CameraSim => "camera-sim",
             Role::Status => "status",
             Role::Reset => "reset",
             Role::Snapshot => "snapshot",

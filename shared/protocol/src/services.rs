@@ -64,7 +64,14 @@ const HOT: PubSubQos = PubSubQos {
     safe_overflow: true,
 };
 
-pub const JOINT_STATE_QOS: PubSubQos = HOT;
+/// `io/state`: the newest state for a late subscriber. A conveyor planner plans from the belt
+/// count of a state, and in lockstep the I/O process publishes state `k + 1` only once torque `k`
+/// is in, which waits for the planner: without the newest state on connect, a planner that
+/// subscribed after state 0 would wait for ever.
+pub const JOINT_STATE_QOS: PubSubQos = PubSubQos {
+    history_size: 1,
+    ..HOT
+};
 pub const TORQUE_COMMAND_QOS: PubSubQos = HOT;
 pub const SETPOINTS_QOS: PubSubQos = PubSubQos {
     max_publishers: 2,

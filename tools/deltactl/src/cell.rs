@@ -17,6 +17,7 @@ pub const CONTROLLER: &str = <delta_controller::Args as ServiceArgs>::BINARY;
 pub const PLANNER: &str = delta_handover::PLANNER;
 pub const LOGGER: &str = <delta_logger::args::Args as ServiceArgs>::BINARY;
 pub const BRIDGE: &str = <delta_bridge::Args as ServiceArgs>::BINARY;
+pub const CAMERA_SIM: &str = <delta_camera_sim::Args as ServiceArgs>::BINARY;
 
 /// Where a service binary is (see `delta_handover::binary`).
 pub fn binary(name: &str) -> Result<PathBuf> {

@@ -7,6 +7,7 @@ mod export;
 mod install;
 mod jobrun;
 mod lab;
+mod linerun;
 mod model;
 mod plan;
 mod reset;

@@ -2,7 +2,7 @@
 //! planner, simulated I/O), runs for the duration, stops them in order (also on Ctrl-C) and prints
 //! the summary.
 
-use crate::cell::{BRIDGE, CONTROLLER, CellOptions, LOGGER, PLANNER, Process, failed};
+use crate::cell::{BRIDGE, CAMERA_SIM, CONTROLLER, CellOptions, LOGGER, PLANNER, Process, failed};
 use anyhow::{Context, Result, bail};
 use delta_config::{ClockMode, IoBackend};
 use delta_service::LatencyUs;
@@ -59,13 +59,39 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
     };
     // A job is planned and checked in full here, so an infeasible one is refused before any
     // process starts (the planner plans it again, identically).
-    let job = match &args.job {
+    let any_job = match &args.job {
         Some(path) => {
-            let job = delta_job::Job::load(path, &config)?;
-            job.plan(&config, period_s)?;
+            let job = delta_job::AnyJob::load(path, &config)?;
+            if let delta_job::AnyJob::Stations(j) = &job {
+                j.plan(&config, period_s)?;
+            }
             Some(job)
         }
         None => None,
+    };
+    let job = match &any_job {
+        Some(delta_job::AnyJob::Stations(j)) => Some(j.clone()),
+        _ => None,
+    };
+    // A conveyor job on simulated I/O sees its items through the simulated cameras of its belt.
+    let simulated_cameras = match &any_job {
+        Some(delta_job::AnyJob::Conveyor(j)) if args.io == IoBackend::Sim => {
+            let belt = &config.conveyors[j.conveyor].name;
+            if !config
+                .cameras
+                .iter()
+                .any(|c| &c.conveyor == belt && c.sim.is_some())
+            {
+                bail!(
+                    "--job {}: conveyor {belt:?} has no [[cameras]] entry with [cameras.sim] in \
+                     {}: on simulated I/O nothing would see its items",
+                    j.origin().display(),
+                    config_path.display()
+                );
+            }
+            true
+        }
+        _ => false,
     };
     if !(args.duration.is_finite() && args.duration > 0.0 && args.duration <= 86_400.0) {
         bail!(
@@ -161,7 +187,7 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
             job: args.job.clone(),
             timing,
             pace_logger: false,
-            belt_seed: delta_sim_io::DEFAULT_BELT_SEED,
+            belt_seed: args.seed,
         }),
         IoBackend::Ethercat => {
             if args.clock != ClockMode::Realtime {
@@ -206,6 +232,17 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
                 .unwrap_or("?")
         ),
     };
+    // Before the I/O process: it sees the belt from its first count.
+    let mut camera_sim = match simulated_cameras {
+        true => Some(Process::spawn(
+            &delta_camera_sim::Args {
+                common: cell.common_args(),
+                seed: args.seed,
+            },
+            &out,
+        )?),
+        false => None,
+    };
     let mut running = RunningCell {
         controller: Process::spawn(&controller_args, &out)?,
         planner: Process::spawn(&planner_args, &out)?,
@@ -228,8 +265,9 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
             args.controller.cli_name(),
             args.profile,
             args.scenario,
-            job.as_ref()
-                .map_or(args.trajectory.clone(), |j| format!("job {}", j.name)),
+            any_job
+                .as_ref()
+                .map_or(args.trajectory.clone(), |j| format!("job {}", j.name())),
             args.clock.cli_name(),
             args.duration,
             out.display()
@@ -262,6 +300,22 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
             }
             observer_failures.push(ProcessEnd {
                 process: BRIDGE.into(),
+                ended: ended(Some(status)),
+            });
+        }
+    }
+    if let Some(cam) = camera_sim.as_mut() {
+        cam.signal(libc::SIGTERM);
+        let status = cam.wait_or_kill(STOP_GRACE)?;
+        if failed(status) {
+            if !args.json {
+                eprintln!(
+                    "deltactl run: {CAMERA_SIM} ended ({status}):\n{}",
+                    cam.log_tail(10)
+                );
+            }
+            observer_failures.push(ProcessEnd {
+                process: CAMERA_SIM.into(),
                 ended: ended(Some(status)),
             });
         }
@@ -328,6 +382,24 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
             );
         }
     }
+    let rows = match trace.is_file() {
+        true => Some(crate::jobrun::read_trace(&trace)?),
+        // A controller that dies writes no trace.
+        false => None,
+    };
+    let conveyor = running
+        .planner
+        .read_summary::<delta_planner::Summary>()
+        .ok()
+        .and_then(|p| p.conveyor)
+        .map(|line| {
+            crate::linerun::measure(
+                &line,
+                &delta_robot::DeltaKinematics::new(config.robot.geometry),
+                rows.as_deref().unwrap_or_default(),
+                args.duration,
+            )
+        });
     let (jobs, swaps) = match trace.is_file() {
         true => jobs_and_swaps(
             job.as_ref(),
@@ -355,7 +427,7 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
             .to_string(),
         profile: args.profile.clone(),
         scenario: args.scenario.clone(),
-        trajectory: job.is_none().then(|| args.trajectory.clone()),
+        trajectory: any_job.is_none().then(|| args.trajectory.clone()),
         clock: args.clock.cli_name().to_string(),
         cycles: i.as_ref().map(|i| i.cycles),
         rms_error_rad: c.as_ref().map(|c| c.rms_error_rad),
@@ -391,6 +463,7 @@ pub fn run(config_path: &Path, args: &RunArgs) -> Result<ExitCode> {
         log_gaps: log.as_ref().map(|l| l.gaps),
         job: jobs.first().filter(|_| job.is_some()).cloned(),
         jobs,
+        conveyor,
         swaps,
         removed_dead_nodes: cleanup.removed,
     };

@@ -66,6 +66,10 @@ pub struct RunArgs {
     /// `--io ethercat`: the segment's network interface (overrides [ethercat].interface).
     #[arg(long, value_name = "IF")]
     pub interface: Option<String>,
+    /// Draws the simulated belts' speed variation and the simulated cameras' products: the same
+    /// seed, the same run (with `--clock lockstep`).
+    #[arg(long, default_value_t = delta_camera_sim::DEFAULT_SEED)]
+    pub seed: u64,
 }
 
 impl Default for RunArgs {
@@ -98,7 +102,8 @@ impl RunArgs {
             .flag("--no-log", self.no_log)
             .flag("--bridge", self.bridge)
             .choice("--io", &self.io)
-            .option("--interface", self.interface.as_ref());
+            .option("--interface", self.interface.as_ref())
+            .value("--seed", self.seed.to_string());
         line.into_args()
     }
 }
@@ -128,6 +133,7 @@ mod tests {
             bridge: true,
             io: IoBackend::Ethercat,
             interface: Some("eth1".into()),
+            seed: 9,
         };
         let line = args.command_line(Some(Path::new("config/delta-rt.toml")));
         assert_eq!(line[..3], ["--config", "config/delta-rt.toml", "run"]);

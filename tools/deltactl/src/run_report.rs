@@ -50,6 +50,9 @@ pub struct RunReport {
     /// Every job the run executed, in order: its own, then each job a swap started, each measured
     /// on its own part of the trace (from its motion's start to the next take-over).
     pub jobs: Vec<JobRunReport>,
+    /// With a conveyor `--job`: the items and how the robot rode with the belt (`null`
+    /// otherwise).
+    pub conveyor: Option<ConveyorRunReport>,
     /// The swaps the run saw (`deltactl swap-planner`, the bridge's jobs), in order.
     pub swaps: Vec<SwapReport>,
     /// What dead processes (of an earlier run, killed) had left in the cell's iceoryx2 world,
@@ -115,4 +118,27 @@ pub struct NotWrittenReport {
     pub what: String,
     pub path: PathBuf,
     pub error: String,
+}
+
+/// The `conveyor` object of `deltactl run --json`: the account of the items (from the planner's
+/// summary, through the last cycle it planned) and the tracking on the belt (from the controller's
+/// trace: the measured platform against the reference the controller moved with the belt's
+/// measured count, over every cycle the TCP rode with the belt, descent, grip and lift).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConveyorRunReport {
+    pub items_seen: u64,
+    /// Bad detections refused by the queue; never seen as items.
+    pub items_refused: u64,
+    pub items_picked: u64,
+    pub items_passed: u64,
+    /// Queued, or being picked, when the run ended: `items_seen = picked + passed + pending`.
+    pub items_pending: u64,
+    pub picks_per_min: f64,
+    /// The largest and the RMS distance from the TCP to its place on the item while riding [mm]
+    /// (`null`: no ride in the trace).
+    pub ride_error_mm_max: Option<f64>,
+    pub ride_error_mm_rms: Option<f64>,
+    /// The largest of that distance while the gripper is on the item [mm].
+    pub grip_error_mm_max: Option<f64>,
 }
