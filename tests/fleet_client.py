@@ -52,6 +52,9 @@ def conforms(value, schema, path, errors):
         # null stands for a value that was not finite (the encoding's rule).
         if value is not None and (not isinstance(value, (int, float)) or isinstance(value, bool)):
             errors.append(f"{path}: {value!r} is not a number")
+    elif kind == "boolean":
+        if not isinstance(value, bool):
+            errors.append(f"{path}: {value!r} is not a boolean")
     elif kind == "string":
         if not isinstance(value, str):
             errors.append(f"{path}: {value!r} is not a string")

@@ -166,6 +166,18 @@ fn assert_lossless(sandbox: &Sandbox, report: &serde_json::Value) -> Vec<PathBuf
     for (service, a) in summary["channels"].as_object().unwrap() {
         assert_eq!(a["gaps"], 0, "{service}: {a}");
         assert_eq!(a["saturated_drains"], 0, "{service}: {a}");
+        if [registry::VISION_ITEMS.leaf, registry::VISION_STATUS.leaf]
+            .iter()
+            .any(|leaf| service.ends_with(leaf))
+        {
+            // No camera in these runs: a channel with nothing on it, and no hole counted.
+            assert_eq!(
+                (&a["received"], &a["missing_cycles"]),
+                (&0.into(), &0.into()),
+                "{service}: {a}"
+            );
+            continue;
+        }
         let first = if service.ends_with(registry::PLAN_SETPOINTS.leaf) {
             planner["first_cycle"].clone()
         } else if service.ends_with(registry::CTRL_TORQUE.leaf) {

@@ -411,7 +411,7 @@ fn foxglove_clients_receive_decoded_samples() {
     if let tungstenite::stream::MaybeTlsStream::Plain(s) = ws.get_ref() {
         s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
     }
-    // The advertisement: the five channels with their JSON schemas, and the monitor's own.
+    // The advertisement: the logged channels with their JSON schemas, and the monitor's own.
     let mut channel_id = None;
     let mut topics = Vec::new();
     let mut ops = Vec::new();

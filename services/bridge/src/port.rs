@@ -11,7 +11,8 @@ use delta_logger::json::Channel;
 use delta_protocol::json;
 use delta_protocol::services::{self, IpcNode, MAX_SUBSCRIBER_BUFFER, PubSubService};
 use delta_protocol::{
-    CellName, ControllerStatus, IoStatus, JointState, SetpointChunk, TorqueCommand,
+    CameraStatus, CellName, ControllerStatus, DetectedItem, IoStatus, JointState, SetpointChunk,
+    TorqueCommand,
 };
 use delta_service::AtService;
 use iceoryx2::port::subscriber::Subscriber;
@@ -72,6 +73,23 @@ impl Bridgeable for IoStatus {
     }
 }
 
+impl Bridgeable for DetectedItem {
+    fn cycles(&self) -> (u64, u64, u64, bool) {
+        per_cycle(&self.header, self.validate().is_ok())
+    }
+    fn encode(&self, out: &mut Vec<u8>) -> serde_json::Result<()> {
+        json::encode(self, out)
+    }
+}
+impl Bridgeable for CameraStatus {
+    fn cycles(&self) -> (u64, u64, u64, bool) {
+        per_cycle(&self.header, self.validate().is_ok())
+    }
+    fn encode(&self, out: &mut Vec<u8>) -> serde_json::Result<()> {
+        json::encode(self, out)
+    }
+}
+
 fn per_cycle(h: &delta_protocol::Header, valid: bool) -> (u64, u64, u64, bool) {
     (h.epoch, h.cycle, h.cycle.saturating_add(1), valid)
 }
@@ -85,7 +103,7 @@ struct Port<T: Bridgeable> {
     matching: Option<zenoh::matching::MatchingListener<()>>,
     lane: Lane,
     decimation: u32,
-    /// Samples received, for the decimation of the setpoint chunks.
+    /// Samples received, for the decimation of the services that are not per cycle.
     chunks: u64,
     encode_errors: u64,
     account: ChannelAccount,
@@ -97,7 +115,10 @@ impl<T: Bridgeable> Port<T> {
             let value = *sample.payload();
             drop(sample);
             let (epoch, first, end, valid) = value.cycles();
-            self.account.record(epoch, first, end, valid);
+            match self.channel.sporadic() {
+                true => self.account.record_sporadic(epoch, first, valid),
+                false => self.account.record(epoch, first, end, valid),
+            }
             let due = delta_config::decimation_due(
                 self.channel.per_cycle(),
                 first,
@@ -304,6 +325,24 @@ pub fn open(
             channel,
             delta_protocol::registry::IO_STATUS.open(node, cell)?,
             hot,
+            decimation,
+        ),
+        Channel::VisionItems => subscribe(
+            cell,
+            session,
+            outbox,
+            channel,
+            delta_protocol::registry::VISION_ITEMS.open(node, cell)?,
+            services::DETECTED_ITEMS_QOS.subscriber_max_buffer_size,
+            decimation,
+        ),
+        Channel::VisionStatus => subscribe(
+            cell,
+            session,
+            outbox,
+            channel,
+            delta_protocol::registry::VISION_STATUS.open(node, cell)?,
+            services::CAMERA_STATUS_QOS.subscriber_max_buffer_size,
             decimation,
         ),
     }

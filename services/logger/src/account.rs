@@ -68,6 +68,18 @@ impl ChannelAccount {
     /// One received sample from producer `epoch` covering cycles `first..end` (`end > first`:
     /// one cycle for per-cycle samples, `count` for setpoint chunks).
     pub fn record(&mut self, epoch: u64, first: u64, end: u64, valid: bool) {
+        self.record_as(epoch, first, end, valid, true);
+    }
+
+    /// One received sample of a sporadic service (`Channel::sporadic`: a detection, a camera's
+    /// report) from producer `epoch` at `cycle`. Its cycles are not a sequence: a hole between two
+    /// is no loss and a cycle seen again (two items in one image) no repeat, so neither is
+    /// counted; only saturated drains say that samples may have been lost.
+    pub fn record_sporadic(&mut self, epoch: u64, cycle: u64, valid: bool) {
+        self.record_as(epoch, cycle, cycle.saturating_add(1), valid, false);
+    }
+
+    fn record_as(&mut self, epoch: u64, first: u64, end: u64, valid: bool, sequence: bool) {
         let end = end.max(first.saturating_add(1));
         self.received += 1;
         self.drain_received += 1;
@@ -97,10 +109,12 @@ impl ChannelAccount {
             }
         };
         track.used = drains;
-        if first > track.next {
-            self.drain_holes += first - track.next;
-        } else if end <= track.next {
-            self.repeats += 1;
+        if sequence {
+            if first > track.next {
+                self.drain_holes += first - track.next;
+            } else if end <= track.next {
+                self.repeats += 1;
+            }
         }
         track.next = track.next.max(end);
         self.last_cycle = Some(track.next - 1);
@@ -249,6 +263,27 @@ mod tests {
         drain(&mut a, 1, &[2], 8);
         drain(&mut a, 2, &[2], 8);
         assert_eq!((a.missing_cycles, a.repeats), (0, 2));
+    }
+
+    #[test]
+    fn sporadic_samples_leave_no_holes_and_no_repeats() {
+        let mut a = ChannelAccount::default();
+        // Two items in the image of cycle 40, one at 900, one latched before the newest.
+        for k in [40, 40, 900, 850] {
+            a.record_sporadic(3, k, true);
+        }
+        a.finish_drain(8);
+        assert_eq!(
+            (a.received, a.missing_cycles, a.gaps, a.repeats),
+            (4, 0, 0, 0)
+        );
+        assert_eq!((a.first_cycle, a.last_cycle), (Some(40), Some(900)));
+        // A full buffer still says that samples may have been lost.
+        for k in 901..909 {
+            a.record_sporadic(3, k * 10, true);
+        }
+        a.finish_drain(8);
+        assert_eq!((a.gaps, a.saturated_drains), (0, 1));
     }
 
     #[test]

@@ -8,7 +8,10 @@
 
 use crate::json::Channel;
 use delta_protocol::json::{self, JsonError, JsonSample};
-use delta_protocol::{ControllerStatus, IoStatus, JointState, SetpointChunk, TorqueCommand};
+use delta_protocol::{
+    CameraStatus, ControllerStatus, DetectedItem, IoStatus, JointState, SetpointChunk,
+    TorqueCommand,
+};
 use thiserror::Error;
 
 /// A sample decoded from its channel's JSON.
@@ -19,6 +22,8 @@ pub enum Decoded {
     Setpoints(Box<SetpointChunk>),
     ControllerStatus(ControllerStatus),
     IoStatus(IoStatus),
+    VisionItem(DetectedItem),
+    CameraStatus(CameraStatus),
 }
 
 /// Why a message is not a sample of its channel.
@@ -74,6 +79,8 @@ pub fn decode(channel: Channel, json: &[u8]) -> Result<Decoded, DecodeError> {
         Channel::PlanSetpoints => Decoded::Setpoints(Box::new(sample(channel, json)?)),
         Channel::CtrlStatus => Decoded::ControllerStatus(sample(channel, json)?),
         Channel::IoStatus => Decoded::IoStatus(sample(channel, json)?),
+        Channel::VisionItems => Decoded::VisionItem(sample(channel, json)?),
+        Channel::VisionStatus => Decoded::CameraStatus(sample(channel, json)?),
     })
 }
 
@@ -91,6 +98,8 @@ impl Decoded {
             Decoded::Setpoints(s) => encoded(s.as_ref()),
             Decoded::ControllerStatus(s) => encoded(s),
             Decoded::IoStatus(s) => encoded(s),
+            Decoded::VisionItem(s) => encoded(s),
+            Decoded::CameraStatus(s) => encoded(s),
         }
     }
 }

@@ -6,7 +6,9 @@
 //! cycles (the seconds before the trigger and half as many after it) plus one subscriber
 //! buffer's worth, so that what the last drain brought past the end still fits. The setpoint
 //! chunks get room for two chunks per chunk's worth of cycles plus a full lookahead (a new
-//! planner publishes its lookahead at once). Nothing grows: the oldest sample is overwritten.
+//! planner publishes its lookahead at once). The sporadic services (`vision/items`,
+//! `vision/status`) get a per-cycle ring each: room for a detection in every cycle of the window.
+//! Nothing grows: the oldest sample is overwritten.
 //!
 //! A trigger is the first status of the controller (`ctrl/status`) or of the I/O
 //! (`io/status`, [`IoStatus::latched_fault`]) that carries a fault after one without, or a
@@ -23,8 +25,9 @@
 use crate::sink::Item;
 use delta_protocol::services::{MAX_SUBSCRIBER_BUFFER, SETPOINTS_QOS};
 use delta_protocol::{
-    BackendKind, ClockKind, ControllerKind, ControllerMode, ControllerStatus, FaultRecord, Header,
-    IoStatus, JointState, SETPOINT_CHUNK_LEN, SetpointChunk, TorqueCommand,
+    BackendKind, CameraStatus, ClockKind, ControllerKind, ControllerMode, ControllerStatus,
+    DetectedItem, FaultRecord, Header, IoStatus, JointState, SETPOINT_CHUNK_LEN, SetpointChunk,
+    TorqueCommand,
 };
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
@@ -87,7 +90,7 @@ impl<T: Copy> Ring<T> {
 pub struct FlightSizes {
     pub pre_cycles: u64,
     pub post_cycles: u64,
-    /// Samples per per-cycle service.
+    /// Samples per per-cycle service (and per sporadic one: a detection in every cycle).
     pub per_cycle_capacity: usize,
     /// Setpoint chunks.
     pub chunk_capacity: usize,
@@ -117,13 +120,15 @@ impl FlightSizes {
         }
     }
 
-    /// Memory of the five rings [bytes].
+    /// Memory of the seven rings [bytes].
     pub fn ring_bytes(&self) -> usize {
         self.per_cycle_capacity
             * (size_of::<JointState>()
                 + size_of::<TorqueCommand>()
                 + size_of::<ControllerStatus>()
-                + size_of::<IoStatus>())
+                + size_of::<IoStatus>()
+                + size_of::<DetectedItem>()
+                + size_of::<CameraStatus>())
             + self.chunk_capacity * size_of::<SetpointChunk>()
     }
 }
@@ -186,6 +191,8 @@ pub struct FlightRecorder {
     setpoints: Ring<SetpointChunk>,
     ctrl: Ring<ControllerStatus>,
     io: Ring<IoStatus>,
+    items: Ring<DetectedItem>,
+    cameras: Ring<CameraStatus>,
     /// Whether the newest status of each carried a fault (`None`: none seen yet).
     ctrl_faulted: Option<bool>,
     io_faulted: Option<bool>,
@@ -211,6 +218,35 @@ impl FlightRecorder {
                 n,
                 IoStatus::new(h, BackendKind::Simulation, ClockKind::Realtime, 0),
             ),
+            items: Ring::new(
+                n,
+                DetectedItem {
+                    header: h,
+                    id: 0,
+                    along_m: 0.0,
+                    across_m: 0.0,
+                    height_m: 0.0,
+                    yaw_rad: 0.0,
+                    latched_count: 0,
+                    conveyor: 0,
+                    camera: 0,
+                    has_yaw: 0,
+                    reserved: [0; 7],
+                },
+            ),
+            cameras: Ring::new(
+                n,
+                CameraStatus {
+                    header: h,
+                    images: 0,
+                    detections: 0,
+                    missed: 0,
+                    camera: 0,
+                    conveyor: 0,
+                    simulated: 0,
+                    reserved: [0; 3],
+                },
+            ),
             ctrl_faulted: None,
             io_faulted: None,
             newest_cycle: None,
@@ -230,6 +266,8 @@ impl FlightRecorder {
             + self.setpoints.bytes()
             + self.ctrl.bytes()
             + self.io.bytes()
+            + self.items.bytes()
+            + self.cameras.bytes()
     }
 
     fn cycle_seen(&mut self, cycle: u64, now: Instant) {
@@ -251,6 +289,15 @@ impl FlightRecorder {
 
     pub fn setpoints(&mut self, c: &SetpointChunk) {
         self.setpoints.push(*c);
+    }
+
+    /// A detection: kept, but its cycle (the latched one) is no progress of the cell.
+    pub fn vision_item(&mut self, d: &DetectedItem) {
+        self.items.push(*d);
+    }
+
+    pub fn camera_status(&mut self, c: &CameraStatus) {
+        self.cameras.push(*c);
     }
 
     pub fn ctrl_status(&mut self, s: &ControllerStatus, now: Instant) {
@@ -334,7 +381,9 @@ impl FlightRecorder {
                 + self.torque.len()
                 + self.setpoints.len()
                 + self.ctrl.len()
-                + self.io.len(),
+                + self.io.len()
+                + self.items.len()
+                + self.cameras.len(),
         );
         items.extend(
             self.state
@@ -365,6 +414,18 @@ impl FlightRecorder {
                 .iter()
                 .filter(|s| within(&s.header))
                 .map(|s| Item::IoStatus(*s)),
+        );
+        items.extend(
+            self.items
+                .iter()
+                .filter(|s| within(&s.header))
+                .map(|s| Item::VisionItem(*s)),
+        );
+        items.extend(
+            self.cameras
+                .iter()
+                .filter(|s| within(&s.header))
+                .map(|s| Item::CameraStatus(*s)),
         );
         items.sort_by_key(Item::stamp_ns);
         Some(Snapshot {
@@ -563,5 +624,45 @@ mod tests {
         assert_eq!(s.trigger.source, TriggerSource::Request);
         assert_eq!(s.trigger.cycle, 3);
         assert_eq!(s.items.len(), 1);
+    }
+
+    #[test]
+    fn detections_in_the_window_are_in_the_snapshot_and_no_progress() {
+        let sizes = FlightSizes::new(0.01, 0.001, 32);
+        let mut f = FlightRecorder::new(sizes);
+        let t0 = Instant::now();
+        let item = |k: u64| DetectedItem {
+            header: header(k),
+            id: k,
+            along_m: 0.1,
+            across_m: 0.0,
+            height_m: 0.02,
+            yaw_rad: 0.0,
+            latched_count: k as u32,
+            conveyor: 0,
+            camera: 0,
+            has_yaw: 0,
+            reserved: [0; 7],
+        };
+        for k in 0..20 {
+            f.ctrl_status(&ctrl(k, k >= 15), t0);
+        }
+        // Latched long before the window, and inside it.
+        f.vision_item(&item(2));
+        f.vision_item(&item(12));
+        // A detection latched at a later cycle does not make the snapshot due.
+        f.vision_item(&item(500));
+        assert!(f.take_due(t0, false).is_none(), "cycle 20 not yet seen");
+        f.ctrl_status(&ctrl(20, true), t0);
+        let s = f.take_due(t0, false).expect("due at 20");
+        let ids: Vec<u64> = s
+            .items
+            .iter()
+            .filter_map(|i| match i {
+                Item::VisionItem(d) => Some(d.id),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(ids, [12]);
     }
 }

@@ -6,9 +6,12 @@
 use delta_protocol::json;
 use delta_protocol::registry::{self, PayloadInfo, ServiceEntry};
 use delta_protocol::samples::{LOG_CTRL_STATUS, LOG_CTRL_TORQUE, LOG_IO_STATE};
-use delta_protocol::samples::{LOG_IO_STATUS, LOG_PLAN_SETPOINTS};
+use delta_protocol::samples::{
+    LOG_IO_STATUS, LOG_PLAN_SETPOINTS, LOG_VISION_ITEMS, LOG_VISION_STATUS,
+};
 use delta_protocol::{
-    CellName, ControllerStatus, IoStatus, JointState, SetpointChunk, TorqueCommand,
+    CameraStatus, CellName, ControllerStatus, DetectedItem, IoStatus, JointState, SetpointChunk,
+    TorqueCommand,
 };
 use serde_json::Value;
 
@@ -25,16 +28,20 @@ pub enum Channel {
     PlanSetpoints,
     CtrlStatus,
     IoStatus,
+    VisionItems,
+    VisionStatus,
 }
 
 impl Channel {
     /// In the order of `LoggerStatus::channels`.
-    pub const ALL: [Channel; 5] = [
+    pub const ALL: [Channel; 7] = [
         Channel::IoState,
         Channel::CtrlTorque,
         Channel::PlanSetpoints,
         Channel::CtrlStatus,
         Channel::IoStatus,
+        Channel::VisionItems,
+        Channel::VisionStatus,
     ];
 
     /// Index in `LoggerStatus::channels`.
@@ -45,6 +52,8 @@ impl Channel {
             Channel::PlanSetpoints => LOG_PLAN_SETPOINTS,
             Channel::CtrlStatus => LOG_CTRL_STATUS,
             Channel::IoStatus => LOG_IO_STATUS,
+            Channel::VisionItems => LOG_VISION_ITEMS,
+            Channel::VisionStatus => LOG_VISION_STATUS,
         }
     }
 
@@ -56,6 +65,8 @@ impl Channel {
             Channel::PlanSetpoints => registry::PLAN_SETPOINTS.entry(),
             Channel::CtrlStatus => registry::CTRL_STATUS.entry(),
             Channel::IoStatus => registry::IO_STATUS.entry(),
+            Channel::VisionItems => registry::VISION_ITEMS.entry(),
+            Channel::VisionStatus => registry::VISION_STATUS.entry(),
         }
     }
 
@@ -75,9 +86,20 @@ impl Channel {
         format!("/{}", self.service(cell))
     }
 
-    /// Whether the service carries one sample per cycle (all but the setpoint chunks).
+    /// Whether the service carries one sample per cycle (the I/O's, the controller's): a
+    /// lockstep clock paced by an observer waits for these, and one in N is kept by cycle.
     pub const fn per_cycle(self) -> bool {
-        !matches!(self, Channel::PlanSetpoints)
+        !matches!(
+            self,
+            Channel::PlanSetpoints | Channel::VisionItems | Channel::VisionStatus
+        )
+    }
+
+    /// Whether the service's samples come when something happens, not at every cycle (a
+    /// detection, a camera's image): their cycles leave holes that are no loss, so none are
+    /// counted, and nothing waits for them.
+    pub const fn sporadic(self) -> bool {
+        matches!(self, Channel::VisionItems | Channel::VisionStatus)
     }
 
     fn payload(self) -> PayloadInfo {
@@ -109,6 +131,13 @@ impl Channel {
             }
             Channel::CtrlStatus => "the cycle whose torque the controller just published",
             Channel::IoStatus => "the I/O cycle",
+            Channel::VisionItems => {
+                "the I/O cycle of the state whose belt count the camera latched (a real vision \
+                 system's: the newest I/O cycle its publisher had seen)"
+            }
+            Channel::VisionStatus => {
+                "the newest I/O cycle whose belt count the camera has looked at"
+            }
         }
     }
 
@@ -134,6 +163,8 @@ impl Channel {
             Channel::PlanSetpoints => json::schema::<SetpointChunk>(),
             Channel::CtrlStatus => json::schema::<ControllerStatus>(),
             Channel::IoStatus => json::schema::<IoStatus>(),
+            Channel::VisionItems => json::schema::<DetectedItem>(),
+            Channel::VisionStatus => json::schema::<CameraStatus>(),
         }
     }
 }
@@ -221,6 +252,7 @@ mod tests {
             "number" => assert!(value.is_number(), "{path}: {value}"),
             "integer" => assert!(value.is_i64() || value.is_u64(), "{path}: {value}"),
             "string" => assert!(value.is_string(), "{path}: {value}"),
+            "boolean" => assert!(value.is_boolean(), "{path}: {value}"),
             other => panic!("{path}: type {other} is not one Foxglove reads"),
         }
         // Every field is described (array items by their array).
@@ -267,12 +299,37 @@ mod tests {
             500_000,
         );
         io.fault = FaultRecord::new(FaultCode::TorqueTimeout, 9, Some(2), 0.02, 0.01);
+        let item = DetectedItem {
+            header: header(7),
+            id: 3,
+            along_m: 0.2,
+            across_m: -0.05,
+            height_m: 0.03,
+            yaw_rad: 0.0,
+            latched_count: 4096,
+            conveyor: 0,
+            camera: 1,
+            has_yaw: 0,
+            reserved: [0; 7],
+        };
+        let camera = CameraStatus {
+            header: header(7),
+            images: 2,
+            detections: 1,
+            missed: 0,
+            camera: 1,
+            conveyor: 0,
+            simulated: 0,
+            reserved: [0; 3],
+        };
         let cases = [
             (Channel::IoState, message(&state)),
             (Channel::CtrlTorque, message(&command)),
             (Channel::PlanSetpoints, message(&chunk)),
             (Channel::CtrlStatus, message(&cs)),
             (Channel::IoStatus, message(&io)),
+            (Channel::VisionItems, message(&item)),
+            (Channel::VisionStatus, message(&camera)),
         ];
         for (channel, value) in &cases {
             conforms(value, &channel.schema(), &channel.schema_name());
@@ -298,6 +355,9 @@ mod tests {
         assert_eq!(cases[4].1["fault"]["code"], "TorqueTimeout");
         assert_eq!(cases[4].1["fault"]["joint"], 2);
         assert_eq!(cases[4].1["clock"], "Lockstep");
+        assert_eq!(cases[5].1["latched_count"], 4096);
+        assert_eq!(cases[5].1["has_yaw"], false);
+        assert_eq!(cases[6].1["simulated"], false);
     }
 
     fn channel_cycle(c: Channel) -> u64 {
@@ -343,6 +403,30 @@ mod tests {
             "delta/cell0/ctrl/status"
         );
         assert_eq!(Channel::IoStatus.service(&cell), "delta/cell0/io/status");
+        assert_eq!(
+            Channel::VisionItems.service(&cell),
+            "delta/cell0/vision/items"
+        );
+        assert_eq!(
+            Channel::VisionStatus.topic(&cell),
+            "/delta/cell0/vision/status"
+        );
+        assert!(
+            Channel::ALL
+                .iter()
+                .all(|c| !(c.sporadic() && c.per_cycle()))
+        );
+        // What a pacing lockstep clock waits for: the I/O's and the controller's, never a camera.
+        let paced: Vec<Channel> = Channel::ALL.into_iter().filter(|c| c.per_cycle()).collect();
+        assert_eq!(
+            paced,
+            [
+                Channel::IoState,
+                Channel::CtrlTorque,
+                Channel::CtrlStatus,
+                Channel::IoStatus
+            ]
+        );
         for c in Channel::ALL {
             assert_eq!(Channel::of_schema_name(&c.schema_name()), Some(c));
             assert_eq!(Channel::of_topic(&c.topic(&cell)), Some(("cell0", c)));

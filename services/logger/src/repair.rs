@@ -833,8 +833,10 @@ mod tests {
                 .all(|c| !c.message_index_offsets.is_empty()),
             "message indexes after each chunk of messages"
         );
-        assert_eq!(summary.channels.len(), 5);
-        assert_eq!(summary.schemas.len(), 5);
+        // One channel and one schema per logged service.
+        let services = crate::json::Channel::ALL.len();
+        assert_eq!(summary.channels.len(), services);
+        assert_eq!(summary.schemas.len(), services);
         let names: Vec<&str> = summary
             .metadata_indexes
             .iter()

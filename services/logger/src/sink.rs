@@ -37,7 +37,8 @@ use crate::retention::{Deletion, Retention};
 use delta_config::{LogCompression, LoggerSection};
 use delta_protocol::json;
 use delta_protocol::{
-    CellName, ControllerStatus, IoStatus, JointState, SetpointChunk, TorqueCommand,
+    CameraStatus, CellName, ControllerStatus, DetectedItem, IoStatus, JointState, SetpointChunk,
+    TorqueCommand,
 };
 use mcap::records::{MessageHeader, Metadata};
 use mcap::write::NoSeek;
@@ -57,6 +58,8 @@ pub enum Item {
     Setpoints(Box<SetpointChunk>),
     CtrlStatus(ControllerStatus),
     IoStatus(IoStatus),
+    VisionItem(DetectedItem),
+    CameraStatus(CameraStatus),
     /// A message already in its channel's JSON, with its `header.stamp_ns` (a remote logger's,
     /// as the bridge sent it: the same bytes a local logger writes).
     Encoded {
@@ -74,6 +77,8 @@ impl Item {
             Item::Setpoints(_) => Channel::PlanSetpoints,
             Item::CtrlStatus(_) => Channel::CtrlStatus,
             Item::IoStatus(_) => Channel::IoStatus,
+            Item::VisionItem(_) => Channel::VisionItems,
+            Item::CameraStatus(_) => Channel::VisionStatus,
             Item::Encoded { channel, .. } => *channel,
         }
     }
@@ -86,6 +91,8 @@ impl Item {
             Item::Setpoints(c) => c.header.stamp_ns,
             Item::CtrlStatus(s) => s.header.stamp_ns,
             Item::IoStatus(s) => s.header.stamp_ns,
+            Item::VisionItem(d) => d.header.stamp_ns,
+            Item::CameraStatus(c) => c.header.stamp_ns,
             Item::Encoded { stamp_ns, .. } => *stamp_ns,
         }
     }
@@ -98,6 +105,8 @@ impl Item {
             Item::Setpoints(c) => json::encode(c.as_ref(), out),
             Item::CtrlStatus(s) => json::encode(s, out),
             Item::IoStatus(s) => json::encode(s, out),
+            Item::VisionItem(d) => json::encode(d, out),
+            Item::CameraStatus(c) => json::encode(c, out),
             Item::Encoded { json, .. } => {
                 out.extend_from_slice(json);
                 Ok(())
@@ -1046,7 +1055,11 @@ mod tests {
             .unwrap()
             .expect("summary section");
         assert!(index.chunk_indexes.len() > 1, "16 KiB chunks");
-        assert_eq!(index.channels.len(), 5, "every service has its channel");
+        assert_eq!(
+            index.channels.len(),
+            Channel::ALL.len(),
+            "every service has its channel"
+        );
         assert_eq!(index.stats.as_ref().unwrap().message_count, 1000);
         let mut k = 0;
         for m in mcap::MessageStream::new(&bytes).unwrap() {

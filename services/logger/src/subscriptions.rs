@@ -8,12 +8,14 @@ use delta_logger::account::{ChannelAccount, drained_cycle};
 use delta_logger::flight::FlightRecorder;
 use delta_logger::json::Channel;
 use delta_logger::sink::Item;
-use delta_protocol::registry::{CTRL_STATUS, CTRL_TORQUE, IO_STATE, IO_STATUS, PLAN_SETPOINTS};
+use delta_protocol::registry::{
+    CTRL_STATUS, CTRL_TORQUE, IO_STATE, IO_STATUS, PLAN_SETPOINTS, VISION_ITEMS, VISION_STATUS,
+};
 use delta_protocol::samples::LOGGED_CHANNELS;
 use delta_protocol::services::{self, IpcNode, MAX_SUBSCRIBER_BUFFER, PubSubService};
 use delta_protocol::{
-    CellName, ControllerStatus, Header, IoStatus, JointState, LoggerStatus, SetpointChunk,
-    TorqueCommand,
+    CameraStatus, CellName, ControllerStatus, DetectedItem, Header, IoStatus, JointState,
+    LoggerStatus, SetpointChunk, TorqueCommand,
 };
 use delta_service::AtService;
 use iceoryx2::port::subscriber::Subscriber;
@@ -51,6 +53,8 @@ pub(crate) struct Subscriptions {
     setpoints: Port<SetpointChunk>,
     ctrl_status: Port<ControllerStatus>,
     io_status: Port<IoStatus>,
+    items: Port<DetectedItem>,
+    cameras: Port<CameraStatus>,
 }
 
 impl Subscriptions {
@@ -98,6 +102,20 @@ impl Subscriptions {
                 hot,
                 keep(Channel::IoStatus),
             )?,
+            items: Port::open(
+                name,
+                Channel::VisionItems,
+                VISION_ITEMS.open(node, name)?,
+                services::DETECTED_ITEMS_QOS.subscriber_max_buffer_size,
+                keep(Channel::VisionItems),
+            )?,
+            cameras: Port::open(
+                name,
+                Channel::VisionStatus,
+                VISION_STATUS.open(node, name)?,
+                services::CAMERA_STATUS_QOS.subscriber_max_buffer_size,
+                keep(Channel::VisionStatus),
+            )?,
         })
     }
 
@@ -111,7 +129,15 @@ impl Subscriptions {
         status: &mut LoggerStatus,
         mut flight: Option<&mut FlightRecorder>,
     ) -> Result<u64> {
-        let [a_state, a_torque, a_setpoints, a_ctrl, a_io] = &mut *accounts;
+        let [
+            a_state,
+            a_torque,
+            a_setpoints,
+            a_ctrl,
+            a_io,
+            a_items,
+            a_cameras,
+        ] = &mut *accounts;
         let now = Instant::now();
         let mut sent = 0;
         sent += self.state.drain(
@@ -176,8 +202,35 @@ impl Subscriptions {
                 }
             },
         )?;
-        status.drained_cycle =
-            drained_cycle([&*a_state, &*a_torque, &*a_ctrl, &*a_io]).unwrap_or(u64::MAX);
+        sent += self.items.drain(
+            a_items,
+            |d: &DetectedItem| per_cycle(&d.header, d.validate().is_ok()),
+            Item::VisionItem,
+            tx,
+            |d| {
+                if let Some(f) = flight.as_deref_mut() {
+                    f.vision_item(d);
+                }
+            },
+        )?;
+        sent += self.cameras.drain(
+            a_cameras,
+            |c: &CameraStatus| per_cycle(&c.header, c.validate().is_ok()),
+            Item::CameraStatus,
+            tx,
+            |c| {
+                if let Some(f) = flight.as_deref_mut() {
+                    f.camera_status(c);
+                }
+            },
+        )?;
+        // The per-cycle services only: a lockstep clock never waits for a camera.
+        let per_cycle = Channel::ALL
+            .iter()
+            .zip(accounts.iter())
+            .filter(|(c, _)| c.per_cycle())
+            .map(|(_, a)| a);
+        status.drained_cycle = drained_cycle(per_cycle).unwrap_or(u64::MAX);
         for (channel, account) in status.channels.iter_mut().zip(accounts.iter()) {
             *channel = account.status();
         }
@@ -256,7 +309,10 @@ impl<T: std::fmt::Debug + Copy + ZeroCopySend + 'static> Port<T> {
             let value = *sample.payload();
             drop(sample);
             let (epoch, first, end, valid) = cycles(&value);
-            account.record(epoch, first, end, valid);
+            match self.channel.sporadic() {
+                true => account.record_sporadic(epoch, first, valid),
+                false => account.record(epoch, first, end, valid),
+            }
             record(&value);
             let kept = match self.keep {
                 Keep::All => true,

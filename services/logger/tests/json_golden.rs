@@ -5,9 +5,9 @@
 use delta_protocol::json::{self, JsonSample};
 use delta_protocol::samples::NO_JOINT;
 use delta_protocol::{
-    BackendKind, BeltRide, ClockKind, ControllerKind, ControllerMode, ControllerStatus, Epoch,
-    FaultCode, FaultRecord, Header, IoStatus, JointState, MachineVerdict, PlannerVerdict,
-    SetpointChunk, TorqueCommand, WatchdogState,
+    BackendKind, BeltRide, CameraStatus, ClockKind, ControllerKind, ControllerMode,
+    ControllerStatus, DetectedItem, Epoch, FaultCode, FaultRecord, Header, IoStatus, JointState,
+    MachineVerdict, PlannerVerdict, SetpointChunk, TorqueCommand, WatchdogState,
 };
 
 fn header(k: u64) -> Header {
@@ -97,6 +97,44 @@ fn io_status() -> IoStatus {
     s.drives_enabled = 0b101;
     s.fault = FaultRecord::new(FaultCode::VelocityLimit, 11, Some(2), 3.5, 3.0);
     s
+}
+
+fn detected_item() -> DetectedItem {
+    DetectedItem {
+        header: header(12),
+        id: 4_000_000_001,
+        along_m: 0.1 + 0.2,
+        across_m: -0.05,
+        height_m: f64::NAN,
+        yaw_rad: -1.5,
+        latched_count: u32::MAX,
+        conveyor: 1,
+        camera: 2,
+        has_yaw: 1,
+        reserved: [0; 7],
+    }
+}
+
+fn camera_status() -> CameraStatus {
+    CameraStatus {
+        header: header(13),
+        images: 40,
+        detections: 38,
+        missed: 2,
+        camera: 2,
+        conveyor: 1,
+        simulated: 1,
+        reserved: [0; 3],
+    }
+}
+
+#[test]
+fn the_vision_messages_are_byte_for_byte_those_readers_know() {
+    assert_eq!(text(&detected_item()), GOLDEN_DETECTED_ITEM);
+    let mut no_yaw = detected_item();
+    (no_yaw.has_yaw, no_yaw.yaw_rad, no_yaw.height_m) = (0, 0.0, 0.02);
+    assert_eq!(text(&no_yaw), GOLDEN_DETECTED_ITEM_NO_YAW);
+    assert_eq!(text(&camera_status()), GOLDEN_CAMERA_STATUS);
 }
 
 #[test]
@@ -200,13 +238,13 @@ fn every_enum_is_written_by_name_and_code() {
     assert_eq!(all, GOLDEN_EVERY_ENUM);
 }
 
-const GOLDEN_JOINT_STATE: &str = "{\"header\":{\"cycle\":7,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":2},\"q\":[0.1,-0.2,null],\"qdot\":[1.0,null,-0.0],\"tau_measured\":[0.30000000000000004,1e-300,-1234567890000000.0],\"belt_counts\":[7,4294967295]}";
-const GOLDEN_TORQUE: &str = "{\"header\":{\"cycle\":8,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":2},\"state_epoch\":\"000000000000002a\",\"tau\":[1.5,null,-2.25]}";
-const GOLDEN_SETPOINTS: &str = "{\"header\":{\"cycle\":9,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":2},\"first_cycle\":100,\"count\":2,\"points\":[{\"cycle\":100,\"q\":[0.5,-0.5,0.25],\"qdot\":[0.0,0.0,0.0],\"qddot\":[0.0,0.0,0.0],\"ride\":{\"weight\":0.0,\"weight_rate\":0.0,\"speed_mps\":0.0,\"count\":0,\"conveyor\":0}},{\"cycle\":101,\"q\":[0.0,0.0,0.0],\"qdot\":[1.0,2.0,null],\"qddot\":[-3.0,0.0,4.5],\"ride\":{\"weight\":0.5,\"weight_rate\":2.0,\"speed_mps\":0.4,\"count\":123456,\"conveyor\":1}}]}";
-const GOLDEN_CONTROLLER_STATUS: &str = "{\"header\":{\"cycle\":10,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":2},\"reference\":{\"q\":[0.1,0.2,0.3],\"qdot\":[-0.1,0.0,0.1],\"qddot\":[1.0,-1.0,0.5]},\"error\":[1e-6,-2e-6,null],\"sliding\":[0.01,-0.02,0.03],\"b0\":1.25,\"b1\":null,\"wake_latency_ns\":12345,\"compute_ns\":6789,\"slack_ns\":-42,\"deadline_misses\":3,\"consecutive_misses\":2,\"planner_epoch\":\"0000000000000abc\",\"setpoints_end\":132,\"law\":\"AbfNtsmc\",\"law_code\":4,\"mode\":\"RunningOut\",\"mode_code\":3,\"planner_verdict\":\"RejectedGap\",\"planner_verdict_code\":4,\"machine_verdict\":\"Degraded\",\"machine_verdict_code\":2,\"fault\":{\"code\":\"NonFiniteInput\",\"code_id\":6,\"cycle\":10,\"joint\":-1,\"value\":null,\"limit\":0.0}}";
-const GOLDEN_IO_STATUS: &str = "{\"header\":{\"cycle\":11,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":2},\"bus_period_ns\":250000,\"applied_torque_cycle\":-1,\"overruns\":4,\"bus_errors\":5,\"wake_latency_ns\":6000,\"cycles_without_torque\":7,\"watchdog\":\"Tripped\",\"watchdog_code\":3,\"backend\":\"EtherCat\",\"backend_code\":2,\"clock\":\"Lockstep\",\"clock_code\":2,\"drives_enabled\":5,\"fault\":{\"code\":\"VelocityLimit\",\"code_id\":4,\"cycle\":11,\"joint\":2,\"value\":3.5,\"limit\":3.0}}";
-const GOLDEN_CONTROLLER_STATUS_UNKNOWN: &str = "{\"header\":{\"cycle\":10,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":2},\"reference\":{\"q\":[0.1,0.2,0.3],\"qdot\":[-0.1,0.0,0.1],\"qddot\":[1.0,-1.0,0.5]},\"error\":[1e-6,-2e-6,null],\"sliding\":[0.01,-0.02,0.03],\"b0\":1.25,\"b1\":null,\"wake_latency_ns\":12345,\"compute_ns\":6789,\"slack_ns\":-42,\"deadline_misses\":3,\"consecutive_misses\":2,\"planner_epoch\":\"0000000000000abc\",\"setpoints_end\":132,\"law\":\"unknown(200)\",\"law_code\":200,\"mode\":\"unknown(99)\",\"mode_code\":99,\"planner_verdict\":\"unknown(77)\",\"planner_verdict_code\":77,\"machine_verdict\":\"unknown(66)\",\"machine_verdict_code\":66,\"fault\":{\"code\":\"None\",\"code_id\":0,\"cycle\":0,\"joint\":-1,\"value\":0.0,\"limit\":0.0}}";
-const GOLDEN_IO_STATUS_UNKNOWN: &str = "{\"header\":{\"cycle\":11,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":2},\"bus_period_ns\":250000,\"applied_torque_cycle\":10,\"overruns\":4,\"bus_errors\":5,\"wake_latency_ns\":6000,\"cycles_without_torque\":7,\"watchdog\":\"unknown(9)\",\"watchdog_code\":9,\"backend\":\"unknown(8)\",\"backend_code\":8,\"clock\":\"unknown(7)\",\"clock_code\":7,\"drives_enabled\":5,\"fault\":{\"code\":\"unknown(999)\",\"code_id\":999,\"cycle\":11,\"joint\":-1,\"value\":1.0,\"limit\":0.0}}";
+const GOLDEN_JOINT_STATE: &str = "{\"header\":{\"cycle\":7,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":3},\"q\":[0.1,-0.2,null],\"qdot\":[1.0,null,-0.0],\"tau_measured\":[0.30000000000000004,1e-300,-1234567890000000.0],\"belt_counts\":[7,4294967295]}";
+const GOLDEN_TORQUE: &str = "{\"header\":{\"cycle\":8,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":3},\"state_epoch\":\"000000000000002a\",\"tau\":[1.5,null,-2.25]}";
+const GOLDEN_SETPOINTS: &str = "{\"header\":{\"cycle\":9,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":3},\"first_cycle\":100,\"count\":2,\"points\":[{\"cycle\":100,\"q\":[0.5,-0.5,0.25],\"qdot\":[0.0,0.0,0.0],\"qddot\":[0.0,0.0,0.0],\"ride\":{\"weight\":0.0,\"weight_rate\":0.0,\"speed_mps\":0.0,\"count\":0,\"conveyor\":0}},{\"cycle\":101,\"q\":[0.0,0.0,0.0],\"qdot\":[1.0,2.0,null],\"qddot\":[-3.0,0.0,4.5],\"ride\":{\"weight\":0.5,\"weight_rate\":2.0,\"speed_mps\":0.4,\"count\":123456,\"conveyor\":1}}]}";
+const GOLDEN_CONTROLLER_STATUS: &str = "{\"header\":{\"cycle\":10,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":3},\"reference\":{\"q\":[0.1,0.2,0.3],\"qdot\":[-0.1,0.0,0.1],\"qddot\":[1.0,-1.0,0.5]},\"error\":[1e-6,-2e-6,null],\"sliding\":[0.01,-0.02,0.03],\"b0\":1.25,\"b1\":null,\"wake_latency_ns\":12345,\"compute_ns\":6789,\"slack_ns\":-42,\"deadline_misses\":3,\"consecutive_misses\":2,\"planner_epoch\":\"0000000000000abc\",\"setpoints_end\":132,\"law\":\"AbfNtsmc\",\"law_code\":4,\"mode\":\"RunningOut\",\"mode_code\":3,\"planner_verdict\":\"RejectedGap\",\"planner_verdict_code\":4,\"machine_verdict\":\"Degraded\",\"machine_verdict_code\":2,\"fault\":{\"code\":\"NonFiniteInput\",\"code_id\":6,\"cycle\":10,\"joint\":-1,\"value\":null,\"limit\":0.0}}";
+const GOLDEN_IO_STATUS: &str = "{\"header\":{\"cycle\":11,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":3},\"bus_period_ns\":250000,\"applied_torque_cycle\":-1,\"overruns\":4,\"bus_errors\":5,\"wake_latency_ns\":6000,\"cycles_without_torque\":7,\"watchdog\":\"Tripped\",\"watchdog_code\":3,\"backend\":\"EtherCat\",\"backend_code\":2,\"clock\":\"Lockstep\",\"clock_code\":2,\"drives_enabled\":5,\"fault\":{\"code\":\"VelocityLimit\",\"code_id\":4,\"cycle\":11,\"joint\":2,\"value\":3.5,\"limit\":3.0}}";
+const GOLDEN_CONTROLLER_STATUS_UNKNOWN: &str = "{\"header\":{\"cycle\":10,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":3},\"reference\":{\"q\":[0.1,0.2,0.3],\"qdot\":[-0.1,0.0,0.1],\"qddot\":[1.0,-1.0,0.5]},\"error\":[1e-6,-2e-6,null],\"sliding\":[0.01,-0.02,0.03],\"b0\":1.25,\"b1\":null,\"wake_latency_ns\":12345,\"compute_ns\":6789,\"slack_ns\":-42,\"deadline_misses\":3,\"consecutive_misses\":2,\"planner_epoch\":\"0000000000000abc\",\"setpoints_end\":132,\"law\":\"unknown(200)\",\"law_code\":200,\"mode\":\"unknown(99)\",\"mode_code\":99,\"planner_verdict\":\"unknown(77)\",\"planner_verdict_code\":77,\"machine_verdict\":\"unknown(66)\",\"machine_verdict_code\":66,\"fault\":{\"code\":\"None\",\"code_id\":0,\"cycle\":0,\"joint\":-1,\"value\":0.0,\"limit\":0.0}}";
+const GOLDEN_IO_STATUS_UNKNOWN: &str = "{\"header\":{\"cycle\":11,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":3},\"bus_period_ns\":250000,\"applied_torque_cycle\":10,\"overruns\":4,\"bus_errors\":5,\"wake_latency_ns\":6000,\"cycles_without_torque\":7,\"watchdog\":\"unknown(9)\",\"watchdog_code\":9,\"backend\":\"unknown(8)\",\"backend_code\":8,\"clock\":\"unknown(7)\",\"clock_code\":7,\"drives_enabled\":5,\"fault\":{\"code\":\"unknown(999)\",\"code_id\":999,\"cycle\":11,\"joint\":-1,\"value\":1.0,\"limit\":0.0}}";
 const GOLDEN_EVERY_ENUM: &[&str] = &[
     "\"law\":\"Pid\",\"law_code\":1",
     "\"law\":\"Fopid\",\"law_code\":2",
@@ -255,3 +293,6 @@ const GOLDEN_EVERY_ENUM: &[&str] = &[
     "\"watchdog\":\"Tripped\",\"watchdog_code\":3,\"backend\":\"EtherCat\",\"backend_code\":2,\"clock\":\"Realtime\",\"clock_code\":1",
     "\"watchdog\":\"Tripped\",\"watchdog_code\":3,\"backend\":\"EtherCat\",\"backend_code\":2,\"clock\":\"Lockstep\",\"clock_code\":2",
 ];
+const GOLDEN_DETECTED_ITEM: &str = "{\"header\":{\"cycle\":12,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":3},\"id\":4000000001,\"conveyor\":1,\"camera\":2,\"along_m\":0.30000000000000004,\"across_m\":-0.05,\"height_m\":null,\"has_yaw\":true,\"yaw_rad\":-1.5,\"latched_count\":4294967295}";
+const GOLDEN_DETECTED_ITEM_NO_YAW: &str = "{\"header\":{\"cycle\":12,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":3},\"id\":4000000001,\"conveyor\":1,\"camera\":2,\"along_m\":0.30000000000000004,\"across_m\":-0.05,\"height_m\":0.02,\"has_yaw\":false,\"yaw_rad\":0.0,\"latched_count\":4294967295}";
+const GOLDEN_CAMERA_STATUS: &str = "{\"header\":{\"cycle\":13,\"stamp_ns\":1700000000123,\"epoch\":\"00c0ffee0000beef\",\"protocol_version\":3},\"images\":40,\"detections\":38,\"missed\":2,\"camera\":2,\"conveyor\":1,\"simulated\":true}";

@@ -40,6 +40,8 @@ pub fn sample_of(
         Decoded::Setpoints(c) => Sample::Setpoints(c),
         Decoded::ControllerStatus(s) => Sample::Controller(s),
         Decoded::IoStatus(s) => Sample::Io(s),
+        Decoded::VisionItem(s) => Sample::Item(s),
+        Decoded::CameraStatus(s) => Sample::Camera(s),
     })
 }
 

@@ -136,6 +136,8 @@ impl Bridge {
             Sample::Setpoints(s) => (Channel::PlanSetpoints, s.header.stamp_ns),
             Sample::Controller(s) => (Channel::CtrlStatus, s.header.stamp_ns),
             Sample::Io(s) => (Channel::IoStatus, s.header.stamp_ns),
+            Sample::Item(s) => (Channel::VisionItems, s.header.stamp_ns),
+            Sample::Camera(s) => (Channel::VisionStatus, s.header.stamp_ns),
             Sample::Logger(_) => return,
         };
         let Some((_, raw)) = self.channels.iter().find(|(c, _)| *c == channel) else {
@@ -151,6 +153,8 @@ impl Bridge {
             Sample::Setpoints(s) => json::encode(s.as_ref(), &mut self.buf),
             Sample::Controller(s) => json::encode(s, &mut self.buf),
             Sample::Io(s) => json::encode(s, &mut self.buf),
+            Sample::Item(s) => json::encode(s, &mut self.buf),
+            Sample::Camera(s) => json::encode(s, &mut self.buf),
             Sample::Logger(_) => return,
         };
         if let Err(e) = encoded {

@@ -5,8 +5,8 @@
 
 use delta_protocol::registry;
 use delta_protocol::{
-    ControllerStatus, FaultRecord, IoStatus, JointState, LoggerStatus, MachineVerdict,
-    SetpointChunk, TorqueCommand,
+    CameraStatus, ControllerStatus, DetectedItem, FaultRecord, IoStatus, JointState, LoggerStatus,
+    MachineVerdict, SetpointChunk, TorqueCommand,
 };
 use delta_service::NodeEntry;
 use serde::{Deserialize, Serialize};
@@ -27,6 +27,8 @@ pub enum Sample {
     Controller(ControllerStatus),
     Io(IoStatus),
     Logger(LoggerStatus),
+    Item(DetectedItem),
+    Camera(CameraStatus),
 }
 
 impl Sample {
@@ -39,6 +41,8 @@ impl Sample {
             Sample::Controller(_) => registry::CTRL_STATUS.leaf,
             Sample::Io(_) => registry::IO_STATUS.leaf,
             Sample::Logger(_) => registry::LOG_STATUS.leaf,
+            Sample::Item(_) => registry::VISION_ITEMS.leaf,
+            Sample::Camera(_) => registry::VISION_STATUS.leaf,
         }
     }
 
@@ -50,6 +54,8 @@ impl Sample {
             Sample::Controller(s) => s.validate().is_ok(),
             Sample::Io(s) => s.validate().is_ok(),
             Sample::Logger(s) => s.validate().is_ok(),
+            Sample::Item(s) => s.validate().is_ok(),
+            Sample::Camera(s) => s.validate().is_ok(),
         }
     }
 }
@@ -327,6 +333,8 @@ impl Model {
                     self.snapshot_seen.insert(s.header.epoch, now);
                 }
             }
+            // Counted per service above (received, invalid, when last); nothing more is kept.
+            Sample::Item(_) | Sample::Camera(_) => {}
         }
     }
 

@@ -114,8 +114,14 @@ pub struct BridgeSection {
     pub accept_jobs: bool,
     /// How often the bridge drains its subscribers [s] (the `[logger]` rule).
     pub poll_interval_s: f64,
+    /// Whether the bridge takes a real vision system's detections, JSON on
+    /// `delta/<cell>/vision/detections`, onto `vision/items` (delta-bridge's `vision` module has
+    /// the schema). Needs a `[[conveyors]]` entry. Off when absent.
+    #[serde(default)]
+    pub vision_input: bool,
     /// `[bridge.publish]`: service leaf → decimation (every Nth cycle; every Nth chunk for the
-    /// setpoints; [`crate::decimation_due`]). A service not listed is not published.
+    /// setpoints, every Nth sample of the sporadic `vision/*`; [`crate::decimation_due`]). A
+    /// service not listed is not published.
     pub publish: Decimation,
 }
 
@@ -128,12 +134,15 @@ impl BridgeSection {
             connect: vec![],
             accept_jobs: false,
             poll_interval_s: 0.001,
+            vision_input: false,
             publish: decimation::decimation_table(&[
                 (registry::IO_STATE.leaf, 10),
                 (registry::CTRL_TORQUE.leaf, 10),
                 (registry::PLAN_SETPOINTS.leaf, 1),
                 (registry::CTRL_STATUS.leaf, 1),
                 (registry::IO_STATUS.leaf, 1),
+                (registry::VISION_ITEMS.leaf, 1),
+                (registry::VISION_STATUS.leaf, 1),
             ]),
         }
     }
@@ -170,11 +179,22 @@ pub fn validate_endpoints(file: &Path, key: &str, list: &[String]) -> Result<(),
     Ok(())
 }
 
+/// `conveyors`: the cell's `[[conveyors]]` entries (a detection names one).
 pub(crate) fn validate(
     s: &BridgeSection,
     control_period_s: f64,
+    conveyors: usize,
     file: &Path,
 ) -> Result<(), ConfigError> {
+    if s.vision_input && conveyors == 0 {
+        return Err(invalid(
+            file,
+            "bridge.vision_input".into(),
+            "true".into(),
+            "false, or true with at least one [[conveyors]] entry (a detection is on a conveyor)"
+                .into(),
+        ));
+    }
     validate_endpoints(file, "bridge.listen", &s.listen)?;
     validate_endpoints(file, "bridge.connect", &s.connect)?;
     if s.mode == BridgeMode::Client && s.connect.is_empty() {
@@ -239,11 +259,27 @@ mod tests {
                 "ctrl/torque",
                 "plan/setpoints",
                 "ctrl/status",
-                "io/status"
+                "io/status",
+                "vision/items",
+                "vision/status"
             ]
         );
         for leaf in BridgeSection::shipped().publish.keys() {
             assert!(leaves.contains(&leaf.as_str()));
         }
+    }
+
+    #[test]
+    fn the_vision_input_needs_a_conveyor() {
+        let mut s = BridgeSection::shipped();
+        let file = Path::new("cell.toml");
+        validate(&s, 0.0005, 0, file).expect("off: no conveyor needed");
+        s.vision_input = true;
+        validate(&s, 0.0005, 1, file).expect("on, with a conveyor");
+        let e = validate(&s, 0.0005, 0, file).unwrap_err().to_string();
+        assert!(
+            e.contains("bridge.vision_input") && e.contains("[[conveyors]]"),
+            "{e}"
+        );
     }
 }

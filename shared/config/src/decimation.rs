@@ -32,8 +32,9 @@ pub fn decimation_table(entries: &[(&str, u32)]) -> Decimation {
 }
 
 /// Whether the sample is kept: a per-cycle sample whose cycle is a multiple of `decimation`, or
-/// the `received`-th chunk (counted from 0) when `received` is a multiple of it. Cycles rather
-/// than a count for per-cycle services, so that every observer keeps the same cycles.
+/// the `received`-th sample of another service (a setpoint chunk, a detection, a camera report;
+/// counted from 0) when `received` is a multiple of it. Cycles rather than a count for per-cycle
+/// services, so that every observer keeps the same cycles.
 pub const fn decimation_due(per_cycle: bool, first_cycle: u64, received: u64, n: u32) -> bool {
     let n = n as u64;
     match per_cycle {

@@ -265,7 +265,8 @@ fn default_flight_seconds() -> f64 {
 
 /// The shipped `[logger.decimation]`: every per-cycle service at one in 20 (100 Hz at the shipped
 /// 2 kHz: the statuses' counters, such as `deadline_misses`, are cumulative, so a trend loses no
-/// count), every setpoint chunk (the reference path whole; a chunk is not a sample of a signal).
+/// count), every setpoint chunk (the reference path whole; a chunk is not a sample of a signal),
+/// every detection and camera report (a few per second: each is an event, not a sample).
 pub fn default_trend_decimation() -> crate::Decimation {
     use delta_protocol::registry;
     crate::decimation::decimation_table(&[
@@ -274,6 +275,8 @@ pub fn default_trend_decimation() -> crate::Decimation {
         (registry::PLAN_SETPOINTS.leaf, 1),
         (registry::CTRL_STATUS.leaf, 20),
         (registry::IO_STATUS.leaf, 20),
+        (registry::VISION_ITEMS.leaf, 1),
+        (registry::VISION_STATUS.leaf, 1),
     ])
 }
 

@@ -727,7 +727,12 @@ pub(crate) fn validate(config: &CellConfig, file: &Path) -> Result<(), ConfigErr
         )?;
     }
     if let Some(bridge) = &config.bridge {
-        crate::bridge::validate(bridge, config.cell.control_period_s, file)?;
+        crate::bridge::validate(
+            bridge,
+            config.cell.control_period_s,
+            config.conveyors.len(),
+            file,
+        )?;
     }
     crate::conveyor::validate(&config.conveyors, &config.cameras, file)?;
     Ok(())

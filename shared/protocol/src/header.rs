@@ -9,7 +9,7 @@ use crate::validate::ValidationError;
 
 /// Version of the whole protocol. Bump it together with the `/vN` of any type name whose layout or
 /// meaning changes.
-pub const PROTOCOL_VERSION: u32 = 2;
+pub const PROTOCOL_VERSION: u32 = 3;
 
 /// A random identifier drawn once per process start. Consumers compare it to tell a producer's
 /// restart (new epoch) from a gap in its cycles (same epoch), and one planner from its successor.

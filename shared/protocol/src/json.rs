@@ -29,10 +29,10 @@ use thiserror::Error;
 
 use crate::samples::{NO_JOINT, error_definition};
 use crate::{
-    BackendKind, BeltRide, CONVEYORS_MAX, ClockKind, ControllerKind, ControllerMode,
-    ControllerStatus, FaultCode, FaultRecord, Header, IoStatus, JOINTS, JointSetpoint, JointState,
-    MachineVerdict, PlannerVerdict, SETPOINT_CHUNK_LEN, SetpointChunk, TorqueCommand,
-    WatchdogState,
+    BackendKind, BeltRide, CONVEYORS_MAX, CameraStatus, ClockKind, ControllerKind, ControllerMode,
+    ControllerStatus, DetectedItem, FaultCode, FaultRecord, Header, IoStatus, JOINTS,
+    JointSetpoint, JointState, MachineVerdict, PlannerVerdict, SETPOINT_CHUNK_LEN, SetpointChunk,
+    TorqueCommand, WatchdogState,
 };
 
 /// Why a message is not the JSON of its sample.
@@ -719,10 +719,200 @@ impl JsonSample for IoStatus {
     }
 }
 
+/// One item a camera saw on a conveyor (delta::DetectedItem/v1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(title = "delta.DetectedItem")]
+pub struct DetectedItemJson {
+    /// Common header; cycle: the I/O cycle of the state whose belt count the camera latched (a
+    /// real vision system's: the newest I/O cycle its publisher had seen).
+    pub header: HeaderJson,
+    /// The camera's identifier of the item (a duplicate sighting may repeat it or not).
+    pub id: u64,
+    /// The conveyor, an index into `[[conveyors]]`.
+    pub conveyor: u16,
+    /// The camera, an index into `[[cameras]]` (or the vision system's own number).
+    pub camera: u16,
+    /// Along the belt's frame, from its origin, when the image was taken (m).
+    #[serde(deserialize_with = "nullable")]
+    pub along_m: f64,
+    /// Across the belt, from its centre line, positive to the left of the direction of travel
+    /// (m).
+    #[serde(deserialize_with = "nullable")]
+    pub across_m: f64,
+    /// Height of the item's top above the belt surface (m).
+    #[serde(deserialize_with = "nullable")]
+    pub height_m: f64,
+    /// Whether the camera measured the item's orientation (`yaw_rad`).
+    pub has_yaw: bool,
+    /// Orientation about the vertical when `has_yaw` (rad); 0 otherwise.
+    #[serde(deserialize_with = "nullable")]
+    pub yaw_rad: f64,
+    /// The conveyor's encoder count latched with the image (32 bits, wrapping).
+    pub latched_count: u32,
+}
+
+impl JsonSample for DetectedItem {
+    type Json = DetectedItemJson;
+
+    fn to_json(&self) -> DetectedItemJson {
+        DetectedItemJson {
+            header: (&self.header).into(),
+            id: self.id,
+            conveyor: self.conveyor,
+            camera: self.camera,
+            along_m: self.along_m,
+            across_m: self.across_m,
+            height_m: self.height_m,
+            // An out-of-range code (a sample that fails `validate()`) reads as measured: the
+            // value is written either way.
+            has_yaw: self.has_yaw != 0,
+            yaw_rad: self.yaw_rad,
+            latched_count: self.latched_count,
+        }
+    }
+
+    fn from_json(m: DetectedItemJson) -> Result<Self, JsonError> {
+        Ok(DetectedItem {
+            header: m.header.header()?,
+            id: m.id,
+            along_m: m.along_m,
+            across_m: m.across_m,
+            height_m: m.height_m,
+            yaw_rad: m.yaw_rad,
+            latched_count: m.latched_count,
+            conveyor: m.conveyor,
+            camera: m.camera,
+            has_yaw: u8::from(m.has_yaw),
+            reserved: [0; 7],
+        })
+    }
+}
+
+/// A camera's progress and counts (delta::CameraStatus/v1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(title = "delta.CameraStatus")]
+pub struct CameraStatusJson {
+    /// Common header; cycle: the newest I/O cycle whose belt count the camera has looked at
+    /// (every detection latched at or before it has been published).
+    pub header: HeaderJson,
+    /// Images taken so far.
+    pub images: u64,
+    /// Detections published so far.
+    pub detections: u64,
+    /// Sightings missed so far (a simulated camera's miss rate; 0 for a real one).
+    pub missed: u64,
+    /// The camera, an index into `[[cameras]]`.
+    pub camera: u16,
+    /// The conveyor it sees, an index into `[[conveyors]]`.
+    pub conveyor: u16,
+    /// Whether it is a simulated camera (delta-camera-sim), which a lockstep planner waits for.
+    pub simulated: bool,
+}
+
+impl JsonSample for CameraStatus {
+    type Json = CameraStatusJson;
+
+    fn to_json(&self) -> CameraStatusJson {
+        CameraStatusJson {
+            header: (&self.header).into(),
+            images: self.images,
+            detections: self.detections,
+            missed: self.missed,
+            camera: self.camera,
+            conveyor: self.conveyor,
+            simulated: self.simulated != 0,
+        }
+    }
+
+    fn from_json(m: CameraStatusJson) -> Result<Self, JsonError> {
+        Ok(CameraStatus {
+            header: m.header.header()?,
+            images: m.images,
+            detections: m.detections,
+            missed: m.missed,
+            camera: m.camera,
+            conveyor: m.conveyor,
+            simulated: u8::from(m.simulated),
+            reserved: [0; 3],
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::Epoch;
+
+    fn item() -> DetectedItem {
+        DetectedItem {
+            header: header(12),
+            id: u64::MAX - 1,
+            along_m: -0.25,
+            across_m: 0.1 + 0.2,
+            height_m: 0.04,
+            yaw_rad: 1.5,
+            latched_count: u32::MAX,
+            conveyor: 1,
+            camera: 3,
+            has_yaw: 1,
+            reserved: [0; 7],
+        }
+    }
+
+    fn camera() -> CameraStatus {
+        CameraStatus {
+            header: header(13),
+            images: 100,
+            detections: 97,
+            missed: 3,
+            camera: 2,
+            conveyor: 1,
+            simulated: 1,
+            reserved: [0; 3],
+        }
+    }
+
+    #[test]
+    fn vision_samples_round_trip_with_their_flags() {
+        round_trip(item());
+        let mut no_yaw = item();
+        (no_yaw.has_yaw, no_yaw.yaw_rad) = (0, 0.0);
+        round_trip(no_yaw);
+        round_trip(camera());
+        let mut real = camera();
+        real.simulated = 0;
+        round_trip(real);
+        let mut out = Vec::new();
+        encode(&no_yaw, &mut out).unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&out).unwrap();
+        assert_eq!((&v["has_yaw"], &v["yaw_rad"]), (&false.into(), &0.0.into()));
+        assert_eq!(v["latched_count"], u32::MAX);
+        assert_eq!(v["id"], u64::MAX - 1);
+    }
+
+    #[test]
+    fn a_non_finite_place_is_null_and_comes_back_as_nan() {
+        let mut bad = item();
+        bad.along_m = f64::NAN;
+        let mut out = Vec::new();
+        encode(&bad, &mut out).unwrap();
+        let text = String::from_utf8(out).unwrap();
+        assert!(text.contains(r#""along_m":null"#), "{text}");
+        let back: DetectedItem = decode(text.as_bytes()).unwrap();
+        assert!(back.along_m.is_nan());
+        assert!(
+            back.validate().is_err(),
+            "a reader validates it as one off shared memory"
+        );
+        let e = refused::<DetectedItem>(&edited(&item(), "0123456789abcdef", "xyz"));
+        assert_eq!(e, "header.epoch = \"xyz\": allowed 16 hexadecimal digits");
+        let e = refused::<CameraStatus>(&edited(
+            &camera(),
+            r#""simulated":true"#,
+            r#""simulated":2"#,
+        ));
+        assert!(e.starts_with("not its JSON: invalid type"), "{e}");
+    }
 
     fn header(k: u64) -> Header {
         Header::new(k, 42, Epoch::from_raw(0x0123_4567_89ab_cdef).unwrap())
@@ -941,5 +1131,20 @@ mod tests {
         );
         assert_eq!(point["properties"]["q"]["minItems"], JOINTS);
         assert_eq!(point["properties"]["q"]["maxItems"], JOINTS);
+        for (vision, title) in [
+            (schema::<DetectedItem>(), "delta.DetectedItem"),
+            (schema::<CameraStatus>(), "delta.CameraStatus"),
+        ] {
+            assert_eq!(vision["title"], title);
+            let props = vision["properties"].as_object().unwrap();
+            assert_eq!(vision["required"].as_array().unwrap().len(), props.len());
+            assert!(
+                props.values().all(|p| p["description"].is_string()),
+                "{vision}"
+            );
+        }
+        let item = schema::<DetectedItem>();
+        assert_eq!(item["properties"]["has_yaw"]["type"], "boolean");
+        assert_eq!(item["properties"]["latched_count"]["type"], "integer");
     }
 }

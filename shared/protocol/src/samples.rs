@@ -848,7 +848,7 @@ coded_enum! {
 }
 
 /// The services a logger records, in the order of [`LoggerStatus::channels`].
-pub const LOGGED_CHANNELS: usize = 5;
+pub const LOGGED_CHANNELS: usize = 7;
 /// Index of `io/state` in [`LoggerStatus::channels`].
 pub const LOG_IO_STATE: usize = 0;
 /// Index of `ctrl/torque`.
@@ -859,6 +859,10 @@ pub const LOG_PLAN_SETPOINTS: usize = 2;
 pub const LOG_CTRL_STATUS: usize = 3;
 /// Index of `io/status`.
 pub const LOG_IO_STATUS: usize = 4;
+/// Index of `vision/items`.
+pub const LOG_VISION_ITEMS: usize = 5;
+/// Index of `vision/status`.
+pub const LOG_VISION_STATUS: usize = 6;
 
 /// How far (in cycles) a lockstep clock that paces itself to a logger may run ahead of what the
 /// logger has drained: half of a subscriber's buffer
@@ -867,7 +871,9 @@ pub const LOGGER_PACE_WINDOW: u64 = 128;
 
 /// One logged service's accounting (`LoggerStatus::channels`). Cycles: the header cycle of
 /// per-cycle samples, the setpoint cycles `first_cycle..first_cycle + count` of chunks; holes are
-/// counted per producer epoch.
+/// counted per producer epoch. The sporadic services (`vision/items`, `vision/status`) have no
+/// holes: their cycles are those a camera saw something at, so `missing_cycles` and `gaps` stay 0
+/// there and `saturated_drains` alone says that samples may have been lost.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
 #[type_name("delta::LoggerChannelStatus/v1")]
@@ -901,7 +907,7 @@ impl LoggerChannelStatus {
 /// drain round.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("delta::LoggerStatus/v1")]
+#[type_name("delta::LoggerStatus/v2")]
 pub struct LoggerStatus {
     pub header: Header,
     /// Newest cycle `k` through which every per-cycle service (`io/state`, `ctrl/torque`,
@@ -912,7 +918,7 @@ pub struct LoggerStatus {
     /// Bytes written to disk so far, over all files.
     pub bytes_written: u64,
     /// Per service, in the order `io/state`, `ctrl/torque`, `plan/setpoints`, `ctrl/status`,
-    /// `io/status` ([`LOG_IO_STATE`] ...).
+    /// `io/status`, `vision/items`, `vision/status` ([`LOG_IO_STATE`] ...).
     pub channels: [LoggerChannelStatus; LOGGED_CHANNELS],
     /// Files started so far (rotation).
     pub files: u32,

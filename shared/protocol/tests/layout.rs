@@ -25,7 +25,7 @@ macro_rules! pin_layout {
 
 #[test]
 fn protocol_version_is_pinned() {
-    assert_eq!(PROTOCOL_VERSION, 2);
+    assert_eq!(PROTOCOL_VERSION, 3);
     assert_eq!(SETPOINT_CHUNK_LEN, 32);
 }
 
@@ -102,9 +102,9 @@ fn logger_status_layout() {
     pin_layout!(LoggerChannelStatus, size 40, align 8, name "delta::LoggerChannelStatus/v1", {
         received: 0, last_cycle: 8, missing_cycles: 16, gaps: 24, saturated_drains: 32,
     });
-    pin_layout!(LoggerStatus, size 256, align 8, name "delta::LoggerStatus/v1", {
-        header: 0, drained_cycle: 32, bytes_written: 40, channels: 48, files: 248, state: 252,
-        pace: 253, snapshots: 254,
+    pin_layout!(LoggerStatus, size 336, align 8, name "delta::LoggerStatus/v2", {
+        header: 0, drained_cycle: 32, bytes_written: 40, channels: 48, files: 328, state: 332,
+        pace: 333, snapshots: 334,
     });
 }
 

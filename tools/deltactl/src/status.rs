@@ -5,7 +5,7 @@ use anyhow::Result;
 use clap::Args;
 use delta_protocol::registry::{
     CTRL_STATUS, CTRL_TORQUE, IO_STATE, IO_STATUS, PLAN_SETPOINTS, Payload, PubSub, SERVICES,
-    ServiceKind,
+    ServiceKind, VISION_ITEMS, VISION_STATUS,
 };
 use delta_protocol::services::{self, IpcNode};
 use delta_protocol::{FaultRecord, MachineVerdict, WatchdogState};
@@ -240,6 +240,8 @@ fn service_counts(node: &IpcNode, cell: &Cell) -> Result<Vec<ServiceReport>> {
         data_ports(node, cell, &PLAN_SETPOINTS)?,
         data_ports(node, cell, &CTRL_STATUS)?,
         data_ports(node, cell, &IO_STATUS)?,
+        data_ports(node, cell, &VISION_ITEMS)?,
+        data_ports(node, cell, &VISION_STATUS)?,
     ];
     // Every event service of the registry, as notifiers and listeners.
     for entry in &SERVICES {

@@ -184,6 +184,8 @@ fn read(file: &Path, log: &mut Log) -> Result<()> {
             Decoded::Torque(s) => s.header,
             Decoded::IoStatus(s) => s.header,
             Decoded::Setpoints(s) => s.header,
+            Decoded::VisionItem(s) => s.header,
+            Decoded::CameraStatus(s) => s.header,
         };
         match log.epochs.get(&channel) {
             None => {
@@ -224,7 +226,7 @@ fn read(file: &Path, log: &mut Log) -> Result<()> {
                     log.bus_period_ns = Some(s.bus_period_ns).filter(|&p| p > 0);
                 }
             }
-            Decoded::Setpoints(_) => {}
+            Decoded::Setpoints(_) | Decoded::VisionItem(_) | Decoded::CameraStatus(_) => {}
         }
     }
     Ok(())
