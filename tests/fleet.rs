@@ -1474,3 +1474,168 @@ fn zenoh_access_control_from_the_bridges_zenoh_config_keeps_job_queries_out() {
         "the job never reached it: {summary:?}"
     );
 }
+
+/// The detections a vision system puts in the vision input test: three good, seven bad (one
+/// line, one put each).
+const DETECTIONS: &str = r#"{"id": 1, "conveyor": "infeed", "camera": 0, "along_m": 0.125, "across_m": -0.05, "height_m": 0.02, "yaw_rad": 0.5, "latched_count": 1000}
+not json at all
+{"id": 2, "conveyor": 0, "camera": 3, "along_m": 0.25, "across_m": 0.08, "height_m": 0.03, "latched_count": 4294967295}
+{"id": 4, "conveyor": "infeed", "camera": 0, "along_m": 0.1, "across_m": 0.0, "height_m": 0.02}
+{"id": 5, "conveyor": "infeed", "camera": 0, "along_m": null, "across_m": 0.0, "height_m": 0.02, "latched_count": 7}
+{"id": 6, "conveyor": "infeed", "camera": 0, "along_m": NaN, "across_m": 0.0, "height_m": 0.02, "latched_count": 7}
+{"id": 7, "conveyor": "outfeed", "camera": 0, "along_m": 0.1, "across_m": 0.0, "height_m": 0.02, "latched_count": 7}
+{"id": 8, "conveyor": 3, "camera": 0, "along_m": 0.1, "across_m": 0.0, "height_m": 0.02, "latched_count": 7}
+{"id": 9, "conveyor": "infeed", "camera": 0, "along_m": 0.1, "across_m": 0.0, "height_m": 0.02, "latched_count": 7, "score": 0.97}
+{"id": 3, "conveyor": "infeed", "camera": 1, "along_m": -0.5, "across_m": 0.1, "height_m": 0.0, "yaw_rad": -3.0, "latched_count": 0}
+"#;
+
+#[test]
+fn a_vision_system_over_zenoh_puts_detections_that_the_bridge_checks_and_forwards() {
+    use delta_integration_tests::python::{PythonRead, read_mcap};
+    use delta_integration_tests::{signal, spawn_logger};
+    let Some(python) = python::python_or_skip("the vision input test") else {
+        return;
+    };
+    let sandbox = Sandbox::new("fleet-vision");
+    let out = sandbox.out.clone();
+    let p = |name: &str| out.join(name).display().to_string();
+    let endpoint = loopback_endpoint(41);
+    let text =
+        fleet_config(&endpoint, false).replacen("vision_input = false", "vision_input = true", 1);
+    // The logger first: subscribed before anything is published on vision/items.
+    let (mut logger, log_file) = spawn_logger(
+        &sandbox,
+        &out.join("log"),
+        &out,
+        "delta-logger",
+        &[],
+        Stdio::null(),
+    );
+    let mut bridge = loopback_bridge(&sandbox, &text, &[], "bridge");
+    std::fs::write(out.join("detections.jsonl"), DETECTIONS).unwrap();
+    let mut client = Command::new(&python)
+        .arg(workspace_root().join("tests/vision_client.py"))
+        .args([
+            &endpoint,
+            "cell0",
+            &p("detections.jsonl"),
+            &p("client.ready"),
+        ])
+        .args([&p("client.go"), "3", "30"])
+        .stdout(Stdio::piped())
+        .stderr(std::fs::File::create(out.join("vision-client.log")).unwrap())
+        .spawn()
+        .expect("the Python vision client starts");
+    wait_for("the Python vision client", Duration::from_secs(30), || {
+        out.join("client.ready").is_file()
+    });
+    // The bridge sees the client's subscriber before the client puts: nothing forwarded is lost.
+    wait_for(
+        "the client's subscription at the bridge",
+        Duration::from_secs(20),
+        || {
+            read(&out.join("bridge.log"))
+                .contains("delta/cell0/vision/items: remote subscribers matching: true")
+        },
+    );
+    std::fs::write(out.join("client.go"), "go\n").unwrap();
+    let answer = client.wait_with_output().unwrap();
+    assert!(
+        answer.status.success(),
+        "{}",
+        read(&out.join("vision-client.log"))
+    );
+    let got: serde_json::Value = serde_json::from_slice(&answer.stdout).expect("the client's JSON");
+    assert_eq!(got["put"], 10, "{got}");
+    bridge.stop("the bridge");
+    let summary: BridgeSummary = read_summary(&out.join("bridge.json"));
+    let refused: BTreeMap<&str, u64> = [
+        ("not_json", 1),
+        ("missing_field", 1),
+        ("unknown_field", 1),
+        ("wrong_type", 0),
+        ("not_finite", 2),
+        ("out_of_range", 0),
+        ("unknown_conveyor", 2),
+    ]
+    .into_iter()
+    .collect();
+    let summary_refused: BTreeMap<&str, u64> = summary
+        .vision_refused
+        .iter()
+        .map(|(k, v)| (k.as_str(), *v))
+        .collect();
+    assert_eq!(summary_refused, refused, "{summary:?}");
+    assert_eq!(
+        (summary.vision_forwarded, summary.vision_dropped),
+        (3, 0),
+        "{summary:?}"
+    );
+    let log = read(&out.join("bridge.log"));
+    for named in [
+        "not_finite: along_m = NaN: allowed a finite number",
+        "unknown_conveyor: conveyor = \"outfeed\": allowed a [[conveyors]] name (\"infeed\")",
+        "unknown_field: score = 0.97",
+        "missing_field: latched_count = absent",
+    ] {
+        assert!(
+            log.contains(&format!("vision detection refused: {named}")),
+            "the refusal names {named}: {log}"
+        );
+    }
+    // The good ones, in the order put, with their fields; header: no I/O yet (cycle 0), the
+    // bridge's epoch.
+    let items = got["items"].as_array().expect("items");
+    assert_eq!(items.len(), 3, "{got}");
+    let want = [
+        (1, 0, 0, 0.125, -0.05, 0.02, Some(0.5), 1000u64),
+        (2, 0, 3, 0.25, 0.08, 0.03, None, 4_294_967_295),
+        (3, 0, 1, -0.5, 0.1, 0.0, Some(-3.0), 0),
+    ];
+    for (item, (id, conveyor, camera, along, across, height, yaw, count)) in items.iter().zip(want)
+    {
+        assert_eq!(item["key"], "delta/cell0/vision/items");
+        assert_eq!(
+            item["encoding"], "application/json;delta.DetectedItem;v=1",
+            "{item}"
+        );
+        let m = &item["message"];
+        assert_eq!(m["id"], id, "{m}");
+        assert_eq!(
+            (&m["conveyor"], &m["camera"]),
+            (&conveyor.into(), &camera.into()),
+            "{m}"
+        );
+        assert_eq!(m["along_m"].as_f64(), Some(along), "{m}");
+        assert_eq!(m["across_m"].as_f64(), Some(across), "{m}");
+        assert_eq!(m["height_m"].as_f64(), Some(height), "{m}");
+        assert_eq!(m["has_yaw"], yaw.is_some(), "{m}");
+        assert_eq!(m["yaw_rad"].as_f64(), Some(yaw.unwrap_or(0.0)), "{m}");
+        assert_eq!(m["latched_count"], count, "{m}");
+        assert_eq!(m["header"]["cycle"], 0, "no I/O state seen: {m}");
+        assert_eq!(m["header"]["epoch"], items[0]["message"]["header"]["epoch"]);
+    }
+    // The cell's logger recorded them, and the standard Python reader reads the file.
+    signal(&logger, libc::SIGINT);
+    assert!(logger.wait().unwrap().success(), "the logger stops cleanly");
+    let logged: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("delta-logger.json")).unwrap()).unwrap();
+    let a = &logged["channels"]["delta/cell0/vision/items"];
+    assert_eq!(
+        (&a["received"], &a["missing_cycles"], &a["gaps"]),
+        (&3.into(), &0.into(), &0.into()),
+        "{a}"
+    );
+    match read_mcap(&python, &log_file) {
+        PythonRead::Read { counts, .. } => {
+            assert_eq!(
+                counts.get("/delta/cell0/vision/items"),
+                Some(&3),
+                "{counts:?}"
+            )
+        }
+        PythonRead::Refused(e) => {
+            panic!("the Python mcap reader refused {}: {e}", log_file.display())
+        }
+    }
+}

@@ -1,6 +1,9 @@
 //! What starts a bridge and what it reports: its command line ([`Args`]), parsed and built back,
 //! shared with whoever starts one (`deltactl run`, `deltactl install`), and its summary
-//! ([`Summary`]), read back by whoever started it.
+//! ([`Summary`]), read back by whoever started it; and the vision input's schema and checks
+//! ([`vision`]).
+
+pub mod vision;
 
 use clap::Parser;
 use delta_fleet::Endpoint;
@@ -101,6 +104,17 @@ pub struct Summary {
     /// Drains of the cell's services.
     pub rounds: u64,
     pub jobs: JobCounts,
+    /// Detections of the vision input (`[bridge].vision_input`) published on `vision/items`.
+    #[serde(default)]
+    pub vision_forwarded: u64,
+    /// Detections of the vision input refused, by reason ([`vision::Refusal::name`]; every
+    /// reason is listed, 0 included, when the input is on).
+    #[serde(default)]
+    pub vision_refused: BTreeMap<String, u64>,
+    /// Detections that arrived faster than the bridge drains them and were dropped, or that
+    /// could not be published (a full shared-memory pool): counted, never silent.
+    #[serde(default)]
+    pub vision_dropped: u64,
     /// The signal that stopped the bridge.
     pub stopped_by: String,
 }

@@ -11,6 +11,10 @@
 //! - It answers `delta/<cell>/job` (see `job`): with `[bridge].accept_jobs = true` a job is
 //!   validated and handed to the planner exactly as `deltactl swap-planner --job` does it;
 //!   otherwise every job is refused, with that reason.
+//! - With `[bridge].vision_input = true` it takes a real vision system's detections, JSON on
+//!   `delta/<cell>/vision/detections`, checks each (`delta_bridge::vision`: the schema, the
+//!   refusals by reason) and publishes the good ones on the cell's `vision/items`
+//!   (`vision_input`).
 //! - With `--pace` it asks a lockstep clock started with `--pace-logger` to wait for it, like
 //!   `delta-logger --pace` (it reports on `log/status` the cycle through which every per-cycle
 //!   service is on the network), so a lockstep run is published whole.
@@ -21,6 +25,7 @@
 mod job;
 mod outbox;
 mod port;
+mod vision_input;
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
@@ -103,6 +108,20 @@ fn run(args: Args) -> Result<()> {
         false => None,
     };
     let epoch = Epoch::generate();
+    let mut vision = match section.vision_input {
+        true => Some(vision_input::VisionInput::declare(
+            &session,
+            &node,
+            &name,
+            cell.config
+                .conveyors
+                .iter()
+                .map(|c| c.name.clone())
+                .collect(),
+            epoch,
+        )?),
+        false => None,
+    };
     let mut status = LoggerStatus::new(Header::new(0, monotonic_ns(), epoch), args.pace);
     if let Some(p) = &pacing {
         publish(p, &status)?;
@@ -120,6 +139,7 @@ fn run(args: Args) -> Result<()> {
         connect = ?options.connect.iter().map(Endpoint::as_str).collect::<Vec<_>>(),
         services = ?ports.iter().map(|p| p.leaf()).collect::<Vec<_>>(),
         accept_jobs = section.accept_jobs,
+        vision_input = section.vision_input,
         "bridge up"
     );
 
@@ -129,6 +149,10 @@ fn run(args: Args) -> Result<()> {
     let mut stopped_by = String::new();
     loop {
         rounds += 1;
+        // Detections first: what the vision input publishes is bridged in the same round.
+        if let Some(v) = &mut vision {
+            v.drain()?;
+        }
         for p in &mut ports {
             p.drain()?;
         }
@@ -185,10 +209,13 @@ fn run(args: Args) -> Result<()> {
         flushed,
         rounds,
         jobs: jobs.counts(),
+        vision_forwarded: vision.as_ref().map_or(0, |v| v.forwarded()),
+        vision_refused: vision.as_ref().map(|v| v.refused()).unwrap_or_default(),
+        vision_dropped: vision.as_ref().map_or(0, |v| v.dropped()),
         stopped_by,
     };
     // Every declaration goes before the session closes.
-    drop((ports, jobs, alive));
+    drop((ports, jobs, alive, vision));
     if let Err(e) = session.close().wait() {
         tracing::warn!("closing the Zenoh session: {e}");
     }

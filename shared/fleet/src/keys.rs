@@ -11,6 +11,10 @@ const ALIVE: &str = "alive";
 const JOB: &str = "job";
 /// The prefix of the schema queryables under `delta/<cell>/`.
 const SCHEMA: &str = "schema";
+/// The leaf under `delta/<cell>/` where a real vision system puts its detections (JSON, one
+/// object per detection) for the bridge's vision input. Not a service of the cell: the bridge
+/// forwards what it accepts onto `vision/items`.
+pub const VISION_DETECTIONS: &str = "vision/detections";
 
 /// Which cells a remote observer reads: one by name, or every cell it sees (`*`).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -69,6 +73,11 @@ pub fn job_key(cell: &CellName) -> String {
     cell.service(JOB)
 }
 
+/// `delta/<cell>/vision/detections`: where a vision system puts its detections.
+pub fn vision_detections_key(cell: &CellName) -> String {
+    cell.service(VISION_DETECTIONS)
+}
+
 /// `delta/<cell>/schema/<leaf>`.
 pub fn schema_key(cell: &CellName, leaf: &str) -> String {
     cell.service(&format!("{SCHEMA}/{leaf}"))
@@ -111,6 +120,13 @@ mod tests {
         assert_eq!(job_key(&c), "delta/cell7/job");
         assert_eq!(schema_key(&c, "io/state"), "delta/cell7/schema/io/state");
         assert!(parse_sample_key("delta/cell7/nope").is_none());
+        let detections = vision_detections_key(&c);
+        assert_eq!(detections, "delta/cell7/vision/detections");
+        assert!(
+            parse_sample_key(&detections).is_none(),
+            "an input, not a sample"
+        );
+        zenoh::key_expr::KeyExpr::try_from(detections).expect("a valid key expression");
         assert!(parse_sample_key("other/cell7/io/state").is_none());
     }
 

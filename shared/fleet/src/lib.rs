@@ -13,6 +13,7 @@
 //! | `delta/<cell>/alive` | the bridge's liveliness token: present while the bridge of the cell runs |
 //! | `delta/<cell>/job` | the job queryable: a query carries a job file (TOML), the reply says accepted or refused and why |
 //! | `delta/<cell>/schema/<service>` | a queryable answering the JSON Schema of the service's messages |
+//! | `delta/<cell>/vision/detections` | a real vision system's detections, one JSON object per put, that the bridge's vision input (`[bridge].vision_input`) forwards onto `vision/items` |
 //!
 //! # Encoding (version [`ENCODING_VERSION`])
 //!
@@ -34,8 +35,8 @@ pub mod watch;
 
 pub use delta_config::{BridgeMode, Endpoint};
 pub use keys::{
-    CellSelector, alive_key, alive_selector, job_key, parse_alive_key, parse_sample_key,
-    sample_key, sample_selector, schema_key,
+    CellSelector, VISION_DETECTIONS, alive_key, alive_selector, job_key, parse_alive_key,
+    parse_sample_key, sample_key, sample_selector, schema_key, vision_detections_key,
 };
 pub use session::{SessionOptions, open_observer, open_session};
 pub use zenoh;
