@@ -1513,7 +1513,7 @@ fn a_vision_system_over_zenoh_puts_detections_that_the_bridge_checks_and_forward
     );
     let mut bridge = loopback_bridge(&sandbox, &text, &[], "bridge");
     std::fs::write(out.join("detections.jsonl"), DETECTIONS).unwrap();
-    let mut client = Command::new(&python)
+    let client = Command::new(&python)
         .arg(workspace_root().join("tests/vision_client.py"))
         .args([
             &endpoint,
