@@ -105,6 +105,10 @@
                 <SubItem><SubIdx>12</SubIdx><Name>Cycle time too small counter</Name><Type>UINT</Type><BitSize>16</BitSize><BitOffs>224</BitOffs><Flags><Access>ro</Access></Flags></SubItem>
                 <SubItem><SubIdx>32</SubIdx><Name>Sync error</Name><Type>BOOL</Type><BitSize>1</BitSize><BitOffs>240</BitOffs><Flags><Access>ro</Access></Flags></SubItem>
               </DataType>
+              <DataType><Name>DT60E4</Name><BitSize>48</BitSize>
+                <SubItem><SubIdx>0</SubIdx><Name>Number of entries</Name><Type>USINT</Type><BitSize>8</BitSize><BitOffs>0</BitOffs><Flags><Access>ro</Access></Flags></SubItem>
+                <SubItem><SubIdx>1</SubIdx><Name>Additional position actual value 1</Name><Type>DINT</Type><BitSize>32</BitSize><BitOffs>16</BitOffs><Flags><Access>ro</Access><PdoMapping>T</PdoMapping></Flags></SubItem>
+              </DataType>
             </DataTypes>
             <Objects>
               <Object><Index>#x1000</Index><Name>Device type</Name><Type>UDINT</Type><BitSize>32</BitSize><Info><DefaultData>92010200</DefaultData></Info><Flags><Access>ro</Access></Flags></Object>
@@ -198,6 +202,10 @@
               <Object><Index>#x6072</Index><Name>Max torque</Name><Type>UINT</Type><BitSize>16</BitSize><Info><DefaultData>B80B</DefaultData></Info><Flags><Access>rw</Access></Flags></Object>
               <Object><Index>#x6076</Index><Name>Motor rated torque</Name><Type>UDINT</Type><BitSize>32</BitSize><Info><DefaultData>D0070000</DefaultData></Info><Flags><Access>ro</Access></Flags></Object>
               <Object><Index>#x6077</Index><Name>Torque actual value</Name><Type>INT</Type><BitSize>16</BitSize><Flags><Access>ro</Access><PdoMapping>T</PdoMapping></Flags></Object>
+              <Object><Index>#x60E4</Index><Name>Additional position actual value</Name><Type>DT60E4</Type><BitSize>48</BitSize><Info>
+                <SubItem><Name>Number of entries</Name><Info><DefaultData>01</DefaultData></Info></SubItem>
+                <SubItem><Name>Additional position actual value 1</Name></SubItem>
+              </Info></Object>
               <Object><Index>#x6502</Index><Name>Supported drive modes</Name><Type>UDINT</Type><BitSize>32</BitSize><Info><DefaultData>00020000</DefaultData></Info><Flags><Access>ro</Access></Flags></Object>
             </Objects>
           </Dictionary>

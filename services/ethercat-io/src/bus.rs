@@ -48,13 +48,13 @@ pub type DcOpGroup = SubDeviceGroup<MAX_SUBDEVICES, MAX_PDI, DefaultLock, Op, Ha
 /// to reach SAFE-OP and OP first.
 pub const SYNC0_START_DELAY: Duration = Duration::from_millis(100);
 
-/// ethercrab's timeouts from `[ethercat]`.
-/// The PDO profile drive `d` names, or the error naming the drive and the profiles defined.
+/// The process data of drive `d` (the PDO profile it names, with the belt encoder entry when it
+/// reads a belt), or the error naming the drive and the profiles defined.
 fn profile_of(
     cfg: &EthercatSection,
     d: &delta_config::DriveEntry,
 ) -> Result<PdoProfile, BringUpError> {
-    cfg.profile(&d.profile)
+    cfg.drive_profile(d)
         .ok_or_else(|| BringUpError::UnknownProfile {
             position: d.position,
             joint: d.joint,
@@ -63,6 +63,7 @@ fn profile_of(
         })
 }
 
+/// ethercrab's timeouts from `[ethercat]`.
 pub fn timeouts(cfg: &EthercatSection) -> Timeouts {
     let pdu = Duration::from_secs_f64(cfg.pdu_timeout_s);
     Timeouts {
@@ -397,6 +398,9 @@ pub struct Feedback {
     pub enabled: u8,
     /// With distributed clocks: the reference clock's system time when the frame passed it [ns].
     pub dc_time_ns: Option<u64>,
+    /// Per joint: the count of the belt encoder on the drive's auxiliary input (0x60E4:01),
+    /// latched with its position, when its process data carries one.
+    pub belt_counts: [Option<u32>; ETHERCAT_DRIVES],
 }
 
 impl Feedback {
@@ -1060,6 +1064,7 @@ impl<'md> Drives<'md> {
             error_codes: [0; ETHERCAT_DRIVES],
             enabled: 0,
             dc_time_ns: response.dc_time_ns,
+            belt_counts: [None; ETHERCAT_DRIVES],
         };
         for (j, slot) in self.slots.iter_mut().enumerate() {
             let sd = self
@@ -1076,6 +1081,7 @@ impl<'md> Drives<'md> {
             fb.states[j] = slot.state;
             // Without 0x603F in the inputs the code arrives with the drive's emergency.
             fb.error_codes[j] = i.error_code.unwrap_or(0);
+            fb.belt_counts[j] = i.belt_count;
             if slot.state.is_some_and(State::is_enabled) && slot.mode == cia402::MODE_CST {
                 fb.enabled |= 1 << j;
             }

@@ -14,7 +14,7 @@ use clap::Parser;
 use delta_alloc_counter::CountingAllocator;
 use delta_config::{ClockMode, IoBackend};
 use delta_ethercat_io::bus::{self, Storage};
-use delta_ethercat_io::drives::BusDrives;
+use delta_ethercat_io::drives::{BeltRoute, BusDrives};
 use delta_ethercat_io::engine::Engine;
 use delta_ethercat_io::{Args, Summary};
 use delta_io::{ClockFigures, IoPorts, IoSummary};
@@ -113,7 +113,22 @@ fn run(args: Args) -> Result<()> {
     ))
     .with_context(|| format!("EtherCAT bring-up on {}", ecat.interface))?;
     let expected_wkc = engine.expected_working_counter();
-    let mut drives = BusDrives::new(engine);
+    let belts = BeltRoute::new(&ecat, &cfg.conveyors);
+    for (c, conveyor) in cfg.conveyors.iter().enumerate() {
+        match (c < belts.carried(), belts.joint_of(c)) {
+            (true, Some(joint)) => tracing::info!(
+                conveyor = conveyor.name,
+                joint,
+                "belt encoder read from the drive's 0x60E4:01"
+            ),
+            _ => tracing::warn!(
+                conveyor = conveyor.name,
+                "belt not measured on the bus (no [[ethercat.drives]].belt_encoder for it, or \
+                 for a conveyor before it): a setpoint riding it stops with BeltNotMeasured"
+            ),
+        }
+    }
+    let mut drives = BusDrives::new(engine, belts);
 
     let node = cell.node(delta_service::Role::EthercatIo)?;
     let mut ports = IoPorts::open(&node, &cell.name)?;

@@ -4,12 +4,14 @@
 //!
 //! The cycle writes controlword 0x6040, target torque 0x6071 and, when mapped, mode 0x6060; it
 //! reads statusword 0x6041, position 0x6064, velocity 0x606C, torque 0x6077 and, when mapped, mode
-//! display 0x6061 and error code 0x603F (a fault's code then arrives with the statusword, without
-//! SDO traffic while the drive faults). Other mapped objects are skipped. All little-endian,
-//! byte-aligned (the profile's validation makes it so).
+//! display 0x6061, error code 0x603F (a fault's code then arrives with the statusword, without
+//! SDO traffic while the drive faults) and additional position actual value 0x60E4:01 (a belt
+//! encoder on the drive's auxiliary encoder input). Other mapped objects are skipped. All
+//! little-endian, byte-aligned (the profile's validation makes it so).
 
 pub use delta_config::PdoEntry as Entry;
 use delta_config::PdoProfile;
+use delta_config::ethercat_profile::BELT_ENCODER;
 use delta_config::ethercat_profile::object::*;
 use thiserror::Error;
 
@@ -56,18 +58,25 @@ pub struct Layout {
     pub velocity: usize,
     pub torque: usize,
     pub error_code: Option<usize>,
+    /// 0x60E4:01, when mapped.
+    pub belt: Option<usize>,
 }
 
-/// The byte offset of object `index` (sub-index 0, `bits` long) in `entries`.
-fn offset(entries: &[Entry], index: u16, bits: u8) -> Option<usize> {
+/// The byte offset of entry `want` (index, sub-index and bit length) in `entries`.
+fn offset_of(entries: &[Entry], want: Entry) -> Option<usize> {
     let mut at = 0;
     for e in entries {
-        if e.index == index && e.sub == 0 && e.bits == bits {
+        if *e == want {
             return Some(at);
         }
         at += usize::from(e.bits) / 8;
     }
     None
+}
+
+/// The byte offset of object `index` (sub-index 0, `bits` long) in `entries`.
+fn offset(entries: &[Entry], index: u16, bits: u8) -> Option<usize> {
+    offset_of(entries, Entry::new(index, 0, bits))
 }
 
 impl Layout {
@@ -94,6 +103,7 @@ impl Layout {
             velocity: need(i, VELOCITY_ACTUAL, 32, "velocity actual value")?,
             torque: need(i, TORQUE_ACTUAL, 16, "torque actual value")?,
             error_code: offset(i, ERROR_CODE, 16),
+            belt: offset_of(i, BELT_ENCODER),
         })
     }
 }
@@ -118,6 +128,9 @@ pub struct Inputs {
     pub torque: i16,
     /// `None` when the profile does not map 0x603F.
     pub error_code: Option<u16>,
+    /// The belt encoder's count (0x60E4:01, an INT32 taken as the wrapping 32-bit counter it
+    /// is); `None` when the profile does not map it.
+    pub belt_count: Option<u32>,
 }
 
 fn check(what: &'static str, len: usize, expected: usize) -> Result<(), LayoutError> {
@@ -181,6 +194,9 @@ impl Inputs {
         if let (Some(at), Some(c)) = (layout.error_code, self.error_code) {
             put(out, at, &c.to_le_bytes());
         }
+        if let (Some(at), Some(c)) = (layout.belt, self.belt_count) {
+            put(out, at, &(c as i32).to_le_bytes());
+        }
         Ok(())
     }
 
@@ -195,6 +211,10 @@ impl Inputs {
             error_code: layout
                 .error_code
                 .map(|at| u16::from_le_bytes(get(data, at))),
+            // The encoder counts on through the INT32's sign: the same 32 bits, unsigned.
+            belt_count: layout
+                .belt
+                .map(|at| i32::from_le_bytes(get(data, at)) as u32),
         })
     }
 }
@@ -233,6 +253,39 @@ mod tests {
     }
 
     #[test]
+    fn a_belt_encoder_is_read_as_the_wrapping_counter_its_int32_holds() {
+        let p = delta_config::ethercat_profile::of_drive(FLEXIBLE, true, &[]).unwrap();
+        let l = Layout::of(&p).unwrap();
+        assert_eq!((l.input_len, l.belt), (19, Some(15)));
+        assert_eq!(layout(FLEXIBLE).belt, None);
+        assert_eq!(layout(FIXED).belt, None);
+        // An INT32 past its top is negative on the wire; the count goes on upward.
+        for count in [0u32, 25, i32::MAX as u32, i32::MAX as u32 + 1, u32::MAX] {
+            let i = Inputs {
+                belt_count: Some(count),
+                ..Inputs::default()
+            };
+            let mut buf = [0u8; 19];
+            i.pack(&l, &mut buf).unwrap();
+            assert_eq!(&buf[15..], &(count as i32).to_le_bytes());
+            assert_eq!(Inputs::unpack(&l, &buf).unwrap().belt_count, Some(count));
+        }
+        let mut buf = [0u8; 19];
+        buf[15..].copy_from_slice(&(-1i32).to_le_bytes());
+        let before = Inputs::unpack(&l, &buf).unwrap().belt_count.unwrap();
+        buf[15..].copy_from_slice(&i32::MIN.to_le_bytes());
+        let at_min = Inputs::unpack(&l, &buf).unwrap().belt_count.unwrap();
+        buf[15..].copy_from_slice(&(i32::MIN + 24).to_le_bytes());
+        let after = Inputs::unpack(&l, &buf).unwrap().belt_count.unwrap();
+        // Across both wraps (INT32 and u32) the differences are the belt's travel.
+        assert_eq!(before, u32::MAX);
+        assert_eq!(after.wrapping_sub(at_min), 24);
+        assert_eq!(0u32.wrapping_sub(before), 1);
+        // A 15-byte image is not this drive's.
+        assert!(Inputs::unpack(&l, &buf[..15]).is_err());
+    }
+
+    #[test]
     fn images_round_trip() {
         let l = layout(FLEXIBLE);
         let o = Outputs {
@@ -251,6 +304,7 @@ mod tests {
             velocity: 123_456,
             torque: 321,
             error_code: Some(0x7500),
+            belt_count: None,
         };
         let mut buf = [0u8; 15];
         i.pack(&l, &mut buf).unwrap();

@@ -6,6 +6,7 @@
 //! The section is optional (a cell on `delta-sim-io` needs none); `delta-ethercat-io` refuses to
 //! start without it.
 
+use crate::conveyor::{CONVEYORS_MAX, ConveyorSection};
 use crate::error::ConfigError;
 use crate::ethercat_profile::{self, PdoProfile};
 use crate::validate::toml_float;
@@ -189,6 +190,12 @@ pub struct DriveEntry {
     /// The drive's PDO profile: a built-in one or one of `[[ethercat.profiles]]`.
     #[serde(default = "DriveEntry::default_profile")]
     pub profile: String,
+    /// The `[[conveyors]]` name of the belt whose encoder is wired to this drive's auxiliary
+    /// encoder input: the drive reports its count in 0x60E4:01 (additional position actual
+    /// value), which its PDO profile must map ([`ethercat_profile::BELT_ENCODER`]; the built-in
+    /// `delta-flexible` maps it for such a drive). One drive per conveyor.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub belt_encoder: Option<String>,
 }
 
 impl DriveEntry {
@@ -213,6 +220,8 @@ impl EthercatSection {
             direction: DriveDirection::Positive,
             zero_offset_counts: 0,
             profile: DriveEntry::default_profile(),
+            // The shipped belt's encoder is on the first drive's auxiliary input.
+            belt_encoder: (joint == 0).then(|| "infeed".to_string()),
         };
         Self {
             interface: "eth1".into(),
@@ -265,6 +274,31 @@ impl EthercatSection {
         ethercat_profile::resolve(name, &self.profiles)
     }
 
+    /// The process data of drive `d`: the profile it names, with the belt encoder entry when it
+    /// reads a belt and its profile is `delta-flexible` (see [`ethercat_profile::of_drive`]).
+    /// Both the MainDevice and the emulator take a drive's PDOs from here.
+    pub fn drive_profile(&self, d: &DriveEntry) -> Option<PdoProfile> {
+        ethercat_profile::of_drive(&d.profile, d.belt_encoder.is_some(), &self.profiles)
+    }
+
+    /// For each of `conveyors` (`[[conveyors]]` order): the joint whose drive reads its belt
+    /// encoder, if one does (`belt_encoder`). Conveyors beyond [`CONVEYORS_MAX`] are not
+    /// carried (the configuration refuses them).
+    pub fn belt_encoder_joints(
+        &self,
+        conveyors: &[ConveyorSection],
+    ) -> [Option<u8>; CONVEYORS_MAX] {
+        let mut joints = [None; CONVEYORS_MAX];
+        for (slot, c) in joints.iter_mut().zip(conveyors) {
+            *slot = self
+                .drives
+                .iter()
+                .find(|d| d.belt_encoder.as_deref() == Some(c.name.as_str()))
+                .map(|d| d.joint);
+        }
+        joints
+    }
+
     /// The names of every profile a drive may name.
     pub fn profile_names(&self) -> Vec<String> {
         PdoProfile::BUILTIN
@@ -304,11 +338,13 @@ fn float_in(file: &Path, key: &str, v: f64, (lo, hi): (f64, f64)) -> Result<(), 
 
 /// Checks `[ethercat]`; `torque_limit_nm` is `[cell].torque_limit_nm`, which every drive must be
 /// able to command within the INT16 range of its target torque; `control_period_s` is
-/// `[cell].control_period_s`, the bus cycle the sync-manager watchdog must span.
+/// `[cell].control_period_s`, the bus cycle the sync-manager watchdog must span; `conveyors`
+/// are `[[conveyors]]`, the belts a drive's `belt_encoder` may name.
 pub(crate) fn validate(
     s: &EthercatSection,
     torque_limit_nm: f64,
     control_period_s: f64,
+    conveyors: &[ConveyorSection],
     file: &Path,
 ) -> Result<(), ConfigError> {
     if let Err(rule) = InterfaceName::new(&s.interface) {
@@ -508,6 +544,65 @@ pub(crate) fn validate(
                 ),
             ));
         }
+        if let Some(belt) = &d.belt_encoder {
+            check_belt_encoder(s, i, belt, conveyors, file)?;
+        }
+    }
+    Ok(())
+}
+
+/// `ethercat.drives[i].belt_encoder = belt`: the conveyor exists, no other drive reads it, and
+/// the drive's process data carries 0x60E4:01.
+fn check_belt_encoder(
+    s: &EthercatSection,
+    i: usize,
+    belt: &str,
+    conveyors: &[ConveyorSection],
+    file: &Path,
+) -> Result<(), ConfigError> {
+    let d = &s.drives[i];
+    let key = format!("ethercat.drives[{i}].belt_encoder");
+    if !conveyors.iter().any(|c| c.name == belt) {
+        let names: Vec<&str> = conveyors.iter().map(|c| c.name.as_str()).collect();
+        return Err(invalid(
+            file,
+            key,
+            format!("{belt:?}"),
+            format!("the name of one of the [[conveyors]]: {names:?}"),
+        ));
+    }
+    if let Some(j) = s.drives[..i]
+        .iter()
+        .position(|o| o.belt_encoder.as_deref() == Some(belt))
+    {
+        return Err(invalid(
+            file,
+            key,
+            format!("{belt:?}"),
+            format!("one drive per conveyor (drives[{j}] already reads {belt:?})"),
+        ));
+    }
+    let maps = s.drive_profile(d).is_some_and(|p| p.maps_belt_encoder());
+    if !maps {
+        let e = ethercat_profile::BELT_ENCODER;
+        return Err(invalid(
+            file,
+            key,
+            format!("{belt:?}"),
+            format!(
+                "a drive whose PDO profile maps {:#06X}:{:02} (additional position actual \
+                 value, INT32, {} bits) in its inputs; the drive at bus position {} (joint {}) \
+                 is of profile {:?}, which does not: name a profile that maps it \
+                 (\"{}\" does, a fixed one only if the drive's own mapping has it)",
+                e.index,
+                e.sub,
+                e.bits,
+                d.position,
+                d.joint,
+                d.profile,
+                ethercat_profile::FLEXIBLE
+            ),
+        ));
     }
     Ok(())
 }
@@ -527,7 +622,14 @@ mod tests {
     }
 
     fn check(s: &EthercatSection) -> Result<(), String> {
-        validate(s, 100.0, 0.0005, Path::new("cell.toml")).map_err(|e| e.to_string())
+        validate(
+            s,
+            100.0,
+            0.0005,
+            &[ConveyorSection::shipped()],
+            Path::new("cell.toml"),
+        )
+        .map_err(|e| e.to_string())
     }
 
     fn load_with(from: &str, to: &str) -> String {
@@ -678,6 +780,15 @@ mod tests {
              of the profiles [\"delta-flexible\", \"delta-fixed\"])"
         );
         let e = load_with("profile = \"delta-flexible\"", "profile = \"delta-fixed\"");
+        assert!(
+            e.contains("drives[0].belt_encoder"),
+            "delta-fixed has no belt encoder: {e}"
+        );
+        let e = load_with(
+            "profile = \"delta-flexible\"     # PDO profile: \"delta-flexible\", \"delta-fixed\" \
+             or a [[ethercat.profiles]] name\nbelt_encoder = \"infeed\"",
+            "profile = \"delta-fixed\"\n",
+        );
         assert_eq!(e, "", "the fixed built-in profile");
         let table = "[[ethercat.profiles]]\nname = \"sv660n\"\nmapping = \"fixed\"\n\
                      rx_pdo = 0x1701\ntx_pdo = 0x1B01\n\
@@ -695,7 +806,9 @@ mod tests {
                 &format!("{table}# One [[ethercat.drives]] entry per joint.\n"),
                 1,
             )
-            .replacen("profile = \"delta-flexible\"", "profile = \"sv660n\"", 1);
+            .replacen("profile = \"delta-flexible\"", "profile = \"sv660n\"", 1)
+            // The drive reads no belt: this profile has no 0x60E4.
+            .replacen("belt_encoder = \"infeed\"", "", 1);
         let cfg = crate::CellConfig::from_toml_str(&text, Path::new("cell.toml")).unwrap();
         let ecat = cfg.ethercat.unwrap();
         let p = ecat.profile(&ecat.drives[0].profile).unwrap();
@@ -719,6 +832,64 @@ mod tests {
         assert!(check(&s).unwrap_err().contains(
             "ethercat.profiles[1].name = \"sv660n\" is out of range (allowed: a distinct name"
         ));
+    }
+
+    #[test]
+    fn a_belt_encoder_names_a_conveyor_once_on_a_drive_whose_profile_maps_0x60e4() {
+        let s = EthercatSection::shipped();
+        assert_eq!(s.drives[0].belt_encoder.as_deref(), Some("infeed"));
+        let p = s.drive_profile(&s.drives[0]).unwrap();
+        assert!(p.maps_belt_encoder());
+        assert!(!s.drive_profile(&s.drives[1]).unwrap().maps_belt_encoder());
+        assert_eq!(
+            s.belt_encoder_joints(&[ConveyorSection::shipped()]),
+            [Some(0), None, None, None]
+        );
+        let mut s = EthercatSection::shipped();
+        s.drives[0].belt_encoder = Some("outfeed".into());
+        assert_eq!(
+            check(&s).unwrap_err(),
+            "cell.toml: ethercat.drives[0].belt_encoder = \"outfeed\" is out of range (allowed: \
+             the name of one of the [[conveyors]]: [\"infeed\"])"
+        );
+        let mut s = EthercatSection::shipped();
+        s.drives[2].belt_encoder = Some("infeed".into());
+        assert_eq!(
+            check(&s).unwrap_err(),
+            "cell.toml: ethercat.drives[2].belt_encoder = \"infeed\" is out of range (allowed: \
+             one drive per conveyor (drives[0] already reads \"infeed\"))"
+        );
+        let mut s = EthercatSection::shipped();
+        s.drives[0].profile = ethercat_profile::FIXED.into();
+        assert_eq!(
+            check(&s).unwrap_err(),
+            "cell.toml: ethercat.drives[0].belt_encoder = \"infeed\" is out of range (allowed: \
+             a drive whose PDO profile maps 0x60E4:01 (additional position actual value, \
+             INT32, 32 bits) in its inputs; the drive at bus position 0 (joint 0) is of \
+             profile \"delta-fixed\", which does not: name a profile that maps it \
+             (\"delta-flexible\" does, a fixed one only if the drive's own mapping has it))"
+        );
+        // A fixed profile of a drive whose own mapping has the encoder is accepted.
+        let mut mine = PdoProfile::builtin(ethercat_profile::FIXED).unwrap();
+        mine.name = "fixed-with-encoder".into();
+        mine.inputs.push(ethercat_profile::BELT_ENCODER);
+        s.profiles.push(mine);
+        s.drives[0].profile = "fixed-with-encoder".into();
+        check(&s).unwrap();
+        // No conveyors: nothing to read.
+        let s = EthercatSection::shipped();
+        assert!(
+            validate(&s, 100.0, 0.0005, &[], Path::new("cell.toml"))
+                .unwrap_err()
+                .to_string()
+                .contains("belt_encoder = \"infeed\"")
+        );
+        // From the file: the key is read, and a typo names it.
+        let e = load_with("belt_encoder = \"infeed\"", "belt_encoder = \"infed\"");
+        assert!(
+            e.contains("ethercat.drives[0].belt_encoder = \"infed\""),
+            "{e}"
+        );
     }
 
     #[test]

@@ -28,6 +28,11 @@ pub mod object {
     pub const ERROR_SETTINGS: u16 = 0x10F1;
     /// The sync error counter limit's sub-index of 0x10F1 (UINT16).
     pub const SYNC_ERROR_COUNTER_LIMIT: u8 = 2;
+    /// CiA 402 additional position actual value (an ARRAY of INT32): sub-index 1 is the
+    /// drive's auxiliary encoder input, where a conveyor's belt encoder is wired.
+    pub const ADDITIONAL_POSITION_ACTUAL: u16 = 0x60E4;
+    /// The sub-index of 0x60E4 a belt encoder is read from.
+    pub const ADDITIONAL_POSITION_ACTUAL_1: u8 = 1;
     /// The default RxPDO and TxPDO mapping objects.
     pub const RX_PDO: u16 = 0x1600;
     pub const TX_PDO: u16 = 0x1A00;
@@ -51,6 +56,14 @@ pub mod object {
         (ERROR_CODE, 16, "error code", false, false),
     ];
 }
+
+/// The TxPDO entry a drive reads a belt encoder through (`[[ethercat.drives]].belt_encoder`):
+/// 0x60E4:01, additional position actual value 1, INT32.
+pub const BELT_ENCODER: PdoEntry = PdoEntry::new(
+    object::ADDITIONAL_POSITION_ACTUAL,
+    object::ADDITIONAL_POSITION_ACTUAL_1,
+    32,
+);
 
 /// Most entries of one PDO in a profile.
 pub const PROFILE_MAX_ENTRIES: usize = 8;
@@ -253,6 +266,11 @@ impl PdoProfile {
         list.iter().copied().find(|e| e.index == index)
     }
 
+    /// Whether the inputs map the belt encoder entry [`BELT_ENCODER`] (0x60E4:01, 32 bits).
+    pub fn maps_belt_encoder(&self) -> bool {
+        self.inputs.contains(&BELT_ENCODER)
+    }
+
     /// Bytes of the outputs (true) or inputs.
     pub fn bytes(&self, outputs: bool) -> usize {
         let list = if outputs { &self.outputs } else { &self.inputs };
@@ -274,6 +292,19 @@ impl PdoProfile {
 /// The profile `name`: a built-in one, else the one of `profiles` (`[[ethercat.profiles]]`).
 pub fn resolve(name: &str, profiles: &[PdoProfile]) -> Option<PdoProfile> {
     PdoProfile::builtin(name).or_else(|| profiles.iter().find(|p| p.name == name).cloned())
+}
+
+/// The process data of one drive: the profile it names, with the belt encoder entry
+/// [`BELT_ENCODER`] appended to the inputs of the built-in [`FLEXIBLE`] profile when the drive
+/// reads a belt (`belt_encoder`). Any other profile is taken as it is: a fixed one cannot be
+/// changed, and a `[[ethercat.profiles]]` one describes a real drive, whose auxiliary encoder
+/// object only its own entry can say. `None`: no such profile.
+pub fn of_drive(name: &str, reads_belt: bool, profiles: &[PdoProfile]) -> Option<PdoProfile> {
+    let mut p = resolve(name, profiles)?;
+    if reads_belt && p.name == FLEXIBLE && !p.maps_belt_encoder() {
+        p.inputs.push(BELT_ENCODER);
+    }
+    Some(p)
 }
 
 fn invalid(file: &Path, key: String, value: String, allowed: String) -> ConfigError {
@@ -359,6 +390,26 @@ pub(crate) fn validate(p: &PdoProfile, key: &str, file: &Path) -> Result<(), Con
                     format!("{:#06x}", e.index),
                     format!("each object once ({leaf}[{j}] already maps it)"),
                 ));
+            }
+            if e.index == BELT_ENCODER.index && e.sub == BELT_ENCODER.sub {
+                if outputs {
+                    return Err(invalid(
+                        file,
+                        ek("index"),
+                        format!("{:#06x}", e.index),
+                        "0x60E4:01 (additional position actual value, a belt encoder) in the \
+                         inputs (it is drive → MainDevice)"
+                            .into(),
+                    ));
+                }
+                if e.bits != BELT_ENCODER.bits {
+                    return Err(invalid(
+                        file,
+                        ek("bits"),
+                        e.bits.to_string(),
+                        "32 (the additional position actual value 0x60E4:01, INT32)".into(),
+                    ));
+                }
             }
             if let Some(&(_, bits, name, out, _)) =
                 object::CYCLE.iter().find(|c| c.0 == e.index && e.sub == 0)
@@ -532,6 +583,48 @@ mod tests {
         let mut p = user();
         p.objects.push(OptionalObject::SyncErrorLimit);
         assert!(check(&p).unwrap_err().contains("objects[1]"));
+    }
+
+    #[test]
+    fn the_flexible_profile_maps_the_belt_encoder_only_for_a_drive_that_reads_a_belt() {
+        let plain = of_drive(FLEXIBLE, false, &[]).unwrap();
+        assert!(!plain.maps_belt_encoder());
+        assert_eq!(plain.bytes(false), 15);
+        let belt = of_drive(FLEXIBLE, true, &[]).unwrap();
+        assert!(belt.maps_belt_encoder());
+        assert_eq!(belt.inputs.last(), Some(&BELT_ENCODER));
+        assert_eq!(belt.bytes(false), 19, "four bytes more");
+        assert_eq!(BELT_ENCODER.raw(), 0x60E4_0120);
+        // A fixed profile and a user's are what they say.
+        assert!(!of_drive(FIXED, true, &[]).unwrap().maps_belt_encoder());
+        let mut mine = user();
+        mine.mapping = MappingKind::Flexible;
+        let got = of_drive("my-drive", true, std::slice::from_ref(&mine)).unwrap();
+        assert_eq!(got, mine);
+        assert_eq!(of_drive("nope", true, &[]), None);
+    }
+
+    #[test]
+    fn the_belt_encoder_entry_is_an_input_of_32_bits() {
+        let mut p = user();
+        p.inputs.push(PdoEntry::new(0x60E4, 1, 16));
+        assert_eq!(
+            check(&p).unwrap_err(),
+            "cell.toml: ethercat.profiles[0].inputs[4].bits = 16 is out of range (allowed: 32 \
+             (the additional position actual value 0x60E4:01, INT32))"
+        );
+        p.inputs[4].bits = 32;
+        check(&p).unwrap();
+        assert!(p.maps_belt_encoder());
+        let mut p = user();
+        p.outputs.push(BELT_ENCODER);
+        assert!(
+            check(&p)
+                .unwrap_err()
+                .contains("outputs[2].index = 0x60e4 is out of range (allowed: 0x60E4:01"),
+            "{}",
+            check(&p).unwrap_err()
+        );
     }
 
     #[test]

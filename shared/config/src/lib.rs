@@ -25,6 +25,7 @@
 //! [`Trajectory::check_workspace`] (reach, joint position and rate limits, singularity thresholds),
 //! which covers its start pose.
 
+mod belt_sim;
 mod bridge;
 mod conveyor;
 mod decimation;
@@ -35,6 +36,7 @@ mod parse;
 mod runtime;
 mod validate;
 
+pub use belt_sim::{DEFAULT_BELT_SEED, belt_seed};
 pub use bridge::{
     BRIDGE_DECIMATION_MAX, BRIDGE_ENDPOINTS_MAX, BridgeMode, BridgeSection, Endpoint,
     validate_endpoints,

@@ -718,18 +718,20 @@ pub(crate) fn validate(config: &CellConfig, file: &Path) -> Result<(), ConfigErr
     }
     check.runtime(&config.runtime)?;
     check.logger(&config.runtime.logger, config.cell.control_period_s)?;
+    if let Some(bridge) = &config.bridge {
+        crate::bridge::validate(bridge, config.cell.control_period_s, file)?;
+    }
+    crate::conveyor::validate(&config.conveyors, &config.cameras, file)?;
+    // After the conveyors: a drive's `belt_encoder` names one of them.
     if let Some(ethercat) = &config.ethercat {
         crate::ethercat::validate(
             ethercat,
             config.cell.torque_limit_nm,
             config.cell.control_period_s,
+            &config.conveyors,
             file,
         )?;
     }
-    if let Some(bridge) = &config.bridge {
-        crate::bridge::validate(bridge, config.cell.control_period_s, file)?;
-    }
-    crate::conveyor::validate(&config.conveyors, &config.cameras, file)?;
     Ok(())
 }
 

@@ -72,7 +72,14 @@ fn the_shipped_belt_and_camera_load_as_the_conveyor_crate_sees_them() {
 fn a_belt_without_conveyors_is_a_station_cell() {
     let text = shipped_text();
     let cut = text.find("# --- Conveyors and cameras").unwrap();
-    let c = load(&text[..cut]).unwrap();
+    // A drive that reads a belt encoder names a conveyor: without conveyors it reads none.
+    let without = text[..cut].replacen("belt_encoder = \"infeed\"", "", 1);
+    let e = load(&text[..cut]).unwrap_err().to_string();
+    assert!(
+        e.contains("ethercat.drives[0].belt_encoder = \"infeed\""),
+        "{e}"
+    );
+    let c = load(&without).unwrap();
     assert!(c.conveyors.is_empty() && c.cameras.is_empty());
 }
 

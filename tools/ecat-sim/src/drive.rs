@@ -115,6 +115,9 @@ pub struct DriveApp {
     velocity: i32,
     torque_actual: i16,
     error_code: u16,
+    /// 0x60E4:01, the auxiliary encoder input: a belt encoder's count when one is wired (the
+    /// segment sets it each cycle), else 0.
+    additional_position: i32,
     /// 0x10F1:02: past this the sync error counter faults the drive.
     sync_error_limit: u16,
     /// The largest 0x10F1:02 this drive takes, and what it does with a larger one.
@@ -197,6 +200,7 @@ impl DriveApp {
             velocity: 0,
             torque_actual: 0,
             error_code: 0,
+            additional_position: 0,
             sync_error_limit,
             sync_error_limit_ceiling: None,
             abort_connection_option: ABORT_CONNECTION_FAULT,
@@ -288,6 +292,17 @@ impl DriveApp {
         self.error_code
     }
 
+    /// The count at the auxiliary encoder input (0x60E4:01) now: a 32-bit counter that wraps,
+    /// which the INT32 object holds bit for bit.
+    pub fn set_additional_position(&mut self, count: u32) {
+        self.additional_position = count as i32;
+    }
+
+    /// 0x60E4:01 as the wrapping counter it is.
+    pub fn additional_position(&self) -> u32 {
+        self.additional_position as u32
+    }
+
     /// The sync error counter limit (0x10F1:02).
     pub fn sync_error_limit(&self) -> u16 {
         self.sync_error_limit
@@ -341,6 +356,15 @@ impl DriveApp {
             0
         } else {
             self.tx.bytes()
+        }
+    }
+
+    /// The value of a mapped entry (a sub-index of 0x60E4, else a CiA 402 VAR).
+    fn pdo_value(&self, e: Entry) -> u32 {
+        match (e.index, e.sub) {
+            (od::ADDITIONAL_POSITION_ACTUAL, 0) => 1,
+            (od::ADDITIONAL_POSITION_ACTUAL, _) => self.additional_position as u32,
+            _ => self.value_402(e.index),
         }
     }
 
@@ -430,6 +454,7 @@ impl DriveApp {
             od::QUICK_STOP_OPTION => QUICK_STOP_OPTION as u16 as u32,
             od::MAX_TORQUE => u32::from(self.max_torque),
             od::SUPPORTED_DRIVE_MODES => SUPPORTED_DRIVE_MODES,
+            od::ADDITIONAL_POSITION_ACTUAL => self.pdo_value(Entry::new(index, sub, 32)),
             _ => self.value_402(index),
         };
         Ok((value, len))
@@ -624,7 +649,7 @@ impl DriveApp {
             let Some(out) = image.get_mut(at..at + n) else {
                 break;
             };
-            out.copy_from_slice(&self.value_402(e.index).to_le_bytes()[..n]);
+            out.copy_from_slice(&self.pdo_value(e).to_le_bytes()[..n]);
             at += n;
         }
     }
@@ -692,6 +717,46 @@ mod tests {
         }
         d.sdo_write(index, 0, entries.len() as u32, 1, true)
             .unwrap();
+    }
+
+    #[test]
+    fn the_auxiliary_encoder_is_0x60e4_01_read_by_sdo_and_mapped_into_the_txpdo() {
+        use delta_config::ethercat_profile::{BELT_ENCODER, of_drive};
+        let mut d = drive();
+        assert_eq!(d.sdo_read(0x60E4, 0), Ok((1, 1)), "one additional encoder");
+        assert_eq!(d.sdo_read(0x60E4, 1), Ok((0, 4)), "nothing wired: 0");
+        assert_eq!(d.sdo_read(0x60E4, 2), Err(abort::NO_SUB_INDEX));
+        assert_eq!(
+            d.sdo_write(0x60E4, 1, 5, 4, true),
+            Err(abort::READ_ONLY),
+            "an input"
+        );
+        let p = of_drive(FLEXIBLE, true, &[]).unwrap();
+        map(&mut d, RX_PDO, &p.outputs);
+        map(&mut d, TX_PDO, &p.inputs);
+        assert_eq!(d.input_len(), 19);
+        assert_eq!(d.sdo_read(TX_PDO, 7), Ok((BELT_ENCODER.raw(), 4)));
+        // Not into the RxPDO, and not at another length.
+        d.sdo_write(RX_PDO, 0, 0, 1, true).unwrap();
+        assert_eq!(
+            d.sdo_write(RX_PDO, 1, BELT_ENCODER.raw(), 4, true),
+            Err(abort::CANNOT_MAP)
+        );
+        assert_eq!(
+            d.sdo_write(RX_PDO, 1, 0x60E4_0110, 4, true),
+            Err(abort::CANNOT_MAP)
+        );
+        map(&mut d, RX_PDO, &p.outputs);
+        // The count crosses the INT32's top and the u32's as the wrapping counter it is.
+        let l = Layout::of(&p).unwrap();
+        for count in [25u32, i32::MAX as u32 + 3, u32::MAX] {
+            d.set_additional_position(count);
+            let mut img = [0u8; 19];
+            d.latch_inputs(0.1, 0.0, 0.0, &mut img);
+            let i = delta_ethercat_io::pdo::Inputs::unpack(&l, &img).unwrap();
+            assert_eq!(i.belt_count, Some(count));
+            assert_eq!(d.sdo_read(0x60E4, 1), Ok((count, 4)));
+        }
     }
 
     #[test]

@@ -179,6 +179,11 @@ pub fn apply(segment: &mut Segment, line: &str) -> Result<String, KnobError> {
                 .clone()
                 .map(|e| format!("{}/{}", e.app.profile().name, e.app.input_len()))
                 .collect();
+            // Per drive: the count at its auxiliary encoder input (0x60E4:01).
+            let belt_counts: Vec<u32> = drives
+                .clone()
+                .map(|e| e.app.additional_position())
+                .collect();
             let expired_ms_ago: Vec<i64> = drives
                 .map(|e| {
                     e.watchdog_expiries().last().map_or(-1, |due| {
@@ -190,7 +195,7 @@ pub fn apply(segment: &mut Segment, line: &str) -> Result<String, KnobError> {
                 "{:?} plugged={} q={:?} al={al:?} sm_watchdog_expired_ms_ago={expired_ms_ago:?} \
                  sync0={sync:?} sync_errors={sync_errors:?} \
                  sync_fault_after_events={sync_fault_after:?} error_codes={errors:?} \
-                 profiles={profiles:?} brakes={}",
+                 profiles={profiles:?} belt_counts={belt_counts:?} brakes={}",
                 segment.stats(),
                 segment.is_plugged(),
                 segment.plant().state().q.as_slice(),

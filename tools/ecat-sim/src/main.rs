@@ -3,11 +3,14 @@
 //! ```text
 //! delta-ecat-sim --interface veth-sim [--drives 3] [--scenario paper] [--trajectory door]
 //!                [--no-dc] [--sync-error-limit N] [--profile POSITION=NAME]...
+//!                [--belt-seed N]
 //! ```
 //!
 //! The drives are those of `[ethercat].drives` (identity, units, bus position, PDO profile;
 //! `--profile` makes the drive at a bus position one of another profile); the plant is
-//! placed at the trajectory's start, as `delta-sim-io` does. Fault knobs are read as lines from
+//! placed at the trajectory's start, as `delta-sim-io` does. A drive with a `belt_encoder`
+//! reads that conveyor's simulated belt (`[conveyors.sim]`, drawn from `--belt-seed` as
+//! `delta-sim-io` draws it) at its auxiliary encoder input, 0x60E4:01. Fault knobs are read as lines from
 //! standard input (`drop N`, `delay MS`, `fault I CODE`, `emergency I CODE`, `sync0 I NS`,
 //! `refuse I STATE CODE`, `remove I INDEX`, `unplug`, `plug`, `status`).
 
@@ -67,6 +70,10 @@ struct Args {
     /// [[ethercat.drives]] entry names; repeatable.
     #[arg(long = "profile", value_name = "POSITION=NAME", value_parser = parse_profile_arg)]
     profiles: Vec<(usize, String)>,
+    /// Draws the simulated belts' speed variation (`[conveyors.sim]`) of the drives that read a
+    /// belt encoder: the same seed, the same belts as `delta-sim-io --belt-seed`.
+    #[arg(long, default_value_t = delta_config::DEFAULT_BELT_SEED)]
+    belt_seed: u64,
 }
 
 /// `POSITION=NAME` of `--profile`.
@@ -132,6 +139,8 @@ fn run(args: Args) -> Result<()> {
         let mut extra = drives[0].clone();
         extra.joint = drives.len() as u8;
         extra.position = drives.len() as u16;
+        // A free rotor reads no belt.
+        extra.belt_encoder = None;
         drives.push(extra);
     }
     let knobs_cfg = *cfg.scenario(&args.scenario).context("--scenario")?;
@@ -162,6 +171,30 @@ fn run(args: Args) -> Result<()> {
         segment
             .serve_profile(*position, profile)
             .with_context(|| format!("--profile {position}={name}"))?;
+    }
+    for (position, d) in drives.iter().enumerate() {
+        let Some(name) = &d.belt_encoder else {
+            continue;
+        };
+        let (index, conveyor) = cfg
+            .conveyor(name)
+            .with_context(|| format!("ethercat.drives (bus position {position}).belt_encoder"))?;
+        if conveyor.sim.is_none() {
+            tracing::warn!(
+                conveyor = conveyor.name,
+                "no [conveyors.sim]: the simulated belt stands still"
+            );
+        }
+        let belt = conveyor
+            .simulated_belt(index, period_s, args.belt_seed)
+            .with_context(|| format!("[[conveyors]] {} ([conveyors.sim])", conveyor.name))?;
+        segment.set_belt(position, belt)?;
+        tracing::info!(
+            conveyor = conveyor.name,
+            position,
+            belt_seed = args.belt_seed,
+            "belt encoder at the drive's auxiliary input (0x60E4:01)"
+        );
     }
     if args.no_dc {
         segment.set_distributed_clocks(false);
@@ -241,6 +274,21 @@ fn run(args: Args) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_belt_seed_defaults_to_delta_sim_ios() {
+        // The same seed, the same belts in both processes.
+        assert_eq!(
+            delta_config::DEFAULT_BELT_SEED,
+            delta_sim_io::DEFAULT_BELT_SEED
+        );
+        let args = Args::try_parse_from(["delta-ecat-sim", "--interface", "veth0"]).unwrap();
+        assert_eq!(args.belt_seed, delta_sim_io::DEFAULT_BELT_SEED);
+        let args =
+            Args::try_parse_from(["delta-ecat-sim", "--interface", "veth0", "--belt-seed", "9"])
+                .unwrap();
+        assert_eq!(args.belt_seed, 9);
+    }
 
     #[test]
     fn profile_args_are_position_equals_name() {

@@ -218,6 +218,10 @@ pub const ABORT_CONNECTION_OPTION: u16 = 0x6007;
 pub const QUICK_STOP_OPTION: u16 = 0x605A;
 pub const MAX_TORQUE: u16 = cia402::MAX_TORQUE;
 pub const SUPPORTED_DRIVE_MODES: u16 = 0x6502;
+/// CiA 402 additional position actual value: sub-index 1 is the auxiliary encoder input (a
+/// belt encoder wired to the drive).
+pub const ADDITIONAL_POSITION_ACTUAL: u16 =
+    delta_config::ethercat_profile::object::ADDITIONAL_POSITION_ACTUAL;
 
 /// Every object the drive has, by index.
 pub static DICTIONARY: &[Object] = &[
@@ -378,6 +382,21 @@ pub static DICTIONARY: &[Object] = &[
         ReadOnly,
         Pdo::Tx,
     ),
+    Object {
+        index: ADDITIONAL_POSITION_ACTUAL,
+        name: "Additional position actual value",
+        code: ObjectCode::Array,
+        subs: &[
+            sub(0, "Number of entries", Uint8, ReadOnly),
+            Sub {
+                sub: delta_config::ethercat_profile::object::ADDITIONAL_POSITION_ACTUAL_1,
+                name: "Additional position actual value 1",
+                data_type: Int32,
+                access: ReadOnly,
+                pdo: Pdo::Tx,
+            },
+        ],
+    },
     var!(
         SUPPORTED_DRIVE_MODES,
         "Supported drive modes",

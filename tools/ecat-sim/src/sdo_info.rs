@@ -233,7 +233,11 @@ mod tests {
         let count = |k: usize| u16::from_le_bytes([counts[2 + 2 * k], counts[3 + 2 * k]]);
         assert_eq!(usize::from(count(0)), DICTIONARY.len());
         assert_eq!(count(1), 3, "controlword, mode, target torque");
-        assert_eq!(count(2), 6, "the six inputs of delta-ethercat-io's TxPDO");
+        assert_eq!(
+            count(2),
+            7,
+            "the six inputs of delta-ethercat-io's TxPDO, and the belt encoder 0x60E4"
+        );
         let e = answer(&request(1, &[9, 0]), &[], &[]);
         assert_eq!(data_of(&e, op::ERROR), abort::VALUE_RANGE.to_le_bytes());
     }

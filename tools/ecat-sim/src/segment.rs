@@ -14,12 +14,18 @@
 //! t_k); the outputs it brought are then applied over [t_k, t_{k+1}): the plant is stepped once,
 //! and the new state is latched for the next frame. A stalled MainDevice thus pauses the
 //! emulated drives, like `delta-sim-io`'s plant.
+//!
+//! Belts: a drive whose auxiliary encoder input reads a conveyor ([`Segment::set_belt`]) has
+//! that conveyor's simulated belt (`delta_conveyor::BeltMotion`, as `delta-sim-io` runs it),
+//! stepped with the plant on the same bus cycles; its count is latched with the shafts into
+//! 0x60E4:01, so the frame that brings state k brings the belt count of t_k too.
 
 use crate::dc::{self, DcUnit, HOP_NS, LockstepClock};
 use crate::drive::{DriveApp, ERROR_PLANT, OverCeiling};
 use crate::esc::Esc;
 use crate::od;
 use delta_config::{DriveEntry, PdoProfile, ethercat_profile};
+use delta_conveyor::BeltMotion;
 use delta_ethercat_io::pdo::{RX_PDO, TX_PDO};
 use delta_robot::Vector3;
 use delta_robot::plant::Plant;
@@ -161,6 +167,9 @@ pub struct Segment {
     profiles: Vec<PdoProfile>,
     /// Per drive: the most entries its mapping objects keep (kept over power cycles).
     mapping_caps: Vec<Option<u8>>,
+    /// Per drive: the belt whose encoder is wired to its auxiliary input. The belt runs on
+    /// through a power cycle of the drives (only the bus cycles step it).
+    belts: Vec<Option<BeltMotion>>,
 }
 
 impl Segment {
@@ -181,12 +190,11 @@ impl Segment {
             .iter()
             .enumerate()
             .map(|(index, d)| {
-                let p = ethercat_profile::resolve(&d.profile, profiles).ok_or_else(|| {
-                    SegmentError::UnknownProfile {
+                let p = ethercat_profile::of_drive(&d.profile, d.belt_encoder.is_some(), profiles)
+                    .ok_or_else(|| SegmentError::UnknownProfile {
                         index,
                         profile: d.profile.clone(),
-                    }
-                })?;
+                    })?;
                 check_profile(&p)?;
                 Ok(p)
             })
@@ -211,6 +219,7 @@ impl Segment {
             missing_objects: vec![Vec::new(); drives.len()],
             profiles,
             mapping_caps: vec![None; drives.len()],
+            belts: vec![None; drives.len()],
         };
         s.power_on();
         Ok(s)
@@ -319,6 +328,24 @@ impl Segment {
         self.profiles[index] = profile;
         self.power_on();
         Ok(())
+    }
+
+    /// The encoder of `belt` is wired to the auxiliary input of drive `index` (bus position):
+    /// the belt is stepped every bus cycle from now on, and its count is the drive's 0x60E4:01.
+    pub fn set_belt(&mut self, index: usize, belt: BeltMotion) -> Result<(), SegmentError> {
+        let count = self.escs.len();
+        let slot = self
+            .belts
+            .get_mut(index)
+            .ok_or(SegmentError::NoSuchDrive { index, count })?;
+        *slot = Some(belt);
+        self.latch_all();
+        Ok(())
+    }
+
+    /// The belt at drive `index`'s auxiliary input, if one is wired.
+    pub fn belt(&self, index: usize) -> Option<&BeltMotion> {
+        self.belts.get(index).and_then(Option::as_ref)
     }
 
     /// The PDO profile of drive `index` (bus position).
@@ -525,6 +552,12 @@ impl Segment {
     }
 
     fn latch_all(&mut self) {
+        // The belts' counts at t_k into 0x60E4:01, beside the shafts' state of t_k.
+        for (esc, belt) in self.escs.iter_mut().zip(&self.belts) {
+            if let Some(b) = belt {
+                esc.app.set_additional_position(b.count().0);
+            }
+        }
         let s = self.plant.measure();
         let applied = *self.plant.last_applied();
         for (i, esc) in self.escs.iter_mut().enumerate() {
@@ -561,6 +594,10 @@ impl Segment {
                 r.qdot += r.applied / FREE_ROTOR_INERTIA * self.period_s;
                 r.q += r.qdot * self.period_s;
             }
+        }
+        // The belts run whatever the drives do (their motors are the conveyors' own).
+        for belt in self.belts.iter_mut().flatten() {
+            belt.step();
         }
         // The plant's brakes are one: released only while all three joints' drives are enabled.
         self.plant.set_brakes(joints_enabled < 3);

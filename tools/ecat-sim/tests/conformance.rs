@@ -111,7 +111,7 @@ fn aborts_standard_objects_sdo_information_and_valid_inputs_from_the_first_safe_
             .unwrap();
         assert_eq!(
             tx.as_slice(),
-            &[0x603F, 0x6041, 0x6061, 0x6064, 0x606C, 0x6077]
+            &[0x603F, 0x6041, 0x6061, 0x6064, 0x606C, 0x6077, 0x60E4]
         );
         let counts = sd.sdo_info_object_quantities().await.unwrap().unwrap();
         assert_eq!(usize::from(counts.all), DICTIONARY.len());
@@ -327,12 +327,13 @@ fn a_fixed_drive_whose_mapping_is_not_its_profiles_is_an_error_naming_drive_obje
 #[test]
 fn a_flexible_drive_that_does_not_keep_the_mapping_written_is_an_error_naming_object_and_values() {
     static STORAGE: Storage = Storage::new();
-    // Drive 0 takes every write but keeps 4 entries of a PDO: only the read-back shows it.
+    // Drive 0 takes every write but keeps 4 entries of a PDO: only the read-back shows it (it
+    // needs 7 in its TxPDO: the profile's six and the belt encoder it reads).
     let e = start_fails(&STORAGE, |s| s.cap_mapping(0, 4).unwrap());
     assert_eq!(
         e.to_string(),
         "drive at bus position 0 (joint 0) holds 0x1a00:00 = 0x4 where its flexible PDO profile \
-         \"delta-flexible\" needs 0x6: the drive did not take the mapping written to it; it may \
+         \"delta-flexible\" needs 0x7: the drive did not take the mapping written to it; it may \
          have a fixed mapping (then give it a fixed profile) or limits of its own (see its \
          manual)"
     );

@@ -187,9 +187,29 @@ fn the_esi_agrees_with_the_sii_the_sync_managers_the_mapping_and_the_dc_modes() 
             let (attrs, pdo) = elements(device, tag)[0];
             assert_eq!(attr(attrs, "Sm"), sm.to_string());
             assert_eq!(hex(text(pdo, "Index")) as u16, index);
-            let listed = pdo_entries(pdo);
+            let esi_entries = pdo_entries(pdo);
             for i in 0..s.drives() {
                 let app = &s.esc(i).unwrap().app;
+                // A drive that reads a belt encoder has 0x60E4:01 mapped after the ESI's
+                // entries: an object the ESI lists as TxPDO-mappable (checked below).
+                let mut listed = esi_entries.clone();
+                if direction == Pdo::Tx && cfg.drives[i].belt_encoder.is_some() {
+                    let e = delta_config::ethercat_profile::BELT_ENCODER;
+                    // The array's type carries the sub-indices' flags.
+                    let array = elements(&xml, "DataType")
+                        .into_iter()
+                        .map(|(_, t)| t)
+                        .find(|t| t.contains("<Name>DT60E4</Name>"))
+                        .expect("0x60E4's type in the ESI's dictionary");
+                    assert!(
+                        array.contains(
+                            "<SubIdx>1</SubIdx><Name>Additional position actual value 1</Name>\
+                             <Type>DINT</Type>"
+                        ) && array.contains("<PdoMapping>T</PdoMapping>"),
+                        "{array}"
+                    );
+                    listed.push((e.index, e.sub, e.bits, "DINT".to_string()));
+                }
                 let (count, _) = app.sdo_read(index, 0).unwrap();
                 assert_eq!(count as usize, listed.len(), "drive {i} {tag}");
                 for (k, (obj, sub, bits, ty)) in listed.iter().enumerate() {

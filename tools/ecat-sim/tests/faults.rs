@@ -4,8 +4,6 @@
 //! redone) once it is plugged in again; a reset clears the latch and fresh torque then enables
 //! the drives.
 
-use delta_config::PdoProfile;
-use delta_config::ethercat_profile::FLEXIBLE;
 use delta_config::{EthercatSection, SyncMode};
 use delta_ecat_sim::Segment;
 use delta_ecat_sim::drive::ERROR_WATCHDOG;
@@ -220,7 +218,8 @@ fn unplugged_segment_times_out_to_the_safe_state_and_is_reinitialised_when_plugg
                 assert_eq!(esc.al_state(), 8, "drive {i} back in OP");
                 assert_eq!(
                     esc.app.input_len(),
-                    PdoProfile::builtin(FLEXIBLE).unwrap().bytes(false),
+                    // Drive 0's with the belt encoder it reads.
+                    cfg.drive_profile(&cfg.drives[i]).unwrap().bytes(false),
                     "mapping redone after the power cycle"
                 );
             }

@@ -4,8 +4,10 @@
 //! and a torque command that moves the emulated plant exactly as the plant model stepped directly
 //! predicts, through either profile's layout and units.
 
-use delta_config::ethercat_profile::FIXED;
+use delta_config::ethercat_profile::{BELT_ENCODER, FIXED};
+use delta_config::{CellConfig, ConveyorSection};
 use delta_config::{DriveDirection, EthercatSection, SyncMode};
+use delta_conveyor::{BeltMotion, EncoderCount};
 use delta_ecat_sim::Segment;
 use delta_ecat_sim::inprocess::InProcess;
 use delta_ethercat_io::bus::{self, Drives, Storage};
@@ -92,7 +94,9 @@ fn three_drives_to_op_enabled_and_torque_moves_the_plant_as_the_model_predicts()
             }
             // The flexible drives took the profile's mapping; the fixed one kept its own.
             let app = |i: usize| &seg.esc(i).unwrap().app;
-            assert_eq!(app(0).sdo_read(0x1A00, 0), Ok((6, 1)));
+            // Drive 0 reads the shipped belt's encoder: 0x60E4:01 after the profile's six.
+            assert_eq!(app(0).sdo_read(0x1A00, 0), Ok((7, 1)));
+            assert_eq!(app(0).sdo_read(0x1A00, 7), Ok((BELT_ENCODER.raw(), 4)));
             assert_eq!(app(2).sdo_read(0x1A00, 0), Ok((6, 1)));
             assert_eq!(app(1).sdo_read(0x1A00, 0), Ok((4, 1)));
             assert_eq!((app(1).output_len(), app(1).input_len()), (4, 12));
@@ -203,5 +207,57 @@ fn a_fourth_subdevice_on_the_segment_counts_in_the_working_counter() {
         let s = segment.lock().unwrap();
         assert_eq!(s.esc(3).unwrap().al_state(), 8);
         assert_eq!(s.esc(3).unwrap().app.input_len(), 6, "default mapping kept");
+    });
+}
+
+#[test]
+fn the_belt_count_comes_with_the_joints_from_the_drive_that_reads_it_across_the_wrap() {
+    static STORAGE: Storage = Storage::new();
+    let (tx, rx, pdu_loop) = STORAGE.try_split().expect("split once");
+    let cfg = config();
+    assert_eq!(cfg.drives[0].belt_encoder.as_deref(), Some("infeed"));
+    let segment = Arc::new(Mutex::new(
+        Segment::new(&cfg.drives, &cfg.profiles, plant(home()), PERIOD_S).unwrap(),
+    ));
+    // The shipped belt, its encoder a little short of the 32-bit wrap.
+    let conveyor = ConveyorSection::shipped();
+    let start = EncoderCount(u32::MAX - 20_000);
+    let profile = conveyor.sim_profile();
+    let belt = BeltMotion::new(profile, conveyor.counts_per_m, PERIOD_S, 1, start);
+    segment.lock().unwrap().set_belt(0, belt).unwrap();
+    let _sim = InProcess::spawn(tx, rx, Arc::clone(&segment));
+    let md = MainDevice::new(pdu_loop, bus::timeouts(&cfg), bus::maindevice_config(&cfg));
+    let route = delta_ethercat_io::drives::BeltRoute::new(&cfg, &CellConfig::spec().conveyors);
+    block_on(async {
+        let mut drives = Drives::bring_up(&md, &cfg, PERIOD_S)
+            .await
+            .expect("bring-up to OP");
+        let mut first = None;
+        let mut last: Option<u32> = None;
+        let mut advanced = 0u64;
+        for k in 0..3000 {
+            let before = segment.lock().unwrap().belt(0).unwrap().count();
+            let fb = drives.cycle(None, Goal::Ready).await.unwrap();
+            // The count the drive latched at t_k, with the joints of t_k; the belt has since
+            // run one cycle on.
+            assert_eq!(fb.belt_counts, [Some(before.0), None, None], "cycle {k}");
+            let (counts, belts) = route.counts(&fb);
+            assert_eq!((counts[0], belts), (before.0, 1));
+            if let Some(last) = last {
+                let step = before.0.wrapping_sub(last);
+                // Whole counts of one cycle at up to 0.525 m/s: 0 to 27.
+                assert!(step <= 27, "cycle {k}: the count moved {step}");
+                advanced += u64::from(step);
+            }
+            first.get_or_insert(before.0);
+            last = Some(before.0);
+        }
+        // Through the wrap: the count started below u32::MAX and is past 0 again; the travel
+        // summed cycle by cycle is the counters' wrapping difference.
+        let (first, now) = (first.unwrap(), last.unwrap());
+        assert!(first > u32::MAX - 20_001, "{first}");
+        assert!(now < 1_000_000, "wrapped to {now}");
+        assert_eq!(advanced, u64::from(now.wrapping_sub(first)));
+        assert!(advanced > 40_000, "the belt ran: {advanced} counts");
     });
 }

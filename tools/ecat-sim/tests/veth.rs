@@ -440,10 +440,11 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
     let status = wait_for_line(&sim_log, "sync0=");
     println!("emulator after the run: {status}");
     // Both profiles ran: the flexible drives with the mapping delta-ethercat-io wrote (15 input
-    // bytes), the fixed one with its own (12).
+    // bytes, and 4 more on drive 0, which reads the belt encoder), the fixed one with its own
+    // (12).
     assert!(
         status.contains(
-            "profiles=[\"delta-flexible/15\", \"delta-flexible/15\", \"delta-fixed/12\"]"
+            "profiles=[\"delta-flexible/19\", \"delta-flexible/15\", \"delta-fixed/12\"]"
         ),
         "{status}"
     );
@@ -557,6 +558,7 @@ fn abf_ntsmc_tracks_the_door_path_over_a_veth_segment_like_on_sim_io() {
     let sim_csv = sim_sandbox.out.join("csv");
     let (_, e) = logged_error(&bins, &ecat, 0, &ecat_csv);
     let (_, s) = logged_error(&bins, &reference, 0, &sim_csv);
+    check_belt(&ecat_csv);
     println!("whole-run median |e|: ethercat {e:.3e}, sim-io {s:.3e}");
     assert!(
         e <= WHOLE_RUN_SPREAD * s,
@@ -977,6 +979,86 @@ fn start_capture(netns: &Netns, pcap: &Path) -> Option<Guard> {
         std::thread::sleep(Duration::from_millis(50));
     }
     Some(guard)
+}
+
+/// The shipped belt (`[conveyors.sim]`): nominal speed [m/s], its largest variation (a fraction
+/// of it) and the encoder's counts per metre.
+const BELT_NOMINAL_MPS: f64 = 0.5;
+const BELT_VARIATION: f64 = 0.05;
+const BELT_COUNTS_PER_M: f64 = 100_000.0;
+/// Logged cycles left out at the start of the belt check: the emulated belt starts from rest
+/// with the emulator (0.25 s to speed at 2 m/s²), whose frames may have run it for less than
+/// that before the controller came [cycles].
+const BELT_SETTLE_CYCLES: u64 = 2000;
+
+/// The belt encoder read over the bus (drive 0's 0x60E4:01, the emulator's belt): every logged
+/// `io/state` carries one count, it never runs backwards (wrapping 32-bit differences), and
+/// between two states of consecutive cycles, each one bus exchange and one step of the emulated
+/// belt, it advances by the belt's travel in a cycle: the median and the mean of those steps
+/// after the start are within the belt's variation (±1 count of quantisation) of
+/// nominal · counts_per_m · cycle. Pairs across a missed cycle (this VM's stalls) are left out,
+/// so nothing here depends on the scheduling.
+fn check_belt(csv_dir: &Path) {
+    let csv = std::fs::read_dir(csv_dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| {
+            p.file_name()
+                .unwrap()
+                .to_string_lossy()
+                .ends_with("io_state.csv")
+        })
+        .expect("io/state CSV");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| {
+        head.iter()
+            .position(|h| *h == name)
+            .unwrap_or_else(|| panic!("no column {name} in {head:?}"))
+    };
+    let (cycle, count) = (col("header.cycle"), col("belt_counts[0]"));
+    let mut states: Vec<(u64, u32)> = lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let n = f[count]
+                .parse::<u32>()
+                .unwrap_or_else(|e| panic!("belt_counts[0] {:?}: {e}", f[count]));
+            (f[cycle].parse::<u64>().unwrap(), n)
+        })
+        .collect();
+    states.sort_by_key(|s| s.0);
+    assert!(states.len() > 4000, "{} logged states", states.len());
+    let start = states[0].0 + BELT_SETTLE_CYCLES;
+    let mut steps = Vec::new();
+    for w in states.windows(2) {
+        let ((k0, c0), (k1, c1)) = (w[0], w[1]);
+        let step = c1.wrapping_sub(c0);
+        assert!(
+            step < 1 << 31,
+            "the belt count ran backwards from {c0} (cycle {k0}) to {c1} (cycle {k1})"
+        );
+        if k1 == k0 + 1 && k0 >= start {
+            steps.push(f64::from(step));
+        }
+    }
+    assert!(steps.len() > 2000, "{} consecutive cycles", steps.len());
+    let per_cycle = BELT_NOMINAL_MPS * BELT_COUNTS_PER_M * CYCLE_MS / 1000.0;
+    let (lo, hi) = (
+        per_cycle * (1.0 - BELT_VARIATION) - 1.0,
+        per_cycle * (1.0 + BELT_VARIATION) + 1.0,
+    );
+    let mean = steps.iter().sum::<f64>() / steps.len() as f64;
+    steps.sort_by(f64::total_cmp);
+    let median = steps[steps.len() / 2];
+    println!(
+        "belt over the bus: {} consecutive cycles, median {median} counts/cycle, mean {mean:.3} \
+         (nominal {per_cycle}, allowed {lo}..{hi})",
+        steps.len()
+    );
+    assert!((lo..=hi).contains(&median), "median {median} counts/cycle");
+    assert!((lo..=hi).contains(&mean), "mean {mean} counts/cycle");
 }
 
 /// Stops the capture and reads it with tshark's EtherCAT dissector: the cycle's frames carry the
