@@ -718,11 +718,15 @@ pub(crate) fn validate(config: &CellConfig, file: &Path) -> Result<(), ConfigErr
     }
     check.runtime(&config.runtime)?;
     check.logger(&config.runtime.logger, config.cell.control_period_s)?;
+    crate::conveyor::validate(&config.conveyors, &config.cameras, file)?;
+    // After the conveyors: a drive's `belt_encoder` names one of them, the bridge's vision input
+    // needs one.
     if let Some(ethercat) = &config.ethercat {
         crate::ethercat::validate(
             ethercat,
             config.cell.torque_limit_nm,
             config.cell.control_period_s,
+            &config.conveyors,
             file,
         )?;
     }
@@ -734,7 +738,6 @@ pub(crate) fn validate(config: &CellConfig, file: &Path) -> Result<(), ConfigErr
             file,
         )?;
     }
-    crate::conveyor::validate(&config.conveyors, &config.cameras, file)?;
     Ok(())
 }
 
