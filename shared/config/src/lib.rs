@@ -203,7 +203,11 @@ impl CellConfig {
                 mass: MassParams::RL5,
                 limits: WorkspaceLimits::SPEC,
             },
-            scenarios: map(&[("paper", PlantKnobs::PAPER), ("robust", PlantKnobs::ROBUST)]),
+            scenarios: map(&[
+                ("paper", PlantKnobs::PAPER),
+                ("robust", PlantKnobs::ROBUST),
+                ("identify", PlantKnobs::IDENTIFY),
+            ]),
             profiles: map(&[
                 ("table1", GainProfile::TABLE1),
                 ("recommended", GainProfile::RECOMMENDED),

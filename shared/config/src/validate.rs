@@ -23,6 +23,8 @@ pub const CONTROL_PERIOD_MIN_S: f64 = 1e-5;
 pub const CONTROL_PERIOD_MAX_S: f64 = 0.01;
 /// The gains' own bound, declared with them in delta-law.
 pub use delta_law::GL_MEMORY_MAX_SAMPLES;
+/// Smallest and largest factor a scenario puts on a mass of the robot (`*_mass_scale`).
+pub const MASS_SCALE_RANGE: (f64, f64) = (0.5, 2.0);
 /// Largest initial joint offset of a scenario [rad].
 pub const INITIAL_OFFSET_MAX_RAD: f64 = 0.25;
 /// Longest move, dwell or ramp of a trajectory [s] (bounds the cost of the workspace check).
@@ -294,7 +296,19 @@ impl Checker<'_> {
             &k("initial_offset_rad"),
             &s.initial_offset_rad,
             Allowed::closed(-INITIAL_OFFSET_MAX_RAD, INITIAL_OFFSET_MAX_RAD),
-        )
+        )?;
+        for (name, value) in [
+            ("upper_arm_mass_scale", s.upper_arm_mass_scale),
+            ("forearm_mass_scale", s.forearm_mass_scale),
+            ("plate_mass_scale", s.plate_mass_scale),
+        ] {
+            self.float(
+                &k(name),
+                value,
+                Allowed::closed(MASS_SCALE_RANGE.0, MASS_SCALE_RANGE.1),
+            )?;
+        }
+        Ok(())
     }
 
     /// The gains of `law` in the order of its declaration, each against its declared range.

@@ -58,9 +58,10 @@ fn robot_is_the_rl5() {
 #[test]
 fn scenarios_are_the_spec() {
     let c = shipped();
-    assert_eq!(c.scenarios.len(), 2);
+    assert_eq!(c.scenarios.len(), 3);
     assert_eq!(*c.scenario("paper").unwrap(), PlantKnobs::PAPER);
     assert_eq!(*c.scenario("robust").unwrap(), PlantKnobs::ROBUST);
+    assert_eq!(*c.scenario("identify").unwrap(), PlantKnobs::IDENTIFY);
 }
 
 #[test]

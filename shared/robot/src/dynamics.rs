@@ -87,6 +87,69 @@ impl LumpedParams {
     }
 }
 
+/// The lumped model as a cell uses it (`[robot.model]` of the configuration, or the `model.toml`
+/// that `deltactl identify` writes): the constants the dynamics are linear in, with the friction
+/// and the torque offset that joint torques also show.
+///
+/// The underlying masses (upper arm, elbow, the forearms' split ρ, the plate) enter the dynamics
+/// only through `arm_inertia_kgm2`, `arm_static_moment_kgm` and `platform_mass_kg`: these are what
+/// a model identified from joint torques holds, whatever the motion.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelParams {
+    /// I_arm: per-joint constant inertia, drive and arm about the shoulder axis, the elbow mass at
+    /// the arm's end [kg·m²].
+    pub arm_inertia_kgm2: f64,
+    /// k_arm: static moment of the arm and the elbow mass about the shoulder axis [kg·m].
+    pub arm_static_moment_kgm: f64,
+    /// m_P: translating mass, plate, the forearms' platform share and the payload carried while
+    /// the model was made [kg].
+    pub platform_mass_kg: f64,
+    /// F_c per joint, the Coulomb term F_c tanh(q̇/v_s) [N·m].
+    pub coulomb_friction_nm: [f64; 3],
+    /// F_v per joint, the viscous term F_v q̇ [N·m·s/rad].
+    pub viscous_friction_nms_per_rad: [f64; 3],
+    /// v_s of the Coulomb term [rad/s].
+    pub coulomb_smoothing_radps: f64,
+    /// Constant torque per joint (a drive's current offset, an unmodelled spring) [N·m].
+    pub torque_offset_nm: [f64; 3],
+}
+
+impl ModelParams {
+    /// The nominal model of a robot's mass properties: no payload, no friction, no offset.
+    pub fn nominal(geometry: &Geometry, mass: &MassParams) -> Self {
+        let lumped = LumpedParams::new(geometry, mass, 0.0);
+        Self {
+            arm_inertia_kgm2: lumped.i_arm,
+            arm_static_moment_kgm: lumped.k_arm,
+            platform_mass_kg: lumped.m_p,
+            coulomb_friction_nm: [0.0; 3],
+            viscous_friction_nms_per_rad: [0.0; 3],
+            coulomb_smoothing_radps: 0.01,
+            torque_offset_nm: [0.0; 3],
+        }
+    }
+
+    /// The lumped constants with `payload_kg` more on the platform.
+    pub fn lumped(&self, payload_kg: f64) -> LumpedParams {
+        LumpedParams {
+            i_arm: self.arm_inertia_kgm2,
+            k_arm: self.arm_static_moment_kgm,
+            m_p: self.platform_mass_kg + payload_kg,
+            gravity: GRAVITY_MPS2,
+        }
+    }
+
+    /// Friction and offset torque at joint rates q̇ [N·m]: F_c tanh(q̇/v_s) + F_v q̇ + offset.
+    pub fn friction_and_offset(&self, qdot: &Vector3<f64>) -> Vector3<f64> {
+        Vector3::from_fn(|i, _| {
+            self.coulomb_friction_nm[i] * (qdot[i] / self.coulomb_smoothing_radps).tanh()
+                + self.viscous_friction_nms_per_rad[i] * qdot[i]
+                + self.torque_offset_nm[i]
+        })
+    }
+}
+
 /// M, C q̇ and G at one state, with the Jacobian terms they came from.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ModelTerms {
@@ -157,6 +220,11 @@ impl DeltaModel {
             DeltaKinematics::new(geometry),
             LumpedParams::new(&geometry, mass, payload_kg),
         )
+    }
+
+    /// Model of a cell's lumped parameters (nominal or identified) carrying `payload_kg` more.
+    pub fn from_params(geometry: Geometry, params: &ModelParams, payload_kg: f64) -> Self {
+        Self::from_lumped(DeltaKinematics::new(geometry), params.lumped(payload_kg))
     }
 
     pub fn from_lumped(kinematics: DeltaKinematics, lumped: LumpedParams) -> Self {

@@ -10,7 +10,7 @@ pub mod geometry;
 pub mod kinematics;
 pub mod plant;
 
-pub use dynamics::{DeltaModel, MassParams, ModelNeeds, ModelTerms};
+pub use dynamics::{DeltaModel, MassParams, ModelNeeds, ModelParams, ModelTerms};
 pub use geometry::Geometry;
 pub use kinematics::{
     DeltaKinematics, JacobianTerms, KinematicsError, LimitViolation, Singularity, WorkspaceLimits,

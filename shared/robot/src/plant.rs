@@ -39,6 +39,13 @@ pub struct PlantKnobs {
     pub encoder_counts_per_rev: u64,
     /// Initial joint offset from q_d(0) [rad].
     pub initial_offset_rad: [f64; 3],
+    /// Factor on the upper arms' mass and inertia about their centre of mass (the plant's arms
+    /// against the configured ones).
+    pub upper_arm_mass_scale: f64,
+    /// Factor on the forearm pairs' mass.
+    pub forearm_mass_scale: f64,
+    /// Factor on the travelling plate's mass.
+    pub plate_mass_scale: f64,
 }
 
 impl PlantKnobs {
@@ -52,6 +59,9 @@ impl PlantKnobs {
         transport_delay_samples: 0,
         encoder_counts_per_rev: 0,
         initial_offset_rad: [0.0; 3],
+        upper_arm_mass_scale: 1.0,
+        forearm_mass_scale: 1.0,
+        plate_mass_scale: 1.0,
     };
     /// The "robust" scenario: +2 kg, friction and a 2 N·m disturbance.
     pub const ROBUST: PlantKnobs = PlantKnobs {
@@ -63,7 +73,35 @@ impl PlantKnobs {
         transport_delay_samples: 0,
         encoder_counts_per_rev: 0,
         initial_offset_rad: [0.0; 3],
+        upper_arm_mass_scale: 1.0,
+        forearm_mass_scale: 1.0,
+        plate_mass_scale: 1.0,
     };
+
+    /// The "identify" scenario: a robot unlike its nominal model (the robust payload and friction,
+    /// the arms 10 % heavier, the forearms and the plate 10 % lighter), measured through 20-bit
+    /// encoders, with a tenth of the robust disturbance (0.2 N·m): what `deltactl identify` has to
+    /// recover. (The robust 2 N·m at 0.4-0.5 Hz, slower than the poses change, trades k_arm
+    /// against the torque offsets by up to 15 % in a 20 s log; docs/TUNING.md.)
+    pub const IDENTIFY: PlantKnobs = PlantKnobs {
+        disturbance_gain: 100.0,
+        encoder_counts_per_rev: 1 << 20,
+        upper_arm_mass_scale: 1.1,
+        forearm_mass_scale: 0.9,
+        plate_mass_scale: 0.9,
+        ..PlantKnobs::ROBUST
+    };
+
+    /// The plant's true mass properties: `mass` with the knobs' mass scales applied.
+    pub fn true_mass(&self, mass: &MassParams) -> MassParams {
+        MassParams {
+            upper_arm_mass_kg: mass.upper_arm_mass_kg * self.upper_arm_mass_scale,
+            upper_arm_inertia_kgm2: mass.upper_arm_inertia_kgm2 * self.upper_arm_mass_scale,
+            forearm_pair_mass_kg: mass.forearm_pair_mass_kg * self.forearm_mass_scale,
+            plate_mass_kg: mass.plate_mass_kg * self.plate_mass_scale,
+            ..*mass
+        }
+    }
 
     /// The paper's disturbance d(t) with this gain [N·m].
     pub fn disturbance(&self, t: f64) -> Vector3<f64> {
@@ -123,7 +161,8 @@ pub struct Plant {
 }
 
 impl Plant {
-    /// The plant of a robot with the given knobs (the extra payload is added to the platform).
+    /// The plant of a robot with the given knobs (the mass scales applied to `mass`, the extra
+    /// payload added to the platform).
     pub fn new(
         geometry: Geometry,
         mass: &MassParams,
@@ -132,11 +171,12 @@ impl Plant {
         period_s: f64,
         initial: PlantState,
     ) -> Result<Self, PlantError> {
-        let model = DeltaModel::new(geometry, mass, knobs.extra_payload_kg);
+        let model = DeltaModel::new(geometry, &knobs.true_mass(mass), knobs.extra_payload_kg);
         Self::from_model(model, knobs, torque_limit_nm, period_s, initial)
     }
 
-    /// The plant of an explicit model; `knobs.extra_payload_kg` is not applied again.
+    /// The plant of an explicit model; `knobs.extra_payload_kg` and the mass scales are not
+    /// applied again.
     pub fn from_model(
         model: DeltaModel,
         knobs: PlantKnobs,
