@@ -8,7 +8,7 @@ use delta_integration_tests::{Probe, Sandbox, read_json, shipped_config};
 use delta_protocol::registry::IO_STATUS;
 use delta_protocol::services;
 use delta_protocol::{ControllerMode, FaultCode, IoStatus, WatchdogState};
-use delta_robot::{DeltaModel, Vector3};
+use delta_robot::Vector3;
 use std::process::{Child, Command};
 use std::time::Duration;
 
@@ -126,7 +126,7 @@ fn a_trip_freezes_the_law_and_the_reset_resumes_at_the_holding_torque() {
         rows.len()
     );
     let cfg = shipped_config();
-    let model = DeltaModel::new(cfg.robot.geometry, &cfg.robot.mass, 0.0);
+    let model = cfg.model(0.0);
     let pose = Vector3::from(rows[0].2);
     let holding = model.gravity(&pose).unwrap();
     for (i, (cycle, tau, _)) in rows.iter().take(CHECKED).enumerate() {

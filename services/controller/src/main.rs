@@ -24,7 +24,6 @@ use delta_protocol::services::{self, IO_DEAD, IO_STOPPED, STATE_READY, TORQUE_RE
 use delta_protocol::{
     ControllerStatus, Epoch, Header, IoStatus, JointState, SetpointChunk, TorqueCommand,
 };
-use delta_robot::DeltaModel;
 use delta_rt_support::{monotonic_ns, shutdown};
 use delta_service::AtService;
 use delta_service::{
@@ -57,7 +56,7 @@ fn run(args: Args) -> Result<()> {
     let lockstep = args.clock == ClockMode::Lockstep;
     let wake = wake_mode(&args, &cell, period_ns)?;
     let gains = cfg.profile(&args.profile).context("--profile")?;
-    let model = DeltaModel::new(cfg.robot.geometry, &cfg.robot.mass, 0.0);
+    let model = cfg.model(0.0);
     let law = Controller::new(args.controller, gains, model, period_s);
     let limits = HandoverLimits::from_config(&cfg.runtime.controller);
     let belts = cfg

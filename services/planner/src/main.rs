@@ -13,7 +13,7 @@ mod stream;
 use anyhow::{Context, Result};
 use clap::Parser;
 use delta_planner::{Args, Start, Summary};
-use delta_robot::{DeltaKinematics, DeltaModel};
+use delta_robot::DeltaKinematics;
 use delta_service::Cell;
 use delta_trajectory::{CartesianReference, MotionLimits};
 use plan::TransferBounds;
@@ -35,7 +35,7 @@ fn run(args: Args) -> Result<()> {
         payload_kg,
     } = motion(&args, cfg, period_s)?;
     // A transfer may start with the payload on board: its torque is planned with it.
-    let model = DeltaModel::new(cfg.robot.geometry, &cfg.robot.mass, payload_kg);
+    let model = cfg.model(payload_kg);
     let planning = Planning {
         kin: DeltaKinematics::new(cfg.robot.geometry),
         limits: MotionLimits {

@@ -64,7 +64,7 @@ pub use validate::{
 };
 
 use delta_law::GainProfile;
-use delta_robot::{Geometry, MassParams, PlantKnobs, WorkspaceLimits};
+use delta_robot::{DeltaModel, Geometry, MassParams, ModelParams, PlantKnobs, WorkspaceLimits};
 use delta_trajectory::{CirclePath, DoorPath, Trajectory};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -107,6 +107,12 @@ pub struct RobotSection {
     pub mass: MassParams,
     /// `[robot.limits]` (CONTROL.md §2.6).
     pub limits: WorkspaceLimits,
+    /// `[robot.model]`, or the `[robot.model]` of the file `[robot] model_file` names (relative
+    /// to the configuration's directory): the lumped model the cell's controllers, planner and
+    /// tools use instead of the one of `[robot.mass]` (`deltactl identify` writes it). None: the
+    /// nominal model of `[robot.mass]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<ModelParams>,
 }
 
 /// A validated cell configuration.
@@ -159,9 +165,10 @@ impl CellConfig {
     /// Parses and validates TOML text; `origin` is the file name the errors carry.
     pub fn from_toml_str(text: &str, origin: &Path) -> Result<CellConfig, ConfigError> {
         let parsed = parse::parse(text, origin)?;
+        let robot = parse::resolve_robot(parsed.raw.robot, origin)?;
         let config = CellConfig {
             cell: parsed.raw.cell,
-            robot: parsed.raw.robot,
+            robot,
             scenarios: parsed.raw.scenarios,
             profiles: parsed.raw.profiles,
             trajectories: parsed.trajectories,
@@ -202,6 +209,7 @@ impl CellConfig {
                 geometry: Geometry::RL5,
                 mass: MassParams::RL5,
                 limits: WorkspaceLimits::SPEC,
+                model: None,
             },
             scenarios: map(&[
                 ("paper", PlantKnobs::PAPER),
@@ -238,6 +246,20 @@ impl CellConfig {
         let cwd = std::env::current_dir().ok();
         let env = std::env::var_os(CONFIG_ENV_VAR);
         default_path_from(cwd.as_deref(), env.as_deref())
+    }
+
+    /// The lumped model of the cell: `[robot.model]` (identified) when given, else the nominal
+    /// one of `[robot.mass]`.
+    pub fn model_params(&self) -> ModelParams {
+        self.robot
+            .model
+            .unwrap_or_else(|| ModelParams::nominal(&self.robot.geometry, &self.robot.mass))
+    }
+
+    /// The cell's dynamics model carrying `payload_kg` more than the model's platform: the one
+    /// place a controller, the planner, a job's plan and the lab's tools get it from.
+    pub fn model(&self, payload_kg: f64) -> DeltaModel {
+        DeltaModel::from_params(self.robot.geometry, &self.model_params(), payload_kg)
     }
 
     /// The scenario `name`; the error lists the names available.

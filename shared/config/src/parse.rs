@@ -40,7 +40,7 @@ pub fn trajectory_kind(trajectory: &Trajectory) -> &'static str {
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawConfig {
     pub cell: CellSection,
-    pub robot: RobotSection,
+    pub robot: RawRobot,
     pub scenarios: BTreeMap<String, PlantKnobs>,
     pub profiles: BTreeMap<String, GainProfile>,
     pub ipc: crate::IpcSection,
@@ -56,6 +56,65 @@ pub(crate) struct RawConfig {
     pub conveyors: Vec<crate::ConveyorSection>,
     #[serde(default)]
     pub cameras: Vec<crate::CameraSection>,
+}
+
+/// `[robot]` as written: the model inline or in another file.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawRobot {
+    geometry: delta_robot::Geometry,
+    mass: delta_robot::MassParams,
+    limits: delta_robot::WorkspaceLimits,
+    #[serde(default)]
+    model: Option<delta_robot::ModelParams>,
+    #[serde(default)]
+    model_file: Option<String>,
+}
+
+/// A model file: its `[robot.model]` table (what `deltactl identify` writes).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ModelFile {
+    robot: ModelFileRobot,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ModelFileRobot {
+    model: delta_robot::ModelParams,
+}
+
+/// `[robot]` with `model_file` read (relative to the directory of `origin`).
+pub(crate) fn resolve_robot(raw: RawRobot, origin: &Path) -> Result<RobotSection, ConfigError> {
+    let model = match (raw.model, raw.model_file) {
+        (Some(_), Some(file)) => {
+            return Err(ConfigError::Invalid {
+                file: origin.to_path_buf(),
+                key: "robot.model_file".into(),
+                value: format!("{file:?}"),
+                allowed: "either robot.model_file or a [robot.model] table, not both".into(),
+            });
+        }
+        (model, None) => model,
+        (None, Some(file)) => {
+            let path = origin
+                .parent()
+                .unwrap_or_else(|| Path::new("."))
+                .join(&file);
+            let text = std::fs::read_to_string(&path).map_err(|source| ConfigError::Io {
+                path: path.clone(),
+                source,
+            })?;
+            let parsed: ModelFile = parse_document(&text, &path)?;
+            Some(parsed.robot.model)
+        }
+    };
+    Ok(RobotSection {
+        geometry: raw.geometry,
+        mass: raw.mass,
+        limits: raw.limits,
+        model,
+    })
 }
 
 /// The parsed document: serde sections plus the hand-decoded trajectories.

@@ -9,7 +9,9 @@ use crate::{
 use delta_law::spec::Access;
 use delta_law::{Allowed, Bound, ControllerKind, GainProfile};
 use delta_robot::plant::MAX_TRANSPORT_DELAY;
-use delta_robot::{DeltaKinematics, Geometry, MassParams, PlantKnobs, Vector3, WorkspaceLimits};
+use delta_robot::{
+    DeltaKinematics, Geometry, MassParams, ModelParams, PlantKnobs, Vector3, WorkspaceLimits,
+};
 use delta_trajectory::{CirclePath, DoorPath, Trajectory};
 use std::collections::BTreeMap;
 use std::f64::consts::PI;
@@ -228,6 +230,42 @@ impl Checker<'_> {
             m.forearm_elbow_share,
             Allowed::closed(0.0, 1.0),
         )
+    }
+
+    /// `[robot.model]`: masses and inertia positive, friction not negative, offsets finite.
+    fn model(&self, m: &ModelParams) -> Result<(), ConfigError> {
+        let k = |name: &str| format!("robot.model.{name}");
+        self.float(
+            &k("arm_inertia_kgm2"),
+            m.arm_inertia_kgm2,
+            Allowed::POSITIVE,
+        )?;
+        self.float(
+            &k("arm_static_moment_kgm"),
+            m.arm_static_moment_kgm,
+            Allowed::POSITIVE,
+        )?;
+        self.float(
+            &k("platform_mass_kg"),
+            m.platform_mass_kg,
+            Allowed::POSITIVE,
+        )?;
+        self.joints(
+            &k("coulomb_friction_nm"),
+            &m.coulomb_friction_nm,
+            Allowed::NON_NEGATIVE,
+        )?;
+        self.joints(
+            &k("viscous_friction_nms_per_rad"),
+            &m.viscous_friction_nms_per_rad,
+            Allowed::NON_NEGATIVE,
+        )?;
+        self.float(
+            &k("coulomb_smoothing_radps"),
+            m.coulomb_smoothing_radps,
+            Allowed::POSITIVE,
+        )?;
+        self.joints(&k("torque_offset_nm"), &m.torque_offset_nm, Allowed::FINITE)
     }
 
     fn limits(&self, l: &WorkspaceLimits) -> Result<(), ConfigError> {
@@ -706,6 +744,9 @@ pub(crate) fn validate(config: &CellConfig, file: &Path) -> Result<(), ConfigErr
     check.geometry(&config.robot.geometry)?;
     check.mass(&config.robot.mass, &config.robot.geometry)?;
     check.limits(&config.robot.limits)?;
+    if let Some(model) = &config.robot.model {
+        check.model(model)?;
+    }
     check.required("scenarios", &config.scenarios, &REQUIRED_SCENARIOS)?;
     for (name, scenario) in &config.scenarios {
         check.scenario(&crate::entry_key("scenarios", name), scenario)?;

@@ -106,8 +106,8 @@ fn job_text(stations: &[[f64; 3]], cycles: u32, lift_m: f64, blend_m: f64) -> St
     let mut text = format!(
         "# An excitation job for `deltactl identify` (written by `deltactl identify --excite`):\n\
          # stations over the workspace at several heights, visited at the planner's limits.\n\
-         # Run it with a log, then identify: `deltactl run --job THIS --log ...`,\n\
-         # `deltactl identify LOG.mcap --out DIR`.\n\n\
+         # Run it (the logger is on by default), then identify from its log:\n\
+         # `deltactl run --job THIS --duration S --out RUN`, `deltactl identify RUN/*.mcap --out DIR`.\n\n\
          [job]\nname = \"excite\"\ncycles = {cycles}\nlift_m = {lift_m}\nblend_radius_m = {blend_m}\n\
          payload_kg = 0.0\n\n\
          [job.limits]                 # gentler than the [planner] defaults: a plant heavier than\n\

@@ -619,8 +619,8 @@ pub(crate) fn plan(
         accel: job.limits.tcp_accel_mps2,
         torque,
     };
-    let empty = DeltaModel::new(cell.robot.geometry, &cell.robot.mass, 0.0);
-    let loaded = DeltaModel::new(cell.robot.geometry, &cell.robot.mass, job.payload_kg);
+    let empty = cell.model(0.0);
+    let loaded = cell.model(job.payload_kg);
 
     let mut violations = Vec::new();
     let mut transfers = Vec::with_capacity(n);

@@ -3,7 +3,7 @@
 
 use delta_config::CellConfig;
 use delta_job::{Job, JobError, JobPlan, PlanOptions};
-use delta_robot::{DeltaModel, Vector3};
+use delta_robot::Vector3;
 use delta_trajectory::joint_reference;
 use std::path::{Path, PathBuf};
 
@@ -273,8 +273,8 @@ struct Measured {
 
 fn measure(job: &Job, plan: &JobPlan, dt: f64) -> Measured {
     let cell = cell();
-    let empty = DeltaModel::new(cell.robot.geometry, &cell.robot.mass, 0.0);
-    let loaded = DeltaModel::new(cell.robot.geometry, &cell.robot.mass, job.payload_kg);
+    let empty = cell.model(0.0);
+    let loaded = cell.model(job.payload_kg);
     let arrivals = plan.arrivals();
     let mut m = Measured {
         speed: 0.0,

@@ -1,4 +1,4 @@
-//! `deltactl reproduce|tune|plot`: the lab's commands, which the `delta-lab` binary runs. They
+//! `deltactl reproduce|tune|plot|identify`: the lab's commands, which the `delta-lab` binary runs. They
 //! are offline work on a development machine and bring plotting, CMA-ES and a thread pool that a
 //! cell PC has no use for, so deltactl does not link them: it replaces itself with `delta-lab`,
 //! which gets the same arguments (and `--config`), stdin, stdout, stderr and exit code.
@@ -57,7 +57,7 @@ fn not_found(error: HandoverError) -> anyhow::Error {
         other => other.to_string(),
     };
     anyhow!(
-        "{looked}. reproduce, tune and plot are the lab's commands, run by {LAB}: build it with \
+        "{looked}. reproduce, tune, plot and identify are the lab's commands, run by {LAB}: build it with \
          `cargo build --release --workspace` (or point DELTA_RT_BIN_DIR at the directory that has \
          it); a cell PC does not have it, `deltactl install` does not install the lab"
     )

@@ -56,6 +56,10 @@ enum Command {
     /// variable and adaptive estimates, controller timing histograms. Runs delta-lab (the lab's
     /// binary).
     Plot(lab::LabArgs),
+    /// Identify the robot's lumped dynamics model from MCAP logs (model.toml for the cell
+    /// configuration, report.json, REPORT.md, torque.png); `--excite` writes the excitation job
+    /// to run and log first. Runs delta-lab (the lab's binary).
+    Identify(lab::LabArgs),
     /// Replace the running planner with a successor that continues its stream (no hold cycle).
     SwapPlanner(swap::SwapArgs),
     /// The cell's processes, services, controller mode, planner and faults.
@@ -90,6 +94,7 @@ fn main() -> ExitCode {
         Command::Run(a) => run::run(&config_path, &a),
         Command::Export(a) => export::run(&a),
         Command::Plot(a) => lab::run("plot", config.as_deref(), &a),
+        Command::Identify(a) => lab::run("identify", config.as_deref(), &a),
         Command::SwapPlanner(a) => swap::run(&config_path, &a),
         Command::Status(a) => status::run(&config_path, &a),
         Command::Reset(a) => reset::run(&config_path, &a),

@@ -4,7 +4,7 @@ use crate::EXIT_INVALID_INPUT;
 use crate::args::triple;
 use anyhow::Result;
 use clap::Args;
-use delta_robot::{DeltaModel, Matrix3, Vector3};
+use delta_robot::{Matrix3, Vector3};
 use serde::Serialize;
 use std::path::Path;
 use std::process::ExitCode;
@@ -57,7 +57,7 @@ fn rows(m: &Matrix3<f64>) -> [[f64; 3]; 3] {
 pub fn run(config_path: &Path, args: &ModelArgs) -> Result<ExitCode> {
     // The error already names the file, key, value and allowed range.
     let config = delta_config::CellConfig::load(config_path)?;
-    let model = DeltaModel::new(config.robot.geometry, &config.robot.mass, 0.0);
+    let model = config.model(0.0);
     let kin = model.kinematics();
     let qdot = Vector3::from(args.qdot.unwrap_or([0.0; 3]));
     let (q, xyz) = match (args.xyz, args.q) {

@@ -1,6 +1,9 @@
 //! `delta-lab`: the lab of delta-rt, offline work on a development machine (the paper
-//! reproduction, the gain tuner, the figures of a logged run). `deltactl reproduce|tune|plot` run
+//! reproduction, the gain tuner, the figures of a logged run, model identification). `deltactl
+//! reproduce|tune|plot|identify` run
 //! this binary; a cell PC does not need it.
+
+mod identify;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -10,7 +13,7 @@ use std::process::ExitCode;
 #[command(
     name = "delta-lab",
     version,
-    about = "The delta-rt lab: reproduce the paper, tune gains, plot logged runs"
+    about = "The delta-rt lab: reproduce the paper, tune gains, plot logged runs, identify the model"
 )]
 struct Cli {
     /// Cell configuration file (default: config/delta-rt.toml of the checkout, see README).
@@ -31,6 +34,9 @@ enum Command {
     /// Draw PNG figures of an MCAP log (delta-logger's): tracking, error, torque, sliding
     /// variable and adaptive estimates, controller timing histograms.
     Plot(delta_plot::PlotArgs),
+    /// Identify the robot's lumped dynamics model from logged runs (model.toml, report.json,
+    /// REPORT.md, torque.png), or write the excitation job to log for it (`--excite`).
+    Identify(identify::IdentifyArgs),
 }
 
 fn main() -> ExitCode {
@@ -43,6 +49,7 @@ fn main() -> ExitCode {
         Command::Reproduce(a) => delta_reproduce::run(&config_path, &a),
         Command::Tune(a) => delta_tune::run(&config_path, &a),
         Command::Plot(a) => delta_plot::run(&a),
+        Command::Identify(a) => identify::run(&config_path, &a),
     };
     match result {
         Ok(code) => code,

@@ -4,4 +4,4 @@
 pub mod figure;
 mod log_figures;
 
-pub use log_figures::{FIGURE_SIZE, FIGURES, PlotArgs, PlotReport, plot, run};
+pub use log_figures::{FIGURE_SIZE, FIGURES, PlotArgs, PlotReport, panel, plot, root, run};

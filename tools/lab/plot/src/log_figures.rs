@@ -422,7 +422,8 @@ fn tick(v: &f64) -> String {
 }
 
 /// A line chart of `lines` over `x` on `area`.
-fn panel(area: &Area, caption: &str, x_desc: &str, y_desc: &str, lines: &[Line]) -> Result<()> {
+/// One panel of lines (each reduced to its envelope at the panel's width), legend included.
+pub fn panel(area: &Area, caption: &str, x_desc: &str, y_desc: &str, lines: &[Line]) -> Result<()> {
     let (w, _) = area.dim_in_pixel();
     let lines: Vec<Line> = lines
         .iter()
@@ -459,7 +460,8 @@ fn panel(area: &Area, caption: &str, x_desc: &str, y_desc: &str, lines: &[Line])
     PANEL.legend(&mut chart, SeriesLabelPosition::UpperRight)
 }
 
-fn root<'a>(file: &'a Path, title: &str, what: &str) -> Result<Area<'a>> {
+/// A blank figure of [`FIGURE_SIZE`] titled `what — title`.
+pub fn root<'a>(file: &'a Path, title: &str, what: &str) -> Result<Area<'a>> {
     Ok(figure::blank(file, FIGURE_SIZE)?
         .margin(8, 4, 4, 4)
         .titled(&format!("{what} — {title}"), (FONT, 22))?)

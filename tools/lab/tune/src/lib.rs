@@ -310,7 +310,7 @@ fn same_file(a: &Path, b: &Path) -> bool {
 /// Smallest eigenvalue of the nominal mass matrix along `trajectory`, every 10 ms of one door
 /// cycle and more (the boundary-layer condition of CONTROL.md §7.4 needs it).
 fn lambda_min_mass(config: &CellConfig, trajectory: &Trajectory, duration_s: f64) -> Result<f64> {
-    let model = delta_robot::DeltaModel::new(config.robot.geometry, &config.robot.mass, 0.0);
+    let model = config.model(0.0);
     let kin = *model.kinematics();
     let mut lambda = f64::INFINITY;
     let steps = (duration_s / 0.01).ceil() as usize;

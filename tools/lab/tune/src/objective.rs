@@ -511,7 +511,7 @@ impl Bench {
         let nominal = setup.nominal_model();
         let plant = DeltaModel::new(
             setup.geometry,
-            &scenario.plant_mass,
+            &scenario.knobs.true_mass(&scenario.plant_mass),
             scenario.knobs.extra_payload_kg,
         );
         let kin = *nominal.kinematics();
