@@ -9,7 +9,9 @@ use crate::{
 use delta_law::spec::Access;
 use delta_law::{Allowed, Bound, ControllerKind, GainProfile};
 use delta_robot::plant::MAX_TRANSPORT_DELAY;
-use delta_robot::{DeltaKinematics, Geometry, MassParams, PlantKnobs, Vector3, WorkspaceLimits};
+use delta_robot::{
+    DeltaKinematics, Geometry, MassParams, ModelParams, PlantKnobs, Vector3, WorkspaceLimits,
+};
 use delta_trajectory::{CirclePath, DoorPath, Trajectory};
 use std::collections::BTreeMap;
 use std::f64::consts::PI;
@@ -23,6 +25,8 @@ pub const CONTROL_PERIOD_MIN_S: f64 = 1e-5;
 pub const CONTROL_PERIOD_MAX_S: f64 = 0.01;
 /// The gains' own bound, declared with them in delta-law.
 pub use delta_law::GL_MEMORY_MAX_SAMPLES;
+/// Smallest and largest factor a scenario puts on a mass of the robot (`*_mass_scale`).
+pub const MASS_SCALE_RANGE: (f64, f64) = (0.5, 2.0);
 /// Largest initial joint offset of a scenario [rad].
 pub const INITIAL_OFFSET_MAX_RAD: f64 = 0.25;
 /// Longest move, dwell or ramp of a trajectory [s] (bounds the cost of the workspace check).
@@ -228,6 +232,42 @@ impl Checker<'_> {
         )
     }
 
+    /// `[robot.model]`: masses and inertia positive, friction not negative, offsets finite.
+    fn model(&self, m: &ModelParams) -> Result<(), ConfigError> {
+        let k = |name: &str| format!("robot.model.{name}");
+        self.float(
+            &k("arm_inertia_kgm2"),
+            m.arm_inertia_kgm2,
+            Allowed::POSITIVE,
+        )?;
+        self.float(
+            &k("arm_static_moment_kgm"),
+            m.arm_static_moment_kgm,
+            Allowed::POSITIVE,
+        )?;
+        self.float(
+            &k("platform_mass_kg"),
+            m.platform_mass_kg,
+            Allowed::POSITIVE,
+        )?;
+        self.joints(
+            &k("coulomb_friction_nm"),
+            &m.coulomb_friction_nm,
+            Allowed::NON_NEGATIVE,
+        )?;
+        self.joints(
+            &k("viscous_friction_nms_per_rad"),
+            &m.viscous_friction_nms_per_rad,
+            Allowed::NON_NEGATIVE,
+        )?;
+        self.float(
+            &k("coulomb_smoothing_radps"),
+            m.coulomb_smoothing_radps,
+            Allowed::POSITIVE,
+        )?;
+        self.joints(&k("torque_offset_nm"), &m.torque_offset_nm, Allowed::FINITE)
+    }
+
     fn limits(&self, l: &WorkspaceLimits) -> Result<(), ConfigError> {
         let p = "robot.limits";
         self.float(
@@ -294,7 +334,19 @@ impl Checker<'_> {
             &k("initial_offset_rad"),
             &s.initial_offset_rad,
             Allowed::closed(-INITIAL_OFFSET_MAX_RAD, INITIAL_OFFSET_MAX_RAD),
-        )
+        )?;
+        for (name, value) in [
+            ("upper_arm_mass_scale", s.upper_arm_mass_scale),
+            ("forearm_mass_scale", s.forearm_mass_scale),
+            ("plate_mass_scale", s.plate_mass_scale),
+        ] {
+            self.float(
+                &k(name),
+                value,
+                Allowed::closed(MASS_SCALE_RANGE.0, MASS_SCALE_RANGE.1),
+            )?;
+        }
+        Ok(())
     }
 
     /// The gains of `law` in the order of its declaration, each against its declared range.
@@ -692,6 +744,9 @@ pub(crate) fn validate(config: &CellConfig, file: &Path) -> Result<(), ConfigErr
     check.geometry(&config.robot.geometry)?;
     check.mass(&config.robot.mass, &config.robot.geometry)?;
     check.limits(&config.robot.limits)?;
+    if let Some(model) = &config.robot.model {
+        check.model(model)?;
+    }
     check.required("scenarios", &config.scenarios, &REQUIRED_SCENARIOS)?;
     for (name, scenario) in &config.scenarios {
         check.scenario(&crate::entry_key("scenarios", name), scenario)?;
