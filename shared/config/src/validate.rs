@@ -25,6 +25,8 @@ pub const CONTROL_PERIOD_MAX_S: f64 = 0.01;
 pub use delta_law::GL_MEMORY_MAX_SAMPLES;
 /// Largest initial joint offset of a scenario [rad].
 pub const INITIAL_OFFSET_MAX_RAD: f64 = 0.25;
+/// Largest component of a scenario's collision force [N] (a plant of this size stalls well below).
+pub const COLLISION_FORCE_MAX_N: f64 = 10_000.0;
 /// Longest move, dwell or ramp of a trajectory [s] (bounds the cost of the workspace check).
 pub const TRAJECTORY_DURATION_MAX_S: f64 = 60.0;
 /// Slowest and fastest final rate of a circle [rad/s].
@@ -294,7 +296,37 @@ impl Checker<'_> {
             &k("initial_offset_rad"),
             &s.initial_offset_rad,
             Allowed::closed(-INITIAL_OFFSET_MAX_RAD, INITIAL_OFFSET_MAX_RAD),
-        )
+        )?;
+        self.float(
+            &k("collision_time_s"),
+            s.collision_time_s,
+            Allowed::NON_NEGATIVE,
+        )?;
+        self.joints(
+            &k("collision_force_n"),
+            &s.collision_force_n,
+            Allowed::closed(-COLLISION_FORCE_MAX_N, COLLISION_FORCE_MAX_N),
+        )?;
+        self.float(
+            &k("collision_duration_s"),
+            s.collision_duration_s,
+            Allowed::NON_NEGATIVE,
+        )?;
+        if let Some([lo, hi]) = &s.collision_zone_m {
+            self.joints(&k("collision_zone_m[0]"), lo, Allowed::FINITE)?;
+            self.joints(&k("collision_zone_m[1]"), hi, Allowed::FINITE)?;
+            if let Some(axis) = (0..3).find(|&i| lo[i] >= hi[i]) {
+                return Err(self.invalid(
+                    format!("{p}.collision_zone_m[1][{axis}]"),
+                    toml_float(hi[axis]),
+                    format!(
+                        "collision_zone_m[1][{axis}] > collision_zone_m[0][{axis}] ({})",
+                        toml_float(lo[axis])
+                    ),
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// The gains of `law` in the order of its declaration, each against its declared range.

@@ -897,6 +897,64 @@ fn plant_knobs_are_checked() {
 }
 
 #[test]
+fn collision_knobs_are_checked() {
+    let (key, value, allowed) = invalid(&fail(&set(
+        &good(),
+        "scenarios.paper",
+        "collision_force_n",
+        "[0.0, 2e4, 0.0]",
+    )));
+    assert_eq!(
+        (key.as_str(), value.as_str()),
+        ("scenarios.paper.collision_force_n[1]", "20000")
+    );
+    assert_eq!(allowed, "-10000 <= collision_force_n <= 10000");
+    let (key, _, allowed) = invalid(&fail(&set(
+        &good(),
+        "scenarios.robust",
+        "collision_duration_s",
+        "-0.1",
+    )));
+    assert_eq!(key, "scenarios.robust.collision_duration_s");
+    assert!(
+        allowed.starts_with("collision_duration_s >= 0"),
+        "{allowed}"
+    );
+    let (key, _, _) = invalid(&fail(&set(
+        &good(),
+        "scenarios.paper",
+        "collision_time_s",
+        "nan",
+    )));
+    assert_eq!(key, "scenarios.paper.collision_time_s");
+    let (key, value, allowed) = invalid(&fail(&insert(
+        &good(),
+        "scenarios.paper",
+        "collision_zone_m = [[-0.1, -0.1, -0.9], [0.1, 0.1, -1.1]]",
+    )));
+    assert_eq!(
+        (key.as_str(), value.as_str()),
+        ("scenarios.paper.collision_zone_m[1][2]", "-1.1")
+    );
+    assert_eq!(
+        allowed,
+        "collision_zone_m[1][2] > collision_zone_m[0][2] (-0.9)"
+    );
+    // The three knobs are optional: a scenario without them has no collision.
+    let c = load(&remove(
+        &remove(
+            &remove(&good(), "scenarios.paper", "collision_time_s"),
+            "scenarios.paper",
+            "collision_force_n",
+        ),
+        "scenarios.paper",
+        "collision_duration_s",
+    ))
+    .unwrap();
+    assert!(!c.scenario("paper").unwrap().collision_window(0.0));
+}
+
+#[test]
 fn gains_are_checked() {
     let (key, value, allowed) = invalid(&fail(&set(
         &good(),

@@ -249,6 +249,18 @@ impl DeltaModel {
         Ok(self.mass_coriolis_gravity(&jacobian, &cos, qdot))
     }
 
+    /// [`DeltaModel::dynamics`] with the Jacobian J and the platform position P at q: what the
+    /// plant needs while an external force acts on the platform (τ_ext = Jᵀ F).
+    pub(crate) fn dynamics_with_jacobian(
+        &self,
+        q: &Vector3<f64>,
+        qdot: &Vector3<f64>,
+    ) -> Result<(MassCoriolisGravity, Matrix3<f64>, Vector3<f64>), KinematicsError> {
+        let (jacobian, cos) = self.kinematics.terms_and_cos(q)?;
+        let dynamics = self.mass_coriolis_gravity(&jacobian, &cos, qdot);
+        Ok((dynamics, jacobian.jacobian(), jacobian.p))
+    }
+
     /// (M, C q̇, G) from the Jacobian terms at q and cos θ_i (`cos` = `sin_cos3(jac.q).1`). J is
     /// formed once and shared by the three.
     #[inline(always)]

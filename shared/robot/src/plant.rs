@@ -39,6 +39,19 @@ pub struct PlantKnobs {
     pub encoder_counts_per_rev: u64,
     /// Initial joint offset from q_d(0) [rad].
     pub initial_offset_rad: [f64; 3],
+    /// Start of an external force on the platform, a collision [s].
+    #[serde(default)]
+    pub collision_time_s: f64,
+    /// That force in the base frame [N]; zero (the default): no collision.
+    #[serde(default)]
+    pub collision_force_n: [f64; 3],
+    /// How long the force acts from `collision_time_s` [s]; 0 (the default): no collision.
+    #[serde(default)]
+    pub collision_duration_s: f64,
+    /// Where the force acts: only while the platform is inside this box, its lowest and highest
+    /// corners in the base frame [m]; absent: wherever the platform is.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub collision_zone_m: Option<[[f64; 3]; 2]>,
 }
 
 impl PlantKnobs {
@@ -52,6 +65,10 @@ impl PlantKnobs {
         transport_delay_samples: 0,
         encoder_counts_per_rev: 0,
         initial_offset_rad: [0.0; 3],
+        collision_time_s: 0.0,
+        collision_force_n: [0.0; 3],
+        collision_duration_s: 0.0,
+        collision_zone_m: None,
     };
     /// The "robust" scenario: +2 kg, friction and a 2 N·m disturbance.
     pub const ROBUST: PlantKnobs = PlantKnobs {
@@ -63,12 +80,39 @@ impl PlantKnobs {
         transport_delay_samples: 0,
         encoder_counts_per_rev: 0,
         initial_offset_rad: [0.0; 3],
+        collision_time_s: 0.0,
+        collision_force_n: [0.0; 3],
+        collision_duration_s: 0.0,
+        collision_zone_m: None,
     };
 
     /// The paper's disturbance d(t) with this gain [N·m].
     pub fn disturbance(&self, t: f64) -> Vector3<f64> {
         Vector3::new((PI * t).cos(), (0.9 * PI * t).cos(), (0.8 * PI * t).cos())
             * (self.disturbance_gain * DISTURBANCE_AMPLITUDE_NM)
+    }
+
+    /// Whether the collision's time window holds `t`: from `collision_time_s` for
+    /// `collision_duration_s`, and only with a non-zero force.
+    pub fn collision_window(&self, t: f64) -> bool {
+        self.collision_duration_s > 0.0
+            && self.collision_force_n != [0.0; 3]
+            && t >= self.collision_time_s
+            && t < self.collision_time_s + self.collision_duration_s
+    }
+
+    /// The external force on the platform at `t` with the platform at `platform` [N]: the
+    /// collision's force inside its window (and zone, if one is set), else none.
+    pub fn collision_force(&self, t: f64, platform: &Vector3<f64>) -> Option<Vector3<f64>> {
+        if !self.collision_window(t) {
+            return None;
+        }
+        if let Some([lo, hi]) = self.collision_zone_m
+            && !(0..3).all(|i| platform[i] >= lo[i] && platform[i] <= hi[i])
+        {
+            return None;
+        }
+        Some(Vector3::from(self.collision_force_n))
     }
 
     /// Viscous plus smoothed Coulomb friction torque at joint rates q̇ [N·m].
@@ -218,19 +262,36 @@ impl Plant {
         Ok(out)
     }
 
-    /// q̈ at (q, q̇) under `drive`, the applied torque plus the disturbance at that time.
+    /// q̈ at (q, q̇) under `drive`, the applied torque plus the disturbance at that time, and
+    /// under the collision's force on the platform, τ_ext = Jᵀ F, while it acts. `sub_start`:
+    /// the start of the RK4 sub-step, which decides whether the collision's window holds: the
+    /// force is held over whole sub-steps, so that a step is never integrated across the force's
+    /// jump (an end stage seeing it would push the step before its start).
     fn acceleration(
         &self,
+        sub_start: f64,
         drive: &Vector3<f64>,
         q: &Vector3<f64>,
         qdot: &Vector3<f64>,
     ) -> Result<Vector3<f64>, PlantError> {
         let cycle = self.cycle;
-        let (mass, coriolis_qdot, gravity) = self
-            .model
-            .dynamics(q, qdot)
-            .map_err(|source| PlantError::Kinematics { cycle, source })?;
-        let rhs = drive - self.knobs.friction(qdot) - coriolis_qdot - gravity;
+        let kinematics = |source| PlantError::Kinematics { cycle, source };
+        // Outside the collision's window the plant evaluates no more than it always did.
+        let ((mass, coriolis_qdot, gravity), external) = if self.knobs.collision_window(sub_start) {
+            let (dynamics, j, platform) = self
+                .model
+                .dynamics_with_jacobian(q, qdot)
+                .map_err(kinematics)?;
+            let external = self
+                .knobs
+                .collision_force(sub_start, &platform)
+                .map_or_else(Vector3::zeros, |f| j.tr_mul(&f));
+            (dynamics, external)
+        } else {
+            let dynamics = self.model.dynamics(q, qdot).map_err(kinematics)?;
+            (dynamics, Vector3::zeros())
+        };
+        let rhs = drive + external - self.knobs.friction(qdot) - coriolis_qdot - gravity;
         let chol = mass.cholesky().ok_or(PlantError::MassMatrix { cycle })?;
         Ok(chol.solve(&rhs))
     }
@@ -275,16 +336,16 @@ impl Plant {
             let t = t0 + f64::from(sub) * h;
             let midpoint_drive = drive(t + h / 2.0);
             let k1q = w;
-            let k1w = self.acceleration(&drive(t), &q, &w)?;
+            let k1w = self.acceleration(t, &drive(t), &q, &w)?;
             let q2 = q + k1q * (h / 2.0);
             let w2 = w + k1w * (h / 2.0);
-            let k2w = self.acceleration(&midpoint_drive, &q2, &w2)?;
+            let k2w = self.acceleration(t, &midpoint_drive, &q2, &w2)?;
             let q3 = q + w2 * (h / 2.0);
             let w3 = w + k2w * (h / 2.0);
-            let k3w = self.acceleration(&midpoint_drive, &q3, &w3)?;
+            let k3w = self.acceleration(t, &midpoint_drive, &q3, &w3)?;
             let q4 = q + w3 * h;
             let w4 = w + k3w * h;
-            let k4w = self.acceleration(&drive(t + h), &q4, &w4)?;
+            let k4w = self.acceleration(t, &drive(t + h), &q4, &w4)?;
             q += (k1q + w2 * 2.0 + w3 * 2.0 + w4) * (h / 6.0);
             w += (k1w + k2w * 2.0 + k3w * 2.0 + k4w) * (h / 6.0);
         }
@@ -344,6 +405,86 @@ mod tests {
             p.state().q - q0
         );
         assert_eq!(p.cycle(), 200);
+    }
+
+    fn collision(time_s: f64, force_n: [f64; 3], duration_s: f64) -> PlantKnobs {
+        PlantKnobs {
+            disturbance_gain: 0.0,
+            collision_time_s: time_s,
+            collision_force_n: force_n,
+            collision_duration_s: duration_s,
+            ..PlantKnobs::PAPER
+        }
+    }
+
+    /// Held by its gravity torque, the robot stays put until the force starts; over its first
+    /// period it accelerates as M⁻¹ Jᵀ F, and it feels nothing once the window is over.
+    #[test]
+    fn a_collision_force_acts_as_jacobian_transpose_torque_in_its_window() {
+        let force = [30.0, -20.0, 50.0];
+        // Cycle 10 starts the window (t = 5 ms); it lasts two periods.
+        let mut p = plant(collision(0.005, force, 0.001));
+        let hold = gravity_hold(&p);
+        let q0 = p.state().q;
+        for _ in 0..10 {
+            p.step(&hold).unwrap();
+        }
+        assert!((p.state().q - q0).amax() < 1e-12, "moved before the force");
+        let terms = p.model().terms(&q0, &Vector3::zeros()).unwrap();
+        let expected = terms
+            .mass
+            .cholesky()
+            .unwrap()
+            .solve(&terms.jacobian.jacobian().tr_mul(&Vector3::from(force)));
+        p.step(&hold).unwrap();
+        let qddot = p.state().qdot / 0.0005;
+        assert!(
+            (qddot - expected).amax() < 1e-3 * expected.amax(),
+            "q̈ {qddot} vs M⁻¹JᵀF {expected}"
+        );
+        p.step(&hold).unwrap();
+        let after = p.state().qdot;
+        for _ in 0..5 {
+            p.step(&hold).unwrap();
+        }
+        // Out of the window the only torques are the hold and the (changing) gravity: the rate
+        // changes by far less than during the impact.
+        assert!(
+            (p.state().qdot - after).amax() < 0.1 * after.amax(),
+            "{} then {}",
+            after,
+            p.state().qdot
+        );
+    }
+
+    #[test]
+    fn a_collision_zone_confines_the_force_to_the_box() {
+        let force = [0.0, 0.0, 50.0];
+        let mut knobs = collision(0.0, force, 1.0);
+        // The platform stands at z = -1.0: a box below it never holds it.
+        knobs.collision_zone_m = Some([[-1.0, -1.0, -1.3], [1.0, 1.0, -1.1]]);
+        let mut away = plant(knobs);
+        knobs.collision_zone_m = Some([[-1.0, -1.0, -1.1], [1.0, 1.0, -0.9]]);
+        let mut inside = plant(knobs);
+        let hold = gravity_hold(&away);
+        let q0 = away.state().q;
+        for _ in 0..20 {
+            away.step(&hold).unwrap();
+            inside.step(&hold).unwrap();
+        }
+        assert!((away.state().q - q0).amax() < 1e-12);
+        assert!((inside.state().q - q0).amax() > 1e-6);
+    }
+
+    #[test]
+    fn no_force_or_no_duration_is_no_collision() {
+        assert!(!PlantKnobs::PAPER.collision_window(0.0));
+        assert!(!collision(0.0, [0.0; 3], 1.0).collision_window(0.5));
+        assert!(!collision(0.0, [1.0, 0.0, 0.0], 0.0).collision_window(0.0));
+        let k = collision(1.0, [1.0, 0.0, 0.0], 0.5);
+        assert!(!k.collision_window(0.999));
+        assert!(k.collision_window(1.0));
+        assert!(!k.collision_window(1.5));
     }
 
     #[test]
