@@ -242,6 +242,7 @@ const GOLDEN_EVERY_ENUM: &[&str] = &[
     "\"code\":\"DriveFault\",\"code_id\":10",
     "\"code\":\"BusError\",\"code_id\":11",
     "\"code\":\"BeltNotMeasured\",\"code_id\":12",
+    "\"code\":\"Collision\",\"code_id\":13",
     "\"watchdog\":\"Disarmed\",\"watchdog_code\":1,\"backend\":\"Simulation\",\"backend_code\":1,\"clock\":\"Realtime\",\"clock_code\":1",
     "\"watchdog\":\"Disarmed\",\"watchdog_code\":1,\"backend\":\"Simulation\",\"backend_code\":1,\"clock\":\"Lockstep\",\"clock_code\":2",
     "\"watchdog\":\"Disarmed\",\"watchdog_code\":1,\"backend\":\"EtherCat\",\"backend_code\":2,\"clock\":\"Realtime\",\"clock_code\":1",

@@ -147,6 +147,10 @@ coded_enum! {
         /// A setpoint rides a conveyor whose encoder count the state does not carry; `value` is
         /// the conveyor's index, `limit` the number of counts the state carries.
         BeltNotMeasured = 12,
+        /// The controller's momentum observer saw an external torque: `value` is the residual
+        /// r of `joint` [N·m], `limit` its threshold (`[controller.collision]`). Not a safety
+        /// function.
+        Collision = 13,
     }
 }
 
