@@ -18,13 +18,14 @@
 //! A healthy cycle allocates, locks and formats nothing; only the transitions into a stop, a
 //! freeze or a resume and a refused stream log.
 
+use crate::collision::CollisionMonitor;
 use crate::summary::{RunFacts, SteadyStateHistograms, Summary};
 use crate::trace::{Trace, TraceRow};
 use crate::{
     BeltCounts, ChunkVerdict, ControllerCore, Offer, ReferenceSource, RideError, StepError,
     StepOutput, checked_model,
 };
-use delta_config::{CellConfig, ClockMode};
+use delta_config::{CellConfig, ClockMode, CollisionSection};
 use delta_protocol::{
     ControllerKind, ControllerMode, ControllerStatus, Epoch, FaultCode, FaultRecord, Header,
     IoStatus, JointSetpoint, JointState, PlannerVerdict, SetpointChunk, TorqueCommand,
@@ -49,6 +50,8 @@ pub struct FaultPolicy {
     pub max_saturated_cycles: u32,
     /// Deadline misses in a row that stop the controller; 0 counts them and never stops.
     pub max_consecutive_misses: u32,
+    /// The momentum observer's collision stop (`enabled` false: no observer).
+    pub collision: CollisionSection,
 }
 
 impl FaultPolicy {
@@ -62,6 +65,7 @@ impl FaultPolicy {
             max_consecutive_bad_samples: c.max_consecutive_bad_samples,
             max_saturated_cycles: c.max_saturated_cycles,
             max_consecutive_misses: c.max_consecutive_misses,
+            collision: c.collision,
         }
     }
 }
@@ -255,6 +259,14 @@ pub struct ControllerCycle {
     publish: Histogram,
     steady: Steady,
     trace: Option<Trace>,
+    /// The momentum observer (`None`: `[controller.collision]` disabled).
+    collision: Option<CollisionMonitor>,
+    /// A residual past its threshold, not yet a stop: it becomes one [`IO_STATUS_LAG`] cycles
+    /// after its own unless the I/O process's status of the same cycles freezes the law first.
+    /// Drives that brake (a latched fault, a tripped watchdog) stop the arms with a torque the
+    /// model does not know, which the observer sees at once and the I/O status says only that
+    /// much later: that is the I/O's fault, not a collision.
+    pending_collision: Option<FaultRecord>,
 }
 
 impl ControllerCycle {
@@ -297,6 +309,11 @@ impl ControllerCycle {
                 state_to_torque: Histogram::new(),
             },
             trace: setup.trace_cycles.map(Trace::with_capacity),
+            collision: CollisionMonitor::from_config(
+                &policy.collision,
+                setup.period_ns as f64 * 1e-9,
+            ),
+            pending_collision: None,
         }
     }
 
@@ -507,6 +524,16 @@ impl ControllerCycle {
             self.frozen(k, &measured, why);
             return Torque::Withheld(&self.status);
         }
+        if let Some(fault) = self
+            .pending_collision
+            .filter(|f| k >= f.cycle + IO_STATUS_LAG)
+        {
+            self.stop(
+                fault,
+                "collision: the momentum observer's residual passed its threshold",
+            );
+            return Torque::Withheld(&self.status);
+        }
         // Limits are a controlled stop with the reason published, never a silent clamp.
         let needs = self.core.model_needs();
         let limits = &self.policy.workspace;
@@ -566,6 +593,12 @@ impl ControllerCycle {
     fn frozen(&mut self, k: u64, measured: &PlantState, why: FaultRecord) {
         if !self.core.is_frozen() {
             self.core.freeze();
+            // No torque reaches the braked joints: the observer's integral would not describe
+            // them; it starts again with the first cycle after the reset.
+            if let Some(c) = self.collision.as_mut() {
+                c.reset();
+            }
+            self.pending_collision = None;
             self.counts.freezes += 1;
             tracing::warn!(cycle = k, code = ?why.fault_code(), "the I/O process latched a fault: law frozen, no torque until a reset");
         }
@@ -637,6 +670,19 @@ impl ControllerCycle {
             });
         }
         self.counts.cycles += 1;
+        if let Some(c) = self.collision.as_mut() {
+            let found = c.update(
+                self.core.model(),
+                k,
+                &self.terms.jacobian,
+                &hand.measured.qdot,
+                &self.terms.gravity,
+                &hand.state.tau_measured.into(),
+            );
+            if self.pending_collision.is_none() {
+                self.pending_collision = found;
+            }
+        }
 
         if let Some(d) = self.core.refused().filter(|d| d.cycle == k) {
             // A new stream did not start where the reference is: refused in this very cycle's
@@ -684,6 +730,11 @@ impl ControllerCycle {
             self.stop(fault, "deadline misses in a row");
         }
         &self.status
+    }
+
+    /// The largest |r_i| of the momentum observer per joint so far [N·m] (`None`: no observer).
+    pub fn collision_peak_nm(&self) -> Option<[f64; 3]> {
+        self.collision.as_ref().map(CollisionMonitor::peak_nm)
     }
 
     /// The one way into a controlled stop: no torque from now on (the I/O watchdog then brings
@@ -748,6 +799,7 @@ impl ControllerCycle {
             machine_verdict: run.machine_verdict,
             machine_issues: run.machine_issues,
             fault: self.fault().map(|f| f.to_string()).or(run.stop_reason),
+            collision_peak_nm: self.collision_peak_nm(),
             steady_state_histograms: SteadyStateHistograms {
                 warm_up_cycles: delta_service::WARM_UP_CYCLES,
                 wake_latency: self.steady.wake_latency.to_record(),
@@ -815,6 +867,9 @@ mod tests {
     fn policy(max_consecutive_misses: u32) -> FaultPolicy {
         let mut p = FaultPolicy::from_config(&CellConfig::spec());
         p.max_consecutive_misses = max_consecutive_misses;
+        // The test states stand still under any torque (no plant): to the observer that is a
+        // collision. Its own test turns it on.
+        p.collision.enabled = false;
         p
     }
 
@@ -1388,6 +1443,99 @@ mod tests {
         assert_eq!(s.mode, ControllerMode::Stopped as u8);
         assert_eq!(s.fault.fault_code(), Some(FaultCode::BeltNotMeasured));
         assert_eq!((s.fault.value, s.fault.limit), (0.0, 0.0));
+    }
+
+    /// A state at `q`, at rest, whose drives applied `applied` since the last one.
+    fn state_after(k: u64, q: [f64; 3], applied: [f64; 3]) -> JointState {
+        let mut s = state(k, q);
+        s.tau_measured = applied;
+        s
+    }
+
+    /// Cycles from `from` at `q`, each state reporting the torque published for the one before
+    /// (as the drives do), until the controller stops or `to`: the cycle it stopped in.
+    fn run_applied(c: &mut ControllerCycle, from: u64, to: u64, q: [f64; 3]) -> Option<u64> {
+        let mut applied = [0.0; 3];
+        for k in from..to {
+            let o = wake(c, &[state_after(k, q, applied)], &[], &[], -100_000);
+            match o.torque {
+                Some(t) => applied = t.tau,
+                None => return Some(k),
+            }
+        }
+        None
+    }
+
+    fn observing() -> ControllerCycle {
+        let mut p = policy(0);
+        p.collision.enabled = true;
+        let mut c = cycle_with(p, false);
+        wake(
+            &mut c,
+            &[state(0, POSE)],
+            &[at_rest(3, 0, 0.3)],
+            &[],
+            -100_000,
+        );
+        c
+    }
+
+    /// Held at the pose the PID commands gravity, which the model explains: no residual. Then
+    /// joint 1 is measured 10 mrad off and stays there under the PID's push: a torque the robot
+    /// does not answer is an external one, a collision on that joint, a controlled stop
+    /// [`IO_STATUS_LAG`] cycles after it was seen.
+    #[test]
+    fn an_unexplained_torque_stops_with_collision_naming_the_joint() {
+        let mut c = observing();
+        let threshold = CellConfig::spec().runtime.controller.collision.threshold_nm;
+        // The first state after the start reports zero applied torque: the observer starts
+        // again there (1..), so the hold is watched from a consistent state.
+        assert_eq!(run_applied(&mut c, 1, 200, POSE), None);
+        assert!(c.fault().is_none());
+        let peak = c.collision_peak_nm().expect("the observer runs");
+        assert!(peak.iter().all(|r| *r < threshold[0]), "{peak:?}");
+        let stopped = run_applied(&mut c, 200, 300, [0.31, 0.3, 0.3]).expect("detected");
+        let stop = c.fault().unwrap();
+        assert_eq!(stop.fault_code(), Some(FaultCode::Collision));
+        assert_eq!(stop.joint, 0);
+        assert_eq!(stopped, stop.cycle + IO_STATUS_LAG);
+        assert!(stop.value.abs() > threshold[0], "{stop}");
+        assert_eq!(stop.limit, threshold[0]);
+        assert_eq!(c.status().fault, stop);
+        assert_eq!(c.status().mode, ControllerMode::Stopped as u8);
+    }
+
+    /// Drives that brake stop the arms with a torque the model does not know: the observer
+    /// sees the jump of the momentum at once. Without an I/O fault that is a collision
+    /// [`IO_STATUS_LAG`] cycles later; with the I/O's latched status of the same cycle the law
+    /// freezes first, and there is no collision.
+    #[test]
+    fn a_braking_io_fault_freezes_before_its_residual_is_a_collision() {
+        let outcome = |io_trips: bool| {
+            let mut c = observing();
+            assert_eq!(run_applied(&mut c, 1, 100, POSE), None);
+            // State 100: the arms' rates jump as no torque the model knows would make them.
+            let mut jolt = state(100, POSE);
+            jolt.qdot = [1.0; 3];
+            let o = wake(&mut c, &[jolt], &[], &[], -100_000);
+            assert!(o.torque.is_some());
+            let trip = FaultRecord::new(FaultCode::DriveFault, 100, Some(1), 1.0, 0.0);
+            let io = [io_status(100, trip, WatchdogState::Armed)];
+            let io: &[IoStatus] = if io_trips { &io } else { &[] };
+            let o = wake(&mut c, &[state(101, POSE)], &[], io, -100_000);
+            assert!(o.torque.is_some());
+            let o = wake(&mut c, &[state(102, POSE)], &[], &[], -100_000);
+            assert!(o.torque.is_none());
+            (mode(&o), c.fault())
+        };
+        let (mode, fault) = outcome(false);
+        assert_eq!(mode, ControllerMode::Stopped as u8);
+        let fault = fault.expect("a collision");
+        assert_eq!(fault.fault_code(), Some(FaultCode::Collision));
+        assert_eq!(fault.cycle, 100);
+        let (mode, fault) = outcome(true);
+        assert_eq!(mode, ControllerMode::Frozen as u8);
+        assert!(fault.is_none(), "no collision: {fault:?}");
     }
 
     #[test]

@@ -5,6 +5,7 @@
 
 pub mod args;
 pub mod belt;
+pub mod collision;
 pub mod cycle;
 pub mod ring;
 pub mod spin;
@@ -13,6 +14,7 @@ pub mod trace;
 
 pub use args::Args;
 pub use belt::{BeltCounts, BeltFollower, RideError};
+pub use collision::{CollisionMonitor, MomentumObserver};
 pub use cycle::{
     ControllerCycle, CycleCounts, CycleSetup, FaultPolicy, IO_STATUS_LAG, Intake, Sent, Torque,
 };

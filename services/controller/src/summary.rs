@@ -57,6 +57,10 @@ pub struct Summary {
     pub machine_issues: Vec<String>,
     /// The controlled stop's record, or why the process ended early.
     pub fault: Option<String>,
+    /// The momentum observer's largest |r_i| per joint over the run [N·m], the margin to
+    /// `[controller.collision].threshold_nm` (`null`: the observer is disabled).
+    #[serde(default)]
+    pub collision_peak_nm: Option<[f64; 3]>,
     /// The three latency distributions of the cycles after the warm-up, bucket by bucket, so
     /// that short runs can be pooled afterwards (`delta-rt-bench --interleave`).
     pub steady_state_histograms: SteadyStateHistograms,
@@ -139,6 +143,7 @@ mod tests {
             machine_verdict: delta_doctor::Verdict::Degraded,
             machine_issues: vec!["cpu governor".into()],
             fault: Some("watchdog".into()),
+            collision_peak_nm: Some([0.5, 1.25, 2.0]),
             steady_state_histograms: SteadyStateHistograms {
                 warm_up_cycles: 1000,
                 wake_latency: record.clone(),

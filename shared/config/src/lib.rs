@@ -53,9 +53,9 @@ pub use ethercat::{
 pub use ethercat_profile::{MappingKind, OptionalObject, PdoEntry, PdoProfile, VelocityUnit};
 pub use parse::{parse_document, trajectory_kind};
 pub use runtime::{
-    ClockMode, ControllerSection, IoBackend, IoSection, IpcSection, LogCompression, LoggerMode,
-    LoggerSection, PlannerLimits, PlannerSection, RealtimePlacement, RealtimeRequirement,
-    RuntimeSections, WakeMode,
+    ClockMode, CollisionSection, ControllerSection, IoBackend, IoSection, IpcSection,
+    LogCompression, LoggerMode, LoggerSection, PlannerLimits, PlannerSection, RealtimePlacement,
+    RealtimeRequirement, RuntimeSections, WakeMode,
 };
 pub use validate::{
     CELL_NAME_MAX_LEN, CIRCLE_RATE_RANGE_RADPS, CONTROL_PERIOD_MAX_S, CONTROL_PERIOD_MIN_S,

@@ -128,6 +128,23 @@ pub struct ControllerSection {
     pub max_consecutive_bad_samples: u32,
     /// Cycles in a row with a saturated torque command that end in a controlled stop.
     pub max_saturated_cycles: u32,
+    /// `[controller.collision]`: the momentum observer's collision stop.
+    pub collision: CollisionSection,
+}
+
+/// `[controller.collision]`: a generalised-momentum observer on the controller's model, whose
+/// residual r estimates the joint torque the model does not explain (a collision, but also
+/// friction, an unknown payload, any model error). |r_i| above `threshold_nm[i]` is a controlled
+/// stop with `Collision`. Not a safety function.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CollisionSection {
+    pub enabled: bool,
+    /// K_O: the residual follows the unexplained torque as a first-order lag of this bandwidth
+    /// [1/s] (time constant 1/K_O).
+    pub observer_gain_per_s: f64,
+    /// Per joint: the |r_i| that stops the controller [N·m].
+    pub threshold_nm: [f64; 3],
 }
 
 /// `[io]`.
@@ -364,6 +381,11 @@ impl RuntimeSections {
                 continuity_velocity_radps: 1e-2,
                 max_consecutive_bad_samples: 3,
                 max_saturated_cycles: 100,
+                collision: CollisionSection {
+                    enabled: true,
+                    observer_gain_per_s: 200.0,
+                    threshold_nm: [5.0; 3],
+                },
             },
             io: IoSection {
                 placement: RealtimePlacement {

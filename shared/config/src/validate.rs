@@ -27,6 +27,10 @@ pub use delta_law::GL_MEMORY_MAX_SAMPLES;
 pub const INITIAL_OFFSET_MAX_RAD: f64 = 0.25;
 /// Largest component of a scenario's collision force [N] (a plant of this size stalls well below).
 pub const COLLISION_FORCE_MAX_N: f64 = 10_000.0;
+/// `[controller.collision].observer_gain_per_s` [1/s].
+pub const COLLISION_GAIN_RANGE_PER_S: Allowed = Allowed::closed(1.0, 1000.0);
+/// Largest observer gain times control period (see `Checker::collision`).
+pub const COLLISION_GAIN_PERIOD_MAX: f64 = 0.5;
 /// Longest move, dwell or ramp of a trajectory [s] (bounds the cost of the workspace check).
 pub const TRAJECTORY_DURATION_MAX_S: f64 = 60.0;
 /// Slowest and fastest final rate of a circle [rad/s].
@@ -398,6 +402,37 @@ impl Checker<'_> {
         }
     }
 
+    /// `[controller.collision]`. The observer is a discrete first-order lag with pole
+    /// 1 − K_O·Ts: K_O·Ts is kept at most [`COLLISION_GAIN_PERIOD_MAX`] so that it follows the
+    /// torque smoothly (at 1 it would jump, above 2 diverge).
+    fn collision(
+        &self,
+        c: &crate::CollisionSection,
+        period_s: f64,
+        torque_limit_nm: f64,
+    ) -> Result<(), ConfigError> {
+        let gain_key = "controller.collision.observer_gain_per_s";
+        self.float(gain_key, c.observer_gain_per_s, COLLISION_GAIN_RANGE_PER_S)?;
+        let product = c.observer_gain_per_s * period_s;
+        if product > COLLISION_GAIN_PERIOD_MAX {
+            return Err(self.invalid(
+                gain_key,
+                toml_float(c.observer_gain_per_s),
+                format!(
+                    "observer_gain_per_s × cell.control_period_s <= {COLLISION_GAIN_PERIOD_MAX} \
+                     (observer_gain_per_s <= {} at {} s)",
+                    derived_float(COLLISION_GAIN_PERIOD_MAX / period_s),
+                    toml_float(period_s)
+                ),
+            ));
+        }
+        self.joints(
+            "controller.collision.threshold_nm",
+            &c.threshold_nm,
+            Allowed::open(0.0, torque_limit_nm),
+        )
+    }
+
     fn required<V>(
         &self,
         section: &str,
@@ -750,6 +785,11 @@ pub(crate) fn validate(config: &CellConfig, file: &Path) -> Result<(), ConfigErr
     }
     check.runtime(&config.runtime)?;
     check.logger(&config.runtime.logger, config.cell.control_period_s)?;
+    check.collision(
+        &config.runtime.controller.collision,
+        config.cell.control_period_s,
+        config.cell.torque_limit_nm,
+    )?;
     if let Some(ethercat) = &config.ethercat {
         crate::ethercat::validate(
             ethercat,

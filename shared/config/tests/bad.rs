@@ -897,6 +897,45 @@ fn plant_knobs_are_checked() {
 }
 
 #[test]
+fn the_collision_observer_is_checked() {
+    let (key, value, allowed) = invalid(&fail(&set(
+        &good(),
+        "controller.collision",
+        "observer_gain_per_s",
+        "1001.0",
+    )));
+    assert_eq!(
+        (key.as_str(), value.as_str()),
+        ("controller.collision.observer_gain_per_s", "1001")
+    );
+    assert_eq!(allowed, "1 <= observer_gain_per_s <= 1000");
+    // At 1 kHz the gain may be at most 0.5 / 0.001 s = 500/s: above, the observer would jump.
+    let slow = set(&good(), "cell", "control_period_s", "0.001");
+    let (key, _, allowed) = invalid(&fail(&set(
+        &slow,
+        "controller.collision",
+        "observer_gain_per_s",
+        "600.0",
+    )));
+    assert_eq!(key, "controller.collision.observer_gain_per_s");
+    assert!(
+        allowed.contains("observer_gain_per_s <= 500 at 0.001 s"),
+        "{allowed}"
+    );
+    let (key, value, allowed) = invalid(&fail(&set(
+        &good(),
+        "controller.collision",
+        "threshold_nm",
+        "[5.0, 0.0, 5.0]",
+    )));
+    assert_eq!(
+        (key.as_str(), value.as_str()),
+        ("controller.collision.threshold_nm[1]", "0")
+    );
+    assert_eq!(allowed, "0 < threshold_nm < 100");
+}
+
+#[test]
 fn collision_knobs_are_checked() {
     let (key, value, allowed) = invalid(&fail(&set(
         &good(),

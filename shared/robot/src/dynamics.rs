@@ -231,6 +231,21 @@ impl DeltaModel {
         }
     }
 
+    /// The generalised momentum M q̇ and the torque Cᵀ q̇ at (q, q̇), from the Jacobian terms at
+    /// q: what a momentum observer integrates. For this model Ṁ = C + Cᵀ (M = I_arm I + m_P JᵀJ,
+    /// C = m_P Jᵀ J̇), so that ṗ = τ + τ_ext + Cᵀ q̇ − G without q̈.
+    pub fn momentum_terms(
+        &self,
+        jac: &JacobianTerms,
+        qdot: &Vector3<f64>,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let lp = &self.lumped;
+        let pdot = jac.platform_velocity(qdot);
+        let momentum = qdot * lp.i_arm + jac.jacobian().tr_mul(&pdot) * lp.m_p;
+        let coriolis_t_qdot = jac.jdot(qdot).tr_mul(&pdot) * lp.m_p;
+        (momentum, coriolis_t_qdot)
+    }
+
     /// G(q) alone (what a gravity feed-forward needs), exactly `terms(q, ·).gravity` with the
     /// same errors, without forming M and C q̇.
     pub fn gravity(&self, q: &Vector3<f64>) -> Result<Vector3<f64>, KinematicsError> {
@@ -314,6 +329,33 @@ impl DeltaModel {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// M q̇ and Cᵀ q̇ are what they say, and Ṁ q̇ = (C + Cᵀ) q̇ (the property the momentum
+    /// observer rests on), Ṁ by a central difference along q̇.
+    #[test]
+    fn momentum_terms_match_the_mass_and_coriolis_matrices() {
+        let model = DeltaModel::new(Geometry::RL5, &MassParams::RL5, 1.5);
+        let kin = model.kinematics();
+        let h = 1e-6;
+        for (q, qdot) in [
+            (Vector3::new(0.3, 0.4, 0.5), Vector3::new(1.0, -2.0, 0.5)),
+            (Vector3::new(0.1, 0.6, 0.2), Vector3::new(-3.0, 0.7, 2.0)),
+        ] {
+            let jac = kin.terms(&q).unwrap();
+            let (momentum, ct_qdot) = model.momentum_terms(&jac, &qdot);
+            let terms = model.terms(&q, &qdot).unwrap();
+            let c = model.coriolis_matrix(&q, &qdot).unwrap();
+            assert!((momentum - terms.mass * qdot).amax() < 1e-12);
+            assert!((ct_qdot - c.transpose() * qdot).amax() < 1e-9);
+            let m_at = |q: Vector3<f64>| model.terms(&q, &qdot).unwrap().mass;
+            let mdot = (m_at(q + qdot * h) - m_at(q - qdot * h)) / (2.0 * h);
+            assert!(
+                (mdot * qdot - (c + c.transpose()) * qdot).amax() < 1e-5,
+                "{mdot} vs {}",
+                c + c.transpose()
+            );
+        }
+    }
 
     /// `terms` takes cos θ from the `sin_cos3` that FK needs, `terms_from` evaluates it again, `gravity`
     /// skips M and C q̇: all three agree bit for bit, and fail where `terms` fails.

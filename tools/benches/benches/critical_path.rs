@@ -95,6 +95,13 @@ impl Cell {
             max_consecutive_bad_samples: 3,
             max_saturated_cycles: u32::MAX,
             max_consecutive_misses: 0,
+            // The bench's states are not a physical motion (the observer would see a collision
+            // in them), and the observer runs after the publish, outside the path measured here.
+            collision: delta_controller::collision::CollisionSection {
+                enabled: false,
+                observer_gain_per_s: 100.0,
+                threshold_nm: [10.0; 3],
+            },
         };
         let epoch = Epoch::from_raw(7).expect("non-zero");
         let setup = CycleSetup {
