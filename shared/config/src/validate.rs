@@ -29,6 +29,12 @@ pub use delta_law::GL_MEMORY_MAX_SAMPLES;
 pub const MASS_SCALE_RANGE: (f64, f64) = (0.5, 2.0);
 /// Largest initial joint offset of a scenario [rad].
 pub const INITIAL_OFFSET_MAX_RAD: f64 = 0.25;
+/// Largest component of a scenario's collision force [N] (a plant of this size stalls well below).
+pub const COLLISION_FORCE_MAX_N: f64 = 10_000.0;
+/// `[controller.collision].observer_gain_per_s` [1/s].
+pub const COLLISION_GAIN_RANGE_PER_S: Allowed = Allowed::closed(1.0, 1000.0);
+/// Largest observer gain times control period (see `Checker::collision`).
+pub const COLLISION_GAIN_PERIOD_MAX: f64 = 0.5;
 /// Longest move, dwell or ramp of a trajectory [s] (bounds the cost of the workspace check).
 pub const TRAJECTORY_DURATION_MAX_S: f64 = 60.0;
 /// Slowest and fastest final rate of a circle [rad/s].
@@ -346,6 +352,35 @@ impl Checker<'_> {
                 Allowed::closed(MASS_SCALE_RANGE.0, MASS_SCALE_RANGE.1),
             )?;
         }
+        self.float(
+            &k("collision_time_s"),
+            s.collision_time_s,
+            Allowed::NON_NEGATIVE,
+        )?;
+        self.joints(
+            &k("collision_force_n"),
+            &s.collision_force_n,
+            Allowed::closed(-COLLISION_FORCE_MAX_N, COLLISION_FORCE_MAX_N),
+        )?;
+        self.float(
+            &k("collision_duration_s"),
+            s.collision_duration_s,
+            Allowed::NON_NEGATIVE,
+        )?;
+        if let Some([lo, hi]) = &s.collision_zone_m {
+            self.joints(&k("collision_zone_m[0]"), lo, Allowed::FINITE)?;
+            self.joints(&k("collision_zone_m[1]"), hi, Allowed::FINITE)?;
+            if let Some(axis) = (0..3).find(|&i| lo[i] >= hi[i]) {
+                return Err(self.invalid(
+                    format!("{p}.collision_zone_m[1][{axis}]"),
+                    toml_float(hi[axis]),
+                    format!(
+                        "collision_zone_m[1][{axis}] > collision_zone_m[0][{axis}] ({})",
+                        toml_float(lo[axis])
+                    ),
+                ));
+            }
+        }
         Ok(())
     }
 
@@ -416,6 +451,37 @@ impl Checker<'_> {
             Trajectory::Door(d) => self.door(p, d),
             Trajectory::Circle(c) => self.circle(p, c),
         }
+    }
+
+    /// `[controller.collision]`. The observer is a discrete first-order lag with pole
+    /// 1 − K_O·Ts: K_O·Ts is kept at most [`COLLISION_GAIN_PERIOD_MAX`] so that it follows the
+    /// torque smoothly (at 1 it would jump, above 2 diverge).
+    fn collision(
+        &self,
+        c: &crate::CollisionSection,
+        period_s: f64,
+        torque_limit_nm: f64,
+    ) -> Result<(), ConfigError> {
+        let gain_key = "controller.collision.observer_gain_per_s";
+        self.float(gain_key, c.observer_gain_per_s, COLLISION_GAIN_RANGE_PER_S)?;
+        let product = c.observer_gain_per_s * period_s;
+        if product > COLLISION_GAIN_PERIOD_MAX {
+            return Err(self.invalid(
+                gain_key,
+                toml_float(c.observer_gain_per_s),
+                format!(
+                    "observer_gain_per_s × cell.control_period_s <= {COLLISION_GAIN_PERIOD_MAX} \
+                     (observer_gain_per_s <= {} at {} s)",
+                    derived_float(COLLISION_GAIN_PERIOD_MAX / period_s),
+                    toml_float(period_s)
+                ),
+            ));
+        }
+        self.joints(
+            "controller.collision.threshold_nm",
+            &c.threshold_nm,
+            Allowed::open(0.0, torque_limit_nm),
+        )
     }
 
     fn required<V>(
@@ -773,6 +839,11 @@ pub(crate) fn validate(config: &CellConfig, file: &Path) -> Result<(), ConfigErr
     }
     check.runtime(&config.runtime)?;
     check.logger(&config.runtime.logger, config.cell.control_period_s)?;
+    check.collision(
+        &config.runtime.controller.collision,
+        config.cell.control_period_s,
+        config.cell.torque_limit_nm,
+    )?;
     crate::conveyor::validate(&config.conveyors, &config.cameras, file)?;
     // After the conveyors: a drive's `belt_encoder` names one of them, the bridge's vision input
     // needs one.
