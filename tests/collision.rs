@@ -38,8 +38,16 @@ fn with_hit_scenario(sandbox: &Sandbox) -> std::path::PathBuf {
     // The observer is off as shipped (the nominal model leaves a payload in its residual): on
     // here, on the nominal plant its model describes.
     let off = "enabled = false                # watch the residual";
-    assert_eq!(text.matches(off).count(), 1, "the shipped observer is off once");
-    let text = text.replacen(off, "enabled = true                 # watch the residual", 1);
+    assert_eq!(
+        text.matches(off).count(),
+        1,
+        "the shipped observer is off once"
+    );
+    let text = text.replacen(
+        off,
+        "enabled = true                 # watch the residual",
+        1,
+    );
     let path = sandbox.out.join("hit.toml");
     std::fs::write(&path, format!("{text}\n{hit}\n")).unwrap();
     path

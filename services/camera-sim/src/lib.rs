@@ -21,8 +21,8 @@ pub struct Args {
     pub seed: u64,
 }
 
-/// `--seed` unless told otherwise (the simulated belts' default too).
-pub const DEFAULT_SEED: u64 = 1;
+/// `--seed` unless told otherwise: the simulated belts' default too.
+pub const DEFAULT_SEED: u64 = delta_config::DEFAULT_BELT_SEED;
 
 impl ServiceArgs for Args {
     const ROLE: Role = Role::CameraSim;

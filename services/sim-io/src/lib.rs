@@ -39,7 +39,7 @@ pub struct Args {
 }
 
 /// `--belt-seed` unless told otherwise.
-pub const DEFAULT_BELT_SEED: u64 = 1;
+pub const DEFAULT_BELT_SEED: u64 = delta_config::DEFAULT_BELT_SEED;
 
 impl ServiceArgs for Args {
     const ROLE: Role = Role::SimIo;

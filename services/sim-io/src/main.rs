@@ -22,7 +22,7 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 use delta_alloc_counter::CountingAllocator;
 use delta_config::{ClockMode, IoBackend};
-use delta_conveyor::{BeltMotion, EncoderCount, SpeedProfile};
+use delta_conveyor::BeltMotion;
 use delta_io::{ClockFigures, DrivePolicy, Drives, IoPorts, IoSummary};
 use delta_protocol::registry::CTRL_TORQUE_READY;
 use delta_protocol::{Epoch, Header, IoStatus};
@@ -189,9 +189,9 @@ fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
-/// The belts of `[[conveyors]]` as their `[conveyors.sim]` describes them, each encoder at 0 when
-/// the clock starts. A conveyor without `[conveyors.sim]` stands still (and says so): its count
-/// never moves, as a real belt's whose drive is off.
+/// The belts of `[[conveyors]]` as their `[conveyors.sim]` describes them (the one rule of
+/// `ConveyorSection::simulated_belt`). A conveyor without `[conveyors.sim]` stands still (and
+/// says so): its count never moves, as a real belt's whose drive is off.
 fn simulated_belts(
     conveyors: &[delta_config::ConveyorSection],
     period_s: f64,
@@ -201,28 +201,14 @@ fn simulated_belts(
         .iter()
         .enumerate()
         .map(|(i, c)| {
-            let profile = match &c.sim {
-                Some(sim) => sim.profile(),
-                None => {
-                    tracing::warn!(
-                        conveyor = c.name,
-                        "no [conveyors.sim]: the simulated belt stands still"
-                    );
-                    SpeedProfile::standing()
-                }
-            };
-            profile
-                .validate()
-                .with_context(|| format!("[[conveyors]] {} ([conveyors.sim])", c.name))?;
-            // One stream per belt: two belts of one seed do not vary alike.
-            let belt_seed = seed.wrapping_add(i as u64);
-            Ok(BeltMotion::new(
-                profile,
-                c.counts_per_m,
-                period_s,
-                belt_seed,
-                EncoderCount(0),
-            ))
+            if c.sim.is_none() {
+                tracing::warn!(
+                    conveyor = c.name,
+                    "no [conveyors.sim]: the simulated belt stands still"
+                );
+            }
+            c.simulated_belt(i, period_s, seed)
+                .with_context(|| format!("[[conveyors]] {} ([conveyors.sim])", c.name))
         })
         .collect()
 }
