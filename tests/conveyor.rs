@@ -196,6 +196,8 @@ fn a_belt_that_stops_under_the_gripper_is_followed_and_the_pick_finishes() {
         stopped_m < 0.6 * steady_m,
         "with the stop {stopped_m} m, without {steady_m} m"
     );
-    // And the platform stayed on the item throughout.
-    assert!(c["ride_error_mm_max"].as_f64().unwrap() <= 0.5, "{c}");
+    // And the platform stayed on the item throughout: within a millimetre or two while the belt
+    // brakes (the controller moves the reference with the measured count and the speed over 32
+    // cycles, and leaves the belt's own deceleration to the law's feedback; CONTROL.md §5.1.1).
+    assert!(c["ride_error_mm_max"].as_f64().unwrap() <= 2.0, "{c}");
 }

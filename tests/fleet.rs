@@ -311,6 +311,16 @@ fn leaves() -> Vec<&'static str> {
     delta_config::BridgeSection::publishable().collect()
 }
 
+/// Of [`leaves`], those a cell without a camera or a vision input has samples on: the vision
+/// services carry a sample only when an item is seen.
+fn sampled_leaves() -> Vec<&'static str> {
+    use delta_protocol::registry::{VISION_ITEMS, VISION_STATUS};
+    leaves()
+        .into_iter()
+        .filter(|l| *l != VISION_ITEMS.leaf && *l != VISION_STATUS.leaf)
+        .collect()
+}
+
 /// The shipped configuration (stall-tolerant) with the bridge on `listen`, every service at
 /// full rate, and jobs accepted or not.
 fn fleet_config(listen: &str, accept_jobs: bool) -> String {
@@ -609,14 +619,14 @@ fn a_cell_is_watched_logged_and_given_jobs_across_a_veth_link() {
         },
         "{b:?}"
     );
-    for leaf in leaves() {
+    for leaf in sampled_leaves() {
         let s = &b.services[&format!("delta/cell0/{leaf}")];
         assert_eq!(s.published, s.account.received, "{leaf}: {s:?}");
         assert_eq!(s.send_errors, 0, "{leaf}: {s:?}");
     }
     // Everything published arrived, in order.
     assert_nothing_refused_or_lost(&r);
-    for leaf in leaves() {
+    for leaf in sampled_leaves() {
         let key = format!("delta/cell0/{leaf}");
         let c = &r.channels[&key];
         assert_eq!(c.out_of_order, 0, "{key}: {c:?}");
@@ -1202,7 +1212,7 @@ fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() 
         assert_eq!(b.gaps, 0, "{cell}: {b:?}");
         assert_eq!(b.dropped, 0, "{cell}: {b:?}");
         assert!(b.flushed, "{cell}: {b:?}");
-        for leaf in leaves() {
+        for leaf in sampled_leaves() {
             let key = format!("delta/{cell}/{leaf}");
             let published = b.services[&key].published;
             assert!(published > 0, "{key}: {b:?}");
@@ -1247,7 +1257,7 @@ fn two_cells_are_listed_logged_and_read_by_a_python_client_across_a_veth_link() 
         let local_msgs = read_log(&local_dir);
         assert_eq!(
             local_msgs.len(),
-            leaves().len(),
+            sampled_leaves().len(),
             "{cell}: {:?}",
             local_msgs.keys()
         );

@@ -79,8 +79,8 @@ mod tests {
     #[test]
     fn demand_is_megabytes_not_gigabytes() {
         let s = cell_services();
-        // io/state: 8 subscribers × (256 + 2) + 0 + 2 loans.
-        assert_eq!(s[0].samples_per_publisher(), 2066);
+        // io/state: 8 subscribers × (256 + 2) + 1 of history + 2 loans.
+        assert_eq!(s[0].samples_per_publisher(), 2067);
         // The setpoint service has room for two planners (hand-over).
         assert_eq!(s[2].qos.max_publishers, 2);
         let total = cell_demand_bytes();
@@ -89,7 +89,7 @@ mod tests {
 
     #[test]
     fn every_service_the_protocol_opens_is_counted() {
-        assert_eq!(cell_services().len(), 6, "the publish-subscribe services");
+        assert_eq!(cell_services().len(), 8, "the publish-subscribe services");
         // io/state_ready, ctrl/torque_ready, plan/setpoints_ready, io/reset and log/snapshot:
         // each has its dynamic segment and management files.
         let pub_sub: u64 = cell_services().iter().map(ServiceDemand::bytes).sum();

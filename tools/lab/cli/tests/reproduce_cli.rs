@@ -269,7 +269,7 @@ fn bad_arguments_name_the_flag_the_value_and_what_is_allowed() {
         (&["--path", "foo"], &["--path", "foo", "door, circle, all"]),
         (
             &["--scenario", "lab"],
-            &["--scenario", "lab", "paper, robust, all"],
+            &["--scenario", "lab", "paper, robust, identify, all"],
         ),
         (
             &["--profile", "fast"],
