@@ -12,7 +12,7 @@
 //! they can, the planner waits for every simulated camera to have looked through cycle `k − D`,
 //! and a seed repeats its run.
 
-use crate::stream::Ports;
+use crate::stream::{ControllerWatch, Ports};
 use anyhow::{Context, Result, bail};
 use delta_conveyor::{Belt, Detection, EncoderCount, RefusalKind, SpeedEstimator};
 use delta_job::ConveyorJob;
@@ -35,8 +35,6 @@ type Ipc = iceoryx2::prelude::ipc::Service;
 const POLL: Duration = Duration::from_millis(1);
 /// The longest the planner waits for the state or a simulated camera's progress it plans from.
 const DATA_TIMEOUT: Duration = Duration::from_secs(10);
-/// A planner whose controller has published nothing for this long ends by itself.
-const CELL_GONE: Duration = Duration::from_secs(5);
 /// States kept for the belt estimate (more than any lag a subscriber's buffer allows).
 const STATES_KEPT: usize = 1024;
 
@@ -364,21 +362,13 @@ impl LineStream {
         mut status: ControllerStatus,
         lookahead: u64,
     ) -> Result<()> {
-        let mut current = status.header.cycle;
-        let mut last_stamp = status.header.stamp_ns;
-        let mut last_progress = Instant::now();
+        let mut watch = ControllerWatch::new(&status);
         let mut waiting_since: Option<Instant> = None;
         while !shutdown::requested() {
-            ports.refresh(&mut status)?;
-            self.receive(lp)?;
-            if status.header.cycle > current || status.header.stamp_ns != last_stamp {
-                last_stamp = status.header.stamp_ns;
-                last_progress = Instant::now();
-            } else if last_progress.elapsed() > CELL_GONE {
-                tracing::info!("no controller status for {CELL_GONE:?}: the cell stopped");
+            let Some(current) = watch.poll(ports, &mut status)? else {
                 break;
-            }
-            current = current.max(status.header.cycle);
+            };
+            self.receive(lp)?;
             let mut published = false;
             while self.next < current + lookahead {
                 let r = self.next.saturating_sub(self.belt_lag).max(self.origin);

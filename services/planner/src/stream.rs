@@ -381,19 +381,11 @@ impl Stream {
         mut status: ControllerStatus,
         lookahead: u64,
     ) -> Result<()> {
-        let mut current = status.header.cycle;
-        let mut last_stamp = status.header.stamp_ns;
-        let mut last_progress = Instant::now();
+        let mut watch = ControllerWatch::new(&status);
         while !shutdown::requested() {
-            ports.refresh(&mut status)?;
-            if status.header.cycle > current || status.header.stamp_ns != last_stamp {
-                last_stamp = status.header.stamp_ns;
-                last_progress = Instant::now();
-            } else if last_progress.elapsed() > CELL_GONE {
-                tracing::info!("no controller status for {CELL_GONE:?}: the cell stopped");
+            let Some(current) = watch.poll(ports, &mut status)? else {
                 break;
-            }
-            current = current.max(status.header.cycle);
+            };
             let mut published = false;
             while self.next < current + lookahead {
                 ports.publish(&self.chunk(planning)?)?;
@@ -406,6 +398,43 @@ impl Stream {
             std::thread::sleep(TOP_UP_INTERVAL);
         }
         Ok(())
+    }
+}
+
+/// The controller as a publishing planner watches it: the newest cycle it has reached, and
+/// whether it still publishes.
+pub(crate) struct ControllerWatch {
+    current: u64,
+    last_stamp: u64,
+    last_progress: Instant,
+}
+
+impl ControllerWatch {
+    pub(crate) fn new(status: &ControllerStatus) -> ControllerWatch {
+        ControllerWatch {
+            current: status.header.cycle,
+            last_stamp: status.header.stamp_ns,
+            last_progress: Instant::now(),
+        }
+    }
+
+    /// `status` refreshed; the newest cycle the controller has reached, or `None` once it has
+    /// published nothing for `CELL_GONE` (the cell stopped).
+    pub(crate) fn poll(
+        &mut self,
+        ports: &Ports,
+        status: &mut ControllerStatus,
+    ) -> Result<Option<u64>> {
+        ports.refresh(status)?;
+        if status.header.cycle > self.current || status.header.stamp_ns != self.last_stamp {
+            self.last_stamp = status.header.stamp_ns;
+            self.last_progress = Instant::now();
+        } else if self.last_progress.elapsed() > CELL_GONE {
+            tracing::info!("no controller status for {CELL_GONE:?}: the cell stopped");
+            return Ok(None);
+        }
+        self.current = self.current.max(status.header.cycle);
+        Ok(Some(self.current))
     }
 }
 
